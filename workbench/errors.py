@@ -1,0 +1,85 @@
+"""Errors of the workbench.
+
+Every bad value a user can give is refused with an :class:`OptionError`, a
+:class:`ValueError` whose message is one line that names the option, the
+allowed range and the value that was given. The command line prints that line
+(with the option spelled as a flag) and exits with code 2.
+"""
+
+from __future__ import annotations
+
+__all__ = ["OptionError", "check_int", "check_positive", "check_range"]
+
+
+class OptionError(ValueError):
+    """A value outside its allowed range.
+
+    Parameters
+    ----------
+    option : str
+        The option's name as the Python API spells it (``order``,
+        ``input_segment``). The command line shows it as ``--order``.
+    allowed : str
+        The allowed range, in words (``an integer >= 1``).
+    value : object
+        The value that was given.
+    """
+
+    def __init__(self, option: str, allowed: str, value: object) -> None:
+        self.option = option
+        self.allowed = allowed
+        self.value = value
+        super().__init__(f"{option} must be {allowed}, got {value!r}")
+
+    def as_flag(self) -> str:
+        """The message with the option spelled as a command-line flag."""
+        flag = "--" + self.option.replace("_", "-")
+        return f"{flag} must be {self.allowed}, got {self.value!r}"
+
+
+def check_int(option: str, value: object, low: int, high: int | None = None) -> int:
+    """Return ``value`` as an int in ``[low, high]`` or raise :class:`OptionError`."""
+    allowed = f"an integer >= {low}" if high is None else f"an integer from {low} to {high}"
+    if isinstance(value, bool) or not isinstance(value, int | float) or value != int(value):
+        raise OptionError(option, allowed, value)
+    ivalue = int(value)
+    if ivalue < low or (high is not None and ivalue > high):
+        raise OptionError(option, allowed, value)
+    return ivalue
+
+
+def check_positive(option: str, value: object, unit: str = "") -> float:
+    """Return ``value`` as a finite float > 0 or raise :class:`OptionError`."""
+    allowed = "a finite number > 0" + (f" (in {unit})" if unit else "")
+    try:
+        fvalue = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise OptionError(option, allowed, value) from None
+    if not (fvalue > 0 and fvalue < float("inf")):
+        raise OptionError(option, allowed, value)
+    return fvalue
+
+
+def check_range(
+    option: str,
+    value: object,
+    low: float,
+    high: float,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+    unit: str = "",
+) -> float:
+    """Return ``value`` as a float in the given interval or raise :class:`OptionError`."""
+    lb = "(" if low_open else "["
+    hb = ")" if high_open else "]"
+    allowed = f"a number in {lb}{low:g}, {high:g}{hb}" + (f" {unit}" if unit else "")
+    try:
+        fvalue = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise OptionError(option, allowed, value) from None
+    ok_low = fvalue > low if low_open else fvalue >= low
+    ok_high = fvalue < high if high_open else fvalue <= high
+    if not (ok_low and ok_high):
+        raise OptionError(option, allowed, value)
+    return fvalue

@@ -1,0 +1,281 @@
+"""MIDR(M): the method of integro-differential relations with Bernstein polynomials.
+
+One way to turn the rod's PDE into ODEs (Section II of the paper). On each of
+the S segments the temperature is a Bernstein polynomial of degree M (6)-(7) in
+the local coordinate of the segment; neighbouring segments share their end
+coefficient (8). The ODEs come from the projections (9) of the residual (11)
+of Fourier's law onto the Bernstein polynomials of degree M - 1 on every
+segment, and from the global energy balance (10): ``S M + 1`` equations for
+``S M + 1`` coefficients. For M = 3 and four segments that is the 13-state
+model (13).
+
+The equations are linear and have the form::
+
+    kappa1 G dtheta/dt = -kappa2 G theta + lambda D theta + F Qdot + kappa2 G 1 theta_a,
+
+where G, D, F are exact rational matrices of the local coordinates scaled by
+the segment length. Solving for dtheta/dt once, in floating point, gives::
+
+    dtheta/dt = -(kappa2/kappa1) theta + lambda/(kappa1 dz^2) K0 theta
+                + 1/(kappa1 b h dz) F0 Qdot + (kappa2/kappa1) theta_a,
+
+with K0 = G0^-1 D0 and F0 = G0^-1 F0' depending on M and S only. The
+physical parameters stay CasADi symbols, so the same model serves any rod and
+an FMU keeps them as parameters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from fractions import Fraction
+from functools import cached_property
+
+import casadi as ca
+import control as ct
+import numpy as np
+
+from . import bernstein, defaults
+from .errors import check_int
+from .rod import PARAMETERS, Rod
+
+__all__ = ["MIDR", "MidrModel"]
+
+
+@dataclass(frozen=True)
+class MIDR:
+    """The MIDR discretization of order M (the method; the rod is the problem).
+
+    Parameters
+    ----------
+    order : int
+        Bernstein polynomial degree M on each segment (>= 1).
+
+    Examples
+    --------
+    >>> from workbench import MIDR, Rod
+    >>> model = MIDR(order=3).build(Rod.paper().segments)
+    >>> model.n_states
+    13
+    """
+
+    order: int = defaults.ORDER
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "order", check_int("order", self.order, 1))
+
+    def build(self, segments: int) -> MidrModel:
+        """Build the symbolic model for a rod of ``segments`` segments (>= 1)."""
+        return MidrModel(self.order, check_int("segments", segments, 1))
+
+
+def _structural_matrices(M: int, S: int) -> tuple[list, list, list]:
+    """Exact G0, D0, F0 of MIDR(M) on S unit segments, as lists of Fraction rows.
+
+    Rows: for every segment i the M projections (9) (m = 0..M-1), then the
+    balance (10). Columns of G0, D0: the global coefficients (8). Columns of
+    F0: the segment heat flows. G0 multiplies ``kappa1 dtheta/dt + kappa2
+    theta`` and is scaled by dz^2 (projection rows) and dz (balance row); D0
+    multiplies ``lambda theta``; F0 multiplies ``Qdot / (b h)`` with scale dz
+    (projection rows) and 1 (balance row).
+    """
+    n = S * M + 1
+    G = [[Fraction(0)] * n for _ in range(n)]
+    D = [[Fraction(0)] * n for _ in range(n)]
+    F = [[Fraction(0)] * S for _ in range(n)]
+    full = Fraction(1, M * (M + 1))  # int_0^1 B^(M-1)_m * (int over a whole segment of B^M_k)
+    row = 0
+    for i in range(S):
+        for m in range(M):
+            for j in range(i):  # segments left of i: their whole integral, constant in z
+                for k in range(M + 1):
+                    G[row][j * M + k] += full
+                F[row][j] += Fraction(1, M)
+            for k in range(M + 1):  # segment i: from its left edge up to z
+                G[row][i * M + k] += bernstein.antiderivative_projection(M, k, m)
+                D[row][i * M + k] += bernstein.derivative_weights(M, k, m)
+            F[row][i] += Fraction(m + 1, M * (M + 1))  # int_0^1 zeta B^(M-1)_m
+            row += 1
+    for j in range(S):
+        for k in range(M + 1):
+            G[row][j * M + k] += bernstein.integral(M, k)
+        F[row][j] += 1
+    return G, D, F
+
+
+def _to_longdouble(rows: list) -> np.ndarray:
+    return np.array(
+        [[np.longdouble(v.numerator) / np.longdouble(v.denominator) for v in r] for r in rows],
+        dtype=np.longdouble,
+    )
+
+
+def _refined_solve(G: list, R: list, steps: int = 2) -> np.ndarray:
+    """``G^-1 R`` in float64, with residuals of the exact G, R in extended precision.
+
+    G0 is ill conditioned for high M and many segments (about 2e9 at M = 12,
+    S = 16), so a plain float64 solve loses digits; iterative refinement with
+    the residual formed in long double restores them.
+    """
+    Gl, Rl = _to_longdouble(G), _to_longdouble(R)
+    G64 = Gl.astype(float)
+    X = np.linalg.solve(G64, Rl.astype(float))
+    for _ in range(steps):
+        resid = Rl - Gl @ X.astype(np.longdouble)
+        X = X + np.linalg.solve(G64, resid.astype(float))
+    return X
+
+
+@dataclass(frozen=True)
+class MidrModel:
+    """The symbolic MIDR(M) model of a rod with S segments.
+
+    Attributes
+    ----------
+    order, segments : int
+        M and S.
+    theta : casadi.SX
+        Bernstein coefficients (the states), K, relative to the initial ambient
+        temperature, ordered as in the paper: theta_{1,0}, ..., theta_{1,M},
+        theta_{2,1}, ..., theta_{S,M}.
+    qdot : casadi.SX
+        Peltier heat flows Qdot_1 .. Qdot_S, W.
+    theta_a : casadi.SX
+        Ambient temperature, K.
+    p : casadi.SX
+        Physical parameters in the order of :data:`workbench.rod.PARAMETERS`, SI units.
+    rhs : casadi.Function
+        ``midr_rhs(theta, Qdot, theta_a, p) -> dtheta`` (K/s).
+    output : casadi.Function
+        ``midr_output(theta) -> theta_mid`` (K), the segment-midpoint temperatures.
+    """
+
+    order: int
+    segments: int
+    theta: ca.SX = field(init=False, repr=False)
+    qdot: ca.SX = field(init=False, repr=False)
+    theta_a: ca.SX = field(init=False, repr=False)
+    p: ca.SX = field(init=False, repr=False)
+    rhs: ca.Function = field(init=False, repr=False)
+    output: ca.Function = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        M, S = self.order, self.segments
+        G0, D0, F0 = _structural_matrices(M, S)
+        K0 = _refined_solve(G0, D0)
+        B0 = _refined_solve(G0, F0)
+        theta = ca.SX.sym("theta", self.n_states)
+        qdot = ca.SX.sym("Qdot", S)
+        theta_a = ca.SX.sym("theta_a")
+        psyms = [ca.SX.sym(name) for name in PARAMETERS]
+        length, width, height, density, c_p, alpha, lam = psyms
+        p = ca.vertcat(*psyms)
+        kappa1 = density * c_p
+        kappa2 = alpha / height
+        dz = length / S
+        dtheta = (
+            -(kappa2 / kappa1) * theta
+            + lam / (kappa1 * dz**2) * ca.mtimes(ca.DM(K0), theta)
+            + 1.0 / (kappa1 * width * height * dz) * ca.mtimes(ca.DM(B0), qdot)
+            + (kappa2 / kappa1) * theta_a
+        )
+        y = ca.mtimes(ca.DM(self._output_matrix()), theta)
+        set_ = object.__setattr__
+        set_(self, "theta", theta)
+        set_(self, "qdot", qdot)
+        set_(self, "theta_a", theta_a)
+        set_(self, "p", p)
+        set_(
+            self,
+            "rhs",
+            ca.Function(
+                "midr_rhs",
+                [theta, qdot, theta_a, p],
+                [dtheta],
+                ["theta", "Qdot", "theta_a", "p"],
+                ["dtheta"],
+            ),
+        )
+        set_(self, "output", ca.Function("midr_output", [theta], [y], ["theta"], ["theta_mid"]))
+
+    @property
+    def n_states(self) -> int:
+        """Number of states, ``S M + 1``."""
+        return self.segments * self.order + 1
+
+    @cached_property
+    def state_names(self) -> list[str]:
+        """``theta_<segment>_<m>`` in state order (segments from 1, as in the paper)."""
+        names = [f"theta_1_{k}" for k in range(self.order + 1)]
+        for i in range(2, self.segments + 1):
+            names += [f"theta_{i}_{k}" for k in range(1, self.order + 1)]
+        return names
+
+    @property
+    def input_names(self) -> list[str]:
+        """``Qdot_1 .. Qdot_S`` (W), then ``theta_a`` (K)."""
+        return [f"Qdot_{i}" for i in range(1, self.segments + 1)] + ["theta_a"]
+
+    @property
+    def output_names(self) -> list[str]:
+        """``theta_mid_1 .. theta_mid_S`` (K)."""
+        return [f"theta_mid_{i}" for i in range(1, self.segments + 1)]
+
+    def _output_matrix(self) -> np.ndarray:
+        M, S = self.order, self.segments
+        C = np.zeros((S, self.n_states))
+        mid = bernstein.basis(M, 0.5)[0]
+        for j in range(S):
+            C[j, j * M : j * M + M + 1] = mid
+        return C
+
+    def coefficient_map(self) -> np.ndarray:
+        """Index into ``theta`` of each local coefficient: shape (S, M + 1)."""
+        M = self.order
+        return np.array([[j * M + k for k in range(M + 1)] for j in range(self.segments)])
+
+    def profile(self, theta: np.ndarray, rod: Rod, z: np.ndarray) -> np.ndarray:
+        """Temperature theta~(z) (6) of the coefficients ``theta`` at positions ``z`` (m)."""
+        theta = np.asarray(theta, dtype=float)
+        z = np.asarray(z, dtype=float)
+        seg = np.clip((z / rod.segment_length).astype(int), 0, self.segments - 1)
+        zeta = z / rod.segment_length - seg
+        basis = bernstein.basis(self.order, zeta)
+        coeffs = theta[self.coefficient_map()[seg]]
+        return np.sum(basis * coeffs, axis=1)
+
+    def matrices(self, rod: Rod) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Numeric A (1/s), B = [B_Qdot (K/(W s)), E_theta_a (1/s)], C for ``rod``."""
+        self._check_rod(rod)
+        # The model is linear: evaluating rhs on unit vectors gives its Jacobians
+        # exactly, much faster than a symbolic jacobian of the dense expression.
+        n, nu = self.n_states, self.segments + 1
+        cols = n + nu
+        eye = np.eye(cols)
+        batch = self.rhs.map(cols)
+        p = np.repeat(rod.parameter_vector()[:, None], cols, axis=1)
+        AB = np.array(batch(eye[:n], eye[n : n + self.segments], eye[n + self.segments :], p))
+        return AB[:, :n], AB[:, n:], self._output_matrix()
+
+    def state_space(self, rod: Rod) -> ct.StateSpace:
+        """The continuous-time model (13) with all inputs and outputs, named.
+
+        Inputs ``Qdot_1 .. Qdot_S`` (W) and ``theta_a`` (K); outputs
+        ``theta_mid_1 .. theta_mid_S`` (K); states as :attr:`state_names`.
+        """
+        A, B, C = self.matrices(rod)
+        return ct.ss(
+            A,
+            B,
+            C,
+            np.zeros((C.shape[0], B.shape[1])),
+            inputs=self.input_names,
+            outputs=self.output_names,
+            states=self.state_names,
+            name=f"midr{self.order}x{self.segments}",
+        )
+
+    def _check_rod(self, rod: Rod) -> None:
+        if rod.segments != self.segments:
+            raise ValueError(
+                f"rod has {rod.segments} segments but the model was built for {self.segments}"
+            )
