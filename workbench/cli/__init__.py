@@ -1,0 +1,65 @@
+"""The ``workbench`` command line: one entry point, one module per subcommand.
+
+Each subcommand lives in ``workbench/cli/<name>.py`` and provides
+``register(subparsers)``, which adds its parser and sets ``func`` to a
+function ``run(args) -> int``. Bad input is one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from ..errors import OptionError
+
+__all__ = ["main", "build_parser"]
+
+#: Subcommand modules, in the order ``workbench --help`` lists them.
+SUBCOMMANDS = ["model", "loop", "design", "simulate", "reproduce", "fmu"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``workbench`` with every available subcommand."""
+    parser = _Parser(prog="workbench", description=__doc__.splitlines()[0])
+    from .. import __version__
+
+    parser.add_argument("--version", action="version", version=f"workbench {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name in SUBCOMMANDS:
+        try:
+            module = importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"{__name__}.{name}":
+                continue  # not built yet
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``workbench``; return the exit code (0 ok, 1 failure, 2 bad input, 130 interrupted)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except OptionError as exc:
+        sys.stderr.write(f"workbench {args.command}: error: {exc.as_flag()}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write(f"workbench {args.command}: interrupted; results so far are kept\n")
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -1,0 +1,69 @@
+"""Helpers shared by the subcommands: JSON output and option parsing."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+import numpy as np
+
+from ..errors import OptionError
+
+__all__ = ["to_jsonable", "print_json", "add_json_flag", "parse_float_list", "parse_assignments"]
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Numbers, arrays and complex values as JSON types (complex as ``[re, im]``)."""
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, complex | np.complexfloating):
+        return [float(obj.real), float(obj.imag)]
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return float(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def print_json(obj: Any) -> None:
+    """Write ``obj`` as JSON to stdout."""
+    json.dump(to_jsonable(obj), sys.stdout, indent=2)
+    sys.stdout.write("\n")
+
+
+def add_json_flag(parser: argparse.ArgumentParser) -> None:
+    """Add ``--json`` (machine-readable output)."""
+    parser.add_argument("--json", action="store_true", help="print machine-readable JSON")
+
+
+def parse_float_list(option: str, text: str) -> list[float]:
+    """``"0,0.01,0.1"`` -> floats, or :class:`OptionError` naming ``option``."""
+    try:
+        values = [float(v) for v in text.split(",") if v.strip() != ""]
+    except ValueError:
+        values = []
+    if not values or not all(np.isfinite(values)) or any(v < 0 for v in values):
+        raise OptionError(option, "a comma-separated list of numbers >= 0", text)
+    return values
+
+
+def parse_assignments(option: str, items: list[str] | None) -> dict[str, float]:
+    """``["length=0.3", ...]`` -> ``{"length": 0.3}``, or :class:`OptionError`."""
+    out: dict[str, float] = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise OptionError(option, "NAME=VALUE with a number as VALUE", item) from None
+    return out
