@@ -15,6 +15,16 @@ __all__ = [
     "OUTPUT_SEGMENT",
     "SAMPLE_TIME",
     "CANCEL_TOL",
+    "QFILTER_ORDER",
+    "QFILTER_CUTOFF_HZ",
+    "QFILTER_PADDING",
+    "LEARNING_TAPS",
+    "DESIGN_G",
+    "DESIGN_OMEGA_R",
+    "DESIGN_GRID",
+    "DESIGN_BACKEND",
+    "DESIGN_CVXPY_SOLVER",
+    "DESIGN_CASADI_SOLVER",
 ]
 
 #: The paper's rod, as a data file with units, in ``models/``.
@@ -33,3 +43,35 @@ SAMPLE_TIME = 1.0
 #: Relative PBH measure below which a mode counts as uncontrollable or
 #: unobservable, so that its pole-zero pair is cancelled (dimensionless).
 CANCEL_TOL = 1e-9
+
+# --- ILC filters and design (issue 3: qfilter.py, learning.py, design/) ---------------------------
+#: Order n of the one-way Butterworth filter of the Q-filter (26); zero-phase order 2n.
+QFILTER_ORDER = 2
+#: Cutoff frequency of the Q-filter, in Hz (paper: 0.02 Hz).
+QFILTER_CUTOFF_HZ = 0.02
+#: End handling of the zero-phase Q-filter on a finite trial (see workbench.qfilter).
+QFILTER_PADDING = "odd"
+#: Number s of taps of the learning filter L (27) (paper: 10).
+LEARNING_TAPS = 10
+#: Bound g on |L(e^{j omega})| in the designs (ii) and (iii) (39) (paper: 20).
+DESIGN_G = 20.0
+#: Frequency omega_r of the convergence term of design (iii), in rad/sample (paper: 0).
+DESIGN_OMEGA_R = 0.0
+#: Number of grid frequencies in [0, pi] of the design problem (38) (paper: 1000).
+DESIGN_GRID = 1000
+#: Backend of the design problem: "cvxpy" (SOCP) or "casadi" (NLP).
+DESIGN_BACKEND = "cvxpy"
+#: Default solver of the cvxpy (SOCP) design backend.
+DESIGN_CVXPY_SOLVER = "CLARABEL"
+#: Default solver of the CasADi (NLP) design backend.
+DESIGN_CASADI_SOLVER = "ipopt"
+
+# -- inner loop (Sections III-V) -------------------------------------------------
+#: Weight on the output in the LQR cost (32): Q_s = QS_OUTPUT * C^T C (1/K^2).
+QS_OUTPUT = 1.0
+#: Weight R_s on the heat flow in the LQR cost (32), 1/W^2.
+RS = 0.05
+#: Observer weights (35): Q_o = diag(QO_STATE * I, QO_DISTURBANCE), R_o = RO.
+QO_STATE = 1.0
+QO_DISTURBANCE = 2.0
+RO = 1.0
