@@ -9,7 +9,7 @@ monomials. ``B^M_k(zeta) = C(M, k) zeta^k (1 - zeta)^(M-k)``.
 from __future__ import annotations
 
 from fractions import Fraction
-from functools import lru_cache
+from functools import cache
 from math import comb
 
 import numpy as np
@@ -23,7 +23,7 @@ __all__ = [
 ]
 
 
-@lru_cache(maxsize=None)
+@cache
 def product_integral(a: int, r: int, b: int, m: int) -> Fraction:
     """Exact ``int_0^1 B^a_r(zeta) B^b_m(zeta) dzeta``; zero for an index out of range."""
     if r < 0 or r > a or m < 0 or m > b:
@@ -36,7 +36,7 @@ def integral(degree: int, k: int) -> Fraction:
     return Fraction(1, degree + 1) if 0 <= k <= degree else Fraction(0)
 
 
-@lru_cache(maxsize=None)
+@cache
 def antiderivative_projection(M: int, k: int, m: int) -> Fraction:
     """Exact ``int_0^1 (int_0^zeta B^M_k) B^(M-1)_m dzeta``.
 

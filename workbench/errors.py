@@ -33,7 +33,8 @@ class OptionError(ValueError):
 
     def as_flag(self) -> str:
         """The message with the option spelled as a command-line flag."""
-        flag = "--" + self.option.replace("_", "-")
+        head, _, rest = self.option.partition(" ")
+        flag = "--" + head.replace("_", "-") + (f" {rest}" if rest else "")
         return f"{flag} must be {self.allowed}, got {self.value!r}"
 
 

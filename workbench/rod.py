@@ -218,6 +218,10 @@ def load_rod(path: str | os.PathLike[str]) -> Rod:
         unit = _norm_unit(str(entry["unit"]))
         factors = _UNITS[si_unit]
         if unit not in factors:
-            raise OptionError(f"{p.name}: parameters.{pname}.unit", "one of " + ", ".join(factors), unit)
+            raise OptionError(
+                f"{p.name}: parameters.{pname}.unit", "one of " + ", ".join(factors), unit
+            )
         values[pname] = float(entry["value"]) * factors[unit]
-    return Rod(**values, segments=data.get("segments", defaults.SEGMENTS), name=data.get("name", p.stem))
+    return Rod(
+        **values, segments=data.get("segments", defaults.SEGMENTS), name=data.get("name", p.stem)
+    )

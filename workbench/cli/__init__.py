@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -56,6 +57,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OptionError as exc:
         sys.stderr.write(f"workbench {args.command}: error: {exc.as_flag()}\n")
         return 2
+    except BrokenPipeError:  # the reader went away (``workbench ... | head``)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         sys.stderr.write(f"workbench {args.command}: interrupted; results so far are kept\n")
         return 130

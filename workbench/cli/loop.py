@@ -1,0 +1,75 @@
+"""``workbench loop``: design the inner loop of Fig. 2 on the paper's model."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from .. import defaults
+from ..innerloop import InnerLoop, InnerLoopSettings
+from ._common import add_json_flag, print_json
+
+__all__ = ["register", "run"]
+
+#: Frequency at which |P_wy| is reported: the Q-filter cutoff of the paper, Hz.
+CUTOFF_HZ = 0.02
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "loop",
+        help="design the inner loop (LQR, observer, feedforward)",
+        description="LQR state feedback, state and disturbance observer and static "
+        "feedforward on the paper's design model (Sections III-IV).",
+    )
+    p.add_argument("--rs", type=float, default=defaults.RS, help="LQR weight R_s (default 0.05)")
+    p.add_argument(
+        "--qs",
+        type=float,
+        default=defaults.QS_OUTPUT,
+        help="LQR weight: Q_s = QS C^T C (default 1)",
+    )
+    p.add_argument(
+        "--qo-state",
+        type=float,
+        default=defaults.QO_STATE,
+        help="observer weight of the states in Q_o (default 1)",
+    )
+    p.add_argument(
+        "--qo-disturbance",
+        type=float,
+        default=defaults.QO_DISTURBANCE,
+        help="observer weight of the disturbance in Q_o (default 2)",
+    )
+    p.add_argument("--ro", type=float, default=defaults.RO, help="observer weight R_o (default 1)")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..analysis import design_model
+
+    settings = InnerLoopSettings(
+        qs_output=args.qs,
+        rs=args.rs,
+        qo_state=args.qo_state,
+        qo_disturbance=args.qo_disturbance,
+        ro=args.ro,
+    )
+    loop = InnerLoop.design(design_model(), settings)
+    doc = loop.summary()
+    mag = float(np.abs(loop.Pwy(2 * np.pi * CUTOFF_HZ))[0])
+    doc["Pwy_at_cutoff"] = {"f_hz": CUTOFF_HZ, "magnitude": mag}
+    if args.json:
+        print_json(doc)
+        return 0
+    print(f"static feedforward N = {loop.N:.4f} W/K")
+    print(
+        f"closed loop: {doc['closed_loop_states']} states, spectral radius "
+        f"{doc['spectral_radius']:.6f} (< 1: condition (28) holds)"
+    )
+    print(f"|P_wy| at {CUTOFF_HZ} Hz = {mag:.4f}")
+    print(f"K_s ({doc['coordinates']}): " + " ".join(f"{k:.4f}" for k in loop.Ks.ravel()))
+    print("K_L: " + " ".join(f"{k:.4f}" for k in loop.KL.ravel()))
+    return 0

@@ -1,0 +1,174 @@
+"""``workbench model``: build the MIDR model of a rod and analyse it (Section III)."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from .. import defaults, exact
+from ..analysis import DesignModel, design_model
+from ..errors import OptionError
+from ..rod import PARAMETERS, Rod
+from ._common import add_json_flag, parse_assignments, parse_float_list, print_json
+
+__all__ = ["register", "run", "report"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "model",
+        help="build the MIDR model and analyse it",
+        description="Build the MIDR(M) model of the rod, its minimal realisation and its "
+        "ZOH discretization, as in Section III of the paper.",
+    )
+    p.add_argument(
+        "--order",
+        type=int,
+        default=defaults.ORDER,
+        metavar="M",
+        help=f"Bernstein order M >= 1 (default {defaults.ORDER})",
+    )
+    p.add_argument(
+        "--segments",
+        type=int,
+        default=None,
+        metavar="S",
+        help="number of segments >= 1 (default: the rod file's, 4)",
+    )
+    p.add_argument(
+        "--input-segment",
+        type=int,
+        default=defaults.INPUT_SEGMENT,
+        metavar="I",
+        help="heated segment of the control input, from 1 (default 1)",
+    )
+    p.add_argument(
+        "--output-segment",
+        type=int,
+        default=defaults.OUTPUT_SEGMENT,
+        metavar="J",
+        help="segment whose midpoint is measured, from 1 (default 2)",
+    )
+    p.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="physical parameter in SI units: " + ", ".join(PARAMETERS),
+    )
+    p.add_argument(
+        "--ts",
+        type=float,
+        default=defaults.SAMPLE_TIME,
+        metavar="SECONDS",
+        help="sample time of the discrete model, s (default 1)",
+    )
+    p.add_argument(
+        "--freq",
+        default=None,
+        metavar="W1,W2,...",
+        help="angular frequencies (rad/s) for the frequency response",
+    )
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def report(dm: DesignModel, omegas: list[float] | None = None) -> dict[str, object]:
+    """The analysis of a design model as the JSON document of ``workbench model``."""
+    disc = dm.siso_discrete
+    out: dict[str, object] = {
+        "order": dm.model.order,
+        "segments": dm.model.segments,
+        "states": dm.full.nstates,
+        "minimal_states": dm.continuous.nstates,
+        "poles": dm.poles,
+        "zeros": dm.zeros,
+        "rhp_zeros": dm.rhp_zeros,
+        "cancelled": [c.pole for c in dm.minimal.cancelled],
+        "cancelled_pairs": [
+            {"pole": c.pole, "zero": c.zero, "reason": c.reason} for c in dm.minimal.cancelled
+        ],
+        "dc_gain": dm.dc_gain,
+        "discrete": {
+            "ts": dm.sample_time,
+            "states": disc.nstates,
+            "zeros": dm.discrete_zeros,
+            "relative_degree": dm.discrete_relative_degree,
+        },
+        "units": {
+            "poles": "1/s",
+            "zeros": "1/s",
+            "dc_gain": "K/W",
+            "ts": "s",
+            "frequency_response": "K/W at omega in rad/s",
+        },
+    }
+    if omegas is not None:
+        w = np.asarray(omegas, dtype=float)
+        model = dm.full_response(w)
+        z_out = dm.rod.midpoints[dm.output_segment - 1]
+        ref = exact.transfer(dm.rod, 1j * w, dm.input_segment, z_out)
+        out["frequency_response"] = [
+            {"omega": float(wi), "model": complex(mi), "exact": complex(ei)}
+            for wi, mi, ei in zip(w, model, ref, strict=True)
+        ]
+    return out
+
+
+def _rod_from_args(args: argparse.Namespace) -> Rod:
+    rod = Rod.paper()
+    params = parse_assignments("param", args.param)
+    for name in params:
+        if name not in PARAMETERS:
+            raise OptionError(
+                "param", "a NAME=VALUE with NAME one of " + ", ".join(PARAMETERS), name
+            )
+    changes: dict[str, object] = {}
+    if args.segments is not None:
+        changes["segments"] = args.segments
+    try:
+        return rod.with_params(params, **changes)
+    except OptionError as exc:
+        if exc.option in PARAMETERS:
+            raise OptionError(f"param {exc.option}", exc.allowed, exc.value) from None
+        raise
+
+
+def run(args: argparse.Namespace) -> int:
+    omegas = parse_float_list("freq", args.freq) if args.freq is not None else None
+    rod = _rod_from_args(args)
+    dm = design_model(rod, args.order, args.input_segment, args.output_segment, args.ts)
+    doc = report(dm, omegas)
+    if args.json:
+        print_json(doc)
+        return 0
+    print(
+        f"MIDR(M={dm.model.order}) of rod '{rod.name}', {rod.segments} segments: "
+        f"{doc['states']} states, built in {dm.build_seconds * 1e3:.1f} ms"
+    )
+    print(
+        f"minimal realisation for Qdot_{dm.input_segment} -> theta_mid_{dm.output_segment}: "
+        f"{doc['minimal_states']} states"
+    )
+    for c in dm.minimal.cancelled:
+        print(
+            f"  cancelled pole {c.pole.real:+.6g} 1/s with zero {c.zero.real:+.6g} 1/s ({c.reason})"
+        )
+    print("poles (1/s): " + ", ".join(f"{p.real:.5g}" for p in dm.poles))
+    print("zeros (1/s): " + ", ".join(f"{z.real:.5g}" for z in dm.zeros))
+    print("RHP zeros (1/s): " + ", ".join(f"{z.real:.4f}" for z in dm.rhp_zeros))
+    print(f"DC gain: {dm.dc_gain:.6g} K/W")
+    d = doc["discrete"]
+    print(
+        f"ZOH, T_s = {d['ts']:g} s: {d['states']} states, relative degree "
+        f"{d['relative_degree']}, |zeros| = "
+        + ", ".join(f"{abs(z):.4f}" for z in dm.discrete_zeros)
+    )
+    for entry in doc.get("frequency_response", []):
+        m, e = entry["model"], entry["exact"]
+        err = abs(m - e) / abs(e) if abs(e) > 0 else float("nan")
+        print(
+            f"omega = {entry['omega']:g} rad/s: model {abs(m):.6g} K/W, exact {abs(e):.6g} "
+            f"K/W, relative error {err:.2e}"
+        )
+    return 0
