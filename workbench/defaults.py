@@ -75,3 +75,56 @@ RS = 0.05
 QO_STATE = 1.0
 QO_DISTURBANCE = 2.0
 RO = 1.0
+
+# --- Trials, plants, disturbances, reference, run folders (issue 4) ---------------------------
+__all__ += [
+    "PLANT",
+    "PDE_CELLS_PER_SEGMENT",
+    "TRIALS",
+    "TRIAL_SAMPLES",
+    "RMS_THRESHOLD",
+    "HEAT_FLOW_MIN",
+    "HEAT_FLOW_MAX",
+    "DISTURBANCE_SEGMENT",
+    "DISTURBANCE_HEAT_FLOW",
+    "DISTURBANCE_FROM_TRIAL",
+    "DISTURBANCE_START",
+    "DISTURBANCE_RAMP",
+    "AMBIENT_RISE",
+    "NOISE_STD",
+    "SEED",
+    "RUNS_DIR",
+]
+
+#: Plant of the trials: the finite-volume PDE reference, not the design model, so that
+#: the modelling error of MIDR(3) and of the minimal realisation is present, as on the rig.
+PLANT = "pde"
+#: Cells under each Peltier element in the PDE reference (odd: a cell centre on the sensor).
+PDE_CELLS_PER_SEGMENT = 75
+#: Number of trials of a run (paper: 10).
+TRIALS = 10
+#: Samples per trial of the default reference (1200 samples = 20 min at T_s = 1 s).
+TRIAL_SAMPLES = 1200
+#: RMS of the tracking error below which a trial counts as converged, K (paper: 0.1 K).
+RMS_THRESHOLD = 0.1
+#: Actuator limits of the controlled Peltier heat flow, W (None: no limit).
+HEAT_FLOW_MIN: float | None = None
+HEAT_FLOW_MAX: float | None = None
+#: Peltier element whose heat flow is the unknown disturbance (paper: the third).
+DISTURBANCE_SEGMENT = 3
+#: Its heat flow once switched on, W.
+DISTURBANCE_HEAT_FLOW = 5.0
+#: First trial in which it is on (paper: the 5th).
+DISTURBANCE_FROM_TRIAL = 5
+#: Time within a trial at which it starts, s.
+DISTURBANCE_START = 300.0
+#: Duration of its rise from zero to full heat flow (raised cosine), s.
+DISTURBANCE_RAMP = 60.0
+#: Rise of the ambient temperature over the whole run, K (paper: about 3 K in the lab).
+AMBIENT_RISE = 3.0
+#: Standard deviation of the measurement noise, K (paper: 0.1 K).
+NOISE_STD = 0.1
+#: Seed of the random generator of a run (noise).
+SEED = 1
+#: Folder in which run folders are created.
+RUNS_DIR = "runs"

@@ -1,0 +1,141 @@
+"""Plants the trial runner can drive, all behind one protocol (:mod:`.protocol`).
+
+:func:`make_plant` builds one by name:
+
+``design``
+    The 10-state minimal design model (14) of :func:`workbench.analysis.design_model`,
+    all inputs, the measured midpoint as its one output. Trials on it have no
+    modelling error.
+``midr:M``
+    The full MIDR(M) model (M >= 1) with all heat-flow inputs and the ambient
+    input and all midpoint outputs, discretised exactly for a zero-order hold.
+``pde``
+    The fine finite-volume reference of the PDE (:mod:`.pde`), which does not use MIDR.
+``fmu:PATH``
+    A co-simulation FMU (:class:`workbench.plants.fmu.FmuPlant`).
+
+The default plant of the trials (:data:`workbench.defaults.PLANT`) is ``pde``:
+it is independent of the method the controller was designed with, so that the
+trials carry the modelling error of MIDR(3) and of the minimal realisation,
+as the rig does.
+"""
+
+from __future__ import annotations
+
+from .. import defaults
+from ..errors import OptionError
+from ..rod import Rod
+from .model import DiscreteModel, LinearModelSource, LinearPlant, zoh
+from .protocol import Plant, PlantInfo, Signal, heat_flow_inputs, midpoint_outputs
+
+__all__ = [
+    "Plant",
+    "PlantInfo",
+    "Signal",
+    "LinearPlant",
+    "DiscreteModel",
+    "LinearModelSource",
+    "make_plant",
+    "PLANT_FORMS",
+    "heat_flow_inputs",
+    "midpoint_outputs",
+    "zoh",
+]
+
+#: The forms a plant name can take, for error messages and ``--help``.
+PLANT_FORMS = "design, midr:M (M an integer >= 1), pde or fmu:PATH"
+
+
+def make_plant(
+    spec: str = defaults.PLANT,
+    rod: Rod | None = None,
+    sample_time: float = defaults.SAMPLE_TIME,
+    *,
+    order: int = defaults.ORDER,
+    input_segment: int = defaults.INPUT_SEGMENT,
+    output_segment: int = defaults.OUTPUT_SEGMENT,
+) -> Plant:
+    """Build the plant named ``spec``.
+
+    Parameters
+    ----------
+    spec : str
+        ``design``, ``midr:M``, ``pde`` or ``fmu:PATH`` (see the module docstring).
+    rod : Rod, optional
+        The rod (internal plants only); the paper's by default.
+    sample_time : float
+        T_s, s.
+    order, input_segment, output_segment : int
+        For ``design``: MIDR order and the channel the design model is reduced for.
+
+    Returns
+    -------
+    Plant
+
+    Raises
+    ------
+    OptionError
+        ``plant`` for a name of none of the allowed forms.
+    """
+    if not isinstance(spec, str):
+        raise OptionError("plant", PLANT_FORMS, spec)
+    kind, sep, arg = spec.partition(":")
+    kind = kind.strip().lower()
+    if kind == "fmu" and sep and arg:
+        from .fmu import FmuPlant  # fmpy is imported only when an FMU is asked for
+
+        return FmuPlant(arg, sample_time=sample_time)
+    rod = Rod.paper() if rod is None else rod
+    if kind == "design" and not sep:
+        return _design_plant(rod, sample_time, order, input_segment, output_segment)
+    if kind == "pde" and not sep:
+        from .pde import FiniteVolume
+
+        return FiniteVolume().plant(rod, sample_time)
+    if kind == "midr" and sep:
+        try:
+            m = int(arg)
+        except ValueError:
+            raise OptionError("plant", PLANT_FORMS, spec) from None
+        if m < 1:
+            raise OptionError("plant", PLANT_FORMS, spec)
+        return _midr_plant(rod, sample_time, m)
+    raise OptionError("plant", PLANT_FORMS, spec)
+
+
+def _midr_plant(rod: Rod, sample_time: float, order: int) -> LinearPlant:
+    from ..midr import MIDR
+
+    a, b, c = MIDR(order).build(rod.segments).matrices(rod)
+    return LinearPlant.from_continuous(
+        a,
+        b,
+        c,
+        sample_time,
+        name=f"midr:{order}",
+        inputs=heat_flow_inputs(rod.segments),
+        outputs=midpoint_outputs(rod.segments),
+        details={"method": "MIDR, exact ZOH", "order": order},
+    )
+
+
+def _design_plant(
+    rod: Rod, sample_time: float, order: int, input_segment: int, output_segment: int
+) -> LinearPlant:
+    from ..analysis import design_model
+
+    model = design_model(rod, order, input_segment, output_segment, sample_time)
+    d = model.discrete
+    inputs = heat_flow_inputs(rod.segments)
+    cols = [list(d.input_labels).index(s.name) for s in inputs]
+    outputs = tuple(s for s in midpoint_outputs(rod.segments) if s.name == model.output_name)
+    return LinearPlant(
+        d.A,
+        d.B[:, cols],
+        d.C,
+        sample_time,
+        name="design",
+        inputs=inputs,
+        outputs=outputs,
+        details={"method": "minimal MIDR design model (14), exact ZOH", "order": order},
+    )
