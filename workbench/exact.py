@@ -61,13 +61,14 @@ def transfer(rod: Rod, s: np.ndarray | complex, input_segment: int, z: float) ->
     m = min(max(z, a), b)
     # Theta(z) = f0/(lambda beta^2) * [cosh(b(l-z)) (sinh(b m) - sinh(b a))
     #                                 + cosh(b z) (sinh(b(l-m)) - sinh(b(l-b)))] / sinh(b l)
+    # Each pair vanishes exactly when z lies on the far side of the heated segment; it is
+    # skipped there, since its terms alone would grow like exp(beta * distance).
     c = _cosh_sinh_over_sinh
-    bracket = (
-        c(beta, length - z, m, length)
-        - c(beta, length - z, a, length)
-        + c(beta, z, length - m, length)
-        - c(beta, z, length - b, length)
-    )
+    bracket = np.zeros_like(beta)
+    if z > a:
+        bracket = bracket + c(beta, length - z, m, length) - c(beta, length - z, a, length)
+    if z < b:
+        bracket = bracket + c(beta, z, length - m, length) - c(beta, z, length - b, length)
     return f0 / k * bracket
 
 

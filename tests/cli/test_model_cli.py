@@ -1,0 +1,77 @@
+"""``workbench model`` and ``workbench loop``: the command-line contract."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from workbench.cli import main
+
+
+def run_json(capsys, *args):
+    assert main(list(args)) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_model_json_contract(capsys):
+    doc = run_json(capsys, "model", "--json", "--freq", "0,0.01,0.1")
+    for key in ("order", "segments", "states", "minimal_states", "poles", "zeros", "rhp_zeros",
+                "cancelled", "dc_gain", "discrete", "frequency_response"):
+        assert key in doc
+    assert (doc["order"], doc["segments"], doc["states"], doc["minimal_states"]) == (3, 4, 13, 10)
+    assert len(doc["zeros"]) == 9 and len(doc["cancelled"]) == 3
+    assert doc["rhp_zeros"][0][0] == pytest.approx(0.1011, abs=5e-5)
+    assert doc["discrete"]["ts"] == 1.0 and doc["discrete"]["states"] == 10
+    assert doc["discrete"]["relative_degree"] == 1
+    fr = doc["frequency_response"]
+    assert [e["omega"] for e in fr] == [0.0, 0.01, 0.1]
+    dc_model, dc_exact = fr[0]["model"], fr[0]["exact"]
+    assert dc_model[0] == pytest.approx(doc["dc_gain"])
+    assert dc_model[0] == pytest.approx(dc_exact[0], rel=2e-3)  # M = 3: 0.1 % at DC
+
+
+def test_model_options(capsys):
+    doc = run_json(capsys, "model", "--json", "--order", "5", "--segments", "3",
+                   "--input-segment", "3", "--output-segment", "1", "--param",
+                   "conductivity=100", "--ts", "2")
+    assert doc["states"] == 16 and doc["discrete"]["ts"] == 2.0
+
+
+@pytest.mark.parametrize(
+    "args,flag",
+    [
+        (["--order", "0"], "--order"),
+        (["--segments", "0"], "--segments"),
+        (["--input-segment", "5"], "--input-segment"),
+        (["--output-segment", "0"], "--output-segment"),
+        (["--param", "length=-1"], "--param length"),
+        (["--param", "colour=3"], "--param"),
+        (["--param", "length"], "--param"),
+        (["--freq", "a,b"], "--freq"),
+        (["--freq", "-1"], "--freq"),
+        (["--ts", "0"], "--ts"),
+        (["--order", "x"], "--order"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(capsys, args, flag):
+    with pytest.raises(SystemExit) as exc:
+        raise SystemExit(main(["model", *args]))
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and flag in err and "Traceback" not in err
+
+
+def test_loop_json_contract(capsys):
+    doc = run_json(capsys, "loop", "--json")
+    assert doc["N"] == pytest.approx(4.8575, abs=5e-5)
+    assert len(doc["Ks"]) == 10 and len(doc["KL"]) == 11
+    assert doc["closed_loop_states"] == 21 and doc["spectral_radius"] < 1
+    assert doc["Pwy_at_cutoff"]["f_hz"] == 0.02
+    assert 0.02 < doc["Pwy_at_cutoff"]["magnitude"] < 0.03
+
+
+def test_console_script_entry_point():
+    out = subprocess.run([sys.executable, "-m", "workbench.cli", "model", "--json"],
+                         capture_output=True, text=True, check=True)
+    assert json.loads(out.stdout)["minimal_states"] == 10

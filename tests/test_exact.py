@@ -1,0 +1,40 @@
+"""The exact reference: closed form against the cosine series and against physics."""
+
+import numpy as np
+import pytest
+
+from workbench import exact
+from workbench.rod import Rod
+
+
+@pytest.fixture(scope="module")
+def rod():
+    return Rod.paper()
+
+
+@pytest.mark.parametrize("s", [0.0, 0.003j, 0.05j, 0.5j, 0.01 + 0.02j])
+@pytest.mark.parametrize("seg,z", [(1, 0.12), (1, 0.04), (3, 0.12), (4, 0.3)])
+def test_closed_form_equals_cosine_series(rod, s, seg, z):
+    a = exact.transfer(rod, s, seg, z)
+    b = exact.transfer_series(rod, s, seg, z, terms=400000)
+    assert abs(a - b) <= 1e-7 * abs(a) + 1e-12
+
+
+def test_static_energy_balance(rod):
+    """At steady state all heat in leaves through the top: kappa2 * integral of theta = Qdot."""
+    z = np.linspace(0, rod.length, 20001)
+    theta = np.array([exact.transfer(rod, 0.0, 2, zi).real for zi in z])
+    lost = rod.kappa2 * rod.width * rod.height * np.trapezoid(theta, z)
+    assert lost == pytest.approx(1.0, rel=1e-6)
+
+
+def test_high_frequency_does_not_overflow(rod):
+    g = exact.transfer(rod, 1j * np.array([10.0, 1e3, 1e5]), 1, 0.12)
+    assert np.all(np.isfinite(g))
+    assert np.all(np.abs(g) < 1e-6)
+
+
+def test_ambient_transfer_is_first_order(rod):
+    assert exact.ambient_transfer(rod, 0.0) == pytest.approx(1.0)
+    tau = rod.kappa1 / rod.kappa2
+    assert abs(exact.ambient_transfer(rod, 1j / tau)) == pytest.approx(2**-0.5)

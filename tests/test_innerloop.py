@@ -1,0 +1,66 @@
+"""The inner loop of Fig. 2 (Sections III-V)."""
+
+import control as ct
+import numpy as np
+import pytest
+
+from workbench.errors import OptionError
+from workbench.innerloop import InnerLoop, InnerLoopSettings
+
+
+@pytest.fixture(scope="module")
+def loop():
+    return InnerLoop.paper()
+
+
+def test_paper_feedforward_and_pwy(loop):
+    assert loop.N == pytest.approx(4.8575, abs=5e-5)
+    mag = abs(loop.Pwy(2 * np.pi * 0.02)[0])
+    assert 0.02 < mag < 0.03
+    assert loop.closed_loop.nstates == 21
+    assert loop.spectral_radius < 1
+
+
+def test_unit_dc_gain_from_w_to_y(loop):
+    assert abs(loop.Pwy(0.0)[0]) == pytest.approx(1.0, rel=1e-10)
+
+
+def test_pwy_does_not_depend_on_the_observer(loop):
+    """The separation principle: w excites no estimation error, so P_wy = N C (zI - A + B Ks)^-1 B."""
+    ref = ct.ss(loop.A - loop.B @ loop.Ks, loop.B * loop.N, loop.C, 0, 1.0)
+    omegas = np.linspace(0, np.pi, 50)
+    assert loop.Pwy(omegas) == pytest.approx(np.asarray(ref(np.exp(1j * omegas))).ravel(),
+                                             rel=1e-8, abs=1e-12)
+    other = InnerLoop.design(loop.model, InnerLoopSettings(qo_disturbance=20.0, ro=0.1))
+    assert other.Pwy(omegas) == pytest.approx(loop.Pwy(omegas), rel=1e-8, abs=1e-12)
+
+
+def test_gains_satisfy_their_riccati_equations(loop):
+    s = loop.settings
+    A, B, C = loop.A, loop.B, loop.C
+    P = ct.dare(A, B, s.qs_output * C.T @ C, s.rs)[0]
+    Ks = np.linalg.solve(B.T @ P @ B + s.rs, B.T @ P @ A)  # (34)
+    assert loop.Ks == pytest.approx(Ks, rel=1e-8)
+    Aa, Ca = loop.Aa, loop.Ca
+    Qo = np.diag(np.r_[np.ones(loop.n), 2.0])
+    Po = ct.dare(Aa.T, Ca.T, Qo, s.ro)[0]
+    KL = (np.linalg.solve(Ca @ Po @ Ca.T + s.ro, Ca @ Po @ Aa.T)).T  # (37)
+    assert loop.KL == pytest.approx(KL, rel=1e-8)
+
+
+def test_observer_removes_a_constant_input_disturbance(loop):
+    """A constant heat-flow disturbance on the plant input is estimated and cancelled."""
+    n = loop.n
+    x, zhat = np.zeros(n), np.zeros(n + 1)
+    for _ in range(3000):
+        y = float(loop.C[0] @ x)
+        u = loop.control(zhat, 1.0)
+        zhat = loop.observe(zhat, u, y)
+        x = loop.A @ x + loop.B[:, 0] * (u + 0.3)
+    assert float(loop.C[0] @ x) == pytest.approx(1.0, abs=1e-6)
+    assert zhat[n] == pytest.approx(0.3, abs=1e-6)
+
+
+def test_bad_weights_are_refused():
+    with pytest.raises(OptionError, match="rs must be a finite number > 0"):
+        InnerLoopSettings(rs=0.0)
