@@ -26,11 +26,12 @@ def test_unit_dc_gain_from_w_to_y(loop):
 
 
 def test_pwy_does_not_depend_on_the_observer(loop):
-    """The separation principle: w excites no estimation error, so P_wy = N C (zI - A + B Ks)^-1 B."""
+    """Separation: w excites no estimation error, so P_wy = N C (zI - A + B Ks)^-1 B."""
     ref = ct.ss(loop.A - loop.B @ loop.Ks, loop.B * loop.N, loop.C, 0, 1.0)
     omegas = np.linspace(0, np.pi, 50)
-    assert loop.Pwy(omegas) == pytest.approx(np.asarray(ref(np.exp(1j * omegas))).ravel(),
-                                             rel=1e-8, abs=1e-12)
+    assert loop.Pwy(omegas) == pytest.approx(
+        np.asarray(ref(np.exp(1j * omegas))).ravel(), rel=1e-8, abs=1e-12
+    )
     other = InnerLoop.design(loop.model, InnerLoopSettings(qo_disturbance=20.0, ro=0.1))
     assert other.Pwy(omegas) == pytest.approx(loop.Pwy(omegas), rel=1e-8, abs=1e-12)
 

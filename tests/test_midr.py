@@ -18,8 +18,13 @@ def rod():
 def test_paper_model_has_13_states_in_paper_order(rod):
     model = MIDR(3).build(4)
     assert model.n_states == 13
-    assert model.state_names[:5] == ["theta_1_0", "theta_1_1", "theta_1_2", "theta_1_3",
-                                     "theta_2_1"]
+    assert model.state_names[:5] == [
+        "theta_1_0",
+        "theta_1_1",
+        "theta_1_2",
+        "theta_1_3",
+        "theta_2_1",
+    ]
     assert model.state_names[-1] == "theta_4_3"
     sys = model.state_space(rod)
     assert sys.nstates == 13 and sys.ninputs == 5 and sys.noutputs == 4
@@ -66,7 +71,7 @@ def test_energy_balance_holds_exactly(rod, M):
     x, u = rng.normal(size=model.n_states), rng.normal(size=S)
     dx = A @ x + B @ np.r_[u, 0.0]
     mean = np.zeros(model.n_states)  # integral of theta~ over the rod, per coefficient
-    for j, idx in enumerate(model.coefficient_map()):
+    for idx in model.coefficient_map():
         mean[idx] += rod.segment_length / (M + 1)
     area = rod.width * rod.height
     stored = rod.kappa1 * area * mean @ dx

@@ -10,7 +10,10 @@ def test_paper_rod_in_si_units():
     rod = Rod.paper()
     assert (rod.length, rod.width, rod.height) == (0.320, 0.040, 0.012)
     assert (rod.density, rod.specific_heat, rod.convection, rod.conductivity) == (
-        7800, 420, 150, 55,
+        7800,
+        420,
+        150,
+        55,
     )
     assert rod.segments == 4
     assert rod.kappa1 == pytest.approx(7800 * 420)
@@ -19,11 +22,17 @@ def test_paper_rod_in_si_units():
 
 
 def test_units_are_converted(tmp_path):
-    text = (tmp_path / "x.toml")
+    text = tmp_path / "x.toml"
     lines = ["segments = 2", "[parameters]"]
-    units = {"length": ("320", "mm"), "width": ("4", "cm"), "height": ("12", "mm"),
-             "density": ("7.8", "g/cm^3"), "specific_heat": ("0.42", "kJ/(kg K)"),
-             "convection": ("150", "W/(m^2 K)"), "conductivity": ("55", "W/(m K)")}
+    units = {
+        "length": ("320", "mm"),
+        "width": ("4", "cm"),
+        "height": ("12", "mm"),
+        "density": ("7.8", "g/cm^3"),
+        "specific_heat": ("0.42", "kJ/(kg K)"),
+        "convection": ("150", "W/(m^2 K)"),
+        "conductivity": ("55", "W/(m K)"),
+    }
     lines += [f'{k} = {{ value = {v}, unit = "{u}" }}' for k, (v, u) in units.items()]
     text.write_text("\n".join(lines))
     rod = load_rod(text)

@@ -16,8 +16,19 @@ def run_json(capsys, *args):
 
 def test_model_json_contract(capsys):
     doc = run_json(capsys, "model", "--json", "--freq", "0,0.01,0.1")
-    for key in ("order", "segments", "states", "minimal_states", "poles", "zeros", "rhp_zeros",
-                "cancelled", "dc_gain", "discrete", "frequency_response"):
+    for key in (
+        "order",
+        "segments",
+        "states",
+        "minimal_states",
+        "poles",
+        "zeros",
+        "rhp_zeros",
+        "cancelled",
+        "dc_gain",
+        "discrete",
+        "frequency_response",
+    ):
         assert key in doc
     assert (doc["order"], doc["segments"], doc["states"], doc["minimal_states"]) == (3, 4, 13, 10)
     assert len(doc["zeros"]) == 9 and len(doc["cancelled"]) == 3
@@ -32,9 +43,23 @@ def test_model_json_contract(capsys):
 
 
 def test_model_options(capsys):
-    doc = run_json(capsys, "model", "--json", "--order", "5", "--segments", "3",
-                   "--input-segment", "3", "--output-segment", "1", "--param",
-                   "conductivity=100", "--ts", "2")
+    doc = run_json(
+        capsys,
+        "model",
+        "--json",
+        "--order",
+        "5",
+        "--segments",
+        "3",
+        "--input-segment",
+        "3",
+        "--output-segment",
+        "1",
+        "--param",
+        "conductivity=100",
+        "--ts",
+        "2",
+    )
     assert doc["states"] == 16 and doc["discrete"]["ts"] == 2.0
 
 
@@ -72,6 +97,10 @@ def test_loop_json_contract(capsys):
 
 
 def test_console_script_entry_point():
-    out = subprocess.run([sys.executable, "-m", "workbench.cli", "model", "--json"],
-                         capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "workbench.cli", "model", "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     assert json.loads(out.stdout)["minimal_states"] == 10
