@@ -105,6 +105,13 @@ def conclusion(rows: list[dict], segments: int) -> str:
     return "\n".join(lines)
 
 
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return path
+
+
 def plots(rows: list[dict], out: Path) -> list[Path]:
     """Poles/zeros vs M, RHP zeros vs M, error vs omega, build time."""
     files = []
@@ -135,10 +142,7 @@ def plots(rows: list[dict], out: Path) -> list[Path]:
     ax.set_title(f"Poles and zeros of the minimal model ({seg_counts[0]} segments)")
     ax.grid(True, alpha=0.3)
     ax.legend()
-    files.append(out / "poles_zeros.png")
-    fig.tight_layout()
-    fig.savefig(files[-1], dpi=150)
-    plt.close(fig)
+    files.append(_save(fig, out / "poles_zeros.png"))
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for s in seg_counts:
@@ -154,10 +158,7 @@ def plots(rows: list[dict], out: Path) -> list[Path]:
     ax.set_title("Where the RHP zeros go as M grows")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
-    files.append(out / "rhp_zeros.png")
-    fig.tight_layout()
-    fig.savefig(files[-1], dpi=150)
-    plt.close(fig)
+    files.append(_save(fig, out / "rhp_zeros.png"))
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for r in base:
@@ -168,10 +169,7 @@ def plots(rows: list[dict], out: Path) -> list[Path]:
     ax.set_title(f"MIDR(M) against the exact PDE, Qdot_1 -> theta_mid_2 ({seg_counts[0]} seg.)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(ncol=3, fontsize=7)
-    files.append(out / "frequency_error.png")
-    fig.tight_layout()
-    fig.savefig(files[-1], dpi=150)
-    plt.close(fig)
+    files.append(_save(fig, out / "frequency_error.png"))
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for s in seg_counts:
@@ -183,10 +181,7 @@ def plots(rows: list[dict], out: Path) -> list[Path]:
     ax.set_ylabel("build and analysis time (s)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
-    files.append(out / "build_time.png")
-    fig.tight_layout()
-    fig.savefig(files[-1], dpi=150)
-    plt.close(fig)
+    files.append(_save(fig, out / "build_time.png"))
     return files
 
 
