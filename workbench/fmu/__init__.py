@@ -1,0 +1,28 @@
+"""The rod as a Functional Mock-up Unit: export, validation and the map of a vendor's FMU.
+
+* :mod:`~workbench.fmu.export` builds FMUs of the MIDR model (model exchange
+  through CasADi, co-simulation with an exact zero-order-hold layer);
+* :mod:`~workbench.fmu.mapping` says which variable of an FMU is which
+  workbench signal, in which unit;
+* :mod:`~workbench.fmu.validate` checks an FMU with fmpy and against the
+  internal model;
+* :mod:`~workbench.fmu.casadi_patch` is the one place where CasADi's generated
+  files are corrected.
+
+The plant that drives an FMU in the trial loop is :class:`workbench.plants.fmu.FmuPlant`.
+"""
+
+from __future__ import annotations
+
+from .errors import ExportError, FmuError, FmuRuntimeError
+from .export import ExportConfig, Interface, export_fmu, load_export_config
+
+__all__ = [
+    "ExportConfig",
+    "Interface",
+    "export_fmu",
+    "load_export_config",
+    "FmuError",
+    "FmuRuntimeError",
+    "ExportError",
+]
