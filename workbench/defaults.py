@@ -128,3 +128,34 @@ NOISE_STD = 0.1
 SEED = 1
 #: Folder in which run folders are created.
 RUNS_DIR = "runs"
+
+# -- FMU export, validation and co-simulation (workbench.fmu, workbench.plants.fmu) ------
+#: Export recipe read by ``workbench fmu export`` (relative to the checkout).
+FMU_CONFIG = "fmu/export.toml"
+#: Kind of FMU exported when none is given: co-simulation ("cs") or model exchange ("me").
+FMU_KIND = "cs"
+#: FMI version exported when none is given.
+FMU_FMI_VERSION = 3
+#: Model identifier pattern of an exported FMU (``{order}`` and ``{segments}`` filled in).
+FMU_MODEL_IDENTIFIER = "rod_midr{order}x{segments}"
+#: Relative and absolute (K) tolerances of the integrator that drives model-exchange FMUs.
+FMU_ME_RTOL = 1e-10
+FMU_ME_ATOL = 1e-10
+#: Standard validation sequence: duration (s), heat-flow step (W), ambient step (K).
+FMU_VALIDATION_DURATION = 3600.0
+FMU_VALIDATION_HEAT_STEP = 5.0
+FMU_VALIDATION_AMBIENT_STEP = 2.0
+#: Largest difference from the internal model (K) for which ``fmu validate`` passes.
+FMU_VALIDATION_TOLERANCE = 1e-6
+__all__ += [
+    "FMU_CONFIG",
+    "FMU_KIND",
+    "FMU_FMI_VERSION",
+    "FMU_MODEL_IDENTIFIER",
+    "FMU_ME_RTOL",
+    "FMU_ME_ATOL",
+    "FMU_VALIDATION_DURATION",
+    "FMU_VALIDATION_HEAT_STEP",
+    "FMU_VALIDATION_AMBIENT_STEP",
+    "FMU_VALIDATION_TOLERANCE",
+]
