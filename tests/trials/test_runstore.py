@@ -1,0 +1,118 @@
+"""Run folders: saved as the run goes, readable after an error or Ctrl-C."""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+import scipy.io
+
+from workbench.errors import OptionError
+from workbench.plants import make_plant
+from workbench.runstore import RunStore, load_run, new_run_dir
+from workbench.trials import SIGNALS, TrialSettings, run_trials
+
+
+class FailingPlant:
+    """A plant that raises ``error`` during trial ``fail_in`` (per-sample protocol only)."""
+
+    def __init__(self, fail_in, error):
+        self._plant = make_plant("midr:3")
+        self._trial = 0
+        self._steps = 0
+        self.fail_in, self.error = fail_in, error
+        self.stopped = 0
+
+    def describe(self):
+        return self._plant.describe()
+
+    def reset(self):
+        self._trial += 1
+        self._steps = 0
+        return self._plant.reset()
+
+    def step(self, inputs):
+        self._steps += 1
+        if self._trial == self.fail_in and self._steps == 100:
+            raise self.error
+        return self._plant.step(inputs)
+
+    def stop(self):
+        self.stopped += 1
+
+
+@pytest.mark.parametrize("error", [RuntimeError("sensor lost"), KeyboardInterrupt()])
+def test_interrupted_run_keeps_completed_trials(
+    tmp_path, loop, qfilter, learning, reference, error
+):
+    store = RunStore(tmp_path / "run")
+    store.write_config({"plant": "failing"})
+    plant = FailingPlant(3, error)
+    with pytest.raises(type(error)):
+        run_trials(
+            plant, loop, qfilter, learning, reference, settings=TrialSettings(trials=5), store=store
+        )
+    assert plant.stopped == 1  # the plant was left safe
+    run = load_run(tmp_path / "run")
+    assert run.trial_numbers == [1, 2]
+    assert run.status["status"] == (
+        "interrupted" if isinstance(error, KeyboardInterrupt) else "failed"
+    )
+    assert run.status["trials_completed"] == [1, 2]
+    assert run.config == {"plant": "failing"}
+    assert run.trials[1]["y"].shape == (reference.samples,)
+    mat = scipy.io.loadmat(tmp_path / "run" / "trials.mat")
+    assert mat["y"].shape == (2, reference.samples)
+    assert np.array_equal(mat["y"][1], run.trials[1]["y"])
+
+
+def test_run_folder_is_self_describing(tmp_path, loop, qfilter, learning, reference):
+    store = RunStore(tmp_path / "r")
+    store.write_designs({"proposed": {"l": np.arange(3.0)}})
+    result = run_trials(
+        make_plant("design"),
+        loop,
+        qfilter,
+        learning,
+        reference,
+        settings=TrialSettings(trials=2),
+        store=store,
+    )
+    store.close("complete")
+    with h5py.File(tmp_path / "r" / "trials.h5") as f:
+        assert sorted(f) == ["trial_001", "trial_002"]
+        g = f["trial_002"]
+        for name, (unit, meaning) in SIGNALS.items():
+            assert g[name].attrs["unit"] == unit
+            assert g[name].attrs["description"] == meaning
+        assert g.attrs["rms_unit"] == "K"
+        assert g.attrs["rms"] == pytest.approx(result.trials[1].rms)
+    run = load_run(tmp_path / "r")
+    assert run.status["status"] == "complete"
+    assert run.designs == {"proposed": {"l": [0.0, 1.0, 2.0]}}
+    assert run.units["u"] == "W" and run.units["max_abs_u"] == "W"
+    for t, back in zip(result.trials, run.trials, strict=True):
+        for name in SIGNALS:
+            assert np.array_equal(t.signals[name], back[name])
+    metrics = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert metrics["trials"] == [1, 2]
+    mat = scipy.io.loadmat(tmp_path / "r" / "trials.mat")
+    assert mat["rms"].ravel() == pytest.approx(result.metric("rms"))
+    assert str(mat["units"]["u"][0, 0][0]) == "W"
+
+
+def test_a_folder_with_a_run_is_not_overwritten(tmp_path):
+    store = RunStore(tmp_path / "a")
+    store.write_trial(1, {"y": np.zeros(3)}, {"rms": 0.0})
+    with pytest.raises(OptionError, match="out must be a folder without an earlier run"):
+        RunStore(tmp_path / "a")
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(OptionError, match="out must be a folder"):
+        RunStore(tmp_path / "file")
+
+
+def test_new_run_dirs_are_unique(tmp_path):
+    a, b = new_run_dir(tmp_path), new_run_dir(tmp_path)
+    assert a != b and a.is_dir() and b.is_dir()

@@ -1,0 +1,165 @@
+"""The reference of a trial: the wanted temperature at the measured midpoint.
+
+The paper gives its reference (Fig. 7) only as a plot: a smooth temperature
+profile for the midpoint of the second segment whose spectrum lies mostly at
+low frequencies, starting and ending at the initial temperature (zero
+boundary conditions). :func:`default_reference` is such a profile: plateaus
+joined by raised-cosine transitions of a few minutes, so that almost all of
+its energy lies below the Q-filter's cutoff of 0.02 Hz. :func:`load_reference`
+reads any profile from a CSV file.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import defaults
+from .errors import OptionError, check_int, check_positive
+
+__all__ = ["Reference", "default_reference", "load_reference", "DEFAULT_PROFILE"]
+
+#: The default profile: (fraction of the trial, temperature in K) at the ends of the
+#: transitions; between two points with different temperatures a raised cosine.
+DEFAULT_PROFILE: tuple[tuple[float, float], ...] = (
+    (0.0, 0.0),
+    (0.05, 0.0),
+    (0.22, 4.0),
+    (0.42, 4.0),
+    (0.55, 2.0),
+    (0.68, 2.0),
+    (0.86, 0.0),
+    (1.0, 0.0),
+)
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A reference trial.
+
+    Attributes
+    ----------
+    values : ndarray, shape (P,)
+        Wanted midpoint temperature at samples 0 .. P-1, K (relative to the
+        initial ambient temperature).
+    sample_time : float
+        T_s, s.
+    source : str
+        ``default`` or the CSV file it was read from.
+    """
+
+    values: np.ndarray
+    sample_time: float
+    source: str
+
+    @property
+    def samples(self) -> int:
+        """Number of samples P."""
+        return int(self.values.size)
+
+    @property
+    def time(self) -> np.ndarray:
+        """Sample times, s."""
+        return np.arange(self.samples) * self.sample_time
+
+    def spectrum(self) -> tuple[np.ndarray, np.ndarray]:
+        """One-sided amplitude spectrum: frequencies (Hz) and amplitudes (K)."""
+        n = self.samples
+        amp = np.abs(np.fft.rfft(self.values)) / n
+        amp[1:] *= 2.0
+        return np.fft.rfftfreq(n, self.sample_time), amp
+
+
+def default_reference(
+    samples: int = defaults.TRIAL_SAMPLES, sample_time: float = defaults.SAMPLE_TIME
+) -> Reference:
+    """The default reference: plateaus of 4 K and 2 K joined by smooth transitions.
+
+    Parameters
+    ----------
+    samples : int
+        Samples per trial (>= 20).
+    sample_time : float
+        T_s, s.
+    """
+    p = check_int("samples", samples, 20)
+    ts = check_positive("sample_time", sample_time, "s")
+    x = np.arange(p) / (p - 1)
+    values = np.zeros(p)
+    for (x0, y0), (x1, y1) in zip(DEFAULT_PROFILE[:-1], DEFAULT_PROFILE[1:], strict=True):
+        inside = (x >= x0) & (x <= x1)
+        frac = (x[inside] - x0) / (x1 - x0)
+        values[inside] = y0 + (y1 - y0) * (0.5 - 0.5 * np.cos(np.pi * frac))
+    return Reference(values, ts, "default")
+
+
+def load_reference(
+    path: str | os.PathLike[str], sample_time: float = defaults.SAMPLE_TIME
+) -> Reference:
+    """Read a reference from a CSV file.
+
+    The file has one value per line (K, one line per sample), or two columns
+    ``time`` (s) and ``temperature`` (K) with times 0, T_s, 2 T_s, ...; a first
+    line that is not numeric is taken as a header; lines starting with ``#``
+    are comments.
+
+    Parameters
+    ----------
+    path : path-like
+        The CSV file.
+    sample_time : float
+        T_s, s: the time step the file must have if it has a time column.
+
+    Raises
+    ------
+    OptionError
+        ``reference``, for a missing file, a value that is not a number, a
+        wrong number of columns, fewer than 2 samples or a time column that
+        is not 0, T_s, 2 T_s, ...
+    """
+    ts = check_positive("sample_time", sample_time, "s")
+    p = Path(path)
+    if not p.is_file():
+        raise OptionError("reference", "an existing CSV file", str(path))
+    with p.open(newline="") as fh:
+        rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    rows = [[c.strip() for c in r] for r in rows if any(c.strip() for c in r)]
+    if rows and not _numeric(rows[0]):
+        rows = rows[1:]  # header
+    if len(rows) < 2:
+        raise OptionError("reference", "a CSV file with at least 2 samples", f"{p.name}")
+    width = len(rows[0])
+    if width not in (1, 2):
+        raise OptionError(
+            "reference", "a CSV file of 1 column (K) or 2 columns (s, K)", f"{p.name}: {width}"
+        )
+    data = np.empty((len(rows), width))
+    for i, row in enumerate(rows):
+        if len(row) != width or not _numeric(row):
+            raise OptionError(
+                "reference", f"{width} numeric column(s) on every line", f"{p.name}: {row}"
+            )
+        data[i] = [float(c) for c in row]
+    if not np.all(np.isfinite(data)):
+        raise OptionError("reference", "finite numbers only", f"{p.name}")
+    if width == 2:
+        expected = np.arange(len(rows)) * ts
+        if not np.allclose(data[:, 0], expected, rtol=0, atol=1e-6 * ts):
+            raise OptionError(
+                "reference",
+                f"a time column 0, {ts:g}, {2 * ts:g}, ... s (the sample time)",
+                f"{p.name}: {data[:3, 0].tolist()}...",
+            )
+    return Reference(data[:, -1].copy(), ts, str(p))
+
+
+def _numeric(row: list[str]) -> bool:
+    try:
+        [float(c) for c in row]
+    except ValueError:
+        return False
+    return True
