@@ -85,7 +85,7 @@ def patch_model_description(xml: str, n_equations: int) -> str:
     used = {int(v) for v in re.findall(r"\d+", " ".join(re.findall(r'"([\d ]+)"', structure[1])))}
     if used & {int(r) for r in refs}:
         raise _changed("ModelStructure refers to an __assign__ helper variable")
-    if "<UnitDefinitions>" in out:
+    if re.search(r"<UnitDefinitions[\s/>]", out):
         raise _changed("it writes <UnitDefinitions> itself")
     if out.count("    <ModelVariables>") != 1:
         raise _changed("no single <ModelVariables>")

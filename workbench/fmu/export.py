@@ -52,6 +52,7 @@ __all__ = [
     "FmuModel",
     "load_export_config",
     "build_model",
+    "dae_builder",
     "export_fmu",
     "METADATA_PATH",
     "KINDS",
@@ -465,9 +466,14 @@ def _description(config: ExportConfig) -> str:
 # -- model exchange: CasADi's own export -------------------------------------------------
 
 
-def _build_me(config: ExportConfig, model: FmuModel, work: Path) -> dict[str, str]:
-    ident = config.model_identifier
-    dae = ca.DaeBuilder(ident)
+def dae_builder(config: ExportConfig, model: FmuModel | None = None) -> ca.DaeBuilder:
+    """The CasADi ``DaeBuilder`` of the model-exchange FMU (before export).
+
+    States ``theta_<segment>_<m>`` (K, ``initial="exact"``), the FMU's inputs,
+    tunable parameters and outputs, with their units.
+    """
+    model = model or build_model(config)
+    dae = ca.DaeBuilder(config.model_identifier)
     xs = [
         dae.add(
             n, "local", "continuous", {"initial": "exact", "start": model.state_start, "unit": "K"}
@@ -489,11 +495,18 @@ def _build_me(config: ExportConfig, model: FmuModel, work: Path) -> dict[str, st
         dae.eq(dae.der(xi), xdot[i])
     for i, (name, unit) in enumerate(zip(model.output_names, model.output_units, strict=True)):
         dae.eq(dae.add(name, "output", "continuous", {"unit": unit}), y[i])
+    return dae
+
+
+def _build_me(config: ExportConfig, model: FmuModel, work: Path) -> dict[str, str]:
+    ident = config.model_identifier
+    dae = dae_builder(config, model)
+    n_equations = len(model.state_names) + len(model.output_names)
     cwd = os.getcwd()
     os.chdir(work)  # CasADi writes and compiles in the current directory
     try:
         files = dae.export_fmu({"no_warning": True})
-        casadi_patch.patch_export(files, work, ident, len(xs) + len(model.output_names))
+        casadi_patch.patch_export(files, work, ident, n_equations)
         try:
             files = dae.compile_fmu(files, {"include_dirs": [_fmi_headers()]})
         except RuntimeError as exc:
