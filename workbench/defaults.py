@@ -113,7 +113,7 @@ HEAT_FLOW_MAX: float | None = None
 #: Peltier element whose heat flow is the unknown disturbance (paper: the third).
 DISTURBANCE_SEGMENT = 3
 #: Its heat flow once switched on, W.
-DISTURBANCE_HEAT_FLOW = 5.0
+DISTURBANCE_HEAT_FLOW = 10.0
 #: First trial in which it is on (paper: the 5th).
 DISTURBANCE_FROM_TRIAL = 5
 #: Time within a trial at which it starts, s.

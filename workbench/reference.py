@@ -3,9 +3,10 @@
 The paper gives its reference (Fig. 7) only as a plot: a smooth temperature
 profile for the midpoint of the second segment whose spectrum lies mostly at
 low frequencies, starting and ending at the initial temperature (zero
-boundary conditions). :func:`default_reference` is such a profile: plateaus
-joined by raised-cosine transitions of a few minutes, so that almost all of
-its energy lies below the Q-filter's cutoff of 0.02 Hz. :func:`load_reference`
+boundary conditions). :func:`default_reference` is such a profile: a plateau of
+4 K reached and left by raised-cosine transitions of about 7 minutes each, so
+that 99.7 % of its energy lies below 0.002 Hz, a tenth of the Q-filter's
+cutoff of 0.02 Hz. :func:`load_reference`
 reads any profile from a CSV file.
 """
 
@@ -27,12 +28,10 @@ __all__ = ["Reference", "default_reference", "load_reference", "DEFAULT_PROFILE"
 #: transitions; between two points with different temperatures a raised cosine.
 DEFAULT_PROFILE: tuple[tuple[float, float], ...] = (
     (0.0, 0.0),
-    (0.05, 0.0),
-    (0.22, 4.0),
-    (0.42, 4.0),
-    (0.55, 2.0),
-    (0.68, 2.0),
-    (0.86, 0.0),
+    (0.03, 0.0),
+    (0.4, 4.0),
+    (0.6, 4.0),
+    (0.97, 0.0),
     (1.0, 0.0),
 )
 
@@ -77,7 +76,7 @@ class Reference:
 def default_reference(
     samples: int = defaults.TRIAL_SAMPLES, sample_time: float = defaults.SAMPLE_TIME
 ) -> Reference:
-    """The default reference: plateaus of 4 K and 2 K joined by smooth transitions.
+    """The default reference: a 4 K plateau between smooth rise and fall (:data:`DEFAULT_PROFILE`).
 
     Parameters
     ----------

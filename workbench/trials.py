@@ -31,6 +31,7 @@ from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
+import scipy.linalg
 
 from . import defaults
 from .disturbances import Disturbances, DisturbanceSettings, TrialDisturbance
@@ -250,13 +251,60 @@ def _loop_step(plant: Plant, loop: InnerLoop, ch: _Channels, limits: tuple[float
     return run
 
 
+def markov(a: np.ndarray, b: np.ndarray, c: np.ndarray, p: int) -> np.ndarray:
+    """Markov parameters ``h(0) = 0``, ``h(k) = c a^(k-1) b`` of a strictly proper model.
+
+    Parameters
+    ----------
+    a : ndarray, shape (n, n) or (n,)
+        State matrix, or its diagonal.
+    b : ndarray, shape (n, nb)
+        Input matrix.
+    c : ndarray, shape (nc, n)
+        Output matrix.
+    p : int
+        Number of samples.
+
+    Returns
+    -------
+    ndarray, shape (p, nc, nb)
+        The impulse responses: for a diagonal ``a`` from the powers of its
+        entries, else by doubling (``a^m`` squared ``log2 p`` times).
+    """
+    b = np.asarray(b, float).reshape(np.shape(b)[0], -1)
+    c = np.atleast_2d(np.asarray(c, float))
+    a = np.asarray(a, float)
+    h = np.zeros((p, c.shape[0], b.shape[1]))
+    if p < 2:
+        return h
+    if a.ndim == 1:  # diagonal: powers of each mode, then one matrix product per output
+        block = int(np.ceil(np.sqrt(p - 1)))
+        low = np.cumprod(np.vstack([np.ones(a.size), np.tile(a, (block - 1, 1))]), axis=0)
+        high = np.cumprod(
+            np.vstack([np.ones(a.size), np.tile(low[-1] * a, (block - 1, 1))]), axis=0
+        )
+        powers = (high[:, None, :] * low[None, :, :]).reshape(-1, a.size)[: p - 1]
+        for r in range(c.shape[0]):
+            h[1:, r, :] = powers @ (c[r][:, None] * b)
+        return h
+    blocks = b[None, :, :]  # a^j b for j = 0 .. len - 1
+    power = a
+    while blocks.shape[0] < p - 1:
+        blocks = np.concatenate([blocks, np.matmul(power[None], blocks)])
+        power = power @ power
+    h[1:] = np.matmul(c[None], blocks[: p - 1])
+    return h
+
+
 class _LiftedLoop:
     """The whole trial of a linear plant in closed loop, by superposition.
 
     Plant, observer (20) and control law (16) form one linear system with
     inputs w, the plant's exogenous inputs, the noise and the saturation
     excess ``s = u - u_demand`` (zero unless a limit is hit), and outputs y and
-    ``u_demand``. Its impulse responses over P samples are computed once; a
+    ``u_demand``. Its impulse responses over P samples are computed once, from
+    the Markov parameters of the plant and of the controller and the inverse
+    series of the loop's return difference (a triangular Toeplitz solve); a
     trial is then their convolution with the inputs (FFT), followed by one pass
     over the samples at which the demand leaves the limits: each such sample
     fixes its excess ``s(q)`` and adds ``h_s(. - q) s(q)`` to the later
@@ -277,41 +325,38 @@ class _LiftedLoop:
             raise ValueError("the lifted trial needs a plant that starts from the zero state")
         self.p, self.limits, self.u_col = p, limits, ch.u
         m = ch.n_inputs
-        # channels: w, the m plant inputs (the control input's column unused), noise, s
-        nch = m + 3
+        c_y = dm.c[[ch.y]]
+        # plant: y = g_u * u + g_e * exogenous (Markov parameters, y(0) = 0)
+        g = markov(dm.a, dm.b, c_y, p)[:, 0, :]
+        # controller: demand = N w + k_y * y_measured + k_u * u (observer (20), law (16))
         a_obs = loop.Aa - loop.KL @ loop.Ca
-        k_full = np.r_[loop.Ks.ravel(), 1.0]
-        c = dm.c[ch.y]
-        b_u = dm.b[:, ch.u]
-        x = np.zeros((dm.n_states, nch))
-        z = np.zeros((loop.n + 1, nch))
-        h_y = np.empty((p, nch))
-        h_d = np.empty((p, nch))
-        for k in range(p):
-            impulse = k == 0
-            y = c @ x
-            demand = -k_full @ z
-            if impulse:
-                demand[0] += loop.N
-            u = demand.copy()
-            if impulse:
-                u[m + 2] += 1.0
-            h_y[k], h_d[k] = y, demand
-            ax = dm.a[:, None] * x if dm.diagonal else dm.a @ x
-            x_next = ax + np.outer(b_u, u)
-            zy = y.copy()
-            if impulse:
-                x_next[:, 1 : m + 1] += dm.b
-                x_next[:, 1 + ch.u] -= b_u  # the control input enters as u only
-                zy[m + 1] += 1.0
-            z = a_obs @ z + np.outer(loop.Ba[:, 0], u) + np.outer(loop.KL[:, 0], zy)
-            x = x_next
+        k_full = -np.r_[loop.Ks.ravel(), 1.0][None, :]
+        k = markov(a_obs, np.column_stack([loop.KL[:, 0], loop.Ba[:, 0]]), k_full, p)[:, 0, :]
+        k_y, k_u = k[:, 0], k[:, 1]
+        # u = demand + s  =>  u = t * (N w + k_y * (g_e * exo + noise) + s),
+        # t the inverse series of 1 - k_y * g_u - k_u (strictly causal loop, t(0) = 1).
+        # Products of up to four sequences of length p: exact linear convolutions
+        # with an FFT of length 4 p, cut to p samples at the end.
+        nf = 4 * p
+        fg = np.fft.rfft(g, nf, axis=0)
+        fky = np.fft.rfft(k_y, nf)
+        loop_gain = np.fft.irfft(fky * fg[:, ch.u], nf)[:p] + k_u
+        col = np.r_[1.0, -loop_gain[1:]]
+        t = scipy.linalg.solve_toeplitz((col, np.r_[1.0, np.zeros(p - 1)]), np.eye(p, 1)[:, 0])
+        ft = np.fft.rfft(t, nf)
+        # impulse responses of u and y to the channels [w, exogenous inputs, noise, s]
+        fu = np.column_stack([loop.N * ft, (ft * fky)[:, None] * fg, ft * fky, ft])
+        fy = fg[:, [ch.u]] * fu
+        fy[:, 1 : m + 1] += fg
+        h_u = np.fft.irfft(fu, nf, axis=0)[:p]
+        h_y = np.fft.irfft(fy, nf, axis=0)[:p]
+        h_d = h_u.copy()
+        h_d[0, m + 2] -= 1.0  # demand = u - s
         self.n_fft = 2 * p
         self.h_s_demand = h_d[:, m + 2].copy()
-        self.h_s_y = h_y[:, m + 2].copy()
         self.fft_y = np.fft.rfft(h_y[:, : m + 2], self.n_fft, axis=0)
         self.fft_d = np.fft.rfft(h_d[:, : m + 2], self.n_fft, axis=0)
-        self.fft_s_y = np.fft.rfft(self.h_s_y, self.n_fft)
+        self.fft_s_y = np.fft.rfft(h_y[:, m + 2], self.n_fft)
 
     def __call__(self, w: np.ndarray, exo: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, ...]:
         p = self.p
