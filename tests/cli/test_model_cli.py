@@ -104,3 +104,26 @@ def test_console_script_entry_point():
         check=True,
     )
     assert json.loads(out.stdout)["minimal_states"] == 10
+
+
+def test_model_reads_another_rod_file(tmp_path, capsys):
+    from workbench.rod import models_dir
+
+    text = (models_dir() / "paper_rod.toml").read_text()
+    f = tmp_path / "long.toml"
+    f.write_text(text.replace('0.320, unit = "m"', '640, unit = "mm"'))
+    doc = run_json(capsys, "model", "--json", "--rod", str(f))
+    base = run_json(capsys, "model", "--json")
+    assert doc["states"] == base["states"]
+    assert doc["dc_gain"] != pytest.approx(base["dc_gain"])
+
+
+def test_missing_rod_file_is_one_line(capsys):
+    assert main(["model", "--rod", "no_such_rod.toml"]) == 2
+    assert "--rod must be an existing rod file" in capsys.readouterr().err
+
+
+def test_text_output_shows_complex_zeros_once(capsys):
+    assert main(["model", "--order", "4"]) == 0
+    out = capsys.readouterr().out
+    assert "RHP zeros (1/s): 0.14309±0.1842j" in out

@@ -9,7 +9,7 @@ import numpy as np
 from .. import defaults, exact
 from ..analysis import DesignModel, design_model
 from ..errors import OptionError
-from ..rod import PARAMETERS, Rod
+from ..rod import PARAMETERS, Rod, load_rod
 from ._common import add_json_flag, parse_assignments, parse_float_list, print_json
 
 __all__ = ["register", "run", "report"]
@@ -21,6 +21,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="build the MIDR model and analyse it",
         description="Build the MIDR(M) model of the rod, its minimal realisation and its "
         "ZOH discretization, as in Section III of the paper.",
+    )
+    p.add_argument(
+        "--rod",
+        default=defaults.ROD_FILE,
+        metavar="FILE",
+        help="rod definition (TOML with units), a path or a name in models/ "
+        f"(default {defaults.ROD_FILE})",
     )
     p.add_argument(
         "--order",
@@ -116,7 +123,7 @@ def report(dm: DesignModel, omegas: list[float] | None = None) -> dict[str, obje
 
 
 def _rod_from_args(args: argparse.Namespace) -> Rod:
-    rod = Rod.paper()
+    rod = load_rod(args.rod)
     params = parse_assignments("param", args.param)
     for name in params:
         if name not in PARAMETERS:
@@ -132,6 +139,14 @@ def _rod_from_args(args: argparse.Namespace) -> Rod:
         if exc.option in PARAMETERS:
             raise OptionError(f"param {exc.option}", exc.allowed, exc.value) from None
         raise
+
+
+def _fmt(values, limit: int = 12) -> str:
+    """Complex values as ``a`` or ``a±bj`` (conjugates once), at most ``limit`` of them."""
+    shown = [v for v in np.asarray(values, dtype=complex) if v.imag >= -1e-12 * max(1, abs(v))]
+    text = [f"{v.real:.5g}" + (f"±{v.imag:.4g}j" if abs(v.imag) > 1e-12 else "") for v in shown]
+    more = f", ... ({len(text) - limit} more; --json lists all)" if len(text) > limit else ""
+    return (", ".join(text[:limit]) or "none") + more
 
 
 def run(args: argparse.Namespace) -> int:
@@ -154,15 +169,15 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"  cancelled pole {c.pole.real:+.6g} 1/s with zero {c.zero.real:+.6g} 1/s ({c.reason})"
         )
-    print("poles (1/s): " + ", ".join(f"{p.real:.5g}" for p in dm.poles))
-    print("zeros (1/s): " + ", ".join(f"{z.real:.5g}" for z in dm.zeros))
-    print("RHP zeros (1/s): " + ", ".join(f"{z.real:.4f}" for z in dm.rhp_zeros))
+    print("poles (1/s): " + _fmt(dm.poles))
+    print("zeros (1/s): " + _fmt(dm.zeros))
+    print("RHP zeros (1/s): " + _fmt(dm.rhp_zeros))
     print(f"DC gain: {dm.dc_gain:.6g} K/W")
     d = doc["discrete"]
     print(
         f"ZOH, T_s = {d['ts']:g} s: {d['states']} states, relative degree "
-        f"{d['relative_degree']}, |zeros| = "
-        + ", ".join(f"{abs(z):.4f}" for z in dm.discrete_zeros)
+        f"{d['relative_degree']}, zeros outside the unit circle: "
+        + _fmt(dm.discrete_zeros[np.abs(dm.discrete_zeros) > 1])
     )
     for entry in doc.get("frequency_response", []):
         m, e = entry["model"], entry["exact"]
