@@ -127,3 +127,20 @@ def test_text_output_shows_complex_zeros_once(capsys):
     assert main(["model", "--order", "4"]) == 0
     out = capsys.readouterr().out
     assert "RHP zeros (1/s): 0.14309±0.1842j" in out
+
+
+def test_mat_export_round_trip(tmp_path, capsys):
+    import control as ct
+    from scipy.io import loadmat
+
+    f = tmp_path / "model.mat"
+    assert main(["model", "--mat", str(f)]) == 0
+    m = loadmat(f)
+    assert m["full_A"].shape == (13, 13) and m["min_A"].shape == (10, 10)
+    sysd = ct.ss(m["disc_A"], m["disc_B"][:, :1], m["disc_C"], 0, float(m["Ts"].item()))
+    sysc = ct.ss(m["min_A"], m["min_B"][:, :1], m["min_C"], 0)
+    # ZOH keeps the DC gain: an invariant between the two exported models
+    assert float(ct.dcgain(sysd)) == pytest.approx(float(ct.dcgain(sysc)), rel=1e-10)
+    assert [str(c[0]) for c in m["full_inputs"].ravel()] == [f"Qdot_{i}" for i in range(1, 5)] + [
+        "theta_a"
+    ]  # a cell array of names in MATLAB

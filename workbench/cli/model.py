@@ -76,8 +76,38 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="W1,W2,...",
         help="angular frequencies (rad/s) for the frequency response",
     )
+    p.add_argument(
+        "--mat",
+        default=None,
+        metavar="FILE",
+        help="also write the full, minimal and discrete models to a MATLAB .mat file",
+    )
     add_json_flag(p)
     p.set_defaults(func=run)
+
+
+def export_mat(dm: DesignModel, path: str) -> None:
+    """Write the full (13), minimal and discrete (14) models to a MATLAB ``.mat`` file.
+
+    Variables ``full_A, full_B, full_C`` (all inputs and outputs), ``min_A, min_B,
+    min_C`` and ``disc_A, disc_B, disc_C`` (all inputs, the measured output),
+    the signal names, ``Ts`` (s) and a ``units`` note. Temperatures in K relative
+    to the initial ambient temperature, heat flows in W, time in s.
+    """
+    from scipy.io import savemat
+
+    doc: dict[str, object] = {"Ts": dm.sample_time}
+    for tag, sys in (("full", dm.full), ("min", dm.continuous), ("disc", dm.discrete)):
+        doc[f"{tag}_A"], doc[f"{tag}_B"] = np.asarray(sys.A), np.asarray(sys.B)
+        doc[f"{tag}_C"], doc[f"{tag}_D"] = np.asarray(sys.C), np.asarray(sys.D)
+        doc[f"{tag}_inputs"] = np.array(sys.input_labels, dtype=object)
+        doc[f"{tag}_outputs"] = np.array(sys.output_labels, dtype=object)
+        doc[f"{tag}_states"] = np.array(sys.state_labels, dtype=object)
+    doc["units"] = "states and outputs K (relative to initial ambient), Qdot W, theta_a K, t s"
+    try:
+        savemat(path, doc, do_compression=True)
+    except OSError as exc:
+        raise OptionError("mat", "a writable file path", path) from exc
 
 
 def report(dm: DesignModel, omegas: list[float] | None = None) -> dict[str, object]:
@@ -154,6 +184,8 @@ def run(args: argparse.Namespace) -> int:
     rod = _rod_from_args(args)
     dm = design_model(rod, args.order, args.input_segment, args.output_segment, args.ts)
     doc = report(dm, omegas)
+    if args.mat:
+        export_mat(dm, args.mat)
     if args.json:
         print_json(doc)
         return 0
