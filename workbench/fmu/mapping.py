@@ -228,6 +228,12 @@ class FmuMap:
             raise FmuError(
                 self.source, "outputs must be theta_mid_1 .. theta_mid_S (S >= 1), one per segment"
             )
+        heat = [m for m in self.inputs if _QDOT.match(m.signal)]
+        if len(heat) != S:
+            raise FmuError(
+                self.source,
+                f"{len(heat)} heat-flow inputs but {S} outputs: one of each per segment",
+            )
         if [m.signal for m in self.inputs] != want_in:
             have = ", ".join(m.signal for m in self.inputs)
             raise FmuError(

@@ -30,7 +30,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from fmpy import extract
+from fmpy import extract, fmi2
 from fmpy.fmi2 import FMU2Model, FMU2Slave
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 from scipy.integrate import solve_ivp
@@ -77,6 +77,8 @@ class _Driver:
         self.bound = bound
         self.t = 0.0
         self.instantiated = False
+        self.messages: list[str] = []
+        self._callbacks = self._make_callbacks(archive.fmi_version[0])
         self.u = np.zeros(len(bound.in_vrs))
         self.y = np.zeros(len(bound.out_vrs))
         self._in_vrs = np.ascontiguousarray(bound.in_vrs)
@@ -88,10 +90,41 @@ class _Driver:
         self._nu = len(self.u)
         self._ny = len(self.y)
 
+    def _log(self, status: int, message: bytes) -> None:
+        if status >= 1:  # warnings and worse, for the error messages
+            self.messages = [*self.messages[-4:], message.decode("utf-8", "replace").strip()]
+
+    def _make_callbacks(self, version: str) -> Any:
+        """Log callbacks that keep the FMU's messages instead of printing them."""
+        if version == "3":
+            return lambda env, status, category, message: self._log(status, message)
+        cb = fmi2.fmi2CallbackFunctions()
+        cb.logger = fmi2.fmi2CallbackLoggerTYPE(
+            lambda comp, name, status, category, message: self._log(status, message)
+        )
+        cb.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(fmi2.calloc)
+        cb.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(fmi2.free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(cb))  # formats the FMU's printf-style messages
+        except Exception:  # noqa: BLE001 - without the proxy, messages stay unformatted
+            pass
+        return cb
+
+    def instantiate(self) -> None:
+        """Instantiate the FMU with the message-keeping callbacks."""
+        if isinstance(self.fmu, FMU2Model | FMU2Slave):
+            self.fmu.instantiate(callbacks=self._callbacks)
+        else:
+            self.fmu.instantiate(logMessage=self._callbacks)
+        self.instantiated = True
+
     def fail(self, call: str, status: int) -> FmuRuntimeError:
         word = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        said = f" (FMU: {self.messages[-1]})" if self.messages else ""
         return FmuRuntimeError(
-            self.name, f"{call} returned {word} at t = {self.t:g} s", time=self.t
+            self.name, f"{call} returned {word} at t = {self.t:g} s{said}", time=self.t
         )
 
     def set_starts(self, values: list[tuple[int, float]]) -> None:
@@ -127,8 +160,7 @@ class _Cs2(_Driver):
         if self.instantiated:
             self.fmu.reset()
         else:
-            self.fmu.instantiate()
-            self.instantiated = True
+            self.instantiate()
         self.c = self.fmu.component
         self.t = 0.0
         self.fmu.setupExperiment(startTime=0.0)
@@ -180,8 +212,7 @@ class _Cs3(_Driver):
         if self.instantiated:
             self.fmu.reset()
         else:
-            self.fmu.instantiate()
-            self.instantiated = True
+            self.instantiate()
         self.c = self.fmu.component
         self.t = 0.0
         self.set_starts(starts)
@@ -282,8 +313,7 @@ class _Me(_Driver):
         if self.instantiated:
             fmu.reset()
         else:
-            fmu.instantiate()
-            self.instantiated = True
+            self.instantiate()
         self.c = fmu.component
         self.t = 0.0
         if self.v3:

@@ -184,7 +184,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
   flag = wb_core_step(&m->core, communicationStepSize);
   if (flag) {
     snprintf(msg, sizeof(msg), "fmi2DoStep at t = %g s: %s", m->core.t,
-             flag == 2 ? "the state or outputs are not finite" : "model evaluation failed");
+             flag == 2 ? "the state or outputs are not finite"
+                       : "the model matrices are not finite (check the parameters)");
     m->mode = WB_FAILED;
     return wb2_fail(m, msg);
   }

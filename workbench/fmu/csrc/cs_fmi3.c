@@ -208,7 +208,8 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
   if (lastSuccessfulTime) *lastSuccessfulTime = m->core.t;
   if (flag) {
     snprintf(msg, sizeof(msg), "fmi3DoStep at t = %g s: %s", m->core.t,
-             flag == 2 ? "the state or outputs are not finite" : "model evaluation failed");
+             flag == 2 ? "the state or outputs are not finite"
+                       : "the model matrices are not finite (check the parameters)");
     m->mode = WB_FAILED;
     return wb3_fail(m, msg);
   }

@@ -1,0 +1,169 @@
+"""Faults give one clear message naming the FMU and the variable."""
+
+from __future__ import annotations
+
+import shutil
+import zipfile
+
+import fmpy
+import numpy as np
+import pytest
+
+from workbench.fmu.errors import FmuError, FmuRuntimeError
+from workbench.fmu.mapping import FmuMap, MappedVariable, load_map
+from workbench.plants.fmu import FmuPlant
+
+
+def _rewrite(src, dst, rename=None, drop=None, replace=None):
+    """Copy an FMU archive, renaming, dropping or rewriting members."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            name = item.filename
+            if drop and drop(name):
+                continue
+            data = zin.read(name)
+            if replace and name in replace:
+                data = replace[name](data)
+            zout.writestr(rename(name) if rename else name, data)
+    return dst
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(FmuError, match="no such FMU file"):
+        FmuPlant(tmp_path / "nothing.fmu")
+
+
+def test_not_a_zip(tmp_path):
+    bad = tmp_path / "bad.fmu"
+    bad.write_text("not an archive")
+    with pytest.raises(FmuError, match=r"^bad\.fmu: is not an FMU \(not a zip archive\)$"):
+        FmuPlant(bad)
+
+
+def test_no_model_description(cs3_fmu, tmp_path):
+    dst = _rewrite(cs3_fmu, tmp_path / "nomd.fmu", drop=lambda n: n == "modelDescription.xml")
+    with pytest.raises(FmuError, match="no modelDescription.xml"):
+        FmuPlant(dst)
+
+
+def test_corrupt_model_description(cs3_fmu, tmp_path):
+    dst = _rewrite(
+        cs3_fmu, tmp_path / "xml.fmu", replace={"modelDescription.xml": lambda d: d[: len(d) // 2]}
+    )
+    with pytest.raises(FmuError, match="xml.fmu: has an invalid modelDescription.xml"):
+        FmuPlant(dst)
+
+
+def test_no_binary_for_this_platform(cs3_fmu, tmp_path):
+    here = f"binaries/{fmpy.platform_tuple}/"
+    dst = _rewrite(
+        cs3_fmu,
+        tmp_path / "win.fmu",
+        rename=lambda n: n.replace(here, "binaries/x86_64-windows/").replace(".so", ".dll"),
+    )
+    with pytest.raises(FmuError) as err:
+        FmuPlant(dst)
+    msg = str(err.value)
+    assert msg.startswith("win.fmu: has no binary for this platform (x86_64-linux)")
+    assert "x86_64-windows" in msg and "sources" in msg
+
+
+def test_mapped_variable_that_does_not_exist(cs3_fmu):
+    fmap = FmuMap.default(4)
+    wrong = FmuMap(
+        fmap.inputs,
+        fmap.outputs[:3] + (MappedVariable("theta_mid_4", "T_end", "K"),),
+        fmap.parameters,
+    )
+    with pytest.raises(
+        FmuError, match=r"cs3\.fmu: has no variable 'T_end' \(mapped to theta_mid_4\)"
+    ) as err:
+        FmuPlant(cs3_fmu, fmu_map=wrong)
+    assert err.value.variable == "T_end"
+
+
+def test_unit_mismatch_between_map_and_fmu(vendor_fmu, vendor_map, tmp_path):
+    text = vendor_map.read_text().replace(
+        'theta_mid_2 = { variable = "T_sensor2", unit = "degC" }',
+        'theta_mid_2 = { variable = "T_sensor2", unit = "K" }',
+    )
+    (tmp_path / "m.toml").write_text(text)
+    with pytest.raises(FmuError, match="variable 'T_sensor2' has unit 'degC' but the map says 'K'"):
+        FmuPlant(vendor_fmu, tmp_path / "m.toml")
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ('unit = "%", full_scale = 12.0 }\nQdot_2', 'unit = "degC" }\nQdot_2', "does not measure"),
+        ('unit = "%", full_scale = 12.0 }\nQdot_2', 'unit = "%" }\nQdot_2', "needs full_scale"),
+        ('unit = "mm" }\nwidth', 'unit = "kg" }\nwidth', "unit 'kg'"),
+        ("[outputs]", "[outputz]", "unknown table"),
+        (
+            'theta_mid_4 = { variable = "T_sensor4", unit = "degC" }\n',
+            "",
+            "one of each per segment",
+        ),
+        ("start = 21.5", "start = nan", "start must be a finite number"),
+    ],
+)
+def test_bad_map_entries(vendor_map, tmp_path, old, new, message):
+    text = vendor_map.read_text()
+    assert old in text
+    (tmp_path / "m.toml").write_text(text.replace(old, new, 1))
+    with pytest.raises(FmuError, match=message) as err:
+        load_map(tmp_path / "m.toml")
+    assert str(err.value).startswith("m.toml: ")
+
+
+def test_missing_map_file(cs3_fmu, tmp_path):
+    with pytest.raises(FmuError, match="no such map file"):
+        FmuPlant(cs3_fmu, tmp_path / "none.toml")
+
+
+def test_failing_do_step_mid_trial(cs2_fmu):
+    with FmuPlant(cs2_fmu) as plant:
+        plant.reset()
+        for _ in range(10):
+            plant.step(np.array([1.0, 0, 0, 0, 0]))
+        with pytest.raises(
+            FmuRuntimeError, match=r"cs2\.fmu: fmi2DoStep returned Error at t = 10 s"
+        ):
+            plant.step(np.array([np.nan, 0, 0, 0, 0]))
+
+
+def test_nan_output_mid_trial_names_the_variable(me3_fmu):
+    with FmuPlant(me3_fmu) as plant:
+        plant.reset()
+        plant.step(np.zeros(5))
+        with pytest.raises(FmuRuntimeError) as err:
+            plant.step(np.array([0, 0, np.inf, 0, 0]))
+    assert isinstance(err.value, RuntimeError)
+    assert str(err.value).startswith("me3.fmu: ")
+    assert err.value.variable in {f"theta_mid_{i}" for i in range(1, 5)} or "integration" in str(
+        err.value
+    )
+
+
+def test_parameter_that_breaks_the_model(vendor_fmu, vendor_map, tmp_path):
+    """A zero height divides by zero in the FMU: refused at initialization or the first step."""
+    text = vendor_map.read_text().replace(
+        'height = { variable = "H_rod", unit = "mm" }',
+        'height = { variable = "H_rod", unit = "mm", start = 0.0 }',
+    )
+    (tmp_path / "m.toml").write_text(text)
+    with FmuPlant(vendor_fmu, tmp_path / "m.toml") as plant, pytest.raises(FmuRuntimeError) as err:
+        plant.reset()
+        plant.step(np.zeros(5))
+    assert "vendor.fmu" in str(err.value)
+
+
+def test_copy_is_independent(cs3_fmu, tmp_path):
+    """Two plants on copies of one FMU run side by side (no shared state)."""
+    other = shutil.copy(cs3_fmu, tmp_path / "copy.fmu")
+    with FmuPlant(cs3_fmu) as a, FmuPlant(other) as b:
+        a.reset()
+        b.reset()
+        ya = a.step(np.array([5.0, 0, 0, 0, 0]))
+        yb = b.step(np.zeros(5))
+        assert ya[0] > 0 and yb[0] == 0

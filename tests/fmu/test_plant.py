@@ -1,0 +1,89 @@
+"""FmuPlant: the Plant protocol over CS and ME FMUs, against the internal midr:3 plant."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from workbench.fmu.validate import standard_inputs
+from workbench.plants import Plant, make_plant
+from workbench.plants.fmu import FmuPlant
+from workbench.rod import Rod
+
+
+def _run(plant, u):
+    y0 = plant.reset()
+    return y0, np.array([plant.step(row) for row in u])
+
+
+@pytest.fixture(scope="module")
+def inputs():
+    return standard_inputs(4, 1.0, 600.0)
+
+
+@pytest.fixture(scope="module")
+def reference(inputs):
+    ref = make_plant("midr:3", Rod.paper(), 1.0)
+    try:
+        return _run(ref, inputs)[1]
+    finally:
+        ref.stop()
+
+
+@pytest.mark.parametrize("name", ["cs3_fmu", "cs2_fmu", "me3_fmu"])
+def test_protocol_and_agreement(name, request, inputs, reference):
+    with FmuPlant(request.getfixturevalue(name)) as plant:
+        assert isinstance(plant, Plant)
+        info = plant.describe()
+        assert info.sample_time == 1.0
+        assert [s.name for s in info.inputs] == ["Qdot_1", "Qdot_2", "Qdot_3", "Qdot_4", "theta_a"]
+        assert [s.unit for s in info.outputs] == ["K"] * 4
+        assert info.details["kind"] == name[:2]
+        y0, y = _run(plant, inputs)
+        assert np.array_equal(y0, np.zeros(4))
+        assert np.max(np.abs(y - reference)) < 1e-6
+        # a second trial from reset is the same trial
+        _, again = _run(plant, inputs)
+        assert np.array_equal(again, y)
+
+
+def test_factory_builds_the_fmu_plant(cs3_fmu):
+    plant = make_plant(f"fmu:{cs3_fmu}", sample_time=1.0)
+    try:
+        assert isinstance(plant, FmuPlant)
+        assert plant.describe().name == f"fmu:{cs3_fmu.name}"
+    finally:
+        plant.stop()
+
+
+def test_parameters_override_matches_a_changed_rod(cs2_fmu, inputs):
+    rod = Rod.paper().with_params({"conductivity": 80.0, "convection": 100.0})
+    ref = make_plant("midr:3", rod, 1.0)
+    with FmuPlant(cs2_fmu, parameters={"conductivity": 80.0, "convection": 100.0}) as plant:
+        assert plant.parameters["conductivity"] == 80.0
+        y = _run(plant, inputs)[1]
+    y_ref = _run(ref, inputs)[1]
+    ref.stop()
+    y_paper = _run(make_plant("midr:3", Rod.paper(), 1.0), inputs)[1]
+    assert np.max(np.abs(y - y_ref)) < 1e-9
+    assert np.max(np.abs(y - y_paper)) > 1e-2  # the override did something
+
+
+def test_other_sample_time(cs3_fmu):
+    u = standard_inputs(4, 2.5, 500.0)
+    ref = make_plant("midr:3", Rod.paper(), 2.5)
+    with FmuPlant(cs3_fmu, sample_time=2.5) as plant:
+        assert np.max(np.abs(_run(plant, u)[1] - _run(ref, u)[1])) < 1e-9
+
+
+def test_misuse_is_refused(cs3_fmu):
+    plant = FmuPlant(cs3_fmu)
+    with pytest.raises(RuntimeError, match="before reset"):
+        plant.step(np.zeros(5))
+    plant.reset()
+    with pytest.raises(ValueError, match="shape"):
+        plant.step(np.zeros(4))
+    plant.stop()
+    plant.stop()  # idempotent
+    with pytest.raises(RuntimeError, match="stopped"):
+        plant.reset()
