@@ -26,8 +26,10 @@ same trial (tested).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import os
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -46,7 +48,17 @@ if TYPE_CHECKING:
     from .qfilter import QFilter
     from .runstore import RunStore
 
-__all__ = ["TrialSettings", "Trial", "TrialRun", "SIGNALS", "run_trials", "simulate_trial"]
+__all__ = [
+    "TrialSettings",
+    "Trial",
+    "TrialRun",
+    "SIGNALS",
+    "METRICS",
+    "run_trials",
+    "run_to_folder",
+    "simulate_trial",
+    "markov",
+]
 
 #: Signals of a trial: name -> (unit, meaning).
 SIGNALS: dict[str, tuple[str, str]] = {
@@ -165,11 +177,14 @@ class TrialRun:
         How the run went.
     trials : list of Trial
         The completed trials.
+    run_dir : Path or None
+        The run folder, if the run was saved (:func:`run_to_folder`).
     """
 
     plant: str
     settings: TrialSettings
     trials: list[Trial] = field(default_factory=list)
+    run_dir: Path | None = None
 
     def metric(self, name: str) -> np.ndarray:
         """One number of :data:`METRICS` for every trial."""
@@ -535,3 +550,71 @@ def run_trials(
     finally:
         plant.stop()
     return result
+
+
+def run_to_folder(
+    out: str | os.PathLike[str],
+    plant: Plant,
+    loop: InnerLoop,
+    qfilter: QFilter,
+    learning: LearningFilter,
+    reference: Reference,
+    disturbances: DisturbanceSettings | None = None,
+    settings: TrialSettings | None = None,
+    *,
+    config: Mapping[str, object] | None = None,
+    designs: Mapping[str, object] | None = None,
+    progress: Callable[[Trial, int], None] | None = None,
+) -> TrialRun:
+    """:func:`run_trials` with everything saved as it goes in the run folder ``out``.
+
+    Parameters
+    ----------
+    out : path-like
+        The run folder (made; must not hold a run already).
+    plant, loop, qfilter, learning, reference, disturbances, settings, progress
+        As for :func:`run_trials`.
+    config : mapping, optional
+        Extra entries for ``config.json`` (plant, design, backend, ...).
+    designs : mapping, optional
+        The designs, for ``designs.json``.
+
+    Returns
+    -------
+    TrialRun
+        With ``run_dir`` set to the folder.
+    """
+    from .runstore import RunStore
+
+    disturbances = disturbances or DisturbanceSettings()
+    settings = settings or TrialSettings()
+    store = RunStore(out)
+    store.write_config(
+        {
+            **dict(config or {}),
+            "plant": plant.describe().name,
+            "plant_details": plant.describe().details,
+            "trials": settings.to_dict(),
+            "disturbances": disturbances.to_dict(),
+            "reference": {"source": reference.source, "samples": reference.samples},
+            "sample_time": loop.model.sample_time,
+            "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
+            "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
+            "learning_filter": learning.coefficients,
+        }
+    )
+    store.write_designs(dict(designs or {}))
+    run = run_trials(
+        plant,
+        loop,
+        qfilter,
+        learning,
+        reference,
+        disturbances,
+        settings,
+        store=store,
+        progress=progress,
+    )
+    store.close("complete")
+    run.run_dir = store.path
+    return run

@@ -82,9 +82,13 @@ def make_plant(
     kind, sep, arg = spec.partition(":")
     kind = kind.strip().lower()
     if kind == "fmu" and sep and arg:
+        from ..fmu.errors import FmuError
         from .fmu import FmuPlant  # fmpy is imported only when an FMU is asked for
 
-        return FmuPlant(arg, sample_time=sample_time)
+        try:
+            return FmuPlant(arg, sample_time=sample_time)
+        except FmuError as exc:
+            raise OptionError("plant", f"fmu:PATH with a usable FMU ({exc})", spec) from None
     rod = Rod.paper() if rod is None else rod
     if kind == "design" and not sep:
         return _design_plant(rod, sample_time, order, input_segment, output_segment)
