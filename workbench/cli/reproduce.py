@@ -1,0 +1,56 @@
+"""``workbench reproduce``: the paper's case study, model to report, in one command."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from .. import defaults
+from ._common import add_json_flag, print_json
+
+__all__ = ["register", "run"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper's case study: model, inner loop, designs, trials, report",
+        description="Model -> inner loop -> designs (i), (ii), (iii) with both backends -> "
+        "ten trials of designs (ii) and (iii) -> DIR/report.html (Figs. 3 to 8 and a table "
+        "of the paper's numbers beside this run's) and DIR/summary.json.",
+    )
+    p.add_argument("--out", default="reproduce", help="output folder DIR (default ./reproduce)")
+    p.add_argument(
+        "--plant",
+        default=defaults.PLANT,
+        help="plant of the trials: design | midr:M | pde | fmu:PATH (default pde)",
+    )
+    p.add_argument("--seed", type=int, default=defaults.SEED, help="seed of the noise (default 1)")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..plants import make_plant
+    from ..reproduce import reproduce
+
+    make_plant(args.plant).stop()  # refuse a bad plant before any work
+    start = time.perf_counter()
+
+    def progress(msg: str) -> None:
+        sys.stderr.write(f"[{time.perf_counter() - start:5.1f} s] {msg}\n")
+        sys.stderr.flush()
+
+    result = reproduce(args.out, plant=args.plant, seed=args.seed, progress=progress)
+    if args.json:
+        print_json(result.summary())
+        return 0
+    from ..report import _fmt
+
+    width = max(len(r.quantity) for r in result.rows)
+    print(f"{'quantity':{width}s}  {'paper':>8s}  this run")
+    for r in result.rows:
+        print(f"{r.quantity:{width}s}  {_fmt(r.paper):>8s}  {_fmt(r.run)} {r.unit}")
+    print(f"report: {result.files['report']}  (in {result.seconds['total']:.1f} s)")
+    return 0

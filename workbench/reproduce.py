@@ -1,0 +1,283 @@
+"""``workbench reproduce``: the paper's case study, from the rod to the report, in one call.
+
+The steps follow the paper: the MIDR(3) model and its minimal realisation
+(Section III), the inner loop (Section IV), the three learning-filter designs
+(i) H-infinity, (ii) H-infinity with ``|L| <= 20`` and (iii) the proposed
+design (38), each solved with both backends (cvxpy and CasADi), and ten trials
+of designs (ii) and (iii) against the default plant with the disturbances of
+Section V (Figs. 7 and 8). The result is a folder with
+
+``report.html``
+    Figs. 3 to 8 and a table that sets each number the paper states beside
+    the value of this run (the PNG files are also in ``figures/``);
+``summary.json``
+    The same table, machine-readable;
+``runs/hinf-bounded``, ``runs/proposed``
+    The two run folders of the trials (see :mod:`workbench.runstore`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import defaults
+from .errors import OptionError
+
+__all__ = ["PAPER", "Row", "Reproduction", "reproduce"]
+
+#: The numbers the paper states: key -> (quantity, value, unit, where).
+PAPER: dict[str, tuple[str, object, str, str]] = {
+    "full_states": ("states of the MIDR(3) model (13)", 13, "1", "Sec. III"),
+    "minimal_states": ("states of the minimal realisation (14)", 10, "1", "Sec. III"),
+    "cancelled": ("cancelled stable pole-zero pairs", 3, "1", "Sec. III"),
+    "zeros": ("zeros of the minimal model", 9, "1", "Sec. III"),
+    "rhp_zero": ("right-half-plane zero", 0.1011, "1/s", "Sec. III"),
+    "relative_degree": ("relative degree of the discrete model", 1, "1", "Sec. III"),
+    "N": ("static feedforward gain N", 4.8575, "W/K", "Sec. V"),
+    "closed_loop_states": ("order of the inner closed loop (21)", 21, "1", "Sec. V"),
+    "pwy_at_cutoff": ("|P_wy| at the Q cutoff 0.02 Hz", 0.03, "1", "Sec. V (approx.)"),
+    "hinf_i": ("H-inf norm |Q(1-P L)|, design (i)", 0.093, "1", "Sec. V, Fig. 5"),
+    "hinf_ii": ("H-inf norm |Q(1-P L)|, design (ii)", 0.869, "1", "Sec. V, Fig. 6"),
+    "hinf_iii": ("H-inf norm |Q(1-P L)|, design (iii)", 0.931, "1", "Sec. V, Fig. 6"),
+    "max_L_ii": ("max |L|, design (ii)", 20.0, "1", "(39), g = 20"),
+    "max_L_iii": ("max |L|, design (iii)", 20.0, "1", "(38), g = 20"),
+    "trials_iii": ("trials until RMS < 0.1 K, design (iii)", 3, "1", "Sec. V (experiment)"),
+}
+
+#: Design names of the paper's three designs.
+DESIGNS = {"i": "hinf", "ii": "hinf-bounded", "iii": "proposed"}
+
+#: The backends every design is solved with.
+BACKENDS = ("cvxpy", "casadi")
+
+
+@dataclass(frozen=True)
+class Row:
+    """One line of the comparison table.
+
+    Attributes
+    ----------
+    key : str
+        Identifier (a key of :data:`PAPER`).
+    quantity : str
+        What it is.
+    paper : object
+        The paper's value.
+    run : object
+        This run's value (per backend where the designs differ by backend).
+    unit : str
+        Unit.
+    source : str
+        Where the paper states it.
+    """
+
+    key: str
+    quantity: str
+    paper: object
+    run: object
+    unit: str
+    source: str
+
+    def as_dict(self) -> dict[str, object]:
+        """The row as plain values."""
+        return {
+            "key": self.key,
+            "quantity": self.quantity,
+            "paper": self.paper,
+            "this_run": self.run,
+            "unit": self.unit,
+            "source": self.source,
+        }
+
+
+@dataclass
+class Reproduction:
+    """What :func:`reproduce` made.
+
+    Attributes
+    ----------
+    out : Path
+        The folder.
+    rows : list of Row
+        The comparison table.
+    seconds : dict of str to float
+        Wall time of each step, s.
+    files : dict of str to Path
+        Report, summary and figures.
+    """
+
+    out: Path
+    rows: list[Row] = field(default_factory=list)
+    seconds: dict[str, float] = field(default_factory=dict)
+    files: dict[str, Path] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, object]:
+        """The content of ``summary.json``."""
+        return {
+            "table": [r.as_dict() for r in self.rows],
+            "seconds": self.seconds,
+            "files": {k: str(v) for k, v in self.files.items()},
+        }
+
+
+def reproduce(
+    out: str | os.PathLike[str],
+    *,
+    plant: str = defaults.PLANT,
+    seed: int = defaults.SEED,
+    progress: Callable[[str], None] | None = None,
+) -> Reproduction:
+    """Reproduce the case study of the paper into the folder ``out``.
+
+    Parameters
+    ----------
+    out : path-like
+        Output folder (made; must not hold an earlier reproduction).
+    plant : str
+        Plant of the trials (see :func:`workbench.plants.make_plant`).
+    seed : int
+        Seed of the measurement noise.
+    progress : callable, optional
+        Called with a line of text at every step.
+
+    Returns
+    -------
+    Reproduction
+    """
+    from . import report
+    from .analysis import design_model
+    from .design import DesignProblem, DesignSettings, solve
+    from .disturbances import Disturbances, DisturbanceSettings
+    from .innerloop import InnerLoop
+    from .plants import make_plant
+    from .reference import default_reference
+    from .trials import TrialSettings, run_to_folder
+
+    say = progress or (lambda _msg: None)
+    out = Path(out)
+    if (out / "summary.json").exists() or (out / "runs").exists():
+        raise OptionError("out", "a folder without an earlier reproduction in it", str(out))
+    out.mkdir(parents=True, exist_ok=True)
+    figures = out / "figures"
+    figures.mkdir(exist_ok=True)
+    result = Reproduction(out)
+    clock = time.perf_counter()
+
+    def lap(step: str) -> None:
+        nonlocal clock
+        now = time.perf_counter()
+        result.seconds[step] = now - clock
+        clock = now
+
+    # -- Section III: model -------------------------------------------------------
+    say("model: MIDR(3), minimal realisation, ZOH discretisation")
+    model = design_model()
+    zeros = model.zeros
+    rhp = model.rhp_zeros
+    lap("model")
+    # -- Section IV: inner loop ------------------------------------------------------
+    say("inner loop: LQR, observer, feedforward")
+    loop = InnerLoop.design(model)
+    cutoff = defaults.QFILTER_CUTOFF_HZ
+    pwy_cut = float(np.abs(loop.Pwy(2 * np.pi * cutoff))[0])
+    lap("inner loop")
+    # -- designs (i), (ii), (iii), both backends --------------------------------------
+    designs: dict[str, dict[str, object]] = {}
+    problems = {}
+    for tag, method in DESIGNS.items():
+        problems[tag] = DesignProblem.from_loop(loop, DesignSettings(method=method))
+        for backend in BACKENDS:
+            say(f"design ({tag}) {method} with {backend}")
+            res = solve(problems[tag], backend)
+            if not res.success:
+                raise RuntimeError(f"design ({tag}) with {backend} failed: {res.status}")
+            designs.setdefault(tag, {})[backend] = res
+    lap("designs")
+    # -- Section V: trials of (ii) and (iii) ---------------------------------------------
+    reference = default_reference()
+    disturbances = DisturbanceSettings(seed=seed)
+    runs = {}
+    for tag in ("ii", "iii"):
+        method = DESIGNS[tag]
+        res = designs[tag]["cvxpy"]
+        say(f"trials: design ({tag}) {method}, {defaults.TRIALS} trials on plant {plant}")
+
+        def tick(trial, total, tag=tag):
+            say(f"  ({tag}) trial {trial.k}/{total}: RMS {trial.rms:.4f} K")
+
+        runs[tag] = run_to_folder(
+            out / "runs" / method,
+            make_plant(plant),
+            loop,
+            problems[tag].qfilter,
+            res.learning_filter,
+            reference,
+            disturbances,
+            TrialSettings(),
+            config={"command": "reproduce", "design": method, "backend": "cvxpy"},
+            designs={f"{method}/{b}": designs[tag][b].as_dict() for b in BACKENDS},
+            progress=tick,
+        )
+    lap("trials")
+
+    # -- the table ------------------------------------------------------------------------
+    def backends(tag: str, attr: str) -> dict[str, float]:
+        return {b: float(getattr(designs[tag][b], attr)) for b in BACKENDS}
+
+    values: dict[str, object] = {
+        "full_states": int(model.full.nstates),
+        "minimal_states": int(model.continuous.nstates),
+        "cancelled": len(model.minimal.cancelled),
+        "zeros": {"count": int(zeros.size), "values": [complex(z) for z in zeros]},
+        "rhp_zero": [float(z.real) for z in rhp],
+        "relative_degree": int(model.discrete_relative_degree),
+        "N": float(loop.N),
+        "closed_loop_states": int(loop.closed_loop.nstates),
+        "pwy_at_cutoff": pwy_cut,
+        "hinf_i": backends("i", "hinf"),
+        "hinf_ii": backends("ii", "hinf"),
+        "hinf_iii": backends("iii", "hinf"),
+        "max_L_ii": backends("ii", "max_abs_L"),
+        "max_L_iii": backends("iii", "max_abs_L"),
+        "trials_iii": runs["iii"].trials_to_threshold,
+    }
+    for key, (quantity, paper, unit, source) in PAPER.items():
+        result.rows.append(Row(key, quantity, paper, values[key], unit, source))
+    extra = {
+        "trials_ii": ("trials until RMS < 0.1 K, design (ii)", runs["ii"].trials_to_threshold),
+        "rms_iii_trial_10_over_1": (
+            "RMS(trial 10) / RMS(trial 1), design (iii)",
+            runs["iii"].metric("rms")[-1] / runs["iii"].metric("rms")[0],
+        ),
+    }
+    for key, (quantity, value) in extra.items():
+        result.rows.append(Row(key, quantity, None, value, "1", "not stated"))
+    # -- figures and report ------------------------------------------------------------------
+    say("report: figures 3 to 8, table")
+    dist = Disturbances(disturbances, defaults.TRIALS, reference.samples, reference.sample_time, 4)
+    result.files = report.write_report(
+        out,
+        loop=loop,
+        qfilter=problems["iii"].qfilter,
+        learning={tag: designs[tag]["cvxpy"].learning_filter for tag in DESIGNS},
+        reference=reference,
+        disturbance=dist.heat_flow_profile(),
+        rms={tag: runs[tag].metric("rms") for tag in ("ii", "iii")},
+        rms_measured={tag: runs[tag].metric("rms_measured") for tag in ("ii", "iii")},
+        rows=[r.as_dict() for r in result.rows],
+        plant=plant,
+    )
+    lap("report")
+    result.seconds["total"] = sum(result.seconds.values())
+    from .cli._common import to_jsonable
+
+    (out / "summary.json").write_text(json.dumps(to_jsonable(result.summary()), indent=2) + "\n")
+    result.files["summary"] = out / "summary.json"
+    return result
