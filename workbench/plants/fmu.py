@@ -26,6 +26,7 @@ from __future__ import annotations
 import ctypes
 import os
 import shutil
+import weakref
 from collections.abc import Mapping
 from typing import Any
 
@@ -58,6 +59,9 @@ def _raw(fmu: Any, name: str, *argtypes: Any) -> Any:
 
 class _Driver:
     """Runs one FMU instance: start, step with inputs held, outputs. One per FMI flavour."""
+
+    v3: bool
+    _get: Any
 
     def __init__(self, archive: FmuArchive, kind: str, unzip_dir: str, bound: BoundMap) -> None:
         md = archive.model_description
@@ -128,10 +132,37 @@ class _Driver:
         )
 
     def set_starts(self, values: list[tuple[int, float]]) -> None:
-        vrs = [vr for vr, _ in values]
-        vals = [v for _, v in values]
-        if vrs:
-            self._set_values(vrs, vals)
+        if values:
+            setter = self.fmu.setFloat64 if self.v3 else self.fmu.setReal
+            setter([vr for vr, _ in values], [v for _, v in values])
+
+    def initialize(self, starts: list[tuple[int, float]]) -> None:
+        """(Re)instantiate, set the start values and run the initialization mode."""
+        fmu = self.fmu
+        if self.instantiated:
+            fmu.reset()
+        else:
+            self.instantiate()
+        self.c = fmu.component
+        self.t = 0.0
+        if self.v3:
+            self.set_starts(starts)
+            fmu.enterInitializationMode(startTime=0.0)
+        else:
+            fmu.setupExperiment(startTime=0.0)
+            self.set_starts(starts)
+            fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+
+    def _io(self, fn: Any, ptr_vr: int, n: int, ptr_val: int, what: str) -> None:
+        st = fn(self.c, ptr_vr, n, ptr_val, n) if self.v3 else fn(self.c, ptr_vr, n, ptr_val)
+        if st > 1:
+            raise self.fail(what, st)
+
+    def outputs(self) -> np.ndarray:
+        """Read the mapped outputs into ``self.y`` (FMU units)."""
+        self._io(self._get, self._pout, self._ny, self._py, "get outputs")
+        return self.y
 
     def free(self) -> None:
         if self.instantiated:
@@ -143,37 +174,21 @@ class _Driver:
             self.instantiated = False
         self.fmu.freeLibrary()
 
-    # per flavour: _set_values, start, step
+    # per flavour: start, step
 
 
 class _Cs2(_Driver):
+    v3 = False
+
     def __init__(self, *args: Any) -> None:
         super().__init__(*args)
         self._set = _raw(self.fmu, "fmi2SetReal", _P, _P, ctypes.c_size_t, _P)
         self._get = _raw(self.fmu, "fmi2GetReal", _P, _P, ctypes.c_size_t, _P)
         self._do = _raw(self.fmu, "fmi2DoStep", _P, ctypes.c_double, ctypes.c_double, ctypes.c_int)
 
-    def _set_values(self, vrs: list[int], vals: list[float]) -> None:
-        self.fmu.setReal(vrs, vals)
-
     def start(self, starts: list[tuple[int, float]]) -> np.ndarray:
-        if self.instantiated:
-            self.fmu.reset()
-        else:
-            self.instantiate()
-        self.c = self.fmu.component
-        self.t = 0.0
-        self.fmu.setupExperiment(startTime=0.0)
-        self.set_starts(starts)
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
+        self.initialize(starts)
         return self.outputs()
-
-    def outputs(self) -> np.ndarray:
-        st = self._get(self.c, self._pout, self._ny, self._py)
-        if st > 1:
-            raise self.fail("fmi2GetReal", st)
-        return self.y
 
     def step(self, h: float) -> np.ndarray:
         c = self.c
@@ -191,6 +206,8 @@ class _Cs2(_Driver):
 
 
 class _Cs3(_Driver):
+    v3 = True
+
     def __init__(self, *args: Any) -> None:
         super().__init__(*args)
         size = ctypes.c_size_t
@@ -205,26 +222,9 @@ class _Cs3(_Driver):
         base = ctypes.addressof(self._flags)
         self._pflags = (base, base + 1, base + 2, ctypes.addressof(self._last))
 
-    def _set_values(self, vrs: list[int], vals: list[float]) -> None:
-        self.fmu.setFloat64(vrs, vals)
-
     def start(self, starts: list[tuple[int, float]]) -> np.ndarray:
-        if self.instantiated:
-            self.fmu.reset()
-        else:
-            self.instantiate()
-        self.c = self.fmu.component
-        self.t = 0.0
-        self.set_starts(starts)
-        self.fmu.enterInitializationMode(startTime=0.0)
-        self.fmu.exitInitializationMode()
+        self.initialize(starts)
         return self.outputs()
-
-    def outputs(self) -> np.ndarray:
-        st = self._get(self.c, self._pout, self._ny, self._py, self._ny)
-        if st > 1:
-            raise self.fail("fmi3GetFloat64", st)
-        return self.y
 
     def step(self, h: float) -> np.ndarray:
         c = self.c
@@ -248,8 +248,6 @@ class _Cs3(_Driver):
 
 class _Me(_Driver):
     """Model exchange: the FMU gives derivatives, DOP853 integrates over each sample."""
-
-    v3: bool
 
     def __init__(self, archive: FmuArchive, *args: Any, rtol: float, atol: float) -> None:
         super().__init__(archive, *args)
@@ -286,17 +284,6 @@ class _Me(_Driver):
         self._px = self.x.ctypes.data
         self._pdx = self.dx.ctypes.data
 
-    def _set_values(self, vrs: list[int], vals: list[float]) -> None:
-        if self.v3:
-            self.fmu.setFloat64(vrs, vals)
-        else:
-            self.fmu.setReal(vrs, vals)
-
-    def _io(self, fn: Any, ptr_vr: int, n: int, ptr_val: int, what: str) -> None:
-        st = fn(self.c, ptr_vr, n, ptr_val, n) if self.v3 else fn(self.c, ptr_vr, n, ptr_val)
-        if st > 1:
-            raise self.fail(what, st)
-
     def _event_iteration(self) -> None:
         update = self.fmu.updateDiscreteStates if self.v3 else self.fmu.newDiscreteStates
         while True:
@@ -309,31 +296,13 @@ class _Me(_Driver):
             raise FmuError(self.name, "has time events; they are not supported for model exchange")
 
     def start(self, starts: list[tuple[int, float]]) -> np.ndarray:
-        fmu = self.fmu
-        if self.instantiated:
-            fmu.reset()
-        else:
-            self.instantiate()
-        self.c = fmu.component
-        self.t = 0.0
-        if self.v3:
-            self.set_starts(starts)
-            fmu.enterInitializationMode(startTime=0.0)
-        else:
-            fmu.setupExperiment(startTime=0.0)
-            self.set_starts(starts)
-            fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
+        self.initialize(starts)
         self._event_iteration()
-        fmu.enterContinuousTimeMode()
+        self.fmu.enterContinuousTimeMode()
         st = self._getx(self.c, self._px, self.nx)
         if st > 1:
             raise self.fail("get continuous states", st)
         return self.outputs()
-
-    def outputs(self) -> np.ndarray:
-        self._io(self._get, self._pout, self._ny, self._py, "get outputs")
-        return self.y
 
     def _put(self, t: float, x: np.ndarray) -> None:
         self.x[:] = x
@@ -449,6 +418,8 @@ class FmuPlant:
             self._bound.parameters[name] = float(value)
         self._starts = starts
         self._unzip: str | None = extract(str(archive.path))
+        # the extracted files go even if stop() is never called
+        self._finalizer = weakref.finalize(self, shutil.rmtree, self._unzip, True)
         version = archive.fmi_version[0]
         cls = {("2", "cs"): _Cs2, ("3", "cs"): _Cs3, ("2", "me"): _Me2, ("3", "me"): _Me3}[
             (version, self._kind)

@@ -69,6 +69,29 @@ static int wb_all_finite(const double *v, int n) {
   return 1;
 }
 
+/* The value behind a value reference: 0 time, 1..NU inputs, NU+1..NU+NY outputs, then
+ * the parameters. *ok is 0 for an unknown reference, or a write that is not allowed
+ * (time, outputs, and parameters unless params_writable). */
+static double *wb_core_slot(wb_core *s, unsigned int vr, int writing, int params_writable,
+                            int *ok) {
+  *ok = 1;
+  if (vr == 0) {
+    if (writing) *ok = 0;
+    return &s->t;
+  }
+  if (vr <= WB_NU) return &s->u[vr - 1];
+  if (vr <= WB_NU + WB_NY) {
+    if (writing) *ok = 0;
+    return &s->y[vr - WB_NU - 1];
+  }
+  if (vr <= WB_NU + WB_NY + WB_NP) {
+    if (writing && !params_writable) *ok = 0;
+    return &s->p[vr - WB_NU - WB_NY - 1];
+  }
+  *ok = 0;
+  return 0;
+}
+
 /* Evaluate the outputs at the current state and inputs. Returns nonzero on failure. */
 static int wb_core_outputs(wb_core *s) {
   s->arg[0] = s->x;

@@ -120,30 +120,24 @@ fmi2Status fmi2Reset(fmi2Component c) {
   return fmi2OK;
 }
 
-static double *wb2_slot(wb2 *m, fmi2ValueReference vr, int writing, fmi2Status *status) {
-  *status = fmi2OK;
-  if (vr >= 1 && vr <= WB_NU) return &m->core.u[vr - 1];
-  if (vr > WB_NU && vr <= WB_NU + WB_NY) {
-    if (writing) *status = fmi2Error;
-    return &m->core.y[vr - WB_NU - 1];
+static double *wb2_slot(wb2 *m, fmi2ValueReference vr, int writing, int *ok) {
+  /* value reference 0 (time) is not in the FMI 2 description */
+  if (vr == 0) {
+    *ok = 0;
+    return NULL;
   }
-  if (vr > WB_NU + WB_NY && vr <= WB_NU + WB_NY + WB_NP) {
-    if (writing && m->mode != WB_INSTANTIATED && m->mode != WB_INIT) *status = fmi2Error;
-    return &m->core.p[vr - WB_NU - WB_NY - 1];
-  }
-  *status = fmi2Error;
-  return NULL;
+  return wb_core_slot(&m->core, vr, writing, m->mode == WB_INSTANTIATED || m->mode == WB_INIT, ok);
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
   wb2 *m = (wb2 *)c;
   size_t i;
-  fmi2Status st;
+  int ok;
   char msg[128];
   for (i = 0; i < nvr; ++i) {
-    double *slot = wb2_slot(m, vr[i], 1, &st);
-    if (st != fmi2OK) {
+    double *slot = wb2_slot(m, vr[i], 1, &ok);
+    if (!ok) {
       snprintf(msg, sizeof(msg), "fmi2SetReal: value reference %u cannot be set now",
                (unsigned)vr[i]);
       return wb2_fail(m, msg);
@@ -157,13 +151,13 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
                        fmi2Real value[]) {
   wb2 *m = (wb2 *)c;
   size_t i;
-  fmi2Status st;
+  int ok;
   char msg[128];
   if (m->mode == WB_INIT && wb_core_outputs(&m->core))
     return wb2_fail(m, "fmi2GetReal: the outputs are not finite");
   for (i = 0; i < nvr; ++i) {
-    double *slot = wb2_slot(m, vr[i], 0, &st);
-    if (st != fmi2OK) {
+    double *slot = wb2_slot(m, vr[i], 0, &ok);
+    if (!ok) {
       snprintf(msg, sizeof(msg), "fmi2GetReal: unknown value reference %u", (unsigned)vr[i]);
       return wb2_fail(m, msg);
     }

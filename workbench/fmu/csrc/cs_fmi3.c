@@ -131,22 +131,7 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 }
 
 static double *wb3_slot(wb3 *m, fmi3ValueReference vr, int writing, int *ok) {
-  *ok = 1;
-  if (vr == 0) {
-    if (writing) *ok = 0;
-    return &m->core.t;
-  }
-  if (vr >= 1 && vr <= WB_NU) return &m->core.u[vr - 1];
-  if (vr > WB_NU && vr <= WB_NU + WB_NY) {
-    if (writing) *ok = 0;
-    return &m->core.y[vr - WB_NU - 1];
-  }
-  if (vr > WB_NU + WB_NY && vr <= WB_NU + WB_NY + WB_NP) {
-    if (writing && m->mode != WB_INSTANTIATED && m->mode != WB_INIT) *ok = 0;
-    return &m->core.p[vr - WB_NU - WB_NY - 1];
-  }
-  *ok = 0;
-  return NULL;
+  return wb_core_slot(&m->core, vr, writing, m->mode == WB_INSTANTIATED || m->mode == WB_INIT, ok);
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
