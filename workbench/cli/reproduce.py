@@ -20,7 +20,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "ten trials of designs (ii) and (iii) -> DIR/report.html (Figs. 3 to 8 and a table "
         "of the paper's numbers beside this run's) and DIR/summary.json.",
     )
-    p.add_argument("--out", default="reproduce", help="output folder DIR (default ./reproduce)")
+    p.add_argument(
+        "--out",
+        default=None,
+        help=f"output folder DIR (default: a new folder in ./{defaults.RUNS_DIR})",
+    )
     p.add_argument(
         "--plant",
         default=defaults.PLANT,
@@ -42,6 +46,10 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"[{time.perf_counter() - start:5.1f} s] {msg}\n")
         sys.stderr.flush()
 
+    if args.out is None:
+        from ..runstore import new_run_dir
+
+        args.out = new_run_dir(defaults.RUNS_DIR, "reproduce")
     result = reproduce(args.out, plant=args.plant, seed=args.seed, progress=progress)
     if args.json:
         print_json(result.summary())
