@@ -52,6 +52,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=defaults.PLANT,
         help="design | midr:M | pde | fmu:PATH (default pde: not the design model)",
     )
+    p.add_argument(
+        "--map", default=None, metavar="MAP", help="map file (TOML) of an fmu:PATH plant"
+    )
     p.add_argument("--seed", type=int, default=defaults.SEED, help="seed of the noise (default 1)")
     p.add_argument(
         "--noise", type=float, default=defaults.NOISE_STD, help="measurement noise std, K (0.1)"
@@ -136,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else None
     if out is not None and (out / "trials.h5").exists():
         raise OptionError("out", "a folder without an earlier run in it", str(out))
-    plant = make_plant(args.plant, sample_time=ts)
+    plant = make_plant(args.plant, sample_time=ts, map_path=args.map)
     say = sys.stderr.write
     say("workbench simulate: design model and inner loop ... ")
     loop = InnerLoop.design(design_model())

@@ -54,6 +54,7 @@ def make_plant(
     order: int = defaults.ORDER,
     input_segment: int = defaults.INPUT_SEGMENT,
     output_segment: int = defaults.OUTPUT_SEGMENT,
+    map_path: str | None = None,
 ) -> Plant:
     """Build the plant named ``spec``.
 
@@ -67,6 +68,8 @@ def make_plant(
         T_s, s.
     order, input_segment, output_segment : int
         For ``design``: MIDR order and the channel the design model is reduced for.
+    map_path : str, optional
+        For ``fmu:PATH``: the map file of the FMU (:mod:`workbench.fmu.mapping`).
 
     Returns
     -------
@@ -86,9 +89,11 @@ def make_plant(
         from .fmu import FmuPlant  # fmpy is imported only when an FMU is asked for
 
         try:
-            return FmuPlant(arg, sample_time=sample_time)
+            return FmuPlant(arg, map_path, sample_time=sample_time)
         except FmuError as exc:
             raise OptionError("plant", f"fmu:PATH with a usable FMU ({exc})", spec) from None
+    if map_path is not None:
+        raise OptionError("map", "given only with --plant fmu:PATH", map_path)
     rod = Rod.paper() if rod is None else rod
     if kind == "design" and not sep:
         return _design_plant(rod, sample_time, order, input_segment, output_segment)
