@@ -1,0 +1,109 @@
+"""``workbench design``: the JSON contract, exports and one-line refusals with exit code 2."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from workbench.cli import main
+from workbench.design.export import load_json, load_mat
+
+KEYS = [
+    "method",
+    "backend",
+    "solver",
+    "status",
+    "l",
+    "hinf",
+    "max_abs_L",
+    "convergence_at_omega_r",
+    "objective",
+    "iterations",
+    "solve_seconds",
+    "dual_bound",
+]
+
+
+def test_json_keys_exactly_and_paper_value(capsys):
+    assert main(["design", "--method", "hinf-bounded", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert list(doc) == KEYS
+    assert doc["method"] == "hinf-bounded" and doc["backend"] == "cvxpy"
+    assert doc["solver"] == "CLARABEL" and doc["status"] == "optimal"
+    assert doc["hinf"] == pytest.approx(0.869, abs=5e-4) and doc["max_abs_L"] <= 20 + 1e-6
+    assert len(doc["l"]) == 10 and doc["dual_bound"] <= doc["objective"]
+
+
+def test_casadi_json_on_a_real_stdout_is_clean():
+    # a subprocess has a real stdout, where solver banners would land
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "workbench.cli",
+            "design",
+            "--backend",
+            "casadi",
+            "--solver",
+            "sqpmethod",
+            "--method",
+            "hinf",
+            "--grid",
+            "200",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    doc = json.loads(out.stdout)
+    assert doc["backend"] == "casadi" and doc["solver"] == "sqpmethod"
+
+
+def test_human_output_and_exports(tmp_path, capsys):
+    js, mat = tmp_path / "lq.json", tmp_path / "lq.mat"
+    assert main(["design", "--taps", "6", "--grid", "300", "--export", str(js)]) == 0
+    assert main(["design", "--taps", "6", "--grid", "300", "--export", str(mat)]) == 0
+    out = capsys.readouterr().out
+    assert "H-infinity" in out and "certificate" in out
+    (L1, Q1), (L2, Q2) = load_json(js), load_mat(mat)
+    assert L1.taps == 6 and L1 == L2 and Q1 == Q2
+
+
+def test_infeasible_is_reported_not_raised(capsys):
+    code = main(["design", "--method", "hinf-bounded", "--gamma-max", "0.5", "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert code == 1 and doc["status"] == "infeasible" and doc["l"] is None
+
+
+@pytest.mark.parametrize(
+    ("argv", "flag"),
+    [
+        (["--g", "0"], "--g"),
+        (["--g", "-3"], "--g"),
+        (["--omega-r", "3.5"], "--omega-r"),
+        (["--omega-r", "-1"], "--omega-r"),
+        (["--taps", "0"], "--taps"),
+        (["--grid", "1"], "--grid"),
+        (["--cutoff-hz", "0.5"], "--cutoff-hz"),
+        (["--solver", "MOSEKX"], "--solver"),
+        (["--backend", "casadi", "--solver", "CLARABEL"], "--solver"),
+        (["--export", "x.txt"], "--export"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(capsys, argv, flag):
+    assert main(["design", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and flag in err and "Traceback" not in err
+
+
+def test_not_installed_solver_names_the_installed(capsys):
+    assert main(["design", "--solver", "GUROBI"]) == 2
+    assert "CLARABEL" in capsys.readouterr().err
+
+
+def test_bad_method_is_an_argparse_error():
+    with pytest.raises(SystemExit) as exc:
+        main(["design", "--method", "h2"])
+    assert exc.value.code == 2

@@ -1,0 +1,119 @@
+"""``workbench design``: design the learning filter L by (38) for the paper's inner loop."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .. import defaults
+from ..errors import OptionError
+from ._common import add_json_flag, print_json
+
+__all__ = ["register", "run"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from ..design import BACKENDS, METHODS
+
+    p = sub.add_parser(
+        "design",
+        help="design the learning filter L (H-infinity, bounded, proposed)",
+        description="Solve the ILC design problem (38) on a frequency grid with a cvxpy SOCP "
+        "or a CasADi NLP and print the learning filter and its measures. Exit code 1 "
+        "when the solver finds no solution (its status is printed).",
+    )
+    p.add_argument("--method", choices=METHODS, default="proposed", help="design (i), (ii), (iii)")
+    p.add_argument("--backend", choices=BACKENDS, default=defaults.DESIGN_BACKEND)
+    p.add_argument(
+        "--solver",
+        default=None,
+        help=f"solver of the backend (default {defaults.DESIGN_CVXPY_SOLVER} for cvxpy, "
+        f"{defaults.DESIGN_CASADI_SOLVER} for casadi)",
+    )
+    p.add_argument("--g", type=float, default=defaults.DESIGN_G, help="bound on |L| (default 20)")
+    p.add_argument(
+        "--omega-r",
+        type=float,
+        default=defaults.DESIGN_OMEGA_R,
+        help="frequency of the convergence term, rad/sample in [0, pi] (default 0)",
+    )
+    p.add_argument(
+        "--taps", type=int, default=defaults.LEARNING_TAPS, help="taps s of L (default 10)"
+    )
+    p.add_argument(
+        "--grid",
+        type=int,
+        default=defaults.DESIGN_GRID,
+        help="grid frequencies in [0, pi] (default 1000)",
+    )
+    p.add_argument(
+        "--q-order",
+        type=int,
+        default=defaults.QFILTER_ORDER,
+        help="order n of the one-way Butterworth Q-filter (default 2)",
+    )
+    p.add_argument(
+        "--cutoff-hz",
+        type=float,
+        default=defaults.QFILTER_CUTOFF_HZ,
+        help="Q-filter cutoff in Hz, below Nyquist (default 0.02)",
+    )
+    p.add_argument(
+        "--gamma-max",
+        type=float,
+        default=1.0,
+        help="upper bound on gamma for 'gamma < 1' of (38), in (0, 1] (default 1)",
+    )
+    p.add_argument(
+        "--export",
+        metavar="FILE",
+        default=None,
+        help="write L and Q for a real-time target to FILE (.json or .mat)",
+    )
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..design import DesignProblem, DesignSettings, solve
+    from ..design.export import save_json, save_mat
+
+    if args.export is not None and Path(args.export).suffix.lower() not in (".json", ".mat"):
+        raise OptionError("export", "a file name ending in .json or .mat", args.export)
+    settings = DesignSettings(
+        method=args.method,
+        g=args.g,
+        omega_r=args.omega_r,
+        taps=args.taps,
+        grid=args.grid,
+        q_order=args.q_order,
+        cutoff_hz=args.cutoff_hz,
+        gamma_max=args.gamma_max,
+    )
+    problem = DesignProblem.paper(settings)
+    result = solve(problem, backend=args.backend, solver=args.solver)
+    if args.export is not None and result.success:
+        path = Path(args.export)
+        if path.suffix.lower() == ".json":
+            save_json(path, result.learning_filter, problem.qfilter, result.as_dict())
+        else:
+            save_mat(path, result.learning_filter, problem.qfilter)
+    if args.json:
+        print_json(result.as_dict())
+        return 0 if result.success else 1
+    print(f"design {result.method} with {result.backend}/{result.solver}: {result.status}")
+    if not result.success:
+        what = "infeasible" if result.infeasible else "no solution"
+        print(f"{what}: the solver reports {result.status!r}")
+        return 1
+    print(f"  H-infinity max |Q(1 - P_wy L)| on the grid = {result.hinf:.6f}")
+    print(f"  max |L| = {result.max_abs_L:.4f}")
+    print(f"  |Q(1 - P_wy L)| at omega_r = {result.omega_r:g}: {result.convergence_at_omega_r:.3e}")
+    bound = "n/a" if result.dual_bound is None else f"{result.dual_bound:.8f}"
+    print(f"  objective = {result.objective:.8f}, certificate (lower bound) = {bound}")
+    print(f"  largest constraint violation on the grid = {result.violation:.2e}")
+    print(f"  {result.iterations} iterations, {result.solve_seconds:.3f} s")
+    print("  l = " + " ".join(f"{v:.6g}" for v in result.l))
+    if args.export is not None:
+        print(f"  L and Q written to {args.export}")
+    return 0
