@@ -119,9 +119,10 @@ def main(argv: list[str] | None = None) -> int:
             "ratio_to_internal": cost / cost_ref,
         }
         print(f"{label:<10} {diff.max():>13.2e} {cost * 1e6:>9.2f} {cost / cost_ref:>9.1f}")
-        ax.semilogy(np.arange(len(diff)), np.maximum(diff, 1e-17), label=label, lw=0.8)
+        style = {"CS FMI 3": "-", "CS FMI 2": "--", "ME FMI 3": ":"}[label]
+        ax.semilogy(np.arange(len(diff)), np.maximum(diff, 1e-17), style, label=label, lw=1.0)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("max |FMU - midr:3| (K)")
+    ax.set_ylabel("max |FMU - midr:3| (K, floor 1e-17)")
     ax.set_title("Open loop: difference from the internal model")
     ax.legend()
     fig.tight_layout()

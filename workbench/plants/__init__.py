@@ -12,7 +12,8 @@
 ``pde``
     The fine finite-volume reference of the PDE (:mod:`.pde`), which does not use MIDR.
 ``fmu:PATH``
-    A co-simulation FMU (:class:`workbench.plants.fmu.FmuPlant`).
+    An FMU, co-simulation or model exchange (:class:`workbench.plants.fmu.FmuPlant`);
+    a vendor's FMU with its map file (``map_path``).
 
 The default plant of the trials (:data:`workbench.defaults.PLANT`) is ``pde``:
 it is independent of the method the controller was designed with, so that the
