@@ -58,7 +58,22 @@ def test_conversions_against_fmpy_and_the_internal_model(vendor_fmu, vendor_map)
     assert np.max(np.abs(y - y_ref)) < 1e-9
 
 
-def test_vendor_fmu_without_map_is_refused(vendor_fmu):
+def test_exported_vendor_fmu_is_understood_without_a_map(vendor_fmu):
+    """The exporter records the interface in the FMU, so its own FMUs need no map."""
+    report = validate_fmu(vendor_fmu)
+    assert report.problems == [] and report.max_abs_error < 1e-6
+    assert report.parameters["conductivity"] == 55.0  # as exported: no map, no override
+
+
+def test_foreign_fmu_without_map_is_refused(vendor_fmu, tmp_path):
+    """Without the workbench's record (a true vendor FMU) the names must come from a map."""
+    import zipfile
+
+    foreign = tmp_path / "foreign.fmu"
+    with zipfile.ZipFile(vendor_fmu) as zin, zipfile.ZipFile(foreign, "w") as zout:
+        for name in zin.namelist():
+            if name != "resources/workbench.json":
+                zout.writestr(name, zin.read(name))
     with pytest.raises(FmuError, match="has no input 'Qdot_1'.*--map") as err:
-        FmuPlant(vendor_fmu)
-    assert err.value.fmu == "vendor.fmu"
+        FmuPlant(foreign)
+    assert err.value.fmu == "foreign.fmu"

@@ -17,7 +17,8 @@ theta_mid_S``, parameters any of :data:`workbench.rod.PARAMETERS`; ``start`` is
 in the variable's unit. The workbench's temperatures are relative to the initial
 ambient temperature, which is the start value of the ``theta_a`` variable (from
 the map, else from the FMU). Without a map, an FMU exported by the workbench is
-read as it is: its variables carry the workbench's names and SI units.
+read as it is: through the interface it records (``resources/workbench.json``), or
+with the workbench's names and SI units.
 
 :meth:`FmuMap.bind` checks the map against an FMU (each variable exists, has the
 right causality, and the unit the map says) and returns the arrays that convert
@@ -269,16 +270,26 @@ class FmuMap:
         return cls(inputs, outputs, params, source)
 
     @classmethod
-    def for_fmu(cls, md: ModelDescription, fmu: str) -> FmuMap:
-        """The default map for an FMU: as many segments as it has ``Qdot_<i>`` inputs.
+    def for_fmu(
+        cls, md: ModelDescription, fmu: str, metadata: Mapping[str, object] | None = None
+    ) -> FmuMap:
+        """The map of an FMU that comes without one.
 
-        Parameters the FMU does not have are left out of the map.
+        An FMU exported by the workbench records its interface (names, units,
+        full scale, ambient start) in ``metadata``; its map follows from it, in
+        whatever names and units it was exported. Any other FMU is read with the
+        workbench's names and SI units, with as many segments as it has
+        ``Qdot_<i>`` inputs; parameters it does not have are left out.
 
         Raises
         ------
         FmuError
-            If the FMU has no ``Qdot_1`` input (so it needs a map).
+            If the FMU has no interface record and no ``Qdot_1`` input (so it needs a map).
         """
+        itf = (metadata or {}).get("interface")
+        segments = (metadata or {}).get("segments")
+        if isinstance(itf, Mapping) and isinstance(segments, int):
+            return cls._from_interface(itf, segments, f"interface recorded in {fmu}")
         inputs = {v.name for v in md.modelVariables if v.causality == "input"}
         S = 0
         while f"Qdot_{S + 1}" in inputs:
@@ -293,6 +304,36 @@ class FmuMap:
         have = {v.name for v in md.modelVariables if v.causality == "parameter"}
         params = tuple(m for m in default.parameters if m.variable in have)
         return cls(default.inputs, default.outputs, params, default.source)
+
+    @classmethod
+    def _from_interface(cls, itf: Mapping[str, object], segments: int, source: str) -> FmuMap:
+        """The map of the interface the exporter recorded (``resources/workbench.json``)."""
+        try:
+            temp = str(itf["temperature_unit"])
+            heat = [
+                MappedVariable(
+                    f"Qdot_{i}",
+                    str(itf["heat_flow"]).format(i=i),
+                    str(itf["heat_flow_unit"]),
+                    itf.get("full_scale"),  # type: ignore[arg-type]
+                    source=source,
+                )
+                for i in range(1, segments + 1)
+            ]
+            amb = MappedVariable("theta_a", str(itf["ambient"]), temp, source=source)
+            outputs = tuple(
+                MappedVariable(
+                    f"theta_mid_{i}", str(itf["midpoint"]).format(i=i), temp, source=source
+                )
+                for i in range(1, segments + 1)
+            )
+            params = tuple(
+                MappedVariable(str(wb), str(name), str(unit), source=source)
+                for wb, name, unit in itf["parameters"]  # type: ignore[attr-defined]
+            )
+        except (KeyError, TypeError, ValueError):
+            raise FmuError(source, "the recorded interface is incomplete; give a map") from None
+        return cls((*heat, amb), outputs, params, source)
 
     def bind(self, md: ModelDescription, fmu: str) -> BoundMap:
         """Check the map against an FMU's description and build the conversion arrays.

@@ -402,7 +402,9 @@ class FmuPlant:
         md = archive.model_description
         if fmu_map is None:
             fmu_map = (
-                load_map(map_path) if map_path is not None else FmuMap.for_fmu(md, archive.name)
+                load_map(map_path)
+                if map_path is not None
+                else FmuMap.for_fmu(md, archive.name, archive.metadata)
             )
         self._map = fmu_map
         self._bound = fmu_map.bind(md, archive.name)
