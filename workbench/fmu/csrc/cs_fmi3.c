@@ -4,7 +4,7 @@
  * NU+NY+1..NU+NY+NP. Parameters are fixed: they may be set before initialization
  * only. No event mode, no intermediate update; the functions of other interface
  * types and of features the model description does not announce return fmi3Error
- * (their stubs below were written from the signatures in fmi3FunctionTypes.h).
+ * (their stubs below follow the signatures of fmi3FunctionTypes.h).
  */
 #include <stdio.h>
 
@@ -202,6 +202,41 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
 }
 
 /* ---- not provided ---------------------------------------------------------------- */
+/* Get and set of the types this FMU has no variables of. */
+#define WB3_NO_GET(T)                                                                        \
+  fmi3Status fmi3Get##T(fmi3Instance instance, const fmi3ValueReference valueReferences[],   \
+                        size_t nValueReferences, fmi3##T values[], size_t nValues) {         \
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;              \
+    return wb3_unsupported(instance, "fmi3Get" #T);                                          \
+  }
+#define WB3_NO_SET(T)                                                                        \
+  fmi3Status fmi3Set##T(fmi3Instance instance, const fmi3ValueReference valueReferences[],   \
+                        size_t nValueReferences, const fmi3##T values[], size_t nValues) {   \
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;              \
+    return wb3_unsupported(instance, "fmi3Set" #T);                                          \
+  }
+WB3_NO_GET(Float32)
+WB3_NO_SET(Float32)
+WB3_NO_GET(Int8)
+WB3_NO_SET(Int8)
+WB3_NO_GET(UInt8)
+WB3_NO_SET(UInt8)
+WB3_NO_GET(Int16)
+WB3_NO_SET(Int16)
+WB3_NO_GET(UInt16)
+WB3_NO_SET(UInt16)
+WB3_NO_GET(Int32)
+WB3_NO_SET(Int32)
+WB3_NO_GET(UInt32)
+WB3_NO_SET(UInt32)
+WB3_NO_GET(Int64)
+WB3_NO_SET(Int64)
+WB3_NO_GET(UInt64)
+WB3_NO_SET(UInt64)
+WB3_NO_GET(Boolean)
+WB3_NO_SET(Boolean)
+WB3_NO_GET(String)
+WB3_NO_SET(String)
 fmi3Instance fmi3InstantiateModelExchange(
     fmi3String instanceName,
     fmi3String instantiationToken,
@@ -231,105 +266,6 @@ fmi3Status fmi3EnterEventMode(
     fmi3Instance instance) {
   return wb3_unsupported(instance, "fmi3EnterEventMode");
 }
-fmi3Status fmi3GetFloat32(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    fmi3Float32 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3GetFloat32");
-}
-fmi3Status fmi3GetInt8(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    fmi3Int8 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3GetInt8");
-}
-fmi3Status fmi3GetUInt8(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    fmi3UInt8 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3GetUInt8");
-}
-fmi3Status fmi3GetInt16(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    fmi3Int16 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3GetInt16");
-}
-fmi3Status fmi3GetUInt16(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    fmi3UInt16 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3GetUInt16");
-}
-fmi3Status fmi3GetInt32(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    fmi3Int32 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3GetInt32");
-}
-fmi3Status fmi3GetUInt32(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    fmi3UInt32 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3GetUInt32");
-}
-fmi3Status fmi3GetInt64(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    fmi3Int64 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3GetInt64");
-}
-fmi3Status fmi3GetUInt64(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    fmi3UInt64 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3GetUInt64");
-}
-fmi3Status fmi3GetBoolean(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    fmi3Boolean values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3GetBoolean");
-}
-fmi3Status fmi3GetString(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    fmi3String values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3GetString");
-}
 fmi3Status fmi3GetBinary(
     fmi3Instance instance,
     const fmi3ValueReference valueReferences[],
@@ -347,105 +283,6 @@ fmi3Status fmi3GetClock(
     fmi3Clock values[]) {
   (void)valueReferences; (void)nValueReferences; (void)values;
   return wb3_unsupported(instance, "fmi3GetClock");
-}
-fmi3Status fmi3SetFloat32(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    const fmi3Float32 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3SetFloat32");
-}
-fmi3Status fmi3SetInt8(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    const fmi3Int8 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3SetInt8");
-}
-fmi3Status fmi3SetUInt8(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    const fmi3UInt8 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3SetUInt8");
-}
-fmi3Status fmi3SetInt16(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    const fmi3Int16 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3SetInt16");
-}
-fmi3Status fmi3SetUInt16(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    const fmi3UInt16 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3SetUInt16");
-}
-fmi3Status fmi3SetInt32(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    const fmi3Int32 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3SetInt32");
-}
-fmi3Status fmi3SetUInt32(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    const fmi3UInt32 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3SetUInt32");
-}
-fmi3Status fmi3SetInt64(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    const fmi3Int64 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3SetInt64");
-}
-fmi3Status fmi3SetUInt64(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    const fmi3UInt64 values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3SetUInt64");
-}
-fmi3Status fmi3SetBoolean(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    const fmi3Boolean values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3SetBoolean");
-}
-fmi3Status fmi3SetString(
-    fmi3Instance instance,
-    const fmi3ValueReference valueReferences[],
-    size_t nValueReferences,
-    const fmi3String values[],
-    size_t nValues) {
-  (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-  return wb3_unsupported(instance, "fmi3SetString");
 }
 fmi3Status fmi3SetBinary(
     fmi3Instance instance,
