@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 
@@ -87,3 +89,40 @@ def test_misuse_is_refused(cs3_fmu):
     plant.stop()  # idempotent
     with pytest.raises(RuntimeError, match="stopped"):
         plant.reset()
+
+
+def test_variable_communication_step_sizes(cs3_fmu):
+    """The CS FMU re-discretises when the step size changes (fmpy's own slave, no FmuPlant)."""
+    import fmpy
+    from fmpy.fmi3 import FMU3Slave
+
+    from workbench.midr import MIDR
+    from workbench.plants import zoh
+
+    md = fmpy.read_model_description(str(cs3_fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzip = fmpy.extract(str(cs3_fmu))
+    fmu = FMU3Slave(
+        guid=md.guid,
+        unzipDirectory=unzip,
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="steps",
+    )
+    fmu.instantiate()
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    a, b, c = MIDR(3).build(4).matrices(Rod.paper())
+    x, t = np.zeros(a.shape[0]), 0.0
+    u = np.array([5.0, 0.0, 2.0, 0.0, 1.0])
+    fmu.setFloat64([vr[f"Qdot_{i}"] for i in range(1, 5)] + [vr["theta_a"]], list(u))
+    for h in (1.0, 2.0, 0.5, 0.5, 3.0, 1.0):
+        fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        t += h
+        ad, bd = zoh(a, b, h)
+        x = ad @ x + bd @ u
+        y = fmu.getFloat64([vr[f"theta_mid_{i}"] for i in range(1, 5)])
+        assert np.max(np.abs(np.array(y) - c @ x)) < 1e-12
+    fmu.terminate()
+    fmu.freeInstance()
+    fmu.freeLibrary()
+    shutil.rmtree(unzip, ignore_errors=True)
