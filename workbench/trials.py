@@ -266,6 +266,10 @@ def _loop_step(plant: Plant, loop: InnerLoop, ch: _Channels, limits: tuple[float
     return run
 
 
+#: Natural log of the size below which a power of a mode counts as zero (1e-200).
+_LOG_FLOOR = float(np.log(1e-200))
+
+
 def markov(a: np.ndarray, b: np.ndarray, c: np.ndarray, p: int) -> np.ndarray:
     """Markov parameters ``h(0) = 0``, ``h(k) = c a^(k-1) b`` of a strictly proper model.
 
@@ -292,15 +296,29 @@ def markov(a: np.ndarray, b: np.ndarray, c: np.ndarray, p: int) -> np.ndarray:
     h = np.zeros((p, c.shape[0], b.shape[1]))
     if p < 2:
         return h
-    if a.ndim == 1:  # diagonal: powers of each mode, then one matrix product per output
-        block = int(np.ceil(np.sqrt(p - 1)))
-        low = np.cumprod(np.vstack([np.ones(a.size), np.tile(a, (block - 1, 1))]), axis=0)
-        high = np.cumprod(
-            np.vstack([np.ones(a.size), np.tile(low[-1] * a, (block - 1, 1))]), axis=0
-        )
-        powers = (high[:, None, :] * low[None, :, :]).reshape(-1, a.size)[: p - 1]
-        for r in range(c.shape[0]):
-            h[1:, r, :] = powers @ (c[r][:, None] * b)
+    if a.ndim == 1:  # diagonal: a sum of geometric sequences, one per mode
+        # Mode i matters only while |a_i|^k > 1e-200, far below the resolution of a
+        # double in any sum: fast modes need few powers, and no subnormal number (whose
+        # arithmetic is slow) is ever formed. Modes are taken in groups of like length.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            log_abs = np.log(np.abs(a))
+            need = np.where(log_abs < 0, np.ceil(_LOG_FLOOR / log_abs), p - 1)
+        need = np.clip(np.nan_to_num(need, nan=1.0), 1, p - 1).astype(int)
+        weights = c[:, :, None] * b[None, :, :]  # (nc, n, nb)
+        order = np.argsort(-need, kind="stable")
+        for start in range(0, a.size, 16):
+            idx = order[start : start + 16]
+            length = int(need[idx].max())
+            k = np.arange(length, dtype=float)
+            with np.errstate(invalid="ignore"):
+                log_pow = np.multiply.outer(k, log_abs[idx])
+            log_pow[~(log_pow > _LOG_FLOOR)] = -np.inf
+            powers = np.exp(log_pow)
+            powers[0] = 1.0
+            negative = a[idx] < 0
+            if np.any(negative):
+                powers[:, negative] *= np.where(k % 2 == 1, -1.0, 1.0)[:, None]
+            h[1 : length + 1] += np.einsum("ki,rij->krj", powers, weights[:, idx, :])
         return h
     blocks = b[None, :, :]  # a^j b for j = 0 .. len - 1
     power = a

@@ -9,7 +9,7 @@ import pytest
 from workbench.disturbances import Disturbances, DisturbanceSettings
 from workbench.errors import OptionError
 from workbench.plants import LinearPlant, make_plant
-from workbench.trials import SIGNALS, TrialSettings, run_trials, simulate_trial
+from workbench.trials import SIGNALS, TrialSettings, markov, run_trials, simulate_trial
 
 
 class ProtocolOnly:
@@ -158,3 +158,21 @@ def test_plant_without_the_needed_channels_is_refused(loop, qfilter, learning, r
 def test_trial_settings_are_validated(changes, match):
     with pytest.raises(OptionError, match=match):
         TrialSettings(**changes)
+
+
+@pytest.mark.parametrize("diagonal", [True, False])
+def test_markov_parameters_equal_the_state_recursion(diagonal):
+    rng = np.random.default_rng(5)
+    diag = np.r_[0.999, 0.9, -0.5, 1e-30, 0.0, rng.uniform(0, 0.2, 20)]
+    a = diag if diagonal else np.diag(diag) + 1e-3 * rng.normal(size=(25, 25))
+    b = rng.normal(size=(25, 3))
+    c = rng.normal(size=(2, 25))
+    p = 300
+    h = markov(a, b, c, p)
+    dense = np.diag(a) if diagonal else a
+    x = b.copy()
+    expected = np.zeros((p, 2, 3))
+    for k in range(1, p):
+        expected[k] = c @ x
+        x = dense @ x
+    assert np.allclose(h, expected, rtol=0, atol=1e-13 * np.abs(expected).max())
