@@ -33,7 +33,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.linalg
 
 from . import defaults
 from .disturbances import Disturbances, DisturbanceSettings, TrialDisturbance
@@ -329,6 +328,29 @@ def markov(a: np.ndarray, b: np.ndarray, c: np.ndarray, p: int) -> np.ndarray:
     return h
 
 
+def _series_inverse(f: np.ndarray, p: int) -> np.ndarray:
+    """The first ``p`` coefficients of ``1 / f(z)`` for a power series with ``f(0) != 0``.
+
+    Newton's iteration ``g <- g (2 - f g)`` doubles the number of correct
+    coefficients at each step; the products are FFT convolutions.
+    """
+    g = np.array([1.0 / f[0]])
+    m = 1
+    while m < p:
+        m = min(2 * m, p)
+        fg = _product(f[:m], g, m)
+        fg = -fg
+        fg[0] += 2.0
+        g = _product(g, fg, m)
+    return g
+
+
+def _product(x: np.ndarray, y: np.ndarray, m: int) -> np.ndarray:
+    """The first ``m`` coefficients of the product of two power series."""
+    n = 1 << int(np.ceil(np.log2(max(x.size + y.size - 1, 1))))
+    return np.fft.irfft(np.fft.rfft(x, n) * np.fft.rfft(y, n), n)[:m]
+
+
 class _LiftedLoop:
     """The whole trial of a linear plant in closed loop, by superposition.
 
@@ -337,7 +359,7 @@ class _LiftedLoop:
     excess ``s = u - u_demand`` (zero unless a limit is hit), and outputs y and
     ``u_demand``. Its impulse responses over P samples are computed once, from
     the Markov parameters of the plant and of the controller and the inverse
-    series of the loop's return difference (a triangular Toeplitz solve); a
+    series of the loop's return difference (Newton iteration on power series); a
     trial is then their convolution with the inputs (FFT), followed by one pass
     over the samples at which the demand leaves the limits: each such sample
     fixes its excess ``s(q)`` and adds ``h_s(. - q) s(q)`` to the later
@@ -374,8 +396,7 @@ class _LiftedLoop:
         fg = np.fft.rfft(g, nf, axis=0)
         fky = np.fft.rfft(k_y, nf)
         loop_gain = np.fft.irfft(fky * fg[:, ch.u], nf)[:p] + k_u
-        col = np.r_[1.0, -loop_gain[1:]]
-        t = scipy.linalg.solve_toeplitz((col, np.r_[1.0, np.zeros(p - 1)]), np.eye(p, 1)[:, 0])
+        t = _series_inverse(np.r_[1.0, -loop_gain[1:]], p)
         ft = np.fft.rfft(t, nf)
         # impulse responses of u and y to the channels [w, exogenous inputs, noise, s]
         fu = np.column_stack([loop.N * ft, (ft * fky)[:, None] * fg, ft * fky, ft])
