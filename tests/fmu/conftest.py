@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -12,8 +13,11 @@ DATA = Path(__file__).resolve().parent / "data"
 
 
 @pytest.fixture(scope="session")
-def fmu_dir(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("fmus")
+def fmu_dir():
+    """A folder of its own: pytest's numbered temporary folders are pruned when other
+    sessions start, which other engineers' test runs on this machine do."""
+    with tempfile.TemporaryDirectory(prefix="wb_test_fmus_") as tmp:
+        yield Path(tmp)
 
 
 def _lazy(name: str, make):
