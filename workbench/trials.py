@@ -351,6 +351,52 @@ def _product(x: np.ndarray, y: np.ndarray, m: int) -> np.ndarray:
     return np.fft.irfft(np.fft.rfft(x, n) * np.fft.rfft(y, n), n)[:m]
 
 
+def _saturate(demand: np.ndarray, h_s: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Resolve the limits in place: the excess ``s = u - demand`` of every sample.
+
+    ``demand`` holds the demand without limits on entry and the demand with the
+    limited history on return; ``h_s`` is the response of the demand to a unit
+    excess (``h_s(0) = 0``). Blocks of :data:`_BLOCK` samples from the first one
+    outside the limits are resolved one sample after another on Python floats;
+    their effect on the later samples is one convolution per block.
+    """
+    p = demand.size
+    excess = np.zeros(p)
+    head = h_s[:_BLOCK].tolist()
+    q = 0
+    while q < p:
+        out = np.flatnonzero((demand[q:] < lo) | (demand[q:] > hi))
+        if out.size == 0:
+            break
+        b0 = q + int(out[0])
+        b1 = min(b0 + _BLOCK, p)
+        n = b1 - b0
+        d = demand[b0:b1].tolist()
+        ex = [0.0] * n
+        for i in range(n):
+            di = d[i]
+            if di < lo:
+                e = lo - di
+            elif di > hi:
+                e = hi - di
+            else:
+                continue
+            ex[i] = e
+            for j in range(i + 1, n):
+                d[j] += head[j - i] * e
+        demand[b0:b1] = d
+        block = np.asarray(ex)
+        excess[b0:b1] = block
+        if b1 < p:
+            demand[b1:] += np.convolve(block, h_s[1 : p - b0])[n - 1 : p - b0 - 1]
+        q = b1
+    return excess
+
+
+#: Samples resolved together by :func:`_saturate`.
+_BLOCK = 32
+
+
 class _LiftedLoop:
     """The whole trial of a linear plant in closed loop, by superposition.
 
@@ -360,11 +406,12 @@ class _LiftedLoop:
     ``u_demand``. Its impulse responses over P samples are computed once, from
     the Markov parameters of the plant and of the controller and the inverse
     series of the loop's return difference (Newton iteration on power series); a
-    trial is then their convolution with the inputs (FFT), followed by one pass
-    over the samples at which the demand leaves the limits: each such sample
-    fixes its excess ``s(q)`` and adds ``h_s(. - q) s(q)`` to the later
-    demand, which is exact because the demand does not depend on ``s`` of the
-    same sample. No per-sample Python loop is left when no limit is hit.
+    trial is then their convolution with the inputs (FFT), followed by a pass
+    over the samples at which the demand leaves the limits (:func:`_saturate`):
+    each such sample fixes its excess ``s(q)``, which adds ``h_s(. - q) s(q)``
+    to the later demand; this is exact because the demand does not depend on
+    ``s`` of the same sample. No per-sample Python loop is left when no limit
+    is hit.
     """
 
     def __init__(
@@ -420,22 +467,10 @@ class _LiftedLoop:
         y = np.fft.irfft(np.sum(self.fft_y * spec, axis=1), self.n_fft)[:p]
         demand = np.fft.irfft(np.sum(self.fft_d * spec, axis=1), self.n_fft)[:p]
         lo, hi = self.limits
-        excess = np.zeros(p)
-        h_s = self.h_s_demand
-        q = 0
-        while q < p:
-            d_q = demand[q]
-            if lo <= d_q <= hi:  # look for the next sample outside the limits
-                out = np.flatnonzero((demand[q:] < lo) | (demand[q:] > hi))
-                if out.size == 0:
-                    break
-                q += int(out[0])
-                d_q = demand[q]
-            excess[q] = (lo if d_q < lo else hi) - d_q
-            demand[q + 1 :] += h_s[1 : p - q] * excess[q]
-            q += 1
-        if np.any(excess):
-            y = y + np.fft.irfft(self.fft_s_y * np.fft.rfft(excess, self.n_fft), self.n_fft)[:p]
+        excess = _saturate(demand, self.h_s_demand, lo, hi) if np.isfinite([lo, hi]).any() else None
+        if excess is None or not excess.any():
+            return y, demand.copy(), demand
+        y = y + np.fft.irfft(self.fft_s_y * np.fft.rfft(excess, self.n_fft), self.n_fft)[:p]
         return y, demand + excess, demand
 
 
