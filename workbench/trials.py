@@ -100,7 +100,7 @@ class TrialSettings:
         Actuator limits of the controlled heat flow, W (None: no limit);
         ``u_min < u_max`` when both are given.
     fast : bool
-        Use the compiled whole-trial path when the plant offers its linear model.
+        Use the lifted whole-trial path when the plant offers its linear model.
     """
 
     trials: int = defaults.TRIALS
@@ -487,7 +487,7 @@ def simulate_trial(
     Parameters
     ----------
     plant : Plant
-        The plant; its compiled path is used if ``settings.fast`` and it offers one.
+        The plant; the lifted path is used if ``settings.fast`` and it offers one.
     loop : InnerLoop
         Control law and observer.
     w : ndarray, shape (P,)
@@ -513,7 +513,8 @@ def simulate_trial(
 
 def _runner(plant: Plant, loop: InnerLoop, ch: _Channels, settings: TrialSettings, p: int):
     if settings.fast and isinstance(plant, LinearModelSource):
-        return _LiftedLoop(plant, loop, ch, settings.limits, p)
+        if not np.any(plant.discrete_model().x0):  # superposition needs the zero start
+            return _LiftedLoop(plant, loop, ch, settings.limits, p)
     return _loop_step(plant, loop, ch, settings.limits)
 
 
