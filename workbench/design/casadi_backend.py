@@ -19,6 +19,7 @@ sweep over ``g`` or ``omega_r`` re-solves the built solver.
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import sys
 import time
@@ -60,7 +61,8 @@ _SOLVER_OPTIONS: dict[str, dict[str, object]] = {
 }
 
 
-def installed_solvers() -> list[str]:
+@functools.cache
+def _installed() -> tuple[str, ...]:
     """The CasADi NLP solver plugins that load on this machine."""
     out = []
     for name in NLP_SOLVERS:
@@ -69,7 +71,12 @@ def installed_solvers() -> list[str]:
                 out.append(name)
         except RuntimeError:  # pragma: no cover - a plugin that fails to load
             continue
-    return out
+    return tuple(out)
+
+
+def installed_solvers() -> list[str]:
+    """The solvers of this backend that are installed (found once, then remembered)."""
+    return list(_installed())
 
 
 class CasadiDesign:

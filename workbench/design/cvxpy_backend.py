@@ -8,6 +8,7 @@ Parameters, so a sweep re-solves the compiled problem without rebuilding it.
 
 from __future__ import annotations
 
+import functools
 import time
 import warnings
 from collections.abc import Mapping
@@ -30,7 +31,8 @@ _SUCCESS = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
 _INFEASIBLE = (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE)
 
 
-def installed_solvers() -> list[str]:
+@functools.cache
+def _installed() -> tuple[str, ...]:
     """The installed cvxpy solvers for continuous second-order cone programs."""
     from cvxpy.reductions.solvers.defines import SOLVER_MAP_CONIC
 
@@ -41,7 +43,12 @@ def installed_solvers() -> list[str]:
             continue
         if cp.SOC in solver.SUPPORTED_CONSTRAINTS:
             out.append(name)
-    return out
+    return tuple(out)
+
+
+def installed_solvers() -> list[str]:
+    """The solvers of this backend that are installed (found once, then remembered)."""
+    return list(_installed())
 
 
 class CvxpyDesign:

@@ -183,15 +183,32 @@ class DesignProblem:
         settings: DesignSettings | None = None,
         sample_time: float = defaults.SAMPLE_TIME,
     ) -> None:
-        self.settings = settings if settings is not None else DesignSettings()
-        self.sample_time = check_positive("sample_time", sample_time, "s")
-        self.pwy = pwy
-        self.qfilter = QFilter(
-            order=self.settings.q_order, cutoff_hz=self.settings.cutoff_hz, sample_time=sample_time
-        )
-        self.omega = np.linspace(0.0, np.pi, self.settings.grid)
-        self.P = np.asarray(pwy(self.omega), dtype=complex).reshape(-1)
-        self.Q = self.qfilter.response(self.omega)
+        settings = settings if settings is not None else DesignSettings()
+        self._setup(pwy, settings, check_positive("sample_time", sample_time, "s"))
+
+    def _setup(
+        self,
+        pwy: Callable[[np.ndarray], np.ndarray],
+        settings: DesignSettings,
+        sample_time: float,
+        omega: np.ndarray | None = None,
+        P: np.ndarray | None = None,
+    ) -> None:
+        self.settings, self.sample_time, self.pwy = settings, sample_time, pwy
+        self.qfilter = QFilter(settings.q_order, settings.cutoff_hz, sample_time)
+        self.omega = np.linspace(0.0, np.pi, settings.grid) if omega is None else omega
+        if P is not None:
+            self.__dict__["P"] = P
+
+    @cached_property
+    def P(self) -> np.ndarray:
+        """P_wy (30) on the grid (complex), evaluated when first needed."""
+        return np.asarray(self.pwy(self.omega), complex).reshape(-1)
+
+    @cached_property
+    def Q(self) -> np.ndarray:
+        """The zero-phase Q-filter's (real) response on the grid."""
+        return self.qfilter.response(self.omega)
 
     @classmethod
     def from_loop(cls, loop: object, settings: DesignSettings | None = None) -> DesignProblem:
@@ -214,12 +231,33 @@ class DesignProblem:
         """A copy with other settings; the plant's response is re-used when the grid is kept."""
         settings = replace(self.settings, **changes)
         new = object.__new__(DesignProblem)
-        new.settings, new.sample_time, new.pwy = settings, self.sample_time, self.pwy
-        new.qfilter = QFilter(settings.q_order, settings.cutoff_hz, self.sample_time)
-        new.omega = np.linspace(0.0, np.pi, settings.grid)
-        same_grid = settings.grid == self.settings.grid
-        new.P = self.P if same_grid else np.asarray(self.pwy(new.omega), complex).reshape(-1)
-        new.Q = new.qfilter.response(new.omega)
+        if settings.grid == self.settings.grid:
+            new._setup(self.pwy, settings, self.sample_time, self.omega, self.__dict__.get("P"))
+        else:
+            new._setup(self.pwy, settings, self.sample_time)
+        return new
+
+    def on_frequencies(self, omega: np.ndarray, P: np.ndarray | None = None) -> DesignProblem:
+        """The same problem on other frequencies (a working set, a dense grid).
+
+        Parameters
+        ----------
+        omega : array_like
+            At least 2 distinct frequencies in ``[0, pi]``, in rad/sample.
+        P : array_like, optional
+            P_wy at those frequencies, if known already.
+
+        Returns
+        -------
+        DesignProblem
+            A problem whose ``settings.grid`` is the number of frequencies.
+        """
+        w = np.asarray(omega, float).reshape(-1)
+        if w.size < 2 or np.unique(w).size != w.size or w.min() < 0 or w.max() > np.pi:
+            raise OptionError("omega", "at least 2 distinct frequencies in [0, pi]", w.size)
+        new = object.__new__(DesignProblem)
+        P = None if P is None else np.asarray(P, complex).reshape(-1)
+        new._setup(self.pwy, replace(self.settings, grid=w.size), self.sample_time, w, P)
         return new
 
     # -- the grid matrices ---------------------------------------------------------------------
@@ -231,12 +269,26 @@ class DesignProblem:
 
     def basis(self, omega: np.ndarray) -> np.ndarray:
         """``phi(w)^T``: rows ``(e^{j w}, ..., e^{j s w})`` for each ``w``, in rad/sample."""
-        return np.exp(1j * np.multiply.outer(np.atleast_1d(omega), np.arange(1, self.taps + 1)))
+        z = np.exp(1j * np.atleast_1d(np.asarray(omega, float)))
+        # powers by repeated products: far cheaper than s complex exponentials on a dense grid
+        return np.cumprod(np.repeat(z[:, None], self.taps, axis=1), axis=1)
+
+    def pwy_at(self, omega: float) -> complex:
+        """P_wy at one frequency in rad/sample (remembered: sweeps ask for the same few)."""
+        cache = self.__dict__.setdefault("_pwy_cache", {})
+        key = float(omega)
+        if key not in cache:
+            cache[key] = complex(np.asarray(self.pwy(np.array([key])), complex).reshape(-1)[0])
+        return cache[key]
+
+    @cached_property
+    def _phi(self) -> np.ndarray:
+        return self.basis(self.omega)
 
     @cached_property
     def data(self) -> GridData:
         """The grid matrices in the coordinates ``y`` (see the module notes)."""
-        phi = self.basis(self.omega)
+        phi = self._phi
         a = (self.Q * self.P)[:, None] * phi
         a_st = np.vstack([a.real, a.imag])
         f_st = np.vstack([phi.real, phi.imag])
@@ -269,8 +321,7 @@ class DesignProblem:
         """
         _, w = self.values(None, omega_r)
         q = float(self.qfilter.response(w))
-        p = complex(np.asarray(self.pwy(np.array([w])), complex).reshape(-1)[0])
-        a = q * p * self.basis(np.array([w]))[0]
+        a = q * self.pwy_at(w) * self.basis(np.array([w]))[0]
         return np.array([q, 0.0]), np.vstack([a.real, a.imag]) @ self.data.T
 
     # -- measuring a result --------------------------------------------------------------------
@@ -310,11 +361,11 @@ class DesignProblem:
         Evaluation
         """
         filt = LearningFilter(coefficients)
-        L = filt.response(self.omega)
+        L = self._phi @ filt.coefficients
         resid = np.abs(self.Q * (1.0 - self.P * L))
         g, w = self.values(g, omega_r)
         q_r = float(self.qfilter.response(w))
-        p_r = complex(np.asarray(self.pwy(np.array([w])), complex).reshape(-1)[0])
+        p_r = self.pwy_at(w)
         conv = abs(q_r * (1.0 - p_r * complex(filt.response(w))))
         hinf = float(resid.max())
         gam = hinf if gamma is None else float(gamma)

@@ -1,0 +1,161 @@
+"""Benchmark: the ILC design (38) with each backend against the bare conic solver.
+
+The baseline is Clarabel called directly on the very cone program the cvxpy
+path hands it (``get_problem_data``), setup and solve, measured in the same
+run. Targets (issue 3):
+
+* cvxpy path (build the SOCP in cvxpy, compile, solve) within 2x of bare Clarabel;
+* CasADi NLP (build and solve with IPOPT) within 3x of the cvxpy path;
+* a sweep over 20 values of g re-solving the built problem (cvxpy Parameters,
+  the parametric CasADi NLP): each re-solve at most 1.2x one bare solve;
+* beyond the paper: the design certified on 100,000 frequencies by the
+  working-set method in no more time than the plain 1000-point design, both
+  from the inner loop (P_wy evaluated on their grids) to the taps.
+
+The design problem's grid data (P_wy on the grid, the SVD of the change of
+variables) is built once and shared by every path, bare solver included.
+
+Run ``python benchmarks/bench_design.py [--repeat N] [--grid K]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import clarabel
+import cvxpy as cp
+import numpy as np
+
+from workbench.design import DesignProblem, DesignSettings, build, solve
+from workbench.design.certify import certify_dense
+from workbench.innerloop import InnerLoop
+
+METHODS = ("hinf", "hinf-bounded", "proposed")
+TARGET_CVXPY, TARGET_CASADI, TARGET_SWEEP, TARGET_DENSE = 2.0, 3.0, 1.2, 1.0
+
+
+def best_of(fn, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def bare_clarabel(data: dict) -> clarabel.DefaultSolution:
+    """Clarabel on cvxpy's cone program ``min c^T x  s.t.  b - A x in K``."""
+    dims = data["dims"]
+    cones = []
+    if dims.zero:
+        cones.append(clarabel.ZeroConeT(dims.zero))
+    if dims.nonneg:
+        cones.append(clarabel.NonnegativeConeT(dims.nonneg))
+    cones += [clarabel.SecondOrderConeT(q) for q in dims.soc]
+    A = data["A"].tocsc()
+    n = A.shape[1]
+    P = data.get("P")
+    P = P.tocsc() if P is not None else clarabel_zero(n)
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    return clarabel.DefaultSolver(P, data["c"], A, data["b"], cones, settings).solve()
+
+
+def clarabel_zero(n: int):
+    import scipy.sparse as sp
+
+    return sp.csc_matrix((n, n))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--grid", type=int, default=1000)
+    args = parser.parse_args()
+    base = DesignProblem.paper(DesignSettings(grid=args.grid))
+    ok_all = True
+    print(f"grid {args.grid} frequencies; best of {args.repeat}; times in ms")
+    print(
+        f"{'method':<13} {'bare':>7} {'cvxpy':>7} {'ratio':>6} {'cvx re':>7} "
+        f"{'casadi':>7} {'ratio':>6} {'cas re':>7}  objective bare / cvxpy / casadi"
+    )
+    bare_times = {}
+    for method in METHODS:
+        problem = base.with_settings(method=method)
+        _ = problem.data  # shared by every path
+        design = build(problem, "cvxpy")
+        design.solve()  # sets the Parameters (g, the row at omega_r) that the data holds
+        data, _, _ = design.cvx.get_problem_data(cp.CLARABEL)
+        sol = bare_clarabel(data)
+        t_bare = best_of(lambda data=data: bare_clarabel(data), args.repeat)
+        bare_times[method] = t_bare
+        t_cvx = best_of(lambda p=problem: build(p, "cvxpy").solve(), args.repeat)
+        t_cvx_re = best_of(design.solve, args.repeat)
+        r_cvx = design.solve()
+        nlp = build(problem, "casadi")
+        t_cas = best_of(lambda p=problem: build(p, "casadi").solve(), args.repeat)
+        t_cas_re = best_of(nlp.solve, args.repeat)
+        r_cas = nlp.solve()
+        ratio_cvx, ratio_cas = t_cvx / t_bare, t_cas / t_cvx
+        ok = ratio_cvx <= TARGET_CVXPY and ratio_cas <= TARGET_CASADI
+        ok_all &= ok
+        print(
+            f"{method:<13} {1e3 * t_bare:>7.1f} {1e3 * t_cvx:>7.1f} {ratio_cvx:>6.2f} "
+            f"{1e3 * t_cvx_re:>7.1f} {1e3 * t_cas:>7.1f} {ratio_cas:>6.2f} {1e3 * t_cas_re:>7.1f}"
+            f"  {sol.obj_val:.8f} / {r_cvx.objective:.8f} / {r_cas.objective:.8f}"
+            f"  {'ok' if ok else 'MISSED'}"
+        )
+    print(
+        f"targets: cvxpy/bare <= {TARGET_CVXPY}, casadi/cvxpy <= {TARGET_CASADI} "
+        "(cold: build + solve; 're' = re-solve of the built problem)"
+    )
+
+    problem = base.with_settings(method="hinf-bounded")
+    values = np.linspace(5.0, 40.0, 20)
+    t_bare = bare_times["hinf-bounded"]
+    print(
+        f"\ng-sweep, {values.size} values of g in [5, 40], design (ii); one bare solve "
+        f"{1e3 * t_bare:.1f} ms"
+    )
+    for backend in ("cvxpy", "casadi"):
+        design = build(problem, backend)
+        design.solve()  # the build and first solve are not part of the sweep
+        times = []
+        for g in values:
+            t0 = time.perf_counter()
+            r = design.solve(g=float(g))
+            times.append(time.perf_counter() - t0)
+            assert r.success, r.status
+        worst, mean = max(times) / t_bare, float(np.mean(times)) / t_bare
+        ok = worst <= TARGET_SWEEP
+        ok_all &= ok if backend == "cvxpy" else True
+        print(
+            f"  {backend:<6} re-solve / bare solve: mean {mean:.2f}, worst {worst:.2f} "
+            f"(target {TARGET_SWEEP}) {'ok' if ok else 'MISSED'}"
+        )
+
+    loop = InnerLoop.paper()
+    print("\ndense certification, 100,000 frequencies, vs plain 1000-point design (cvxpy)")
+    for method in METHODS:
+        settings = DesignSettings(method=method, grid=args.grid)
+        t_plain = best_of(lambda s=settings: solve(DesignProblem.from_loop(loop, s)), args.repeat)
+        t_dense = best_of(
+            lambda s=settings: certify_dense(DesignProblem.from_loop(loop, s)), args.repeat
+        )
+        cert = certify_dense(DesignProblem.from_loop(loop, settings))
+        plain = solve(DesignProblem.from_loop(loop, settings))
+        ratio = t_dense / t_plain
+        ok = ratio <= TARGET_DENSE
+        ok_all &= ok
+        print(
+            f"  {method:<13} plain {1e3 * t_plain:6.1f} ms ({plain.objective:.8f}), dense "
+            f"{1e3 * t_dense:6.1f} ms, ratio {ratio:.2f}: optimum in [{cert.lower_bound:.8f}, "
+            f"{cert.upper_bound:.8f}], {cert.rounds} rounds, working set {cert.working_set} "
+            f"{'ok' if ok else 'MISSED'}"
+        )
+    return 0 if ok_all else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,39 @@
+"""Working-set certification on a dense grid against a plain solve on that grid."""
+
+import numpy as np
+import pytest
+
+from workbench.design import solve
+from workbench.design.certify import certify_dense
+from workbench.errors import OptionError
+
+
+@pytest.mark.parametrize("method", ["hinf", "hinf-bounded", "proposed"])
+def test_bracket_contains_the_plain_optimum_on_the_same_dense_grid(paper_problem, method):
+    problem = paper_problem.with_settings(method=method)
+    dense = 4001
+    cert = certify_dense(problem, frequencies=dense, initial=32)
+    plain = solve(problem.on_frequencies(np.linspace(0.0, np.pi, dense)))
+    assert cert.success and cert.working_set < dense / 4
+    assert cert.lower_bound <= plain.objective + 1e-8
+    assert plain.objective <= cert.upper_bound + 1e-8
+    assert cert.gap < 1e-6
+    if problem.settings.bounded:
+        assert cert.max_abs_L <= problem.settings.g + 1e-12  # scaled into the bound
+
+
+def test_dense_optimum_is_above_the_1000_point_one(paper_problem):
+    # more constraints can only raise the optimum: the paper's grid under-estimates (29)
+    problem = paper_problem.with_settings(method="hinf-bounded")
+    cert = certify_dense(problem, frequencies=20_000)
+    assert cert.lower_bound >= solve(problem).objective - 1e-8
+
+
+def test_casadi_backend_certifies_too(paper_problem):
+    cert = certify_dense(paper_problem, backend="casadi", frequencies=4001, initial=32)
+    assert cert.success and cert.gap < 1e-6 and cert.result.backend == "casadi"
+
+
+def test_bad_options_refused(paper_problem):
+    with pytest.raises(OptionError, match="frequencies"):
+        certify_dense(paper_problem, frequencies=1)
