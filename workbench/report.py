@@ -196,7 +196,7 @@ def _fmt(value: object) -> str:
     if isinstance(value, complex):
         return _fmt_complex(value)
     if isinstance(value, float):
-        return f"{value:.4g}"
+        return f"{value:.5g}"
     return str(value)
 
 

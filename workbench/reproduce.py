@@ -48,7 +48,12 @@ PAPER: dict[str, tuple[str, object, str, str]] = {
     "hinf_iii": ("H-inf norm |Q(1-P L)|, design (iii)", 0.931, "1", "Sec. V, Fig. 6"),
     "max_L_ii": ("max |L|, design (ii)", 20.0, "1", "(39), g = 20"),
     "max_L_iii": ("max |L|, design (iii)", 20.0, "1", "(38), g = 20"),
-    "trials_iii": ("trials until RMS < 0.1 K, design (iii)", 3, "1", "Sec. V (experiment)"),
+    "trials_iii": (
+        "trials until RMS < 0.1 K, design (iii)",
+        3,
+        "1",
+        "Sec. V (experiment; reference only plotted in Fig. 7)",
+    ),
 }
 
 #: Design names of the paper's three designs.
