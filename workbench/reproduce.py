@@ -266,7 +266,9 @@ def reproduce(
         result.rows.append(Row(key, quantity, None, value, "1", "not stated"))
     # -- figures and report ------------------------------------------------------------------
     say("report: figures 3 to 8, table")
-    dist = Disturbances(disturbances, defaults.TRIALS, reference.samples, reference.sample_time, 4)
+    dist = Disturbances(
+        disturbances, defaults.TRIALS, reference.samples, reference.sample_time, model.rod.segments
+    )
     result.files = report.write_report(
         out,
         loop=loop,
