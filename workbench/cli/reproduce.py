@@ -39,7 +39,10 @@ def run(args: argparse.Namespace) -> int:
     from ..plants import make_plant
     from ..reproduce import reproduce
 
-    make_plant(args.plant).stop()  # refuse a bad plant before any work
+    from ..disturbances import DisturbanceSettings
+
+    make_plant(args.plant).stop()  # refuse a bad plant or seed before any work
+    DisturbanceSettings(seed=args.seed)
     start = time.perf_counter()
 
     def progress(msg: str) -> None:
