@@ -36,10 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..disturbances import DisturbanceSettings
     from ..plants import make_plant
     from ..reproduce import reproduce
-
-    from ..disturbances import DisturbanceSettings
 
     make_plant(args.plant).stop()  # refuse a bad plant or seed before any work
     DisturbanceSettings(seed=args.seed)
