@@ -1,0 +1,36 @@
+"""The solver comparison study runs at reduced size (studies are code)."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+STUDY = Path(__file__).resolve().parents[2] / "studies" / "compare_solvers.py"
+
+
+def test_compare_solvers_quick(tmp_path, capsys):
+    spec = importlib.util.spec_from_file_location("compare_solvers", STUDY)
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    assert study.main(["--quick", "--out", str(tmp_path)]) == 0
+    for name in (
+        "table.csv",
+        "results.json",
+        "fig5.png",
+        "fig6.png",
+        "sweep_g.png",
+        "sweep_omega_r.png",
+    ):
+        assert (tmp_path / name).stat().st_size > 0
+    doc = json.loads((tmp_path / "results.json").read_text())
+    # every successful solver agrees on each design, and the bounded designs are near the paper's
+    assert all(v < 1e-6 for v in doc["spread_of_hinf_across_solvers"].values())
+    assert doc["best"]["hinf-bounded"]["hinf"] == pytest.approx(0.869, abs=5e-3)
+    assert doc["best"]["hinf"]["hinf"] < 0.093
+    # the sweep re-used one build per backend and solved every value
+    for backend in ("cvxpy", "casadi"):
+        sweep = doc["sweep_g"][backend]
+        assert len(sweep["hinf"]) == 4 and all(s for s in sweep["status"])
+        assert sweep["hinf"] == sorted(sweep["hinf"], reverse=True)  # looser g, lower norm
+    assert "best H-infinity norms" in capsys.readouterr().out
