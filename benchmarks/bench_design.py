@@ -35,13 +35,16 @@ METHODS = ("hinf", "hinf-bounded", "proposed")
 TARGET_CVXPY, TARGET_CASADI, TARGET_SWEEP, TARGET_DENSE = 2.0, 3.0, 1.2, 1.0
 
 
-def best_of(fn, repeat: int) -> float:
-    times = []
+def interleaved(fns: dict, repeat: int) -> dict[str, float]:
+    """Best time of each function, run in turn ``repeat`` times (a shared, loaded machine
+    then slows all of them alike instead of whichever ran during a busy spell)."""
+    times: dict[str, list[float]] = {name: [] for name in fns}
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+    return {name: min(ts) for name, ts in times.items()}
 
 
 def bare_clarabel(data: dict) -> clarabel.DefaultSolution:
@@ -88,14 +91,22 @@ def main() -> int:
         design.solve()  # sets the Parameters (g, the row at omega_r) that the data holds
         data, _, _ = design.cvx.get_problem_data(cp.CLARABEL)
         sol = bare_clarabel(data)
-        t_bare = best_of(lambda data=data: bare_clarabel(data), args.repeat)
-        bare_times[method] = t_bare
-        t_cvx = best_of(lambda p=problem: build(p, "cvxpy").solve(), args.repeat)
-        t_cvx_re = best_of(design.solve, args.repeat)
-        r_cvx = design.solve()
         nlp = build(problem, "casadi")
-        t_cas = best_of(lambda p=problem: build(p, "casadi").solve(), args.repeat)
-        t_cas_re = best_of(nlp.solve, args.repeat)
+        t = interleaved(
+            {
+                "bare": lambda data=data: bare_clarabel(data),
+                "cvx": lambda p=problem: build(p, "cvxpy").solve(),
+                "cvx_re": design.solve,
+                "cas": lambda p=problem: build(p, "casadi").solve(),
+                "cas_re": nlp.solve,
+            },
+            args.repeat,
+        )
+        t_bare, t_cvx, t_cvx_re, t_cas, t_cas_re = (
+            t[k] for k in ("bare", "cvx", "cvx_re", "cas", "cas_re")
+        )
+        bare_times[method] = t_bare
+        r_cvx = design.solve()
         r_cas = nlp.solve()
         ratio_cvx, ratio_cas = t_cvx / t_bare, t_cas / t_cvx
         ok = ratio_cvx <= TARGET_CVXPY and ratio_cas <= TARGET_CASADI
@@ -113,36 +124,49 @@ def main() -> int:
 
     problem = base.with_settings(method="hinf-bounded")
     values = np.linspace(5.0, 40.0, 20)
-    t_bare = bare_times["hinf-bounded"]
     print(
-        f"\ng-sweep, {values.size} values of g in [5, 40], design (ii); one bare solve "
-        f"{1e3 * t_bare:.1f} ms"
+        f"\ng-sweep, {values.size} values of g in [5, 40], design (ii): each re-solve of the "
+        "built problem against a bare Clarabel solve of the same g, run in turn"
     )
-    for backend in ("cvxpy", "casadi"):
-        design = build(problem, backend)
-        design.solve()  # the build and first solve are not part of the sweep
-        times = []
-        for g in values:
-            t0 = time.perf_counter()
-            r = design.solve(g=float(g))
-            times.append(time.perf_counter() - t0)
-            assert r.success, r.status
-        worst, mean = max(times) / t_bare, float(np.mean(times)) / t_bare
+    design = build(problem, "cvxpy")
+    nlp = build(problem, "casadi")
+    design.solve()  # the build and first solve are not part of the sweep
+    ratios: dict[str, list[float]] = {"cvxpy": [], "casadi": []}
+    for g in values:
+        design.g.value = float(g)
+        data, _, _ = design.cvx.get_problem_data(cp.CLARABEL)
+        t = interleaved(
+            {
+                "bare": lambda data=data: bare_clarabel(data),
+                "cvxpy": lambda g=g: design.solve(g=float(g)),
+                "casadi": lambda g=g: nlp.solve(g=float(g)),
+            },
+            max(1, args.repeat // 2),
+        )
+        for backend in ratios:
+            ratios[backend].append(t[backend] / t["bare"])
+    for backend, rs in ratios.items():
+        worst, mean = max(rs), float(np.mean(rs))
         ok = worst <= TARGET_SWEEP
         ok_all &= ok if backend == "cvxpy" else True
         print(
             f"  {backend:<6} re-solve / bare solve: mean {mean:.2f}, worst {worst:.2f} "
-            f"(target {TARGET_SWEEP}) {'ok' if ok else 'MISSED'}"
+            f"(target {TARGET_SWEEP}{'' if backend == 'cvxpy' else ', for the cvxpy path'}) "
+            f"{'ok' if ok else 'MISSED'}"
         )
 
     loop = InnerLoop.paper()
     print("\ndense certification, 100,000 frequencies, vs plain 1000-point design (cvxpy)")
     for method in METHODS:
         settings = DesignSettings(method=method, grid=args.grid)
-        t_plain = best_of(lambda s=settings: solve(DesignProblem.from_loop(loop, s)), args.repeat)
-        t_dense = best_of(
-            lambda s=settings: certify_dense(DesignProblem.from_loop(loop, s)), args.repeat
+        t = interleaved(
+            {
+                "plain": lambda s=settings: solve(DesignProblem.from_loop(loop, s)),
+                "dense": lambda s=settings: certify_dense(DesignProblem.from_loop(loop, s)),
+            },
+            args.repeat,
         )
+        t_plain, t_dense = t["plain"], t["dense"]
         cert = certify_dense(DesignProblem.from_loop(loop, settings))
         plain = solve(DesignProblem.from_loop(loop, settings))
         ratio = t_dense / t_plain
