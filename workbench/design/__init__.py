@@ -2,7 +2,10 @@
 
 The problem (38) is one object, :class:`DesignProblem`; a cvxpy SOCP
 (:class:`CvxpyDesign`) and a CasADi NLP (:class:`CasadiDesign`) are two ways to
-solve it, and both return a :class:`DesignResult`.
+solve it, and both return a :class:`DesignResult` with a certificate (a
+rigorous lower bound from the multipliers). :func:`certify_dense` certifies a
+design on a dense grid (100,000 frequencies) by a working-set method, and
+:mod:`workbench.design.export` writes L and Q for a real-time target.
 
 Examples
 --------
@@ -18,6 +21,7 @@ from collections.abc import Mapping
 
 from .. import defaults
 from ..errors import OptionError
+from .certify import DenseCertificate, certify_dense
 from .problem import METHODS, DesignProblem, DesignSettings, Evaluation, GridData
 from .result import JSON_KEYS, DesignResult
 
@@ -28,9 +32,11 @@ __all__ = [
     "DesignProblem",
     "DesignSettings",
     "DesignResult",
+    "DenseCertificate",
     "Evaluation",
     "GridData",
     "build",
+    "certify_dense",
     "installed_solvers",
     "solve",
 ]
