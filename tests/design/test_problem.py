@@ -123,3 +123,10 @@ def test_dual_bound_of_zero_multipliers_is_a_valid_lower_bound(paper_problem):
     p = paper_problem.with_settings(method="hinf")
     bound = p.dual_bound(np.zeros((2, p.omega.size)))
     assert bound <= 0.0765
+
+
+def test_casadi_reaches_a_zero_optimum(delay_problem):
+    # gamma* = 0 sits at the apex of every cone; the NLP form must still converge
+    r = solve(delay_problem, "casadi")
+    assert r.success and r.hinf < 1e-6
+    assert np.allclose(r.l, [1.0, 0.0, 0.0, 0.0], atol=1e-5)
