@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import zipfile
 
@@ -9,6 +10,7 @@ import fmpy
 import numpy as np
 import pytest
 
+from workbench.cli import main
 from workbench.fmu.errors import FmuError, FmuRuntimeError
 from workbench.fmu.mapping import FmuMap, MappedVariable, load_map
 from workbench.plants.fmu import FmuPlant
@@ -66,6 +68,29 @@ def test_no_binary_for_this_platform(cs3_fmu, tmp_path):
     msg = str(err.value)
     assert msg.startswith("win.fmu: has no binary for this platform (x86_64-linux)")
     assert "x86_64-windows" in msg and "sources" in msg
+
+
+def test_corrupt_binary(cs3_fmu, tmp_path, capsys):
+    here = f"binaries/{fmpy.platform_tuple}/"
+    dst = _rewrite(
+        cs3_fmu,
+        tmp_path / "junk.fmu",
+        replace={n: (lambda d: b"not a shared library") for n in _members(cs3_fmu, here)},
+    )
+    cwd = os.getcwd()
+    with pytest.raises(FmuError, match=r"^junk\.fmu: its binary cannot be loaded: "):
+        FmuPlant(dst)
+    assert os.getcwd() == cwd
+    code = main(["fmu", "validate", str(dst)])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert "junk.fmu: its binary cannot be loaded" in err
+    assert os.getcwd() == cwd
+
+
+def _members(fmu, prefix):
+    with zipfile.ZipFile(fmu) as zf:
+        return [n for n in zf.namelist() if n.startswith(prefix) and not n.endswith("/")]
 
 
 def test_mapped_variable_that_does_not_exist(cs3_fmu):

@@ -426,6 +426,7 @@ class FmuPlant:
         cls = {("2", "cs"): _Cs2, ("3", "cs"): _Cs3, ("2", "me"): _Me2, ("3", "me"): _Me3}[
             (version, self._kind)
         ]
+        cwd = os.getcwd()
         try:
             if self._kind == "me":
                 self._driver: _Driver | None = cls(
@@ -434,12 +435,15 @@ class FmuPlant:
                 )  # fmt: skip
             else:
                 self._driver = cls(archive, self._kind, self._unzip, self._bound)
-        except (OSError, AttributeError) as exc:
-            self._cleanup()
-            raise FmuError(archive.name, f"its binary cannot be loaded: {exc}") from None
         except FmuError:
             self._cleanup()
             raise
+        except Exception as exc:  # fmpy raises a bare Exception for a library it cannot load
+            # fmpy changes into the binaries folder to load the library and does not change
+            # back when that fails
+            os.chdir(cwd)
+            self._cleanup()
+            raise FmuError(archive.name, f"its binary cannot be loaded: {exc}") from None
         self._started = False
         self._k = 0
 
