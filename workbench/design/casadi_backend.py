@@ -40,7 +40,8 @@ __all__ = ["CasadiDesign", "installed_solvers", "NLP_SOLVERS"]
 NLP_SOLVERS = ("ipopt", "sqpmethod", "knitro", "snopt", "worhp")
 
 #: Options of each solver: quiet, IPOPT's adaptive barrier (half the iterations), and the
-#: SQP method with qpOASES (CasADi's own qrqp fails on these indefinite QPs). qpOASES prints
+#: SQP method with qpOASES (CasADi's own qrqp fails on these indefinite QPs; the SQP method
+#: still stops early on design (iii), whose bilinear term it does not handle). qpOASES prints
 #: its banner on the C stdout whatever the options, so the solver runs with stdout muted.
 _SOLVER_OPTIONS: dict[str, dict[str, object]] = {
     "ipopt": {
@@ -57,6 +58,9 @@ _SOLVER_OPTIONS: dict[str, dict[str, object]] = {
         "print_iteration": False,
         "print_status": False,
         "max_iter": 200,
+        # the Lagrangian's Hessian is zero at the cold start (linear cost): without convexifying
+        # it, the first QP is unbounded and the bounded design stops at once
+        "convexify_strategy": "eigen-clip",
     },
 }
 
