@@ -23,6 +23,8 @@ __all__ = [
     "DESIGN_OMEGA_R",
     "DESIGN_GRID",
     "DESIGN_BACKEND",
+    "DESIGN_GAMMA_MAX",
+    "CERTIFY_FREQUENCIES",
     "DESIGN_CVXPY_SOLVER",
     "DESIGN_CASADI_SOLVER",
 ]
@@ -61,6 +63,10 @@ DESIGN_OMEGA_R = 0.0
 DESIGN_GRID = 1000
 #: Backend of the design problem: "cvxpy" (SOCP) or "casadi" (NLP).
 DESIGN_BACKEND = "cvxpy"
+#: Upper bound on gamma standing for the strict "gamma < 1" of (38) (dimensionless).
+DESIGN_GAMMA_MAX = 1.0
+#: Size of the dense grid in [0, pi] on which workbench.design.certify_dense certifies a design.
+CERTIFY_FREQUENCIES = 100_000
 #: Default solver of the cvxpy (SOCP) design backend.
 DESIGN_CVXPY_SOLVER = "CLARABEL"
 #: Default solver of the CasADi (NLP) design backend.

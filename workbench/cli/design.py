@@ -61,7 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--gamma-max",
         type=float,
-        default=1.0,
+        default=defaults.DESIGN_GAMMA_MAX,
         help="upper bound on gamma for 'gamma < 1' of (38), in (0, 1] (default 1)",
     )
     p.add_argument(

@@ -110,7 +110,7 @@ def certify_dense(
     problem: DesignProblem,
     backend: str = defaults.DESIGN_BACKEND,
     solver: str | None = None,
-    frequencies: int = 100_000,
+    frequencies: int = defaults.CERTIFY_FREQUENCIES,
     initial: int = 64,
     tol: float = 1e-9,
     max_rounds: int = 30,

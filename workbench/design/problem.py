@@ -80,7 +80,7 @@ class DesignSettings:
     grid: int = defaults.DESIGN_GRID
     q_order: int = defaults.QFILTER_ORDER
     cutoff_hz: float = defaults.QFILTER_CUTOFF_HZ
-    gamma_max: float = 1.0
+    gamma_max: float = defaults.DESIGN_GAMMA_MAX
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
