@@ -213,8 +213,16 @@ class _Channels:
         names = [s.name for s in info.inputs]
         outs = [s.name for s in info.outputs]
         model = loop.model
-        want = [model.input_name, "theta_a", f"Qdot_{disturbance_segment}"]
-        for name in want:
+        self.heat = {int(n.split("_")[1]): i for i, n in enumerate(names) if n.startswith("Qdot_")}
+        # the disturbance first: a segment the plant does not have is a bad setting of it
+        if disturbance_segment not in self.heat or disturbance_segment == model.input_segment:
+            raise OptionError(
+                "disturbance_segment",
+                f"a segment from 1 to {len(self.heat)} other than the controlled "
+                f"{model.input_segment}",
+                disturbance_segment,
+            )
+        for name in (model.input_name, "theta_a"):
             if name not in names:
                 raise OptionError("plant", f"a plant with an input {name}", info.name)
         if model.output_name not in outs:
@@ -226,7 +234,6 @@ class _Channels:
         self.n_inputs = len(names)
         self.u = names.index(model.input_name)
         self.theta_a = names.index("theta_a")
-        self.heat = {int(n.split("_")[1]): i for i, n in enumerate(names) if n.startswith("Qdot_")}
         self.y = outs.index(model.output_name)
         self.name = info.name
 
@@ -571,18 +578,21 @@ def run_trials(
     """
     disturbances = disturbances or DisturbanceSettings()
     settings = settings or TrialSettings()
-    ch = _Channels(plant, loop, disturbances.segment)
-    ts = loop.model.sample_time
-    if abs(reference.sample_time - ts) > 1e-9 * ts:
-        raise OptionError("reference", f"a reference sampled at {ts:g} s", reference.sample_time)
-    r = np.asarray(reference.values, float)
-    p = r.size
-    dist = Disturbances(
-        disturbances, settings.trials, p, ts, len(ch.heat), loop.model.input_segment
-    )
-    result = TrialRun(ch.name, settings)
-    lo, hi = settings.limits
-    try:
+    result: TrialRun | None = None
+    try:  # from the start: the plant is stopped whatever goes wrong
+        ch = _Channels(plant, loop, disturbances.segment)
+        ts = loop.model.sample_time
+        if abs(reference.sample_time - ts) > 1e-9 * ts:
+            raise OptionError(
+                "reference", f"a reference sampled at {ts:g} s", reference.sample_time
+            )
+        r = np.asarray(reference.values, float)
+        p = r.size
+        dist = Disturbances(
+            disturbances, settings.trials, p, ts, len(ch.heat), loop.model.input_segment
+        )
+        result = TrialRun(ch.name, settings)
+        lo, hi = settings.limits
         run = _runner(plant, loop, ch, settings, p)
         v = np.zeros(p)
         for k in range(1, settings.trials + 1):
@@ -616,7 +626,8 @@ def run_trials(
             v = qfilter.apply(v + learning.apply(e_meas))
     except KeyboardInterrupt:
         if store is not None:
-            store.close("interrupted", f"after {len(result.trials)} complete trials")
+            done = len(result.trials) if result is not None else 0
+            store.close("interrupted", f"after {done} complete trials")
         raise
     except Exception as exc:
         if store is not None:
@@ -663,33 +674,36 @@ def run_to_folder(
 
     disturbances = disturbances or DisturbanceSettings()
     settings = settings or TrialSettings()
-    store = RunStore(out)
-    store.write_config(
-        {
-            **dict(config or {}),
-            "plant": plant.describe().name,
-            "plant_details": plant.describe().details,
-            "trials": settings.to_dict(),
-            "disturbances": disturbances.to_dict(),
-            "reference": {"source": reference.source, "samples": reference.samples},
-            "sample_time": loop.model.sample_time,
-            "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
-            "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
-            "learning_filter": learning.coefficients,
-        }
-    )
-    store.write_designs(dict(designs or {}))
-    run = run_trials(
-        plant,
-        loop,
-        qfilter,
-        learning,
-        reference,
-        disturbances,
-        settings,
-        store=store,
-        progress=progress,
-    )
+    try:  # run_trials stops the plant; so does this if the folder cannot be written
+        store = RunStore(out)
+        store.write_config(
+            {
+                **dict(config or {}),
+                "plant": plant.describe().name,
+                "plant_details": plant.describe().details,
+                "trials": settings.to_dict(),
+                "disturbances": disturbances.to_dict(),
+                "reference": {"source": reference.source, "samples": reference.samples},
+                "sample_time": loop.model.sample_time,
+                "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
+                "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
+                "learning_filter": learning.coefficients,
+            }
+        )
+        store.write_designs(dict(designs or {}))
+        run = run_trials(
+            plant,
+            loop,
+            qfilter,
+            learning,
+            reference,
+            disturbances,
+            settings,
+            store=store,
+            progress=progress,
+        )
+    finally:
+        plant.stop()  # idempotent
     store.close("complete")
     run.run_dir = store.path
     return run

@@ -176,3 +176,50 @@ def test_markov_parameters_equal_the_state_recursion(diagonal):
         expected[k] = c @ x
         x = dense @ x
     assert np.allclose(h, expected, rtol=0, atol=1e-13 * np.abs(expected).max())
+
+
+class CountsStops(ProtocolOnly):
+    """A plant that counts the calls of its ``stop``."""
+
+    def __init__(self, plant):
+        super().__init__(plant)
+        self.stops = 0
+
+    def stop(self):
+        self.stops += 1
+        super().stop()
+
+
+def test_a_bad_reference_sample_time_stops_the_plant(loop, qfilter, learning, reference):
+    from workbench.reference import Reference
+
+    plant = CountsStops(make_plant("midr:3"))
+    coarse = Reference(reference.values, 2.0, "coarse")
+    with pytest.raises(OptionError, match="reference must be a reference sampled at 1 s"):
+        run_trials(plant, loop, qfilter, learning, coarse)
+    assert plant.stops == 1
+
+
+@pytest.mark.parametrize("segment", [5, 1])
+def test_a_bad_disturbance_segment_is_named_and_stops_the_plant(
+    loop, qfilter, learning, reference, segment
+):
+    plant = CountsStops(make_plant("midr:3"))
+    with pytest.raises(
+        OptionError,
+        match="disturbance_segment must be a segment from 1 to 4 other than the controlled 1",
+    ):
+        run_trials(plant, loop, qfilter, learning, reference, DisturbanceSettings(segment=segment))
+    assert plant.stops == 1
+
+
+def test_a_run_folder_that_cannot_be_made_stops_the_plant(
+    loop, qfilter, learning, reference, tmp_path
+):
+    from workbench.trials import run_to_folder
+
+    (tmp_path / "file").write_text("")
+    plant = CountsStops(make_plant("midr:3"))
+    with pytest.raises(OptionError, match="out must be a folder"):
+        run_to_folder(tmp_path / "file", plant, loop, qfilter, learning, reference)
+    assert plant.stops == 1
