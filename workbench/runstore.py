@@ -39,7 +39,7 @@ import scipy.io
 from .cli._common import to_jsonable
 from .errors import OptionError
 
-__all__ = ["RunStore", "StoredRun", "load_run", "new_run_dir"]
+__all__ = ["RunStore", "StoredRun", "load_run", "new_run_dir", "prepare_run_dir"]
 
 
 def new_run_dir(base: str | os.PathLike[str], prefix: str = "run") -> Path:
@@ -54,6 +54,26 @@ def new_run_dir(base: str | os.PathLike[str], prefix: str = "run") -> Path:
         except FileExistsError:
             continue
     raise OptionError("out", "a folder in which a new run folder can be made", str(base))
+
+
+def prepare_run_dir(path: str | os.PathLike[str]) -> Path:
+    """Make the run folder ``path`` (if missing) and check that it can take a new run.
+
+    Raises
+    ------
+    OptionError
+        ``out``, if ``path`` is a file, already holds ``trials.h5`` or cannot be made.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise OptionError("out", "a folder", str(path))
+    if (p / "trials.h5").exists():
+        raise OptionError("out", "a folder without an earlier run in it", str(path))
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OptionError("out", "a folder that can be made", f"{path} ({exc})") from None
+    return p
 
 
 def _write_json(path: Path, obj: object) -> None:
@@ -77,15 +97,7 @@ class RunStore:
     """
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
-        self.path = Path(path)
-        if self.path.exists() and not self.path.is_dir():
-            raise OptionError("out", "a folder", str(path))
-        if (self.path / "trials.h5").exists():
-            raise OptionError("out", "a folder without an earlier run in it", str(path))
-        try:
-            self.path.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise OptionError("out", "a folder that can be made", f"{path} ({exc})") from None
+        self.path = prepare_run_dir(path)
         self._trials: list[int] = []
         self._metrics: dict[int, dict[str, float]] = {}
         self._descriptions: dict[str, tuple[str, str]] = {}

@@ -77,3 +77,66 @@ def test_bad_options_are_one_line_and_exit_2(tmp_path, capsys, args, flag):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and flag in err
     assert not (tmp_path / "x" / "trials.h5").exists()
+
+
+class _Spies:
+    """Counts the plants ``simulate`` makes and stops; the design must not run."""
+
+    def __init__(self, monkeypatch, design_error=None):
+        import workbench.design
+        import workbench.plants
+
+        make = workbench.plants.make_plant
+        self.made = self.stopped = self.designs = 0
+
+        def make_plant(*args, **kwargs):
+            plant = make(*args, **kwargs)
+            self.made += 1
+            real_stop = plant.stop
+
+            def stop():
+                self.stopped += 1
+                real_stop()
+
+            plant.stop = stop
+            return plant
+
+        def solve(*args, **kwargs):
+            self.designs += 1
+            raise design_error or AssertionError("the design ran")
+
+        monkeypatch.setattr(workbench.plants, "make_plant", make_plant)
+        monkeypatch.setattr(workbench.design, "solve", solve)
+
+
+def test_a_bad_out_is_found_before_the_plant_and_the_design(tmp_path, capsys, monkeypatch):
+    spies = _Spies(monkeypatch)
+    (tmp_path / "file").write_text("")
+    for out in (tmp_path / "file", tmp_path / "file" / "below"):
+        code = main(["simulate", "--plant", "midr:3", "--out", str(out)])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1 and "--out must be a folder" in err
+    assert spies.designs == 0 and spies.made == spies.stopped
+
+
+def test_an_error_in_the_design_stops_the_plant(tmp_path, monkeypatch):
+    spies = _Spies(monkeypatch, RuntimeError("solver crashed"))
+    with pytest.raises(RuntimeError, match="solver crashed"):
+        main(["simulate", "--plant", "midr:3", "--out", str(tmp_path / "run")])
+    assert spies.designs == 1 and spies.made == 1 and spies.stopped == 1
+    assert not (tmp_path / "run").exists()  # the empty folder it made is taken back
+
+
+def test_help_shows_the_defaults_of_workbench_defaults(monkeypatch, capsys):
+    from workbench import defaults
+    from workbench.cli import build_parser
+
+    for name, value in [("TRIALS", 7), ("NOISE_STD", 0.25), ("RMS_THRESHOLD", 0.05),
+                        ("DISTURBANCE_HEAT_FLOW", 12.5), ("AMBIENT_RISE", 4.5)]:  # fmt: skip
+        monkeypatch.setattr(defaults, name, value)
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["simulate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for shown in ("(default 7)", "K (default 0.25)", "K (default 0.05)", "W (default 12.5)",
+                  "K (default 4.5)"):  # fmt: skip
+        assert shown in text

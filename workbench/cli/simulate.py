@@ -7,7 +7,6 @@ import sys
 from pathlib import Path
 
 from .. import defaults
-from ..errors import OptionError
 from ._common import add_json_flag, print_json
 
 __all__ = ["register", "run", "JSON_KEYS", "DESIGNS"]
@@ -45,19 +44,30 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="design backend",
     )
     p.add_argument(
-        "--trials", type=int, default=defaults.TRIALS, help="number of trials (default 10)"
+        "--trials",
+        type=int,
+        default=defaults.TRIALS,
+        help=f"number of trials (default {defaults.TRIALS})",
     )
     p.add_argument(
         "--plant",
         default=defaults.PLANT,
-        help="design | midr:M | pde | fmu:PATH (default pde: not the design model)",
+        help=f"design | midr:M | pde | fmu:PATH (default {defaults.PLANT}, not the design model)",
     )
     p.add_argument(
         "--map", default=None, metavar="MAP", help="map file (TOML) of an fmu:PATH plant"
     )
-    p.add_argument("--seed", type=int, default=defaults.SEED, help="seed of the noise (default 1)")
     p.add_argument(
-        "--noise", type=float, default=defaults.NOISE_STD, help="measurement noise std, K (0.1)"
+        "--seed",
+        type=int,
+        default=defaults.SEED,
+        help=f"seed of the noise (default {defaults.SEED})",
+    )
+    p.add_argument(
+        "--noise",
+        type=float,
+        default=defaults.NOISE_STD,
+        help=f"measurement noise std, K (default {defaults.NOISE_STD:g})",
     )
     p.add_argument("--reference", default=None, help="CSV file of the reference (K per sample)")
     p.add_argument("--u-min", type=float, default=None, help="lower limit of the heat flow, W")
@@ -66,31 +76,32 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--disturbance-heat-flow",
         type=float,
         default=defaults.DISTURBANCE_HEAT_FLOW,
-        help="heat flow of Peltier 3 once on, W (default 10)",
+        help=f"heat flow of Peltier {defaults.DISTURBANCE_SEGMENT} once on, W "
+        f"(default {defaults.DISTURBANCE_HEAT_FLOW:g})",
     )
     p.add_argument(
         "--disturbance-from-trial",
         type=int,
         default=defaults.DISTURBANCE_FROM_TRIAL,
-        help="first trial with it (default 5)",
+        help=f"first trial with it (default {defaults.DISTURBANCE_FROM_TRIAL})",
     )
     p.add_argument(
         "--disturbance-start",
         type=float,
         default=defaults.DISTURBANCE_START,
-        help="time in the trial at which it comes on, s (default 300)",
+        help=f"time in the trial at which it comes on, s (default {defaults.DISTURBANCE_START:g})",
     )
     p.add_argument(
         "--ambient-rise",
         type=float,
         default=defaults.AMBIENT_RISE,
-        help="rise of the ambient temperature over the run, K (default 3)",
+        help=f"rise of the ambient temperature over the run, K (default {defaults.AMBIENT_RISE:g})",
     )
     p.add_argument(
         "--threshold",
         type=float,
         default=defaults.RMS_THRESHOLD,
-        help="RMS error that counts as converged, K (default 0.1)",
+        help=f"RMS error that counts as converged, K (default {defaults.RMS_THRESHOLD:g})",
     )
     p.add_argument(
         "--out",
@@ -111,6 +122,12 @@ def _progress(trial, total: int) -> None:
     sys.stderr.flush()
 
 
+def _remove_if_empty(folder: Path, made: bool) -> None:
+    """Take back a run folder made by this command if nothing was written in it."""
+    if made and folder.is_dir() and not any(folder.iterdir()):
+        folder.rmdir()
+
+
 def run(args: argparse.Namespace) -> int:
     from ..analysis import design_model
     from ..design import DesignProblem, DesignSettings, solve
@@ -118,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
     from ..innerloop import InnerLoop
     from ..plants import make_plant
     from ..reference import default_reference, load_reference
-    from ..runstore import new_run_dir
+    from ..runstore import new_run_dir, prepare_run_dir
     from ..trials import TrialSettings, run_to_folder
 
     settings = TrialSettings(
@@ -136,37 +153,47 @@ def run(args: argparse.Namespace) -> int:
     reference = (
         default_reference() if args.reference is None else load_reference(args.reference, ts)
     )
-    out = Path(args.out) if args.out else None
-    if out is not None and (out / "trials.h5").exists():
-        raise OptionError("out", "a folder without an earlier run in it", str(out))
-    plant = make_plant(args.plant, sample_time=ts, map_path=args.map)
-    say = sys.stderr.write
-    say("workbench simulate: design model and inner loop ... ")
-    loop = InnerLoop.design(design_model())
-    say(f"N = {loop.N:.4f}\n")
-    say(f"workbench simulate: design {args.design} with {args.backend} ... ")
-    problem = DesignProblem.from_loop(loop, DesignSettings(method=args.design))
-    result = solve(problem, args.backend)
-    if not result.success:
-        plant.stop()
-        say(f"failed: {result.status}\n")
-        return 1
-    say(f"H-inf norm {result.hinf:.3f}, max|L| {result.max_abs_L:.2f}\n")
-    out = out if out is not None else new_run_dir(defaults.RUNS_DIR, "simulate")
-    say(f"workbench simulate: {settings.trials} trials on plant {args.plant} -> {out}\n")
-    trial_run = run_to_folder(
-        out,
-        plant,
-        loop,
-        problem.qfilter,
-        result.learning_filter,
-        reference,
-        disturbances,
-        settings,
-        config={"command": "simulate", "design": args.design, "backend": args.backend},
-        designs={args.design: result.as_dict()},
-        progress=_progress,
-    )
+    # the run folder and the plant before the design, which takes seconds
+    made = args.out is None or not Path(args.out).exists()
+    if args.out is not None:
+        out = prepare_run_dir(args.out)
+    else:
+        out = new_run_dir(defaults.RUNS_DIR, "simulate")
+    plant = None
+    try:
+        plant = make_plant(args.plant, sample_time=ts, map_path=args.map)
+        say = sys.stderr.write
+        say("workbench simulate: design model and inner loop ... ")
+        loop = InnerLoop.design(design_model())
+        say(f"N = {loop.N:.4f}\n")
+        say(f"workbench simulate: design {args.design} with {args.backend} ... ")
+        problem = DesignProblem.from_loop(loop, DesignSettings(method=args.design))
+        result = solve(problem, args.backend)
+        if not result.success:
+            say(f"failed: {result.status}\n")
+            _remove_if_empty(out, made)
+            return 1
+        say(f"H-inf norm {result.hinf:.3f}, max|L| {result.max_abs_L:.2f}\n")
+        say(f"workbench simulate: {settings.trials} trials on plant {args.plant} -> {out}\n")
+        trial_run = run_to_folder(
+            out,
+            plant,
+            loop,
+            problem.qfilter,
+            result.learning_filter,
+            reference,
+            disturbances,
+            settings,
+            config={"command": "simulate", "design": args.design, "backend": args.backend},
+            designs={args.design: result.as_dict()},
+            progress=_progress,
+        )
+    except BaseException:
+        _remove_if_empty(out, made)
+        raise
+    finally:
+        if plant is not None:
+            plant.stop()  # idempotent; run_to_folder stops it too
     summary = trial_run.summary()
     doc = {key: summary[key] for key in JSON_KEYS if key in summary}
     doc["run_dir"] = str(trial_run.run_dir)
