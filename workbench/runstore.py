@@ -76,6 +76,10 @@ def prepare_run_dir(path: str | os.PathLike[str]) -> Path:
     return p
 
 
+#: Name prefix of a trial's HDF5 group while it is being written.
+_PARTIAL = "partial_trial_"
+
+
 def _write_json(path: Path, obj: object) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(to_jsonable(obj), indent=2, default=str) + "\n")
@@ -148,7 +152,12 @@ class RunStore:
             if "format" not in f.attrs:
                 f.attrs["format"] = "workbench run, one group per trial"
                 f.attrs["temperatures"] = "relative to the initial ambient temperature"
-            g = f.create_group(f"trial_{k:03d}")
+            # written under a temporary name and renamed when complete: a write that stops
+            # half-way (error, Ctrl-C) leaves no group that looks like a complete trial
+            final, partial = f"trial_{k:03d}", f"{_PARTIAL}{k:03d}"
+            if partial in f:
+                del f[partial]
+            g = f.create_group(partial)
             g.attrs["trial"] = k
             for name, value in signals.items():
                 ds = g.create_dataset(name, data=np.asarray(value, float))
@@ -158,14 +167,15 @@ class RunStore:
             for name, value in metrics.items():
                 g.attrs[name] = value
                 g.attrs[f"{name}_unit"] = desc.get(name, ("", ""))[0]
+            f.move(partial, final)
         self._trials.append(k)
         self._metrics[k] = {n: float(v) for n, v in metrics.items()}
+        self._set_status("running")  # lists trial k: load_run reads only listed trials
         _write_json(
             self.path / "metrics.json",
             {"trials": self._trials, "metrics": {str(t): m for t, m in self._metrics.items()}},
         )
         self._export_mat()
-        self._set_status("running")
 
     def close(self, status: str = "complete", message: str = "") -> None:
         """Record how the run ended: ``complete``, ``interrupted`` or ``failed``."""
@@ -240,6 +250,10 @@ def _read_json(path: Path) -> dict:
 def load_run(path: str | os.PathLike[str]) -> StoredRun:
     """Read a run folder (what :class:`RunStore` wrote, complete or not).
 
+    Only complete trials are read: the groups ``trial_<k>`` of ``trials.h5``
+    whose k ``status.json`` lists (all of them if there is no status file); a
+    trial whose writing was cut short is left out.
+
     Raises
     ------
     OptionError
@@ -252,11 +266,17 @@ def load_run(path: str | os.PathLike[str]) -> StoredRun:
     trials: list[dict[str, np.ndarray]] = []
     metrics: dict[int, dict[str, float]] = {}
     units: dict[str, str] = {}
+    status = _read_json(p / "status.json")
+    listed = status.get("trials_completed")
     if (p / "trials.h5").is_file():
         with h5py.File(p / "trials.h5", "r") as f:
             for key in sorted(f):
+                if not key.startswith("trial_"):
+                    continue
                 g = f[key]
                 k = int(g.attrs["trial"])
+                if listed is not None and k not in listed:
+                    continue
                 numbers.append(k)
                 trials.append({name: g[name][()] for name in g})
                 for name in g:
@@ -272,7 +292,7 @@ def load_run(path: str | os.PathLike[str]) -> StoredRun:
         p,
         _read_json(p / "config.json"),
         _read_json(p / "designs.json"),
-        _read_json(p / "status.json"),
+        status,
         numbers,
         trials,
         metrics,

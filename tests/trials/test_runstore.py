@@ -116,3 +116,31 @@ def test_a_folder_with_a_run_is_not_overwritten(tmp_path):
 def test_new_run_dirs_are_unique(tmp_path):
     a, b = new_run_dir(tmp_path), new_run_dir(tmp_path)
     assert a != b and a.is_dir() and b.is_dir()
+
+
+def test_a_trial_cut_short_while_written_is_not_read_back(tmp_path, monkeypatch):
+    store = RunStore(tmp_path / "run")
+    signals = {"y": np.arange(5.0), "u": np.ones(5), "e": np.zeros(5)}
+    store.write_trial(1, signals, {"rms": 0.5})
+    real = h5py.Group.create_dataset
+    calls = []
+
+    def breaks_at_the_second(self, name, *args, **kwargs):
+        calls.append(name)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(self, name, *args, **kwargs)
+
+    monkeypatch.setattr(h5py.Group, "create_dataset", breaks_at_the_second)
+    with pytest.raises(KeyboardInterrupt):
+        store.write_trial(2, signals, {"rms": 0.25})
+    monkeypatch.undo()
+    run = load_run(store.path)
+    assert run.trial_numbers == [1] and list(run.metrics) == [1]
+    assert set(run.trials[0]) == set(signals)
+    # the run goes on: trial 2 written again in full
+    store.write_trial(2, signals, {"rms": 0.25})
+    run = load_run(store.path)
+    assert run.trial_numbers == [1, 2] and run.metrics[2]["rms"] == 0.25
+    with h5py.File(store.h5_path) as f:
+        assert sorted(f) == ["trial_001", "trial_002"]
