@@ -169,9 +169,11 @@ def reproduce(
     out = Path(out)
     if (out / "summary.json").exists() or (out / "runs").exists():
         raise OptionError("out", "a folder without an earlier reproduction in it", str(out))
-    out.mkdir(parents=True, exist_ok=True)
     figures = out / "figures"
-    figures.mkdir(exist_ok=True)
+    try:
+        figures.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OptionError("out", "a folder that can be made", f"{out} ({exc})") from None
     result = Reproduction(out)
     clock = time.perf_counter()
 

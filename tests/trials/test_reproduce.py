@@ -59,3 +59,10 @@ def test_runs_of_designs_ii_and_iii_are_kept(reproduced):
 def test_reproduce_refuses_to_overwrite(reproduced, capsys):
     assert main(["reproduce", "--out", str(reproduced)]) == 2
     assert "--out must be a folder without an earlier reproduction" in capsys.readouterr().err
+
+
+def test_an_out_that_cannot_be_made_is_one_line(tmp_path, capsys):
+    (tmp_path / "file").write_text("")
+    assert main(["reproduce", "--out", str(tmp_path / "file" / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--out must be a folder that can be made" in err

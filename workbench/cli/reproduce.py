@@ -28,9 +28,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--plant",
         default=defaults.PLANT,
-        help="plant of the trials: design | midr:M | pde | fmu:PATH (default pde)",
+        help=f"plant of the trials: design | midr:M | pde | fmu:PATH (default {defaults.PLANT})",
     )
-    p.add_argument("--seed", type=int, default=defaults.SEED, help="seed of the noise (default 1)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=defaults.SEED,
+        help=f"seed of the noise (default {defaults.SEED})",
+    )
     add_json_flag(p)
     p.set_defaults(func=run)
 
