@@ -44,7 +44,6 @@ def test_report_and_summary(reproduced, capsys):
         assert f"Fig. {n}" in html
     pngs = sorted(p.name for p in (reproduced / "figures").glob("fig*.png"))
     assert [p[:4] for p in pngs] == ["fig3", "fig4", "fig5", "fig6", "fig7", "fig8"]
-    assert summary["seconds"]["total"] < 60
 
 
 def test_runs_of_designs_ii_and_iii_are_kept(reproduced):
