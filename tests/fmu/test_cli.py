@@ -45,3 +45,14 @@ def test_bad_file_and_bad_map_are_one_line_and_exit_2(tmp_path, cs3_fmu, capsys)
 def test_bad_order_is_an_option_error(tmp_path, capsys):
     assert main(["fmu", "export", "--order", "0", "--out", str(tmp_path / "x.fmu")]) == 2
     assert "--order must be an integer >= 1" in capsys.readouterr().err
+
+
+def test_an_out_that_cannot_be_written_is_one_line_and_exit_2(tmp_path, capsys):
+    (tmp_path / "file").write_text("")
+    for out, allowed in [
+        (tmp_path / "file" / "x.fmu", "a file in a folder that can be made"),
+        (tmp_path, "the path of an .fmu file, not a folder"),
+    ]:
+        assert main(["fmu", "export", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"--out must be {allowed}" in err

@@ -409,7 +409,12 @@ def export_fmu(config: ExportConfig, out: str | os.PathLike[str]) -> Path:
         changed in a way :mod:`workbench.fmu.casadi_patch` does not know.
     """
     out = Path(out).resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.is_dir():
+        raise OptionError("out", "the path of an .fmu file, not a folder", str(out))
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OptionError("out", "a file in a folder that can be made", f"{out} ({exc})") from None
     model = build_model(config)
     with tempfile.TemporaryDirectory(prefix="wb_fmu_") as tmp:
         work = Path(tmp)
@@ -424,7 +429,10 @@ def export_fmu(config: ExportConfig, out: str | os.PathLike[str]) -> Path:
         with zipfile.ZipFile(tmp_out, "w", zipfile.ZIP_DEFLATED) as zf:
             for local, arc in sorted(files.items(), key=lambda kv: kv[1]):
                 zf.write(local, arc.removeprefix("./"))
-        shutil.move(tmp_out, out)
+        try:
+            shutil.move(tmp_out, out)
+        except OSError as exc:
+            raise OptionError("out", "a file that can be written", f"{out} ({exc})") from None
     return out
 
 
