@@ -116,16 +116,21 @@ def load_reference(
     Raises
     ------
     OptionError
-        ``reference``, for a missing file, a value that is not a number, a
-        wrong number of columns, fewer than 2 samples or a time column that
-        is not 0, T_s, 2 T_s, ...
+        ``reference``, for a missing file, a file that is not UTF-8 text, a
+        value that is not a number, a wrong number of columns, fewer than 2
+        samples or a time column that is not 0, T_s, 2 T_s, ...
     """
     ts = check_positive("sample_time", sample_time, "s")
     p = Path(path)
     if not p.is_file():
         raise OptionError("reference", "an existing CSV file", str(path))
-    with p.open(newline="") as fh:
-        rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    try:
+        with p.open(newline="", encoding="utf-8") as fh:
+            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    except UnicodeDecodeError as exc:
+        raise OptionError(
+            "reference", "a UTF-8 text CSV file", f"{p.name} (byte {exc.start} is not UTF-8)"
+        ) from None
     rows = [[c.strip() for c in r] for r in rows if any(c.strip() for c in r)]
     if rows and not _numeric(rows[0]):
         rows = rows[1:]  # header

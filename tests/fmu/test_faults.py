@@ -192,3 +192,13 @@ def test_copy_is_independent(cs3_fmu, tmp_path):
         ya = a.step(np.array([5.0, 0, 0, 0, 0]))
         yb = b.step(np.zeros(5))
         assert ya[0] > 0 and yb[0] == 0
+
+
+def test_workbench_metadata_that_is_not_utf8(cs3_fmu, tmp_path):
+    dst = _rewrite(
+        cs3_fmu, tmp_path / "meta.fmu", replace={"resources/workbench.json": lambda d: b"\xff" + d}
+    )
+    with pytest.raises(
+        FmuError, match=r"^meta\.fmu: has a resources/workbench.json that is not UTF-8 text"
+    ):
+        FmuPlant(dst)

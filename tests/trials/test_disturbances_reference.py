@@ -106,3 +106,10 @@ def test_malformed_csv_is_refused_with_one_clear_line(tmp_path, text, match):
         load_reference(path)
     with pytest.raises(OptionError, match="reference must be an existing CSV file"):
         load_reference(tmp_path / "missing.csv")
+
+
+def test_a_csv_that_is_not_utf8_is_refused_with_one_clear_line(tmp_path):
+    path = tmp_path / "latin1.csv"
+    path.write_bytes("# temp\u00e9rature\n0\n1\n".encode("latin-1"))
+    with pytest.raises(OptionError, match="reference must be a UTF-8 text CSV file, got 'latin1"):
+        load_reference(path)

@@ -103,6 +103,10 @@ def open_fmu(path: str | os.PathLike[str]) -> FmuArchive:
             meta_text = zf.read(METADATA_PATH).decode() if METADATA_PATH in names else None
     except zipfile.BadZipFile:
         raise FmuError(p.name, "is not an FMU (not a zip archive)") from None
+    except UnicodeDecodeError as exc:
+        raise FmuError(
+            p.name, f"has a {METADATA_PATH} that is not UTF-8 text (byte {exc.start})"
+        ) from None
     if "modelDescription.xml" not in names:
         raise FmuError(p.name, "is not an FMU (no modelDescription.xml)")
     try:
