@@ -31,7 +31,7 @@ __all__ = [
 #: Line styles of the designs, as in the paper (Fig. 6: (ii) gray, (iii) black dashed).
 STYLES = {
     "i": {"color": "black", "linestyle": "-", "label": "(i) H-inf"},
-    "ii": {"color": "0.55", "linestyle": "-", "label": "(ii) H-inf, |L| <= 20"},
+    "ii": {"color": "0.55", "linestyle": "-", "label": "(ii) H-inf, bounded |L|"},
     "iii": {"color": "black", "linestyle": "--", "label": "(iii) proposed (38)"},
 }
 
@@ -126,16 +126,27 @@ def figure_design(loop, qfilter, learning: Mapping[str, object], path: Path, tit
     return _save(fig, path)
 
 
-def figure_reference(reference, disturbance: np.ndarray, path: Path, cutoff_hz: float) -> Path:
-    """Fig. 7: reference and disturbance heat flow (top), spectrum of the reference (bottom)."""
+def figure_reference(
+    reference,
+    disturbance: np.ndarray,
+    path: Path,
+    cutoff_hz: float,
+    segment: int,
+    from_trial: int,
+) -> Path:
+    """Fig. 7: reference and disturbance heat flow (top), spectrum of the reference (bottom).
+
+    ``segment`` is the disturbing Peltier element and ``from_trial`` the first trial with it.
+    """
     t = reference.time
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(6.4, 5.6))
     top.plot(t, reference.values, color="black", label="reference y_ref")
     top.set_xlabel("time in a trial (s)")
     top.set_ylabel("temperature (K)")
     right = top.twinx()
-    right.plot(t, disturbance, color="0.5", linestyle="--", label="Qdot_3 from trial 5")
-    right.set_ylabel("heat flow of Peltier 3 (W)")
+    label = f"Qdot_{segment} from trial {from_trial}"
+    right.plot(t, disturbance, color="0.5", linestyle="--", label=label)
+    right.set_ylabel(f"heat flow of Peltier {segment} (W)")
     lines = top.get_lines() + right.get_lines()
     top.legend(lines, [ln.get_label() for ln in lines], fontsize=8, loc="upper right")
     top.grid(True, alpha=0.3)
@@ -160,8 +171,14 @@ def figure_rms(
     path: Path,
     threshold: float,
     plant: str,
+    from_trial: int,
+    noise_std: float,
 ) -> Path:
-    """Fig. 8: RMS of the tracking error per trial for designs (ii) and (iii)."""
+    """Fig. 8: RMS of the tracking error per trial for designs (ii) and (iii).
+
+    ``threshold`` (K) is drawn as a line, the first trial with the disturbance
+    (``from_trial``) as a band; ``noise_std`` (K) goes into the title.
+    """
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     for tag, values in rms.items():
         k = np.arange(1, len(values) + 1)
@@ -172,14 +189,23 @@ def figure_rms(
         meas["label"] = f"{STYLES[tag]['label']}: measured error"
         ax.plot(k, rms_measured[tag], marker="x", markersize=4, **meas)
     ax.axhline(threshold, color="0.6", linestyle=":", label=f"{threshold:g} K")
-    ax.axvline(5, color="0.85", linewidth=6, zorder=0, label="disturbance on (trial 5)")
+    ax.axvline(
+        from_trial,
+        color="0.85",
+        linewidth=6,
+        zorder=0,
+        label=f"disturbance on (trial {from_trial})",
+    )
     ax.set_xlabel("trial k")
     ax.set_ylabel("RMS(e_k) (K)")
     ax.set_xticks(np.arange(1, max(len(v) for v in rms.values()) + 1))
     ax.set_yscale("log")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
-    ax.set_title(f"Fig. 8: RMS tracking error per trial (plant {plant}, noise 0.1 K)", fontsize=9)
+    ax.set_title(
+        f"Fig. 8: RMS tracking error per trial (plant {plant}, noise {noise_std:g} K)",
+        fontsize=9,
+    )
     return _save(fig, path)
 
 
@@ -221,7 +247,9 @@ def write_report(
     rms_measured: Mapping[str, np.ndarray],
     rows: Sequence[Mapping[str, object]],
     plant: str,
-    threshold: float = 0.1,
+    disturbances,
+    threshold: float,
+    bound: float,
 ) -> dict[str, Path]:
     """Draw Figs. 3 to 8 into ``out/figures`` and write ``out/report.html``.
 
@@ -245,8 +273,12 @@ def write_report(
         The comparison table (``quantity``, ``paper``, ``this_run``, ``unit``, ``source``).
     plant : str
         Plant of the trials.
+    disturbances : DisturbanceSettings
+        The disturbances of the trials (disturbing element, first trial with it, noise).
     threshold : float
-        RMS threshold, K.
+        RMS threshold of the trials, K.
+    bound : float
+        The bound g on |L| of designs (ii) and (iii).
 
     Returns
     -------
@@ -272,20 +304,36 @@ def write_report(
             qfilter,
             {"ii": learning["ii"], "iii": learning["iii"]},
             fig_dir / "fig6_designs_ii_iii.png",
-            "Fig. 6: designs (ii) and (iii), |L| <= 20",
+            f"Fig. 6: designs (ii) and (iii), |L| <= {bound:g}",
         ),
-        "fig7": figure_reference(reference, disturbance, fig_dir / "fig7_reference.png", cutoff),
-        "fig8": figure_rms(rms, rms_measured, fig_dir / "fig8_rms.png", threshold, plant),
+        "fig7": figure_reference(
+            reference,
+            disturbance,
+            fig_dir / "fig7_reference.png",
+            cutoff,
+            disturbances.segment,
+            disturbances.from_trial,
+        ),
+        "fig8": figure_rms(
+            rms,
+            rms_measured,
+            fig_dir / "fig8_rms.png",
+            threshold,
+            plant,
+            disturbances.from_trial,
+            disturbances.noise_std,
+        ),
     }
     captions = {
         "fig3": "Bode diagram of the inner loop P_wy (30) from w to y.",
         "fig4": "Bode diagram of the zero-phase Q-filter (26).",
         "fig5": "|L| and |Q(1 - P_wy L)| for design (i), minimum H-inf norm.",
         "fig6": "|L| and |Q(1 - P_wy L)| for designs (ii) (gray) and (iii) (black dashed).",
-        "fig7": "Reference and disturbance heat flow of Peltier 3 (on from trial 5); "
-        "amplitude spectrum of the reference.",
+        "fig7": f"Reference and disturbance heat flow of Peltier {disturbances.segment} "
+        f"(on from trial {disturbances.from_trial}); amplitude spectrum of the reference.",
         "fig8": f"RMS of the tracking error per trial, plant {plant}: true error (o) and "
-        "measured error with 0.1 K noise (x).",
+        f"measured error with {disturbances.noise_std:g} K noise (x); threshold "
+        f"{threshold:g} K.",
     }
     parts = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'>",

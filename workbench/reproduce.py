@@ -258,9 +258,12 @@ def reproduce(
     for key, (quantity, paper, unit, source) in PAPER.items():
         result.rows.append(Row(key, quantity, paper, values[key], unit, source))
     extra = {
-        "trials_ii": ("trials until RMS < 0.1 K, design (ii)", runs["ii"].trials_to_threshold),
+        "trials_ii": (
+            f"trials until RMS < {runs['ii'].settings.threshold:g} K, design (ii)",
+            runs["ii"].trials_to_threshold,
+        ),
         "rms_iii_trial_10_over_1": (
-            "RMS(trial 10) / RMS(trial 1), design (iii)",
+            f"RMS(trial {runs['iii'].settings.trials}) / RMS(trial 1), design (iii)",
             runs["iii"].metric("rms")[-1] / runs["iii"].metric("rms")[0],
         ),
     }
@@ -282,6 +285,9 @@ def reproduce(
         rms_measured={tag: runs[tag].metric("rms_measured") for tag in ("ii", "iii")},
         rows=[r.as_dict() for r in result.rows],
         plant=plant,
+        disturbances=disturbances,
+        threshold=runs["iii"].settings.threshold,
+        bound=problems["ii"].settings.g,
     )
     lap("report")
     result.seconds["total"] = sum(result.seconds.values())
