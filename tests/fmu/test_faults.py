@@ -202,3 +202,26 @@ def test_workbench_metadata_that_is_not_utf8(cs3_fmu, tmp_path):
         FmuError, match=r"^meta\.fmu: has a resources/workbench.json that is not UTF-8 text"
     ):
         FmuPlant(dst)
+
+
+def test_a_failed_validation_run_reports_no_errors_rather_than_zeros(cs3_fmu, monkeypatch):
+    import json
+
+    from workbench.fmu.validate import validate_fmu
+
+    real = FmuPlant.step
+    steps = []
+
+    def fails_at_the_fourth(self, inputs):
+        steps.append(1)
+        if len(steps) == 4:
+            raise FmuRuntimeError(self.describe().name, "fmi3DoStep returned Error at t = 3 s")
+        return real(self, inputs)
+
+    monkeypatch.setattr(FmuPlant, "step", fails_at_the_fourth)
+    report = validate_fmu(cs3_fmu, duration=60.0)
+    assert not report.passed and report.max_abs_error is None
+    assert report.max_abs_error_per_output is None
+    assert any("simulation failed" in p for p in report.problems)
+    doc = json.loads(json.dumps(report.as_dict()))
+    assert doc["max_abs_error"] is None and doc["max_abs_error_per_output"] is None

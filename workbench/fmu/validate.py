@@ -40,8 +40,8 @@ class ValidationReport:
     max_abs_error : float or None
         Largest difference from the internal model over all outputs and samples, K
         (None if the run failed).
-    max_abs_error_per_output : list of float
-        The same per midpoint, K.
+    max_abs_error_per_output : list of float or None
+        The same per midpoint, K (None if the run failed).
     fmi_version : str
     kind : str
         ``"cs"`` or ``"me"``.
@@ -62,7 +62,7 @@ class ValidationReport:
     fmu: str
     problems: list[str]
     max_abs_error: float | None
-    max_abs_error_per_output: list[float]
+    max_abs_error_per_output: list[float] | None
     fmi_version: str
     kind: str
     order: int
@@ -206,7 +206,7 @@ def validate_fmu(
             fmu=str(Path(path)),
             problems=problems,
             max_abs_error=max_err,
-            max_abs_error_per_output=[float(e) for e in err],
+            max_abs_error_per_output=None if max_err is None else [float(e) for e in err],
             fmi_version=archive.fmi_version,
             kind=plant.kind,
             order=m,
