@@ -76,7 +76,7 @@ def closed_loop(plant, trials: int, samples: int) -> tuple[list[float], float]:
 _CACHE: dict[str, object] = {}
 
 
-def _cached(key: str, make):  # noqa: ANN001, ANN202 - small memo for the study
+def _cached(key: str, make):
     if key not in _CACHE:
         _CACHE[key] = make()
     return _CACHE[key]

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from xml.sax.saxutils import escape
 
-__all__ = ["Unit", "UNITS", "PERCENT", "lookup", "unit_definitions_xml", "xml_escape"]
+__all__ = ["Unit", "UNITS", "PERCENT", "unit_definitions_xml", "xml_escape"]
 
 
 @dataclass(frozen=True)
@@ -69,11 +69,6 @@ UNITS: dict[str, Unit] = {
 
 #: The unit of a duty cycle: a heat flow in percent of a full-scale value (W).
 PERCENT = "%"
-
-
-def lookup(name: str) -> Unit | None:
-    """The unit spelled ``name``, or None if the workbench does not know it."""
-    return UNITS.get(name)
 
 
 def unit_definitions_xml(names: list[str] | set[str], indent: str = "    ") -> str:
