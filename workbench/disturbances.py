@@ -12,6 +12,18 @@ Three things the controller does not know act on the plant in a run:
   (about 3 K in the lab); it does not repeat;
 * measurement noise, white and Gaussian with standard deviation ``noise_std``.
 
+The ambient temperature is discontinuous at the start of every trial but the
+first: the plant is reset to the same initial state, the rod at the initial
+ambient temperature (0, as every temperature is relative to it), while
+``theta_a`` resumes at its ramp value ``ambient_rise * (k - 1) / K``, so trial
+k begins with a step of that size between rod and surroundings. This is
+deliberate: ILC assumes that every trial starts from the same state (the rig
+is brought back to its start temperature between trials), and the ambient
+rise is a slow drift over the whole run that the controller does not know and
+that does not repeat from trial to trial; resetting it as well would make it a
+repeating disturbance that ILC learns away. The disturbance observer (20) takes
+up the step within the trial.
+
 The noise of trial k comes from its own generator,
 ``numpy.random.default_rng(SeedSequence(seed, spawn_key=(k,)))``, so a trial's
 noise depends only on the seed and k: the same seed gives the same run, and a
