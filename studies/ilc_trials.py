@@ -37,6 +37,8 @@ from workbench.reference import default_reference  # noqa: E402
 from workbench.trials import TrialSettings, run_trials  # noqa: E402
 
 DESIGNS = {"ii": "hinf-bounded", "iii": "proposed"}
+#: RMS of the true error that counts as converged, K (the trials' default).
+THRESHOLD = TrialSettings().threshold
 
 
 def run_cases(plants, noises, trials, seed=1):
@@ -89,7 +91,7 @@ def conclusion(rows, plants, noises):
         r = pick("iii", plant, mid)
         k = r["trials_to_threshold"]
         parts.append(
-            f"(iii) on {plant} at {mid:g} K noise: RMS < 0.1 K "
+            f"(iii) on {plant} at {mid:g} K noise: RMS < {THRESHOLD:g} K "
             + (f"from trial {k}" if k else "not reached")
             + f", final {r['final_rms']:.3f} K"
         )
@@ -102,44 +104,49 @@ def conclusion(rows, plants, noises):
     return "; ".join(parts) + "."
 
 
-def plot(rows, plants, noises, out: Path) -> None:
+def _rms_figure(curves, title: str, path: Path, legend_size: float) -> None:
+    """RMS of the true error per trial, one line per ``(rms, fmt, style)`` of ``curves``."""
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    mid = noises[min(1, len(noises) - 1)]
-    for plant in plants:
-        r = next(x for x in rows if (x["design"], x["plant"], x["noise"]) == ("iii", plant, mid))
-        ax.semilogy(np.arange(1, len(r["rms"]) + 1), r["rms"], marker="o", label=plant)
-    ax.axhline(0.1, color="0.6", linestyle=":")
+    for rms, fmt, style in curves:
+        ax.semilogy(np.arange(1, len(rms) + 1), rms, fmt, marker="o", **style)
+    ax.axhline(THRESHOLD, color="0.6", linestyle=":")
     ax.set_xlabel("trial k")
     ax.set_ylabel("RMS of the true error (K)")
-    ax.set_title(f"design (iii), noise {mid:g} K: plants from design model to PDE", fontsize=9)
+    ax.set_title(title, fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=legend_size)
     fig.tight_layout()
-    fig.savefig(out / "rms_by_plant.png", dpi=150)
+    fig.savefig(path, dpi=150)
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for r in rows:
-        if r["plant"] != plants[-1]:
-            continue
-        style = "-" if r["design"] == "iii" else ":"
-        ax.semilogy(
-            np.arange(1, len(r["rms"]) + 1),
+
+def plot(rows, plants, noises, out: Path) -> None:
+    mid = noises[min(1, len(noises) - 1)]
+    by_plant = []
+    for plant in plants:
+        r = next(x for x in rows if (x["design"], x["plant"], x["noise"]) == ("iii", plant, mid))
+        by_plant.append((r["rms"], "-", {"label": plant}))
+    _rms_figure(
+        by_plant,
+        f"design (iii), noise {mid:g} K: plants from design model to PDE",
+        out / "rms_by_plant.png",
+        8,
+    )
+    by_noise = [
+        (
             r["rms"],
-            style,
-            marker="o",
-            markersize=3,
-            label=f"({r['design']}) noise {r['noise']:g} K",
+            "-" if r["design"] == "iii" else ":",
+            {"markersize": 3, "label": f"({r['design']}) noise {r['noise']:g} K"},
         )
-    ax.axhline(0.1, color="0.6", linestyle=":")
-    ax.set_xlabel("trial k")
-    ax.set_ylabel("RMS of the true error (K)")
-    ax.set_title(f"plant {plants[-1]}: designs (ii) and (iii) under measurement noise", fontsize=9)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "rms_by_noise.png", dpi=150)
-    plt.close(fig)
+        for r in rows
+        if r["plant"] == plants[-1]
+    ]
+    _rms_figure(
+        by_noise,
+        f"plant {plants[-1]}: designs (ii) and (iii) under measurement noise",
+        out / "rms_by_noise.png",
+        7,
+    )
 
 
 def main(argv=None) -> int:
@@ -156,7 +163,7 @@ def main(argv=None) -> int:
     rows = run_cases(plants, noises, trials)
     with (out / "table.csv").open("w", newline="") as fh:
         writer = csv.writer(fh)
-        writer.writerow(["design", "plant", "noise_K", "trials_to_0.1K", "final_rms_K"])
+        writer.writerow(["design", "plant", "noise_K", f"trials_to_{THRESHOLD:g}K", "final_rms_K"])
         for r in rows:
             writer.writerow(
                 [r["design"], r["plant"], r["noise"], r["trials_to_threshold"], r["final_rms"]]
