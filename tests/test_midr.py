@@ -125,10 +125,14 @@ def test_profile_interpolates_the_coefficients(rod):
 
 
 def test_bad_order_is_refused():
-    with pytest.raises(OptionError, match="order must be an integer >= 1, got 0"):
+    with pytest.raises(OptionError, match="order must be an integer from 1 to 30, got 0"):
         MIDR(0)
-    with pytest.raises(OptionError, match="segments must be an integer >= 1"):
+    with pytest.raises(OptionError, match="order must be an integer from 1 to 30, got 31"):
+        MIDR(31)
+    with pytest.raises(OptionError, match="segments must be an integer from 1 to 32"):
         MIDR(3).build(0)
+    with pytest.raises(OptionError, match="segments must be an integer from 1 to 32"):
+        MIDR(3).build(33)
 
 
 def test_rhs_is_casadi_function_of_sx():

@@ -11,6 +11,8 @@ __all__ = [
     "ROD_FILE",
     "ORDER",
     "SEGMENTS",
+    "MAX_ORDER",
+    "MAX_SEGMENTS",
     "INPUT_SEGMENT",
     "OUTPUT_SEGMENT",
     "SAMPLE_TIME",
@@ -36,6 +38,11 @@ ROD_FILE = "paper_rod.toml"
 ORDER = 3
 #: Number of rod segments, one Peltier element each (paper: 4).
 SEGMENTS = 4
+#: Largest Bernstein order the MIDR builder accepts: beyond it the exact rational
+#: assembly grows slow (M = 30 on 32 segments, 961 states, takes about 30 s).
+MAX_ORDER = 30
+#: Largest segment count the MIDR builder accepts.
+MAX_SEGMENTS = 32
 #: Segment whose Peltier heat flow is the control input u (numbered from 1).
 INPUT_SEGMENT = 1
 #: Segment whose midpoint temperature is the measured output y (numbered from 1).

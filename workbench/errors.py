@@ -8,7 +8,7 @@ allowed range and the value that was given. The command line prints that line
 
 from __future__ import annotations
 
-__all__ = ["OptionError", "check_int", "check_positive", "check_range"]
+__all__ = ["OptionError", "RunFailure", "check_int", "check_positive", "check_range"]
 
 
 class OptionError(ValueError):
@@ -36,6 +36,14 @@ class OptionError(ValueError):
         head, _, rest = self.option.partition(" ")
         flag = "--" + head.replace("_", "-") + (f" {rest}" if rest else "")
         return f"{flag} must be {self.allowed}, got {self.value!r}"
+
+
+class RunFailure(RuntimeError):
+    """A run that failed on its way (a plant call, a solver, a file system).
+
+    Its message is one line that says what failed; the command line prints it
+    and exits with code 1. Whatever the run had completed is kept.
+    """
 
 
 def check_int(option: str, value: object, low: int, high: int | None = None) -> int:

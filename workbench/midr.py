@@ -48,7 +48,8 @@ class MIDR:
     Parameters
     ----------
     order : int
-        Bernstein polynomial degree M on each segment (>= 1).
+        Bernstein polynomial degree M on each segment (1 to
+        :data:`workbench.defaults.MAX_ORDER`).
 
     Examples
     --------
@@ -61,11 +62,12 @@ class MIDR:
     order: int = defaults.ORDER
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "order", check_int("order", self.order, 1))
+        order = check_int("order", self.order, 1, defaults.MAX_ORDER)
+        object.__setattr__(self, "order", order)
 
     def build(self, segments: int) -> MidrModel:
-        """Build the symbolic model for a rod of ``segments`` segments (>= 1)."""
-        return MidrModel(self.order, check_int("segments", segments, 1))
+        """Build the symbolic model for a rod of ``segments`` segments (1 to MAX_SEGMENTS)."""
+        return MidrModel(self.order, check_int("segments", segments, 1, defaults.MAX_SEGMENTS))
 
 
 def _structural_matrices(M: int, S: int) -> tuple[list, list, list]:

@@ -13,7 +13,8 @@ import os
 import sys
 from collections.abc import Sequence
 
-from ..errors import OptionError
+from .. import interrupt
+from ..errors import OptionError, RunFailure
 
 __all__ = ["main", "build_parser"]
 
@@ -48,21 +49,41 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _failures() -> tuple[type[BaseException], ...]:
+    """Exception classes whose message is one line for the user (exit code 1)."""
+    classes: list[type[BaseException]] = [RunFailure]
+    try:
+        from ..fmu.errors import FmuRuntimeError
+    except ImportError:  # pragma: no cover - the FMU layer is optional for the CLI
+        pass
+    else:
+        classes.append(FmuRuntimeError)
+    return tuple(classes)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``workbench``; return the exit code (0 ok, 1 failure, 2 bad input, 130 interrupted)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    # SIGTERM (``kill``, ``timeout``) is handled like Ctrl-C: plants stop, results are kept.
+    interrupt.clear()
+    previous = interrupt.install()
     try:
         return int(args.func(args) or 0)
     except OptionError as exc:
         sys.stderr.write(f"workbench {args.command}: error: {exc.as_flag()}\n")
         return 2
+    except _failures() as exc:
+        sys.stderr.write(f"workbench {args.command}: error: {exc}\n")
+        return 1
     except BrokenPipeError:  # the reader went away (``workbench ... | head``)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except KeyboardInterrupt:
         sys.stderr.write(f"workbench {args.command}: interrupted; results so far are kept\n")
         return 130
+    finally:
+        interrupt.restore(previous)
 
 
 if __name__ == "__main__":  # pragma: no cover
