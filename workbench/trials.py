@@ -30,7 +30,7 @@ import os
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -544,6 +544,9 @@ def run_trials(
     disturbances: DisturbanceSettings | None = None,
     settings: TrialSettings | None = None,
     *,
+    out: str | os.PathLike[str] | None = None,
+    config: Mapping[str, object] | None = None,
+    designs: Mapping[str, object] | None = None,
     store: RunStore | None = None,
     progress: Callable[[Trial, int], None] | None = None,
 ) -> TrialRun:
@@ -565,6 +568,14 @@ def run_trials(
         The disturbances of Section V (defaults: as in the paper).
     settings : TrialSettings, optional
         Number of trials, threshold, actuator limits.
+    out : path-like, optional
+        A run folder (made; must not hold a run already) in which everything is
+        saved as it goes: ``config.json``, ``designs.json`` and every trial
+        (:class:`~workbench.runstore.RunStore`). Not with ``store``.
+    config : mapping, optional
+        Extra entries for ``config.json`` (plant, design, backend, ...).
+    designs : mapping, optional
+        The designs, for ``designs.json``.
     store : RunStore, optional
         Each trial is written to it as soon as it is complete.
     progress : callable, optional
@@ -573,13 +584,35 @@ def run_trials(
     Returns
     -------
     TrialRun
-        The trials and their numbers. If a trial raises (or Ctrl-C), the
-        exception propagates and ``store`` keeps every completed trial.
+        The trials and their numbers, with ``run_dir`` set if ``out`` was
+        given. If a trial raises (or Ctrl-C), the exception propagates and the
+        store keeps every completed trial.
     """
     disturbances = disturbances or DisturbanceSettings()
     settings = settings or TrialSettings()
+    if out is not None and store is not None:
+        raise ValueError("give out or store, not both")
     result: TrialRun | None = None
     try:  # from the start: the plant is stopped whatever goes wrong
+        if out is not None:
+            from .runstore import RunStore
+
+            store = RunStore(out)
+            store.write_config(
+                {
+                    **dict(config or {}),
+                    "plant": plant.describe().name,
+                    "plant_details": plant.describe().details,
+                    "trials": settings.to_dict(),
+                    "disturbances": disturbances.to_dict(),
+                    "reference": {"source": reference.source, "samples": reference.samples},
+                    "sample_time": loop.model.sample_time,
+                    "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
+                    "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
+                    "learning_filter": learning.coefficients,
+                }
+            )
+            store.write_designs(dict(designs or {}))
         ch = _Channels(plant, loop, disturbances.segment)
         ts = loop.model.sample_time
         if abs(reference.sample_time - ts) > 1e-9 * ts:
@@ -635,75 +668,22 @@ def run_trials(
         raise
     finally:
         plant.stop()
+    if out is not None:
+        store.close("complete")
+        result.run_dir = store.path
     return result
 
 
-def run_to_folder(
-    out: str | os.PathLike[str],
-    plant: Plant,
-    loop: InnerLoop,
-    qfilter: QFilter,
-    learning: LearningFilter,
-    reference: Reference,
-    disturbances: DisturbanceSettings | None = None,
-    settings: TrialSettings | None = None,
-    *,
-    config: Mapping[str, object] | None = None,
-    designs: Mapping[str, object] | None = None,
-    progress: Callable[[Trial, int], None] | None = None,
-) -> TrialRun:
+def run_to_folder(out: str | os.PathLike[str], *args: Any, **kwargs: Any) -> TrialRun:
     """:func:`run_trials` with everything saved as it goes in the run folder ``out``.
 
-    Parameters
-    ----------
-    out : path-like
-        The run folder (made; must not hold a run already).
-    plant, loop, qfilter, learning, reference, disturbances, settings, progress
-        As for :func:`run_trials`.
-    config : mapping, optional
-        Extra entries for ``config.json`` (plant, design, backend, ...).
-    designs : mapping, optional
-        The designs, for ``designs.json``.
+    ``run_to_folder(out, plant, loop, ...)`` is ``run_trials(plant, loop, ..., out=out)``:
+    the other arguments (and ``config``, ``designs``, ``progress``) are those of
+    :func:`run_trials`.
 
     Returns
     -------
     TrialRun
         With ``run_dir`` set to the folder.
     """
-    from .runstore import RunStore
-
-    disturbances = disturbances or DisturbanceSettings()
-    settings = settings or TrialSettings()
-    try:  # run_trials stops the plant; so does this if the folder cannot be written
-        store = RunStore(out)
-        store.write_config(
-            {
-                **dict(config or {}),
-                "plant": plant.describe().name,
-                "plant_details": plant.describe().details,
-                "trials": settings.to_dict(),
-                "disturbances": disturbances.to_dict(),
-                "reference": {"source": reference.source, "samples": reference.samples},
-                "sample_time": loop.model.sample_time,
-                "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
-                "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
-                "learning_filter": learning.coefficients,
-            }
-        )
-        store.write_designs(dict(designs or {}))
-        run = run_trials(
-            plant,
-            loop,
-            qfilter,
-            learning,
-            reference,
-            disturbances,
-            settings,
-            store=store,
-            progress=progress,
-        )
-    finally:
-        plant.stop()  # idempotent
-    store.close("complete")
-    run.run_dir = store.path
-    return run
+    return run_trials(*args, out=out, **kwargs)
