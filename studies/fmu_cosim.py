@@ -30,9 +30,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from workbench.cli._common import to_jsonable  # noqa: E402
 from workbench.fmu.export import ExportConfig, export_fmu  # noqa: E402
 from workbench.fmu.validate import standard_inputs  # noqa: E402
+from workbench.jsonio import to_jsonable  # noqa: E402
 from workbench.plants import make_plant  # noqa: E402
 from workbench.plants.fmu import FmuPlant  # noqa: E402
 from workbench.rod import Rod  # noqa: E402

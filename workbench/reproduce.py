@@ -291,7 +291,7 @@ def reproduce(
     )
     lap("report")
     result.seconds["total"] = sum(result.seconds.values())
-    from .cli._common import to_jsonable
+    from .jsonio import to_jsonable
 
     (out / "summary.json").write_text(json.dumps(to_jsonable(result.summary()), indent=2) + "\n")
     result.files["summary"] = out / "summary.json"

@@ -36,8 +36,8 @@ import h5py
 import numpy as np
 import scipy.io
 
-from .cli._common import to_jsonable
 from .errors import OptionError
+from .jsonio import to_jsonable
 
 __all__ = ["RunStore", "StoredRun", "load_run", "new_run_dir", "prepare_run_dir"]
 

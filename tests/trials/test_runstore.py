@@ -144,3 +144,12 @@ def test_a_trial_cut_short_while_written_is_not_read_back(tmp_path, monkeypatch)
     assert run.trial_numbers == [1, 2] and run.metrics[2]["rms"] == 0.25
     with h5py.File(store.h5_path) as f:
         assert sorted(f) == ["trial_001", "trial_002"]
+
+
+def test_the_run_store_does_not_need_the_command_line_layer():
+    import subprocess
+    import sys
+
+    code = "import sys, workbench.runstore; print('workbench.cli' in sys.modules)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "False"

@@ -10,27 +10,9 @@ from typing import Any
 import numpy as np
 
 from ..errors import OptionError
+from ..jsonio import to_jsonable  # re-exported: the subcommands and studies use it here
 
 __all__ = ["to_jsonable", "print_json", "add_json_flag", "parse_float_list", "parse_assignments"]
-
-
-def to_jsonable(obj: Any) -> Any:
-    """Numbers, arrays and complex values as JSON types (complex as ``[re, im]``)."""
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, complex | np.complexfloating):
-        return [float(obj.real), float(obj.imag)]
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.floating):
-        return float(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
 
 
 def print_json(obj: Any) -> None:
