@@ -126,3 +126,44 @@ def test_variable_communication_step_sizes(cs3_fmu):
     fmu.freeInstance()
     fmu.freeLibrary()
     shutil.rmtree(unzip, ignore_errors=True)
+
+
+@pytest.mark.parametrize("version", ["2", "3"])
+def test_initialization_mode_is_kept_in_order(version, cs2_fmu, cs3_fmu):
+    """Both interfaces share one state machine (cs_core.h): enter, exit, then no parameters."""
+    import fmpy
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+
+    path = cs2_fmu if version == "2" else cs3_fmu
+    md = fmpy.read_model_description(str(path))
+    length = next(v.valueReference for v in md.modelVariables if v.name == "length")
+    unzip = fmpy.extract(str(path))
+    cls = FMU2Slave if version == "2" else FMU3Slave
+    fmu = cls(
+        guid=md.guid,
+        unzipDirectory=unzip,
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="modes",
+    )
+    set_real = fmu.setReal if version == "2" else fmu.setFloat64
+    try:
+        fmu.instantiate()
+        if version == "2":
+            fmu.setupExperiment(startTime=0.0)
+        with pytest.raises(FMICallException, match="error"):
+            fmu.exitInitializationMode()  # not entered
+        set_real([length], [0.3])  # parameters may be set before initialization
+        fmu.enterInitializationMode()
+        with pytest.raises(FMICallException, match="error"):
+            fmu.enterInitializationMode()  # twice
+        fmu.exitInitializationMode()
+        with pytest.raises(FMICallException, match="error"):
+            set_real([length], [0.4])  # and not after it
+        fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1.0)
+        fmu.terminate()
+    finally:
+        fmu.freeInstance()
+        fmu.freeLibrary()
+        shutil.rmtree(unzip, ignore_errors=True)

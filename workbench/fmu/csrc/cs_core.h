@@ -103,6 +103,35 @@ static int wb_core_outputs(wb_core *s) {
   return wb_all_finite(s->y, WB_NY) ? 0 : 2;
 }
 
+/* The states of an instance, the same for both interfaces. Parameters may be set while
+ * instantiated or initializing only. */
+enum { WB_INSTANTIATED, WB_INIT, WB_STEP, WB_TERMINATED, WB_FAILED };
+
+static int wb_params_writable(int mode) { return mode == WB_INSTANTIATED || mode == WB_INIT; }
+
+/* Enter initialization mode. Returns 0 ok, 1 not instantiated. */
+static int wb_core_enter_init(int *mode) {
+  if (*mode != WB_INSTANTIATED) return 1;
+  *mode = WB_INIT;
+  return 0;
+}
+
+/* Leave initialization mode: the state takes its start value, the outputs are evaluated
+ * and the parameters are final (the step is discretised at the first step). Returns 0 ok
+ * (step mode), 1 not initializing, 2 outputs not finite (failed). */
+static int wb_core_exit_init(wb_core *s, int *mode) {
+  int i;
+  if (*mode != WB_INIT) return 1;
+  for (i = 0; i < WB_NX; ++i) s->x[i] = WB_X_START;
+  if (wb_core_outputs(s)) {
+    *mode = WB_FAILED;
+    return 2;
+  }
+  s->h = 0.0;
+  *mode = WB_STEP;
+  return 0;
+}
+
 /* c = a b for n x n row-major matrices. */
 static void wb_matmul(const double *a, const double *b, double *c, int n) {
   int i, j, k;

@@ -10,8 +10,6 @@
 #include "fmi2Functions.h"
 #include "cs_core.h"
 
-enum { WB_INSTANTIATED, WB_INIT, WB_STEP, WB_TERMINATED, WB_FAILED };
-
 typedef struct {
   wb_core core;
   fmi2CallbackFunctions cb;
@@ -89,23 +87,20 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
   wb2 *m = (wb2 *)c;
-  if (m->mode != WB_INSTANTIATED) return wb2_fail(m, "fmi2EnterInitializationMode: wrong state");
-  m->mode = WB_INIT;
+  if (wb_core_enter_init(&m->mode)) return wb2_fail(m, "fmi2EnterInitializationMode: wrong state");
   return fmi2OK;
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
   wb2 *m = (wb2 *)c;
-  int i;
-  if (m->mode != WB_INIT) return wb2_fail(m, "fmi2ExitInitializationMode: wrong state");
-  for (i = 0; i < WB_NX; ++i) m->core.x[i] = WB_X_START;
-  if (wb_core_outputs(&m->core)) {
-    m->mode = WB_FAILED;
-    return wb2_fail(m, "fmi2ExitInitializationMode: the outputs are not finite");
+  switch (wb_core_exit_init(&m->core, &m->mode)) {
+    case 0:
+      return fmi2OK;
+    case 1:
+      return wb2_fail(m, "fmi2ExitInitializationMode: wrong state");
+    default:
+      return wb2_fail(m, "fmi2ExitInitializationMode: the outputs are not finite");
   }
-  m->core.h = 0.0; /* parameters are final now: discretise at the first step */
-  m->mode = WB_STEP;
-  return fmi2OK;
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
@@ -126,7 +121,7 @@ static double *wb2_slot(wb2 *m, fmi2ValueReference vr, int writing, int *ok) {
     *ok = 0;
     return NULL;
   }
-  return wb_core_slot(&m->core, vr, writing, m->mode == WB_INSTANTIATED || m->mode == WB_INIT, ok);
+  return wb_core_slot(&m->core, vr, writing, wb_params_writable(m->mode), ok);
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,

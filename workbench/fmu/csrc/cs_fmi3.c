@@ -11,8 +11,6 @@
 #include "fmi3Functions.h"
 #include "cs_core.h"
 
-enum { WB_INSTANTIATED, WB_INIT, WB_STEP, WB_TERMINATED, WB_FAILED };
-
 typedef struct {
   wb_core core;
   fmi3InstanceEnvironment env;
@@ -93,24 +91,21 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
   (void)tolerance;
   (void)stopTimeDefined;
   (void)stopTime;
-  if (m->mode != WB_INSTANTIATED) return wb3_fail(m, "fmi3EnterInitializationMode: wrong state");
+  if (wb_core_enter_init(&m->mode)) return wb3_fail(m, "fmi3EnterInitializationMode: wrong state");
   m->core.t = startTime;
-  m->mode = WB_INIT;
   return fmi3OK;
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
   wb3 *m = (wb3 *)instance;
-  int i;
-  if (m->mode != WB_INIT) return wb3_fail(m, "fmi3ExitInitializationMode: wrong state");
-  for (i = 0; i < WB_NX; ++i) m->core.x[i] = WB_X_START;
-  if (wb_core_outputs(&m->core)) {
-    m->mode = WB_FAILED;
-    return wb3_fail(m, "fmi3ExitInitializationMode: the outputs are not finite");
+  switch (wb_core_exit_init(&m->core, &m->mode)) {
+    case 0:
+      return fmi3OK;
+    case 1:
+      return wb3_fail(m, "fmi3ExitInitializationMode: wrong state");
+    default:
+      return wb3_fail(m, "fmi3ExitInitializationMode: the outputs are not finite");
   }
-  m->core.h = 0.0; /* parameters are final now: discretise at the first step */
-  m->mode = WB_STEP;
-  return fmi3OK;
 }
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
@@ -131,7 +126,7 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 }
 
 static double *wb3_slot(wb3 *m, fmi3ValueReference vr, int writing, int *ok) {
-  return wb_core_slot(&m->core, vr, writing, m->mode == WB_INSTANTIATED || m->mode == WB_INIT, ok);
+  return wb_core_slot(&m->core, vr, writing, wb_params_writable(m->mode), ok);
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
