@@ -86,6 +86,10 @@ def test_corrupt_binary(cs3_fmu, tmp_path, capsys):
     assert code == 2 and err.count("\n") == 1
     assert "junk.fmu: its binary cannot be loaded" in err
     assert os.getcwd() == cwd
+    code = main(["simulate", "--plant", f"fmu:{dst}", "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "its binary cannot be loaded" in err
+    assert not (tmp_path / "run").exists() and os.getcwd() == cwd
 
 
 def _members(fmu, prefix):
