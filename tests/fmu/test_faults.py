@@ -229,3 +229,40 @@ def test_a_failed_validation_run_reports_no_errors_rather_than_zeros(cs3_fmu, mo
     assert any("simulation failed" in p for p in report.problems)
     doc = json.loads(json.dumps(report.as_dict()))
     assert doc["max_abs_error"] is None and doc["max_abs_error_per_output"] is None
+
+
+def test_fmi2_messages_reach_their_own_plant(cs2_fmu):
+    """fmpy's message-formatting proxy keeps one logger for all FMI 2 instances."""
+    first = FmuPlant(cs2_fmu)
+    second = FmuPlant(cs2_fmu)
+    try:
+        first.reset()
+        second.reset()
+        with pytest.raises(FmuRuntimeError, match=r"\(FMU: .*not finite"):
+            first.step(np.array([np.nan, 0, 0, 0, 0]))
+        assert second._driver.messages == []
+    finally:
+        second.stop()
+        first.stop()
+
+
+def test_a_freed_fmi2_plant_leaves_no_dangling_logger(cs2_fmu):
+    """Once a plant is gone, another FMI 2 instance can still log (no crash)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import gc, numpy as np\n"
+        "from workbench.plants.fmu import FmuPlant\n"
+        "from workbench.fmu.errors import FmuRuntimeError\n"
+        f"first = FmuPlant({str(cs2_fmu)!r}); first.reset()\n"
+        f"second = FmuPlant({str(cs2_fmu)!r}); second.reset(); second.stop()\n"
+        "del second; gc.collect()\n"
+        "try:\n"
+        "    first.step(np.array([np.nan, 0, 0, 0, 0]))\n"
+        "except FmuRuntimeError as exc:\n"
+        "    print(exc)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-500:]
+    assert "fmi2DoStep returned Error" in done.stdout and "(FMU: " in done.stdout

@@ -24,6 +24,7 @@ trial runner can keep the trials completed before it.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import os
 import shutil
 import weakref
@@ -57,6 +58,30 @@ def _raw(fmu: Any, name: str, *argtypes: Any) -> Any:
     return f
 
 
+#: FMI 2 drivers by instance name, for :func:`_fmi2_log`.
+_FMI2_SINKS: weakref.WeakValueDictionary[str, _Driver] = weakref.WeakValueDictionary()
+_INSTANCES = itertools.count(1)
+
+
+def _fmi2_log(env: object, name: bytes, status: int, category: bytes, message: bytes) -> None:
+    """The one FMI 2 logger: hands a message to the driver of the instance that sent it.
+
+    fmpy's proxy that formats FMI 2 messages (``fmpy.logging.addLoggerProxy``) keeps a
+    single Python logger for every instance, the last one given to it; a logger per
+    plant would steal the messages of the others and, once its plant is gone, leave the
+    proxy calling freed memory. So every plant gives the proxy this same function, alive
+    as long as the module, and is found again by its unique instance name.
+    """
+    driver = _FMI2_SINKS.get((name or b"").decode("utf-8", "replace"))
+    if driver is not None:
+        driver._log(status, message)
+    else:  # an instance that is not a plant's (fmpy's own callbacks also land here)
+        fmi2.printLogMessage(env, name, status, category, message)
+
+
+_FMI2_LOGGER = fmi2.fmi2CallbackLoggerTYPE(_fmi2_log)
+
+
 class _Driver:
     """Runs one FMU instance: start, step with inputs held, outputs. One per FMI flavour."""
 
@@ -76,7 +101,7 @@ class _Driver:
             guid=md.guid,
             unzipDirectory=unzip_dir,
             modelIdentifier=archive.model_identifier(kind),
-            instanceName="workbench",
+            instanceName=f"workbench-{next(_INSTANCES)}",
         )
         self.bound = bound
         self.t = 0.0
@@ -102,10 +127,9 @@ class _Driver:
         """Log callbacks that keep the FMU's messages instead of printing them."""
         if version == "3":
             return lambda env, status, category, message: self._log(status, message)
+        _FMI2_SINKS[self.fmu.instanceName] = self
         cb = fmi2.fmi2CallbackFunctions()
-        cb.logger = fmi2.fmi2CallbackLoggerTYPE(
-            lambda comp, name, status, category, message: self._log(status, message)
-        )
+        cb.logger = _FMI2_LOGGER
         cb.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(fmi2.calloc)
         cb.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(fmi2.free)
         try:
