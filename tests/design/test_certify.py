@@ -37,3 +37,32 @@ def test_casadi_backend_certifies_too(paper_problem):
 def test_bad_options_refused(paper_problem):
     with pytest.raises(OptionError, match="frequencies"):
         certify_dense(paper_problem, frequencies=1)
+
+
+@pytest.mark.parametrize("method", ["hinf", "hinf-bounded", "proposed"])
+def test_direct_clarabel_solves_the_cvxpy_socp(paper_problem, method):
+    from workbench.design.certify import _clarabel
+
+    problem = paper_problem.with_settings(method=method)
+    direct, cvx = _clarabel(problem), solve(problem, "cvxpy", "CLARABEL")
+    assert direct.success and direct.objective == pytest.approx(cvx.objective, abs=1e-8)
+    assert direct.dual_bound == pytest.approx(cvx.dual_bound, abs=1e-8)
+    assert direct.dual_bound <= direct.objective + 1e-9
+
+
+def test_direct_rounds_give_the_bracket_of_rounds_through_cvxpy(paper_problem):
+    problem = paper_problem.with_settings(method="proposed")
+    fast = certify_dense(problem, frequencies=4001, initial=32)
+    slow = certify_dense(problem, frequencies=4001, initial=32, direct=False)
+    assert fast.rounds == slow.rounds and fast.working_set == slow.working_set
+    assert fast.lower_bound == pytest.approx(slow.lower_bound, abs=1e-9)
+    assert fast.upper_bound == pytest.approx(slow.upper_bound, abs=1e-9)
+
+
+def test_horner_response_equals_the_basis_matrix(paper_problem):
+    from workbench.design.certify import _response
+
+    omega = np.linspace(0.0, np.pi, 257)
+    taps = np.random.default_rng(3).normal(size=paper_problem.taps)
+    expected = paper_problem.basis(omega) @ taps
+    assert np.max(np.abs(_response(np.exp(1j * omega), taps) - expected)) < 1e-12

@@ -25,7 +25,7 @@ import numpy as np
 from .. import defaults
 from ..errors import check_int, check_positive
 from .problem import DesignProblem
-from .result import DesignResult
+from .result import DesignResult, SolveReport
 
 __all__ = ["DenseCertificate", "certify_dense"]
 
@@ -106,6 +106,97 @@ def _local_maxima(excess: np.ndarray, spread: int) -> set[int]:
     return set(idx[(idx >= 0) & (idx < excess.size)].tolist())
 
 
+def _clarabel(problem: DesignProblem) -> DesignResult:
+    """Solve (38) on a (working-set) grid with Clarabel called on the cone program directly.
+
+    The cone program is the one the cvxpy backend hands Clarabel, in the same
+    coordinates ``y``, written out at once: ``min gamma (+ t)`` subject to
+    ``gamma_max - gamma >= 0``, ``(gamma, b_i - A_i y)``, ``(g, F_i y)`` and
+    ``(t, b_r - A_r y)`` in second-order cones, in Clarabel's form
+    ``s = b - A x`` in the cones. Clarabel's multipliers of the residual
+    rows, negated, are the ``z_i, w_i, z_r`` of
+    :meth:`DesignProblem.dual_bound`, which certifies the result.
+    """
+    import clarabel
+    import scipy.sparse as sp
+
+    st, d = problem.settings, problem.data
+    g, omega_r = problem.values()
+    b_r, a_r = problem.convergence_data(omega_r)
+    K, n = problem.omega.size, d.n
+    cols = n + 1 + int(st.convergence_term)
+    blocks_a, blocks_b = [np.zeros((1, cols))], [np.array([st.gamma_max])]
+    blocks_a[0][0, n] = 1.0
+    hinf = np.zeros((K, 3, cols))
+    hinf[:, 0, n] = -1.0
+    hinf[:, 1, :n], hinf[:, 2, :n] = d.A[0], d.A[1]
+    blocks_a.append(hinf.reshape(-1, cols))
+    blocks_b.append(np.column_stack([np.zeros(K), d.b[0], d.b[1]]).ravel())
+    if st.bounded:
+        bound = np.zeros((K, 3, cols))
+        bound[:, 1, :n], bound[:, 2, :n] = -d.F[0], -d.F[1]
+        blocks_a.append(bound.reshape(-1, cols))
+        blocks_b.append(np.column_stack([np.full(K, g), np.zeros((K, 2))]).ravel())
+    if st.convergence_term:
+        conv = np.zeros((3, cols))
+        conv[0, n + 1] = -1.0
+        conv[1:, :n] = a_r
+        blocks_a.append(conv)
+        blocks_b.append(np.concatenate([[0.0], b_r]))
+    cones = [clarabel.NonnegativeConeT(1)]
+    cones += [clarabel.SecondOrderConeT(3)] * (K * (2 if st.bounded else 1))
+    cones += [clarabel.SecondOrderConeT(3)] if st.convergence_term else []
+    c = np.zeros(cols)
+    c[n:] = 1.0
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    start = time.perf_counter()
+    sol = clarabel.DefaultSolver(
+        sp.csc_matrix((cols, cols)),
+        c,
+        sp.csc_matrix(np.vstack(blocks_a)),
+        np.concatenate(blocks_b),
+        cones,
+        settings,
+    ).solve()
+    status = str(sol.status)
+    success = status in ("Solved", "AlmostSolved")
+    report = SolveReport(
+        method=st.method,
+        backend="cvxpy",
+        solver="CLARABEL",
+        status=status,
+        success=success,
+        infeasible="Infeasible" in status,
+        iterations=int(sol.iterations),
+        solve_seconds=time.perf_counter() - start,
+    )
+    if not success:
+        return DesignResult.assemble(problem, report, g, omega_r)
+    x, zs = np.asarray(sol.x), -np.asarray(sol.z)
+    z = zs[1 : 1 + 3 * K].reshape(K, 3)[:, 1:].T
+    w = zs[1 + 3 * K : 1 + 6 * K].reshape(K, 3)[:, 1:].T if st.bounded else None
+    z_r = zs[-2:] if st.convergence_term else None
+    return DesignResult.assemble(
+        problem,
+        report,
+        g,
+        omega_r,
+        coefficients=d.T @ x[:n],
+        gamma=float(x[n]),
+        objective=float(sol.obj_val),
+        dual_bound=problem.dual_bound(z, w=w, z_r=z_r, g=g, omega_r=omega_r),
+    )
+
+
+def _response(z: np.ndarray, taps: np.ndarray) -> np.ndarray:
+    """``L = sum_k l_k z^k`` at the points ``z = e^{j w}`` by Horner's rule (no basis matrix)."""
+    acc = np.full(z.shape, complex(taps[-1]))
+    for coefficient in taps[-2::-1]:
+        acc = acc * z + coefficient
+    return acc * z
+
+
 def certify_dense(
     problem: DesignProblem,
     backend: str = defaults.DESIGN_BACKEND,
@@ -114,6 +205,7 @@ def certify_dense(
     initial: int = 64,
     tol: float = 1e-9,
     max_rounds: int = 30,
+    direct: bool = True,
 ) -> DenseCertificate:
     """Solve (38) on a dense grid by adding violated frequencies to a working set.
 
@@ -131,12 +223,17 @@ def certify_dense(
         Violation (absolute) below which a frequency is not added.
     max_rounds : int
         Largest number of solves.
+    direct : bool
+        With the cvxpy backend and Clarabel (the default), solve each working
+        set by handing Clarabel the cone program directly (:func:`_clarabel`):
+        the same SOCP, without cvxpy's compilation every round. ``False``
+        builds each round through the backend.
 
     Returns
     -------
     DenseCertificate
     """
-    from . import solve
+    from . import build
 
     start = time.perf_counter()
     frequencies = check_int("frequencies", frequencies, 2)
@@ -144,9 +241,14 @@ def certify_dense(
     tol = check_positive("tol", tol)
     max_rounds = check_int("max_rounds", max_rounds, 1)
     st = problem.settings
-    dense = problem.on_frequencies(np.linspace(0.0, np.pi, frequencies))
-    phi = dense._phi
-    qp = dense.Q * dense.P
+    omega = np.linspace(0.0, np.pi, frequencies)
+    # P_wy and Q on the dense grid, once (not through on_frequencies: no check of 1e5 points)
+    P = np.asarray(problem.pwy(omega), complex).reshape(-1)
+    Q = problem.qfilter.response(omega)
+    qp = Q * P
+    unit = np.exp(1j * omega)
+    chosen = (solver or defaults.DESIGN_CVXPY_SOLVER).upper() if backend == "cvxpy" else ""
+    direct = direct and chosen == "CLARABEL"
     work = set(np.linspace(0, frequencies - 1, initial).round().astype(int).tolist())
     spread = frequencies // (2 * initial)
     rounds, result = 0, None
@@ -154,12 +256,12 @@ def certify_dense(
     while rounds < max_rounds:
         rounds += 1
         idx = np.array(sorted(work))
-        sub = problem.on_frequencies(dense.omega[idx], dense.P[idx])
-        result = solve(sub, backend, solver)
+        sub = problem.on_frequencies(omega[idx], P[idx])
+        result = _clarabel(sub) if direct else build(sub, backend, solver).solve()
         if not result.success:
             break
-        L = phi @ result.l
-        resid = np.abs(dense.Q - qp * L)
+        L = _response(unit, result.l)
+        resid = np.abs(Q - qp * L)
         excess = resid - result.hinf
         new = _local_maxima(excess - tol, spread)
         excess_max = float(excess.max())
@@ -171,7 +273,6 @@ def certify_dense(
         if not new:
             break
         work |= new
-    seconds = time.perf_counter() - start
     if result is None or not result.success:
         return DenseCertificate(
             result=result,  # type: ignore[arg-type]
@@ -184,23 +285,26 @@ def certify_dense(
             violation=None,
             lower_bound=None,
             upper_bound=None,
-            seconds=seconds,
+            seconds=time.perf_counter() - start,
         )
     taps = np.asarray(result.l, float)
-    L = phi @ taps
-    if st.bounded and np.abs(L).max() > st.g:
-        taps = taps * (st.g / np.abs(L).max())
-    ev = dense.evaluate(taps, g=result.g, omega_r=result.omega_r)
-    upper = ev.hinf + (ev.convergence_at_omega_r if st.convergence_term else 0.0)
-    feasible = ev.hinf <= st.gamma_max
+    abs_l = np.abs(L)
+    if st.bounded and abs_l.max() > st.g:
+        scale = st.g / abs_l.max()
+        taps, L, abs_l = taps * scale, L * scale, abs_l * scale
+    # measured on the dense grid (the response at omega_r does not depend on the grid)
+    hinf = float(np.abs(Q - qp * L).max())
+    conv = sub.evaluate(taps, g=result.g, omega_r=result.omega_r).convergence_at_omega_r
+    upper = hinf + (conv if st.convergence_term else 0.0)
+    feasible = hinf <= st.gamma_max
     return DenseCertificate(
         result=result,
         frequencies=frequencies,
         working_set=len(work),
         rounds=rounds,
         l=taps,
-        hinf=ev.hinf,
-        max_abs_L=ev.max_abs_L,
+        hinf=hinf,
+        max_abs_L=float(abs_l.max()),
         violation=max(0.0, excess_max if excess_max is not None else 0.0),
         lower_bound=result.dual_bound,
         upper_bound=upper if feasible else None,
