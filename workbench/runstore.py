@@ -36,6 +36,7 @@ import h5py
 import numpy as np
 import scipy.io
 
+from . import interrupt
 from .errors import OptionError
 from .jsonio import to_jsonable
 
@@ -82,8 +83,9 @@ _PARTIAL = "partial_trial_"
 
 def _write_json(path: Path, obj: object) -> None:
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(to_jsonable(obj), indent=2, default=str) + "\n")
-    os.replace(tmp, path)
+    with interrupt.deferred():
+        tmp.write_text(json.dumps(to_jsonable(obj), indent=2, default=str) + "\n")
+        os.replace(tmp, path)
 
 
 class RunStore:
@@ -146,6 +148,18 @@ class RunStore:
         descriptions : mapping of str to (unit, meaning), optional
             Unit and meaning of each signal and number, stored as attributes.
         """
+        # No Ctrl-C or SIGTERM inside: h5py turns one that lands in its callbacks into
+        # other errors; the interrupt is raised once the trial is on disk (workbench.interrupt).
+        with interrupt.deferred():
+            self._write_trial(k, signals, metrics, descriptions)
+
+    def _write_trial(
+        self,
+        k: int,
+        signals: Mapping[str, np.ndarray],
+        metrics: Mapping[str, float],
+        descriptions: Mapping[str, tuple[str, str]] | None,
+    ) -> None:
         self._descriptions.update(descriptions or {})
         desc = self._descriptions
         with h5py.File(self.h5_path, "a") as f:

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from . import defaults
+from . import defaults, interrupt
 from .disturbances import Disturbances, DisturbanceSettings, TrialDisturbance
 from .errors import OptionError, check_int, check_range
 from .plants.model import LinearModelSource
@@ -259,6 +259,7 @@ def _loop_step(plant: Plant, loop: InnerLoop, ch: _Channels, limits: tuple[float
         y = float(plant.reset()[ch.y])
         lo, hi = limits
         for i in range(p):
+            interrupt.check()  # an interrupt a plant's library swallowed ends the trial here
             y_true[i] = y
             demand = loop.control(zhat, w[i])
             u = min(max(demand, lo), hi)
@@ -629,6 +630,7 @@ def run_trials(
         run = _runner(plant, loop, ch, settings, p)
         v = np.zeros(p)
         for k in range(1, settings.trials + 1):
+            interrupt.check()
             d = dist.trial(k)
             w = r + v
             y, u, demand = run(w, ch.exogenous(d), d.noise)
