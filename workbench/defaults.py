@@ -22,6 +22,7 @@ __all__ = [
     "QFILTER_PADDING",
     "LEARNING_TAPS",
     "DESIGN_G",
+    "TRIAL_DESIGN",
     "DESIGN_OMEGA_R",
     "DESIGN_GRID",
     "DESIGN_BACKEND",
@@ -64,6 +65,8 @@ QFILTER_PADDING = "odd"
 LEARNING_TAPS = 10
 #: Bound g on |L(e^{j omega})| in the designs (ii) and (iii) (39) (paper: 20).
 DESIGN_G = 20.0
+#: The design the trials of ``workbench simulate`` use: (iii), the paper's proposal.
+TRIAL_DESIGN = "proposed"
 #: Frequency omega_r of the convergence term of design (iii), in rad/sample (paper: 0).
 DESIGN_OMEGA_R = 0.0
 #: Number of grid frequencies in [0, pi] of the design problem (38) (paper: 1000).

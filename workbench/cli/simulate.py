@@ -35,7 +35,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "in a run folder (config.json, designs.json, trials.h5, trials.mat).",
     )
     p.add_argument(
-        "--design", choices=DESIGNS, default="proposed", help="ILC design (default proposed)"
+        "--design",
+        choices=DESIGNS,
+        default=defaults.TRIAL_DESIGN,
+        help=f"ILC design (default {defaults.TRIAL_DESIGN})",
     )
     p.add_argument(
         "--backend",
