@@ -86,6 +86,8 @@ def installed_solvers() -> list[str]:
 
 #: Size of the first working set of the exchange: grid frequencies equally spaced in [0, pi].
 EXCHANGE_INITIAL = 64
+#: Rows of the NLP grow in steps of this many (each size is built once, when first needed).
+EXCHANGE_STEP = 32
 #: Excess (absolute) of ``|r_i|`` over gamma, or of ``|L|`` over g, for which a grid
 #: frequency outside the working set joins it.
 EXCHANGE_TOL = 1e-10
@@ -173,11 +175,8 @@ class CasadiDesign:
     # -- the NLP on a working set of ``capacity`` rows ------------------------------------------
 
     def _capacity(self, size: int) -> int:
-        """Rows of the NLP holding ``size`` frequencies: doubling steps, at most the grid."""
-        cap = self._initial.size
-        while cap < size:
-            cap *= 2
-        return min(cap, self._K)
+        """Rows of the NLP holding ``size`` frequencies (steps of :data:`EXCHANGE_STEP`, <= K)."""
+        return min(self._K, max(self._initial.size, -(-size // EXCHANGE_STEP) * EXCHANGE_STEP))
 
     def _nlpsol(self, capacity: int, warm: bool) -> ca.Function:
         """The solver of the NLP with ``capacity`` rows per constraint kind (built once)."""
