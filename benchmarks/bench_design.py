@@ -14,6 +14,10 @@ run. Targets (issue 3):
 
 The design problem's grid data (P_wy on the grid, the SVD of the change of
 variables) is built once and shared by every path, bare solver included.
+The earlier ways are measured in the same run as references: the CasADi NLP
+on the whole grid at once (``exchange=False``; in the sweep also without warm
+starts) and the dense certification with every round built through cvxpy
+(``direct=False``).
 
 Run ``python benchmarks/bench_design.py [--repeat N] [--grid K]``.
 """
@@ -28,6 +32,7 @@ import cvxpy as cp
 import numpy as np
 
 from workbench.design import DesignProblem, DesignSettings, build, solve
+from workbench.design.casadi_backend import CasadiDesign
 from workbench.design.certify import certify_dense
 from workbench.innerloop import InnerLoop
 
@@ -81,7 +86,8 @@ def main() -> int:
     print(f"grid {args.grid} frequencies; best of {args.repeat}; times in ms")
     print(
         f"{'method':<13} {'bare':>7} {'cvxpy':>7} {'ratio':>6} {'cvx re':>7} "
-        f"{'casadi':>7} {'ratio':>6} {'cas re':>7}  objective bare / cvxpy / casadi"
+        f"{'casadi':>7} {'ratio':>6} {'cas re':>7} {'whole':>7} {'ratio':>6}"
+        "  objective bare / cvxpy / casadi / whole"
     )
     bare_times = {}
     for method in METHODS:
@@ -99,61 +105,86 @@ def main() -> int:
                 "cvx_re": design.solve,
                 "cas": lambda p=problem: build(p, "casadi").solve(),
                 "cas_re": nlp.solve,
+                "whole": lambda p=problem: CasadiDesign(p, exchange=False).solve(),
             },
             args.repeat,
         )
-        t_bare, t_cvx, t_cvx_re, t_cas, t_cas_re = (
-            t[k] for k in ("bare", "cvx", "cvx_re", "cas", "cas_re")
+        t_bare, t_cvx, t_cvx_re, t_cas, t_cas_re, t_whole = (
+            t[k] for k in ("bare", "cvx", "cvx_re", "cas", "cas_re", "whole")
         )
         bare_times[method] = t_bare
         r_cvx = design.solve()
         r_cas = nlp.solve()
+        r_whole = CasadiDesign(problem, exchange=False).solve()
         ratio_cvx, ratio_cas = t_cvx / t_bare, t_cas / t_cvx
         ok = ratio_cvx <= TARGET_CVXPY and ratio_cas <= TARGET_CASADI
         ok_all &= ok
         print(
             f"{method:<13} {1e3 * t_bare:>7.1f} {1e3 * t_cvx:>7.1f} {ratio_cvx:>6.2f} "
             f"{1e3 * t_cvx_re:>7.1f} {1e3 * t_cas:>7.1f} {ratio_cas:>6.2f} {1e3 * t_cas_re:>7.1f}"
+            f" {1e3 * t_whole:>7.1f} {t_whole / t_cvx:>6.2f}"
             f"  {sol.obj_val:.8f} / {r_cvx.objective:.8f} / {r_cas.objective:.8f}"
+            f" / {r_whole.objective:.8f}"
             f"  {'ok' if ok else 'MISSED'}"
         )
     print(
         f"targets: cvxpy/bare <= {TARGET_CVXPY}, casadi/cvxpy <= {TARGET_CASADI} "
-        "(cold: build + solve; 're' = re-solve of the built problem)"
+        "(cold: build + solve; 're' = re-solve of the built problem; 'whole' = the CasADi NLP "
+        "on the whole grid at once, the earlier way)"
     )
 
     problem = base.with_settings(method="hinf-bounded")
     values = np.linspace(5.0, 40.0, 20)
     print(
         f"\ng-sweep, {values.size} values of g in [5, 40], design (ii): each re-solve of the "
-        "built problem against a bare Clarabel solve of the same g, run in turn"
+        "built problem against a bare Clarabel solve of the same g; each pass builds the "
+        "designs afresh and sweeps g once in order (best per g over passes)"
     )
-    design = build(problem, "cvxpy")
-    nlp = build(problem, "casadi")
-    design.solve()  # the build and first solve are not part of the sweep
-    ratios: dict[str, list[float]] = {"cvxpy": [], "casadi": []}
+    probe = build(problem, "cvxpy")
+    bare_data = []
     for g in values:
-        design.g.value = float(g)
-        data, _, _ = design.cvx.get_problem_data(cp.CLARABEL)
-        t = interleaved(
-            {
-                "bare": lambda data=data: bare_clarabel(data),
-                "cvxpy": lambda g=g: design.solve(g=float(g)),
-                "casadi": lambda g=g: nlp.solve(g=float(g)),
-            },
-            max(1, args.repeat // 2),
-        )
-        for backend in ratios:
-            ratios[backend].append(t[backend] / t["bare"])
-    for backend, rs in ratios.items():
-        worst, mean = max(rs), float(np.mean(rs))
+        probe.g.value = float(g)
+        bare_data.append(probe.cvx.get_problem_data(cp.CLARABEL)[0])
+    names = ("bare", "cvxpy", "casadi", "whole")
+    best = {name: np.full(values.size, np.inf) for name in names}
+    for _ in range(max(1, args.repeat // 2)):
+        design = build(problem, "cvxpy")
+        nlp = build(problem, "casadi")
+        whole = CasadiDesign(problem, exchange=False, warm_start=False)
+        for d in (design, nlp, whole):
+            d.solve()  # the build and first solve are not part of the sweep
+        for k, g in enumerate(values):
+            steps = {
+                "bare": (bare_clarabel, (bare_data[k],), {}),
+                "cvxpy": (design.solve, (), {"g": float(g)}),
+                "casadi": (nlp.solve, (), {"g": float(g)}),
+                "whole": (whole.solve, (), {"g": float(g)}),
+            }
+            for name, (fn, pos, kw) in steps.items():
+                t0 = time.perf_counter()
+                fn(*pos, **kw)
+                best[name][k] = min(best[name][k], time.perf_counter() - t0)
+    labels = {"cvxpy": "cvxpy", "casadi": "casadi", "whole": "casadi, whole grid, cold (earlier)"}
+    for backend, label in labels.items():
+        rs = best[backend] / best["bare"]
+        worst, mean = float(rs.max()), float(rs.mean())
         ok = worst <= TARGET_SWEEP
-        ok_all &= ok if backend == "cvxpy" else True
+        ok_all &= ok or backend == "whole"
         print(
-            f"  {backend:<6} re-solve / bare solve: mean {mean:.2f}, worst {worst:.2f} "
-            f"(target {TARGET_SWEEP}{'' if backend == 'cvxpy' else ', for the cvxpy path'}) "
-            f"{'ok' if ok else 'MISSED'}"
+            f"  {label:<36} re-solve / bare solve: mean {mean:.2f}, worst {worst:.2f} "
+            f"(target {TARGET_SWEEP}) {'ok' if ok else 'MISSED'}"
         )
+    # the warm-started sweep reaches what fresh solves reach
+    nlp = build(problem, "casadi")
+    nlp.solve()
+    diff = max(
+        abs(
+            nlp.solve(g=float(g)).objective
+            - solve(problem.with_settings(g=float(g)), "casadi").objective
+        )
+        for g in values[::4]
+    )
+    print(f"  casadi sweep vs fresh solves: largest objective difference {diff:.1e}")
 
     loop = InnerLoop.paper()
     print("\ndense certification, 100,000 frequencies, vs plain 1000-point design (cvxpy)")
@@ -163,10 +194,13 @@ def main() -> int:
             {
                 "plain": lambda s=settings: solve(DesignProblem.from_loop(loop, s)),
                 "dense": lambda s=settings: certify_dense(DesignProblem.from_loop(loop, s)),
+                "via_cvxpy": lambda s=settings: certify_dense(
+                    DesignProblem.from_loop(loop, s), direct=False
+                ),
             },
             args.repeat,
         )
-        t_plain, t_dense = t["plain"], t["dense"]
+        t_plain, t_dense, t_via = t["plain"], t["dense"], t["via_cvxpy"]
         cert = certify_dense(DesignProblem.from_loop(loop, settings))
         plain = solve(DesignProblem.from_loop(loop, settings))
         ratio = t_dense / t_plain
@@ -174,7 +208,8 @@ def main() -> int:
         ok_all &= ok
         print(
             f"  {method:<13} plain {1e3 * t_plain:6.1f} ms ({plain.objective:.8f}), dense "
-            f"{1e3 * t_dense:6.1f} ms, ratio {ratio:.2f}: optimum in [{cert.lower_bound:.8f}, "
+            f"{1e3 * t_dense:6.1f} ms, ratio {ratio:.2f} (rounds through cvxpy {1e3 * t_via:6.1f} "
+            f"ms, ratio {t_via / t_plain:.2f}): optimum in [{cert.lower_bound:.8f}, "
             f"{cert.upper_bound:.8f}], {cert.rounds} rounds, working set {cert.working_set} "
             f"{'ok' if ok else 'MISSED'}"
         )
