@@ -130,7 +130,8 @@ class CasadiDesign:
     options : mapping, optional
         Extra options of ``casadi.nlpsol`` (merged over the defaults).
     exchange : bool
-        Solve on a working set (default); ``False`` poses every grid
+        Solve on a working set (default; IPOPT only, and grids of more than
+        ``2 * EXCHANGE_INITIAL`` frequencies); ``False`` poses every grid
         frequency at once, as one NLP.
     warm_start : bool
         Start each round and each re-solve from the previous solution and
@@ -157,7 +158,8 @@ class CasadiDesign:
             **dict(options or {}),
         }
         self._warm_ok = warm_start and self.solver == "ipopt"
-        self._exchange = exchange and self._K > 2 * EXCHANGE_INITIAL
+        # measured with IPOPT; the SQP method fails on some working sets, so it keeps the grid
+        self._exchange = exchange and self.solver == "ipopt" and self._K > 2 * EXCHANGE_INITIAL
         self._initial = (
             np.unique(np.linspace(0, self._K - 1, EXCHANGE_INITIAL).round().astype(int))
             if self._exchange
@@ -281,6 +283,11 @@ class CasadiDesign:
             outcome = self._solve_on(work_h, work_f, g, b_r, a_r, x0, lam_h, lam_f)
             stats, sol, status, success = outcome
             iterations += _iterations(stats) or 0
+            if not success and self._exchange and not full and "nfeasib" not in status:
+                # a working set the solver fails on: the whole grid, cold, decides (an
+                # infeasible working set, a relaxation, makes the whole grid infeasible too)
+                rounds, x0 = EXCHANGE_ROUNDS, None
+                continue
             if not success or full or not self._exchange:
                 break
             xs = np.asarray(sol["x"]).ravel()
