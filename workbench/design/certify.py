@@ -5,6 +5,10 @@ the paper's grid. :func:`certify_dense` solves (38) on a small working set of
 the dense grid, measures the filter on the whole dense grid, adds the
 frequencies where a constraint is violated (the local maxima of the
 violation), and re-solves until no constraint is violated beyond a tolerance.
+P_wy and Q are evaluated on the dense grid once and L by Horner's rule each
+round; with the default cvxpy backend and Clarabel, each working set's SOCP is
+handed to Clarabel directly (cvxpy would compile a new problem every round,
+which costs about as much as the solve).
 
 The result brackets the optimum of (38) on the dense grid:
 
