@@ -25,15 +25,14 @@ def test_unit_dc_gain_from_w_to_y(loop):
     assert abs(loop.Pwy(0.0)[0]) == pytest.approx(1.0, rel=1e-10)
 
 
-def test_pwy_does_not_depend_on_the_observer(loop):
-    """Separation: w excites no estimation error, so P_wy = N C (zI - A + B Ks)^-1 B."""
-    ref = ct.ss(loop.A - loop.B @ loop.Ks, loop.B * loop.N, loop.C, 0, 1.0)
+def test_pwy_equals_the_full_closed_loop_and_not_the_observer(loop):
+    """Pwy (10 plant modes) equals the 21-state loop (21)-(22); the observer does not enter."""
     omegas = np.linspace(0, np.pi, 50)
-    assert loop.Pwy(omegas) == pytest.approx(
-        np.asarray(ref(np.exp(1j * omegas))).ravel(), rel=1e-8, abs=1e-12
-    )
+    full = np.asarray(loop.Pwy_system(np.exp(1j * omegas))).ravel()  # all 21 states
+    assert loop.Pwy(omegas) == pytest.approx(full, rel=1e-8, abs=1e-12)
     other = InnerLoop.design(loop.model, InnerLoopSettings(qo_disturbance=20.0, ro=0.1))
-    assert other.Pwy(omegas) == pytest.approx(loop.Pwy(omegas), rel=1e-8, abs=1e-12)
+    full_other = np.asarray(other.Pwy_system(np.exp(1j * omegas))).ravel()
+    assert full_other == pytest.approx(full, rel=1e-8, abs=1e-12)
 
 
 def test_gains_satisfy_their_riccati_equations(loop):

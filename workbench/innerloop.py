@@ -208,18 +208,24 @@ class InnerLoop:
         return self.closed_loop["y", "w"]
 
     def Pwy(self, omega: np.ndarray | float) -> np.ndarray:
-        """Frequency response of P_wy (30) at ``q = exp(j omega T_s)``; omega in rad/s."""
+        """Frequency response of P_wy (30) at ``q = exp(j omega T_s)``; omega in rad/s.
+
+        By the separation principle w excites no estimation error, so P_wy equals
+        ``N C (qI - A + B K_s)^-1 B``: the 10 plant modes of the closed loop, not
+        all 21. Evaluated as a sum over those modes, one pass over the grid each,
+        so a dense grid (1e5 frequencies) costs a few milliseconds.
+        """
         omega = np.atleast_1d(np.asarray(omega, dtype=float))
-        sys = self.Pwy_system
         q = np.exp(1j * omega * self.model.sample_time)
-        A, B, C = np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C)
-        # Eigendecomposition makes the response on a large grid one matrix product.
+        A = self.A - self.B @ self.Ks
         lam, V = np.linalg.eig(A)
         if np.linalg.cond(V) > 1e8:  # nearly defective: evaluate the resolvent directly
-            return np.asarray(sys(q), dtype=complex).reshape(-1)
-        b = np.linalg.solve(V, B[:, 0])
-        c = C[0] @ V
-        return (c * b) @ (1.0 / (q[None, :] - lam[:, None]))
+            return np.asarray(self.Pwy_system(q), dtype=complex).reshape(-1)
+        residues = (self.C[0] @ V) * np.linalg.solve(V, self.B[:, 0]) * self.N
+        out = np.zeros(q.shape, dtype=complex)
+        for r, p in zip(residues, lam, strict=True):
+            out += r / (q - p)
+        return out
 
     def summary(self) -> dict[str, object]:
         """The numbers ``workbench loop`` prints."""
