@@ -64,8 +64,9 @@ def run(args: argparse.Namespace) -> int:
     from ..report import _fmt
 
     width = max(len(r.quantity) for r in result.rows)
-    print(f"{'quantity':{width}s}  {'paper':>8s}  this run")
+    print(f"{'quantity':{width}s}  {'unit':>5s}  {'paper':>8s}  this run")
     for r in result.rows:
-        print(f"{r.quantity:{width}s}  {_fmt(r.paper):>8s}  {_fmt(r.run)} {r.unit}")
+        unit = "-" if r.unit in ("", "1") else r.unit
+        print(f"{r.quantity:{width}s}  {unit:>5s}  {_fmt(r.paper):>8s}  {_fmt(r.run)}")
     print(f"report: {result.files['report']}  (in {result.seconds['total']:.1f} s)")
     return 0
