@@ -104,3 +104,14 @@ def test_nyquist_named_in_the_cutoff_range():
 def test_too_short_trial_refused():
     with pytest.raises(OptionError):
         QFilter().apply(np.array([1.0]))
+
+
+@pytest.mark.parametrize("order", [10, 16, 20])
+def test_high_orders_stay_exact(order):
+    """Second-order sections: unit DC gain, 0.5 at the cutoff, a stable trial filter."""
+    q = QFilter(order=order, cutoff_hz=0.02)
+    wc = 2 * np.pi * 0.02
+    assert q.response([0.0, wc]) == pytest.approx([1.0, 0.5], abs=1e-10)
+    x = np.ones(1200)
+    assert q.apply(x) == pytest.approx(x, abs=1e-9)
+    assert np.max(q.response(np.linspace(0, np.pi, 2000))) <= 1 + 1e-10

@@ -100,6 +100,18 @@ class QFilter:
         b, a = sig.butter(self.order, self.cutoff_hz, btype="low", fs=1.0 / self.sample_time)
         return np.asarray(b, float), np.asarray(a, float)
 
+    @cached_property
+    def sos(self) -> np.ndarray:
+        """The one-way filter as second-order sections, the form that is evaluated.
+
+        The ``(b, a)`` form of a Butterworth filter loses accuracy fast with its
+        order at a low cutoff (order 10 at 0.02 Hz: 7e-5 off at DC; order 20:
+        unstable); second-order sections stay exact to rounding.
+        """
+        return sig.butter(
+            self.order, self.cutoff_hz, btype="low", fs=1.0 / self.sample_time, output="sos"
+        )
+
     @property
     def b(self) -> np.ndarray:
         """Numerator coefficients b_0..b_n of the one-way filter."""
@@ -124,14 +136,16 @@ class QFilter:
             Real, non-negative gains (the phase is zero), shaped like ``omega``.
         """
         w = np.asarray(omega, float)
-        b, a = self.coefficients
-        _, h = sig.freqz(b, a, worN=np.atleast_1d(w).ravel())
+        _, h = sig.sosfreqz(self.sos, worN=np.atleast_1d(w).ravel())
         return (np.abs(h) ** 2).reshape(w.shape)
 
     @cached_property
     def pad_length(self) -> int:
         """Samples of padding at each end: the one-way impulse response's decay to 1e-3."""
-        radius = float(np.max(np.abs(np.roots(self.coefficients[1]))))
+        _, poles, _ = sig.butter(
+            self.order, self.cutoff_hz, btype="low", fs=1.0 / self.sample_time, output="zpk"
+        )
+        radius = float(np.max(np.abs(poles)))
         return max(3 * (self.order + 1), math.ceil(math.log(_PAD_DECAY) / math.log(radius)))
 
     def apply(self, x: np.ndarray) -> np.ndarray:
@@ -153,10 +167,10 @@ class QFilter:
             raise OptionError(
                 "x", "a trial of at least 2 samples, shape (P,) or (P, m)", data.shape
             )
-        b, a = self.coefficients
-        if self.padding == "gust":
+        if self.padding == "gust":  # Gustafsson's method exists for (b, a) only
+            b, a = self.coefficients
             return sig.filtfilt(b, a, data, axis=0, method="gust")
         if self.padding == "none":
-            return sig.filtfilt(b, a, data, axis=0, padtype=None)
+            return sig.sosfiltfilt(self.sos, data, axis=0, padtype=None)
         padlen = min(self.pad_length, data.shape[0] - 1)
-        return sig.filtfilt(b, a, data, axis=0, padtype=self.padding, padlen=padlen)
+        return sig.sosfiltfilt(self.sos, data, axis=0, padtype=self.padding, padlen=padlen)
