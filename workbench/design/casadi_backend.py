@@ -20,6 +20,7 @@ the grid, posed on a working set (see :class:`CasadiDesign`).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import os
 import sys
@@ -91,6 +92,9 @@ EXCHANGE_STEP = 32
 #: Excess (absolute) of ``|r_i|`` over gamma, or of ``|L|`` over g, for which a grid
 #: frequency outside the working set joins it.
 EXCHANGE_TOL = 1e-10
+#: Largest violation of (38) on the grid, relative to max(g, 1), of a design that counts
+#: as solved; IPOPT's own tolerance applies to the (scaled) constraints.
+VIOLATION_RTOL = 1e-6
 #: Most NLP solves of one exchange; if it has not converged then, the full grid is solved.
 EXCHANGE_ROUNDS = 12
 #: IPOPT options of a warm start from the previous round's (or sweep point's) solution.
@@ -201,7 +205,8 @@ class CasadiDesign:
             f_re, f_im = ca.MX.sym("F_re", capacity, n), ca.MX.sym("F_im", capacity, n)
             params += [ca.vec(f_re), ca.vec(f_im)]
             lre, lim = ca.mtimes(f_re, y), ca.mtimes(f_im, y)
-            cons.append(lre**2 + lim**2 - g**2)
+            # relative to g: IPOPT's tolerance then bounds |L| <= g (1 + tol) for any g
+            cons.append((lre**2 + lim**2) / g**2 - 1.0)
         if st.convergence_term:
             t = ca.MX.sym("t")
             v = ca.MX.sym("v", 2)
@@ -298,7 +303,7 @@ class CasadiDesign:
             new_f = np.empty(0, int)
             if st.bounded:
                 absl = np.hypot(*np.einsum("cks,s->ck", d.F, y))
-                new_f = np.setdiff1d(np.flatnonzero(absl - g > EXCHANGE_TOL), work_f)
+                new_f = np.setdiff1d(np.flatnonzero(absl - g > EXCHANGE_TOL * min(g, 1.0)), work_f)
             if new_h.size == 0 and new_f.size == 0:
                 break
             lam = np.asarray(sol["lam_g"]).ravel()
@@ -325,18 +330,31 @@ class CasadiDesign:
         xs = np.asarray(sol["x"]).ravel()
         y = xs[: self._n]
         lam = np.asarray(sol["lam_g"]).ravel()
-        z, w, z_r = self._multipliers(work_h, work_f, y, lam)
+        z, w, z_r = self._multipliers(work_h, work_f, y, lam, g)
         self._remember(work_h, work_f, xs, np.asarray(sol["lam_x"]).ravel(), lam)
-        return DesignResult.assemble(
+        coefficients = prob.data.T @ y
+        # The objective is measured from the taps, not taken from IPOPT's f: IPOPT's
+        # point may violate a constraint by its tolerance, and f then falls below the
+        # certificate. A point that violates (38) by more than a relative 1e-6 fails.
+        ev = prob.evaluate(coefficients, g=g, omega_r=omega_r)
+        objective = ev.hinf + (ev.convergence_at_omega_r if st.convergence_term else 0.0)
+        result = DesignResult.assemble(
             prob,
             report,
             g,
             omega_r,
-            coefficients=prob.data.T @ y,
+            coefficients=coefficients,
             gamma=float(xs[self._n]),
-            objective=float(sol["f"]),
+            objective=objective,
             dual_bound=prob.dual_bound(z, w=w, z_r=z_r, g=g, omega_r=omega_r),
         )
+        if result.violation is not None and result.violation > VIOLATION_RTOL * max(g, 1.0):
+            result = dataclasses.replace(
+                result,
+                success=False,
+                status=f"{result.status}: constraint violated by {result.violation:.2e}",
+            )
+        return result
 
     def _solve_on(self, work_h, work_f, g, b_r, a_r, x0, lam_h, lam_f):  # noqa: ANN001, ANN202
         """One NLP solve on the working sets: ``(stats, solution, status, success)``."""
@@ -377,12 +395,13 @@ class CasadiDesign:
             status = "solver_error: " + str(exc).strip().splitlines()[-1]
         return stats, sol, status, success
 
-    def _multipliers(self, work_h, work_f, y, lam):  # noqa: ANN001, ANN202
+    def _multipliers(self, work_h, work_f, y, lam, g):  # noqa: ANN001, ANN202
         """``z, w, z_r`` on the whole grid from the NLP multipliers (zero off the working set).
 
         The derivative of ``lam_i (|r_i|^2 - gamma^2)`` in ``y`` is that of
-        ``z_i^T r_i`` with ``z_i = 2 lam_i r_i``; likewise ``w_i = 2 nu_i F_i y``,
-        and the multiplier of ``r - t v = 0`` is ``z_r`` itself.
+        ``z_i^T r_i`` with ``z_i = 2 lam_i r_i``; likewise ``w_i = 2 nu_i F_i y / g^2``
+        (the bound on L is posed as ``|F_i y|^2 / g^2 - 1 <= 0``), and the multiplier
+        of ``r - t v = 0`` is ``z_r`` itself.
         """
         st, d = self.problem.settings, self.problem.data
         cap = self._capacity(max(work_h.size, work_f.size))
@@ -392,7 +411,7 @@ class CasadiDesign:
         offset = cap
         if st.bounded:
             w = np.zeros((2, self._K))
-            w[:, work_f] = 2.0 * lam[cap : cap + work_f.size] * (d.F[:, work_f] @ y)
+            w[:, work_f] = 2.0 * lam[cap : cap + work_f.size] * (d.F[:, work_f] @ y) / g**2
             offset = 2 * cap
         if st.convergence_term:
             z_r = lam[offset : offset + 2]
