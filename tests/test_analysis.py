@@ -76,3 +76,26 @@ def test_other_orders_give_a_minimal_model(order):
     omegas = np.logspace(-3, 0, 15)
     g_full = np.asarray(full(1j * omegas)).ravel()
     assert np.asarray(dm.siso(1j * omegas)).ravel() == pytest.approx(g_full, rel=1e-8)
+
+
+@pytest.mark.parametrize(
+    "segments,order,u,y", [(4, 3, 1, 2), (5, 3, 3, 1), (5, 8, 3, 1), (3, 4, 2, 3), (6, 2, 1, 6)]
+)
+def test_every_carried_input_is_reproduced_exactly(segments, order, u, y):
+    """Inputs carried along in the minimal model keep their transfer to y; others are named."""
+    from workbench.rod import Rod
+
+    dm = design_model(Rod.paper().with_params(segments=segments), order, u, y)
+    omegas = np.r_[0.0, np.logspace(-3, 0, 12)]
+    for name in dm.continuous.input_labels:
+        full = np.asarray(dm.full[dm.output_name, name](1j * omegas)).ravel()
+        mini = np.asarray(dm.continuous[dm.output_name, name](1j * omegas)).ravel()
+        scale = np.abs(full).max()
+        assert np.abs(mini - full).max() <= 1e-8 * scale, name
+    assert dm.input_name in dm.continuous.input_labels
+    carried = set(dm.continuous.input_labels) | set(dm.minimal.inexact_inputs)
+    assert carried == set(dm.full.input_labels)
+
+
+def test_the_paper_model_carries_every_input():
+    assert design_model().minimal.inexact_inputs == ()

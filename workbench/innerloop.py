@@ -100,7 +100,10 @@ class InnerLoop:
         A = np.asarray(d.A)
         B = np.asarray(d.B)[:, [iu]]
         C = np.asarray(d.C)
-        E = np.asarray(d.B)[:, [d.input_labels.index("theta_a")]]
+        if "theta_a" in d.input_labels:
+            E = np.asarray(d.B)[:, [d.input_labels.index("theta_a")]]
+        else:  # the minimal model could not carry the ambient channel exactly (minreal)
+            E = np.zeros((A.shape[0], 1))
         n = A.shape[0]
         Ks, _, _ = ct.dlqr(A, B, settings.qs_output * C.T @ C, settings.rs)
         Aa, _, Ca = cls._augment(A, B, C)

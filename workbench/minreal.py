@@ -75,6 +75,11 @@ class MinimalRealization:
     margin : float
         Smallest measure among kept modes over the largest among cancelled
         ones (inf if nothing was cancelled): how clear the decision was.
+    inexact_inputs : tuple of str
+        Carried inputs whose channel to the output the minimal model does not
+        reproduce: a cancelled mode (uncontrollable from the chosen input) is
+        observable and excited by them. Their columns are dropped from
+        :attr:`system`.
     """
 
     system: ct.StateSpace
@@ -82,6 +87,7 @@ class MinimalRealization:
     projection: np.ndarray
     lift: np.ndarray
     margin: float
+    inexact_inputs: tuple[str, ...] = ()
 
 
 def _pbh(w: np.ndarray, v: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[float, float]:
@@ -153,16 +159,23 @@ def minimal_realization(
         W_r = np.linalg.pinv(V_r)
     A_m = W_r @ A @ V_r
     A_m = np.where(np.abs(A_m) > 1e-13 * np.abs(A_m).max(), A_m, 0.0)
-    B_m = W_r @ B
+    # A carried input is exact unless it excites a cancelled mode that y observes.
+    inexact = [
+        name
+        for j, name in enumerate(sys.input_labels)
+        if any(measures[k][1] >= tol and _pbh(W[k], V[:, k], B[:, j], c)[0] >= tol for k in drop)
+    ]
+    cols = [j for j, name in enumerate(sys.input_labels) if name not in inexact]
+    B_m = W_r @ B[:, cols]
     C_m = C[[iy], :] @ V_r
     system = ct.ss(
         A_m,
         B_m,
         C_m,
-        np.asarray(sys.D)[[iy], :],
-        inputs=list(sys.input_labels),
+        np.asarray(sys.D)[[iy], :][:, cols],
+        inputs=[sys.input_labels[j] for j in cols],
         outputs=[output],
         states=[f"mode_{k}" for k in range(1, len(keep) + 1)],
         name=f"{sys.name}_min",
     )
-    return MinimalRealization(system, tuple(cancelled), W_r, V_r, float(margin))
+    return MinimalRealization(system, tuple(cancelled), W_r, V_r, float(margin), tuple(inexact))

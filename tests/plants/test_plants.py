@@ -123,3 +123,10 @@ def test_design_plant_is_the_design_model():
 def test_bad_plant_names_are_refused(spec):
     with pytest.raises(OptionError, match=r"plant must be design, midr:M .*pde or fmu:PATH"):
         make_plant(spec)
+
+
+def test_design_plant_refuses_inputs_its_minimal_model_cannot_carry():
+    """With u = Qdot_3 and y at segment 1 of five, the other heat flows excite cancelled modes."""
+    rod = Rod.paper().with_params(segments=5)
+    with pytest.raises(OptionError, match="plant must be design only where"):
+        make_plant("design", rod, input_segment=3, output_segment=1)

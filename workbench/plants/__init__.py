@@ -137,6 +137,14 @@ def _design_plant(
     model = design_model(rod, order, input_segment, output_segment, sample_time)
     d = model.discrete
     inputs = heat_flow_inputs(rod.segments)
+    missing = [s.name for s in inputs if s.name not in d.input_labels]
+    if missing:
+        raise OptionError(
+            "plant",
+            "design only where the minimal model carries every input exactly; "
+            f"{', '.join(missing)} excite modes it cancelled (use midr:M)",
+            "design",
+        )
     cols = [list(d.input_labels).index(s.name) for s in inputs]
     outputs = tuple(s for s in midpoint_outputs(rod.segments) if s.name == model.output_name)
     return LinearPlant(
