@@ -66,3 +66,11 @@ def test_horner_response_equals_the_basis_matrix(paper_problem):
     taps = np.random.default_rng(3).normal(size=paper_problem.taps)
     expected = paper_problem.basis(omega) @ taps
     assert np.max(np.abs(_response(np.exp(1j * omega), taps) - expected)) < 1e-12
+
+
+def test_a_working_set_that_runs_out_of_rounds_is_not_a_success(paper_problem):
+    from workbench.design.certify import certify_dense
+
+    cert = certify_dense(paper_problem.with_settings(method="hinf-bounded"), max_rounds=1)
+    assert not cert.converged and not cert.success
+    assert cert.lower_bound is not None  # the bracket stays valid

@@ -61,6 +61,9 @@ class DenseCertificate:
         Bracket of the optimum of (38) on the dense grid.
     seconds : float
         Wall time of the whole certification, in s (the dense P_wy included).
+    converged : bool
+        Whether the working set stopped growing before ``max_rounds`` (the
+        bracket is valid either way, but wider when it did not).
     """
 
     result: DesignResult
@@ -74,11 +77,12 @@ class DenseCertificate:
     lower_bound: float | None
     upper_bound: float | None
     seconds: float
+    converged: bool = True
 
     @property
     def success(self) -> bool:
         """Whether the working set converged to a design feasible on the dense grid."""
-        return self.result.success and self.violation is not None
+        return self.result.success and self.violation is not None and self.converged
 
     @property
     def gap(self) -> float | None:
@@ -167,7 +171,7 @@ def _clarabel(problem: DesignProblem) -> DesignResult:
     success = status in ("Solved", "AlmostSolved")
     report = SolveReport(
         method=st.method,
-        backend="cvxpy",
+        backend="clarabel",  # the SOCP handed to Clarabel directly, without cvxpy
         solver="CLARABEL",
         status=status,
         success=success,
@@ -257,6 +261,7 @@ def certify_dense(
     spread = frequencies // (2 * initial)
     rounds, result = 0, None
     excess_max = None
+    converged = False
     while rounds < max_rounds:
         rounds += 1
         idx = np.array(sorted(work))
@@ -275,6 +280,7 @@ def certify_dense(
             new |= _local_maxima(over - tol, spread)
         new -= work
         if not new:
+            converged = True
             break
         work |= new
     if result is None or not result.success:
@@ -290,6 +296,7 @@ def certify_dense(
             lower_bound=None,
             upper_bound=None,
             seconds=time.perf_counter() - start,
+            converged=False,
         )
     taps = np.asarray(result.l, float)
     abs_l = np.abs(L)
@@ -313,4 +320,5 @@ def certify_dense(
         lower_bound=result.dual_bound,
         upper_bound=upper if feasible else None,
         seconds=time.perf_counter() - start,
+        converged=converged,
     )
