@@ -38,3 +38,17 @@ def test_ambient_transfer_is_first_order(rod):
     assert exact.ambient_transfer(rod, 0.0) == pytest.approx(1.0)
     tau = rod.kappa1 / rod.kappa2
     assert abs(exact.ambient_transfer(rod, 1j / tau)) == pytest.approx(2**-0.5)
+
+
+@pytest.mark.parametrize("z", [-0.1, 1.0, float("nan")])
+def test_positions_off_the_rod_are_refused(rod, z):
+    with pytest.raises(ValueError, match="z must be a number in"):
+        exact.transfer(rod, 0.0, 1, z)
+
+
+@pytest.mark.parametrize("z", [0.0, 0.08, 0.32])
+def test_positions_on_edges_are_continuous(rod, z):
+    eps = 1e-9
+    inside = [exact.transfer(rod, 0.01j, 1, min(max(z + d, 0.0), 0.32)) for d in (-eps, eps)]
+    assert inside[0] == pytest.approx(inside[1], rel=1e-6)
+    assert exact.transfer(rod, 0.01j, 1, z) == pytest.approx(inside[0], rel=1e-6)

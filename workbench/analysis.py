@@ -16,12 +16,15 @@ import control as ct
 import numpy as np
 
 from . import defaults
-from .errors import check_positive
+from .errors import OptionError, RunFailure, check_range
 from .midr import MIDR, MidrModel
 from .minreal import MinimalRealization, minimal_realization
 from .rod import Rod
 
-__all__ = ["DesignModel", "design_model", "relative_degree"]
+__all__ = ["DesignModel", "design_model", "relative_degree", "MAX_SAMPLE_TIME"]
+
+#: Longest sample time of the discrete model, s (the slowest rod mode is a few minutes).
+MAX_SAMPLE_TIME = 1e4
 
 
 def relative_degree(sys: ct.StateSpace, rtol: float = 1e-10) -> int:
@@ -180,12 +183,24 @@ def design_model(
     method = MIDR(order)
     rod.check_segment("input_segment", input_segment)
     rod.check_segment("output_segment", output_segment)
-    sample_time = check_positive("ts", sample_time, "s")
+    sample_time = check_range("ts", sample_time, 0.0, MAX_SAMPLE_TIME, low_open=True, unit="s")
     t0 = time.perf_counter()
     model = method.build(rod.segments)
     full = model.state_space(rod)
     build_seconds = time.perf_counter() - t0
-    minimal = minimal_realization(full, f"Qdot_{input_segment}", f"theta_mid_{output_segment}")
+    A = np.asarray(full.A)
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(np.asarray(full.B)))) or (
+        np.abs(A).max() > 1e12
+    ):
+        raise OptionError(
+            "param",
+            "physical values that give a model with finite rates (|A| < 1e12 1/s)",
+            f"max |A| = {np.abs(A).max():.3g} 1/s",
+        )
+    try:
+        minimal = minimal_realization(full, f"Qdot_{input_segment}", f"theta_mid_{output_segment}")
+    except ValueError as exc:
+        raise RunFailure(f"minimal realisation of MIDR({order}): {exc}") from None
     return DesignModel(
         rod,
         model,

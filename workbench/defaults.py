@@ -21,6 +21,7 @@ __all__ = [
     "QFILTER_CUTOFF_HZ",
     "QFILTER_PADDING",
     "LEARNING_TAPS",
+    "MAX_LEARNING_TAPS",
     "DESIGN_G",
     "TRIAL_DESIGN",
     "DESIGN_OMEGA_R",
@@ -63,6 +64,8 @@ QFILTER_CUTOFF_HZ = 0.02
 QFILTER_PADDING = "odd"
 #: Number s of taps of the learning filter L (27) (paper: 10).
 LEARNING_TAPS = 10
+#: Most taps of L a design accepts: the solve time grows steeply with s (300 taps: 10 s).
+MAX_LEARNING_TAPS = 200
 #: Bound g on |L(e^{j omega})| in the designs (ii) and (iii) (39) (paper: 20).
 DESIGN_G = 20.0
 #: The design the trials of ``workbench simulate`` use: (iii), the paper's proposal.

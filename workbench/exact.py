@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import check_range
 from .rod import Rod
 
 __all__ = ["transfer", "transfer_series", "ambient_transfer", "static_gain"]
@@ -54,6 +55,7 @@ def transfer(rod: Rod, s: np.ndarray | complex, input_segment: int, z: float) ->
     s = np.asarray(s, dtype=complex)
     i = rod.check_segment("input_segment", input_segment)
     length = rod.length
+    z = check_range("z", z, 0.0, length, unit="m")
     a, b = rod.edges[i], rod.edges[i + 1]
     k = rod.kappa1 * s + rod.kappa2  # lambda * beta^2, W/(m^3 K)
     beta = np.sqrt(k / rod.conductivity)

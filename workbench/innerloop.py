@@ -105,7 +105,7 @@ class InnerLoop:
         else:  # the minimal model could not carry the ambient channel exactly (minreal)
             E = np.zeros((A.shape[0], 1))
         n = A.shape[0]
-        Ks, _, _ = ct.dlqr(A, B, settings.qs_output * C.T @ C, settings.rs)
+        Ks, _, _ = ct.dlqr(A, B, settings.qs_output * (C.T @ C), settings.rs)
         Aa, _, Ca = cls._augment(A, B, C)
         Qo = np.diag(np.r_[np.full(n, settings.qo_state), settings.qo_disturbance])
         # (36)-(37) is the LQR problem of the dual system (A_a^T, C_a^T).

@@ -77,6 +77,13 @@ def test_model_options(capsys):
         (["--freq", "-1"], "--freq"),
         (["--ts", "0"], "--ts"),
         (["--order", "x"], "--order"),
+        (["--order", "31"], "--order"),
+        (["--segments", "33"], "--segments"),
+        (["--freq", "1,,2"], "--freq"),
+        (["--freq", "nan"], "--freq"),
+        (["--ts", "1e300"], "--ts"),
+        (["--param", "density=1e-300"], "--param"),
+        (["--param", "length=1e400"], "--param length"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(capsys, args, flag):
@@ -144,3 +151,24 @@ def test_mat_export_round_trip(tmp_path, capsys):
     assert [str(c[0]) for c in m["full_inputs"].ravel()] == [f"Qdot_{i}" for i in range(1, 5)] + [
         "theta_a"
     ]  # a cell array of names in MATLAB
+
+
+def test_one_segment_rod_measures_its_only_midpoint(capsys):
+    doc = run_json(capsys, "model", "--json", "--segments", "1", "--order", "4")
+    assert doc["states"] == 5 and doc["minimal_states"] >= 1
+
+
+def test_loop_accepts_large_weights_and_names_its_flags(capsys):
+    doc = run_json(capsys, "loop", "--json", "--qs", "1000")
+    assert doc["spectral_radius"] < 1
+    assert main(["loop", "--qs-output", "-1"]) == 2
+    assert "--qs-output must be" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "args", [["--taps", "201"], ["--export", "/nonexistent/dir/L.mat"], ["--export", "L.txt"]]
+)
+def test_design_bad_input_before_any_solve(capsys, args):
+    assert main(["design", "--method", "proposed", "--backend", "cvxpy", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err

@@ -29,7 +29,7 @@ def add_json_flag(parser: argparse.ArgumentParser) -> None:
 def parse_float_list(option: str, text: str) -> list[float]:
     """``"0,0.01,0.1"`` -> floats, or :class:`OptionError` naming ``option``."""
     try:
-        values = [float(v) for v in text.split(",") if v.strip() != ""]
+        values = [float(v) for v in text.split(",")]  # an empty item is malformed too
     except ValueError:
         values = []
     if not values or not all(np.isfinite(values)) or any(v < 0 for v in values):

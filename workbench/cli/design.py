@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from .. import defaults
@@ -74,6 +75,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _export_path(text: str) -> Path:
+    """The export file, checked before the solve: a .json or .mat in a writable folder."""
+    path = Path(text)
+    folder = path.parent if str(path.parent) else Path(".")
+    if path.suffix.lower() not in (".json", ".mat") or path.is_dir():
+        raise OptionError("export", "a file ending in .json or .mat", text)
+    if not folder.is_dir() or not os.access(folder, os.W_OK):
+        raise OptionError("export", "a .json or .mat file in a writable folder", text)
+    return path
+
+
 def run(args: argparse.Namespace) -> int:
     from ..design import DesignProblem, DesignSettings, solve
     from ..design.export import save_json, save_mat
@@ -90,14 +102,17 @@ def run(args: argparse.Namespace) -> int:
         cutoff_hz=args.cutoff_hz,
         gamma_max=args.gamma_max,
     )
+    path = None if args.export is None else _export_path(args.export)
     problem = DesignProblem.paper(settings)
     result = solve(problem, backend=args.backend, solver=args.solver)
-    if args.export is not None and result.success:
-        path = Path(args.export)
-        if path.suffix.lower() == ".json":
-            save_json(path, result.learning_filter, problem.qfilter, result.as_dict())
-        else:
-            save_mat(path, result.learning_filter, problem.qfilter)
+    if path is not None and result.success:
+        try:
+            if path.suffix.lower() == ".json":
+                save_json(path, result.learning_filter, problem.qfilter, result.as_dict())
+            else:
+                save_mat(path, result.learning_filter, problem.qfilter)
+        except OSError as exc:
+            raise OptionError("export", "a writable .json or .mat file", str(path)) from exc
     if args.json:
         print_json(result.as_dict())
         return 0 if result.success else 1

@@ -12,8 +12,8 @@ from ._common import add_json_flag, print_json
 
 __all__ = ["register", "run"]
 
-#: Frequency at which |P_wy| is reported: the Q-filter cutoff of the paper, Hz.
-CUTOFF_HZ = 0.02
+#: Frequency at which |P_wy| is reported: the Q-filter cutoff, Hz.
+CUTOFF_HZ = defaults.QFILTER_CUTOFF_HZ
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -25,10 +25,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--rs", type=float, default=defaults.RS, help="LQR weight R_s (default 0.05)")
     p.add_argument(
+        "--qs-output",
         "--qs",
+        dest="qs",
         type=float,
         default=defaults.QS_OUTPUT,
-        help="LQR weight: Q_s = QS C^T C (default 1)",
+        help="LQR weight: Q_s = QS_OUTPUT C^T C (default 1)",
     )
     p.add_argument(
         "--qo-state",

@@ -53,9 +53,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--output-segment",
         type=int,
-        default=defaults.OUTPUT_SEGMENT,
+        default=None,
         metavar="J",
-        help="segment whose midpoint is measured, from 1 (default 2)",
+        help=f"segment whose midpoint is measured, from 1 (default {defaults.OUTPUT_SEGMENT}, "
+        "or the last one on a shorter rod)",
     )
     p.add_argument(
         "--param",
@@ -182,7 +183,10 @@ def _fmt(values, limit: int = 12) -> str:
 def run(args: argparse.Namespace) -> int:
     omegas = parse_float_list("freq", args.freq) if args.freq is not None else None
     rod = _rod_from_args(args)
-    dm = design_model(rod, args.order, args.input_segment, args.output_segment, args.ts)
+    output_segment = args.output_segment
+    if output_segment is None:
+        output_segment = min(defaults.OUTPUT_SEGMENT, rod.segments)
+    dm = design_model(rod, args.order, args.input_segment, output_segment, args.ts)
     doc = report(dm, omegas)
     if args.mat:
         export_mat(dm, args.mat)

@@ -88,7 +88,7 @@ class DesignSettings:
         set_ = object.__setattr__
         set_(self, "g", check_positive("g", self.g))
         set_(self, "omega_r", check_range("omega_r", self.omega_r, 0.0, np.pi, unit="rad/sample"))
-        set_(self, "taps", check_int("taps", self.taps, 1))
+        set_(self, "taps", check_int("taps", self.taps, 1, defaults.MAX_LEARNING_TAPS))
         set_(self, "grid", check_int("grid", self.grid, 2))
         set_(self, "q_order", check_int("q_order", self.q_order, 1, 20))
         set_(self, "cutoff_hz", check_positive("cutoff_hz", self.cutoff_hz, "Hz"))
