@@ -119,10 +119,23 @@ def test_g_tiny_is_feasible_with_gamma_near_one(paper_problem):
     assert r.success and 1 - 2e-3 < r.hinf <= 1.0 + 1e-9
 
 
-def test_dual_bound_of_zero_multipliers_is_a_valid_lower_bound(paper_problem):
+def test_dual_bound_is_a_lower_bound_for_any_multipliers(paper_problem):
+    """Weak duality: perturbed multipliers bound the optimum from below; exact ones meet it."""
+    from workbench.design import build
+
     p = paper_problem.with_settings(method="hinf")
-    bound = p.dual_bound(np.zeros((2, p.omega.size)))
-    assert bound <= 0.0765
+    built = build(p, "cvxpy")
+    res = built.solve()
+    z = -np.asarray(built.hinf_cone.dual_value[1])
+    assert p.dual_bound(z) == pytest.approx(res.objective, abs=1e-6)
+    rng = np.random.default_rng(0)
+    for scale in (0.01, 0.1, 1.0):
+        noisy = z * (1 + scale * rng.standard_normal(z.shape)) + 1e-3 * scale * rng.standard_normal(
+            z.shape
+        )
+        bound = p.dual_bound(noisy)
+        assert bound <= res.objective + 1e-9
+    assert p.dual_bound(np.zeros_like(z)) <= res.objective
 
 
 def test_casadi_reaches_a_zero_optimum(delay_problem):
