@@ -8,6 +8,9 @@ Both files hold the same fields::
     Q_b, Q_a      numerator b_0..b_n and denominator 1, a_1..a_n of the one-way
                   Butterworth filter (26); Q is this filter run forward and then
                   backward over the trial (zero phase, order 2n)
+    Q_sos         the same filter as second-order sections, one row
+                  [b0 b1 b2 1 a1 a2] per section (MATLAB's sosfilt layout):
+                  the form to run on a target, exact at any order
     Q_order       n
     Q_cutoff_hz   cutoff of the one-way filter, in Hz
     Q_padding     end handling of the forward-backward pass (see workbench.qfilter)
@@ -23,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import scipy.io
 
+from ..jsonio import to_jsonable
 from ..learning import LearningFilter
 from ..qfilter import QFilter
 
@@ -37,6 +41,7 @@ def filter_record(L: LearningFilter, Q: QFilter) -> dict[str, object]:
         "L_shifts": list(range(1, L.taps + 1)),
         "Q_b": Q.b.tolist(),
         "Q_a": Q.a.tolist(),
+        "Q_sos": Q.sos.tolist(),
         "Q_order": Q.order,
         "Q_cutoff_hz": Q.cutoff_hz,
         "Q_padding": Q.padding,
@@ -66,8 +71,6 @@ def save_json(
     """
     record = filter_record(L, Q)
     if design is not None:
-        from ..cli._common import to_jsonable
-
         record["design"] = to_jsonable(design)
     out = Path(path)
     out.write_text(json.dumps(record, indent=2) + "\n")
@@ -109,7 +112,10 @@ def _from_record(record: dict[str, object]) -> tuple[LearningFilter, QFilter]:
         sample_time=float(np.ravel(record["Ts"])[0]),
         padding=str(np.ravel(record["Q_padding"])[0]),
     )
-    for key, mine in (("Q_b", Q.b), ("Q_a", Q.a)):
+    checks = [("Q_b", Q.b), ("Q_a", Q.a)]
+    if "Q_sos" in record:
+        checks.append(("Q_sos", Q.sos.ravel()))
+    for key, mine in checks:
         stored = np.ravel(np.asarray(record[key], float))
         if stored.shape != mine.shape or not np.allclose(stored, mine, rtol=1e-12, atol=0):
             raise ValueError(f"{key} in the file does not match the stored order and cutoff")
