@@ -48,16 +48,11 @@ def test_tampered_coefficients_refused(tmp_path, filters):
 
 def test_export_holds_second_order_sections_that_run_as_q(tmp_path):
     """Q_sos in the file, run forward and backward, equals QFilter.apply (at a high order too)."""
-    import scipy.io
     import scipy.signal
-
-    from workbench.design.export import save_mat
-    from workbench.learning import LearningFilter
-    from workbench.qfilter import QFilter
 
     q = QFilter(order=12, cutoff_hz=0.02, padding="none")
     path = save_mat(tmp_path / "f.mat", LearningFilter([1.0, 0.5]), q)
-    sos = scipy.io.loadmat(path)["Q_sos"]
+    sos = np.ascontiguousarray(scipy.io.loadmat(path)["Q_sos"])
     x = np.sin(np.linspace(0, 20, 1200)) + np.linspace(0, 1, 1200)
     ref = scipy.signal.sosfiltfilt(sos, x, padtype=None)
     assert ref == pytest.approx(q.apply(x), abs=1e-12)
