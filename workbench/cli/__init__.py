@@ -32,7 +32,11 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of ``workbench`` with every available subcommand."""
-    parser = _Parser(prog="workbench", description=__doc__.splitlines()[0])
+    parser = _Parser(
+        prog="workbench",
+        description="Model the heated rod (MIDR), design its inner loop and ILC, and run "
+        "trials against a model, the PDE, an FMU or the rig. Every command takes --json.",
+    )
     from .. import __version__
 
     parser.add_argument("--version", action="version", version=f"workbench {__version__}")
