@@ -35,7 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="workbench",
         description="Model the heated rod (MIDR), design its inner loop and ILC, and run "
-        "trials against a model, the PDE, an FMU or the rig. Every command takes --json.",
+        "trials against a model, the PDE or an FMU. Every command takes --json.",
     )
     from .. import __version__
 
