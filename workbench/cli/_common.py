@@ -12,7 +12,14 @@ import numpy as np
 from ..errors import OptionError
 from ..jsonio import to_jsonable  # re-exported: the subcommands and studies use it here
 
-__all__ = ["to_jsonable", "print_json", "add_json_flag", "parse_float_list", "parse_assignments"]
+__all__ = [
+    "to_jsonable",
+    "print_json",
+    "add_json_flag",
+    "add_plant_options",
+    "parse_float_list",
+    "parse_assignments",
+]
 
 
 def print_json(obj: Any) -> None:
@@ -24,6 +31,24 @@ def print_json(obj: Any) -> None:
 def add_json_flag(parser: argparse.ArgumentParser) -> None:
     """Add ``--json`` (machine-readable output)."""
     parser.add_argument("--json", action="store_true", help="print machine-readable JSON")
+
+
+def add_plant_options(parser: argparse.ArgumentParser) -> None:
+    """Add ``--plant`` and ``--seed``, the options every trial-running command shares."""
+    from .. import defaults
+
+    parser.add_argument(
+        "--plant",
+        default=defaults.PLANT,
+        help=f"plant of the trials: design | midr:M | pde | fmu:PATH "
+        f"(default {defaults.PLANT}, not the design model)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=defaults.SEED,
+        help=f"seed of the noise (default {defaults.SEED})",
+    )
 
 
 def parse_float_list(option: str, text: str) -> list[float]:

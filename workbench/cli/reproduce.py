@@ -7,7 +7,7 @@ import sys
 import time
 
 from .. import defaults
-from ._common import add_json_flag, print_json
+from ._common import add_json_flag, add_plant_options, print_json
 
 __all__ = ["register", "run"]
 
@@ -25,17 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help=f"output folder DIR (default: a new folder in ./{defaults.RUNS_DIR})",
     )
-    p.add_argument(
-        "--plant",
-        default=defaults.PLANT,
-        help=f"plant of the trials: design | midr:M | pde | fmu:PATH (default {defaults.PLANT})",
-    )
-    p.add_argument(
-        "--seed",
-        type=int,
-        default=defaults.SEED,
-        help=f"seed of the noise (default {defaults.SEED})",
-    )
+    add_plant_options(p)
     add_json_flag(p)
     p.set_defaults(func=run)
 

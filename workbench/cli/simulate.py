@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from .. import defaults
-from ._common import add_json_flag, print_json
+from ._common import add_json_flag, add_plant_options, print_json
 
 __all__ = ["register", "run", "JSON_KEYS", "DESIGNS"]
 
@@ -52,19 +52,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=defaults.TRIALS,
         help=f"number of trials (default {defaults.TRIALS})",
     )
-    p.add_argument(
-        "--plant",
-        default=defaults.PLANT,
-        help=f"design | midr:M | pde | fmu:PATH (default {defaults.PLANT}, not the design model)",
-    )
+    add_plant_options(p)
     p.add_argument(
         "--map", default=None, metavar="MAP", help="map file (TOML) of an fmu:PATH plant"
-    )
-    p.add_argument(
-        "--seed",
-        type=int,
-        default=defaults.SEED,
-        help=f"seed of the noise (default {defaults.SEED})",
     )
     p.add_argument(
         "--noise",
