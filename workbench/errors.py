@@ -8,7 +8,19 @@ allowed range and the value that was given. The command line prints that line
 
 from __future__ import annotations
 
-__all__ = ["OptionError", "RunFailure", "check_int", "check_positive", "check_range"]
+__all__ = [
+    "OptionError",
+    "RunFailure",
+    "PlantFault",
+    "CommunicationError",
+    "PlantTimeout",
+    "ImplausibleValue",
+    "InterlockTripped",
+    "PlantCrashed",
+    "check_int",
+    "check_positive",
+    "check_range",
+]
 
 
 class OptionError(ValueError):
@@ -44,6 +56,50 @@ class RunFailure(RuntimeError):
     Its message is one line that says what failed; the command line prints it
     and exits with code 1. Whatever the run had completed is kept.
     """
+
+
+class PlantFault(RunFailure):
+    """A fault of the plant during a run: the family every plant raises.
+
+    The command line prints its one line and exits with code 1; the trial
+    runner has switched every heater off, kept the completed trials and
+    recorded the reason as status ``failed`` before it propagates.
+
+    Parameters
+    ----------
+    plant : str
+        Name of the plant (``rig:modbus``, ``fmu:rod.fmu``).
+    message : str
+        What happened, naming the signal or call where there is one.
+    sample : int, optional
+        Sample of the trial at which it happened (from 0).
+    """
+
+    def __init__(self, plant: str, message: str, sample: int | None = None) -> None:
+        self.plant = plant
+        self.sample = sample
+        where = f" at sample {sample}" if sample is not None else ""
+        super().__init__(f"{plant}: {message}{where}")
+
+
+class CommunicationError(PlantFault):
+    """The connection to the plant was lost or a request failed after its retries."""
+
+
+class PlantTimeout(PlantFault):
+    """The plant did not answer in time (a reply, a step of native code)."""
+
+
+class ImplausibleValue(PlantFault):
+    """A reading or a command outside its plausible range, or not finite."""
+
+
+class InterlockTripped(PlantFault):
+    """A safety interlock ended the run (temperature, rate of rise, deadlines)."""
+
+
+class PlantCrashed(PlantFault):
+    """The plant's native code died (segfault, abort) in its own process."""
 
 
 def check_int(option: str, value: object, low: int, high: int | None = None) -> int:
