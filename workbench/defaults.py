@@ -178,3 +178,32 @@ __all__ += [
     "FMU_VALIDATION_AMBIENT_STEP",
     "FMU_VALIDATION_TOLERANCE",
 ]
+# -- FMU archives and native code (workbench.fmu.archive, workbench.plants.fmu) ----------
+#: Largest size one member of an FMU archive may expand to, bytes (256 MiB).
+FMU_MAX_MEMBER_BYTES = 256 * 2**20
+#: Largest size modelDescription.xml may expand to, bytes (64 MiB).
+FMU_MAX_DESCRIPTION_BYTES = 64 * 2**20
+#: Largest total size of all members of an FMU archive, bytes (1 GiB).
+FMU_MAX_TOTAL_BYTES = 2**30
+#: Largest number of members of an FMU archive.
+FMU_MAX_MEMBERS = 10_000
+#: Where an FMU's native code runs: "auto" (the workbench's own exports in this
+#: process, any other FMU in a child process), "process" (always a child) or
+#: "in-process" (never; a crash of the FMU then ends the workbench).
+FMU_ISOLATION = "auto"
+#: Longest wait for one step of an isolated FMU (set inputs, step, get outputs), s.
+FMU_STEP_TIMEOUT = 30.0
+#: Longest wait for starting an isolated FMU (process, instantiate, initialize), s.
+FMU_START_TIMEOUT = 120.0
+#: Longest wait for an isolated FMU to switch its heaters off and close, s.
+FMU_STOP_TIMEOUT = 10.0
+__all__ += [
+    "FMU_MAX_MEMBER_BYTES",
+    "FMU_MAX_DESCRIPTION_BYTES",
+    "FMU_MAX_TOTAL_BYTES",
+    "FMU_MAX_MEMBERS",
+    "FMU_ISOLATION",
+    "FMU_STEP_TIMEOUT",
+    "FMU_START_TIMEOUT",
+    "FMU_STOP_TIMEOUT",
+]

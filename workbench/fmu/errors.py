@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-__all__ = ["FmuError", "FmuRuntimeError", "ExportError"]
+from ..errors import OptionError, RunFailure
+
+__all__ = ["FmuError", "FmuRuntimeError", "ExportError", "ConfigFileError"]
 
 
 class FmuError(ValueError):
@@ -51,5 +53,41 @@ class FmuRuntimeError(RuntimeError):
         super().__init__(f"{fmu}: {message}")
 
 
-class ExportError(RuntimeError):
-    """The FMU could not be built: no C compiler, or CasADi's output is not what we patch."""
+class ExportError(RunFailure):
+    """The FMU could not be built: no C compiler, CasADi's output is not what we patch,
+    or its folder could not be written (a full disk). One line, exit code 1."""
+
+
+class ConfigFileError(OptionError):
+    """A bad key of a configuration file (an export recipe): one line naming the key and file.
+
+    The command line prints the message as it is (not as a ``--flag``) and exits with 2.
+
+    Parameters
+    ----------
+    source : str
+        The file.
+    key : str
+        The key as the file spells it (``[model] order``, ``[interface] full_scale``).
+    allowed : str
+        The allowed values, in words.
+    value : object
+        What the file gives.
+    message : str, optional
+        A message of its own for what is wrong with the file as a whole.
+    """
+
+    def __init__(
+        self, source: str, key: str, allowed: str, value: object, *, message: str | None = None
+    ) -> None:
+        super().__init__(key, allowed, value)
+        self.source = source
+        text = message if message is not None else f"{key} must be {allowed}, got {value!r}"
+        self.args = (f"{source}: {text}",)
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+    def as_flag(self) -> str:
+        """The message as it is: the key is not a command-line flag."""
+        return str(self)

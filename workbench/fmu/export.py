@@ -21,7 +21,10 @@ built FMUs are build outputs.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
+import math
 import os
 import re
 import shutil
@@ -43,7 +46,7 @@ from ..errors import OptionError, check_int, check_positive
 from ..midr import MIDR
 from ..rod import PARAMETERS, Rod, load_rod
 from . import casadi_patch
-from .errors import ExportError
+from .errors import ConfigFileError, ExportError
 from .units import PERCENT, UNITS, Unit, unit_definitions_xml, xml_escape
 
 __all__ = [
@@ -150,7 +153,9 @@ class Interface:
         try:
             start = float(self.ambient_start)
         except (TypeError, ValueError):
-            raise OptionError("interface.ambient_start", "a number", self.ambient_start) from None
+            start = math.nan
+        if not math.isfinite(start):
+            raise OptionError("interface.ambient_start", "a finite number", self.ambient_start)
         object.__setattr__(self, "ambient_start", start)
         params = tuple(tuple(p) for p in self.parameters)
         if sorted(p[0] for p in params) != sorted(PARAMETERS) or any(len(p) != 3 for p in params):
@@ -250,6 +255,110 @@ class ExportConfig:
         return self.interface.model_identifier.format(order=self.order, segments=self.segments)
 
 
+_MODEL_KEYS = {
+    "order": int,
+    "segments": int,
+    "kind": str,
+    "fmi": int,
+    "rod": str,
+    "sample_time": float,
+}
+_INTERFACE_KEYS = {
+    "model_identifier": str,
+    "heat_flow": str,
+    "ambient": str,
+    "midpoint": str,
+    "heat_flow_unit": str,
+    "full_scale": float,
+    "temperature_unit": str,
+    "ambient_start": float,
+}
+_WORDS = {int: "an integer", str: "a string", float: "a finite number"}
+
+
+def _check_type(source: str, key: str, value: object, kind: type) -> None:
+    """Refuse a value of the wrong TOML type (a list for a unit, NaN for a number, ...)."""
+    if kind is float:
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+        ok = ok and math.isfinite(value)  # type: ignore[arg-type]
+    elif kind is int:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    else:
+        ok = isinstance(value, kind)
+    if not ok:
+        raise ConfigFileError(source, key, _WORDS[kind], value)
+
+
+def _file_key(option: str) -> str:
+    """The key of the recipe an option of :class:`ExportConfig`/:class:`Interface` comes from."""
+    if option == "interface":
+        return "[interface]"
+    if option.startswith("interface.parameters."):
+        return "[interface.parameters] " + option.removeprefix("interface.parameters.")
+    if option.startswith("interface."):
+        return "[interface] " + option.removeprefix("interface.")
+    return f"[model] {option}"
+
+
+def _read_recipe(p: Path, source: str) -> dict[str, object]:
+    try:
+        with p.open("rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigFileError(source, "", "", "", message=f"is not valid TOML ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigFileError(
+            source, "", "", "", message=f"is not UTF-8 text (byte {exc.start})"
+        ) from None
+    except OSError as exc:
+        raise ConfigFileError(
+            source, "", "", "", message=f"cannot be read ({exc.strerror or exc})"
+        ) from None
+    for key, value in data.items():
+        if key not in ("model", "interface"):
+            raise ConfigFileError(source, f"[{key}]", "one of the tables [model], [interface]", key)
+        if not isinstance(value, dict):
+            raise ConfigFileError(source, key, "a table", value)
+    for key, value in data.get("model", {}).items():
+        if key not in _MODEL_KEYS:
+            raise ConfigFileError(
+                source, f"[model] {key}", "a key among " + ", ".join(sorted(_MODEL_KEYS)), key
+            )
+        _check_type(source, f"[model] {key}", value, _MODEL_KEYS[key])
+    itf = data.get("interface", {})
+    for key, value in itf.items():
+        if key == "parameters":
+            if not isinstance(value, dict):
+                raise ConfigFileError(source, "[interface.parameters]", "a table", value)
+            for name, entry in value.items():
+                if name not in PARAMETERS:
+                    raise ConfigFileError(
+                        source,
+                        f"[interface.parameters] {name}",
+                        "a parameter among " + ", ".join(PARAMETERS),
+                        name,
+                    )
+                if not isinstance(entry, dict) or set(entry) - {"name", "unit"}:
+                    raise ConfigFileError(
+                        source,
+                        f"[interface.parameters] {name}",
+                        "{ name = ..., unit = ... }",
+                        entry,
+                    )
+                for sub, v in entry.items():
+                    _check_type(source, f"[interface.parameters] {name}.{sub}", v, str)
+            continue
+        if key not in _INTERFACE_KEYS:
+            raise ConfigFileError(
+                source,
+                f"[interface] {key}",
+                "a key among " + ", ".join(sorted([*_INTERFACE_KEYS, "parameters"])),
+                key,
+            )
+        _check_type(source, f"[interface] {key}", value, _INTERFACE_KEYS[key])
+    return data
+
+
 def load_export_config(
     path: str | os.PathLike[str] | None = None, **overrides: object
 ) -> ExportConfig:
@@ -269,10 +378,15 @@ def load_export_config(
 
     Raises
     ------
+    ConfigFileError
+        For a file that cannot be read or is not UTF-8 TOML, an unknown table or
+        key, or a bad value (wrong type, NaN or infinite, out of range): one
+        line naming the key and the file.
     OptionError
-        For a missing file, an unknown key or a bad value.
+        For a missing file or a bad override (named as its option).
     """
     data: dict[str, object] = {}
+    source = "defaults"
     if path is None:
         default = Path(__file__).resolve().parents[2] / defaults.FMU_CONFIG
         path = default if default.is_file() else None
@@ -280,28 +394,25 @@ def load_export_config(
         p = Path(path)
         if not p.is_file():
             raise OptionError("config", "an existing export recipe (TOML)", str(path))
-        try:
-            with p.open("rb") as fh:
-                data = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise OptionError("config", f"valid TOML ({exc})", str(path)) from None
-    for key in data:
-        if key not in ("model", "interface"):
-            raise OptionError("config", "tables [model] and [interface]", key)
-    model = dict(data.get("model", {}))  # type: ignore[call-overload]
-    allowed = {"order", "segments", "kind", "fmi", "rod", "sample_time"}
-    for key in model:
+        source = str(path)
+        data = _read_recipe(p, source)
+    allowed = set(_MODEL_KEYS) - {"rod"}
+    for key in overrides:
         if key not in allowed:
-            raise OptionError("model", "keys among " + ", ".join(sorted(allowed)), key)
-    for key, value in overrides.items():
-        if key not in allowed - {"rod"}:
-            raise OptionError("override", "one of " + ", ".join(sorted(allowed - {"rod"})), key)
-        if value is not None:
-            model[key] = value
+            raise OptionError("override", "one of " + ", ".join(sorted(allowed)), key)
+    model = dict(data.get("model", {}))  # type: ignore[call-overload]
+    table = dict(data.get("interface", {}))  # type: ignore[call-overload]
     rod_file = model.pop("rod", None)
     rod = load_rod(rod_file) if rod_file is not None else Rod.paper()
-    interface = Interface.from_table(data.get("interface", {}))  # type: ignore[arg-type]
-    return ExportConfig(rod=rod, interface=interface, **model)  # type: ignore[arg-type]
+    try:
+        interface = Interface.from_table(table)
+        config = ExportConfig(rod=rod, interface=interface, **model)
+    except OptionError as exc:
+        if source == "defaults":
+            raise
+        raise ConfigFileError(source, _file_key(exc.option), exc.allowed, exc.value) from None
+    given = {k: v for k, v in overrides.items() if v is not None}
+    return dataclasses.replace(config, **given) if given else config  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)
@@ -416,30 +527,63 @@ def export_fmu(config: ExportConfig, out: str | os.PathLike[str]) -> Path:
     except OSError as exc:
         raise OptionError("out", "a file in a folder that can be made", f"{out} ({exc})") from None
     model = build_model(config)
-    with tempfile.TemporaryDirectory(prefix="wb_fmu_") as tmp:
-        work = Path(tmp)
-        if config.kind == "me":
-            files = _build_me(config, model, work)
-        else:
-            files = _build_cs(config, model, work)
-        meta = work / "workbench.json"
-        meta.write_text(json.dumps(_metadata(config), indent=2))
-        files[str(meta)] = METADATA_PATH
-        tmp_out = work / "out.fmu"
-        with zipfile.ZipFile(tmp_out, "w", zipfile.ZIP_DEFLATED) as zf:
-            for local, arc in sorted(files.items(), key=lambda kv: kv[1]):
-                zf.write(local, arc.removeprefix("./"))
+    # the build folder goes on every way out (an error, Ctrl-C, SIGTERM through the
+    # command line's handler); only a SIGKILL can leave it behind in the temporary folder
+    work = Path(tempfile.mkdtemp(prefix="wb_fmu_build_"))
+    try:
         try:
-            shutil.move(tmp_out, out)
+            if config.kind == "me":
+                files = _build_me(config, model, work)
+            else:
+                files = _build_cs(config, model, work)
+            files = {local: arc.removeprefix("./") for local, arc in files.items()}
+            meta = work / "workbench.json"
+            meta.write_text(json.dumps(_metadata(config, files), indent=2))
+            files[str(meta)] = METADATA_PATH
+            tmp_out = work / "out.fmu"
+            with zipfile.ZipFile(tmp_out, "w", zipfile.ZIP_DEFLATED) as zf:
+                for local, arc in sorted(files.items(), key=lambda kv: kv[1]):
+                    zf.write(local, arc)
         except OSError as exc:
-            raise OptionError("out", "a file that can be written", f"{out} ({exc})") from None
+            raise ExportError(
+                f"building the FMU in {work} failed: {exc.strerror or exc} "
+                "(free space there or set TMPDIR to another folder)"
+            ) from None
+        # copied next to its place and renamed: ``out`` is the whole FMU or untouched
+        partial = out.with_name(f".{out.name}.{os.getpid()}.partial")
+        try:
+            shutil.copyfile(tmp_out, partial)
+            os.replace(partial, out)
+        except OSError as exc:
+            partial.unlink(missing_ok=True)
+            raise ExportError(f"writing {out} failed: {exc.strerror or exc}") from None
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
     return out
 
 
-def _metadata(config: ExportConfig) -> dict[str, object]:
+def _sha256(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _metadata(config: ExportConfig, files: Mapping[str, str]) -> dict[str, object]:
+    """What ``resources/workbench.json`` records: how the FMU was made, and its binaries.
+
+    ``binaries`` maps every binary's path in the archive to its SHA-256: the
+    mark by which :class:`~workbench.plants.fmu.FmuPlant` recognises the
+    workbench's own, unchanged FMUs (run in process; any other FMU runs in a
+    child process).
+    """
     itf = config.interface
     return {
         "generator": f"workbench {__version__}",
+        "binaries": {
+            arc: _sha256(local) for local, arc in files.items() if arc.startswith("binaries/")
+        },
         "casadi": ca.__version__,
         "order": config.order,
         "segments": config.segments,

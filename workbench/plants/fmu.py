@@ -25,21 +25,30 @@ from __future__ import annotations
 
 import ctypes
 import itertools
+import json
 import os
+import pickle
 import shutil
+import signal
+import subprocess
+import sys
+import tempfile
 import weakref
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
-from fmpy import extract, fmi2
+from fmpy import fmi2
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Model, FMU2Slave
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 from scipy.integrate import solve_ivp
 
-from .. import defaults
-from ..errors import check_positive
-from ..fmu.archive import FmuArchive, open_fmu
+from .. import defaults, interrupt
+from ..errors import OptionError, PlantCrashed, PlantFault, PlantTimeout, check_positive
+from ..fmu.archive import FmuArchive, extract_fmu, open_fmu
+from ..fmu.child import Channel, ChannelClosed, ChannelGarbled, ChannelTimeout
 from ..fmu.errors import FmuError, FmuRuntimeError
 from ..fmu.mapping import BoundMap, FmuMap, load_map
 from .protocol import PlantInfo, heat_flow_inputs, midpoint_outputs
@@ -106,6 +115,10 @@ class _Driver:
         self.bound = bound
         self.t = 0.0
         self.instantiated = False
+        self.initialized = False
+        #: "ok", "error" (a call returned Discard or Error: only reset or free are
+        #: allowed) or "fatal" (Fatal, or a status FMI does not define: no call at all)
+        self.state = "ok"
         self.messages: list[str] = []
         self._callbacks = self._make_callbacks(archive.fmi_version[0])
         self.u = np.zeros(len(bound.in_vrs))
@@ -149,38 +162,62 @@ class _Driver:
         self.instantiated = True
 
     def fail(self, call: str, status: int) -> FmuRuntimeError:
-        word = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        """The error of a call that returned ``status``; records the state FMI leaves it in."""
+        if status == 4 or status not in (2, 3, 5):
+            self.state = "fatal"
+        elif self.state == "ok":
+            self.state = "error"
+        if 0 <= status < len(_STATUS):
+            word = _STATUS[status]
+        else:
+            word = f"the status {status}, which FMI does not define"
         said = f" (FMU: {self.messages[-1]})" if self.messages else ""
         return FmuRuntimeError(
             self.name, f"{call} returned {word} at t = {self.t:g} s{said}", time=self.t
         )
 
+    def _wrapped(self, call: str, fn: Any, *args: Any) -> Any:
+        """An fmpy wrapper call; its exception for a failed status becomes :meth:`fail`'s."""
+        try:
+            return fn(*args)
+        except FMICallException as exc:
+            raise self.fail(call, int(exc.status)) from None
+
     def set_starts(self, values: list[tuple[int, float]]) -> None:
         if values:
             setter = self.fmu.setFloat64 if self.v3 else self.fmu.setReal
-            setter([vr for vr, _ in values], [v for _, v in values])
+            self._wrapped(
+                "set start values", setter, [vr for vr, _ in values], [v for _, v in values]
+            )
 
     def initialize(self, starts: list[tuple[int, float]]) -> None:
         """(Re)instantiate, set the start values and run the initialization mode."""
         fmu = self.fmu
+        if self.state == "fatal":
+            raise FmuRuntimeError(
+                self.name, "the FMU reported a fatal error; it cannot be used again"
+            )
         if self.instantiated:
-            fmu.reset()
+            self._wrapped("reset", fmu.reset)  # allowed after Error too
+            self.state = "ok"
         else:
             self.instantiate()
+        self.initialized = False
         self.c = fmu.component
         self.t = 0.0
         if self.v3:
             self.set_starts(starts)
-            fmu.enterInitializationMode(startTime=0.0)
+            self._wrapped("enter initialization mode", fmu.enterInitializationMode, None, 0.0)
         else:
-            fmu.setupExperiment(startTime=0.0)
+            self._wrapped("setup experiment", fmu.setupExperiment, None, 0.0)
             self.set_starts(starts)
-            fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
+            self._wrapped("enter initialization mode", fmu.enterInitializationMode)
+        self._wrapped("exit initialization mode", fmu.exitInitializationMode)
+        self.initialized = True
 
     def _io(self, fn: Any, ptr_vr: int, n: int, ptr_val: int, what: str) -> None:
         st = fn(self.c, ptr_vr, n, ptr_val, n) if self.v3 else fn(self.c, ptr_vr, n, ptr_val)
-        if st > 1:
+        if st & ~1:  # anything but OK (0) and Warning (1), a negative status too
             raise self.fail(what, st)
 
     def outputs(self) -> np.ndarray:
@@ -188,15 +225,47 @@ class _Driver:
         self._io(self._get, self._pout, self._ny, self._py, "get outputs")
         return self.y
 
-    def free(self) -> None:
-        if self.instantiated:
-            try:
-                self.fmu.terminate()
-            except Exception:  # noqa: BLE001 - an FMU in error may refuse; free it anyway
-                pass
-            self.fmu.freeInstance()
-            self.instantiated = False
-        self.fmu.freeLibrary()
+    def close(self, hold: np.ndarray | None) -> None:
+        """Heaters to zero, terminate and free, as far as the FMI state allows; unload.
+
+        ``hold`` are the inputs to hold while it terminates (FMU units: every heat
+        flow at zero W); None sets nothing. After a call returned Error or Discard,
+        FMI allows only ``freeInstance`` (or reset): nothing is set and terminate
+        is not called. After Fatal (or a status FMI does not define) no FMI
+        function may be called at all: the library is unloaded only.
+
+        Raises
+        ------
+        FmuRuntimeError
+            If the FMU refused the zero heat flows (raised after it was freed).
+        """
+        failure: FmuRuntimeError | None = None
+        try:
+            if self.instantiated and self.state == "ok":
+                if self.initialized and hold is not None:
+                    self.u[:] = hold
+                    try:
+                        self.set_inputs()
+                    except FmuRuntimeError as exc:
+                        failure = FmuRuntimeError(
+                            self.name, f"could not set the heat flows to zero on stop: {exc}"
+                        )
+                if self.initialized and self.state == "ok":
+                    try:
+                        self._wrapped("terminate", self.fmu.terminate)
+                    except FmuRuntimeError as exc:
+                        failure = failure or exc
+            if self.instantiated and self.state != "fatal":
+                self.fmu.freeInstance()
+            self.instantiated = self.initialized = False
+        finally:
+            self.fmu.freeLibrary()
+        if failure is not None:
+            raise failure
+
+    def set_inputs(self) -> None:
+        """Write ``self.u`` (FMU units) to the mapped inputs."""
+        self._io(self._set, self._pin, self._nu, self._pu, "set inputs")
 
     # per flavour: start, step
 
@@ -217,14 +286,14 @@ class _Cs2(_Driver):
     def step(self, h: float) -> np.ndarray:
         c = self.c
         st = self._set(c, self._pin, self._nu, self._pu)
-        if st > 1:
+        if st & ~1:
             raise self.fail("fmi2SetReal", st)
         st = self._do(c, self.t, h, 1)
-        if st > 1:
+        if st & ~1:
             raise self.fail("fmi2DoStep", st)
         self.t += h
         st = self._get(c, self._pout, self._ny, self._py)
-        if st > 1:
+        if st & ~1:
             raise self.fail("fmi2GetReal", st)
         return self.y
 
@@ -253,11 +322,11 @@ class _Cs3(_Driver):
     def step(self, h: float) -> np.ndarray:
         c = self.c
         st = self._set(c, self._pin, self._nu, self._pu, self._nu)
-        if st > 1:
+        if st & ~1:
             raise self.fail("fmi3SetFloat64", st)
         e, term, early, last = self._pflags
         st = self._do(c, self.t, h, True, e, term, early, last)
-        if st > 1:
+        if st & ~1:
             raise self.fail("fmi3DoStep", st)
         if self._flags[1] or self._flags[2]:
             raise FmuRuntimeError(
@@ -265,7 +334,7 @@ class _Cs3(_Driver):
             )
         self.t += h
         st = self._get(c, self._pout, self._ny, self._py, self._ny)
-        if st > 1:
+        if st & ~1:
             raise self.fail("fmi3GetFloat64", st)
         return self.y
 
@@ -311,7 +380,7 @@ class _Me(_Driver):
     def _event_iteration(self) -> None:
         update = self.fmu.updateDiscreteStates if self.v3 else self.fmu.newDiscreteStates
         while True:
-            need, term, _, _, next_defined, _ = update()
+            need, term, _, _, next_defined, _ = self._wrapped("update discrete states", update)
             if term:
                 raise FmuRuntimeError(self.name, "the FMU asked to terminate", time=self.t)
             if not need:
@@ -322,26 +391,30 @@ class _Me(_Driver):
     def start(self, starts: list[tuple[int, float]]) -> np.ndarray:
         self.initialize(starts)
         self._event_iteration()
-        self.fmu.enterContinuousTimeMode()
+        self._wrapped("enter continuous-time mode", self.fmu.enterContinuousTimeMode)
         st = self._getx(self.c, self._px, self.nx)
-        if st > 1:
+        if st & ~1:
             raise self.fail("get continuous states", st)
         return self.outputs()
 
     def _put(self, t: float, x: np.ndarray) -> None:
         self.x[:] = x
-        if self._time(self.c, t) > 1 or self._setx(self.c, self._px, self.nx) > 1:
-            raise self.fail("set time and states", 3)
+        st = self._time(self.c, t)
+        if st & ~1:
+            raise self.fail("set time", st)
+        st = self._setx(self.c, self._px, self.nx)
+        if st & ~1:
+            raise self.fail("set continuous states", st)
 
     def _rhs(self, t: float, x: np.ndarray) -> np.ndarray:
         self._put(t, x)
         st = self._getdx(self.c, self._pdx, self.nx)
-        if st > 1:
+        if st & ~1:
             raise self.fail("get derivatives", st)
         return self.dx.copy()
 
     def step(self, h: float) -> np.ndarray:
-        self._io(self._set, self._pin, self._nu, self._pu, "set inputs")
+        self.set_inputs()
         sol = solve_ivp(
             self._rhs, (self.t, self.t + h), self.x.copy(), method="DOP853",
             rtol=self.rtol, atol=self.atol,
@@ -354,7 +427,7 @@ class _Me(_Driver):
         self._put(self.t, sol.y[:, -1])
         self._flags[0] = self._flags[1] = 0
         st = self._done(self.c, True, *self._pflags)
-        if st > 1:
+        if st & ~1:
             raise self.fail("completed integrator step", st)
         if self._flags[1]:
             raise FmuRuntimeError(self.name, "the FMU asked to terminate", time=self.t)
@@ -372,6 +445,254 @@ class _Me2(_Me):
 
 class _Me3(_Me):
     v3 = True
+
+
+def make_driver(
+    path: str,
+    kind: str,
+    unzip_dir: str,
+    bound: BoundMap,
+    sample_time: float = defaults.SAMPLE_TIME,
+) -> _Driver:
+    """The in-process driver of one FMU instance, its binary loaded from ``unzip_dir``.
+
+    What the child process of an isolated plant runs (:mod:`workbench.fmu.child`).
+    """
+    archive = open_fmu(path)
+    cls = {("2", "cs"): _Cs2, ("3", "cs"): _Cs3, ("2", "me"): _Me2, ("3", "me"): _Me3}[
+        (archive.fmi_version[0], kind)
+    ]
+    cwd = os.getcwd()
+    try:
+        if kind == "me":
+            return cls(
+                archive, kind, unzip_dir, bound,
+                rtol=defaults.FMU_ME_RTOL, atol=defaults.FMU_ME_ATOL,
+            )  # fmt: skip
+        return cls(archive, kind, unzip_dir, bound)
+    except FmuError:
+        raise
+    except Exception as exc:  # fmpy raises a bare Exception for a library it cannot load
+        raise FmuError(archive.name, f"its binary cannot be loaded: {exc}") from None
+    finally:
+        # fmpy changes into the binaries folder to load the library and does not change
+        # back when that fails
+        os.chdir(cwd)
+
+
+def _how_it_ended(code: int | None) -> str:
+    """``killed by SIGSEGV (Segmentation fault)``, ``exited with code 3``."""
+    if code is None:
+        return "did not exit"
+    if code < 0:
+        try:
+            sig = signal.Signals(-code)
+        except ValueError:
+            return f"was killed by signal {-code}"
+        what = signal.strsignal(sig) or ""
+        return f"was killed by {sig.name}" + (f" ({what})" if what else "")
+    return f"exited with code {code}"
+
+
+class _Isolated:
+    """The FMU's native code in a child process (:mod:`workbench.fmu.child`), one request
+    at a time, each with a timeout. Raises :class:`~workbench.errors.PlantCrashed` when the
+    child dies and :class:`~workbench.errors.PlantTimeout` when it does not answer."""
+
+    def __init__(
+        self,
+        plant: str,
+        archive: FmuArchive,
+        kind: str,
+        unzip_dir: str,
+        bound: BoundMap,
+        sample_time: float,
+        folder: str,
+        timeouts: tuple[float, float, float],
+    ) -> None:
+        self.plant = plant
+        self.name = archive.name
+        self.start_timeout, self.step_timeout, self.stop_timeout = timeouts
+        self.u = np.zeros(len(bound.in_vrs))
+        self._ny = len(bound.out_vrs)
+        self.t = 0.0
+        self.k = 0
+        self.busy = False  # a request is out without its reply: the child cannot be asked
+        self.messages: list[str] = []
+        self._log_path = Path(folder) / "child.log"
+        import workbench
+
+        env = dict(os.environ)
+        root = str(Path(workbench.__file__).resolve().parents[1])
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+        to_child_r, to_child_w = os.pipe()
+        to_parent_r, to_parent_w = os.pipe()
+        try:
+            with open(self._log_path, "wb") as log:
+                self.proc: subprocess.Popen[bytes] | None = subprocess.Popen(
+                    [
+                        sys.executable, "-m", "workbench.fmu.child",
+                        str(to_child_r), str(to_parent_w), str(os.getpid()),
+                    ],
+                    pass_fds=(to_child_r, to_parent_w),
+                    stdin=subprocess.DEVNULL,
+                    stdout=log,
+                    stderr=log,
+                    env=env,
+                    cwd=folder,
+                    start_new_session=True,  # Ctrl-C reaches the parent only; it decides
+                )  # fmt: skip
+        except BaseException:
+            for fd in (to_child_r, to_child_w, to_parent_r, to_parent_w):
+                os.close(fd)
+            raise
+        os.close(to_child_r)
+        os.close(to_parent_w)
+        self.chan = Channel(to_parent_r, to_child_w)
+        settings = {
+            "path": str(archive.path),
+            "kind": kind,
+            "unzip_dir": unzip_dir,
+            "bound": bound,
+            "sample_time": sample_time,
+        }
+        try:
+            self._request(b"I" + pickle.dumps(settings), "loading its binary", self.start_timeout)
+        except FmuRuntimeError as exc:  # a binary that cannot be loaded is a bad file
+            self.kill()
+            raise FmuError(self.name, str(exc).removeprefix(f"{self.name}: ")) from None
+        except BaseException:
+            self.kill()
+            raise
+
+    # -- requests ------------------------------------------------------------------------
+    def _request(self, frame: bytes, what: str, timeout: float) -> bytes:
+        if self.proc is None:
+            raise FmuRuntimeError(self.name, "its process has ended")
+        self.busy = True
+        try:
+            self.chan.send(frame)
+            reply = self.chan.recv(timeout, interrupt.check)
+        except (ChannelClosed, BrokenPipeError):
+            raise self._crashed(what) from None
+        except ChannelTimeout:
+            self.kill()
+            raise PlantTimeout(
+                self.plant,
+                f"its native code did not return from {what} within {timeout:g} s "
+                f"(t = {self.t:g} s); its process was killed",
+                self.k,
+            ) from None
+        except ChannelGarbled as exc:
+            self.kill()
+            raise PlantCrashed(
+                self.plant, f"its process sent {exc} during {what}; it was killed", self.k
+            ) from None
+        self.busy = False
+        if reply[:1] == b"E":
+            raise self._error(reply[1:])
+        return reply
+
+    def _outputs(self, reply: bytes, what: str) -> np.ndarray:
+        body = reply[1:]
+        if reply[:1] != b"Y" or len(body) != 8 * self._ny:
+            self.kill()
+            raise PlantCrashed(self.plant, f"its process sent a garbled reply to {what}", self.k)
+        return np.frombuffer(body, dtype=np.float64).copy()
+
+    def _error(self, body: bytes) -> Exception:
+        try:
+            doc = json.loads(body)
+            message = str(doc["message"])
+        except (ValueError, KeyError, TypeError):
+            self.kill()
+            return PlantCrashed(self.plant, "its process sent a garbled error", self.k)
+        if doc.get("kind") == "fmu":
+            return FmuError(self.name, message, doc.get("variable"))
+        t = doc.get("time")
+        return FmuRuntimeError(
+            self.name, message, doc.get("variable"), t if isinstance(t, float) else None
+        )
+
+    def _crashed(self, what: str) -> PlantCrashed:
+        code = None
+        if self.proc is not None:
+            try:
+                code = self.proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                pass
+        self.kill()
+        said = self._last_output()
+        return PlantCrashed(
+            self.plant,
+            f"its native code died during {what} (t = {self.t:g} s): its process "
+            f"{_how_it_ended(code)}{said}; the workbench went on without it",
+            self.k,
+        )
+
+    def _last_output(self) -> str:
+        try:
+            lines = self._log_path.read_bytes()[-4096:].decode("utf-8", "replace").splitlines()
+        except OSError:
+            return ""
+        lines = [line.strip() for line in lines if line.strip()]
+        return f"; its last output: {lines[-1][:200]!r}" if lines else ""
+
+    # -- the driver's verbs ----------------------------------------------------------------
+    def start(self, starts: list[tuple[int, float]]) -> np.ndarray:
+        self.t = 0.0
+        self.k = 0
+        reply = self._request(b"R" + pickle.dumps(starts), "initialization", self.start_timeout)
+        return self._outputs(reply, "initialization")
+
+    def step(self, h: float) -> np.ndarray:
+        reply = self._request(b"S" + self.u.tobytes(), "a step", self.step_timeout)
+        self.t += h
+        self.k += 1
+        return self._outputs(reply, "a step")
+
+    def close(self, hold: np.ndarray | None) -> None:
+        """Heaters to zero and free in the child (if it can be asked), then end it."""
+        try:
+            if self.proc is not None and not self.busy and self.proc.poll() is None:
+                payload = b"" if hold is None else np.asarray(hold, np.float64).tobytes()
+                self._request(b"Q" + payload, "stop", self.stop_timeout)
+                try:
+                    self.proc.wait(timeout=self.stop_timeout)
+                except subprocess.TimeoutExpired:
+                    pass
+        finally:
+            self.kill()
+
+    def kill(self) -> None:
+        """End the child now (SIGKILL) and close the pipes. Idempotent."""
+        proc, self.proc = self.proc, None
+        if proc is not None:
+            if proc.poll() is None:
+                proc.kill()
+            try:
+                proc.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:  # pragma: no cover - a process in D state
+                pass
+        chan = getattr(self, "chan", None)
+        if chan is not None:
+            self.chan = None  # type: ignore[assignment]
+            for fd in (chan.rfd, chan.wfd):
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+
+
+def _discard(folder: str, holder: list[Any]) -> None:
+    """Last resort (garbage collection, interpreter exit): end the child, remove the files."""
+    for drv in holder:
+        if isinstance(drv, _Isolated):
+            drv.kill()
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+ISOLATION = ("auto", "process", "in-process")
 
 
 class FmuPlant:
@@ -394,12 +715,33 @@ class FmuPlant:
         they override the map's start values.
     kind : {"auto", "cs", "me"}
         Interface to use; ``auto`` prefers co-simulation.
+    isolation : {"auto", "process", "in-process"}
+        Where the FMU's native code runs (:data:`workbench.defaults.FMU_ISOLATION`):
+        ``auto`` runs an FMU the workbench exported itself, unchanged
+        (:attr:`FmuArchive.own <workbench.fmu.archive.FmuArchive>`: its
+        ``resources/workbench.json`` names the workbench and the SHA-256 of
+        every binary, and they match) in this process, and any other FMU in a
+        child process; ``process`` always uses a child; ``in-process`` never
+        (a segfault of the FMU then ends the program).
+    step_timeout, start_timeout, stop_timeout : float, optional
+        Longest waits for an isolated FMU, s (defaults ``FMU_STEP_TIMEOUT``, ...).
 
     Raises
     ------
     FmuError
         For a missing or corrupt file, no binary for this platform, or a map
         that does not fit the FMU (unknown variable, wrong unit).
+
+    Notes
+    -----
+    In a child process, a segfault, abort or exit of the native code raises
+    :class:`~workbench.errors.PlantCrashed`, a step that does not return within
+    ``step_timeout`` raises :class:`~workbench.errors.PlantTimeout` (the child
+    is killed); both name the FMU, what happened and the sample, and the
+    workbench goes on (the trial runner keeps the completed trials). Ctrl-C and
+    SIGTERM interrupt the wait at once. The extracted files live in a folder the
+    plant owns and removes on every way out (stop, an error, a crash of the
+    child, garbage collection).
 
     Examples
     --------
@@ -418,8 +760,20 @@ class FmuPlant:
         fmu_map: FmuMap | None = None,
         parameters: Mapping[str, float] | None = None,
         kind: str = "auto",
+        isolation: str = defaults.FMU_ISOLATION,
+        step_timeout: float = defaults.FMU_STEP_TIMEOUT,
+        start_timeout: float = defaults.FMU_START_TIMEOUT,
+        stop_timeout: float = defaults.FMU_STOP_TIMEOUT,
     ) -> None:
+        self._driver: _Driver | _Isolated | None = None
         self._sample_time = check_positive("sample_time", sample_time, "s")
+        if isolation not in ISOLATION:
+            raise OptionError("fmu_isolation", "one of " + ", ".join(ISOLATION), isolation)
+        timeouts = (
+            check_positive("start_timeout", start_timeout, "s"),
+            check_positive("step_timeout", step_timeout, "s"),
+            check_positive("stop_timeout", stop_timeout, "s"),
+        )
         archive = open_fmu(path)
         self._archive = archive
         self._kind = archive.choose_kind(kind)
@@ -443,39 +797,46 @@ class FmuPlant:
             starts = [(r, v) for r, v in starts if r != vr] + [(vr, entry.from_si(float(value)))]
             self._bound.parameters[name] = float(value)
         self._starts = starts
-        self._unzip: str | None = extract(str(archive.path))
-        # the extracted files go even if stop() is never called
-        self._finalizer = weakref.finalize(self, shutil.rmtree, self._unzip, True)
-        version = archive.fmi_version[0]
-        cls = {("2", "cs"): _Cs2, ("3", "cs"): _Cs3, ("2", "me"): _Me2, ("3", "me"): _Me3}[
-            (version, self._kind)
-        ]
-        cwd = os.getcwd()
-        try:
-            if self._kind == "me":
-                self._driver: _Driver | None = cls(
-                    archive, self._kind, self._unzip, self._bound,
-                    rtol=defaults.FMU_ME_RTOL, atol=defaults.FMU_ME_ATOL,
-                )  # fmt: skip
-            else:
-                self._driver = cls(archive, self._kind, self._unzip, self._bound)
-        except FmuError:
-            self._cleanup()
-            raise
-        except Exception as exc:  # fmpy raises a bare Exception for a library it cannot load
-            # fmpy changes into the binaries folder to load the library and does not change
-            # back when that fails
-            os.chdir(cwd)
-            self._cleanup()
-            raise FmuError(archive.name, f"its binary cannot be loaded: {exc}") from None
+        self._last_held = self._bound.in_offset.copy()
+        self._isolated = isolation == "process" or (isolation == "auto" and not archive.own)
+        # the plant owns its folder: extracted files (and the child's output) are removed
+        # on stop, on an error here, on a crash of the child, and at garbage collection
+        self._folder: str | None = tempfile.mkdtemp(prefix="wb_fmu_")
+        self._holder: list[Any] = []
+        self._finalizer = weakref.finalize(self, _discard, self._folder, self._holder)
         self._started = False
         self._k = 0
+        try:
+            unzip = str(extract_fmu(archive, Path(self._folder) / "fmu"))
+            if self._isolated:
+                self._driver = _Isolated(
+                    f"fmu:{archive.name}", archive, self._kind, unzip, self._bound,
+                    self._sample_time, self._folder, timeouts,
+                )  # fmt: skip
+            else:
+                self._driver = make_driver(
+                    str(archive.path), self._kind, unzip, self._bound, self._sample_time
+                )
+            self._holder.append(self._driver)
+        except BaseException:
+            self._cleanup()
+            raise
 
     # -- what it is --------------------------------------------------------------------
     @property
     def kind(self) -> str:
         """``"cs"`` or ``"me"``: the interface in use."""
         return self._kind
+
+    @property
+    def isolated(self) -> bool:
+        """Whether the FMU's native code runs in a child process."""
+        return self._isolated
+
+    @property
+    def folder(self) -> str | None:
+        """The folder the plant owns (extracted FMU, the child's output); None once stopped."""
+        return self._folder
 
     @property
     def fmi_version(self) -> str:
@@ -491,6 +852,12 @@ class FmuPlant:
     def parameters(self) -> dict[str, float]:
         """The physical parameters the FMU runs with (mapped ones), SI."""
         return dict(self._bound.parameters)
+
+    @property
+    def last_inputs(self) -> np.ndarray:
+        """The inputs the FMU holds now, in the workbench's units (W, K relative)."""
+        b = self._bound
+        return (self._held - b.in_offset) / b.in_scale
 
     def describe(self) -> PlantInfo:
         """Name, sample time and signals; details name the file, FMI version and kind."""
@@ -511,6 +878,7 @@ class FmuPlant:
                 "reference_temperature_K": self._bound.reference_temperature,
                 "parameters": self.parameters,
                 "exported_by_workbench": dict(self._archive.metadata),
+                "isolation": "child process" if self._isolated else "in process",
             },
         )
 
@@ -520,7 +888,7 @@ class FmuPlant:
         drv = self._live()
         try:
             y = drv.start(self._starts)
-        except FmuRuntimeError:
+        except (FmuRuntimeError, PlantFault):
             raise
         except Exception as exc:  # fmpy raises bare Exceptions for failed calls
             raise FmuRuntimeError(self._archive.name, f"initialization failed: {exc}") from None
@@ -543,18 +911,36 @@ class FmuPlant:
         self._k += 1
         return self._to_workbench(y)
 
-    def stop(self) -> None:
-        """Free the FMU instance and its files. Idempotent."""
+    def stop(self, success: bool = True) -> None:
+        """Every heat flow to zero, terminate and free the FMU, remove its files. Idempotent.
+
+        The heat flows are set to zero before ``terminate`` where FMI allows it:
+        not after a call returned Error or Discard (then only ``freeInstance`` is
+        called) nor after Fatal (then no FMI function at all); a crashed or hung
+        child is killed. A failure to set zero is raised, after everything else
+        was done.
+
+        Parameters
+        ----------
+        success : bool
+            Whether the run ended normally (kept for the plant protocol; an FMU
+            is switched off the same way either way).
+        """
         self._cleanup()
 
     def __enter__(self) -> FmuPlant:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self.stop()
+        self.stop(success=exc[0] is None)
 
     # -- helpers -----------------------------------------------------------------------
-    def _live(self) -> _Driver:
+    @property
+    def _held(self) -> np.ndarray:
+        drv = self._driver
+        return drv.u.copy() if drv is not None else self._last_held
+
+    def _live(self) -> _Driver | _Isolated:
         if self._driver is None:
             raise RuntimeError(f"{self._archive.name}: the plant has been stopped")
         return self._driver
@@ -574,14 +960,29 @@ class FmuPlant:
         return out
 
     def _cleanup(self) -> None:
-        drv = getattr(self, "_driver", None)
+        drv = self._driver
         self._driver = None
+        failure: BaseException | None = None
         if drv is not None:
+            b = self._bound
+            S = b.segments
+            hold = drv.u.copy()
+            hold[:S] = b.in_offset[:S]  # every heat flow at 0 W, in the FMU's unit
             try:
-                drv.free()
-            except Exception:  # noqa: BLE001 - stop must not fail on a broken FMU
-                pass
-        unzip = getattr(self, "_unzip", None)
-        self._unzip = None
-        if unzip:
-            shutil.rmtree(unzip, ignore_errors=True)
+                drv.close(hold if self._started else None)
+                self._last_held = hold
+            except (FmuRuntimeError, PlantFault) as exc:
+                failure = exc
+                self._last_held = drv.u.copy()
+            except Exception as exc:  # noqa: BLE001 - a broken FMU: freed as far as it goes
+                failure = FmuRuntimeError(self._archive.name, f"stop failed: {exc}")
+                self._last_held = drv.u.copy()
+        folder = getattr(self, "_folder", None)
+        self._folder = None
+        if folder:
+            shutil.rmtree(folder, ignore_errors=True)
+        finalizer = getattr(self, "_finalizer", None)
+        if finalizer is not None:
+            finalizer.detach()
+        if failure is not None:
+            raise failure
