@@ -14,8 +14,23 @@ The plant that drives an FMU in the trial loop is :class:`workbench.plants.fmu.F
 
 from __future__ import annotations
 
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from .errors import ExportError, FmuError, FmuRuntimeError
-from .export import ExportConfig, Interface, export_fmu, load_export_config
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .export import ExportConfig, Interface, export_fmu, load_export_config
+
+_EXPORT = ("ExportConfig", "Interface", "export_fmu", "load_export_config")
+
+
+def __getattr__(name: str) -> Any:
+    """The exporter's names, imported on first use: it loads CasADi, which the child
+    process of an isolated FMU (:mod:`workbench.fmu.child`) does not need."""
+    if name in _EXPORT:
+        return getattr(importlib.import_module(".export", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __all__ = [
     "ExportConfig",

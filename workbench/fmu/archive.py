@@ -37,9 +37,11 @@ from fmpy.model_description import ModelDescription, ValidationError
 from .. import defaults
 from ..errors import RunFailure
 from .errors import FmuError
-from .export import METADATA_PATH
 
-__all__ = ["FmuArchive", "open_fmu", "extract_fmu"]
+__all__ = ["FmuArchive", "open_fmu", "extract_fmu", "METADATA_PATH"]
+
+#: Where an FMU exported by the workbench records how it was made (JSON), inside the archive.
+METADATA_PATH = "resources/workbench.json"
 
 
 @dataclass(frozen=True)

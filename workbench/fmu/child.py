@@ -172,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         import numpy as np
 
-        from ..plants.fmu import make_driver
+        from .driver import make_driver
 
         drv = make_driver(**settings)
     except BaseException as exc:  # noqa: BLE001 - every failure goes back as one line

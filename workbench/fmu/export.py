@@ -46,6 +46,7 @@ from ..errors import OptionError, check_int, check_positive
 from ..midr import MIDR
 from ..rod import PARAMETERS, Rod, load_rod
 from . import casadi_patch
+from .archive import METADATA_PATH
 from .errors import ConfigFileError, ExportError
 from .units import PERCENT, UNITS, Unit, unit_definitions_xml, xml_escape
 
@@ -63,8 +64,6 @@ __all__ = [
 
 #: Kinds of FMU and the FMI versions each can be exported as.
 KINDS: dict[str, tuple[int, ...]] = {"me": (3,), "cs": (2, 3)}
-#: Where an exported FMU records how it was made (JSON), inside the archive.
-METADATA_PATH = "resources/workbench.json"
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")

@@ -34,6 +34,7 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from fmpy.model_description import ModelDescription
@@ -101,7 +102,25 @@ class MappedVariable:
         except ValueError:
             raise FmuError(self.source, f"{where}: not a workbench signal or parameter") from None
         if not isinstance(self.variable, str) or not self.variable:
-            raise FmuError(self.source, f"{where}: variable must be a non-empty name")
+            raise FmuError(
+                self.source, f"{where}: variable must be a non-empty name, got {self.variable!r}"
+            )
+        if not isinstance(self.unit, str):
+            raise FmuError(
+                self.source, f"{where}: unit must be a string, got {self.unit!r}", self.variable
+            )
+        for key in ("full_scale", "start"):
+            value = getattr(self, key)
+            if value is not None and (
+                isinstance(value, bool)
+                or not isinstance(value, int | float)
+                or not math.isfinite(value)
+            ):
+                raise FmuError(
+                    self.source,
+                    f"{where}: {key} must be a finite number, got {value!r}",
+                    self.variable,
+                )
         unit = UNITS.get(self.unit)
         if self.unit == PERCENT:
             if si != "W":
@@ -378,6 +397,8 @@ class FmuMap:
                         m.variable,
                     )
 
+        self._check_value_references(md, fmu)
+
         def fmu_start(m: MappedVariable) -> float | None:
             if m.start is not None:
                 return m.start
@@ -420,6 +441,38 @@ class FmuMap:
             parameters=params,
         )
 
+    def _check_value_references(self, md: ModelDescription, fmu: str) -> None:
+        """Refuse mapped variables that share a value reference with another variable.
+
+        Two mapped variables on one value reference (two heaters on one input, an
+        input that is also an output) would be one FMU variable under two names:
+        a miswired FMU or map. FMI 2 allows aliases (several names of one
+        variable); a mapped variable may share its value reference only with
+        unmapped aliases of the same causality.
+        """
+        by_vr: dict[tuple[str, int], list[Any]] = {}
+        for v in md.modelVariables:
+            by_vr.setdefault((v.type, v.valueReference), []).append(v)
+        mapped = {m.variable: m for m in self.inputs + self.outputs + self.parameters}
+        for m in mapped.values():
+            v = next(x for x in md.modelVariables if x.name == m.variable)
+            for other in by_vr[(v.type, v.valueReference)]:
+                if other.name == v.name:
+                    continue
+                if other.name in mapped or other.causality != v.causality:
+                    what = (
+                        f"mapped to {mapped[other.name].signal}"
+                        if other.name in mapped
+                        else other.causality
+                    )
+                    raise FmuError(
+                        fmu,
+                        f"variables {v.name!r} (mapped to {m.signal}) and {other.name!r} "
+                        f"({what}) share the value reference {v.valueReference}: one FMU "
+                        "variable under two names; refused",
+                        v.name,
+                    )
+
     def parameter(self, name: str) -> MappedVariable | None:
         """The entry of parameter ``name``, or None if it is not mapped."""
         return next((m for m in self.parameters if m.signal == name), None)
@@ -441,6 +494,10 @@ def load_map(path: str | os.PathLike[str]) -> FmuMap:
             data = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise FmuError(p.name, f"is not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise FmuError(p.name, f"is not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:
+        raise FmuError(p.name, f"cannot be read: {exc.strerror or exc}") from None
     for key in data:
         if key not in ("inputs", "outputs", "parameters"):
             raise FmuError(p.name, f"unknown table [{key}] (tables: inputs, outputs, parameters)")
