@@ -206,7 +206,7 @@ def test_stop_sets_every_heat_flow_to_zero_before_it_terminates(faulty, fmu_log,
     calls = fmu_log()
     i = calls.index("Terminate")
     assert calls[i - 1] == "SetReal 1=0 2=0 3=0 4=0 5=0"
-    assert calls[i + 1:] == ["FreeInstance"]
+    assert calls[i + 1 :] == ["FreeInstance"]
     np.testing.assert_array_equal(plant.last_inputs, np.zeros(5))
 
 

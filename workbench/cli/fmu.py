@@ -63,6 +63,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("path", metavar="PATH", help="the .fmu file")
     v.add_argument("--map", default=None, metavar="MAP", help="map file (TOML) of the FMU")
     v.add_argument(
+        "--fmu-isolation",
+        choices=("auto", "process", "in-process"),
+        default=defaults.FMU_ISOLATION,
+        help="where the FMU's native code runs: auto (the workbench's own FMUs in process, "
+        f"any other in a child process), process or in-process (default {defaults.FMU_ISOLATION})",
+    )
+    v.add_argument(
         "--order",
         type=int,
         default=None,
@@ -121,7 +128,9 @@ def _export(args: argparse.Namespace) -> int:
 def _validate(args: argparse.Namespace) -> int:
     from ..fmu.validate import validate_fmu
 
-    report = validate_fmu(args.path, args.map, order=args.order, kind=args.kind)
+    report = validate_fmu(
+        args.path, args.map, order=args.order, kind=args.kind, isolation=args.fmu_isolation
+    )
     if args.json:
         print_json(report.as_dict())
     else:

@@ -57,6 +57,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--map", default=None, metavar="MAP", help="map file (TOML) of an fmu:PATH plant"
     )
     p.add_argument(
+        "--fmu-isolation",
+        choices=("auto", "process", "in-process"),
+        default=defaults.FMU_ISOLATION,
+        help="where an fmu:PATH plant's native code runs: auto (the workbench's own FMUs "
+        "in process, any other in a child process that a crash or hang cannot take the "
+        f"run down with), process or in-process (default {defaults.FMU_ISOLATION})",
+    )
+    p.add_argument(
         "--noise",
         type=float,
         default=defaults.NOISE_STD,
@@ -154,7 +162,9 @@ def run(args: argparse.Namespace) -> int:
         out = new_run_dir(defaults.RUNS_DIR, "simulate")
     plant = None
     try:
-        plant = make_plant(args.plant, sample_time=ts, map_path=args.map)
+        plant = make_plant(
+            args.plant, sample_time=ts, map_path=args.map, fmu_isolation=args.fmu_isolation
+        )
         say = sys.stderr.write
         say("workbench simulate: design model and inner loop ... ")
         loop = InnerLoop.design(design_model())

@@ -19,7 +19,7 @@ import numpy as np
 from fmpy.validation import validate_fmu as fmpy_validate
 
 from .. import defaults
-from ..errors import check_int, check_positive
+from ..errors import PlantFault, check_int, check_positive
 from ..rod import PARAMETERS, Rod
 from .archive import open_fmu
 from .errors import FmuRuntimeError
@@ -144,6 +144,7 @@ def validate_fmu(
     duration: float = defaults.FMU_VALIDATION_DURATION,
     kind: str = "auto",
     tolerance: float = defaults.FMU_VALIDATION_TOLERANCE,
+    isolation: str = defaults.FMU_ISOLATION,
 ) -> ValidationReport:
     """Check an FMU with fmpy and compare it with the internal model.
 
@@ -162,6 +163,8 @@ def validate_fmu(
         Interface to run.
     tolerance : float
         K.
+    isolation : {"auto", "process", "in-process"}
+        Where the FMU's native code runs (:class:`~workbench.plants.fmu.FmuPlant`).
 
     Returns
     -------
@@ -179,7 +182,7 @@ def validate_fmu(
     problems = [str(p).strip() for p in fmpy_validate(str(archive.path))]
     m = order if order is not None else archive.metadata.get("order", defaults.ORDER)
     m = check_int("order", m, 1)
-    plant = FmuPlant(archive.path, map_path, sample_time, kind=kind)
+    plant = FmuPlant(archive.path, map_path, sample_time, kind=kind, isolation=isolation)
     try:
         S = plant.bound_map.segments
         rod = Rod.paper().with_params(plant.parameters, segments=S)
@@ -198,7 +201,7 @@ def validate_fmu(
                 cost += time.perf_counter() - t0
                 err = np.maximum(err, np.abs(y_fmu - reference.step(u[k])))
             max_err = float(err.max())
-        except FmuRuntimeError as exc:
+        except (FmuRuntimeError, PlantFault) as exc:
             problems.append(f"simulation failed: {exc}")
         finally:
             reference.stop()

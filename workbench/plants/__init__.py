@@ -56,6 +56,7 @@ def make_plant(
     input_segment: int = defaults.INPUT_SEGMENT,
     output_segment: int = defaults.OUTPUT_SEGMENT,
     map_path: str | None = None,
+    fmu_isolation: str = defaults.FMU_ISOLATION,
 ) -> Plant:
     """Build the plant named ``spec``.
 
@@ -71,6 +72,10 @@ def make_plant(
         For ``design``: MIDR order and the channel the design model is reduced for.
     map_path : str, optional
         For ``fmu:PATH``: the map file of the FMU (:mod:`workbench.fmu.mapping`).
+    fmu_isolation : {"auto", "process", "in-process"}
+        For ``fmu:PATH``: where the FMU's native code runs (see
+        :class:`~workbench.plants.fmu.FmuPlant`; other FMUs than the workbench's
+        own run in a child process by default).
 
     Returns
     -------
@@ -90,7 +95,7 @@ def make_plant(
         from .fmu import FmuPlant  # fmpy is imported only when an FMU is asked for
 
         try:
-            return FmuPlant(arg, map_path, sample_time=sample_time)
+            return FmuPlant(arg, map_path, sample_time=sample_time, isolation=fmu_isolation)
         except FmuError as exc:
             raise OptionError("plant", f"fmu:PATH with a usable FMU ({exc})", spec) from None
     if map_path is not None:

@@ -140,6 +140,7 @@ class LinearPlant:
     details: dict[str, object] = field(default_factory=dict)
     x0: np.ndarray | None = None
     _x: np.ndarray = field(init=False, repr=False)
+    _u: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.a = np.array(self.a, dtype=float)
@@ -162,6 +163,7 @@ class LinearPlant:
             )
         self.x0 = np.zeros(n) if self.x0 is None else np.array(self.x0, dtype=float)
         self._x = self.x0.copy()
+        self._u = np.zeros(self.b.shape[1])
 
     @classmethod
     def from_continuous(
@@ -205,10 +207,26 @@ class LinearPlant:
             raise ValueError(f"{self.name}: expected {self.b.shape[1]} inputs, got shape {u.shape}")
         ax = self.a * self._x if self.a.ndim == 1 else self.a @ self._x
         self._x = ax + self.b @ u
+        self._u = u.copy()
         return self.c @ self._x
 
-    def stop(self) -> None:
-        """Nothing to release for an internal model."""
+    @property
+    def last_inputs(self) -> np.ndarray:
+        """The inputs the plant holds now (W, K): those of the last step, or zero after stop."""
+        return self._u.copy()
+
+    def stop(self, success: bool = True) -> None:
+        """Every heater (actuator input) to zero; nothing else to release. Idempotent.
+
+        Parameters
+        ----------
+        success : bool
+            Whether the run ended normally (the plant protocol's argument; an
+            internal model is switched off the same way either way).
+        """
+        for i, signal in enumerate(self.inputs):
+            if signal.kind == "actuator":
+                self._u[i] = 0.0
 
     # -- extras -------------------------------------------------------------------
     def discrete_model(self) -> DiscreteModel:
