@@ -13,7 +13,15 @@ Paths measured:
 * ``FmuPlant.step``: the plant, with unit conversion and the finiteness check;
 * ``fmpy wrappers``: fmpy's ``setReal``/``doStep``/``getReal`` (FMI 2) or
   ``setFloat64``/``doStep``/``getFloat64`` (FMI 3), for comparison;
-* ``FmuPlant.step (ME)``: the model-exchange FMU integrated by DOP853.
+* ``FmuPlant.step (ME)``: the model-exchange FMU integrated by DOP853;
+* ``FmuPlant.step, child process``: the CS FMUs with ``isolation="process"``, the
+  path every FMU the workbench did not export takes (issue 8): one request per
+  step over two pipes to the child that runs the native code.
+
+Targets: at most 15 microseconds per step for the workbench's own CS FMUs in
+process (issue 5), at most 150 microseconds per step in a child process (0.015 %
+of the rig's 1 s sample); the isolated rows also print their ratio to the
+in-process step. Exits 1 when a target is missed.
 
 Run ``python benchmarks/bench_fmu.py [--steps N] [--repeat R]``.
 """
@@ -35,6 +43,8 @@ from workbench.plants.fmu import FmuPlant
 from workbench.rod import Rod
 
 GOAL_US = 15.0
+#: Per-step target of an FMU in a child process, microseconds.
+ISOLATED_GOAL_US = 150.0
 
 
 def per_step(run: Callable[[int], None], steps: int, repeat: int) -> float:
@@ -121,6 +131,13 @@ def main(argv: list[str] | None = None) -> int:
             rows.append((f"FmuPlant.step, CS FMI {fmi}", per_step(through_plant, steps, repeat)))
             rows.append((f"fmpy wrappers, CS FMI {fmi}", per_step(wrappers, steps // 4, repeat)))
             plant.stop()
+            child = FmuPlant(fmus[("cs", fmi)], isolation="process")
+            assert child.isolated
+            rows.append(
+                (f"FmuPlant.step, CS FMI {fmi}, child process",
+                 per_step(lambda n, p=child: through_plant(n, p), steps // 2, repeat))
+            )  # fmt: skip
+            child.stop()
         me = FmuPlant(fmus[("me", 3)])
 
         def me_plant(n: int) -> None:
@@ -132,15 +149,24 @@ def main(argv: list[str] | None = None) -> int:
         me.stop()
 
     base = rows[0][1]
-    print(f"{'path':<36} {'us/step':>9} {'x baseline':>11}  goal <= {GOAL_US:g} us")
+    by_name = dict(rows)
+    print(
+        f"{'path':<44} {'us/step':>9} {'x baseline':>11}  goal (<= {GOAL_US:g} us in process, "
+        f"<= {ISOLATED_GOAL_US:g} us in a child)"
+    )
     ok = True
     for name, us in rows:
         mark = ""
-        if name.startswith(("raw ctypes", "FmuPlant.step, CS")):
+        if name.endswith("child process"):
+            hit = us <= ISOLATED_GOAL_US
+            inproc = by_name[name.removesuffix(", child process")]
+            mark = ("yes" if hit else "NO") + f"  ({us / inproc:.1f} x in process)"
+            ok &= hit
+        elif name.startswith(("raw ctypes", "FmuPlant.step, CS")):
             hit = us <= GOAL_US
             ok &= hit
             mark = "yes" if hit else "NO"
-        print(f"{name:<36} {us:>9.2f} {us / base:>11.2f}  {mark}")
+        print(f"{name:<44} {us:>9.2f} {us / base:>11.2f}  {mark}")
     return 0 if ok else 1
 
 
