@@ -268,3 +268,30 @@ def test_no_fmu_folder_is_left_in_the_temporary_folder(faulty, monkeypatch, tmp_
             pass
     assert list((tmp_path / "tmp").iterdir()) == []
     shutil.rmtree(tmp_path / "tmp")
+
+
+def test_folders_left_by_a_killed_workbench_are_swept_by_the_next(faulty, tmp_path, monkeypatch):
+    import tempfile
+
+    from workbench.fmu import archive
+
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    code = (
+        "import os\n"
+        "from workbench.plants.fmu import FmuPlant\n"
+        f"p = FmuPlant({str(faulty('ok'))!r}, isolation='in-process')\n"
+        "os.kill(os.getpid(), 9)\n"
+    )
+    env = {**os.environ, "TMPDIR": str(scratch)}
+    assert subprocess.run([sys.executable, "-c", code], env=env).returncode == -9
+    (left,) = scratch.iterdir()  # SIGKILL runs no clean-up
+    old = time.time() - 3600
+    os.utime(left, (old, old))
+    mine = scratch / f"wb_fmu_{archive._HOST}_{os.getpid()}_keep"  # a live owner's
+    mine.mkdir()
+    os.utime(mine, (old, old))
+    with FmuPlant(faulty("ok"), isolation="in-process"):
+        pass
+    assert list(scratch.iterdir()) == [mine]

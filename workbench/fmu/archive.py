@@ -25,7 +25,12 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
+import shutil
+import socket
 import stat
+import tempfile
+import time
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,7 +43,7 @@ from .. import defaults
 from ..errors import RunFailure
 from .errors import FmuError
 
-__all__ = ["FmuArchive", "open_fmu", "extract_fmu", "METADATA_PATH"]
+__all__ = ["FmuArchive", "open_fmu", "extract_fmu", "owned_folder", "METADATA_PATH"]
 
 #: Where an FMU exported by the workbench records how it was made (JSON), inside the archive.
 METADATA_PATH = "resources/workbench.json"
@@ -329,3 +334,58 @@ def extract_fmu(archive: FmuArchive, dest: str | os.PathLike[str]) -> Path:
             f"{archive.name}: cannot extract into {root}: {exc.strerror or exc}"
         ) from None
     return root
+
+
+_HOST = re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname())[:40] or "host"
+_OWNED = re.compile(r"^wb_fmu_(?:build_)?(?P<host>[A-Za-z0-9-]+)_(?P<pid>[0-9]+)_")
+#: A folder younger than this is never swept (s): its owner may be starting.
+_SWEEP_AGE = 60.0
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
+def sweep_stale(folder: str | None = None) -> list[str]:
+    """Remove the FMU folders that a killed workbench left in the temporary folder.
+
+    A folder of :func:`owned_folder` carries its owner's host and PID in its
+    name; one of this host whose owner is no longer running (it was SIGKILLed)
+    is removed. Returns the folders removed.
+    """
+    root = folder or tempfile.gettempdir()
+    removed = []
+    try:
+        entries = list(os.scandir(root))
+    except OSError:
+        return removed
+    now = time.time()
+    for entry in entries:
+        hit = _OWNED.match(entry.name)
+        if not hit or hit["host"] != _HOST or int(hit["pid"]) == os.getpid():
+            continue
+        try:
+            if not entry.is_dir(follow_symlinks=False) or now - entry.stat().st_mtime < _SWEEP_AGE:
+                continue
+        except OSError:
+            continue
+        if not _alive(int(hit["pid"])):
+            shutil.rmtree(entry.path, ignore_errors=True)
+            removed.append(entry.path)
+    return removed
+
+
+def owned_folder(kind: str = "") -> str:
+    """A new temporary folder named after this process (``wb_fmu_[kind_]HOST_PID_...``).
+
+    Leftovers of killed processes are swept first (:func:`sweep_stale`).
+    """
+    sweep_stale()
+    prefix = f"wb_fmu_{kind + '_' if kind else ''}{_HOST}_{os.getpid()}_"
+    return tempfile.mkdtemp(prefix=prefix)

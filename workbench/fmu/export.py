@@ -29,7 +29,6 @@ import os
 import re
 import shutil
 import subprocess
-import tempfile
 import tomllib
 import uuid
 import zipfile
@@ -46,7 +45,7 @@ from ..errors import OptionError, check_int, check_positive
 from ..midr import MIDR
 from ..rod import PARAMETERS, Rod, load_rod
 from . import casadi_patch
-from .archive import METADATA_PATH
+from .archive import METADATA_PATH, owned_folder
 from .errors import ConfigFileError, ExportError
 from .units import PERCENT, UNITS, Unit, unit_definitions_xml, xml_escape
 
@@ -528,7 +527,7 @@ def export_fmu(config: ExportConfig, out: str | os.PathLike[str]) -> Path:
     model = build_model(config)
     # the build folder goes on every way out (an error, Ctrl-C, SIGTERM through the
     # command line's handler); only a SIGKILL can leave it behind in the temporary folder
-    work = Path(tempfile.mkdtemp(prefix="wb_fmu_build_"))
+    work = Path(owned_folder("build"))
     try:
         try:
             if config.kind == "me":

@@ -40,7 +40,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import weakref
 from collections.abc import Mapping
 from pathlib import Path
@@ -50,7 +49,7 @@ import numpy as np
 
 from .. import defaults, interrupt
 from ..errors import OptionError, PlantCrashed, PlantFault, PlantTimeout, check_positive
-from ..fmu.archive import FmuArchive, extract_fmu, open_fmu
+from ..fmu.archive import FmuArchive, extract_fmu, open_fmu, owned_folder
 from ..fmu.child import Channel, ChannelClosed, ChannelGarbled, ChannelTimeout
 from ..fmu.driver import _Driver, make_driver
 from ..fmu.errors import FmuError, FmuRuntimeError
@@ -381,7 +380,7 @@ class FmuPlant:
         self._isolated = isolation == "process" or (isolation == "auto" and not archive.own)
         # the plant owns its folder: extracted files (and the child's output) are removed
         # on stop, on an error here, on a crash of the child, and at garbage collection
-        self._folder: str | None = tempfile.mkdtemp(prefix="wb_fmu_")
+        self._folder: str | None = owned_folder()
         self._holder: list[Any] = []
         self._finalizer = weakref.finalize(self, _discard, self._folder, self._holder)
         self._started = False
