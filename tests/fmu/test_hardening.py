@@ -163,7 +163,11 @@ def test_extraction_counts_the_bytes_it_writes(faulty, tmp_path, monkeypatch):
 @pytest.mark.parametrize(
     ("old", "new", "message"),
     [
-        ('unit = "degC" }', 'unit = ["degC"] }', r"theta_mid_1: unit must be a string, got \["),
+        (
+            'unit = "degC" }',
+            'unit = ["degC"] }',
+            r"outputs.theta_mid_1: unit must be a string, got \[",
+        ),
         ('variable = "T_sensor1"', "variable = 3", "variable must be a non-empty name, got 3"),
         ("full_scale = 12.0", "full_scale = inf", "full_scale must be a finite number, got inf"),
         ("full_scale = 12.0", "full_scale = true", "full_scale must be a finite number"),

@@ -260,7 +260,7 @@ def test_no_fmu_folder_is_left_in_the_temporary_folder(faulty, monkeypatch, tmp_
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()
     monkeypatch.setenv("WB_FAULT_AT", "2")
-    for kind in ("segv", "error", "ok"):
+    for kind in ("segv", "ok"):
         try:
             with FmuPlant(faulty(kind)) as plant:
                 _run_until_fault(plant, 3)

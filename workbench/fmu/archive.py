@@ -360,7 +360,7 @@ def sweep_stale(folder: str | None = None) -> list[str]:
     is removed. Returns the folders removed.
     """
     root = folder or tempfile.gettempdir()
-    removed = []
+    removed: list[str] = []
     try:
         entries = list(os.scandir(root))
     except OSError:

@@ -74,6 +74,7 @@ class _Driver:
 
     v3: bool
     _get: Any
+    _set: Any
 
     def __init__(self, archive: FmuArchive, kind: str, unzip_dir: str, bound: BoundMap) -> None:
         md = archive.model_description
@@ -245,7 +246,13 @@ class _Driver:
         """Write ``self.u`` (FMU units) to the mapped inputs."""
         self._io(self._set, self._pin, self._nu, self._pu, "set inputs")
 
-    # per flavour: start, step
+    def start(self, starts: list[tuple[int, float]]) -> np.ndarray:
+        """Initialize with the start values; return the outputs at t = 0 (FMU units)."""
+        raise NotImplementedError
+
+    def step(self, h: float) -> np.ndarray:
+        """One step of ``h`` s with ``self.u`` held; return the outputs (FMU units)."""
+        raise NotImplementedError
 
 
 class _Cs2(_Driver):

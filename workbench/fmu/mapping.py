@@ -520,16 +520,20 @@ def load_map(path: str | os.PathLike[str]) -> FmuMap:
                     "(keys: variable, unit, full_scale, start)",
                     signal,
                 )
-            out.append(
-                MappedVariable(
-                    signal,
-                    entry["variable"],
-                    entry["unit"],
-                    entry.get("full_scale"),
-                    entry.get("start"),
-                    source=p.name,
+            try:
+                out.append(
+                    MappedVariable(
+                        signal,
+                        entry["variable"],
+                        entry["unit"],
+                        entry.get("full_scale"),
+                        entry.get("start"),
+                        source=p.name,
+                    )
                 )
-            )
+            except FmuError as exc:  # name the key as the file spells it: table.signal
+                text = str(exc).removeprefix(f"{p.name}: ")
+                raise FmuError(p.name, f"{table}.{text}", exc.variable) from None
         return out
 
     def order(m: MappedVariable) -> tuple[int, int]:

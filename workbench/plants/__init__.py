@@ -91,13 +91,14 @@ def make_plant(
     kind, sep, arg = spec.partition(":")
     kind = kind.strip().lower()
     if kind == "fmu" and sep and arg:
-        from ..fmu.errors import FmuError
+        from ..fmu.errors import ConfigFileError, FmuError
         from .fmu import FmuPlant  # fmpy is imported only when an FMU is asked for
 
         try:
             return FmuPlant(arg, map_path, sample_time=sample_time, isolation=fmu_isolation)
-        except FmuError as exc:
-            raise OptionError("plant", f"fmu:PATH with a usable FMU ({exc})", spec) from None
+        except FmuError as exc:  # the FMU or map file by name, and what is wrong in it
+            message = str(exc).removeprefix(f"{exc.fmu}: ")
+            raise ConfigFileError(exc.fmu, "", "", spec, message=message) from None
     if map_path is not None:
         raise OptionError("map", "given only with --plant fmu:PATH", map_path)
     rod = Rod.paper() if rod is None else rod
