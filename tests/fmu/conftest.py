@@ -53,6 +53,7 @@ FAULTS = {
     "fatal": 6,
     "badstatus": 7,
     "strict": 8,
+    "junk": 9,
 }
 FAULTY_GUID = "{8c4e810f-3df3-4a00-8276-176fa3c9ba97}"
 

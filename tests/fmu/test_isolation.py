@@ -295,3 +295,65 @@ def test_folders_left_by_a_killed_workbench_are_swept_by_the_next(faulty, tmp_pa
     with FmuPlant(faulty("ok"), isolation="in-process"):
         pass
     assert list(scratch.iterdir()) == [mine]
+
+
+def test_native_code_that_writes_into_the_pipes_is_a_crash_not_a_result(faulty, monkeypatch):
+    monkeypatch.setenv("WB_FAULT_AT", "2")
+    plant = FmuPlant(faulty("junk"))
+    pid = plant._driver.proc.pid
+    with pytest.raises(PlantCrashed, match=r"its process sent (a frame of \d+ bytes|a garbled)"):
+        _run_until_fault(plant)
+    plant.stop()
+    assert _gone(pid)
+
+
+def _recorded_stop(plant: FmuPlant) -> list[str]:
+    """The FMI calls stop() makes (set inputs, terminate, freeInstance), in order."""
+    drv = plant._driver
+    calls: list[str] = []
+
+    def recorder(name, real):
+        def call(*args, **kwargs):
+            calls.append(name)
+            return real(*args, **kwargs)
+
+        return call
+
+    for name in ("terminate", "freeInstance"):
+        setattr(drv.fmu, name, recorder(name, getattr(drv.fmu, name)))
+    drv.set_inputs = recorder("set inputs", drv.set_inputs)
+    plant.stop(success=False)
+    return calls
+
+
+def test_fmi3_after_an_error_status_stop_does_not_terminate(cs3_fmu):
+    """The same rule for FMI 3 (the workbench's own FMU refuses a NaN heat flow)."""
+    healthy = FmuPlant(cs3_fmu)
+    healthy.reset()
+    healthy.step(U)
+    assert _recorded_stop(healthy) == ["set inputs", "terminate", "freeInstance"]
+    plant = FmuPlant(cs3_fmu)
+    plant.reset()
+    with pytest.raises(FmuRuntimeError, match="fmi3DoStep returned Error"):
+        plant.step(np.array([np.nan, 0, 0, 0, 0]))
+    assert _recorded_stop(plant) == ["freeInstance"]
+
+
+def test_a_full_disk_while_extracting_is_one_line(faulty, monkeypatch, tmp_path):
+    import errno
+    import tempfile
+
+    from workbench.errors import RunFailure
+    from workbench.fmu import archive
+
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(archive, "open", full, raising=False)
+    with pytest.raises(RunFailure, match=r"^ok\.fmu: cannot extract into .*No space left"):
+        FmuPlant(faulty("ok"))
+    assert list(scratch.iterdir()) == []

@@ -10,7 +10,9 @@
  *   0 nothing, 1 segfault, 2 abort, 3 hang (ignoring SIGTERM), 4 exit(3),
  *   5 return fmi2Error, 6 return fmi2Fatal, 7 return the status 7 (not FMI),
  *   8 return fmi2Error and log "forbidden <function>" for every later call that FMI
- *   does not allow after an error.
+ *   does not allow after an error,
+ *   9 write junk into every open file descriptor from 3 up (the pipes of a child process
+ *   included) and return fmi2OK.
  * Every call is appended to the file named by WB_FMU_LOG (if set), so that a test can
  * see which FMI functions were called and with which values; loading the library
  * writes "load".
@@ -95,6 +97,11 @@ static fmi2Status fault(inst *m, const char *where) {
       return fmi2Fatal;
     case 7:
       return (fmi2Status)7;
+    case 9: {
+      int fd;
+      for (fd = 3; fd < 64; ++fd) (void)!write(fd, "junk junk junk junk", 19);
+      return fmi2OK;
+    }
     default:
       return fmi2OK;
   }
