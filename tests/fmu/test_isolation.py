@@ -183,7 +183,9 @@ def test_the_child_dies_with_its_parent(faulty, tmp_path):
         "print(p._driver.proc.pid, flush=True)\n"
         "os.kill(os.getpid(), 9)\n"
     )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    (tmp_path / "tmp").mkdir()
+    env = {**os.environ, "TMPDIR": str(tmp_path / "tmp")}  # SIGKILL leaves its folder
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert done.returncode == -9
     pid = int(done.stdout.split()[0])
     for _ in range(100):  # bounded: 10 s
@@ -357,3 +359,11 @@ def test_a_full_disk_while_extracting_is_one_line(faulty, monkeypatch, tmp_path)
     with pytest.raises(RunFailure, match=r"^ok\.fmu: cannot extract into .*No space left"):
         FmuPlant(faulty("ok"))
     assert list(scratch.iterdir()) == []
+
+
+def test_a_relative_path_works_in_the_child(faulty, monkeypatch):
+    monkeypatch.chdir(faulty("ok").parent)
+    with FmuPlant("ok.fmu") as plant:
+        assert plant.isolated
+        plant.reset()
+        plant.step(U)

@@ -129,7 +129,7 @@ class _Isolated:
         os.close(to_parent_w)
         self.chan = Channel(to_parent_r, to_child_w)
         settings = {
-            "path": str(archive.path),
+            "path": str(archive.path.resolve()),  # the child runs in its own folder
             "kind": kind,
             "unzip_dir": unzip_dir,
             "bound": bound,
