@@ -213,6 +213,7 @@ def test_a_map_that_is_not_utf8(vendor_fmu, tmp_path):
         ),
         ("model = 3\n", "model must be a table, got 3"),
         ("[model]\ncolour = 'red'\n", "[model] colour must be a key among"),
+        ("[model]\nrod = 'nowhere.toml'\n", "[model] rod must be an existing rod file"),
     ],
 )
 def test_export_recipe_errors_name_the_key_and_the_file(tmp_path, capsys, text, message):

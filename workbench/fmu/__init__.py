@@ -7,7 +7,13 @@
 * :mod:`~workbench.fmu.validate` checks an FMU with fmpy and against the
   internal model;
 * :mod:`~workbench.fmu.casadi_patch` is the one place where CasADi's generated
-  files are corrected.
+  files are corrected;
+* :mod:`~workbench.fmu.archive` opens an FMU file safely (member names, size
+  limits, the FMI schema) and extracts it;
+* :mod:`~workbench.fmu.driver` runs one FMU instance in process, following
+  FMI's rules on what may be called after an error;
+* :mod:`~workbench.fmu.child` is the child process that runs an FMU the
+  workbench did not export, so that its crash or hang cannot take the run down.
 
 The plant that drives an FMU in the trial loop is :class:`workbench.plants.fmu.FmuPlant`.
 """

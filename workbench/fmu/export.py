@@ -401,7 +401,12 @@ def load_export_config(
     model = dict(data.get("model", {}))  # type: ignore[call-overload]
     table = dict(data.get("interface", {}))  # type: ignore[call-overload]
     rod_file = model.pop("rod", None)
-    rod = load_rod(rod_file) if rod_file is not None else Rod.paper()
+    try:
+        rod = load_rod(rod_file) if rod_file is not None else Rod.paper()
+    except OptionError as exc:
+        if exc.option != "rod":  # a key inside the rod file: named by the rod reader
+            raise
+        raise ConfigFileError(source, "[model] rod", exc.allowed, exc.value) from None
     try:
         interface = Interface.from_table(table)
         config = ExportConfig(rod=rod, interface=interface, **model)
