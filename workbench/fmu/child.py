@@ -21,8 +21,9 @@ that writes garbage into the pipe gets a clear error, not code execution.
 A segfault, abort or hang of the native code takes only this process down: the
 parent sees the pipe close (or its per-request timeout expire), names the
 signal or exit code, and kills the child. The child ignores Ctrl-C (the parent
-decides when to stop it) and dies with its parent (``PR_SET_PDEATHSIG`` on
-Linux), so no FMU process outlives the workbench.
+decides when to stop it), writes no core file, and dies with its parent
+(``PR_SET_PDEATHSIG`` on Linux), so no FMU process outlives the workbench.
+Child processes need POSIX pipes (``pass_fds``): Linux and macOS.
 """
 
 from __future__ import annotations
@@ -63,6 +64,8 @@ class Channel:
         self.rfd = rfd
         self.wfd = wfd
         self._buf = bytearray()
+        self._poll = select.poll()
+        self._poll.register(rfd, select.POLLIN)
 
     def send(self, payload: bytes) -> None:
         """Write one frame (raises ``BrokenPipeError`` if the reader is gone)."""
@@ -113,7 +116,7 @@ class Channel:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise ChannelTimeout
-                ready, _, _ = select.select([self.rfd], [], [], min(left, slice_s))
+                ready = self._poll.poll(1000.0 * min(left, slice_s))
                 if poll is not None:
                     poll()
                 if not ready:
@@ -163,6 +166,12 @@ def main(argv: list[str] | None = None) -> int:
     rfd, wfd, parent = (int(a) for a in args[:3])
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent(parent)
+    try:  # a crash of third-party code is reported, not dumped (core files of a sandbox)
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+    except (ImportError, ValueError, OSError):  # pragma: no cover - not POSIX
+        pass
     chan = Channel(rfd, wfd)
     try:
         frame = chan.recv()
