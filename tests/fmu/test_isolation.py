@@ -142,14 +142,21 @@ def test_isolated_and_in_process_give_the_same_outputs(faulty):
             np.testing.assert_array_equal(child.step(u), local.step(u))
 
 
+@pytest.mark.parametrize("fixture", ["cs3_fmu", "me3_fmu"])
+def test_fmi3_and_model_exchange_run_the_same_in_a_child(request, fixture):
+    path = request.getfixturevalue(fixture)
+    with FmuPlant(path, isolation="process") as child, FmuPlant(path) as local:
+        assert child.isolated and not local.isolated
+        np.testing.assert_array_equal(child.reset(), local.reset())
+        for k in range(5):
+            u = U * np.cos(0.5 * k)
+            np.testing.assert_array_equal(child.step(u), local.step(u))
+
+
 def test_the_workbenchs_own_fmus_stay_in_process_unless_asked(cs3_fmu, tmp_path):
     with FmuPlant(cs3_fmu) as own:
         assert not own.isolated
         assert own.describe().details["isolation"] == "in process"
-    with FmuPlant(cs3_fmu, isolation="process") as forced:
-        assert forced.isolated
-        forced.reset()
-        forced.step(U)
     # the same FMU with its binary changed is no longer the workbench's
     changed = tmp_path / "changed.fmu"
     with zipfile.ZipFile(cs3_fmu) as zin, zipfile.ZipFile(changed, "w") as zout:
