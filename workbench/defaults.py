@@ -31,6 +31,7 @@ __all__ = [
     "CERTIFY_FREQUENCIES",
     "DESIGN_CVXPY_SOLVER",
     "DESIGN_CASADI_SOLVER",
+    "DESIGN_VERIFY_TOL",
 ]
 
 #: The paper's rod, as a data file with units, in ``models/``.
@@ -84,6 +85,9 @@ CERTIFY_FREQUENCIES = 100_000
 DESIGN_CVXPY_SOLVER = "CLARABEL"
 #: Default solver of the CasADi (NLP) design backend.
 DESIGN_CASADI_SOLVER = "ipopt"
+#: Tolerance of the one success rule of every design backend: largest violation of (38) by the
+#: taps (|L| relative to max(g, 1)) and largest distance of the objective from its certificate.
+DESIGN_VERIFY_TOL = 1e-6
 
 # -- inner loop (Sections III-V) -------------------------------------------------
 #: Weight on the output in the LQR cost (32): Q_s = QS_OUTPUT * C^T C (1/K^2).

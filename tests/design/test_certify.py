@@ -15,8 +15,9 @@ def test_bracket_contains_the_plain_optimum_on_the_same_dense_grid(paper_problem
     cert = certify_dense(problem, frequencies=dense, initial=32)
     plain = solve(problem.on_frequencies(np.linspace(0.0, np.pi, dense)))
     assert cert.success and cert.working_set < dense / 4
-    assert cert.lower_bound <= plain.objective + 1e-8
-    assert plain.objective <= cert.upper_bound + 1e-8
+    # both bracket the same optimum: [dual bound, cost of the taps] of each must overlap
+    assert cert.lower_bound <= plain.objective + 1e-9
+    assert plain.dual_bound <= cert.upper_bound + 1e-9
     assert cert.gap < 1e-6
     if problem.settings.bounded:
         assert cert.max_abs_L <= problem.settings.g + 1e-12  # scaled into the bound
@@ -45,7 +46,10 @@ def test_direct_clarabel_solves_the_cvxpy_socp(paper_problem, method):
 
     problem = paper_problem.with_settings(method=method)
     direct, cvx = _clarabel(problem), solve(problem, "cvxpy", "CLARABEL")
-    assert direct.success and direct.objective == pytest.approx(cvx.objective, abs=1e-8)
+    assert direct.success and cvx.success
+    solver_values = direct.verified.solver_objective, cvx.verified.solver_objective
+    assert solver_values[0] == pytest.approx(solver_values[1], abs=1e-8)
+    assert direct.objective == pytest.approx(cvx.objective, abs=1e-7)  # measured from the taps
     assert direct.dual_bound == pytest.approx(cvx.dual_bound, abs=1e-8)
     assert direct.dual_bound <= direct.objective + 1e-9
 

@@ -22,6 +22,18 @@ KEYS = [
     "iterations",
     "solve_seconds",
     "dual_bound",
+    "verified",
+    "hinf_exact",
+]
+VERIFIED_KEYS = [
+    "objective",
+    "solver_objective",
+    "dual_bound",
+    "gap",
+    "violation",
+    "tolerance",
+    "passed",
+    "reason",
 ]
 
 
@@ -33,6 +45,12 @@ def test_json_keys_exactly_and_paper_value(capsys):
     assert doc["solver"] == "CLARABEL" and doc["status"] == "optimal"
     assert doc["hinf"] == pytest.approx(0.869, abs=5e-4) and doc["max_abs_L"] <= 20 + 1e-6
     assert len(doc["l"]) == 10 and doc["dual_bound"] <= doc["objective"]
+    ver = doc["verified"]
+    assert list(ver) == VERIFIED_KEYS and ver["passed"] is True and ver["reason"] == ""
+    assert ver["objective"] == doc["objective"] and ver["violation"] <= ver["tolerance"] == 1e-6
+    assert 0 <= ver["gap"] <= 1e-6 and abs(ver["solver_objective"] - doc["objective"]) < 1e-6
+    # the supremum over all frequencies is above the grid's maximum, and close to it
+    assert doc["hinf"] <= doc["hinf_exact"] <= doc["hinf"] * (1 + 1e-3)
 
 
 def test_casadi_json_on_a_real_stdout_is_clean():

@@ -20,50 +20,73 @@ def register(sub: argparse._SubParsersAction) -> None:
         "design",
         help="design the learning filter L (H-infinity, bounded, proposed)",
         description="Solve the ILC design problem (38) on a frequency grid with a cvxpy SOCP "
-        "or a CasADi NLP and print the learning filter and its measures. Exit code 1 "
-        "when the solver finds no solution (its status is printed).",
+        "or a CasADi NLP and print the learning filter and its measures. Every result is "
+        "verified from its taps (constraints of (38) and the distance of the objective from "
+        f"its certificate, within {defaults.DESIGN_VERIFY_TOL:g}, whatever the solver's status). "
+        "Exit code 1 when the "
+        "result does not pass (the solver's status and the reason are printed).",
     )
-    p.add_argument("--method", choices=METHODS, default="proposed", help="design (i), (ii), (iii)")
-    p.add_argument("--backend", choices=BACKENDS, default=defaults.DESIGN_BACKEND)
+    p.add_argument(
+        "--method",
+        choices=METHODS,
+        default="proposed",
+        help="design (i), (ii), (iii) (default proposed)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default=defaults.DESIGN_BACKEND,
+        help=f"cvxpy (SOCP) or casadi (NLP) (default {defaults.DESIGN_BACKEND})",
+    )
     p.add_argument(
         "--solver",
         default=None,
         help=f"solver of the backend (default {defaults.DESIGN_CVXPY_SOLVER} for cvxpy, "
         f"{defaults.DESIGN_CASADI_SOLVER} for casadi)",
     )
-    p.add_argument("--g", type=float, default=defaults.DESIGN_G, help="bound on |L| (default 20)")
+    p.add_argument(
+        "--g",
+        type=float,
+        default=defaults.DESIGN_G,
+        help=f"bound on |L| (default {defaults.DESIGN_G:g})",
+    )
     p.add_argument(
         "--omega-r",
         type=float,
         default=defaults.DESIGN_OMEGA_R,
-        help="frequency of the convergence term, rad/sample in [0, pi] (default 0)",
+        help="frequency of the convergence term, rad/sample in [0, pi] "
+        f"(default {defaults.DESIGN_OMEGA_R:g})",
     )
     p.add_argument(
-        "--taps", type=int, default=defaults.LEARNING_TAPS, help="taps s of L (default 10)"
+        "--taps",
+        type=int,
+        default=defaults.LEARNING_TAPS,
+        help=f"taps s of L (default {defaults.LEARNING_TAPS})",
     )
     p.add_argument(
         "--grid",
         type=int,
         default=defaults.DESIGN_GRID,
-        help="grid frequencies in [0, pi] (default 1000)",
+        help=f"grid frequencies in [0, pi] (default {defaults.DESIGN_GRID})",
     )
     p.add_argument(
         "--q-order",
         type=int,
         default=defaults.QFILTER_ORDER,
-        help="order n of the one-way Butterworth Q-filter (default 2)",
+        help=f"order n of the one-way Butterworth Q-filter (default {defaults.QFILTER_ORDER})",
     )
     p.add_argument(
         "--cutoff-hz",
         type=float,
         default=defaults.QFILTER_CUTOFF_HZ,
-        help="Q-filter cutoff in Hz, below Nyquist (default 0.02)",
+        help=f"Q-filter cutoff in Hz, below Nyquist (default {defaults.QFILTER_CUTOFF_HZ:g})",
     )
     p.add_argument(
         "--gamma-max",
         type=float,
         default=defaults.DESIGN_GAMMA_MAX,
-        help="upper bound on gamma for 'gamma < 1' of (38), in (0, 1] (default 1)",
+        help="upper bound on gamma for 'gamma < 1' of (38), in (0, 1] "
+        f"(default {defaults.DESIGN_GAMMA_MAX:g})",
     )
     p.add_argument(
         "--export",
@@ -118,15 +141,21 @@ def run(args: argparse.Namespace) -> int:
         return 0 if result.success else 1
     print(f"design {result.method} with {result.backend}/{result.solver}: {result.status}")
     if not result.success:
-        what = "infeasible" if result.infeasible else "no solution"
-        print(f"{what}: the solver reports {result.status!r}")
+        what = "infeasible" if result.infeasible else "not verified"
+        print(f"{what}: the solver reports {result.status!r}; {result.verified.reason}")
         return 1
     print(f"  H-infinity max |Q(1 - P_wy L)| on the grid = {result.hinf:.6f}")
+    if result.hinf_exact is not None:
+        print(f"  H-infinity over all frequencies (exact) = {result.hinf_exact:.9f}")
     print(f"  max |L| = {result.max_abs_L:.4f}")
     print(f"  |Q(1 - P_wy L)| at omega_r = {result.omega_r:g}: {result.convergence_at_omega_r:.3e}")
     bound = "n/a" if result.dual_bound is None else f"{result.dual_bound:.8f}"
     print(f"  objective = {result.objective:.8f}, certificate (lower bound) = {bound}")
-    print(f"  largest constraint violation on the grid = {result.violation:.2e}")
+    ver = result.verified
+    print(
+        f"  verified from the taps: largest violation {ver.violation:.2e}, objective - "
+        f"certificate {ver.gap:.2e} (tolerance {ver.tolerance:g})"
+    )
     print(f"  {result.iterations} iterations, {result.solve_seconds:.3f} s")
     print("  l = " + " ".join(f"{v:.6g}" for v in result.l))
     if args.export is not None:

@@ -20,7 +20,6 @@ the grid, posed on a working set (see :class:`CasadiDesign`).
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import functools
 import os
 import sys
@@ -92,9 +91,6 @@ EXCHANGE_STEP = 32
 #: Excess (absolute) of ``|r_i|`` over gamma, or of ``|L|`` over g, for which a grid
 #: frequency outside the working set joins it.
 EXCHANGE_TOL = 1e-10
-#: Largest violation of (38) on the grid, relative to max(g, 1), of a design that counts
-#: as solved; IPOPT's own tolerance applies to the (scaled) constraints.
-VIOLATION_RTOL = 1e-6
 #: Most NLP solves of one exchange; if it has not converged then, the full grid is solved.
 EXCHANGE_ROUNDS = 12
 #: IPOPT options of a warm start from the previous round's (or sweep point's) solution.
@@ -314,46 +310,39 @@ class CasadiDesign:
             x0 = {"x": xs, "lam_x": np.asarray(sol["lam_x"]).ravel()} if self._warm_ok else None
             work_h, work_f = np.union1d(work_h, new_h), np.union1d(work_f, new_f)
         seconds = time.perf_counter() - start
+        infeasible = (not success) and "nfeasib" in status
+        # whatever the status: the point, if any, is verified by DesignResult.assemble
+        has_point = sol is not None and not infeasible
         report = SolveReport(
             method=st.method,
             backend=self.backend,
             solver=self.solver,
             status=status,
-            success=success,
-            infeasible=(not success) and "nfeasib" in status,
+            success=has_point,
+            infeasible=infeasible,
             iterations=iterations if stats else None,
             solve_seconds=seconds,
         )
-        if not success:
+        if not has_point:
             self._last = None
             return DesignResult.assemble(prob, report, g, omega_r)
         xs = np.asarray(sol["x"]).ravel()
         y = xs[: self._n]
         lam = np.asarray(sol["lam_g"]).ravel()
         z, w, z_r = self._multipliers(work_h, work_f, y, lam, g)
-        self._remember(work_h, work_f, xs, np.asarray(sol["lam_x"]).ravel(), lam)
-        coefficients = prob.data.T @ y
-        # The objective is measured from the taps, not taken from IPOPT's f: IPOPT's
-        # point may violate a constraint by its tolerance, and f then falls below the
-        # certificate. A point that violates (38) by more than a relative 1e-6 fails.
-        ev = prob.evaluate(coefficients, g=g, omega_r=omega_r)
-        objective = ev.hinf + (ev.convergence_at_omega_r if st.convergence_term else 0.0)
         result = DesignResult.assemble(
             prob,
             report,
             g,
             omega_r,
-            coefficients=coefficients,
-            gamma=float(xs[self._n]),
-            objective=objective,
+            coefficients=prob.data.T @ y,
+            objective=float(np.asarray(sol["f"]).ravel()[0]),
             dual_bound=prob.dual_bound(z, w=w, z_r=z_r, g=g, omega_r=omega_r),
         )
-        if result.violation is not None and result.violation > VIOLATION_RTOL * max(g, 1.0):
-            result = dataclasses.replace(
-                result,
-                success=False,
-                status=f"{result.status}: constraint violated by {result.violation:.2e}",
-            )
+        if result.success:  # only a verified point starts the next solve
+            self._remember(work_h, work_f, xs, np.asarray(sol["lam_x"]).ravel(), lam)
+        else:
+            self._last = None
         return result
 
     def _solve_on(self, work_h, work_f, g, b_r, a_r, x0, lam_h, lam_f):  # noqa: ANN001, ANN202

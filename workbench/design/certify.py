@@ -22,7 +22,8 @@ The result brackets the optimum of (38) on the dense grid:
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -64,6 +65,9 @@ class DenseCertificate:
     converged : bool
         Whether the working set stopped growing before ``max_rounds`` (the
         bracket is valid either way, but wider when it did not).
+
+    The all-frequency figures :attr:`hinf_exact` and :attr:`upper_bound_exact`
+    are computed when first asked for (they do not slow the certification).
     """
 
     result: DesignResult
@@ -78,6 +82,37 @@ class DenseCertificate:
     upper_bound: float | None
     seconds: float
     converged: bool = True
+    _problem: DesignProblem | None = field(default=None, repr=False, compare=False)
+
+    @cached_property
+    def _exact(self) -> tuple[float, float] | None:
+        if self.l is None or self._problem is None or self._problem.pwy_ss is None:
+            return None
+        exact = self._problem.hinf_exact(self.l)
+        assert exact is not None
+        st = self._problem.settings
+        conv = self._problem.evaluate(self.l).convergence_at_omega_r
+        return exact.value, exact.value + (conv if st.convergence_term else 0.0)
+
+    @property
+    def hinf_exact(self) -> float | None:
+        """``sup |Q (1 - P_wy L)|`` over all frequencies of the certified taps, or None."""
+        return None if self._exact is None else self._exact[0]
+
+    @property
+    def upper_bound_exact(self) -> float | None:
+        """The cost of (38) over all frequencies of the certified taps (>= ``upper_bound``).
+
+        ``[lower_bound, upper_bound_exact]`` brackets the optimum of (38) over
+        all frequencies (the dense grid's dual bound is below it too, since the
+        dense grid has fewer constraints), or None when the taps break
+        ``gamma <= gamma_max`` or P_wy has no state space.
+        """
+        if self._exact is None or self.upper_bound is None or self._problem is None:
+            return None
+        if self._exact[0] > self._problem.settings.gamma_max:
+            return None  # feasible on the dense grid, not between its points
+        return self._exact[1]
 
     @property
     def success(self) -> bool:
@@ -168,14 +203,16 @@ def _clarabel(problem: DesignProblem) -> DesignResult:
         settings,
     ).solve()
     status = str(sol.status)
-    success = status in ("Solved", "AlmostSolved")
+    # whatever the status (AlmostSolved, MaxIterations, ...): the point is verified by assemble
+    infeasible = "Infeasible" in status
+    success = not infeasible and len(sol.x) == cols and bool(np.all(np.isfinite(sol.x)))
     report = SolveReport(
         method=st.method,
         backend="clarabel",  # the SOCP handed to Clarabel directly, without cvxpy
         solver="CLARABEL",
         status=status,
         success=success,
-        infeasible="Infeasible" in status,
+        infeasible=infeasible,
         iterations=int(sol.iterations),
         solve_seconds=time.perf_counter() - start,
     )
@@ -321,4 +358,5 @@ def certify_dense(
         upper_bound=upper if feasible else None,
         seconds=time.perf_counter() - start,
         converged=converged,
+        _problem=problem,
     )

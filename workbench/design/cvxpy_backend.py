@@ -27,7 +27,6 @@ __all__ = ["CvxpyDesign", "installed_solvers"]
 _SOLVER_OPTIONS: dict[str, dict[str, object]] = {
     "SCS": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 100_000},
 }
-_SUCCESS = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
 _INFEASIBLE = (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE)
 
 
@@ -128,33 +127,37 @@ class CvxpyDesign:
             status = f"solver_error: {exc}".splitlines()[0]
         seconds = time.perf_counter() - start
         stats = self.cvx.solver_stats
+        # whatever the status: the taps, if any, are verified by DesignResult.assemble
+        has_point = not status.startswith("solver_error") and self.y.value is not None
         report = SolveReport(
             method=st.method,
             backend=self.backend,
             solver=self.solver,
             status=status,
-            success=status in _SUCCESS and self.y.value is not None,
+            success=has_point,
             infeasible=status in _INFEASIBLE,
             iterations=None if stats is None or stats.num_iters is None else int(stats.num_iters),
             solve_seconds=seconds,
         )
-        if not report.success:
+        if not has_point or report.infeasible:
             return DesignResult.assemble(self.problem, report, g, omega_r)
+        value = self.cvx.value
         return DesignResult.assemble(
             self.problem,
             report,
             g,
             omega_r,
             coefficients=self.problem.data.T @ self.y.value,
-            gamma=float(self.gamma.value),
-            objective=float(self.cvx.value),
+            objective=None if value is None else float(value),
             dual_bound=self._dual_bound(g, omega_r),
         )
 
     def _dual_bound(self, g: float, omega_r: float) -> float | None:
         """The certificate from the cone multipliers (cvxpy's sign: Lagrangian f - <z, x>)."""
         dual = self.hinf_cone.dual_value
-        if dual is None:
+        if dual is None or any(
+            c is not None and c.dual_value is None for c in (self.bound_cone, self.conv_cone)
+        ):
             return None
         w = None if self.bound_cone is None else -self.bound_cone.dual_value[1]
         z_r = None if self.conv_cone is None else -np.ravel(self.conv_cone.dual_value[1])

@@ -34,6 +34,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -41,6 +42,9 @@ from .. import defaults
 from ..errors import OptionError, check_int, check_positive, check_range
 from ..learning import LearningFilter
 from ..qfilter import QFilter
+
+if TYPE_CHECKING:
+    from .hinfnorm import ExactNorm
 
 __all__ = ["METHODS", "DesignSettings", "DesignProblem", "GridData", "Evaluation"]
 
@@ -175,16 +179,30 @@ class DesignProblem:
         The options; the defaults are the paper's design (iii).
     sample_time : float
         Sampling period T_s, in s (sets the Q-filter's Nyquist frequency).
+    pwy_ss : tuple of numpy.ndarray, optional
+        ``(A, b, c)`` of a discrete state-space realisation
+        ``P_wy(z) = c (zI - A)^{-1} b`` of the same P_wy; with it, results carry
+        the H-infinity norm over all frequencies (:mod:`workbench.design.hinfnorm`).
     """
+
+    #: ``(A, b, c)`` of P_wy, or None (then no all-frequency norm).
+    pwy_ss: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def __init__(
         self,
         pwy: Callable[[np.ndarray], np.ndarray],
         settings: DesignSettings | None = None,
         sample_time: float = defaults.SAMPLE_TIME,
+        pwy_ss: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> None:
         settings = settings if settings is not None else DesignSettings()
         self._setup(pwy, settings, check_positive("sample_time", sample_time, "s"))
+        if pwy_ss is not None:
+            a, b, c = (np.atleast_2d(np.asarray(m, float)) for m in pwy_ss)
+            n = a.shape[0]
+            if a.shape != (n, n) or b.size != n or c.size != n:
+                raise OptionError("pwy_ss", "(A, b, c) of a SISO system, A square", a.shape)
+            self.pwy_ss = (a, b.reshape(n, 1), c.reshape(1, n))
 
     def _setup(
         self,
@@ -218,7 +236,12 @@ class DesignProblem:
         def pwy(omega: np.ndarray) -> np.ndarray:
             return loop.Pwy(np.asarray(omega) / ts)  # type: ignore[attr-defined]
 
-        return cls(pwy, settings, sample_time=ts)
+        # P_wy = N C (qI - A + B K_s)^{-1} B, the plant modes of the closed loop (see InnerLoop.Pwy)
+        ss = None
+        if all(hasattr(loop, k) for k in ("A", "B", "C", "Ks", "N")):
+            a_cl = loop.A - loop.B @ loop.Ks  # type: ignore[attr-defined]
+            ss = (a_cl, loop.B * loop.N, loop.C)  # type: ignore[attr-defined]
+        return cls(pwy, settings, sample_time=ts, pwy_ss=ss)
 
     @classmethod
     def paper(cls, settings: DesignSettings | None = None) -> DesignProblem:
@@ -231,6 +254,7 @@ class DesignProblem:
         """A copy with other settings; the plant's response is re-used when the grid is kept."""
         settings = replace(self.settings, **changes)
         new = object.__new__(DesignProblem)
+        new.pwy_ss = self.pwy_ss
         if settings.grid == self.settings.grid:
             new._setup(self.pwy, settings, self.sample_time, self.omega, self.__dict__.get("P"))
         else:
@@ -256,6 +280,7 @@ class DesignProblem:
         if w.size < 2 or np.unique(w).size != w.size or w.min() < 0 or w.max() > np.pi:
             raise OptionError("omega", "at least 2 distinct frequencies in [0, pi]", w.size)
         new = object.__new__(DesignProblem)
+        new.pwy_ss = self.pwy_ss
         P = None if P is None else np.asarray(P, complex).reshape(-1)
         new._setup(self.pwy, replace(self.settings, grid=w.size), self.sample_time, w, P)
         return new
@@ -378,6 +403,25 @@ class DesignProblem:
             convergence_at_omega_r=conv,
             violation=max(0.0, *viol),
         )
+
+    def hinf_exact(self, coefficients: np.ndarray) -> ExactNorm | None:
+        """``sup |Q (1 - P_wy L)|`` over all frequencies, or None without :attr:`pwy_ss`.
+
+        Parameters
+        ----------
+        coefficients : array_like
+            The taps ``l_1 .. l_s``.
+
+        Returns
+        -------
+        ExactNorm or None
+            See :func:`workbench.design.hinfnorm.hinf_exact`.
+        """
+        if self.pwy_ss is None:
+            return None
+        from .hinfnorm import hinf_exact
+
+        return hinf_exact(self.pwy_ss, self.qfilter, LearningFilter(coefficients).coefficients)
 
     def dual_bound(
         self,

@@ -2,17 +2,20 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .. import defaults
 from ..learning import LearningFilter
 
 if TYPE_CHECKING:
+    from .hinfnorm import ExactNorm
     from .problem import DesignProblem
 
-__all__ = ["DesignResult", "SolveReport", "JSON_KEYS"]
+__all__ = ["DesignResult", "SolveReport", "Verification", "JSON_KEYS"]
 
 #: Keys of :meth:`DesignResult.as_dict` (the ``workbench design --json`` contract).
 JSON_KEYS = (
@@ -28,7 +31,65 @@ JSON_KEYS = (
     "iterations",
     "solve_seconds",
     "dual_bound",
+    "verified",
+    "hinf_exact",
 )
+
+
+@dataclass(frozen=True)
+class Verification:
+    """The one success rule of every backend and solver, applied to the taps found.
+
+    The objective and every constraint of (38) are measured again on the
+    problem's grid from the taps alone (gamma is the measured H-infinity norm):
+    a result is a success only when the largest violation and the distance of
+    the objective from the certificate (the rigorous lower bound of
+    :meth:`DesignProblem.dual_bound`) are both within ``tolerance``, whatever
+    status the solver gave. A solver that stopped early (an iteration cap, an
+    inaccurate status) thus fails, and one that reports a failure but returns
+    a point that passes is a success (its status is kept).
+
+    Parameters
+    ----------
+    objective : float or None
+        The cost of (38) measured from the taps: ``hinf`` plus, for design
+        (iii), ``|Q (1 - P_wy L)|`` at ``omega_r``.
+    solver_objective : float or None
+        The solver's own optimal value, for comparison.
+    dual_bound : float or None
+        The certificate (a lower bound on the optimum).
+    gap : float or None
+        ``objective - dual_bound``.
+    violation : float or None
+        Largest violation of a constraint of (38) by the taps on the grid:
+        ``hinf - gamma_max`` and ``(max |L| - g) / max(g, 1)`` (bounded
+        designs), 0 if none is violated.
+    tolerance : float
+        Largest violation and largest ``|gap| / max(1, objective)`` of a success.
+    passed : bool
+        Whether both are within the tolerance.
+    reason : str
+        Why it did not pass (empty if it did).
+    """
+
+    objective: float | None
+    solver_objective: float | None
+    dual_bound: float | None
+    gap: float | None
+    violation: float | None
+    tolerance: float
+    passed: bool
+    reason: str
+
+    @classmethod
+    def failed(cls, reason: str, solver_objective: float | None = None) -> Verification:
+        """A result without taps to verify."""
+        tol = defaults.DESIGN_VERIFY_TOL
+        return cls(None, solver_objective, None, None, None, tol, False, reason)
+
+    def as_dict(self) -> dict[str, object]:
+        """The fields as plain values (the ``verified`` object of ``design --json``)."""
+        return dict(vars(self))
 
 
 @dataclass(frozen=True)
@@ -39,8 +100,10 @@ class SolveReport:
     ----------
     method, backend, solver, status : str
         As in :class:`DesignResult`.
-    success, infeasible : bool
-        Whether the solver reports a solution, or an infeasible problem.
+    success : bool
+        Whether the solver returned a point (taps) to verify.
+    infeasible : bool
+        Whether the solver reports an infeasible problem.
     iterations : int or None
         Solver iterations.
     solve_seconds : float
@@ -77,7 +140,7 @@ class DesignResult:
         The solver's own status (``optimal``, ``infeasible``, ``Solve_Succeeded``,
         ``Infeasible_Problem_Detected``, ...).
     success : bool
-        Whether the solver reports a solution.
+        Whether the taps passed :class:`Verification` (not the solver's word).
     infeasible : bool
         Whether the solver reports the problem infeasible.
     l : numpy.ndarray or None
@@ -89,7 +152,8 @@ class DesignResult:
     convergence_at_omega_r : float or None
         ``|Q (1 - P_wy L)|`` at ``omega_r``.
     objective : float or None
-        The solver's optimal value of the cost of (38).
+        The cost of (38) measured from the taps (the solver's own value is in
+        ``verified.solver_objective``).
     iterations : int or None
         Solver iterations.
     solve_seconds : float
@@ -97,10 +161,13 @@ class DesignResult:
     dual_bound : float or None
         A rigorous lower bound on the optimum (the certificate), or None.
     violation : float or None
-        Largest violation of a constraint of (38) on the grid.
+        Largest violation of a constraint of (38) on the grid (as in
+        :class:`Verification`).
     g, omega_r : float
         The bound on ``|L|`` and the frequency of the convergence term
         (rad/sample) the problem was solved for.
+    verified : Verification
+        The success rule applied to the taps.
     """
 
     method: str
@@ -120,6 +187,8 @@ class DesignResult:
     violation: float | None
     g: float
     omega_r: float
+    verified: Verification = field(default_factory=lambda: Verification.failed("not verified"))
+    _problem: DesignProblem | None = field(default=None, repr=False, compare=False)
 
     @classmethod
     def assemble(
@@ -144,32 +213,63 @@ class DesignResult:
         g, omega_r : float
             The values solved for.
         coefficients : numpy.ndarray, optional
-            The taps found (ignored unless ``report.success``).
-        gamma, objective, dual_bound : float, optional
-            The solver's gamma, optimal value and certificate.
+            The taps found, whatever the solver's status (ignored when the
+            solver reports the problem infeasible); they are verified here.
+        gamma : float, optional
+            The solver's gamma (not used: gamma is measured from the taps).
+        objective, dual_bound : float, optional
+            The solver's optimal value and the certificate.
 
         Returns
         -------
         DesignResult
         """
         fields = {**vars(report), "g": g, "omega_r": omega_r}
-        if not report.success or coefficients is None:
+        none = dict.fromkeys(
+            ("l", "hinf", "max_abs_L", "convergence_at_omega_r", "objective", "violation")
+        )
+        if coefficients is None or report.infeasible:
+            why = f"the solver reports {report.status!r} and no point"
+            verified = Verification.failed(why, objective)
             fields["success"] = False
-            none = dict.fromkeys(
-                ("l", "hinf", "max_abs_L", "convergence_at_omega_r", "objective", "violation")
-            )
-            return cls(dual_bound=None, **none, **fields)
-        ev = problem.evaluate(coefficients, gamma=gamma, g=g, omega_r=omega_r)
+            return cls(dual_bound=None, verified=verified, **none, **fields)
+        taps = np.asarray(coefficients, float).ravel()
+        if not np.all(np.isfinite(taps)):
+            verified = Verification.failed("the solver's taps are not finite", objective)
+            fields["success"] = False
+            return cls(dual_bound=None, verified=verified, **none, **fields)
+        ev = problem.evaluate(taps, g=g, omega_r=omega_r)
+        verified = _verify(problem, ev, g, objective, dual_bound)
+        fields["success"] = verified.passed
         return cls(
-            l=np.asarray(coefficients, float),
+            l=taps,
             hinf=ev.hinf,
             max_abs_L=ev.max_abs_L,
             convergence_at_omega_r=ev.convergence_at_omega_r,
-            objective=objective,
+            objective=verified.objective,
             dual_bound=dual_bound,
-            violation=ev.violation,
+            violation=verified.violation,
+            verified=verified,
+            _problem=problem,
             **fields,
         )
+
+    @cached_property
+    def exact(self) -> ExactNorm | None:
+        """The H-infinity norm over all frequencies of the taps (computed when first asked).
+
+        None without taps, or for a problem without a state-space P_wy
+        (:attr:`DesignProblem.pwy_ss`).
+        """
+        if self.l is None or self._problem is None:
+            return None
+        return self._problem.hinf_exact(self.l)
+
+    @property
+    def hinf_exact(self) -> float | None:
+        """``sup |Q (1 - P_wy L)|`` over all frequencies (>= ``hinf``), or None."""
+        exact = self.exact
+        return None if exact is None else exact.value
 
     @property
     def learning_filter(self) -> LearningFilter:
@@ -190,4 +290,42 @@ class DesignResult:
         out = {key: getattr(self, key) for key in JSON_KEYS}
         if self.l is not None:
             out["l"] = np.asarray(self.l).tolist()
+        out["verified"] = self.verified.as_dict()
         return out
+
+
+def _verify(
+    problem: DesignProblem,
+    ev: object,
+    g: float,
+    solver_objective: float | None,
+    dual_bound: float | None,
+) -> Verification:
+    """The success rule (see :class:`Verification`) for taps measured as ``ev``."""
+    st = problem.settings
+    tol = defaults.DESIGN_VERIFY_TOL
+    hinf, max_l = float(ev.hinf), float(ev.max_abs_L)  # type: ignore[attr-defined]
+    conv = float(ev.convergence_at_omega_r)  # type: ignore[attr-defined]
+    objective = hinf + (conv if st.convergence_term else 0.0)
+    parts = [0.0, hinf - st.gamma_max]
+    if st.bounded:
+        parts.append((max_l - g) / max(g, 1.0))
+    violation = max(parts)
+    gap = None if dual_bound is None else objective - float(dual_bound)
+    reasons = []
+    if violation > tol:
+        reasons.append(f"a constraint of (38) is violated by {violation:.2e}")
+    if gap is None:
+        reasons.append("no certificate (dual bound) to check the objective against")
+    elif abs(gap) > tol * max(1.0, abs(objective)):
+        reasons.append(f"the objective is {gap:.2e} from the certificate")
+    return Verification(
+        objective=objective,
+        solver_objective=None if solver_objective is None else float(solver_objective),
+        dual_bound=None if dual_bound is None else float(dual_bound),
+        gap=gap,
+        violation=violation,
+        tolerance=tol,
+        passed=not reasons,
+        reason="; ".join(reasons) + (f" (tolerance {tol:g})" if reasons else ""),
+    )
