@@ -149,7 +149,7 @@ def _local_maxima(excess: np.ndarray, spread: int) -> set[int]:
     return set(idx[(idx >= 0) & (idx < excess.size)].tolist())
 
 
-def _clarabel(problem: DesignProblem) -> DesignResult:
+def _clarabel(problem: DesignProblem, options: dict[str, object] | None = None) -> DesignResult:
     """Solve (38) on a (working-set) grid with Clarabel called on the cone program directly.
 
     The cone program is the one the cvxpy backend hands Clarabel, in the same
@@ -193,6 +193,8 @@ def _clarabel(problem: DesignProblem) -> DesignResult:
     c[n:] = 1.0
     settings = clarabel.DefaultSettings()
     settings.verbose = False
+    for key, value in (options or {}).items():  # e.g. max_iter (tests of the success rule)
+        setattr(settings, key, value)
     start = time.perf_counter()
     sol = clarabel.DefaultSolver(
         sp.csc_matrix((cols, cols)),
