@@ -2,8 +2,10 @@
 
 Solves the design problem (38) for the paper's inner loop with each installed
 solver of the cvxpy SOCP backend and of the CasADi NLP backend, prints a table
-(optimum, certificate, largest violation on the grid, time, iterations,
-status) and plots Figs. 5 and 6 of the paper (|L| and |Q(1 - P_wy L)| against
+(the H-infinity norm on the grid and over all frequencies, the objective
+measured from the taps, the certificate, the verification of the one success
+rule: largest violation, objective minus certificate, tolerance, passed; time,
+iterations, status) and plots Figs. 5 and 6 of the paper (|L| and |Q(1 - P_wy L)| against
 frequency). Sweeps over g and over omega_r re-solve the problem built once
 (cvxpy Parameters; a parametric CasADi NLP) and are timed against a rebuild.
 Results land in a folder: ``table.csv``, ``results.json``, ``fig5.png``,
@@ -45,21 +47,32 @@ COLUMNS = (
     "solver",
     "status",
     "hinf",
+    "hinf_exact",
     "max_abs_L",
     "convergence_at_omega_r",
     "objective",
+    "solver_objective",
     "dual_bound",
     "gap",
     "violation",
+    "tolerance",
+    "verified",
     "iterations",
     "solve_seconds",
 )
 
 
 def row(result: DesignResult) -> dict[str, object]:
-    """One line of the table."""
-    out = {key: getattr(result, key) for key in COLUMNS if key != "gap"}
-    out["gap"] = result.gap
+    """One line of the table (the ``verified`` columns: the one success rule)."""
+    ver = result.verified
+    derived = {
+        "gap": ver.gap,
+        "violation": ver.violation,
+        "solver_objective": ver.solver_objective,
+        "tolerance": ver.tolerance,
+        "verified": ver.passed,
+    }
+    out = {key: derived[key] if key in derived else getattr(result, key) for key in COLUMNS}
     return out
 
 
@@ -82,9 +95,11 @@ def solve_all(base: DesignProblem, quick: bool) -> list[DesignResult]:
                     continue
                 results.append(build(problem, backend, solver).solve())
                 r = results[-1]
+                verdict = "verified" if r.success else f"NOT verified: {r.verified.reason}"
                 print(
                     f"  {method:<13} {backend:<6} {solver:<9} {r.status:<34} "
-                    f"hinf {fmt(r.hinf)}  bound {fmt(r.dual_bound)}  {r.solve_seconds:.3f} s",
+                    f"hinf {fmt(r.hinf)}  exact {fmt(r.hinf_exact)}  bound {fmt(r.dual_bound)}  "
+                    f"{r.solve_seconds:.3f} s  {verdict}",
                     flush=True,
                 )
     return results
@@ -169,6 +184,7 @@ def sweep(
             "resolve_seconds": [r.solve_seconds for r in results],
             "status": [r.status for r in results],
             "hinf": [r.hinf for r in results],
+            "verified": [r.success for r in results],
             "objective": [r.objective for r in results],
             "convergence_at_omega_r": [r.convergence_at_omega_r for r in results],
             "max_abs_L": [r.max_abs_L for r in results],
@@ -255,6 +271,7 @@ def main(argv: list[str] | None = None) -> int:
         "grid": grid,
         "rows": rows,
         "best": {m: best[m].as_dict() for m in METHODS},
+        "verified": {f"{r.method}/{r.backend}/{r.solver}": r.verified.as_dict() for r in results},
         "spread_of_hinf_across_solvers": spread,
         "sweep_g": g_doc,
         "sweep_omega_r": w_doc,
@@ -263,7 +280,11 @@ def main(argv: list[str] | None = None) -> int:
     (out / "results.json").write_text(json.dumps(to_jsonable(doc), indent=2) + "\n")
     print(
         "\nbest H-infinity norms: "
-        + ", ".join(f"{m} {best[m].hinf:.6f} (paper {doc['paper'][m]})" for m in METHODS)
+        + ", ".join(
+            f"{m} {best[m].hinf:.6f}, over all frequencies {best[m].hinf_exact:.6f} "
+            f"(paper {doc['paper'][m]})"
+            for m in METHODS
+        )
     )
     print(
         "spread across successful solvers: " + ", ".join(f"{m} {v:.1e}" for m, v in spread.items())

@@ -34,3 +34,14 @@ def test_compare_solvers_quick(tmp_path, capsys):
         assert len(sweep["hinf"]) == 4 and all(s for s in sweep["status"])
         assert sweep["hinf"] == sorted(sweep["hinf"], reverse=True)  # looser g, lower norm
     assert "best H-infinity norms" in capsys.readouterr().out
+    # every solver's row carries the verification and the all-frequency norm
+    rows = doc["rows"]
+    assert len(doc["verified"]) == len(rows) >= 6
+    for r in rows:
+        if r["verified"]:
+            assert r["violation"] <= r["tolerance"] and abs(r["gap"]) <= r["tolerance"]
+            assert r["hinf"] <= r["hinf_exact"]  # (i) on 200 points: 0.0725, truly 0.084
+        else:
+            assert doc["verified"][f"{r['method']}/{r['backend']}/{r['solver']}"]["reason"]
+    header = (tmp_path / "table.csv").read_text().splitlines()[0].split(",")
+    assert {"hinf_exact", "verified", "violation", "gap", "tolerance"} <= set(header)
