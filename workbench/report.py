@@ -270,7 +270,8 @@ def write_report(
     rms, rms_measured : mapping of str to ndarray
         RMS of the true and measured error per trial for ``ii`` and ``iii``, K.
     rows : sequence of mapping
-        The comparison table (``quantity``, ``paper``, ``this_run``, ``unit``, ``source``).
+        The comparison table (``quantity``, ``paper``, ``this_run``, ``unit``, ``source``,
+        ``verdict``).
     plant : str
         Plant of the trials.
     disturbances : DisturbanceSettings
@@ -347,14 +348,14 @@ def write_report(
         "designs solved with cvxpy and CasADi (the figures show the cvxpy designs).</p>",
         "<h2>Numbers stated in the paper and this run</h2>",
         "<table><tr><th>quantity</th><th>paper</th><th>this run</th><th>unit</th>"
-        "<th>where</th></tr>",
+        "<th>where</th><th>verdict</th></tr>",
     ]
     for row in rows:
         parts.append(
             "<tr>"
             + "".join(
-                f"<td>{html.escape(_fmt(row[key]))}</td>"
-                for key in ("quantity", "paper", "this_run", "unit", "source")
+                f"<td>{html.escape(_fmt(row.get(key)))}</td>"
+                for key in ("quantity", "paper", "this_run", "unit", "source", "verdict")
             )
             + "</tr>"
         )

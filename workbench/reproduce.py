@@ -30,7 +30,7 @@ import numpy as np
 from . import defaults
 from .errors import OptionError
 
-__all__ = ["PAPER", "Row", "Reproduction", "reproduce"]
+__all__ = ["PAPER", "Row", "Reproduction", "reproduce", "verdicts"]
 
 #: The numbers the paper states: key -> (quantity, value, unit, where).
 PAPER: dict[str, tuple[str, object, str, str]] = {
@@ -55,6 +55,102 @@ PAPER: dict[str, tuple[str, object, str, str]] = {
         "Sec. V (experiment; reference only plotted in Fig. 7)",
     ),
 }
+
+#: How close a run value must be to the paper's to agree: the paper's last digit (absolute),
+#: or a relative share for the value the paper reads off a figure ("approximately 0.03").
+AGREE_ABS = {"rhp_zero": 5e-5, "N": 5e-5, "hinf_ii": 5e-4, "hinf_iii": 5e-4}
+AGREE_REL = {"pwy_at_cutoff": 0.25}
+
+
+def _close(key: str, paper: float, value: float) -> bool:
+    if key in AGREE_REL:
+        return abs(value - paper) <= AGREE_REL[key] * abs(paper)
+    return abs(value - paper) <= AGREE_ABS.get(key, 0.0)
+
+
+def verdicts(
+    values: dict[str, object], certificates: dict[str, dict[str, tuple[float, float | None]]]
+) -> dict[str, str]:
+    """What each comparison of :data:`PAPER` with a run means, as a line of text.
+
+    Parameters
+    ----------
+    values : dict
+        This run's values, by key of :data:`PAPER` (per backend a dict where the
+        designs differ by backend).
+    certificates : dict
+        Per design tag (``i``, ``ii``, ``iii``) and backend: ``(dual bound,
+        H-infinity norm over all frequencies)`` of the design.
+
+    Returns
+    -------
+    dict of str to str
+        ``agrees ...``, ``improves on the paper ...`` or ``differs ...`` per key.
+    """
+    out: dict[str, str] = {}
+    for key, (_, paper, _, _) in PAPER.items():
+        run = values.get(key)
+        if run is None and key == "trials_iii":
+            out[key] = "differs: the simulated RMS error never fell below the threshold"
+            continue
+        if run is None:
+            out[key] = "not computed in this run"
+            continue
+        if key == "trials_iii":
+            out[key] = (
+                f"differs, and may: the paper's {paper} trials to the threshold are its rig "
+                f"experiment (Sec. V); this run's {run} come from a simulation of the "
+                "reproduction's plant, with its own noise and disturbances"
+            )
+            continue
+        if key.startswith("max_L"):
+            worst = max(run.values()) if isinstance(run, dict) else run
+            ok = float(worst) <= float(paper) * (1 + 1e-6)  # type: ignore[arg-type]
+            out[key] = (
+                f"agrees: the paper states the bound g = {paper:g}, which holds "
+                f"(largest max |L| {float(worst):.4f})"
+                if ok
+                else f"differs: max |L| {float(worst):.4f} breaks the bound g = {paper:g}"
+            )
+            continue
+        if key.startswith("hinf_"):
+            tag = key.split("_")[1]
+            per = run if isinstance(run, dict) else {"run": run}
+            cert = certificates.get(tag, {})
+            best = min(per, key=lambda b: float(per[b]))
+            value = float(per[best])
+            bound, exact = cert.get(best, (None, None))
+            extra = []
+            if bound is not None:
+                extra.append(f"certified lower bound {bound:.4f} on this grid")
+            if exact is not None:
+                extra.append(f"{exact:.4f} over all frequencies")
+            detail = f" ({', '.join(extra)})" if extra else ""
+            if all(_close(key, float(paper), float(v)) for v in per.values()):  # type: ignore[arg-type]
+                out[key] = f"agrees: {value:.4f} against {paper}{detail}"
+            elif value < float(paper):  # type: ignore[arg-type]
+                out[key] = (
+                    f"improves on the paper: {value:.4f} against the paper's {paper}{detail}; "
+                    "no 10-tap L does better on the paper's grid than the certified bound"
+                )
+            else:
+                out[key] = f"differs: {value:.4f} against {paper}{detail}"
+            continue
+        if isinstance(paper, int) and not isinstance(paper, bool):
+            count = run["count"] if isinstance(run, dict) else run
+            out[key] = f"agrees: {count}" if count == paper else f"differs: {count} against {paper}"
+            continue
+        nums = run if isinstance(run, list) else [run]
+        ok = len(nums) == 1 and _close(key, float(paper), float(nums[0]))  # type: ignore[arg-type]
+        shown = ", ".join(f"{float(v):.4g}" for v in nums)  # type: ignore[arg-type]
+        if ok and key in AGREE_REL:
+            out[key] = f"agrees within the paper's reading of its figure: {shown} against ~{paper}"
+        elif ok:
+            out[key] = f"agrees: {shown} against {paper}"
+        else:
+            out[key] = f"differs: {shown} against {paper}"
+    return out
+
 
 #: Design names of the paper's three designs.
 DESIGNS = {"i": "hinf", "ii": "hinf-bounded", "iii": "proposed"}
@@ -81,6 +177,9 @@ class Row:
         Unit.
     source : str
         Where the paper states it.
+    verdict : str
+        What the comparison means: it agrees, improves on the paper, or
+        differs (and why); see :func:`verdicts`.
     """
 
     key: str
@@ -89,6 +188,7 @@ class Row:
     run: object
     unit: str
     source: str
+    verdict: str = ""
 
     def as_dict(self) -> dict[str, object]:
         """The row as plain values."""
@@ -99,6 +199,7 @@ class Row:
             "this_run": self.run,
             "unit": self.unit,
             "source": self.source,
+            "verdict": self.verdict,
         }
 
 
@@ -255,8 +356,13 @@ def reproduce(
         "max_L_iii": backends("iii", "max_abs_L"),
         "trials_iii": runs["iii"].trials_to_threshold,
     }
+    certificates = {
+        tag: {b: (designs[tag][b].dual_bound, designs[tag][b].hinf_exact) for b in BACKENDS}
+        for tag in DESIGNS
+    }
+    verdict = verdicts(values, certificates)  # type: ignore[arg-type]
     for key, (quantity, paper, unit, source) in PAPER.items():
-        result.rows.append(Row(key, quantity, paper, values[key], unit, source))
+        result.rows.append(Row(key, quantity, paper, values[key], unit, source, verdict[key]))
     extra = {
         "trials_ii": (
             f"trials until RMS < {runs['ii'].settings.threshold:g} K, design (ii)",
@@ -267,8 +373,16 @@ def reproduce(
             runs["iii"].metric("rms")[-1] / runs["iii"].metric("rms")[0],
         ),
     }
+    for tag in DESIGNS:
+        extra[f"hinf_exact_{tag}"] = (
+            f"H-inf norm |Q(1-P L)| over all frequencies, design ({tag})",
+            {b: designs[tag][b].hinf_exact for b in BACKENDS},
+        )
     for key, (quantity, value) in extra.items():
-        result.rows.append(Row(key, quantity, None, value, "1", "not stated"))
+        why = "not stated in the paper"
+        if key.startswith("hinf_exact"):
+            why += ": the exact supremum, at least the grid's maximum above"
+        result.rows.append(Row(key, quantity, None, value, "1", "not stated", why))
     # -- figures and report ------------------------------------------------------------------
     say("report: figures 3 to 8, table")
     dist = Disturbances(

@@ -23,8 +23,24 @@ def test_report_and_summary(reproduced, capsys):
     summary = json.loads((reproduced / "summary.json").read_text())
     table = {row["key"]: row for row in summary["table"]}
     assert set(PAPER) <= set(table)
-    for key, (_, paper, _, _) in PAPER.items():
-        assert table[key]["paper"] == paper
+    # the paper column holds the paper's numbers (typed in here from Sec. III and V)
+    stated = {"full_states": 13, "minimal_states": 10, "cancelled": 3, "zeros": 9}
+    stated |= {"rhp_zero": 0.1011, "relative_degree": 1, "N": 4.8575, "closed_loop_states": 21}
+    stated |= {"pwy_at_cutoff": 0.03, "hinf_i": 0.093, "hinf_ii": 0.869, "hinf_iii": 0.931}
+    stated |= {"max_L_ii": 20.0, "max_L_iii": 20.0, "trials_iii": 3}
+    assert {key: table[key]["paper"] for key in stated} == stated
+    verdict = {key: row["verdict"] for key, row in table.items()}
+    for key in ("full_states", "minimal_states", "N", "rhp_zero", "hinf_ii", "hinf_iii"):
+        assert verdict[key].startswith("agrees"), (key, verdict[key])
+    assert verdict["hinf_i"].startswith("improves on the paper: 0.0764 against the paper's 0.093")
+    assert (
+        "certified lower bound" in verdict["hinf_i"] and "over all frequencies" in verdict["hinf_i"]
+    )
+    assert verdict["trials_iii"].startswith("differs") and "rig experiment" in verdict["trials_iii"]
+    for tag in ("i", "ii", "iii"):  # the exact all-frequency norm, at least the grid's maximum
+        for backend in ("cvxpy", "casadi"):
+            grid = table[f"hinf_{tag}"]["this_run"][backend]
+            assert grid <= table[f"hinf_exact_{tag}"]["this_run"][backend] <= grid * 1.01
     run = {key: row["this_run"] for key, row in table.items()}
     assert (run["full_states"], run["minimal_states"], run["cancelled"]) == (13, 10, 3)
     assert run["zeros"]["count"] == 9 and run["relative_degree"] == 1
@@ -39,6 +55,7 @@ def test_report_and_summary(reproduced, capsys):
         assert run["max_L_iii"][backend] == pytest.approx(20.0, abs=1e-3)
     assert run["trials_iii"] is not None and run["trials_iii"] <= 5
     html = (reproduced / "report.html").read_text()
+    assert "<th>verdict</th>" in html and "improves on the paper" in html
     assert len(re.findall(r"src='data:image/png;base64,", html)) == 6
     for n in range(3, 9):
         assert f"Fig. {n}" in html
