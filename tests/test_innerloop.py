@@ -18,6 +18,17 @@ def test_paper_feedforward_and_pwy(loop):
     mag = abs(loop.Pwy(2 * np.pi * 0.02)[0])
     assert 0.02 < mag < 0.03
     assert loop.closed_loop.nstates == 21
+
+
+def test_closed_loop_poles_are_the_regulator_and_observer_poles(loop):
+    """Separation principle: the 21 poles of (21) are those of A - B K_s and Aa - K_L Ca, so
+    rho(A_cl) (28) follows from the two gains alone (the constructor only checks it is < 1)."""
+    regulator = np.linalg.eigvals(loop.A - loop.B @ loop.Ks)
+    observer = np.linalg.eigvals(loop.Aa - loop.KL @ loop.Ca)
+    expected = np.sort_complex(np.concatenate([regulator, observer]))
+    poles = np.sort_complex(np.linalg.eigvals(loop.closed_loop.A))
+    assert np.allclose(poles, expected, atol=1e-9)
+    assert loop.spectral_radius == pytest.approx(np.abs(expected).max(), rel=1e-12)
     assert loop.spectral_radius < 1
 
 

@@ -9,6 +9,23 @@ import pytest
 from workbench.cli import main
 
 
+def _separated_radius(**weights):
+    """rho(A_cl) from the regulator and observer poles (separation principle), by the API."""
+    import numpy as np
+
+    from workbench.analysis import design_model
+    from workbench.innerloop import InnerLoop, InnerLoopSettings
+
+    loop = InnerLoop.design(design_model(), InnerLoopSettings(**weights))
+    poles = np.concatenate(
+        [
+            np.linalg.eigvals(loop.A - loop.B @ loop.Ks),
+            np.linalg.eigvals(loop.Aa - loop.KL @ loop.Ca),
+        ]
+    )
+    return float(np.abs(poles).max())
+
+
 def run_json(capsys, *args):
     assert main(list(args)) == 0
     return json.loads(capsys.readouterr().out)
@@ -63,6 +80,30 @@ def test_model_options(capsys):
     assert doc["states"] == 16 and doc["discrete"]["ts"] == 2.0
 
 
+def _dc(capsys, *args):
+    """DC gain of the MIDR(5) model on 3 segments, and of the exact PDE for the same options."""
+    doc = run_json(
+        capsys, "model", "--json", "--order", "5", "--segments", "3", "--freq", "0", *args
+    )
+    return doc["dc_gain"], doc["frequency_response"][0]["exact"][0]
+
+
+def test_param_and_segments_change_the_model(capsys):
+    """Each option reaches the model: the DC gain moves, as the exact PDE solution says it must."""
+    base = _dc(capsys)
+    far = _dc(capsys, "--input-segment", "3", "--output-segment", "1")
+    stiff = _dc(capsys, "--param", "conductivity=100")
+    both = _dc(
+        capsys, "--input-segment", "3", "--output-segment", "1", "--param", "conductivity=100"
+    )
+    for model, exact in (base, far, stiff, both):
+        assert model == pytest.approx(exact, rel=1e-4)  # the model follows the exact PDE
+    # heat from the far end reaches the sensor less; better conduction carries more of it
+    assert far[0] < base[0] / 3
+    assert stiff[0] != pytest.approx(base[0], rel=1e-2)
+    assert both[0] > 1.5 * far[0]
+
+
 @pytest.mark.parametrize(
     "args,flag",
     [
@@ -98,7 +139,8 @@ def test_loop_json_contract(capsys):
     doc = run_json(capsys, "loop", "--json")
     assert doc["N"] == pytest.approx(4.8575, abs=5e-5)
     assert len(doc["Ks"]) == 10 and len(doc["KL"]) == 11
-    assert doc["closed_loop_states"] == 21 and doc["spectral_radius"] < 1
+    assert doc["closed_loop_states"] == 21
+    assert doc["spectral_radius"] == pytest.approx(_separated_radius(), rel=1e-9)
     assert doc["Pwy_at_cutoff"]["f_hz"] == 0.02
     assert 0.02 < doc["Pwy_at_cutoff"]["magnitude"] < 0.03
 
@@ -160,7 +202,7 @@ def test_one_segment_rod_measures_its_only_midpoint(capsys):
 
 def test_loop_accepts_large_weights_and_names_its_flags(capsys):
     doc = run_json(capsys, "loop", "--json", "--qs", "1000")
-    assert doc["spectral_radius"] < 1
+    assert doc["spectral_radius"] == pytest.approx(_separated_radius(qs_output=1000.0), rel=1e-9)
     assert main(["loop", "--qs-output", "-1"]) == 2
     assert "--qs-output must be" in capsys.readouterr().err
 

@@ -77,6 +77,17 @@ def test_casadi_json_on_a_real_stdout_is_clean():
     )
     doc = json.loads(out.stdout)
     assert doc["backend"] == "casadi" and doc["solver"] == "sqpmethod"
+    # a real solve, judged by the success rule: exit 0, verified, and cvxpy's optimum
+    assert out.returncode == 0 and doc["status"] == "Solve_Succeeded"
+    assert doc["verified"]["passed"] is True and doc["verified"]["gap"] <= 1e-6
+    ref = subprocess.run(
+        [sys.executable, "-m", "workbench.cli", "design", "--method", "hinf", "--grid", "200",
+         "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )  # fmt: skip
+    assert doc["objective"] == pytest.approx(json.loads(ref.stdout)["objective"], abs=1e-6)
 
 
 def test_human_output_and_exports(tmp_path, capsys):

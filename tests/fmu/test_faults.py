@@ -161,17 +161,34 @@ def test_failing_do_step_mid_trial(cs2_fmu):
             plant.step(np.array([np.nan, 0, 0, 0, 0]))
 
 
-def test_nan_output_mid_trial_names_the_variable(me3_fmu):
+def test_inf_input_mid_trial_stops_the_integration(me3_fmu):
     with FmuPlant(me3_fmu) as plant:
         plant.reset()
         plant.step(np.zeros(5))
         with pytest.raises(FmuRuntimeError) as err:
             plant.step(np.array([0, 0, np.inf, 0, 0]))
     assert isinstance(err.value, RuntimeError)
-    assert str(err.value).startswith("me3.fmu: ")
-    assert err.value.variable in {f"theta_mid_{i}" for i in range(1, 5)} or "integration" in str(
-        err.value
-    )
+    assert str(err.value).startswith("me3.fmu: integration failed at t = 1 s")
+
+
+def test_nan_output_mid_trial_names_the_variable(me3_fmu, monkeypatch):
+    """An FMU that returns a non-finite output: the error names that output and the time."""
+    with FmuPlant(me3_fmu) as plant:
+        plant.reset()
+        plant.step(np.zeros(5))
+        driver = plant._driver
+        real = driver.step
+
+        def third_output_nan(dt):
+            y = np.array(real(dt), dtype=float)
+            y[2] = np.nan
+            return y
+
+        monkeypatch.setattr(driver, "step", third_output_nan)
+        with pytest.raises(FmuRuntimeError) as err:
+            plant.step(np.zeros(5))
+    assert err.value.variable == "theta_mid_3"
+    assert str(err.value).startswith("me3.fmu: output 'theta_mid_3' is nan at t = 2 s")
 
 
 def test_parameter_that_breaks_the_model(vendor_fmu, vendor_map, tmp_path):

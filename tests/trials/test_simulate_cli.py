@@ -7,8 +7,18 @@ import json
 import pytest
 
 from workbench.cli import main
-from workbench.cli.simulate import JSON_KEYS
 from workbench.runstore import load_run
+
+#: The documented ``--json`` contract, written out (scripts rely on these names and this order).
+KEYS = (
+    "rms",
+    "rms_measured",
+    "max_abs_e",
+    "max_abs_u",
+    "saturated",
+    "trials_to_threshold",
+    "run_dir",
+)
 
 
 def test_simulate_json_contract(tmp_path, capsys):
@@ -30,7 +40,7 @@ def test_simulate_json_contract(tmp_path, capsys):
     assert code == 0
     captured = capsys.readouterr()
     doc = json.loads(captured.out)
-    assert tuple(doc) == JSON_KEYS
+    assert tuple(doc) == KEYS
     for key in ("rms", "rms_measured", "max_abs_e", "max_abs_u", "saturated"):
         assert len(doc[key]) == 3
     assert doc["rms"][2] < doc["rms"][0]
@@ -42,6 +52,7 @@ def test_simulate_json_contract(tmp_path, capsys):
     assert run.status["status"] == "complete"
     assert run.config["plant"] == "midr:3" and run.config["disturbances"]["seed"] == 4
     assert run.metrics[3]["rms"] == pytest.approx(doc["rms"][2])
+    assert [run.metrics[k]["rms"] for k in (1, 2, 3)] == pytest.approx(doc["rms"])
     assert "proposed" in run.designs
 
 

@@ -128,9 +128,19 @@ def test_trials_to_threshold(loop, qfilter, learning, reference):
         TrialSettings(trials=4, threshold=1e-6),
     )
     assert run.trials_to_threshold is None
-    run.settings = TrialSettings(trials=4, threshold=run.trials[2].rms * 1.0001)
-    first_below = next(t.k for t in run.trials if t.rms < run.settings.threshold)
-    assert run.trials_to_threshold == first_below <= 3
+    rms = [t.rms for t in run.trials]
+    # on the design model without disturbances the convergent design lowers the RMS every trial
+    assert all(b < a for a, b in zip(rms, rms[1:], strict=False))
+    expected = {  # threshold -> the first trial strictly below it, known from the ordering
+        rms[0] * 1.0001: 1,
+        rms[0]: 2,  # strictly below: trial 1 itself does not count
+        (rms[1] + rms[2]) / 2: 3,
+        rms[3] * 1.0001: 4,
+        rms[3]: None,
+    }
+    for threshold, trial in expected.items():
+        run.settings = TrialSettings(trials=4, threshold=threshold)
+        assert run.trials_to_threshold == trial, threshold
 
 
 def test_plant_without_the_needed_channels_is_refused(loop, qfilter, learning, reference):
