@@ -23,28 +23,35 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="LQR state feedback, state and disturbance observer and static "
         "feedforward on the paper's design model (Sections III-IV).",
     )
-    p.add_argument("--rs", type=float, default=defaults.RS, help="LQR weight R_s (default 0.05)")
+    p.add_argument(
+        "--rs", type=float, default=defaults.RS, help=f"LQR weight R_s (default {defaults.RS:g})"
+    )
     p.add_argument(
         "--qs-output",
         "--qs",
         dest="qs",
         type=float,
         default=defaults.QS_OUTPUT,
-        help="LQR weight: Q_s = QS_OUTPUT C^T C (default 1)",
+        help=f"LQR weight: Q_s = QS_OUTPUT C^T C (default {defaults.QS_OUTPUT:g})",
     )
     p.add_argument(
         "--qo-state",
         type=float,
         default=defaults.QO_STATE,
-        help="observer weight of the states in Q_o (default 1)",
+        help=f"observer weight of the states in Q_o (default {defaults.QO_STATE:g})",
     )
     p.add_argument(
         "--qo-disturbance",
         type=float,
         default=defaults.QO_DISTURBANCE,
-        help="observer weight of the disturbance in Q_o (default 2)",
+        help=f"observer weight of the disturbance in Q_o (default {defaults.QO_DISTURBANCE:g})",
     )
-    p.add_argument("--ro", type=float, default=defaults.RO, help="observer weight R_o (default 1)")
+    p.add_argument(
+        "--ro",
+        type=float,
+        default=defaults.RO,
+        help=f"observer weight R_o (default {defaults.RO:g})",
+    )
     add_json_flag(p)
     p.set_defaults(func=run)
 

@@ -41,14 +41,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=int,
         default=None,
         metavar="S",
-        help="number of segments >= 1 (default: the rod file's, 4)",
+        help=f"number of segments >= 1 (default: the rod file's, {defaults.SEGMENTS} in the "
+        "paper's)",
     )
     p.add_argument(
         "--input-segment",
         type=int,
         default=defaults.INPUT_SEGMENT,
         metavar="I",
-        help="heated segment of the control input, from 1 (default 1)",
+        help=f"heated segment of the control input, from 1 (default {defaults.INPUT_SEGMENT})",
     )
     p.add_argument(
         "--output-segment",
@@ -69,7 +70,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=defaults.SAMPLE_TIME,
         metavar="SECONDS",
-        help="sample time of the discrete model, s (default 1)",
+        help=f"sample time of the discrete model, s (default {defaults.SAMPLE_TIME:g})",
     )
     p.add_argument(
         "--freq",
