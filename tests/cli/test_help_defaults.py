@@ -43,6 +43,7 @@ def _help_of(parser: argparse.ArgumentParser, command: str, flag: str) -> str:
 
 @pytest.mark.parametrize("command", list(CHANGED))
 def test_help_follows_the_defaults_module(monkeypatch, command):
+    build_parser()  # import every subcommand with the true defaults first (module constants)
     for name, (value, _, _) in CHANGED[command].items():
         assert hasattr(defaults, name)
         monkeypatch.setattr(defaults, name, value)
