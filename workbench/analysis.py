@@ -47,7 +47,7 @@ def relative_degree(sys: ct.StateSpace, rtol: float = 1e-10) -> int:
         if abs(C[0] @ v) > rtol * scale:
             return r
         v = A @ v
-        scale *= max(np.linalg.norm(A, 2), 1e-300)
+        scale *= max(float(np.linalg.norm(A, 2)), 1e-300)
     raise ValueError("relative_degree: the transfer function is zero")
 
 

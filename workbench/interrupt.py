@@ -90,6 +90,6 @@ def deferred() -> Iterator[None]:
     finally:
         _depth -= 1
         if _depth == 0:
-            restore(previous)
+            restore(previous)  # type: ignore[arg-type]
     if _depth == 0:
         check()

@@ -173,4 +173,4 @@ class QFilter:
         if self.padding == "none":
             return sig.sosfiltfilt(self.sos, data, axis=0, padtype=None)
         padlen = min(self.pad_length, data.shape[0] - 1)
-        return sig.sosfiltfilt(self.sos, data, axis=0, padtype=self.padding, padlen=padlen)
+        return sig.sosfiltfilt(self.sos, data, axis=0, padtype=self.padding, padlen=padlen)  # type: ignore[call-overload]

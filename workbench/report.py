@@ -110,7 +110,7 @@ def figure_design(loop, qfilter, learning: Mapping[str, object], path: Path, tit
     q = qfilter.response(omega)
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True)
     for tag, lf in learning.items():
-        big_l = lf.response(omega)
+        big_l = lf.response(omega)  # type: ignore[attr-defined]
         conv = q * np.abs(1 - p * big_l)
         top.loglog(f, np.abs(big_l), **dict(STYLES[tag], label=f"{STYLES[tag]['label']}"))
         label = f"{STYLES[tag]['label']}: max {float(np.max(conv)):.3f}"
@@ -184,10 +184,10 @@ def figure_rms(
         k = np.arange(1, len(values) + 1)
         style = dict(STYLES[tag])
         style["label"] = f"{style['label']}: true error"
-        ax.plot(k, values, marker="o", markersize=4, **style)
+        ax.plot(k, values, marker="o", markersize=4, **style)  # type: ignore[arg-type]
         meas = dict(STYLES[tag], linewidth=0.8, alpha=0.7)
         meas["label"] = f"{STYLES[tag]['label']}: measured error"
-        ax.plot(k, rms_measured[tag], marker="x", markersize=4, **meas)
+        ax.plot(k, rms_measured[tag], marker="x", markersize=4, **meas)  # type: ignore[arg-type]
     ax.axhline(threshold, color="0.6", linestyle=":", label=f"{threshold:g} K")
     ax.axvline(
         from_trial,
@@ -229,10 +229,10 @@ def _fmt(value: object) -> str:
 def _fmt_complex(z: object) -> str:
     if isinstance(z, list | tuple):  # [re, im] as JSON keeps it
         z = complex(z[0], z[1])
-    z = complex(z)  # type: ignore[arg-type]
-    if abs(z.imag) < 1e-12:
-        return f"{z.real:.4g}"
-    return f"{z.real:.4g}{z.imag:+.4g}j"
+    c = complex(z)  # type: ignore[call-overload]
+    if abs(c.imag) < 1e-12:
+        return f"{c.real:.4g}"
+    return f"{c.real:.4g}{c.imag:+.4g}j"
 
 
 def write_report(

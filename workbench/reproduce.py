@@ -24,11 +24,15 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import defaults
 from .errors import OptionError
+
+if TYPE_CHECKING:
+    from .design import DesignResult
 
 __all__ = ["PAPER", "Row", "Reproduction", "reproduce", "verdicts"]
 
@@ -104,7 +108,7 @@ def verdicts(
             )
             continue
         if key.startswith("max_L"):
-            worst = max(run.values()) if isinstance(run, dict) else run
+            worst: Any = max(run.values()) if isinstance(run, dict) else run
             ok = float(worst) <= float(paper) * (1 + 1e-6)  # type: ignore[arg-type]
             out[key] = (
                 f"agrees: the paper states the bound g = {paper:g}, which holds "
@@ -115,7 +119,7 @@ def verdicts(
             continue
         if key.startswith("hinf_"):
             tag = key.split("_")[1]
-            per = run if isinstance(run, dict) else {"run": run}
+            per: dict[str, Any] = run if isinstance(run, dict) else {"run": run}
             cert = certificates.get(tag, {})
             best = min(per, key=lambda b: float(per[b]))
             value = float(per[best])
@@ -297,7 +301,7 @@ def reproduce(
     pwy_cut = float(np.abs(loop.Pwy(2 * np.pi * cutoff))[0])
     lap("inner loop")
     # -- designs (i), (ii), (iii), both backends --------------------------------------
-    designs: dict[str, dict[str, object]] = {}
+    designs: dict[str, dict[str, DesignResult]] = {}
     problems = {}
     for tag, method in DESIGNS.items():
         problems[tag] = DesignProblem.from_loop(loop, DesignSettings(method=method))

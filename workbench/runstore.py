@@ -178,8 +178,8 @@ class RunStore:
                 unit, meaning = desc.get(name, ("", ""))
                 ds.attrs["unit"] = unit
                 ds.attrs["description"] = meaning
-            for name, value in metrics.items():
-                g.attrs[name] = value
+            for name, metric in metrics.items():
+                g.attrs[name] = metric
                 g.attrs[f"{name}_unit"] = desc.get(name, ("", ""))[0]
             f.move(partial, final)
         self._trials.append(k)

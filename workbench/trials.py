@@ -670,7 +670,7 @@ def run_trials(
         raise
     finally:
         plant.stop()
-    if out is not None:
+    if out is not None and store is not None:
         store.close("complete")
         result.run_dir = store.path
     return result

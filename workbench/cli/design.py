@@ -157,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
         f"certificate {ver.gap:.2e} (tolerance {ver.tolerance:g})"
     )
     print(f"  {result.iterations} iterations, {result.solve_seconds:.3f} s")
-    print("  l = " + " ".join(f"{v:.6g}" for v in result.l))
+    print("  l = " + " ".join(f"{v:.6g}" for v in result.l))  # type: ignore[union-attr]
     if args.export is not None:
         print(f"  L and Q written to {args.export}")
     return 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 import numpy as np
 
@@ -210,13 +211,13 @@ def run(args: argparse.Namespace) -> int:
     print("zeros (1/s): " + _fmt(dm.zeros))
     print("RHP zeros (1/s): " + _fmt(dm.rhp_zeros))
     print(f"DC gain: {dm.dc_gain:.6g} K/W")
-    d = doc["discrete"]
+    d: Any = doc["discrete"]
     print(
         f"ZOH, T_s = {d['ts']:g} s: {d['states']} states, relative degree "
         f"{d['relative_degree']}, zeros outside the unit circle: "
         + _fmt(dm.discrete_zeros[np.abs(dm.discrete_zeros) > 1])
     )
-    for entry in doc.get("frequency_response", []):
+    for entry in doc.get("frequency_response", []):  # type: ignore[attr-defined]
         m, e = entry["model"], entry["exact"]
         err = abs(m - e) / abs(e) if abs(e) > 0 else float("nan")
         print(

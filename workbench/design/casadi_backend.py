@@ -25,6 +25,7 @@ import os
 import sys
 import time
 from collections.abc import Mapping
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -171,7 +172,7 @@ class CasadiDesign:
         if st.convergence_term:
             self._lbx += [0.0, -1.0, -1.0]
             self._ubx += [np.inf, 1.0, 1.0]
-        self._last: dict[str, object] | None = None  # the previous solve, for a warm start
+        self._last: dict[str, Any] | None = None  # the previous solve, for a warm start
         self.nlpsol = self._nlpsol(self._capacity(self._initial.size), warm=False)
 
     # -- the NLP on a working set of ``capacity`` rows ------------------------------------------
@@ -212,7 +213,7 @@ class CasadiDesign:
         nlp = {"x": ca.vertcat(*x), "p": ca.vertcat(*params), "f": cost, "g": ca.vertcat(*cons)}
         opts = {**self._options, **(_WARM_OPTIONS if warm else {})}
         with _muted_stdout():
-            solver = ca.nlpsol(f"ilc_design_{capacity}", self.solver, nlp, opts)
+            solver = ca.nlpsol(f"ilc_design_{capacity}", self.solver, nlp, opts)  # type: ignore[arg-type]
         self._solvers[key] = solver
         return solver
 
@@ -274,7 +275,7 @@ class CasadiDesign:
         x0 = None if last is None or not self._warm_ok else last["x"]
         lam_h = lam_f = None
         if x0 is not None:
-            lam_h, lam_f = last["lam_h"], last["lam_f"]
+            lam_h, lam_f = last["lam_h"], last["lam_f"]  # type: ignore[index]  # x0 came from it
         iterations, rounds = 0, 0
         while True:
             rounds += 1

@@ -308,7 +308,7 @@ def certify_dense(
         result = _clarabel(sub) if direct else build(sub, backend, solver).solve()
         if not result.success:
             break
-        L = _response(unit, result.l)
+        L = _response(unit, result.l)  # type: ignore[arg-type]  # a success has taps
         resid = np.abs(Q - qp * L)
         excess = resid - result.hinf
         new = _local_maxima(excess - tol, spread)

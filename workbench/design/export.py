@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.io
@@ -104,7 +105,7 @@ def save_mat(path: str | Path, L: LearningFilter, Q: QFilter) -> Path:
     return out
 
 
-def _from_record(record: dict[str, object]) -> tuple[LearningFilter, QFilter]:
+def _from_record(record: dict[str, Any]) -> tuple[LearningFilter, QFilter]:
     L = LearningFilter(np.ravel(np.asarray(record["L_taps"], float)))
     Q = QFilter(
         order=int(np.ravel(record["Q_order"])[0]),

@@ -238,16 +238,16 @@ class _Function:
         and ``d^2x/dw^2`` grow with w, which bounds each factor of the chain rule
         by its value at an end of the interval.
         """
-        n2 = 2 * self.order
+        n2, tc = 2 * self.order, float(self.tc)  # type: ignore[arg-type]  # set when called
         mid = 0.5 * (lo + hi)
         with np.errstate(over="ignore", invalid="ignore"):
             t, t_hi = np.tan(mid / 2), np.tan(hi / 2)
-            x, x_hi = t / self.tc, t_hi / self.tc
+            x, x_hi = t / tc, t_hi / tc
             q = 1.0 / (1.0 + x**n2)
-            dq = -n2 * x ** (n2 - 1) * q**2 * (1 + t**2) / (2 * self.tc)
+            dq = -n2 * x ** (n2 - 1) * q**2 * (1 + t**2) / (2 * tc)
             q_lo = self.q(lo)
-            dx_hi = (1 + t_hi**2) / (2 * self.tc)
-            d2x_hi = t_hi * (1 + t_hi**2) / (2 * self.tc)
+            dx_hi = (1 + t_hi**2) / (2 * tc)
+            d2x_hi = t_hi * (1 + t_hi**2) / (2 * tc)
             q1 = n2 * x_hi ** (n2 - 1) * q_lo**2
             q2 = (
                 n2 * (n2 - 1) * x_hi ** (n2 - 2) * q_lo**2

@@ -252,7 +252,7 @@ class DesignProblem:
 
     def with_settings(self, **changes: object) -> DesignProblem:
         """A copy with other settings; the plant's response is re-used when the grid is kept."""
-        settings = replace(self.settings, **changes)
+        settings = replace(self.settings, **changes)  # type: ignore[arg-type]
         new = object.__new__(DesignProblem)
         new.pwy_ss = self.pwy_ss
         if settings.grid == self.settings.grid:

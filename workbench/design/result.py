@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -224,8 +224,8 @@ class DesignResult:
         -------
         DesignResult
         """
-        fields = {**vars(report), "g": g, "omega_r": omega_r}
-        none = dict.fromkeys(
+        fields: dict[str, Any] = {**vars(report), "g": g, "omega_r": omega_r}
+        none: dict[str, Any] = dict.fromkeys(
             ("l", "hinf", "max_abs_L", "convergence_at_omega_r", "objective", "violation")
         )
         if coefficients is None or report.infeasible:

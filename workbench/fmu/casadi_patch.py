@@ -49,7 +49,7 @@ _EVENT_OK = (
 
 def _changed(what: str) -> ExportError:
     return ExportError(
-        f"CasADi {ca.__version__} output differs from {PATCHED_FOR} ({what}); "
+        f"CasADi {ca.__version__} output differs from {PATCHED_FOR} ({what}); "  # type: ignore[attr-defined]
         "re-check workbench/fmu/casadi_patch.py against the new export"
     )
 

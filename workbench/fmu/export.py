@@ -440,7 +440,7 @@ def _metadata(config: ExportConfig) -> dict[str, object]:
     itf = config.interface
     return {
         "generator": f"workbench {__version__}",
-        "casadi": ca.__version__,
+        "casadi": ca.__version__,  # type: ignore[attr-defined]
         "order": config.order,
         "segments": config.segments,
         "kind": config.kind,
@@ -628,7 +628,7 @@ def _header_attrs(config: ExportConfig) -> str:
     now = datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     return (
         f'modelName="{config.model_identifier}" description="{xml_escape(_description(config))}" '
-        f'generationTool="workbench {__version__} (CasADi {ca.__version__})" '
+        f'generationTool="workbench {__version__} (CasADi {ca.__version__})" '  # type: ignore[attr-defined]
         f'generationDateAndTime="{now}" variableNamingConvention="structured"'
     )
 

@@ -519,7 +519,7 @@ class FmuPlant:
         """Instantiate (or reset) and initialize the FMU; return the outputs at t = 0 (K)."""
         drv = self._live()
         try:
-            y = drv.start(self._starts)
+            y = drv.start(self._starts)  # type: ignore[attr-defined]
         except FmuRuntimeError:
             raise
         except Exception as exc:  # fmpy raises bare Exceptions for failed calls
@@ -539,7 +539,7 @@ class FmuPlant:
             raise ValueError(f"inputs must have shape {drv.u.shape}, got {u.shape}")
         np.multiply(u, b.in_scale, out=drv.u)
         drv.u += b.in_offset
-        y = drv.step(self._sample_time)
+        y = drv.step(self._sample_time)  # type: ignore[attr-defined]
         self._k += 1
         return self._to_workbench(y)
 

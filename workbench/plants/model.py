@@ -191,11 +191,13 @@ class LinearPlant:
     def describe(self) -> PlantInfo:
         """Name, sample time (s), signals and details (number of states)."""
         details = {"states": int(self.a.shape[0]), "kind": "linear", **self.details}
-        return PlantInfo(self.name, self.sample_time, self.inputs, self.outputs, details)
+        return PlantInfo(
+            self.name, self.sample_time, tuple(self.inputs), tuple(self.outputs), details
+        )
 
     def reset(self) -> np.ndarray:
         """Back to the initial state; return the outputs there (K)."""
-        self._x = self.x0.copy()
+        self._x = self.x0.copy()  # type: ignore[union-attr]  # set in __post_init__
         return self.c @ self._x
 
     def step(self, inputs: np.ndarray) -> np.ndarray:
@@ -213,7 +215,8 @@ class LinearPlant:
     # -- extras -------------------------------------------------------------------
     def discrete_model(self) -> DiscreteModel:
         """The matrices and the initial state, for a whole-trial simulation."""
-        return DiscreteModel(self.a.copy(), self.b.copy(), self.c.copy(), self.x0.copy())
+        x0 = self.x0.copy()  # type: ignore[union-attr]  # set in __post_init__
+        return DiscreteModel(self.a.copy(), self.b.copy(), self.c.copy(), x0)
 
     def simulate(self, inputs: np.ndarray) -> np.ndarray:
         """Open-loop response from the initial state to a whole input sequence.
@@ -229,7 +232,7 @@ class LinearPlant:
             Outputs at samples 0 .. T (K).
         """
         u = np.asarray(inputs, dtype=float)
-        x = self.x0.copy()
+        x = self.x0.copy()  # type: ignore[union-attr]  # set in __post_init__
         xs = np.empty((u.shape[0] + 1, x.size))
         xs[0] = x
         bu = u @ self.b.T
