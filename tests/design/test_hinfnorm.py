@@ -79,7 +79,10 @@ def designs(paper_problem):
 @pytest.mark.parametrize("backend", ["cvxpy", "casadi"])
 @pytest.mark.parametrize("method", ["hinf", "hinf-bounded", "proposed"])
 def test_exact_norm_against_a_200000_point_grid(designs, method, backend):
-    """Equal to the maximum over 200,000 frequencies within 1e-7 relative, never below it."""
+    """Equal to the maximum over 200,000 frequencies within 1e-7 relative, never below it.
+
+    Design (i)'s peak is sharp: a grid point 7.85e-6 rad/sample (half the spacing) from it
+    is 1.6e-7 below; the paper's designs land 5.4e-6 away, 8e-8 below."""
     problem, res = designs[method, backend]
     assert res.success
     dense = problem.on_frequencies(np.linspace(0.0, np.pi, 200_000)).evaluate(res.l).hinf

@@ -21,9 +21,9 @@ exactly (to a relative 1e-9, rounded up), in two independent ways:
 
 The second is the figure reported: the first alone is not accurate enough for
 design (i). Its taps are of order 1e7 and the symplectic pencil of the
-realisation then places the crossing frequencies only to about 1e-7 (the
-value ``AB13DD`` returns is off by a relative 1e-4), while the verified bound
-needs only accurate values of the function. They are made accurate by
+realisation then places its unit-circle eigenvalues only to about 2e-7 (the
+value ``AB13DD`` returns is off by up to a relative 2e-4), while the verified
+bound needs only accurate values of the function. They are made accurate by
 writing ``P L`` without the cancellation of the large taps: with
 ``P(z) = c (zI - A)^{-1} b``,
 
