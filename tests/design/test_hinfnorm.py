@@ -145,3 +145,9 @@ def test_design_i_is_accurate_where_its_taps_are_1e7(designs):
     reference = float(abs(h) ** 2 * abs(1 - p * big_l))
     assert exact.attained == pytest.approx(reference, rel=1e-10)
     assert reference <= exact.value
+
+
+def test_an_unstable_pwy_has_no_finite_norm(delay_problem):
+    unstable = (np.array([[1.5]]), np.ones((1, 1)), np.ones((1, 1)))
+    problem = DesignProblem(delay_problem.pwy, delay_problem.settings, pwy_ss=unstable)
+    assert problem.hinf_exact(np.ones(delay_problem.taps)) is None

@@ -185,6 +185,8 @@ class _Function:
         self.lam, v = np.linalg.eig(a)
         if np.linalg.cond(v) > 1e10:
             raise np.linalg.LinAlgError("P_wy's A is nearly defective")
+        if np.abs(self.lam).max() >= 1.0:
+            raise np.linalg.LinAlgError("P_wy is not stable: its H-infinity norm is infinite")
         self.rho = (c.reshape(-1) @ v) * np.linalg.solve(v, b_l.astype(complex))
         self.m = np.arange(self.cm.size)
         self.qfilter = qfilter
@@ -192,7 +194,7 @@ class _Function:
         self.tc: float | None = float(np.tan(qfilter.cutoff_rad_per_sample / 2))
         w = np.linspace(0.0, 3.0, 31)
         formula = 1.0 / (1.0 + (np.tan(w / 2) / self.tc) ** (2 * self.order))
-        if np.abs(formula - self.q(w)).max() > 1e-12:  # not the bilinear Butterworth filter
+        if np.abs(formula - qfilter.response(w)).max() > 1e-12:  # not a bilinear Butterworth
             self.tc = None
         eps = np.finfo(float).eps
         # rounding of one value of E: the modal sum in double, the polynomial in long double
@@ -200,7 +202,12 @@ class _Function:
         self.rounding += 16 * float(np.finfo(np.longdouble).eps) * float(np.abs(self.cm).sum())
 
     def q(self, w: np.ndarray) -> np.ndarray:
-        return self.qfilter.response(w)  # type: ignore[no-any-return]
+        if self.tc is None:
+            return self.qfilter.response(w)  # type: ignore[no-any-return]
+        # the bilinear Butterworth formula (checked against the filter in __init__): the same
+        # values as the second-order sections, without their overhead per call
+        with np.errstate(over="ignore"):
+            return 1.0 / (1.0 + (np.tan(w / 2) / self.tc) ** (2 * self.order))
 
     def terms(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``E``, ``dE/dw`` and ``d^2E/dw^2`` at ``w`` (rad/sample)."""

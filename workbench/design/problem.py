@@ -415,13 +415,17 @@ class DesignProblem:
         Returns
         -------
         ExactNorm or None
-            See :func:`workbench.design.hinfnorm.hinf_exact`.
+            See :func:`workbench.design.hinfnorm.hinf_exact`; None also for an
+            unstable or nearly defective P_wy.
         """
         if self.pwy_ss is None:
             return None
         from .hinfnorm import hinf_exact
 
-        return hinf_exact(self.pwy_ss, self.qfilter, LearningFilter(coefficients).coefficients)
+        try:
+            return hinf_exact(self.pwy_ss, self.qfilter, LearningFilter(coefficients).coefficients)
+        except np.linalg.LinAlgError:  # an unstable or defective P_wy: no finite or modal norm
+            return None
 
     def dual_bound(
         self,
