@@ -587,7 +587,7 @@ def _metadata(config: ExportConfig, files: Mapping[str, str]) -> dict[str, objec
         "binaries": {
             arc: _sha256(local) for local, arc in files.items() if arc.startswith("binaries/")
         },
-        "casadi": ca.__version__,
+        "casadi": ca.__version__,  # type: ignore[attr-defined]
         "order": config.order,
         "segments": config.segments,
         "kind": config.kind,
@@ -775,7 +775,7 @@ def _header_attrs(config: ExportConfig) -> str:
     now = datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     return (
         f'modelName="{config.model_identifier}" description="{xml_escape(_description(config))}" '
-        f'generationTool="workbench {__version__} (CasADi {ca.__version__})" '
+        f'generationTool="workbench {__version__} (CasADi {ca.__version__})" '  # type: ignore[attr-defined]
         f'generationDateAndTime="{now}" variableNamingConvention="structured"'
     )
 

@@ -486,7 +486,7 @@ class FmuPlant:
             raise ValueError(f"inputs must have shape {drv.u.shape}, got {u.shape}")
         np.multiply(u, b.in_scale, out=drv.u)
         drv.u += b.in_offset
-        y = drv.step(self._sample_time)
+        y = drv.step(self._sample_time)  # type: ignore[attr-defined]
         self._k += 1
         return self._to_workbench(y)
 
