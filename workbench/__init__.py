@@ -5,13 +5,50 @@ The package follows the paper of Mandra et al. (``../shared/paper``): the rod
 exact Laplace-domain reference (:mod:`workbench.exact`), the minimal
 realisation and discretization (:mod:`workbench.analysis`), the inner loop
 (:mod:`workbench.innerloop`).
+
+The names below are imported on first use (PEP 562), so that ``import
+workbench`` and every command pay only for the modules they need.
 """
 
-from .analysis import DesignModel, design_model
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from .errors import OptionError
-from .innerloop import InnerLoop, InnerLoopSettings
-from .midr import MIDR, MidrModel
-from .rod import PARAMETERS, Rod, load_rod
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .analysis import DesignModel, design_model
+    from .innerloop import InnerLoop, InnerLoopSettings
+    from .midr import MIDR, MidrModel
+    from .rod import PARAMETERS, Rod, load_rod
+
+#: Where each public name lives.
+_LAZY = {
+    "DesignModel": "analysis",
+    "design_model": "analysis",
+    "InnerLoop": "innerloop",
+    "InnerLoopSettings": "innerloop",
+    "MIDR": "midr",
+    "MidrModel": "midr",
+    "PARAMETERS": "rod",
+    "Rod": "rod",
+    "load_rod": "rod",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'workbench' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "OptionError",

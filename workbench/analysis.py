@@ -11,15 +11,19 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING, Any
 
-import control as ct
 import numpy as np
 
 from . import defaults
 from .errors import OptionError, RunFailure, check_range
+from .lti import Realization
 from .midr import MIDR, MidrModel
 from .minreal import MinimalRealization, minimal_realization
 from .rod import Rod
+
+if TYPE_CHECKING:  # pragma: no cover
+    import control as ct
 
 __all__ = ["DesignModel", "design_model", "relative_degree", "MAX_SAMPLE_TIME"]
 
@@ -27,7 +31,7 @@ __all__ = ["DesignModel", "design_model", "relative_degree", "MAX_SAMPLE_TIME"]
 MAX_SAMPLE_TIME = 1e4
 
 
-def relative_degree(sys: ct.StateSpace, rtol: float = 1e-10) -> int:
+def relative_degree(sys: Any, rtol: float = 1e-10) -> int:
     """Relative degree of a SISO discrete- or continuous-time model.
 
     The smallest r >= 1 with ``C A^(r-1) B`` not negligible against
@@ -65,8 +69,9 @@ class DesignModel:
         Heated segment of the control input u and measured segment midpoint y (from 1).
     sample_time : float
         T_s of the discrete model, s.
-    full : control.StateSpace
-        The continuous MIDR model (13), all inputs and outputs.
+    full_lti : Realization
+        The continuous MIDR model (13), all inputs and outputs (:attr:`full` is
+        the same model in python-control).
     minimal : MinimalRealization
         Its minimal realisation for the channel u -> y (all inputs carried along).
     build_seconds : float
@@ -78,7 +83,7 @@ class DesignModel:
     input_segment: int
     output_segment: int
     sample_time: float
-    full: ct.StateSpace
+    full_lti: Realization
     minimal: MinimalRealization
     build_seconds: float
 
@@ -92,7 +97,34 @@ class DesignModel:
         """Name of the measured output, ``theta_mid_<output_segment>`` (K)."""
         return f"theta_mid_{self.output_segment}"
 
+    # -- the stages in numpy (no python-control needed) ------------------------------
     @property
+    def continuous_lti(self) -> Realization:
+        """The minimal continuous model, all inputs, output y."""
+        return self.minimal.realization
+
+    @cached_property
+    def discrete_lti(self) -> Realization:
+        """ZOH discretization (14) of the minimal model with period T_s, all inputs."""
+        return self.continuous_lti.sample(self.sample_time)
+
+    @cached_property
+    def siso_lti(self) -> Realization:
+        """The minimal continuous channel u -> y only."""
+        return self.continuous_lti[self.output_name, self.input_name]
+
+    @cached_property
+    def siso_discrete_lti(self) -> Realization:
+        """The discrete channel u -> y: (A, B, C) of (14)."""
+        return self.discrete_lti[self.output_name, self.input_name]
+
+    # -- the same stages as python-control models (imported on first use) ----------
+    @cached_property
+    def full(self) -> ct.StateSpace:
+        """The continuous MIDR model (13), all inputs and outputs."""
+        return self.full_lti.to_control()
+
+    @cached_property
     def continuous(self) -> ct.StateSpace:
         """The minimal continuous model, all inputs, output y."""
         return self.minimal.system
@@ -100,27 +132,28 @@ class DesignModel:
     @cached_property
     def discrete(self) -> ct.StateSpace:
         """ZOH discretization (14) of the minimal model with period T_s, all inputs."""
-        return ct.c2d(self.continuous, self.sample_time, method="zoh")
+        return self.discrete_lti.to_control()
 
     @cached_property
     def siso(self) -> ct.StateSpace:
         """The minimal continuous channel u -> y only."""
-        return self.continuous[self.output_name, self.input_name]
+        return self.siso_lti.to_control()
 
     @cached_property
     def siso_discrete(self) -> ct.StateSpace:
         """The discrete channel u -> y: (A, B, C) of (14)."""
-        return self.discrete[self.output_name, self.input_name]
+        return self.siso_discrete_lti.to_control()
 
+    # -- the numbers of Section III ---------------------------------------------------
     @cached_property
     def zeros(self) -> np.ndarray:
         """Zeros of the minimal continuous channel u -> y, 1/s, sorted by real part."""
-        return np.sort_complex(ct.zeros(self.siso))
+        return np.sort_complex(self.siso_lti.zeros())
 
     @property
     def poles(self) -> np.ndarray:
         """Poles of the minimal continuous model, 1/s, sorted by real part."""
-        return np.sort_complex(ct.poles(self.siso))
+        return np.sort_complex(self.siso_lti.poles())
 
     @property
     def rhp_zeros(self) -> np.ndarray:
@@ -131,22 +164,22 @@ class DesignModel:
     @property
     def dc_gain(self) -> float:
         """Static gain from u to y, K/W."""
-        return float(np.real(ct.dcgain(self.siso)))
+        return float(np.real(self.siso_lti.dcgain()[0, 0]))
 
     @cached_property
     def discrete_zeros(self) -> np.ndarray:
         """Zeros of the discrete channel u -> y, sorted by modulus."""
-        z = ct.zeros(self.siso_discrete)
+        z = self.siso_discrete_lti.zeros()
         return z[np.argsort(np.abs(z))]
 
     @property
     def discrete_relative_degree(self) -> int:
         """Relative degree r of the discrete channel (paper: 1)."""
-        return relative_degree(self.siso_discrete)
+        return relative_degree(self.siso_discrete_lti)
 
     def full_response(self, omega: np.ndarray) -> np.ndarray:
         """Frequency response of the full MIDR channel u -> y at s = j omega (K/W)."""
-        g = self.full[self.output_name, self.input_name]
+        g = self.full_lti[self.output_name, self.input_name]
         return np.asarray(g(1j * np.asarray(omega, dtype=float)), dtype=complex).reshape(-1)
 
 
@@ -186,7 +219,7 @@ def design_model(
     sample_time = check_range("ts", sample_time, 0.0, MAX_SAMPLE_TIME, low_open=True, unit="s")
     t0 = time.perf_counter()
     model = method.build(rod.segments)
-    full = model.state_space(rod)
+    full = model.realization(rod)
     build_seconds = time.perf_counter() - t0
     A = np.asarray(full.A)
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(np.asarray(full.B)))) or (

@@ -95,7 +95,7 @@ class InnerLoop:
     def design(cls, model: DesignModel, settings: InnerLoopSettings | None = None) -> InnerLoop:
         """Design K_s (33)-(34), K_L (36)-(37) and N for ``model``."""
         settings = settings or InnerLoopSettings()
-        d = model.discrete
+        d = model.discrete_lti
         iu = d.input_labels.index(model.input_name)
         A = np.asarray(d.A)
         B = np.asarray(d.B)[:, [iu]]

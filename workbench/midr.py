@@ -30,13 +30,18 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 from functools import cached_property
 
+from typing import TYPE_CHECKING
+
 import casadi as ca
-import control as ct
 import numpy as np
 
 from . import bernstein, defaults
 from .errors import check_int
+from .lti import Realization
 from .rod import PARAMETERS, Rod
+
+if TYPE_CHECKING:  # pragma: no cover
+    import control as ct
 
 __all__ = ["MIDR", "MidrModel"]
 
@@ -258,23 +263,27 @@ class MidrModel:
         AB = np.array(batch(eye[:n], eye[n : n + self.segments], eye[n + self.segments :], p))
         return AB[:, :n], AB[:, n:], self._output_matrix()
 
-    def state_space(self, rod: Rod) -> ct.StateSpace:
-        """The continuous-time model (13) with all inputs and outputs, named.
+    def realization(self, rod: Rod) -> Realization:
+        """The continuous-time model (13) with all inputs and outputs, named, in numpy.
 
         Inputs ``Qdot_1 .. Qdot_S`` (W) and ``theta_a`` (K); outputs
         ``theta_mid_1 .. theta_mid_S`` (K); states as :attr:`state_names`.
         """
         A, B, C = self.matrices(rod)
-        return ct.ss(
+        return Realization(
             A,
             B,
             C,
             np.zeros((C.shape[0], B.shape[1])),
-            inputs=self.input_names,
-            outputs=self.output_names,
-            states=self.state_names,
-            name=f"midr{self.order}x{self.segments}",
+            tuple(self.input_names),
+            tuple(self.output_names),
+            tuple(self.state_names),
+            f"midr{self.order}x{self.segments}",
         )
+
+    def state_space(self, rod: Rod) -> ct.StateSpace:
+        """:meth:`realization` as a ``control.StateSpace`` (imports python-control)."""
+        return self.realization(rod).to_control()
 
     def _check_rod(self, rod: Rod) -> None:
         if rod.segments != self.segments:

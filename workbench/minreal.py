@@ -15,13 +15,18 @@ above it; the gap is reported.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
+from typing import TYPE_CHECKING, Any
 
-import control as ct
 import numpy as np
 import scipy.linalg
 
 from . import defaults
 from .errors import check_range
+from .lti import Realization, transmission_zeros
+
+if TYPE_CHECKING:  # pragma: no cover
+    import control as ct
 
 __all__ = ["Cancellation", "MinimalRealization", "minimal_realization"]
 
@@ -62,10 +67,11 @@ class MinimalRealization:
 
     Attributes
     ----------
-    system : control.StateSpace
+    realization : Realization
         The minimal model; all inputs of the full model, the one chosen output.
         State ``mode_k`` is the k-th kept mode, slowest first, scaled so that
         its entries in the chosen input and output columns have equal size.
+        :attr:`system` is the same model in python-control.
     cancelled : tuple of Cancellation
         The pairs that were removed.
     projection : numpy.ndarray
@@ -82,12 +88,17 @@ class MinimalRealization:
         :attr:`system`.
     """
 
-    system: ct.StateSpace
+    realization: Realization
     cancelled: tuple[Cancellation, ...]
     projection: np.ndarray
     lift: np.ndarray
     margin: float
     inexact_inputs: tuple[str, ...] = ()
+
+    @cached_property
+    def system(self) -> ct.StateSpace:
+        """The minimal model as a ``control.StateSpace`` (imports python-control)."""
+        return self.realization.to_control()
 
 
 def _pbh(w: np.ndarray, v: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[float, float]:
@@ -97,13 +108,13 @@ def _pbh(w: np.ndarray, v: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[fl
 
 
 def minimal_realization(
-    sys: ct.StateSpace, input: str, output: str, tol: float = defaults.CANCEL_TOL
+    sys: Any, input: str, output: str, tol: float = defaults.CANCEL_TOL
 ) -> MinimalRealization:
     """Cancel the stable pole-zero pairs of the channel ``input -> output``.
 
     Parameters
     ----------
-    sys : control.StateSpace
+    sys : Realization or control.StateSpace
         Continuous-time model with named signals, diagonalizable A.
     input, output : str
         The channel that decides which modes are kept (the other inputs are
@@ -121,6 +132,7 @@ def minimal_realization(
         If A is not diagonalizable to working accuracy.
     """
     tol = check_range("tol", tol, 0.0, 1.0, low_open=True, high_open=True)
+    sys = Realization.of(sys)
     A, B, C = np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C)
     iu = sys.input_labels.index(input)
     iy = sys.output_labels.index(output)
@@ -133,8 +145,7 @@ def minimal_realization(
     drop = [k for k, (mc, mo) in enumerate(measures) if min(mc, mo) < tol and lam[k].real < 0]
     keep = [k for k in range(len(lam)) if k not in drop]
 
-    siso = ct.ss(A, B[:, [iu]], C[[iy], :], 0)
-    zeros = ct.zeros(siso)
+    zeros = transmission_zeros(A, B[:, [iu]], C[[iy], :], np.zeros((1, 1))) if drop else []
     cancelled = []
     for k in drop:
         z = zeros[np.argmin(np.abs(zeros - lam[k]))] if len(zeros) else np.nan
@@ -168,14 +179,14 @@ def minimal_realization(
     cols = [j for j, name in enumerate(sys.input_labels) if name not in inexact]
     B_m = W_r @ B[:, cols]
     C_m = C[[iy], :] @ V_r
-    system = ct.ss(
+    system = Realization(
         A_m,
         B_m,
         C_m,
         np.asarray(sys.D)[[iy], :][:, cols],
-        inputs=[sys.input_labels[j] for j in cols],
-        outputs=[output],
-        states=[f"mode_{k}" for k in range(1, len(keep) + 1)],
-        name=f"{sys.name}_min",
+        tuple(sys.input_labels[j] for j in cols),
+        (output,),
+        tuple(f"mode_{k}" for k in range(1, len(keep) + 1)),
+        f"{sys.name}_min",
     )
     return MinimalRealization(system, tuple(cancelled), W_r, V_r, float(margin), tuple(inexact))

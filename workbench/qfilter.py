@@ -27,7 +27,6 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-import scipy.signal as sig
 
 from . import defaults
 from .errors import OptionError, check_int, check_positive, check_range
@@ -97,6 +96,8 @@ class QFilter:
     @cached_property
     def coefficients(self) -> tuple[np.ndarray, np.ndarray]:
         """Numerator ``b`` and denominator ``a`` of the one-way filter (26), ``a[0] = 1``."""
+        import scipy.signal as sig  # on first use: ~0.5 s to import
+
         b, a = sig.butter(self.order, self.cutoff_hz, btype="low", fs=1.0 / self.sample_time)
         return np.asarray(b, float), np.asarray(a, float)
 
@@ -108,6 +109,8 @@ class QFilter:
         order at a low cutoff (order 10 at 0.02 Hz: 7e-5 off at DC; order 20:
         unstable); second-order sections stay exact to rounding.
         """
+        import scipy.signal as sig  # on first use: ~0.5 s to import
+
         return sig.butter(
             self.order, self.cutoff_hz, btype="low", fs=1.0 / self.sample_time, output="sos"
         )
@@ -135,6 +138,8 @@ class QFilter:
         numpy.ndarray
             Real, non-negative gains (the phase is zero), shaped like ``omega``.
         """
+        import scipy.signal as sig  # on first use: ~0.5 s to import
+
         w = np.asarray(omega, float)
         _, h = sig.sosfreqz(self.sos, worN=np.atleast_1d(w).ravel())
         return (np.abs(h) ** 2).reshape(w.shape)
@@ -142,6 +147,8 @@ class QFilter:
     @cached_property
     def pad_length(self) -> int:
         """Samples of padding at each end: the one-way impulse response's decay to 1e-3."""
+        import scipy.signal as sig  # on first use: ~0.5 s to import
+
         _, poles, _ = sig.butter(
             self.order, self.cutoff_hz, btype="low", fs=1.0 / self.sample_time, output="zpk"
         )
@@ -162,6 +169,8 @@ class QFilter:
         numpy.ndarray
             The filtered trial, same shape as ``x``.
         """
+        import scipy.signal as sig  # on first use: ~0.5 s to import
+
         data = np.asarray(x, float)
         if data.ndim not in (1, 2) or data.shape[0] < 2:
             raise OptionError(

@@ -239,8 +239,8 @@ def reproduce(
         return {b: float(getattr(designs[tag][b], attr)) for b in BACKENDS}
 
     values: dict[str, object] = {
-        "full_states": int(model.full.nstates),
-        "minimal_states": int(model.continuous.nstates),
+        "full_states": int(model.full_lti.nstates),
+        "minimal_states": int(model.continuous_lti.nstates),
         "cancelled": len(model.minimal.cancelled),
         "zeros": {"count": int(zeros.size), "values": [complex(z) for z in zeros]},
         "rhp_zero": [float(z.real) for z in rhp],

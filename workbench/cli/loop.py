@@ -7,7 +7,6 @@ import argparse
 import numpy as np
 
 from .. import defaults
-from ..innerloop import InnerLoop, InnerLoopSettings
 from ._common import add_json_flag, print_json
 
 __all__ = ["register", "run"]
@@ -51,6 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..analysis import design_model
+    from ..innerloop import InnerLoop, InnerLoopSettings
 
     settings = InnerLoopSettings(
         qs_output=args.qs,

@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .. import defaults, exact
-from ..analysis import DesignModel, design_model
+from .. import defaults
 from ..errors import OptionError
 from ..rod import PARAMETERS, Rod, load_rod
 from ._common import add_json_flag, parse_assignments, parse_float_list, print_json
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..analysis import DesignModel
 
 __all__ = ["register", "run", "report"]
 
@@ -98,7 +101,8 @@ def export_mat(dm: DesignModel, path: str) -> None:
     from scipy.io import savemat
 
     doc: dict[str, object] = {"Ts": dm.sample_time}
-    for tag, sys in (("full", dm.full), ("min", dm.continuous), ("disc", dm.discrete)):
+    stages = (("full", dm.full_lti), ("min", dm.continuous_lti), ("disc", dm.discrete_lti))
+    for tag, sys in stages:
         doc[f"{tag}_A"], doc[f"{tag}_B"] = np.asarray(sys.A), np.asarray(sys.B)
         doc[f"{tag}_C"], doc[f"{tag}_D"] = np.asarray(sys.C), np.asarray(sys.D)
         doc[f"{tag}_inputs"] = np.array(sys.input_labels, dtype=object)
@@ -113,12 +117,14 @@ def export_mat(dm: DesignModel, path: str) -> None:
 
 def report(dm: DesignModel, omegas: list[float] | None = None) -> dict[str, object]:
     """The analysis of a design model as the JSON document of ``workbench model``."""
-    disc = dm.siso_discrete
+    from .. import exact
+
+    disc = dm.siso_discrete_lti
     out: dict[str, object] = {
         "order": dm.model.order,
         "segments": dm.model.segments,
-        "states": dm.full.nstates,
-        "minimal_states": dm.continuous.nstates,
+        "states": dm.full_lti.nstates,
+        "minimal_states": dm.continuous_lti.nstates,
         "poles": dm.poles,
         "zeros": dm.zeros,
         "rhp_zeros": dm.rhp_zeros,
@@ -186,6 +192,8 @@ def run(args: argparse.Namespace) -> int:
     output_segment = args.output_segment
     if output_segment is None:
         output_segment = min(defaults.OUTPUT_SEGMENT, rod.segments)
+    from ..analysis import design_model
+
     dm = design_model(rod, args.order, args.input_segment, output_segment, args.ts)
     doc = report(dm, omegas)
     if args.mat:

@@ -14,8 +14,24 @@ The plant that drives an FMU in the trial loop is :class:`workbench.plants.fmu.F
 
 from __future__ import annotations
 
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from .errors import ExportError, FmuError, FmuRuntimeError
-from .export import ExportConfig, Interface, export_fmu, load_export_config
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .export import ExportConfig, Interface, export_fmu, load_export_config
+
+#: Imported on first use (CasADi and fmpy are not needed to parse the command line).
+_LAZY = ("ExportConfig", "Interface", "export_fmu", "load_export_config")
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _LAZY:
+        raise AttributeError(f"module 'workbench.fmu' has no attribute {name!r}")
+    value = getattr(importlib.import_module(".export", __name__), name)
+    globals()[name] = value
+    return value
 
 __all__ = [
     "ExportConfig",

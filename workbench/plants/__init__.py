@@ -135,7 +135,7 @@ def _design_plant(
     from ..analysis import design_model
 
     model = design_model(rod, order, input_segment, output_segment, sample_time)
-    d = model.discrete
+    d = model.discrete_lti
     inputs = heat_flow_inputs(rod.segments)
     missing = [s.name for s in inputs if s.name not in d.input_labels]
     if missing:
