@@ -29,7 +29,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from fractions import Fraction
 from functools import cached_property
-
 from typing import TYPE_CHECKING
 
 import casadi as ca

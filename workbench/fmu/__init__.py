@@ -33,6 +33,7 @@ def __getattr__(name: str) -> Any:
     globals()[name] = value
     return value
 
+
 __all__ = [
     "ExportConfig",
     "Interface",
