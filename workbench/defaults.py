@@ -178,3 +178,11 @@ __all__ += [
     "FMU_VALIDATION_AMBIENT_STEP",
     "FMU_VALIDATION_TOLERANCE",
 ]
+
+# -- BLAS threads (workbench/threads.py; measured by benchmarks/bench_threads.py) ----------
+#: Threads of the BLAS libraries (OpenBLAS) in the workbench's own computations.
+#: Its matrices are mid-size (up to a few hundred states); on the 2-core machines it
+#: runs on, one thread is faster than OpenBLAS's default of one per core, and far
+#: faster under load. A user's OPENBLAS_NUM_THREADS or OMP_NUM_THREADS wins.
+BLAS_THREADS = 1
+__all__ += ["BLAS_THREADS"]

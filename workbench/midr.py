@@ -28,11 +28,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from fractions import Fraction
-from functools import cached_property
+from functools import cache, cached_property
+from math import lcm
 from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
+import scipy.linalg
 
 from . import bernstein, defaults
 from .errors import check_int
@@ -115,12 +117,12 @@ def _to_longdouble(rows: list) -> np.ndarray:
     )
 
 
-def _refined_solve(G: list, R: list, steps: int = 2) -> np.ndarray:
-    """``G^-1 R`` in float64, with residuals of the exact G, R in extended precision.
+def _refined_solve_longdouble(G: list, R: list, steps: int = 2) -> np.ndarray:
+    """``G^-1 R`` with residuals in long double: the earlier way, kept as a reference.
 
-    G0 is ill conditioned for high M and many segments (about 2e9 at M = 12,
-    S = 16), so a plain float64 solve loses digits; iterative refinement with
-    the residual formed in long double restores them.
+    The residual products ``G @ X`` in long double do not use BLAS, so their
+    cost grows with the cube of the state count (and the Fraction entries are
+    converted one by one); :func:`_refined_solve` replaces it.
     """
     Gl, Rl = _to_longdouble(G), _to_longdouble(R)
     G64 = Gl.astype(float)
@@ -128,6 +130,118 @@ def _refined_solve(G: list, R: list, steps: int = 2) -> np.ndarray:
     for _ in range(steps):
         resid = Rl - Gl @ X.astype(np.longdouble)
         X = X + np.linalg.solve(G64, resid.astype(float))
+    return X
+
+
+@cache
+def _local_constants(M: int) -> tuple[int, dict[str, np.ndarray]]:
+    """The rationals of one segment's rows, times their common denominator L.
+
+    Every entry of G0, D0 and F0 is a sum of these, so ``L G0``, ``L D0`` and
+    ``L F0`` are integer matrices (at M = 12: L = 811246800, entries below
+    2^34 on 16 segments), exact in float64.
+    """
+    antider = [
+        [bernstein.antiderivative_projection(M, k, m) for k in range(M + 1)] for m in range(M)
+    ]
+    deriv = [[bernstein.derivative_weights(M, k, m) for k in range(M + 1)] for m in range(M)]
+    full = Fraction(1, M * (M + 1))
+    f_own = [Fraction(m + 1, M * (M + 1)) for m in range(M)]
+    values = [full, Fraction(1, M), Fraction(1, M + 1), *f_own]
+    values += [v for row in antider + deriv for v in row]
+    L = 1
+    for v in values:
+        L = lcm(L, v.denominator)
+
+    def scaled(rows: list) -> np.ndarray:
+        out = np.array([[int(v * L) for v in r] for r in rows], dtype=np.int64)
+        return out.astype(float)
+
+    return L, {
+        "antider": scaled(antider),  # (M, M + 1): G, own segment
+        "deriv": scaled(deriv),  # (M, M + 1): D, own segment
+        "full": scaled([[full]])[0, 0],  # G, segments to the left
+        "f_left": scaled([[Fraction(1, M)]])[0, 0],  # F, segments to the left
+        "f_own": scaled([f_own])[0],  # (M,): F, own segment
+        "integral": scaled([[Fraction(1, M + 1)]])[0, 0],  # G, balance row
+    }
+
+
+def _structural_integers(M: int, S: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``L G0, L D0, L F0`` of :func:`_structural_matrices` as exact integers in float64."""
+    L, c = _local_constants(M)
+    n = S * M + 1
+    G = np.zeros((n, n))
+    D = np.zeros((n, n))
+    F = np.zeros((n, S))
+    for i in range(S):
+        rows = slice(i * M, (i + 1) * M)
+        for j in range(i):  # segments left of i: their whole integral, constant in z
+            G[rows, j * M : j * M + M + 1] += c["full"]
+            F[rows, j] += c["f_left"]
+        G[rows, i * M : i * M + M + 1] += c["antider"]
+        D[rows, i * M : i * M + M + 1] += c["deriv"]
+        F[rows, i] += c["f_own"]
+    for j in range(S):
+        G[n - 1, j * M : j * M + M + 1] += c["integral"]
+    F[n - 1, :] = L
+    return G, D, F
+
+
+def _split(X: np.ndarray, bits: int) -> tuple[np.ndarray, np.ndarray]:
+    """``X = hi + lo`` column by column, ``hi`` on a grid of ``2^(e_j - bits)`` (exact)."""
+    top = np.max(np.abs(X), axis=0)
+    exp = np.frexp(np.where(top > 0, top, 1.0))[1]
+    unit = np.ldexp(1.0, exp - bits)
+    hi = np.round(X / unit) * unit
+    return hi, X - hi
+
+
+def _two_sum(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
+
+
+def _residual(G: np.ndarray, R: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """``R - G X`` for integer ``G``, ``R`` (below 2^34), accurate to about 2^-100 ``|G||X|``.
+
+    An error-free splitting (after Ozaki, Ogita, Oishi and Rump): G is cut into
+    two 17-bit integer halves and X, column by column, into two slices of 28
+    bits on a common grid and a rest, so that each product of a half and a
+    slice is an exact float64 matrix product (below 2^53 on the grid, for up to
+    2^8 states) and runs in BLAS; the exact products are summed with
+    error-free transformations (TwoSum) and the sum is rounded once.
+    """
+    n = G.shape[1]
+    if n > 256 or np.max(np.abs(G), initial=0.0) >= 2.0**34:  # pragma: no cover - bounds of MAX
+        raise ValueError("_residual: the exact splitting needs n <= 256 and |G| < 2^34")
+    g_hi = np.floor(G / 2.0**17)
+    g_lo = G - g_hi * 2.0**17
+    g_hi *= 2.0**17
+    x1, rest = _split(X, 27)
+    x2, x3 = _split(rest, 27)
+    terms = [R, -(g_hi @ x1), -(g_lo @ x1), -(g_hi @ x2), -(g_lo @ x2), -(G @ x3)]
+    total = np.zeros_like(R)
+    err = np.zeros_like(R)
+    for t in terms:
+        total, e = _two_sum(total, t)
+        err += e
+    return total + err
+
+
+def _refined_solve(G: np.ndarray, R: np.ndarray, steps: int = 2) -> np.ndarray:
+    """``G^-1 R`` in float64 for integer ``G``, ``R``, refined with exact residuals.
+
+    G0 is ill conditioned for high M and many segments (about 2e9 at M = 12,
+    S = 16), so a plain float64 solve loses digits; iterative refinement with
+    residuals formed exactly (:func:`_residual`, float64 BLAS products) restores
+    them. One LU factorisation serves the first solve and every refinement.
+    """
+    lu = scipy.linalg.lu_factor(G)
+    X = scipy.linalg.lu_solve(lu, R)
+    for _ in range(steps):
+        X = X + scipy.linalg.lu_solve(lu, _residual(G, R, X))
     return X
 
 
@@ -166,7 +280,7 @@ class MidrModel:
 
     def __post_init__(self) -> None:
         M, S = self.order, self.segments
-        G0, D0, F0 = _structural_matrices(M, S)
+        G0, D0, F0 = _structural_integers(M, S)  # times L, exact
         K0 = _refined_solve(G0, D0)
         B0 = _refined_solve(G0, F0)
         theta = ca.SX.sym("theta", self.n_states)

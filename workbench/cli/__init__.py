@@ -13,7 +13,7 @@ import os
 import sys
 from collections.abc import Sequence
 
-from .. import interrupt
+from .. import interrupt, threads
 from ..errors import OptionError, RunFailure
 
 __all__ = ["main", "build_parser"]
@@ -73,6 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     interrupt.clear()
     previous = interrupt.install()
     try:
+        threads.apply()  # the BLAS threading policy (workbench/threads.py), before any work
         return int(args.func(args) or 0)
     except OptionError as exc:
         sys.stderr.write(f"workbench {args.command}: error: {exc.as_flag()}\n")
