@@ -37,9 +37,12 @@ def policy_threads() -> int | None:
     ``None`` when the user set ``OPENBLAS_NUM_THREADS`` or ``OMP_NUM_THREADS``:
     then the libraries keep what he chose.
     """
-    if any(os.environ.get(v, "").strip() for v in USER_VARIABLES):
+    if any(os.environ.get(v, "").strip() for v in USER_VARIABLES) and not _applied:
         return None
     return int(defaults.BLAS_THREADS)
+
+
+_applied = False  # set once apply() has written OPENBLAS_NUM_THREADS itself
 
 
 def apply() -> int | None:
@@ -51,7 +54,9 @@ def apply() -> int | None:
     n = policy_threads()
     if n is None:
         return None
+    global _applied
     os.environ["OPENBLAS_NUM_THREADS"] = str(n)  # for libraries that load later
+    _applied = True
     import numpy  # noqa: F401  (loads numpy's OpenBLAS)
     import scipy.linalg  # noqa: F401  (loads scipy's OpenBLAS)
     from threadpoolctl import threadpool_limits
