@@ -43,8 +43,25 @@ def _frequencies(sample_time: float, n: int = 2000) -> np.ndarray:
     return np.logspace(-4, np.log10(0.5 / sample_time), n)
 
 
-def _save(fig: plt.Figure, path: Path) -> Path:
-    fig.tight_layout()
+def _save(
+    fig: plt.Figure,
+    path: Path,
+    *,
+    left: float = 0.86,
+    right: float = 0.16,
+    top: float = 0.37,
+    bottom: float = 0.62,
+    hspace: float = 0.15,
+) -> Path:
+    """Lay the figure out with fixed margins (inches) and draw it once, into ``path``.
+
+    The margins are what ``tight_layout`` chose for these figures, rounded up;
+    fixing them spares its extra draw of the whole figure (half the report's time).
+    """
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(
+        left=left / w, right=1 - right / w, top=1 - top / h, bottom=bottom / h, hspace=hspace
+    )
     fig.savefig(path, dpi=_DPI)
     plt.close(fig)
     return path
@@ -162,7 +179,7 @@ def figure_reference(
     bottom.set_ylim(max(amp[keep].min(), 1e-8), amp.max() * 3)
     bottom.grid(True, which="both", alpha=0.3)
     bottom.legend(fontsize=8)
-    return _save(fig, path)
+    return _save(fig, path, right=0.64, hspace=0.3)
 
 
 def figure_rms(
