@@ -15,13 +15,13 @@ def test_figures_and_captions_follow_the_run_settings(
     drawn = {}
     save = report._save
 
-    def keep(fig, path):
+    def keep(fig, path, **layout):
         drawn[path.name] = [
             (ax.get_title(), ax.get_ylabel(), [ln.get_label() for ln in ax.get_lines()])
             for ax in fig.axes
         ]
         drawn[path.name + ":lines"] = [ln.get_xydata() for ax in fig.axes for ln in ax.get_lines()]
-        return save(fig, path)
+        return save(fig, path, **layout)
 
     monkeypatch.setattr(report, "_save", keep)
     dist = Disturbances(settings, 6, reference.samples, reference.sample_time, 4)
