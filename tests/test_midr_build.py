@@ -133,3 +133,18 @@ def test_agreement_with_the_exact_pde_is_no_worse_at_any_order(S):
         assert top <= max(top0, EVALUATION_FLOOR), (M, S, top, top0)
     # and the errors fall with M as MIDR should (the floor aside)
     assert _errors(12, S)[0] < 1e-4 * _errors(2, S)[0]
+
+
+@pytest.mark.parametrize("M,S", [(1, 1), (3, 4), (7, 3), (12, 16)])
+def test_numeric_matrices_are_the_jacobians_of_the_symbolic_model(M, S):
+    rod = Rod.paper().with_params({"conductivity": 180.0}, segments=S)
+    model = MIDR(M).build(S)
+    A, B, C = model.matrices(rod)
+    n, cols = model.n_states, model.n_states + S + 1
+    eye = np.eye(cols)
+    p = np.repeat(rod.parameter_vector()[:, None], cols, axis=1)
+    AB = np.array(model.rhs.map(cols)(eye[:n], eye[n : n + S], eye[n + S :], p))
+    assert A == pytest.approx(AB[:, :n], rel=1e-15, abs=1e-15 * np.abs(A).max())
+    assert B == pytest.approx(AB[:, n:], rel=1e-15, abs=1e-15 * np.abs(B).max())
+    theta = np.linspace(0.0, 1.0, n)
+    assert C @ theta == pytest.approx(np.array(model.output(theta)).ravel(), rel=1e-15)

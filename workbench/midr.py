@@ -30,9 +30,8 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 from functools import cache, cached_property
 from math import lcm
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
-import casadi as ca
 import numpy as np
 import scipy.linalg
 
@@ -42,6 +41,7 @@ from .lti import Realization
 from .rod import PARAMETERS, Rod
 
 if TYPE_CHECKING:  # pragma: no cover
+    import casadi as ca
     import control as ct
 
 __all__ = ["MIDR", "MidrModel"]
@@ -271,18 +271,21 @@ class MidrModel:
 
     order: int
     segments: int
-    theta: ca.SX = field(init=False, repr=False)
-    qdot: ca.SX = field(init=False, repr=False)
-    theta_a: ca.SX = field(init=False, repr=False)
-    p: ca.SX = field(init=False, repr=False)
-    rhs: ca.Function = field(init=False, repr=False)
-    output: ca.Function = field(init=False, repr=False)
+    K0: np.ndarray = field(init=False, repr=False)
+    B0: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         M, S = self.order, self.segments
         G0, D0, F0 = _structural_integers(M, S)  # times L, exact
-        K0 = _refined_solve(G0, D0)
-        B0 = _refined_solve(G0, F0)
+        object.__setattr__(self, "K0", _refined_solve(G0, D0))
+        object.__setattr__(self, "B0", _refined_solve(G0, F0))
+
+    @cached_property
+    def _symbolic(self) -> dict[str, Any]:
+        """The CasADi symbols and functions, built on first use (CasADi imported then)."""
+        import casadi as ca
+
+        S = self.segments
         theta = ca.SX.sym("theta", self.n_states)
         qdot = ca.SX.sym("Qdot", S)
         theta_a = ca.SX.sym("theta_a")
@@ -294,28 +297,57 @@ class MidrModel:
         dz = length / S
         dtheta = (
             -(kappa2 / kappa1) * theta
-            + lam / (kappa1 * dz**2) * ca.mtimes(ca.DM(K0), theta)
-            + 1.0 / (kappa1 * width * height * dz) * ca.mtimes(ca.DM(B0), qdot)
+            + lam / (kappa1 * dz**2) * ca.mtimes(ca.DM(self.K0), theta)
+            + 1.0 / (kappa1 * width * height * dz) * ca.mtimes(ca.DM(self.B0), qdot)
             + (kappa2 / kappa1) * theta_a
         )
         y = ca.mtimes(ca.DM(self._output_matrix()), theta)
-        set_ = object.__setattr__
-        set_(self, "theta", theta)
-        set_(self, "qdot", qdot)
-        set_(self, "theta_a", theta_a)
-        set_(self, "p", p)
-        set_(
-            self,
-            "rhs",
-            ca.Function(
-                "midr_rhs",
-                [theta, qdot, theta_a, p],
-                [dtheta],
-                ["theta", "Qdot", "theta_a", "p"],
-                ["dtheta"],
-            ),
+        rhs = ca.Function(
+            "midr_rhs",
+            [theta, qdot, theta_a, p],
+            [dtheta],
+            ["theta", "Qdot", "theta_a", "p"],
+            ["dtheta"],
         )
-        set_(self, "output", ca.Function("midr_output", [theta], [y], ["theta"], ["theta_mid"]))
+        output = ca.Function("midr_output", [theta], [y], ["theta"], ["theta_mid"])
+        return {
+            "theta": theta,
+            "qdot": qdot,
+            "theta_a": theta_a,
+            "p": p,
+            "rhs": rhs,
+            "output": output,
+        }
+
+    @property
+    def theta(self) -> ca.SX:
+        """The states (CasADi symbols)."""
+        return self._symbolic["theta"]
+
+    @property
+    def qdot(self) -> ca.SX:
+        """The heat flows Qdot_1 .. Qdot_S (CasADi symbols), W."""
+        return self._symbolic["qdot"]
+
+    @property
+    def theta_a(self) -> ca.SX:
+        """The ambient temperature (CasADi symbol), K."""
+        return self._symbolic["theta_a"]
+
+    @property
+    def p(self) -> ca.SX:
+        """The physical parameters (CasADi symbols), SI units."""
+        return self._symbolic["p"]
+
+    @property
+    def rhs(self) -> ca.Function:
+        """``midr_rhs(theta, Qdot, theta_a, p) -> dtheta`` (K/s)."""
+        return self._symbolic["rhs"]
+
+    @property
+    def output(self) -> ca.Function:
+        """``midr_output(theta) -> theta_mid`` (K)."""
+        return self._symbolic["output"]
 
     @property
     def n_states(self) -> int:
@@ -364,17 +396,22 @@ class MidrModel:
         return np.sum(basis * coeffs, axis=1)
 
     def matrices(self, rod: Rod) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Numeric A (1/s), B = [B_Qdot (K/(W s)), E_theta_a (1/s)], C for ``rod``."""
+        """Numeric A (1/s), B = [B_Qdot (K/(W s)), E_theta_a (1/s)], C for ``rod``.
+
+        The same expressions as :attr:`rhs` (the model is linear), evaluated in
+        numpy: no CasADi graph is needed for numbers (tested against the
+        Jacobian of :attr:`rhs`).
+        """
         self._check_rod(rod)
-        # The model is linear: evaluating rhs on unit vectors gives its Jacobians
-        # exactly, much faster than a symbolic jacobian of the dense expression.
-        n, nu = self.n_states, self.segments + 1
-        cols = n + nu
-        eye = np.eye(cols)
-        batch = self.rhs.map(cols)
-        p = np.repeat(rod.parameter_vector()[:, None], cols, axis=1)
-        AB = np.array(batch(eye[:n], eye[n : n + self.segments], eye[n + self.segments :], p))
-        return AB[:, :n], AB[:, n:], self._output_matrix()
+        params = dict(zip(PARAMETERS, (float(v) for v in rod.parameter_vector()), strict=True))
+        kappa1 = params["density"] * params["specific_heat"]
+        kappa2 = params["convection"] / params["height"]
+        dz = params["length"] / self.segments
+        n = self.n_states
+        A = -(kappa2 / kappa1) * np.eye(n) + params["conductivity"] / (kappa1 * dz**2) * self.K0
+        b_q = 1.0 / (kappa1 * params["width"] * params["height"] * dz) * self.B0
+        B = np.hstack([b_q, np.full((n, 1), kappa2 / kappa1)])
+        return A, B, self._output_matrix()
 
     def realization(self, rod: Rod) -> Realization:
         """The continuous-time model (13) with all inputs and outputs, named, in numpy.

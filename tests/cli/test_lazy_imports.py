@@ -18,11 +18,7 @@ HEAVY += ("dask", "distributed", "pymodbus", "scipy.stats", "scipy.optimize", "s
 
 
 def _loaded_after(code: str) -> set[str]:
-    probe = (
-        "import contextlib, io, json, sys\n"
-        f"{code}\n"
-        "print(json.dumps(sorted(sys.modules)))\n"
-    )
+    probe = f"import contextlib, io, json, sys\n{code}\nprint(json.dumps(sorted(sys.modules)))\n"
     out = subprocess.run(
         [sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, check=True
     )
@@ -65,8 +61,8 @@ def test_model_command_does_without_python_control():
         "with contextlib.redirect_stdout(io.StringIO()):\n"
         "    assert main(['model', '--json', '--freq', '0,0.01']) == 0\n"
     )
-    assert "casadi" in loaded and "workbench.analysis" in loaded
-    assert _heavy(loaded, allowed=("casadi",)) == []
+    assert "workbench.analysis" in loaded and "slycot" in loaded
+    assert _heavy(loaded) == []
 
 
 def test_import_workbench_is_light_and_names_still_resolve():
