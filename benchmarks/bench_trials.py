@@ -1,63 +1,112 @@
-"""Benchmark: ten ILC trials of 1200 samples, fast internal path against a per-sample loop.
+"""Benchmark: ILC trials as users run them, through a run folder (issue 10).
 
-Both paths run the same closed loop (plant, observer (20), control law (16),
-saturation) and the same ILC law; the baseline drives the plant through the
-Plant protocol one sample at a time in Python, the fast path is the lifted
-simulation of :mod:`workbench.trials` that a linear internal plant offers.
-Target: at least 10x (without limits; every sample that hits a limit adds a
-vectorised correction). Run: ``python benchmarks/bench_trials.py``.
+``workbench simulate`` and ``workbench reproduce`` run the trials with every
+trial saved as it completes (:func:`workbench.trials.run_to_folder`: HDF5,
+MATLAB, JSON). The baseline, measured in the same run and interleaved, is the
+best plain loop that keeps every trial too: the same trials computed in memory
+(the lifted whole-trial path, the fastest loop the workbench has), each trial's
+signals written to one HDF5 file with h5py as it completes and fsynced, as a
+careful user would write it by hand. Plant ``pde`` (the default of the
+commands), design (iii), the paper's disturbances, 1200 samples per trial.
+Targets:
+
+* through a run folder, 20 trials: at most 2x the plain loop (the run folder's
+  locks, status, metrics and MATLAB file may cost as much as the plain save);
+* the cost per trial may not grow with the run: per trial, 80 trials at most
+  1.3x 20 trials (a file rewritten whole after every trial makes it grow
+  linearly, the run quadratic).
+
+Run ``python benchmarks/bench_trials.py [--quick]`` (quick: 10 and 40 trials).
 """
 
 from __future__ import annotations
 
-import time
+import os
+import tempfile
+from pathlib import Path
 
-import numpy as np
+import h5py
+from benchlib import Row, interleaved, main_for, ratio_row
 
-from workbench.design import DesignProblem, DesignSettings, solve
-from workbench.disturbances import DisturbanceSettings
-from workbench.innerloop import InnerLoop
-from workbench.plants import make_plant
-from workbench.reference import default_reference
-from workbench.trials import TrialSettings, run_trials
-
-
-def timed(plant, loop, learning, qfilter, ref, settings) -> tuple[float, np.ndarray, int]:
-    t0 = time.perf_counter()
-    run = run_trials(plant, loop, qfilter, learning, ref, DisturbanceSettings(), settings)
-    return time.perf_counter() - t0, run.metric("rms"), int(run.metric("saturated").sum())
+TARGET_FOLDER = 2.0
+TARGET_GROWTH = 1.3
 
 
-def main() -> None:
+def rows(quick: bool = False) -> list[Row]:
+    from workbench.design import DesignProblem, DesignSettings, solve
+    from workbench.disturbances import DisturbanceSettings
+    from workbench.innerloop import InnerLoop
+    from workbench.plants import make_plant
+    from workbench.reference import default_reference
+    from workbench.trials import TrialSettings, run_to_folder, run_trials
+
     loop = InnerLoop.paper()
     problem = DesignProblem.from_loop(loop, DesignSettings(method="proposed"))
     learning = solve(problem).learning_filter
-    ref = default_reference(1200)
-    print("10 trials x 1200 samples, design (iii); seconds (best of 3 and of 7 runs), ratio")
-    print(
-        f"{'plant':8s} {'limits':>13s} {'saturated':>9s} {'per-sample':>11s} {'fast':>9s} "
-        f"{'ratio':>7s} {'same':>5s}"
+    ref = default_reference()
+    few, many = (10, 40) if quick else (20, 80)
+
+    def plain(n: int) -> None:
+        with tempfile.TemporaryDirectory() as tmp, h5py.File(Path(tmp) / "trials.h5", "w") as f:
+            fd = os.open(tmp, os.O_RDONLY)
+
+            def save(trial, _total):
+                group = f.create_group(f"trial_{trial.k:03d}")
+                for name, values in trial.signals.items():
+                    group.create_dataset(name, data=values)
+                f.flush()
+                os.fsync(f.id.get_vfd_handle())
+                os.fsync(fd)
+
+            plant = make_plant("pde")
+            settings = TrialSettings(trials=n)
+            disturbances = DisturbanceSettings()
+            run_trials(
+                plant, loop, problem.qfilter, learning, ref, disturbances, settings, progress=save
+            )
+            os.close(fd)
+
+    def folder(n: int) -> None:
+        with tempfile.TemporaryDirectory() as tmp:
+            run_to_folder(
+                Path(tmp) / "run",
+                make_plant("pde"),
+                loop,
+                problem.qfilter,
+                learning,
+                ref,
+                DisturbanceSettings(),
+                TrialSettings(trials=n),
+            )
+
+    plain(2)  # warm-up: imports, the plant's discretisation
+    folder(2)
+    t = interleaved(
+        {
+            "plain": lambda: plain(few),
+            "folder": lambda: folder(few),
+            "folder_many": lambda: folder(many),
+        },
+        repeat=1 if quick else 3,
     )
-    for limits in [(None, None), (-10.0, 30.0), (-5.0, 25.0)]:
-        for spec in ["design", "midr:6", "pde"]:
-            plant = make_plant(spec)
-            fast = TrialSettings(u_min=limits[0], u_max=limits[1], fast=True)
-            slow = TrialSettings(u_min=limits[0], u_max=limits[1], fast=False)
-            t_fast, rms_fast, n_sat = min(
-                (timed(plant, loop, learning, problem.qfilter, ref, fast) for _ in range(7)),
-                key=lambda r: r[0],
-            )
-            t_slow, rms_slow, _ = min(
-                (timed(plant, loop, learning, problem.qfilter, ref, slow) for _ in range(3)),
-                key=lambda r: r[0],
-            )
-            same = bool(np.allclose(rms_fast, rms_slow, rtol=1e-9, atol=1e-12))
-            lim = "none" if limits[0] is None else f"[{limits[0]:g}, {limits[1]:g}] W"
-            print(
-                f"{spec:8s} {lim:>13s} {n_sat:9d} {t_slow:11.3f} {t_fast:9.4f} "
-                f"{t_slow / t_fast:6.1f}x {str(same):>5s}"
-            )
+    per_few, per_many = t["folder"] / few, t["folder_many"] / many
+    return [
+        ratio_row(
+            f"{few} trials through a run folder (plant pde)",
+            t["folder"],
+            t["plain"],
+            TARGET_FOLDER,
+            f"plain loop, {few} trials saved to HDF5",
+        ),
+        ratio_row(
+            f"per trial: {many} trials against {few} through a run folder",
+            per_many,
+            per_few,
+            TARGET_GROWTH,
+            f"per trial of {few}",
+        ),
+    ]
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main_for(rows))
