@@ -18,6 +18,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
 import numpy as np  # noqa: E402
+from matplotlib.ticker import LogLocator  # noqa: E402
 
 __all__ = [
     "figure_pwy",
@@ -57,7 +58,13 @@ def _save(
 
     The margins are what ``tight_layout`` chose for these figures, rounded up;
     fixing them spares its extra draw of the whole figure (half the report's time).
+    Log axes get a 1-2-5 minor grid: a third of the minor ticks of the default
+    (2 to 9 in every decade), each of which costs a tick object to draw.
     """
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            if axis.get_scale() == "log":
+                axis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
     w, h = fig.get_size_inches()
     fig.subplots_adjust(
         left=left / w, right=1 - right / w, top=1 - top / h, bottom=bottom / h, hspace=hspace
