@@ -48,6 +48,13 @@ ROOT = Path(__file__).resolve().parent.parent
 #: The whole-process baseline of issue 10: the two imports every command pays anyway.
 BASELINE_IMPORT = [sys.executable, "-c", "import numpy, scipy.linalg"]
 
+#: Whole-process baseline (``BASELINE_IMPORT``) on the project's 2-core machine when it
+#: is not loaded by other work, s (median of 15 runs, 0.24 to 0.30 s). An absolute
+#: target (e.g. ``reproduce`` under 4 s) is meant for that machine; when the baseline
+#: measured in the same run is slower, the machine is loaded and the target scales
+#: with it (:func:`seconds_row`).
+IDLE_BASELINE = 0.27
+
 #: The environment as the user started the benchmark (before the BLAS policy touched it):
 #: whole-process measurements run their commands in it, as a user would.
 USER_ENV = dict(os.environ)
@@ -102,13 +109,22 @@ def ratio_row(figure: str, value: float, base: float, limit: float, base_label: 
 
 
 def seconds_row(figure: str, value: float, limit: float, base: float, base_label: str) -> Row:
-    """A row whose target is absolute, ``value < limit`` s, with the baseline beside it."""
+    """A row whose target is absolute, ``value < limit`` s, with the baseline beside it.
+
+    On a loaded machine (the baseline slower than :data:`IDLE_BASELINE` by more
+    than 20 %) the target scales with the baseline: ``value / base <
+    limit / IDLE_BASELINE``. The row says which of the two it judged by.
+    """
+    scaled = limit / IDLE_BASELINE
+    loaded = base > 1.2 * IDLE_BASELINE
+    ok = value < limit or (loaded and value / base < scaled)
+    how = f", loaded: < {scaled:.1f}x baseline" if loaded else ""
     return Row(
         figure,
-        f"< {limit:g} s",
-        f"{value:.3f} s ({value / base:.1f}x baseline)",
+        f"< {limit:g} s{how}",
+        f"{value:.3f} s = {value / base:.1f}x baseline",
         f"{base_label}: {base:.3f} s",
-        bool(value < limit),
+        bool(ok),
     )
 
 
