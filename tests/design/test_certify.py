@@ -74,3 +74,32 @@ def test_a_working_set_that_runs_out_of_rounds_is_not_a_success(paper_problem):
     cert = certify_dense(paper_problem.with_settings(method="hinf-bounded"), max_rounds=1)
     assert not cert.converged and not cert.success
     assert cert.lower_bound is not None  # the bracket stays valid
+
+
+def test_fft_response_on_the_uniform_grid_equals_horner():
+    from workbench.design.certify import FFT_TAPS, _response, _response_uniform
+
+    rng = np.random.default_rng(7)
+    unit = np.exp(1j * np.linspace(0.0, np.pi, 100_000))
+    for taps in (rng.standard_normal(FFT_TAPS + 5), rng.standard_normal(200), np.ones(3)):
+        exact = _response(unit, taps)
+        assert np.max(np.abs(_response_uniform(unit, taps) - exact)) <= 1e-12 * np.abs(taps).sum()
+
+
+def test_coarse_search_ends_only_on_a_whole_dense_measurement():
+    """The bracket holds on every dense frequency, whatever the coarse rounds skipped."""
+    from workbench.design import DesignProblem, DesignSettings, certify_dense
+    from workbench.innerloop import InnerLoop
+
+    loop = InnerLoop.paper()
+    for method in ("hinf", "hinf-bounded"):
+        cert = certify_dense(DesignProblem.from_loop(loop, DesignSettings(method=method)))
+        assert cert.success and cert.converged
+        omega = np.linspace(0.0, np.pi, cert.frequencies)
+        problem = DesignProblem.from_loop(loop, DesignSettings(method=method))
+        P = np.asarray(problem.pwy(omega)).ravel()
+        Q = problem.qfilter.response(omega)
+        L = np.exp(1j * omega) * np.polyval(cert.l[::-1], np.exp(1j * omega))
+        assert np.abs(Q * (1 - P * L)).max() == pytest.approx(cert.hinf, rel=1e-9)
+        assert cert.lower_bound <= cert.hinf + 1e-9 and cert.hinf <= cert.upper_bound + 1e-12
+        assert cert.violation <= 1e-9 * 10

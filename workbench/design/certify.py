@@ -2,11 +2,12 @@
 
 Condition (29) must hold for every frequency, not just on the 1000 points of
 the paper's grid. :func:`certify_dense` solves (38) on a small working set of
-the dense grid, measures the filter on the whole dense grid, adds the
-frequencies where a constraint is violated (the local maxima of the
-violation), and re-solves until no constraint is violated beyond a tolerance.
-P_wy and Q are evaluated on the dense grid once and L by Horner's rule each
-round; with the default cvxpy backend and Clarabel, each working set's SOCP is
+the dense grid, measures the filter (on a coarse sub-grid first, on the whole
+dense grid before it stops), adds the frequencies where a constraint is
+violated (the local maxima of the violation), and re-solves until no
+constraint is violated beyond a tolerance. P_wy and Q are evaluated on the
+dense grid once, L by Horner's rule (or one FFT for many taps) each round;
+with the default cvxpy backend and Clarabel, each working set's SOCP is
 handed to Clarabel directly (cvxpy would compile a new problem every round,
 which costs about as much as the solve).
 
@@ -95,6 +96,13 @@ class DenseCertificate:
 #: Growth of the distances of the neighbours added around a violated peak.
 RATIO = 4
 
+#: From this many taps on, the dense response is one real FFT instead of Horner's rule
+#: (an FFT of length 2 (1e5 - 1) costs about as much as 30 Horner steps).
+FFT_TAPS = 32
+
+#: Size of the coarse sub-grid on which a round looks for violations first.
+COARSE = 10_000
+
 
 def _local_maxima(excess: np.ndarray, spread: int) -> set[int]:
     """The local maxima of ``excess`` where it is positive, each with neighbours.
@@ -112,6 +120,54 @@ def _local_maxima(excess: np.ndarray, spread: int) -> set[int]:
     offsets = np.concatenate([[0], steps, -steps])
     idx = (peaks[:, None] + offsets[None, :]).ravel()
     return set(idx[(idx >= 0) & (idx < excess.size)].tolist())
+
+
+def _coarse_violations(
+    result: DesignResult,
+    coarse: np.ndarray,
+    stride: int,
+    unit: np.ndarray,
+    Q: np.ndarray,
+    qp: np.ndarray,
+    st: object,
+    tol: float,
+    spread: int,
+) -> set[int]:
+    """Dense-grid frequencies to add, found from the peaks of the violation on ``coarse``.
+
+    Each coarse peak above ``tol`` is refined on the dense points within one
+    stride of it (measured exactly), and :func:`_local_maxima` picks the dense
+    peaks and their neighbours there. A peak narrower than the stride can be
+    missed here; the dense measurement that must follow before the exchange
+    ends finds it.
+    """
+    bounded = bool(getattr(st, "bounded", False))
+    g = float(getattr(st, "g", np.inf))
+    taps = result.l
+    lc = _response(unit[coarse], taps)
+    checks = [np.abs(Q[coarse] - qp[coarse] * lc) - result.hinf]
+    if bounded:
+        checks.append(np.abs(lc) - g)
+    n = unit.size
+    new: set[int] = set()
+    for k, check in enumerate(checks):
+        x = check - tol
+        left = np.concatenate([[-np.inf], x[:-1]])
+        right = np.concatenate([x[1:], [-np.inf]])
+        peaks = coarse[(x > 0) & (x >= left) & (x >= right)]
+        if peaks.size == 0:
+            continue
+        near = (peaks[:, None] + np.arange(-stride, stride + 1)[None, :]).ravel()
+        window = np.unique(np.clip(near, 0, n - 1))
+        lw = _response(unit[window], taps)
+        if k == 0:
+            values = np.abs(Q[window] - qp[window] * lw) - result.hinf
+        else:
+            values = np.abs(lw) - g
+        excess = np.full(n, -np.inf)
+        excess[window] = values - tol
+        new |= _local_maxima(excess, spread)
+    return new
 
 
 def _clarabel(problem: DesignProblem) -> DesignResult:
@@ -205,6 +261,25 @@ def _response(z: np.ndarray, taps: np.ndarray) -> np.ndarray:
     return acc * z
 
 
+def _response_uniform(unit: np.ndarray, taps: np.ndarray) -> np.ndarray:
+    """:func:`_response` on the uniform grid ``w_m = pi m / (N - 1)``, ``unit = e^{j w_m}``.
+
+    Many taps: for real taps ``sum_k l_k e^{j w_m (k - 1)}`` is the complex
+    conjugate of the real DFT of length ``2 (N - 1)`` of the taps, whose ``N``
+    outputs are exactly the grid; ``unit`` supplies the last power: O(N log N)
+    instead of O(N s), equal to Horner's rule to rounding (tested). Few taps
+    (below :data:`FFT_TAPS`): Horner's rule, which is then the cheaper one.
+    """
+    n = unit.size
+    m = 2 * (n - 1)
+    taps = np.asarray(taps)
+    if taps.size < FFT_TAPS or taps.size > m or np.iscomplexobj(taps):
+        return _response(unit, taps)
+    import scipy.fft
+
+    return unit * np.conj(scipy.fft.rfft(taps.astype(float), m))
+
+
 def certify_dense(
     problem: DesignProblem,
     backend: str = defaults.DESIGN_BACKEND,
@@ -259,30 +334,48 @@ def certify_dense(
     direct = direct and chosen == "CLARABEL"
     work = set(np.linspace(0, frequencies - 1, initial).round().astype(int).tolist())
     spread = frequencies // (2 * initial)
+    # Rounds look for violations on a coarse sub-grid first (every stride-th point, refined
+    # around its peaks on the dense grid); only a round in which it finds none measures the
+    # whole dense grid, and only that can end the exchange.
+    stride = max(1, (frequencies - 1) // COARSE)
+    coarse = np.unique(np.r_[np.arange(0, frequencies, stride), frequencies - 1])
     rounds, result = 0, None
     excess_max = None
     converged = False
+    L = None
     while rounds < max_rounds:
         rounds += 1
         idx = np.array(sorted(work))
         sub = problem.on_frequencies(omega[idx], P[idx])
+        sub.qfilter = problem.qfilter  # the same filter: its sections are designed once
+        sub.__dict__["Q"] = Q[idx]  # and its response on the working set is known
         result = _clarabel(sub) if direct else build(sub, backend, solver).solve()
         if not result.success:
             break
-        L = _response(unit, result.l)
-        resid = np.abs(Q - qp * L)
-        excess = resid - result.hinf
-        new = _local_maxima(excess - tol, spread)
-        excess_max = float(excess.max())
-        if st.bounded:
-            over = np.abs(L) - st.g
-            excess_max = max(excess_max, float(over.max()))
-            new |= _local_maxima(over - tol, spread)
-        new -= work
-        if not new:
-            converged = True
-            break
+        L = None
+        new = set()
+        if stride > 1:
+            new = _coarse_violations(result, coarse, stride, unit, Q, qp, st, tol, spread)
+            new -= work
+        if not new:  # the coarse grid sees nothing: measure the whole dense grid
+            L = _response_uniform(unit, result.l)
+            excess = np.abs(Q - qp * L) - result.hinf
+            new = _local_maxima(excess - tol, spread)
+            excess_max = float(excess.max())
+            if st.bounded:
+                over = np.abs(L) - st.g
+                excess_max = max(excess_max, float(over.max()))
+                new |= _local_maxima(over - tol, spread)
+            new -= work
+            if not new:
+                converged = True
+                break
         work |= new
+    if result is not None and result.success and L is None:  # rounds ran out on a coarse one
+        L = _response_uniform(unit, result.l)
+        excess_max = float((np.abs(Q - qp * L) - result.hinf).max())
+        if st.bounded:
+            excess_max = max(excess_max, float((np.abs(L) - st.g).max()))
     if result is None or not result.success:
         return DenseCertificate(
             result=result,  # type: ignore[arg-type]
