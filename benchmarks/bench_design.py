@@ -19,17 +19,18 @@ on the whole grid at once (``exchange=False``; in the sweep also without warm
 starts) and the dense certification with every round built through cvxpy
 (``direct=False``).
 
-Run ``python benchmarks/bench_design.py [--repeat N] [--grid K]``.
+Each target is a row of the table (benchmarks/benchlib.py); the per-method
+details are printed above it. Run ``python benchmarks/bench_design.py [--quick]``.
 """
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import clarabel
 import cvxpy as cp
 import numpy as np
+from benchlib import Row, main_for, ratio_row
 
 from workbench.design import DesignProblem, DesignSettings, build, solve
 from workbench.design.casadi_backend import CasadiDesign
@@ -41,7 +42,7 @@ TARGET_CVXPY, TARGET_CASADI, TARGET_SWEEP, TARGET_DENSE = 2.0, 3.0, 1.2, 1.0
 
 
 def interleaved(fns: dict, repeat: int) -> dict[str, float]:
-    """Best time of each function, run in turn ``repeat`` times (a shared, loaded machine
+    """Median time of each function, run in turn ``repeat`` times (a shared, loaded machine
     then slows all of them alike instead of whichever ran during a busy spell)."""
     times: dict[str, list[float]] = {name: [] for name in fns}
     for _ in range(repeat):
@@ -49,7 +50,7 @@ def interleaved(fns: dict, repeat: int) -> dict[str, float]:
             t0 = time.perf_counter()
             fn()
             times[name].append(time.perf_counter() - t0)
-    return {name: min(ts) for name, ts in times.items()}
+    return {name: float(np.median(ts)) for name, ts in times.items()}
 
 
 def bare_clarabel(data: dict) -> clarabel.DefaultSolution:
@@ -76,14 +77,16 @@ def clarabel_zero(n: int):
     return sp.csc_matrix((n, n))
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=5)
-    parser.add_argument("--grid", type=int, default=1000)
-    args = parser.parse_args()
+class _Args:
+    def __init__(self, repeat: int, grid: int) -> None:
+        self.repeat, self.grid = repeat, grid
+
+
+def rows(quick: bool = False) -> list[Row]:
+    args = _Args(3 if quick else 7, 1000)
+    out: list[Row] = []
     base = DesignProblem.paper(DesignSettings(grid=args.grid))
-    ok_all = True
-    print(f"grid {args.grid} frequencies; best of {args.repeat}; times in ms")
+    print(f"grid {args.grid} frequencies; median of {args.repeat}; times in ms")
     print(
         f"{'method':<13} {'bare':>7} {'cvxpy':>7} {'ratio':>6} {'cvx re':>7} "
         f"{'casadi':>7} {'ratio':>6} {'cas re':>7} {'whole':>7} {'ratio':>6}"
@@ -118,7 +121,16 @@ def main() -> int:
         r_whole = CasadiDesign(problem, exchange=False).solve()
         ratio_cvx, ratio_cas = t_cvx / t_bare, t_cas / t_cvx
         ok = ratio_cvx <= TARGET_CVXPY and ratio_cas <= TARGET_CASADI
-        ok_all &= ok
+        out.append(
+            ratio_row(
+                f"{method}: cvxpy build + solve", t_cvx, t_bare, TARGET_CVXPY, "bare Clarabel"
+            )
+        )
+        out.append(
+            ratio_row(
+                f"{method}: CasADi NLP build + solve", t_cas, t_cvx, TARGET_CASADI, "cvxpy path"
+            )
+        )
         print(
             f"{method:<13} {1e3 * t_bare:>7.1f} {1e3 * t_cvx:>7.1f} {ratio_cvx:>6.2f} "
             f"{1e3 * t_cvx_re:>7.1f} {1e3 * t_cas:>7.1f} {ratio_cas:>6.2f} {1e3 * t_cas_re:>7.1f}"
@@ -169,7 +181,16 @@ def main() -> int:
         rs = best[backend] / best["bare"]
         worst, mean = float(rs.max()), float(rs.mean())
         ok = worst <= TARGET_SWEEP
-        ok_all &= ok or backend == "whole"
+        if backend != "whole":  # the earlier way, printed as a reference only
+            out.append(
+                Row(
+                    f"g-sweep (ii), 20 values: worst {backend} re-solve",
+                    f"<= {TARGET_SWEEP:g}x",
+                    f"{worst:.2f}x (mean {mean:.2f}x)",
+                    "a bare Clarabel solve of the same g",
+                    bool(ok),
+                )
+            )
         print(
             f"  {label:<36} re-solve / bare solve: mean {mean:.2f}, worst {worst:.2f} "
             f"(target {TARGET_SWEEP}) {'ok' if ok else 'MISSED'}"
@@ -205,7 +226,15 @@ def main() -> int:
         plain = solve(DesignProblem.from_loop(loop, settings))
         ratio = t_dense / t_plain
         ok = ratio <= TARGET_DENSE
-        ok_all &= ok
+        out.append(
+            ratio_row(
+                f"{method}: certified on 100,000 frequencies",
+                t_dense,
+                t_plain,
+                TARGET_DENSE,
+                "plain 1000-point design",
+            )
+        )
         print(
             f"  {method:<13} plain {1e3 * t_plain:6.1f} ms ({plain.objective:.8f}), dense "
             f"{1e3 * t_dense:6.1f} ms, ratio {ratio:.2f} (rounds through cvxpy {1e3 * t_via:6.1f} "
@@ -213,8 +242,8 @@ def main() -> int:
             f"{cert.upper_bound:.8f}], {cert.rounds} rounds, working set {cert.working_set} "
             f"{'ok' if ok else 'MISSED'}"
         )
-    return 0 if ok_all else 1
+    return out
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(main_for(rows))
