@@ -1,63 +1,88 @@
-"""Benchmark: build time of the symbolic MIDR model and its numeric state space.
+"""Benchmark: building the MIDR model (its exact matrices and numeric state space).
 
-Targets (issue 2): M = 3 on 4 segments under 0.2 s, M = 12 on 16 segments under
-5 s on the project's 2-core machine. The baseline measured in the same run is
-a bare numpy evaluation of the same rational structure (the exact Bernstein
-matrices and one dense solve), so the ratio shows what CasADi and the
-refinement add.
+Targets (issues 2 and 10), in-process, medians of interleaved repeats:
 
-Run ``python benchmarks/bench_model_build.py [--repeat N]``.
+* M = 3 on 4 segments: build and evaluate under 0.2 s;
+* M = 12 on 16 segments: under 5 s, and at most 0.25x the earlier build measured
+  in the same run (exact Fraction matrices, refinement with long-double
+  products outside BLAS, whose cost grew with the cube of the states), with the
+  same or better accuracy (tests/test_midr_build.py);
+* the structural solve alone against a bare float64 ``numpy.linalg.solve`` of
+  the same matrices: at most 10x (what the exact residuals cost on top).
+
+The whole ``workbench model --order 12 --segments 16`` command is in bench_cli.py.
+Run ``python benchmarks/bench_model_build.py [--quick]``.
 """
 
 from __future__ import annotations
 
-import argparse
-import time
-
 import numpy as np
+from benchlib import Row, interleaved, main_for, ratio_row
 
-from workbench.midr import MIDR, _structural_matrices
+from workbench.midr import (
+    MIDR,
+    _refined_solve,
+    _refined_solve_longdouble,
+    _structural_integers,
+    _structural_matrices,
+)
 from workbench.rod import Rod
 
-TARGETS = {(3, 4): 0.2, (12, 16): 5.0}
 
+def rows(quick: bool = False) -> list[Row]:
+    repeat = 3 if quick else 7
+    rod4, rod16 = Rod.paper(), Rod.paper().with_params(segments=16)
 
-def best_of(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+    def build(M: int, rod: Rod) -> None:
+        MIDR(M).build(rod.segments).matrices(rod)
 
+    def earlier(M: int, S: int) -> None:
+        G, D, F = _structural_matrices(M, S)
+        _refined_solve_longdouble(G, D)
+        _refined_solve_longdouble(G, F)
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=5)
-    args = parser.parse_args()
-    rod = Rod.paper()
-    print(f"{'case':<14} {'build+eval s':>12} {'target s':>9} {'baseline s':>11} {'ratio':>7}  ok")
-    ok_all = True
-    for (M, S), target in TARGETS.items():
-        r = rod.with_params(segments=S)
-
-        def build(M=M, S=S, r=r):
-            MIDR(M).build(S).state_space(r)
-
-        def baseline(M=M, S=S):
-            G, D, F = _structural_matrices(M, S)
-            np.linalg.solve(np.array(G, dtype=float), np.array(D, dtype=float))
-
-        t = best_of(build, args.repeat)
-        t0 = best_of(baseline, args.repeat)
-        ok = t < target
-        ok_all &= ok
-        print(
-            f"M={M:<2} S={S:<6} {t:>12.4f} {target:>9.2f} {t0:>11.4f} {t / t0:>7.2f}  "
-            f"{'yes' if ok else 'NO'}"
-        )
-    return 0 if ok_all else 1
+    G, D, F = _structural_integers(12, 16)
+    t = interleaved(
+        {
+            "m3": lambda: build(3, rod4),
+            "m12": lambda: build(12, rod16),
+            "earlier12": lambda: earlier(12, 16),
+            "solve": lambda: (_refined_solve(G, D), _refined_solve(G, F)),
+            "bare": lambda: (np.linalg.solve(G, D), np.linalg.solve(G, F)),
+        },
+        repeat,
+    )
+    return [
+        Row(
+            "MIDR(3), 4 segments: build + evaluate",
+            "< 0.2 s",
+            f"{t['m3']:.4f} s",
+            "-",
+            t["m3"] < 0.2,
+        ),
+        Row(
+            "MIDR(12), 16 segments: build + evaluate",
+            "< 5 s",
+            f"{t['m12']:.3f} s",
+            "-",
+            t["m12"] < 5,
+        ),
+        ratio_row(
+            "MIDR(12), 16 segments: build + evaluate",
+            t["m12"],
+            t["earlier12"],
+            0.25,
+            "earlier build (Fractions, long double)",
+        ),
+        ratio_row(
+            "MIDR(12), 16 segments: exact refined solve",
+            t["solve"],
+            t["bare"],
+            10.0,
+            "bare float64 solve",
+        ),
+    ]
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(main_for(rows))
