@@ -2,7 +2,11 @@
 
 For each M and S: poles and zeros of the minimal model, where the
 right-half-plane zeros go, the relative error of the frequency response from
-Qdot_1 to theta_mid_2 against the exact PDE solution, and the build time.
+Qdot_1 to theta_mid_2 against the exact PDE solution, and the build time; and
+how the build time grows with the number of states n = S M + 1, for the build
+(exact integer matrices, refinement with exact residuals in BLAS) and for the
+earlier one (Fraction matrices, long-double residual products outside BLAS),
+measured in the same run.
 Results land in a folder: ``table.csv``, ``results.json`` and PNG figures.
 
 Run ``python studies/bernstein_order.py [--out DIR] [--quick]``.
@@ -26,11 +30,32 @@ import numpy as np  # noqa: E402
 from workbench import exact  # noqa: E402
 from workbench.analysis import design_model  # noqa: E402
 from workbench.cli._common import to_jsonable  # noqa: E402
+from workbench.midr import (  # noqa: E402
+    MIDR,
+    _refined_solve_longdouble,
+    _structural_matrices,
+)
 from workbench.rod import Rod  # noqa: E402
 
 #: Frequencies of the error analysis, rad/s: the ILC band (<= 0.1) and up to Nyquist.
 OMEGA = np.r_[0.0, np.logspace(-4, np.log10(np.pi), 120)]
 BAND = 0.1
+
+
+def _median_seconds(fn, repeat: int = 3) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def _earlier_build(order: int, segments: int) -> None:
+    """The build before issue 10: Fraction matrices, long-double refinement."""
+    G, D, F = _structural_matrices(order, segments)
+    _refined_solve_longdouble(G, D)
+    _refined_solve_longdouble(G, F)
 
 
 def analyse(rod: Rod, order: int, segments: int) -> dict[str, object]:
@@ -39,14 +64,16 @@ def analyse(rod: Rod, order: int, segments: int) -> dict[str, object]:
     t0 = time.perf_counter()
     dm = design_model(r, order)
     build = time.perf_counter() - t0
+    midr_seconds = _median_seconds(lambda: MIDR(order).build(segments).matrices(r))
+    earlier_seconds = _median_seconds(lambda: _earlier_build(order, segments), repeat=1)
     g = dm.full_response(OMEGA)
     ref = exact.transfer(r, 1j * OMEGA, 1, r.midpoints[1])
     rel = np.abs(g - ref) / np.abs(ref)
     return {
         "order": order,
         "segments": segments,
-        "states": dm.full.nstates,
-        "minimal_states": dm.continuous.nstates,
+        "states": dm.full_lti.nstates,
+        "minimal_states": dm.continuous_lti.nstates,
         "cancelled": len(dm.minimal.cancelled),
         "poles": dm.poles,
         "zeros": dm.zeros,
@@ -58,7 +85,43 @@ def analyse(rod: Rod, order: int, segments: int) -> dict[str, object]:
         "max_rel_error_nyquist": float(rel.max()),
         "rel_error": rel,
         "build_seconds": build,
+        "midr_seconds": midr_seconds,
+        "earlier_seconds": earlier_seconds,
     }
+
+
+def growth(rows: list[dict]) -> dict[str, float]:
+    """Exponents a of ``time ~ n^a`` (least squares in log-log, n >= 40 states)."""
+    big = [r for r in rows if r["states"] >= 40]
+    out = {}
+    for key in ("midr_seconds", "earlier_seconds"):
+        if len(big) >= 3:
+            n = np.log([r["states"] for r in big])
+            t = np.log([max(r[key], 1e-6) for r in big])
+            out[key] = float(np.polyfit(n, t, 1)[0])
+    return out
+
+
+def growth_text(rows: list[dict]) -> str:
+    """What the study measured about the build time against the number of states."""
+    g = growth(rows)
+    top = max(rows, key=lambda r: r["states"])
+    if not g:
+        return ""
+    return (
+        f"Build time against states (n >= 40): the build grows like n^{g['midr_seconds']:.1f}, "
+        f"the earlier one like n^{g['earlier_seconds']:.1f}; at n = {top['states']} "
+        f"(M = {top['order']}, S = {top['segments']}) {1e3 * top['midr_seconds']:.0f} ms "
+        f"against {1e3 * top['earlier_seconds']:.0f} ms. The earlier build assembled G0, D0, F0 "
+        "from O(S^2 M^3) Fraction additions and formed the refinement's residuals G0 X with "
+        "long-double products, which numpy computes outside BLAS: n^2 (S + n) multiply-adds "
+        "in a Python-level loop of C, the cube of the states. Now the matrices are integers "
+        "(times the common denominator of one segment's rationals, exact in float64) "
+        "assembled from O(M^2) constants, and the residuals are exact float64 BLAS products "
+        "of an error-free splitting: still n^3 work (one LU and six products), but at BLAS "
+        "speed, so below n = 200 the time is mostly fixed costs and grows more slowly than "
+        "the cube; K0 and B0 are the correctly rounded solutions (tests/test_midr_build.py)."
+    )
 
 
 def _fmt_zeros(zeros) -> str:
@@ -172,13 +235,13 @@ def plots(rows: list[dict], out: Path) -> list[Path]:
     files.append(_save(fig, out / "frequency_error.png"))
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for s in seg_counts:
-        rs = [r for r in rows if r["segments"] == s]
-        ax.semilogy(
-            [r["order"] for r in rs], [r["build_seconds"] for r in rs], "o-", label=f"{s} segments"
-        )
-    ax.set_xlabel("Bernstein order M")
-    ax.set_ylabel("build and analysis time (s)")
+    pts = sorted(rows, key=lambda r: r["states"])
+    n = [r["states"] for r in pts]
+    ax.loglog(n, [r["midr_seconds"] for r in pts], "o", label="build (exact integers, BLAS)")
+    ax.loglog(n, [r["earlier_seconds"] for r in pts], "x", label="earlier (long double)")
+    ax.loglog(n, [r["build_seconds"] for r in pts], ".", label="build + analysis")
+    ax.set_xlabel("states n = S M + 1")
+    ax.set_ylabel("time (s)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     files.append(_save(fig, out / "build_time.png"))
@@ -199,6 +262,9 @@ def main(argv: list[str] | None = None) -> int:
         orders = list(range(int(lo), int(hi or lo) + 1))
         seg_counts = [int(s) for s in args.segments.split(",")]
     args.out.mkdir(parents=True, exist_ok=True)
+    from workbench import threads
+
+    threads.apply()  # the workbench's BLAS policy, as the commands apply it
     rod = Rod.paper()
     rows = []
     header = (
@@ -230,12 +296,14 @@ def main(argv: list[str] | None = None) -> int:
             "max_rel_error_band",
             "max_rel_error_nyquist",
             "build_seconds",
+            "midr_seconds",
+            "earlier_seconds",
         ]
         w = csv.writer(fh)
         w.writerow(keys)
         for r in rows:
             w.writerow([r[k] for k in keys])
-    text = conclusion(rows, seg_counts[0])
+    text = conclusion(rows, seg_counts[0]) + "\n" + growth_text(rows)
     (args.out / "results.json").write_text(
         json.dumps(
             {

@@ -241,7 +241,10 @@ def _refined_solve(G: np.ndarray, R: np.ndarray, steps: int = 2) -> np.ndarray:
     lu = scipy.linalg.lu_factor(G)
     X = scipy.linalg.lu_solve(lu, R)
     for _ in range(steps):
-        X = X + scipy.linalg.lu_solve(lu, _residual(G, R, X))
+        dX = scipy.linalg.lu_solve(lu, _residual(G, R, X))
+        X = X + dX
+        if np.all(np.abs(dX) <= 2.0**-60 * np.abs(X)):  # nothing left to correct
+            break
     return X
 
 
@@ -277,8 +280,9 @@ class MidrModel:
     def __post_init__(self) -> None:
         M, S = self.order, self.segments
         G0, D0, F0 = _structural_integers(M, S)  # times L, exact
-        object.__setattr__(self, "K0", _refined_solve(G0, D0))
-        object.__setattr__(self, "B0", _refined_solve(G0, F0))
+        X = _refined_solve(G0, np.hstack([D0, F0]))  # one factorisation for both
+        object.__setattr__(self, "K0", np.ascontiguousarray(X[:, : D0.shape[1]]))
+        object.__setattr__(self, "B0", np.ascontiguousarray(X[:, D0.shape[1] :]))
 
     @cached_property
     def _symbolic(self) -> dict[str, Any]:
