@@ -18,9 +18,13 @@ def test_policy_is_applied_to_every_loaded_blas_library():
 
 
 def test_limited_restores_what_was_there():
+    before = threads.blas_threads()
     with threads.limited(2):
-        assert set(threads.blas_threads().values()) == {2}
-    assert set(threads.blas_threads().values()) == {defaults.BLAS_THREADS}
+        inside = threads.blas_threads()
+    # numpy's and scipy's OpenBLAS take 2 (a library built single-threaded stays at 1)
+    ours = [name for name in inside if name.startswith("libscipy_openblas")]
+    assert ours and all(inside[name] == 2 for name in ours)
+    assert threads.blas_threads() == before
 
 
 def _command_threads(env: dict[str, str]) -> dict[str, int]:

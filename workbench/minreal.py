@@ -145,7 +145,9 @@ def minimal_realization(
     drop = [k for k, (mc, mo) in enumerate(measures) if min(mc, mo) < tol and lam[k].real < 0]
     keep = [k for k in range(len(lam)) if k not in drop]
 
-    zeros = transmission_zeros(A, B[:, [iu]], C[[iy], :], np.zeros((1, 1))) if drop else []
+    zeros: np.ndarray = (
+        transmission_zeros(A, B[:, [iu]], C[[iy], :], np.zeros((1, 1))) if drop else np.array([])
+    )
     cancelled = []
     for k in drop:
         z = zeros[np.argmin(np.abs(zeros - lam[k]))] if len(zeros) else np.nan

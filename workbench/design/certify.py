@@ -143,7 +143,7 @@ def _coarse_violations(
     """
     bounded = bool(getattr(st, "bounded", False))
     g = float(getattr(st, "g", np.inf))
-    taps = result.l
+    taps = np.asarray(result.l, float)
     lc = _response(unit[coarse], taps)
     checks = [np.abs(Q[coarse] - qp[coarse] * lc) - result.hinf]
     if bounded:
@@ -358,7 +358,7 @@ def certify_dense(
             new = _coarse_violations(result, coarse, stride, unit, Q, qp, st, tol, spread)
             new -= work
         if not new:  # the coarse grid sees nothing: measure the whole dense grid
-            L = _response_uniform(unit, result.l)
+            L = _response_uniform(unit, np.asarray(result.l, float))
             excess = np.abs(Q - qp * L) - result.hinf
             new = _local_maxima(excess - tol, spread)
             excess_max = float(excess.max())
@@ -372,7 +372,7 @@ def certify_dense(
                 break
         work |= new
     if result is not None and result.success and L is None:  # rounds ran out on a coarse one
-        L = _response_uniform(unit, result.l)
+        L = _response_uniform(unit, np.asarray(result.l, float))
         excess_max = float((np.abs(Q - qp * L) - result.hinf).max())
         if st.bounded:
             excess_max = max(excess_max, float((np.abs(L) - st.g).max()))
@@ -392,6 +392,7 @@ def certify_dense(
             converged=False,
         )
     taps = np.asarray(result.l, float)
+    assert L is not None  # measured on the dense grid after a successful solve
     abs_l = np.abs(L)
     if st.bounded and abs_l.max() > st.g:
         scale = st.g / abs_l.max()
