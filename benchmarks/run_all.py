@@ -80,10 +80,9 @@ def _rows_of_process(path: Path, quick: bool) -> list[Row]:
         if proc.returncode != 0 and all(r.ok for r in rows):
             rows.append(Row("exit code", "0", str(proc.returncode), "-", False))
         return rows
-    tail = (proc.stdout.strip().splitlines() or [""])[-1][:80]
     return [
         Row(
-            f"{path.stem} as a process (its own verdict): {tail}",
+            f"{path.stem} as a process (its own targets; no rows)",
             "exit code 0",
             f"exit code {proc.returncode} ({wall:.1f} s)",
             "-",

@@ -186,7 +186,8 @@ def _clarabel(problem: DesignProblem) -> DesignResult:
 
     st, d = problem.settings, problem.data
     g, omega_r = problem.values()
-    b_r, a_r = problem.convergence_data(omega_r)
+    if st.convergence_term:
+        b_r, a_r = problem.convergence_data(omega_r)
     K, n = problem.omega.size, d.n
     cols = n + 1 + int(st.convergence_term)
     blocks_a, blocks_b = [np.zeros((1, cols))], [np.array([st.gamma_max])]
@@ -343,12 +344,14 @@ def certify_dense(
     excess_max = None
     converged = False
     L = None
+    pwy_cache: dict[float, complex] = problem.__dict__.setdefault("_pwy_cache", {})
     while rounds < max_rounds:
         rounds += 1
         idx = np.array(sorted(work))
         sub = problem.on_frequencies(omega[idx], P[idx])
         sub.qfilter = problem.qfilter  # the same filter: its sections are designed once
         sub.__dict__["Q"] = Q[idx]  # and its response on the working set is known
+        sub.__dict__["_pwy_cache"] = pwy_cache  # P_wy at omega_r, computed once
         result = _clarabel(sub) if direct else build(sub, backend, solver).solve()
         if not result.success:
             break
