@@ -1,0 +1,84 @@
+"""benchmarks/run_all.py: the convention by which it finds benchmarks and judges them.
+
+Fake benchmarks in a temporary folder, one of each kind (rows(), BENCH-ROW lines,
+exit code only, one that raises): the table has their rows with the right
+verdicts and the exit code is 1 exactly when a row misses. No timing here.
+"""
+
+import importlib.util
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
+
+ROWS_OK = """
+from benchlib import Row
+def rows(quick=False):
+    return [Row("fast thing", "<= 2x", "1.00x", "base: 1 s", True)]
+"""
+LINES = """
+import os
+from benchlib import Row
+print("noise")
+if os.environ.get("BENCH_ROWS"):
+    print(Row("line row", "<= 1x", "3.00x", "base", False).line())
+raise SystemExit(1)
+"""
+EXIT_ONLY = "raise SystemExit(0)\n"
+RAISES = """
+def rows(quick=False):
+    raise RuntimeError("broken benchmark")
+"""
+
+
+@pytest.fixture
+def runner(tmp_path, monkeypatch):
+    folder = tmp_path / "benchmarks"
+    folder.mkdir()
+    shutil.copy(BENCH / "benchlib.py", folder / "benchlib.py")
+    shutil.copy(BENCH / "run_all.py", folder / "run_all.py")
+    monkeypatch.syspath_prepend(str(folder))
+    spec = importlib.util.spec_from_file_location("run_all_under_test", folder / "run_all.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    monkeypatch.setattr(module, "machine", lambda: "test machine")
+    yield module, folder
+    sys.modules.pop("benchlib", None)
+
+
+def test_every_kind_of_benchmark_becomes_rows_with_verdicts(runner, capsys):
+    module, folder = runner
+    (folder / "bench_a.py").write_text(ROWS_OK)
+    (folder / "bench_b.py").write_text(LINES)
+    (folder / "bench_c.py").write_text(EXIT_ONLY)
+    rows = {p.stem: module.run(p, quick=True) for p in module.discover()}
+    assert [(r.figure, r.ok) for r in rows["bench_a"]] == [("fast thing", True)]
+    # its row, and the non-zero exit code is not lost although the row says missed anyway
+    assert [(r.figure, r.ok) for r in rows["bench_b"]] == [("line row", False)]
+    assert len(rows["bench_c"]) == 1 and rows["bench_c"][0].ok
+    assert all(r.bench == stem for stem, rs in rows.items() for r in rs)
+
+
+def test_exit_code_is_one_exactly_when_a_row_misses(runner, capsys):
+    module, folder = runner
+    (folder / "bench_a.py").write_text(ROWS_OK)
+    (folder / "bench_c.py").write_text(EXIT_ONLY)
+    assert module.main(["--quick"]) == 0
+    out = capsys.readouterr().out
+    assert "fast thing" in out and "2 rows, 2 met, 0 missed" in out
+    (folder / "bench_d.py").write_text(RAISES)
+    assert module.main(["--quick"]) == 1
+    out = capsys.readouterr().out
+    assert "RuntimeError: broken benchmark" in out and "MISSED" in out
+    assert module.main(["--only", "a"]) == 0
+    assert module.main(["--only", "nothing"]) == 2
+
+
+@pytest.mark.parametrize("name", ["cli", "design", "model_build", "reproduce", "threads", "trials"])
+def test_the_benchmarks_of_issue_10_give_rows(name):
+    source = (BENCH / f"bench_{name}.py").read_text()
+    assert "def rows(quick: bool = False)" in source
+    assert "main_for(rows)" in source
