@@ -28,15 +28,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from fractions import Fraction
-from functools import cached_property
+from functools import cache, cached_property
+from math import lcm
+from typing import TYPE_CHECKING, Any
 
-import casadi as ca
-import control as ct
 import numpy as np
+import scipy.linalg
 
 from . import bernstein, defaults
 from .errors import check_int
+from .lti import Realization
 from .rod import PARAMETERS, Rod
+
+if TYPE_CHECKING:  # pragma: no cover
+    import casadi as ca
+    import control as ct
 
 __all__ = ["MIDR", "MidrModel"]
 
@@ -111,12 +117,12 @@ def _to_longdouble(rows: list) -> np.ndarray:
     )
 
 
-def _refined_solve(G: list, R: list, steps: int = 2) -> np.ndarray:
-    """``G^-1 R`` in float64, with residuals of the exact G, R in extended precision.
+def _refined_solve_longdouble(G: list, R: list, steps: int = 2) -> np.ndarray:
+    """``G^-1 R`` with residuals in long double: the earlier way, kept as a reference.
 
-    G0 is ill conditioned for high M and many segments (about 2e9 at M = 12,
-    S = 16), so a plain float64 solve loses digits; iterative refinement with
-    the residual formed in long double restores them.
+    The residual products ``G @ X`` in long double do not use BLAS, so their
+    cost grows with the cube of the state count (and the Fraction entries are
+    converted one by one); :func:`_refined_solve` replaces it.
     """
     Gl, Rl = _to_longdouble(G), _to_longdouble(R)
     G64 = Gl.astype(float)
@@ -124,6 +130,121 @@ def _refined_solve(G: list, R: list, steps: int = 2) -> np.ndarray:
     for _ in range(steps):
         resid = Rl - Gl @ X.astype(np.longdouble)
         X = X + np.linalg.solve(G64, resid.astype(float))
+    return X
+
+
+@cache
+def _local_constants(M: int) -> tuple[int, dict[str, np.ndarray]]:
+    """The rationals of one segment's rows, times their common denominator L.
+
+    Every entry of G0, D0 and F0 is a sum of these, so ``L G0``, ``L D0`` and
+    ``L F0`` are integer matrices (at M = 12: L = 811246800, entries below
+    2^34 on 16 segments), exact in float64.
+    """
+    antider = [
+        [bernstein.antiderivative_projection(M, k, m) for k in range(M + 1)] for m in range(M)
+    ]
+    deriv = [[bernstein.derivative_weights(M, k, m) for k in range(M + 1)] for m in range(M)]
+    full = Fraction(1, M * (M + 1))
+    f_own = [Fraction(m + 1, M * (M + 1)) for m in range(M)]
+    values = [full, Fraction(1, M), Fraction(1, M + 1), *f_own]
+    values += [v for row in antider + deriv for v in row]
+    L = 1
+    for v in values:
+        L = lcm(L, v.denominator)
+
+    def scaled(rows: list) -> np.ndarray:
+        out = np.array([[int(v * L) for v in r] for r in rows], dtype=np.int64)
+        return out.astype(float)
+
+    return L, {
+        "antider": scaled(antider),  # (M, M + 1): G, own segment
+        "deriv": scaled(deriv),  # (M, M + 1): D, own segment
+        "full": scaled([[full]])[0, 0],  # G, segments to the left
+        "f_left": scaled([[Fraction(1, M)]])[0, 0],  # F, segments to the left
+        "f_own": scaled([f_own])[0],  # (M,): F, own segment
+        "integral": scaled([[Fraction(1, M + 1)]])[0, 0],  # G, balance row
+    }
+
+
+def _structural_integers(M: int, S: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``L G0, L D0, L F0`` of :func:`_structural_matrices` as exact integers in float64."""
+    L, c = _local_constants(M)
+    n = S * M + 1
+    G = np.zeros((n, n))
+    D = np.zeros((n, n))
+    F = np.zeros((n, S))
+    for i in range(S):
+        rows = slice(i * M, (i + 1) * M)
+        for j in range(i):  # segments left of i: their whole integral, constant in z
+            G[rows, j * M : j * M + M + 1] += c["full"]
+            F[rows, j] += c["f_left"]
+        G[rows, i * M : i * M + M + 1] += c["antider"]
+        D[rows, i * M : i * M + M + 1] += c["deriv"]
+        F[rows, i] += c["f_own"]
+    for j in range(S):
+        G[n - 1, j * M : j * M + M + 1] += c["integral"]
+    F[n - 1, :] = L
+    return G, D, F
+
+
+def _split(X: np.ndarray, bits: int) -> tuple[np.ndarray, np.ndarray]:
+    """``X = hi + lo`` column by column, ``hi`` on a grid of ``2^(e_j - bits)`` (exact)."""
+    top = np.max(np.abs(X), axis=0)
+    exp = np.frexp(np.where(top > 0, top, 1.0))[1]
+    unit = np.ldexp(1.0, exp - bits)
+    hi = np.round(X / unit) * unit
+    return hi, X - hi
+
+
+def _two_sum(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
+
+
+def _residual(G: np.ndarray, R: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """``R - G X`` for integer ``G``, ``R`` (below 2^34), accurate to about 2^-100 ``|G||X|``.
+
+    An error-free splitting (after Ozaki, Ogita, Oishi and Rump): G is cut into
+    two 17-bit integer halves and X, column by column, into two slices of 28
+    bits on a common grid and a rest, so that each product of a half and a
+    slice is an exact float64 matrix product (below 2^53 on the grid, for up to
+    2^8 states) and runs in BLAS; the exact products are summed with
+    error-free transformations (TwoSum) and the sum is rounded once.
+    """
+    n = G.shape[1]
+    if n > 256 or np.max(np.abs(G), initial=0.0) >= 2.0**34:  # pragma: no cover - bounds of MAX
+        raise ValueError("_residual: the exact splitting needs n <= 256 and |G| < 2^34")
+    g_hi = np.floor(G / 2.0**17)
+    g_lo = G - g_hi * 2.0**17
+    g_hi *= 2.0**17
+    x1, rest = _split(X, 27)
+    x2, x3 = _split(rest, 27)
+    terms = [R, -(g_hi @ x1), -(g_lo @ x1), -(g_hi @ x2), -(g_lo @ x2), -(G @ x3)]
+    total = np.zeros_like(R)
+    err = np.zeros_like(R)
+    for t in terms:
+        total, e = _two_sum(total, t)
+        err += e
+    return total + err
+
+
+def _refined_solve(G: np.ndarray, R: np.ndarray, steps: int = 2) -> np.ndarray:
+    """``G^-1 R`` in float64 for integer ``G``, ``R``, refined with exact residuals.
+
+    G0 is ill conditioned for high M and many segments (about 2e9 at M = 12,
+    S = 16), so a plain float64 solve loses digits; iterative refinement with
+    residuals formed exactly (:func:`_residual`, float64 BLAS products) restores
+    them. One LU factorisation serves the first solve and every refinement.
+    """
+    lu = scipy.linalg.lu_factor(G)
+    X = scipy.linalg.lu_solve(lu, R)
+    for _ in range(steps):
+        dX = scipy.linalg.lu_solve(lu, _residual(G, R, X))
+        X = X + dX
+        if np.all(np.abs(dX) <= 2.0**-60 * np.abs(X)):  # nothing left to correct
+            break
     return X
 
 
@@ -153,18 +274,22 @@ class MidrModel:
 
     order: int
     segments: int
-    theta: ca.SX = field(init=False, repr=False)
-    qdot: ca.SX = field(init=False, repr=False)
-    theta_a: ca.SX = field(init=False, repr=False)
-    p: ca.SX = field(init=False, repr=False)
-    rhs: ca.Function = field(init=False, repr=False)
-    output: ca.Function = field(init=False, repr=False)
+    K0: np.ndarray = field(init=False, repr=False)
+    B0: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         M, S = self.order, self.segments
-        G0, D0, F0 = _structural_matrices(M, S)
-        K0 = _refined_solve(G0, D0)
-        B0 = _refined_solve(G0, F0)
+        G0, D0, F0 = _structural_integers(M, S)  # times L, exact
+        X = _refined_solve(G0, np.hstack([D0, F0]))  # one factorisation for both
+        object.__setattr__(self, "K0", np.ascontiguousarray(X[:, : D0.shape[1]]))
+        object.__setattr__(self, "B0", np.ascontiguousarray(X[:, D0.shape[1] :]))
+
+    @cached_property
+    def _symbolic(self) -> dict[str, Any]:
+        """The CasADi symbols and functions, built on first use (CasADi imported then)."""
+        import casadi as ca
+
+        S = self.segments
         theta = ca.SX.sym("theta", self.n_states)
         qdot = ca.SX.sym("Qdot", S)
         theta_a = ca.SX.sym("theta_a")
@@ -176,28 +301,57 @@ class MidrModel:
         dz = length / S
         dtheta = (
             -(kappa2 / kappa1) * theta
-            + lam / (kappa1 * dz**2) * ca.mtimes(ca.DM(K0), theta)
-            + 1.0 / (kappa1 * width * height * dz) * ca.mtimes(ca.DM(B0), qdot)
+            + lam / (kappa1 * dz**2) * ca.mtimes(ca.DM(self.K0), theta)
+            + 1.0 / (kappa1 * width * height * dz) * ca.mtimes(ca.DM(self.B0), qdot)
             + (kappa2 / kappa1) * theta_a
         )
         y = ca.mtimes(ca.DM(self._output_matrix()), theta)
-        set_ = object.__setattr__
-        set_(self, "theta", theta)
-        set_(self, "qdot", qdot)
-        set_(self, "theta_a", theta_a)
-        set_(self, "p", p)
-        set_(
-            self,
-            "rhs",
-            ca.Function(
-                "midr_rhs",
-                [theta, qdot, theta_a, p],
-                [dtheta],
-                ["theta", "Qdot", "theta_a", "p"],
-                ["dtheta"],
-            ),
+        rhs = ca.Function(
+            "midr_rhs",
+            [theta, qdot, theta_a, p],
+            [dtheta],
+            ["theta", "Qdot", "theta_a", "p"],
+            ["dtheta"],
         )
-        set_(self, "output", ca.Function("midr_output", [theta], [y], ["theta"], ["theta_mid"]))
+        output = ca.Function("midr_output", [theta], [y], ["theta"], ["theta_mid"])
+        return {
+            "theta": theta,
+            "qdot": qdot,
+            "theta_a": theta_a,
+            "p": p,
+            "rhs": rhs,
+            "output": output,
+        }
+
+    @property
+    def theta(self) -> ca.SX:
+        """The states (CasADi symbols)."""
+        return self._symbolic["theta"]
+
+    @property
+    def qdot(self) -> ca.SX:
+        """The heat flows Qdot_1 .. Qdot_S (CasADi symbols), W."""
+        return self._symbolic["qdot"]
+
+    @property
+    def theta_a(self) -> ca.SX:
+        """The ambient temperature (CasADi symbol), K."""
+        return self._symbolic["theta_a"]
+
+    @property
+    def p(self) -> ca.SX:
+        """The physical parameters (CasADi symbols), SI units."""
+        return self._symbolic["p"]
+
+    @property
+    def rhs(self) -> ca.Function:
+        """``midr_rhs(theta, Qdot, theta_a, p) -> dtheta`` (K/s)."""
+        return self._symbolic["rhs"]
+
+    @property
+    def output(self) -> ca.Function:
+        """``midr_output(theta) -> theta_mid`` (K)."""
+        return self._symbolic["output"]
 
     @property
     def n_states(self) -> int:
@@ -246,35 +400,44 @@ class MidrModel:
         return np.sum(basis * coeffs, axis=1)
 
     def matrices(self, rod: Rod) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Numeric A (1/s), B = [B_Qdot (K/(W s)), E_theta_a (1/s)], C for ``rod``."""
-        self._check_rod(rod)
-        # The model is linear: evaluating rhs on unit vectors gives its Jacobians
-        # exactly, much faster than a symbolic jacobian of the dense expression.
-        n, nu = self.n_states, self.segments + 1
-        cols = n + nu
-        eye = np.eye(cols)
-        batch = self.rhs.map(cols)
-        p = np.repeat(rod.parameter_vector()[:, None], cols, axis=1)
-        AB = np.array(batch(eye[:n], eye[n : n + self.segments], eye[n + self.segments :], p))
-        return AB[:, :n], AB[:, n:], self._output_matrix()
+        """Numeric A (1/s), B = [B_Qdot (K/(W s)), E_theta_a (1/s)], C for ``rod``.
 
-    def state_space(self, rod: Rod) -> ct.StateSpace:
-        """The continuous-time model (13) with all inputs and outputs, named.
+        The same expressions as :attr:`rhs` (the model is linear), evaluated in
+        numpy: no CasADi graph is needed for numbers (tested against the
+        Jacobian of :attr:`rhs`).
+        """
+        self._check_rod(rod)
+        params = dict(zip(PARAMETERS, (float(v) for v in rod.parameter_vector()), strict=True))
+        kappa1 = params["density"] * params["specific_heat"]
+        kappa2 = params["convection"] / params["height"]
+        dz = params["length"] / self.segments
+        n = self.n_states
+        A = -(kappa2 / kappa1) * np.eye(n) + params["conductivity"] / (kappa1 * dz**2) * self.K0
+        b_q = 1.0 / (kappa1 * params["width"] * params["height"] * dz) * self.B0
+        B = np.hstack([b_q, np.full((n, 1), kappa2 / kappa1)])
+        return A, B, self._output_matrix()
+
+    def realization(self, rod: Rod) -> Realization:
+        """The continuous-time model (13) with all inputs and outputs, named, in numpy.
 
         Inputs ``Qdot_1 .. Qdot_S`` (W) and ``theta_a`` (K); outputs
         ``theta_mid_1 .. theta_mid_S`` (K); states as :attr:`state_names`.
         """
         A, B, C = self.matrices(rod)
-        return ct.ss(
+        return Realization(
             A,
             B,
             C,
             np.zeros((C.shape[0], B.shape[1])),
-            inputs=self.input_names,
-            outputs=self.output_names,
-            states=self.state_names,
-            name=f"midr{self.order}x{self.segments}",
+            tuple(self.input_names),
+            tuple(self.output_names),
+            tuple(self.state_names),
+            f"midr{self.order}x{self.segments}",
         )
+
+    def state_space(self, rod: Rod) -> ct.StateSpace:
+        """:meth:`realization` as a ``control.StateSpace`` (imports python-control)."""
+        return self.realization(rod).to_control()
 
     def _check_rod(self, rod: Rod) -> None:
         if rod.segments != self.segments:
