@@ -1,0 +1,113 @@
+"""``workbench sweep``: a parameter sweep or Monte Carlo study from a spec, locally or on Dask."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ._common import add_json_flag, print_json
+
+__all__ = ["register", "run", "JSON_KEYS"]
+
+#: Keys of ``--json`` (scripts rely on them).
+JSON_KEYS = (
+    "study",
+    "out",
+    "executor",
+    "tasks",
+    "skipped",
+    "computed",
+    "failed",
+    "interrupted",
+    "seconds",
+    "dataset",
+    "table",
+    "figures",
+    "summary",
+)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="run a study spec (grids, Monte Carlo) on a local pool or a Dask cluster",
+        description="Run every task of a study spec (TOML: what to vary, what to compute) and "
+        "write one labelled dataset (results.nc), a table (table.csv), figures and a summary "
+        "into --out. Results are stored as tasks finish; --resume skips completed tasks.",
+    )
+    p.add_argument("spec", metavar="SPEC.toml", help="the study spec")
+    p.add_argument("--out", default=None, help="study folder (default: studies/out/<name>)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="local worker processes (default: 1 = this process; one BLAS thread each)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="address of an existing Dask scheduler, e.g. tcp://HOST:8786 (instead of --workers)",
+    )
+    p.add_argument("--resume", action="store_true", help="go on with the study in --out")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..errors import OptionError
+    from ..sweep import load_spec, run_study
+
+    if args.scheduler is not None and args.workers is not None:
+        raise OptionError(
+            "workers", "not given with --scheduler (the cluster has its own)", args.workers
+        )
+    workers = 1 if args.workers is None else args.workers
+    if args.scheduler is None and not 1 <= workers <= 512:
+        raise OptionError("workers", "an integer in [1, 512]", workers)
+    study = load_spec(args.spec)  # every problem of the spec is refused here, before any work
+    out = Path(args.out) if args.out else Path("studies/out") / study.name
+    outcome, written = run_study(
+        study,
+        out,
+        workers=workers,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        progress=sys.stderr,
+    )
+    doc = {
+        "study": study.name,
+        "out": str(out),
+        "executor": outcome.executor,
+        "tasks": outcome.total,
+        "skipped": outcome.skipped,
+        "computed": outcome.computed,
+        "failed": outcome.failed,
+        "interrupted": outcome.interrupted,
+        "seconds": outcome.seconds,
+        **{k: written[k] for k in ("dataset", "table", "figures", "summary")},
+    }
+    if args.json:
+        print_json({k: doc[k] for k in JSON_KEYS})
+        return 0
+    print(
+        f"{study.name}: {outcome.computed} tasks computed, {outcome.skipped} from before, "
+        f"{outcome.failed} failed, in {outcome.seconds:.1f} s ({outcome.executor})"
+    )
+    for entry in written["summary"]["entries"]:
+        for label, s in entry["groups"].items():
+            line = f"  {entry['value']} [{label}]: n = {s['count']}"
+            if s["count"]:
+                line += (
+                    f", median {s['median']:.4g}, 5-95 % {s['p5']:.4g} .. {s['p95']:.4g}, "
+                    f"range {s['min']:.4g} .. {s['max']:.4g}"
+                )
+            if "fraction_below" in s and s["fraction_below"] is not None:
+                line += f", fraction below {s['below']:g}: {s['fraction_below']:.4f}"
+            print(line)
+    print(
+        f"results in {out}: {Path(written['dataset']).name}, {Path(written['table']).name}"
+        + (f", {len(written['figures'])} figures in figures/" if written["figures"] else "")
+    )
+    return 0

@@ -1,0 +1,250 @@
+"""Figures and summaries of a study, drawn from its dataset as the spec asks.
+
+Kinds of ``[[figure]]`` (keys in brackets are optional):
+
+``heatmap``  x, y, value, [log, select]
+    The value over two dimensions (the g/omega_r map).
+``histogram``  value, [by, threshold, bins, select]
+    The distribution of a scalar over every other dimension, one histogram per
+    value of ``by`` (the convergence margin over the Monte Carlo samples).
+``envelope``  value, [by, threshold, select]
+    A per-trial output (``rms``): median over every other dimension, the
+    10-90 % band and the extremes, per value of ``by``.
+``line``  x, value, [by, xscale, yscale, select]
+    A scalar against one dimension, one line per value of ``by``.
+``scatter``  x, values, [by, yscale, hline, select]
+    Array outputs (``poles_real``, ``zeros_real``, ``rhp_zeros_real``) against a dimension.
+``spectrum``  value, [by, threshold, select]
+    An output over the model frequencies (``rel_error``), one curve per value of ``by``.
+
+``select = { dim = value }`` picks one coordinate of a dimension; every
+dimension a figure does not use and does not select is taken at its first
+value (said in the title), except those a kind reduces over (histogram,
+envelope).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .spec import Study
+
+__all__ = ["draw", "summarise"]
+
+
+def _select(study: Study, ds: Any, fig: dict[str, Any], keep: set[str]) -> tuple[Any, str]:
+    sel = dict(fig.get("select", {}))
+    notes = [f"{k} = {v}" for k, v in sel.items()]
+    for d in study.dims:
+        if d in keep or d in sel:
+            continue
+        if ds.sizes[d] > 1:
+            sel[d] = ds[d].values[0]
+            notes.append(f"{d} = {sel[d]}")
+    view = ds.sel(sel) if sel else ds
+    return view, ", ".join(notes)
+
+
+def _groups(view: Any, by: str | None) -> list[tuple[str, Any]]:
+    if by is None:
+        return [("", view)]
+    return [(f"{by} = {v}", view.sel({by: v})) for v in view[by].values]
+
+
+def _label(ds: Any, name: str) -> str:
+    unit = ds[name].attrs.get("units", "1")
+    return name + ("" if unit == "1" else f" ({unit})")
+
+
+def _figure(study: Study, ds: Any, fig: dict[str, Any], plt: Any) -> Any:
+    kind = fig["kind"]
+    by = fig.get("by")
+    f, ax = plt.subplots(figsize=(6.4, 4.4))
+    title = fig.get("title", "")
+    if kind == "heatmap":
+        x, y, value = fig["x"], fig["y"], fig["value"]
+        view, note = _select(study, ds, fig, {x, y})
+        data = view[value].transpose(y, x).values.astype(float)
+        if fig.get("log"):
+            data = np.log10(data)
+        xs, ys = view[x].values, view[y].values
+        mesh = ax.pcolormesh(
+            np.arange(xs.size + 1), np.arange(ys.size + 1), data, cmap="viridis", shading="flat"
+        )
+        ax.set_xticks(np.arange(xs.size) + 0.5, [f"{v:.3g}" for v in xs], rotation=45, fontsize=7)
+        ax.set_yticks(np.arange(ys.size) + 0.5, [f"{v:.3g}" for v in ys], fontsize=7)
+        for (j, i), v in np.ndenumerate(data):
+            if np.isfinite(v) and data.size <= 150:
+                ax.text(
+                    i + 0.5, j + 0.5, f"{v:.3g}", ha="center", va="center", fontsize=6, color="w"
+                )
+        f.colorbar(mesh, ax=ax, label=("log10 " if fig.get("log") else "") + _label(ds, value))
+        ax.set_xlabel(_label(ds, x))
+        ax.set_ylabel(_label(ds, y))
+    elif kind == "histogram":
+        value = fig["value"]
+        view, note = _select(study, ds, fig, set(study.dims))
+        finite = view[value].values[np.isfinite(view[value].values.astype(float))]
+        bins = np.histogram_bin_edges(finite, bins=int(fig.get("bins", 40))) if finite.size else 10
+        for label, part in _groups(view, by):
+            v = part[value].values.astype(float).ravel()
+            v = v[np.isfinite(v)]
+            ax.hist(v, bins=bins, alpha=0.55, label=f"{label} (n = {v.size})".strip())
+        if "threshold" in fig:
+            ax.axvline(
+                float(fig["threshold"]), color="k", ls="--", lw=1, label=f"{fig['threshold']:g}"
+            )
+        ax.set_xlabel(_label(ds, value))
+        ax.set_ylabel("tasks")
+        ax.legend(fontsize=8)
+    elif kind == "envelope":
+        value = fig["value"]
+        view, note = _select(study, ds, fig, set(study.dims))
+        trial = view[value].dims[-1]
+        k = view[trial].values
+        for n, (label, part) in enumerate(_groups(view, by)):
+            arr = part[value].values.reshape(-1, k.size)
+            arr = arr[np.isfinite(arr).all(axis=1)]
+            if not arr.size:
+                continue
+            c = f"C{n}"
+            ax.semilogy(
+                k,
+                np.median(arr, axis=0),
+                "o-",
+                color=c,
+                label=f"{label} median (n = {arr.shape[0]})".strip(),
+            )
+            ax.fill_between(k, *np.percentile(arr, [10, 90], axis=0), color=c, alpha=0.25)
+            ax.plot(k, arr.min(axis=0), ":", color=c, lw=0.8)
+            ax.plot(k, arr.max(axis=0), ":", color=c, lw=0.8)
+        if "threshold" in fig:
+            ax.axhline(float(fig["threshold"]), color="k", ls="--", lw=1)
+        ax.set_xlabel(trial)
+        ax.set_ylabel(_label(ds, value) + "; band 10-90 %, dotted: extremes")
+        ax.legend(fontsize=8)
+    elif kind == "line":
+        x, value = fig["x"], fig["value"]
+        view, note = _select(study, ds, fig, {x} | ({by} if by else set()))
+        for label, part in _groups(view, by):
+            ax.plot(part[x].values, part[value].values, "o-", label=label or None)
+        ax.set_xscale(fig.get("xscale", "linear"))
+        ax.set_yscale(fig.get("yscale", "linear"))
+        ax.set_xlabel(_label(ds, x))
+        ax.set_ylabel(_label(ds, value))
+        if by:
+            ax.legend(fontsize=8)
+    elif kind == "scatter":
+        x = fig["x"]
+        view, note = _select(study, ds, fig, {x} | ({by} if by else set()))
+        markers = ["x", "o", "s", "^", "d"]
+        n = 0
+        for name in fig["values"]:
+            for label, part in _groups(view, by):
+                arr = part[name].transpose(x, ...).values
+                xs = np.repeat(part[x].values[:, None], arr.shape[-1], axis=1)
+                ok = np.isfinite(arr)
+                ax.scatter(
+                    xs[ok],
+                    arr[ok],
+                    marker=markers[n % len(markers)],
+                    facecolors="none" if n % 2 else None,
+                    color=f"C{n}",
+                    label=f"{name} {label}".strip(),
+                )
+                n += 1
+        if "hline" in fig:
+            ax.axhline(float(fig["hline"]), color="k", lw=0.8, ls="--", label=f"{fig['hline']:g}")
+        yscale = fig.get("yscale", "linear")
+        if yscale == "symlog":
+            ax.set_yscale("symlog", linthresh=1e-3)
+        else:
+            ax.set_yscale(yscale)
+        ax.set_xlabel(_label(ds, x))
+        ax.set_ylabel(", ".join(fig["values"]))
+        ax.legend(fontsize=7)
+    elif kind == "spectrum":
+        value = fig["value"]
+        view, note = _select(study, ds, fig, {by} if by else set())
+        freq = view[value].dims[-1]
+        w = view[freq].values
+        pos = w > 0
+        for label, part in _groups(view, by):
+            ax.loglog(w[pos], np.maximum(part[value].values[pos], 1e-16), label=label or None)
+        if "threshold" in fig:
+            ax.axvline(float(fig["threshold"]), color="k", lw=0.8, ls=":")
+        ax.set_xlabel(_label(ds, freq))
+        ax.set_ylabel(_label(ds, value))
+        if by:
+            ax.legend(ncol=3, fontsize=7)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.set_title(
+        (title or f"{study.name}: {fig.get('value', ', '.join(fig.get('values', [])))}")
+        + (f"\n({note})" if note else ""),
+        fontsize=9,
+    )
+    return f
+
+
+def draw(study: Study, ds: Any, folder: Path) -> list[Path]:
+    """Draw the spec's figures into ``folder`` (PNG); their paths."""
+    if not study.figures:
+        return []
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    files = []
+    for n, fig in enumerate(study.figures):
+        name = fig.get("file") or f"{n + 1:02d}_{fig['kind']}_{fig.get('value', 'values')}.png"
+        f = _figure(study, ds, fig, plt)
+        f.tight_layout()
+        path = folder / name
+        f.savefig(path, dpi=130)
+        plt.close(f)
+        files.append(path)
+    return files
+
+
+def _stats(v: np.ndarray, below: float | None) -> dict[str, Any]:
+    v = v.astype(float).ravel()
+    ok = v[np.isfinite(v)]
+    out: dict[str, Any] = {"count": int(ok.size), "missing": int(v.size - ok.size)}
+    if ok.size:
+        q = np.percentile(ok, [5, 50, 95])
+        out.update(
+            mean=float(ok.mean()),
+            std=float(ok.std()),
+            min=float(ok.min()),
+            p5=float(q[0]),
+            median=float(q[1]),
+            p95=float(q[2]),
+            max=float(ok.max()),
+        )
+    if below is not None:
+        out["below"] = below
+        out["fraction_below"] = float((ok < below).mean()) if ok.size else None
+        out["count_below"] = int((ok < below).sum())
+    return out
+
+
+def summarise(study: Study, ds: Any) -> dict[str, Any]:
+    """The spec's ``[[summary]]`` entries: count, mean, quantiles, fraction below a threshold."""
+    out: dict[str, Any] = {
+        "tasks": int(ds.attrs["tasks"]),
+        "done": int(ds.attrs["tasks_done"]),
+        "failed": int(ds.attrs["tasks_failed"]),
+        "entries": [],
+    }
+    for s in study.summaries:
+        value, by, below = s["value"], s.get("by"), s.get("below")
+        entry: dict[str, Any] = {"value": value, "by": by, "groups": {}}
+        for label, part in _groups(ds, by):
+            entry["groups"][label or "all"] = _stats(part[value].values, below)
+        out["entries"].append(entry)
+    return out
