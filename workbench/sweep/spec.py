@@ -249,10 +249,12 @@ def _draw(name: str, raw: object, where: str, rod: Rod) -> Draw:
     param = PARAMS[name]
     if param.kind != "float":
         raise _err(where, "a real-valued parameter for a random draw", name)
-    table = _check_keys(raw, ("dist", "low", "high", "mean", "std", "median", "sigma"), where)
-    dist = table.get("dist")
+    if not isinstance(raw, Mapping):
+        raise _err(where, "a table { dist = ..., ... }", raw)
+    dist = raw.get("dist")
     if dist not in _DISTS:
         raise _err(f"{where}.dist", "one of " + ", ".join(_DISTS), dist)
+    table = raw
     ka, kb = _DISTS[dist]
     for key in table:
         if key not in ("dist", ka, kb):

@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import defaults, exact
-from ..errors import OptionError, check_int, check_positive
+from ..errors import OptionError, RunFailure, check_int, check_positive
 from ..rod import Rod
 
 __all__ = ["ModalPlant", "exact_plant", "midr_plant", "loop_response", "convergence_margin"]
@@ -137,7 +137,10 @@ def exact_plant(
     rate = -np.log(_NEGLIGIBLE) / ts * k1  # kappa2 + lambda k_n^2 above this is negligible
     n_max = int(np.sqrt(max(rate - rod.kappa2, 0.0) / rod.conductivity) * length / np.pi) + 2
     if n_max > _MAX_MODES:
-        raise OptionError("sample_time", f"long enough that at most {_MAX_MODES} modes", ts)
+        raise RunFailure(
+            f"exact PDE: {n_max} modes matter at T_s = {ts:g} s for this rod "
+            f"(at most {_MAX_MODES}); lambda = {rod.conductivity:g} W/(m K)"
+        )
     n = np.arange(1, n_max + 1)
     kn = n * np.pi / length
     proj = f0 * (np.sin(kn * b) - np.sin(kn * a)) / kn * (2.0 / length) * np.cos(kn * z)
