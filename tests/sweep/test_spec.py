@@ -1,8 +1,5 @@
 """Study specs: parsing, units, ranges, draws, task keys, and one-line refusals before any work."""
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -50,15 +47,21 @@ truth_density = { dist = "lognormal", median = "7.8 g/cm^3", sigma = 0.05 }
 
 
 def test_draws_are_seeded_and_independent_of_key_order():
-    a = parse_spec(BASE + '[random]\nsamples = 50\nseed = 11\ntruth_convection = '
-                   '{ dist = "normal", mean = 150, std = 10 }\ntruth_density = '
-                   '{ dist = "uniform", low = 7000, high = 8000 }\n')
-    b = parse_spec(BASE + '[random]\nseed = 11\ntruth_density = '
-                   '{ dist = "uniform", low = 7000, high = 8000 }\nsamples = 50\n'
-                   'truth_convection = { dist = "normal", mean = 150, std = 10 }\n')
-    c = parse_spec(BASE + '[random]\nsamples = 50\nseed = 12\ntruth_convection = '
-                   '{ dist = "normal", mean = 150, std = 10 }\ntruth_density = '
-                   '{ dist = "uniform", low = 7000, high = 8000 }\n')
+    a = parse_spec(
+        BASE + "[random]\nsamples = 50\nseed = 11\ntruth_convection = "
+        '{ dist = "normal", mean = 150, std = 10 }\ntruth_density = '
+        '{ dist = "uniform", low = 7000, high = 8000 }\n'
+    )
+    b = parse_spec(
+        BASE + "[random]\nseed = 11\ntruth_density = "
+        '{ dist = "uniform", low = 7000, high = 8000 }\nsamples = 50\n'
+        'truth_convection = { dist = "normal", mean = 150, std = 10 }\n'
+    )
+    c = parse_spec(
+        BASE + "[random]\nsamples = 50\nseed = 12\ntruth_convection = "
+        '{ dist = "normal", mean = 150, std = 10 }\ntruth_density = '
+        '{ dist = "uniform", low = 7000, high = 8000 }\n'
+    )
     for name in ("truth_convection", "truth_density"):
         assert np.array_equal(a.drawn[name], b.drawn[name])
         assert not np.array_equal(a.drawn[name], c.drawn[name])
@@ -86,57 +89,83 @@ def test_task_key_depends_on_parameters_groups_and_version(monkeypatch):
         ('[study]\nname = "t"\ncolour = 1\n', "study.colour"),
         ('[study]\ncompute = ["design", "magic"]\n', "study.compute"),
         ("[fixed]\nalpha = 3\n", "fixed.alpha"),
-        ("[fixed]\nheight = \"12 furlongs\"\n", "fixed.height"),
+        ('[fixed]\nheight = "12 furlongs"\n', "fixed.height"),
         ("[fixed]\nheight = -1\n", "fixed.height"),
         ("[fixed]\ng = 0\n", "fixed.g"),
         ("[fixed]\nomega_r = 4\n", "fixed.omega_r"),
-        ("[fixed]\nmethod = \"best\"\n", "fixed.method"),
+        ('[fixed]\nmethod = "best"\n', "fixed.method"),
         ("[fixed]\ntaps = 2.5\n", "fixed.taps"),
         ("[fixed]\ncutoff_hz = 0.6\n", "cutoff_hz"),
         ("[fixed]\ninput_segment = 5\n", "input_segment"),
-        ("[fixed]\nplant = \"rig:x\"\n", "plant"),
-        ("[fixed]\nsolver = \"NOSUCH\"\n", "solver"),
+        ('[fixed]\nplant = "rig:x"\n', "plant"),
+        ('[fixed]\nsolver = "NOSUCH"\n', "solver"),
         ("[fixed]\ntruth_segments = 12\n", "truth_segments"),
         ("[fixed]\ntruth_order = 3\ntruth_segments = 8\n", "truth_segments"),
         ("[grid]\ng = { start = 20, stop = 5, num = 3 }\n", "grid.g"),
         ("[grid]\ng = { start = 1, stop = 5, num = 0 }\n", "grid.g.num"),
         ("[grid]\ng = { start = 1, stop = 5 }\ntaps = []\n", "grid.taps"),
         ("[grid]\ng = [1, 2, 2]\n", "grid.g"),
-        ("[grid]\ng = { start = 0, stop = 5, num = 3, scale = \"log\" }\n", "grid.g.start"),
+        ('[grid]\ng = { start = 0, stop = 5, num = 3, scale = "log" }\n', "grid.g.start"),
         ("[grid]\norder = { start = 1, stop = 40 }\n", "grid.order"),
         ("[grid]\norder = { start = 1, stop = 3, step = 0.5 }\n", "grid.order"),
         ("[grid]\ng = [5]\n[fixed]\ng = 3\n", "g"),
         ("[random]\nsamples = 10\nseed = 1\n", "random"),
-        ("[random]\nsamples = 10\ntruth_convection = { dist = \"uniform\", low = 1, high = 2 }\n",
-         "random.seed"),
+        (
+            '[random]\nsamples = 10\ntruth_convection = { dist = "uniform", low = 1, high = 2 }\n',
+            "random.seed",
+        ),
         ("[random]\nsamples = 0\nseed = 1\n", "random.samples"),
-        ("[random]\nsamples = 5\nseed = 1\ntruth_convection = "
-         "{ dist = \"uniform\", low = 200, high = 100 }\n", "random.truth_convection"),
-        ("[random]\nsamples = 5\nseed = 1\ntruth_convection = "
-         "{ dist = \"uniform\", low = -10, high = 100 }\n", "random.truth_convection.low"),
-        ("[random]\nsamples = 5\nseed = 1\ntruth_convection = "
-         "{ dist = \"normal\", mean = 150, std = 0 }\n", "random.truth_convection.std"),
-        ("[random]\nsamples = 5\nseed = 1\ntruth_convection = "
-         "{ dist = \"gamma\", a = 1 }\n", "random.truth_convection.dist"),
-        ("[random]\nsamples = 5\nseed = 1\ntruth_convection = "
-         "{ dist = \"normal\", mean = 150, sigma = 3 }\n", "random.truth_convection.sigma"),
-        ("[random]\nsamples = 2000\nseed = 1\ntruth_convection = "
-         "{ dist = \"normal\", mean = 1, std = 1 }\n", "random.truth_convection"),
-        ("[random]\nsamples = 5\nseed = 1\norder = { dist = \"uniform\", low = 1, high = 3 }\n",
-         "random.order"),
-        ("[[figure]]\nkind = \"pie\"\n", "figure[0].kind"),
-        ("[[figure]]\nkind = \"histogram\"\nvalue = \"rms\"\n", "figure[0].value"),
-        ("[[figure]]\nkind = \"heatmap\"\nx = \"g\"\ny = \"omega_r\"\nvalue = \"margin\"\n",
-         "figure[0].x"),
-        ("[[summary]]\nvalue = \"margin\"\nabove = 1\n", "summary[0].above"),
+        (
+            "[random]\nsamples = 5\nseed = 1\ntruth_convection = "
+            '{ dist = "uniform", low = 200, high = 100 }\n',
+            "random.truth_convection",
+        ),
+        (
+            "[random]\nsamples = 5\nseed = 1\ntruth_convection = "
+            '{ dist = "uniform", low = -10, high = 100 }\n',
+            "random.truth_convection.low",
+        ),
+        (
+            "[random]\nsamples = 5\nseed = 1\ntruth_convection = "
+            '{ dist = "normal", mean = 150, std = 0 }\n',
+            "random.truth_convection.std",
+        ),
+        (
+            '[random]\nsamples = 5\nseed = 1\ntruth_convection = { dist = "gamma", a = 1 }\n',
+            "random.truth_convection.dist",
+        ),
+        (
+            "[random]\nsamples = 5\nseed = 1\ntruth_convection = "
+            '{ dist = "normal", mean = 150, sigma = 3 }\n',
+            "random.truth_convection.sigma",
+        ),
+        (
+            "[random]\nsamples = 2000\nseed = 1\ntruth_convection = "
+            '{ dist = "normal", mean = 1, std = 1 }\n',
+            "random.truth_convection",
+        ),
+        (
+            '[random]\nsamples = 5\nseed = 1\norder = { dist = "uniform", low = 1, high = 3 }\n',
+            "random.order",
+        ),
+        ('[[figure]]\nkind = "pie"\n', "figure[0].kind"),
+        ('[[figure]]\nkind = "histogram"\nvalue = "rms"\n', "figure[0].value"),
+        ('[[figure]]\nkind = "heatmap"\nx = "g"\ny = "omega_r"\nvalue = "margin"\n', "figure[0].x"),
+        ('[[summary]]\nvalue = "margin"\nabove = 1\n', "summary[0].above"),
         ("[study]\ntrial_samples = 3\n", "study.trial_samples"),
         ("not toml = = 3\n", "t"),
     ],
 )
 def test_refused_with_one_line_naming_the_key(text, where):
     with pytest.raises(OptionError) as info:
-        parse_spec(text if text.startswith("[study]") else BASE + text if not text.startswith(
-            "[studies]") and not text.startswith("not") else text, "t.toml")
+        parse_spec(
+            text
+            if text.startswith("[study]")
+            else BASE + text
+            if not text.startswith("[studies]") and not text.startswith("not")
+            else text,
+            "t.toml",
+        )
     message = str(info.value)
     assert "\n" not in message
     assert message.startswith("t.toml: ") or message.startswith("t.toml must")
@@ -152,22 +181,18 @@ def test_every_parameter_has_a_unit_and_a_default():
         assert name in base or name.startswith("truth_")
 
 
-def test_cli_refuses_before_any_work(tmp_path):
+def test_cli_refuses_before_any_work(tmp_path, capsys):
+    from workbench.cli import main
+
     spec = tmp_path / "bad.toml"
     spec.write_text(BASE + "[grid]\nconductivity = { start = 60, stop = 40, num = 3 }\n")
     out = tmp_path / "out"
-    r = subprocess.run(
-        [sys.executable, "-m", "workbench.cli", "sweep", str(spec), "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert r.returncode == 2
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and "bad.toml: grid.conductivity" in lines[0], r.stderr
+    assert main(["sweep", str(spec), "--out", str(out)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "bad.toml: grid.conductivity" in lines[0], lines
     assert not out.exists()
-    r = subprocess.run(
-        [sys.executable, "-m", "workbench.cli", "sweep", str(tmp_path / "none.toml")],
-        capture_output=True, text=True, timeout=120,
-    )
-    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert main(["sweep", str(tmp_path / "none.toml")]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    spec.write_text(BASE)
+    assert main(["sweep", str(spec), "--workers", "0"]) == 2
+    assert "--workers" in capsys.readouterr().err

@@ -38,8 +38,10 @@ def test_loop_around_its_own_model_is_pwy(loop):
     assert np.max(np.abs(p - ref) / np.abs(ref)) < 1e-9
 
 
-@pytest.mark.parametrize("changes", [{}, {"convection": 190.0, "conductivity": 40.0},
-                                     {"density": 6500.0, "specific_heat": 500.0}])
+@pytest.mark.parametrize(
+    "changes",
+    [{}, {"convection": 190.0, "conductivity": 40.0}, {"density": 6500.0, "specific_heat": 500.0}],
+)
 def test_integral_action_gives_unit_dc_gain_on_any_plant(loop, changes):
     """The observer's disturbance state integrates: P_true(1) = 1 whatever the rod."""
     truth = exact_plant(Rod.paper().with_params(changes))

@@ -226,7 +226,7 @@ def _dask(tasks: list[Task], address: str) -> Outcomes:
         queue = iter(tasks)
         running: dict[str, Task] = {}
         futures: dict[str, Any] = {}
-        ac = as_completed()
+        ac = as_completed(loop=client.loop)
 
         def fill() -> None:
             while len(running) < _window(threads):
