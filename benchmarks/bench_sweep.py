@@ -1,0 +1,163 @@
+"""Benchmark of ``workbench sweep``: parallel speed-up and the cost of each execution path.
+
+All in one run, against baselines measured in the same run:
+
+1. 400 design-and-margin tasks (design (iii) for 400 values of g, each solved, and the
+   convergence margin on the exact PDE of a perturbed rod): the whole study with
+   ``--workers 2`` (a local process pool) against ``--workers 1`` (this process).
+   Target: at least 1.7x on 2 cores.
+2. Per-task overhead of the process pool and of the Dask path (a ``LocalCluster`` on
+   127.0.0.1 with one worker process, started and stopped here), against calling the task
+   function in a loop, measured on 400 cheap tasks (model facts of a cached model) from the
+   first result to the last (the start-up of the workers is reported apart).
+   Targets: pool below 5 ms per task, Dask below 15 ms per task.
+
+The speed-up needs two idle cores: the load average is printed with the results. Exit code
+1 when a target is missed.
+
+Run ``python benchmarks/bench_sweep.py [--tasks 400] [--frequencies 20000]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from workbench.sweep import parse_spec, run_study
+from workbench.sweep.run import _dask, _in_process, _pool
+from workbench.sweep.task import clear_cache, limit_threads, run_task
+
+SPEEDUP_TARGET = 1.7
+POOL_OVERHEAD_TARGET = 5e-3
+DASK_OVERHEAD_TARGET = 15e-3
+
+
+def design_spec(tasks: int, frequencies: int) -> str:
+    return f"""
+[study]
+name = "bench_design_margin"
+compute = ["design", "margin"]
+[fixed]
+method = "proposed"
+frequencies = {frequencies}
+truth_convection = "110 %"
+truth_conductivity = "90 %"
+[grid]
+g = {{ start = 5, stop = 60, num = {tasks} }}
+"""
+
+
+def cheap_spec(tasks: int) -> str:
+    return f"""
+[study]
+name = "bench_overhead"
+compute = ["model"]
+[grid]
+truth_convection = {{ start = 100, stop = 200, num = {tasks} }}
+"""
+
+
+def _steady(stream) -> tuple[float, float, int]:  # noqa: ANN001
+    """(seconds to the first result, seconds from the first to the last, results)."""
+    t0 = time.perf_counter()
+    first = last = None
+    n = 0
+    for _, _, error in stream:
+        if error is not None:
+            raise SystemExit(f"bench_sweep: a task failed: {error}")
+        now = time.perf_counter()
+        first = now if first is None else first
+        last = now
+        n += 1
+    assert first is not None and last is not None
+    return first - t0, last - first, n
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", type=int, default=400, help="tasks of each measurement")
+    parser.add_argument(
+        "--frequencies", type=int, default=20_000, help="dense grid of the margin (default 20000)"
+    )
+    args = parser.parse_args(argv)
+    limit_threads()
+    print(
+        f"cores: {os.cpu_count()}, load average before: "
+        + ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    )
+    misses = []
+
+    # 1. speed-up of the whole study, 2 workers against 1
+    study = parse_spec(design_spec(args.tasks, args.frequencies), "bench.toml")
+    with tempfile.TemporaryDirectory() as tmp:
+        clear_cache()
+        t0 = time.perf_counter()
+        run_study(study, Path(tmp) / "one", workers=1, progress=None)
+        one = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        run_study(study, Path(tmp) / "two", workers=2, progress=None)
+        two = time.perf_counter() - t0
+    ratio = one / two
+    print(
+        f"{args.tasks} design-and-margin tasks: 1 worker {one:.1f} s "
+        f"({one / args.tasks * 1e3:.0f} ms/task), 2 workers {two:.1f} s: "
+        f"{ratio:.2f}x (target >= {SPEEDUP_TARGET}x)"
+    )
+    if ratio < SPEEDUP_TARGET:
+        misses.append(f"speed-up {ratio:.2f}x < {SPEEDUP_TARGET}x")
+
+    # 2. per-task overhead of each path against the task function in a loop
+    cheap = parse_spec(cheap_spec(args.tasks), "cheap.toml").tasks
+    run_task(cheap[0].params, cheap[0].compute)  # the model, cached from here on
+    t0 = time.perf_counter()
+    for t in cheap:
+        run_task(t.params, t.compute)
+    direct = (time.perf_counter() - t0) / len(cheap)
+    _, span, n = _steady(_in_process(cheap))
+    process = span / (n - 1)
+    start, span, n = _steady(_pool(cheap, 1))
+    pool = span / (n - 1)
+    print(
+        f"per task: direct loop {direct * 1e3:.2f} ms, in-process executor "
+        f"{process * 1e3:.2f} ms, pool (1 process) {pool * 1e3:.2f} ms "
+        f"(+{(pool - direct) * 1e3:.2f} ms; start-up {start:.1f} s)"
+    )
+    if pool - direct > POOL_OVERHEAD_TARGET:
+        misses.append(
+            f"pool overhead {(pool - direct) * 1e3:.2f} ms > {POOL_OVERHEAD_TARGET * 1e3:.0f} ms"
+        )
+    from distributed import LocalCluster
+
+    with LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=True,
+        protocol="tcp",
+        host="127.0.0.1",
+        scheduler_port=0,
+        dashboard_address=None,
+    ) as cluster:
+        start, span, n = _steady(_dask(cheap, cluster.scheduler_address))
+    dask = span / (n - 1)
+    print(
+        f"per task: Dask (LocalCluster, 1 worker process) {dask * 1e3:.2f} ms "
+        f"(+{(dask - direct) * 1e3:.2f} ms; start-up {start:.1f} s)"
+    )
+    if dask - direct > DASK_OVERHEAD_TARGET:
+        misses.append(
+            f"Dask overhead {(dask - direct) * 1e3:.2f} ms > {DASK_OVERHEAD_TARGET * 1e3:.0f} ms"
+        )
+    print("load average after: " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
+    if misses:
+        print("MISSED: " + "; ".join(misses))
+        return 1
+    print("all targets met")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

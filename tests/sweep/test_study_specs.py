@@ -1,0 +1,90 @@
+"""The study specs of studies/: they parse to the studies the issue names, and run reduced."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from workbench.sweep import load_spec, run_study
+from workbench.sweep.run import DATASET
+
+STUDIES = Path(__file__).resolve().parents[2] / "studies"
+
+
+def test_robustness_spec_is_the_issues_study():
+    s = load_spec(STUDIES / "robustness.toml")
+    assert s.dims == ("method", "sample") and s.shape == (2, 1000)
+    assert s.axes[0].values == ("hinf-bounded", "proposed")
+    assert sorted(s.drawn) == [
+        "truth_conductivity",
+        "truth_convection",
+        "truth_density",
+        "truth_specific_heat",
+    ]
+    nominal = s.rod
+    for name, x in s.drawn.items():
+        v = getattr(nominal, name[6:])
+        assert np.all((x >= 0.8 * v) & (x <= 1.2 * v))
+    # the design rod is nominal for every task; trials only for the first 50 draws
+    assert {t.params["convection"] for t in s.tasks} == {nominal.convection}
+    assert sum("trials" in t.compute for t in s.tasks) == 100
+    assert all(t.params["plant"] == "pde" for t in s.tasks)
+
+
+def test_g_omega_and_bernstein_specs():
+    s = load_spec(STUDIES / "g_omega_map.toml")
+    assert s.dims == ("g", "omega_r") and "trials" in s.compute
+    b = load_spec(STUDIES / "bernstein_order.toml")
+    assert b.dims == ("segments", "order") and b.shape == (3, 12)
+    assert [f["file"] for f in b.figures] == [
+        "poles_zeros.png",
+        "rhp_zeros.png",
+        "frequency_error.png",
+        "build_time.png",
+    ]
+
+
+@pytest.mark.parametrize("name", ["robustness", "g_omega_map"])
+def test_specs_run_reduced(name, tmp_path):
+    """A few tasks of each study, with its figures and summaries (the rest missing)."""
+    study = load_spec(STUDIES / f"{name}.toml")
+    study.tasks = study.tasks[:2]
+    for t in study.tasks:
+        t.params.update(grid=300, frequencies=3000, trials=min(3, t.params["trials"]))
+    outcome, written = run_study(study, tmp_path, progress=None)
+    assert outcome.computed == 2
+    assert len(written["figures"]) == len(study.figures)
+    assert all(Path(f).stat().st_size > 0 for f in written["figures"])
+
+
+def test_bernstein_spec_gives_the_scripts_numbers(tmp_path):
+    """The spec, reduced to M = 1..4 on 4 segments, against studies/bernstein_order.py."""
+    path = STUDIES / "bernstein_order.py"
+    spec = importlib.util.spec_from_file_location("bernstein_order_script", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    study = load_spec(STUDIES / "bernstein_order.toml")
+    study.tasks = [t for t in study.tasks if t.params["segments"] == 4 and t.params["order"] <= 4]
+    _, written = run_study(study, tmp_path, progress=None)
+    assert [Path(f).name for f in written["figures"]] == [
+        "poles_zeros.png",
+        "rhp_zeros.png",
+        "frequency_error.png",
+        "build_time.png",
+    ]
+    with xr.open_dataset(tmp_path / DATASET, engine="h5netcdf") as ds:
+        for m in range(1, 5):
+            row = script.analyse(study.rod, m, 4)
+            point = ds.sel(segments=4, order=m)
+            assert int(point["states"]) == row["states"]
+            assert int(point["minimal_states"]) == row["minimal_states"]
+            assert float(point["max_rel_error_band"]) == row["max_rel_error_band"]
+            assert np.array_equal(point["rel_error"].values, row["rel_error"])
+            rhp = np.sort(np.real(row["rhp_zeros"]))
+            got = point["rhp_zeros_real"].values
+            assert np.allclose(np.sort(got[np.isfinite(got)]), rhp, rtol=1e-12)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["done"] == 4
