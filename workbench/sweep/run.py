@@ -224,8 +224,8 @@ def _dask(tasks: list[Task], address: str) -> Outcomes:
     try:
         threads = sum(client.nthreads().values()) or 1
         queue = iter(tasks)
-        running: dict[str, Task] = {}
-        futures: dict[str, Any] = {}
+        running: dict[Any, Task] = {}
+        futures: dict[Any, Any] = {}
         ac = as_completed(loop=client.loop)
 
         def fill() -> None:

@@ -231,7 +231,7 @@ def _grid_values(name: str, raw: object, where: str, rod: Rod) -> tuple[Any, ...
             count = int(math.floor((stop - start) / step + 1e-9)) + 1
             if count > 100_000:
                 raise _err(where, "a range of at most 100000 values", count)
-            arr = start + step * np.arange(count)
+            arr = np.asarray(start + step * np.arange(count), dtype=float)
         values = [v.item() for v in arr]
         if param.kind == "int":
             if not all(float(v).is_integer() for v in values):
@@ -450,7 +450,8 @@ def _parse(data: Mapping[str, Any], text: str, source: str) -> Study:
     if not isinstance(rnd, Mapping):
         raise _err("random", "a table", rnd)
     draws = []
-    samples, seed = 0, 0
+    samples: Any = 0
+    seed: Any = 0
     if rnd:
         samples = rnd.get("samples")
         if isinstance(samples, bool) or not isinstance(samples, int) or not 1 <= samples <= 10**6:

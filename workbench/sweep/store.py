@@ -230,7 +230,7 @@ def build_dataset(study: Study, store: TaskStore):  # noqa: ANN201 - xarray.Data
         for idx, v in arrays[name].items():
             data[idx][: len(v)] = v
         variables[name] = ((*dims, o.dim), data, attrs)
-    for extra in {OUTPUTS[n].dim for n in arrays}:
+    for extra in sorted({str(OUTPUTS[n].dim) for n in arrays}):
         size = next(variables[n][1].shape[-1] for n in arrays if OUTPUTS[n].dim == extra)
         if extra == "model_frequency":
             values = MODEL_OMEGA

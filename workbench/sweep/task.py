@@ -40,7 +40,7 @@ def limit_threads() -> None:
     global _limited
     if _limited:
         return
-    from threadpoolctl import threadpool_limits
+    from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
 
     threadpool_limits(limits=1)
     _limited = True
@@ -91,7 +91,8 @@ _ROD = ("length", "width", "height", "density", "specific_heat", "convection", "
 def _rod(p: Mapping[str, Any], prefix: str = ""):  # noqa: ANN202 - a Rod
     from ..rod import Rod
 
-    return Rod(**{n: float(p[prefix + n]) for n in _ROD}, segments=int(p["segments"]))
+    values: dict[str, Any] = {n: float(p[prefix + n]) for n in _ROD}
+    return Rod(**values, segments=int(p["segments"]))
 
 
 def _model_key(p: Mapping[str, Any]) -> tuple:
