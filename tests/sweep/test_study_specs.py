@@ -88,3 +88,30 @@ def test_bernstein_spec_gives_the_scripts_numbers(tmp_path):
             assert np.allclose(np.sort(got[np.isfinite(got)]), rhp, rtol=1e-12)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["done"] == 4
+
+
+def test_readme_minimal_spec_runs_from_the_command_line(tmp_path, capsys):
+    """The README's minimal spec, reduced, through ``workbench sweep --json``."""
+    from workbench.cli import main
+
+    readme = (STUDIES.parent / "README.md").read_text()
+    text = readme.split("```toml\n", 1)[1].split("```", 1)[0]
+    study = load_spec_text(text)
+    assert study.dims == ("method", "truth_convection") and len(study.tasks) == 14
+    small = text.replace("num = 7", "num = 2").replace(
+        "[grid]", "[fixed]\ngrid = 200\nfrequencies = 2000\n\n[grid]"
+    )
+    spec = tmp_path / "alpha.toml"
+    spec.write_text(small)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["tasks"] == 4 and doc["computed"] == 4 and doc["failed"] == 0
+    assert len(doc["figures"]) == 1 and Path(doc["figures"][0]).stat().st_size > 0
+    with xr.open_dataset(doc["dataset"], engine="h5netcdf") as ds:
+        assert np.all(np.isfinite(ds["margin"].values))
+
+
+def load_spec_text(text):
+    from workbench.sweep import parse_spec
+
+    return parse_spec(text, "readme.toml")

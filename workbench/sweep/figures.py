@@ -54,6 +54,10 @@ def _groups(view: Any, by: str | None) -> list[tuple[str, Any]]:
     return [(f"{by} = {v}", view.sel({by: v})) for v in view[by].values]
 
 
+def _tick(v: Any) -> str:
+    return f"{v:.3g}" if isinstance(v, int | float | np.number) else str(v)
+
+
 def _label(ds: Any, name: str) -> str:
     unit = ds[name].attrs.get("units", "1")
     return name + ("" if unit == "1" else f" ({unit})")
@@ -74,8 +78,8 @@ def _figure(study: Study, ds: Any, fig: dict[str, Any], plt: Any) -> Any:
         mesh = ax.pcolormesh(
             np.arange(xs.size + 1), np.arange(ys.size + 1), data, cmap="viridis", shading="flat"
         )
-        ax.set_xticks(np.arange(xs.size) + 0.5, [f"{v:.3g}" for v in xs], rotation=45, fontsize=7)
-        ax.set_yticks(np.arange(ys.size) + 0.5, [f"{v:.3g}" for v in ys], fontsize=7)
+        ax.set_xticks(np.arange(xs.size) + 0.5, [_tick(v) for v in xs], rotation=45, fontsize=7)
+        ax.set_yticks(np.arange(ys.size) + 0.5, [_tick(v) for v in ys], fontsize=7)
         for (j, i), v in np.ndenumerate(data):
             if np.isfinite(v) and data.size <= 150:
                 ax.text(

@@ -196,17 +196,16 @@ def _pool(tasks: list[Task], workers: int) -> Outcomes:
             done, _ = wait(list(running), return_when=FIRST_COMPLETED)
             yield from harvest(done)
             fill()
-    except BaseException as outer:
+    except KeyboardInterrupt:
         # keep what is running: cancel the rest, wait (bounded) for the ones started
         for f in list(running):
             if f.cancel():
                 running.pop(f)
-        if isinstance(outer, KeyboardInterrupt | GeneratorExit):
-            try:
-                done, _ = wait(list(running), timeout=DRAIN_SECONDS)
-                yield from harvest([f for f in done if not f.cancelled()])
-            except KeyboardInterrupt:
-                pass
+        try:
+            done, _ = wait(list(running), timeout=DRAIN_SECONDS)
+            yield from harvest([f for f in done if not f.cancelled()])
+        except KeyboardInterrupt:  # a second Ctrl-C: leave them
+            pass
         raise
     finally:
         ex.shutdown(wait=False, cancel_futures=True)
@@ -376,21 +375,33 @@ def run_study(
         else:
             stream = _pool(todo, workers)
         last_snapshot = time.perf_counter()
+
+        def keep(task: Task, result: dict[str, Any] | None, error: str | None) -> None:
+            with interrupt.deferred():
+                store.record(task.key, session, result, error)
+            ok = error is None
+            outcome.computed += ok
+            outcome.failed += not ok
+            meter.update(ok)
+            if on_result is not None:
+                on_result(task, ok)
+
         try:
             for task, result, error in stream:
-                with interrupt.deferred():
-                    store.record(task.key, session, result, error)
-                ok = error is None
-                outcome.computed += ok
-                outcome.failed += not ok
-                meter.update(ok)
-                if on_result is not None:
-                    on_result(task, ok)
+                keep(task, result, error)
                 if time.perf_counter() - last_snapshot > SNAPSHOT_SECONDS:
                     with interrupt.deferred():
                         write_dataset(build_dataset(study, store), out / DATASET)
                     last_snapshot = time.perf_counter()
         except KeyboardInterrupt:
+            # interrupted here rather than inside the executor: let it keep its running tasks
+            try:
+                item = stream.throw(KeyboardInterrupt())
+                while True:
+                    keep(*item)
+                    item = next(stream)
+            except (KeyboardInterrupt, StopIteration):
+                pass
             outcome.interrupted = True
             outcome.seconds = time.perf_counter() - t0
             meter.show(force=True)
