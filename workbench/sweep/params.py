@@ -20,7 +20,16 @@ from ..errors import OptionError
 from ..rod import PARAMETERS as ROD_PARAMETERS
 from ..rod import Rod
 
-__all__ = ["Param", "PARAMS", "ROD_NAMES", "TRUTH_NAMES", "resolve", "check_point", "UNITS"]
+__all__ = [
+    "Param",
+    "PARAMS",
+    "ROD_NAMES",
+    "TRUTH_NAMES",
+    "UNITS",
+    "check_point",
+    "defaults_for",
+    "resolve",
+]
 
 #: Unit spellings accepted in a spec, per SI unit: spelling -> factor to SI.
 UNITS: dict[str, dict[str, float]] = {

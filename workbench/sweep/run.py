@@ -25,7 +25,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -139,7 +139,7 @@ def _error_line(exc: BaseException) -> str:
 
 
 # -- executors: each yields (task, result or None, error or None) as tasks finish ---------------
-Outcomes = Iterator[tuple[Task, dict[str, Any] | None, str | None]]
+Outcomes = Generator[tuple[Task, dict[str, Any] | None, str | None], None, None]
 
 
 def _in_process(tasks: list[Task]) -> Outcomes:
@@ -211,15 +211,23 @@ def _pool(tasks: list[Task], workers: int) -> Outcomes:
         ex.shutdown(wait=False, cancel_futures=True)
 
 
-def _dask(tasks: list[Task], address: str) -> Outcomes:
+def _connect(address: str) -> Any:
+    """A :class:`distributed.Client` of the scheduler at ``address``, or RunFailure."""
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError:  # pragma: no cover - installed with the workbench
         raise OptionError("scheduler", "usable with dask.distributed installed", address) from None
     try:
-        client = Client(address, timeout="10s", set_as_default=False)
-    except (OSError, TimeoutError) as exc:
+        return Client(address, timeout="10s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
         raise RunFailure(f"no Dask scheduler at {address}: {_error_line(exc)}") from None
+
+
+def _dask(tasks: list[Task], address: str, client: Any = None) -> Outcomes:
+    from distributed import as_completed
+
+    own = client is None
+    client = _connect(address) if own else client
     try:
         threads = sum(client.nthreads().values()) or 1
         queue = iter(tasks)
@@ -257,7 +265,8 @@ def _dask(tasks: list[Task], address: str) -> Outcomes:
                 client.cancel(list(futures.values()))
             raise
     finally:
-        client.close()
+        if own:
+            client.close()
 
 
 # -- the study --------------------------------------------------------------------------------
@@ -349,7 +358,13 @@ def run_study(
         raise OptionError("workers", "an integer in [1, 512]", workers)
     if scheduler is not None and not scheduler.strip():
         raise OptionError("scheduler", "an address such as tcp://HOST:PORT", scheduler)
-    _prepare(out, resume)
+    client = _connect(scheduler) if scheduler else None  # no folder for a cluster not there
+    try:
+        _prepare(out, resume)
+    except BaseException:
+        if client is not None:
+            client.close()
+        raise
     store = TaskStore(out / STORE)
     t0 = time.perf_counter()
     try:
@@ -369,7 +384,7 @@ def run_study(
         meter.show(force=True)
         outcome = Outcome(total, skipped, 0, 0, False, 0.0, executor)
         if scheduler:
-            stream = _dask(todo, scheduler)
+            stream = _dask(todo, str(scheduler), client)
         elif workers == 1:
             stream = _in_process(todo)
         else:
@@ -415,3 +430,5 @@ def run_study(
         return outcome, written
     finally:
         store.close()
+        if client is not None:
+            client.close()
