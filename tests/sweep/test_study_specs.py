@@ -47,10 +47,10 @@ def test_g_omega_and_bernstein_specs():
     ]
 
 
-@pytest.mark.parametrize("name", ["robustness", "g_omega_map"])
-def test_specs_run_reduced(name, tmp_path):
-    """A few tasks of each study, with its figures and summaries (the rest missing)."""
-    study = load_spec(STUDIES / f"{name}.toml")
+def test_robustness_spec_runs_reduced(tmp_path):
+    """Two tasks of the robustness study, with its figures and summaries (the rest missing);
+    the heat maps of the g/omega_r map are drawn by the README test."""
+    study = load_spec(STUDIES / "robustness.toml")
     study.tasks = study.tasks[:2]
     for t in study.tasks:
         t.params.update(grid=300, frequencies=3000, trials=min(3, t.params["trials"]))
