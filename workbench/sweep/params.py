@@ -193,7 +193,7 @@ PARAMS: dict[str, Param] = {
             "1",
             "dense grid of the convergence margin",
             low=2,
-            high=10_000_000,
+            high=1_000_000,
         ),
         _p("plant", "str", "1", f"plant of the trials ({_TRIAL_PLANTS}), on the truth rod"),
         _p("trials", "int", "1", "number K of trials (0: none)", low=0, high=1000),

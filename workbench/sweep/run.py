@@ -335,7 +335,9 @@ def run_study(
         Folder of the study: ``spec.toml``, ``tasks.sqlite``, ``results.nc``,
         ``table.csv``, ``summary.json``, ``figures/``.
     workers : int
-        Local processes (1: this process). Ignored with ``scheduler``.
+        Local processes (1: this process). Ignored with ``scheduler``. The pool
+        spawns fresh interpreters, so a script that calls this with
+        ``workers > 1`` needs the usual ``if __name__ == "__main__":`` guard.
     scheduler : str, optional
         Address of a Dask scheduler (``tcp://HOST:PORT``).
     resume : bool
