@@ -12,8 +12,10 @@ All in one run, against baselines measured in the same run:
    first result to the last (the start-up of the workers is reported apart).
    Targets: pool below 5 ms per task, Dask below 15 ms per task.
 
-The speed-up needs two idle cores: the load average is printed with the results. Exit code
-1 when a target is missed.
+The speed-up needs two idle cores. So that a miss on a shared machine can be told from a
+slow pool, each run also reports the cores it actually obtained: the CPU time of its tasks
+(the thread CPU time each task records) over the run's wall time (ideally 1.0 and 2.0), and the
+load average before and after. Exit code 1 when a target is missed.
 
 Run ``python benchmarks/bench_sweep.py [--tasks 400] [--frequencies 20000]``.
 """
@@ -27,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from workbench.sweep import parse_spec, run_study
+from workbench.sweep import TaskStore, parse_spec, run_study
 from workbench.sweep.run import _dask, _in_process, _pool
 from workbench.sweep.task import clear_cache, limit_threads, run_task
 
@@ -77,6 +79,15 @@ def _steady(stream) -> tuple[float, float, int]:  # noqa: ANN001
     return first - t0, last - first, n
 
 
+def _cpu(folder: Path) -> float:
+    """CPU seconds of the tasks stored in a study folder."""
+    store = TaskStore(folder / "tasks.sqlite")
+    try:
+        return sum(float(r[1]["cpu_seconds"]) for r in store.results().values() if r[1])
+    finally:
+        store.close()
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", type=int, default=400, help="tasks of each measurement")
@@ -98,14 +109,21 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         run_study(study, Path(tmp) / "one", workers=1, progress=None)
         one = time.perf_counter() - t0
+        cores_one = _cpu(Path(tmp) / "one") / one
         t0 = time.perf_counter()
         run_study(study, Path(tmp) / "two", workers=2, progress=None)
         two = time.perf_counter() - t0
+        cores_two = _cpu(Path(tmp) / "two") / two
     ratio = one / two
     print(
         f"{args.tasks} design-and-margin tasks: 1 worker {one:.1f} s "
-        f"({one / args.tasks * 1e3:.0f} ms/task), 2 workers {two:.1f} s: "
+        f"({one / args.tasks * 1e3:.0f} ms/task, {cores_one:.2f} cores obtained), "
+        f"2 workers {two:.1f} s ({cores_two:.2f} cores obtained): "
         f"{ratio:.2f}x (target >= {SPEEDUP_TARGET}x)"
+    )
+    print(
+        f"  the machine gave the 2-worker run {cores_two / max(cores_one, 1e-9):.2f}x the CPU "
+        "of the 1-worker run (2x on idle cores)"
     )
     if ratio < SPEEDUP_TARGET:
         misses.append(f"speed-up {ratio:.2f}x < {SPEEDUP_TARGET}x")

@@ -313,13 +313,15 @@ def run_task(params: Mapping[str, Any], compute: tuple[str, ...]) -> dict[str, o
     -------
     dict
         Output name -> number, string or list of numbers
-        (:data:`workbench.sweep.outputs.OUTPUTS`), and ``seconds``, the task's wall time.
+        (:data:`workbench.sweep.outputs.OUTPUTS`), ``seconds``, the task's wall time,
+        and ``cpu_seconds``, the CPU time of the thread that ran it.
         A failure raises; the executor records it with the task.
     """
     limit_threads()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     out: dict[str, object] = {}
     for group in compute:
         out.update(_GROUPS[group](params))
     out["seconds"] = time.perf_counter() - t0
+    out["cpu_seconds"] = time.thread_time() - c0
     return out
