@@ -5,7 +5,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pytest
 import xarray as xr
 
 from workbench.sweep import load_spec, run_study
