@@ -144,7 +144,7 @@ name = "resume"
 compute = ["design", "margin"]
 
 [fixed]
-grid = 400
+grid = 300
 frequencies = 5000
 
 [grid]
@@ -200,8 +200,9 @@ def test_resume_after_sigint_computes_no_task_twice(tmp_path):
     partial = _open(out)  # the dataset holds what was done
     assert int((partial["status"].values == 1).sum()) == first
 
+    # resumed in this process (the interrupted run above was the pool's)
     outcome, _ = run_study(
-        parse_spec(RESUME_SPEC, "resume.toml"), out, workers=2, resume=True, progress=None
+        parse_spec(RESUME_SPEC, "resume.toml"), out, workers=1, resume=True, progress=None
     )
     assert outcome.skipped == first and outcome.computed == 24 - first and outcome.failed == 0
     store = TaskStore(out / STORE)
