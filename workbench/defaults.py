@@ -178,3 +178,9 @@ __all__ += [
     "FMU_VALIDATION_AMBIENT_STEP",
     "FMU_VALIDATION_TOLERANCE",
 ]
+
+# -- real-time plants: pacing (workbench.clock) --------------------------------------------
+#: How far past its deadline a real-time sample may come and still count as on time,
+#: as a fraction of T_s (0.1: 100 ms at the rig's T_s = 1 s).
+LATE_TOLERANCE = 0.1
+__all__ += ["LATE_TOLERANCE"]

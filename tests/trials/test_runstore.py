@@ -39,7 +39,7 @@ class FailingPlant:
             raise self.error
         return self._plant.step(inputs)
 
-    def stop(self):
+    def stop(self, success=True):
         self.stopped += 1
 
 

@@ -94,9 +94,9 @@ class _Spies:
             self.made += 1
             real_stop = plant.stop
 
-            def stop():
+            def stop(success=True):
                 self.stopped += 1
-                real_stop()
+                real_stop(success)
 
             plant.stop = stop
             return plant

@@ -27,8 +27,8 @@ class ProtocolOnly:
     def step(self, inputs):
         return self._plant.step(inputs)
 
-    def stop(self):
-        self._plant.stop()
+    def stop(self, success=True):
+        self._plant.stop(success)
 
 
 def trial_disturbance(samples, k=5, **changes):
@@ -185,9 +185,9 @@ class CountsStops(ProtocolOnly):
         super().__init__(plant)
         self.stops = 0
 
-    def stop(self):
+    def stop(self, success=True):
         self.stops += 1
-        super().stop()
+        super().stop(success)
 
 
 def test_a_bad_reference_sample_time_stops_the_plant(loop, qfilter, learning, reference):

@@ -543,8 +543,8 @@ class FmuPlant:
         self._k += 1
         return self._to_workbench(y)
 
-    def stop(self) -> None:
-        """Free the FMU instance and its files. Idempotent."""
+    def stop(self, success: bool = True) -> None:
+        """Free the FMU instance and its files. Idempotent; ``success`` is not used."""
         self._cleanup()
 
     def __enter__(self) -> FmuPlant:

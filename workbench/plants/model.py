@@ -207,8 +207,8 @@ class LinearPlant:
         self._x = ax + self.b @ u
         return self.c @ self._x
 
-    def stop(self) -> None:
-        """Nothing to release for an internal model."""
+    def stop(self, success: bool = True) -> None:
+        """Nothing to release for an internal model (its inputs end with the trial)."""
 
     # -- extras -------------------------------------------------------------------
     def discrete_model(self) -> DiscreteModel:
