@@ -221,12 +221,17 @@ class Sample:
     applied : ndarray or None
         The inputs as read back from the hardware (W, K), or None where the
         hardware cannot read them back.
+    ambient : float or None
+        The ambient sensor read with the others (K relative to the ambient
+        captured at ``connect``), or None: the runner then asks
+        :meth:`RealTime.ambient`.
     """
 
     outputs: np.ndarray
     time: float
     late: bool
     applied: np.ndarray | None = None
+    ambient: float | None = None
 
 
 @runtime_checkable
@@ -252,10 +257,13 @@ class RealTime(Protocol):
         ...
 
     def step_timed(self, inputs: np.ndarray) -> Sample:
-        """Wait for the next deadline, apply ``inputs`` (W, K), read the sensors.
+        """Apply ``inputs`` (W, K) at once, wait for the next deadline, read the sensors.
 
-        Each call takes the next sample of the trial: call ``k`` (from 1) blocks
-        until ``t0 + k T_s``.
+        Call ``k`` of a trial (from 1) writes the inputs computed from the
+        reading of sample ``k - 1`` (they hold until the next call: the
+        zero-order hold of the model), blocks until ``t0 + k T_s`` and returns
+        the reading of sample ``k``. Inputs of kind ``environment`` are ignored
+        by a rig.
         """
         ...
 
@@ -264,7 +272,7 @@ class RealTime(Protocol):
         ...
 
     def all_off(self) -> np.ndarray:
-        """Command zero to every actuator; return the values read back (W).
+        """Command zero to every actuator; return the values read back (W, one per actuator).
 
         Raises
         ------
