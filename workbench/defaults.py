@@ -184,3 +184,75 @@ __all__ += [
 #: as a fraction of T_s (0.1: 100 ms at the rig's T_s = 1 s).
 LATE_TOLERANCE = 0.1
 __all__ += ["LATE_TOLERANCE"]
+
+# -- safety: plausible ranges and interlocks (workbench.interlocks; issues 8 and 9) -----------
+#: Largest plausible |heat flow| of one Peltier element, W: every command to every actuator
+#: (the controlled element and the disturbing one) is checked against it before it is sent,
+#: for simulated plants too, and a run stops at the first command outside it. The rig's
+#: elements sit under segments 80 mm x 40 mm wide (l/4 x b of the paper's rod): the 40 mm x
+#: 40 mm class of Peltier modules (TEC1-127xx: I_max 6-8 A, V_max 15 V) pumps at most about
+#: 50-70 W (Q_max at dT = 0), so 60 W. The paper's trials need about 35 W at most (design
+#: (iii), Fig. 8, default settings: max |u| 32 W), well inside it. Infinite only when asked
+#: for (``--max-heat-flow inf``).
+HEAT_FLOW_LIMIT = 60.0
+#: Plausible range of every temperature reading, K relative to the initial ambient: a
+#: 60 W element cannot cool the 0.3 kg steel rod below -60 K nor heat it beyond +150 K
+#: (20 degC ambient: -40 degC .. 170 degC); outside it a sensor is broken (an open
+#: thermocouple, a miswired channel) or a simulation has diverged (a 1e300 K reference).
+TEMPERATURE_PLAUSIBLE_MIN = -60.0
+TEMPERATURE_PLAUSIBLE_MAX = 150.0
+#: Interlock: highest temperature of any sensor, K above the initial ambient (40 K: 60 degC
+#: at a 20 degC lab, below the 80 degC that the sealant of common Peltier modules takes, ten
+#: times the 4 K of the paper's reference).
+INTERLOCK_MAX_TEMPERATURE = 40.0
+#: Interlock: highest rate of rise of any sensor, K/s, over INTERLOCK_RATE_WINDOW. 60 W into
+#: one segment (0.3 kg of steel, 126 J/K) raises it by at most 0.5 K/s; the paper's trials rise
+#: by 0.06 K/s at most. Faster means a runaway element or a failing sensor.
+INTERLOCK_MAX_RATE = 1.0
+#: Window over which the rate of rise is measured, s (10 s: the 0.1 K noise adds 0.014 K/s).
+INTERLOCK_RATE_WINDOW = 10.0
+#: Interlock: consecutive missed deadlines of a real-time plant that end the run.
+INTERLOCK_MAX_MISSED = 3
+#: Interlock (measured plants only): a sensor that returns the very same value this many
+#: samples in a row while another sensor moves by more than INTERLOCK_FROZEN_DELTA is frozen.
+#: 0 switches it off.
+INTERLOCK_FROZEN_SAMPLES = 120
+INTERLOCK_FROZEN_DELTA = 0.5
+#: Largest read-back |heat flow| that confirms an actuator is off, W.
+HEATERS_OFF_TOLERANCE = 1e-6
+__all__ += [
+    "HEAT_FLOW_LIMIT",
+    "TEMPERATURE_PLAUSIBLE_MIN",
+    "TEMPERATURE_PLAUSIBLE_MAX",
+    "INTERLOCK_MAX_TEMPERATURE",
+    "INTERLOCK_MAX_RATE",
+    "INTERLOCK_RATE_WINDOW",
+    "INTERLOCK_MAX_MISSED",
+    "INTERLOCK_FROZEN_SAMPLES",
+    "INTERLOCK_FROZEN_DELTA",
+    "HEATERS_OFF_TOLERANCE",
+]
+
+# -- between trials on a real-time plant: cool-down (workbench.cooldown) ------------------
+#: How the rod gets back to ambient between trials: "settle" (wait until every sensor is
+#: within COOLDOWN_TOLERANCE of the ambient for COOLDOWN_HOLD), "pause" (a fixed
+#: COOLDOWN_PAUSE) or "none".
+COOLDOWN = "settle"
+#: Largest |sensor - ambient| that counts as back at ambient, K.
+COOLDOWN_TOLERANCE = 0.2
+#: How long every sensor must stay within the tolerance, s.
+COOLDOWN_HOLD = 60.0
+#: Longest cool-down before the run stops, s.
+COOLDOWN_TIMEOUT = 3600.0
+#: The fixed pause of COOLDOWN = "pause", s.
+COOLDOWN_PAUSE = 600.0
+#: Shortest interval between two progress lines, s of wall time.
+PROGRESS_INTERVAL = 2.0
+__all__ += [
+    "COOLDOWN",
+    "COOLDOWN_TOLERANCE",
+    "COOLDOWN_HOLD",
+    "COOLDOWN_TIMEOUT",
+    "COOLDOWN_PAUSE",
+    "PROGRESS_INTERVAL",
+]

@@ -26,6 +26,7 @@ same trial (tested).
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
@@ -35,16 +36,20 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import defaults, interrupt
+from .cooldown import CooldownSettings, cool_down
 from .disturbances import Disturbances, DisturbanceSettings, TrialDisturbance
 from .errors import OptionError, check_int, check_range
+from .interlocks import Interlocks, InterlockSettings
 from .lifted import LiftedLoop, markov
+from .persample import Channels, PerSampleLoop, off_inputs, shielded, switch_off
 from .plants.model import LinearModelSource
-from .plants.protocol import Plant
+from .plants.protocol import Connectable, Plant, PlantInfo, RealTime
 from .reference import Reference
 
 if TYPE_CHECKING:
     from .innerloop import InnerLoop
     from .learning import LearningFilter
+    from .progress import RunProgress
     from .qfilter import QFilter
     from .runstore import RunStore
 
@@ -102,6 +107,12 @@ class TrialSettings:
         ``u_min < u_max`` when both are given.
     fast : bool
         Use the lifted whole-trial path when the plant offers its linear model.
+    interlocks : InterlockSettings
+        Plausible ranges and safety limits checked on every sample
+        (:mod:`workbench.interlocks`).
+    cooldown : CooldownSettings
+        How a measured real-time plant returns to ambient between trials
+        (:mod:`workbench.cooldown`).
     """
 
     trials: int = defaults.TRIALS
@@ -109,8 +120,14 @@ class TrialSettings:
     u_min: float | None = defaults.HEAT_FLOW_MIN
     u_max: float | None = defaults.HEAT_FLOW_MAX
     fast: bool = True
+    interlocks: InterlockSettings = field(default_factory=InterlockSettings)
+    cooldown: CooldownSettings = field(default_factory=CooldownSettings)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.interlocks, InterlockSettings):
+            raise OptionError("interlocks", "an InterlockSettings", self.interlocks)
+        if not isinstance(self.cooldown, CooldownSettings):
+            raise OptionError("cooldown", "a CooldownSettings", self.cooldown)
         object.__setattr__(self, "trials", check_int("trials", self.trials, 1, 1000))
         inf = float("inf")
         object.__setattr__(
@@ -206,74 +223,6 @@ class TrialRun:
         return out
 
 
-class _Channels:
-    """Where the controlled input, the ambient input, the disturbing input and y are."""
-
-    def __init__(self, plant: Plant, loop: InnerLoop, disturbance_segment: int) -> None:
-        info = plant.describe()
-        names = [s.name for s in info.inputs]
-        outs = [s.name for s in info.outputs]
-        model = loop.model
-        self.heat = {int(n.split("_")[1]): i for i, n in enumerate(names) if n.startswith("Qdot_")}
-        # the disturbance first: a segment the plant does not have is a bad setting of it
-        if disturbance_segment not in self.heat or disturbance_segment == model.input_segment:
-            raise OptionError(
-                "disturbance_segment",
-                f"a segment from 1 to {len(self.heat)} other than the controlled "
-                f"{model.input_segment}",
-                disturbance_segment,
-            )
-        for name in (model.input_name, "theta_a"):
-            if name not in names:
-                raise OptionError("plant", f"a plant with an input {name}", info.name)
-        if model.output_name not in outs:
-            raise OptionError("plant", f"a plant with an output {model.output_name}", info.name)
-        if abs(info.sample_time - model.sample_time) > 1e-9 * model.sample_time:
-            raise OptionError(
-                "plant", f"a plant with sample time {model.sample_time:g} s", info.sample_time
-            )
-        self.n_inputs = len(names)
-        self.u = names.index(model.input_name)
-        self.theta_a = names.index("theta_a")
-        self.y = outs.index(model.output_name)
-        self.name = info.name
-
-    def exogenous(self, d: TrialDisturbance) -> np.ndarray:
-        """Plant inputs of every sample without the control input, shape (P, m)."""
-        out = np.zeros((d.theta_a.size, self.n_inputs))
-        for seg, col in self.heat.items():
-            if col != self.u and seg - 1 < d.heat_flows.shape[1]:
-                out[:, col] = d.heat_flows[:, seg - 1]
-        out[:, self.theta_a] = d.theta_a
-        return out
-
-
-def _loop_step(plant: Plant, loop: InnerLoop, ch: _Channels, limits: tuple[float, float]):
-    """The plain per-sample trial: every sample through the plant protocol."""
-
-    def run(w: np.ndarray, exo: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, ...]:
-        p = w.size
-        y_true = np.empty(p)
-        u_app = np.empty(p)
-        u_dem = np.empty(p)
-        zhat = np.zeros(loop.n + 1)
-        y = float(plant.reset()[ch.y])
-        lo, hi = limits
-        for i in range(p):
-            interrupt.check()  # an interrupt a plant's library swallowed ends the trial here
-            y_true[i] = y
-            demand = loop.control(zhat, w[i])
-            u = min(max(demand, lo), hi)
-            zhat = loop.observe(zhat, u, y + noise[i])
-            inputs = exo[i].copy()
-            inputs[ch.u] = u
-            u_dem[i], u_app[i] = demand, u
-            y = float(plant.step(inputs)[ch.y])
-        return y_true, u_app, u_dem
-
-    return run
-
-
 def simulate_trial(
     plant: Plant,
     loop: InnerLoop,
@@ -283,6 +232,8 @@ def simulate_trial(
     disturbance_segment: int = defaults.DISTURBANCE_SEGMENT,
 ) -> dict[str, np.ndarray]:
     """One trial of the inner loop with input ``w`` (K): true y (K), applied and asked u (W).
+
+    The interlocks of ``settings`` are checked as in :func:`run_trials`.
 
     Parameters
     ----------
@@ -295,7 +246,7 @@ def simulate_trial(
     disturbance : TrialDisturbance
         Heat flows, ambient temperature and noise of the trial.
     settings : TrialSettings, optional
-        Actuator limits and the choice of path.
+        Actuator limits, interlocks and the choice of path.
     disturbance_segment : int
         The disturbing Peltier element (must be an input of the plant).
 
@@ -305,17 +256,42 @@ def simulate_trial(
         ``y``, ``u``, ``u_demand``, each shape (P,).
     """
     settings = settings or TrialSettings()
-    ch = _Channels(plant, loop, disturbance_segment)
-    run = _runner(plant, loop, ch, settings, np.asarray(w).size)
-    y, u, demand = run(np.asarray(w, float), ch.exogenous(disturbance), disturbance.noise)
-    return {"y": y, "u": u, "u_demand": demand}
+    ch = Channels(plant, loop, disturbance_segment)
+    guard = Interlocks(settings.interlocks, plant.describe())
+    run = _engine(plant, loop, ch, settings, np.asarray(w).size, guard)
+    res = run(np.asarray(w, float), ch.exogenous(disturbance), disturbance.noise)
+    return {"y": res["y"], "u": res["u"], "u_demand": res["u_demand"]}
 
 
-def _runner(plant: Plant, loop: InnerLoop, ch: _Channels, settings: TrialSettings, p: int):
-    if settings.fast and isinstance(plant, LinearModelSource):
+class _Lifted:
+    """The lifted whole trial, checked by the interlocks once it is computed."""
+
+    def __init__(self, lifted: LiftedLoop, ch: Channels, guard: Interlocks) -> None:
+        self.lifted, self.ch, self.guard = lifted, ch, guard
+
+    def __call__(
+        self, w: np.ndarray, exo: np.ndarray, noise: np.ndarray, on_sample: object = None
+    ) -> dict[str, np.ndarray]:
+        y, u, demand = self.lifted(w, exo, noise)
+        y_meas = y + noise
+        commands = exo.copy()
+        commands[:, self.ch.u] = u
+        self.guard.check_trial(y_meas[:, None], [self.ch.y], commands)
+        return {"y": y, "y_measured": y_meas, "u": u, "u_demand": demand}
+
+
+def _engine(
+    plant: Plant,
+    loop: InnerLoop,
+    ch: Channels,
+    settings: TrialSettings,
+    p: int,
+    guard: Interlocks,
+) -> _Lifted | PerSampleLoop:
+    if settings.fast and isinstance(plant, LinearModelSource) and not isinstance(plant, RealTime):
         if not np.any(plant.discrete_model().x0):  # superposition needs the zero start
-            return LiftedLoop(plant, loop, ch, settings.limits, p)
-    return _loop_step(plant, loop, ch, settings.limits)
+            return _Lifted(LiftedLoop(plant, loop, ch, settings.limits, p), ch, guard)
+    return PerSampleLoop(plant, loop, ch, settings.limits, guard)
 
 
 def _metrics(e: np.ndarray, e_meas: np.ndarray, u: np.ndarray, saturated: int) -> dict:
@@ -326,6 +302,89 @@ def _metrics(e: np.ndarray, e_meas: np.ndarray, u: np.ndarray, saturated: int) -
         "max_abs_u": float(np.max(np.abs(u))),
         "saturated": int(saturated),
     }
+
+
+def signal_descriptions(info: PlantInfo, realtime: bool) -> dict[str, tuple[str, str]]:
+    """Unit and meaning of every signal and number a trial on this plant records.
+
+    A measured plant has no true output: ``y``, ``e`` and ``noise`` are left out
+    and its ``rms`` is that of the measured error. A real-time plant adds its
+    timestamps, late samples and the inputs read back.
+    """
+    out: dict[str, tuple[str, str]] = {**SIGNALS, **METRICS}
+    if not info.simulated:
+        for name in ("y", "e", "noise"):
+            del out[name]
+        out["rms"] = ("K", "RMS of the measured tracking error (a measured plant has no true one)")
+        out["theta_a"] = ("K", "ambient sensor, relative to the ambient captured at the start")
+        out["y_measured"] = ("K", "measured temperature (the sensor; no synthetic noise)")
+    if realtime:
+        out["time"] = ("s", "time of the reading on the plant clock since the start of the trial")
+        out["late"] = ("1", "1 where the sample missed its deadline t0 + k T_s")
+        for sig in info.inputs:
+            if sig.kind == "actuator":
+                out[f"applied_{sig.name}"] = (
+                    sig.unit,
+                    f"{sig.name} as read back from the plant (NaN: not read back)",
+                )
+        out.update(REALTIME_METRICS)
+    return out
+
+
+#: Per-trial numbers of a real-time plant: name -> (unit, meaning).
+REALTIME_METRICS: dict[str, tuple[str, str]] = {
+    "late": ("1", "samples that missed their deadline"),
+    "duration": ("s", "length of the trial on the plant clock"),
+}
+
+
+class _Sink:
+    """Where a trial goes: streamed sample by sample, or written whole.
+
+    Streaming uses the RunStore streaming API (``begin_trial``, ``append_sample``,
+    ``end_trial``) where the store has it; otherwise the trial is written whole
+    once complete (``write_trial``).
+    """
+
+    def __init__(
+        self, store: RunStore | None, descriptions: dict[str, tuple[str, str]], stream: bool
+    ) -> None:
+        self.store = store
+        self.descriptions = descriptions
+        self.stream = bool(stream and store is not None and hasattr(store, "append_sample"))
+
+    def begin(self, k: int) -> None:
+        if self.stream:
+            self.store.begin_trial(k, self.descriptions)  # type: ignore[union-attr]
+
+    def sample(self, k: int, values: Mapping[str, float]) -> None:
+        if self.stream:
+            self.store.append_sample(k, values)  # type: ignore[union-attr]
+
+    def end(self, trial: Trial) -> None:
+        if self.store is None:
+            return
+        if self.stream:
+            self.store.end_trial(trial.k, trial.metrics)  # type: ignore[attr-defined]
+        else:
+            self.store.write_trial(trial.k, trial.signals, trial.metrics, self.descriptions)
+
+
+def _check_limits(settings: TrialSettings, disturbances: DisturbanceSettings) -> None:
+    """Refuse, before any work, limits the interlocks would trip on at once."""
+    cap = settings.interlocks.max_heat_flow
+    for name in ("u_min", "u_max"):
+        val = getattr(settings, name)
+        if val is not None and abs(val) > cap:
+            raise OptionError(
+                name, f"within the plausible heat-flow range +-{cap:g} W (--max-heat-flow)", val
+            )
+    if abs(disturbances.heat_flow) > cap:
+        raise OptionError(
+            "disturbance_heat_flow",
+            f"within the plausible heat-flow range +-{cap:g} W (--max-heat-flow)",
+            disturbances.heat_flow,
+        )
 
 
 def run_trials(
@@ -342,13 +401,18 @@ def run_trials(
     designs: Mapping[str, object] | None = None,
     store: RunStore | None = None,
     progress: Callable[[Trial, int], None] | None = None,
+    reporter: RunProgress | None = None,
+    resume: str | os.PathLike[str] | None = None,
 ) -> TrialRun:
     """Run K trials of the ILC law (23)-(25) against ``plant``.
 
     Parameters
     ----------
     plant : Plant
-        The plant (its ``stop`` is called at the end, also after an error).
+        The plant, unconnected: a :class:`~workbench.plants.protocol.Connectable`
+        one is connected here, when the run starts. Whatever happens, every
+        heater ends at zero (confirmed by reading back on a real-time plant)
+        and ``stop(success)`` is called.
     loop : InnerLoop
         The inner loop (control law (16), observer (20), N).
     qfilter : QFilter
@@ -360,11 +424,12 @@ def run_trials(
     disturbances : DisturbanceSettings, optional
         The disturbances of Section V (defaults: as in the paper).
     settings : TrialSettings, optional
-        Number of trials, threshold, actuator limits.
+        Number of trials, threshold, actuator limits, interlocks, cool-down.
     out : path-like, optional
         A run folder (made; must not hold a run already) in which everything is
         saved as it goes: ``config.json``, ``designs.json`` and every trial
-        (:class:`~workbench.runstore.RunStore`). Not with ``store``.
+        (:class:`~workbench.runstore.RunStore`); a real-time plant's samples
+        are streamed as they arrive. Not with ``store`` or ``resume``.
     config : mapping, optional
         Extra entries for ``config.json`` (plant, design, backend, ...).
     designs : mapping, optional
@@ -373,99 +438,378 @@ def run_trials(
         Each trial is written to it as soon as it is complete.
     progress : callable, optional
         Called as ``progress(trial, K)`` after each trial.
+    reporter : RunProgress, optional
+        Progress lines per sample (throttled), per trial and during cool-downs.
+    resume : path-like, optional
+        A run folder of an interrupted run with the same settings: its complete
+        trials are kept, a partial one is dropped, and the run continues from
+        the trial after the last complete one with the learning state ``v``
+        restored from it. The noise of trial k depends on the seed and k only,
+        so the result is that of an uninterrupted run.
 
     Returns
     -------
     TrialRun
-        The trials and their numbers, with ``run_dir`` set if ``out`` was
-        given. If a trial raises (or Ctrl-C), the exception propagates and the
-        store keeps every completed trial.
+        The trials and their numbers (with those of a resumed folder), with
+        ``run_dir`` set if the run was saved. If a trial raises (an interlock,
+        a plant fault, Ctrl-C), the exception propagates and the store keeps
+        every completed trial, with the reason in ``status.json``.
     """
     disturbances = disturbances or DisturbanceSettings()
     settings = settings or TrialSettings()
-    if out is not None and store is not None:
-        raise ValueError("give out or store, not both")
+    if sum(x is not None for x in (out, store, resume)) > 1:
+        raise ValueError("give one of out, store and resume")
+    info = plant.describe()
+    realtime = isinstance(plant, RealTime)
+    descriptions = signal_descriptions(info, realtime)
     result: TrialRun | None = None
+    connected = False
     try:  # from the start: the plant is stopped whatever goes wrong
-        if out is not None:
-            from .runstore import RunStore
-
-            store = RunStore(out)
-            store.write_config(
-                {
-                    **dict(config or {}),
-                    "plant": plant.describe().name,
-                    "plant_details": plant.describe().details,
-                    "trials": settings.to_dict(),
-                    "disturbances": disturbances.to_dict(),
-                    "reference": {"source": reference.source, "samples": reference.samples},
-                    "sample_time": loop.model.sample_time,
-                    "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
-                    "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
-                    "learning_filter": learning.coefficients,
-                }
-            )
-            store.write_designs(dict(designs or {}))
-        ch = _Channels(plant, loop, disturbances.segment)
+        ch = Channels(plant, loop, disturbances.segment)
         ts = loop.model.sample_time
         if abs(reference.sample_time - ts) > 1e-9 * ts:
             raise OptionError(
                 "reference", f"a reference sampled at {ts:g} s", reference.sample_time
             )
+        _check_limits(settings, disturbances)
         r = np.asarray(reference.values, float)
         p = r.size
+        run_config = {
+            **dict(config or {}),
+            "plant": info.name,
+            "plant_details": info.details,
+            "plant_simulated": info.simulated,
+            "plant_realtime": realtime,
+            "noise_added": info.simulated,
+            "trials": settings.to_dict(),
+            "disturbances": disturbances.to_dict(),
+            "reference": {"source": reference.source, "samples": reference.samples},
+            "sample_time": loop.model.sample_time,
+            "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
+            "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
+            "learning_filter": learning.coefficients,
+        }
+        done: list[Trial] = []
+        if resume is not None:
+            store, done = _reopen(resume, run_config, r)
+        elif out is not None:
+            from .runstore import RunStore
+
+            store = RunStore(out)
+            store.write_config(run_config)
+            store.write_designs(dict(designs or {}))
         dist = Disturbances(
             disturbances, settings.trials, p, ts, len(ch.heat), loop.model.input_segment
         )
-        result = TrialRun(ch.name, settings)
+        result = TrialRun(ch.name, settings, list(done))
+        guard = Interlocks(settings.interlocks, info)
         lo, hi = settings.limits
-        run = _runner(plant, loop, ch, settings, p)
+        run = _engine(plant, loop, ch, settings, p, guard)
+        sink = _Sink(store, descriptions, stream=realtime)
         v = np.zeros(p)
-        for k in range(1, settings.trials + 1):
+        if done:
+            last = done[-1]
+            v = qfilter.apply(last.signals["v"] + learning.apply(last.signals["e_measured"]))
+        if isinstance(plant, Connectable):
+            plant.connect()  # after the design and the checks: only now is there a run
+        connected = True
+        first = len(done) + 1
+        for k in range(first, settings.trials + 1):
             interrupt.check()
+            if realtime and k > 1:
+                _between_trials(plant, info, ch, settings, guard, k - 1, reporter)
             d = dist.trial(k)
             w = r + v
-            y, u, demand = run(w, ch.exogenous(d), d.noise)
-            y_meas = y + d.noise
-            e, e_meas = r - y, r - y_meas
-            saturated = int(np.count_nonzero((demand < lo) | (demand > hi)))
-            signals = {
-                "time": np.arange(p) * ts,
-                "reference": r,
-                "w": w,
-                "v": v,
-                "u": u,
-                "u_demand": demand,
-                "y": y,
-                "y_measured": y_meas,
-                "e": e,
-                "e_measured": e_meas,
-                "disturbance_heat_flow": d.heat_flows[:, disturbances.segment - 1],
-                "theta_a": d.theta_a,
-                "noise": d.noise,
-            }
-            trial = Trial(k, signals, _metrics(e, e_meas, u, saturated))
+            sink.begin(k)
+            on_sample = _streamer(k, sink, reporter, r, w, v, d, ch, disturbances, info, realtime)
+            res = run(w, ch.exogenous(d), d.noise, on_sample)
+            trial = _trial(k, res, r, w, v, d, ts, lo, hi, disturbances, info, realtime)
             result.trials.append(trial)
-            if store is not None:
-                store.write_trial(k, trial.signals, trial.metrics, {**SIGNALS, **METRICS})
+            sink.end(trial)
+            if reporter is not None:
+                reporter.trial(trial, settings.trials)
             if progress is not None:
                 progress(trial, settings.trials)
-            v = qfilter.apply(v + learning.apply(e_meas))
-    except KeyboardInterrupt:
+            v = qfilter.apply(v + learning.apply(trial.signals["e_measured"]))
+        if realtime:
+            with shielded():
+                switch_off(plant)
+    except BaseException as exc:
+        off_error = _safe_exit(plant, realtime and connected, success=False)
         if store is not None:
-            done = len(result.trials) if result is not None else 0
-            store.close("interrupted", f"after {done} complete trials")
+            interrupted = isinstance(exc, KeyboardInterrupt)
+            ndone = len(result.trials) if result is not None else 0
+            message = (
+                f"after {ndone} complete trials" if interrupted else f"{type(exc).__name__}: {exc}"
+            )
+            if off_error is not None:
+                message += f"; switching off failed: {off_error}"
+            store.close("interrupted" if interrupted and off_error is None else "failed", message)
+        if off_error is not None:
+            raise off_error from exc
         raise
-    except Exception as exc:
+    off_error = _safe_exit(plant, False, success=True)
+    if off_error is not None:
         if store is not None:
-            store.close("failed", f"{type(exc).__name__}: {exc}")
-        raise
-    finally:
-        plant.stop()
-    if out is not None:
+            store.close("failed", f"{type(off_error).__name__}: {off_error}")
+        raise off_error
+    if store is not None:
         store.close("complete")
-        result.run_dir = store.path
+        result.run_dir = Path(store.path)
     return result
+
+
+def _safe_exit(plant: Plant, realtime: bool, success: bool) -> BaseException | None:
+    """Every heater to zero (confirmed on a real-time plant), then ``stop(success)``.
+
+    Nothing here is cut short by Ctrl-C or SIGTERM. Returns the first failure
+    (to be raised by the caller once the reason is recorded), None if all went well.
+    """
+    failure: BaseException | None = None
+    with shielded():
+        if realtime:
+            try:
+                switch_off(plant)
+            except BaseException as exc:  # noqa: BLE001 - recorded and raised by the caller
+                failure = exc
+        try:
+            plant.stop(success=success and failure is None)
+        except BaseException as exc:  # noqa: BLE001
+            failure = failure or exc
+    return failure
+
+
+def _between_trials(
+    plant: Plant,
+    info: PlantInfo,
+    ch: Channels,
+    settings: TrialSettings,
+    guard: Interlocks,
+    after: int,
+    reporter: RunProgress | None,
+) -> None:
+    """Heaters off (confirmed), then the cool-down of a measured plant."""
+    with shielded():
+        switch_off(plant)
+    if info.simulated:
+        return  # a simulated plant starts every trial from its initial state
+    report = reporter.cooldown if reporter is not None else None
+    cool_down(plant, info, settings.cooldown, guard, off_inputs(ch), after, report)  # type: ignore[arg-type]
+
+
+def _streamer(
+    k: int,
+    sink: _Sink,
+    reporter: RunProgress | None,
+    r: np.ndarray,
+    w: np.ndarray,
+    v: np.ndarray,
+    d: TrialDisturbance,
+    ch: Channels,
+    disturbances: DisturbanceSettings,
+    info: PlantInfo,
+    realtime: bool,
+):
+    """The per-sample callback: one complete sample into the run folder and the progress."""
+    if not (sink.stream or (reporter is not None and realtime)):
+        return None
+    measured = not info.simulated
+    heat = d.heat_flows[:, disturbances.segment - 1]
+    late = 0
+
+    def on_sample(i: int, core: dict[str, float]) -> None:
+        nonlocal late
+        late += int(core["late"])
+        values = {
+            "time": core["time"],
+            "reference": float(r[i]),
+            "w": float(w[i]),
+            "v": float(v[i]),
+            "u": core["u"],
+            "u_demand": core["u_demand"],
+            "y_measured": core["y_measured"],
+            "e_measured": float(r[i] - core["y_measured"]),
+            "disturbance_heat_flow": float(heat[i]),
+            "theta_a": core["theta_a"],
+        }
+        if not measured:
+            values["y"] = core["y"]
+            values["e"] = float(r[i] - core["y"])
+            values["noise"] = float(d.noise[i])
+        if realtime:
+            values["late"] = core["late"]
+            values.update({n: val for n, val in core.items() if n.startswith("applied_")})
+        sink.sample(k, values)
+        if reporter is not None:
+            powers = {
+                name: core[f"applied_{name}"]
+                if np.isfinite(core[f"applied_{name}"])
+                else core[f"command_{name}"]
+                for name in ch.actuator_names
+            }
+            reporter.sample(k, i, core["y_measured"], float(r[i]), powers, late)
+
+    return on_sample
+
+
+def _trial(
+    k: int,
+    res: dict[str, np.ndarray],
+    r: np.ndarray,
+    w: np.ndarray,
+    v: np.ndarray,
+    d: TrialDisturbance,
+    ts: float,
+    lo: float,
+    hi: float,
+    disturbances: DisturbanceSettings,
+    info: PlantInfo,
+    realtime: bool,
+) -> Trial:
+    """The record of trial ``k`` from what the engine returned."""
+    p = r.size
+    y, u, demand, y_meas = res["y"], res["u"], res["u_demand"], res["y_measured"]
+    measured = not info.simulated
+    e_meas = r - y_meas
+    saturated = int(np.count_nonzero((demand < lo) | (demand > hi)))
+    if measured:
+        signals = {
+            "time": res["time"] if realtime else np.arange(p) * ts,
+            "reference": r,
+            "w": w,
+            "v": v,
+            "u": u,
+            "u_demand": demand,
+            "y_measured": y_meas,
+            "e_measured": e_meas,
+            "disturbance_heat_flow": d.heat_flows[:, disturbances.segment - 1],
+            "theta_a": res["theta_a"] if realtime else d.theta_a,
+        }
+        metrics = _metrics(e_meas, e_meas, u, saturated)
+    else:
+        e = r - y
+        signals = {
+            "time": res["time"] if realtime else np.arange(p) * ts,
+            "reference": r,
+            "w": w,
+            "v": v,
+            "u": u,
+            "u_demand": demand,
+            "y": y,
+            "y_measured": y_meas,
+            "e": e,
+            "e_measured": e_meas,
+            "disturbance_heat_flow": d.heat_flows[:, disturbances.segment - 1],
+            "theta_a": res["theta_a"] if realtime else d.theta_a,
+            "noise": d.noise,
+        }
+        metrics = _metrics(e, e_meas, u, saturated)
+    if realtime:
+        signals["late"] = res["late"]
+        names = [s.name for s in info.inputs if s.kind == "actuator"]
+        for j, name in enumerate(names):
+            signals[f"applied_{name}"] = res["applied"][:, j]
+        metrics["late"] = int(np.count_nonzero(res["late"]))
+        metrics["duration"] = float(res["time"][-1] + ts) if p else 0.0
+    return Trial(k, signals, metrics)
+
+
+def _reopen(
+    path: str | os.PathLike[str], run_config: Mapping[str, object], r: np.ndarray
+) -> tuple[RunStore, list[Trial]]:
+    """Take an interrupted run folder over; return its store and its complete trials.
+
+    Raises
+    ------
+    OptionError
+        ``resume``: not a run folder, a complete run, trials not 1..j, or
+        settings that differ from this run's.
+    """
+    from .runstore import RunStore, load_run
+
+    folder = Path(path)
+    if not (folder / "config.json").is_file():
+        raise OptionError("resume", "a run folder (with config.json)", str(path))
+    stored = load_run(folder)
+    if stored.status.get("status") == "complete":
+        raise OptionError("resume", "a run folder of a run that did not complete", str(path))
+    _same_run(stored.config, run_config, str(path))
+    if stored.trial_numbers != list(range(1, len(stored.trial_numbers) + 1)):
+        raise OptionError("resume", "a run folder whose complete trials are 1, 2, ...", str(path))
+    if stored.trial_numbers and not np.array_equal(stored.trials[0]["reference"], r):
+        raise OptionError("resume", "a run folder with the same reference", str(path))
+    if hasattr(RunStore, "resume"):  # the RunStore streaming and resume API (hard-run)
+        store = RunStore.resume(folder)  # type: ignore[attr-defined]
+    else:
+        store = _reopen_store(folder, stored)
+    trials = [
+        Trial(k, dict(sig), dict(stored.metrics[k]))
+        for k, sig in zip(stored.trial_numbers, stored.trials, strict=True)
+    ]
+    for t in trials:
+        t.metrics["saturated"] = int(t.metrics["saturated"])
+    return store, trials
+
+
+def _reopen_store(folder: Path, stored: object) -> RunStore:
+    """Reopen a run folder for appending (until the RunStore has its own ``resume``)."""
+    import h5py
+
+    from .runstore import _PARTIAL, RunStore
+
+    listed = list(stored.trial_numbers)  # type: ignore[attr-defined]
+    h5 = folder / "trials.h5"
+    if h5.is_file():
+        with h5py.File(h5, "a") as f:
+            for key in list(f):
+                if key.startswith(_PARTIAL) or (
+                    key.startswith("trial_") and int(f[key].attrs.get("trial", -1)) not in listed
+                ):
+                    del f[key]
+    store = RunStore.__new__(RunStore)
+    store.path = folder
+    store._trials = listed
+    store._metrics = {k: dict(m) for k, m in stored.metrics.items()}  # type: ignore[attr-defined]
+    store._descriptions = {}
+    store._set_status("running", "resumed")
+    return store
+
+
+#: Entries of config.json that must match for a run to be resumed.
+_RESUME_KEYS = (
+    "plant",
+    "trials",
+    "disturbances",
+    "reference",
+    "sample_time",
+    "qfilter",
+    "learning_filter",
+    "inner_loop",
+)
+
+
+def _same_run(old: Mapping[str, object], new: Mapping[str, object], path: str) -> None:
+    from .jsonio import to_jsonable
+
+    def norm(x: object) -> object:
+        return json.loads(json.dumps(to_jsonable(x), default=str))
+
+    for key in _RESUME_KEYS:
+        a, b = norm(old.get(key)), norm(new.get(key))
+        if not _close(a, b):
+            raise OptionError(
+                "resume", f"a run folder with the same settings ({key} differs)", path
+            )
+
+
+def _close(a: object, b: object) -> bool:
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_close(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_close(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float | int) and isinstance(b, float | int) and not isinstance(a, bool):
+        return a == b or abs(a - b) <= 1e-9 * max(abs(a), abs(b))
+    return a == b
 
 
 def run_to_folder(out: str | os.PathLike[str], *args: Any, **kwargs: Any) -> TrialRun:
