@@ -738,8 +738,9 @@ def _reopen(
         raise OptionError("resume", "a run folder whose complete trials are 1, 2, ...", str(path))
     if stored.trial_numbers and not np.array_equal(stored.trials[0]["reference"], r):
         raise OptionError("resume", "a run folder with the same reference", str(path))
-    if hasattr(RunStore, "resume"):  # the RunStore streaming and resume API (hard-run)
-        store = RunStore.resume(folder)  # type: ignore[attr-defined]
+    if hasattr(RunStore, "resume"):  # the RunStore take-over API (issue 8)
+        store = RunStore.resume(folder)
+        stored = getattr(store, "completed", stored)
     else:
         store = _reopen_store(folder, stored)
     trials = [
@@ -753,7 +754,7 @@ def _reopen(
 
 def _reopen_store(folder: Path, stored: object) -> RunStore:
     """Reopen a run folder for appending (until the RunStore has its own ``resume``)."""
-    import h5py
+    import h5py  # type: ignore[import-untyped]
 
     from .runstore import _PARTIAL, RunStore
 

@@ -1,0 +1,499 @@
+"""What ``workbench simulate`` and ``workbench run`` share: options, run, resume, output.
+
+Both commands design L, then run K trials of the ILC law into a run folder,
+with the same options, run folder and ``--json`` contract. ``simulate`` takes
+simulated plants only; ``run`` takes every plant, a rig (``--plant rig:NAME
+--rig CONFIG.toml``) or a simulated one, optionally paced in scaled real time
+(``--time-scale``: a dry run), and cools a rig down between trials.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from .. import defaults
+from ..errors import OptionError
+from ._common import add_json_flag, add_plant_options, print_json
+
+__all__ = ["JSON_KEYS", "DESIGNS", "add_trial_options", "execute"]
+
+#: The keys of ``--json`` (scripts rely on them).
+JSON_KEYS = (
+    "rms",
+    "rms_measured",
+    "max_abs_e",
+    "max_abs_u",
+    "saturated",
+    "trials_to_threshold",
+    "run_dir",
+)
+
+#: The designs a run can use: (ii) and (iii) of the paper.
+DESIGNS = ("hinf-bounded", "proposed")
+
+#: Options that define a run: with ``--resume`` they come from the run folder.
+_RUN_OPTIONS = (
+    "design",
+    "backend",
+    "trials",
+    "plant",
+    "seed",
+    "map",
+    "noise",
+    "reference",
+    "u_min",
+    "u_max",
+    "disturbance_heat_flow",
+    "disturbance_from_trial",
+    "disturbance_start",
+    "ambient_rise",
+    "threshold",
+    "out",
+)
+
+
+def _float(text: str) -> float:
+    """A number; ``inf`` allowed (an infinite limit has to be asked for by name)."""
+    return float(text)
+
+
+def add_trial_options(p: argparse.ArgumentParser, *, rig: bool) -> None:
+    """The options of a run of trials (``rig``: those of ``workbench run`` too)."""
+    p.add_argument(
+        "--design",
+        choices=DESIGNS,
+        default=defaults.TRIAL_DESIGN,
+        help=f"ILC design (default {defaults.TRIAL_DESIGN})",
+    )
+    p.add_argument(
+        "--backend",
+        choices=("cvxpy", "casadi"),
+        default=defaults.DESIGN_BACKEND,
+        help="design backend",
+    )
+    p.add_argument(
+        "--trials",
+        type=int,
+        default=defaults.TRIALS,
+        help=f"number of trials (default {defaults.TRIALS})",
+    )
+    add_plant_options(p)
+    p.add_argument(
+        "--map", default=None, metavar="MAP", help="map file (TOML) of an fmu:PATH plant"
+    )
+    p.add_argument(
+        "--noise",
+        type=float,
+        default=defaults.NOISE_STD,
+        help=f"std of the measurement noise added to simulated plants only, K "
+        f"(default {defaults.NOISE_STD:g})",
+    )
+    p.add_argument("--reference", default=None, help="CSV file of the reference (K per sample)")
+    p.add_argument("--u-min", type=float, default=None, help="lower limit of the heat flow, W")
+    p.add_argument("--u-max", type=float, default=None, help="upper limit of the heat flow, W")
+    p.add_argument(
+        "--disturbance-heat-flow",
+        type=float,
+        default=defaults.DISTURBANCE_HEAT_FLOW,
+        help=f"heat flow of Peltier {defaults.DISTURBANCE_SEGMENT} once on, W "
+        f"(default {defaults.DISTURBANCE_HEAT_FLOW:g})",
+    )
+    p.add_argument(
+        "--disturbance-from-trial",
+        type=int,
+        default=defaults.DISTURBANCE_FROM_TRIAL,
+        help=f"first trial with it (default {defaults.DISTURBANCE_FROM_TRIAL})",
+    )
+    p.add_argument(
+        "--disturbance-start",
+        type=float,
+        default=defaults.DISTURBANCE_START,
+        help=f"time in the trial at which it comes on, s (default {defaults.DISTURBANCE_START:g})",
+    )
+    p.add_argument(
+        "--ambient-rise",
+        type=float,
+        default=defaults.AMBIENT_RISE,
+        help=f"rise of the ambient temperature of a simulated plant over the run, K "
+        f"(default {defaults.AMBIENT_RISE:g})",
+    )
+    p.add_argument(
+        "--threshold",
+        type=float,
+        default=defaults.RMS_THRESHOLD,
+        help=f"RMS error that counts as converged, K (default {defaults.RMS_THRESHOLD:g})",
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        help=f"run folder (default: a new folder in ./{defaults.RUNS_DIR})",
+    )
+    p.add_argument(
+        "--resume",
+        default=None,
+        metavar="RUN_DIR",
+        help="continue an interrupted run from its last complete trial (its settings come "
+        "from the folder; interlock, cool-down and connection options from the command line)",
+    )
+    g = p.add_argument_group("interlocks (checked on every sample; see README)")
+    g.add_argument(
+        "--max-heat-flow",
+        type=_float,
+        default=defaults.HEAT_FLOW_LIMIT,
+        metavar="W",
+        help=f"plausible |heat flow| of every Peltier element; a command beyond it stops the "
+        f"run (default {defaults.HEAT_FLOW_LIMIT:g} W; inf: no limit)",
+    )
+    g.add_argument(
+        "--max-temperature",
+        type=_float,
+        default=defaults.INTERLOCK_MAX_TEMPERATURE,
+        metavar="K",
+        help=f"highest temperature of any sensor above the initial ambient "
+        f"(default {defaults.INTERLOCK_MAX_TEMPERATURE:g} K)",
+    )
+    g.add_argument(
+        "--max-rate",
+        type=_float,
+        default=defaults.INTERLOCK_MAX_RATE,
+        metavar="K/S",
+        help=f"highest rate of rise of any sensor over {defaults.INTERLOCK_RATE_WINDOW:g} s "
+        f"(default {defaults.INTERLOCK_MAX_RATE:g} K/s)",
+    )
+    g.add_argument(
+        "--max-missed",
+        type=int,
+        default=defaults.INTERLOCK_MAX_MISSED,
+        metavar="N",
+        help=f"missed deadlines in a row that stop a real-time run "
+        f"(default {defaults.INTERLOCK_MAX_MISSED})",
+    )
+    p.add_argument(
+        "--progress-interval",
+        type=float,
+        default=defaults.PROGRESS_INTERVAL,
+        metavar="S",
+        help=f"shortest time between progress lines, s (default {defaults.PROGRESS_INTERVAL:g})",
+    )
+    if rig:
+        r = p.add_argument_group("real-time plants (a rig, an emulator, a dry run)")
+        r.add_argument(
+            "--rig", default=None, metavar="CONFIG", help="rig configuration (TOML) of rig:NAME"
+        )
+        r.add_argument(
+            "--time-scale",
+            type=float,
+            default=None,
+            metavar="X",
+            help="plant seconds per wall second: for a rig emulator running X times faster; "
+            "for a simulated plant, a dry run paced in real time",
+        )
+        r.add_argument(
+            "--cooldown",
+            choices=("settle", "pause", "none"),
+            default=defaults.COOLDOWN,
+            help=f"between trials on a rig: wait until every sensor is back at ambient, a "
+            f"fixed pause, or nothing (default {defaults.COOLDOWN})",
+        )
+        r.add_argument(
+            "--cooldown-tolerance",
+            type=float,
+            default=defaults.COOLDOWN_TOLERANCE,
+            metavar="K",
+            help=f"|sensor - ambient| that counts as back at ambient "
+            f"(default {defaults.COOLDOWN_TOLERANCE:g})",
+        )
+        r.add_argument(
+            "--cooldown-hold",
+            type=float,
+            default=defaults.COOLDOWN_HOLD,
+            metavar="S",
+            help=f"time every sensor must stay within it (default {defaults.COOLDOWN_HOLD:g})",
+        )
+        r.add_argument(
+            "--cooldown-timeout",
+            type=float,
+            default=defaults.COOLDOWN_TIMEOUT,
+            metavar="S",
+            help=f"longest cool-down before the run stops (default {defaults.COOLDOWN_TIMEOUT:g})",
+        )
+        r.add_argument(
+            "--cooldown-pause",
+            type=float,
+            default=defaults.COOLDOWN_PAUSE,
+            metavar="S",
+            help=f"length of --cooldown pause (default {defaults.COOLDOWN_PAUSE:g})",
+        )
+    add_json_flag(p)
+    p.set_defaults(_run_defaults={name: p.get_default(name) for name in _RUN_OPTIONS})
+
+
+def _safety(args: argparse.Namespace) -> dict[str, Any]:
+    """Interlock and cool-down settings from the command line."""
+    from ..cooldown import CooldownSettings
+    from ..interlocks import InterlockSettings
+
+    interlocks = InterlockSettings(
+        max_heat_flow=args.max_heat_flow,
+        max_temperature=args.max_temperature,
+        max_rate=args.max_rate,
+        max_missed=args.max_missed,
+    )
+    if getattr(args, "cooldown", None) is None:
+        return {"interlocks": interlocks}
+    cooldown = CooldownSettings(
+        mode=args.cooldown,
+        tolerance=args.cooldown_tolerance,
+        hold=args.cooldown_hold,
+        timeout=args.cooldown_timeout,
+        pause=args.cooldown_pause,
+    )
+    return {"interlocks": interlocks, "cooldown": cooldown}
+
+
+def _make_plant(args: argparse.Namespace, command: str, spec: str, map_path: str | None):
+    """The plant, unconnected: a rig through its driver, a simulated one (paced if asked)."""
+    from ..errors import check_range
+    from ..plants import make_plant
+
+    ts = defaults.SAMPLE_TIME
+    scale = getattr(args, "time_scale", None)
+    if scale is not None:
+        scale = check_range("time_scale", scale, 0, 1e6, low_open=True)
+    rig = getattr(args, "rig", None)
+    if isinstance(spec, str) and spec.strip().lower().startswith("rig:"):
+        if command == "simulate":
+            raise OptionError(
+                "plant",
+                "a simulated plant (design, midr:M, pde or fmu:PATH); run trials on a rig "
+                "with workbench run",
+                spec,
+            )
+        from ..clock import ScaledClock
+
+        clock = ScaledClock(scale) if scale is not None else None
+        return make_plant(spec, sample_time=ts, rig_config=rig, clock=clock)  # type: ignore[call-arg]
+    if rig is not None:
+        raise OptionError("rig", "given only with --plant rig:NAME", rig)
+    plant = make_plant(spec, sample_time=ts, map_path=map_path)
+    if scale is not None:
+        from ..clock import ScaledClock
+        from ..plants.paced import PacedPlant
+
+        return PacedPlant(plant, ScaledClock(scale))
+    return plant
+
+
+def _remove_if_empty(folder: Path, made: bool) -> None:
+    """Take back a run folder made by this command if nothing was written in it."""
+    if made and folder.is_dir() and not any(folder.iterdir()):
+        folder.rmdir()
+
+
+def execute(args: argparse.Namespace, command: str) -> int:
+    """Run ``workbench simulate`` or ``workbench run``; return the exit code."""
+    if args.resume is not None:
+        return _resume(args, command)
+    from ..analysis import design_model
+    from ..design import DesignProblem, DesignSettings, solve
+    from ..disturbances import DisturbanceSettings
+    from ..innerloop import InnerLoop
+    from ..progress import RunProgress
+    from ..reference import default_reference, load_reference
+    from ..runstore import new_run_dir, prepare_run_dir
+    from ..trials import TrialSettings, run_to_folder
+
+    settings = TrialSettings(
+        trials=args.trials,
+        threshold=args.threshold,
+        u_min=args.u_min,
+        u_max=args.u_max,
+        **_safety(args),
+    )
+    disturbances = DisturbanceSettings(
+        heat_flow=args.disturbance_heat_flow,
+        from_trial=args.disturbance_from_trial,
+        start=args.disturbance_start,
+        ambient_rise=args.ambient_rise,
+        noise_std=args.noise,
+        seed=args.seed,
+    )
+    ts = defaults.SAMPLE_TIME
+    reference = (
+        default_reference() if args.reference is None else load_reference(args.reference, ts)
+    )
+    # the plant (unconnected) and the run folder before the design, which takes seconds
+    plant = _make_plant(args, command, args.plant, args.map)
+    made = args.out is None or not Path(args.out).exists()
+    try:
+        if args.out is not None:
+            out = prepare_run_dir(args.out)
+        else:
+            out = new_run_dir(defaults.RUNS_DIR, command)
+    except BaseException:
+        plant.stop()
+        raise
+    try:
+        say = sys.stderr.write
+        say(f"workbench {command}: design model and inner loop ... ")
+        loop = InnerLoop.design(design_model())
+        say(f"N = {loop.N:.4f}\n")
+        say(f"workbench {command}: design {args.design} with {args.backend} ... ")
+        problem = DesignProblem.from_loop(loop, DesignSettings(method=args.design))
+        result = solve(problem, args.backend)
+        if not result.success:
+            say(f"failed: {result.status}\n")
+            _remove_if_empty(out, made)
+            return 1
+        say(f"H-inf norm {result.hinf:.3f}, max|L| {result.max_abs_L:.2f}\n")
+        info = plant.describe()
+        kind = "simulated, noise added" if info.simulated else "measured, no noise added"
+        say(
+            f"workbench {command}: {settings.trials} trials on plant {info.name} ({kind}) "
+            f"-> {out}\n"
+        )
+        trial_run = run_to_folder(
+            out,
+            plant,
+            loop,
+            problem.qfilter,
+            result.learning_filter,
+            reference,
+            disturbances,
+            settings,
+            config={
+                "command": command,
+                "design": args.design,
+                "backend": args.backend,
+                "rig_config": getattr(args, "rig", None),
+                "time_scale": getattr(args, "time_scale", None),
+            },
+            designs={args.design: result.as_dict()},
+            reporter=RunProgress(
+                settings.trials, reference.samples, interval=_interval(args.progress_interval)
+            ),
+        )
+    except BaseException:
+        _remove_if_empty(out, made)
+        raise
+    finally:
+        plant.stop()  # idempotent; run_to_folder stops it too
+    return _report(args, trial_run, settings.threshold)
+
+
+def _interval(value: float) -> float:
+    from ..errors import check_range
+
+    return check_range("progress_interval", value, 0, 1e6, unit="s")
+
+
+def _resume(args: argparse.Namespace, command: str) -> int:
+    """Continue the run in ``args.resume`` with the settings of its folder."""
+    import numpy as np
+
+    from ..analysis import design_model
+    from ..disturbances import DisturbanceSettings
+    from ..innerloop import InnerLoop
+    from ..learning import LearningFilter
+    from ..progress import RunProgress
+    from ..qfilter import QFilter
+    from ..reference import Reference, default_reference, load_reference
+    from ..runstore import load_run
+    from ..trials import TrialSettings, run_trials
+
+    given = [
+        name
+        for name, default in args._run_defaults.items()
+        if getattr(args, name) != default and name != "out"
+    ]
+    if args.out is not None:
+        given.insert(0, "out")
+    if given:
+        flag = "--" + given[0].replace("_", "-")
+        raise OptionError(
+            "resume", f"given without {flag}: a resumed run keeps the settings of its folder", flag
+        )
+    folder = Path(args.resume)
+    try:
+        cfg = json.loads((folder / "config.json").read_text())
+        trials_cfg = dict(cfg["trials"])
+        dist_cfg = dict(cfg["disturbances"])
+        spec = cfg["plant"]
+        ref_cfg = cfg["reference"]
+        q_cfg = cfg["qfilter"]
+        coefficients = cfg["learning_filter"]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise OptionError(
+            "resume", "a run folder with a readable config.json", str(folder)
+        ) from None
+    if cfg.get("command") not in ("simulate", "run"):
+        raise OptionError("resume", "a run folder of workbench simulate or run", str(folder))
+    ts = float(cfg.get("sample_time", defaults.SAMPLE_TIME))
+    for key in ("interlocks", "cooldown"):
+        trials_cfg.pop(key, None)
+    settings = TrialSettings(**trials_cfg, **_safety(args))
+    disturbances = DisturbanceSettings(**dist_cfg)
+    stored = load_run(folder)
+    if stored.trials:
+        reference = Reference(np.asarray(stored.trials[0]["reference"]), ts, ref_cfg["source"])
+    elif ref_cfg["source"] == "default":
+        reference = default_reference(int(ref_cfg["samples"]), ts)
+    else:
+        reference = load_reference(ref_cfg["source"], ts)
+    if getattr(args, "rig", None) is None and cfg.get("rig_config"):
+        args.rig = cfg["rig_config"]
+    plant = _make_plant(args, command, spec, cfg.get("plant_details", {}).get("map"))
+    try:
+        say = sys.stderr.write
+        say(f"workbench {command}: design model and inner loop ... ")
+        loop = InnerLoop.design(design_model())
+        say(f"N = {loop.N:.4f}\n")
+        qfilter = QFilter(order=int(q_cfg["order"]), cutoff_hz=float(q_cfg["cutoff_hz"]))
+        learning = LearningFilter(np.asarray(coefficients, float))
+        say(
+            f"workbench {command}: resuming {folder} after {len(stored.trial_numbers)} "
+            f"complete trials of {settings.trials}\n"
+        )
+        trial_run = run_trials(
+            plant,
+            loop,
+            qfilter,
+            learning,
+            reference,
+            disturbances,
+            settings,
+            config=cfg,
+            resume=folder,
+            reporter=RunProgress(
+                settings.trials, reference.samples, interval=_interval(args.progress_interval)
+            ),
+        )
+    finally:
+        plant.stop()
+    return _report(args, trial_run, settings.threshold)
+
+
+def _report(args: argparse.Namespace, trial_run: Any, threshold: float) -> int:
+    summary = trial_run.summary()
+    doc = {key: summary[key] for key in JSON_KEYS if key in summary}
+    doc["run_dir"] = str(trial_run.run_dir)
+    if args.json:
+        print_json({key: doc[key] for key in JSON_KEYS})
+        return 0
+    print(
+        f"{'trial':>5s} {'RMS e':>9s} {'RMS e_meas':>11s} {'max|e|':>8s} {'max|u|':>8s} {'sat':>5s}"
+    )
+    for k, row in enumerate(zip(*(doc[key] for key in JSON_KEYS[:5]), strict=True), start=1):
+        rms, rms_m, max_e, max_u, sat = row
+        print(f"{k:5d} {rms:7.4f} K {rms_m:9.4f} K {max_e:6.3f} K {max_u:6.1f} W {sat:5d}")
+    k_thr = doc["trials_to_threshold"]
+    print(
+        f"RMS < {threshold:g} K "
+        + (f"from trial {k_thr}" if k_thr is not None else "not reached")
+        + f"; run folder {doc['run_dir']}"
+    )
+    return 0
