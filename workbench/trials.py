@@ -38,7 +38,7 @@ import numpy as np
 from . import defaults, interrupt
 from .cooldown import CooldownSettings, cool_down
 from .disturbances import Disturbances, DisturbanceSettings, TrialDisturbance
-from .errors import OptionError, check_int, check_range
+from .errors import OptionError, PlantFault, check_int, check_range
 from .interlocks import Interlocks, InterlockSettings
 from .lifted import LiftedLoop, markov
 from .persample import Channels, PerSampleLoop, off_inputs, shielded, switch_off
@@ -264,19 +264,32 @@ def simulate_trial(
 
 
 class _Lifted:
-    """The lifted whole trial, checked by the interlocks once it is computed."""
+    """The lifted whole trial, checked by the interlocks once it is computed.
 
-    def __init__(self, lifted: LiftedLoop, ch: Channels, guard: Interlocks) -> None:
-        self.lifted, self.ch, self.guard = lifted, ch, guard
+    A trial that the check finds offending is run again sample by sample
+    (exact, and the run stops anyway): the convolution's round-off grows with
+    the largest input, so with absurd inputs (a 1e300 K reference) its early
+    samples are not to be trusted, and the per-sample path then names the very
+    sample and reason a rig would stop at.
+    """
+
+    def __init__(
+        self, lifted: LiftedLoop, ch: Channels, guard: Interlocks, exact: PerSampleLoop
+    ) -> None:
+        self.lifted, self.ch, self.guard, self.exact = lifted, ch, guard, exact
 
     def __call__(
         self, w: np.ndarray, exo: np.ndarray, noise: np.ndarray, on_sample: object = None
     ) -> dict[str, np.ndarray]:
-        y, u, demand = self.lifted(w, exo, noise)
-        y_meas = y + noise
+        with np.errstate(all="ignore"):
+            y, u, demand = self.lifted(w, exo, noise)
+            y_meas = y + noise
         commands = exo.copy()
         commands[:, self.ch.u] = u
-        self.guard.check_trial(y_meas[:, None], [self.ch.y], commands)
+        try:
+            self.guard.check_trial(y_meas[:, None], [self.ch.y], commands)
+        except PlantFault:
+            return self.exact(w, exo, noise)  # raises at the first offending sample
         return {"y": y, "y_measured": y_meas, "u": u, "u_demand": demand}
 
 
@@ -290,7 +303,10 @@ def _engine(
 ) -> _Lifted | PerSampleLoop:
     if settings.fast and isinstance(plant, LinearModelSource) and not isinstance(plant, RealTime):
         if not np.any(plant.discrete_model().x0):  # superposition needs the zero start
-            return _Lifted(LiftedLoop(plant, loop, ch, settings.limits, p), ch, guard)
+            lifted = LiftedLoop(plant, loop, ch, settings.limits, p)
+            return _Lifted(
+                lifted, ch, guard, PerSampleLoop(plant, loop, ch, settings.limits, guard)
+            )
     return PerSampleLoop(plant, loop, ch, settings.limits, guard)
 
 
