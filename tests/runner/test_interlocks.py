@@ -1,4 +1,4 @@
-"""Interlocks: plausible ranges (issue 8), temperature, rate, frozen sensors, deadlines (issue 9)."""
+"""Interlocks: plausible ranges (issue 8); temperature, rate, frozen sensors, deadlines."""
 
 from __future__ import annotations
 
