@@ -178,3 +178,23 @@ __all__ += [
     "FMU_VALIDATION_AMBIENT_STEP",
     "FMU_VALIDATION_TOLERANCE",
 ]
+
+# -- run folders: ownership, heartbeat, space (workbench.runstore, issue 8) -------------------
+#: Seconds between two heartbeats of a live run in its status.json.
+RUN_HEARTBEAT = 2.0
+#: Age of the last heartbeat, s, after which a run of another host counts as dead.
+RUN_STALE_AFTER = 60.0
+#: Bytes a run folder keeps in reserve (``.reserve``) for its last status on a full disk.
+RUN_RESERVE_BYTES = 256 * 1024
+__all__ += ["RUN_HEARTBEAT", "RUN_STALE_AFTER", "RUN_RESERVE_BYTES"]
+
+# -- upper bounds on work, checked before it starts (issue 8) ------------------------------------
+#: Most samples a reference (a trial) may have: 1e6 samples are 11.6 days at T_s = 1 s.
+MAX_REFERENCE_SAMPLES = 1_000_000
+#: Most samples of a whole run, trials x samples per trial: the run keeps its 13 signals of
+#: every trial in memory (8 bytes each), so 2e7 samples are about 2.1 GB.
+MAX_RUN_SAMPLES = 20_000_000
+#: Most grid frequencies of the design problem (38): memory and time grow with it
+#: (the SOCP has one cone per frequency; 1e5 frequencies take minutes and gigabytes).
+MAX_DESIGN_GRID = 20_000
+__all__ += ["MAX_REFERENCE_SAMPLES", "MAX_RUN_SAMPLES", "MAX_DESIGN_GRID"]

@@ -126,11 +126,22 @@ def load_reference(
         raise OptionError("reference", "an existing CSV file", str(path))
     try:
         with p.open(newline="", encoding="utf-8") as fh:
-            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+            rows = []
+            for r in csv.reader(fh):
+                if r and not r[0].lstrip().startswith("#"):
+                    rows.append(r)
+                    if len(rows) > defaults.MAX_REFERENCE_SAMPLES + 1:  # + a header
+                        raise OptionError(
+                            "reference",
+                            f"a CSV file of at most {defaults.MAX_REFERENCE_SAMPLES} samples",
+                            f"{p.name} (more lines)",
+                        )
     except UnicodeDecodeError as exc:
         raise OptionError(
             "reference", "a UTF-8 text CSV file", f"{p.name} (byte {exc.start} is not UTF-8)"
         ) from None
+    except (OSError, csv.Error) as exc:
+        raise OptionError("reference", "a readable CSV file", f"{p.name} ({exc})") from None
     rows = [[c.strip() for c in r] for r in rows if any(c.strip() for c in r)]
     if rows and not _numeric(rows[0]):
         rows = rows[1:]  # header

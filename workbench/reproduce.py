@@ -155,7 +155,38 @@ def reproduce(
     Returns
     -------
     Reproduction
+
+    Raises
+    ------
+    OptionError
+        ``out``, if it is empty, a file, a folder of other files, holds an earlier
+        reproduction or another run is writing to it (before any work).
     """
+    from .runstore import FolderLock, check_out_folder
+
+    out = check_out_folder(out, "a reproduction folder")
+    lock = FolderLock(out, "reproduce")  # one reproduction per folder, before any work
+    ended = "failed"
+    try:
+        if (out / "summary.json").exists() or (out / "runs").exists():
+            raise OptionError("out", "a folder without an earlier reproduction in it", str(out))
+        result = _reproduce(out, plant=plant, seed=seed, progress=progress)
+        ended = "complete"
+        return result
+    except KeyboardInterrupt:
+        ended = "interrupted"
+        raise
+    finally:
+        lock.release(ended=ended)
+
+
+def _reproduce(
+    out: Path,
+    *,
+    plant: str,
+    seed: int,
+    progress: Callable[[str], None] | None,
+) -> Reproduction:
     from . import report
     from .analysis import design_model
     from .design import DesignProblem, DesignSettings, solve
@@ -166,9 +197,6 @@ def reproduce(
     from .trials import TrialSettings, run_to_folder
 
     say = progress or (lambda _msg: None)
-    out = Path(out)
-    if (out / "summary.json").exists() or (out / "runs").exists():
-        raise OptionError("out", "a folder without an earlier reproduction in it", str(out))
     figures = out / "figures"
     try:
         figures.mkdir(parents=True, exist_ok=True)

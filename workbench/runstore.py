@@ -1,4 +1,4 @@
-"""Run folders: everything a run produced, saved as it goes.
+"""Run folders: everything a run produced, saved as it goes, owned by one run.
 
 A run folder holds
 
@@ -10,37 +10,348 @@ A run folder holds
     HDF5, one group ``trial_001``, ``trial_002``, ... per completed trial with
     one dataset per signal (attributes ``unit`` and ``description``) and the
     trial's numbers as attributes (``<name>`` and ``<name>_unit``).
+``trial_<k>.partial.h5``
+    While trial k is streamed sample by sample (:meth:`RunStore.begin_trial`):
+    its samples so far (HDF5 in SWMR mode, flushed after every sample, so that
+    it stays readable whatever kills the run). It becomes group ``trial_<k>`` of
+    ``trials.h5`` when the trial is complete and is then removed.
 ``trials.mat``
     The same signals for MATLAB (:func:`scipy.io.savemat`): one K x P matrix
     per signal (row k is trial k), one K-vector per number, and ``units``.
 ``metrics.json``
-    Per-trial numbers, updated after every trial.
+    Per-trial numbers.
 ``status.json``
-    ``running``, ``complete``, ``interrupted`` or ``failed`` and the trials done.
+    ``running``, ``complete``, ``interrupted`` or ``failed``, the trials done,
+    the reason, the owner and a heartbeat (see below).
+``lock.json``
+    The owner: PID, host, start time. Held (``flock``) while the run lives.
 
-Every file is rewritten or appended as soon as a trial is complete (the .mat
-and .json files are written to a temporary name and renamed), so a run that
-stops with an error or Ctrl-C keeps every completed trial readable.
+Guarantees
+----------
+*One owner.* A run folder is written by one run at a time: opening it takes
+an exclusive lock on ``lock.json`` that the operating system releases when the
+process dies, however it dies. A second run into the same folder is refused
+with an :class:`~workbench.errors.OptionError` (``out``) naming the owner; a
+lock left by a dead process is recognised and taken over.
+
+*A dead run can be told from a live one.* While the folder is open a thread
+rewrites ``status.json`` every :data:`~workbench.defaults.RUN_HEARTBEAT`
+seconds (``heartbeat``, Unix time). :func:`run_state` (and
+:attr:`StoredRun.state`) say ``dead`` for a folder whose status is
+``running`` but whose owner process is gone (same host: the PID and its start
+time; another host: a heartbeat older than :data:`~workbench.defaults.RUN_STALE_AFTER`).
+
+*Durable.* Every JSON file is written to a temporary name, fsynced, renamed into
+place and its folder fsynced; ``trials.h5`` is fsynced after every trial.
+Leftover temporary files of a dead run are removed when the folder is opened again.
+
+*Cost per trial independent of the trials before it.* A trial appends one group
+to ``trials.h5`` and rewrites the small ``status.json``; ``metrics.json`` and
+``trials.mat`` are written when the run ends, on every way out (complete, error,
+Ctrl-C, SIGTERM: :meth:`RunStore.close`). After a SIGKILL, ``trials.h5`` and
+``status.json`` hold every completed trial and :meth:`RunStore.resume` (or
+:func:`export_run`) writes the others again.
+
+*Space first.* Opening a folder writes a small reserve file (a probe: a full disk
+or a read-only folder is found before any work) that is given back when the run
+ends, so that the final status can still be written on a disk that filled up.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import fcntl
 import json
 import os
+import socket
+import sys
+import threading
 import time
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
 import numpy as np
-import scipy.io
 
-from . import interrupt
-from .errors import OptionError
+from . import defaults, interrupt
+from .errors import OptionError, RunFailure
 from .jsonio import to_jsonable
 
-__all__ = ["RunStore", "StoredRun", "load_run", "new_run_dir", "prepare_run_dir"]
+__all__ = [
+    "RunStore",
+    "StoredRun",
+    "load_run",
+    "new_run_dir",
+    "prepare_run_dir",
+    "run_state",
+    "export_run",
+    "FolderLock",
+    "check_out_folder",
+]
+
+#: Name prefix of a trial's HDF5 group while it is being written.
+_PARTIAL = "partial_trial_"
+_LOCK = "lock.json"
+_STATUS = "status.json"
+_RESERVE = ".reserve"
+_TMP = ".tmp"
+#: Files that mark a folder as a run folder (the first ones a RunStore writes).
+_MARKERS = (_LOCK, _STATUS)
+
+
+# -- small durable file operations ----------------------------------------------------------
+def _fsync_dir(folder: Path) -> None:
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _durable_write(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically and durably: temporary file, fsync, rename, fsync."""
+    tmp = path.with_name(path.name + _TMP)
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    try:
+        view = memoryview(data)
+        while view:
+            n = os.write(fd, view)
+            view = view[n:]
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def _fsync_file(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _json_bytes(obj: object) -> bytes:
+    return (json.dumps(to_jsonable(obj), indent=2, default=str) + "\n").encode()
+
+
+def _write_json(path: Path, obj: object) -> None:
+    with interrupt.deferred():
+        _durable_write(path, _json_bytes(obj))
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return doc if isinstance(doc, dict) else {}
+
+
+def _why(exc: OSError) -> str:
+    return exc.strerror or str(exc)
+
+
+# -- owners ---------------------------------------------------------------------------------
+def _proc_stat(pid: int) -> tuple[str, int] | None:
+    """(state, start time in clock ticks since boot) of a process, None if unknown."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    rest = text[text.rfind(")") + 2 :].split()
+    try:
+        return rest[0], int(rest[19])
+    except (IndexError, ValueError):
+        return None
+
+
+def _boot_id() -> str:
+    try:
+        return Path("/proc/sys/kernel/random/boot_id").read_text().strip()
+    except OSError:
+        return ""
+
+
+def _owner_record(kind: str) -> dict[str, object]:
+    pid = os.getpid()
+    stat = _proc_stat(pid)
+    return {
+        "pid": pid,
+        "host": socket.gethostname(),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "start_ticks": stat[1] if stat else None,
+        "boot_id": _boot_id(),
+        "kind": kind,
+        "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]) if sys.argv else "",
+    }
+
+
+def _process_alive(owner: Mapping[str, object]) -> bool | None:
+    """Whether the owner process lives (same host), None if it cannot be told from here."""
+    if owner.get("host") != socket.gethostname() or owner.get("boot_id") != _boot_id():
+        return None
+    pid = owner.get("pid")
+    if not isinstance(pid, int) or pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass  # exists, another user's
+    stat = _proc_stat(pid)
+    if stat is None:
+        return True  # no /proc: trust kill(0)
+    state, ticks = stat
+    if state in ("Z", "X"):
+        return False  # killed, not yet reaped
+    return owner.get("start_ticks") in (None, ticks)  # a new process with a reused PID
+
+
+def _owner_alive(owner: Mapping[str, object], heartbeat: object) -> bool:
+    if not owner or owner.get("ended"):
+        return False
+    alive = _process_alive(owner)
+    if alive is not None:
+        return alive
+    if not isinstance(heartbeat, int | float):
+        return False
+    return time.time() - float(heartbeat) < defaults.RUN_STALE_AFTER
+
+
+def _describe_owner(owner: Mapping[str, object]) -> str:
+    if not owner:
+        return "in use by another run"
+    return (
+        f"in use by PID {owner.get('pid')} on host {owner.get('host')} since {owner.get('started')}"
+    )
+
+
+class FolderLock:
+    """Exclusive ownership of a folder by this process (``lock.json`` under ``flock``).
+
+    The operating system releases the lock when the process dies (SIGKILL
+    included), so a lock is never stuck; the owner's PID, host and start time are
+    written into the file for readers and for the message a second run gets.
+
+    Parameters
+    ----------
+    folder : Path
+        An existing folder.
+    kind : str
+        What owns it (``run``, ``reproduce``).
+
+    Raises
+    ------
+    OptionError
+        ``out``, if another live process owns the folder.
+
+    Attributes
+    ----------
+    previous : dict
+        The record of the owner before this one (a dead run), empty if none.
+    """
+
+    def __init__(self, folder: Path, kind: str = "run") -> None:
+        self.folder = folder
+        self.path = folder / _LOCK
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise OptionError("out", "a writable folder", f"{folder} ({_why(exc)})") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            owner = _read_json(self.path)
+            raise OptionError(
+                "out",
+                "a folder that no other run is writing to",
+                f"{folder} ({_describe_owner(owner)})",
+            ) from None
+        self._fd: int | None = fd
+        self.previous = _read_json(self.path)
+        status = _read_json(folder / _STATUS)
+        if (
+            self.previous
+            and not self.previous.get("ended")
+            and _process_alive(self.previous) is None
+            and _owner_alive(self.previous, status.get("heartbeat"))
+        ):  # another host, whose lock this file system may not share
+            self.release()
+            raise OptionError(
+                "out",
+                "a folder that no other run is writing to",
+                f"{folder} ({_describe_owner(self.previous)}, heartbeat "
+                f"{time.time() - float(status['heartbeat']):.0f} s ago)",
+            )
+        self.record = _owner_record(kind)
+        try:
+            self._write(self.record)
+        except OSError as exc:
+            self.release()
+            raise OptionError("out", "a writable folder", f"{folder} ({_why(exc)})") from None
+
+    def _write(self, record: Mapping[str, object]) -> None:
+        assert self._fd is not None
+        data = _json_bytes(record)
+        os.ftruncate(self._fd, 0)
+        os.pwrite(self._fd, data, 0)
+        os.fsync(self._fd)
+
+    @property
+    def held(self) -> bool:
+        """Whether this object still holds the lock."""
+        return self._fd is not None
+
+    def release(self, ended: str | None = None) -> None:
+        """Give the folder up (idempotent); ``ended`` is recorded as how the owner ended."""
+        if self._fd is None:
+            return
+        if ended is not None:
+            with contextlib.suppress(OSError):
+                self._write({**self.record, "ended": ended})
+        with contextlib.suppress(OSError):
+            os.close(self._fd)  # releases the flock
+        self._fd = None
+
+
+def _is_run_folder(p: Path) -> bool:
+    return any((p / m).exists() for m in _MARKERS)
+
+
+def _check_out_path(path: str | os.PathLike[str]) -> Path:
+    text = os.fspath(path)
+    if not str(text).strip():
+        raise OptionError("out", "a folder name (not empty)", text)
+    p = Path(text)
+    if p.exists() and not p.is_dir():
+        raise OptionError("out", "a folder", str(text))
+    return p
+
+
+def check_out_folder(path: str | os.PathLike[str], what: str = "a run folder") -> Path:
+    """An output folder that may be written: new, empty, or one of ours; made if missing.
+
+    Raises
+    ------
+    OptionError
+        ``out``, if ``path`` is empty, a file, a folder holding other files, or cannot be made.
+    """
+    p = _check_out_path(path)
+    if p.is_dir() and any(p.iterdir()) and not _is_run_folder(p):
+        names = sorted(x.name for x in p.iterdir())
+        shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+        raise OptionError("out", f"a new or empty folder, or {what}", f"{path} (it holds {shown})")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OptionError("out", "a folder that can be made", f"{path} ({_why(exc)})") from None
+    return p
 
 
 def new_run_dir(base: str | os.PathLike[str], prefix: str = "run") -> Path:
@@ -54,62 +365,217 @@ def new_run_dir(base: str | os.PathLike[str], prefix: str = "run") -> Path:
             return path
         except FileExistsError:
             continue
+        except OSError as exc:
+            raise OptionError("out", "a folder that can be made", f"{path} ({_why(exc)})") from None
     raise OptionError("out", "a folder in which a new run folder can be made", str(base))
 
 
 def prepare_run_dir(path: str | os.PathLike[str]) -> Path:
     """Make the run folder ``path`` (if missing) and check that it can take a new run.
 
+    An existing folder is accepted if it is empty, or if it is a run folder with
+    no completed trial whose owner is dead (a run killed before its first trial).
+
     Raises
     ------
     OptionError
-        ``out``, if ``path`` is a file, already holds ``trials.h5`` or cannot be made.
+        ``out``, if ``path`` is empty, a file, a folder of other files, holds an
+        earlier run, is owned by a live run or cannot be made.
     """
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise OptionError("out", "a folder", str(path))
-    if (p / "trials.h5").exists():
-        raise OptionError("out", "a folder without an earlier run in it", str(path))
+    p = _check_out_path(path)
+    if p.is_dir() and any(p.iterdir()):
+        check_out_folder(p)
+        state = run_state(p)
+        if state == "running":
+            owner = _read_json(p / _LOCK)
+            raise OptionError(
+                "out",
+                "a folder that no other run is writing to",
+                f"{path} ({_describe_owner(owner)})",
+            )
+        if _completed_trials(p):
+            raise OptionError(
+                "out",
+                "a folder without an earlier run in it",
+                f"{path} ({state}, {len(_completed_trials(p))} trials"
+                + ("" if state == "complete" else "; resume it or choose another folder")
+                + ")",
+            )
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise OptionError("out", "a folder that can be made", f"{path} ({exc})") from None
+        raise OptionError("out", "a folder that can be made", f"{path} ({_why(exc)})") from None
     return p
 
 
-#: Name prefix of a trial's HDF5 group while it is being written.
-_PARTIAL = "partial_trial_"
+def _completed_trials(p: Path) -> list[int]:
+    listed = _read_json(p / _STATUS).get("trials_completed")
+    if isinstance(listed, list) and listed:
+        return [int(k) for k in listed]
+    if not (p / "trials.h5").is_file():
+        return []
+    try:
+        with h5py.File(p / "trials.h5", "r") as f:
+            return sorted(int(f[k].attrs["trial"]) for k in f if k.startswith("trial_"))
+    except (OSError, KeyError, ValueError):
+        return [0]  # unreadable: treat as holding a run
 
 
-def _write_json(path: Path, obj: object) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with interrupt.deferred():
-        tmp.write_text(json.dumps(to_jsonable(obj), indent=2, default=str) + "\n")
-        os.replace(tmp, path)
+def run_state(path: str | os.PathLike[str]) -> str:
+    """How a run folder stands: ``running`` (its owner lives), ``dead`` (it does not,
+    though the status says running), or its recorded ``complete``, ``interrupted``,
+    ``failed``; ``none`` for a folder without a status."""
+    p = Path(path)
+    status = _read_json(p / _STATUS)
+    recorded = status.get("status")
+    if not isinstance(recorded, str):
+        return "none"
+    if recorded != "running":
+        return recorded
+    owner = status.get("owner") or _read_json(p / _LOCK)
+    return "running" if _owner_alive(owner, status.get("heartbeat")) else "dead"
+
+
+def _clean_leftovers(p: Path) -> None:
+    """Remove the temporary files a dead owner left (we own the folder now)."""
+    for x in p.iterdir():
+        if x.name.endswith(_TMP) or x.name.endswith(".partial.h5") or x.name == _RESERVE:
+            with contextlib.suppress(OSError):
+                x.unlink()
 
 
 class RunStore:
-    """Writes one run folder as the run goes.
+    """Writes one run folder as the run goes; the folder's only writer while it is open.
 
     Parameters
     ----------
     path : path-like
-        The folder; made if missing. A folder that already holds a run is refused.
+        The folder; made if missing. It must be new, empty, or a run folder
+        without completed trials whose owner is dead.
+    reserve : int, optional
+        Bytes that must be free in the folder (see :meth:`probe`).
 
     Raises
     ------
     OptionError
-        ``out``, if ``path`` is a file or already holds ``trials.h5``.
+        ``out``, if ``path`` is empty, a file, a folder of other files, holds a
+        run, is owned by a live run, is read-only or its disk is full.
     """
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(self, path: str | os.PathLike[str], reserve: int = 0) -> None:
         self.path = prepare_run_dir(path)
+        lock = FolderLock(self.path, "run")
+        if _completed_trials(self.path) or run_state(self.path) == "complete":
+            lock.release()  # a run that ended while we waited for the folder
+            raise OptionError("out", "a folder without an earlier run in it", str(path))
+        self._open(lock, clean=True)
+        self._set_status("running")
+        if reserve:
+            self.probe(reserve)
+
+    def _open(self, lock: FolderLock, clean: bool) -> None:
+        self._lock = lock
         self._trials: list[int] = []
         self._metrics: dict[int, dict[str, float]] = {}
         self._descriptions: dict[str, tuple[str, str]] = {}
-        self._set_status("running")
+        self._status_lock = threading.Lock()
+        self._status: dict[str, object] = {"status": "running", "message": ""}
+        self._streams: dict[int, h5py.File] = {}
+        self._closed = False
+        self.completed: StoredRun | None = None
+        try:
+            if clean:
+                _clean_leftovers(self.path)
+            self._write_reserve(defaults.RUN_RESERVE_BYTES)
+        except OSError as exc:
+            lock.release()
+            raise OptionError(
+                "out", "a writable folder with free space", f"{self.path} ({_why(exc)})"
+            ) from None
+        self._stop_beat = threading.Event()
+        self._beat = threading.Thread(target=self._heartbeat, name="runstore-heartbeat")
+        self._beat.daemon = True
+        self._beat.start()
 
-    # -- files ------------------------------------------------------------------
+    # -- take-over -------------------------------------------------------------------------
+    @classmethod
+    def resume(cls, path: str | os.PathLike[str]) -> RunStore:
+        """Take over a run folder whose owner is dead (or that ended interrupted or failed).
+
+        A trial that was being written when the run stopped is dropped (its
+        partial group and streamed file); the trials completed before are kept
+        and the folder goes on as a running run of this process.
+
+        Returns
+        -------
+        RunStore
+            The store; its attribute ``completed`` (:class:`StoredRun`) holds
+            what was completed (config, designs, every completed trial's signals
+            and numbers), so that the caller can restore the learning state.
+            New trials continue the numbering after the last completed one.
+
+        Raises
+        ------
+        OptionError
+            ``run``, if the folder is not a run folder, its owner lives or the run is complete.
+        """
+        p = Path(path)
+        if not p.is_dir() or not _is_run_folder(p):
+            raise OptionError("run", "an existing run folder", str(path))
+        state = run_state(p)
+        if state == "complete":
+            raise OptionError("run", "a run folder that did not complete", f"{path} (complete)")
+        lock = FolderLock(p, "run")
+        self = cls.__new__(cls)
+        self.path = p
+        self._open(lock, clean=True)
+        try:
+            with interrupt.deferred():
+                kept = self._drop_partial_trials()
+            self.completed = load_run(p, trials=kept)
+            self._trials = list(self.completed.trial_numbers)
+            self._metrics = dict(self.completed.metrics)
+            self._read_descriptions()
+            self._set_status("running", f"resumed after {len(self._trials)} complete trials")
+        except BaseException:
+            self._lock.release()
+            self._stop_beat.set()
+            raise
+        return self
+
+    def _drop_partial_trials(self) -> list[int]:
+        """Remove partial groups of trials.h5; return the complete trials it holds."""
+        if not self.h5_path.is_file():
+            return []
+        kept: list[int] = []
+        try:
+            with h5py.File(self.h5_path, "a") as f:
+                for key in list(f):
+                    if key.startswith(_PARTIAL):
+                        del f[key]
+                    elif key.startswith("trial_"):
+                        kept.append(int(f[key].attrs["trial"]))
+            _fsync_file(self.h5_path)
+        except (OSError, KeyError, ValueError) as exc:
+            raise RunFailure(f"run folder {self.path}: trials.h5 cannot be read ({exc})") from None
+        return sorted(kept)
+
+    def _read_descriptions(self) -> None:
+        if not self.h5_path.is_file() or not self._trials:
+            return
+        with h5py.File(self.h5_path, "r") as f:
+            g = f[f"trial_{self._trials[-1]:03d}"]
+            for name in g:
+                self._descriptions[name] = (
+                    str(g[name].attrs.get("unit", "")),
+                    str(g[name].attrs.get("description", "")),
+                )
+            for name in g.attrs:
+                if name != "trial" and not name.endswith("_unit"):
+                    unit = str(g.attrs.get(f"{name}_unit", ""))
+                    self._descriptions.setdefault(name, (unit, ""))
+
+    # -- files -----------------------------------------------------------------------------
     @property
     def h5_path(self) -> Path:
         """The HDF5 file of the trials."""
@@ -120,14 +586,69 @@ class RunStore:
         """The MATLAB export."""
         return self.path / "trials.mat"
 
+    @property
+    def trials_completed(self) -> list[int]:
+        """The trials written so far, in order."""
+        return list(self._trials)
+
+    @contextlib.contextmanager
+    def _io(self, what: str) -> Iterator[None]:
+        """Turn a failing write into a one-line :class:`RunFailure` naming the folder."""
+        try:
+            yield
+        except OSError as exc:
+            raise RunFailure(f"run folder {self.path}: cannot write {what}: {_why(exc)}") from None
+
+    def probe(self, nbytes: int) -> None:
+        """Check that ``nbytes`` can be written into the folder (before the work starts).
+
+        Raises
+        ------
+        OptionError
+            ``out``, if the file system has less free space or refuses the write.
+        """
+        try:
+            st = os.statvfs(self.path)
+            free = st.f_bavail * st.f_frsize
+            if free < nbytes:
+                raise OSError(
+                    errno.ENOSPC,
+                    f"{free / 1e6:.1f} MB free, the run needs about {nbytes / 1e6:.1f} MB",
+                )
+            self._write_reserve(max(defaults.RUN_RESERVE_BYTES, min(nbytes, 1 << 20)))
+            self._write_reserve(defaults.RUN_RESERVE_BYTES)
+        except OSError as exc:
+            raise OptionError(
+                "out", "a writable folder with free space", f"{self.path} ({_why(exc)})"
+            ) from None
+
+    def _write_reserve(self, nbytes: int) -> None:
+        path = self.path / _RESERVE
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        try:
+            block = b"\0" * min(nbytes, 1 << 16)
+            left = nbytes
+            while left > 0:
+                left -= os.write(fd, block[: min(left, len(block))])
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def _free_reserve(self) -> None:
+        with contextlib.suppress(OSError):
+            (self.path / _RESERVE).unlink()
+
     def write_config(self, config: Mapping[str, object]) -> None:
         """Save the run's configuration (``config.json``)."""
-        _write_json(self.path / "config.json", config)
+        with self._io("config.json"):
+            _write_json(self.path / "config.json", config)
 
     def write_designs(self, designs: Mapping[str, object]) -> None:
         """Save the designs (``designs.json``): name -> coefficients and figures."""
-        _write_json(self.path / "designs.json", designs)
+        with self._io("designs.json"):
+            _write_json(self.path / "designs.json", designs)
 
+    # -- whole trials ------------------------------------------------------------------------
     def write_trial(
         self,
         k: int,
@@ -135,7 +656,7 @@ class RunStore:
         metrics: Mapping[str, float],
         descriptions: Mapping[str, tuple[str, str]] | None = None,
     ) -> None:
-        """Append trial ``k``: its signals and numbers, then refresh the exports.
+        """Append trial ``k``: its signals and numbers.
 
         Parameters
         ----------
@@ -150,7 +671,7 @@ class RunStore:
         """
         # No Ctrl-C or SIGTERM inside: h5py turns one that lands in its callbacks into
         # other errors; the interrupt is raised once the trial is on disk (workbench.interrupt).
-        with interrupt.deferred():
+        with interrupt.deferred(), self._io(f"trial {k} to trials.h5"):
             self._write_trial(k, signals, metrics, descriptions)
 
     def _write_trial(
@@ -171,6 +692,8 @@ class RunStore:
             final, partial = f"trial_{k:03d}", f"{_PARTIAL}{k:03d}"
             if partial in f:
                 del f[partial]
+            if final in f:
+                raise RunFailure(f"run folder {self.path}: trial {k} is already written")
             g = f.create_group(partial)
             g.attrs["trial"] = k
             for name, value in signals.items():
@@ -182,38 +705,219 @@ class RunStore:
                 g.attrs[name] = value
                 g.attrs[f"{name}_unit"] = desc.get(name, ("", ""))[0]
             f.move(partial, final)
+        _fsync_file(self.h5_path)
         self._trials.append(k)
         self._metrics[k] = {n: float(v) for n, v in metrics.items()}
         self._set_status("running")  # lists trial k: load_run reads only listed trials
-        _write_json(
-            self.path / "metrics.json",
-            {"trials": self._trials, "metrics": {str(t): m for t, m in self._metrics.items()}},
-        )
-        self._export_mat()
 
+    # -- streamed trials ---------------------------------------------------------------------
+    def _stream_path(self, k: int) -> Path:
+        return self.path / f"trial_{k:03d}.partial.h5"
+
+    def begin_trial(self, k: int, descriptions: Mapping[str, tuple[str, str]]) -> None:
+        """Start trial ``k``, whose samples come one by one (:meth:`append_samples`).
+
+        Parameters
+        ----------
+        k : int
+            Trial number (from 1), after the last completed one.
+        descriptions : mapping of str to (unit, meaning)
+            Every signal of the trial (the names :meth:`append_samples` takes)
+            and every number :meth:`end_trial` will get, with unit and meaning.
+        """
+        if k in self._trials:
+            raise ValueError(f"trial {k} is already complete in {self.path}")
+        if not descriptions:
+            raise ValueError("begin_trial needs the descriptions of the trial's signals")
+        with interrupt.deferred(), self._io(f"trial {k} (streamed)"):
+            self._discard_stream(k)
+            self._descriptions.update(descriptions)
+            f = h5py.File(self._stream_path(k), "w", libver="latest")
+            f.attrs["trial"] = k
+            for name, (unit, meaning) in descriptions.items():
+                ds = f.create_dataset(
+                    name, shape=(0,), maxshape=(None,), chunks=(256,), dtype=float
+                )
+                ds.attrs["unit"] = unit
+                ds.attrs["description"] = meaning
+            f.swmr_mode = True  # from here every flush leaves a readable file
+            self._streams[k] = f
+        self._set_status("running", trial_in_progress=k)
+
+    def _discard_stream(self, k: int) -> None:
+        f = self._streams.pop(k, None)
+        if f is not None:
+            with contextlib.suppress(Exception):
+                f.close()
+        with contextlib.suppress(FileNotFoundError):
+            self._stream_path(k).unlink()
+
+    def append_samples(self, k: int, arrays: Mapping[str, object]) -> None:
+        """Append samples to the streamed trial ``k`` and flush them to disk.
+
+        Parameters
+        ----------
+        k : int
+            The trial begun with :meth:`begin_trial`.
+        arrays : mapping of str to float or array_like
+            Some of the trial's signals, each a number (one sample) or a 1-D
+            array; all of the same length. Signals not given keep their length
+            (a signal recorded at another rate may lag behind).
+        """
+        f = self._streams.get(k)
+        if f is None:
+            raise ValueError(f"trial {k} was not begun (begin_trial) in {self.path}")
+        cols = {n: np.atleast_1d(np.asarray(v, float)) for n, v in arrays.items()}
+        unknown = [n for n in cols if n not in f]
+        if unknown:
+            raise ValueError(f"signals {unknown} were not described in begin_trial({k}, ...)")
+        sizes = {c.shape for c in cols.values()}
+        if len(sizes) > 1 or any(len(s) != 1 for s in sizes):
+            raise ValueError("append_samples needs 1-D arrays of one length")
+        with interrupt.deferred(), self._io(f"trial {k} (streamed)"):
+            for name, col in cols.items():
+                ds = f[name]
+                n = ds.shape[0]
+                ds.resize((n + col.size,))
+                ds[n:] = col
+                ds.flush()
+
+    def append_sample(self, k: int, values: Mapping[str, float]) -> None:
+        """Append one sample (signal name -> value) to the streamed trial ``k``."""
+        self.append_samples(k, values)
+
+    def end_trial(self, k: int, metrics: Mapping[str, float]) -> None:
+        """Make the streamed trial ``k`` complete: one group of ``trials.h5``, atomically.
+
+        Its signals (as streamed) and ``metrics`` become group ``trial_<k>``
+        exactly as :meth:`write_trial` writes it; the streamed file is removed.
+        """
+        f = self._streams.pop(k, None)
+        if f is None:
+            raise ValueError(f"trial {k} was not begun (begin_trial) in {self.path}")
+        with interrupt.deferred(), self._io(f"trial {k} to trials.h5"):
+            # the numbers' descriptions made (empty) datasets too: they are attributes
+            signals = {n: f[n][()] for n in f if not (n in metrics and f[n].shape == (0,))}
+            f.close()
+            self._write_trial(k, signals, metrics, None)
+            self._stream_path(k).unlink()
+
+    # -- the end ----------------------------------------------------------------------------
     def close(self, status: str = "complete", message: str = "") -> None:
-        """Record how the run ended: ``complete``, ``interrupted`` or ``failed``."""
-        self._set_status(status, message)
+        """Record how the run ended (``complete``, ``interrupted`` or ``failed``), write
+        ``metrics.json`` and ``trials.mat``, and give the folder up. Idempotent."""
+        if self._closed:
+            return
+        with interrupt.deferred():
+            self._closed = True
+            self._stop_beat.set()
+            self._free_reserve()  # room for the last files on a full disk
+            for k in list(self._streams):
+                f = self._streams.pop(k)
+                with contextlib.suppress(Exception):
+                    f.close()  # the partial file stays for inspection; resume drops it
+            error: BaseException | None = None
+            try:
+                self._write_exports()
+            except (OSError, RunFailure) as exc:
+                error = exc
+                if status == "complete":
+                    status = "failed"
+                message = (message + "; " if message else "") + f"exports not written: {exc}"
+            try:
+                self._set_status(status, message, heartbeat=False)
+            except RunFailure as exc:
+                error = error or exc
+            self._lock.release(ended=status)
+        if error is not None and status != "failed":
+            raise error if isinstance(error, RunFailure) else RunFailure(str(error))
 
-    # -- internals ------------------------------------------------------------
-    def _set_status(self, status: str, message: str = "") -> None:
-        _write_json(
-            self.path / "status.json",
-            {"status": status, "trials_completed": list(self._trials), "message": message},
-        )
+    def discard(self) -> None:
+        """Close and remove the folder: for a run that produced nothing (before its first trial)."""
+        self.close("failed", "discarded")
+        if self._trials:
+            return
+        for x in self.path.iterdir():
+            with contextlib.suppress(OSError):
+                x.unlink()
+        with contextlib.suppress(OSError):
+            self.path.rmdir()
 
-    def _export_mat(self) -> None:
-        run = load_run(self.path)
-        data: dict[str, object] = {}
-        for name in run.signal_names:
-            data[name] = np.vstack([t[name] for t in run.trials])
-        for name in run.metric_names:
-            data[name] = np.array([run.metrics[k][name] for k in run.trial_numbers])
-        data["trial"] = np.array(run.trial_numbers, dtype=float)
-        data["units"] = {n: u for n, u in run.units.items() if n in data}
-        tmp = self.path / "trials.tmp.mat"
-        scipy.io.savemat(tmp, data, do_compression=True)
-        os.replace(tmp, self.mat_path)
+    def __enter__(self) -> RunStore:
+        return self
+
+    def __exit__(self, typ: object, exc: BaseException | None, tb: object) -> None:
+        if isinstance(exc, KeyboardInterrupt):
+            self.close("interrupted", f"after {len(self._trials)} complete trials")
+        elif exc is not None:
+            self.close("failed", f"{type(exc).__name__}: {exc}")
+        else:
+            self.close("complete")
+
+    # -- internals ------------------------------------------------------------------------
+    def _write_exports(self) -> None:
+        with self._io("metrics.json"):
+            _write_json(
+                self.path / "metrics.json",
+                {"trials": self._trials, "metrics": {str(t): m for t, m in self._metrics.items()}},
+            )
+        if self._trials:
+            with self._io("trials.mat"):
+                export_run(self.path)
+
+    def _heartbeat(self) -> None:
+        while not self._stop_beat.wait(defaults.RUN_HEARTBEAT):
+            with contextlib.suppress(Exception):  # a full disk: the reader sees an old beat
+                self._set_status(None)
+
+    def _set_status(
+        self,
+        status: str | None,
+        message: str | None = None,
+        *,
+        heartbeat: bool = True,
+        trial_in_progress: int | None = None,
+    ) -> None:
+        with self._status_lock:
+            if status is not None:
+                self._status["status"] = status
+                self._status["message"] = message or ""
+                self._status["trial_in_progress"] = trial_in_progress
+            doc = {
+                **self._status,
+                "trials_completed": list(self._trials),
+                "owner": self._lock.record,
+                "heartbeat": time.time() if heartbeat else None,
+                "heartbeat_interval": defaults.RUN_HEARTBEAT,
+            }
+            try:
+                data = json.dumps(to_jsonable(doc), default=str).encode() + b"\n"  # compact
+                _durable_write(self.path / _STATUS, data)
+            except OSError as exc:
+                raise RunFailure(
+                    f"run folder {self.path}: cannot write status.json: {_why(exc)}"
+                ) from None
+
+
+def export_run(path: str | os.PathLike[str]) -> Path:
+    """Write ``trials.mat`` of a run folder from its ``trials.h5`` (once, at the end)."""
+    import scipy.io
+
+    p = Path(path)
+    run = load_run(p)
+    data: dict[str, object] = {}
+    for name in run.signal_names:
+        data[name] = np.vstack([t[name] for t in run.trials])
+    for name in run.metric_names:
+        data[name] = np.array([run.metrics[k][name] for k in run.trial_numbers])
+    data["trial"] = np.array(run.trial_numbers, dtype=float)
+    data["units"] = {n: u for n, u in run.units.items() if n in data}
+    tmp = p / ("trials.mat" + _TMP)
+    scipy.io.savemat(tmp, data, do_compression=True)
+    _fsync_file(tmp)
+    os.replace(tmp, p / "trials.mat")
+    _fsync_dir(p)
+    return p / "trials.mat"
 
 
 @dataclass(frozen=True)
@@ -234,6 +938,9 @@ class StoredRun:
         Per trial, number name -> value.
     units : dict of str to str
         Unit of every signal and number.
+    state : str
+        :func:`run_state` when it was read: ``running``, ``dead``, ``complete``,
+        ``interrupted``, ``failed`` or ``none``.
     """
 
     path: Path
@@ -244,6 +951,7 @@ class StoredRun:
     trials: list[dict[str, np.ndarray]]
     metrics: dict[int, dict[str, float]]
     units: dict[str, str]
+    state: str = field(default="none")
 
     @property
     def signal_names(self) -> list[str]:
@@ -257,16 +965,19 @@ class StoredRun:
         return list(first)
 
 
-def _read_json(path: Path) -> dict:
-    return json.loads(path.read_text()) if path.is_file() else {}
-
-
-def load_run(path: str | os.PathLike[str]) -> StoredRun:
-    """Read a run folder (what :class:`RunStore` wrote, complete or not).
+def load_run(path: str | os.PathLike[str], trials: list[int] | None = None) -> StoredRun:
+    """Read a run folder (what :class:`RunStore` wrote, complete or not, live or dead).
 
     Only complete trials are read: the groups ``trial_<k>`` of ``trials.h5``
     whose k ``status.json`` lists (all of them if there is no status file); a
     trial whose writing was cut short is left out.
+
+    Parameters
+    ----------
+    path : path-like
+        The run folder.
+    trials : list of int, optional
+        Read these trials (instead of those the status lists).
 
     Raises
     ------
@@ -277,11 +988,11 @@ def load_run(path: str | os.PathLike[str]) -> StoredRun:
     if not p.is_dir():
         raise OptionError("run", "an existing run folder", str(path))
     numbers: list[int] = []
-    trials: list[dict[str, np.ndarray]] = []
+    out_trials: list[dict[str, np.ndarray]] = []
     metrics: dict[int, dict[str, float]] = {}
     units: dict[str, str] = {}
-    status = _read_json(p / "status.json")
-    listed = status.get("trials_completed")
+    status = _read_json(p / _STATUS)
+    listed = trials if trials is not None else status.get("trials_completed")
     if (p / "trials.h5").is_file():
         with h5py.File(p / "trials.h5", "r") as f:
             for key in sorted(f):
@@ -292,7 +1003,7 @@ def load_run(path: str | os.PathLike[str]) -> StoredRun:
                 if listed is not None and k not in listed:
                     continue
                 numbers.append(k)
-                trials.append({name: g[name][()] for name in g})
+                out_trials.append({name: g[name][()] for name in g})
                 for name in g:
                     units[name] = str(g[name].attrs.get("unit", ""))
                 m = {}
@@ -308,7 +1019,8 @@ def load_run(path: str | os.PathLike[str]) -> StoredRun:
         _read_json(p / "designs.json"),
         status,
         numbers,
-        trials,
+        out_trials,
         metrics,
         units,
+        run_state(p),
     )

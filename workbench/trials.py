@@ -56,6 +56,8 @@ __all__ = [
     "run_trials",
     "run_to_folder",
     "simulate_trial",
+    "limit_work",
+    "run_bytes",
     "markov",
 ]
 
@@ -536,6 +538,29 @@ def _metrics(e: np.ndarray, e_meas: np.ndarray, u: np.ndarray, saturated: int) -
     }
 
 
+def limit_work(trials: int, samples: int) -> None:
+    """Refuse a run too large for memory before it starts.
+
+    Raises
+    ------
+    OptionError
+        ``trials``, if ``trials * samples`` exceeds :data:`~workbench.defaults.MAX_RUN_SAMPLES`.
+    """
+    if trials * samples > defaults.MAX_RUN_SAMPLES:
+        most = max(1, defaults.MAX_RUN_SAMPLES // max(samples, 1))
+        raise OptionError(
+            "trials",
+            f"at most {most} for a reference of {samples} samples (trials x samples "
+            f"<= {defaults.MAX_RUN_SAMPLES}, the signals a run keeps in memory)",
+            trials,
+        )
+
+
+def run_bytes(trials: int, samples: int) -> int:
+    """About the bytes a run folder takes: every signal in trials.h5 and trials.mat."""
+    return int(2 * 8 * len(SIGNALS) * trials * samples + (1 << 20))
+
+
 def run_trials(
     plant: Plant,
     loop: InnerLoop,
@@ -545,7 +570,7 @@ def run_trials(
     disturbances: DisturbanceSettings | None = None,
     settings: TrialSettings | None = None,
     *,
-    out: str | os.PathLike[str] | None = None,
+    out: str | os.PathLike[str] | RunStore | None = None,
     config: Mapping[str, object] | None = None,
     designs: Mapping[str, object] | None = None,
     store: RunStore | None = None,
@@ -569,8 +594,9 @@ def run_trials(
         The disturbances of Section V (defaults: as in the paper).
     settings : TrialSettings, optional
         Number of trials, threshold, actuator limits.
-    out : path-like, optional
-        A run folder (made; must not hold a run already) in which everything is
+    out : path-like or RunStore, optional
+        A run folder (made; must not hold a run already), or a store already
+        opened on one, in which everything is
         saved as it goes: ``config.json``, ``designs.json`` and every trial
         (:class:`~workbench.runstore.RunStore`). Not with ``store``.
     config : mapping, optional
@@ -598,7 +624,8 @@ def run_trials(
         if out is not None:
             from .runstore import RunStore
 
-            store = RunStore(out)
+            # a RunStore the caller opened (and so owns) before its design, or a folder
+            store = out if isinstance(out, RunStore) else RunStore(out)
             store.write_config(
                 {
                     **dict(config or {}),
@@ -622,6 +649,7 @@ def run_trials(
             )
         r = np.asarray(reference.values, float)
         p = r.size
+        limit_work(settings.trials, p)
         dist = Disturbances(
             disturbances, settings.trials, p, ts, len(ch.heat), loop.model.input_segment
         )
@@ -676,7 +704,7 @@ def run_trials(
     return result
 
 
-def run_to_folder(out: str | os.PathLike[str], *args: Any, **kwargs: Any) -> TrialRun:
+def run_to_folder(out: str | os.PathLike[str] | RunStore, *args: Any, **kwargs: Any) -> TrialRun:
     """:func:`run_trials` with everything saved as it goes in the run folder ``out``.
 
     ``run_to_folder(out, plant, loop, ...)`` is ``run_trials(plant, loop, ..., out=out)``:

@@ -106,6 +106,9 @@ def test_run_folder_is_self_describing(tmp_path, loop, qfilter, learning, refere
 def test_a_folder_with_a_run_is_not_overwritten(tmp_path):
     store = RunStore(tmp_path / "a")
     store.write_trial(1, {"y": np.zeros(3)}, {"rms": 0.0})
+    with pytest.raises(OptionError, match="out must be a folder that no other run is writing"):
+        RunStore(tmp_path / "a")  # its owner still writes it
+    store.close()
     with pytest.raises(OptionError, match="out must be a folder without an earlier run"):
         RunStore(tmp_path / "a")
     (tmp_path / "file").write_text("x")

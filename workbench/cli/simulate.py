@@ -115,10 +115,13 @@ def _progress(trial, total: int) -> None:
     sys.stderr.flush()
 
 
-def _remove_if_empty(folder: Path, made: bool) -> None:
-    """Take back a run folder made by this command if nothing was written in it."""
-    if made and folder.is_dir() and not any(folder.iterdir()):
-        folder.rmdir()
+def _give_back(store, made: bool, reason: str, status: str = "failed") -> None:
+    """End a run that may have produced nothing: a folder this command made and that holds
+    no trial is taken back; otherwise the status records the reason."""
+    if made and not store.trials_completed:
+        store.discard()
+    else:
+        store.close(status, reason)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -128,8 +131,8 @@ def run(args: argparse.Namespace) -> int:
     from ..innerloop import InnerLoop
     from ..plants import make_plant
     from ..reference import default_reference, load_reference
-    from ..runstore import new_run_dir, prepare_run_dir
-    from ..trials import TrialSettings, run_to_folder
+    from ..runstore import RunStore, new_run_dir
+    from ..trials import TrialSettings, limit_work, run_bytes, run_to_folder
 
     settings = TrialSettings(
         trials=args.trials, threshold=args.threshold, u_min=args.u_min, u_max=args.u_max
@@ -146,15 +149,21 @@ def run(args: argparse.Namespace) -> int:
     reference = (
         default_reference() if args.reference is None else load_reference(args.reference, ts)
     )
-    # the run folder and the plant before the design, which takes seconds
-    made = args.out is None or not Path(args.out).exists()
-    if args.out is not None:
-        out = prepare_run_dir(args.out)
-    else:
-        out = new_run_dir(defaults.RUNS_DIR, "simulate")
-    plant = None
+    # the plant, then the run folder (owned, probed) before the design, which takes seconds
+    limit_work(settings.trials, reference.samples)
+    plant = make_plant(args.plant, sample_time=ts, map_path=args.map)
+    store = None
     try:
-        plant = make_plant(args.plant, sample_time=ts, map_path=args.map)
+        if args.out is not None:
+            made = not Path(args.out).exists()
+            store = RunStore(args.out, reserve=run_bytes(settings.trials, reference.samples))
+        else:
+            made = True
+            store = RunStore(
+                new_run_dir(defaults.RUNS_DIR, "simulate"),
+                reserve=run_bytes(settings.trials, reference.samples),
+            )
+        out = store.path
         say = sys.stderr.write
         say("workbench simulate: design model and inner loop ... ")
         loop = InnerLoop.design(design_model())
@@ -164,12 +173,12 @@ def run(args: argparse.Namespace) -> int:
         result = solve(problem, args.backend)
         if not result.success:
             say(f"failed: {result.status}\n")
-            _remove_if_empty(out, made)
+            _give_back(store, made, f"the design failed: {result.status}")
             return 1
         say(f"H-inf norm {result.hinf:.3f}, max|L| {result.max_abs_L:.2f}\n")
         say(f"workbench simulate: {settings.trials} trials on plant {args.plant} -> {out}\n")
         trial_run = run_to_folder(
-            out,
+            store,
             plant,
             loop,
             problem.qfilter,
@@ -177,16 +186,25 @@ def run(args: argparse.Namespace) -> int:
             reference,
             disturbances,
             settings,
-            config={"command": "simulate", "design": args.design, "backend": args.backend},
+            config={
+                "command": "simulate",
+                "design": args.design,
+                "backend": args.backend,
+                "seed": args.seed,
+            },
             designs={args.design: result.as_dict()},
             progress=_progress,
         )
-    except BaseException:
-        _remove_if_empty(out, made)
+    except KeyboardInterrupt:
+        if store is not None:
+            _give_back(store, made, "interrupted before the first trial", "interrupted")
+        raise
+    except BaseException as exc:
+        if store is not None:
+            _give_back(store, made, f"{type(exc).__name__}: {exc}")
         raise
     finally:
-        if plant is not None:
-            plant.stop()  # idempotent; run_to_folder stops it too
+        plant.stop()  # idempotent; run_to_folder stops it too
     summary = trial_run.summary()
     doc = {key: summary[key] for key in JSON_KEYS if key in summary}
     doc["run_dir"] = str(trial_run.run_dir)
