@@ -19,7 +19,7 @@ import scipy.io
 
 from workbench import defaults
 from workbench.errors import OptionError, RunFailure
-from workbench.runstore import FolderLock, RunStore, load_run, run_state
+from workbench.runstore import RunStore, load_run, run_state
 
 SIGNALS = {"y": ("K", "output"), "u": ("W", "heat flow")}
 
@@ -30,14 +30,18 @@ def _signals(p=50, k=1):
 
 def _owner_process(folder: Path, body: str) -> subprocess.Popen:
     """A Python process that runs ``body`` with ``store`` open on ``folder``, says ready, waits."""
-    code = textwrap.dedent(
-        f"""
+    code = (
+        textwrap.dedent(
+            f"""
         import sys, time
         import numpy as np
         from workbench.runstore import RunStore
         store = RunStore({str(folder)!r})
         """
-    ) + textwrap.dedent(body) + "\nprint('ready', flush=True)\ntime.sleep(120)\n"
+        )
+        + textwrap.dedent(body)
+        + "\nprint('ready', flush=True)\ntime.sleep(120)\n"
+    )
     proc = subprocess.Popen(
         [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
@@ -148,8 +152,9 @@ def test_two_simulate_runs_into_one_out(tmp_path):
     cmd = [sys.executable, "-m", "workbench.cli", "simulate", "--plant", "design",
            "--trials", "30", "--out", str(out)]  # fmt: skip
     procs = {
-        seed: subprocess.Popen([*cmd, "--seed", str(seed)], stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)  # fmt: skip
+        seed: subprocess.Popen(
+            [*cmd, "--seed", str(seed)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )  # fmt: skip
         for seed in (1, 7)
     }
     done = {seed: (p, *p.communicate(timeout=300)) for seed, p in procs.items()}
@@ -316,8 +321,8 @@ def test_the_cost_of_a_trial_does_not_grow_with_the_trials_before_it(tmp_path, m
 
 # -- space: a full disk or a read-only folder, before the work and during it -------------------
 def test_a_full_or_read_only_out_is_refused_before_the_design(tmp_path, capsys, monkeypatch):
-    from workbench.cli import main
     import workbench.design
+    from workbench.cli import main
 
     designs = []
     monkeypatch.setattr(workbench.design, "solve", lambda *a, **k: designs.append(1))
@@ -347,8 +352,8 @@ def test_a_full_or_read_only_out_is_refused_before_the_design(tmp_path, capsys, 
 
 
 def test_a_disk_that_fills_up_mid_run_fails_it_with_the_reason(tmp_path, capsys, monkeypatch):
-    from workbench.cli import main
     import workbench.runstore as rs
+    from workbench.cli import main
 
     real = rs.RunStore._write_trial
 
