@@ -62,6 +62,8 @@ __all__ = [
     "run_trials",
     "run_to_folder",
     "simulate_trial",
+    "limit_work",
+    "run_bytes",
     "markov",
 ]
 
@@ -386,6 +388,29 @@ class _Sink:
             self.store.write_trial(trial.k, trial.signals, trial.metrics, self.descriptions)
 
 
+def limit_work(trials: int, samples: int) -> None:
+    """Refuse a run too large for memory before it starts.
+
+    Raises
+    ------
+    OptionError
+        ``trials``, if ``trials * samples`` exceeds :data:`~workbench.defaults.MAX_RUN_SAMPLES`.
+    """
+    if trials * samples > defaults.MAX_RUN_SAMPLES:
+        most = max(1, defaults.MAX_RUN_SAMPLES // max(samples, 1))
+        raise OptionError(
+            "trials",
+            f"at most {most} for a reference of {samples} samples (trials x samples "
+            f"<= {defaults.MAX_RUN_SAMPLES}, the signals a run keeps in memory)",
+            trials,
+        )
+
+
+def run_bytes(trials: int, samples: int) -> int:
+    """About the bytes a run folder takes: every signal in trials.h5 and trials.mat."""
+    return int(2 * 8 * len(SIGNALS) * trials * samples + (1 << 20))
+
+
 def _check_limits(settings: TrialSettings, disturbances: DisturbanceSettings) -> None:
     """Refuse, before any work, limits the interlocks would trip on at once."""
     cap = settings.interlocks.max_heat_flow
@@ -412,7 +437,7 @@ def run_trials(
     disturbances: DisturbanceSettings | None = None,
     settings: TrialSettings | None = None,
     *,
-    out: str | os.PathLike[str] | None = None,
+    out: str | os.PathLike[str] | RunStore | None = None,
     config: Mapping[str, object] | None = None,
     designs: Mapping[str, object] | None = None,
     store: RunStore | None = None,
@@ -441,8 +466,9 @@ def run_trials(
         The disturbances of Section V (defaults: as in the paper).
     settings : TrialSettings, optional
         Number of trials, threshold, actuator limits, interlocks, cool-down.
-    out : path-like, optional
-        A run folder (made; must not hold a run already) in which everything is
+    out : path-like or RunStore, optional
+        A run folder (made; must not hold a run already), or a store already
+        opened on one, in which everything is
         saved as it goes: ``config.json``, ``designs.json`` and every trial
         (:class:`~workbench.runstore.RunStore`); a real-time plant's samples
         are streamed as they arrive. Not with ``store`` or ``resume``.
@@ -490,6 +516,7 @@ def run_trials(
         _check_limits(settings, disturbances)
         r = np.asarray(reference.values, float)
         p = r.size
+        limit_work(settings.trials, p)
         run_config = {
             **dict(config or {}),
             "plant": info.name,
@@ -511,7 +538,8 @@ def run_trials(
         elif out is not None:
             from .runstore import RunStore
 
-            store = RunStore(out)
+            # a RunStore the caller opened (and so owns) before its design, or a folder
+            store = out if isinstance(out, RunStore) else RunStore(out)
             store.write_config(run_config)
             store.write_designs(dict(designs or {}))
         dist = Disturbances(
@@ -754,11 +782,11 @@ def _reopen(
         raise OptionError("resume", "a run folder whose complete trials are 1, 2, ...", str(path))
     if stored.trial_numbers and not np.array_equal(stored.trials[0]["reference"], r):
         raise OptionError("resume", "a run folder with the same reference", str(path))
-    if hasattr(RunStore, "resume"):  # the RunStore take-over API (issue 8)
+    try:  # take the folder over: its owner must be dead; a partial trial is dropped
         store = RunStore.resume(folder)
-        stored = getattr(store, "completed", stored)
-    else:
-        store = _reopen_store(folder, stored)
+    except OptionError as exc:
+        raise OptionError("resume", exc.allowed, exc.value) from None
+    stored = store.completed
     trials = [
         Trial(k, dict(sig), dict(stored.metrics[k]))
         for k, sig in zip(stored.trial_numbers, stored.trials, strict=True)
@@ -766,30 +794,6 @@ def _reopen(
     for t in trials:
         t.metrics["saturated"] = int(t.metrics["saturated"])
     return store, trials
-
-
-def _reopen_store(folder: Path, stored: object) -> RunStore:
-    """Reopen a run folder for appending (until the RunStore has its own ``resume``)."""
-    import h5py  # type: ignore[import-untyped]
-
-    from .runstore import _PARTIAL, RunStore
-
-    listed = list(stored.trial_numbers)  # type: ignore[attr-defined]
-    h5 = folder / "trials.h5"
-    if h5.is_file():
-        with h5py.File(h5, "a") as f:
-            for key in list(f):
-                if key.startswith(_PARTIAL) or (
-                    key.startswith("trial_") and int(f[key].attrs.get("trial", -1)) not in listed
-                ):
-                    del f[key]
-    store = RunStore.__new__(RunStore)
-    store.path = folder
-    store._trials = listed
-    store._metrics = {k: dict(m) for k, m in stored.metrics.items()}  # type: ignore[attr-defined]
-    store._descriptions = {}
-    store._set_status("running", "resumed")
-    return store
 
 
 #: Entries of config.json that must match for a run to be resumed.
@@ -813,6 +817,11 @@ def _same_run(old: Mapping[str, object], new: Mapping[str, object], path: str) -
 
     for key in _RESUME_KEYS:
         a, b = norm(old.get(key)), norm(new.get(key))
+        if key == "trials" and isinstance(a, dict) and isinstance(b, dict):
+            # safety settings and the choice of path may change when a run is resumed
+            for free in ("interlocks", "cooldown", "fast"):
+                a.pop(free, None)
+                b.pop(free, None)
         if not _close(a, b):
             raise OptionError(
                 "resume", f"a run folder with the same settings ({key} differs)", path
@@ -829,7 +838,7 @@ def _close(a: object, b: object) -> bool:
     return a == b
 
 
-def run_to_folder(out: str | os.PathLike[str], *args: Any, **kwargs: Any) -> TrialRun:
+def run_to_folder(out: str | os.PathLike[str] | RunStore, *args: Any, **kwargs: Any) -> TrialRun:
     """:func:`run_trials` with everything saved as it goes in the run folder ``out``.
 
     ``run_to_folder(out, plant, loop, ...)`` is ``run_trials(plant, loop, ..., out=out)``:

@@ -288,10 +288,13 @@ def _make_plant(args: argparse.Namespace, command: str, spec: str, map_path: str
     return plant
 
 
-def _remove_if_empty(folder: Path, made: bool) -> None:
-    """Take back a run folder made by this command if nothing was written in it."""
-    if made and folder.is_dir() and not any(folder.iterdir()):
-        folder.rmdir()
+def _give_back(store: Any, made: bool, reason: str, status: str = "failed") -> None:
+    """End a run that produced nothing: a folder this command made and that holds no
+    trial is taken back; otherwise the status records the reason."""
+    if made and not store.trials_completed:
+        store.discard()
+    else:
+        store.close(status, reason)
 
 
 def execute(args: argparse.Namespace, command: str) -> int:
@@ -304,8 +307,8 @@ def execute(args: argparse.Namespace, command: str) -> int:
     from ..innerloop import InnerLoop
     from ..progress import RunProgress
     from ..reference import default_reference, load_reference
-    from ..runstore import new_run_dir, prepare_run_dir
-    from ..trials import TrialSettings, run_to_folder
+    from ..runstore import RunStore, new_run_dir
+    from ..trials import TrialSettings, limit_work, run_bytes, run_to_folder
 
     settings = TrialSettings(
         trials=args.trials,
@@ -322,22 +325,25 @@ def execute(args: argparse.Namespace, command: str) -> int:
         noise_std=args.noise,
         seed=args.seed,
     )
+    interval = _interval(args.progress_interval)
     ts = defaults.SAMPLE_TIME
     reference = (
         default_reference() if args.reference is None else load_reference(args.reference, ts)
     )
-    # the plant (unconnected) and the run folder before the design, which takes seconds
+    # the plant (unconnected), then the run folder (owned, probed) before the design
+    limit_work(settings.trials, reference.samples)
     plant = _make_plant(args, command, args.plant, args.map)
-    made = args.out is None or not Path(args.out).exists()
+    store = None
+    started = False
+    made = True
     try:
+        reserve = run_bytes(settings.trials, reference.samples)
         if args.out is not None:
-            out = prepare_run_dir(args.out)
+            made = not Path(args.out).exists()
+            store = RunStore(args.out, reserve=reserve)
         else:
-            out = new_run_dir(defaults.RUNS_DIR, command)
-    except BaseException:
-        plant.stop()
-        raise
-    try:
+            store = RunStore(new_run_dir(defaults.RUNS_DIR, command), reserve=reserve)
+        out = store.path
         say = sys.stderr.write
         say(f"workbench {command}: design model and inner loop ... ")
         loop = InnerLoop.design(design_model())
@@ -347,7 +353,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
         result = solve(problem, args.backend)
         if not result.success:
             say(f"failed: {result.status}\n")
-            _remove_if_empty(out, made)
+            _give_back(store, made, f"the design failed: {result.status}")
             return 1
         say(f"H-inf norm {result.hinf:.3f}, max|L| {result.max_abs_L:.2f}\n")
         info = plant.describe()
@@ -356,8 +362,9 @@ def execute(args: argparse.Namespace, command: str) -> int:
             f"workbench {command}: {settings.trials} trials on plant {info.name} ({kind}) "
             f"-> {out}\n"
         )
+        started = True  # from here run_trials records how the run ended
         trial_run = run_to_folder(
-            out,
+            store,
             plant,
             loop,
             problem.qfilter,
@@ -369,16 +376,20 @@ def execute(args: argparse.Namespace, command: str) -> int:
                 "command": command,
                 "design": args.design,
                 "backend": args.backend,
+                "seed": args.seed,
                 "rig_config": getattr(args, "rig", None),
                 "time_scale": getattr(args, "time_scale", None),
             },
             designs={args.design: result.as_dict()},
-            reporter=RunProgress(
-                settings.trials, reference.samples, interval=_interval(args.progress_interval)
-            ),
+            reporter=RunProgress(settings.trials, reference.samples, interval=interval),
         )
-    except BaseException:
-        _remove_if_empty(out, made)
+    except KeyboardInterrupt:
+        if store is not None and not started:
+            _give_back(store, made, "interrupted before the first trial", "interrupted")
+        raise
+    except BaseException as exc:
+        if store is not None and not started:
+            _give_back(store, made, f"{type(exc).__name__}: {exc}")
         raise
     finally:
         plant.stop()  # idempotent; run_to_folder stops it too
