@@ -26,8 +26,10 @@ same trial (tested).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -359,31 +361,57 @@ REALTIME_METRICS: dict[str, tuple[str, str]] = {
 class _Sink:
     """Where a trial goes: streamed sample by sample, or written whole.
 
-    Streaming uses the RunStore streaming API (``begin_trial``, ``append_sample``,
-    ``end_trial``) where the store has it; otherwise the trial is written whole
-    once complete (``write_trial``).
+    A real-time plant's samples are streamed into the run folder through the
+    RunStore streaming API (``begin_trial``, ``append_samples``, ``end_trial``):
+    each sample is flushed to disk as it arrives, or, when samples come faster
+    than every ``interval`` seconds of wall time (an emulator at a large time
+    scale), together with those of the last ``interval``. On the rig (T_s = 1 s)
+    every sample is flushed on its own, so a SIGKILL loses at most the last one.
+    A simulated plant's trial is written whole once complete (``write_trial``).
     """
 
     def __init__(
-        self, store: RunStore | None, descriptions: dict[str, tuple[str, str]], stream: bool
+        self,
+        store: RunStore | None,
+        descriptions: dict[str, tuple[str, str]],
+        stream: bool,
+        interval: float = defaults.STREAM_INTERVAL,
     ) -> None:
         self.store = store
         self.descriptions = descriptions
-        self.stream = bool(stream and store is not None and hasattr(store, "append_sample"))
+        self.stream = bool(stream and store is not None)
+        self.interval = interval
+        self._k = 0
+        self._buffer: dict[str, list[float]] = {}
+        self._last = -float("inf")
 
     def begin(self, k: int) -> None:
         if self.stream:
             self.store.begin_trial(k, self.descriptions)  # type: ignore[union-attr]
+            self._k, self._buffer, self._last = k, {}, time.monotonic()
 
     def sample(self, k: int, values: Mapping[str, float]) -> None:
-        if self.stream:
-            self.store.append_sample(k, values)  # type: ignore[union-attr]
+        if not self.stream:
+            return
+        for name, value in values.items():
+            self._buffer.setdefault(name, []).append(value)
+        now = time.monotonic()
+        if now - self._last >= self.interval:
+            self.flush()
+            self._last = now
+
+    def flush(self) -> None:
+        """Write the buffered samples (if any) to the streamed trial."""
+        if self.stream and self._buffer:
+            buffered, self._buffer = self._buffer, {}
+            self.store.append_samples(self._k, buffered)  # type: ignore[union-attr]
 
     def end(self, trial: Trial) -> None:
         if self.store is None:
             return
         if self.stream:
-            self.store.end_trial(trial.k, trial.metrics)  # type: ignore[attr-defined]
+            self.flush()
+            self.store.end_trial(trial.k, trial.metrics)
         else:
             self.store.write_trial(trial.k, trial.signals, trial.metrics, self.descriptions)
 
@@ -505,6 +533,7 @@ def run_trials(
     realtime = isinstance(plant, RealTime)
     descriptions = signal_descriptions(info, realtime)
     result: TrialRun | None = None
+    sink: _Sink | None = None
     connected = False
     try:  # from the start: the plant is stopped whatever goes wrong
         ch = Channels(plant, loop, disturbances.segment)
@@ -580,6 +609,9 @@ def run_trials(
                 switch_off(plant)
     except BaseException as exc:
         off_error = _safe_exit(plant, realtime and connected, success=False)
+        if sink is not None:
+            with shielded(), contextlib.suppress(Exception):
+                sink.flush()  # nothing measured is lost: the samples of the cut trial too
         if store is not None:
             interrupted = isinstance(exc, KeyboardInterrupt)
             ndone = len(result.trials) if result is not None else 0

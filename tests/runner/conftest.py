@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from workbench.disturbances import DisturbanceSettings  # noqa: F401 - for killable.py
 from workbench.innerloop import InnerLoop
 from workbench.learning import LearningFilter
 from workbench.qfilter import QFilter
