@@ -20,15 +20,28 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-__all__ = ["install", "restore", "request", "requested", "clear", "check", "deferred"]
+__all__ = [
+    "install",
+    "restore",
+    "request",
+    "requested",
+    "clear",
+    "check",
+    "deferred",
+    "last_signal",
+    "exit_code",
+]
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _flag = threading.Event()
 _depth = 0  # nesting of deferred() blocks in the main thread
+_last = signal.SIGINT  # the signal recorded last
 
 
-def request() -> None:
-    """Record an interrupt (as a signal handler does)."""
+def request(signum: int = signal.SIGINT) -> None:
+    """Record an interrupt (as a signal handler does), by ``signum``."""
+    global _last
+    _last = signal.Signals(signum)
     _flag.set()
 
 
@@ -38,18 +51,33 @@ def requested() -> bool:
 
 
 def clear() -> None:
-    """Forget a recorded interrupt (at the start of a run)."""
+    """Forget a recorded interrupt (once it has been acted on)."""
     _flag.clear()
 
 
+def last_signal() -> signal.Signals:
+    """The signal of the last recorded interrupt (SIGINT if none was)."""
+    return _last
+
+
+def exit_code() -> int:
+    """The shell's exit code of the last interrupt: 130 for Ctrl-C, 143 for SIGTERM."""
+    return 128 + int(_last)
+
+
 def check() -> None:
-    """Raise :class:`KeyboardInterrupt` if an interrupt was recorded: call at safe points."""
+    """Raise :class:`KeyboardInterrupt` if an interrupt was recorded: call at safe points.
+
+    The record is consumed: the interrupt is now an exception in flight, and a
+    library user who catches it starts the next run with a clean slate.
+    """
     if _flag.is_set():
+        _flag.clear()
         raise KeyboardInterrupt
 
 
 def _raising(signum: int, frame: object) -> None:
-    request()
+    request(signum)
     if _depth == 0:
         raise KeyboardInterrupt
 
@@ -83,7 +111,7 @@ def deferred() -> Iterator[None]:
         return
     previous = {}
     if _depth == 0:
-        previous = {s: signal.signal(s, lambda signum, frame: request()) for s in _SIGNALS}
+        previous = {s: signal.signal(s, lambda signum, frame: request(signum)) for s in _SIGNALS}
     _depth += 1
     try:
         yield

@@ -688,6 +688,7 @@ def run_trials(
                 progress(trial, settings.trials)
             v = qfilter.apply(v + learning.apply(e_meas))
     except KeyboardInterrupt:
+        interrupt.clear()  # acted on here: the next run of a library user starts clean
         if store is not None:
             done = len(result.trials) if result is not None else 0
             store.close("interrupted", f"after {done} complete trials")

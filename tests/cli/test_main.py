@@ -39,7 +39,11 @@ def test_fmu_runtime_error_is_one_line_and_exit_1(monkeypatch, capsys):
     assert err.count("\n") == 1 and "rod.fmu" in err and "Traceback" not in err
 
 
-def test_other_errors_are_not_swallowed(monkeypatch):
-    _register_failing(monkeypatch, ZeroDivisionError("a bug"))
+def test_a_bug_is_one_line_and_exit_1_unless_debugging(monkeypatch, capsys):
+    _register_failing(monkeypatch, ZeroDivisionError("a bug\non two lines"))
+    assert cli.main(["boom"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "internal error (ZeroDivisionError: a bug on two lines)" in err
+    monkeypatch.setenv("WORKBENCH_DEBUG", "1")
     with pytest.raises(ZeroDivisionError):
         cli.main(["boom"])

@@ -48,7 +48,8 @@ def test_sigterm_keeps_completed_trials(tmp_path):
     except subprocess.TimeoutExpired:
         proc.kill()
         pytest.fail("no exit after SIGTERM: " + proc.communicate()[1][-1500:])
-    assert proc.returncode == 130, err
+    assert proc.returncode == 143, err  # 128 + SIGTERM, as the shell reports it
+    assert "Traceback" not in err and "interrupted (SIGTERM)" in err
     final = json.loads(status.read_text())
     assert final["status"] == "interrupted"
     assert len(final["trials_completed"]) >= 2

@@ -8,6 +8,7 @@ function ``run(args) -> int``. Bad input is one line on stderr and exit code 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import sys
@@ -16,7 +17,7 @@ from collections.abc import Sequence
 from .. import interrupt
 from ..errors import OptionError, RunFailure
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "entry", "build_parser"]
 
 #: Subcommand modules, in the order ``workbench --help`` lists them.
 SUBCOMMANDS = ["model", "loop", "design", "simulate", "reproduce", "fmu"]
@@ -65,30 +66,100 @@ def _failures() -> tuple[type[BaseException], ...]:
     return tuple(classes)
 
 
+def _say(command: str, message: str) -> None:
+    """One line on stderr (newlines of a message folded, so it stays one line)."""
+    line = " ".join(str(message).split()) or "(no message)"
+    try:
+        sys.stderr.write(f"workbench {command}: error: {line}\n")
+        sys.stderr.flush()
+    except (OSError, ValueError):  # no stderr (closed, full): the exit code says it
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``workbench``; return the exit code (0 ok, 1 failure, 2 bad input, 130 interrupted)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    # SIGTERM (``kill``, ``timeout``) is handled like Ctrl-C: plants stop, results are kept.
+    """Run ``workbench``; return the exit code.
+
+    0 ok, 1 failure of the work, 2 bad input, 130 Ctrl-C, 143 SIGTERM. Ctrl-C
+    and SIGTERM are honoured from the first moment (also while the subcommands
+    and their libraries are being imported) and end in one line, never a traceback.
+    """
+    # first, before any heavy import: SIGTERM (``kill``, ``timeout``) is handled like
+    # Ctrl-C (plants stop, results are kept) and both become the exit codes of the shell
     interrupt.clear()
     previous = interrupt.install()
+    words = list(sys.argv[1:] if argv is None else argv)
+    command = next((w for w in words if not w.startswith("-")), "?")
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command = args.command
+        return _run(args)
+    except KeyboardInterrupt:
+        signame = interrupt.last_signal().name
+        with contextlib.suppress(OSError, ValueError):
+            sys.stderr.write(
+                f"workbench {command}: interrupted ({signame}); results so far are kept\n"
+            )
+        return interrupt.exit_code()
+    except Exception as exc:  # building the parser itself failed: a bug, in one line
+        if os.environ.get("WORKBENCH_DEBUG"):
+            raise
+        _say(command, f"internal error ({type(exc).__name__}: {exc}); please report it")
+        return 1
+    finally:
+        interrupt.restore(previous)
+        interrupt.clear()  # a library user's next run starts clean
+
+
+def entry() -> None:
+    """The ``workbench`` program: :func:`main`, then exit with its code.
+
+    After Ctrl-C or SIGTERM the process ends with ``os._exit`` once the exit
+    handlers have run and the output is flushed: CPython kills itself with SIGINT
+    at exit (exit status -2, not 130 or 143) when a KeyboardInterrupt went through
+    code that a C extension ran while being imported, even one that was handled.
+    """
+    code = main()
+    if code in (130, 143):
+        import atexit
+
+        atexit._run_exitfuncs()  # what a normal exit runs (temporary folders, finalizers)
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(code)
+    raise SystemExit(code)
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         return int(args.func(args) or 0)
     except OptionError as exc:
-        sys.stderr.write(f"workbench {args.command}: error: {exc.as_flag()}\n")
+        _say(args.command, exc.as_flag())
         return 2
     except _failures() as exc:
-        sys.stderr.write(f"workbench {args.command}: error: {exc}\n")
+        _say(args.command, str(exc))
         return 1
     except BrokenPipeError:  # the reader went away (``workbench ... | head``)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-    except KeyboardInterrupt:
-        sys.stderr.write(f"workbench {args.command}: interrupted; results so far are kept\n")
-        return 130
-    finally:
-        interrupt.restore(previous)
+    except MemoryError:
+        _say(args.command, "out of memory: make the problem smaller (see --help for the bounds)")
+        return 1
+    except OSError as exc:  # a file system failure the command did not name itself
+        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+        _say(args.command, f"{exc.strerror or exc}{where}")
+        return 1
+    except Exception as exc:  # the one safety net: a bug, said in one line
+        if os.environ.get("WORKBENCH_DEBUG"):
+            raise
+        _say(
+            args.command,
+            f"internal error ({type(exc).__name__}: {exc}); please report it with the "
+            "command (WORKBENCH_DEBUG=1 shows the traceback)",
+        )
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
+    entry()

@@ -1,3 +1,5 @@
-from . import main
+"""``python -m workbench.cli``: the command line (signals are handled in :func:`main`)."""
 
-raise SystemExit(main())
+from . import entry
+
+entry()

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .. import defaults
+from .. import defaults, interrupt
 from ._common import add_json_flag, add_plant_options, print_json
 
 __all__ = ["register", "run", "JSON_KEYS", "DESIGNS"]
@@ -196,6 +196,7 @@ def run(args: argparse.Namespace) -> int:
             progress=_progress,
         )
     except KeyboardInterrupt:
+        interrupt.clear()  # in flight; the clean-up below must not raise it again
         if store is not None:
             _give_back(store, made, "interrupted before the first trial", "interrupted")
         raise
