@@ -612,8 +612,10 @@ def run_trials(
         if sink is not None:
             with shielded(), contextlib.suppress(Exception):
                 sink.flush()  # nothing measured is lost: the samples of the cut trial too
+        interrupted = isinstance(exc, KeyboardInterrupt)
+        if interrupted:
+            interrupt.clear()  # acted on here: the next run of a library user starts clean
         if store is not None:
-            interrupted = isinstance(exc, KeyboardInterrupt)
             ndone = len(result.trials) if result is not None else 0
             message = (
                 f"after {ndone} complete trials" if interrupted else f"{type(exc).__name__}: {exc}"

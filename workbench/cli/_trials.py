@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .. import defaults
+from .. import defaults, interrupt
 from ..errors import OptionError
 from ._common import add_json_flag, add_plant_options, print_json
 
@@ -384,6 +384,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
             reporter=RunProgress(settings.trials, reference.samples, interval=interval),
         )
     except KeyboardInterrupt:
+        interrupt.clear()  # in flight; the clean-up below must not raise it again
         if store is not None and not started:
             _give_back(store, made, "interrupted before the first trial", "interrupted")
         raise
