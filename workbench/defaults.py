@@ -184,3 +184,15 @@ __all__ += [
 #: as a fraction of T_s (0.1: 100 ms at the rig's T_s = 1 s).
 LATE_TOLERANCE = 0.1
 __all__ += ["LATE_TOLERANCE"]
+
+# -- the rig: drivers, configuration, emulator (workbench.rig) -------------------------------
+#: The rig configuration ``workbench rig emulate`` and ``rig check`` use without ``--rig``:
+#: the paper's rig behind a Modbus/TCP I/O module, in ``models/``.
+RIG_CONFIG = "rig_modbus.toml"
+#: The driver of ``workbench rig check`` and ``emulate`` without ``--driver``.
+RIG_DRIVER = "modbus"
+#: The emulator's lab ambient temperature, degC.
+EMULATOR_AMBIENT = 22.0
+#: Plant steps of the emulator per sample: a command acts within T_s / this.
+EMULATOR_SUBSTEPS = 20
+__all__ += ["RIG_CONFIG", "RIG_DRIVER", "EMULATOR_AMBIENT", "EMULATOR_SUBSTEPS"]

@@ -17,6 +17,7 @@ __all__ = [
     "print_json",
     "add_json_flag",
     "add_plant_options",
+    "add_rig_option",
     "parse_float_list",
     "parse_assignments",
 ]
@@ -48,6 +49,18 @@ def add_plant_options(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=defaults.SEED,
         help=f"seed of the noise (default {defaults.SEED})",
+    )
+
+
+def add_rig_option(parser: argparse.ArgumentParser, *, required: bool = False) -> None:
+    """Add ``--rig CONFIG.toml``, the configuration of a ``rig:NAME`` plant."""
+    parser.add_argument(
+        "--rig",
+        default=None,
+        required=required,
+        metavar="CONFIG",
+        help="rig configuration (TOML) of a rig:NAME plant: connection, register map, units, "
+        "limits (example: models/rig_modbus.toml)",
     )
 
 

@@ -14,6 +14,10 @@
 ``fmu:PATH``
     An FMU, co-simulation or model exchange (:class:`workbench.plants.fmu.FmuPlant`);
     a vendor's FMU with its map file (``map_path``).
+``rig:NAME``
+    The real rig through the driver ``NAME`` (entry-point group ``workbench.drivers``,
+    :mod:`workbench.rig`) and its configuration file (``rig_config``); built
+    unconnected, connected by the runner when the run starts.
 
 The default plant of the trials (:data:`workbench.defaults.PLANT`) is ``pde``:
 it is independent of the method the controller was designed with, so that the
@@ -44,7 +48,7 @@ __all__ = [
 ]
 
 #: The forms a plant name can take, for error messages and ``--help``.
-PLANT_FORMS = "design, midr:M (M an integer >= 1), pde or fmu:PATH"
+PLANT_FORMS = "design, midr:M (M an integer >= 1), pde, fmu:PATH or rig:NAME"
 
 
 def make_plant(
@@ -56,6 +60,8 @@ def make_plant(
     input_segment: int = defaults.INPUT_SEGMENT,
     output_segment: int = defaults.OUTPUT_SEGMENT,
     map_path: str | None = None,
+    rig_config: str | None = None,
+    clock: object | None = None,
 ) -> Plant:
     """Build the plant named ``spec``.
 
@@ -71,6 +77,11 @@ def make_plant(
         For ``design``: MIDR order and the channel the design model is reduced for.
     map_path : str, optional
         For ``fmu:PATH``: the map file of the FMU (:mod:`workbench.fmu.mapping`).
+    rig_config : str, optional
+        For ``rig:NAME``: the rig configuration (TOML) of the driver ``NAME``.
+    clock : Clock, optional
+        For ``rig:NAME``: the clock the rig paces itself on (wall time by default;
+        a :class:`workbench.clock.ScaledClock` for an emulator).
 
     Returns
     -------
@@ -85,6 +96,14 @@ def make_plant(
         raise OptionError("plant", PLANT_FORMS, spec)
     kind, sep, arg = spec.partition(":")
     kind = kind.strip().lower()
+    if kind == "rig" and sep and arg:
+        from ..rig.driver import build_rig_plant  # drivers are looked up only when asked for
+
+        if map_path is not None:
+            raise OptionError("map", "given only with --plant fmu:PATH", map_path)
+        return build_rig_plant(arg.strip(), rig_config, sample_time=sample_time, clock=clock)
+    if rig_config is not None:
+        raise OptionError("rig", "given only with --plant rig:NAME", rig_config)
     if kind == "fmu" and sep and arg:
         from ..fmu.errors import FmuError
         from .fmu import FmuPlant  # fmpy is imported only when an FMU is asked for

@@ -200,6 +200,11 @@ def load_driver(name: str) -> Driver:
 def read_config(path: str | Path) -> tuple[dict[str, Any], str]:
     """Parse a rig configuration file (TOML).
 
+    Parameters
+    ----------
+    path : str or Path
+        A file, or the name of a file in ``models/`` (``rig_modbus.toml``).
+
     Returns
     -------
     config : dict
@@ -213,13 +218,20 @@ def read_config(path: str | Path) -> tuple[dict[str, Any], str]:
         For a missing, unreadable, oversized or malformed file.
     """
     p = Path(path)
+    if not p.exists() and p.parent == Path(".") and not str(path).startswith("."):
+        from ..rod import models_dir
+
+        if (models_dir() / p).is_file():
+            p = models_dir() / p  # a bare file name: one of the shipped configurations
     source = str(path)
     try:
         size = p.stat().st_size
         if not p.is_file():
             raise OSError
     except OSError:
-        raise RigConfigError(source, "", "an existing rig configuration file (TOML)", source) from None
+        raise RigConfigError(
+            source, "", "an existing rig configuration file (TOML)", source
+        ) from None
     if size > MAX_CONFIG_BYTES:
         raise RigConfigError(
             source, "", f"a TOML file of at most {MAX_CONFIG_BYTES} bytes", f"{size} bytes"

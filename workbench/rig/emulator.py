@@ -308,8 +308,10 @@ class Emulator:
                 if i not in self._triggered:
                     self._triggered.add(i)
                     self._fault_start[i] = self.plant_time()
-                    self._event(f"fault {f.kind}{':' + f.signal if f.signal else ''} "
-                                f"from heater command {self._commands}")
+                    self._event(
+                        f"fault {f.kind}{':' + f.signal if f.signal else ''} "
+                        f"from heater command {self._commands}"
+                    )
                 return f
         return None
 
@@ -342,7 +344,9 @@ class Emulator:
         """Write the current values of the signals in ``[address, address + count)`` into ``regs``."""
         sigs: list[SignalMap] = []
         if table == "input" or table == "holding":
-            sigs += [s for s in (self.config.ambient, *self.config.sensors) if s.register.table == table]
+            sigs += [
+                s for s in (self.config.ambient, *self.config.sensors) if s.register.table == table
+            ]
         if table == "holding":
             sigs += list(self.config.actuators)
         for s in sigs:
@@ -376,7 +380,9 @@ class Emulator:
                     words[j] = int(values[a])
             value = s.scale * decode(r, words) + s.offset  # in the signal's unit
             if not (math.isfinite(value) and s.low <= value <= s.high):
-                self._event(f"refused {s.name} = {value:g} {s.unit}: outside [{s.low:g}, {s.high:g}]")
+                self._event(
+                    f"refused {s.name} = {value:g} {s.unit}: outside [{s.low:g}, {s.high:g}]"
+                )
                 return ExcCodes.ILLEGAL_VALUE
             new[i] = s.factor * value + s.si_offset
             touched.append(i)
@@ -416,15 +422,20 @@ class Emulator:
             if fc in _FC_READ_REGS:
                 self._fill("input" if fc == 4 else "holding", start, address, count, regs)
             elif fc in _FC_WRITE_REGS and values is not None:
-                if any(s.register.table == "holding" and address <= s.register.address < address + len(values)
-                       for s in (self.config.ambient, *self.config.sensors)):
+                if any(
+                    s.register.table == "holding"
+                    and address <= s.register.address < address + len(values)
+                    for s in (self.config.ambient, *self.config.sensors)
+                ):
                     result = ExcCodes.ILLEGAL_ADDRESS  # a sensor is read-only
                 else:
                     result = self._write(address, start, regs, list(values))
             elif fc in (1, 5, 15) and self.config.enable is not None:
                 result = self._coil(fc, start, address, count, regs, values)
         if slow is not None:
-            await asyncio.sleep((2.0 if slow.value is None else slow.value) * self.sample_time / self.time_scale)
+            await asyncio.sleep(
+                (2.0 if slow.value is None else slow.value) * self.sample_time / self.time_scale
+            )
         return result
 
     def _coil(self, fc, start, address, count, regs, values):
@@ -453,10 +464,15 @@ class Emulator:
         from pymodbus.simulator import DataType, SimData, SimDevice
 
         def block(table: str) -> list:
-            sigs = [s for s in (self.config.ambient, *self.config.sensors, *self.config.actuators)
-                    if s.register.table == table]
-            out = [SimData(s.register.address, count=s.register.count, datatype=DataType.REGISTERS)
-                   for s in sigs]
+            sigs = [
+                s
+                for s in (self.config.ambient, *self.config.sensors, *self.config.actuators)
+                if s.register.table == table
+            ]
+            out = [
+                SimData(s.register.address, count=s.register.count, datatype=DataType.REGISTERS)
+                for s in sigs
+            ]
             return out or [SimData(0, count=1, datatype=DataType.INVALID)]
 
         # bit blocks must be BITS; an unused one is a single coil nobody maps
@@ -509,8 +525,9 @@ class Emulator:
 
         if self._thread is not None:
             raise RuntimeError("the emulator is already started")
-        self._thread = threading.Thread(target=asyncio.run, args=(self._main(),), daemon=True,
-                                        name="workbench-rig-emulator")
+        self._thread = threading.Thread(
+            target=asyncio.run, args=(self._main(),), daemon=True, name="workbench-rig-emulator"
+        )
         self._thread.start()
         if not self._ready.wait(timeout):
             raise RunFailure(f"rig emulator: not listening after {timeout:g} s")

@@ -153,6 +153,10 @@ class SignalMap:
         """SI value of a decoded register value."""
         return self.factor * (self.scale * raw + self.offset) + self.si_offset
 
+    def from_si(self, si: float) -> float:
+        """The value in ``unit`` of an SI value."""
+        return (si - self.si_offset) / self.factor
+
     def si_to_raw(self, si: float) -> float:
         """Register value (before rounding to an integer type) of an SI value."""
         return ((si - self.si_offset) / self.factor - self.offset) / self.scale
@@ -282,7 +286,12 @@ class _Checker:
         return f
 
     def choice(
-        self, cfg: Mapping[str, Any], key: str, name: str, options: tuple[str, ...], default: str | None
+        self,
+        cfg: Mapping[str, Any],
+        key: str,
+        name: str,
+        options: tuple[str, ...],
+        default: str | None,
     ) -> str:
         allowed = "one of " + ", ".join(repr(o) for o in options)
         if key not in cfg:
@@ -311,7 +320,9 @@ def _connection(c: _Checker, cfg: Mapping[str, Any]) -> Connection:
     )
 
 
-def _register(c: _Checker, entry: Mapping[str, Any], name: str, tables: tuple[str, ...]) -> Register:
+def _register(
+    c: _Checker, entry: Mapping[str, Any], name: str, tables: tuple[str, ...]
+) -> Register:
     table = c.choice(entry, "table", f"{name}.table", tables, None)
     dtype = c.choice(entry, "type", f"{name}.type", tuple(DTYPES), None)
     order = c.choice(entry, "word_order", f"{name}.word_order", ("big", "little"), "big")
@@ -329,7 +340,9 @@ def _signal(c: _Checker, entry: object, name: str, signal: str, actuator: bool) 
     offset = c.number(entry, "offset", f"{name}.offset", default=0.0)
     unit = entry.get("unit")
     dims = _POWER if actuator else _TEMPERATURE
-    allowed_units = [n for n, u in UNITS.items() if u.dims == dims] + ([PERCENT] if actuator else [])
+    allowed_units = [n for n, u in UNITS.items() if u.dims == dims] + (
+        [PERCENT] if actuator else []
+    )
     if not isinstance(unit, str) or unit not in allowed_units:
         raise c.fail(f"{name}.unit", "one of " + ", ".join(allowed_units), unit)
     full_scale = None
@@ -343,7 +356,9 @@ def _signal(c: _Checker, entry: object, name: str, signal: str, actuator: bool) 
         raise c.fail(f"{name}.high", f"above low = {low:g}", high)
     sig = SignalMap(signal, reg, scale, offset, unit, full_scale, low, high)
     if actuator and not sig.low_si <= 0.0 <= sig.high_si:
-        raise c.fail(f"{name}.low", "at most zero, with high at least zero (off must be allowed)", low)
+        raise c.fail(
+            f"{name}.low", "at most zero, with high at least zero (off must be allowed)", low
+        )
     ints = DTYPES[reg.dtype][2]
     if ints is not None:
         for key, v in (("low", low), ("high", high)):
@@ -422,7 +437,9 @@ def parse(config: Mapping[str, Any], source: str) -> ModbusConfig:
             f"{len(heats)} actuators",
         )
     if "theta_a" not in sensors:
-        raise c.fail("sensors.theta_a", "given: the ambient sensor (temperatures are relative to it)", None)
+        raise c.fail(
+            "sensors.theta_a", "given: the ambient sensor (temperatures are relative to it)", None
+        )
     ambient = _signal(c, sensors["theta_a"], "sensors.theta_a", "theta_a", False)
     mid_maps = tuple(_signal(c, sensors[k], f"sensors.{k}", k, False) for _, k in mids)
     heat_maps = tuple(_signal(c, actuators[k], f"actuators.{k}", k, True) for _, k in heats)

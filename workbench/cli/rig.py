@@ -1,0 +1,269 @@
+"""``workbench rig``: the installed drivers, a dry check of a rig, and the rig emulator.
+
+``workbench rig drivers``
+    Every driver registered in the entry-point group ``workbench.drivers``, with
+    its version and the package that registers it.
+``workbench rig check --rig CONFIG.toml``
+    Connects, reads every sensor, checks the register map, units and limits,
+    writes zero to every heater and confirms it, reports the round-trip time;
+    heats nothing.
+``workbench rig emulate [--rig CONFIG.toml] [--port N] [--plant pde] ...``
+    Serves the configuration's register map over a simulated rod (Modbus/TCP, loopback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+from .. import defaults
+from ..errors import OptionError
+from ._common import add_json_flag, add_rig_option, print_json
+
+__all__ = ["register", "run_drivers", "run_check", "run_emulate"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "rig",
+        help="rig drivers, a dry check of a rig, the rig emulator",
+        description="The real rig, reached through driver plugins (entry-point group "
+        "workbench.drivers): list the drivers, check a rig without heating, or emulate one.",
+    )
+    rsub = p.add_subparsers(dest="rig_command", metavar="RIG_COMMAND", parser_class=type(p))
+    rsub.required = True
+
+    d = rsub.add_parser("drivers", help="list the installed rig drivers with their versions")
+    add_json_flag(d)
+    d.set_defaults(func=run_drivers)
+
+    c = rsub.add_parser(
+        "check",
+        help="connect, read every sensor, write zero to every heater; heat nothing",
+        description="Connect to the rig of CONFIG, read every sensor (each against its "
+        "plausible range), check the register map, units and limits, command zero to every "
+        "heater and confirm it by reading it back, and report the round-trip time of one "
+        "sample's requests. Nothing is heated.",
+    )
+    _driver_option(c)
+    add_rig_option(c, required=True)
+    c.add_argument(
+        "--repeats", type=int, default=20, help="round trips to time (default 20, 1..10000)"
+    )
+    add_json_flag(c)
+    c.set_defaults(func=run_check)
+
+    e = rsub.add_parser(
+        "emulate",
+        help="serve a rig configuration's register map over a simulated rod (Modbus/TCP)",
+        description="A Modbus/TCP server with the register map of CONFIG over a simulated "
+        "plant advanced in scaled real time with the heat flows last written. Binds to "
+        "loopback unless --host says otherwise. Its watchdog switches every heater off after "
+        "connection.watchdog seconds without a heater command. Prints 'listening on HOST:PORT' "
+        "once it listens (use --port 0 for a free port). Stops on Ctrl-C or SIGTERM.",
+    )
+    add_rig_option(e)
+    e.add_argument("--host", default="127.0.0.1", help="address to bind to (default 127.0.0.1)")
+    e.add_argument(
+        "--port", type=int, default=None, help="port (default: the configuration's; 0: any free)"
+    )
+    e.add_argument(
+        "--plant", default="pde", help="the simulated rod: pde | midr:M | fmu:PATH (default pde)"
+    )
+    e.add_argument(
+        "--time-scale",
+        type=float,
+        default=1.0,
+        help="plant seconds per wall second (default 1; 200 runs a 20-minute trial in 6 s)",
+    )
+    e.add_argument("--noise", type=float, default=0.0, help="sensor noise std, K (default 0)")
+    e.add_argument("--seed", type=int, default=defaults.SEED, help="seed of the noise")
+    e.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="KIND[:SENSOR]@K[=VALUE]",
+        help="inject a fault from the K-th heater command on (repeatable): drop@K, "
+        "freeze:SENSOR@K, nan:SENSOR@K, range:SENSOR@K[=VALUE], overtemp@K[=K_PER_S], "
+        "slow@K[=SAMPLES], refuse@K, refuse-all@K",
+    )
+    e.add_argument(
+        "--sample-time",
+        type=float,
+        default=defaults.SAMPLE_TIME,
+        help=f"the rig's T_s, s (for slow@K and the plant's resolution; default "
+        f"{defaults.SAMPLE_TIME:g})",
+    )
+    e.add_argument(
+        "--ambient",
+        type=float,
+        default=defaults.EMULATOR_AMBIENT,
+        help=f"the lab's ambient temperature, degC (default {defaults.EMULATOR_AMBIENT:g})",
+    )
+    e.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="stop after this many wall seconds (default: run until Ctrl-C or SIGTERM)",
+    )
+    e.set_defaults(func=run_emulate)
+
+
+def _driver_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--driver",
+        default=defaults.RIG_DRIVER,
+        help=f"the rig driver (default {defaults.RIG_DRIVER}; see workbench rig drivers)",
+    )
+
+
+def run_drivers(args: argparse.Namespace) -> int:
+    """List every entry point of workbench.drivers; load each to report its version."""
+    from ..rig.driver import installed_drivers
+
+    rows = []
+    for entry in installed_drivers():
+        row: dict[str, object] = {
+            "name": entry.name,
+            "package": entry.package,
+            "package_version": entry.package_version,
+            "target": entry.target,
+        }
+        try:
+            driver = entry.load()
+            row["version"] = str(driver.version)
+            row["ok"] = True
+        except OptionError as exc:
+            row["version"] = None
+            row["ok"] = False
+            row["error"] = exc.allowed
+        rows.append(row)
+    if args.json:
+        print_json({"drivers": rows})
+        return 0
+    if not rows:
+        print("no rig drivers installed (entry-point group workbench.drivers)")
+        return 0
+    width = max(len(str(r["name"])) for r in rows)
+    for r in rows:
+        version = r["version"] if r["ok"] else f"BROKEN: {r['error']}"
+        print(
+            f"{r['name']:<{width}}  {version}  [{r['package']} {r['package_version']}, {r['target']}]"
+        )
+    return 0
+
+
+def _checked_repeats(value: int) -> int:
+    from ..errors import check_int
+
+    return check_int("repeats", value, 1, 10_000)
+
+
+def run_check(args: argparse.Namespace) -> int:
+    """Connect to the rig, read, write zeros, time the round trip; heat nothing."""
+    from ..plants.protocol import Checkable
+    from ..rig.driver import build_rig_plant
+
+    repeats = _checked_repeats(args.repeats)
+    plant = build_rig_plant(args.driver, args.rig, sample_time=defaults.SAMPLE_TIME)
+    if not isinstance(plant, Checkable):
+        raise OptionError(
+            "driver", "a driver whose plant can check itself (Checkable)", args.driver
+        )
+    try:
+        report = plant.check(repeats=repeats) if _takes_repeats(plant) else plant.check()
+    finally:
+        plant.stop(success=True)
+    if args.json:
+        print_json(report)
+        return 0
+    print(f"rig {args.driver}: {report.get('device', '')} ({report.get('config', args.rig)})")
+    for name, s in dict(report.get("sensors", {})).items():  # type: ignore[call-overload]
+        lo, hi = s["range"]
+        print(
+            f"  sensor   {name:<12} {s['value']:9.3f} {s['unit']:<5} plausible [{lo:g}, {hi:g}]  {s['register']}"
+        )
+    for name, a in dict(report.get("actuators", {})).items():  # type: ignore[call-overload]
+        lo, hi = a["range_W"]
+        print(
+            f"  actuator {name:<12} {a['read_back_W']:9.3f} W     range [{lo:g}, {hi:g}] W  {a['register']}"
+        )
+    if report.get("enable") is not None:
+        print(f"  enable relay: {'closed' if report['enable'] else 'open'}")
+    rtt = report.get("round_trip_s")
+    if isinstance(rtt, dict):
+        print(
+            f"  round trip of one sample ({report.get('requests_per_sample')} requests): "
+            f"median {1e3 * rtt['median']:.2f} ms, max {1e3 * rtt['max']:.2f} ms"
+        )
+    print("  every heater commanded to zero and confirmed; nothing was heated")
+    return 0
+
+
+def _takes_repeats(plant: object) -> bool:
+    import inspect
+
+    try:
+        return "repeats" in inspect.signature(plant.check).parameters  # type: ignore[attr-defined]
+    except (TypeError, ValueError):
+        return False
+
+
+def run_emulate(args: argparse.Namespace) -> int:
+    """Serve the register map until Ctrl-C, SIGTERM or --duration."""
+    from ..errors import check_range
+    from ..rig.driver import read_config
+    from ..rig.emulator import Emulator, parse_fault
+    from ..rig.modbus.config import parse
+
+    config = parse(*read_config(args.rig or defaults.RIG_CONFIG))
+    names = [config.ambient.name, *(s.name for s in config.sensors)]
+    faults = [parse_fault(f, names) for f in args.fault]
+    duration = None
+    if args.duration is not None:
+        duration = check_range(
+            "duration", args.duration, 0.0, math.inf, low_open=True, high_open=True, unit="s"
+        )
+    for opt in ("time_scale", "sample_time"):
+        value = getattr(args, opt)
+        if not (isinstance(value, float) and math.isfinite(value) and value > 0):
+            raise OptionError(opt, "a finite number > 0", value)
+    emulator = Emulator(
+        config,
+        plant=args.plant,
+        host=args.host,
+        port=args.port,
+        time_scale=args.time_scale,
+        noise=args.noise,
+        seed=args.seed,
+        faults=faults,
+        sample_time=args.sample_time,
+        substeps=defaults.EMULATOR_SUBSTEPS,
+        ambient=args.ambient,
+        log=lambda line: _say(f"emulator: {line}"),
+    )
+    port = emulator.start()
+    _say(f"listening on {args.host}:{port}")
+    _say(
+        f"serving {config.source} ({config.segments} heaters, watchdog "
+        f"{config.connection.watchdog:g} s) over plant {args.plant} at time-scale "
+        f"{args.time_scale:g}"
+    )
+    t_end = None if duration is None else time.monotonic() + duration
+    try:
+        while t_end is None or time.monotonic() < t_end:
+            time.sleep(0.1 if t_end is None else max(min(0.1, t_end - time.monotonic()), 0.0))
+    except KeyboardInterrupt:
+        emulator.stop()
+        _say("stopped")
+        return 0
+    emulator.stop()
+    _say("stopped")
+    return 0
+
+
+def _say(line: str) -> None:
+    sys.stdout.write(line + "\n")
+    sys.stdout.flush()
