@@ -17,6 +17,7 @@ import argparse
 import math
 import sys
 import time
+from typing import Any
 
 from .. import defaults
 from ..errors import OptionError
@@ -150,7 +151,8 @@ def run_drivers(args: argparse.Namespace) -> int:
     for r in rows:
         version = r["version"] if r["ok"] else f"BROKEN: {r['error']}"
         print(
-            f"{r['name']:<{width}}  {version}  [{r['package']} {r['package_version']}, {r['target']}]"
+            f"{r['name']:<{width}}  {version}  "
+            f"[{r['package']} {r['package_version']}, {r['target']}]"
         )
     return 0
 
@@ -172,10 +174,11 @@ def run_check(args: argparse.Namespace) -> int:
         raise OptionError(
             "driver", "a driver whose plant can check itself (Checkable)", args.driver
         )
+    checker: Any = plant
     try:
-        report = plant.check(repeats=repeats) if _takes_repeats(plant) else plant.check()
+        report = checker.check(repeats=repeats) if _takes_repeats(plant) else checker.check()
     finally:
-        plant.stop(success=True)
+        checker.stop(success=True)
     if args.json:
         print_json(report)
         return 0
@@ -183,12 +186,14 @@ def run_check(args: argparse.Namespace) -> int:
     for name, s in dict(report.get("sensors", {})).items():  # type: ignore[call-overload]
         lo, hi = s["range"]
         print(
-            f"  sensor   {name:<12} {s['value']:9.3f} {s['unit']:<5} plausible [{lo:g}, {hi:g}]  {s['register']}"
+            f"  sensor   {name:<12} {s['value']:9.3f} {s['unit']:<5} "
+            f"plausible [{lo:g}, {hi:g}]  {s['register']}"
         )
     for name, a in dict(report.get("actuators", {})).items():  # type: ignore[call-overload]
         lo, hi = a["range_W"]
         print(
-            f"  actuator {name:<12} {a['read_back_W']:9.3f} W     range [{lo:g}, {hi:g}] W  {a['register']}"
+            f"  actuator {name:<12} {a['read_back_W']:9.3f} W     "
+            f"range [{lo:g}, {hi:g}] W  {a['register']}"
         )
     if report.get("enable") is not None:
         print(f"  enable relay: {'closed' if report['enable'] else 'open'}")

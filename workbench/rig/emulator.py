@@ -53,6 +53,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -248,7 +249,7 @@ class Emulator:
         self._origin = time.monotonic()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
-        self._server = None
+        self._server: Any = None
         self._ready = threading.Event()
         self._stopping: asyncio.Event | None = None
         self._error: BaseException | None = None
@@ -341,7 +342,7 @@ class Emulator:
         return value
 
     def _fill(self, table: str, start: int, address: int, count: int, regs: list[int]) -> None:
-        """Write the current values of the signals in ``[address, address + count)`` into ``regs``."""
+        """Put the current values of the signals in ``[address, address + count)`` in ``regs``."""
         sigs: list[SignalMap] = []
         if table == "input" or table == "holding":
             sigs += [
@@ -495,7 +496,7 @@ class Emulator:
         try:
             self._server = ModbusTcpServer(self._device(), address=(self.host, self._port))
             await self._server.serve_forever(background=True)
-            sock = self._server.transport.sockets[0]  # type: ignore[union-attr]
+            sock = self._server.transport.sockets[0]
             self._bound_port = int(sock.getsockname()[1])
         except BaseException as exc:
             self._error = exc

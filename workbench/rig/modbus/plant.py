@@ -361,7 +361,8 @@ class ModbusRigPlant:
         S = self.config.segments
         if u.shape[0] not in (S, S + 1):
             raise ValueError(
-                f"{self.name}: expected {S + 1} inputs (Qdot_1..Qdot_{S}, theta_a), got {u.shape[0]}"
+                f"{self.name}: expected {S + 1} inputs (Qdot_1..Qdot_{S}, theta_a), "
+                f"got {u.shape[0]}"
             )
         q = u[:S]
         for a, v in zip(self.config.actuators, q.tolist(), strict=True):
@@ -518,7 +519,8 @@ class ModbusRigPlant:
                     "unit": sig.unit,
                     "kelvin": v,
                     "range": [sig.low, sig.high],
-                    "register": f"{sig.register.table} {sig.register.address} ({sig.register.dtype})",
+                    "register": f"{sig.register.table} {sig.register.address} "
+                    f"({sig.register.dtype})",
                 }
             times = []
             zeros = np.zeros(c.segments)
