@@ -22,6 +22,7 @@ unit, and within which limits::
     unit = "degC"           # degC or K
     low = -20.0             # plausible range, in `unit`
     high = 100.0
+    stale_samples = 300     # optional: the same reading for 300 samples while heating = frozen
 
     [actuators.Qdot_1]      # Qdot_1 .. Qdot_S, holding registers
     table = "holding"
@@ -82,6 +83,7 @@ _SIGNAL_KEYS = {
     "full_scale",
     "low",
     "high",
+    "stale_samples",
 }
 
 
@@ -126,6 +128,9 @@ class SignalMap:
     low, high : float
         Limits in ``unit``: the command range of an actuator, the plausible
         range of a sensor.
+    stale_samples : int
+        A sensor whose register reads the same for this many consecutive samples
+        while a heater is on is taken as frozen (0: not checked).
     """
 
     name: str
@@ -136,6 +141,7 @@ class SignalMap:
     full_scale: float | None
     low: float
     high: float
+    stale_samples: int = 0
 
     @property
     def factor(self) -> float:
@@ -265,9 +271,10 @@ class _Checker:
         nonzero: bool = False,
         high: float = math.inf,
     ) -> float:
-        what = "a finite number" + (" > 0" if positive else "") + (" != 0" if nonzero else "")
+        bounds = (["> 0"] if positive else []) + (["!= 0"] if nonzero else [])
         if math.isfinite(high):
-            what += f" <= {high:g}"
+            bounds.append(f"<= {high:g}")
+        what = "a finite number" + (" " + " and ".join(bounds) if bounds else "")
         if key not in cfg:
             if default is None:
                 raise self.fail(name, f"given: {what}", None)
@@ -354,7 +361,12 @@ def _signal(c: _Checker, entry: object, name: str, signal: str, actuator: bool) 
     high = c.number(entry, "high", f"{name}.high")
     if not low < high:
         raise c.fail(f"{name}.high", f"above low = {low:g}", high)
-    sig = SignalMap(signal, reg, scale, offset, unit, full_scale, low, high)
+    stale = 0
+    if "stale_samples" in entry:
+        if actuator:
+            raise c.fail(f"{name}.stale_samples", "given for sensors only", entry["stale_samples"])
+        stale = c.integer(entry, "stale_samples", f"{name}.stale_samples", 2, 10**7)
+    sig = SignalMap(signal, reg, scale, offset, unit, full_scale, low, high, stale)
     if actuator and not sig.low_si <= 0.0 <= sig.high_si:
         raise c.fail(
             f"{name}.low", "at most zero, with high at least zero (off must be allowed)", low

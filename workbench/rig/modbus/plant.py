@@ -146,6 +146,8 @@ class ModbusRigPlant:
         self._sensor_plan = read_plan([config.ambient, *config.sensors])
         self._actuator_plan = read_plan(list(config.actuators))
         self._last_rtt: float | None = None
+        self._stale: dict[str, tuple[tuple[int, ...], int]] = {}  # sensor -> (words, repeats)
+        self._words: dict[tuple[str, int], int] = {}
 
     # -- description --------------------------------------------------------------
     def describe(self) -> PlantInfo:
@@ -284,6 +286,26 @@ class ModbusRigPlant:
                 words[(table, address + j)] = int(regs[j])
         return words
 
+    def _check_stale(self, heating: bool) -> None:
+        """A sensor whose registers read the same for ``stale_samples`` heated samples is frozen."""
+        for s in (self.config.ambient, *self.config.sensors):
+            if not s.stale_samples:
+                continue
+            r = s.register
+            words = tuple(self._words[(r.table, a)] for a in r.span)
+            prev, n = self._stale.get(s.name, ((), 0))
+            n = n + 1 if words == prev else 1
+            if not heating:
+                n = min(n, 1)  # a rod left alone may well hold its temperature
+            self._stale[s.name] = (words, n)
+            if n >= s.stale_samples:
+                raise ImplausibleValue(
+                    self.name,
+                    f"sensor {s.name} frozen: the same reading for {n} samples while heating "
+                    f"(stale_samples = {s.stale_samples} in {self.config.source})",
+                    self._sample(),
+                )
+
     @staticmethod
     def _value(sig: SignalMap, words: dict[tuple[str, int], int]) -> float:
         r = sig.register
@@ -292,6 +314,7 @@ class ModbusRigPlant:
     def _read_all(self, deadline: float | None) -> tuple[float, np.ndarray, np.ndarray]:
         """(ambient K absolute, sensors K absolute, heat flows read back W), each checked."""
         words = self._read_registers(deadline)
+        self._words = words
         c = self.config
         amb = self._value(c.ambient, words)
         mids = np.array([self._value(s, words) for s in c.sensors])
@@ -402,6 +425,7 @@ class ModbusRigPlant:
         self._require()
         self._pacer.start()
         self._k = 0
+        self._stale.clear()
         _, mids, _ = self._read_all(None)
         return mids - float(self._ambient_k)  # type: ignore[arg-type]
 
@@ -416,6 +440,7 @@ class ModbusRigPlant:
         end = self._pacer.deadline(self._k + 1)  # the reads may take until the next sample
         t_read = self.clock.now()
         amb, mids, heat = self._read_all(end)
+        self._check_stale(bool(np.any(q != 0.0)))
         ref = float(self._ambient_k)  # type: ignore[arg-type]
         return Sample(
             outputs=mids - ref,
