@@ -433,7 +433,8 @@ class Emulator:
                     result = self._write(address, start, regs, list(values))
             elif fc in (1, 5, 15) and self.config.enable is not None:
                 result = self._coil(fc, start, address, count, regs, values)
-        if slow is not None:
+        if slow is not None and not (fc in (5, 6) and values is None):
+            # once per request (a single write's read-back of its own value is not another)
             await asyncio.sleep(
                 (2.0 if slow.value is None else slow.value) * self.sample_time / self.time_scale
             )

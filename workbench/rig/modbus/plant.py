@@ -201,8 +201,10 @@ class ModbusRigPlant:
     def _request(self, what: str, call: Callable[[Any], Any], deadline: float | None) -> Any:
         """Run one request with the configured retries, within ``deadline`` (plant clock).
 
-        Each attempt waits at most ``timeout`` (and no longer than the time left
-        to the deadline) for its reply; a lost connection is reopened.
+        Each attempt waits at most ``timeout`` and no longer than the time left
+        to the deadline for its reply (a request begun after the deadline, when
+        the caller came late, gets one attempt of ``timeout``); a lost
+        connection is reopened; no attempt starts after the deadline.
         """
         from pymodbus.exceptions import ConnectionException, ModbusException
 
@@ -210,17 +212,24 @@ class ModbusRigPlant:
         attempts = conn.retries + 1
         last: str = "no attempt"
         timed_out = False
+        tries = 0
         for attempt in range(attempts):
             timeout = conn.timeout
-            if deadline is not None and attempt > 0:
+            if deadline is not None:
+                # within the sample: no reply later than its deadline is waited for
                 left = (deadline - self.clock.now()) * self._wall_per_plant
-                if left <= 0:
+                if left <= 0 and attempt > 0:
                     break
-                timeout = min(timeout, left)
+                if left > 0:
+                    timeout = min(timeout, left)
             if self._client is None:
                 self._client = self._new_client()
             client = self._client
+            tries += 1
             client.comm_params.timeout_connect = timeout
+            transaction = getattr(client, "transaction", None)
+            if transaction is not None:  # pymodbus keeps a copy of the parameters there
+                transaction.comm_params.timeout_connect = timeout
             if not client.connected and not client.connect():
                 last, timed_out = f"cannot connect to {conn.host}:{conn.port}", False
                 client.close()
@@ -233,7 +242,7 @@ class ModbusRigPlant:
                 continue
             except ModbusException as exc:
                 # pymodbus's sync client: no (complete) reply within the timeout
-                last, timed_out = f"no reply within {timeout:g} s ({_short(exc)})", True
+                last, timed_out = f"no reply within {timeout:.3g} s ({_short(exc)})", True
                 client.close()  # a late reply must not be taken for the next one's
                 continue
             except OSError as exc:
@@ -252,9 +261,13 @@ class ModbusRigPlant:
                     self._sample(),
                 )
             return reply
-        tries = f"after {attempts} attempt{'s' if attempts > 1 else ''}"
+        within = " within the sample" if deadline is not None else ""
         cls = PlantTimeout if timed_out else CommunicationError
-        raise cls(self.name, f"{what} failed {tries}: {last}", self._sample())
+        raise cls(
+            self.name,
+            f"{what} failed after {tries} attempt{'s' if tries != 1 else ''}{within}: {last}",
+            self._sample(),
+        )
 
     def _sample(self) -> int | None:
         return self._k if self._k > 0 else None
