@@ -144,7 +144,7 @@ FAULTS = [
     ("range:theta_mid_1@3", None, ImplausibleValue, "theta_mid_1"),
     ("range:theta_a@3=-40", None, ImplausibleValue, "theta_a"),
     ("overtemp@3=200", None, ImplausibleValue, "plausible range"),
-    ("slow@3", None, PlantTimeout, "no reply"),
+    ("slow@3=10", None, PlantTimeout, "no reply"),  # 10 samples: beyond the 0.2 s timeout
     ("refuse@3", None, CommunicationError, "refused"),
     ("refuse-all@3", None, CommunicationError, "refused"),
 ]
@@ -165,18 +165,33 @@ def test_each_fault_ends_the_trial_with_its_error(
         raised = exc
     assert isinstance(raised, error), raised
     assert text in str(raised) and "\n" not in str(raised) and str(raised).startswith("rig:modbus")
-    if fault.startswith(("drop", "refuse-all")):
-        # the heaters cannot be confirmed off over a dead link or by a device refusing zero:
+    if fault.startswith(("drop", "refuse-all", "slow")):
+        # the heaters cannot be confirmed off over a dead link, by a device refusing zero
+        # or one answering after the timeout:
         # stop says so (never silent), and the device's watchdog switches them off
         with pytest.raises(CommunicationError, match="not confirmed off"):
             plant.stop(success=False)
         rigkit.wait_for(lambda: not np.any(em.state().heaters), 10.0, "the watchdog")
         st = em.state()
-        assert st.watchdog_trips >= 1
+        # a slow device takes the zeros in the end; the others need their watchdog
+        assert st.watchdog_trips >= (0 if fault.startswith("slow") else 1)
     else:
         plant.stop(success=False)  # zero commanded and read back as zero
         st = em.state()
         assert np.all(st.heaters == 0.0) and st.watchdog_trips == 0
+
+
+def test_replies_slower_than_a_sample_make_the_samples_late(make_config, emulators) -> None:
+    # 2 samples (100 ms of wall time) per reply: inside the 0.2 s timeout, so no error
+    # here, but every sample is late (the runner's missed-deadline interlock counts them)
+    em, plant = _rig(make_config, emulators, faults=("slow@0",))
+    plant.connect()
+    try:
+        plant.reset()
+        samples = [plant.step_timed(_inputs(1.0)) for _ in range(3)]
+    finally:
+        plant.stop()
+    assert all(s.late for s in samples)
 
 
 def test_watchdog_switches_off_without_commands(make_config, emulators, rigkit) -> None:

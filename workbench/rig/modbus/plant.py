@@ -129,6 +129,7 @@ class ModbusRigPlant:
         scale = float(getattr(clock, "scale", 1.0))
         self._wall_per_plant = 1.0 / scale if scale > 0 else 1.0
         wall_ts = self.sample_time * self._wall_per_plant
+        self._wall_sample = wall_ts
         if not wall_ts < config.connection.watchdog:
             raise OptionError(
                 "sample_time",
@@ -201,10 +202,10 @@ class ModbusRigPlant:
     def _request(self, what: str, call: Callable[[Any], Any], deadline: float | None) -> Any:
         """Run one request with the configured retries, within ``deadline`` (plant clock).
 
-        Each attempt waits at most ``timeout`` and no longer than the time left
-        to the deadline for its reply (a request begun after the deadline, when
-        the caller came late, gets one attempt of ``timeout``); a lost
-        connection is reopened; no attempt starts after the deadline.
+        Each attempt waits at most ``timeout`` (wall seconds) for its reply; a
+        lost connection is reopened; no retry starts after the deadline. A reply
+        that comes within the timeout but after the deadline makes the sample
+        late (the runner's missed-deadline interlock counts those).
         """
         from pymodbus.exceptions import ConnectionException, ModbusException
 
@@ -215,13 +216,8 @@ class ModbusRigPlant:
         tries = 0
         for attempt in range(attempts):
             timeout = conn.timeout
-            if deadline is not None:
-                # within the sample: no reply later than its deadline is waited for
-                left = (deadline - self.clock.now()) * self._wall_per_plant
-                if left <= 0 and attempt > 0:
-                    break
-                if left > 0:
-                    timeout = min(timeout, left)
+            if deadline is not None and attempt > 0 and self.clock.now() >= deadline:
+                break  # retries only within the sample
             if self._client is None:
                 self._client = self._new_client()
             client = self._client
@@ -488,7 +484,8 @@ class ModbusRigPlant:
             self._write_heaters(np.zeros(S), None)
             words = self._read_registers(None)
         except (CommunicationError, PlantTimeout) as exc:
-            raise CommunicationError(self.name, f"heaters not confirmed off: {exc}") from None
+            inner = str(exc).removeprefix(f"{self.name}: ")
+            raise CommunicationError(self.name, f"heaters not confirmed off: {inner}") from None
         back = np.array([self._value(a, words) for a in self.config.actuators])
         on = [
             f"{a.name} reads {v:g} W"
