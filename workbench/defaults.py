@@ -281,3 +281,15 @@ MAX_RUN_SAMPLES = 20_000_000
 #: (the SOCP has one cone per frequency; 1e5 frequencies take minutes and gigabytes).
 MAX_DESIGN_GRID = 20_000
 __all__ += ["MAX_REFERENCE_SAMPLES", "MAX_RUN_SAMPLES", "MAX_DESIGN_GRID"]
+
+# -- the rig: drivers, configuration, emulator (workbench.rig) -------------------------------
+#: The rig configuration ``workbench rig emulate`` and ``rig check`` use without ``--rig``:
+#: the paper's rig behind a Modbus/TCP I/O module, in ``models/``.
+RIG_CONFIG = "rig_modbus.toml"
+#: The driver of ``workbench rig check`` and ``emulate`` without ``--driver``.
+RIG_DRIVER = "modbus"
+#: The emulator's lab ambient temperature, degC.
+EMULATOR_AMBIENT = 22.0
+#: Plant steps of the emulator per sample: a command acts within T_s / this.
+EMULATOR_SUBSTEPS = 20
+__all__ += ["RIG_CONFIG", "RIG_DRIVER", "EMULATOR_AMBIENT", "EMULATOR_SUBSTEPS"]

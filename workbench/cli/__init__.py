@@ -20,7 +20,7 @@ from ..errors import OptionError, RunFailure
 __all__ = ["main", "entry", "build_parser"]
 
 #: Subcommand modules, in the order ``workbench --help`` lists them.
-SUBCOMMANDS = ["model", "loop", "design", "simulate", "run", "reproduce", "fmu"]
+SUBCOMMANDS = ["model", "loop", "design", "simulate", "run", "reproduce", "fmu", "rig"]
 
 
 class _Parser(argparse.ArgumentParser):
