@@ -137,18 +137,27 @@ def _workbench(site: Path, *args: str, timeout: float = 240.0) -> subprocess.Com
     )
 
 
+def test_third_party_driver_listed_with_its_version(
+    acme_site: Path, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    import importlib.util
+
+    from workbench.cli import main
+
+    # nothing of the workbench knows the driver: it is not importable without the site
+    assert importlib.util.find_spec("acme_rig") is None
+    monkeypatch.syspath_prepend(str(acme_site))  # what installing the package does
+    assert main(["rig", "drivers", "--json"]) == 0
+    drivers = {d["name"]: d for d in json.loads(capsys.readouterr().out)["drivers"]}
+    assert drivers["acme"]["version"] == "1.2.3" and drivers["acme"]["package"] == "acme-rig"
+    assert drivers["acme"]["ok"] and drivers["modbus"]["ok"]  # the built-in one, the same way
+    assert drivers["modbus"]["package"] == "workbench"
+
+
 def test_third_party_driver_found_and_run_without_changing_the_workbench(
     acme_site: Path, tmp_path: Path
 ) -> None:
-    # nothing of the workbench knows the driver: it is not importable without the site
-    import importlib.util
-
-    assert importlib.util.find_spec("acme_rig") is None
-    listed = _workbench(acme_site, "rig", "drivers", "--json")
-    assert listed.returncode == 0, listed.stderr
-    drivers = {d["name"]: d for d in json.loads(listed.stdout)["drivers"]}
-    assert drivers["acme"]["version"] == "1.2.3" and drivers["acme"]["package"] == "acme-rig"
-    assert drivers["acme"]["ok"] and drivers["modbus"]["ok"]  # the built-in one, the same way
+    # a fresh process, as a user would start it: only PYTHONPATH knows the package
 
     log = tmp_path / "acme.log"
     cfg = tmp_path / "acme.toml"
