@@ -41,6 +41,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -105,7 +106,7 @@ def main() -> int:
     try:
         with tempfile.TemporaryDirectory() as tmp:
             cfg = config_for(port, Path(tmp))
-            plant = make_plant("rig:modbus", sample_time=args.ts, rig_config=str(cfg))
+            plant: Any = make_plant("rig:modbus", sample_time=args.ts, rig_config=str(cfg))
             bare = ModbusTcpClient("127.0.0.1", port=port, timeout=1.0, retries=0)
             if not bare.connect():
                 raise SystemExit("bench_modbus: the bare client cannot connect")
@@ -148,7 +149,7 @@ def main() -> int:
                     f"   ratio {med_d / med_b:.2f} (target {TARGET_MEDIAN}) / "
                     f"{p99_d / p99_b:.2f} (target {TARGET_P99})"
                 )
-                ok &= med_d / med_b <= TARGET_MEDIAN and p99_d / p99_b <= TARGET_P99
+                ok &= bool(med_d / med_b <= TARGET_MEDIAN and p99_d / p99_b <= TARGET_P99)
 
                 # pacing at T_s on absolute deadlines, both at once
                 late_drv: list[float] = []
@@ -195,7 +196,9 @@ def main() -> int:
                     f"{1e3 * TARGET_LATE_FRACTION * args.ts:g} ms and within "
                     f"{1e3 * TARGET_LATE_MARGIN:g} ms of the bare loop)"
                 )
-                ok &= ld99 < TARGET_LATE_FRACTION * args.ts and ld99 <= lb99 + TARGET_LATE_MARGIN
+                ok &= bool(
+                    ld99 < TARGET_LATE_FRACTION * args.ts and ld99 <= lb99 + TARGET_LATE_MARGIN
+                )
             finally:
                 plant.stop()
                 bare.close()
