@@ -223,3 +223,18 @@ def test_reconnects_within_the_sample_after_a_lost_connection(make_config, emula
         plant.stop()
     assert np.all(em.state().heaters == 0.0)
     time.sleep(0)  # nothing left running: the fixture stops the emulator
+
+
+def test_a_relay_opened_by_the_watchdog_ends_the_trial(make_config, emulators, rigkit) -> None:
+    em, plant = _rig(make_config, emulators, watchdog=0.5)
+    plant.connect()
+    try:
+        plant.reset()
+        plant.step_timed(_inputs(5.0))
+        rigkit.wait_for(lambda: em.state().watchdog_trips > 0, 10.0, "the watchdog")
+        # the registers would take new commands, but the heaters are unpowered: say so
+        with pytest.raises(CommunicationError, match="enable relay"):
+            plant.step_timed(_inputs(5.0))
+    finally:
+        plant.stop(success=False)
+    assert np.all(em.state().heaters == 0.0)

@@ -169,7 +169,8 @@ def run_check(args: argparse.Namespace) -> int:
     from ..rig.driver import build_rig_plant
 
     repeats = _checked_repeats(args.repeats)
-    plant = build_rig_plant(args.driver, args.rig, sample_time=defaults.SAMPLE_TIME)
+    # the check paces nothing: any sample time inside the watchdog will do
+    plant = build_rig_plant(args.driver, args.rig, sample_time=1e-3)
     if not isinstance(plant, Checkable):
         raise OptionError(
             "driver", "a driver whose plant can check itself (Checkable)", args.driver

@@ -16,6 +16,9 @@ and the capabilities ``Connectable``, ``RealTime`` and ``Checkable``:
   the sample, at most ``retries`` times, each waiting at most ``timeout`` for its
   reply; then :class:`~workbench.errors.PlantTimeout` (no reply in time) or
   :class:`~workbench.errors.CommunicationError` (connection lost, request refused).
+* With an enable relay configured, every sample also checks that it is still
+  closed (a device whose watchdog tripped opens it: the heaters would do nothing
+  while their registers still hold the commands).
 * :meth:`stop` commands zero to every heater and confirms it by reading it
   back (and opens the enable relay), then closes; a failure to switch off is
   raised after everything has been tried, never swallowed.
@@ -376,7 +379,7 @@ class ModbusRigPlant:
             deadline,
         )
 
-    def _read_enable(self) -> bool | None:
+    def _read_enable(self, deadline: float | None = None) -> bool | None:
         en = self.config.enable
         if en is None:
             return None
@@ -384,9 +387,20 @@ class ModbusRigPlant:
         reply = self._request(
             f"the read of the enable relay (coil {en.address})",
             lambda c: c.read_coils(en.address, count=1, device_id=dev),
-            None,
+            deadline,
         )
         return bool(reply.bits[0])
+
+    def _check_enabled(self, deadline: float | None) -> None:
+        """The enable relay must still be closed: open, the heaters do nothing (a watchdog)."""
+        if self.config.enable is not None and self._read_enable(deadline) is False:
+            raise CommunicationError(
+                self.name,
+                f"the enable relay (coil {self.config.enable.address}) opened by itself: the "
+                f"heaters are unpowered (the device's watchdog of "
+                f"{self.config.connection.watchdog:g} s tripped?)",
+                self._sample(),
+            )
 
     def _check_command(self, inputs: np.ndarray) -> np.ndarray:
         u = np.asarray(inputs, dtype=float).reshape(-1)
@@ -449,6 +463,7 @@ class ModbusRigPlant:
         end = self._pacer.deadline(self._k + 1)  # the reads may take until the next sample
         t_read = self.clock.now()
         amb, mids, heat = self._read_all(end)
+        self._check_enabled(end)
         self._check_stale(bool(np.any(q != 0.0)))
         ref = float(self._ambient_k)  # type: ignore[arg-type]
         return Sample(
