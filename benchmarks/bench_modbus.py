@@ -7,14 +7,14 @@ port; this process talks to it twice over, in the same run:
 * the driver: :class:`workbench.rig.modbus.plant.ModbusRigPlant` (make_plant
   ``rig:modbus``), which per sample writes the four heat flows (checked against
   their limits, encoded), reads the five sensors and reads the heat flows back
-  (decoded, converted, checked for plausibility);
-* the baseline: a bare ``pymodbus.client.ModbusTcpClient`` doing the same three
+  (decoded, converted, checked for plausibility) and checks the enable relay;
+* the baseline: a bare ``pymodbus.client.ModbusTcpClient`` doing the same four
   requests (write 4 holding registers, read 5 input registers, read 4 holding
-  registers) with no conversion or checks.
+  registers, read the enable coil) with no conversion or checks.
 
 Measured:
 
-1. the round trip of one sample (those three requests), median and p99 over
+1. the round trip of one sample (those four requests), median and p99 over
    ``--samples`` samples, the two clients interleaved sample by sample so that
    a busy spell of the shared machine slows both alike;
 2. the pacing's lateness at T_s = 50 ms (``--ts``) over ``--samples`` samples:
@@ -119,10 +119,12 @@ def main() -> int:
                     bare.write_registers(0, words, device_id=1)
                     bare.read_input_registers(0, count=5, device_id=1)
                     bare.read_holding_registers(0, count=4, device_id=1)
+                    bare.read_coils(0, count=1, device_id=1)
 
                 def driver_sample() -> None:
                     plant._write_heaters(q, None)  # noqa: SLF001 - one sample's requests
                     plant._read_all(None)  # noqa: SLF001
+                    plant._check_enabled(None)  # noqa: SLF001
 
                 for _ in range(50):  # warm up both connections
                     bare_sample()
@@ -140,7 +142,7 @@ def main() -> int:
                 med_b, med_d = np.median(t_bare), np.median(t_drv)
                 p99_b, p99_d = percentile(t_bare, 99), percentile(t_drv, 99)
                 print(
-                    "round trip of one sample (write 4, read 5 + 4 registers), "
+                    "round trip of one sample (write 4, read 5 + 4 registers and 1 coil), "
                     f"{args.samples} samples:"
                 )
                 print(f"  bare pymodbus  median {1e3 * med_b:7.3f} ms   p99 {1e3 * p99_b:7.3f} ms")
@@ -172,6 +174,7 @@ def main() -> int:
                         late_bare.append(time.monotonic() - deadline)
                         bare.read_input_registers(0, count=5, device_id=1)
                         bare.read_holding_registers(0, count=4, device_id=1)
+                        bare.read_coils(0, count=1, device_id=1)
 
                 print(
                     f"pacing at T_s = {1e3 * args.ts:g} ms over {args.samples} samples "
