@@ -215,8 +215,11 @@ INTERLOCK_RATE_WINDOW = 10.0
 INTERLOCK_MAX_MISSED = 3
 #: Interlock (measured plants only): a sensor that returns the very same value this many
 #: samples in a row while another sensor moves by more than INTERLOCK_FROZEN_DELTA is frozen.
-#: 0 switches it off.
-INTERLOCK_FROZEN_SAMPLES = 120
+#: 0 (the default) switches it off: a quantised sensor far from the heated segment repeats
+#: its value for minutes (0.01 K transmitters on the emulated rod: 140 samples while sensor 1
+#: rose 0.5 K), so the check that knows each sensor's resolution is the rig configuration's
+#: per-sensor ``stale_samples`` (the driver); this one is for drivers that have none.
+INTERLOCK_FROZEN_SAMPLES = 0
 INTERLOCK_FROZEN_DELTA = 0.5
 #: Largest read-back |heat flow| that confirms an actuator is off, W.
 HEATERS_OFF_TOLERANCE = 1e-6

@@ -14,9 +14,9 @@ diverging simulation stops as a rig would), the runner asks an
      the initial ambient), else :class:`~workbench.errors.InterlockTripped`;
    * *maximum rate of rise*: no sensor rising faster than ``max_rate`` (K/s)
      over the last ``rate_window`` seconds, else ``InterlockTripped``;
-   * *frozen sensor* (measured plants only): no sensor returning the very same
-     value ``frozen_samples`` samples in a row while another sensor moves by
-     more than ``frozen_delta``, else ``ImplausibleValue``;
+   * *frozen sensor* (measured plants only, off by default): no sensor returning
+     the very same value ``frozen_samples`` samples in a row while another
+     sensor moves by more than ``frozen_delta``, else ``ImplausibleValue``;
 
 2. the **command** of the sample (:meth:`Interlocks.command`), before it is
    sent: every actuator (the controlled Peltier element and the disturbing one)
@@ -36,7 +36,8 @@ plant can read back), records the reason in ``status.json`` and re-raises: one
 line on the console, exit code 1.
 
 Defaults (:mod:`workbench.defaults`): 60 W per Peltier element, readings in
-[-60, 150] K, 40 K maximum temperature, 1 K/s over 10 s, 3 missed deadlines;
+[-60, 150] K, 40 K maximum temperature, 1 K/s over 10 s, 3 missed deadlines,
+no frozen-sensor check (a rig driver's per-sensor stale check knows the resolution);
 see there for where they come from. Infinite limits only when asked for
 (:meth:`InterlockSettings.off`, ``--max-heat-flow inf`` and the like).
 """

@@ -27,6 +27,7 @@ same trial (tested).
 from __future__ import annotations
 
 import contextlib
+import gc
 import json
 import os
 import time
@@ -38,6 +39,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import defaults, interrupt
+from .clock import idle_work
 from .cooldown import CooldownSettings, cool_down
 from .disturbances import Disturbances, DisturbanceSettings, TrialDisturbance
 from .errors import OptionError, PlantFault, check_int, check_range
@@ -358,12 +360,17 @@ REALTIME_METRICS: dict[str, tuple[str, str]] = {
 }
 
 
+#: A stream buffer older than this many STREAM_INTERVALs is flushed at once, spare time or not.
+_STREAM_OVERDUE = 10
+
+
 class _Sink:
     """Where a trial goes: streamed sample by sample, or written whole.
 
     A real-time plant's samples are streamed into the run folder through the
     RunStore streaming API (``begin_trial``, ``append_samples``, ``end_trial``):
-    each sample is flushed to disk as it arrives, or, when samples come faster
+    each sample is flushed to disk in the spare time before the next deadline
+    (never between a reading and the next command), or, when samples come faster
     than every ``interval`` seconds of wall time (an emulator at a large time
     scale), together with those of the last ``interval``. On the rig (T_s = 1 s)
     every sample is flushed on its own, so a SIGKILL loses at most the last one.
@@ -395,16 +402,20 @@ class _Sink:
             return
         for name, value in values.items():
             self._buffer.setdefault(name, []).append(value)
-        now = time.monotonic()
-        if now - self._last >= self.interval:
+        if time.monotonic() - self._last >= _STREAM_OVERDUE * self.interval:
+            self.flush()  # no spare time came (a plant without a Pacer, or always late)
+
+    def idle(self) -> None:
+        """Flush in the plant's spare time (:func:`workbench.clock.idle_work`), when due."""
+        if self.stream and self._buffer and time.monotonic() - self._last >= self.interval:
             self.flush()
-            self._last = now
 
     def flush(self) -> None:
         """Write the buffered samples (if any) to the streamed trial."""
         if self.stream and self._buffer:
             buffered, self._buffer = self._buffer, {}
             self.store.append_samples(self._k, buffered)  # type: ignore[union-attr]
+        self._last = time.monotonic()
 
     def end(self, trial: Trial) -> None:
         if self.store is None:
@@ -595,7 +606,9 @@ def run_trials(
             w = r + v
             sink.begin(k)
             on_sample = _streamer(k, sink, reporter, r, w, v, d, ch, disturbances, info, realtime)
-            res = run(w, ch.exogenous(d), d.noise, on_sample)
+            # the samples go to disk in the plant's spare time; no collector pause mid-trial
+            with idle_work(sink.idle), _no_gc(realtime):
+                res = run(w, ch.exogenous(d), d.noise, on_sample)
             trial = _trial(k, res, r, w, v, d, ts, lo, hi, disturbances, info, realtime)
             result.trials.append(trial)
             sink.end(trial)
@@ -635,6 +648,21 @@ def run_trials(
         store.close("complete")
         result.run_dir = Path(store.path)
     return result
+
+
+@contextlib.contextmanager
+def _no_gc(realtime: bool):
+    """No cyclic garbage collection within a real-time trial (its pauses take tens of ms);
+    what piled up is collected after the trial, in the cool-down's time."""
+    was = gc.isenabled()
+    if realtime:
+        gc.disable()
+    try:
+        yield
+    finally:
+        if realtime and was:
+            gc.enable()
+            gc.collect()
 
 
 def _safe_exit(plant: Plant, realtime: bool, success: bool) -> BaseException | None:
