@@ -67,6 +67,7 @@ __all__ = [
     "run_to_folder",
     "simulate_trial",
     "limit_work",
+    "check_limits",
     "run_bytes",
     "markov",
 ]
@@ -450,7 +451,7 @@ def run_bytes(trials: int, samples: int) -> int:
     return int(2 * 8 * len(SIGNALS) * trials * samples + (1 << 20))
 
 
-def _check_limits(settings: TrialSettings, disturbances: DisturbanceSettings) -> None:
+def check_limits(settings: TrialSettings, disturbances: DisturbanceSettings) -> None:
     """Refuse, before any work, limits the interlocks would trip on at once."""
     cap = settings.interlocks.max_heat_flow
     for name in ("u_min", "u_max"):
@@ -553,7 +554,7 @@ def run_trials(
             raise OptionError(
                 "reference", f"a reference sampled at {ts:g} s", reference.sample_time
             )
-        _check_limits(settings, disturbances)
+        check_limits(settings, disturbances)
         r = np.asarray(reference.values, float)
         p = r.size
         limit_work(settings.trials, p)

@@ -82,6 +82,11 @@ class EmulatorProcess:
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(
+    os.environ.get("WORKBENCH_RIG_E2E") != "1",
+    reason="about 2 min of wall time (ten 20-minute trials and their cool-downs at time-scale "
+    "200) and it needs a machine that keeps 5 ms deadlines: set WORKBENCH_RIG_E2E=1",
+)
 def test_ten_trials_on_the_emulator_match_simulate_and_fig8(tmp_path, capsys):
     from workbench.plants import make_plant
 

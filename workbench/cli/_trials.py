@@ -308,7 +308,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
     from ..progress import RunProgress
     from ..reference import default_reference, load_reference
     from ..runstore import RunStore, new_run_dir
-    from ..trials import TrialSettings, limit_work, run_bytes, run_to_folder
+    from ..trials import TrialSettings, check_limits, limit_work, run_bytes, run_to_folder
 
     settings = TrialSettings(
         trials=args.trials,
@@ -332,6 +332,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
     )
     # the plant (unconnected), then the run folder (owned, probed) before the design
     limit_work(settings.trials, reference.samples)
+    check_limits(settings, disturbances)
     plant = _make_plant(args, command, args.plant, args.map)
     store = None
     started = False
@@ -456,8 +457,12 @@ def _resume(args: argparse.Namespace, command: str) -> int:
         reference = default_reference(int(ref_cfg["samples"]), ts)
     else:
         reference = load_reference(ref_cfg["source"], ts)
-    if getattr(args, "rig", None) is None and cfg.get("rig_config"):
-        args.rig = cfg["rig_config"]
+    # the connection as it was unless given again: the rig configuration, the time scale
+    if command == "run":
+        if args.rig is None and cfg.get("rig_config"):
+            args.rig = cfg["rig_config"]
+        if args.time_scale is None and cfg.get("time_scale"):
+            args.time_scale = float(cfg["time_scale"])
     plant = _make_plant(args, command, spec, cfg.get("plant_details", {}).get("map"))
     try:
         say = sys.stderr.write
