@@ -849,7 +849,9 @@ def _reopen(
         store = RunStore.resume(folder)
     except OptionError as exc:
         raise OptionError("resume", exc.allowed, exc.value) from None
-    stored = store.completed
+    completed = store.completed
+    if completed is not None:
+        stored = completed
     trials = [
         Trial(k, dict(sig), dict(stored.metrics[k]))
         for k, sig in zip(stored.trial_numbers, stored.trials, strict=True)

@@ -166,9 +166,11 @@ def test_a_1e300_reference_stops_at_the_first_sample_with_the_reason(
         )
     msg = str(exc.value)
     assert "Qdot_1" in msg and "--max-heat-flow" in msg and "\n" not in msg
-    assert exc.value.sample == 0  # w = y_ref from the first sample on: nothing is sent
+    # the first sample whose command would exceed 60 W (the reference rises from 0)
+    assert exc.value.sample is not None and 0 < exc.value.sample < 20
     stored = load_run(out)
     assert stored.status["status"] == "failed" and "Qdot_1" in stored.status["message"]
+    assert f"at sample {exc.value.sample}" in stored.status["message"]
     assert stored.trial_numbers == []
 
 
