@@ -246,7 +246,6 @@ def run_emulate(args: argparse.Namespace) -> int:
         seed=args.seed,
         faults=faults,
         sample_time=args.sample_time,
-        substeps=defaults.EMULATOR_SUBSTEPS,
         ambient=args.ambient,
         log=lambda line: _say(f"emulator: {line}"),
     )

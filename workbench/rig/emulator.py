@@ -57,6 +57,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import defaults
 from ..errors import OptionError, check_int, check_positive, check_range
 from .modbus.codec import decode, encode
 from .modbus.config import ModbusConfig, SignalMap
@@ -80,6 +81,8 @@ _FAULT_FORM = (
 )
 #: Wall seconds between two advances of the plant when no request comes.
 TICK = 0.01
+#: Most plant steps per wall second the emulator takes by default (a pde step is ~40 us).
+MAX_STEP_RATE = 5000.0
 _FC_READ_REGS = {3, 4}
 _FC_WRITE_REGS = {6, 16}
 _FC_COILS_WRITE = {5, 15}
@@ -177,7 +180,11 @@ class Emulator:
         Faults to inject.
     sample_time : float
         The rig's T_s, s (for ``slow`` and the plant's resolution).
-    substeps : int
+    substeps : int, optional
+        Plant steps per sample (a command acts within ``sample_time / substeps``);
+        by default :data:`workbench.defaults.EMULATOR_SUBSTEPS`, fewer at high time
+        scales so that the plant is stepped at most :data:`MAX_STEP_RATE` times per
+        wall second.
         Plant steps per sample (the resolution at which a command acts).
     ambient : float
         The lab's ambient temperature, degC.
@@ -197,7 +204,7 @@ class Emulator:
         seed: int = 1,
         faults: Sequence[Fault] = (),
         sample_time: float = 1.0,
-        substeps: int = 20,
+        substeps: int | None = None,
         ambient: float = 22.0,
         log: Callable[[str], None] | None = None,
     ) -> None:
@@ -211,6 +218,9 @@ class Emulator:
         self.time_scale = check_positive("time_scale", time_scale)
         self.noise = check_range("noise", noise, 0.0, math.inf, high_open=True, unit="K")
         self.sample_time = check_positive("sample_time", sample_time, "s")
+        if substeps is None:
+            rate = self.time_scale / self.sample_time  # samples per wall second
+            substeps = max(1, min(defaults.EMULATOR_SUBSTEPS, int(MAX_STEP_RATE / rate)))
         self.substeps = check_int("substeps", substeps, 1, 1000)
         self.ambient_k = check_range("ambient", ambient, -100.0, 200.0, unit="degC") + 273.15
         names = [config.ambient.name, *(s.name for s in config.sensors)]
