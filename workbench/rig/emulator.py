@@ -18,7 +18,8 @@ temperature (``ambient``, degC) plus the plant's output, plus Gaussian noise
 of standard deviation ``noise`` (K) if asked for.
 
 Faults are injected on demand (:class:`Fault`, ``--fault KIND[:SIGNAL]@K[=VALUE]``),
-from the ``K``-th heater command on (counted on ``Qdot_1``; ``@0`` from the start):
+from the ``K``-th heater command on (every write of ``Qdot_1`` counts, the zeros a
+driver writes when it connects and between trials too; ``@0`` from the start):
 
 ``drop@K``
     The connection is dropped and the server stops listening (a cable pulled).
