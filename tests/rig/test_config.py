@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import socket
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -156,7 +156,7 @@ BAD: list[tuple[Callable[[dict[str, Any]], None], str]] = [
 
 
 @pytest.fixture
-def sentinel() -> socket.socket:
+def sentinel() -> Iterator[socket.socket]:
     """A listening socket on 127.0.0.1 that no refused configuration may ever reach."""
     s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     s.bind(("127.0.0.1", 0))

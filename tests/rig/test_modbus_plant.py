@@ -25,7 +25,7 @@ from workbench.rig.emulator import Emulator, parse_fault
 SCALE = 20.0
 
 
-def _rig(make_config, emulators, faults=(), edit=None, scale=SCALE, **conn: Any):
+def _rig(make_config, emulators, faults=(), edit=None, scale=SCALE, **conn: Any) -> Any:
     """(emulator, unconnected plant) on a fresh loopback port."""
     _, served = make_config(edit=edit, **conn)
     names = [served.ambient.name, *(s.name for s in served.sensors)]
@@ -45,8 +45,9 @@ def _inputs(q1: float) -> np.ndarray:
 
 def test_capabilities_and_nothing_connected_before_connect(make_config, emulators) -> None:
     em, plant = _rig(make_config, emulators)
-    assert isinstance(plant, Connectable) and isinstance(plant, RealTime)
-    assert isinstance(plant, Checkable)
+    plant_any: Any = plant
+    assert isinstance(plant_any, Connectable) and isinstance(plant_any, RealTime)
+    assert isinstance(plant_any, Checkable)
     info = plant.describe()
     assert info.simulated is False and info.name == "rig:modbus"
     assert [s.name for s in info.inputs] == ["Qdot_1", "Qdot_2", "Qdot_3", "Qdot_4", "theta_a"]
@@ -57,7 +58,7 @@ def test_capabilities_and_nothing_connected_before_connect(make_config, emulator
 
 def test_step_response_through_modbus_matches_the_model(make_config, emulators) -> None:
     em, plant = _rig(make_config, emulators)
-    model = make_plant("midr:3", sample_time=1.0)
+    model: Any = make_plant("midr:3", sample_time=1.0)
     n, q1 = 30, 10.0
     expected = model.simulate(np.tile(_inputs(q1), (n, 1)))[1:]
     plant.connect()
