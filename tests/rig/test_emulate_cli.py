@@ -17,7 +17,7 @@ from workbench.cli import main
 def test_emulate_prints_its_port_and_check_heats_nothing(make_config, capsys) -> None:
     codes: list[int] = []
     argv = ["rig", "emulate", "--port", "0", "--plant", "midr:3", "--time-scale", "10"]
-    argv += ["--duration", "6"]
+    argv += ["--duration", "6", "--noise", "0"]
     thread = threading.Thread(target=lambda: codes.append(main(argv)), daemon=True)
     thread.start()
     text, port = "", None

@@ -79,7 +79,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=1.0,
         help="plant seconds per wall second (default 1; 200 runs a 20-minute trial in 6 s)",
     )
-    e.add_argument("--noise", type=float, default=0.0, help="sensor noise std, K (default 0)")
+    e.add_argument(
+        "--noise",
+        type=float,
+        default=defaults.NOISE_STD,
+        help=f"std of the sensor noise, K (default {defaults.NOISE_STD:g}, the rig's; 0: none)",
+    )
     e.add_argument("--seed", type=int, default=defaults.SEED, help="seed of the noise")
     e.add_argument(
         "--fault",
