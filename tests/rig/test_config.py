@@ -242,9 +242,13 @@ def test_cli_refuses_bad_configs_with_exit_2_before_connecting(
         cfg["connection"]["port"] = sentinel.getsockname()[1]
         edit(cfg)
         path = write_config(tmp_path / f"bad{i}.toml", cfg)
-        assert main(["rig", "check", "--rig", str(path)]) == 2
-        err = capsys.readouterr().err
-        assert err.count("\n") == 1 and "--rig" in err and key in err and str(path) in err
+        for argv in (
+            ["rig", "check", "--rig", str(path)],
+            ["run", "--plant", "rig:modbus", "--rig", str(path), "--trials", "1"],
+        ):
+            assert main(argv) == 2
+            err = capsys.readouterr().err
+            assert err.count("\n") == 1 and "--rig" in err and key in err and str(path) in err
     _no_connection(sentinel)
 
 
