@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import socket
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -156,7 +156,7 @@ BAD: list[tuple[Callable[[dict[str, Any]], None], str]] = [
 
 
 @pytest.fixture
-def sentinel() -> socket.socket:
+def sentinel() -> Iterator[socket.socket]:
     """A listening socket on 127.0.0.1 that no refused configuration may ever reach."""
     s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     s.bind(("127.0.0.1", 0))
@@ -242,9 +242,13 @@ def test_cli_refuses_bad_configs_with_exit_2_before_connecting(
         cfg["connection"]["port"] = sentinel.getsockname()[1]
         edit(cfg)
         path = write_config(tmp_path / f"bad{i}.toml", cfg)
-        assert main(["rig", "check", "--rig", str(path)]) == 2
-        err = capsys.readouterr().err
-        assert err.count("\n") == 1 and "--rig" in err and key in err and str(path) in err
+        for argv in (
+            ["rig", "check", "--rig", str(path)],
+            ["run", "--plant", "rig:modbus", "--rig", str(path), "--trials", "1"],
+        ):
+            assert main(argv) == 2
+            err = capsys.readouterr().err
+            assert err.count("\n") == 1 and "--rig" in err and key in err and str(path) in err
     _no_connection(sentinel)
 
 
