@@ -39,9 +39,9 @@ class EmulatorProcess:
     """The emulator in its own process (its own GIL: the pacing of the runner and the
     emulator's plant do not compete), on 127.0.0.1, a free port (emulate_sampled.py)."""
 
-    def __init__(self, scale: float) -> None:
+    def __init__(self, scale: float, mode: str) -> None:
         cmd = [sys.executable, str(Path(__file__).parent / "emulate_sampled.py"), str(SHIPPED),
-               str(scale)]  # fmt: skip
+               str(scale), mode]  # fmt: skip
         self.proc = subprocess.Popen(
             cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
         )
@@ -87,10 +87,11 @@ class EmulatorProcess:
     reason="about 2 min of wall time (ten 20-minute trials and their cool-downs at time-scale "
     "200) and it needs a machine that keeps 5 ms deadlines: set WORKBENCH_RIG_E2E=1",
 )
-def test_ten_trials_on_the_emulator_match_simulate_and_fig8(tmp_path, capsys):
+@pytest.mark.parametrize("mode", ["clocked", "lockstep"])
+def test_ten_trials_on_the_emulator_match_simulate_and_fig8(tmp_path, capsys, mode):
     from workbench.plants import make_plant
 
-    em = EmulatorProcess(SCALE)
+    em = EmulatorProcess(SCALE, mode)
     try:
         rig = tmp_path / "rig.toml"
         rig.write_text(SHIPPED.read_text().replace("port = 5020", f"port = {em.port}"))
@@ -132,7 +133,7 @@ def test_ten_trials_on_the_emulator_match_simulate_and_fig8(tmp_path, capsys):
     assert main(["simulate", "--plant", "pde", "--out", str(tmp_path / "sim"), *SETTINGS]) == 0
     simulated = json.loads(capsys.readouterr().out)
     rig_rms, sim_rms = np.array(on_rig["rms"]), np.array(simulated["rms"])
-    print(f"\nemulator at x{SCALE:g}: {wall:.1f} s wall; RMS rig {np.round(rig_rms, 4)}")
+    print(f"\n{mode} emulator at x{SCALE:g}: {wall:.1f} s wall; RMS rig {np.round(rig_rms, 4)}")
     diff = np.abs(rig_rms - sim_rms).max()
     print(f"simulate: {np.round(sim_rms, 4)}; largest difference {diff:.4f} K")
     assert np.all(np.abs(rig_rms - sim_rms) <= 0.02)
