@@ -46,7 +46,8 @@ class EmulatorProcess:
             cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
         )
         self.lines: queue.Queue[str] = queue.Queue()
-        threading.Thread(target=self._read, daemon=True).start()
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
         self.port = self._wait_port(timeout=60.0)
 
     def _read(self) -> None:
@@ -79,6 +80,9 @@ class EmulatorProcess:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(timeout=10.0)
+        self.reader.join(timeout=10.0)
+        if self.proc.stdout is not None:
+            self.proc.stdout.close()
 
 
 @pytest.mark.slow
