@@ -219,3 +219,121 @@ __all__ += [
 #: faster under load. A user's OPENBLAS_NUM_THREADS or OMP_NUM_THREADS wins.
 BLAS_THREADS = 1
 __all__ += ["BLAS_THREADS"]
+
+# -- real-time plants: pacing (workbench.clock) --------------------------------------------
+#: How far past its deadline a real-time sample may come and still count as on time,
+#: as a fraction of T_s (0.1: 100 ms at the rig's T_s = 1 s).
+LATE_TOLERANCE = 0.1
+__all__ += ["LATE_TOLERANCE"]
+
+# -- safety: plausible ranges and interlocks (workbench.interlocks; issues 8 and 9) -----------
+#: Largest plausible |heat flow| of one Peltier element, W: every command to every actuator
+#: (the controlled element and the disturbing one) is checked against it before it is sent,
+#: for simulated plants too, and a run stops at the first command outside it. The rig's
+#: elements sit under segments 80 mm x 40 mm wide (l/4 x b of the paper's rod): the 40 mm x
+#: 40 mm class of Peltier modules (TEC1-127xx: I_max 6-8 A, V_max 15 V) pumps at most about
+#: 50-70 W (Q_max at dT = 0), so 60 W. The paper's trials need about 35 W at most (design
+#: (iii), Fig. 8, default settings: max |u| 32 W), well inside it. Infinite only when asked
+#: for (``--max-heat-flow inf``).
+HEAT_FLOW_LIMIT = 60.0
+#: Plausible range of every temperature reading, K relative to the initial ambient: a
+#: 60 W element cannot cool the 0.3 kg steel rod below -60 K nor heat it beyond +150 K
+#: (20 degC ambient: -40 degC .. 170 degC); outside it a sensor is broken (an open
+#: thermocouple, a miswired channel) or a simulation has diverged (a 1e300 K reference).
+TEMPERATURE_PLAUSIBLE_MIN = -60.0
+TEMPERATURE_PLAUSIBLE_MAX = 150.0
+#: Interlock: highest temperature of any sensor, K above the initial ambient (40 K: 60 degC
+#: at a 20 degC lab, below the 80 degC that the sealant of common Peltier modules takes, ten
+#: times the 4 K of the paper's reference).
+INTERLOCK_MAX_TEMPERATURE = 40.0
+#: Interlock: highest rate of rise of any sensor, K/s, over INTERLOCK_RATE_WINDOW. 60 W into
+#: one segment (0.3 kg of steel, 126 J/K) raises it by at most 0.5 K/s; the paper's trials rise
+#: by 0.06 K/s at most. Faster means a runaway element or a failing sensor.
+INTERLOCK_MAX_RATE = 1.0
+#: Window over which the rate of rise is measured, s (10 s: the 0.1 K noise adds 0.014 K/s).
+INTERLOCK_RATE_WINDOW = 10.0
+#: Interlock: consecutive missed deadlines of a real-time plant that end the run.
+INTERLOCK_MAX_MISSED = 3
+#: Interlock (measured plants only): a sensor that returns the very same value this many
+#: samples in a row while another sensor moves by more than INTERLOCK_FROZEN_DELTA is frozen.
+#: 0 (the default) switches it off: a quantised sensor far from the heated segment repeats
+#: its value for minutes (0.01 K transmitters on the emulated rod: 140 samples while sensor 1
+#: rose 0.5 K), so the check that knows each sensor's resolution is the rig configuration's
+#: per-sensor ``stale_samples`` (the driver); this one is for drivers that have none.
+INTERLOCK_FROZEN_SAMPLES = 0
+INTERLOCK_FROZEN_DELTA = 0.5
+#: Largest read-back |heat flow| that confirms an actuator is off, W.
+HEATERS_OFF_TOLERANCE = 1e-6
+__all__ += [
+    "HEAT_FLOW_LIMIT",
+    "TEMPERATURE_PLAUSIBLE_MIN",
+    "TEMPERATURE_PLAUSIBLE_MAX",
+    "INTERLOCK_MAX_TEMPERATURE",
+    "INTERLOCK_MAX_RATE",
+    "INTERLOCK_RATE_WINDOW",
+    "INTERLOCK_MAX_MISSED",
+    "INTERLOCK_FROZEN_SAMPLES",
+    "INTERLOCK_FROZEN_DELTA",
+    "HEATERS_OFF_TOLERANCE",
+]
+
+# -- between trials on a real-time plant: cool-down (workbench.cooldown) ------------------
+#: How the rod gets back to ambient between trials: "settle" (wait until every sensor is
+#: within COOLDOWN_TOLERANCE of the ambient for COOLDOWN_HOLD), "pause" (a fixed
+#: COOLDOWN_PAUSE) or "none".
+COOLDOWN = "settle"
+#: Largest |sensor - ambient| that counts as back at ambient, K.
+COOLDOWN_TOLERANCE = 0.2
+#: How long every sensor must stay within the tolerance, s.
+COOLDOWN_HOLD = 60.0
+#: Longest cool-down before the run stops, s.
+COOLDOWN_TIMEOUT = 3600.0
+#: The fixed pause of COOLDOWN = "pause", s.
+COOLDOWN_PAUSE = 600.0
+#: Shortest interval between two progress lines, s of wall time.
+PROGRESS_INTERVAL = 2.0
+#: Samples of a real-time plant are flushed into the run folder as they arrive, at most
+#: every STREAM_INTERVAL s of wall time (those arriving faster are flushed together): on the
+#: rig (T_s = 1 s) each sample on its own, so that a SIGKILL loses at most the last one.
+STREAM_INTERVAL = 0.1
+__all__ += [
+    "COOLDOWN",
+    "COOLDOWN_TOLERANCE",
+    "COOLDOWN_HOLD",
+    "COOLDOWN_TIMEOUT",
+    "COOLDOWN_PAUSE",
+    "PROGRESS_INTERVAL",
+    "STREAM_INTERVAL",
+]
+
+# -- run folders: ownership, heartbeat, space (workbench.runstore, issue 8) -------------------
+#: Seconds between two heartbeats of a live run in its status.json.
+RUN_HEARTBEAT = 2.0
+#: Age of the last heartbeat, s, after which a run of another host counts as dead.
+RUN_STALE_AFTER = 60.0
+#: Bytes a run folder keeps in reserve (``.reserve``) for its last status on a full disk.
+RUN_RESERVE_BYTES = 256 * 1024
+__all__ += ["RUN_HEARTBEAT", "RUN_STALE_AFTER", "RUN_RESERVE_BYTES"]
+
+# -- upper bounds on work, checked before it starts (issue 8) ------------------------------------
+#: Most samples a reference (a trial) may have: 1e6 samples are 11.6 days at T_s = 1 s.
+MAX_REFERENCE_SAMPLES = 1_000_000
+#: Most samples of a whole run, trials x samples per trial: the run keeps its 13 signals of
+#: every trial in memory (8 bytes each), so 2e7 samples are about 2.1 GB.
+MAX_RUN_SAMPLES = 20_000_000
+#: Most grid frequencies of the design problem (38): memory and time grow with it
+#: (the SOCP has one cone per frequency; 1e5 frequencies take minutes and gigabytes).
+MAX_DESIGN_GRID = 20_000
+__all__ += ["MAX_REFERENCE_SAMPLES", "MAX_RUN_SAMPLES", "MAX_DESIGN_GRID"]
+
+# -- the rig: drivers, configuration, emulator (workbench.rig) -------------------------------
+#: The rig configuration ``workbench rig emulate`` and ``rig check`` use without ``--rig``:
+#: the paper's rig behind a Modbus/TCP I/O module, in ``models/``.
+RIG_CONFIG = "rig_modbus.toml"
+#: The driver of ``workbench rig check`` and ``emulate`` without ``--driver``.
+RIG_DRIVER = "modbus"
+#: The emulator's lab ambient temperature, degC.
+EMULATOR_AMBIENT = 22.0
+#: Plant steps of the emulator per sample: a command acts within T_s / this.
+EMULATOR_SUBSTEPS = 20
+__all__ += ["RIG_CONFIG", "RIG_DRIVER", "EMULATOR_AMBIENT", "EMULATOR_SUBSTEPS"]

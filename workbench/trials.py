@@ -19,14 +19,18 @@ which discrete linear model it is (:class:`~workbench.plants.LinearModelSource`)
 takes a faster path with the same result: the closed loop of plant, observer
 and control law is linear apart from the saturation, so a trial is a
 convolution of its impulse responses with the inputs, corrected exactly at the
-samples where a limit is hit (:class:`_LiftedLoop`; see
+samples where a limit is hit (:class:`~workbench.lifted.LiftedLoop`; see
 ``benchmarks/bench_trials.py``). Both paths compute the
 same trial (tested).
 """
 
 from __future__ import annotations
 
+import contextlib
+import gc
+import json
 import os
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -35,15 +39,21 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import defaults, interrupt
+from .clock import idle_work
+from .cooldown import CooldownSettings, cool_down
 from .disturbances import Disturbances, DisturbanceSettings, TrialDisturbance
-from .errors import OptionError, check_int, check_range
+from .errors import OptionError, PlantFault, check_int, check_range
+from .interlocks import Interlocks, InterlockSettings
+from .lifted import LiftedLoop, markov
+from .persample import Channels, PerSampleLoop, off_inputs, shielded, switch_off
 from .plants.model import LinearModelSource
-from .plants.protocol import Plant
+from .plants.protocol import Connectable, Plant, PlantInfo, RealTime
 from .reference import Reference
 
 if TYPE_CHECKING:
     from .innerloop import InnerLoop
     from .learning import LearningFilter
+    from .progress import RunProgress
     from .qfilter import QFilter
     from .runstore import RunStore
 
@@ -56,6 +66,9 @@ __all__ = [
     "run_trials",
     "run_to_folder",
     "simulate_trial",
+    "limit_work",
+    "check_limits",
+    "run_bytes",
     "markov",
 ]
 
@@ -101,6 +114,12 @@ class TrialSettings:
         ``u_min < u_max`` when both are given.
     fast : bool
         Use the lifted whole-trial path when the plant offers its linear model.
+    interlocks : InterlockSettings
+        Plausible ranges and safety limits checked on every sample
+        (:mod:`workbench.interlocks`).
+    cooldown : CooldownSettings
+        How a measured real-time plant returns to ambient between trials
+        (:mod:`workbench.cooldown`).
     """
 
     trials: int = defaults.TRIALS
@@ -108,8 +127,14 @@ class TrialSettings:
     u_min: float | None = defaults.HEAT_FLOW_MIN
     u_max: float | None = defaults.HEAT_FLOW_MAX
     fast: bool = True
+    interlocks: InterlockSettings = field(default_factory=InterlockSettings)
+    cooldown: CooldownSettings = field(default_factory=CooldownSettings)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.interlocks, InterlockSettings):
+            raise OptionError("interlocks", "an InterlockSettings", self.interlocks)
+        if not isinstance(self.cooldown, CooldownSettings):
+            raise OptionError("cooldown", "a CooldownSettings", self.cooldown)
         object.__setattr__(self, "trials", check_int("trials", self.trials, 1, 1000))
         inf = float("inf")
         object.__setattr__(
@@ -205,283 +230,6 @@ class TrialRun:
         return out
 
 
-class _Channels:
-    """Where the controlled input, the ambient input, the disturbing input and y are."""
-
-    def __init__(self, plant: Plant, loop: InnerLoop, disturbance_segment: int) -> None:
-        info = plant.describe()
-        names = [s.name for s in info.inputs]
-        outs = [s.name for s in info.outputs]
-        model = loop.model
-        self.heat = {int(n.split("_")[1]): i for i, n in enumerate(names) if n.startswith("Qdot_")}
-        # the disturbance first: a segment the plant does not have is a bad setting of it
-        if disturbance_segment not in self.heat or disturbance_segment == model.input_segment:
-            raise OptionError(
-                "disturbance_segment",
-                f"a segment from 1 to {len(self.heat)} other than the controlled "
-                f"{model.input_segment}",
-                disturbance_segment,
-            )
-        for name in (model.input_name, "theta_a"):
-            if name not in names:
-                raise OptionError("plant", f"a plant with an input {name}", info.name)
-        if model.output_name not in outs:
-            raise OptionError("plant", f"a plant with an output {model.output_name}", info.name)
-        if abs(info.sample_time - model.sample_time) > 1e-9 * model.sample_time:
-            raise OptionError(
-                "plant", f"a plant with sample time {model.sample_time:g} s", info.sample_time
-            )
-        self.n_inputs = len(names)
-        self.u = names.index(model.input_name)
-        self.theta_a = names.index("theta_a")
-        self.y = outs.index(model.output_name)
-        self.name = info.name
-
-    def exogenous(self, d: TrialDisturbance) -> np.ndarray:
-        """Plant inputs of every sample without the control input, shape (P, m)."""
-        out = np.zeros((d.theta_a.size, self.n_inputs))
-        for seg, col in self.heat.items():
-            if col != self.u and seg - 1 < d.heat_flows.shape[1]:
-                out[:, col] = d.heat_flows[:, seg - 1]
-        out[:, self.theta_a] = d.theta_a
-        return out
-
-
-def _loop_step(plant: Plant, loop: InnerLoop, ch: _Channels, limits: tuple[float, float]):
-    """The plain per-sample trial: every sample through the plant protocol."""
-
-    def run(w: np.ndarray, exo: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, ...]:
-        p = w.size
-        y_true = np.empty(p)
-        u_app = np.empty(p)
-        u_dem = np.empty(p)
-        zhat = np.zeros(loop.n + 1)
-        y = float(plant.reset()[ch.y])
-        lo, hi = limits
-        for i in range(p):
-            interrupt.check()  # an interrupt a plant's library swallowed ends the trial here
-            y_true[i] = y
-            demand = loop.control(zhat, w[i])
-            u = min(max(demand, lo), hi)
-            zhat = loop.observe(zhat, u, y + noise[i])
-            inputs = exo[i].copy()
-            inputs[ch.u] = u
-            u_dem[i], u_app[i] = demand, u
-            y = float(plant.step(inputs)[ch.y])
-        return y_true, u_app, u_dem
-
-    return run
-
-
-#: Natural log of the size below which a power of a mode counts as zero (1e-200).
-_LOG_FLOOR = float(np.log(1e-200))
-
-
-def markov(a: np.ndarray, b: np.ndarray, c: np.ndarray, p: int) -> np.ndarray:
-    """Markov parameters ``h(0) = 0``, ``h(k) = c a^(k-1) b`` of a strictly proper model.
-
-    Parameters
-    ----------
-    a : ndarray, shape (n, n) or (n,)
-        State matrix, or its diagonal.
-    b : ndarray, shape (n, nb)
-        Input matrix.
-    c : ndarray, shape (nc, n)
-        Output matrix.
-    p : int
-        Number of samples.
-
-    Returns
-    -------
-    ndarray, shape (p, nc, nb)
-        The impulse responses: for a diagonal ``a`` from the powers of its
-        entries, else by doubling (``a^m`` squared ``log2 p`` times).
-    """
-    b = np.asarray(b, float).reshape(np.shape(b)[0], -1)
-    c = np.atleast_2d(np.asarray(c, float))
-    a = np.asarray(a, float)
-    h = np.zeros((p, c.shape[0], b.shape[1]))
-    if p < 2:
-        return h
-    if a.ndim == 1:  # diagonal: a sum of geometric sequences, one per mode
-        # Mode i matters only while |a_i|^k > 1e-200, far below the resolution of a
-        # double in any sum: fast modes need few powers, and no subnormal number (whose
-        # arithmetic is slow) is ever formed. Modes are taken in groups of like length.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            log_abs = np.log(np.abs(a))
-            need = np.where(log_abs < 0, np.ceil(_LOG_FLOOR / log_abs), p - 1)
-        need = np.clip(np.nan_to_num(need, nan=1.0), 1, p - 1).astype(int)
-        weights = c[:, :, None] * b[None, :, :]  # (nc, n, nb)
-        order = np.argsort(-need, kind="stable")
-        for start in range(0, a.size, 16):
-            idx = order[start : start + 16]
-            length = int(need[idx].max())
-            k = np.arange(length, dtype=float)
-            with np.errstate(invalid="ignore"):
-                log_pow = np.multiply.outer(k, log_abs[idx])
-            log_pow[~(log_pow > _LOG_FLOOR)] = -np.inf
-            powers = np.exp(log_pow)
-            powers[0] = 1.0
-            negative = a[idx] < 0
-            if np.any(negative):
-                powers[:, negative] *= np.where(k % 2 == 1, -1.0, 1.0)[:, None]
-            h[1 : length + 1] += np.einsum("ki,rij->krj", powers, weights[:, idx, :])
-        return h
-    blocks = b[None, :, :]  # a^j b for j = 0 .. len - 1
-    power = a
-    while blocks.shape[0] < p - 1:
-        blocks = np.concatenate([blocks, np.matmul(power[None], blocks)])
-        power = power @ power
-    h[1:] = np.matmul(c[None], blocks[: p - 1])
-    return h
-
-
-def _series_inverse(f: np.ndarray, p: int) -> np.ndarray:
-    """The first ``p`` coefficients of ``1 / f(z)`` for a power series with ``f(0) != 0``.
-
-    Newton's iteration ``g <- g (2 - f g)`` doubles the number of correct
-    coefficients at each step; the products are FFT convolutions.
-    """
-    g = np.array([1.0 / f[0]])
-    m = 1
-    while m < p:
-        m = min(2 * m, p)
-        fg = _product(f[:m], g, m)
-        fg = -fg
-        fg[0] += 2.0
-        g = _product(g, fg, m)
-    return g
-
-
-def _product(x: np.ndarray, y: np.ndarray, m: int) -> np.ndarray:
-    """The first ``m`` coefficients of the product of two power series."""
-    n = 1 << int(np.ceil(np.log2(max(x.size + y.size - 1, 1))))
-    return np.fft.irfft(np.fft.rfft(x, n) * np.fft.rfft(y, n), n)[:m]
-
-
-def _saturate(demand: np.ndarray, h_s: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """Resolve the limits in place: the excess ``s = u - demand`` of every sample.
-
-    ``demand`` holds the demand without limits on entry and the demand with the
-    limited history on return; ``h_s`` is the response of the demand to a unit
-    excess (``h_s(0) = 0``). Blocks of :data:`_BLOCK` samples from the first one
-    outside the limits are resolved one sample after another on Python floats;
-    their effect on the later samples is one convolution per block.
-    """
-    p = demand.size
-    excess = np.zeros(p)
-    head = h_s[:_BLOCK].tolist()
-    q = 0
-    while q < p:
-        out = np.flatnonzero((demand[q:] < lo) | (demand[q:] > hi))
-        if out.size == 0:
-            break
-        b0 = q + int(out[0])
-        b1 = min(b0 + _BLOCK, p)
-        n = b1 - b0
-        d = demand[b0:b1].tolist()
-        ex = [0.0] * n
-        for i in range(n):
-            di = d[i]
-            if di < lo:
-                e = lo - di
-            elif di > hi:
-                e = hi - di
-            else:
-                continue
-            ex[i] = e
-            for j in range(i + 1, n):
-                d[j] += head[j - i] * e
-        demand[b0:b1] = d
-        block = np.asarray(ex)
-        excess[b0:b1] = block
-        if b1 < p:
-            demand[b1:] += np.convolve(block, h_s[1 : p - b0])[n - 1 : p - b0 - 1]
-        q = b1
-    return excess
-
-
-#: Samples resolved together by :func:`_saturate`.
-_BLOCK = 32
-
-
-class _LiftedLoop:
-    """The whole trial of a linear plant in closed loop, by superposition.
-
-    Plant, observer (20) and control law (16) form one linear system with
-    inputs w, the plant's exogenous inputs, the noise and the saturation
-    excess ``s = u - u_demand`` (zero unless a limit is hit), and outputs y and
-    ``u_demand``. Its impulse responses over P samples are computed once, from
-    the Markov parameters of the plant and of the controller and the inverse
-    series of the loop's return difference (Newton iteration on power series); a
-    trial is then their convolution with the inputs (FFT), followed by a pass
-    over the samples at which the demand leaves the limits (:func:`_saturate`):
-    each such sample fixes its excess ``s(q)``, which adds ``h_s(. - q) s(q)``
-    to the later demand; this is exact because the demand does not depend on
-    ``s`` of the same sample. No per-sample Python loop is left when no limit
-    is hit.
-    """
-
-    def __init__(
-        self,
-        model: LinearModelSource,
-        loop: InnerLoop,
-        ch: _Channels,
-        limits: tuple[float, float],
-        p: int,
-    ) -> None:
-        dm = model.discrete_model()
-        if np.any(dm.x0 != 0):
-            raise ValueError("the lifted trial needs a plant that starts from the zero state")
-        self.p, self.limits, self.u_col = p, limits, ch.u
-        m = ch.n_inputs
-        c_y = dm.c[[ch.y]]
-        # plant: y = g_u * u + g_e * exogenous (Markov parameters, y(0) = 0)
-        g = markov(dm.a, dm.b, c_y, p)[:, 0, :]
-        # controller: demand = N w + k_y * y_measured + k_u * u (observer (20), law (16))
-        a_obs = loop.Aa - loop.KL @ loop.Ca
-        k_full = -np.r_[loop.Ks.ravel(), 1.0][None, :]
-        k = markov(a_obs, np.column_stack([loop.KL[:, 0], loop.Ba[:, 0]]), k_full, p)[:, 0, :]
-        k_y, k_u = k[:, 0], k[:, 1]
-        # u = demand + s  =>  u = t * (N w + k_y * (g_e * exo + noise) + s),
-        # t the inverse series of 1 - k_y * g_u - k_u (strictly causal loop, t(0) = 1).
-        # Products of up to four sequences of length p: exact linear convolutions
-        # with an FFT of length 4 p, cut to p samples at the end.
-        nf = 4 * p
-        fg = np.fft.rfft(g, nf, axis=0)
-        fky = np.fft.rfft(k_y, nf)
-        loop_gain = np.fft.irfft(fky * fg[:, ch.u], nf)[:p] + k_u
-        t = _series_inverse(np.r_[1.0, -loop_gain[1:]], p)
-        ft = np.fft.rfft(t, nf)
-        # impulse responses of u and y to the channels [w, exogenous inputs, noise, s]
-        fu = np.column_stack([loop.N * ft, (ft * fky)[:, None] * fg, ft * fky, ft])
-        fy = fg[:, [ch.u]] * fu
-        fy[:, 1 : m + 1] += fg
-        h_u = np.fft.irfft(fu, nf, axis=0)[:p]
-        h_y = np.fft.irfft(fy, nf, axis=0)[:p]
-        h_d = h_u.copy()
-        h_d[0, m + 2] -= 1.0  # demand = u - s
-        self.n_fft = 2 * p
-        self.h_s_demand = h_d[:, m + 2].copy()
-        self.fft_y = np.fft.rfft(h_y[:, : m + 2], self.n_fft, axis=0)
-        self.fft_d = np.fft.rfft(h_d[:, : m + 2], self.n_fft, axis=0)
-        self.fft_s_y = np.fft.rfft(h_y[:, m + 2], self.n_fft)
-
-    def __call__(self, w: np.ndarray, exo: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, ...]:
-        p = self.p
-        inputs = np.column_stack([w, exo, noise])
-        inputs[:, 1 + self.u_col] = 0.0
-        spec = np.fft.rfft(inputs, self.n_fft, axis=0)
-        y = np.fft.irfft(np.sum(self.fft_y * spec, axis=1), self.n_fft)[:p]
-        demand = np.fft.irfft(np.sum(self.fft_d * spec, axis=1), self.n_fft)[:p]
-        lo, hi = self.limits
-        excess = _saturate(demand, self.h_s_demand, lo, hi) if np.isfinite([lo, hi]).any() else None
-        if excess is None or not excess.any():
-            return y, demand.copy(), demand
-        y = y + np.fft.irfft(self.fft_s_y * np.fft.rfft(excess, self.n_fft), self.n_fft)[:p]
-        return y, demand + excess, demand
-
-
 def simulate_trial(
     plant: Plant,
     loop: InnerLoop,
@@ -491,6 +239,8 @@ def simulate_trial(
     disturbance_segment: int = defaults.DISTURBANCE_SEGMENT,
 ) -> dict[str, np.ndarray]:
     """One trial of the inner loop with input ``w`` (K): true y (K), applied and asked u (W).
+
+    The interlocks of ``settings`` are checked as in :func:`run_trials`.
 
     Parameters
     ----------
@@ -503,7 +253,7 @@ def simulate_trial(
     disturbance : TrialDisturbance
         Heat flows, ambient temperature and noise of the trial.
     settings : TrialSettings, optional
-        Actuator limits and the choice of path.
+        Actuator limits, interlocks and the choice of path.
     disturbance_segment : int
         The disturbing Peltier element (must be an input of the plant).
 
@@ -513,17 +263,58 @@ def simulate_trial(
         ``y``, ``u``, ``u_demand``, each shape (P,).
     """
     settings = settings or TrialSettings()
-    ch = _Channels(plant, loop, disturbance_segment)
-    run = _runner(plant, loop, ch, settings, np.asarray(w).size)
-    y, u, demand = run(np.asarray(w, float), ch.exogenous(disturbance), disturbance.noise)
-    return {"y": y, "u": u, "u_demand": demand}
+    ch = Channels(plant, loop, disturbance_segment)
+    guard = Interlocks(settings.interlocks, plant.describe())
+    run = _engine(plant, loop, ch, settings, np.asarray(w).size, guard)
+    res = run(np.asarray(w, float), ch.exogenous(disturbance), disturbance.noise)
+    return {"y": res["y"], "u": res["u"], "u_demand": res["u_demand"]}
 
 
-def _runner(plant: Plant, loop: InnerLoop, ch: _Channels, settings: TrialSettings, p: int):
-    if settings.fast and isinstance(plant, LinearModelSource):
+class _Lifted:
+    """The lifted whole trial, checked by the interlocks once it is computed.
+
+    A trial that the check finds offending is run again sample by sample
+    (exact, and the run stops anyway): the convolution's round-off grows with
+    the largest input, so with absurd inputs (a 1e300 K reference) its early
+    samples are not to be trusted, and the per-sample path then names the very
+    sample and reason a rig would stop at.
+    """
+
+    def __init__(
+        self, lifted: LiftedLoop, ch: Channels, guard: Interlocks, exact: PerSampleLoop
+    ) -> None:
+        self.lifted, self.ch, self.guard, self.exact = lifted, ch, guard, exact
+
+    def __call__(
+        self, w: np.ndarray, exo: np.ndarray, noise: np.ndarray, on_sample: object = None
+    ) -> dict[str, np.ndarray]:
+        with np.errstate(all="ignore"):
+            y, u, demand = self.lifted(w, exo, noise)
+            y_meas = y + noise
+        commands = exo.copy()
+        commands[:, self.ch.u] = u
+        try:
+            self.guard.check_trial(y_meas[:, None], [self.ch.y], commands)
+        except PlantFault:
+            return self.exact(w, exo, noise)  # raises at the first offending sample
+        return {"y": y, "y_measured": y_meas, "u": u, "u_demand": demand}
+
+
+def _engine(
+    plant: Plant,
+    loop: InnerLoop,
+    ch: Channels,
+    settings: TrialSettings,
+    p: int,
+    guard: Interlocks,
+) -> _Lifted | PerSampleLoop:
+    if settings.fast and isinstance(plant, LinearModelSource) and not isinstance(plant, RealTime):
         if not np.any(plant.discrete_model().x0):  # superposition needs the zero start
-            return _LiftedLoop(plant, loop, ch, settings.limits, p)
-    return _loop_step(plant, loop, ch, settings.limits)
+            lifted = LiftedLoop(plant, loop, ch, settings.limits, p)
+            return _Lifted(
+                lifted, ch, guard, PerSampleLoop(plant, loop, ch, settings.limits, guard)
+            )
+    return PerSampleLoop(plant, loop, ch, settings.limits, guard)
 
 
 def _metrics(e: np.ndarray, e_meas: np.ndarray, u: np.ndarray, saturated: int) -> dict:
@@ -536,6 +327,147 @@ def _metrics(e: np.ndarray, e_meas: np.ndarray, u: np.ndarray, saturated: int) -
     }
 
 
+def signal_descriptions(info: PlantInfo, realtime: bool) -> dict[str, tuple[str, str]]:
+    """Unit and meaning of every signal and number a trial on this plant records.
+
+    A measured plant has no true output: ``y``, ``e`` and ``noise`` are left out
+    and its ``rms`` is that of the measured error. A real-time plant adds its
+    timestamps, late samples and the inputs read back.
+    """
+    out: dict[str, tuple[str, str]] = {**SIGNALS, **METRICS}
+    if not info.simulated:
+        for name in ("y", "e", "noise"):
+            del out[name]
+        out["rms"] = ("K", "RMS of the measured tracking error (a measured plant has no true one)")
+        out["theta_a"] = ("K", "ambient sensor, relative to the ambient captured at the start")
+        out["y_measured"] = ("K", "measured temperature (the sensor; no synthetic noise)")
+    if realtime:
+        out["time"] = ("s", "time of the reading on the plant clock since the start of the trial")
+        out["late"] = ("1", "1 where the sample missed its deadline t0 + k T_s")
+        for sig in info.inputs:
+            if sig.kind == "actuator":
+                out[f"applied_{sig.name}"] = (
+                    sig.unit,
+                    f"{sig.name} as read back from the plant (NaN: not read back)",
+                )
+        out.update(REALTIME_METRICS)
+    return out
+
+
+#: Per-trial numbers of a real-time plant: name -> (unit, meaning).
+REALTIME_METRICS: dict[str, tuple[str, str]] = {
+    "late": ("1", "samples that missed their deadline"),
+    "duration": ("s", "length of the trial on the plant clock"),
+}
+
+
+#: A stream buffer older than this many STREAM_INTERVALs is flushed at once, spare time or not.
+_STREAM_OVERDUE = 10
+
+
+class _Sink:
+    """Where a trial goes: streamed sample by sample, or written whole.
+
+    A real-time plant's samples are streamed into the run folder through the
+    RunStore streaming API (``begin_trial``, ``append_samples``, ``end_trial``):
+    each sample is flushed to disk in the spare time before the next deadline
+    (never between a reading and the next command), or, when samples come faster
+    than every ``interval`` seconds of wall time (an emulator at a large time
+    scale), together with those of the last ``interval``. On the rig (T_s = 1 s)
+    every sample is flushed on its own, so a SIGKILL loses at most the last one.
+    A simulated plant's trial is written whole once complete (``write_trial``).
+    """
+
+    def __init__(
+        self,
+        store: RunStore | None,
+        descriptions: dict[str, tuple[str, str]],
+        stream: bool,
+        interval: float = defaults.STREAM_INTERVAL,
+    ) -> None:
+        self.store = store
+        self.descriptions = descriptions
+        self.stream = bool(stream and store is not None)
+        self.interval = interval
+        self._k = 0
+        self._buffer: dict[str, list[float]] = {}
+        self._last = -float("inf")
+
+    def begin(self, k: int) -> None:
+        if self.stream:
+            self.store.begin_trial(k, self.descriptions)  # type: ignore[union-attr]
+            self._k, self._buffer, self._last = k, {}, time.monotonic()
+
+    def sample(self, k: int, values: Mapping[str, float]) -> None:
+        if not self.stream:
+            return
+        for name, value in values.items():
+            self._buffer.setdefault(name, []).append(value)
+        if time.monotonic() - self._last >= _STREAM_OVERDUE * self.interval:
+            self.flush()  # no spare time came (a plant without a Pacer, or always late)
+
+    def idle(self) -> None:
+        """Flush in the plant's spare time (:func:`workbench.clock.idle_work`), when due."""
+        if self.stream and self._buffer and time.monotonic() - self._last >= self.interval:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the buffered samples (if any) to the streamed trial."""
+        if self.stream and self._buffer:
+            buffered, self._buffer = self._buffer, {}
+            self.store.append_samples(self._k, buffered)  # type: ignore[union-attr]
+        self._last = time.monotonic()
+
+    def end(self, trial: Trial) -> None:
+        if self.store is None:
+            return
+        if self.stream:
+            self.flush()
+            self.store.end_trial(trial.k, trial.metrics)
+        else:
+            self.store.write_trial(trial.k, trial.signals, trial.metrics, self.descriptions)
+
+
+def limit_work(trials: int, samples: int) -> None:
+    """Refuse a run too large for memory before it starts.
+
+    Raises
+    ------
+    OptionError
+        ``trials``, if ``trials * samples`` exceeds :data:`~workbench.defaults.MAX_RUN_SAMPLES`.
+    """
+    if trials * samples > defaults.MAX_RUN_SAMPLES:
+        most = max(1, defaults.MAX_RUN_SAMPLES // max(samples, 1))
+        raise OptionError(
+            "trials",
+            f"at most {most} for a reference of {samples} samples (trials x samples "
+            f"<= {defaults.MAX_RUN_SAMPLES}, the signals a run keeps in memory)",
+            trials,
+        )
+
+
+def run_bytes(trials: int, samples: int) -> int:
+    """About the bytes a run folder takes: every signal in trials.h5 and trials.mat."""
+    return int(2 * 8 * len(SIGNALS) * trials * samples + (1 << 20))
+
+
+def check_limits(settings: TrialSettings, disturbances: DisturbanceSettings) -> None:
+    """Refuse, before any work, limits the interlocks would trip on at once."""
+    cap = settings.interlocks.max_heat_flow
+    for name in ("u_min", "u_max"):
+        val = getattr(settings, name)
+        if val is not None and abs(val) > cap:
+            raise OptionError(
+                name, f"within the plausible heat-flow range +-{cap:g} W (--max-heat-flow)", val
+            )
+    if abs(disturbances.heat_flow) > cap:
+        raise OptionError(
+            "disturbance_heat_flow",
+            f"within the plausible heat-flow range +-{cap:g} W (--max-heat-flow)",
+            disturbances.heat_flow,
+        )
+
+
 def run_trials(
     plant: Plant,
     loop: InnerLoop,
@@ -545,18 +477,23 @@ def run_trials(
     disturbances: DisturbanceSettings | None = None,
     settings: TrialSettings | None = None,
     *,
-    out: str | os.PathLike[str] | None = None,
+    out: str | os.PathLike[str] | RunStore | None = None,
     config: Mapping[str, object] | None = None,
     designs: Mapping[str, object] | None = None,
     store: RunStore | None = None,
     progress: Callable[[Trial, int], None] | None = None,
+    reporter: RunProgress | None = None,
+    resume: str | os.PathLike[str] | None = None,
 ) -> TrialRun:
     """Run K trials of the ILC law (23)-(25) against ``plant``.
 
     Parameters
     ----------
     plant : Plant
-        The plant (its ``stop`` is called at the end, also after an error).
+        The plant, unconnected: a :class:`~workbench.plants.protocol.Connectable`
+        one is connected here, when the run starts. Whatever happens, every
+        heater ends at zero (confirmed by reading back on a real-time plant)
+        and ``stop(success)`` is called.
     loop : InnerLoop
         The inner loop (control law (16), observer (20), N).
     qfilter : QFilter
@@ -568,11 +505,13 @@ def run_trials(
     disturbances : DisturbanceSettings, optional
         The disturbances of Section V (defaults: as in the paper).
     settings : TrialSettings, optional
-        Number of trials, threshold, actuator limits.
-    out : path-like, optional
-        A run folder (made; must not hold a run already) in which everything is
+        Number of trials, threshold, actuator limits, interlocks, cool-down.
+    out : path-like or RunStore, optional
+        A run folder (made; must not hold a run already), or a store already
+        opened on one, in which everything is
         saved as it goes: ``config.json``, ``designs.json`` and every trial
-        (:class:`~workbench.runstore.RunStore`). Not with ``store``.
+        (:class:`~workbench.runstore.RunStore`); a real-time plant's samples
+        are streamed as they arrive. Not with ``store`` or ``resume``.
     config : mapping, optional
         Extra entries for ``config.json`` (plant, design, backend, ...).
     designs : mapping, optional
@@ -581,102 +520,390 @@ def run_trials(
         Each trial is written to it as soon as it is complete.
     progress : callable, optional
         Called as ``progress(trial, K)`` after each trial.
+    reporter : RunProgress, optional
+        Progress lines per sample (throttled), per trial and during cool-downs.
+    resume : path-like, optional
+        A run folder of an interrupted run with the same settings: its complete
+        trials are kept, a partial one is dropped, and the run continues from
+        the trial after the last complete one with the learning state ``v``
+        restored from it. The noise of trial k depends on the seed and k only,
+        so the result is that of an uninterrupted run.
 
     Returns
     -------
     TrialRun
-        The trials and their numbers, with ``run_dir`` set if ``out`` was
-        given. If a trial raises (or Ctrl-C), the exception propagates and the
-        store keeps every completed trial.
+        The trials and their numbers (with those of a resumed folder), with
+        ``run_dir`` set if the run was saved. If a trial raises (an interlock,
+        a plant fault, Ctrl-C), the exception propagates and the store keeps
+        every completed trial, with the reason in ``status.json``.
     """
     disturbances = disturbances or DisturbanceSettings()
     settings = settings or TrialSettings()
-    if out is not None and store is not None:
-        raise ValueError("give out or store, not both")
+    if sum(x is not None for x in (out, store, resume)) > 1:
+        raise ValueError("give one of out, store and resume")
+    info = plant.describe()
+    realtime = isinstance(plant, RealTime)
+    descriptions = signal_descriptions(info, realtime)
     result: TrialRun | None = None
+    sink: _Sink | None = None
+    connected = False
     try:  # from the start: the plant is stopped whatever goes wrong
-        if out is not None:
-            from .runstore import RunStore
-
-            store = RunStore(out)
-            store.write_config(
-                {
-                    **dict(config or {}),
-                    "plant": plant.describe().name,
-                    "plant_details": plant.describe().details,
-                    "trials": settings.to_dict(),
-                    "disturbances": disturbances.to_dict(),
-                    "reference": {"source": reference.source, "samples": reference.samples},
-                    "sample_time": loop.model.sample_time,
-                    "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
-                    "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
-                    "learning_filter": learning.coefficients,
-                }
-            )
-            store.write_designs(dict(designs or {}))
-        ch = _Channels(plant, loop, disturbances.segment)
+        ch = Channels(plant, loop, disturbances.segment)
         ts = loop.model.sample_time
         if abs(reference.sample_time - ts) > 1e-9 * ts:
             raise OptionError(
                 "reference", f"a reference sampled at {ts:g} s", reference.sample_time
             )
+        check_limits(settings, disturbances)
         r = np.asarray(reference.values, float)
         p = r.size
+        limit_work(settings.trials, p)
+        run_config = {
+            **dict(config or {}),
+            "plant": info.name,
+            "plant_details": info.details,
+            "plant_simulated": info.simulated,
+            "plant_realtime": realtime,
+            "noise_added": info.simulated,
+            "trials": settings.to_dict(),
+            "disturbances": disturbances.to_dict(),
+            "reference": {"source": reference.source, "samples": reference.samples},
+            "sample_time": loop.model.sample_time,
+            "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
+            "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
+            "learning_filter": learning.coefficients,
+        }
+        done: list[Trial] = []
+        if resume is not None:
+            store, done = _reopen(resume, run_config, r)
+        elif out is not None:
+            from .runstore import RunStore
+
+            # a RunStore the caller opened (and so owns) before its design, or a folder
+            store = out if isinstance(out, RunStore) else RunStore(out)
+            store.write_config(run_config)
+            store.write_designs(dict(designs or {}))
         dist = Disturbances(
             disturbances, settings.trials, p, ts, len(ch.heat), loop.model.input_segment
         )
-        result = TrialRun(ch.name, settings)
+        result = TrialRun(ch.name, settings, list(done))
+        guard = Interlocks(settings.interlocks, info)
         lo, hi = settings.limits
-        run = _runner(plant, loop, ch, settings, p)
+        run = _engine(plant, loop, ch, settings, p, guard)
+        sink = _Sink(store, descriptions, stream=realtime)
         v = np.zeros(p)
-        for k in range(1, settings.trials + 1):
+        if done:
+            last = done[-1]
+            v = qfilter.apply(last.signals["v"] + learning.apply(last.signals["e_measured"]))
+        if isinstance(plant, Connectable):
+            plant.connect()  # after the design and the checks: only now is there a run
+        connected = True
+        first = len(done) + 1
+        for k in range(first, settings.trials + 1):
             interrupt.check()
+            if realtime and k > 1:
+                _between_trials(plant, info, ch, settings, guard, k - 1, reporter)
             d = dist.trial(k)
             w = r + v
-            y, u, demand = run(w, ch.exogenous(d), d.noise)
-            y_meas = y + d.noise
-            e, e_meas = r - y, r - y_meas
-            saturated = int(np.count_nonzero((demand < lo) | (demand > hi)))
-            signals = {
-                "time": np.arange(p) * ts,
-                "reference": r,
-                "w": w,
-                "v": v,
-                "u": u,
-                "u_demand": demand,
-                "y": y,
-                "y_measured": y_meas,
-                "e": e,
-                "e_measured": e_meas,
-                "disturbance_heat_flow": d.heat_flows[:, disturbances.segment - 1],
-                "theta_a": d.theta_a,
-                "noise": d.noise,
-            }
-            trial = Trial(k, signals, _metrics(e, e_meas, u, saturated))
+            sink.begin(k)
+            on_sample = _streamer(k, sink, reporter, r, w, v, d, ch, disturbances, info, realtime)
+            # the samples go to disk in the plant's spare time; no collector pause mid-trial
+            with idle_work(sink.idle), _no_gc(realtime):
+                res = run(w, ch.exogenous(d), d.noise, on_sample)
+            trial = _trial(k, res, r, w, v, d, ts, lo, hi, disturbances, info, realtime)
             result.trials.append(trial)
-            if store is not None:
-                store.write_trial(k, trial.signals, trial.metrics, {**SIGNALS, **METRICS})
+            sink.end(trial)
+            if reporter is not None:
+                reporter.trial(trial, settings.trials)
             if progress is not None:
                 progress(trial, settings.trials)
-            v = qfilter.apply(v + learning.apply(e_meas))
-    except KeyboardInterrupt:
+            v = qfilter.apply(v + learning.apply(trial.signals["e_measured"]))
+        if realtime:
+            with shielded():
+                switch_off(plant)
+    except BaseException as exc:
+        off_error = _safe_exit(plant, realtime and connected, success=False)
+        if sink is not None:
+            with shielded(), contextlib.suppress(Exception):
+                sink.flush()  # nothing measured is lost: the samples of the cut trial too
+        interrupted = isinstance(exc, KeyboardInterrupt)
+        if interrupted:
+            interrupt.clear()  # acted on here: the next run of a library user starts clean
         if store is not None:
-            done = len(result.trials) if result is not None else 0
-            store.close("interrupted", f"after {done} complete trials")
+            ndone = len(result.trials) if result is not None else 0
+            message = (
+                f"after {ndone} complete trials" if interrupted else f"{type(exc).__name__}: {exc}"
+            )
+            if off_error is not None:
+                message += f"; switching off failed: {off_error}"
+            store.close("interrupted" if interrupted and off_error is None else "failed", message)
+        if off_error is not None:
+            raise off_error from exc
         raise
-    except Exception as exc:
+    off_error = _safe_exit(plant, False, success=True)
+    if off_error is not None:
         if store is not None:
-            store.close("failed", f"{type(exc).__name__}: {exc}")
-        raise
-    finally:
-        plant.stop()
-    if out is not None and store is not None:
+            store.close("failed", f"{type(off_error).__name__}: {off_error}")
+        raise off_error
+    if store is not None:
         store.close("complete")
-        result.run_dir = store.path
+        result.run_dir = Path(store.path)
     return result
 
 
-def run_to_folder(out: str | os.PathLike[str], *args: Any, **kwargs: Any) -> TrialRun:
+@contextlib.contextmanager
+def _no_gc(realtime: bool):
+    """No cyclic garbage collection within a real-time trial (its pauses take tens of ms);
+    what piled up is collected after the trial, in the cool-down's time."""
+    was = gc.isenabled()
+    if realtime:
+        gc.disable()
+    try:
+        yield
+    finally:
+        if realtime and was:
+            gc.enable()
+            gc.collect()
+
+
+def _safe_exit(plant: Plant, realtime: bool, success: bool) -> BaseException | None:
+    """Every heater to zero (confirmed on a real-time plant), then ``stop(success)``.
+
+    Nothing here is cut short by Ctrl-C or SIGTERM. Returns the first failure
+    (to be raised by the caller once the reason is recorded), None if all went well.
+    """
+    failure: BaseException | None = None
+    with shielded():
+        if realtime:
+            try:
+                switch_off(plant)
+            except BaseException as exc:  # noqa: BLE001 - recorded and raised by the caller
+                failure = exc
+        try:
+            plant.stop(success=success and failure is None)
+        except BaseException as exc:  # noqa: BLE001
+            failure = failure or exc
+    return failure
+
+
+def _between_trials(
+    plant: Plant,
+    info: PlantInfo,
+    ch: Channels,
+    settings: TrialSettings,
+    guard: Interlocks,
+    after: int,
+    reporter: RunProgress | None,
+) -> None:
+    """Heaters off (confirmed), then the cool-down of a measured plant."""
+    with shielded():
+        switch_off(plant)
+    if info.simulated:
+        return  # a simulated plant starts every trial from its initial state
+    report = reporter.cooldown if reporter is not None else None
+    cool_down(plant, info, settings.cooldown, guard, off_inputs(ch), after, report)  # type: ignore[arg-type]
+
+
+def _streamer(
+    k: int,
+    sink: _Sink,
+    reporter: RunProgress | None,
+    r: np.ndarray,
+    w: np.ndarray,
+    v: np.ndarray,
+    d: TrialDisturbance,
+    ch: Channels,
+    disturbances: DisturbanceSettings,
+    info: PlantInfo,
+    realtime: bool,
+):
+    """The per-sample callback: one complete sample into the run folder and the progress."""
+    if not (sink.stream or (reporter is not None and realtime)):
+        return None
+    measured = not info.simulated
+    heat = d.heat_flows[:, disturbances.segment - 1]
+    late = 0
+
+    def on_sample(i: int, core: dict[str, float]) -> None:
+        nonlocal late
+        late += int(core["late"])
+        values = {
+            "time": core["time"],
+            "reference": float(r[i]),
+            "w": float(w[i]),
+            "v": float(v[i]),
+            "u": core["u"],
+            "u_demand": core["u_demand"],
+            "y_measured": core["y_measured"],
+            "e_measured": float(r[i] - core["y_measured"]),
+            "disturbance_heat_flow": float(heat[i]),
+            "theta_a": core["theta_a"],
+        }
+        if not measured:
+            values["y"] = core["y"]
+            values["e"] = float(r[i] - core["y"])
+            values["noise"] = float(d.noise[i])
+        if realtime:
+            values["late"] = core["late"]
+            values.update({n: val for n, val in core.items() if n.startswith("applied_")})
+        sink.sample(k, values)
+        if reporter is not None:
+            powers = {
+                name: core[f"applied_{name}"]
+                if np.isfinite(core[f"applied_{name}"])
+                else core[f"command_{name}"]
+                for name in ch.actuator_names
+            }
+            reporter.sample(k, i, core["y_measured"], float(r[i]), powers, late)
+
+    return on_sample
+
+
+def _trial(
+    k: int,
+    res: dict[str, np.ndarray],
+    r: np.ndarray,
+    w: np.ndarray,
+    v: np.ndarray,
+    d: TrialDisturbance,
+    ts: float,
+    lo: float,
+    hi: float,
+    disturbances: DisturbanceSettings,
+    info: PlantInfo,
+    realtime: bool,
+) -> Trial:
+    """The record of trial ``k`` from what the engine returned."""
+    p = r.size
+    y, u, demand, y_meas = res["y"], res["u"], res["u_demand"], res["y_measured"]
+    measured = not info.simulated
+    e_meas = r - y_meas
+    saturated = int(np.count_nonzero((demand < lo) | (demand > hi)))
+    if measured:
+        signals = {
+            "time": res["time"] if realtime else np.arange(p) * ts,
+            "reference": r,
+            "w": w,
+            "v": v,
+            "u": u,
+            "u_demand": demand,
+            "y_measured": y_meas,
+            "e_measured": e_meas,
+            "disturbance_heat_flow": d.heat_flows[:, disturbances.segment - 1],
+            "theta_a": res["theta_a"] if realtime else d.theta_a,
+        }
+        metrics = _metrics(e_meas, e_meas, u, saturated)
+    else:
+        e = r - y
+        signals = {
+            "time": res["time"] if realtime else np.arange(p) * ts,
+            "reference": r,
+            "w": w,
+            "v": v,
+            "u": u,
+            "u_demand": demand,
+            "y": y,
+            "y_measured": y_meas,
+            "e": e,
+            "e_measured": e_meas,
+            "disturbance_heat_flow": d.heat_flows[:, disturbances.segment - 1],
+            "theta_a": res["theta_a"] if realtime else d.theta_a,
+            "noise": d.noise,
+        }
+        metrics = _metrics(e, e_meas, u, saturated)
+    if realtime:
+        signals["late"] = res["late"]
+        names = [s.name for s in info.inputs if s.kind == "actuator"]
+        for j, name in enumerate(names):
+            signals[f"applied_{name}"] = res["applied"][:, j]
+        metrics["late"] = int(np.count_nonzero(res["late"]))
+        metrics["duration"] = float(res["time"][-1] + ts) if p else 0.0
+    return Trial(k, signals, metrics)
+
+
+def _reopen(
+    path: str | os.PathLike[str], run_config: Mapping[str, object], r: np.ndarray
+) -> tuple[RunStore, list[Trial]]:
+    """Take an interrupted run folder over; return its store and its complete trials.
+
+    Raises
+    ------
+    OptionError
+        ``resume``: not a run folder, a complete run, trials not 1..j, or
+        settings that differ from this run's.
+    """
+    from .runstore import RunStore, load_run
+
+    folder = Path(path)
+    if not (folder / "config.json").is_file():
+        raise OptionError("resume", "a run folder (with config.json)", str(path))
+    stored = load_run(folder)
+    if stored.status.get("status") == "complete":
+        raise OptionError("resume", "a run folder of a run that did not complete", str(path))
+    _same_run(stored.config, run_config, str(path))
+    if stored.trial_numbers != list(range(1, len(stored.trial_numbers) + 1)):
+        raise OptionError("resume", "a run folder whose complete trials are 1, 2, ...", str(path))
+    if stored.trial_numbers and not np.array_equal(stored.trials[0]["reference"], r):
+        raise OptionError("resume", "a run folder with the same reference", str(path))
+    try:  # take the folder over: its owner must be dead; a partial trial is dropped
+        store = RunStore.resume(folder)
+    except OptionError as exc:
+        raise OptionError("resume", exc.allowed, exc.value) from None
+    completed = store.completed
+    if completed is not None:
+        stored = completed
+    trials = [
+        Trial(k, dict(sig), dict(stored.metrics[k]))
+        for k, sig in zip(stored.trial_numbers, stored.trials, strict=True)
+    ]
+    for t in trials:
+        t.metrics["saturated"] = int(t.metrics["saturated"])
+    return store, trials
+
+
+#: Entries of config.json that must match for a run to be resumed.
+_RESUME_KEYS = (
+    "plant",
+    "trials",
+    "disturbances",
+    "reference",
+    "sample_time",
+    "qfilter",
+    "learning_filter",
+    "inner_loop",
+)
+
+
+def _same_run(old: Mapping[str, object], new: Mapping[str, object], path: str) -> None:
+    from .jsonio import to_jsonable
+
+    def norm(x: object) -> object:
+        return json.loads(json.dumps(to_jsonable(x), default=str))
+
+    for key in _RESUME_KEYS:
+        a, b = norm(old.get(key)), norm(new.get(key))
+        if key == "trials" and isinstance(a, dict) and isinstance(b, dict):
+            # safety settings and the choice of path may change when a run is resumed
+            for free in ("interlocks", "cooldown", "fast"):
+                a.pop(free, None)
+                b.pop(free, None)
+        if not _close(a, b):
+            raise OptionError(
+                "resume", f"a run folder with the same settings ({key} differs)", path
+            )
+
+
+def _close(a: object, b: object) -> bool:
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_close(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_close(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float | int) and isinstance(b, float | int) and not isinstance(a, bool):
+        return a == b or abs(a - b) <= 1e-9 * max(abs(a), abs(b))
+    return a == b
+
+
+def run_to_folder(out: str | os.PathLike[str] | RunStore, *args: Any, **kwargs: Any) -> TrialRun:
     """:func:`run_trials` with everything saved as it goes in the run folder ``out``.
 
     ``run_to_folder(out, plant, loop, ...)`` is ``run_trials(plant, loop, ..., out=out)``:
