@@ -6,7 +6,10 @@ runner switches every heater off (and confirms it), then waits
 
 ``settle`` (the default)
     until every sensor is within ``tolerance`` of the ambient sensor and has
-    stayed there for ``hold`` seconds, sampling at T_s with every heater
+    stayed there for ``hold`` seconds, each sensor's deviation from the ambient
+    taken as its mean over the last ``average`` seconds (the rig's sensors carry
+    about 0.1 K of noise: the raw difference of two of them leaves a 0.2 K band
+    within seconds, so unfiltered readings would never settle), sampling at T_s with every heater
     commanded to zero (a write every sample keeps a watchdog fed). If that
     takes longer than ``timeout``, the run stops (:class:`~workbench.errors.RunFailure`,
     one line naming the sensor and how far it still is; the completed trials
@@ -23,6 +26,7 @@ progress is reported through a callback.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
@@ -55,6 +59,10 @@ class CooldownSettings:
         Longest ``settle`` before the run stops, s (> 0).
     pause : float
         Length of a ``pause``, s (>= 0).
+    average : float
+        Window of the moving average of each sensor's deviation from the
+        ambient, s (>= 0; 0: the raw readings). The hold counts only once a
+        full window has been seen.
     """
 
     mode: str = defaults.COOLDOWN
@@ -62,6 +70,7 @@ class CooldownSettings:
     hold: float = defaults.COOLDOWN_HOLD
     timeout: float = defaults.COOLDOWN_TIMEOUT
     pause: float = defaults.COOLDOWN_PAUSE
+    average: float = defaults.COOLDOWN_AVERAGE
 
     def __post_init__(self) -> None:
         if self.mode not in COOLDOWN_MODES:
@@ -79,6 +88,14 @@ class CooldownSettings:
             check_range("cooldown_timeout", self.timeout, 0, 1e7, low_open=True, unit="s"),
         )
         set_(self, "pause", check_range("cooldown_pause", self.pause, 0, 1e7, unit="s"))
+        set_(self, "average", check_range("cooldown_average", self.average, 0, 1e6, unit="s"))
+        if self.mode == "settle" and self.average + self.hold >= self.timeout:
+            raise OptionError(
+                "cooldown_timeout",
+                f"longer than the averaging window plus the hold time "
+                f"{self.average + self.hold:g} s",
+                self.timeout,
+            )
         if self.mode == "settle" and self.hold >= self.timeout:
             raise OptionError(
                 "cooldown_timeout", f"longer than the hold time {self.hold:g} s", self.timeout
@@ -100,7 +117,7 @@ class CooldownStatus:
     elapsed : float
         Time since it started, s on the plant clock.
     deviation : float
-        Largest |sensor - ambient| now, K.
+        Largest |sensor - ambient| now (averaged over the window), K.
     sensor : str
         The sensor farthest from ambient.
     within : float
@@ -176,6 +193,9 @@ def cool_down(
     guard.start()
     plant.reset()
     within_since: float | None = None
+    window: deque[tuple[float, np.ndarray]] = deque()  # (time, sensor - ambient) in the window
+    total = np.zeros(len(names))
+    t_first: float | None = None
     i = 0
     status = None
     while True:
@@ -185,10 +205,17 @@ def cool_down(
         y = np.asarray(sample.outputs, float)
         guard.reading(i, y)
         guard.timing(i, sample.late)
-        dev = np.abs(y - float(amb))
-        j = int(np.argmax(dev))
         t = float(sample.time)
-        if dev[j] <= settings.tolerance:
+        t_first = t if t_first is None else t_first
+        diff = y - float(amb)
+        window.append((t, diff))
+        total += diff
+        while window and window[0][0] <= t - settings.average:  # keep the last `average` s
+            total -= window.popleft()[1]
+        full = t - t_first >= settings.average - 1e-9
+        dev = np.abs(total / len(window)) if settings.average > 0 else np.abs(diff)
+        j = int(np.argmax(dev))
+        if full and dev[j] <= settings.tolerance:
             within_since = t if within_since is None else within_since
         else:
             within_since = None

@@ -290,6 +290,10 @@ COOLDOWN_HOLD = 60.0
 COOLDOWN_TIMEOUT = 3600.0
 #: The fixed pause of COOLDOWN = "pause", s.
 COOLDOWN_PAUSE = 600.0
+#: Window of the moving average of each sensor's deviation from the ambient while settling,
+#: s: 30 samples at T_s = 1 s bring the 0.14 K noise of a sensor-minus-ambient difference
+#: (0.1 K on each) down to 0.026 K, far inside COOLDOWN_TOLERANCE.
+COOLDOWN_AVERAGE = 30.0
 #: Shortest interval between two progress lines, s of wall time.
 PROGRESS_INTERVAL = 2.0
 #: Samples of a real-time plant are flushed into the run folder as they arrive, at most
@@ -302,6 +306,7 @@ __all__ += [
     "COOLDOWN_HOLD",
     "COOLDOWN_TIMEOUT",
     "COOLDOWN_PAUSE",
+    "COOLDOWN_AVERAGE",
     "PROGRESS_INTERVAL",
     "STREAM_INTERVAL",
 ]

@@ -33,6 +33,9 @@ def _start(fmu: Path, folder: Path, fault_at: int) -> subprocess.Popen[str]:
     args = [
         sys.executable, "-m", "workbench.cli", "simulate", "--plant", f"fmu:{fmu}",
         "--reference", str(folder / "ref.csv"), "--trials", "5", "--out", str(folder / "run"),
+        # the faulty FMU is no rod: its commands leave a Peltier element's range, and the
+        # interlock would end the run before the fault under test
+        "--max-heat-flow", "inf",
     ]  # fmt: skip
     return subprocess.Popen(
         args, env=env, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True

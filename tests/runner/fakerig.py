@@ -47,10 +47,15 @@ class FakeRig:
         JSON file rewritten at every write: heaters, writes, all_off calls, stop.
     work : float
         Plant seconds each step spends before waiting (VirtualClock only).
+    noise : float
+        Standard deviation of Gaussian noise on every sensor and on the ambient
+        sensor, K (as on the rig: 0.1 K).
+    seed : int
+        Seed of that noise.
     """
 
     def __init__(self, clock=None, *, faults=None, all_off_fails=False, log=None, work=0.0,
-                 read_back=True):  # fmt: skip
+                 read_back=True, noise=0.0, seed=0):  # fmt: skip
         self.clock = clock if clock is not None else VirtualClock()
         self.model = make_plant("midr:3")
         self.model.reset()
@@ -68,6 +73,9 @@ class FakeRig:
         self.log = Path(log) if log else None
         self.work = work
         self.read_back = read_back
+        self.noise = float(noise)
+        self._rng = np.random.default_rng(seed)
+        self._amb = 0.0
         self.heaters = np.zeros(S)
         self.writes = []  # (trial, sample, heaters)
         self.connects = self.all_offs = self.trial = self.k = 0
@@ -144,16 +152,19 @@ class FakeRig:
         if fault == "freeze":
             self.frozen = y[3]
         applied = np.r_[self.heaters, np.nan] if self.read_back else None
-        return Sample(y, t, late, applied, 0.0)
+        return Sample(y, t, late, applied, self._amb)
 
     def _read(self):
         y = self._y.copy()
+        if self.noise:
+            y += self._rng.normal(0.0, self.noise, S)
+            self._amb = float(self._rng.normal(0.0, self.noise))
         if self.frozen is not None:
             y[3] = self.frozen
         return y
 
     def ambient(self):
-        return 0.0
+        return self._amb
 
     def all_off(self):
         self.all_offs += 1

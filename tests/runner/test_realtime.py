@@ -196,6 +196,26 @@ def test_cooldown_waits_until_every_sensor_is_back(fakerig, loop, qfilter, learn
     assert clock.now() - t0 == pytest.approx(2 * 300 + 120.0)  # two trials and the pause
 
 
+def test_cooldown_settles_through_sensor_noise_by_its_moving_average(
+    fakerig, loop, qfilter, learning, reference
+):
+    # 0.1 K of noise on every sensor and on the ambient, as on the rig: the raw difference
+    # (std 0.14 K) leaves the default 0.2 K band within seconds, its 30 s mean does not
+    clock = VirtualClock()
+    rig = fakerig.FakeRig(clock, noise=0.1, seed=4)
+    t0 = clock.now()
+    run_rig(rig, loop, qfilter, learning, reference, trials=2, cooldown=CooldownSettings())
+    # two trials of 300 s and a cool-down of at least the window plus the hold
+    assert clock.now() - t0 >= 2 * 300 + 30.0 + 60.0
+    assert clock.now() - t0 < 2 * 300 + 3600.0
+    # the same noise with the raw readings never holds the band for 60 s
+    rig = fakerig.FakeRig(VirtualClock(), noise=0.1, seed=4)
+    with pytest.raises(RunFailure, match="did not settle"):
+        run_rig(rig, loop, qfilter, learning, reference, trials=2,
+                cooldown=CooldownSettings(average=0.0, timeout=1200.0))  # fmt: skip
+    assert_safe(rig, False)
+
+
 def test_a_cooldown_that_does_not_settle_stops_the_run(
     tmp_path, fakerig, loop, qfilter, learning, reference
 ):

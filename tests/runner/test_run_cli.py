@@ -31,6 +31,8 @@ from workbench.runstore import load_run
         (["simulate", "--u-max", "70"], "--u-max"),
         (["simulate", "--disturbance-heat-flow", "80"], "--disturbance-heat-flow"),
         (["run", "--cooldown-tolerance", "0"], "--cooldown-tolerance"),
+        (["run", "--cooldown-average", "-1"], "--cooldown-average"),
+        (["run", "--cooldown-average", "nan"], "--cooldown-average"),
         (["run", "--cooldown-hold", "100", "--cooldown-timeout", "50"], "--cooldown-timeout"),
         (["simulate", "--progress-interval", "-1"], "--progress-interval"),
         (["run", "--resume", "nowhere"], "--resume"),

@@ -231,6 +231,14 @@ def add_trial_options(p: argparse.ArgumentParser, *, rig: bool) -> None:
             help=f"longest cool-down before the run stops (default {defaults.COOLDOWN_TIMEOUT:g})",
         )
         r.add_argument(
+            "--cooldown-average",
+            type=float,
+            default=defaults.COOLDOWN_AVERAGE,
+            metavar="S",
+            help=f"window of the moving average of each sensor's deviation from the ambient "
+            f"while settling; 0 for the raw readings (default {defaults.COOLDOWN_AVERAGE:g})",
+        )
+        r.add_argument(
             "--cooldown-pause",
             type=float,
             default=defaults.COOLDOWN_PAUSE,
@@ -260,6 +268,7 @@ def _safety(args: argparse.Namespace) -> dict[str, Any]:
         hold=args.cooldown_hold,
         timeout=args.cooldown_timeout,
         pause=args.cooldown_pause,
+        average=args.cooldown_average,
     )
     return {"interlocks": interlocks, "cooldown": cooldown}
 
