@@ -97,7 +97,7 @@ def test_bad_settings_refused_naming_the_option(kwargs, option):
 
 
 def test_nyquist_named_in_the_cutoff_range():
-    with pytest.raises(OptionError, match=r"\(0, 0\.5\) Hz"):
+    with pytest.raises(OptionError, match=r"\[5e-06, 0\.5\) Hz"):  # 1e-5 Nyquist to Nyquist
         QFilter(cutoff_hz=0.5)
 
 

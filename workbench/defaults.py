@@ -62,6 +62,8 @@ QFILTER_ORDER = 2
 QFILTER_CUTOFF_HZ = 0.02
 #: End handling of the zero-phase Q-filter on a finite trial (see workbench.qfilter).
 QFILTER_PADDING = "odd"
+#: Lowest Q-filter cutoff, as a fraction of the Nyquist frequency (Butterworth numerics).
+QFILTER_MIN_CUTOFF_FRACTION = 1e-5
 #: Number s of taps of the learning filter L (27) (paper: 10).
 LEARNING_TAPS = 10
 #: Most taps of L a design accepts: the solve time grows steeply with s (300 taps: 10 s).
@@ -195,6 +197,11 @@ MAX_REFERENCE_SAMPLES = 1_000_000
 #: every trial in memory (8 bytes each), so 2e7 samples are about 2.1 GB.
 MAX_RUN_SAMPLES = 20_000_000
 #: Most grid frequencies of the design problem (38): memory and time grow with it
-#: (the SOCP has one cone per frequency; 1e5 frequencies take minutes and gigabytes).
+#: (the SOCP has one cone per frequency: 2e4 take 24 s and 0.4 GB with cvxpy).
 MAX_DESIGN_GRID = 20_000
-__all__ += ["MAX_REFERENCE_SAMPLES", "MAX_RUN_SAMPLES", "MAX_DESIGN_GRID"]
+__all__ += [
+    "MAX_REFERENCE_SAMPLES",
+    "MAX_RUN_SAMPLES",
+    "MAX_DESIGN_GRID",
+    "QFILTER_MIN_CUTOFF_FRACTION",
+]

@@ -77,8 +77,11 @@ class QFilter:
         ts = check_positive("sample_time", self.sample_time, "s")
         object.__setattr__(self, "sample_time", ts)
         nyquist = 0.5 / ts
+        # below about 1e-5 of Nyquist the Butterworth design loses its DC gain to rounding
+        # (1e-8 of Nyquist: 0.976 instead of 1) and then fails (singular matrices)
+        lowest = nyquist * defaults.QFILTER_MIN_CUTOFF_FRACTION
         cutoff = check_range(
-            "cutoff_hz", self.cutoff_hz, 0.0, nyquist, low_open=True, high_open=True, unit="Hz"
+            "cutoff_hz", self.cutoff_hz, lowest, nyquist, high_open=True, unit="Hz"
         )
         object.__setattr__(self, "cutoff_hz", cutoff)
         if self.padding not in PADDINGS:

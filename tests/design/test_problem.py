@@ -32,7 +32,16 @@ def test_cutoff_at_or_above_nyquist_refused():
     for cutoff in (0.5, 0.8):
         with pytest.raises(OptionError, match="cutoff_hz") as err:
             DesignProblem(lambda w: np.ones_like(w), DesignSettings(cutoff_hz=cutoff))
-        assert "(0, 0.5) Hz" in str(err.value)
+        assert "[5e-06, 0.5) Hz" in str(err.value)
+
+
+def test_a_cutoff_too_low_for_the_filter_or_the_grid_is_refused():
+    """1e-12 Hz broke the Butterworth design (SVD did not converge)."""
+    for cutoff in (1e-12, 4e-6):
+        with pytest.raises(OptionError, match=r"cutoff_hz must be a number in \[5e-06, 0.5\) Hz"):
+            DesignProblem(lambda w: np.ones_like(w), DesignSettings(cutoff_hz=cutoff))
+    q = DesignProblem(lambda w: np.ones_like(w), DesignSettings(cutoff_hz=5e-6)).qfilter
+    assert q.response(np.array([0.0]))[0] == pytest.approx(1.0, abs=1e-6)  # DC gain sound
 
 
 def test_grid_is_the_papers_and_includes_both_ends(paper_problem):

@@ -30,7 +30,8 @@ from collections.abc import Mapping
 import casadi as ca
 import numpy as np
 
-from .. import defaults
+from .. import defaults, interrupt
+from ._interrupts import with_stop_on_interrupt
 from ._solvers import choose_solver
 from .problem import DesignProblem
 from .result import DesignResult, SolveReport
@@ -215,6 +216,9 @@ class CasadiDesign:
             cost = cost + t
         nlp = {"x": ca.vertcat(*x), "p": ca.vertcat(*params), "f": cost, "g": ca.vertcat(*cons)}
         opts = {**self._options, **(_WARM_OPTIONS if warm else {})}
+        if self.solver == "ipopt":  # Ctrl-C stops IPOPT at the next iteration
+            opts, stop = with_stop_on_interrupt(opts, nlp, f"ilc_design_{capacity}")
+            self._stops = [*getattr(self, "_stops", []), stop]  # alive as long as the solver
         with _muted_stdout():
             solver = ca.nlpsol(f"ilc_design_{capacity}", self.solver, nlp, opts)
         self._solvers[key] = solver
@@ -385,7 +389,7 @@ class CasadiDesign:
                 x0_cold += [max(float(np.linalg.norm(b_r)), 1e-3), 1.0, 0.0]
             args["x0"] = x0_cold
         try:
-            with _muted_stdout():
+            with interrupt.deferred(), _muted_stdout():  # a signal is raised after the solve
                 sol = solver(**args)
             stats = solver.stats()
             status = str(stats.get("return_status", "unknown"))

@@ -89,7 +89,7 @@ class DesignSettings:
         set_(self, "g", check_positive("g", self.g))
         set_(self, "omega_r", check_range("omega_r", self.omega_r, 0.0, np.pi, unit="rad/sample"))
         set_(self, "taps", check_int("taps", self.taps, 1, defaults.MAX_LEARNING_TAPS))
-        set_(self, "grid", check_int("grid", self.grid, 2))
+        set_(self, "grid", check_int("grid", self.grid, 2, defaults.MAX_DESIGN_GRID))
         set_(self, "q_order", check_int("q_order", self.q_order, 1, 20))
         set_(self, "cutoff_hz", check_positive("cutoff_hz", self.cutoff_hz, "Hz"))
         set_(
@@ -196,6 +196,7 @@ class DesignProblem:
     ) -> None:
         self.settings, self.sample_time, self.pwy = settings, sample_time, pwy
         self.qfilter = QFilter(settings.q_order, settings.cutoff_hz, sample_time)
+
         self.omega = np.linspace(0.0, np.pi, settings.grid) if omega is None else omega
         if P is not None:
             self.__dict__["P"] = P
@@ -257,7 +258,9 @@ class DesignProblem:
             raise OptionError("omega", "at least 2 distinct frequencies in [0, pi]", w.size)
         new = object.__new__(DesignProblem)
         P = None if P is None else np.asarray(P, complex).reshape(-1)
-        new._setup(self.pwy, replace(self.settings, grid=w.size), self.sample_time, w, P)
+        settings = replace(self.settings)  # the bound on grid is for a user's grid, not this
+        object.__setattr__(settings, "grid", w.size)
+        new._setup(self.pwy, settings, self.sample_time, w, P)
         return new
 
     # -- the grid matrices ---------------------------------------------------------------------
