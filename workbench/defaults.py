@@ -96,6 +96,9 @@ RS = 0.05
 QO_STATE = 1.0
 QO_DISTURBANCE = 2.0
 RO = 1.0
+#: Range of each of these weights (dimensionless): beyond it the Riccati equations fail in
+#: double precision (``--qo-state 1e12``: the solution's dimension is lost).
+WEIGHT_RANGE = (1e-6, 1e6)
 
 # --- Trials, plants, disturbances, reference, run folders (issue 4) ---------------------------
 __all__ += [

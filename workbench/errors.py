@@ -10,6 +10,7 @@ from __future__ import annotations
 
 __all__ = [
     "OptionError",
+    "ConfigError",
     "RunFailure",
     "PlantFault",
     "CommunicationError",
@@ -48,6 +49,30 @@ class OptionError(ValueError):
         head, _, rest = self.option.partition(" ")
         flag = "--" + head.replace("_", "-") + (f" {rest}" if rest else "")
         return f"{flag} must be {self.allowed}, got {self.value!r}"
+
+
+class ConfigError(OptionError):
+    """A bad value in a configuration file: named by its file and key, not by a flag.
+
+    Parameters
+    ----------
+    file : str
+        The file (as the user named it).
+    key : str
+        The key in the file (``parameters.length.value``).
+    allowed : str
+        The allowed range, in words.
+    value : object
+        The value found.
+    """
+
+    def __init__(self, file: str, key: str, allowed: str, value: object) -> None:
+        self.file, self.key = file, key
+        super().__init__(f"{file}: {key}" if key else file, allowed, value)
+
+    def as_flag(self) -> str:
+        """The message as it is (a file's key is no command-line flag)."""
+        return str(self)
 
 
 class RunFailure(RuntimeError):

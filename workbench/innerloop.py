@@ -25,7 +25,7 @@ import numpy as np
 
 from . import defaults
 from .analysis import DesignModel, design_model
-from .errors import OptionError, check_positive
+from .errors import OptionError, check_positive, check_range
 
 __all__ = ["InnerLoopSettings", "InnerLoop"]
 
@@ -55,8 +55,31 @@ class InnerLoopSettings:
     ro: float = defaults.RO
 
     def __post_init__(self) -> None:
+        low, high = defaults.WEIGHT_RANGE
         for name in ("qs_output", "rs", "qo_state", "qo_disturbance", "ro"):
-            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+            value = check_positive(name, getattr(self, name))
+            object.__setattr__(self, name, check_range(name, value, low, high))
+
+
+# The weights as the command line spells them (OptionError.as_flag adds the first "--").
+_CONTROL_WEIGHTS = "qs_output, --rs"
+_OBSERVER_WEIGHTS = "qo_state, --qo-disturbance, --ro"
+_ALL_WEIGHTS = "qs_output, --rs, --qo-state, --qo-disturbance, --ro"
+
+
+def _dlqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: float, weights: str) -> np.ndarray:
+    """The LQR gain, or an OptionError naming the weights when the Riccati equation fails."""
+    try:
+        k, _, _ = ct.dlqr(a, b, q, r)
+    except (ValueError, ArithmeticError, RuntimeError, Warning, np.linalg.LinAlgError) as exc:
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise OptionError(
+            weights, "weights whose Riccati equation has a stabilising solution", reason
+        ) from None
+    k = np.asarray(k)
+    if not np.all(np.isfinite(k)):
+        raise OptionError(weights, "weights that give a finite gain", "non-finite gain")
+    return k
 
 
 @dataclass(frozen=True)
@@ -105,11 +128,11 @@ class InnerLoop:
         else:  # the minimal model could not carry the ambient channel exactly (minreal)
             E = np.zeros((A.shape[0], 1))
         n = A.shape[0]
-        Ks, _, _ = ct.dlqr(A, B, settings.qs_output * (C.T @ C), settings.rs)
+        Ks = _dlqr(A, B, settings.qs_output * (C.T @ C), settings.rs, _CONTROL_WEIGHTS)
         Aa, _, Ca = cls._augment(A, B, C)
         Qo = np.diag(np.r_[np.full(n, settings.qo_state), settings.qo_disturbance])
         # (36)-(37) is the LQR problem of the dual system (A_a^T, C_a^T).
-        KLt, _, _ = ct.dlqr(Aa.T, Ca.T, Qo, settings.ro)
+        KLt = _dlqr(Aa.T, Ca.T, Qo, settings.ro, _OBSERVER_WEIGHTS)
         KL = np.asarray(KLt).T
         Ks = np.asarray(Ks)
         Acl_x = A - B @ Ks
@@ -119,7 +142,7 @@ class InnerLoop:
         loop = cls(model, settings, A, B, C, E, Ks, KL, 1.0 / dc)
         rho = loop.spectral_radius
         if not rho < 1:
-            raise OptionError("inner loop weights", "weights that give rho(A_cl) < 1 (28)", rho)
+            raise OptionError(_ALL_WEIGHTS, "weights that give rho(A_cl) < 1 (28)", rho)
         return loop
 
     @classmethod

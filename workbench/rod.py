@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from . import defaults
-from .errors import OptionError, check_int, check_positive
+from .errors import ConfigError, OptionError, check_int, check_positive, check_range
 
 __all__ = ["Rod", "PARAMETERS", "models_dir", "load_rod"]
 
@@ -41,6 +41,18 @@ PARAMETERS: dict[str, tuple[str, str, str]] = {
     "specific_heat": ("c_p", "J/(kg K)", "specific heat capacity"),
     "convection": ("alpha", "W/(m^2 K)", "convective heat transfer coefficient, top surface"),
     "conductivity": ("lambda", "W/(m K)", "heat conductivity"),
+}
+
+#: Plausible range of each parameter (SI units): beyond it the model's rates leave what
+#: double precision represents well (``density = 1e308`` made the heat inputs vanish).
+RANGES: dict[str, tuple[float, float]] = {
+    "length": (1e-3, 100.0),
+    "width": (1e-4, 10.0),
+    "height": (1e-4, 10.0),
+    "density": (1.0, 1e5),
+    "specific_heat": (1.0, 1e5),
+    "convection": (1e-3, 1e6),
+    "conductivity": (1e-3, 1e4),
 }
 
 # Units a rod file may use, per SI unit: spelling -> factor to SI.
@@ -100,8 +112,12 @@ class Rod:
 
     def __post_init__(self) -> None:
         for pname, (_, unit, _) in PARAMETERS.items():
-            object.__setattr__(self, pname, check_positive(pname, getattr(self, pname), unit))
+            value = check_positive(pname, getattr(self, pname), unit)
+            low, high = RANGES[pname]
+            object.__setattr__(self, pname, check_range(pname, value, low, high, unit=unit))
         object.__setattr__(self, "segments", check_int("segments", self.segments, 1))
+        if not isinstance(self.name, str):
+            raise OptionError("name", "a text", self.name)
 
     # -- derived quantities -------------------------------------------------
     @property
@@ -205,23 +221,56 @@ def load_rod(path: str | os.PathLike[str]) -> Rod:
         p = models_dir() / p
     if not p.is_file():
         raise OptionError("rod", "an existing rod file (TOML)", str(path))
-    with p.open("rb") as fh:
-        data = tomllib.load(fh)
-    table = data.get("parameters", {})
+    name = str(path)
+    try:
+        text = p.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            name, "", "a UTF-8 text file (TOML)", f"byte {exc.start} is not UTF-8"
+        ) from None
+    except OSError as exc:
+        raise OptionError("rod", "a readable rod file (TOML)", f"{path} ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(name, "", "valid TOML", str(exc)) from None
+    table = data.get("parameters")
+    if not isinstance(table, Mapping):
+        raise ConfigError(name, "parameters", "a table of the rod's parameters", table)
     values: dict[str, float] = {}
     for pname, (_, si_unit, _) in PARAMETERS.items():
+        key = f"parameters.{pname}"
         if pname not in table:
-            raise OptionError(f"{p.name}: parameters.{pname}", "given with a unit", None)
+            raise ConfigError(name, key, "given with a unit: { value = ..., unit = ... }", None)
         entry = table[pname]
         if not isinstance(entry, Mapping) or "value" not in entry or "unit" not in entry:
-            raise OptionError(f"{p.name}: parameters.{pname}", "{ value = ..., unit = ... }", entry)
-        unit = _norm_unit(str(entry["unit"]))
+            raise ConfigError(name, key, "{ value = ..., unit = ... }", entry)
         factors = _UNITS[si_unit]
+        raw_unit = entry["unit"]
+        unit = _norm_unit(raw_unit) if isinstance(raw_unit, str) else None
         if unit not in factors:
-            raise OptionError(
-                f"{p.name}: parameters.{pname}.unit", "one of " + ", ".join(factors), unit
+            raise ConfigError(name, f"{key}.unit", "one of " + ", ".join(factors), raw_unit)
+        raw = entry["value"]
+        if isinstance(raw, bool) or not isinstance(raw, int | float):
+            raise ConfigError(name, f"{key}.value", f"a number in {unit}", raw)
+        value = float(raw) * factors[unit]
+        low, high = RANGES[pname]
+        if not (low <= value <= high):  # NaN and inf too
+            f = factors[unit]
+            raise ConfigError(
+                name, f"{key}.value", f"a number in [{low / f:g}, {high / f:g}] {unit}", raw
             )
-        values[pname] = float(entry["value"]) * factors[unit]
-    return Rod(
-        **values, segments=data.get("segments", defaults.SEGMENTS), name=data.get("name", p.stem)
-    )
+        values[pname] = value
+    segments = data.get("segments", defaults.SEGMENTS)
+    if (
+        isinstance(segments, bool)
+        or not isinstance(segments, int)
+        or not (1 <= segments <= defaults.MAX_SEGMENTS)
+    ):
+        raise ConfigError(
+            name, "segments", f"an integer from 1 to {defaults.MAX_SEGMENTS}", segments
+        )
+    label = data.get("name", p.stem)
+    if not isinstance(label, str):
+        raise ConfigError(name, "name", "a text", label)
+    return Rod(**values, segments=segments, name=label)

@@ -107,8 +107,9 @@ def make_plant(
             m = int(arg)
         except ValueError:
             raise OptionError("plant", PLANT_FORMS, spec) from None
-        if m < 1:
-            raise OptionError("plant", PLANT_FORMS, spec)
+        if not 1 <= m <= defaults.MAX_ORDER:  # named as the plant, not as an --order
+            forms = PLANT_FORMS.replace(">= 1", f"from 1 to {defaults.MAX_ORDER}")
+            raise OptionError("plant", forms, spec)
         return _midr_plant(rod, sample_time, m)
     raise OptionError("plant", PLANT_FORMS, spec)
 
