@@ -21,10 +21,13 @@ from .midr import MIDR, MidrModel
 from .minreal import MinimalRealization, minimal_realization
 from .rod import Rod
 
-__all__ = ["DesignModel", "design_model", "relative_degree", "MAX_SAMPLE_TIME"]
+__all__ = ["DesignModel", "design_model", "relative_degree", "MAX_SAMPLE_TIME", "MIN_SAMPLE_TIME"]
 
 #: Longest sample time of the discrete model, s (the slowest rod mode is a few minutes).
 MAX_SAMPLE_TIME = 1e4
+#: Shortest sample time, s: a microsecond, far below the rod's fastest mode (a denormal
+#: T_s such as 1e-320 s gave a model whose every zero sat on the unit circle).
+MIN_SAMPLE_TIME = 1e-6
 
 
 def relative_degree(sys: ct.StateSpace, rtol: float = 1e-10) -> int:
@@ -183,7 +186,7 @@ def design_model(
     method = MIDR(order)
     rod.check_segment("input_segment", input_segment)
     rod.check_segment("output_segment", output_segment)
-    sample_time = check_range("ts", sample_time, 0.0, MAX_SAMPLE_TIME, low_open=True, unit="s")
+    sample_time = check_range("ts", sample_time, MIN_SAMPLE_TIME, MAX_SAMPLE_TIME, unit="s")
     t0 = time.perf_counter()
     model = method.build(rod.segments)
     full = model.state_space(rod)

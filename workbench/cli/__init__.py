@@ -76,6 +76,23 @@ def _say(command: str, message: str) -> None:
         pass
 
 
+def _refuse_nul(words: list[str]) -> None:
+    """No file name or value holds a NUL byte: refuse one, naming its option (exit 2)."""
+    for i, word in enumerate(words):
+        if "\0" in word:
+            if word.startswith("--"):
+                option = word.partition("=")[0]
+            elif i and words[i - 1].startswith("-"):
+                option = words[i - 1]
+            else:
+                option = f"argument {i + 1}"
+            value = word.partition("=")[2] if word.startswith("--") else word
+            sys.stderr.write(
+                f"workbench: error: {option} must be a text without NUL bytes, got {value!r}\n"
+            )
+            raise SystemExit(2)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``workbench``; return the exit code.
 
@@ -90,6 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     words = list(sys.argv[1:] if argv is None else argv)
     command = next((w for w in words if not w.startswith("-")), "?")
     try:
+        _refuse_nul(words)
         parser = build_parser()
         args = parser.parse_args(argv)
         command = args.command

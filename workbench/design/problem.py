@@ -86,7 +86,8 @@ class DesignSettings:
         if self.method not in METHODS:
             raise OptionError("method", "one of " + ", ".join(METHODS), self.method)
         set_ = object.__setattr__
-        set_(self, "g", check_positive("g", self.g))
+        g = check_positive("g", self.g)
+        set_(self, "g", check_range("g", g, defaults.DESIGN_G_RANGE[0], defaults.DESIGN_G_RANGE[1]))
         set_(self, "omega_r", check_range("omega_r", self.omega_r, 0.0, np.pi, unit="rad/sample"))
         set_(self, "taps", check_int("taps", self.taps, 1, defaults.MAX_LEARNING_TAPS))
         set_(self, "grid", check_int("grid", self.grid, 2, defaults.MAX_DESIGN_GRID))
