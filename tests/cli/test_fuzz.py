@@ -203,7 +203,8 @@ def _text_options() -> list[tuple[tuple[str, ...], str]]:
 
 
 TEXTS = ["", " ", "\x00", "a\x00b", "/dev/null", "/dev/zero", "/proc/self/mem", "/", "..",
-         "x" * 5000, "no/such/dir/file.csv", "-", "\u2603.mat", "fmu:", "midr:-0", "rig:"]  # fmt: skip
+         "x" * 5000, "no/such/dir/file.csv", "-", "\u2603.mat", "fmu:", "midr:-0",
+         "rig:"]  # fmt: skip
 TEXT_OPTIONS = _text_options()
 
 
