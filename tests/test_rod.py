@@ -66,3 +66,33 @@ def test_segment_numbers_are_checked():
     assert rod.check_segment("input_segment", 4) == 3
     with pytest.raises(OptionError, match="input_segment must be an integer from 1 to 4"):
         rod.check_segment("input_segment", 5)
+
+
+@pytest.mark.parametrize(
+    ("change", "words"),
+    [
+        (b'name = "x\n[[', "valid TOML"),
+        (b"\xff\xfe\x00 garbage", "UTF-8"),
+        (("0.320", "nan"), "parameters.length.value must be a number in [0.001, 100] m, got nan"),
+        (("7800", "inf"), "parameters.density.value must be a number in [1, 100000] kg/m^3"),
+        (("segments = 4", 'segments = "4"'), "segments must be an integer from 1 to 32, got '4'"),
+        (('"W/(m^2 K)"', '["W"]'), "parameters.convection.unit must be one of"),
+    ],
+)
+def test_a_broken_rod_file_is_named_by_its_file_and_key(tmp_path, change, words):
+    if isinstance(change, bytes):
+        data = change
+    else:
+        data = (models_dir() / "paper_rod.toml").read_text().replace(*change).encode()
+    f = tmp_path / "my_rod.toml"
+    f.write_bytes(data)
+    with pytest.raises(OptionError) as err:
+        load_rod(f)
+    assert words in str(err.value) and str(f) in str(err.value)
+    assert err.value.as_flag() == str(err.value)  # no invented --flag on the command line
+
+
+def test_parameters_outside_their_plausible_range_are_refused():
+    for name, value in (("density", 1e308), ("conductivity", 1e-300), ("length", 1e6)):
+        with pytest.raises(OptionError, match=f"{name} must be a number in"):
+            Rod.paper().with_params({name: value})
