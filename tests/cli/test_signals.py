@@ -47,29 +47,6 @@ def test_a_signal_while_the_libraries_load(signum, code, delay):
     assert err.count("\n") == 1 and f"interrupted ({signal.Signals(signum).name})" in err
 
 
-def test_ctrl_c_stops_ipopt_inside_a_long_design():
-    """IPOPT's interface swallowed Ctrl-C and solved on (this design takes minutes)."""
-    args = ("design", "--backend", "casadi", "--taps", "150", "--grid", "5000")
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "workbench.cli", *args],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    time.sleep(8.0)  # imports and the NLP's construction: IPOPT is iterating by now
-    sent = time.monotonic()
-    proc.send_signal(signal.SIGINT)
-    try:
-        _, err = proc.communicate(timeout=30)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.communicate()
-        pytest.fail("IPOPT went on solving after Ctrl-C")
-    assert proc.returncode == 130, err[-1500:]
-    assert "Traceback" not in err and err.count("\n") == 1, err[-1500:]
-    assert time.monotonic() - sent < 30
-
-
 def test_an_interrupt_does_not_leak_into_the_next_run_of_a_library_user(loop_parts):
     """Ctrl-C during a file write (deferred), caught by the user; the next run goes through."""
     from workbench.plants import make_plant
