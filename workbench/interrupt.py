@@ -109,7 +109,7 @@ def deferred() -> Iterator[None]:
     if not _in_main_thread():
         yield
         return
-    previous = {}
+    previous: dict[int, object] = {}
     if _depth == 0:
         previous = {s: signal.signal(s, lambda signum, frame: request(signum)) for s in _SIGNALS}
     _depth += 1

@@ -701,8 +701,8 @@ class RunStore:
                 unit, meaning = desc.get(name, ("", ""))
                 ds.attrs["unit"] = unit
                 ds.attrs["description"] = meaning
-            for name, value in metrics.items():
-                g.attrs[name] = value
+            for name, number in metrics.items():
+                g.attrs[name] = number
                 g.attrs[f"{name}_unit"] = desc.get(name, ("", ""))[0]
             f.move(partial, final)
         _fsync_file(self.h5_path)

@@ -10,7 +10,7 @@ raised when the solver has returned.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import casadi as ca
 
@@ -58,8 +58,8 @@ class StopOnInterrupt(ca.Callback):
         n = self._sizes.get(ca.nlpsol_out(i), 0)
         return ca.Sparsity.dense(n, 1) if n else ca.Sparsity(0, 0)
 
-    def eval(self, arg: list) -> list:  # noqa: ARG002 - the iterate is not needed
-        return [1.0 if interrupt.requested() else 0.0]  # non-zero: IPOPT stops
+    def eval(self, arg: Sequence[ca.DM]) -> list[ca.DM]:  # noqa: ARG002 - iterate unused
+        return [ca.DM(1.0 if interrupt.requested() else 0.0)]  # non-zero: IPOPT stops
 
 
 def with_stop_on_interrupt(
