@@ -71,7 +71,7 @@ MAX_LEARNING_TAPS = 200
 #: Bound g on |L(e^{j omega})| in the designs (ii) and (iii) (39) (paper: 20).
 DESIGN_G = 20.0
 #: Range of g: beyond it the design problem's data span more than double precision resolves.
-DESIGN_G_RANGE = (1e-6, 1e6)
+DESIGN_G_RANGE = (1e-12, 1e6)
 #: The design the trials of ``workbench simulate`` use: (iii), the paper's proposal.
 TRIAL_DESIGN = "proposed"
 #: Frequency omega_r of the convergence term of design (iii), in rad/sample (paper: 0).

@@ -29,7 +29,7 @@ def _run(capsys, argv):
             f"--grid must be an integer from 2 to {defaults.MAX_DESIGN_GRID}",
         ),  # fmt: skip
         (["model", "--ts", "1e-320"], "--ts must be a number in [1e-06, 10000] s"),
-        (["design", "--g", "1e308"], "--g must be a number in [1e-06, 1e+06]"),
+        (["design", "--g", "1e308"], "--g must be a number in [1e-12, 1e+06]"),
     ],
 )
 def test_once_a_traceback_now_one_line(capsys, tmp_path, monkeypatch, argv, words):
