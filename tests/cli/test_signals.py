@@ -36,7 +36,7 @@ def _signal_after(delay: float, signum: int, *args: str) -> tuple[int, str]:
 @pytest.mark.parametrize(
     ("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["INT", "TERM"]
 )
-@pytest.mark.parametrize("delay", [0.3, 0.8])
+@pytest.mark.parametrize("delay", [0.5, 1.0])
 def test_a_signal_while_the_libraries_load(signum, code, delay):
     """While the subcommands import NumPy, SciPy, CasADi (the first seconds)."""
     returncode, err = _signal_after(delay, signum, "model", "--order", "8", "--freq", "0.1")

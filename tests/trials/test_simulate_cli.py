@@ -119,10 +119,11 @@ def test_a_bad_out_is_found_before_the_plant_and_the_design(tmp_path, capsys, mo
     assert spies.designs == 0 and spies.made == spies.stopped
 
 
-def test_an_error_in_the_design_stops_the_plant(tmp_path, monkeypatch):
+def test_an_error_in_the_design_stops_the_plant(tmp_path, monkeypatch, capsys):
     spies = _Spies(monkeypatch, RuntimeError("solver crashed"))
-    with pytest.raises(RuntimeError, match="solver crashed"):
-        main(["simulate", "--plant", "midr:3", "--out", str(tmp_path / "run")])
+    assert main(["simulate", "--plant", "midr:3", "--out", str(tmp_path / "run")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "internal error (RuntimeError: solver crashed)" in err[-1]  # the one safety net
     assert spies.designs == 1 and spies.made == 1 and spies.stopped == 1
     assert not (tmp_path / "run").exists()  # the empty folder it made is taken back
 

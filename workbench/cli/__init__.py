@@ -7,15 +7,25 @@ function ``run(args) -> int``. Bad input is one line on stderr and exit code 2.
 
 from __future__ import annotations
 
-import argparse
-import contextlib
-import importlib
-import os
+import signal
 import sys
-from collections.abc import Sequence
 
-from .. import interrupt
-from ..errors import OptionError, RunFailure
+# Started as the program (``workbench ...`` or ``python -m workbench.cli``, whose argv[0]
+# is "-m" while this package loads)? Then Ctrl-C and SIGTERM are recorded from here on,
+# before anything else is imported, and main() acts on one that came before it started.
+_early: list[int] = []
+if sys.argv and (sys.argv[0] == "-m" or sys.argv[0].rsplit("/", 1)[-1] == "workbench"):
+    for _s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(_s, lambda signum, frame: _early.append(signum))
+
+import argparse  # noqa: E402
+import contextlib  # noqa: E402
+import importlib  # noqa: E402
+import os  # noqa: E402
+from collections.abc import Sequence  # noqa: E402
+
+from .. import interrupt  # noqa: E402
+from ..errors import OptionError, RunFailure  # noqa: E402
 
 __all__ = ["main", "entry", "build_parser"]
 
@@ -107,6 +117,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     words = list(sys.argv[1:] if argv is None else argv)
     command = next((w for w in words if not w.startswith("-")), "?")
     try:
+        if _early:  # a signal while this package loaded
+            interrupt.request(_early[-1])
+            _early.clear()
+            interrupt.check()
         _refuse_nul(words)
         parser = build_parser()
         args = parser.parse_args(argv)

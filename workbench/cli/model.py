@@ -14,6 +14,9 @@ from ._common import add_json_flag, parse_assignments, parse_float_list, print_j
 
 __all__ = ["register", "run", "report"]
 
+#: Highest angular frequency of --freq, rad/s: beyond it the exact response underflows to 0.
+MAX_FREQ = 1e4
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -182,6 +185,8 @@ def _fmt(values, limit: int = 12) -> str:
 
 def run(args: argparse.Namespace) -> int:
     omegas = parse_float_list("freq", args.freq) if args.freq is not None else None
+    if omegas is not None and max(omegas) > MAX_FREQ:  # the exact solution overflows beyond
+        raise OptionError("freq", f"angular frequencies from 0 to {MAX_FREQ:g} rad/s", args.freq)
     rod = _rod_from_args(args)
     output_segment = args.output_segment
     if output_segment is None:
