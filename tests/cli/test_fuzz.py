@@ -22,7 +22,7 @@ NASTY = ["nan", "inf", "-inf", "1e308", "-1e308", "1e400", "1e-320", "-1", "0", 
 
 #: Arguments that make a subcommand cheap enough to run hundreds of times.
 CHEAP = {
-    ("simulate",): ["--plant", "design", "--trials", "2"],
+    ("simulate",): ["--plant", "design", "--trials", "1", "--reference", "short.csv"],
     ("fmu", "validate"): ["no-such.fmu"],
 }
 
@@ -95,6 +95,7 @@ def cheap_work(monkeypatch, tmp_path):
         if hasattr(workbench.fmu.export, name):
             monkeypatch.setattr(workbench.fmu.export, name, no_reproduction)
     monkeypatch.chdir(tmp_path)
+    (tmp_path / "short.csv").write_text("\n".join(["0.5"] * 120))  # 2 minutes, not 20
     return tmp_path
 
 

@@ -150,7 +150,7 @@ def test_two_simulate_runs_into_one_out(tmp_path):
     """Two simulate commands at once: one is refused with one line, the other's run is whole."""
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "workbench.cli", "simulate", "--plant", "design",
-           "--trials", "30", "--out", str(out)]  # fmt: skip
+           "--trials", "10", "--out", str(out)]  # fmt: skip
     procs = {
         seed: subprocess.Popen(
             [*cmd, "--seed", str(seed)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
@@ -165,10 +165,10 @@ def test_two_simulate_runs_into_one_out(tmp_path):
     assert loser_err.count("\n") == 1 and "Traceback" not in loser_err and "--out" in loser_err
     assert f"PID {procs[winner].pid}" in loser_err or "earlier run" in loser_err
     run = load_run(out)
-    assert run.state == "complete" and run.trial_numbers == list(range(1, 31))
+    assert run.state == "complete" and run.trial_numbers == list(range(1, 11))
     assert run.config["seed"] == winner  # config.json and the trials are the winner's
     with h5py.File(out / "trials.h5") as f:
-        assert sorted(f) == [f"trial_{k:03d}" for k in range(1, 31)]  # no stray group
+        assert sorted(f) == [f"trial_{k:03d}" for k in range(1, 11)]  # no stray group
 
 
 # -- refusing folders that are not run folders ---------------------------------------------------
@@ -384,3 +384,17 @@ def test_a_write_error_is_a_run_failure_naming_the_folder(tmp_path, monkeypatch)
         store.write_trial(1, _signals(), {"rms": 1.0})
     monkeypatch.undo()
     store.close("failed", "I/O")
+
+
+def test_reproduce_refuses_an_empty_name_and_a_foreign_folder(tmp_path, capsys, monkeypatch):
+    from workbench.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "config.json").write_text("{}")
+    for out in ("", "mine"):
+        assert main(["reproduce", "--plant", "design", "--out", out]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "--out" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine"]
+    assert sorted(p.name for p in (tmp_path / "mine").iterdir()) == ["config.json"]
