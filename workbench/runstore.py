@@ -52,6 +52,10 @@ Ctrl-C, SIGTERM: :meth:`RunStore.close`). After a SIGKILL, ``trials.h5`` and
 ``status.json`` hold every completed trial and :meth:`RunStore.resume` (or
 :func:`export_run`) writes the others again.
 
+*Readers do not stop the run.* ``trials.h5`` is opened without HDF5's file lock (by the
+run and by :func:`load_run`): a user who has it open in another program while the run
+goes on would otherwise make the run's next write fail.
+
 *Space first.* Opening a folder writes a small reserve file (a probe: a full disk
 or a read-only folder is found before any work) that is given back when the run
 ends, so that the final status can still be written on a disk that filled up.
@@ -415,7 +419,7 @@ def _completed_trials(p: Path) -> list[int]:
     if not (p / "trials.h5").is_file():
         return []
     try:
-        with h5py.File(p / "trials.h5", "r") as f:
+        with h5py.File(p / "trials.h5", "r", locking=False) as f:
             return sorted(int(f[k].attrs["trial"]) for k in f if k.startswith("trial_"))
     except (OSError, KeyError, ValueError):
         return [0]  # unreadable: treat as holding a run
@@ -549,7 +553,7 @@ class RunStore:
             return []
         kept: list[int] = []
         try:
-            with h5py.File(self.h5_path, "a") as f:
+            with h5py.File(self.h5_path, "a", locking=False) as f:
                 for key in list(f):
                     if key.startswith(_PARTIAL):
                         del f[key]
@@ -563,7 +567,7 @@ class RunStore:
     def _read_descriptions(self) -> None:
         if not self.h5_path.is_file() or not self._trials:
             return
-        with h5py.File(self.h5_path, "r") as f:
+        with h5py.File(self.h5_path, "r", locking=False) as f:
             g = f[f"trial_{self._trials[-1]:03d}"]
             for name in g:
                 self._descriptions[name] = (
@@ -683,7 +687,7 @@ class RunStore:
     ) -> None:
         self._descriptions.update(descriptions or {})
         desc = self._descriptions
-        with h5py.File(self.h5_path, "a") as f:
+        with h5py.File(self.h5_path, "a", locking=False) as f:
             if "format" not in f.attrs:
                 f.attrs["format"] = "workbench run, one group per trial"
                 f.attrs["temperatures"] = "relative to the initial ambient temperature"
@@ -732,7 +736,7 @@ class RunStore:
         with interrupt.deferred(), self._io(f"trial {k} (streamed)"):
             self._discard_stream(k)
             self._descriptions.update(descriptions)
-            f = h5py.File(self._stream_path(k), "w", libver="latest")
+            f = h5py.File(self._stream_path(k), "w", libver="latest", locking=False)
             f.attrs["trial"] = k
             for name, (unit, meaning) in descriptions.items():
                 ds = f.create_dataset(
@@ -994,7 +998,7 @@ def load_run(path: str | os.PathLike[str], trials: list[int] | None = None) -> S
     status = _read_json(p / _STATUS)
     listed = trials if trials is not None else status.get("trials_completed")
     if (p / "trials.h5").is_file():
-        with h5py.File(p / "trials.h5", "r") as f:
+        with h5py.File(p / "trials.h5", "r", locking=False) as f:
             for key in sorted(f):
                 if not key.startswith("trial_"):
                     continue

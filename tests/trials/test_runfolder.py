@@ -398,3 +398,21 @@ def test_reproduce_refuses_an_empty_name_and_a_foreign_folder(tmp_path, capsys, 
         assert err.count("\n") == 1 and "--out" in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mine"]
     assert sorted(p.name for p in (tmp_path / "mine").iterdir()) == ["config.json"]
+
+
+def test_a_reader_holding_trials_h5_open_does_not_stop_the_run(tmp_path):
+    """HDF5's file lock made the run's next write fail while someone looked at the file."""
+    store = RunStore(tmp_path / "run")
+    store.write_trial(1, _signals(), {"rms": 1.0})
+    code = f"import h5py, time; f = h5py.File({str(store.h5_path)!r}, 'r'); print('open', "
+    code += "flush=True); time.sleep(60)"
+    reader = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        assert reader.stdout.readline().strip() == "open"
+        store.write_trial(2, _signals(k=2), {"rms": 0.5})
+        assert load_run(store.path).trial_numbers == [1, 2]
+    finally:
+        _kill(reader)
+    store.close()
