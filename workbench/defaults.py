@@ -63,12 +63,16 @@ QFILTER_ORDER = 2
 QFILTER_CUTOFF_HZ = 0.02
 #: End handling of the zero-phase Q-filter on a finite trial (see workbench.qfilter).
 QFILTER_PADDING = "odd"
+#: Lowest Q-filter cutoff, as a fraction of the Nyquist frequency (Butterworth numerics).
+QFILTER_MIN_CUTOFF_FRACTION = 1e-5
 #: Number s of taps of the learning filter L (27) (paper: 10).
 LEARNING_TAPS = 10
 #: Most taps of L a design accepts: the solve time grows steeply with s (300 taps: 10 s).
 MAX_LEARNING_TAPS = 200
 #: Bound g on |L(e^{j omega})| in the designs (ii) and (iii) (39) (paper: 20).
 DESIGN_G = 20.0
+#: Range of g: beyond it the design problem's data span more than double precision resolves.
+DESIGN_G_RANGE = (1e-12, 1e6)
 #: The design the trials of ``workbench simulate`` use: (iii), the paper's proposal.
 TRIAL_DESIGN = "proposed"
 #: Frequency omega_r of the convergence term of design (iii), in rad/sample (paper: 0).
@@ -98,6 +102,9 @@ RS = 0.05
 QO_STATE = 1.0
 QO_DISTURBANCE = 2.0
 RO = 1.0
+#: Range of each of these weights (dimensionless): beyond it the Riccati equations fail in
+#: double precision (``--qo-state 1e12``: the solution's dimension is lost).
+WEIGHT_RANGE = (1e-6, 1e6)
 
 # --- Trials, plants, disturbances, reference, run folders (issue 4) ---------------------------
 __all__ += [
@@ -327,9 +334,14 @@ MAX_REFERENCE_SAMPLES = 1_000_000
 #: every trial in memory (8 bytes each), so 2e7 samples are about 2.1 GB.
 MAX_RUN_SAMPLES = 20_000_000
 #: Most grid frequencies of the design problem (38): memory and time grow with it
-#: (the SOCP has one cone per frequency; 1e5 frequencies take minutes and gigabytes).
+#: (the SOCP has one cone per frequency: 2e4 take 24 s and 0.4 GB with cvxpy).
 MAX_DESIGN_GRID = 20_000
-__all__ += ["MAX_REFERENCE_SAMPLES", "MAX_RUN_SAMPLES", "MAX_DESIGN_GRID"]
+__all__ += [
+    "MAX_REFERENCE_SAMPLES",
+    "MAX_RUN_SAMPLES",
+    "MAX_DESIGN_GRID",
+    "QFILTER_MIN_CUTOFF_FRACTION",
+]
 
 # -- the rig: drivers, configuration, emulator (workbench.rig) -------------------------------
 #: The rig configuration ``workbench rig emulate`` and ``rig check`` use without ``--rig``:

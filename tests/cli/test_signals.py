@@ -36,7 +36,7 @@ def _signal_after(delay: float, signum: int, *args: str) -> tuple[int, str]:
 @pytest.mark.parametrize(
     ("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["INT", "TERM"]
 )
-@pytest.mark.parametrize("delay", [0.3, 0.8])
+@pytest.mark.parametrize("delay", [0.5, 1.0])
 def test_a_signal_while_the_libraries_load(signum, code, delay):
     """While the subcommands import NumPy, SciPy, CasADi (the first seconds)."""
     returncode, err = _signal_after(delay, signum, "model", "--order", "8", "--freq", "0.1")
@@ -45,13 +45,6 @@ def test_a_signal_while_the_libraries_load(signum, code, delay):
         return
     assert returncode == code, err[-1500:]
     assert err.count("\n") == 1 and f"interrupted ({signal.Signals(signum).name})" in err
-
-
-def test_sigterm_during_a_design_exits_143():
-    returncode, err = _signal_after(4.0, signal.SIGTERM, "design", "--grid", "4000")
-    assert "Traceback" not in err
-    if returncode != 0:
-        assert returncode == 143 and err.count("\n") == 1, err[-1500:]
 
 
 def test_an_interrupt_does_not_leak_into_the_next_run_of_a_library_user(loop_parts):

@@ -17,6 +17,9 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["register", "run", "report"]
 
+#: Highest angular frequency of --freq, rad/s: beyond it the exact response underflows to 0.
+MAX_FREQ = 1e4
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -189,6 +192,8 @@ def _fmt(values, limit: int = 12) -> str:
 
 def run(args: argparse.Namespace) -> int:
     omegas = parse_float_list("freq", args.freq) if args.freq is not None else None
+    if omegas is not None and max(omegas) > MAX_FREQ:  # the exact solution overflows beyond
+        raise OptionError("freq", f"angular frequencies from 0 to {MAX_FREQ:g} rad/s", args.freq)
     rod = _rod_from_args(args)
     output_segment = args.output_segment
     if output_segment is None:
