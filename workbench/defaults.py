@@ -231,7 +231,10 @@ __all__ += ["BLAS_THREADS"]
 #: How far past its deadline a real-time sample may come and still count as on time,
 #: as a fraction of T_s (0.1: 100 ms at the rig's T_s = 1 s).
 LATE_TOLERANCE = 0.1
-__all__ += ["LATE_TOLERANCE"]
+#: Slowest --time-scale (plant seconds per wall second): a dry run or an emulator slower
+#: than a hundredth of real time would take days for one 20-minute trial.
+MIN_TIME_SCALE = 0.01
+__all__ += ["LATE_TOLERANCE", "MIN_TIME_SCALE"]
 
 # -- safety: plausible ranges and interlocks (workbench.interlocks; issues 8 and 9) -----------
 #: Largest plausible |heat flow| of one Peltier element, W: every command to every actuator

@@ -23,7 +23,10 @@ NASTY = ["nan", "inf", "-inf", "1e308", "-1e308", "1e400", "1e-320", "-1", "0", 
 #: Arguments that make a subcommand cheap enough to run hundreds of times.
 CHEAP = {
     ("simulate",): ["--plant", "design", "--trials", "1", "--reference", "short.csv"],
+    ("run",): ["--plant", "design", "--trials", "1", "--reference", "short.csv"],
     ("fmu", "validate"): ["no-such.fmu"],
+    # a server: a valid value makes it serve, briefly, on a free loopback port
+    ("rig", "emulate"): ["--port", "0", "--duration", "0.2", "--plant", "midr:3"],
 }
 
 
@@ -103,7 +106,7 @@ def cheap_work(monkeypatch, tmp_path):
 def test_nasty_numbers_for_every_numeric_option(capsys, cheap_work, path, option):
     for n, value in enumerate(NASTY):
         argv = [*path, *CHEAP.get(path, []), f"{option}={value}"]
-        if path in (("simulate",), ("reproduce",)):
+        if path in (("simulate",), ("run",), ("reproduce",)):
             argv += ["--out", str(cheap_work / f"{'-'.join(path)}{option}{n}")]
         if path == ("fmu", "export"):
             argv += ["--out", str(cheap_work / f"x{n}.fmu")]

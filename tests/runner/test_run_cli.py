@@ -24,6 +24,8 @@ from workbench.runstore import load_run
         (["run", "--plant", "pde", "--rig", "x.toml"], "--rig"),
         (["run", "--time-scale", "0"], "--time-scale"),
         (["run", "--time-scale", "nan"], "--time-scale"),
+        (["run", "--time-scale", "1e-320"], "--time-scale"),
+        (["run", "--time-scale", "1e-3"], "--time-scale"),
         (["simulate", "--max-heat-flow", "0"], "--max-heat-flow"),
         (["simulate", "--max-heat-flow", "nan"], "--max-heat-flow"),
         (["simulate", "--max-temperature", "-3"], "--max-temperature"),

@@ -281,7 +281,7 @@ def _make_plant(args: argparse.Namespace, command: str, spec: str, map_path: str
     ts = defaults.SAMPLE_TIME
     scale = getattr(args, "time_scale", None)
     if scale is not None:
-        scale = check_range("time_scale", scale, 0, 1e6, low_open=True)
+        scale = check_range("time_scale", scale, defaults.MIN_TIME_SCALE, 1e6)
     rig = getattr(args, "rig", None)
     if isinstance(spec, str) and spec.strip().lower().startswith("rig:"):
         if command == "simulate":

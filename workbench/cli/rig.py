@@ -14,13 +14,12 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from typing import Any
 
 from .. import defaults
-from ..errors import OptionError
+from ..errors import OptionError, check_range
 from ._common import add_json_flag, add_rig_option, print_json
 
 __all__ = ["register", "run_drivers", "run_check", "run_emulate"]
@@ -224,7 +223,6 @@ def _takes_repeats(plant: object) -> bool:
 
 def run_emulate(args: argparse.Namespace) -> int:
     """Serve the register map until Ctrl-C, SIGTERM or --duration."""
-    from ..errors import check_range
     from ..rig.driver import read_config
     from ..rig.emulator import Emulator, parse_fault
     from ..rig.modbus.config import parse
@@ -234,13 +232,9 @@ def run_emulate(args: argparse.Namespace) -> int:
     faults = [parse_fault(f, names) for f in args.fault]
     duration = None
     if args.duration is not None:
-        duration = check_range(
-            "duration", args.duration, 0.0, math.inf, low_open=True, high_open=True, unit="s"
-        )
-    for opt in ("time_scale", "sample_time"):
-        value = getattr(args, opt)
-        if not (isinstance(value, float) and math.isfinite(value) and value > 0):
-            raise OptionError(opt, "a finite number > 0", value)
+        duration = check_range("duration", args.duration, 0.0, 1e6, low_open=True, unit="s")
+    check_range("time_scale", args.time_scale, defaults.MIN_TIME_SCALE, 1e6)
+    check_range("sample_time", args.sample_time, 1e-3, 3600.0, unit="s")
     emulator = Emulator(
         config,
         plant=args.plant,

@@ -59,7 +59,7 @@ from typing import Any
 import numpy as np
 
 from .. import defaults
-from ..errors import OptionError, check_int, check_positive, check_range
+from ..errors import OptionError, check_int, check_range
 from .modbus.codec import decode, encode
 from .modbus.config import ModbusConfig, SignalMap
 
@@ -216,9 +216,9 @@ class Emulator:
             raise OptionError("host", "an address to bind to", host)
         self.host = host
         self._port = config.connection.port if port is None else check_int("port", port, 0, 65535)
-        self.time_scale = check_positive("time_scale", time_scale)
+        self.time_scale = check_range("time_scale", time_scale, defaults.MIN_TIME_SCALE, 1e6)
         self.noise = check_range("noise", noise, 0.0, math.inf, high_open=True, unit="K")
-        self.sample_time = check_positive("sample_time", sample_time, "s")
+        self.sample_time = check_range("sample_time", sample_time, 1e-3, 3600.0, unit="s")
         if substeps is None:
             rate = self.time_scale / self.sample_time  # samples per wall second
             substeps = max(1, min(defaults.EMULATOR_SUBSTEPS, int(MAX_STEP_RATE / rate)))
