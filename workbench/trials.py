@@ -42,7 +42,7 @@ from . import defaults, interrupt
 from .clock import idle_work
 from .cooldown import CooldownSettings, cool_down
 from .disturbances import Disturbances, DisturbanceSettings, TrialDisturbance
-from .errors import OptionError, PlantFault, check_int, check_range
+from .errors import OptionError, PlantFault, RunFailure, check_int, check_range
 from .interlocks import Interlocks, InterlockSettings
 from .lifted import LiftedLoop, markov
 from .persample import Channels, PerSampleLoop, off_inputs, shielded, switch_off
@@ -52,6 +52,7 @@ from .reference import Reference
 
 if TYPE_CHECKING:
     from .innerloop import InnerLoop
+    from .laws import LearningLaw
     from .learning import LearningFilter
     from .progress import RunProgress
     from .qfilter import QFilter
@@ -484,6 +485,7 @@ def run_trials(
     progress: Callable[[Trial, int], None] | None = None,
     reporter: RunProgress | None = None,
     resume: str | os.PathLike[str] | None = None,
+    law: LearningLaw | None = None,
 ) -> TrialRun:
     """Run K trials of the ILC law (23)-(25) against ``plant``.
 
@@ -528,6 +530,10 @@ def run_trials(
         the trial after the last complete one with the learning state ``v``
         restored from it. The noise of trial k depends on the seed and k only,
         so the result is that of an uninterrupted run.
+    law : LearningLaw, optional
+        The learning law that gives each trial's v from the one before
+        (:mod:`workbench.laws`); default the paper's ``Q(v + L e)`` with
+        ``qfilter`` and ``learning``. Recorded in ``config.json`` as ``law``.
 
     Returns
     -------
@@ -558,6 +564,7 @@ def run_trials(
         r = np.asarray(reference.values, float)
         p = r.size
         limit_work(settings.trials, p)
+        law = law if law is not None else _paper_law(loop, qfilter, learning, p, settings)
         run_config = {
             **dict(config or {}),
             "plant": info.name,
@@ -572,6 +579,7 @@ def run_trials(
             "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
             "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
             "learning_filter": learning.coefficients,
+            "law": law.describe(),
         }
         done: list[Trial] = []
         if resume is not None:
@@ -594,7 +602,7 @@ def run_trials(
         v = np.zeros(p)
         if done:
             last = done[-1]
-            v = qfilter.apply(last.signals["v"] + learning.apply(last.signals["e_measured"]))
+            v = _next_input(law, last)
         if isinstance(plant, Connectable):
             plant.connect()  # after the design and the checks: only now is there a run
         connected = True
@@ -617,7 +625,7 @@ def run_trials(
                 reporter.trial(trial, settings.trials)
             if progress is not None:
                 progress(trial, settings.trials)
-            v = qfilter.apply(v + learning.apply(trial.signals["e_measured"]))
+            v = _next_input(law, trial)
         if realtime:
             with shielded():
                 switch_off(plant)
@@ -649,6 +657,24 @@ def run_trials(
         store.close("complete")
         result.run_dir = Path(store.path)
     return result
+
+
+def _paper_law(loop, qfilter, learning, p, settings):  # type: ignore[no-untyped-def]
+    """The paper's law (25) ``Q(v + L e)``: the default of :func:`run_trials`."""
+    from .laws import LawContext, PaperLaw
+
+    return PaperLaw(LawContext(loop, max(p, 2), settings.limits, qfilter, learning))
+
+
+def _next_input(law: LearningLaw, trial: Trial) -> np.ndarray:
+    """The next trial's v from the signals ``law`` declares it needs (:mod:`workbench.laws`)."""
+    missing = [name for name in law.needs if name not in trial.signals]
+    if missing:
+        raise OptionError("law", f"a law that needs no {missing[0]} on this plant", law.name)
+    v = np.asarray(law.next_input({n: trial.signals[n] for n in law.needs}), float)
+    if v.shape != trial.signals["v"].shape or not np.all(np.isfinite(v)):
+        raise RunFailure(f"learning law {law.name}: no finite input for trial {trial.k + 1}")
+    return v
 
 
 @contextlib.contextmanager

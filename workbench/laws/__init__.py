@@ -1,0 +1,85 @@
+"""Learning laws of the trial runner, behind one interface (:class:`LearningLaw`).
+
+=================  ===========================================  ==========================
+name               update                                       needs from the user
+=================  ===========================================  ==========================
+``paper``          ``Q(v + L e)``, L by (38) (the default)      the design (Q, L)
+``p-type``         ``Q(v + gamma e(. + d))`` (Arimoto)          a gain and a shift
+``norm-optimal``   lifted quadratic optimum, factored once      the model, weights
+``gradient``       ``v + beta G^T e``, adjoint by simulation    the model, a step
+``constrained``    norm-optimal QP within the actuator limits   the model, weights, limits
+=================  ===========================================  ==========================
+
+:func:`make_law` builds one by name from a :class:`LawContext` and its
+parameters (validated; an unknown key or a value out of range is one
+:class:`~workbench.errors.OptionError` naming it and its range).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+from ..errors import OptionError
+from .base import LawContext, LearningLaw, Param, check_params
+from .constrained import ConstrainedLaw
+from .gradient import GradientLaw
+from .normopt import NormOptimalLaw
+from .paper import PaperLaw
+from .ptype import PTypeLaw
+
+__all__ = [
+    "LAWS",
+    "LearningLaw",
+    "LawContext",
+    "Param",
+    "check_params",
+    "make_law",
+    "parse_law_params",
+    "PaperLaw",
+    "PTypeLaw",
+    "NormOptimalLaw",
+    "GradientLaw",
+    "ConstrainedLaw",
+]
+
+#: The laws by name.
+LAWS: dict[str, type] = {
+    cls.name: cls
+    for cls in (PaperLaw, PTypeLaw, NormOptimalLaw, GradientLaw, ConstrainedLaw)
+}
+
+
+def make_law(
+    name: str, context: LawContext, params: Mapping[str, object] | None = None
+) -> LearningLaw:
+    """The law ``name`` built for ``context`` with ``params`` (defaults for the rest).
+
+    Raises
+    ------
+    OptionError
+        ``law``: not a known name; ``law_param KEY``: a bad parameter.
+    """
+    if name not in LAWS:
+        raise OptionError("law", "one of " + ", ".join(LAWS), name)
+    law: LearningLaw = LAWS[name](context, dict(params or {}))
+    return law
+
+
+def parse_law_params(items: Sequence[str] | None) -> dict[str, str]:
+    """``["KEY=VALUE", ...]`` as a dict (values as text, checked by the law).
+
+    Raises
+    ------
+    OptionError
+        ``law_param``: an item without ``=``, an empty key, or a key given twice.
+    """
+    out: dict[str, str] = {}
+    for item in items or ():
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise OptionError("law_param", "KEY=VALUE", item)
+        if key in out:
+            raise OptionError("law_param", f"each key once ({key} given twice)", item)
+        out[key] = value.strip()
+    return out

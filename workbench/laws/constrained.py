@@ -1,0 +1,150 @@
+"""Constrained ILC: norm-optimal with the actuator limits as constraints, one QP per trial.
+
+Trial k+1's input change ``delta = v_{k+1} - v_k`` solves
+
+.. math::
+
+    \\min_\\delta\\; w_e \\|e_k - G_y \\delta\\|^2 + w_\\Delta \\|\\delta\\|^2
+        + w_v \\|v_k + \\delta\\|^2
+    \\quad\\text{s.t.}\\quad u_{lo} + m \\le u_k + G_u \\delta \\le u_{hi} - m,
+
+with ``u_k`` the heat flow the control law demanded in trial k (W), G_y and
+G_u the closed loop's lifted maps from w to y and to u, and m a margin (W).
+The QP is posed in the sparse state-space form (the closed loop's state of
+every sample is a variable, linked by the dynamics as equalities), whose KKT
+matrix is banded: Clarabel factors it in O(P n^3) per interior-point
+iteration instead of the O(P^3) of the condensed dense QP. The constant part
+(dynamics, costs) is assembled once; a trial changes only the vectors.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import OptionError, RunFailure
+from .base import LawContext, Param, check_params
+from ._model import TrialModel
+
+__all__ = ["ConstrainedLaw"]
+
+
+class ConstrainedLaw:
+    """Norm-optimal ILC whose predicted heat flow stays within the actuator limits.
+
+    Parameters
+    ----------
+    context : LawContext
+        The inner loop (its design model), the trial length and the limits
+        (at least one finite).
+    params : mapping, optional
+        ``weight_error`` (1/K^2, in (0, 1e6], default 1), ``weight_change``
+        (1/K^2, in (0, 1e6], default 0.1), ``weight_input`` (1/K^2, in
+        [0, 1e6], default 0), ``margin`` (W, in [0, 1e3], default 0: the
+        limits tightened by it, for model error and noise).
+    """
+
+    name = "constrained"
+    needs = ("v", "e_measured", "u_demand")
+    PARAMS = {
+        "weight_error": Param(1.0, 0.0, 1e6, "1/K^2", "weight w_e on the error", low_open=True),
+        "weight_change": Param(
+            0.1, 0.0, 1e6, "1/K^2", "weight w_Delta on the input change", low_open=True
+        ),
+        "weight_input": Param(0.0, 0.0, 1e6, "1/K^2", "weight w_v on the input"),
+        "margin": Param(0.0, 0.0, 1e3, "W", "the limits tightened by this much"),
+    }
+
+    def __init__(self, context: LawContext, params: Mapping[str, object] | None = None) -> None:
+        self.params = check_params(self.name, self.PARAMS, params or {})
+        lo, hi = context.limits
+        if not (math.isfinite(lo) or math.isfinite(hi)):
+            raise OptionError("law", "given actuator limits (--u-min/--u-max)", self.name)
+        m = float(self.params["margin"])
+        if lo + m >= hi - m:
+            raise OptionError("law_param margin", f"less than {(hi - lo) / 2:g} W", m)
+        self.lo, self.hi = lo + m, hi - m
+        self.model = TrialModel(context.loop, context.samples)
+        self._assemble()
+
+    def _assemble(self) -> None:
+        """The constant matrices of the sparse QP (Clarabel's P, A and cones)."""
+        mdl, p = self.model, self.model.p
+        n = mdl.a.shape[0]
+        we = float(self.params["weight_error"])
+        wd = float(self.params["weight_change"])
+        wv = float(self.params["weight_input"])
+        self.we, self.wv = we, wv
+        # variables: delta (P), then x_1 .. x_{P-1} (n each; x_0 = 0), then eta = G_y delta (P)
+        nd, nx = p, (p - 1) * n
+        self.nd, self.nx = nd, nx
+        nvar = nd + nx + p
+        diag = np.r_[np.full(nd, 2.0 * (wd + wv)), np.zeros(nx), np.full(p, 2.0 * we)]
+        self.P = sp.diags(diag).tocsc()
+        # dynamics x_{i+1} - A x_i - b delta_i = 0, i = 0 .. P-2
+        a, b = sp.csr_matrix(mdl.a), sp.csr_matrix(mdl.b)
+        shift = sp.eye(p - 1, k=-1, format="csr")  # x_i from x_{i+1}'s row
+        dyn_x = sp.kron(sp.eye(p - 1), sp.eye(n)) - sp.kron(shift, a)
+        dyn_d = -sp.kron(sp.eye(p - 1, p), b)
+        dyn = sp.hstack([dyn_d, dyn_x, sp.csr_matrix((nx, p))])
+        # outputs: eta_i - c_y x_i - d_y delta_i = 0; u_i = c_u x_i + d_u delta_i
+        cy, cu = sp.csr_matrix(mdl.c[[0]]), sp.csr_matrix(mdl.c[[1]])
+        pick = sp.eye(p, p - 1, k=-1, format="csr")  # sample i -> x_i (none for i = 0)
+        out_y = sp.hstack([-mdl.d[0] * sp.eye(p), -sp.kron(pick, cy), sp.eye(p)])
+        out_u = sp.hstack([mdl.d[1] * sp.eye(p), sp.kron(pick, cu), sp.csr_matrix((p, p))])
+        # Clarabel: A x + s = b, s in cones: zero (dynamics, eta), nonnegative (limits)
+        rows = [dyn, out_y]
+        self._bounded = []
+        if math.isfinite(self.hi):
+            rows.append(out_u)
+            self._bounded.append("hi")
+        if math.isfinite(self.lo):
+            rows.append(-out_u)
+            self._bounded.append("lo")
+        self.A = sp.vstack(rows).tocsc()
+        self.nvar = nvar
+        self.n_eq = nx + p
+
+    def next_input(self, signals: Mapping[str, np.ndarray]) -> np.ndarray:
+        """``v + delta`` with delta the QP's solution, K.
+
+        Raises
+        ------
+        RunFailure
+            The QP has no solution (the limits cannot be met with the trial's
+            heat flow as the starting point) or the solver failed.
+        """
+        import clarabel
+
+        v = np.asarray(signals["v"], float)
+        e = np.asarray(signals["e_measured"], float)
+        u = np.asarray(signals["u_demand"], float)
+        p = self.model.p
+        q = np.zeros(self.nvar)
+        q[: self.nd] = 2.0 * self.wv * v
+        q[self.nd + self.nx :] = -2.0 * self.we * e
+        bvec = [np.zeros(self.n_eq)]
+        for side in self._bounded:
+            bvec.append(self.hi - u if side == "hi" else u - self.lo)
+        b = np.concatenate(bvec)
+        # a start beyond the limits is pulled back, not refused: b may be negative
+        cones = [clarabel.ZeroConeT(self.n_eq), clarabel.NonnegativeConeT(b.size - self.n_eq)]
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        solver = clarabel.DefaultSolver(self.P, q, self.A, b, cones, settings)
+        sol = solver.solve()
+        if str(sol.status) not in ("Solved", "AlmostSolved"):
+            raise RunFailure(f"constrained ILC: the QP of the next trial failed ({sol.status})")
+        delta = np.asarray(sol.x[:p], float)
+        return v + delta
+
+    def describe(self) -> dict[str, object]:
+        """Name, parameters and the limits the QP enforces (W)."""
+        return {
+            "name": self.name,
+            "params": dict(self.params),
+            "limits": [self.lo, self.hi],
+        }
