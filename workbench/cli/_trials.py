@@ -53,6 +53,8 @@ _RUN_OPTIONS = (
     "ambient_rise",
     "threshold",
     "out",
+    "law",
+    "law_param",
 )
 
 
@@ -126,6 +128,20 @@ def add_trial_options(p: argparse.ArgumentParser, *, rig: bool) -> None:
         type=float,
         default=defaults.RMS_THRESHOLD,
         help=f"RMS error that counts as converged, K (default {defaults.RMS_THRESHOLD:g})",
+    )
+    p.add_argument(
+        "--law",
+        default="paper",
+        metavar="NAME",
+        help="learning law: paper (Q(v + L e), L by (38)), p-type, norm-optimal, gradient, "
+        "constrained (see workbench.laws; default paper)",
+    )
+    p.add_argument(
+        "--law-param",
+        action="append",
+        default=None,
+        metavar="KEY=VALUE",
+        help="a parameter of the law (repeatable), e.g. weight_change=0.1",
     )
     p.add_argument(
         "--out",
@@ -333,6 +349,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
     # the plant (unconnected), then the run folder (owned, probed) before the design
     limit_work(settings.trials, reference.samples)
     check_limits(settings, disturbances)
+    law_params = _law_params(args, settings)
     plant = _make_plant(args, command, args.plant, args.map)
     store = None
     started = False
@@ -357,6 +374,9 @@ def execute(args: argparse.Namespace, command: str) -> int:
             _give_back(store, made, f"the design failed: {result.status}")
             return 1
         say(f"H-inf norm {result.hinf:.3f}, max|L| {result.max_abs_L:.2f}\n")
+        law = _make_law(
+            args.law, law_params, loop, reference, settings, problem.qfilter, result.learning_filter
+        )
         info = plant.describe()
         kind = "simulated, noise added" if info.simulated else "measured, no noise added"
         say(
@@ -383,6 +403,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
             },
             designs={args.design: result.as_dict()},
             reporter=RunProgress(settings.trials, reference.samples, interval=interval),
+            law=law,
         )
     except KeyboardInterrupt:
         interrupt.clear()  # in flight; the clean-up below must not raise it again
@@ -396,6 +417,29 @@ def execute(args: argparse.Namespace, command: str) -> int:
     finally:
         plant.stop()  # idempotent; run_to_folder stops it too
     return _report(args, trial_run, settings.threshold)
+
+
+def _law_params(args: argparse.Namespace, settings: Any) -> dict[str, object]:
+    """The law's parameters from ``--law-param``, checked before any work (exit 2)."""
+    import math
+
+    from ..laws import LAWS, check_params, parse_law_params
+
+    if args.law not in LAWS:
+        raise OptionError("law", "one of " + ", ".join(LAWS), args.law)
+    given = parse_law_params(args.law_param)
+    params = check_params(args.law, LAWS[args.law].PARAMS, given)
+    if args.law == "constrained" and not any(math.isfinite(x) for x in settings.limits):
+        raise OptionError("law", "a law that needs no actuator limits (constrained needs --u-min or --u-max)", args.law)
+    return dict(params)
+
+
+def _make_law(name, params, loop, reference, settings, qfilter, learning):  # type: ignore[no-untyped-def]
+    """The learning law of the run (:mod:`workbench.laws`)."""
+    from ..laws import LawContext, make_law
+
+    context = LawContext(loop, max(reference.samples, 2), settings.limits, qfilter, learning)
+    return make_law(name, context, params)
 
 
 def _interval(value: float) -> float:
@@ -471,6 +515,16 @@ def _resume(args: argparse.Namespace, command: str) -> int:
         say(f"N = {loop.N:.4f}\n")
         qfilter = QFilter(order=int(q_cfg["order"]), cutoff_hz=float(q_cfg["cutoff_hz"]))
         learning = LearningFilter(np.asarray(coefficients, float))
+        law_cfg = cfg.get("law") or {"name": "paper", "params": {}}
+        law = _make_law(
+            str(law_cfg.get("name", "paper")),
+            dict(law_cfg.get("params") or {}),
+            loop,
+            reference,
+            settings,
+            qfilter,
+            learning,
+        )
         say(
             f"workbench {command}: resuming {folder} after {len(stored.trial_numbers)} "
             f"complete trials of {settings.trials}\n"
@@ -485,6 +539,7 @@ def _resume(args: argparse.Namespace, command: str) -> int:
             settings,
             config=cfg,
             resume=folder,
+            law=law,
             reporter=RunProgress(
                 settings.trials, reference.samples, interval=_interval(args.progress_interval)
             ),

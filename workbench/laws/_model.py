@@ -39,11 +39,16 @@ class TrialModel:
     """
 
     def __init__(self, loop: InnerLoop, samples: int) -> None:
-        cl = loop.closed_loop
-        self.a = np.asarray(cl.A, float)
-        self.b = np.asarray(cl.B, float)[:, [0]]
-        self.c = np.asarray(cl.C, float)
-        self.d = np.asarray(cl.D, float)[:, 0]
+        # From rest, w drives plant and observer alike: the estimation error and the
+        # disturbance estimate stay zero, so the response to w is that of the n plant
+        # states under state feedback, x+ = (A - B K_s) x + B N w, y = C x, u = N w - K_s x
+        # (the 2n + 1 states of the closed loop (21) less the n + 1 w cannot reach).
+        a, b, c = (np.asarray(m, float) for m in (loop.A, loop.B, loop.C))
+        ks = np.asarray(loop.Ks, float).reshape(1, -1)
+        self.a = a - b[:, :1] @ ks
+        self.b = b[:, :1] * loop.N
+        self.c = np.vstack([c[:1], -ks])
+        self.d = np.array([0.0, loop.N])
         self.p = int(samples)
         h = markov(self.a, self.b, self.c, self.p)[:, :, 0]  # (P, 2): y and u
         self.g_y = h[:, 0] + 0.0
