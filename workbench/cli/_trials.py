@@ -430,7 +430,11 @@ def _law_params(args: argparse.Namespace, settings: Any) -> dict[str, object]:
     given = parse_law_params(args.law_param)
     params = check_params(args.law, LAWS[args.law].PARAMS, given)
     if args.law == "constrained" and not any(math.isfinite(x) for x in settings.limits):
-        raise OptionError("law", "a law that needs no actuator limits (constrained needs --u-min or --u-max)", args.law)
+        raise OptionError(
+            "law",
+            "a law that needs no actuator limits (constrained needs --u-min or --u-max)",
+            args.law,
+        )
     return dict(params)
 
 

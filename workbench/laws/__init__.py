@@ -44,8 +44,7 @@ __all__ = [
 
 #: The laws by name.
 LAWS: dict[str, type] = {
-    cls.name: cls
-    for cls in (PaperLaw, PTypeLaw, NormOptimalLaw, GradientLaw, ConstrainedLaw)
+    cls.name: cls for cls in (PaperLaw, PTypeLaw, NormOptimalLaw, GradientLaw, ConstrainedLaw)
 }
 
 

@@ -26,8 +26,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import OptionError, RunFailure
-from .base import LawContext, Param, check_params
 from ._model import TrialModel
+from .base import LawContext, Param, check_params
 
 __all__ = ["ConstrainedLaw"]
 

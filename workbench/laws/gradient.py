@@ -13,8 +13,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .base import LawContext, Param, check_params
 from ._model import TrialModel
+from .base import LawContext, Param, check_params
 
 __all__ = ["GradientLaw"]
 

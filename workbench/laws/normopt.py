@@ -21,8 +21,8 @@ from collections.abc import Mapping
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
-from .base import LawContext, Param, check_params
 from ._model import TrialModel
+from .base import LawContext, Param, check_params
 
 __all__ = ["NormOptimalLaw"]
 
