@@ -134,6 +134,21 @@ def test_p_type_is_arimotos_update():
     assert law.next_input({"v": v, "e_measured": e}).tolist() == [2.0, 4.0, 6.0, 4.0, 5.0]
 
 
+def test_inverse_model_is_a_stable_inversion_of_p_wy(dloop, ref):
+    """Its FIR times P_wy (the loop's own modal formula) is |P|^2 / (|P|^2 + rho) on the
+    whole band; it looks ahead (non-causal); on the design model it converges on every trial."""
+    law = make_law("inverse-model", LawContext(dloop, P), {"qfilter": 0})
+    omega = np.linspace(0.0, np.pi, 300)
+    pw = dloop.Pwy(omega)
+    np.testing.assert_allclose(
+        law.response(omega) * pw, np.abs(pw) ** 2 / (np.abs(pw) ** 2 + 1e-2), atol=2e-3
+    )
+    assert np.abs(law.taps[law.lag + 1 :]).sum() > 0.5 * np.abs(law.taps).sum()  # preview
+    rms = _run(dloop, ref, law).metric("rms")
+    assert np.all(np.diff(rms) < 0), rms
+    assert rms[-1] < rms[0] / 5
+
+
 def test_constrained_law_keeps_the_limits_and_beats_the_clipped_unconstrained_law(dloop, ref):
     settings = TrialSettings(trials=6, u_min=-8.0, u_max=17.0)  # trial 1 (v = 0) inside
     lo, hi = settings.limits
@@ -191,7 +206,14 @@ def test_law_params_from_the_command_line():
     for bad in (["a"], ["=1"], ["a=1", "a=2"]):
         with pytest.raises(OptionError, match="law_param"):
             parse_law_params(bad)
-    assert set(LAWS) == {"paper", "p-type", "norm-optimal", "gradient", "constrained"}
+    assert set(LAWS) == {
+        "paper",
+        "p-type",
+        "inverse-model",
+        "norm-optimal",
+        "gradient",
+        "constrained",
+    }
 
 
 @pytest.mark.parametrize(

@@ -133,7 +133,8 @@ def add_trial_options(p: argparse.ArgumentParser, *, rig: bool) -> None:
         "--law",
         default="paper",
         metavar="NAME",
-        help="learning law: paper (Q(v + L e), L by (38)), p-type, norm-optimal, gradient, "
+        help="learning law: paper (Q(v + L e), L by (38)), p-type, inverse-model, norm-optimal, "
+        "gradient, "
         "constrained (see workbench.laws; default paper)",
     )
     p.add_argument(

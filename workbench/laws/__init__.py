@@ -5,6 +5,8 @@ name               update                                       needs from the u
 =================  ===========================================  ==========================
 ``paper``          ``Q(v + L e)``, L by (38) (the default)      the design (Q, L)
 ``p-type``         ``Q(v + gamma e(. + d))`` (Arimoto)          a gain and a shift
+``inverse-model``  ``Q(v + gamma L_inv e)``, finite-preview      the model, a gain, preview
+                   stable inversion of P_wy
 ``norm-optimal``   lifted quadratic optimum, factored once      the model, weights
 ``gradient``       ``v + beta G^T e``, adjoint by simulation    the model, a step
 ``constrained``    norm-optimal QP within the actuator limits   the model, weights, limits
@@ -18,11 +20,13 @@ parameters (validated; an unknown key or a value out of range is one
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 from ..errors import OptionError
 from .base import LawContext, LearningLaw, Param, check_params
 from .constrained import ConstrainedLaw
 from .gradient import GradientLaw
+from .inverse import InverseModelLaw
 from .normopt import NormOptimalLaw
 from .paper import PaperLaw
 from .ptype import PTypeLaw
@@ -39,12 +43,14 @@ __all__ = [
     "PTypeLaw",
     "NormOptimalLaw",
     "GradientLaw",
+    "InverseModelLaw",
     "ConstrainedLaw",
 ]
 
 #: The laws by name.
-LAWS: dict[str, type] = {
-    cls.name: cls for cls in (PaperLaw, PTypeLaw, NormOptimalLaw, GradientLaw, ConstrainedLaw)
+LAWS: dict[str, Any] = {
+    cls.name: cls
+    for cls in (PaperLaw, PTypeLaw, InverseModelLaw, NormOptimalLaw, GradientLaw, ConstrainedLaw)
 }
 
 

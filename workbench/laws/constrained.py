@@ -117,7 +117,7 @@ class ConstrainedLaw:
             The QP has no solution (the limits cannot be met with the trial's
             heat flow as the starting point) or the solver failed.
         """
-        import clarabel
+        import clarabel  # type: ignore[import-untyped]
 
         v = np.asarray(signals["v"], float)
         e = np.asarray(signals["e_measured"], float)

@@ -1,0 +1,94 @@
+"""Inverse-model ILC: ``v_{k+1} = Q(v_k + gamma L_inv e_k)``, L_inv a stable inversion of P_wy.
+
+P_wy of the rod is non-minimum-phase: its causal inverse is unstable. The
+stable inverse is two-sided: causal for the zeros inside the unit circle,
+anti-causal (it looks ahead in the error) for those outside. Here it is
+regularised (Tikhonov, so the gain stays finite where |P_wy| is small),
+
+.. math:: L_{inv}(e^{j\\omega}) = \\frac{\\overline{P_{wy}}}{|P_{wy}|^2 + \\rho},
+
+its impulse response taken from a dense frequency grid (inverse FFT), and cut
+to a finite preview of ``preview`` samples ahead and ``lag`` samples behind:
+a non-causal FIR filter that ILC can apply because the whole error of the
+last trial is known.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from .base import LawContext, Param, check_params
+
+__all__ = ["InverseModelLaw"]
+
+
+class InverseModelLaw:
+    """Finite-preview stable inversion of the design model's P_wy.
+
+    Parameters
+    ----------
+    context : LawContext
+        The inner loop (its P_wy is inverted); its Q-filter is used if given and
+        ``qfilter = 1``.
+    params : mapping, optional
+        ``gain`` (gamma, 1, in (0, 2), default 0.5), ``preview`` (samples ahead,
+        integer in [1, 2000], default 400), ``lag`` (samples behind, integer in
+        [0, 2000], default 400: the inverse of the slow minimum-phase part has a
+        long causal tail), ``regularization`` (rho, 1, in (0, 1], default 1e-2:
+        smaller asks for large inputs at the trial's end), ``qfilter`` (0 or 1,
+        default 1).
+
+    Attributes
+    ----------
+    taps : ndarray, shape (lag + preview + 1,)
+        The FIR ``(L_inv e)(p) = sum_j taps[j + lag] e(p + j)``, j = -lag .. preview.
+    """
+
+    name = "inverse-model"
+    needs = ("v", "e_measured")
+    PARAMS = {
+        "gain": Param(0.5, 0.0, 2.0, "1", "learning gain gamma", low_open=True, high_open=True),
+        "preview": Param(400, 1, 2000, "samples", "samples of preview", integer=True),
+        "lag": Param(400, 0, 2000, "samples", "samples behind", integer=True),
+        "regularization": Param(1e-2, 0.0, 1.0, "1", "Tikhonov rho of the inverse", low_open=True),
+        "qfilter": Param(1, 0, 1, "1", "apply the designed Q-filter (1) or not (0)", integer=True),
+    }
+
+    def __init__(self, context: LawContext, params: Mapping[str, object] | None = None) -> None:
+        self.params = check_params(self.name, self.PARAMS, params or {})
+        self.gain = float(self.params["gain"])
+        self.preview = int(self.params["preview"])
+        self.lag = int(self.params["lag"])
+        rho = float(self.params["regularization"])
+        loop = context.loop
+        n = 1 << max(14, int(np.ceil(np.log2(8 * (self.preview + self.lag + 1)))))
+        omega = 2 * np.pi * np.arange(n) / n  # rad/sample, the whole circle
+        p = loop.Pwy(omega / loop.model.sample_time)
+        c = np.fft.ifft(np.conj(p) / (np.abs(p) ** 2 + rho)).real  # c[m]: delay m
+        # forward shift j (preview) is delay -j: taps for j = -lag .. preview
+        idx = np.arange(-self.lag, self.preview + 1)
+        self.taps = c[(-idx) % n]
+        self.q = context.qfilter if self.params["qfilter"] else None
+
+    def response(self, omega: np.ndarray) -> np.ndarray:
+        """Response ``sum_j taps_j e^{j omega j}`` of the cut FIR (omega in rad/sample)."""
+        j = np.arange(-self.lag, self.preview + 1)
+        return np.exp(1j * np.multiply.outer(np.asarray(omega, float), j)) @ self.taps
+
+    def filter(self, e: np.ndarray) -> np.ndarray:
+        """``(L_inv e)(p) = sum_j taps_j e(p + j)``, samples outside the trial zero."""
+        e = np.asarray(e, float)
+        full = np.convolve(e, self.taps[::-1])  # full[m] = sum_i taps_i e(m - (L+S) + i)
+        start = self.preview  # output p at index p + preview
+        return full[start : start + e.size]
+
+    def next_input(self, signals: Mapping[str, np.ndarray]) -> np.ndarray:
+        """``Q(v + gamma L_inv e)``, K."""
+        v = signals["v"] + self.gain * self.filter(signals["e_measured"])
+        return self.q.apply(v) if self.q is not None else v
+
+    def describe(self) -> dict[str, object]:
+        """Name and parameters."""
+        return {"name": self.name, "params": dict(self.params)}
