@@ -37,3 +37,26 @@ def test_bernstein_order_study(tmp_path, capsys):
     for s in (4, 8):
         errs = [rows[(s, m)]["max_rel_error_band"] for m in (1, 2, 4)]
         assert errs[0] > errs[1] > errs[2]
+
+
+def test_compare_laws_study_quick(tmp_path, capsys):
+    study = load("compare_laws")
+    assert study.main(["--quick", "--out", str(tmp_path)]) == 0
+    for name in ("table.csv", "results.json", "rms_per_trial.png", "final_input.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    doc = json.loads((tmp_path / "results.json").read_text())
+    rows = {r["law"]: r for r in doc["rows"]}
+    assert set(rows) == {
+        "paper",
+        "p-type",
+        "inverse-model",
+        "norm-optimal",
+        "gradient",
+        "constrained",
+    }
+    lo, hi = doc["limits"]
+    for r in rows.values():
+        assert r["peak_heat_flow"] <= max(-lo, hi)  # the limits hold for every law
+        assert r["rms"][-1] < r["rms"][0]  # every law learns on pde
+    # the model-based laws beat the model-free P-type
+    assert rows["norm-optimal"]["final_rms"] < rows["p-type"]["final_rms"]
