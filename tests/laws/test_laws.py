@@ -232,3 +232,39 @@ def test_cli_bad_law_is_one_line_exit_2(argv, text, capsys, tmp_path):
     err = capsys.readouterr().err.strip()
     assert text in err and "\n" not in err
     assert not (tmp_path / "r").exists()
+
+
+def test_a_run_of_any_law_resumed_after_ctrl_c_equals_the_uninterrupted_run(tmp_path, dloop, ref):
+    """The law's state is the last complete trial: resuming gives the same trials."""
+    law = make_law("norm-optimal", LawContext(dloop, P))
+    dist = DisturbanceSettings(seed=2, from_trial=2)
+    settings = TrialSettings(trials=4)
+    args = (dloop, QFilter(), LearningFilter([1.0]), ref, dist, settings)
+    whole = run_trials(make_plant("midr:3"), *args, law=law)
+
+    def stop_after_2(trial, total):
+        if trial.k == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_trials(make_plant("midr:3"), *args, law=law, out=tmp_path / "r", progress=stop_after_2)
+    resumed = run_trials(make_plant("midr:3"), *args, law=law, resume=tmp_path / "r")
+    assert resumed.metric("rms").tolist() == whole.metric("rms").tolist()
+
+
+@pytest.mark.parametrize(
+    ("command", "law", "params"),
+    [("simulate", "gradient", ["step=0.5"]), ("run", "constrained", ["margin=0.5"])],
+)
+def test_cli_runs_a_law_and_records_it(command, law, params, tmp_path, capsys):
+    from workbench.cli import main
+
+    argv = [command, "--plant", "midr:3", "--trials", "2", "--law", law]
+    argv += [x for p in params for x in ("--law-param", p)]
+    argv += ["--u-min", "-20", "--u-max", "40", "--out", str(tmp_path / "r"), "--json"]
+    assert main(argv) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["rms"][1] < doc["rms"][0]
+    cfg = json.loads((tmp_path / "r" / "config.json").read_text())
+    key, _, value = params[0].partition("=")
+    assert cfg["law"]["name"] == law and cfg["law"]["params"][key] == float(value)
