@@ -10,10 +10,12 @@ RMS after the last trial against the noise level. Output:
 
 * ``table.csv`` and ``results.json``: those numbers, and what each law needs;
 * ``rms_per_trial.png``: RMS per trial of every law on ``pde`` (log scale, as Fig. 8);
-* ``final_input.png``: the final ILC input v of each law on ``pde``.
+* ``final_input.png``: the final ILC input v of each law on ``pde``;
+* ``datadriven_frf.png``: the data-driven law's estimate of P_wy (+- 2 std) against the
+  PDE plant's own P_wy (its lifted closed-loop impulse response) and the design model's.
 
 Run ``python studies/compare_laws.py [--quick] [--out DIR]``; ``--quick`` runs
-four trials of 400 samples on ``pde`` at one noise level (what the test runs).
+four trials of 1200 samples on ``pde`` at one noise level (what the test runs).
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ NEEDS = {
     "norm-optimal": "the model, weights on error and input change",
     "gradient": "the model, a step (relative to 1/||G||^2)",
     "constrained": "the model, weights, the actuator limits (a QP solver)",
+    "data-driven": "no model: excitation trials (amplitude), a confidence level",
 }
 #: Actuator limits of the study, W.
 LIMITS = (-20.0, 40.0)
@@ -92,7 +95,7 @@ def run_cases(trials, samples, plant_names, noises, seed=1):
     settings = TrialSettings(trials=trials, u_min=LIMITS[0], u_max=LIMITS[1])
     ctx = LawContext(loop, samples, settings.limits, problem.qfilter, learning)
     rods = plants()
-    rows, finals = [], {}
+    rows, finals, estimate = [], {}, None
     for name in LAWS:
         law = make_law(name, ctx)
         for plant in plant_names:
@@ -124,7 +127,11 @@ def run_cases(trials, samples, plant_names, noises, seed=1):
                 )
                 if plant == "pde" and noise == noises[0]:
                     finals[name] = run.trials[-1].signals["v"]
-    return rows, finals
+                    if name == "data-driven":
+                        estimate = law
+                if name == "data-driven":
+                    law = make_law(name, ctx)  # it keeps its trials: a fresh one per run
+    return rows, finals, (loop, estimate, samples)
 
 
 def figures(rows, finals, out, noise):
@@ -148,19 +155,53 @@ def figures(rows, finals, out, noise):
     plt.close(fig)
 
 
+def frf_figure(loop, law, samples, out):
+    """The data-driven estimate of P_wy against the PDE plant's and the design model's."""
+    from workbench.lifted import LiftedLoop
+    from workbench.persample import Channels
+
+    pde = make_plant("pde")
+    ch = Channels(pde, loop, 2)
+    lifted = LiftedLoop(pde, loop, ch, (-np.inf, np.inf), samples)
+    impulse = np.zeros(samples)
+    impulse[0] = 1.0
+    h = lifted(impulse, np.zeros((samples, ch.n_inputs)), np.zeros(samples))[0]
+    omega = np.logspace(-3.5, np.log10(np.pi), 300)
+    exact = np.exp(-1j * np.outer(omega, np.arange(samples))) @ h
+    est, std = law.response(omega)
+    fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    ax[0].loglog(omega, np.abs(exact), "k", label="pde (lifted impulse response)")
+    ax[0].loglog(
+        omega, np.abs(loop.Pwy(omega / loop.model.sample_time)), "b--", label="design model"
+    )
+    ax[0].loglog(omega, np.abs(est), "r", label="estimate from the trials")
+    lo = np.maximum(np.abs(est) - 2 * std, 1e-6)
+    ax[0].fill_between(omega, lo, np.abs(est) + 2 * std, color="r", alpha=0.2, label="+- 2 std")
+    ax[0].set(ylabel="|P_wy|")
+    ax[0].legend(fontsize=8)
+    ax[1].semilogx(omega, np.unwrap(np.angle(exact)), "k")
+    ax[1].semilogx(omega, np.unwrap(np.angle(est)), "r")
+    ax[1].set(xlabel="omega (rad/sample)", ylabel="phase (rad)")
+    fig.tight_layout()
+    fig.savefig(out / "datadriven_frf.png", dpi=120)
+    plt.close(fig)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="reduced size (the test)")
     p.add_argument("--out", default="studies/out/compare_laws", help="output folder")
     args = p.parse_args(argv)
     if args.quick:
-        trials, samples, plant_names, noises = 4, 400, ["pde"], [0.1]
+        trials, samples, plant_names, noises = 4, 1200, ["pde"], [0.1]
     else:
         trials, samples, plant_names, noises = 10, 1200, list(plants()), [0.1, 0.0, 0.2]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    rows, finals = run_cases(trials, samples, plant_names, noises)
+    rows, finals, (loop, estimate, samples) = run_cases(trials, samples, plant_names, noises)
     figures(rows, finals, out, noises[0])
+    if estimate is not None and estimate.markov is not None:
+        frf_figure(loop, estimate, samples, out)
     keys = ["law", "plant", "noise", "final_rms", "peak_heat_flow", "trials_to_threshold"]
     keys += ["update_time", "needs"]
     with open(out / "table.csv", "w", newline="") as fh:

@@ -42,7 +42,13 @@ def test_bernstein_order_study(tmp_path, capsys):
 def test_compare_laws_study_quick(tmp_path, capsys):
     study = load("compare_laws")
     assert study.main(["--quick", "--out", str(tmp_path)]) == 0
-    for name in ("table.csv", "results.json", "rms_per_trial.png", "final_input.png"):
+    for name in (
+        "table.csv",
+        "results.json",
+        "rms_per_trial.png",
+        "final_input.png",
+        "datadriven_frf.png",
+    ):
         assert (tmp_path / name).stat().st_size > 0
     doc = json.loads((tmp_path / "results.json").read_text())
     rows = {r["law"]: r for r in doc["rows"]}
@@ -53,6 +59,7 @@ def test_compare_laws_study_quick(tmp_path, capsys):
         "norm-optimal",
         "gradient",
         "constrained",
+        "data-driven",
     }
     lo, hi = doc["limits"]
     for r in rows.values():

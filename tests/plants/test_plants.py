@@ -121,7 +121,9 @@ def test_design_plant_is_the_design_model():
 
 @pytest.mark.parametrize("spec", ["", "midr", "midr:", "midr:0", "midr:x", "pde:3", "fem", 3])
 def test_bad_plant_names_are_refused(spec):
-    with pytest.raises(OptionError, match=r"plant must be design, midr:M .*pde, fmu:PATH or rig:NAME"):
+    with pytest.raises(
+        OptionError, match=r"plant must be design, midr:M .*pde, fmu:PATH or rig:NAME"
+    ):
         make_plant(spec)
 
 

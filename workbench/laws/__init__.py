@@ -10,6 +10,8 @@ name               update                                       needs from the u
 ``norm-optimal``   lifted quadratic optimum, factored once      the model, weights
 ``gradient``       ``v + beta G^T e``, adjoint by simulation    the model, a step
 ``constrained``    norm-optimal QP within the actuator limits   the model, weights, limits
+``data-driven``    P_wy estimated from excitation trials, L by  no model: an excitation
+                   (38) on it, gain cut for its uncertainty     amplitude and length
 =================  ===========================================  ==========================
 
 :func:`make_law` builds one by name from a :class:`LawContext` and its
@@ -25,6 +27,7 @@ from typing import Any
 from ..errors import OptionError
 from .base import LawContext, LearningLaw, Param, check_params
 from .constrained import ConstrainedLaw
+from .datadriven import DataDrivenLaw
 from .gradient import GradientLaw
 from .inverse import InverseModelLaw
 from .normopt import NormOptimalLaw
@@ -43,6 +46,7 @@ __all__ = [
     "PTypeLaw",
     "NormOptimalLaw",
     "GradientLaw",
+    "DataDrivenLaw",
     "InverseModelLaw",
     "ConstrainedLaw",
 ]
@@ -50,7 +54,15 @@ __all__ = [
 #: The laws by name.
 LAWS: dict[str, Any] = {
     cls.name: cls
-    for cls in (PaperLaw, PTypeLaw, InverseModelLaw, NormOptimalLaw, GradientLaw, ConstrainedLaw)
+    for cls in (
+        PaperLaw,
+        PTypeLaw,
+        InverseModelLaw,
+        NormOptimalLaw,
+        GradientLaw,
+        ConstrainedLaw,
+        DataDrivenLaw,
+    )
 }
 
 
