@@ -43,6 +43,38 @@ def best(fn, repeat: int) -> float:
     return min(times)
 
 
+def data_driven(loop, ctx, ref, qfilter, learning):
+    """Its identification and design happen in one update (build); the rest are Q(v + aLe)."""
+    times = []
+
+    class Timed:
+        def __init__(self, law):
+            self.law, self.name, self.needs = law, law.name, law.needs
+
+        def next_input(self, signals):
+            t0 = time.perf_counter()
+            out = self.law.next_input(signals)
+            times.append(time.perf_counter() - t0)
+            return out
+
+        def describe(self):
+            return self.law.describe()
+
+    law = make_law("data-driven", ctx)
+    n = int(law.params["excite_trials"])
+    run_trials(
+        make_plant("design"),
+        loop,
+        qfilter,
+        learning,
+        ref,
+        DisturbanceSettings(),
+        TrialSettings(trials=n + 4),
+        law=Timed(law),
+    )
+    return ("data-driven", times[n], min(times[n + 1 :]))
+
+
 def main() -> int:
     loop = InnerLoop.design(design_model())
     qfilter = QFilter()
@@ -74,6 +106,9 @@ def main() -> int:
     )
     rows = []
     for name in LAWS:
+        if name == "data-driven":
+            rows.append(data_driven(loop, ctx, ref, qfilter, learning))
+            continue
         t0 = time.perf_counter()
         law = make_law(name, ctx)
         build = time.perf_counter() - t0
@@ -84,6 +119,8 @@ def main() -> int:
         rows.append((name, build, update))
     paper = dict((r[0], r[2]) for r in rows)["paper"]
     print(f"{P} samples; one lifted trial of the design plant: {t_trial * 1e3:.1f} ms")
+    print("(data-driven: 'build' is its identification and design, in the update after")
+    print(" its excitation trials)")
     print(f"{'law':14s} {'build s':>9s} {'update ms':>10s} {'x paper':>9s}")
     for name, build, update in rows:
         print(f"{name:14s} {build:9.3f} {update * 1e3:10.2f} {update / paper:9.1f}")

@@ -21,11 +21,16 @@ trials it has seen: a resumed run starts its identification again.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import RunFailure
 from .base import LawContext, Param, check_params
+
+if TYPE_CHECKING:
+    from ..learning import LearningFilter
+    from ..qfilter import QFilter
 
 __all__ = ["DataDrivenLaw"]
 
@@ -79,8 +84,10 @@ class DataDrivenLaw:
         self.markov: np.ndarray | None = None
         self.std: np.ndarray | None = None
         self.scale: float | None = None
-        self.qfilter = None
-        self.learning = None
+        self.qfilter: QFilter | None = None
+        self.learning: LearningFilter | None = None
+        self._cov: np.ndarray | None = None
+        self._theta: np.ndarray | None = None
 
     def excitation(self, i: int) -> np.ndarray:
         """The excitation added after trial ``i`` (K): random binary levels, held."""
@@ -91,11 +98,12 @@ class DataDrivenLaw:
 
     def response(self, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The estimate of P_wy at ``omega`` (rad/sample) and its standard deviation."""
-        if self.markov is None or self._cov is None:
+        if self._theta is None or self._cov is None:
             raise RunFailure("data-driven ILC: no estimate yet")
         f = np.exp(-1j * np.multiply.outer(np.asarray(omega, float), np.arange(self.taps)))
-        std = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", f, self._cov, f.conj()).real, 0.0))
-        return f @ self.markov, std
+        fb = f @ self.basis  # the Laguerre functions' responses, (grid, basis)
+        var = np.einsum("ij,jk,ik->i", fb, self._cov, fb.conj()).real
+        return fb @ self._theta, np.sqrt(np.maximum(var, 0.0))
 
     def _laguerre(self, n: int, a: float) -> np.ndarray:
         """The first n discrete Laguerre functions with pole a, delayed a sample, shape (P, n)."""
@@ -128,10 +136,9 @@ class DataDrivenLaw:
         theta, *_ = np.linalg.lstsq(psi, y, rcond=None)
         res = y - psi @ theta
         sigma2 = float(res @ res) / max(y.size - theta.size, 1)
-        cov_theta = sigma2 * np.linalg.inv(psi.T @ psi)[:nb, :nb]
-        theta = theta[:nb]
-        self.markov = self.basis @ theta
-        self._cov = self.basis @ cov_theta @ self.basis.T
+        self._cov = sigma2 * np.linalg.inv(psi.T @ psi)[:nb, :nb]  # of the coefficients
+        self._theta = theta[:nb]
+        self.markov = self.basis @ self._theta
 
     def _design(self) -> None:
         from ..design import DesignProblem, DesignSettings, solve
