@@ -134,8 +134,7 @@ def add_trial_options(p: argparse.ArgumentParser, *, rig: bool) -> None:
         default="paper",
         metavar="NAME",
         help="learning law: paper (Q(v + L e), L by (38)), p-type, inverse-model, norm-optimal, "
-        "gradient, "
-        "constrained (see workbench.laws; default paper)",
+        "gradient, constrained, data-driven (see workbench.laws and the README; default paper)",
     )
     p.add_argument(
         "--law-param",
