@@ -238,22 +238,21 @@ class MimoCvxpyDesign:
         self.y = cp.Variable(r, name="y")
         self.gamma = cp.Variable(name="gamma")
         eye = np.eye(h)
-        # all frequencies in one affine map: vec(E_i) = b_i - R_i y
-        R = embed(np.moveaxis(d.A, -1, 1)).transpose(0, 2, 3, 1).reshape(K * h * h, r)
-        b = embed(problem.Q[:, None, None] * np.eye(m)).reshape(-1)
-        e_all = b - R @ self.y
+        # vec(E_i) = b_i - R_i y, one small affine map per frequency (slices of one large
+        # expression would make cvxpy copy it for every frequency)
+        R = embed(np.moveaxis(d.A, -1, 1)).transpose(0, 2, 3, 1).reshape(K, h * h, r)
+        b = embed(problem.Q[:, None, None] * np.eye(m)).reshape(K, h * h)
         self.hinf_lmis = []
         for i in range(K):
-            E = cp.reshape(e_all[i * h * h : (i + 1) * h * h], (h, h), order="C")
+            E = cp.reshape(b[i] - R[i] @ self.y, (h, h), order="C")
             self.hinf_lmis.append(cp.bmat([[self.gamma * eye, E], [E.T, self.gamma * eye]]) >> 0)
         constraints = [*self.hinf_lmis, self.gamma <= st.gamma_max, self.gamma >= 0]
         cost = self.gamma
         self.bound_lmis = []
         if st.bounded:
-            RF = embed(np.moveaxis(d.F, -1, 1)).transpose(0, 2, 3, 1).reshape(K * h * h, r)
-            l_all = RF @ self.y
+            RF = embed(np.moveaxis(d.F, -1, 1)).transpose(0, 2, 3, 1).reshape(K, h * h, r)
             for i in range(K):
-                Lm = cp.reshape(l_all[i * h * h : (i + 1) * h * h], (h, h), order="C")
+                Lm = cp.reshape(RF[i] @ self.y, (h, h), order="C")
                 self.bound_lmis.append(cp.bmat([[st.g * eye, Lm], [Lm.T, st.g * eye]]) >> 0)
             constraints += self.bound_lmis
         self.conv_lmi = None
@@ -316,41 +315,63 @@ class MimoCvxpyDesign:
 # -- CasADi: the smooth NLP -------------------------------------------------------------------
 
 
-def _symmetric_functions(ca, H, m: int):  # noqa: ANN001, ANN202 - CasADi symbols
-    """``e_1 .. e_m`` of the eigenvalues of the Hermitian matrix whose embedding is ``H``.
+def _herm_parts(Xr, Xi, m: int) -> list:  # noqa: ANN001 - CasADi symbols
+    """The m^2 independent real entries of a Hermitian matrix ``Xr + j Xi``."""
+    out = []
+    for a in range(m):
+        for c in range(a + 1):
+            out.append(Xr[a, c])
+            if c < a:
+                out.append(Xi[a, c])
+    return out
 
-    The embedding has every eigenvalue twice, so ``p_k = tr(H^k) / 2``; Newton's
-    identities ``k e_k = sum_{i=1}^k (-1)^(i-1) e_(k-i) p_i`` give the rest.
+
+def _cholesky(ca, v, m: int):  # noqa: ANN001, ANN202 - CasADi symbols
+    """A lower-triangular complex ``C = Cr + j Ci`` with real diagonal from m^2 entries of v.
+
+    ``v`` holds the diagonal (m), then the real and the imaginary parts of the
+    entries below it, row by row.
     """
-    p, power = [], H
-    for k in range(1, m + 1):
-        if k > 1:
-            power = ca.mtimes(power, H)
-        p.append(ca.trace(power) / 2)
-    e = [1.0]
-    for k in range(1, m + 1):
-        acc = 0
-        for i in range(1, k + 1):
-            acc = acc + (-1) ** (i - 1) * e[k - i] * p[i - 1]
-        e.append(acc / k)
-    return ca.vertcat(*e[1:])
+    low = m * (m - 1) // 2
+    Cr, Ci = ca.SX.zeros(m, m), ca.SX.zeros(m, m)
+    k = 0
+    for a in range(m):
+        Cr[a, a] = v[a]
+        for c in range(a):
+            Cr[a, c], Ci[a, c] = v[m + k], v[m + low + k]
+            k += 1
+    return Cr, Ci
 
 
-#: Rows of the NLP grow in steps of this many (padding rows are inactive).
-_ROW_STEP = 32
+def _gram_gap(ca, Xr, Xi, Cr, Ci, scale, m: int) -> list:  # noqa: ANN001 - CasADi symbols
+    """Entries of ``scale^2 I - X^H X - C C^H`` (Hermitian; zero means sigma_max(X) <= scale)."""
+    Gr = ca.mtimes(Xr.T, Xr) + ca.mtimes(Xi.T, Xi)
+    Gi = ca.mtimes(Xr.T, Xi) - ca.mtimes(Xi.T, Xr)
+    Hr = ca.mtimes(Cr, Cr.T) + ca.mtimes(Ci, Ci.T)
+    Hi = ca.mtimes(Ci, Cr.T) - ca.mtimes(Cr, Ci.T)
+    return _herm_parts(scale**2 * ca.SX.eye(m) - Gr - Hr, -Gi - Hi, m)
+
+
 _IPOPT = {
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",
     "print_time": False,
     "ipopt.tol": 1e-10,
-    "ipopt.constr_viol_tol": 1e-10,
     "ipopt.mu_strategy": "adaptive",
     "ipopt.max_iter": 3000,
 }
 
 
 class MimoCasadiDesign:
-    """The smooth NLP of a MIMO design problem, solved by IPOPT (see the module notes).
+    """The smooth NLP of a MIMO design problem, solved by IPOPT.
+
+    ``sigma_max(E_i) <= gamma`` holds exactly when ``gamma^2 I - E_i^H E_i``
+    has a Cholesky factor: a lower-triangular ``C_i`` with a non-negative real
+    diagonal and ``gamma^2 I - E_i^H E_i = C_i C_i^H`` (m^2 real polynomial
+    equations in m^2 real unknowns per frequency). ``E_i`` (and ``L_i / g``)
+    are variables tied to y by linear equations, so every nonlinear constraint
+    involves the few variables of one frequency and the Hessian is sparse.
+    The convergence term is ``E_r = t V`` with ``I - V^H V = C_r C_r^H``.
 
     Parameters
     ----------
@@ -379,73 +400,71 @@ class MimoCasadiDesign:
         self.problem, self.options = problem, {**_IPOPT, **dict(options or {})}
         start = time.perf_counter()
         st, d, m = problem.settings, problem.data, problem.m
-        h, r, K = 2 * m, d.n, problem.omega.size
-        rows = int(np.ceil(K / _ROW_STEP) * _ROW_STEP)
-        # one frequency: e_k(I - (E/gamma)^T (E/gamma)), E = reshape(b - R y)
-        y = ca.SX.sym("y", r)
-        gam = ca.SX.sym("gamma")
-        Rs = ca.SX.sym("R", h * h, r)
-        bs = ca.SX.sym("b", h * h)
-        E = ca.reshape(bs - ca.mtimes(Rs, y), h, h) / gam
-        H = ca.SX.eye(h) - ca.mtimes(E.T, E)
+        r, K = d.n, problem.omega.size
+        n_blk = 3 * m * m  # per frequency: Re E, Im E (row-major), the Cholesky factor
+        # one frequency's nonlinear equations, as a function of its own variables only
+        zs = ca.SX.sym("z", n_blk)
+        sc = ca.SX.sym("scale")
+        Xr_s = ca.reshape(zs[: m * m], m, m).T
+        Xi_s = ca.reshape(zs[m * m : 2 * m * m], m, m).T
+        Cr, Ci = _cholesky(ca, zs[2 * m * m :], m)
         row = ca.Function(
-            "mimo_row", [y, gam, Rs, bs], [_symmetric_functions(ca, H, m)],
-            ["y", "gamma", "R", "b"], ["e"],
+            "mimo_row",
+            [zs, sc],
+            [ca.vertcat(*_gram_gap(ca, Xr_s, Xi_s, Cr, Ci, sc, m))],
+            ["z", "scale"],
+            ["gap"],
         )
-        # column-major reshape in CasADi: transpose the row-major embedding
-        def flat(M: np.ndarray) -> np.ndarray:  # (K, r, h, h) -> (K, h*h, r), column-major
-            return np.transpose(M, (0, 3, 2, 1)).reshape(M.shape[0], h * h, r)
-
-        Re = flat(embed(np.moveaxis(d.A, -1, 1)))
-        be = np.transpose(embed(problem.Q[:, None, None] * np.eye(m)), (0, 2, 1)).reshape(K, -1)
-        pad = rows - K
-        Re = np.concatenate([Re, np.zeros((pad, h * h, r))])
-        be = np.concatenate([be, np.zeros((pad, h * h))])
-        x_parts, lbx, ubx, x0 = [y, ca.MX()], [], [], []
-        X = ca.MX.sym("x", r + 1 + (1 + 2 * m * m if st.convergence_term else 0))
+        blocks = K * (2 if st.bounded else 1)
+        extra = 1 + 2 * m * m + m * m if st.convergence_term else 0
+        X = ca.MX.sym("x", r + 1 + blocks * n_blk + extra)
         yx, gx = X[:r], X[r]
-        mapped = row.map(rows, "serial")
-        g_parts = [ca.vec(mapped(yx, gx, ca.DM(np.hstack(list(Re))), ca.DM(be.T)))]
+        Zb = ca.reshape(X[r + 1 : r + 1 + blocks * n_blk], n_blk, blocks)
+        mapped = row.map(K, "serial")
+        start_y = np.zeros(r) if y0 is None else np.asarray(y0, float)
+        chol_lb = np.r_[np.zeros(m), np.full(m * m - m, -np.inf)]
+        chol0 = np.r_[np.ones(m), np.zeros(m * m - m)]
+
+        def tie(Mr: np.ndarray, Mi: np.ndarray, const: np.ndarray, cols: slice):  # noqa: ANN202
+            """Linear ties X_i = const_i - M_i y of the blocks ``cols``; their start values."""
+            M = np.concatenate([Mr, Mi], axis=1).reshape(K * 2 * m * m, r)
+            c = np.concatenate([const.real.reshape(K, -1), const.imag.reshape(K, -1)], axis=1)
+            lin = ca.vec(Zb[: 2 * m * m, cols]) - (ca.DM(c.ravel()) - ca.mtimes(ca.DM(M), yx))
+            return lin, (c.ravel() - M @ start_y).reshape(K, 2 * m * m)
+
+        eye = np.eye(m)
+        A = d.A.reshape(K, m * m, r)
+        Qi = problem.Q[:, None, None] * eye[None] + 0j
+        lin_e, e0 = tie(A.real, A.imag, Qi, slice(0, K))
+        cons = [lin_e, ca.vec(mapped(Zb[:, :K], gx))]
+        z0 = [np.hstack([e0, np.tile(chol0, (K, 1))])]
         if st.bounded:
-            Fe = flat(embed(np.moveaxis(d.F, -1, 1))) / st.g
-            Fe = np.concatenate([Fe, np.zeros((pad, h * h, r))])
-            zero = ca.DM(np.zeros((h * h, rows)))
-            g_parts.append(ca.vec(mapped(yx, 1.0, ca.DM(np.hstack(list(-Fe))), zero)))
-        n_ineq = sum(int(p.numel()) for p in g_parts)
+            F = d.F.reshape(K, m * m, r) / st.g
+            lin_l, l0 = tie(-F.real, -F.imag, np.zeros((K, m, m), complex), slice(K, 2 * K))
+            cons += [lin_l, ca.vec(mapped(Zb[:, K:], 1.0))]
+            z0.append(np.hstack([l0, np.tile(chol0, (K, 1))]))
+        lbx = [-np.inf] * r + [0.0] + list(np.tile(np.r_[np.full(2 * m * m, -np.inf), chol_lb], blocks))
+        ubx = [np.inf] * r + [st.gamma_max] + [np.inf] * (blocks * n_blk)
+        x0 = [*start_y, st.gamma_max, *np.concatenate(z0).ravel()]
         cost = gx
-        lbg, ubg = [0.0] * n_ineq, [np.inf] * n_ineq
         if st.convergence_term:
             B_r, A_r = problem.convergence_map()
-            t = X[r + 1]
-            v = X[r + 2 :]
-            Vc = ca.reshape(v[: m * m], m, m) + 0  # real part (column-major)
-            Vi = ca.reshape(v[m * m :], m, m)
-            Ve = ca.vertcat(ca.horzcat(Vc, -Vi), ca.horzcat(Vi, Vc))
-            Rr = np.transpose(embed(np.moveaxis(A_r, -1, 0)), (2, 1, 0)).reshape(h * h, r)
-            br = embed(B_r).T.reshape(-1)
-            Er = ca.DM(br) - ca.mtimes(ca.DM(Rr), yx)
-            # E_r = t V: the embedding's independent entries (its first column block)
-            resid = ca.reshape(Er, h, h) - t * Ve
-            g_parts.append(ca.vec(resid[:, :m]))
-            lbg += [0.0] * (h * m)
-            ubg += [0.0] * (h * m)
-            Hv = ca.MX.eye(h) - ca.mtimes(Ve.T, Ve)
-            g_parts.append(_symmetric_functions(ca, Hv, m))
-            lbg += [0.0] * m
-            ubg += [np.inf] * m
+            off = r + 1 + blocks * n_blk
+            t = X[off]
+            zr = X[off + 1 : off + 1 + n_blk]
+            Ar = A_r.reshape(m * m, r)
+            Er = ca.DM(np.r_[B_r.real.ravel(), B_r.imag.ravel()]) - ca.mtimes(
+                ca.DM(np.vstack([Ar.real, Ar.imag])), yx
+            )
+            cons += [Er - t * zr[: 2 * m * m], row(zr, 1.0)]
+            lbx += [0.0] + [-np.inf] * (2 * m * m) + list(chol_lb)
+            ubx += [np.inf] * (1 + n_blk)
+            x0 += [1.0] + [0.0] * (2 * m * m) + list(chol0)
             cost = cost + t
-        del x_parts
-        nlp = {"x": X, "f": cost, "g": ca.vertcat(*g_parts)}
-        self._solver = ca.nlpsol("mimo_design", "ipopt", nlp, self.options)
-        n_x = X.numel()
-        lbx = [-np.inf] * r + [1e-6] + ([0.0] + [-np.inf] * (2 * m * m) if st.convergence_term else [])
-        ubx = [np.inf] * r + [st.gamma_max] + ([np.inf] * (1 + 2 * m * m) if st.convergence_term else [])
-        x0 = np.zeros(n_x)
-        x0[:r] = 0.0 if y0 is None else np.asarray(y0, float)
-        x0[r] = st.gamma_max
-        if st.convergence_term:
-            x0[r + 1] = 1.0
-        self._args = dict(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        G = ca.vertcat(*cons)
+        self._solver = ca.nlpsol("mimo_design", "ipopt", {"x": X, "f": cost, "g": G}, self.options)
+        zeros = [0.0] * int(G.numel())
+        self._args = dict(x0=x0, lbx=lbx, ubx=ubx, lbg=zeros, ubg=zeros)
         self.r = r
         self.build_seconds = time.perf_counter() - start
 
@@ -474,7 +493,8 @@ class MimoCasadiDesign:
             self.problem, head, self.problem.data.T @ xs[: self.r], float(xs[self.r])
         )
         if res.success and res.violation is not None and res.violation > 1e-6 * max(st.g, 1.0):
-            res = MimoDesignResult(**{**vars(res), "success": False, "status": status + " (violated)"})
+            fields = {**vars(res), "success": False, "status": status + " (violates the grid)"}
+            res = MimoDesignResult(**fields)
         return res
 
 
