@@ -178,3 +178,9 @@ __all__ += [
     "FMU_VALIDATION_AMBIENT_STEP",
     "FMU_VALIDATION_TOLERANCE",
 ]
+
+# -- MIMO ILC of all segments (issue 12: workbench.mimo) -----------------------------------
+#: Heat-flow limits of every heater in the MIMO trials, W (the rig's Peltier elements).
+MIMO_HEAT_FLOW_MIN = -20.0
+MIMO_HEAT_FLOW_MAX = 20.0
+__all__ += ["MIMO_HEAT_FLOW_MIN", "MIMO_HEAT_FLOW_MAX"]

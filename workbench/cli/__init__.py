@@ -19,7 +19,7 @@ from ..errors import OptionError, RunFailure
 __all__ = ["main", "build_parser"]
 
 #: Subcommand modules, in the order ``workbench --help`` lists them.
-SUBCOMMANDS = ["model", "loop", "design", "simulate", "reproduce", "fmu"]
+SUBCOMMANDS = ["model", "loop", "design", "simulate", "reproduce", "fmu", "mimo"]
 
 
 class _Parser(argparse.ArgumentParser):
