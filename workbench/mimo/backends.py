@@ -235,35 +235,52 @@ class MimoCvxpyDesign:
         start = time.perf_counter()
         st, d, m = problem.settings, problem.data, problem.m
         h, r, K = 2 * m, d.n, problem.omega.size
-        self.y = cp.Variable(r, name="y")
-        self.gamma = cp.Variable(name="gamma")
+        # x = [y; gamma; t]; every LMI is one affine map of x, reshaped: vec(M_i) = c_i + G_i x
+        # (one product per frequency compiles far faster than a block matrix of expressions)
+        conv = st.convergence_term
+        nx = r + 1 + int(conv)
+        self.x = cp.Variable(nx, name="x")
+        self.y, self.gamma = self.x[:r], self.x[r]
         eye = np.eye(h)
-        # vec(E_i) = b_i - R_i y, one small affine map per frequency (slices of one large
-        # expression would make cvxpy copy it for every frequency)
+
+        def lmi_maps(Rm: np.ndarray, c0: np.ndarray, scale_col: int | None, scale: float):
+            """(c, G) of ``[[s I, X], [X^T, s I]]`` with ``vec(X) = c0 - Rm y`` (row-major)."""
+            n = Rm.shape[0]
+            G = np.zeros((n, 2 * h, 2 * h, nx))
+            c = np.zeros((n, 2 * h, 2 * h))
+            Rr = -Rm.reshape(n, h, h, r)
+            G[:, :h, h:, :r] = Rr
+            G[:, h:, :h, :r] = np.swapaxes(Rr, 1, 2)
+            X0 = c0.reshape(n, h, h)
+            c[:, :h, h:] = X0
+            c[:, h:, :h] = np.swapaxes(X0, 1, 2)
+            if scale_col is None:
+                c[:, np.arange(2 * h), np.arange(2 * h)] = scale
+            else:
+                G[:, np.arange(2 * h), np.arange(2 * h), scale_col] = 1.0
+            return c.reshape(n, -1), G.reshape(n, -1, nx)
+
+        def lmis(c: np.ndarray, G: np.ndarray) -> list:
+            return [cp.reshape(c[i] + G[i] @ self.x, (2 * h, 2 * h), order="C") >> 0
+                    for i in range(c.shape[0])]
+
         R = embed(np.moveaxis(d.A, -1, 1)).transpose(0, 2, 3, 1).reshape(K, h * h, r)
         b = embed(problem.Q[:, None, None] * np.eye(m)).reshape(K, h * h)
-        self.hinf_lmis = []
-        for i in range(K):
-            E = cp.reshape(b[i] - R[i] @ self.y, (h, h), order="C")
-            self.hinf_lmis.append(cp.bmat([[self.gamma * eye, E], [E.T, self.gamma * eye]]) >> 0)
+        self.hinf_lmis = lmis(*lmi_maps(R, b, r, 0.0))
         constraints = [*self.hinf_lmis, self.gamma <= st.gamma_max, self.gamma >= 0]
         cost = self.gamma
         self.bound_lmis = []
         if st.bounded:
             RF = embed(np.moveaxis(d.F, -1, 1)).transpose(0, 2, 3, 1).reshape(K, h * h, r)
-            for i in range(K):
-                Lm = cp.reshape(RF[i] @ self.y, (h, h), order="C")
-                self.bound_lmis.append(cp.bmat([[st.g * eye, Lm], [Lm.T, st.g * eye]]) >> 0)
+            self.bound_lmis = lmis(*lmi_maps(-RF, np.zeros((K, h * h)), None, st.g))
             constraints += self.bound_lmis
         self.conv_lmi = None
-        if st.convergence_term:
+        if conv:
             B_r, A_r = problem.convergence_map()
-            Rr = embed(np.moveaxis(A_r, -1, 0)).transpose(1, 2, 0).reshape(h * h, r)
-            Er = cp.reshape(embed(B_r).reshape(-1) - Rr @ self.y, (h, h), order="C")
-            self.t = cp.Variable(name="t")
-            self.conv_lmi = cp.bmat([[self.t * eye, Er], [Er.T, self.t * eye]]) >> 0
+            Rr = embed(np.moveaxis(A_r, -1, 0)).transpose(1, 2, 0).reshape(1, h * h, r)
+            self.conv_lmi = lmis(*lmi_maps(Rr, embed(B_r).reshape(1, -1), r + 1, 0.0))[0]
             constraints += [self.conv_lmi]
-            cost = cost + self.t
+            cost = cost + self.x[r + 1]
         self.cvx = cp.Problem(cp.Minimize(cost), constraints)
         self.build_seconds = time.perf_counter() - start
 
@@ -282,7 +299,7 @@ class MimoCvxpyDesign:
             status = f"solver_error: {exc}".splitlines()[0]
         seconds = time.perf_counter() - start + self.build_seconds
         stats = self.cvx.solver_stats
-        success = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self.y.value is not None
+        success = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self.x.value is not None
         head = dict(
             method=st.method,
             backend=self.backend,
@@ -295,9 +312,9 @@ class MimoCvxpyDesign:
         )
         if not success:
             return MimoDesignResult.assemble(self.problem, head, None)
-        x = self.problem.data.T @ self.y.value
+        x = self.problem.data.T @ self.x.value[: self.problem.data.n]
         return MimoDesignResult.assemble(
-            self.problem, head, x, float(self.gamma.value), self._dual_bound()
+            self.problem, head, x, float(self.x.value[self.problem.data.n]), self._dual_bound()
         )
 
     def _dual_bound(self) -> float | None:
