@@ -184,3 +184,9 @@ __all__ += [
 MIMO_HEAT_FLOW_MIN = -20.0
 MIMO_HEAT_FLOW_MAX = 20.0
 __all__ += ["MIMO_HEAT_FLOW_MIN", "MIMO_HEAT_FLOW_MAX"]
+#: Bound g on the largest singular value of L in the MIMO designs. Lower than the SISO 20:
+#: the collocated 4x4 loop tracks well by itself (trial-1 RMS about 0.3 K), so what limits
+#: the trials is the sensor noise that L feeds back; g = 5 keeps sigma_max(Q(I - P L)) near
+#: 0.7 and the RMS of trial 10 near a tenth of trial 1 on every channel.
+MIMO_DESIGN_G = 5.0
+__all__ += ["MIMO_DESIGN_G"]

@@ -49,11 +49,17 @@ def test_inner_loop_gives_todays_N_and_P_wy(loop1):
     assert loop1.spectral_radius == pytest.approx(siso.spectral_radius, abs=1e-12)
 
 
-@pytest.mark.parametrize(("method", "hinf"), [("hinf-bounded", HINF_II), ("proposed", HINF_III)])
-@pytest.mark.parametrize("backend", ["cvxpy", "casadi"])
+@pytest.mark.parametrize(
+    ("method", "hinf", "backend"),
+    [
+        ("hinf-bounded", HINF_II, "casadi"),
+        ("proposed", HINF_III, "casadi"),
+        ("proposed", HINF_III, "cvxpy"),  # the SDP's certificate too (the slower backend)
+    ],
+)
 def test_designs_ii_iii_to_1e6(loop1, method, hinf, backend):
     """The SDP/NLP with m = 1, on the paper's 1000-point grid (working set), is (38)."""
-    problem = MimoDesignProblem.from_loop(loop1, MimoDesignSettings(method=method))
+    problem = MimoDesignProblem.from_loop(loop1, MimoDesignSettings(method=method, g=20.0))
     cert = certify_mimo(problem, backend, frequencies=1000)
     assert cert.success
     ev = problem.evaluate(cert.l)

@@ -24,8 +24,8 @@ def _add_design_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backend", choices=("cvxpy", "casadi"), default=defaults.DESIGN_BACKEND,
                    help="cvxpy (SDP, Clarabel or SCS) or casadi (NLP, IPOPT)")
     p.add_argument("--solver", default=None, help="CLARABEL or SCS (cvxpy), ipopt (casadi)")
-    p.add_argument("--g", type=float, default=defaults.DESIGN_G,
-                   help="bound on the largest singular value of L (default 20)")
+    p.add_argument("--g", type=float, default=defaults.MIMO_DESIGN_G,
+                   help=f"bound on the largest singular value of L (default {defaults.MIMO_DESIGN_G:g})")
     p.add_argument("--omega-r", type=float, default=defaults.DESIGN_OMEGA_R,
                    help="frequency of the convergence term, rad/sample in [0, pi]")
     p.add_argument("--taps", type=int, default=defaults.LEARNING_TAPS,

@@ -61,8 +61,14 @@ class MimoDesignSettings(DesignSettings):
     lag_taps : int
         Number of taps ``q^0, q^-1, ..., q^(1 - lag_taps)`` of each entry of L
         (0 to :data:`MAX_LAG_TAPS`; 0, the default, is the paper's (27)).
+
+    Notes
+    -----
+    The default ``g`` is :data:`workbench.defaults.MIMO_DESIGN_G` (5), not the
+    SISO 20: see there. Pass ``g=20`` for the paper's SISO designs.
     """
 
+    g: float = defaults.MIMO_DESIGN_G
     lag_taps: int = 0
 
     def __post_init__(self) -> None:

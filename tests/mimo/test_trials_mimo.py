@@ -1,0 +1,97 @@
+"""Ten MIMO trials on the PDE converge on every channel and land in a run folder."""
+
+import json
+
+import numpy as np
+import pytest
+
+from workbench.disturbances import DisturbanceSettings
+from workbench.errors import OptionError
+from workbench.mimo import (
+    FirMatrix,
+    MimoDesignProblem,
+    MimoDesignSettings,
+    MimoTrialSettings,
+    certify_mimo,
+    default_mimo_reference,
+    run_mimo_trials,
+)
+from workbench.mimo.trials import rod_profiles
+from workbench.plants import make_plant
+from workbench.runstore import load_run
+
+
+@pytest.fixture(scope="module")
+def design(loop4):
+    """A reduced 4x4 design (iii): 2 taps, g = 5, certified on 200 frequencies."""
+    problem = MimoDesignProblem.from_loop(
+        loop4, MimoDesignSettings(method="proposed", taps=2, grid=200)
+    )
+    cert = certify_mimo(problem, "cvxpy", frequencies=200, initial=24)
+    assert cert.success and cert.hinf < 1
+    return problem, FirMatrix(cert.l, tuple(problem.powers))
+
+
+@pytest.fixture(scope="module")
+def run(design, loop4, tmp_path_factory):
+    problem, fir = design
+    out = tmp_path_factory.mktemp("mimo") / "run"
+    return run_mimo_trials(
+        make_plant("pde"), loop4, problem.qfilter, fir, default_mimo_reference(),
+        DisturbanceSettings(heat_flow=0.0), MimoTrialSettings(u_min=-20.0, u_max=20.0),
+        out=out, config={"test": True},
+    )
+
+
+def test_ten_trials_converge_on_every_channel(run):
+    rms = run.metric("rms")
+    assert rms.shape == (10, 4)
+    assert np.all(rms[-1] < rms[0] / 5), rms[[0, -1]]
+    assert np.all(run.metric("max_abs_u") <= 20.0 + 1e-12)
+
+
+def test_run_folder_holds_every_channel(run):
+    stored = load_run(run.run_dir)
+    assert stored.status["status"] == "complete"
+    assert stored.trial_numbers == list(range(1, 11))
+    for j in range(1, 5):
+        assert f"y_{j}" in stored.trials[0] and f"u_{j}" in stored.trials[0]
+        np.testing.assert_allclose(
+            [stored.metrics[k][f"rms_{j}"] for k in range(1, 11)], run.metric("rms")[:, j - 1]
+        )
+    assert stored.units["y_1"] == "K" and stored.units["u_3"] == "W"
+    config = json.loads((run.run_dir / "config.json").read_text())
+    assert config["kind"] == "mimo" and config["channels"]["inputs"][3] == "Qdot_4"
+
+
+def test_limits_hold_and_are_counted(design, loop4):
+    problem, fir = design
+    r = run_mimo_trials(
+        make_plant("midr:3"), loop4, problem.qfilter, fir, default_mimo_reference(samples=400),
+        DisturbanceSettings.none(), MimoTrialSettings(trials=2, u_min=-3.0, u_max=3.0),
+    )
+    u = np.stack([t.signals["u"] for t in r.trials])
+    assert u.max() <= 3.0 + 1e-12 and u.min() >= -3.0 - 1e-12
+    assert r.metric("saturated").sum() > 0
+
+
+def test_profile_along_the_rod_passes_the_sensors(run, loop4):
+    last = run.trials[-1]
+    rod = loop4.model.rod
+    z, theta = rod_profiles(rod, last, [300.0, 900.0], loop4.model.input_segments, 3,
+                            cells_per_segment=75)
+    # the replay on the same finite-volume model gives the trial's sensor readings
+    for row, t in zip(theta, (300, 900), strict=True):
+        for j in range(4):
+            centre = (j + 0.5) * rod.segment_length
+            i = int(np.argmin(np.abs(z - centre)))
+            assert row[i] == pytest.approx(last.signals["y"][t, j], abs=1e-9)
+
+
+def test_mismatched_reference_refused(design, loop4):
+    problem, fir = design
+    from workbench.mimo import MimoReference
+
+    ref = MimoReference(np.zeros((100, 3)), 1.0, "x")
+    with pytest.raises(OptionError, match="reference"):
+        run_mimo_trials(make_plant("pde"), loop4, problem.qfilter, fir, ref)
