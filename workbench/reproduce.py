@@ -138,6 +138,7 @@ def reproduce(
     plant: str = defaults.PLANT,
     seed: int = defaults.SEED,
     progress: Callable[[str], None] | None = None,
+    mimo: bool = False,
 ) -> Reproduction:
     """Reproduce the case study of the paper into the folder ``out``.
 
@@ -151,6 +152,9 @@ def reproduce(
         Seed of the measurement noise.
     progress : callable, optional
         Called with a line of text at every step.
+    mimo : bool
+        Also the MIMO section (:func:`workbench.mimo.section.mimo_section`) into
+        ``out/mimo`` (opt-in: it adds the 4x4 designs and trials).
 
     Returns
     -------
@@ -290,6 +294,14 @@ def reproduce(
         bound=problems["ii"].settings.g,
     )
     lap("report")
+    if mimo:
+        from .mimo.section import mimo_section
+
+        section = mimo_section(out / "mimo", plant=plant, seed=seed, progress=say)
+        result.files["mimo"] = out / "mimo" / "note.md"
+        result.rows.append(Row("mimo_hinf", "4x4 design: max sigma Q(I-PL), dense grid", None,
+                               section["designs"], "1", "beyond the paper (issue 12)"))
+        lap("mimo")
     result.seconds["total"] = sum(result.seconds.values())
     from .jsonio import to_jsonable
 

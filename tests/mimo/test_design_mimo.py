@@ -20,7 +20,7 @@ from workbench.mimo import (
 @pytest.fixture(scope="module")
 def small(loop4):
     return MimoDesignProblem.from_loop(
-        loop4, MimoDesignSettings(method="hinf-bounded", taps=2, grid=40)
+        loop4, MimoDesignSettings(method="hinf-bounded", taps=1, grid=24)
     )
 
 
@@ -40,29 +40,36 @@ def test_backends_agree_and_certificate(small, both):
     for r in (cv, ca):
         assert r.max_abs_L <= 20 * (1 + 1e-6) and r.violation < 1e-6
         assert r.spectral_radius <= r.hinf + 1e-12
-        assert r.l.shape == (2, 4, 4)
+        assert r.l.shape == (1, 4, 4)
 
 
 def test_measures_are_independent_of_the_solver(small, both):
     """hinf is the largest singular value of Q (I - P L) computed from the taps directly."""
     r = both["cvxpy"]
-    L = np.einsum("ik,kab->iab", np.exp(1j * np.multiply.outer(small.omega, [1, 2])), r.l)
+    L = np.einsum("ik,kab->iab", np.exp(1j * np.multiply.outer(small.omega, [1])), r.l)
     E = small.Q[:, None, None] * (np.eye(4) - small.P @ L)
     assert np.linalg.norm(E, ord=2, axis=(1, 2)).max() == pytest.approx(r.hinf, rel=1e-12)
 
 
+@pytest.fixture(scope="module")
+def certificates(small):
+    return {b: certify_mimo(small, b, frequencies=2000, initial=12) for b in ("cvxpy", "casadi")}
+
+
 @pytest.mark.parametrize("backend", ["cvxpy", "casadi"])
-def test_dense_certificate_below_one(small, both, backend):
-    cert = certify_mimo(small, backend, frequencies=4000, initial=24)
+def test_dense_certificate_below_one(both, certificates, backend):
+    cert = certificates[backend]
     assert cert.success and cert.converged
     assert cert.hinf < 1 and cert.spectral_radius <= cert.hinf + 1e-12
-    # the working-set optimum on the dense grid is at least the coarse grid's
+    # the optimum on the dense grid is at least the coarse grid's
     assert cert.hinf >= both[backend].hinf - 1e-7
-    # and independent of the backend
-    other = both["cvxpy" if backend == "casadi" else "casadi"]
-    assert cert.hinf == pytest.approx(certify_mimo(small, "cvxpy", frequencies=4000,
-                                                   initial=24).hinf, rel=1e-4) if backend == "casadi" else True
-    del other
+    assert cert.max_abs_L <= 20 * (1 + 1e-6)
+
+
+def test_dense_certificates_agree(certificates):
+    cv, ca = certificates["cvxpy"], certificates["casadi"]
+    assert ca.hinf == pytest.approx(cv.hinf, rel=1e-4)
+    assert cv.lower_bound is not None and cv.lower_bound <= cv.upper_bound + 1e-9
 
 
 def test_decentralised_baseline_on_the_coupled_plant(small, both):

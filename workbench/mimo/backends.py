@@ -369,6 +369,26 @@ def _gram_gap(ca, Xr, Xi, Cr, Ci, scale, m: int) -> list:  # noqa: ANN001 - CasA
     return _herm_parts(scale**2 * ca.SX.eye(m) - Gr - Hr, -Gi - Hi, m)
 
 
+def _start_factor(X: np.ndarray, scale: float) -> np.ndarray:
+    """Start values of the factor entries for ``scale^2 I - X^H X`` (rows of X: (K, 2 m^2)).
+
+    ``X`` holds the real then the imaginary parts (row-major); the factor of the
+    positive part of the gap (plus 1e-10 I) in the layout of :func:`_cholesky`.
+    """
+    K, two = X.shape
+    m = int(round(np.sqrt(two // 2)))
+    Xc = (X[:, : m * m] + 1j * X[:, m * m :]).reshape(K, m, m)
+    H = scale**2 * np.eye(m) - np.conj(np.swapaxes(Xc, 1, 2)) @ Xc
+    lam, U = np.linalg.eigh(H)
+    H = (U * np.maximum(lam, 0)[:, None, :]) @ np.conj(np.swapaxes(U, 1, 2)) + 1e-10 * np.eye(m)
+    C = np.linalg.cholesky(H)
+    low = np.tril_indices(m, -1)
+    return np.hstack(
+        [np.real(np.diagonal(C, axis1=1, axis2=2)), C[:, low[0], low[1]].real,
+         C[:, low[0], low[1]].imag]
+    )
+
+
 _IPOPT = {
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",
@@ -454,15 +474,17 @@ class MimoCasadiDesign:
         Qi = problem.Q[:, None, None] * eye[None] + 0j
         lin_e, e0 = tie(A.real, A.imag, Qi, slice(0, K))
         cons = [lin_e, ca.vec(mapped(Zb[:, :K], gx))]
-        z0 = [np.hstack([e0, np.tile(chol0, (K, 1))])]
+        g0 = float(min(st.gamma_max, sigma_over(
+            (e0[:, : m * m] + 1j * e0[:, m * m :]).reshape(K, m, m)).max() * 1.001 + 1e-9))
+        z0 = [np.hstack([e0, _start_factor(e0, g0)])]
         if st.bounded:
             F = d.F.reshape(K, m * m, r) / st.g
             lin_l, l0 = tie(-F.real, -F.imag, np.zeros((K, m, m), complex), slice(K, 2 * K))
             cons += [lin_l, ca.vec(mapped(Zb[:, K:], 1.0))]
-            z0.append(np.hstack([l0, np.tile(chol0, (K, 1))]))
+            z0.append(np.hstack([l0, _start_factor(l0, 1.0)]))
         lbx = [-np.inf] * r + [0.0] + list(np.tile(np.r_[np.full(2 * m * m, -np.inf), chol_lb], blocks))
         ubx = [np.inf] * r + [st.gamma_max] + [np.inf] * (blocks * n_blk)
-        x0 = [*start_y, st.gamma_max, *np.concatenate(z0).ravel()]
+        x0 = [*start_y, g0, *np.concatenate(z0).ravel()]
         cost = gx
         if st.convergence_term:
             B_r, A_r = problem.convergence_map()
@@ -476,7 +498,11 @@ class MimoCasadiDesign:
             cons += [Er - t * zr[: 2 * m * m], row(zr, 1.0)]
             lbx += [0.0] + [-np.inf] * (2 * m * m) + list(chol_lb)
             ubx += [np.inf] * (1 + n_blk)
-            x0 += [1.0] + [0.0] * (2 * m * m) + list(chol0)
+            er0 = np.r_[B_r.real.ravel(), B_r.imag.ravel()] - np.vstack([Ar.real, Ar.imag]) @ start_y
+            ec = (er0[: m * m] + 1j * er0[m * m :]).reshape(1, m, m)
+            t0 = float(sigma_over(ec)[0]) * 1.001 + 1e-6
+            v0 = er0 / t0
+            x0 += [t0, *v0, *_start_factor(v0[None, :], 1.0)[0]]
             cost = cost + t
         G = ca.vertcat(*cons)
         self._solver = ca.nlpsol("mimo_design", "ipopt", {"x": X, "f": cost, "g": G}, self.options)
@@ -534,8 +560,19 @@ def solve_mimo(
     backend: str = defaults.DESIGN_BACKEND,
     solver: str | None = None,
     options: Mapping[str, object] | None = None,
+    start: np.ndarray | None = None,
 ) -> MimoDesignResult:
-    """Solve the MIMO problem on its whole grid with one backend."""
+    """Solve the MIMO problem on its whole grid with one backend.
+
+    ``start`` (taps) is the NLP's starting point (the previous working set's
+    solution); the SDP needs none.
+    """
+    if backend == "casadi":
+        y0 = None
+        if start is not None:
+            T = problem.data.T
+            y0 = np.linalg.lstsq(T, np.asarray(start, float).ravel(), rcond=None)[0]
+        return MimoCasadiDesign(problem, solver, options, y0=y0).solve()
     return build_mimo(problem, backend, solver, options).solve()
 
 
@@ -671,7 +708,8 @@ def certify_mimo(
         rounds += 1
         idx = np.array(sorted(work))
         sub = problem.on_frequencies(omega[idx], P[idx])
-        result = solve_mimo(sub, backend, solver)
+        start_taps = None if result is None or not result.success else result.l
+        result = solve_mimo(sub, backend, solver, start=start_taps)
         if not result.success:
             break
         L = np.einsum("ik,kab->iab", phi, result.l)
