@@ -38,18 +38,23 @@ def main(argv: list[str] | None = None) -> int:
     settings = MimoDesignSettings(method=args.method, taps=args.taps, grid=args.grid)
     problem = MimoDesignProblem.from_loop(loop, settings)
     t0 = time.perf_counter()
-    problem.data  # the grid maps (shared by every path)
+    _ = problem.data  # the grid maps (shared by every path)
     prep = time.perf_counter() - t0
-    print(f"4x4 design {args.method}, {args.taps} taps, {args.grid} frequencies "
-          f"(grid maps {prep:.2f} s, shared)")
+    print(
+        f"4x4 design {args.method}, {args.taps} taps, {args.grid} frequencies "
+        f"(grid maps {prep:.2f} s, shared)"
+    )
     rows: dict[str, tuple[float, float, float]] = {}
 
     def record(name: str, fn) -> None:  # noqa: ANN001
         t = time.perf_counter()
         obj, hinf = fn()
         rows[name] = (time.perf_counter() - t, obj, hinf)
-        print(f"  {name:32s} {rows[name][0]:9.2f} s   objective {obj:.8f}   "
-              f"sigma_max on the grid {hinf:.8f}", flush=True)
+        print(
+            f"  {name:32s} {rows[name][0]:9.2f} s   objective {obj:.8f}   "
+            f"sigma_max on the grid {hinf:.8f}",
+            flush=True,
+        )
 
     def whole(cls):  # noqa: ANN001, ANN202
         def run():  # noqa: ANN202
@@ -57,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
             if not r.success:
                 raise SystemExit(f"{cls.__name__} on the whole grid: {r.status}")
             return r.objective, r.hinf
+
         return run
 
     def working(backend: str):  # noqa: ANN202
@@ -67,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
             ev = problem.evaluate(c.l)
             obj = ev.hinf + (ev.convergence_at_omega_r if settings.convergence_term else 0)
             return obj, ev.hinf
+
         return run
 
     record("cvxpy SDP, whole grid (baseline)", whole(MimoCvxpyDesign))
@@ -76,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
         record("casadi NLP, whole grid", whole(MimoCasadiDesign))
     base_t, base_obj, _ = rows["cvxpy SDP, whole grid (baseline)"]
     ok = True
-    for name, (_, obj, hinf) in rows.items():
+    for name, (_, obj, _hinf) in rows.items():
         if abs(obj - base_obj) > 1e-4 * abs(base_obj):
             print(f"MISSED: {name} objective {obj:.8f} differs from the baseline {base_obj:.8f}")
             ok = False

@@ -26,12 +26,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="reduced size (tests)")
     args = parser.parse_args(argv)
     if args.quick:
-        st = SectionSettings(taps=1, grid=48, frequencies=1000, orders=(1, 3), trials=3,
-                             samples=300)
+        st = SectionSettings(
+            taps=1, grid=48, frequencies=1000, orders=(1, 3), trials=3, samples=300
+        )
     else:
         st = SectionSettings(taps=args.taps)
-    n = mimo_section(Path(args.out), plant=args.plant, settings=st,
-                     progress=lambda m: print(m, file=sys.stderr))
+    n = mimo_section(
+        Path(args.out), plant=args.plant, settings=st, progress=lambda m: print(m, file=sys.stderr)
+    )
     print((Path(args.out) / "note.md").read_text())
     return 0 if n["designs"]["cvxpy"]["hinf_dense"] < 1 else 1
 

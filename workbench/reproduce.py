@@ -299,8 +299,16 @@ def reproduce(
 
         section = mimo_section(out / "mimo", plant=plant, seed=seed, progress=say)
         result.files["mimo"] = out / "mimo" / "note.md"
-        result.rows.append(Row("mimo_hinf", "4x4 design: max sigma Q(I-PL), dense grid", None,
-                               section["designs"], "1", "beyond the paper (issue 12)"))
+        result.rows.append(
+            Row(
+                "mimo_hinf",
+                "4x4 design: max sigma Q(I-PL), dense grid",
+                None,
+                section["designs"],
+                "1",
+                "beyond the paper (issue 12)",
+            )
+        )
         lap("mimo")
     result.seconds["total"] = sum(result.seconds.values())
     from .jsonio import to_jsonable

@@ -15,10 +15,24 @@ def _json(capsys, argv):
 
 
 def test_design_json_contract_and_figures(capsys, tmp_path):
-    code, doc = _json(capsys, [
-        "mimo", "design", "--method", "hinf-bounded", "--taps", "1", "--grid", "24",
-        "--frequencies", "600", "--figures", str(tmp_path), "--json",
-    ])
+    code, doc = _json(
+        capsys,
+        [
+            "mimo",
+            "design",
+            "--method",
+            "hinf-bounded",
+            "--taps",
+            "1",
+            "--grid",
+            "24",
+            "--frequencies",
+            "600",
+            "--figures",
+            str(tmp_path),
+            "--json",
+        ],
+    )
     assert code == 0
     assert set(JSON_KEYS) <= set(doc)  # the same keys as ``workbench design --json``
     assert doc["hinf"] < 1 and doc["dense"]["hinf"] < 1 and doc["dense"]["converged"]

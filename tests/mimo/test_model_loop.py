@@ -83,8 +83,13 @@ def test_reference_default_and_csv(tmp_path):
     assert ref.values[:half, :2].max() == pytest.approx(4.0, abs=1e-3)
     assert np.all(ref.values[:half, 2:] == 0) and np.all(ref.values[half:, :2] == 0)
     path = tmp_path / "r.csv"
-    np.savetxt(path, np.column_stack([np.arange(400.0), ref.values]), delimiter=",",
-               header="t,r1,r2,r3,r4", comments="")
+    np.savetxt(
+        path,
+        np.column_stack([np.arange(400.0), ref.values]),
+        delimiter=",",
+        header="t,r1,r2,r3,r4",
+        comments="",
+    )
     back = load_mimo_reference(path)
     np.testing.assert_allclose(back.values, ref.values)
     bad = tmp_path / "bad.csv"

@@ -78,12 +78,25 @@ def test_trial_rms_to_1e6(loop1):
     problem = DesignProblem.from_loop(loop, DesignSettings(method="proposed"))
     res = solve(problem)
     ref = default_reference()
-    siso = run_trials(make_plant("pde"), loop, problem.qfilter, res.learning_filter, ref,
-                      DisturbanceSettings(), TrialSettings())
+    siso = run_trials(
+        make_plant("pde"),
+        loop,
+        problem.qfilter,
+        res.learning_filter,
+        ref,
+        DisturbanceSettings(),
+        TrialSettings(),
+    )
     fir = FirMatrix(res.l[:, None, None], tuple(range(1, res.l.size + 1)))
-    mimo = run_mimo_trials(make_plant("pde"), loop1, problem.qfilter, fir,
-                           MimoReference(ref.values[:, None], ref.sample_time, "default"),
-                           DisturbanceSettings(), MimoTrialSettings())
+    mimo = run_mimo_trials(
+        make_plant("pde"),
+        loop1,
+        problem.qfilter,
+        fir,
+        MimoReference(ref.values[:, None], ref.sample_time, "default"),
+        DisturbanceSettings(),
+        MimoTrialSettings(),
+    )
     np.testing.assert_allclose(mimo.metric("rms")[:, 0], siso.metric("rms"), rtol=0, atol=1e-6)
     np.testing.assert_allclose(
         mimo.metric("rms_measured")[:, 0], siso.metric("rms_measured"), rtol=0, atol=1e-6

@@ -37,9 +37,15 @@ def run(design, loop4, tmp_path_factory):
     problem, fir = design
     out = tmp_path_factory.mktemp("mimo") / "run"
     return run_mimo_trials(
-        make_plant("pde"), loop4, problem.qfilter, fir, default_mimo_reference(),
-        DisturbanceSettings(heat_flow=0.0), MimoTrialSettings(u_min=-20.0, u_max=20.0),
-        out=out, config={"test": True},
+        make_plant("pde"),
+        loop4,
+        problem.qfilter,
+        fir,
+        default_mimo_reference(),
+        DisturbanceSettings(heat_flow=0.0),
+        MimoTrialSettings(u_min=-20.0, u_max=20.0),
+        out=out,
+        config={"test": True},
     )
 
 
@@ -67,8 +73,13 @@ def test_run_folder_holds_every_channel(run):
 def test_limits_hold_and_are_counted(design, loop4):
     problem, fir = design
     r = run_mimo_trials(
-        make_plant("midr:3"), loop4, problem.qfilter, fir, default_mimo_reference(samples=400),
-        DisturbanceSettings.none(), MimoTrialSettings(trials=2, u_min=-3.0, u_max=3.0),
+        make_plant("midr:3"),
+        loop4,
+        problem.qfilter,
+        fir,
+        default_mimo_reference(samples=400),
+        DisturbanceSettings.none(),
+        MimoTrialSettings(trials=2, u_min=-3.0, u_max=3.0),
     )
     u = np.stack([t.signals["u"] for t in r.trials])
     assert u.max() <= 3.0 + 1e-12 and u.min() >= -3.0 - 1e-12
@@ -78,8 +89,9 @@ def test_limits_hold_and_are_counted(design, loop4):
 def test_profile_along_the_rod_passes_the_sensors(run, loop4):
     last = run.trials[-1]
     rod = loop4.model.rod
-    z, theta = rod_profiles(rod, last, [300.0, 900.0], loop4.model.input_segments, 3,
-                            cells_per_segment=75)
+    z, theta = rod_profiles(
+        rod, last, [300.0, 900.0], loop4.model.input_segments, 3, cells_per_segment=75
+    )
     # the replay on the same finite-volume model gives the trial's sensor readings
     for row, t in zip(theta, (300, 900), strict=True):
         for j in range(4):

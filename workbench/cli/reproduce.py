@@ -26,8 +26,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"output folder DIR (default: a new folder in ./{defaults.RUNS_DIR})",
     )
     add_plant_options(p)
-    p.add_argument("--mimo", action="store_true",
-                   help="also the 4x4 MIMO section (designs with both backends, trials) in DIR/mimo")
+    p.add_argument(
+        "--mimo",
+        action="store_true",
+        help="also the 4x4 MIMO section (designs with both backends, trials) in DIR/mimo",
+    )
     add_json_flag(p)
     p.set_defaults(func=run)
 
@@ -49,8 +52,9 @@ def run(args: argparse.Namespace) -> int:
         from ..runstore import new_run_dir
 
         args.out = new_run_dir(defaults.RUNS_DIR, "reproduce")
-    result = reproduce(args.out, plant=args.plant, seed=args.seed, progress=progress,
-                       mimo=args.mimo)
+    result = reproduce(
+        args.out, plant=args.plant, seed=args.seed, progress=progress, mimo=args.mimo
+    )
     if args.json:
         print_json(result.summary())
         return 0

@@ -188,7 +188,13 @@ def design_mimo(
     head = {
         key: getattr(cert.result, key)
         for key in (
-            "method", "backend", "solver", "status", "success", "infeasible", "iterations",
+            "method",
+            "backend",
+            "solver",
+            "status",
+            "success",
+            "infeasible",
+            "iterations",
         )
     }
     head["solve_seconds"] = cert.seconds

@@ -173,7 +173,9 @@ class MimoDesignResult:
             return cls(objective=None, dual_bound=None, violation=None, **none, **base)
         taps = problem.taps_array(x)
         ev = problem.evaluate(taps, gamma=gamma)
-        objective = ev.hinf + (ev.convergence_at_omega_r if problem.settings.convergence_term else 0)
+        objective = ev.hinf + (
+            ev.convergence_at_omega_r if problem.settings.convergence_term else 0
+        )
         return cls(
             l=taps,
             hinf=ev.hinf,
@@ -241,7 +243,6 @@ class MimoCvxpyDesign:
         nx = r + 1 + int(conv)
         self.x = cp.Variable(nx, name="x")
         self.y, self.gamma = self.x[:r], self.x[r]
-        eye = np.eye(h)
 
         def lmi_maps(Rm: np.ndarray, c0: np.ndarray, scale_col: int | None, scale: float):
             """(c, G) of ``[[s I, X], [X^T, s I]]`` with ``vec(X) = c0 - Rm y`` (row-major)."""
@@ -261,8 +262,10 @@ class MimoCvxpyDesign:
             return c.reshape(n, -1), G.reshape(n, -1, nx)
 
         def lmis(c: np.ndarray, G: np.ndarray) -> list:
-            return [cp.reshape(c[i] + G[i] @ self.x, (2 * h, 2 * h), order="C") >> 0
-                    for i in range(c.shape[0])]
+            return [
+                cp.reshape(c[i] + G[i] @ self.x, (2 * h, 2 * h), order="C") >> 0
+                for i in range(c.shape[0])
+            ]
 
         R = embed(np.moveaxis(d.A, -1, 1)).transpose(0, 2, 3, 1).reshape(K, h * h, r)
         b = embed(problem.Q[:, None, None] * np.eye(m)).reshape(K, h * h)
@@ -384,8 +387,11 @@ def _start_factor(X: np.ndarray, scale: float) -> np.ndarray:
     C = np.linalg.cholesky(H)
     low = np.tril_indices(m, -1)
     return np.hstack(
-        [np.real(np.diagonal(C, axis1=1, axis2=2)), C[:, low[0], low[1]].real,
-         C[:, low[0], low[1]].imag]
+        [
+            np.real(np.diagonal(C, axis1=1, axis2=2)),
+            C[:, low[0], low[1]].real,
+            C[:, low[0], low[1]].imag,
+        ]
     )
 
 
@@ -460,7 +466,6 @@ class MimoCasadiDesign:
         mapped = row.map(K, "serial")
         start_y = np.zeros(r) if y0 is None else np.asarray(y0, float)
         chol_lb = np.r_[np.zeros(m), np.full(m * m - m, -np.inf)]
-        chol0 = np.r_[np.ones(m), np.zeros(m * m - m)]
 
         def tie(Mr: np.ndarray, Mi: np.ndarray, const: np.ndarray, cols: slice):  # noqa: ANN202
             """Linear ties X_i = const_i - M_i y of the blocks ``cols``; their start values."""
@@ -474,15 +479,24 @@ class MimoCasadiDesign:
         Qi = problem.Q[:, None, None] * eye[None] + 0j
         lin_e, e0 = tie(A.real, A.imag, Qi, slice(0, K))
         cons = [lin_e, ca.vec(mapped(Zb[:, :K], gx))]
-        g0 = float(min(st.gamma_max, sigma_over(
-            (e0[:, : m * m] + 1j * e0[:, m * m :]).reshape(K, m, m)).max() * 1.001 + 1e-9))
+        g0 = float(
+            min(
+                st.gamma_max,
+                sigma_over((e0[:, : m * m] + 1j * e0[:, m * m :]).reshape(K, m, m)).max() * 1.001
+                + 1e-9,
+            )
+        )
         z0 = [np.hstack([e0, _start_factor(e0, g0)])]
         if st.bounded:
             F = d.F.reshape(K, m * m, r) / st.g
             lin_l, l0 = tie(-F.real, -F.imag, np.zeros((K, m, m), complex), slice(K, 2 * K))
             cons += [lin_l, ca.vec(mapped(Zb[:, K:], 1.0))]
             z0.append(np.hstack([l0, _start_factor(l0, 1.0)]))
-        lbx = [-np.inf] * r + [0.0] + list(np.tile(np.r_[np.full(2 * m * m, -np.inf), chol_lb], blocks))
+        lbx = (
+            [-np.inf] * r
+            + [0.0]
+            + list(np.tile(np.r_[np.full(2 * m * m, -np.inf), chol_lb], blocks))
+        )
         ubx = [np.inf] * r + [st.gamma_max] + [np.inf] * (blocks * n_blk)
         x0 = [*start_y, g0, *np.concatenate(z0).ravel()]
         cost = gx
@@ -498,7 +512,9 @@ class MimoCasadiDesign:
             cons += [Er - t * zr[: 2 * m * m], row(zr, 1.0)]
             lbx += [0.0] + [-np.inf] * (2 * m * m) + list(chol_lb)
             ubx += [np.inf] * (1 + n_blk)
-            er0 = np.r_[B_r.real.ravel(), B_r.imag.ravel()] - np.vstack([Ar.real, Ar.imag]) @ start_y
+            er0 = (
+                np.r_[B_r.real.ravel(), B_r.imag.ravel()] - np.vstack([Ar.real, Ar.imag]) @ start_y
+            )
             ec = (er0[: m * m] + 1j * er0[m * m :]).reshape(1, m, m)
             t0 = float(sigma_over(ec)[0]) * 1.001 + 1e-6
             v0 = er0 / t0
@@ -725,8 +741,12 @@ def certify_mimo(
         work |= new
     seconds = time.perf_counter() - start
     if result is None or not result.success or L is None:
-        none = dict.fromkeys(("l", "hinf", "max_abs_L", "spectral_radius", "lower_bound", "upper_bound"))
-        return MimoCertificate(result, frequencies, len(work), rounds, seconds=seconds, converged=False, **none)  # type: ignore[arg-type]
+        none = dict.fromkeys(
+            ("l", "hinf", "max_abs_L", "spectral_radius", "lower_bound", "upper_bound")
+        )
+        return MimoCertificate(
+            result, frequencies, len(work), rounds, seconds=seconds, converged=False, **none
+        )  # type: ignore[arg-type]
     taps = np.asarray(result.l)
     sl = sigma_over(L)
     if st.bounded and sl.max() > st.g:

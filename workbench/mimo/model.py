@@ -252,7 +252,7 @@ class MimoModel:
 
     @cached_property
     def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Discrete ``A``, ``B`` (n, m) of the control inputs, ``C`` (m, n), ``E`` (n, 1) ambient."""
+        """Discrete ``A``, ``B`` (n, m) of the controls, ``C`` (m, n), ``E`` (n, 1) of ambient."""
         d = self.discrete
         A, Bd, C = np.asarray(d.A), np.asarray(d.B), np.asarray(d.C)
         m = self.channels
@@ -281,9 +281,7 @@ class MimoModel:
         f = self.full
         iu = [f.input_labels.index(n) for n in self.input_names]
         iy = [f.output_labels.index(n) for n in self.output_names]
-        return transmission_zeros(
-            np.asarray(f.A), np.asarray(f.B)[:, iu], np.asarray(f.C)[iy, :]
-        )
+        return transmission_zeros(np.asarray(f.A), np.asarray(f.B)[:, iu], np.asarray(f.C)[iy, :])
 
     @cached_property
     def discrete_zeros(self) -> np.ndarray:
@@ -365,9 +363,7 @@ def mimo_model(
     method = MIDR(order)
     every = tuple(range(1, rod.segments + 1))
     ins = _segments("inputs", every if input_segments is None else input_segments, rod.segments)
-    outs = _segments(
-        "outputs", every if output_segments is None else output_segments, rod.segments
-    )
+    outs = _segments("outputs", every if output_segments is None else output_segments, rod.segments)
     if len(ins) != len(outs):
         raise OptionError("outputs", f"as many segments as the {len(ins)} inputs", outs)
     ts = check_range("ts", sample_time, 0.0, MAX_SAMPLE_TIME, low_open=True, unit="s")

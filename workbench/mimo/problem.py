@@ -73,9 +73,7 @@ class MimoDesignSettings(DesignSettings):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        object.__setattr__(
-            self, "lag_taps", check_int("lag_taps", self.lag_taps, 0, MAX_LAG_TAPS)
-        )
+        object.__setattr__(self, "lag_taps", check_int("lag_taps", self.lag_taps, 0, MAX_LAG_TAPS))
 
     @property
     def powers(self) -> np.ndarray:

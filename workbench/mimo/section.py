@@ -88,9 +88,9 @@ def mimo_section(
         default_mimo_reference,
         design_mimo,
         mimo_model,
+        report,
         run_mimo_trials,
     )
-    from . import report
     from .trials import rod_profiles
 
     st = settings or SectionSettings()
@@ -110,16 +110,19 @@ def mimo_section(
     table = []
     for M in st.orders:
         s = mimo_model(order=M).summary()
-        table.append({k: s[k] for k in ("order", "full_states", "minimal_states", "cancelled")}
-                     | {"zeros": len(s["zeros"]), "rhp_zeros": s["rhp_zeros"]})
+        table.append(
+            {k: s[k] for k in ("order", "full_states", "minimal_states", "cancelled")}
+            | {"zeros": len(s["zeros"]), "rhp_zeros": s["rhp_zeros"]}
+        )
     lap("model")
     loop = MimoInnerLoop.paper_mimo()
     ds = MimoDesignSettings(method="proposed", taps=st.taps, grid=st.grid)
     designs = {}
     for backend in ("cvxpy", "casadi"):
         say(f"mimo: design (iii) 4x4 with {backend}, working set on {st.frequencies} frequencies")
-        designs[backend] = design_mimo(ds, backend=backend, frequencies=st.frequencies,
-                                       baseline=backend == "cvxpy", loop=loop)
+        designs[backend] = design_mimo(
+            ds, backend=backend, frequencies=st.frequencies, baseline=backend == "cvxpy", loop=loop
+        )
     lap("design")
     design = designs["cvxpy"]
     omega = np.linspace(0, np.pi, 4000)
@@ -140,8 +143,14 @@ def mimo_section(
         trials=st.trials, u_min=defaults.MIMO_HEAT_FLOW_MIN, u_max=defaults.MIMO_HEAT_FLOW_MAX
     )
     run = run_mimo_trials(
-        make_plant(plant), loop, design.problem.qfilter, design.learning_filter, reference,
-        dist, trial_settings, out=out / "run",
+        make_plant(plant),
+        loop,
+        design.problem.qfilter,
+        design.learning_filter,
+        reference,
+        dist,
+        trial_settings,
+        out=out / "run",
         config={"command": "mimo section", "design": "proposed", "backend": "cvxpy"},
         designs={b: d.as_dict() for b, d in designs.items()},
     )
@@ -206,10 +215,12 @@ def _note(n: dict, st: SectionSettings, plant: str) -> str:
         f"{b['spectral_radius_coupled']:.6f} |",
         "",
         "Per-channel SISO optima of the decentralised design (coupling ignored): "
-        + ", ".join(f"{h:.4f}" for h in b["hinf_channels"]) + ".",
+        + ", ".join(f"{h:.4f}" for h in b["hinf_channels"])
+        + ".",
         "",
         f"Trials on `{plant}`: RMS(last)/RMS(first) per channel "
-        + ", ".join(f"{r:.3f}" for r in n["rms_ratio_last_first"]) + ".",
+        + ", ".join(f"{r:.3f}" for r in n["rms_ratio_last_first"])
+        + ".",
         "",
         "![sigma](figures/mimo_sigma.png) ![rms](figures/mimo_rms.png) "
         "![profile](figures/mimo_profile.png)",

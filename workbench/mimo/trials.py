@@ -206,8 +206,9 @@ def default_mimo_reference(
     height = check_range("height", height, -50.0, 50.0, unit="K")
     values = np.zeros((p, m))
     half = p // 2
-    first, second = _profile(np.linspace(0, 1, half), height), _profile(
-        np.linspace(0, 1, p - half), height
+    first, second = (
+        _profile(np.linspace(0, 1, half), height),
+        _profile(np.linspace(0, 1, p - half), height),
     )
     lead = (m + 1) // 2
     values[:half, :lead] = first[:, None]
@@ -255,7 +256,9 @@ def load_mimo_reference(
     width = len(rows[0])
     if width not in (m, m + 1):
         raise OptionError(
-            "reference", f"a CSV file of {m} columns (K) or {m + 1} (s, then K)", f"{p.name}: {width}"
+            "reference",
+            f"a CSV file of {m} columns (K) or {m + 1} (s, then K)",
+            f"{p.name}: {width}",
         )
     if any(len(r) != width or not numeric(r) for r in rows):
         raise OptionError("reference", f"{width} numeric columns on every line", p.name)
@@ -358,8 +361,10 @@ def _descriptions(m: int) -> dict[str, tuple[str, str]]:
     for table in (SIGNALS, METRICS):
         for name, (unit, text) in table.items():
             for j in range(1, m + 1):
-                out[f"{name}_{j}"] = (unit, text.replace("channel j", f"channel {j}")
-                                      .replace(" j", f" {j}"))
+                out[f"{name}_{j}"] = (
+                    unit,
+                    text.replace("channel j", f"channel {j}").replace(" j", f" {j}"),
+                )
     out["rms_total"] = ("K", "RMS of the true tracking error over all channels")
     out["rms_max"] = ("K", "largest RMS of a channel's true tracking error")
     return out
@@ -496,7 +501,9 @@ def run_mimo_trials(
             )
         ts = loop.sample_time
         if abs(reference.sample_time - ts) > 1e-9 * ts:
-            raise OptionError("reference", f"a reference sampled at {ts:g} s", reference.sample_time)
+            raise OptionError(
+                "reference", f"a reference sampled at {ts:g} s", reference.sample_time
+            )
         segments = len(ch.heat)
         if disturbances.segment > segments:
             raise OptionError(
