@@ -90,6 +90,7 @@ def mimo_section(
         mimo_model,
         report,
         run_mimo_trials,
+        sigma_over,
     )
     from .trials import rod_profiles
 
@@ -168,6 +169,8 @@ def mimo_section(
     )
     base = design.baseline
     assert base is not None
+    dense = np.linspace(0.0, np.pi, st.frequencies)
+    E_dec = design.problem.error_map(base.l, dense)
     numbers: dict[str, object] = {
         "model_table": table,
         "designs": {
@@ -183,8 +186,10 @@ def mimo_section(
         },
         "decentralised": {
             "hinf_channels": list(base.hinf_channels),
-            "hinf_coupled": base.hinf,
-            "spectral_radius_coupled": base.spectral_radius,
+            "hinf_coupled_grid": base.hinf,
+            # on the same dense grid as the MIMO certificate, for a side-by-side comparison
+            "hinf_coupled": float(sigma_over(E_dec).max()),
+            "spectral_radius_coupled": float(np.abs(np.linalg.eigvals(E_dec)).max()),
         },
         "rms": rms,
         "rms_ratio_last_first": rms[-1] / rms[0],
@@ -211,7 +216,7 @@ def _note(n: dict, st: SectionSettings, plant: str) -> str:
         f"{d['cvxpy']['spectral_radius_dense']:.6f} |",
         f"| MIMO, CasADi NLP | {d['casadi']['hinf_dense']:.6f} | "
         f"{d['casadi']['spectral_radius_dense']:.6f} |",
-        f"| decentralised (4 SISO designs) | {b['hinf_coupled']:.6f} | "
+        f"| decentralised (4 SISO designs), same dense grid | {b['hinf_coupled']:.6f} | "
         f"{b['spectral_radius_coupled']:.6f} |",
         "",
         "Per-channel SISO optima of the decentralised design (coupling ignored): "
