@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 import numpy as np
 
@@ -41,14 +42,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=int,
         default=None,
         metavar="S",
-        help="number of segments >= 1 (default: the rod file's, 4)",
+        help=f"number of segments >= 1 (default: the rod file's, {defaults.SEGMENTS} in the "
+        "paper's)",
     )
     p.add_argument(
         "--input-segment",
         type=int,
         default=defaults.INPUT_SEGMENT,
         metavar="I",
-        help="heated segment of the control input, from 1 (default 1)",
+        help=f"heated segment of the control input, from 1 (default {defaults.INPUT_SEGMENT})",
     )
     p.add_argument(
         "--output-segment",
@@ -69,7 +71,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=defaults.SAMPLE_TIME,
         metavar="SECONDS",
-        help="sample time of the discrete model, s (default 1)",
+        help=f"sample time of the discrete model, s (default {defaults.SAMPLE_TIME:g})",
     )
     p.add_argument(
         "--freq",
@@ -209,13 +211,13 @@ def run(args: argparse.Namespace) -> int:
     print("zeros (1/s): " + _fmt(dm.zeros))
     print("RHP zeros (1/s): " + _fmt(dm.rhp_zeros))
     print(f"DC gain: {dm.dc_gain:.6g} K/W")
-    d = doc["discrete"]
+    d: Any = doc["discrete"]
     print(
         f"ZOH, T_s = {d['ts']:g} s: {d['states']} states, relative degree "
         f"{d['relative_degree']}, zeros outside the unit circle: "
         + _fmt(dm.discrete_zeros[np.abs(dm.discrete_zeros) > 1])
     )
-    for entry in doc.get("frequency_response", []):
+    for entry in doc.get("frequency_response", []):  # type: ignore[attr-defined]
         m, e = entry["model"], entry["exact"]
         err = abs(m - e) / abs(e) if abs(e) > 0 else float("nan")
         print(
