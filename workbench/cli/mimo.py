@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from .. import defaults
 from ..errors import OptionError
@@ -222,7 +223,7 @@ def run_design(args: argparse.Namespace) -> int:
         frequencies=args.frequencies,
         baseline=not args.no_baseline,
     )
-    out = design.as_dict()
+    out: dict[str, Any] = design.as_dict()
     if args.figures is not None:
         out["figures"] = _write_figures(design, Path(args.figures))
     if args.json:

@@ -23,6 +23,7 @@ the paper as its m = 1 special case:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -126,13 +127,12 @@ class MimoDesign:
         """The ``design --json`` keys, then ``dense``, ``per_channel`` and ``decentralised``."""
         out = self.result.as_dict()
         out["dense"] = self.certificate.as_dict()
-        E = self.problem.error_map(self.certificate.l, self.problem.omega, self.problem.P)
+        taps = cast(np.ndarray, self.certificate.l)  # a design holds a certified (taps set) result
+        E = self.problem.error_map(taps, self.problem.omega, self.problem.P)
         out["per_channel"] = {
             "hinf_diagonal": np.abs(np.diagonal(E, axis1=1, axis2=2)).max(axis=0).tolist(),
             "max_abs_L_diagonal": np.abs(
-                np.diagonal(
-                    self.problem.response(self.certificate.l, self.problem.omega), axis1=1, axis2=2
-                )
+                np.diagonal(self.problem.response(taps, self.problem.omega), axis1=1, axis2=2)
             )
             .max(axis=0)
             .tolist(),

@@ -32,6 +32,7 @@ import time
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any, cast
 
 import numpy as np
 
@@ -157,7 +158,7 @@ class MimoDesignResult:
     ) -> MimoDesignResult:
         """The result of one solver call, its taps (vector x) measured on the problem's grid."""
         g, omega_r = problem.values()
-        base = dict(
+        base: dict[str, Any] = dict(
             head,
             g=g,
             omega_r=omega_r,
@@ -167,7 +168,7 @@ class MimoDesignResult:
         )
         if not head["success"] or x is None or not np.all(np.isfinite(x)):
             base["success"] = False
-            none = dict.fromkeys(
+            none: dict[str, Any] = dict.fromkeys(
                 ("l", "hinf", "max_abs_L", "convergence_at_omega_r", "spectral_radius")
             )
             return cls(objective=None, dual_bound=None, violation=None, **none, **base)
@@ -315,9 +316,10 @@ class MimoCvxpyDesign:
         )
         if not success:
             return MimoDesignResult.assemble(self.problem, head, None)
-        x = self.problem.data.T @ self.x.value[: self.problem.data.n]
+        value = cast(np.ndarray, self.x.value)  # set by a successful solve
+        x = self.problem.data.T @ value[: self.problem.data.n]
         return MimoDesignResult.assemble(
-            self.problem, head, x, float(self.x.value[self.problem.data.n]), self._dual_bound()
+            self.problem, head, x, float(value[self.problem.data.n]), self._dual_bound()
         )
 
     def _dual_bound(self) -> float | None:
@@ -521,7 +523,9 @@ class MimoCasadiDesign:
             x0 += [t0, *v0, *_start_factor(v0[None, :], 1.0)[0]]
             cost = cost + t
         G = ca.vertcat(*cons)
-        self._solver = ca.nlpsol("mimo_design", "ipopt", {"x": X, "f": cost, "g": G}, self.options)
+        nlp = {"x": X, "f": cost, "g": G}
+        # casadi's stubs accept only SX in the problem dict, MX is the documented other kind
+        self._solver = ca.nlpsol("mimo_design", "ipopt", nlp, self.options)  # type: ignore[arg-type]
         zeros = [0.0] * int(G.numel())
         self._args = dict(x0=x0, lbx=lbx, ubx=ubx, lbg=zeros, ubg=zeros)
         self.r = r
@@ -719,16 +723,17 @@ def certify_mimo(
     work = set(np.linspace(0, frequencies - 1, initial).round().astype(int).tolist())
     spread = max(frequencies // (2 * initial), 1)
     rounds, result, converged = 0, None, False
-    L = E = None
+    L: np.ndarray | None = None
+    E: np.ndarray | None = None
     while rounds < max_rounds:
         rounds += 1
         idx = np.array(sorted(work))
         sub = problem.on_frequencies(omega[idx], P[idx])
-        start_taps = None if result is None or not result.success else result.l
+        start_taps: np.ndarray | None = None if result is None or not result.success else result.l
         result = solve_mimo(sub, backend, solver, start=start_taps)
         if not result.success:
             break
-        L = np.einsum("ik,kab->iab", phi, result.l)
+        L = np.einsum("ik,kab->iab", phi, cast(np.ndarray, result.l))  # success: taps set
         E = Q[:, None, None] * (eye - P @ L)
         excess = sigma_over(E) - result.hinf
         new = _peaks(excess - tol, spread)
@@ -740,8 +745,9 @@ def certify_mimo(
             break
         work |= new
     seconds = time.perf_counter() - start
-    if result is None or not result.success or L is None:
-        none = dict.fromkeys(
+    assert result is not None  # max_rounds >= 1: the loop ran at least once
+    if not result.success or L is None or E is None:
+        none: dict[str, Any] = dict.fromkeys(
             ("l", "hinf", "max_abs_L", "spectral_radius", "lower_bound", "upper_bound")
         )
         return MimoCertificate(
@@ -756,7 +762,7 @@ def certify_mimo(
     se = sigma_over(E)
     rho = float(np.abs(np.linalg.eigvals(E)).max())
     hinf = float(se.max())
-    conv = result.convergence_at_omega_r if st.convergence_term else 0.0
+    conv = 0.0
     if st.convergence_term:
         conv = float(sigma_over(sub.error_map(taps, np.array([st.omega_r])))[0])
     upper = hinf + conv if hinf <= st.gamma_max else None
@@ -858,7 +864,7 @@ def decentralised(
     return Decentralised(
         tuple(results),
         taps,
-        tuple(float(r.hinf) for r in results),
+        tuple(float(cast(float, r.hinf)) for r in results),  # successful: hinf set
         ev.hinf,
         ev.spectral_radius,
         ev.max_abs_L,

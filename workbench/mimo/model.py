@@ -19,8 +19,10 @@ reproduces the paper's numbers.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any, cast
 
 import control as ct
 import numpy as np
@@ -298,7 +300,7 @@ class MimoModel:
         A, B, C = np.asarray(s.A), np.asarray(s.B)[:, :m], np.asarray(s.C)
         return -C @ np.linalg.solve(A, B)
 
-    def summary(self) -> dict[str, object]:
+    def summary(self) -> dict[str, Any]:
         """States, cancellations and zeros, as plain values."""
         z = self.zeros
         return {
@@ -319,9 +321,10 @@ class MimoModel:
 
 
 def _segments(option: str, value: object, segments: int) -> tuple[int, ...]:
+    items = cast("Iterable[Any]", value)  # not iterable: TypeError below
     try:
-        seq = tuple(int(v) for v in value)  # type: ignore[union-attr]
-        ok = all(float(v) == int(v) for v in value)  # type: ignore[union-attr]
+        seq = tuple(int(v) for v in items)
+        ok = all(float(v) == int(v) for v in items)
     except (TypeError, ValueError):
         seq, ok = (), False
     if not ok or not seq or len(set(seq)) != len(seq) or not all(1 <= s <= segments for s in seq):

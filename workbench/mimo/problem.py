@@ -380,8 +380,8 @@ class MimoDesignProblem:
         Fe = embed(np.moveaxis(d.F, -1, 1))
         Z = 0.5 * (Z + np.swapaxes(Z, -1, -2))
         z12 = Z[:, :h, h:]
-        bounded = st.bounded and W is not None
-        w12 = (0.5 * (W + np.swapaxes(W, -1, -2)))[:, :h, h:] if bounded else None
+        Wb = W if st.bounded and W is not None else None
+        w12 = (0.5 * (Wb + np.swapaxes(Wb, -1, -2)))[:, :h, h:] if Wb is not None else None
         bound = 0.0
         # y-condition: 2 sum <Z12, Ae_r> + 2 <Zr12, Ar_r> - 2 sum <W12, Fe_r> = 0
         rho = -2 * np.einsum("kab,krab->r", z12, Ae)
@@ -398,12 +398,12 @@ class MimoDesignProblem:
             Are = embed(np.moveaxis(A_r, -1, 0))
             rho -= 2 * np.einsum("ab,rab->r", zr12, Are)
             bound -= 2 * float(np.sum(zr12 * embed(B_r)))
-        if bounded:
+        if w12 is not None:
             rho += 2 * np.einsum("kab,krab->r", w12, Fe)
         # least-norm correction of the off-diagonal blocks (their entries as one vector)
         r = d.n
         cols = [2 * Ae.transpose(1, 0, 2, 3).reshape(r, -1)]
-        if bounded:
+        if Wb is not None:
             cols.append(-2 * Fe.transpose(1, 0, 2, 3).reshape(r, -1))
         mat = np.hstack(cols)  # (r, entries): rho = mat @ delta
         delta = mat.T @ np.linalg.lstsq(mat @ mat.T, rho, rcond=None)[0]
@@ -416,8 +416,8 @@ class MimoDesignProblem:
         trace_z = float(np.trace(Z, axis1=1, axis2=2).sum() - 2 * h * lo.sum())
         B = embed(self.Q[:, None, None] * np.eye(m))
         bound -= 2 * float(np.sum(Z[:, :h, h:] * B))
-        if bounded:
-            W = 0.5 * (W + np.swapaxes(W, -1, -2))  # type: ignore[operator]
+        if Wb is not None:
+            W = 0.5 * (Wb + np.swapaxes(Wb, -1, -2))
             dw = delta[K * h * h :].reshape(K, h, h)
             W[:, :h, h:] += dw
             W[:, h:, :h] += np.swapaxes(dw, -1, -2)
