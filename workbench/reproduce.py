@@ -243,6 +243,7 @@ def reproduce(
     plant: str = defaults.PLANT,
     seed: int = defaults.SEED,
     progress: Callable[[str], None] | None = None,
+    mimo: bool = False,
 ) -> Reproduction:
     """Reproduce the case study of the paper into the folder ``out``.
 
@@ -256,6 +257,9 @@ def reproduce(
         Seed of the measurement noise.
     progress : callable, optional
         Called with a line of text at every step.
+    mimo : bool
+        Also the MIMO section (:func:`workbench.mimo.section.mimo_section`) into
+        ``out/mimo`` (opt-in: it adds the 4x4 designs and trials).
 
     Returns
     -------
@@ -275,7 +279,7 @@ def reproduce(
     try:
         if (out / "summary.json").exists() or (out / "runs").exists():
             raise OptionError("out", "a folder without an earlier reproduction in it", str(out))
-        result = _reproduce(out, plant=plant, seed=seed, progress=progress)
+        result = _reproduce(out, plant=plant, seed=seed, progress=progress, mimo=mimo)
         ended = "complete"
         return result
     except KeyboardInterrupt:
@@ -291,6 +295,7 @@ def _reproduce(
     plant: str,
     seed: int,
     progress: Callable[[str], None] | None,
+    mimo: bool = False,
 ) -> Reproduction:
     from . import report
     from .analysis import design_model
@@ -436,6 +441,23 @@ def _reproduce(
         bound=problems["ii"].settings.g,
     )
     lap("report")
+    if mimo:
+        from .mimo.section import mimo_section
+
+        section = mimo_section(out / "mimo", plant=plant, seed=seed, progress=say)
+        result.files["mimo"] = out / "mimo" / "note.md"
+        result.rows.append(
+            Row(
+                "mimo_hinf",
+                "4x4 design: max sigma Q(I-PL), dense grid",
+                None,
+                section["designs"],
+                "1",
+                "beyond the paper (issue 12)",
+                "beyond the paper: the paper designs one channel; below 1 is convergence",
+            )
+        )
+        lap("mimo")
     result.seconds["total"] = sum(result.seconds.values())
     from .jsonio import to_jsonable
 

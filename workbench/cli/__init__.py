@@ -30,7 +30,18 @@ from ..errors import OptionError, RunFailure  # noqa: E402
 __all__ = ["main", "entry", "build_parser"]
 
 #: Subcommand modules, in the order ``workbench --help`` lists them.
-SUBCOMMANDS = ["model", "loop", "design", "simulate", "run", "reproduce", "fmu", "rig", "sweep"]
+SUBCOMMANDS = [
+    "model",
+    "loop",
+    "design",
+    "simulate",
+    "run",
+    "reproduce",
+    "fmu",
+    "rig",
+    "sweep",
+    "mimo",
+]
 
 
 class _Parser(argparse.ArgumentParser):
