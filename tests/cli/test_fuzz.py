@@ -94,6 +94,10 @@ def cheap_work(monkeypatch, tmp_path):
         raise SystemExit(0)  # reached only with valid options: that is all this test asks
 
     monkeypatch.setattr(workbench.reproduce, "reproduce", no_reproduction)
+    import workbench.mimo
+
+    # the 4x4 design takes seconds to minutes: valid options stop where it would start
+    monkeypatch.setattr(workbench.mimo, "design_mimo", no_reproduction)
     for name in ("export_fmu", "build_fmu", "export"):
         if hasattr(workbench.fmu.export, name):
             monkeypatch.setattr(workbench.fmu.export, name, no_reproduction)
