@@ -249,8 +249,11 @@ class InnerLoop:
             return np.asarray(self.Pwy_system(q), dtype=complex).reshape(-1)
         residues = (self.C[0] @ V) * np.linalg.solve(V, self.B[:, 0]) * self.N
         out = np.zeros(q.shape, dtype=complex)
-        for r, p in zip(residues, lam, strict=True):
-            out += r / (q - p)
+        tmp = np.empty_like(out)
+        for r, p in zip(residues, lam, strict=True):  # in place: no temporaries per mode
+            np.subtract(q, p, out=tmp)
+            np.divide(r, tmp, out=tmp)
+            out += tmp
         return out
 
     def summary(self) -> dict[str, object]:
