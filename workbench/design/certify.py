@@ -384,6 +384,7 @@ def certify_dense(
     converged = False
     L = None
     pwy_cache: dict[float, complex] = problem.__dict__.setdefault("_pwy_cache", {})
+    q_cache: dict[float, float] = problem.__dict__.setdefault("_q_cache", {})
     while rounds < max_rounds:
         rounds += 1
         idx = np.array(sorted(work))
@@ -391,6 +392,7 @@ def certify_dense(
         sub.qfilter = problem.qfilter  # the same filter: its sections are designed once
         sub.__dict__["Q"] = Q[idx]  # and its response on the working set is known
         sub.__dict__["_pwy_cache"] = pwy_cache  # P_wy at omega_r, computed once
+        sub.__dict__["_q_cache"] = q_cache  # and Q there
         result = _clarabel(sub) if direct else build(sub, backend, solver).solve()
         if not result.success:
             break

@@ -310,6 +310,14 @@ class DesignProblem:
             cache[key] = complex(np.asarray(self.pwy(np.array([key])), complex).reshape(-1)[0])
         return cache[key]
 
+    def q_at(self, omega: float) -> float:
+        """The Q-filter's gain at one frequency in rad/sample (remembered, like :meth:`pwy_at`)."""
+        cache = self.__dict__.setdefault("_q_cache", {})
+        key = float(omega)
+        if key not in cache:
+            cache[key] = float(self.qfilter.response(key))
+        return cache[key]  # type: ignore[no-any-return]
+
     @cached_property
     def _phi(self) -> np.ndarray:
         return self.basis(self.omega)
@@ -349,7 +357,7 @@ class DesignProblem:
             residual ``Q (1 - P L)`` at ``omega_r`` is ``b_r - A_r y``.
         """
         _, w = self.values(None, omega_r)
-        q = float(self.qfilter.response(w))
+        q = self.q_at(w)
         a = q * self.pwy_at(w) * self.basis(np.array([w]))[0]
         return np.array([q, 0.0]), np.vstack([a.real, a.imag]) @ self.data.T
 
@@ -393,7 +401,7 @@ class DesignProblem:
         L = self._phi @ filt.coefficients
         resid = np.abs(self.Q * (1.0 - self.P * L))
         g, w = self.values(g, omega_r)
-        q_r = float(self.qfilter.response(w))
+        q_r = self.q_at(w)
         p_r = self.pwy_at(w)
         conv = abs(q_r * (1.0 - p_r * complex(filt.response(w))))
         hinf = float(resid.max())
