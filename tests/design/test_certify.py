@@ -107,3 +107,25 @@ def test_coarse_search_ends_only_on_a_whole_dense_measurement():
         assert np.abs(Q * (1 - P * L)).max() == pytest.approx(cert.hinf, rel=1e-9)
         assert cert.lower_bound <= cert.hinf + 1e-9 and cert.hinf <= cert.upper_bound + 1e-12
         assert cert.violation <= 1e-9 * 10
+
+
+@pytest.mark.parametrize("order", [1, 2, 5])
+def test_dense_q_equals_the_filter_response(order):
+    from workbench.design.certify import _q_uniform
+    from workbench.qfilter import QFilter
+
+    qfilter = QFilter(order, 0.02, 1.0)
+    omega = np.linspace(0.0, np.pi, 5001)
+    expected = qfilter.response(omega)
+    got = _q_uniform(qfilter, np.exp(1j * omega))
+    assert np.abs(got - expected).max() <= 1e-12 * max(1.0, expected.max())
+
+
+def test_modal_pwy_equals_the_state_space_resolvent():
+    from workbench.innerloop import InnerLoop
+
+    loop = InnerLoop.paper()
+    omega = np.linspace(0.0, np.pi, 97) / loop.model.sample_time
+    q = np.exp(1j * omega * loop.model.sample_time)
+    direct = np.asarray(loop.Pwy_system(q), complex).reshape(-1)
+    assert np.allclose(loop.Pwy(omega), direct, rtol=1e-9, atol=1e-12)

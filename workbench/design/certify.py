@@ -30,6 +30,7 @@ import numpy as np
 
 from .. import defaults
 from ..errors import check_int, check_positive
+from ..qfilter import QFilter
 from .problem import DesignProblem
 from .result import DesignResult, SolveReport
 
@@ -320,6 +321,32 @@ def _response_uniform(unit: np.ndarray, taps: np.ndarray) -> np.ndarray:
     return unit * np.conj(scipy.fft.rfft(taps.astype(float), m))
 
 
+def _q_uniform(qfilter: QFilter, unit: np.ndarray) -> np.ndarray:
+    """The zero-phase Q-filter's gain ``|H|^2`` at the points ``unit = e^{j w}``.
+
+    The sections evaluated as :func:`scipy.signal.sosfreqz` does (Horner's rule in
+    ``z^-1`` for each section's numerator and denominator, their quotients
+    multiplied), but at ``z^-1 = conj(unit)``, which the dense grid has already:
+    no second complex exponential of 1e5 points, and no per-section overhead.
+    Equal to :meth:`QFilter.response` to rounding (tested).
+    """
+    zm1 = np.conj(unit)
+    h = np.ones(unit.shape, complex)
+    num, den = np.empty_like(h), np.empty_like(h)
+    for b0, b1, b2, a0, a1, a2 in np.asarray(qfilter.sos, dtype=float):
+        np.multiply(zm1, b2, out=num)
+        num += b1
+        num *= zm1
+        num += b0
+        np.multiply(zm1, a2, out=den)
+        den += a1
+        den *= zm1
+        den += a0
+        num /= den
+        h *= num
+    return np.abs(h) ** 2  # type: ignore[no-any-return]
+
+
 def certify_dense(
     problem: DesignProblem,
     backend: str = defaults.DESIGN_BACKEND,
@@ -367,9 +394,9 @@ def certify_dense(
     omega = np.linspace(0.0, np.pi, frequencies)
     # P_wy and Q on the dense grid, once (not through on_frequencies: no check of 1e5 points)
     P = np.asarray(problem.pwy(omega), complex).reshape(-1)
-    Q = problem.qfilter.response(omega)
-    qp = Q * P
     unit = np.exp(1j * omega)
+    Q = _q_uniform(problem.qfilter, unit)
+    qp = Q * P
     chosen = (solver or defaults.DESIGN_CVXPY_SOLVER).upper() if backend == "cvxpy" else ""
     direct = direct and chosen == "CLARABEL"
     work = set(np.linspace(0, frequencies - 1, initial).round().astype(int).tolist())
@@ -380,6 +407,7 @@ def certify_dense(
     stride = max(1, (frequencies - 1) // COARSE)
     coarse = np.unique(np.r_[np.arange(0, frequencies, stride), frequencies - 1])
     rounds, result = 0, None
+    resid = None  # |Q (1 - P L)| on the dense grid, of the last round that measured it
     excess_max = None
     converged = False
     L = None
@@ -396,14 +424,15 @@ def certify_dense(
         result = _clarabel(sub) if direct else build(sub, backend, solver).solve()
         if not result.success:
             break
-        L = None
+        L, resid = None, None
         new = set()
         if stride > 1:
             new = _coarse_violations(result, coarse, stride, unit, Q, qp, st, tol, spread)
             new -= work
         if not new:  # the coarse grid sees nothing: measure the whole dense grid
             L = _response_uniform(unit, np.asarray(result.l, float))
-            excess = np.abs(Q - qp * L) - result.hinf
+            resid = np.abs(Q - qp * L)
+            excess = resid - result.hinf
             new = _local_maxima(excess - tol, spread)
             excess_max = float(excess.max())
             if st.bounded:
@@ -441,8 +470,9 @@ def certify_dense(
     if st.bounded and abs_l.max() > st.g:
         scale = st.g / abs_l.max()
         taps, L, abs_l = taps * scale, L * scale, abs_l * scale
+        resid = None
     # measured on the dense grid (the response at omega_r does not depend on the grid)
-    hinf = float(np.abs(Q - qp * L).max())
+    hinf = float((np.abs(Q - qp * L) if resid is None else resid).max())
     conv = sub.evaluate(taps, g=result.g, omega_r=result.omega_r).convergence_at_omega_r
     upper = hinf + (conv if st.convergence_term else 0.0)
     feasible = hinf <= st.gamma_max
