@@ -9,6 +9,7 @@ allowed range and the value that was given. The command line prints that line
 from __future__ import annotations
 
 __all__ = [
+    "Reconstructible",
     "OptionError",
     "ConfigError",
     "RunFailure",
@@ -24,7 +25,25 @@ __all__ = [
 ]
 
 
-class OptionError(ValueError):
+def _rebuild(cls: type[BaseException], args: tuple, state: dict) -> BaseException:
+    """An exception of ``cls`` with the message ``args`` and the attributes ``state``."""
+    exc = cls.__new__(cls)
+    BaseException.__init__(exc, *args)
+    exc.__dict__.update(state)
+    return exc
+
+
+class Reconstructible:
+    """Mixin: an exception whose ``__init__`` takes other arguments than its message is
+    pickled by its message and attributes, not by calling ``__init__`` again. A process
+    pool or a Dask worker sends a task's exception back to the parent that way; without
+    this, unpickling it raised a TypeError that broke the pool."""
+
+    def __reduce__(self) -> tuple:
+        return (_rebuild, (type(self), self.args, dict(self.__dict__)))  # type: ignore[attr-defined]
+
+
+class OptionError(Reconstructible, ValueError):
     """A value outside its allowed range.
 
     Parameters
@@ -75,7 +94,7 @@ class ConfigError(OptionError):
         return str(self)
 
 
-class RunFailure(RuntimeError):
+class RunFailure(Reconstructible, RuntimeError):
     """A run that failed on its way (a plant call, a solver, a file system).
 
     Its message is one line that says what failed; the command line prints it

@@ -28,7 +28,7 @@ trials = 2
 
 [grid]
 method = ["hinf-bounded", "proposed"]
-truth_conductivity = [50.0, 1e-20]   # the second cannot be evaluated: a failed task
+truth_conductivity = [50.0, 1e-20]   # the second is refused by the rod: a failed task
 
 [random]
 samples = 3
@@ -89,7 +89,7 @@ def test_serial_run_keeps_failures_and_writes_everything(serial):
     assert ds.attrs["spec"].strip() == SPEC.strip()
     status = ds["status"].values
     assert np.all(status[:, 0] == 1) and np.all(status[:, 1] == 2)
-    assert all("RunFailure" in e and "modes" in e for e in ds["error"].values[:, 1].ravel())
+    assert all("conductivity" in e for e in ds["error"].values[:, 1].ravel())
     # trials only for the first sample, RMS falls from trial 1 to trial 2
     rms = ds["rms"].values[:, 0]
     assert np.all(np.isfinite(rms[:, 0])) and np.all(np.isnan(rms[:, 1:]))

@@ -92,9 +92,13 @@ def test_midr_truth_segments_refused():
         midr_plant(Rod.paper(), 3, 8)
 
 
-def test_too_many_modes_is_a_run_failure():
+def test_too_many_modes_is_a_run_failure(monkeypatch):
+    # the rod refuses a conductivity low enough to need 2e5 modes at T_s = 1 s: lower the cap
+    import workbench.sweep.truth as truth
+
+    monkeypatch.setattr(truth, "_MAX_MODES", 10)
     with pytest.raises(RunFailure, match="modes"):
-        exact_plant(Rod.paper().with_params({"conductivity": 1e-20}))
+        exact_plant(Rod.paper().with_params({"conductivity": 1.0}))
 
 
 def test_margin_on_the_design_grid_is_the_designs_hinf(loop):

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from ..errors import OptionError, RunFailure
+from ..errors import OptionError, Reconstructible, RunFailure
 
 __all__ = ["FmuError", "FmuRuntimeError", "ExportError", "ConfigFileError"]
 
 
-class FmuError(ValueError):
+class FmuError(Reconstructible, ValueError):
     """A bad FMU file or map: missing, corrupt, no binary, unknown variable, unit mismatch.
 
     Parameters
@@ -26,7 +26,7 @@ class FmuError(ValueError):
         super().__init__(f"{fmu}: {message}")
 
 
-class FmuRuntimeError(RuntimeError):
+class FmuRuntimeError(Reconstructible, RuntimeError):
     """An FMU call failed or returned a non-finite value during a simulation.
 
     The trial runner catches it, keeps the trials completed so far and reports
