@@ -85,13 +85,18 @@ class EmulatorProcess:
             self.proc.stdout.close()
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(
-    os.environ.get("WORKBENCH_RIG_E2E") != "1",
-    reason="about 2 min of wall time (ten 20-minute trials and their cool-downs at time-scale "
-    "200) and it needs a machine that keeps 5 ms deadlines: set WORKBENCH_RIG_E2E=1",
+_CLOCKED = pytest.param(
+    "clocked",
+    marks=pytest.mark.skipif(
+        os.environ.get("WORKBENCH_RIG_E2E") != "1",
+        reason="the emulator on its own clock needs a machine that keeps 5 ms deadlines "
+        "(passes on a quiet 2-core machine: 106 s); set WORKBENCH_RIG_E2E=1",
+    ),
 )
-@pytest.mark.parametrize("mode", ["clocked", "lockstep"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", [_CLOCKED, "lockstep"])
 def test_ten_trials_on_the_emulator_match_simulate_and_fig8(tmp_path, capsys, mode):
     from workbench.plants import make_plant
 
