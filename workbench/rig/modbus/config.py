@@ -5,7 +5,7 @@ carries which workbench signal, in which data type, word order, scale and
 unit, and within which limits::
 
     [connection]
-    host = "192.168.0.20"   # the I/O module or PLC
+    host = "io-module.lab"  # the I/O module or PLC (its address on the lab network)
     port = 502
     device_id = 1           # the Modbus unit id
     timeout = 0.2           # s, per request
