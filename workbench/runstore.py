@@ -272,6 +272,12 @@ class FolderLock:
         except OSError:
             os.close(fd)
             owner = _read_json(self.path)
+            # the owner writes its record just after taking the lock: wait for it (bounded)
+            for _ in range(20):
+                if owner:
+                    break
+                time.sleep(0.05)
+                owner = _read_json(self.path)
             raise OptionError(
                 "out",
                 "a folder that no other run is writing to",
