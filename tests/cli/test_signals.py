@@ -16,6 +16,29 @@ from workbench import interrupt
 pytestmark = pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
 
 
+def _wait_for_our_code(proc: subprocess.Popen, timeout: float = 30.0) -> None:
+    """Wait (bounded) until the child runs the workbench's code, not the interpreter's start-up.
+
+    A signal that comes before Python has run a line of ours is the interpreter's to handle
+    (a loaded machine can take more than a second to get there); what is tested is every
+    moment after. The mark is NumPy's extension in the child's memory map: the command line
+    installs its handlers before anything imports NumPy. Where ``/proc`` is missing, the
+    delay alone counts, as before.
+    """
+    maps = f"/proc/{proc.pid}/maps"
+    if not os.path.exists(maps):
+        return
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and proc.poll() is None:
+        try:
+            with open(maps) as fh:
+                if "numpy" in fh.read():
+                    return
+        except OSError:
+            return
+        time.sleep(0.01)
+
+
 def _signal_after(delay: float, signum: int, *args: str) -> tuple[int, str]:
     proc = subprocess.Popen(
         [sys.executable, "-m", "workbench.cli", *args],
@@ -23,6 +46,7 @@ def _signal_after(delay: float, signum: int, *args: str) -> tuple[int, str]:
         stderr=subprocess.PIPE,
         text=True,
     )
+    _wait_for_our_code(proc)
     time.sleep(delay)
     proc.send_signal(signum)
     try:
