@@ -8,8 +8,9 @@ A run folder holds
     The ILC designs used (learning-filter coefficients and their figures).
 ``trials.h5``
     HDF5, one group ``trial_001``, ``trial_002``, ... per completed trial with
-    one dataset per signal (attributes ``unit`` and ``description``) and the
-    trial's numbers as attributes (``<name>`` and ``<name>_unit``).
+    one dataset per signal (attributes ``unit`` and ``description``), the
+    trial's numbers as attributes (``<name>`` and ``<name>_unit``), its number
+    (``trial``) and its checksum (``crc32``, see :func:`_trial_crc`).
 ``trial_<k>.partial.h5``
     While trial k is streamed sample by sample (:meth:`RunStore.begin_trial`):
     its samples so far (HDF5 in SWMR mode, flushed after every sample, so that
@@ -41,24 +42,48 @@ seconds (``heartbeat``, Unix time). :func:`run_state` (and
 ``running`` but whose owner process is gone (same host: the PID and its start
 time; another host: a heartbeat older than :data:`~workbench.defaults.RUN_STALE_AFTER`).
 
-*Durable.* Every JSON file is written to a temporary name, fsynced, renamed into
-place and its folder fsynced; ``trials.h5`` is fsynced after every trial.
-Leftover temporary files of a dead run are removed when the folder is opened again.
+*Durable, at one fsync per trial.* ``trials.h5`` is the record of the run: a
+trial is complete when its group ``trial_<k>`` is in the file and its CRC-32
+(attribute ``crc32``, over its signals and numbers) checks; :func:`load_run` and
+:meth:`RunStore.resume` read exactly those trials. A trial is written under a
+temporary group name, renamed, flushed and fsynced (and, for the first trial, the
+folder fsynced) before :meth:`RunStore.write_trial` returns, so a trial the run
+has reported is on disk, whatever happens next. The checksum is what makes one
+fsync enough: a power loss in the middle of a trial's write can leave its name on
+disk without its data, and such a group does not check. ``config.json``,
+``designs.json``, ``metrics.json``, ``trials.mat`` and the final ``status.json``
+are written to a temporary name, fsynced and renamed into place, and the folder is
+fsynced once for all of them (that of ``config.json`` and ``designs.json`` with the
+first trial's, that of the exports with the final status's). ``status.json``
+while the run goes (the trials so far, the heartbeat) is advisory, for readers:
+replaced atomically (a temporary file renamed) but not fsynced, since nothing
+is lost if a crash of the machine leaves an older one. ``lock.json`` is not
+fsynced either: it only needs to outlive the process, not the machine (after a
+reboot every owner is dead). Leftover temporary files of a dead run are removed
+when the folder is opened again.
 
 *Cost per trial independent of the trials before it.* A trial appends one group
-to ``trials.h5`` and rewrites the small ``status.json``; ``metrics.json`` and
-``trials.mat`` are written when the run ends, on every way out (complete, error,
-Ctrl-C, SIGTERM: :meth:`RunStore.close`). After a SIGKILL, ``trials.h5`` and
-``status.json`` hold every completed trial and :meth:`RunStore.resume` (or
-:func:`export_run`) writes the others again.
+to ``trials.h5``, which stays open while the run lives (opening and closing an
+HDF5 file costs more than writing a trial's group into it), and rewrites the
+small ``status.json``; ``metrics.json`` and ``trials.mat`` are written when the
+run ends, on every way out (complete, error, Ctrl-C, SIGTERM:
+:meth:`RunStore.close`), from the trials the store holds (no read-back).
+``trials.mat`` is not compressed: zlib saves about a third of its size at some
+fourteen times the time (for ten trials of 1200 samples 0.85 MB against 1.25 MB,
+58 ms against 4 ms), more than the whole save of the trials; ``trials.h5`` holds
+the same data. After a SIGKILL, ``trials.h5`` holds every completed trial and
+:meth:`RunStore.resume` (or :func:`export_run`) writes the others again.
 
 *Readers do not stop the run.* ``trials.h5`` is opened without HDF5's file lock (by the
 run and by :func:`load_run`): a user who has it open in another program while the run
-goes on would otherwise make the run's next write fail.
+goes on would otherwise make the run's next write fail. (Within the process that runs,
+open it with ``locking=False`` too, as :func:`load_run` does: HDF5 refuses a second
+open of a file with another locking flag.)
 
-*Space first.* Opening a folder writes a small reserve file (a probe: a full disk
-or a read-only folder is found before any work) that is given back when the run
-ends, so that the final status can still be written on a disk that filled up.
+*Space first.* Opening a folder writes a small reserve file (a probe, written and
+fsynced once: a full disk or a read-only folder is found before any work) that is
+given back when the run ends, so that the final status can still be written on a
+disk that filled up.
 """
 
 from __future__ import annotations
@@ -72,7 +97,8 @@ import socket
 import sys
 import threading
 import time
-from collections.abc import Iterator, Mapping
+import zlib
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -114,8 +140,8 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
-def _durable_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically and durably: temporary file, fsync, rename, fsync."""
+def _write_tmp(path: Path, data: bytes, sync: bool) -> Path:
+    """Write ``data`` to ``path``'s temporary name (fsynced if ``sync``); return that name."""
     tmp = path.with_name(path.name + _TMP)
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
     try:
@@ -123,11 +149,27 @@ def _durable_write(path: Path, data: bytes) -> None:
         while view:
             n = os.write(fd, view)
             view = view[n:]
-        os.fsync(fd)
+        if sync:
+            os.fsync(fd)
     finally:
         os.close(fd)
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
+    return tmp
+
+
+def _durable_write(path: Path, data: bytes, sync_dir: bool = True) -> None:
+    """Write ``data`` to ``path`` atomically and durably: temporary file, fsync, rename, and
+    (``sync_dir``) fsync of the folder; without it the caller fsyncs the folder later, once
+    for several files (the rename is durable only then)."""
+    os.replace(_write_tmp(path, data, sync=True), path)
+    if sync_dir:
+        _fsync_dir(path.parent)
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    """Replace ``path`` atomically (a reader sees the old or the new file), not durably: for
+    advisory files (the running status, the heartbeat) that a crash of the machine may
+    leave one version behind without losing anything."""
+    os.replace(_write_tmp(path, data, sync=False), path)
 
 
 def _fsync_file(path: Path) -> None:
@@ -138,13 +180,83 @@ def _fsync_file(path: Path) -> None:
         os.close(fd)
 
 
+# -- HDF5 attributes and checksums ----------------------------------------------------------
+_H5_STR = h5py.string_dtype()  # variable-length UTF-8, what h5py's ``attrs[name] = str`` stores
+_H5_STR_TYPE = h5py.h5t.py_create(_H5_STR, logical=True)
+_H5_SCALAR = h5py.h5s.create(h5py.h5s.SCALAR)
+
+
+def _set_attrs(obj: h5py.HLObject, items: Iterable[tuple[str, object]]) -> None:
+    """Give a new HDF5 object scalar attributes (str or number), as ``obj.attrs[name] = value``
+    would, through h5py's low-level API: its ``attrs`` mapping costs about 60 us an attribute,
+    and a trial has some 40 of them (a unit and a meaning per signal), more than the trial's
+    data takes to write. Anything but a str or a scalar number goes through ``attrs``."""
+    for name, value in items:
+        key = name.encode()
+        if isinstance(value, str):
+            attr = h5py.h5a.create(obj.id, key, _H5_STR_TYPE, _H5_SCALAR)
+            attr.write(np.array(value, dtype=_H5_STR))
+            continue
+        arr = np.asarray(value)
+        if arr.ndim or arr.dtype.kind not in "biuf":
+            obj.attrs[name] = value
+            continue
+        attr = h5py.h5a.create(obj.id, key, h5py.h5t.py_create(arr.dtype), _H5_SCALAR)
+        attr.write(np.ascontiguousarray(arr))
+
+
+def _trial_crc(signals: Mapping[str, np.ndarray], metrics: Mapping[str, object]) -> int:
+    """CRC-32 of a trial as stored: every signal's name and float64 values, every number's
+    name and value (as float64), in the order of their names.
+
+    It marks a group of ``trials.h5`` as complete and intact: written in the same flush as
+    the group, it lets a single fsync per trial suffice (see the module's *Durable*).
+    """
+    crc = 0
+    for name in sorted(signals):
+        crc = zlib.crc32(name.encode(), crc)
+        crc = zlib.crc32(np.ascontiguousarray(signals[name], dtype="<f8").tobytes(), crc)
+    for name in sorted(metrics):
+        crc = zlib.crc32(name.encode(), crc)
+        crc = zlib.crc32(np.float64(metrics[name]).tobytes(), crc)  # type: ignore[arg-type]
+    return crc
+
+
+#: Attributes of a trial's group that are not numbers of the trial.
+_NOT_METRICS = ("trial", "crc32")
+
+
+def _read_group(g: h5py.Group) -> tuple[int, dict[str, np.ndarray], dict[str, float], dict]:
+    """(k, signals, numbers, units) of a trial's group; ValueError if it does not check.
+
+    A group without ``crc32`` (written before the checksum was) is taken as it is.
+    """
+    k = int(g.attrs["trial"])
+    signals = {name: g[name][()] for name in g}
+    units = {name: str(g[name].attrs.get("unit", "")) for name in g}
+    raw = {n: v for n, v in g.attrs.items() if n not in _NOT_METRICS and not n.endswith("_unit")}
+    metrics = {n: float(v) for n, v in raw.items()}
+    for name in raw:
+        units[name] = str(g.attrs.get(f"{name}_unit", ""))
+    crc = g.attrs.get("crc32")
+    if crc is not None and int(crc) != _trial_crc(signals, metrics):
+        raise ValueError(f"trial {k} does not match its checksum")
+    return k, signals, metrics, units
+
+
+def _complete_groups(f: h5py.File) -> Iterator[tuple[str, tuple]]:
+    """(name, _read_group) of every complete, intact trial in ``trials.h5``, in order."""
+    for key in sorted(f, key=lambda name: (len(name), name)):  # trial_999 before trial_1000
+        if not key.startswith("trial_"):
+            continue
+        try:
+            yield key, _read_group(f[key])
+        except (KeyError, ValueError, OSError, RuntimeError, TypeError):
+            continue  # torn by a kill or power loss mid-write: not a complete trial
+
+
 def _json_bytes(obj: object) -> bytes:
     return (json.dumps(to_jsonable(obj), indent=2, default=str) + "\n").encode()
-
-
-def _write_json(path: Path, obj: object) -> None:
-    with interrupt.deferred():
-        _durable_write(path, _json_bytes(obj))
 
 
 def _read_json(path: Path) -> dict:
@@ -307,11 +419,14 @@ class FolderLock:
             raise OptionError("out", "a writable folder", f"{folder} ({_why(exc)})") from None
 
     def _write(self, record: Mapping[str, object]) -> None:
+        # Not fsynced: the record tells readers (and a later run) who owns the folder while
+        # that owner lives, and the OS keeps it across the owner's death however it dies;
+        # after a crash of the machine every owner is dead (its boot id is gone), whatever
+        # the record says. The ownership itself is the flock, not the file's contents.
         assert self._fd is not None
         data = _json_bytes(record)
         os.ftruncate(self._fd, 0)
         os.pwrite(self._fd, data, 0)
-        os.fsync(self._fd)
 
     @property
     def held(self) -> bool:
@@ -478,12 +593,10 @@ class RunStore:
         if _completed_trials(self.path) or run_state(self.path) == "complete":
             lock.release()  # a run that ended while we waited for the folder
             raise OptionError("out", "a folder without an earlier run in it", str(path))
-        self._open(lock, clean=True)
+        self._open(lock, clean=True, reserve=reserve)
         self._set_status("running")
-        if reserve:
-            self.probe(reserve)
 
-    def _open(self, lock: FolderLock, clean: bool) -> None:
+    def _open(self, lock: FolderLock, clean: bool, reserve: int = 0) -> None:
         self._lock = lock
         self._trials: list[int] = []
         self._metrics: dict[int, dict[str, float]] = {}
@@ -491,17 +604,23 @@ class RunStore:
         self._status_lock = threading.Lock()
         self._status: dict[str, object] = {"status": "running", "message": ""}
         self._streams: dict[int, h5py.File] = {}
+        self._signals: dict[int, Mapping[str, np.ndarray]] = {}  # for trials.mat at the end
+        self._h5: h5py.File | None = None  # trials.h5, open from the first trial to the end
+        self._dir_synced = False  # whether the folder was fsynced since a file was renamed in
         self._closed = False
         self.completed: StoredRun | None = None
         try:
             if clean:
                 _clean_leftovers(self.path)
-            self._write_reserve(defaults.RUN_RESERVE_BYTES)
+            self.probe(reserve)
         except OSError as exc:
             lock.release()
             raise OptionError(
                 "out", "a writable folder with free space", f"{self.path} ({_why(exc)})"
             ) from None
+        except OptionError:
+            lock.release()
+            raise
         self._stop_beat = threading.Event()
         self._beat = threading.Thread(target=self._heartbeat, name="runstore-heartbeat")
         self._beat.daemon = True
@@ -545,6 +664,9 @@ class RunStore:
             self.completed = load_run(p, trials=kept)
             self._trials = list(self.completed.trial_numbers)
             self._metrics = dict(self.completed.metrics)
+            self._signals = dict(
+                zip(self.completed.trial_numbers, self.completed.trials, strict=True)
+            )
             self._read_descriptions()
             self._set_status("running", f"resumed after {len(self._trials)} complete trials")
         except BaseException:
@@ -554,17 +676,18 @@ class RunStore:
         return self
 
     def _drop_partial_trials(self) -> list[int]:
-        """Remove partial groups of trials.h5; return the complete trials it holds."""
+        """Remove partial groups of trials.h5, and trial groups that do not check (torn by a
+        kill or power loss mid-write); return the complete trials it holds."""
         if not self.h5_path.is_file():
             return []
         kept: list[int] = []
         try:
             with h5py.File(self.h5_path, "a", locking=False) as f:
+                good = {key: group[0] for key, group in _complete_groups(f)}
                 for key in list(f):
-                    if key.startswith(_PARTIAL):
+                    if key.startswith(_PARTIAL) or (key.startswith("trial_") and key not in good):
                         del f[key]
-                    elif key.startswith("trial_"):
-                        kept.append(int(f[key].attrs["trial"]))
+                kept = list(good.values())
             _fsync_file(self.h5_path)
         except (OSError, KeyError, ValueError) as exc:
             raise RunFailure(f"run folder {self.path}: trials.h5 cannot be read ({exc})") from None
@@ -581,7 +704,7 @@ class RunStore:
                     str(g[name].attrs.get("description", "")),
                 )
             for name in g.attrs:
-                if name != "trial" and not name.endswith("_unit"):
+                if name not in _NOT_METRICS and not name.endswith("_unit"):
                     unit = str(g.attrs.get(f"{name}_unit", ""))
                     self._descriptions.setdefault(name, (unit, ""))
 
@@ -612,6 +735,12 @@ class RunStore:
     def probe(self, nbytes: int) -> None:
         """Check that ``nbytes`` can be written into the folder (before the work starts).
 
+        The free space must hold ``nbytes``; the reserve file is written with up to 1 MB of
+        it (at least :data:`~workbench.defaults.RUN_RESERVE_BYTES`) and fsynced, which finds a
+        full disk or a read-only folder (some file systems report a full disk only when the
+        data goes to disk), then cut back to the reserve (no second write: truncating gives
+        space back and cannot fail for want of it).
+
         Raises
         ------
         OptionError
@@ -626,7 +755,6 @@ class RunStore:
                     f"{free / 1e6:.1f} MB free, the run needs about {nbytes / 1e6:.1f} MB",
                 )
             self._write_reserve(max(defaults.RUN_RESERVE_BYTES, min(nbytes, 1 << 20)))
-            self._write_reserve(defaults.RUN_RESERVE_BYTES)
         except OSError as exc:
             raise OptionError(
                 "out", "a writable folder with free space", f"{self.path} ({_why(exc)})"
@@ -641,6 +769,8 @@ class RunStore:
             while left > 0:
                 left -= os.write(fd, block[: min(left, len(block))])
             os.fsync(fd)
+            if nbytes > defaults.RUN_RESERVE_BYTES:
+                os.ftruncate(fd, defaults.RUN_RESERVE_BYTES)
         finally:
             os.close(fd)
 
@@ -649,14 +779,19 @@ class RunStore:
             (self.path / _RESERVE).unlink()
 
     def write_config(self, config: Mapping[str, object]) -> None:
-        """Save the run's configuration (``config.json``)."""
-        with self._io("config.json"):
-            _write_json(self.path / "config.json", config)
+        """Save the run's configuration (``config.json``): durable by the time the next
+        trial is complete (the folder's fsync is the one of that trial, or of the end)."""
+        self._write_setup("config.json", config)
 
     def write_designs(self, designs: Mapping[str, object]) -> None:
-        """Save the designs (``designs.json``): name -> coefficients and figures."""
-        with self._io("designs.json"):
-            _write_json(self.path / "designs.json", designs)
+        """Save the designs (``designs.json``): name -> coefficients and figures; durable
+        as ``config.json`` is."""
+        self._write_setup("designs.json", designs)
+
+    def _write_setup(self, name: str, doc: Mapping[str, object]) -> None:
+        with self._io(name), interrupt.deferred():
+            _durable_write(self.path / name, _json_bytes(doc), sync_dir=False)
+            self._dir_synced = False
 
     # -- whole trials ------------------------------------------------------------------------
     def write_trial(
@@ -693,32 +828,60 @@ class RunStore:
     ) -> None:
         self._descriptions.update(descriptions or {})
         desc = self._descriptions
-        with h5py.File(self.h5_path, "a", locking=False) as f:
+        arrays = {name: np.asarray(value, float) for name, value in signals.items()}
+        f = self._trials_file()
+        # written under a temporary name and renamed when complete: a write that stops
+        # half-way (error, Ctrl-C) leaves no group that looks like a complete trial
+        final, partial = f"trial_{k:03d}", f"{_PARTIAL}{k:03d}"
+        if partial in f:
+            del f[partial]
+        if final in f:
+            raise RunFailure(f"run folder {self.path}: trial {k} is already written")
+        g = f.create_group(partial)
+        for name, values in arrays.items():
+            ds = g.create_dataset(name, data=values)
+            unit, meaning = desc.get(name, ("", ""))
+            _set_attrs(ds, (("unit", unit), ("description", meaning)))
+        numbers: list[tuple[str, object]] = [("trial", k)]
+        for name, number in metrics.items():
+            numbers += [(name, number), (f"{name}_unit", desc.get(name, ("", ""))[0])]
+        numbers.append(("crc32", np.int64(_trial_crc(arrays, metrics))))
+        _set_attrs(g, numbers)
+        f.move(partial, final)
+        try:
+            # the one fsync of the trial (the checksum makes a second one, between the data
+            # and the rename, unneeded); the first trial's also makes the folder durable:
+            # trials.h5's own name, and config.json and designs.json renamed before it
+            f.flush()
+            os.fsync(f.id.get_vfd_handle())
+            if not self._dir_synced:
+                _fsync_dir(self.path)
+                self._dir_synced = True
+        except BaseException:
+            with contextlib.suppress(Exception):
+                f.move(final, partial)  # not on disk for sure: not complete
+            raise
+        self._trials.append(k)
+        self._metrics[k] = {n: float(v) for n, v in metrics.items()}
+        self._signals[k] = arrays  # held (not copied) for trials.mat at the end
+        self._set_status("running")  # for readers; trials.h5 is the record
+
+    def _trials_file(self) -> h5py.File:
+        """``trials.h5``, opened once (at the first trial) and kept open until the end."""
+        if self._h5 is None:
+            f = h5py.File(self.h5_path, "a", locking=False)
             if "format" not in f.attrs:
                 f.attrs["format"] = "workbench run, one group per trial"
                 f.attrs["temperatures"] = "relative to the initial ambient temperature"
-            # written under a temporary name and renamed when complete: a write that stops
-            # half-way (error, Ctrl-C) leaves no group that looks like a complete trial
-            final, partial = f"trial_{k:03d}", f"{_PARTIAL}{k:03d}"
-            if partial in f:
-                del f[partial]
-            if final in f:
-                raise RunFailure(f"run folder {self.path}: trial {k} is already written")
-            g = f.create_group(partial)
-            g.attrs["trial"] = k
-            for name, value in signals.items():
-                ds = g.create_dataset(name, data=np.asarray(value, float))
-                unit, meaning = desc.get(name, ("", ""))
-                ds.attrs["unit"] = unit
-                ds.attrs["description"] = meaning
-            for name, number in metrics.items():
-                g.attrs[name] = number
-                g.attrs[f"{name}_unit"] = desc.get(name, ("", ""))[0]
-            f.move(partial, final)
-        _fsync_file(self.h5_path)
-        self._trials.append(k)
-        self._metrics[k] = {n: float(v) for n, v in metrics.items()}
-        self._set_status("running")  # lists trial k: load_run reads only listed trials
+                self._dir_synced = False  # a new file: its name goes to disk with the folder
+            self._h5 = f
+        return self._h5
+
+    def _close_trials_file(self) -> None:
+        f, self._h5 = self._h5, None
+        if f is not None:
+            with contextlib.suppress(Exception):
+                f.close()
 
     # -- streamed trials ---------------------------------------------------------------------
     def _stream_path(self, k: int) -> Path:
@@ -826,6 +989,7 @@ class RunStore:
                 f = self._streams.pop(k)
                 with contextlib.suppress(Exception):
                     f.close()  # the partial file stays for inspection; resume drops it
+            self._close_trials_file()  # every trial in it was flushed and fsynced already
             error: BaseException | None = None
             try:
                 self._write_exports()
@@ -835,7 +999,8 @@ class RunStore:
                     status = "failed"
                 message = (message + "; " if message else "") + f"exports not written: {exc}"
             try:
-                self._set_status(status, message, heartbeat=False)
+                # durable, with one fsync of the folder for the exports and the status
+                self._set_status(status, message, heartbeat=False, durable=True)
             except RunFailure as exc:
                 error = error or exc
             self._lock.release(ended=status)
@@ -866,14 +1031,17 @@ class RunStore:
 
     # -- internals ------------------------------------------------------------------------
     def _write_exports(self) -> None:
+        """``metrics.json`` and ``trials.mat``, from the trials held (fsynced and renamed into
+        place; the folder is fsynced with the final status that follows)."""
         with self._io("metrics.json"):
-            _write_json(
-                self.path / "metrics.json",
-                {"trials": self._trials, "metrics": {str(t): m for t, m in self._metrics.items()}},
-            )
+            doc = {"trials": self._trials, "metrics": {str(t): m for t, m in self._metrics.items()}}
+            _durable_write(self.path / "metrics.json", _json_bytes(doc), sync_dir=False)
         if self._trials:
             with self._io("trials.mat"):
-                export_run(self.path)
+                trials = [self._signals[k] for k in self._trials]
+                units = {n: u for n, (u, _) in self._descriptions.items()}  # "" if not given
+                _save_mat(self.path, self._trials, trials, self._metrics, units, sync_dir=False)
+        self._dir_synced = False
 
     def _heartbeat(self) -> None:
         while not self._stop_beat.wait(defaults.RUN_HEARTBEAT):
@@ -887,8 +1055,15 @@ class RunStore:
         *,
         heartbeat: bool = True,
         trial_in_progress: int | None = None,
+        durable: bool = False,
     ) -> None:
+        """Rewrite ``status.json``: atomically (a reader never sees half a file) and, for the
+        final status (``durable``), durably with the folder fsynced; while the run goes it is
+        advisory (trials.h5 is the record, the heartbeat matters only while the owner lives)
+        and not fsynced. ``status`` None: a heartbeat, skipped once the run has ended."""
         with self._status_lock:
+            if status is None and self._closed and not durable:
+                return  # a heartbeat that lost the race with close(): the final status stays
             if status is not None:
                 self._status["status"] = status
                 self._status["message"] = message or ""
@@ -902,32 +1077,52 @@ class RunStore:
             }
             try:
                 data = json.dumps(to_jsonable(doc), default=str).encode() + b"\n"  # compact
-                _durable_write(self.path / _STATUS, data)
+                if durable:
+                    _durable_write(self.path / _STATUS, data)
+                    self._dir_synced = True
+                else:
+                    _atomic_write(self.path / _STATUS, data)
             except OSError as exc:
                 raise RunFailure(
                     f"run folder {self.path}: cannot write status.json: {_why(exc)}"
                 ) from None
 
 
-def export_run(path: str | os.PathLike[str]) -> Path:
-    """Write ``trials.mat`` of a run folder from its ``trials.h5`` (once, at the end)."""
+def _save_mat(
+    folder: Path,
+    numbers: list[int],
+    trials: Sequence[Mapping[str, np.ndarray]],
+    metrics: Mapping[int, Mapping[str, float]],
+    units: Mapping[str, str],
+    sync_dir: bool = True,
+) -> Path:
+    """Write ``trials.mat``: a K x P matrix per signal, a K-vector per number, ``trial`` and
+    ``units``; uncompressed (see the module's *Cost per trial*), fsynced, renamed into place."""
     import scipy.io
 
+    data: dict[str, object] = {}
+    for name in trials[0] if trials else ():
+        data[name] = np.vstack([t[name] for t in trials])
+    names = list(next(iter(metrics.values()), {})) if metrics else []
+    for name in names:
+        data[name] = np.array([metrics[k][name] for k in numbers])
+    data["trial"] = np.array(numbers, dtype=float)
+    data["units"] = {n: units.get(n, "") for n in data if n != "trial"}
+    tmp = folder / ("trials.mat" + _TMP)
+    scipy.io.savemat(tmp, data, do_compression=False)
+    _fsync_file(tmp)
+    os.replace(tmp, folder / "trials.mat")
+    if sync_dir:
+        _fsync_dir(folder)
+    return folder / "trials.mat"
+
+
+def export_run(path: str | os.PathLike[str]) -> Path:
+    """Write ``trials.mat`` of a run folder from its ``trials.h5`` (after a SIGKILL, say:
+    a run that ends otherwise writes it itself)."""
     p = Path(path)
     run = load_run(p)
-    data: dict[str, object] = {}
-    for name in run.signal_names:
-        data[name] = np.vstack([t[name] for t in run.trials])
-    for name in run.metric_names:
-        data[name] = np.array([run.metrics[k][name] for k in run.trial_numbers])
-    data["trial"] = np.array(run.trial_numbers, dtype=float)
-    data["units"] = {n: u for n, u in run.units.items() if n in data}
-    tmp = p / ("trials.mat" + _TMP)
-    scipy.io.savemat(tmp, data, do_compression=True)
-    _fsync_file(tmp)
-    os.replace(tmp, p / "trials.mat")
-    _fsync_dir(p)
-    return p / "trials.mat"
+    return _save_mat(p, run.trial_numbers, run.trials, run.metrics, run.units)
 
 
 @dataclass(frozen=True)
@@ -979,15 +1174,17 @@ def load_run(path: str | os.PathLike[str], trials: list[int] | None = None) -> S
     """Read a run folder (what :class:`RunStore` wrote, complete or not, live or dead).
 
     Only complete trials are read: the groups ``trial_<k>`` of ``trials.h5``
-    whose k ``status.json`` lists (all of them if there is no status file); a
-    trial whose writing was cut short is left out.
+    (the record of the run) that check against their CRC-32; a trial whose
+    writing was cut short (a partial group, or one torn by a kill or a power
+    loss) is left out. ``status.json``'s list of trials is not needed: it is
+    advisory, and may lag behind ``trials.h5`` after a crash of the machine.
 
     Parameters
     ----------
     path : path-like
         The run folder.
     trials : list of int, optional
-        Read these trials (instead of those the status lists).
+        Read only these trials (of the complete ones).
 
     Raises
     ------
@@ -1001,33 +1198,20 @@ def load_run(path: str | os.PathLike[str], trials: list[int] | None = None) -> S
     out_trials: list[dict[str, np.ndarray]] = []
     metrics: dict[int, dict[str, float]] = {}
     units: dict[str, str] = {}
-    status = _read_json(p / _STATUS)
-    listed = trials if trials is not None else status.get("trials_completed")
     if (p / "trials.h5").is_file():
         with h5py.File(p / "trials.h5", "r", locking=False) as f:
-            for key in sorted(f):
-                if not key.startswith("trial_"):
-                    continue
-                g = f[key]
-                k = int(g.attrs["trial"])
-                if listed is not None and k not in listed:
+            for _, (k, signals, numbers_k, units_k) in _complete_groups(f):
+                if trials is not None and k not in trials:
                     continue
                 numbers.append(k)
-                out_trials.append({name: g[name][()] for name in g})
-                for name in g:
-                    units[name] = str(g[name].attrs.get("unit", ""))
-                m = {}
-                for name, value in g.attrs.items():
-                    if name == "trial" or name.endswith("_unit"):
-                        continue
-                    m[name] = float(value)
-                    units[name] = str(g.attrs.get(f"{name}_unit", ""))
-                metrics[k] = m
+                out_trials.append(signals)
+                metrics[k] = numbers_k
+                units.update(units_k)
     return StoredRun(
         p,
         _read_json(p / "config.json"),
         _read_json(p / "designs.json"),
-        status,
+        _read_json(p / _STATUS),
         numbers,
         out_trials,
         metrics,

@@ -212,7 +212,10 @@ def test_the_heartbeat_moves_while_the_run_lives(tmp_path, monkeypatch):
     assert json.loads((store.path / "status.json").read_text())["heartbeat"] is None
 
 
-def test_every_write_is_fsynced_before_it_is_renamed(tmp_path, monkeypatch):
+def test_every_write_is_durable_before_it_counts(tmp_path, monkeypatch):
+    """A trial is fsynced into trials.h5 before write_trial returns (and before status.json
+    lists it); config.json and the exports are fsynced before their rename and the folder
+    after it (config.json's with the first trial, the exports' with the final status)."""
     store = RunStore(tmp_path / "run")
     events: list[tuple[str, str]] = []
     real_fsync, real_replace = os.fsync, os.replace
@@ -227,15 +230,55 @@ def test_every_write_is_fsynced_before_it_is_renamed(tmp_path, monkeypatch):
 
     monkeypatch.setattr(os, "fsync", fsync)
     monkeypatch.setattr(os, "replace", replace)
+    folder = ("fsync", str(store.path))
+    config, status = str(store.path / "config.json"), str(store.path / "status.json")
+    store.write_config({"seed": 1})
     store.write_trial(1, _signals(), {"rms": 1.0}, SIGNALS)
-    h5 = str(store.h5_path)
-    status = str(store.path / "status.json")
-    folder = str(store.path)
-    assert ("fsync", h5) in events  # trials.h5 flushed to disk after the trial
-    i = events.index(("replace", status))
-    assert events[i - 1] == ("fsync", status + ".tmp")  # the file before its rename
-    assert ("fsync", folder) in events[i + 1 :]  # the folder after it
+    i = events.index(("replace", config))
+    assert events[i - 1] == ("fsync", config + ".tmp")  # the file before its rename
+    h5 = events.index(("fsync", str(store.h5_path)))  # trial 1 on disk ...
+    assert folder in events[i + 1 :]  # ... and the names of config.json and trials.h5
+    assert events.index(("replace", status)) > h5  # listed only once it is on disk
+    n = len(events)
+    store.write_trial(2, _signals(k=2), {"rms": 0.5}, SIGNALS)
+    assert ("fsync", str(store.h5_path)) in events[n:]
+    n = len(events)
     store.close()
+    end = events[n:]
+    for name in ("metrics.json", "trials.mat", "status.json"):
+        path = str(store.path / name)
+        j = end.index(("replace", path))
+        assert ("fsync", path + ".tmp") in end[:j], name
+        assert folder in end[j + 1 :], name
+    assert load_run(store.path).trial_numbers == [1, 2]
+
+
+def test_trials_h5_is_the_record_and_a_torn_trial_does_not_count(tmp_path):
+    """status.json is advisory (not fsynced while the run goes): a crash of the machine may
+    leave it behind trials.h5, whose trials count. A power loss mid-write may leave a trial's
+    name on disk without its data: its CRC-32 does not check, it is not read, resume drops it."""
+    store = RunStore(tmp_path / "run")
+    for k in (1, 2, 3):
+        store.write_trial(k, _signals(k=k), {"rms": 1.0 / k}, SIGNALS)
+    store.close("interrupted", "after 3 complete trials")
+    status = json.loads((store.path / "status.json").read_text())
+    (store.path / "status.json").write_text(json.dumps({**status, "trials_completed": [1]}))
+    assert load_run(store.path).trial_numbers == [1, 2, 3]  # the older status lags
+    with h5py.File(store.h5_path, "a") as f:
+        f["trial_003/y"][10:20] = 0.0  # data blocks that never reached the disk
+        f["trial_002"].attrs["rms"] = 0.75  # a number torn alike
+    run = load_run(store.path)
+    assert run.trial_numbers == [1] and list(run.metrics) == [1]
+    again = RunStore.resume(store.path)
+    assert again.completed.trial_numbers == [1]
+    with h5py.File(store.h5_path, "r", locking=False) as f:
+        assert sorted(f) == ["trial_001"]  # the torn groups are gone
+    again.write_trial(2, _signals(k=2), {"rms": 0.5}, SIGNALS)
+    again.close()
+    run = load_run(store.path)
+    assert run.trial_numbers == [1, 2] and run.metrics[2] == {"rms": 0.5}
+    assert np.array_equal(run.trials[1]["y"], _signals(k=2)["y"])
+    assert scipy.io.loadmat(store.mat_path)["y"].shape == (2, 50)
 
 
 def test_streamed_trial_equals_a_whole_trial(tmp_path):

@@ -145,8 +145,11 @@ def test_a_trial_cut_short_while_written_is_not_read_back(tmp_path, monkeypatch)
     store.write_trial(2, signals, {"rms": 0.25})
     run = load_run(store.path)
     assert run.trial_numbers == [1, 2] and run.metrics[2]["rms"] == 0.25
-    with h5py.File(store.h5_path) as f:
+    # the store keeps trials.h5 open while the run lives: another open in this process must
+    # not ask for HDF5's file lock either (HDF5 refuses mixed locking flags in one process)
+    with h5py.File(store.h5_path, "r", locking=False) as f:
         assert sorted(f) == ["trial_001", "trial_002"]
+    store.close()
 
 
 def test_the_run_store_does_not_need_the_command_line_layer():
