@@ -329,6 +329,13 @@ RUN_STALE_AFTER = 60.0
 #: Bytes a run folder keeps in reserve (``.reserve``) for its last status on a full disk.
 RUN_RESERVE_BYTES = 256 * 1024
 __all__ += ["RUN_HEARTBEAT", "RUN_STALE_AFTER", "RUN_RESERVE_BYTES"]
+#: Least seconds between two rewrites of a live run's status.json for its progress (the
+#: trials done): a run whose trials take less (a fast simulation) has it rewritten with the
+#: trials of the last interval together. Each rewrite (a file created and renamed over the
+#: old one) costs milliseconds under I/O load, more than a trial's own save; trials.h5 is
+#: the record, so the lag costs no trial (bench_trials, issue 10).
+RUN_STATUS_INTERVAL = 0.25
+__all__ += ["RUN_STATUS_INTERVAL"]
 
 # -- upper bounds on work, checked before it starts (issue 8) ------------------------------------
 #: Most samples a reference (a trial) may have: 1e6 samples are 11.6 days at T_s = 1 s.

@@ -594,7 +594,13 @@ class RunStore:
             lock.release()  # a run that ended while we waited for the folder
             raise OptionError("out", "a folder without an earlier run in it", str(path))
         self._open(lock, clean=True, reserve=reserve)
-        self._set_status("running")
+        try:
+            self._set_status("running", now=True)  # marks the folder as a run folder at once
+        except BaseException:
+            self._stop_beat.set()
+            self._status_changed.set()
+            lock.release()
+            raise
 
     def _open(self, lock: FolderLock, clean: bool, reserve: int = 0) -> None:
         self._lock = lock
@@ -622,7 +628,8 @@ class RunStore:
             lock.release()
             raise
         self._stop_beat = threading.Event()
-        self._beat = threading.Thread(target=self._heartbeat, name="runstore-heartbeat")
+        self._status_changed = threading.Event()
+        self._beat = threading.Thread(target=self._heartbeat, name="runstore-status")
         self._beat.daemon = True
         self._beat.start()
 
@@ -668,10 +675,13 @@ class RunStore:
                 zip(self.completed.trial_numbers, self.completed.trials, strict=True)
             )
             self._read_descriptions()
-            self._set_status("running", f"resumed after {len(self._trials)} complete trials")
+            self._set_status(
+                "running", f"resumed after {len(self._trials)} complete trials", now=True
+            )
         except BaseException:
             self._lock.release()
             self._stop_beat.set()
+            self._status_changed.set()
             raise
         return self
 
@@ -735,11 +745,13 @@ class RunStore:
     def probe(self, nbytes: int) -> None:
         """Check that ``nbytes`` can be written into the folder (before the work starts).
 
-        The free space must hold ``nbytes``; the reserve file is written with up to 1 MB of
-        it (at least :data:`~workbench.defaults.RUN_RESERVE_BYTES`) and fsynced, which finds a
-        full disk or a read-only folder (some file systems report a full disk only when the
-        data goes to disk), then cut back to the reserve (no second write: truncating gives
-        space back and cannot fail for want of it).
+        The free space must hold ``nbytes`` (``statvfs``), and the reserve file
+        (:data:`~workbench.defaults.RUN_RESERVE_BYTES`) is made: a first block written, which
+        a read-only folder or a full disk refuses, then the rest allocated on the disk
+        (``posix_fallocate``: real blocks at once, so a full disk is found now and the
+        reserve cannot be taken by others) without writing it or waiting for the disk (no
+        fsync: an allocation needs none to hold, and a crash ends the run anyway). Where
+        there is no ``posix_fallocate`` the whole reserve is written and fsynced.
 
         Raises
         ------
@@ -754,7 +766,7 @@ class RunStore:
                     errno.ENOSPC,
                     f"{free / 1e6:.1f} MB free, the run needs about {nbytes / 1e6:.1f} MB",
                 )
-            self._write_reserve(max(defaults.RUN_RESERVE_BYTES, min(nbytes, 1 << 20)))
+            self._write_reserve(defaults.RUN_RESERVE_BYTES)
         except OSError as exc:
             raise OptionError(
                 "out", "a writable folder with free space", f"{self.path} ({_why(exc)})"
@@ -765,12 +777,19 @@ class RunStore:
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         try:
             block = b"\0" * min(nbytes, 1 << 16)
+            fallocate = getattr(os, "posix_fallocate", None)
+            if fallocate is not None:
+                os.write(fd, block[:4096])  # the probe: refused by a read-only or full disk
+                try:
+                    fallocate(fd, 0, nbytes)
+                    return
+                except OSError as exc:
+                    if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
+                        raise  # a full disk, a quota
             left = nbytes
             while left > 0:
                 left -= os.write(fd, block[: min(left, len(block))])
             os.fsync(fd)
-            if nbytes > defaults.RUN_RESERVE_BYTES:
-                os.ftruncate(fd, defaults.RUN_RESERVE_BYTES)
         finally:
             os.close(fd)
 
@@ -864,7 +883,7 @@ class RunStore:
         self._trials.append(k)
         self._metrics[k] = {n: float(v) for n, v in metrics.items()}
         self._signals[k] = arrays  # held (not copied) for trials.mat at the end
-        self._set_status("running")  # for readers; trials.h5 is the record
+        self._set_status("running")  # for readers (written by the status thread)
 
     def _trials_file(self) -> h5py.File:
         """``trials.h5``, opened once (at the first trial) and kept open until the end."""
@@ -984,6 +1003,7 @@ class RunStore:
         with interrupt.deferred():
             self._closed = True
             self._stop_beat.set()
+            self._status_changed.set()
             self._free_reserve()  # room for the last files on a full disk
             for k in list(self._streams):
                 f = self._streams.pop(k)
@@ -1004,6 +1024,7 @@ class RunStore:
             except RunFailure as exc:
                 error = error or exc
             self._lock.release(ended=status)
+        self._beat.join(timeout=5.0)  # it has nothing left to write; do not leave it running
         if error is not None and status != "failed":
             raise error if isinstance(error, RunFailure) else RunFailure(str(error))
 
@@ -1044,9 +1065,29 @@ class RunStore:
         self._dir_synced = False
 
     def _heartbeat(self) -> None:
-        while not self._stop_beat.wait(defaults.RUN_HEARTBEAT):
-            with contextlib.suppress(Exception):  # a full disk: the reader sees an old beat
-                self._set_status(None)
+        """The status writer (a thread): ``status.json`` when it changed (a trial completed
+        or began), at most every :data:`~workbench.defaults.RUN_STATUS_INTERVAL` s, and every
+        :data:`~workbench.defaults.RUN_HEARTBEAT` s anyway with a new heartbeat.
+
+        The run's own thread only updates the record in memory, so that a trial never
+        waits for the file system on status.json: a file created and renamed over the old
+        one takes milliseconds under I/O load from other programs, fsync or not (measured
+        here: 2 to 4 ms at load 5, more than the save of a trial into trials.h5 costs).
+        Rewriting it after every trial of a fast simulation, even from this thread, slowed
+        the trials by as much (the file system's journal is shared), hence the interval:
+        the changes of an interval are written together."""
+        last = -float("inf")
+        while True:
+            changed = self._status_changed.wait(defaults.RUN_HEARTBEAT)
+            if self._stop_beat.is_set():
+                return
+            early = last + defaults.RUN_STATUS_INTERVAL - time.monotonic()
+            if changed and early > 0 and self._stop_beat.wait(early):
+                return  # close() writes the final status
+            self._status_changed.clear()
+            with contextlib.suppress(Exception):  # a full disk: the reader sees an old status
+                self._set_status(None, now=True)
+            last = time.monotonic()
 
     def _set_status(
         self,
@@ -1055,12 +1096,15 @@ class RunStore:
         *,
         heartbeat: bool = True,
         trial_in_progress: int | None = None,
+        now: bool = False,
         durable: bool = False,
     ) -> None:
-        """Rewrite ``status.json``: atomically (a reader never sees half a file) and, for the
-        final status (``durable``), durably with the folder fsynced; while the run goes it is
-        advisory (trials.h5 is the record, the heartbeat matters only while the owner lives)
-        and not fsynced. ``status`` None: a heartbeat, skipped once the run has ended."""
+        """Update the status and have ``status.json`` rewritten: by the status thread
+        (:meth:`_heartbeat`), or here and now (``now``), or here and durably with the folder
+        fsynced (``durable``: the final status). While the run goes the file is advisory
+        (trials.h5 is the record, the heartbeat matters only while the owner lives): it is
+        replaced atomically (a reader never sees half a file) but not fsynced. ``status``
+        None: only a new heartbeat; nothing once the run has ended."""
         with self._status_lock:
             if status is None and self._closed and not durable:
                 return  # a heartbeat that lost the race with close(): the final status stays
@@ -1068,6 +1112,9 @@ class RunStore:
                 self._status["status"] = status
                 self._status["message"] = message or ""
                 self._status["trial_in_progress"] = trial_in_progress
+            if not (now or durable):
+                self._status_changed.set()
+                return
             doc = {
                 **self._status,
                 "trials_completed": list(self._trials),

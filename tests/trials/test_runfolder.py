@@ -344,12 +344,15 @@ def test_the_cost_of_a_trial_does_not_grow_with_the_trials_before_it(tmp_path, m
     rng = np.random.default_rng(0)
     sig = {f"s{i}": rng.random(400) for i in range(8)}
     cost, files = [], []
+    status = str(store.path / "status.json")
     for k in range(1, 201):
         before, n = _bytes_written(), len(replaced)
         store.write_trial(k, sig, {"rms": 0.1, "max_abs_u": 2.0})
         cost.append(_bytes_written() - before)
-        files.append(sum(r.startswith(mine) for r in replaced[n:]))
-    assert set(files) == {1}  # status.json only, never trials.mat or metrics.json
+        files.append(sum(r.startswith(mine) and r != status for r in replaced[n:]))
+    # status.json only (rewritten by the store's status thread, as often as it can keep
+    # up), never trials.mat or metrics.json
+    assert set(files) == {0}
     early, late = np.median(cost[5:25]), np.median(cost[180:200])
     data = 8 * 400 * 8  # bytes of one trial's signals
     assert early < 1.5 * data, early
