@@ -613,6 +613,8 @@ class RunStore:
         self._signals: dict[int, Mapping[str, np.ndarray]] = {}  # for trials.mat at the end
         self._h5: h5py.File | None = None  # trials.h5, open from the first trial to the end
         self._dir_synced = False  # whether the folder was fsynced since a file was renamed in
+        self._syncing: list[threading.Thread] = []  # fsyncs under way (_sync_later)
+        self._sync_errors: list[OSError] = []
         self._closed = False
         self.completed: StoredRun | None = None
         try:
@@ -808,9 +810,48 @@ class RunStore:
         self._write_setup("designs.json", designs)
 
     def _write_setup(self, name: str, doc: Mapping[str, object]) -> None:
+        """A setup file, durable before the next trial counts (or the run ends).
+
+        A new file is written, renamed into place (readers see it whole at once) and
+        fsynced by a thread while the run builds its engine and runs its first trial:
+        the trial's commit waits for that fsync before it fsyncs the folder, so the file
+        is on disk before any trial is reported, and its fsync costs the run no time. A
+        crash before that loses a setup file of a run without trials, which the next run
+        takes as a new folder. A file that exists is replaced the careful way (fsync,
+        then rename), so that a crash never leaves less than its previous version.
+        """
+        path = self.path / name
         with self._io(name), interrupt.deferred():
-            _durable_write(self.path / name, _json_bytes(doc), sync_dir=False)
+            data = _json_bytes(doc)
+            if path.exists():
+                _durable_write(path, data, sync_dir=False)
+            else:
+                os.replace(_write_tmp(path, data, sync=False), path)
+                self._sync_later(path)
             self._dir_synced = False
+
+    def _sync_later(self, path: Path) -> None:
+        """fsync ``path`` in a thread (os.fsync lets the others run); :meth:`_synced` waits."""
+
+        def work() -> None:
+            try:
+                _fsync_file(path)
+            except OSError as exc:
+                self._sync_errors.append(exc)
+
+        thread = threading.Thread(target=work, name="runstore-fsync", daemon=True)
+        thread.start()
+        self._syncing.append(thread)
+
+    def _synced(self) -> None:
+        """Wait for the fsyncs begun by :meth:`_sync_later`; raise the first that failed."""
+        for thread in self._syncing:
+            thread.join()
+        self._syncing.clear()
+        if self._sync_errors:
+            error = self._sync_errors[0]
+            self._sync_errors.clear()
+            raise error
 
     # -- whole trials ------------------------------------------------------------------------
     def write_trial(
@@ -873,6 +914,7 @@ class RunStore:
             # trials.h5's own name, and config.json and designs.json renamed before it
             f.flush()
             os.fsync(f.id.get_vfd_handle())
+            self._synced()  # config.json and designs.json, fsynced meanwhile
             if not self._dir_synced:
                 _fsync_dir(self.path)
                 self._dir_synced = True
@@ -1052,16 +1094,28 @@ class RunStore:
 
     # -- internals ------------------------------------------------------------------------
     def _write_exports(self) -> None:
-        """``metrics.json`` and ``trials.mat``, from the trials held (fsynced and renamed into
-        place; the folder is fsynced with the final status that follows)."""
+        """``metrics.json`` and ``trials.mat``, from the trials held: both written to their
+        temporary names, fsynced together (two threads: one wait for the disk instead of
+        two), renamed into place; the folder is fsynced with the final status that follows."""
+        with self._io("config.json and designs.json"):
+            self._synced()  # a run that ends before its first trial
+        done: list[tuple[Path, Path]] = []
         with self._io("metrics.json"):
             doc = {"trials": self._trials, "metrics": {str(t): m for t, m in self._metrics.items()}}
-            _durable_write(self.path / "metrics.json", _json_bytes(doc), sync_dir=False)
+            path = self.path / "metrics.json"
+            done.append((_write_tmp(path, _json_bytes(doc), sync=False), path))
+            self._sync_later(done[-1][0])
         if self._trials:
             with self._io("trials.mat"):
                 trials = [self._signals[k] for k in self._trials]
                 units = {n: u for n, (u, _) in self._descriptions.items()}  # "" if not given
-                _save_mat(self.path, self._trials, trials, self._metrics, units, sync_dir=False)
+                tmp = _save_mat_tmp(self.path, self._trials, trials, self._metrics, units)
+                done.append((tmp, self.path / "trials.mat"))
+                self._sync_later(tmp)
+        with self._io("metrics.json and trials.mat"):
+            self._synced()
+            for tmp, path in done:
+                os.replace(tmp, path)
         self._dir_synced = False
 
     def _heartbeat(self) -> None:
@@ -1135,16 +1189,18 @@ class RunStore:
                 ) from None
 
 
-def _save_mat(
+def _save_mat_tmp(
     folder: Path,
     numbers: list[int],
     trials: Sequence[Mapping[str, np.ndarray]],
     metrics: Mapping[int, Mapping[str, float]],
     units: Mapping[str, str],
-    sync_dir: bool = True,
 ) -> Path:
-    """Write ``trials.mat``: a K x P matrix per signal, a K-vector per number, ``trial`` and
-    ``units``; uncompressed (see the module's *Cost per trial*), fsynced, renamed into place."""
+    """Write ``trials.mat`` to its temporary name (not fsynced); return that name.
+
+    A K x P matrix per signal, a K-vector per number, ``trial`` and ``units``;
+    uncompressed (see the module's *Cost per trial*).
+    """
     import scipy.io
 
     data: dict[str, object] = {}
@@ -1157,11 +1213,7 @@ def _save_mat(
     data["units"] = {n: units.get(n, "") for n in data if n != "trial"}
     tmp = folder / ("trials.mat" + _TMP)
     scipy.io.savemat(tmp, data, do_compression=False)
-    _fsync_file(tmp)
-    os.replace(tmp, folder / "trials.mat")
-    if sync_dir:
-        _fsync_dir(folder)
-    return folder / "trials.mat"
+    return tmp
 
 
 def export_run(path: str | os.PathLike[str]) -> Path:
@@ -1169,7 +1221,11 @@ def export_run(path: str | os.PathLike[str]) -> Path:
     a run that ends otherwise writes it itself)."""
     p = Path(path)
     run = load_run(p)
-    return _save_mat(p, run.trial_numbers, run.trials, run.metrics, run.units)
+    tmp = _save_mat_tmp(p, run.trial_numbers, run.trials, run.metrics, run.units)
+    _fsync_file(tmp)
+    os.replace(tmp, p / "trials.mat")
+    _fsync_dir(p)
+    return p / "trials.mat"
 
 
 @dataclass(frozen=True)

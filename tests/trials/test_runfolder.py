@@ -234,11 +234,21 @@ def test_every_write_is_durable_before_it_counts(tmp_path, monkeypatch):
     config, status = str(store.path / "config.json"), str(store.path / "status.json")
     store.write_config({"seed": 1})
     store.write_trial(1, _signals(), {"rms": 1.0}, SIGNALS)
+    # a new setup file: renamed (whole for readers at once), fsynced by a thread while the
+    # run goes on, and on disk before the first trial's commit fsyncs the folder
     i = events.index(("replace", config))
-    assert events[i - 1] == ("fsync", config + ".tmp")  # the file before its rename
+    f = events.index(("fsync", config))
     h5 = events.index(("fsync", str(store.h5_path)))  # trial 1 on disk ...
-    assert folder in events[i + 1 :]  # ... and the names of config.json and trials.h5
+    d = events.index(folder)  # ... and the names of config.json and trials.h5
+    assert i < f < d and h5 < d
+    deadline = time.monotonic() + 10  # status.json is rewritten by the store's thread
+    while ("replace", status) not in events and time.monotonic() < deadline:
+        time.sleep(0.01)
     assert events.index(("replace", status)) > h5  # listed only once it is on disk
+    # a setup file that exists: fsynced under its temporary name before it replaces the old
+    store.write_config({"seed": 2})
+    j = events.index(("replace", config), i + 1)
+    assert ("fsync", config + ".tmp") in events[i + 1 : j]
     n = len(events)
     store.write_trial(2, _signals(k=2), {"rms": 0.5}, SIGNALS)
     assert ("fsync", str(store.h5_path)) in events[n:]
