@@ -614,7 +614,7 @@ class RunStore:
         self._h5: h5py.File | None = None  # trials.h5, open from the first trial to the end
         self._dir_synced = False  # whether the folder was fsynced since a file was renamed in
         self._syncing: list[threading.Thread] = []  # fsyncs under way (_sync_later)
-        self._sync_errors: list[OSError] = []
+        self._sync_errors: list[tuple[Path, OSError]] = []
         self._closed = False
         self.completed: StoredRun | None = None
         try:
@@ -837,21 +837,28 @@ class RunStore:
             try:
                 _fsync_file(path)
             except OSError as exc:
-                self._sync_errors.append(exc)
+                self._sync_errors.append((path, exc))
 
         thread = threading.Thread(target=work, name="runstore-fsync", daemon=True)
         thread.start()
         self._syncing.append(thread)
 
     def _synced(self) -> None:
-        """Wait for the fsyncs begun by :meth:`_sync_later`; raise the first that failed."""
+        """Wait for the fsyncs begun by :meth:`_sync_later`.
+
+        Raises
+        ------
+        RunFailure
+            Naming the first file whose fsync failed.
+        """
         for thread in self._syncing:
             thread.join()
         self._syncing.clear()
         if self._sync_errors:
-            error = self._sync_errors[0]
+            path, exc = self._sync_errors[0]
             self._sync_errors.clear()
-            raise error
+            name = path.name.removesuffix(_TMP)
+            raise RunFailure(f"run folder {self.path}: cannot write {name}: {_why(exc)}")
 
     # -- whole trials ------------------------------------------------------------------------
     def write_trial(
@@ -888,7 +895,9 @@ class RunStore:
     ) -> None:
         self._descriptions.update(descriptions or {})
         desc = self._descriptions
-        arrays = {name: np.asarray(value, float) for name, value in signals.items()}
+        # copied: held until the end for trials.mat, whatever the caller does with its own
+        # (peak memory as before, when the export read trials.h5 back; 10 us a trial)
+        arrays = {name: np.array(value, dtype=float) for name, value in signals.items()}
         f = self._trials_file()
         # written under a temporary name and renamed when complete: a write that stops
         # half-way (error, Ctrl-C) leaves no group that looks like a complete trial
@@ -924,7 +933,7 @@ class RunStore:
             raise
         self._trials.append(k)
         self._metrics[k] = {n: float(v) for n, v in metrics.items()}
-        self._signals[k] = arrays  # held (not copied) for trials.mat at the end
+        self._signals[k] = arrays  # for trials.mat at the end
         self._set_status("running")  # for readers (written by the status thread)
 
     def _trials_file(self) -> h5py.File:
@@ -1053,20 +1062,25 @@ class RunStore:
                     f.close()  # the partial file stays for inspection; resume drops it
             self._close_trials_file()  # every trial in it was flushed and fsynced already
             error: BaseException | None = None
+            unrecorded: RunFailure | None = None
             try:
-                self._write_exports()
+                exports = self._write_exports()
+                # the exports and the status fsynced together, renamed (the status last),
+                # the folder fsynced once: one wait for the disk, not four
+                self._set_status(status, message, heartbeat=False, durable=True, then=exports)
             except (OSError, RunFailure) as exc:
-                error = exc
+                error = exc  # the exports are not (known to be) on disk
                 if status == "complete":
                     status = "failed"
                 message = (message + "; " if message else "") + f"exports not written: {exc}"
-            try:
-                # durable, with one fsync of the folder for the exports and the status
-                self._set_status(status, message, heartbeat=False, durable=True)
-            except RunFailure as exc:
-                error = error or exc
+                try:  # the reason, on its own
+                    self._set_status(status, message, heartbeat=False, durable=True)
+                except RunFailure as again:
+                    unrecorded = again
             self._lock.release(ended=status)
         self._beat.join(timeout=5.0)  # it has nothing left to write; do not leave it running
+        if unrecorded is not None:
+            raise unrecorded
         if error is not None and status != "failed":
             raise error if isinstance(error, RunFailure) else RunFailure(str(error))
 
@@ -1093,12 +1107,11 @@ class RunStore:
             self.close("complete")
 
     # -- internals ------------------------------------------------------------------------
-    def _write_exports(self) -> None:
-        """``metrics.json`` and ``trials.mat``, from the trials held: both written to their
-        temporary names, fsynced together (two threads: one wait for the disk instead of
-        two), renamed into place; the folder is fsynced with the final status that follows."""
-        with self._io("config.json and designs.json"):
-            self._synced()  # a run that ends before its first trial
+    def _write_exports(self) -> list[tuple[Path, Path]]:
+        """``metrics.json`` and ``trials.mat``, from the trials held, written to their
+        temporary names and their fsyncs begun (threads); returns (temporary, final) names:
+        :meth:`_set_status` renames them once they are on disk, before the final status."""
+        self._synced()  # config.json and designs.json of a run that ends before its first trial
         done: list[tuple[Path, Path]] = []
         with self._io("metrics.json"):
             doc = {"trials": self._trials, "metrics": {str(t): m for t, m in self._metrics.items()}}
@@ -1112,11 +1125,7 @@ class RunStore:
                 tmp = _save_mat_tmp(self.path, self._trials, trials, self._metrics, units)
                 done.append((tmp, self.path / "trials.mat"))
                 self._sync_later(tmp)
-        with self._io("metrics.json and trials.mat"):
-            self._synced()
-            for tmp, path in done:
-                os.replace(tmp, path)
-        self._dir_synced = False
+        return done
 
     def _heartbeat(self) -> None:
         """The status writer (a thread): ``status.json`` when it changed (a trial completed
@@ -1152,13 +1161,17 @@ class RunStore:
         trial_in_progress: int | None = None,
         now: bool = False,
         durable: bool = False,
+        then: list[tuple[Path, Path]] | None = None,
     ) -> None:
         """Update the status and have ``status.json`` rewritten: by the status thread
         (:meth:`_heartbeat`), or here and now (``now``), or here and durably with the folder
         fsynced (``durable``: the final status). While the run goes the file is advisory
         (trials.h5 is the record, the heartbeat matters only while the owner lives): it is
         replaced atomically (a reader never sees half a file) but not fsynced. ``status``
-        None: only a new heartbeat; nothing once the run has ended."""
+        None: only a new heartbeat; nothing once the run has ended. ``then`` (with
+        ``durable``): (temporary, final) names of files whose fsync has begun
+        (:meth:`_sync_later`), renamed into place before the status, once all are on disk
+        (a RunFailure naming the file if one of those fsyncs failed)."""
         with self._status_lock:
             if status is None and self._closed and not durable:
                 return  # a heartbeat that lost the race with close(): the final status stays
@@ -1179,7 +1192,18 @@ class RunStore:
             try:
                 data = json.dumps(to_jsonable(doc), default=str).encode() + b"\n"  # compact
                 if durable:
-                    _durable_write(self.path / _STATUS, data)
+                    tmp = _write_tmp(self.path / _STATUS, data, sync=False)
+                    self._sync_later(tmp)
+                    try:
+                        self._synced()  # RunFailure naming the file
+                    except RunFailure:
+                        with contextlib.suppress(OSError):
+                            tmp.unlink()
+                        raise
+                    for src, dst in then or ():
+                        os.replace(src, dst)
+                    os.replace(tmp, self.path / _STATUS)
+                    _fsync_dir(self.path)
                     self._dir_synced = True
                 else:
                     _atomic_write(self.path / _STATUS, data)

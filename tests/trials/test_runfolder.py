@@ -431,6 +431,43 @@ def test_a_disk_that_fills_up_mid_run_fails_it_with_the_reason(tmp_path, capsys,
     assert (out / "trials.mat").exists()  # exported on the way out
 
 
+def test_exports_that_cannot_be_written_leave_status_failed_with_the_reason(tmp_path, monkeypatch):
+    """metrics.json, trials.mat and the final status are fsynced together at the end: an
+    export that cannot be written (or fsynced) leaves none renamed into place, the status
+    ``failed`` with the reason, and every trial in trials.h5 (export_run writes them later)."""
+    import scipy.io as sio
+
+    from workbench.runstore import export_run
+
+    for where in ("write", "fsync"):
+        store = RunStore(tmp_path / where)
+        for k in (1, 2):
+            store.write_trial(k, _signals(k=k), {"rms": 1.0 / k}, SIGNALS)
+        if where == "write":
+            monkeypatch.setattr(
+                sio, "savemat", lambda *a, **k: (_ for _ in ()).throw(OSError(errno.ENOSPC, "full"))
+            )
+        else:
+
+            def fsync(fd, real=os.fsync):
+                if os.readlink(f"/proc/self/fd/{fd}").endswith("trials.mat.tmp"):
+                    raise OSError(errno.EIO, "I/O error")
+                return real(fd)
+
+            monkeypatch.setattr(os, "fsync", fsync)
+        store.close("complete")
+        monkeypatch.undo()
+        status = json.loads((store.path / "status.json").read_text())
+        assert status["status"] == "failed", where
+        assert "exports not written" in status["message"] and "trials.mat" in status["message"]
+        assert (
+            not (store.path / "trials.mat").exists() and not (store.path / "metrics.json").exists()
+        )
+        assert load_run(store.path).trial_numbers == [1, 2]
+        export_run(store.path)
+        assert scipy.io.loadmat(store.path / "trials.mat")["u"].shape == (2, 50)
+
+
 def test_a_write_error_is_a_run_failure_naming_the_folder(tmp_path, monkeypatch):
     store = RunStore(tmp_path / "run")
     monkeypatch.setattr(
