@@ -100,6 +100,33 @@ def test_a_live_owner_refuses_a_second_run_and_a_dead_one_is_recognised(tmp_path
     assert json.loads((run / "lock.json").read_text())["ended"] == "complete"
 
 
+def test_every_reported_trial_survives_a_sigkill_with_trials_h5_open(tmp_path):
+    """The store keeps trials.h5 open from the first trial to the end: a SIGKILL between
+    trials leaves a file that reads back every trial reported, intact (CRC-32), and that a
+    resumed run goes on writing."""
+    run = tmp_path / "run"
+    proc = _owner_process(
+        run,
+        """
+        store.write_config({"seed": 5})
+        for k in (1, 2, 3):
+            store.write_trial(k, {"y": np.arange(50) * 0.01 * k, "u": np.ones(50) * k},
+                              {"rms": 1.0 / k}, {"y": ("K", "output"), "u": ("W", "heat")})
+        """,
+    )
+    _kill(proc)
+    back = load_run(run)
+    assert back.state == "dead" and back.config == {"seed": 5}
+    assert back.trial_numbers == [1, 2, 3] and back.metrics[3] == {"rms": 1.0 / 3}
+    for k in (1, 2, 3):
+        assert np.array_equal(back.trials[k - 1]["u"], _signals(k=k)["u"])
+    store = RunStore.resume(run)
+    store.write_trial(4, _signals(k=4), {"rms": 0.25}, SIGNALS)
+    store.close()
+    assert load_run(run).trial_numbers == [1, 2, 3, 4]
+    assert scipy.io.loadmat(run / "trials.mat")["y"].shape == (4, 50)
+
+
 def test_a_run_killed_before_its_first_trial_leaves_a_folder_a_new_run_can_take(tmp_path):
     run = tmp_path / "run"
     proc = _owner_process(run, "store.write_config({'seed': 1})")
