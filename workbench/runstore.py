@@ -696,8 +696,17 @@ class RunStore:
         try:
             with h5py.File(self.h5_path, "a", locking=False) as f:
                 good = {key: group[0] for key, group in _complete_groups(f)}
+                torn = [key for key in f if key.startswith("trial_") and key not in good]
+                last = max(good.values(), default=0)
+                for key in torn:  # only the trial being written when the run died can be torn
+                    number = key.removeprefix("trial_")
+                    if not number.isdigit() or int(number) < last:
+                        raise RunFailure(
+                            f"run folder {self.path}: trials.h5 is damaged: {key} does not "
+                            f"check against its CRC-32, and trial {last} after it does"
+                        )
                 for key in list(f):
-                    if key.startswith(_PARTIAL) or (key.startswith("trial_") and key not in good):
+                    if key.startswith(_PARTIAL) or key in torn:
                         del f[key]
                 kept = list(good.values())
             _fsync_file(self.h5_path)

@@ -316,6 +316,17 @@ def test_trials_h5_is_the_record_and_a_torn_trial_does_not_count(tmp_path):
     assert run.trial_numbers == [1, 2] and run.metrics[2] == {"rms": 0.5}
     assert np.array_equal(run.trials[1]["y"], _signals(k=2)["y"])
     assert scipy.io.loadmat(store.mat_path)["y"].shape == (2, 50)
+    # a trial that does not check before one that does is damage, not a torn last write:
+    # resume refuses to drop it (reading skips it)
+    with h5py.File(store.h5_path, "a") as f:
+        f["trial_001/u"][0] = 7.0
+    status = json.loads((store.path / "status.json").read_text())
+    (store.path / "status.json").write_text(json.dumps({**status, "status": "interrupted"}))
+    assert load_run(store.path).trial_numbers == [2]
+    with pytest.raises(RunFailure, match="trials.h5 is damaged: trial_001 does not check"):
+        RunStore.resume(store.path)
+    with h5py.File(store.h5_path, "r") as f:
+        assert sorted(f) == ["trial_001", "trial_002"]  # nothing deleted
 
 
 def test_streamed_trial_equals_a_whole_trial(tmp_path):
