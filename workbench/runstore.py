@@ -37,7 +37,8 @@ lock left by a dead process is recognised and taken over.
 
 *A dead run can be told from a live one.* While the folder is open a thread
 rewrites ``status.json`` every :data:`~workbench.defaults.RUN_HEARTBEAT`
-seconds (``heartbeat``, Unix time). :func:`run_state` (and
+seconds (``heartbeat``, Unix time), and when a trial ends or begins (at most
+every :data:`~workbench.defaults.RUN_STATUS_INTERVAL` s: the trials done). :func:`run_state` (and
 :attr:`StoredRun.state`) say ``dead`` for a folder whose status is
 ``running`` but whose owner process is gone (same host: the PID and its start
 time; another host: a heartbeat older than :data:`~workbench.defaults.RUN_STALE_AFTER`).
@@ -50,11 +51,14 @@ temporary group name, renamed, flushed and fsynced (and, for the first trial, th
 folder fsynced) before :meth:`RunStore.write_trial` returns, so a trial the run
 has reported is on disk, whatever happens next. The checksum is what makes one
 fsync enough: a power loss in the middle of a trial's write can leave its name on
-disk without its data, and such a group does not check. ``config.json``,
-``designs.json``, ``metrics.json``, ``trials.mat`` and the final ``status.json``
-are written to a temporary name, fsynced and renamed into place, and the folder is
-fsynced once for all of them (that of ``config.json`` and ``designs.json`` with the
-first trial's, that of the exports with the final status's). ``status.json``
+disk without its data, and such a group does not check (:meth:`RunStore.resume`
+drops it if it is the last trial, refuses a damaged file otherwise). ``metrics.json``,
+``trials.mat`` and the final ``status.json`` are written to temporary names,
+fsynced together and renamed into place (the status last), and the folder fsynced
+once. A new ``config.json`` or ``designs.json`` is renamed into place and fsynced
+by a thread while the run builds its engine; the first trial's commit waits for
+that fsync before it fsyncs the folder (an existing one is fsynced before it is
+replaced). ``status.json``
 while the run goes (the trials so far, the heartbeat) is advisory, for readers:
 replaced atomically (a temporary file renamed) but not fsynced, since nothing
 is lost if a crash of the machine leaves an older one. ``lock.json`` is not
@@ -63,9 +67,9 @@ reboot every owner is dead). Leftover temporary files of a dead run are removed
 when the folder is opened again.
 
 *Cost per trial independent of the trials before it.* A trial appends one group
-to ``trials.h5``, which stays open while the run lives (opening and closing an
-HDF5 file costs more than writing a trial's group into it), and rewrites the
-small ``status.json``; ``metrics.json`` and ``trials.mat`` are written when the
+to ``trials.h5``, which stays open while the run lives (opening and closing it
+around each trial doubled the save of a trial, 3.8 ms against 1.9 ms measured
+here); ``metrics.json`` and ``trials.mat`` are written when the
 run ends, on every way out (complete, error, Ctrl-C, SIGTERM:
 :meth:`RunStore.close`), from the trials the store holds (no read-back).
 ``trials.mat`` is not compressed: zlib saves about a third of its size at some
@@ -80,10 +84,11 @@ goes on would otherwise make the run's next write fail. (Within the process that
 open it with ``locking=False`` too, as :func:`load_run` does: HDF5 refuses a second
 open of a file with another locking flag.)
 
-*Space first.* Opening a folder writes a small reserve file (a probe, written and
-fsynced once: a full disk or a read-only folder is found before any work) that is
-given back when the run ends, so that the final status can still be written on a
-disk that filled up.
+*Space first.* Opening a folder checks the free space against the run's size and
+makes a small reserve file (a probe: its first block written, the rest allocated
+on the disk, so that a full disk or a read-only folder is found before any work;
+:meth:`RunStore.probe`) that is given back when the run ends, so that the final
+status can still be written on a disk that filled up.
 """
 
 from __future__ import annotations
