@@ -882,7 +882,7 @@ class RunStore:
         metrics: Mapping[str, float],
         descriptions: Mapping[str, tuple[str, str]] | None = None,
     ) -> None:
-        """Append trial ``k``: its signals and numbers.
+        """Append trial ``k``: its signals and numbers; on disk (fsynced) when this returns.
 
         Parameters
         ----------
