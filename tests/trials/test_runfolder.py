@@ -100,6 +100,33 @@ def test_a_live_owner_refuses_a_second_run_and_a_dead_one_is_recognised(tmp_path
     assert json.loads((run / "lock.json").read_text())["ended"] == "complete"
 
 
+def test_every_reported_trial_survives_a_sigkill_with_trials_h5_open(tmp_path):
+    """The store keeps trials.h5 open from the first trial to the end: a SIGKILL between
+    trials leaves a file that reads back every trial reported, intact (CRC-32), and that a
+    resumed run goes on writing."""
+    run = tmp_path / "run"
+    proc = _owner_process(
+        run,
+        """
+        store.write_config({"seed": 5})
+        for k in (1, 2, 3):
+            store.write_trial(k, {"y": np.arange(50) * 0.01 * k, "u": np.ones(50) * k},
+                              {"rms": 1.0 / k}, {"y": ("K", "output"), "u": ("W", "heat")})
+        """,
+    )
+    _kill(proc)
+    back = load_run(run)
+    assert back.state == "dead" and back.config == {"seed": 5}
+    assert back.trial_numbers == [1, 2, 3] and back.metrics[3] == {"rms": 1.0 / 3}
+    for k in (1, 2, 3):
+        assert np.array_equal(back.trials[k - 1]["u"], _signals(k=k)["u"])
+    store = RunStore.resume(run)
+    store.write_trial(4, _signals(k=4), {"rms": 0.25}, SIGNALS)
+    store.close()
+    assert load_run(run).trial_numbers == [1, 2, 3, 4]
+    assert scipy.io.loadmat(run / "trials.mat")["y"].shape == (4, 50)
+
+
 def test_a_run_killed_before_its_first_trial_leaves_a_folder_a_new_run_can_take(tmp_path):
     run = tmp_path / "run"
     proc = _owner_process(run, "store.write_config({'seed': 1})")
@@ -212,7 +239,10 @@ def test_the_heartbeat_moves_while_the_run_lives(tmp_path, monkeypatch):
     assert json.loads((store.path / "status.json").read_text())["heartbeat"] is None
 
 
-def test_every_write_is_fsynced_before_it_is_renamed(tmp_path, monkeypatch):
+def test_every_write_is_durable_before_it_counts(tmp_path, monkeypatch):
+    """A trial is fsynced into trials.h5 before write_trial returns (and before status.json
+    lists it); config.json and the exports are fsynced before their rename and the folder
+    after it (config.json's with the first trial, the exports' with the final status)."""
     store = RunStore(tmp_path / "run")
     events: list[tuple[str, str]] = []
     real_fsync, real_replace = os.fsync, os.replace
@@ -227,15 +257,76 @@ def test_every_write_is_fsynced_before_it_is_renamed(tmp_path, monkeypatch):
 
     monkeypatch.setattr(os, "fsync", fsync)
     monkeypatch.setattr(os, "replace", replace)
+    folder = ("fsync", str(store.path))
+    config, status = str(store.path / "config.json"), str(store.path / "status.json")
+    store.write_config({"seed": 1})
     store.write_trial(1, _signals(), {"rms": 1.0}, SIGNALS)
-    h5 = str(store.h5_path)
-    status = str(store.path / "status.json")
-    folder = str(store.path)
-    assert ("fsync", h5) in events  # trials.h5 flushed to disk after the trial
-    i = events.index(("replace", status))
-    assert events[i - 1] == ("fsync", status + ".tmp")  # the file before its rename
-    assert ("fsync", folder) in events[i + 1 :]  # the folder after it
+    # a new setup file: renamed (whole for readers at once), fsynced by a thread while the
+    # run goes on, and on disk before the first trial's commit fsyncs the folder
+    i = events.index(("replace", config))
+    f = events.index(("fsync", config))
+    h5 = events.index(("fsync", str(store.h5_path)))  # trial 1 on disk ...
+    d = events.index(folder)  # ... and the names of config.json and trials.h5
+    assert i < f < d and h5 < d
+    deadline = time.monotonic() + 10  # status.json is rewritten by the store's thread
+    while ("replace", status) not in events and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert events.index(("replace", status)) > h5  # listed only once it is on disk
+    # a setup file that exists: fsynced under its temporary name before it replaces the old
+    store.write_config({"seed": 2})
+    j = events.index(("replace", config), i + 1)
+    assert ("fsync", config + ".tmp") in events[i + 1 : j]
+    n = len(events)
+    store.write_trial(2, _signals(k=2), {"rms": 0.5}, SIGNALS)
+    assert ("fsync", str(store.h5_path)) in events[n:]
+    n = len(events)
     store.close()
+    end = events[n:]
+    for name in ("metrics.json", "trials.mat", "status.json"):
+        path = str(store.path / name)
+        j = end.index(("replace", path))
+        assert ("fsync", path + ".tmp") in end[:j], name
+        assert folder in end[j + 1 :], name
+    assert load_run(store.path).trial_numbers == [1, 2]
+
+
+def test_trials_h5_is_the_record_and_a_torn_trial_does_not_count(tmp_path):
+    """status.json is advisory (not fsynced while the run goes): a crash of the machine may
+    leave it behind trials.h5, whose trials count. A power loss mid-write may leave a trial's
+    name on disk without its data: its CRC-32 does not check, it is not read, resume drops it."""
+    store = RunStore(tmp_path / "run")
+    for k in (1, 2, 3):
+        store.write_trial(k, _signals(k=k), {"rms": 1.0 / k}, SIGNALS)
+    store.close("interrupted", "after 3 complete trials")
+    status = json.loads((store.path / "status.json").read_text())
+    (store.path / "status.json").write_text(json.dumps({**status, "trials_completed": [1]}))
+    assert load_run(store.path).trial_numbers == [1, 2, 3]  # the older status lags
+    with h5py.File(store.h5_path, "a") as f:
+        f["trial_003/y"][10:20] = 0.0  # data blocks that never reached the disk
+        f["trial_002"].attrs["rms"] = 0.75  # a number torn alike
+    run = load_run(store.path)
+    assert run.trial_numbers == [1] and list(run.metrics) == [1]
+    again = RunStore.resume(store.path)
+    assert again.completed.trial_numbers == [1]
+    with h5py.File(store.h5_path, "r", locking=False) as f:
+        assert sorted(f) == ["trial_001"]  # the torn groups are gone
+    again.write_trial(2, _signals(k=2), {"rms": 0.5}, SIGNALS)
+    again.close()
+    run = load_run(store.path)
+    assert run.trial_numbers == [1, 2] and run.metrics[2] == {"rms": 0.5}
+    assert np.array_equal(run.trials[1]["y"], _signals(k=2)["y"])
+    assert scipy.io.loadmat(store.mat_path)["y"].shape == (2, 50)
+    # a trial that does not check before one that does is damage, not a torn last write:
+    # resume refuses to drop it (reading skips it)
+    with h5py.File(store.h5_path, "a") as f:
+        f["trial_001/u"][0] = 7.0
+    status = json.loads((store.path / "status.json").read_text())
+    (store.path / "status.json").write_text(json.dumps({**status, "status": "interrupted"}))
+    assert load_run(store.path).trial_numbers == [2]
+    with pytest.raises(RunFailure, match="trials.h5 is damaged: trial_001 does not check"):
+        RunStore.resume(store.path)
+    with h5py.File(store.h5_path, "r") as f:
+        assert sorted(f) == ["trial_001", "trial_002"]  # nothing deleted
 
 
 def test_streamed_trial_equals_a_whole_trial(tmp_path):
@@ -301,12 +392,15 @@ def test_the_cost_of_a_trial_does_not_grow_with_the_trials_before_it(tmp_path, m
     rng = np.random.default_rng(0)
     sig = {f"s{i}": rng.random(400) for i in range(8)}
     cost, files = [], []
+    status = str(store.path / "status.json")
     for k in range(1, 201):
         before, n = _bytes_written(), len(replaced)
         store.write_trial(k, sig, {"rms": 0.1, "max_abs_u": 2.0})
         cost.append(_bytes_written() - before)
-        files.append(sum(r.startswith(mine) for r in replaced[n:]))
-    assert set(files) == {1}  # status.json only, never trials.mat or metrics.json
+        files.append(sum(r.startswith(mine) and r != status for r in replaced[n:]))
+    # status.json only (rewritten by the store's status thread, as often as it can keep
+    # up), never trials.mat or metrics.json
+    assert set(files) == {0}
     early, late = np.median(cost[5:25]), np.median(cost[180:200])
     data = 8 * 400 * 8  # bytes of one trial's signals
     assert early < 1.5 * data, early
@@ -373,6 +467,43 @@ def test_a_disk_that_fills_up_mid_run_fails_it_with_the_reason(tmp_path, capsys,
     assert run.status["status"] == "failed" and "No space left" in run.status["message"]
     assert run.trial_numbers == [1] and run.state == "failed"
     assert (out / "trials.mat").exists()  # exported on the way out
+
+
+def test_exports_that_cannot_be_written_leave_status_failed_with_the_reason(tmp_path, monkeypatch):
+    """metrics.json, trials.mat and the final status are fsynced together at the end: an
+    export that cannot be written (or fsynced) leaves none renamed into place, the status
+    ``failed`` with the reason, and every trial in trials.h5 (export_run writes them later)."""
+    import scipy.io as sio
+
+    from workbench.runstore import export_run
+
+    for where in ("write", "fsync"):
+        store = RunStore(tmp_path / where)
+        for k in (1, 2):
+            store.write_trial(k, _signals(k=k), {"rms": 1.0 / k}, SIGNALS)
+        if where == "write":
+            monkeypatch.setattr(
+                sio, "savemat", lambda *a, **k: (_ for _ in ()).throw(OSError(errno.ENOSPC, "full"))
+            )
+        else:
+
+            def fsync(fd, real=os.fsync):
+                if os.readlink(f"/proc/self/fd/{fd}").endswith("trials.mat.tmp"):
+                    raise OSError(errno.EIO, "I/O error")
+                return real(fd)
+
+            monkeypatch.setattr(os, "fsync", fsync)
+        store.close("complete")
+        monkeypatch.undo()
+        status = json.loads((store.path / "status.json").read_text())
+        assert status["status"] == "failed", where
+        assert "exports not written" in status["message"] and "trials.mat" in status["message"]
+        assert (
+            not (store.path / "trials.mat").exists() and not (store.path / "metrics.json").exists()
+        )
+        assert load_run(store.path).trial_numbers == [1, 2]
+        export_run(store.path)
+        assert scipy.io.loadmat(store.path / "trials.mat")["u"].shape == (2, 50)
 
 
 def test_a_write_error_is_a_run_failure_naming_the_folder(tmp_path, monkeypatch):
