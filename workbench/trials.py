@@ -31,7 +31,7 @@ import gc
 import json
 import os
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -601,8 +601,7 @@ def run_trials(
         sink = _Sink(store, descriptions, stream=realtime)
         v = np.zeros(p)
         if done:
-            last = done[-1]
-            v = _next_input(law, last)
+            v = _restore_input(law, done)
         if isinstance(plant, Connectable):
             plant.connect()  # after the design and the checks: only now is there a run
         connected = True
@@ -674,6 +673,22 @@ def _next_input(law: LearningLaw, trial: Trial) -> np.ndarray:
     v = np.asarray(law.next_input({n: trial.signals[n] for n in law.needs}), float)
     if v.shape != trial.signals["v"].shape or not np.all(np.isfinite(v)):
         raise RunFailure(f"learning law {law.name}: no finite input for trial {trial.k + 1}")
+    return v
+
+
+def _restore_input(law: LearningLaw, done: Sequence[Trial]) -> np.ndarray:
+    """The input after the trials of a resumed folder: a law with state (one that has
+    ``restore``) rebuilds it from all of them, any other needs only the last."""
+    restore = getattr(law, "restore", None)
+    if restore is None:
+        return _next_input(law, done[-1])
+    for trial in done:
+        missing = [name for name in law.needs if name not in trial.signals]
+        if missing:
+            raise OptionError("law", f"a law that needs no {missing[0]} on this plant", law.name)
+    v = np.asarray(restore([{n: t.signals[n] for n in law.needs} for t in done]), float)
+    if v.shape != done[-1].signals["v"].shape or not np.all(np.isfinite(v)):
+        raise RunFailure(f"learning law {law.name}: no finite input for trial {done[-1].k + 1}")
     return v
 
 

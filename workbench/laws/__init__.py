@@ -10,8 +10,9 @@ name               update                                       needs from the u
 ``norm-optimal``   lifted quadratic optimum, factored once      the model, weights
 ``gradient``       ``v + beta G^T e``, adjoint by simulation    the model, a step
 ``constrained``    norm-optimal QP within the actuator limits   the model, weights, limits
-``data-driven``    P_wy estimated from excitation trials, L by  no model: an excitation
-                   (38) on it, gain cut for its uncertainty     amplitude and length
+``data-driven``    P_wy and a bound W on its error estimated    no model: an excitation
+                   from the trials, L by (38) robust to W,      amplitude and length, a
+                   re-estimated as it learns                    confidence level
 =================  ===========================================  ==========================
 
 :func:`make_law` builds one by name from a :class:`LawContext` and its

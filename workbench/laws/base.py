@@ -7,6 +7,13 @@ The runner (:func:`workbench.trials.run_trials`), run folders, plants,
 disturbances and the report work with any law; the run folder's
 ``config.json`` records :meth:`LearningLaw.describe`.
 
+A law with a state beyond the last trial (one that learns the plant from all
+its trials, :class:`~workbench.laws.DataDrivenLaw`) also has
+``restore(trials) -> v``: on ``--resume`` the runner hands it the signals of
+every complete trial of the folder, in order, and it rebuilds its state from
+them (deterministically) and returns the next input. A law without it is
+given the last trial only.
+
 A law is built from a :class:`LawContext` (what the design knows: the inner
 loop and its model, Q, L, the trial length and the actuator limits) and its
 own validated parameters (:class:`Param`).
