@@ -2,9 +2,10 @@
 
 No model of the plant is used (only the trial length and the sample time).
 
-**Excitation.** Trial 1 runs with ``v = 0``; the next ``excite_trials``
-trials add a seeded random binary excitation (amplitude ``amplitude``, K, each
-level held ``hold`` samples) to v.
+**Excitation.** Trial 1 runs with ``v = 0``; each of the next
+``excite_trials`` trials runs with its own seeded random binary excitation
+(amplitude ``amplitude``, K, each level held ``hold`` samples) as v, so no
+trial's v exceeds the amplitude.
 
 **Estimate.** Every trial starts from the same state, so the difference of two
 consecutive trials cancels the response to the reference and to any
@@ -19,10 +20,11 @@ least squares over every usable pair of consecutive trials seen so far
   with them (the step responses of the first four Laguerre functions, shared);
 * a pair is cut at its first sample where either trial hit an actuator limit
   (``u != u_demand``): G is causal, so the samples before it are exact;
-* a pair whose residual RMS is above ``outlier`` times the lower median of
-  the pairs' (a disturbance that does not repeat, as the Peltier disturbance
-  switched on between two trials) is left out; the test is repeated with the
-  pairs kept until it settles.
+* a new pair is first checked against the estimate of the pairs before it:
+  when its residual RMS is above ``outlier`` times what the estimate allows
+  (the pairs' noise and the prediction's own variance) and above 5 % of the
+  RMS of its predicted response, it is left out for good (a disturbance that
+  does not repeat, as the Peltier disturbance switched on between two trials).
 
 **Uncertainty.** ``W(w)`` bounds ``|P - P_hat|``: the noise part is the
 standard deviation of ``P_hat`` from the covariance ``sigma^2 (Psi^T Psi)^-1``
@@ -75,8 +77,9 @@ __all__ = ["DataDrivenLaw", "laguerre", "laguerre_response"]
 
 #: Laguerre functions of the ambient drift's response (shared by all pairs).
 _DRIFT_FUNCTIONS = 4
-#: Passes of the outlier test at most.
-_OUTLIER_PASSES = 5
+#: A pair whose residual RMS is below this fraction of its predicted response is kept
+#: whatever the other pairs' residuals (without noise, the residuals are model error).
+_MODEL_ERROR = 0.05
 
 
 def laguerre(samples: int, n: int, a: float) -> np.ndarray:
@@ -140,8 +143,10 @@ class _Fit:
                     b = psi[starts[i + 1] : starts[i + 1] + n]
                     cross = -0.5 * (a.T @ b)  # -sigma^2 against the pair variance 2 sigma^2
                     meat = meat + cross + cross.T
+        self.theta_full = theta
+        self.cov_full = self.sigma2 * gram_inv @ meat @ gram_inv
         self.theta = theta[:nb]
-        self.cov = (self.sigma2 * gram_inv @ meat @ gram_inv)[:nb, :nb]
+        self.cov = self.cov_full[:nb, :nb]
 
     def response(self, fb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Value and standard deviation at the basis responses ``fb`` (grid, nb)."""
@@ -245,7 +250,9 @@ class DataDrivenLaw:
         self.learning: LearningFilter | None = None
         self.gamma: float | None = None
         self.log: list[dict[str, object]] = []
-        self.left_out: list[int] = []
+        self.left_out: list[int] = []  # pairs found inconsistent, by their first trial
+        self.checks: list[dict[str, float]] = []  # the consistency checks of new pairs
+        self._verdict: dict[int, bool] = {}  # pair j (trials j+1, j+2) used or not
         self._fit: _Fit | None = None
         self._efit: _Fit | None = None
         self._used: tuple[np.ndarray, np.ndarray] | None = None  # P_hat, W of the design
@@ -312,30 +319,24 @@ class DataDrivenLaw:
         return np.vstack(rows), np.concatenate(rhs), err, sizes
 
     def _identify(self) -> bool:
-        """Fit the pairs seen so far; False when none is usable."""
+        """Fit the pairs accepted so far (a new one checked first); False when none is usable."""
         nb = self.basis.shape[1]
         need = nb + _DRIFT_FUNCTIONS
-        candidates = [
-            j
-            for j in range(len(self.history) - 1)
-            if min(self.history[j][2], self.history[j + 1][2]) > need
-        ]
-        if not candidates:
+        for j in range(len(self.history) - 1):
+            if j in self._verdict:
+                continue
+            usable = min(self.history[j][2], self.history[j + 1][2]) > need
+            if not usable:
+                self._verdict[j] = False
+            elif self._fit is None:
+                self._verdict[j] = True  # nothing to check it against yet
+            else:
+                self._verdict[j] = self._consistent(j)
+                if not self._verdict[j]:
+                    self.left_out.append(j + 1)
+        keep = [j for j, ok in sorted(self._verdict.items()) if ok]
+        if not keep:
             return False
-        keep = list(candidates)
-        for _ in range(_OUTLIER_PASSES):
-            psi, y, _, sizes = self._stack(keep)
-            fit = _Fit(psi, y, nb)  # the outlier test needs no covariance
-            rms = self._pair_rms(candidates, fit)
-            floor = np.sort(rms)[(len(rms) - 1) // 2]  # the lower median
-            new = [
-                j
-                for j, r in zip(candidates, rms, strict=True)
-                if r <= self.params["outlier"] * floor
-            ]
-            if new == keep or not new:
-                break
-            keep = new
         psi, y, err, sizes = self._stack(keep)
         chained = [b == a + 1 for a, b in zip(keep, keep[1:], strict=False)]
         self._fit = _Fit(psi, y, nb, sizes, chained)
@@ -344,21 +345,28 @@ class DataDrivenLaw:
             efit = _Fit(err, self._fit.residual, err.shape[1], sizes, chained)
             if _significant(self._fit, efit, err.shape[1], float(self.params["error_level"])):
                 self._efit = efit
-        self.left_out = [j + 1 for j in candidates if j not in keep]  # by its first trial
         self.markov = self.basis @ self._fit.theta
         return True
 
-    def _pair_rms(self, pairs: Sequence[int], fit: _Fit) -> np.ndarray:
-        """Each pair's residual RMS under ``fit`` (the drift columns refitted with it)."""
-        out = []
-        nb = self.basis.shape[1]
-        for j in pairs:
-            psi, y, _, _ = self._stack([j])
-            pred = psi[:, :nb] @ fit.theta
-            drift, *_ = np.linalg.lstsq(psi[:, nb:], y - pred, rcond=None)
-            res = y - pred - psi[:, nb:] @ drift
-            out.append(float(np.sqrt(np.mean(res**2))))
-        return np.asarray(out)
+    def _consistent(self, j: int) -> bool:
+        """Whether pair j is explained by the current estimate (before it joins the fit).
+
+        Its residual under the estimate (with the shared drift response) is compared
+        with what the estimate allows: the pairs' noise variance plus the variance of
+        the prediction. Inconsistent: RMS above ``outlier`` times that and above 5 %
+        of the predicted response's RMS.
+        """
+        fit = self._fit
+        assert fit is not None
+        psi, y, _, _ = self._stack([j])
+        pred = psi @ fit.theta_full
+        res = y - pred
+        var_pred = np.einsum("ij,jk,ik->i", psi, fit.cov_full, psi)
+        allowed = np.sqrt(fit.sigma2 + float(np.mean(np.maximum(var_pred, 0.0))))
+        rms = float(np.sqrt(np.mean(res**2)))
+        size = float(np.sqrt(np.mean((psi[:, : self.basis.shape[1]] @ fit.theta) ** 2)))
+        self.checks.append({"pair": j + 1, "rms": rms, "allowed": allowed, "response": size})
+        return rms <= float(self.params["outlier"]) * allowed or rms <= _MODEL_ERROR * size
 
     # -- the design ----------------------------------------------------------------------------
 
@@ -397,7 +405,7 @@ class DataDrivenLaw:
             return
         entry: dict[str, object] = {
             "trial": trial,
-            "pairs": len(self.history) - 1 - len(self.left_out),
+            "pairs": sum(self._verdict.values()),
             "left_out": list(self.left_out),
         }
         if self.learning is None or self._used is None or self._problem is None:
@@ -432,11 +440,12 @@ class DataDrivenLaw:
         if len(self.history) > 1:
             self._pair_regressors(len(self.history) - 2)
         k = len(self.history)
+        start = self.history[0][0]  # the first trial's input (0 in a run from scratch)
         if k <= int(self.params["excite_trials"]):
-            return v + self.excitation(k)
+            return start + self.excitation(k)
         self._update(k)
         if self.learning is None:  # nothing usable yet (every pair saturated at once): excite
-            return v + self.excitation(k)
+            return start + self.excitation(k)
         assert self.qfilter is not None
         return self.qfilter.apply(v + self.learning.apply(e))
 
