@@ -1,47 +1,23 @@
-"""Shared pieces of the trial tests: the paper's inner loop and a stand-in learning filter."""
+"""The fixtures of the trial tests (``tests/trials/conftest.py``), shared, not copied.
+
+The learning laws run on the same inner loop, Q-filter, stand-in learning
+filter and reference as the trial runner's tests: this conftest loads that one
+definition (by path: the suite imports with ``--import-mode=importlib``, so
+the test folders are no packages) and re-exports its fixtures.
+"""
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
+import importlib.util
+from pathlib import Path
 
-from workbench.innerloop import InnerLoop
-from workbench.learning import LearningFilter
-from workbench.qfilter import QFilter
-from workbench.reference import default_reference
+_path = Path(__file__).resolve().parents[1] / "trials" / "conftest.py"
+_spec = importlib.util.spec_from_file_location("_trials_conftest_for_laws", _path)
+assert _spec is not None and _spec.loader is not None
+_trials = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_trials)
 
-
-@pytest.fixture(scope="session")
-def loop() -> InnerLoop:
-    return InnerLoop.paper()
-
-
-@pytest.fixture(scope="session")
-def qfilter() -> QFilter:
-    return QFilter()
-
-
-@pytest.fixture(scope="session")
-def learning(loop, qfilter) -> LearningFilter:
-    """A hand-made L: a ridge least-squares inverse of P_wy in the Q pass band.
-
-    Not one of the paper's designs (those come from workbench.design): a filter
-    with |L| <= about 21 and max |Q(1 - P_wy L)| about 0.9, to exercise the
-    runner on its own.
-    """
-    omega = np.linspace(0.0, np.pi, 400)
-    p = loop.Pwy(omega)
-    weight = qfilter.response(omega)
-    taps = np.arange(1, 11)
-    basis = np.exp(1j * np.outer(omega, taps))
-    rows = weight[:, None] * p[:, None] * basis
-    ridge = 0.1 * np.eye(taps.size)
-    a = np.vstack([rows.real, rows.imag, ridge])
-    b = np.r_[weight, np.zeros(omega.size), np.zeros(taps.size)]
-    coeffs = np.linalg.lstsq(a, b, rcond=None)[0]
-    return LearningFilter(coeffs)
-
-
-@pytest.fixture(scope="session")
-def reference():
-    return default_reference(600)
+loop = _trials.loop
+qfilter = _trials.qfilter
+learning = _trials.learning
+reference = _trials.reference

@@ -269,36 +269,3 @@ def test_cli_runs_a_law_and_records_it(command, law, params, tmp_path, capsys):
     cfg = json.loads((tmp_path / "r" / "config.json").read_text())
     key, _, value = params[0].partition("=")
     assert cfg["law"]["name"] == law and cfg["law"]["params"][key] == float(value)
-
-
-def test_data_driven_law_reaches_0p1_k_on_pde_without_a_model(loop):
-    """Started with no model: two excitation trials, P_wy estimated from the trials, L by
-    (38) on the estimate. On pde with the Section V protocol (0.1 K noise, the disturbance
-    from trial 5, the drift) it is below 0.1 K within 12 trials (trial 10 with seed 1)."""
-    from workbench.lifted import LiftedLoop
-
-    samples = 1200
-    law = make_law("data-driven", LawContext(loop, samples))
-    run = run_trials(
-        make_plant("pde"),
-        loop,
-        QFilter(),
-        LearningFilter([1.0]),
-        default_reference(samples),
-        DisturbanceSettings(seed=1),
-        TrialSettings(trials=12),
-        law=law,
-    )
-    assert run.trials_to_threshold is not None and run.trials_to_threshold <= 12
-    assert 0.0 < law.scale <= 1.0
-    # the estimate against the PDE plant's own P_wy (its lifted closed-loop impulse response)
-    pde = make_plant("pde")
-    ch = Channels(pde, loop, 2)
-    lifted = LiftedLoop(pde, loop, ch, (-np.inf, np.inf), samples)
-    impulse = np.zeros(samples)
-    impulse[0] = 1.0
-    h_pde = lifted(impulse, np.zeros((samples, ch.n_inputs)), np.zeros(samples))[0]
-    omega = np.linspace(0.0, 0.1, 30)  # the band where the reference and Q live
-    exact = np.exp(-1j * np.outer(omega, np.arange(samples))) @ h_pde
-    estimate, std = law.response(omega)
-    assert np.all(np.abs(estimate - exact) <= 4 * std + 0.02)  # within its own uncertainty

@@ -14,7 +14,8 @@ The robust counterpart of (38) on the grid ``w_i`` is therefore::
                 |L(w_i)| <= t_i <= g,
 
 a second-order cone program in the taps of L (with the epigraph variables
-``t_i``). With ``W = 0`` it is the nominal design (iii) of
+``t_i``); the design is accepted when ``gamma < gamma_max`` (1: (29) holds
+for every plant of the set). With ``W = 0`` it is the nominal design (iii) of
 :mod:`workbench.design`. It is posed on the grid matrices of a
 :class:`~workbench.design.DesignProblem` built on ``P_hat`` (its
 well-conditioned coordinates ``y``, its Q-filter, grid and bound g), so the
@@ -78,7 +79,9 @@ def robust_design(problem, radius: np.ndarray, radius_r: float, solver: str = "C
     Returns
     -------
     RobustDesign or None
-        None when the solver returns no point.
+        None when the solver returns no point: with ``gamma_max = 1`` the problem is
+        feasible (L = 0), but with a W above ``|P_hat|`` where ``Q = 1`` (at
+        ``w = 0``) the feasible set has no interior and a solver may give up.
     """
     import cvxpy as cp
 

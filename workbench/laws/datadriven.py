@@ -40,7 +40,10 @@ worst-case convergence term at ``omega_r``) with
 ``|Q(1 - P_hat L)| + |Q| W |L| <= gamma <= gamma_max`` and ``|L| <= g`` on the
 grid of :class:`workbench.design.DesignProblem` (its Q-filter, grid, taps).
 For every P within the bound, ``|Q(1 - P L)| <= gamma``: monotonic convergence.
-The update is ``v_{k+1} = Q(v_k + L e_k)``.
+The update is ``v_{k+1} = Q(v_k + L e_k)``. A design with ``gamma >= gamma_max``
+(an estimate too uncertain, e.g. from trials too short to see the DC gain) is
+not used: the law keeps its L, or before the first runs another excitation
+trial and estimates again.
 
 **Re-estimation.** After every learning trial the new pair joins the
 estimate. L is redesigned when the estimate changed enough: when the current
@@ -188,7 +191,9 @@ class DataDrivenLaw:
         Its guaranteed worst-case ``max |Q(1 - P L)|`` over the uncertainty set.
     log : list of dict
         One entry per estimate: ``trial``, ``pairs``, ``left_out``, ``change``,
-        ``redesigned``, ``gamma``.
+        ``attempted`` (the redesign rule fired), ``redesigned`` (a new L is in
+        use), ``gamma`` (of the L in use), ``current`` (the worst case of the L
+        that was in use, under the new estimate).
     """
 
     name = "data-driven"
@@ -253,6 +258,7 @@ class DataDrivenLaw:
         self.left_out: list[int] = []  # pairs found inconsistent, by their first trial
         self.checks: list[dict[str, float]] = []  # the consistency checks of new pairs
         self._verdict: dict[int, bool] = {}  # pair j (trials j+1, j+2) used or not
+        self.failed_designs = 0  # designs without a guarantee (the estimate too uncertain)
         self._fit: _Fit | None = None
         self._efit: _Fit | None = None
         self._used: tuple[np.ndarray, np.ndarray] | None = None  # P_hat, W of the design
@@ -386,15 +392,15 @@ class DataDrivenLaw:
         return DesignProblem(pwy, settings, sample_time=self.ts)
 
     def _design(self) -> None:
+        """Design L robust to the estimate; without a guarantee (``gamma >= gamma_max``),
+        keep the L in use (None before the first: the law then excites again)."""
         problem = self._design_problem()
         radius = self.uncertainty(problem.omega)
         radius_r = float(self.uncertainty(np.array([problem.settings.omega_r]))[0])
         result = robust_design(problem, radius, radius_r)
-        if result is None or result.gamma > problem.settings.gamma_max + 1e-6:
-            status = "no point" if result is None else result.status
-            raise RunFailure(
-                f"data-driven ILC: the robust design on the estimate failed ({status})"
-            )
+        if result is None or not result.gamma < problem.settings.gamma_max:
+            self.failed_designs += 1
+            return
         self._problem = problem
         self.qfilter, self.learning, self.gamma = problem.qfilter, result.learning, result.gamma
         self._used = (problem.P, radius)
@@ -405,12 +411,13 @@ class DataDrivenLaw:
             return
         entry: dict[str, object] = {
             "trial": trial,
-            "pairs": sum(self._verdict.values()),
+            "pairs": int(sum(self._verdict.values())),
             "left_out": list(self.left_out),
         }
         if self.learning is None or self._used is None or self._problem is None:
             self._design()
-            entry.update(change=None, redesigned=True, gamma=self.gamma)
+            found = self.learning is not None
+            entry.update(change=None, attempted=True, redesigned=found, gamma=self.gamma)
             self.log.append(entry)
             return
         omega, q = self._problem.omega, np.abs(self._problem.Q)
@@ -424,9 +431,16 @@ class DataDrivenLaw:
         redesign = change > float(self.params["redesign_tol"]) or current >= float(
             self.params["gamma_max"]
         )
+        before = self.learning
         if redesign:
-            self._design()
-        entry.update(change=change, redesigned=redesign, gamma=self.gamma, current=current)
+            self._design()  # keeps the L in use when the new one has no guarantee
+        entry.update(
+            change=change,
+            attempted=redesign,
+            redesigned=self.learning is not before,
+            gamma=self.gamma,
+            current=current,
+        )
         self.log.append(entry)
 
     # -- the law -------------------------------------------------------------------------------
@@ -444,7 +458,7 @@ class DataDrivenLaw:
         if k <= int(self.params["excite_trials"]):
             return start + self.excitation(k)
         self._update(k)
-        if self.learning is None:  # nothing usable yet (every pair saturated at once): excite
+        if self.learning is None:  # nothing usable yet, or too uncertain for a robust L: excite
             return start + self.excitation(k)
         assert self.qfilter is not None
         return self.qfilter.apply(v + self.learning.apply(e))
