@@ -1,144 +1,175 @@
 """Benchmark: time per trial of each learning law at 1200 samples, against the paper's law.
 
-For every law of :mod:`workbench.laws`: the one-time build (factorisations,
-the sparse QP's matrices) and the update ``v_{k+1} = f(trial k)`` per trial,
-as a ratio to the paper's ``Q(v + L e)`` measured in the same run, next to the
-time of one lifted trial of the design plant. Targets (exit 1 when missed):
+Every law of :mod:`workbench.laws` is built for the paper's inner loop and a
+trial of 1200 samples with limits [-20, 40] W, and given the signals of a trial
+of the ``pde`` plant under the Section V protocol. What is timed is the update
+``v_{k+1} = f(trial k)`` a run pays after every trial; the baseline, measured
+in the same run and interleaved with it (medians), is the paper's update
+``Q(v + L e)``. The data-driven law is timed at the two updates it has: the
+one after its excitation trials (identification and the first robust design)
+and a learning trial's (the new pair checked and added, the estimate, and a
+redesign: ``redesign_tol = 0`` forces it, the worst case); each on a copy of
+the law's state, so every repeat does the same work.
 
-- norm-optimal's update, which reuses the Cholesky factor of H, at least 10x
-  faster than solving the same P x P system afresh (``numpy.linalg.solve``)
-  as a naive implementation would every trial;
-- every law's update within 30 s per trial (the rig's trial lasts 1200 s).
+Targets (ratios to the paper's update; the trial itself lasts 1200 s on the rig):
 
-Run: ``python benchmarks/bench_laws.py``.
+=================================  =========  ====================================
+update                              target     why
+=================================  =========  ====================================
+p-type, inverse-model               <= 5x      a filter, as the paper's
+norm-optimal                        <= 50x     two triangular solves with the
+                                               Cholesky factor of H, kept
+gradient                            <= 300x    two simulations of the loop
+constrained                         <= 3000x   a sparse QP (Clarabel), banded KKT
+data-driven, learning trial         <= 5000x   least squares and one SOCP
+data-driven, identification         <= 5000x   the same, once
+=================================  =========  ====================================
+
+and norm-optimal's update at least 10x faster than solving the same P x P
+system afresh (``numpy.linalg.solve``), as a naive implementation would every
+trial. Exit code 1 when a target is missed.
+
+Run: ``python benchmarks/bench_laws.py [--quick]``.
 """
 
 from __future__ import annotations
 
-import sys
+import copy
+import statistics
 import time
 
 import numpy as np
-
-from workbench.analysis import design_model
-from workbench.disturbances import DisturbanceSettings
-from workbench.innerloop import InnerLoop
-from workbench.laws import LAWS, LawContext, make_law
-from workbench.laws._model import TrialModel
-from workbench.learning import LearningFilter
-from workbench.plants import make_plant
-from workbench.qfilter import QFilter
-from workbench.reference import default_reference
-from workbench.trials import TrialSettings, run_trials
+from benchlib import Row, interleaved, main_for, ratio_row
 
 P = 1200
+LIMITS = (-20.0, 40.0)
+#: Ratio targets against the paper's update.
+TARGETS = {
+    "p-type": 5.0,
+    "inverse-model": 5.0,
+    "norm-optimal": 50.0,
+    "gradient": 300.0,
+    "constrained": 3000.0,
+    "data-driven, learning trial": 5000.0,
+    "data-driven, identification": 5000.0,
+}
+NAIVE_SPEEDUP = 10.0
 
 
-def best(fn, repeat: int) -> float:
-    times = []
+def _copies(law, signals, baseline, repeat):
+    """Median time of ``law.next_input`` on a fresh copy of the law, interleaved with
+    the baseline (the copy is made outside the timing)."""
+    mine, base = [], []
     for _ in range(repeat):
+        c = copy.deepcopy(law)
         t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+        c.next_input(signals)
+        mine.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        baseline()
+        base.append(time.perf_counter() - t0)
+    return statistics.median(mine), statistics.median(base)
 
 
-def data_driven(loop, ctx, ref, qfilter, learning):
-    """Its identification and design happen in one update (build); the rest are Q(v + aLe)."""
-    times = []
+def rows(quick: bool = False) -> list[Row]:
+    from workbench.design import DesignProblem, DesignSettings, solve
+    from workbench.disturbances import DisturbanceSettings
+    from workbench.innerloop import InnerLoop
+    from workbench.laws import LAWS, LawContext, make_law
+    from workbench.laws._model import TrialModel
+    from workbench.plants import make_plant
+    from workbench.reference import default_reference
+    from workbench.trials import TrialSettings, run_trials
 
-    class Timed:
-        def __init__(self, law):
-            self.law, self.name, self.needs = law, law.name, law.needs
-
-        def next_input(self, signals):
-            t0 = time.perf_counter()
-            out = self.law.next_input(signals)
-            times.append(time.perf_counter() - t0)
-            return out
-
-        def describe(self):
-            return self.law.describe()
-
-    law = make_law("data-driven", ctx)
-    n = int(law.params["excite_trials"])
-    run_trials(
-        make_plant("design"),
-        loop,
-        qfilter,
-        learning,
-        ref,
-        DisturbanceSettings(),
-        TrialSettings(trials=n + 4),
-        law=Timed(law),
-    )
-    return ("data-driven", times[n], min(times[n + 1 :]))
-
-
-def main() -> int:
-    loop = InnerLoop.design(design_model())
-    qfilter = QFilter()
-    learning = LearningFilter(np.linspace(2.0, 0.1, 20))  # a stand-in L of the paper's size
-    settings = TrialSettings(trials=2, u_min=-20.0, u_max=40.0)
-    ctx = LawContext(loop, P, settings.limits, qfilter, learning)
+    repeat = 3 if quick else 7
+    loop = InnerLoop.paper()
+    problem = DesignProblem.from_loop(loop, DesignSettings(method="proposed"))
+    learning = solve(problem).learning_filter
+    settings = TrialSettings(trials=6, u_min=LIMITS[0], u_max=LIMITS[1])
+    ctx = LawContext(loop, P, settings.limits, problem.qfilter, learning)
     ref = default_reference(P)
+    # the data-driven law through six trials of pde: its state before its updates after
+    # trials 3 (identification) and 6 (a learning trial; 5 is the disturbance, left out)
+    dd = make_law("data-driven", ctx, {"redesign_tol": 0.0})
+    states = {}
+
+    def keep(trial, total):
+        if trial.k in (3, 6):
+            states[trial.k] = (copy.deepcopy(dd), trial)
+
     run = run_trials(
-        make_plant("design"),
+        make_plant("pde"),
         loop,
-        qfilter,
+        problem.qfilter,
         learning,
         ref,
-        DisturbanceSettings(),
+        DisturbanceSettings(seed=1),
         settings,
+        law=dd,
+        progress=keep,
     )
     signals = run.trials[-1].signals
-    t_trial = best(
-        lambda: run_trials(
-            make_plant("design"),
-            loop,
-            qfilter,
-            learning,
-            ref,
-            DisturbanceSettings(),
-            TrialSettings(trials=1),
-        ),
-        3,
-    )
-    rows = []
+    paper = make_law("paper", ctx)
+    sig_paper = {n: signals[n] for n in paper.needs}
+
+    def baseline() -> None:
+        paper.next_input(sig_paper)
+
+    out: list[Row] = []
+    fast = None
     for name in LAWS:
-        if name == "data-driven":
-            rows.append(data_driven(loop, ctx, ref, qfilter, learning))
+        if name in ("paper", "data-driven"):
             continue
-        t0 = time.perf_counter()
-        law = make_law(name, ctx)
-        build = time.perf_counter() - t0
+        law = make_law(name, ctx, {"margin": 2.0} if name == "constrained" else {})
         sig = {n: signals[n] for n in law.needs}
-        update = best(
-            lambda law=law, sig=sig: law.next_input(sig), 3 if name == "constrained" else 7
+        t = interleaved(
+            {"law": lambda law=law, sig=sig: law.next_input(sig), "paper": baseline},
+            repeat=repeat,
         )
-        rows.append((name, build, update))
-    paper = dict((r[0], r[2]) for r in rows)["paper"]
-    print(f"{P} samples; one lifted trial of the design plant: {t_trial * 1e3:.1f} ms")
-    print("(data-driven: 'build' is its identification and design, in the update after")
-    print(" its excitation trials)")
-    print(f"{'law':14s} {'build s':>9s} {'update ms':>10s} {'x paper':>9s}")
-    for name, build, update in rows:
-        print(f"{name:14s} {build:9.3f} {update * 1e3:10.2f} {update / paper:9.1f}")
-    # the naive norm-optimal: a fresh dense solve of H every trial
+        if name == "norm-optimal":
+            fast = t["law"]
+        out.append(
+            ratio_row(
+                f"{name}: update per trial, {P} samples",
+                t["law"],
+                t["paper"],
+                TARGETS[name],
+                "paper's Q(v + L e)",
+            )
+        )
+    # the data-driven law's two updates, each on a copy of its state before it
+
+    for k, label in ((3, "identification"), (6, "learning trial")):
+        state, trial = states[k]
+        sig = {n: trial.signals[n] for n in state.needs}
+        mine, base = _copies(state, sig, baseline, max(3, repeat // 2))
+        key = f"data-driven, {label}"
+        out.append(
+            ratio_row(
+                f"{key}: update per trial, {P} samples",
+                mine,
+                base,
+                TARGETS[key],
+                "paper's Q(v + L e)",
+            )
+        )
+    # norm-optimal against a naive implementation: a fresh dense solve of H every trial
     g = TrialModel(loop, P).matrix("y")
     h = g.T @ g + 0.1 * np.eye(P)
     rhs = g.T @ signals["e_measured"]
-    naive = best(lambda: np.linalg.solve(h, rhs), 3)
-    fast = dict((r[0], r[2]) for r in rows)["norm-optimal"]
-    print(
-        f"norm-optimal: factored once {fast * 1e3:.2f} ms, dense solve per trial "
-        f"{naive * 1e3:.2f} ms, ratio {naive / fast:.1f}x (target >= 10x)"
+    naive = interleaved({"naive": lambda: np.linalg.solve(h, rhs)}, repeat=3)["naive"]
+    assert fast is not None
+    out.append(
+        ratio_row(
+            "norm-optimal's update (Cholesky factor kept) against a dense solve per trial",
+            fast,
+            naive,
+            1.0 / NAIVE_SPEEDUP,
+            "numpy.linalg.solve of the P x P system",
+        )
     )
-    failed = naive / fast < 10 or any(u > 30.0 for _, _, u in rows)
-    if failed:
-        print("TARGET MISSED", file=sys.stderr)
-    return 1 if failed else 0
+    return out
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(main_for(rows))

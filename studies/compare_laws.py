@@ -1,21 +1,36 @@
 """Study: the learning laws of :mod:`workbench.laws` side by side (issue 13).
 
 Every law runs against the ``pde`` plant with the Section V protocol (0.1 K
-noise, the Peltier disturbance from trial 5, the ambient drift) and actuator
-limits, and against two perturbed rods (alpha and lambda both +20 %, both
--20 %) where the design model is wrong. The paper's law uses design (iii).
-Per law and plant: RMS of the true error per trial, the peak heat flow, the
-first trial below 0.1 K, the update's compute time per trial; on ``pde``, the
-RMS after the last trial against the noise level. Output:
+noise, the Peltier disturbance from trial 5, the ambient drift, actuator
+limits [-20, 40] W), and against two perturbed rods (alpha and lambda both
++20 %, both -20 %) where the design model is wrong. The paper's law uses design
+(iii) on the nominal model; the data-driven law starts with no model.
 
-* ``table.csv`` and ``results.json``: those numbers, and what each law needs;
+Output (``--out``, default ``studies/out/compare_laws``):
+
+* ``table.csv``: per law and plant, the final RMS, the peak heat flow, the
+  first trial below 0.1 K, the update's compute time per trial, what the law
+  needs from the user;
+* ``noise.csv`` and ``noise_sensitivity.png``: on ``pde``, the RMS after the
+  last trial (10) against the noise level (0 to 0.4 K), every law;
+* ``constrained.csv``: the constrained law's must-show, on ``pde`` with the
+  protocol and limits [-20, 9] W that the unconstrained norm-optimal law wants
+  to exceed: the constrained law (margin 2 W) against norm-optimal clipped by
+  the same limits, the largest demand beyond a limit and the saturated samples
+  in the trials the laws command (2 to 10), and the final RMS;
 * ``rms_per_trial.png``: RMS per trial of every law on ``pde`` (log scale, as Fig. 8);
-* ``final_input.png``: the final ILC input v of each law on ``pde``;
-* ``datadriven_frf.png``: the data-driven law's estimate of P_wy (+- 2 std) against the
-  PDE plant's own P_wy (its lifted closed-loop impulse response) and the design model's.
+* ``final_input.png``: the final ILC input v of each law on ``pde`` against time;
+* ``datadriven_frf.png``: the data-driven law's estimate of P_wy with its
+  uncertainty bound W, against the exact sampled PDE response of the inner
+  loop (:mod:`workbench.sweep.truth`: the rod's modal series, ZOH mode by
+  mode) and the design model's, on the three rods;
+* ``results.json``: all of it.
 
-Run ``python studies/compare_laws.py [--quick] [--out DIR]``; ``--quick`` runs
-four trials of 1200 samples on ``pde`` at one noise level (what the test runs).
+Run ``python studies/compare_laws.py [--quick] [--out DIR]``. The full study
+runs 7 laws x (3 rods + 4 further noise levels) x 10 trials of 1200 samples
+plus the constrained case: about 3 minutes on the project's 2-core machine.
+``--quick`` runs 4 trials on ``pde`` at two noise levels (and the constrained
+case in full): about 40 s.
 """
 
 from __future__ import annotations
@@ -41,6 +56,7 @@ from workbench.laws import LAWS, LawContext, make_law  # noqa: E402
 from workbench.plants import make_plant  # noqa: E402
 from workbench.reference import default_reference  # noqa: E402
 from workbench.rod import Rod  # noqa: E402
+from workbench.sweep.truth import exact_plant, loop_response  # noqa: E402
 from workbench.trials import TrialSettings, run_trials  # noqa: E402
 
 #: What each law asks of the user.
@@ -50,12 +66,19 @@ NEEDS = {
     "inverse-model": "the model, a gain, preview and regularisation",
     "norm-optimal": "the model, weights on error and input change",
     "gradient": "the model, a step (relative to 1/||G||^2)",
-    "constrained": "the model, weights, the actuator limits (a QP solver)",
-    "data-driven": "no model: excitation trials (amplitude), a confidence level",
+    "constrained": "the model, weights, the actuator limits, a margin (a QP solver)",
+    "data-driven": "no model: excitation trials (amplitude), a confidence level, g",
 }
 #: Actuator limits of the study, W.
 LIMITS = (-20.0, 40.0)
+#: Limits of the constrained must-show (the unconstrained law wants more), W.
+TIGHT = (-20.0, 9.0)
+#: The constrained law's margin in the study, W (noise and model error move the demand).
+MARGIN = 2.0
+#: Noise levels of the sensitivity study, K.
+NOISES = (0.0, 0.05, 0.1, 0.2, 0.4)
 THRESHOLD = TrialSettings().threshold
+SAMPLES = 1200
 
 
 class _Timed:
@@ -63,6 +86,8 @@ class _Timed:
 
     def __init__(self, law):
         self.law, self.name, self.needs, self.times = law, law.name, law.needs, []
+        if hasattr(law, "restore"):
+            self.restore = law.restore
 
     def next_input(self, signals):
         t0 = time.perf_counter()
@@ -76,115 +101,220 @@ class _Timed:
 
 def plants():
     rod = Rod.paper()
+
+    def scaled(f):
+        return dataclasses.replace(
+            rod, convection=f * rod.convection, conductivity=f * rod.conductivity
+        )
+
+    return {"pde": rod, "pde +20%": scaled(1.2), "pde -20%": scaled(0.8)}
+
+
+def _params(name):
+    return {"margin": MARGIN} if name == "constrained" else {}
+
+
+class Study:
+    """The design, the reference and the runs of the study."""
+
+    def __init__(self, trials, samples=SAMPLES, seed=1):
+        self.loop = InnerLoop.paper()
+        self.problem = DesignProblem.from_loop(self.loop, DesignSettings(method="proposed"))
+        self.learning = solve(self.problem).learning_filter
+        self.reference = default_reference(samples)
+        self.trials, self.samples, self.seed = trials, samples, seed
+        self.rods = plants()
+
+    def run(self, name, plant, noise, limits=LIMITS, trials=None):
+        settings = TrialSettings(trials=trials or self.trials, u_min=limits[0], u_max=limits[1])
+        ctx = LawContext(
+            self.loop, self.samples, settings.limits, self.problem.qfilter, self.learning
+        )
+        law = make_law(name, ctx, _params(name))
+        timed = _Timed(law)
+        run = run_trials(
+            make_plant("pde", rod=self.rods[plant]),
+            self.loop,
+            self.problem.qfilter,
+            self.learning,
+            self.reference,
+            DisturbanceSettings(noise_std=noise, seed=self.seed),
+            settings,
+            law=timed,
+        )
+        return law, run, timed.times
+
+
+def _row(name, plant, noise, run, times):
+    rms = run.metric("rms")
     return {
-        "pde": rod,
-        "pde +20%": dataclasses.replace(
-            rod, convection=1.2 * rod.convection, conductivity=1.2 * rod.conductivity
-        ),
-        "pde -20%": dataclasses.replace(
-            rod, convection=0.8 * rod.convection, conductivity=0.8 * rod.conductivity
-        ),
+        "law": name,
+        "plant": plant,
+        "noise": noise,
+        "rms": rms.tolist(),
+        "final_rms": float(rms[-1]),
+        "peak_heat_flow": float(run.metric("max_abs_u").max()),
+        "trials_to_threshold": run.trials_to_threshold,
+        "update_time": float(np.mean(times)) if times else 0.0,
+        "update_time_max": float(np.max(times)) if times else 0.0,
+        "needs": NEEDS[name],
     }
 
 
-def run_cases(trials, samples, plant_names, noises, seed=1):
-    loop = InnerLoop.paper()
-    problem = DesignProblem.from_loop(loop, DesignSettings(method="proposed"))
-    learning = solve(problem).learning_filter
-    reference = default_reference(samples)
-    settings = TrialSettings(trials=trials, u_min=LIMITS[0], u_max=LIMITS[1])
-    ctx = LawContext(loop, samples, settings.limits, problem.qfilter, learning)
-    rods = plants()
-    rows, finals, estimate = [], {}, None
+def run_cases(study, plant_names, noises):
+    rows, noise_rows, finals, estimates = [], [], {}, {}
     for name in LAWS:
-        law = make_law(name, ctx)
         for plant in plant_names:
-            for noise in noises if plant == "pde" else noises[:1]:
-                timed = _Timed(law)
-                run = run_trials(
-                    make_plant("pde", rod=rods[plant]),
-                    loop,
-                    problem.qfilter,
-                    learning,
-                    reference,
-                    DisturbanceSettings(noise_std=noise, seed=seed),
-                    settings,
-                    law=timed,
-                )
-                rms = run.metric("rms")
-                rows.append(
-                    {
-                        "law": name,
-                        "plant": plant,
-                        "noise": noise,
-                        "rms": rms.tolist(),
-                        "final_rms": float(rms[-1]),
-                        "peak_heat_flow": float(run.metric("max_abs_u").max()),
-                        "trials_to_threshold": run.trials_to_threshold,
-                        "update_time": float(np.mean(timed.times)) if timed.times else 0.0,
-                        "needs": NEEDS[name],
-                    }
-                )
-                if plant == "pde" and noise == noises[0]:
-                    finals[name] = run.trials[-1].signals["v"]
-                    if name == "data-driven":
-                        estimate = law
-                if name == "data-driven":
-                    law = make_law(name, ctx)  # it keeps its trials: a fresh one per run
-    return rows, finals, (loop, estimate, samples)
+            law, run, times = study.run(name, plant, 0.1)
+            rows.append(_row(name, plant, 0.1, run, times))
+            if plant == "pde":
+                finals[name] = run.trials[-1].signals["v"]
+                noise_rows.append(rows[-1])
+            if name == "data-driven":
+                estimates[plant] = law
+        for noise in noises:
+            if noise != 0.1:
+                _, run, times = study.run(name, "pde", noise)
+                noise_rows.append(_row(name, "pde", noise, run, times))
+    noise_rows.sort(key=lambda r: (list(LAWS).index(r["law"]), r["noise"]))
+    return rows, noise_rows, finals, estimates
 
 
-def figures(rows, finals, out, noise):
+def constrained_case(study, trials=10):
+    """The constrained law and norm-optimal clipped by the same tight limits, on pde."""
+    lo, hi = TIGHT
+    out = []
+    for name in ("constrained", "norm-optimal"):
+        _, run, _ = study.run(name, "pde", 0.1, limits=TIGHT, trials=trials)
+        commanded = run.trials[1:]  # trial 1 is v = 0: the feedback alone, not the law
+        beyond = max(
+            max(float(t.signals["u_demand"].max()) - hi, lo - float(t.signals["u_demand"].min()))
+            for t in commanded
+        )
+        out.append(
+            {
+                "law": name if name == "constrained" else "norm-optimal, clipped",
+                "limits": list(TIGHT),
+                "margin": MARGIN if name == "constrained" else 0.0,
+                "max_beyond_limits": max(beyond, 0.0),
+                "saturated_samples": int(sum(t.metrics["saturated"] for t in commanded)),
+                "rms": run.metric("rms").tolist(),
+                "final_rms": float(run.metric("rms")[-1]),
+            }
+        )
+    con, clip = out
+    verdict = {
+        "never_beyond_limits": con["max_beyond_limits"] == 0.0,
+        "lower_final_rms_than_clipped": con["final_rms"] < clip["final_rms"],
+    }
+    return out, verdict
+
+
+def figures(rows, noise_rows, finals, out, ts):
     fig, ax = plt.subplots(figsize=(7, 4))
     for r in rows:
-        if r["plant"] == "pde" and r["noise"] == noise:
+        if r["plant"] == "pde":
             ax.semilogy(np.arange(1, len(r["rms"]) + 1), r["rms"], marker="o", label=r["law"])
     ax.axhline(THRESHOLD, color="k", lw=0.8, ls="--")
-    ax.set(xlabel="trial", ylabel="RMS of the true error (K)", title=f"pde, noise {noise} K")
-    ax.legend()
+    ax.set(
+        xlabel="trial",
+        ylabel="RMS of the true error (K)",
+        title="pde, Section V protocol (noise 0.1 K, disturbance from trial 5, drift, limits)",
+    )
+    ax.title.set_fontsize(9)
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "rms_per_trial.png", dpi=120)
     plt.close(fig)
+
     fig, ax = plt.subplots(figsize=(7, 4))
     for name, v in finals.items():
-        ax.plot(np.arange(v.size), v, label=name)
-    ax.set(xlabel="time (s)", ylabel="final ILC input v (K)", title="pde")
-    ax.legend()
+        ax.plot(np.arange(v.size) * ts, v, label=name)
+    ax.set(xlabel="time (s)", ylabel="final ILC input v (K)", title="pde, last trial")
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "final_input.png", dpi=120)
     plt.close(fig)
 
-
-def frf_figure(loop, law, samples, out):
-    """The data-driven estimate of P_wy against the PDE plant's and the design model's."""
-    from workbench.lifted import LiftedLoop
-    from workbench.persample import Channels
-
-    pde = make_plant("pde")
-    ch = Channels(pde, loop, 2)
-    lifted = LiftedLoop(pde, loop, ch, (-np.inf, np.inf), samples)
-    impulse = np.zeros(samples)
-    impulse[0] = 1.0
-    h = lifted(impulse, np.zeros((samples, ch.n_inputs)), np.zeros(samples))[0]
-    omega = np.logspace(-3.5, np.log10(np.pi), 300)
-    exact = np.exp(-1j * np.outer(omega, np.arange(samples))) @ h
-    est, std = law.response(omega)
-    fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-    ax[0].loglog(omega, np.abs(exact), "k", label="pde (lifted impulse response)")
-    ax[0].loglog(
-        omega, np.abs(loop.Pwy(omega / loop.model.sample_time)), "b--", label="design model"
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name in LAWS:
+        pts = sorted((r["noise"], r["final_rms"]) for r in noise_rows if r["law"] == name)
+        ax.semilogy(*zip(*pts, strict=True), marker="o", label=name)
+    ax.axhline(THRESHOLD, color="k", lw=0.8, ls="--")
+    trials = len(noise_rows[0]["rms"])
+    ax.set(
+        xlabel="measurement noise std (K)",
+        ylabel=f"RMS after trial {trials} (K)",
+        title="pde, Section V protocol: sensitivity to noise",
     )
-    ax[0].loglog(omega, np.abs(est), "r", label="estimate from the trials")
-    lo = np.maximum(np.abs(est) - 2 * std, 1e-6)
-    ax[0].fill_between(omega, lo, np.abs(est) + 2 * std, color="r", alpha=0.2, label="+- 2 std")
-    ax[0].set(ylabel="|P_wy|")
-    ax[0].legend(fontsize=8)
-    ax[1].semilogx(omega, np.unwrap(np.angle(exact)), "k")
-    ax[1].semilogx(omega, np.unwrap(np.angle(est)), "r")
-    ax[1].set(xlabel="omega (rad/sample)", ylabel="phase (rad)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "noise_sensitivity.png", dpi=120)
+    plt.close(fig)
+
+
+def exact_pwy(loop, rod, omega):
+    """The inner loop's w -> y response around the exact sampled PDE of ``rod``."""
+    plant = exact_plant(rod, loop.model.input_segment, loop.model.output_segment)
+    return loop_response(loop, plant.response(omega), omega)
+
+
+def frf_figure(study, estimates, out):
+    """The data-driven estimates of P_wy (+- W) against the exact PDE response; the
+    numbers: max relative error in Q's pass band and the fraction of it inside W."""
+    omega = np.logspace(-3.5, np.log10(np.pi), 400)
+    loop = study.loop
+    model = loop.Pwy(omega / loop.model.sample_time)
+    fig, axes = plt.subplots(2, len(estimates), figsize=(4.2 * len(estimates), 6), squeeze=False)
+    summary = {}
+    for col, (plant, law) in enumerate(estimates.items()):
+        exact = exact_pwy(loop, study.rods[plant], omega)
+        est = law.response(omega)[0]
+        w = law.uncertainty(omega)
+        ax = axes[0, col]
+        ax.loglog(omega, np.abs(exact), "k", label="exact PDE (modal, ZOH)")
+        ax.loglog(omega, np.abs(model), "b--", lw=0.8, label="design model")
+        ax.loglog(omega, np.abs(est), "r", label="estimate from the trials")
+        ax.fill_between(
+            omega,
+            np.maximum(np.abs(est) - w, 1e-6),
+            np.abs(est) + w,
+            color="r",
+            alpha=0.2,
+            label="+- W",
+        )
+        ax.set(title=plant, ylim=(1e-5, 2))
+        if col == 0:
+            ax.set_ylabel("|P_wy|")
+            ax.legend(fontsize=7)
+        ax = axes[1, col]
+        ax.semilogx(omega, np.unwrap(np.angle(exact)), "k")
+        ax.semilogx(omega, np.unwrap(np.angle(est)), "r")
+        ax.set(xlabel="omega (rad/sample)")
+        if col == 0:
+            ax.set_ylabel("phase (rad)")
+        q = law.qfilter.response(omega)
+        band = q >= 0.5
+        err = np.abs(est - exact)[band]
+        summary[plant] = {
+            "max_rel_error_passband": float(np.max(err / np.abs(exact[band]))),
+            "inside_W_passband": float(np.mean(err <= w[band])),
+            "gamma": law.gamma,
+            "true_factor": float(np.max(np.abs(q * (1 - exact * law.learning.response(omega))))),
+            "left_out_pairs": list(law.left_out),
+            "redesigns": int(sum(bool(e["redesigned"]) for e in law.log)),
+        }
     fig.tight_layout()
     fig.savefig(out / "datadriven_frf.png", dpi=120)
     plt.close(fig)
+    return summary
+
+
+def _write_csv(path, rows, keys):
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
 
 
 def main(argv=None) -> int:
@@ -193,34 +323,75 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="studies/out/compare_laws", help="output folder")
     args = p.parse_args(argv)
     if args.quick:
-        trials, samples, plant_names, noises = 4, 1200, ["pde"], [0.1]
+        trials, plant_names, noises = 4, ["pde"], (0.0, 0.1)
     else:
-        trials, samples, plant_names, noises = 10, 1200, list(plants()), [0.1, 0.0, 0.2]
+        trials, plant_names, noises = 10, list(plants()), NOISES
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    rows, finals, (loop, estimate, samples) = run_cases(trials, samples, plant_names, noises)
-    figures(rows, finals, out, noises[0])
-    if estimate is not None and estimate.markov is not None:
-        frf_figure(loop, estimate, samples, out)
+    start = time.perf_counter()
+    study = Study(trials)
+    rows, noise_rows, finals, estimates = run_cases(study, plant_names, noises)
+    con_rows, verdict = constrained_case(study)
+    figures(rows, noise_rows, finals, out, study.loop.model.sample_time)
+    frf = frf_figure(study, estimates, out)
     keys = ["law", "plant", "noise", "final_rms", "peak_heat_flow", "trials_to_threshold"]
-    keys += ["update_time", "needs"]
-    with open(out / "table.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
-        w.writeheader()
-        w.writerows(rows)
-    doc = {"limits": LIMITS, "trials": trials, "samples": samples, "rows": rows}
+    keys += ["update_time", "update_time_max", "needs"]
+    _write_csv(out / "table.csv", rows, keys)
+    _write_csv(out / "noise.csv", noise_rows, ["law", "noise", "final_rms", "trials_to_threshold"])
+    ckeys = ["law", "limits", "margin", "max_beyond_limits", "saturated_samples", "final_rms"]
+    _write_csv(out / "constrained.csv", con_rows, ckeys)
+    seconds = time.perf_counter() - start
+    doc = {
+        "limits": LIMITS,
+        "trials": trials,
+        "samples": study.samples,
+        "rows": rows,
+        "noise": noise_rows,
+        "constrained": {"rows": con_rows, "verdict": verdict},
+        "datadriven_frf": frf,
+        "seconds": seconds,
+    }
     (out / "results.json").write_text(json.dumps(doc, indent=1))
+
+    print(f"limits {LIMITS} W, {trials} trials of {study.samples} samples, seed {study.seed}")
     print(
-        f"{'law':14s} {'plant':9s} {'noise':>5s} {'final RMS':>10s} {'peak |u|':>9s} "
-        f"{'to 0.1 K':>8s} {'update':>9s}"
+        f"{'law':14s} {'plant':9s} {'final RMS':>10s} {'peak |u|':>9s} "
+        f"{'to 0.1 K':>8s} {'update':>9s}  needs"
     )
     for r in rows:
         k = r["trials_to_threshold"]
         print(
-            f"{r['law']:14s} {r['plant']:9s} {r['noise']:5.2f} {r['final_rms']:8.4f} K "
+            f"{r['law']:14s} {r['plant']:9s} {r['final_rms']:8.4f} K "
             f"{r['peak_heat_flow']:7.1f} W {('-' if k is None else str(k)):>8s} "
-            f"{r['update_time'] * 1e3:7.1f} ms"
+            f"{r['update_time'] * 1e3:7.1f} ms  {r['needs']}"
         )
+    levels = sorted({r["noise"] for r in noise_rows})
+    print(f"\nRMS after trial {trials} on pde against the noise level (K):")
+    print(f"{'law':14s} " + " ".join(f"{n:7.2f}" for n in levels))
+    for name in LAWS:
+        vals = {r["noise"]: r["final_rms"] for r in noise_rows if r["law"] == name}
+        print(f"{name:14s} " + " ".join(f"{vals[n]:7.3f}" for n in levels))
+    print(f"\nconstrained must-show on pde, limits {list(TIGHT)} W (trials 2-10):")
+    print(f"{'law':22s} {'beyond limits':>13s} {'saturated':>9s} {'final RMS':>10s}")
+    for r in con_rows:
+        print(
+            f"{r['law']:22s} {r['max_beyond_limits']:11.3f} W {r['saturated_samples']:9d} "
+            f"{r['final_rms']:8.4f} K"
+        )
+    print(
+        "never commands beyond the limits: "
+        + ("yes" if verdict["never_beyond_limits"] else "NO")
+        + "; lower final RMS than the clipped unconstrained law: "
+        + ("yes" if verdict["lower_final_rms_than_clipped"] else "NO")
+    )
+    print("\ndata-driven estimate against the exact PDE response (Q >= 0.5):")
+    for plant, s in frf.items():
+        print(
+            f"{plant:9s} max rel. error {s['max_rel_error_passband']:.3f}, inside W "
+            f"{s['inside_W_passband']:.0%}, robust bound gamma {s['gamma']:.3f}, "
+            f"true max|Q(1-PL)| {s['true_factor']:.3f}, pairs left out {s['left_out_pairs']}"
+        )
+    print(f"\n{seconds:.0f} s")
     return 0
 
 

@@ -44,14 +44,31 @@ def test_compare_laws_study_quick(tmp_path, capsys):
     assert study.main(["--quick", "--out", str(tmp_path)]) == 0
     for name in (
         "table.csv",
+        "noise.csv",
+        "constrained.csv",
         "results.json",
         "rms_per_trial.png",
         "final_input.png",
+        "noise_sensitivity.png",
         "datadriven_frf.png",
     ):
         assert (tmp_path / name).stat().st_size > 0
     doc = json.loads((tmp_path / "results.json").read_text())
     rows = {r["law"]: r for r in doc["rows"]}
+    # the constrained must-show, in the study's own table (10 trials, tight limits)
+    con, clipped = doc["constrained"]["rows"]
+    assert con["max_beyond_limits"] == 0.0 and con["saturated_samples"] == 0
+    assert clipped["saturated_samples"] > 0  # the unconstrained law does want more
+    assert con["final_rms"] < clipped["final_rms"]
+    assert doc["constrained"]["verdict"] == {
+        "never_beyond_limits": True,
+        "lower_final_rms_than_clipped": True,
+    }
+    assert "never commands beyond the limits: yes" in capsys.readouterr().out
+    # every law at each noise level of the quick run
+    assert {(r["law"], r["noise"]) for r in doc["noise"]} == {
+        (law, n) for law in rows for n in (0.0, 0.1)
+    }
     assert set(rows) == {
         "paper",
         "p-type",
