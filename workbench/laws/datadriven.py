@@ -37,8 +37,10 @@ sqrt(std_P^2 + std_E^2)``.
 **Design.** L is the solution of the robust counterpart of (38) on the
 estimate (:mod:`workbench.laws._robust`): minimise ``gamma`` (plus the
 worst-case convergence term at ``omega_r``) with
-``|Q(1 - P_hat L)| + |Q| W |L| <= gamma <= gamma_max`` and ``|L| <= g`` on the
-grid of :class:`workbench.design.DesignProblem` (its Q-filter, grid, taps).
+``|Q(1 - P_hat L)| + |Q| W |L| <= gamma <= gamma_max`` and ``|L| <= g`` on a
+:class:`workbench.design.DesignProblem` (its Q-filter, taps, grid matrices)
+whose grid is 300 frequencies up to 5 Q cutoffs and 200 beyond; the bound
+``gamma`` of the design is then measured on 20,000 uniform frequencies.
 For every P within the bound, ``|Q(1 - P L)| <= gamma``: monotonic convergence.
 The update is ``v_{k+1} = Q(v_k + L e_k)``. A design with ``gamma >= gamma_max``
 (an estimate too uncertain, e.g. from trials too short to see the DC gain) is
@@ -80,6 +82,10 @@ __all__ = ["DataDrivenLaw", "laguerre", "laguerre_response"]
 
 #: Laguerre functions of the ambient drift's response (shared by all pairs).
 _DRIFT_FUNCTIONS = 4
+#: Design grid: frequencies in Q's pass band (up to 5 cutoffs) and beyond it.
+_GRID_PASS, _GRID_STOP = 300, 200
+#: The dense uniform grid on which the robust bound of a design is measured.
+_GRID_CHECK = 20_000
 #: A pair whose residual RMS is below this fraction of its predicted response is kept
 #: whatever the other pairs' residuals (without noise, the residuals are model error).
 _MODEL_ERROR = 0.05
@@ -389,7 +395,13 @@ class DataDrivenLaw:
         def pwy(omega: np.ndarray) -> np.ndarray:
             return self.response(np.asarray(omega, float))[0]
 
-        return DesignProblem(pwy, settings, sample_time=self.ts)
+        problem = DesignProblem(pwy, settings, sample_time=self.ts)
+        # where Q passes (up to 5 cutoffs, Q there ~ 2e-3) the robust constraint binds:
+        # dense there; beyond, only |L| <= g matters (L has s taps: smooth on 2 pi / s)
+        edge = min(5.0 * problem.qfilter.cutoff_rad_per_sample, np.pi / 2)
+        low = np.linspace(0.0, edge, _GRID_PASS)
+        high = np.linspace(edge, np.pi, _GRID_STOP + 1)[1:]
+        return problem.on_frequencies(np.r_[low, high])
 
     def _design(self) -> None:
         """Design L robust to the estimate; without a guarantee (``gamma >= gamma_max``),
@@ -398,12 +410,22 @@ class DataDrivenLaw:
         radius = self.uncertainty(problem.omega)
         radius_r = float(self.uncertainty(np.array([problem.settings.omega_r]))[0])
         result = robust_design(problem, radius, radius_r)
-        if result is None or not result.gamma < problem.settings.gamma_max:
+        gamma = None if result is None else self._dense_gamma(problem, result.learning)
+        if result is None or gamma is None or not gamma < problem.settings.gamma_max:
             self.failed_designs += 1
             return
         self._problem = problem
-        self.qfilter, self.learning, self.gamma = problem.qfilter, result.learning, result.gamma
+        self.qfilter, self.learning, self.gamma = problem.qfilter, result.learning, gamma
         self._used = (problem.P, radius)
+
+    def _dense_gamma(self, problem: DesignProblem, learning: LearningFilter) -> float:
+        """The worst case of ``learning`` on a dense uniform grid (``|L| <= g`` is, as in
+        (38), a constraint on the design grid only)."""
+        omega = np.linspace(0.0, np.pi, _GRID_CHECK)
+        lw = learning.response(omega)
+        q = problem.qfilter.response(omega)
+        p_hat = self.response(omega)[0]
+        return float(np.max(worst_case(q, p_hat, self.uncertainty(omega), lw)))
 
     def _update(self, trial: int) -> None:
         """Re-estimate with the newest pair; redesign when the estimate changed enough."""
