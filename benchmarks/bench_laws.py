@@ -115,19 +115,27 @@ def rows(quick: bool = False) -> list[Row]:
     def baseline() -> None:
         paper.next_input(sig_paper)
 
+    # a naive norm-optimal: a fresh dense solve of H = G^T G + w I every trial
+    g = TrialModel(loop, P).matrix("y")
+    h = g.T @ g + 0.1 * np.eye(P)
+    rhs = g.T @ signals["e_measured"]
+
+    def naive_solve() -> None:
+        np.linalg.solve(h, rhs)
+
     out: list[Row] = []
-    fast = None
+    fast = naive = None
     for name in LAWS:
         if name in ("paper", "data-driven"):
             continue
         law = make_law(name, ctx, {"margin": 2.0} if name == "constrained" else {})
         sig = {n: signals[n] for n in law.needs}
-        t = interleaved(
-            {"law": lambda law=law, sig=sig: law.next_input(sig), "paper": baseline},
-            repeat=repeat,
-        )
+        fns = {"law": lambda law=law, sig=sig: law.next_input(sig), "paper": baseline}
         if name == "norm-optimal":
-            fast = t["law"]
+            fns["naive"] = naive_solve
+        t = interleaved(fns, repeat=repeat)
+        if name == "norm-optimal":
+            fast, naive = t["law"], t["naive"]
         out.append(
             ratio_row(
                 f"{name}: update per trial, {P} samples",
@@ -153,12 +161,7 @@ def rows(quick: bool = False) -> list[Row]:
                 "paper's Q(v + L e)",
             )
         )
-    # norm-optimal against a naive implementation: a fresh dense solve of H every trial
-    g = TrialModel(loop, P).matrix("y")
-    h = g.T @ g + 0.1 * np.eye(P)
-    rhs = g.T @ signals["e_measured"]
-    naive = interleaved({"naive": lambda: np.linalg.solve(h, rhs)}, repeat=3)["naive"]
-    assert fast is not None
+    assert fast is not None and naive is not None  # measured interleaved, above
     out.append(
         ratio_row(
             "norm-optimal's update (Cholesky factor kept) against a dense solve per trial",
