@@ -37,6 +37,7 @@ from __future__ import annotations
 import copy
 import statistics
 import time
+from collections.abc import Callable
 
 import numpy as np
 from benchlib import Row, interleaved, main_for, ratio_row
@@ -130,7 +131,11 @@ def rows(quick: bool = False) -> list[Row]:
             continue
         law = make_law(name, ctx, {"margin": 2.0} if name == "constrained" else {})
         sig = {n: signals[n] for n in law.needs}
-        fns = {"law": lambda law=law, sig=sig: law.next_input(sig), "paper": baseline}
+
+        def update(law=law, sig=sig) -> None:  # type: ignore[no-untyped-def]
+            law.next_input(sig)
+
+        fns: dict[str, Callable[[], object]] = {"law": update, "paper": baseline}
         if name == "norm-optimal":
             fns["naive"] = naive_solve
         t = interleaved(fns, repeat=repeat)

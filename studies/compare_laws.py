@@ -28,9 +28,9 @@ Output (``--out``, default ``studies/out/compare_laws``):
 
 Run ``python studies/compare_laws.py [--quick] [--out DIR]``. The full study
 runs 7 laws x (3 rods + 4 further noise levels) x 10 trials of 1200 samples
-plus the constrained case: about 3 minutes on the project's 2-core machine.
-``--quick`` runs 4 trials on ``pde`` at two noise levels (and the constrained
-case in full): about 40 s.
+plus the constrained case: about 90 s on the project's 2-core machine (82 s
+measured, loaded by other work). ``--quick`` runs 4 trials on ``pde`` at two
+noise levels (and the constrained case in full): about 15 s.
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ TIGHT = (-20.0, 9.0)
 #: The constrained law's margin in the study, W (noise and model error move the demand).
 MARGIN = 2.0
 #: Noise levels of the sensitivity study, K.
-NOISES = (0.0, 0.05, 0.1, 0.2, 0.4)
+NOISES: tuple[float, ...] = (0.0, 0.05, 0.1, 0.2, 0.4)
 THRESHOLD = TrialSettings().threshold
 SAMPLES = 1200
 
@@ -322,6 +322,7 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="reduced size (the test)")
     p.add_argument("--out", default="studies/out/compare_laws", help="output folder")
     args = p.parse_args(argv)
+    noises: tuple[float, ...]
     if args.quick:
         trials, plant_names, noises = 4, ["pde"], (0.0, 0.1)
     else:
