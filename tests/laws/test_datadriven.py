@@ -215,3 +215,32 @@ def test_saturated_samples_are_cut_from_the_estimate(loop):
     demand[6] = 2.0
     assert law._unsaturated(u, demand) == 6
     assert law._unsaturated(u, u) == 10
+
+
+def test_workbench_simulate_resume_of_a_data_driven_run(tmp_path, capsys, monkeypatch):
+    """The command line: a data-driven run stopped by Ctrl-C after trial 4 and resumed with
+    --resume (the law and its parameters from config.json) equals the uninterrupted run."""
+    import json
+
+    from workbench.cli import main
+
+    argv = ["simulate", "--plant", "midr:3", "--trials", "6", "--law", "data-driven"]
+    argv += ["--law-param", "confidence=2.5", "--u-min", "-20", "--u-max", "40", "--json"]
+    assert main([*argv, "--out", str(tmp_path / "whole")]) == 0
+    whole = json.loads(capsys.readouterr().out)
+    calls = {"n": 0}
+    real = DataDrivenLaw.next_input
+
+    def stop_after_4(self, signals):
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise KeyboardInterrupt
+        return real(self, signals)
+
+    monkeypatch.setattr(DataDrivenLaw, "next_input", stop_after_4)
+    assert main([*argv, "--out", str(tmp_path / "cut")]) == 130
+    monkeypatch.setattr(DataDrivenLaw, "next_input", real)
+    capsys.readouterr()
+    assert main(["simulate", "--resume", str(tmp_path / "cut"), "--json"]) == 0
+    resumed = json.loads(capsys.readouterr().out)
+    assert resumed["rms"] == whole["rms"]
