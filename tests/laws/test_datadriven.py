@@ -111,7 +111,8 @@ def test_data_driven_reaches_0p1_k_with_the_section_v_protocol_without_a_model(l
     both 20 % off) with noise, the disturbance from trial 5, the drift and actuator
     limits: below 0.1 K within TRIALS_TO_0P1K trials (measured: 6 or 7 for seeds 0-3).
     The L it designed makes the ILC contract on the exact PDE response (29), as its
-    robust bound says; the disturbance's pair (trials 4-5) is left out of the estimate."""
+    robust bound says; its W bounds the estimate's error where Q passes (100 % measured
+    with seed 1); the disturbance's pair (trials 4-5) is left out of the estimate."""
     rod = _rod(change)
     law, run = _protocol_run(loop, rod)
     assert run.trials_to_threshold is not None and run.trials_to_threshold <= TRIALS_TO_0P1K
@@ -128,7 +129,7 @@ def test_data_driven_reaches_0p1_k_with_the_section_v_protocol_without_a_model(l
     band = q >= 0.5
     estimate = law.response(omega[band])[0]
     error = np.abs(estimate - exact[band])
-    assert np.median(error / law.uncertainty(omega[band])) < 1.0
+    assert np.mean(error <= law.uncertainty(omega[band])) >= 0.95  # W bounds the error
     assert np.max(error) < 0.1 * np.max(np.abs(exact))
 
 

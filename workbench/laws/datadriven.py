@@ -226,7 +226,7 @@ class DataDrivenLaw:
             "significance level of the model-error model's F-test",
             high_open=True,
         ),
-        "confidence": Param(2.0, 0.0, 10.0, "1", "std devs in the uncertainty bound W"),
+        "confidence": Param(3.0, 0.0, 10.0, "1", "std devs in the uncertainty bound W"),
         "outlier": Param(
             1.2, 1.0, 1e3, "1", "residual RMS ratio at which a pair is left out", low_open=True
         ),
