@@ -38,6 +38,8 @@ import numpy as np
 
 from .. import defaults
 from ..design._solvers import choose_solver
+from ..design.result import JSON_KEYS as DESIGN_JSON_KEYS
+from ..design.result import Verification, _verify
 from ..errors import OptionError, check_int, check_positive
 from .problem import MimoDesignProblem, embed
 
@@ -60,29 +62,9 @@ BACKENDS = ("cvxpy", "casadi")
 #: cvxpy solvers with semidefinite cones this backend offers.
 SDP_SOLVERS = ("CLARABEL", "SCS")
 
-#: Keys of :meth:`MimoDesignResult.as_dict`: the ``workbench design --json`` keys, then
-#: the MIMO figures.
-JSON_KEYS = (
-    "method",
-    "backend",
-    "solver",
-    "status",
-    "l",
-    "hinf",
-    "max_abs_L",
-    "convergence_at_omega_r",
-    "objective",
-    "iterations",
-    "solve_seconds",
-    "dual_bound",
-    "verified",
-    "hinf_exact",
-    "channels",
-    "powers",
-    "spectral_radius",
-    "violation",
-    "grid",
-)
+#: Keys of :meth:`MimoDesignResult.as_dict`: the ``workbench design --json`` keys
+#: (:data:`workbench.design.result.JSON_KEYS`), then the MIMO figures.
+JSON_KEYS = DESIGN_JSON_KEYS + ("channels", "powers", "spectral_radius", "violation", "grid")
 
 
 @dataclass(frozen=True)
@@ -125,6 +107,11 @@ class MimoDesignResult:
         Powers of q in L.
     grid : int
         Number of grid frequencies.
+    verification : Verification or None
+        The success rule of ``workbench design`` applied to the taps (:attr:`verified`).
+    hinf_exact : float or None
+        ``sup sigma_max(Q (I - P L))`` over all frequencies
+        (:meth:`MimoDesignProblem.hinf_exact`), where computed (the final design).
     """
 
     method: str
@@ -148,6 +135,8 @@ class MimoDesignResult:
     channels: int
     powers: tuple[int, ...] = field(default_factory=tuple)
     grid: int = 0
+    verification: Verification | None = None
+    hinf_exact: float | None = None
 
     @classmethod
     def assemble(
@@ -173,9 +162,18 @@ class MimoDesignResult:
             none: dict[str, Any] = dict.fromkeys(
                 ("l", "hinf", "max_abs_L", "convergence_at_omega_r", "spectral_radius")
             )
-            return cls(objective=None, dual_bound=None, violation=None, **none, **base)
+            failed = Verification.failed("no taps to verify")
+            return cls(
+                objective=None,
+                dual_bound=None,
+                violation=None,
+                verification=failed,
+                **none,
+                **base,
+            )
         taps = problem.taps_array(x)
         ev = problem.evaluate(taps, gamma=gamma)
+        verification = _verify(problem, ev, g, gamma, dual_bound)
         objective = ev.hinf + (
             ev.convergence_at_omega_r if problem.settings.convergence_term else 0
         )
@@ -188,6 +186,7 @@ class MimoDesignResult:
             objective=float(objective),
             dual_bound=dual_bound,
             violation=ev.violation,
+            verification=verification,
             **base,
         )
 
@@ -202,40 +201,13 @@ class MimoDesignResult:
     def verified(self) -> dict[str, object]:
         """The success rule of ``workbench design`` applied to these taps.
 
-        The fields of :class:`workbench.design.result.Verification`: the objective
-        and the largest violation of a constraint, measured from the taps on the
-        grid, the gap to the dual bound where the backend gives one, and whether
-        both are within :data:`workbench.defaults.DESIGN_VERIFY_TOL`.
+        :class:`workbench.design.result.Verification` as plain values: the
+        objective and the largest violation of a constraint, measured from the
+        taps on the grid, and the gap to the dual bound (both backends give
+        one), each within :data:`workbench.defaults.DESIGN_VERIFY_TOL`.
         """
-        from .. import defaults
-
-        tol = float(defaults.DESIGN_VERIFY_TOL)
-        gap = self.gap
-        reasons = []
-        if self.objective is None or self.violation is None:
-            reasons.append("no taps to verify")
-        else:
-            if self.violation > tol:
-                reasons.append(f"a constraint is violated by {self.violation:.3g}")
-            if gap is not None and abs(gap) / max(1.0, abs(self.objective)) > tol:
-                reasons.append(f"the objective is {gap:.3g} above the dual bound")
-        return {
-            "objective": self.objective,
-            "solver_objective": None,
-            "dual_bound": self.dual_bound,
-            "gap": gap,
-            "violation": self.violation,
-            "tolerance": tol,
-            "passed": not reasons,
-            "reason": "; ".join(reasons),
-        }
-
-    @property
-    def hinf_exact(self) -> None:
-        """Not computed for a MIMO design: the supremum over all frequencies of the
-        largest singular value needs a MIMO H-inf norm of the non-causal loop; the
-        dense-grid maximum (``dense`` in ``workbench mimo design --json``) stands in."""
-        return None
+        v = self.verification or Verification.failed("not verified")
+        return v.as_dict()
 
     def as_dict(self) -> dict[str, object]:
         """The result under :data:`JSON_KEYS` (lists and floats, None as null)."""
@@ -593,13 +565,65 @@ class MimoCasadiDesign:
             solve_seconds=seconds,
         )
         self.y_opt = xs[: self.r]
+        bound = None
+        if ok and np.all(np.isfinite(xs)):
+            bound = self._dual_bound(np.asarray(sol["lam_g"]).ravel())
         res = MimoDesignResult.assemble(
-            self.problem, head, self.problem.data.T @ xs[: self.r], float(xs[self.r])
+            self.problem, head, self.problem.data.T @ xs[: self.r], float(xs[self.r]), bound
         )
         if res.success and res.violation is not None and res.violation > 1e-6 * max(st.g, 1.0):
             fields = {**vars(res), "success": False, "status": status + " (violates the grid)"}
             res = MimoDesignResult(**fields)
         return res
+
+    def _dual_bound(self, lam: np.ndarray) -> float | None:
+        """A rigorous lower bound from IPOPT's multipliers of the linear ties.
+
+        The multiplier ``lambda_i`` of the tie ``e_i = b_i - A_i y`` (the real and
+        imaginary parts of ``Q (I - P L)``) is, up to one positive factor, the
+        off-diagonal block ``Z_i12 = embed(Lambda_i)`` of the SDP's multiplier
+        (both make the Lagrangian independent of y); the bound ties (on ``L / g``)
+        and the convergence tie give ``W_i12`` and ``Z_r12`` alike. Each block is
+        completed to the positive semidefinite matrix of least trace
+        (``[[U S U^T, B], [B^T, V S V^T]]`` for ``B = U S V^T``), the factor set
+        by ``sum_i tr Z_i = 1`` (the SDP's condition on gamma), both signs tried,
+        and :meth:`MimoDesignProblem.dual_bound` makes the point exactly dual
+        feasible and evaluates it: the larger of the two bounds is valid.
+        """
+        p, st, m = self.problem, self.problem.settings, self.problem.m
+        K, mm = p.omega.size, m * m
+        parts, at = [], 0
+        for _ in range(2 if st.bounded else 1):
+            parts.append(lam[at : at + K * 2 * mm].reshape(K, 2 * mm))
+            at += K * 3 * mm  # the ties, then the Gram equations
+        lam_r = lam[at : at + 2 * mm].reshape(1, 2 * mm) if st.convergence_term else None
+        scale_l = 1.0 / st.g  # the bound ties are on L / g
+
+        def complete(v: np.ndarray) -> np.ndarray:
+            B = embed((v[:, :mm] + 1j * v[:, mm:]).reshape(-1, m, m))
+            U, S, Vt = np.linalg.svd(B)
+            top = (U * S[:, None, :]) @ np.swapaxes(U, 1, 2)
+            bottom = (np.swapaxes(Vt, 1, 2) * S[:, None, :]) @ Vt
+            return np.block([[top, B], [np.swapaxes(B, 1, 2), bottom]])
+
+        Z0 = complete(parts[0])
+        trace = float(np.trace(Z0, axis1=1, axis2=2).sum())
+        if not np.isfinite(trace) or trace <= 0:
+            return None
+        best = None
+        for sign in (1.0, -1.0):
+            f = sign / trace
+            Z = complete(f * parts[0])
+            W = complete(f * scale_l * parts[1]) if st.bounded else None
+            # the convergence tie is E_r - t V = b_r - A_r y - t V: y enters with the other sign
+            Z_r = complete(-f * lam_r)[0] if lam_r is not None else None
+            try:
+                value = p.dual_bound(Z, W=W, Z_r=Z_r)
+            except np.linalg.LinAlgError:
+                continue
+            if np.isfinite(value) and (best is None or value > best):
+                best = float(value)
+        return best
 
 
 def build_mimo(
@@ -607,9 +631,22 @@ def build_mimo(
     backend: str = defaults.DESIGN_BACKEND,
     solver: str | None = None,
     options: Mapping[str, object] | None = None,
-):  # noqa: ANN201 - one of the two designs
-    """The backend's formulation of ``problem`` (``.solve()`` solves it)."""
+    direct: bool = True,
+):  # noqa: ANN201 - one of the designs
+    """The backend's formulation of ``problem`` (``.solve()`` solves it).
+
+    With the cvxpy backend and Clarabel (the default) and ``direct``, the SDP
+    is handed to Clarabel as a cone program assembled at once
+    (:class:`~workbench.mimo.conic.MimoClarabelDesign`, backend ``clarabel``):
+    the same problem, without cvxpy's compilation of one matrix inequality
+    per frequency (which takes longer than the solve on 1000 frequencies).
+    """
     if backend == "cvxpy":
+        chosen = (solver or defaults.DESIGN_CVXPY_SOLVER).upper()
+        if direct and chosen == "CLARABEL":
+            from .conic import MimoClarabelDesign
+
+            return MimoClarabelDesign(problem, options)
         return MimoCvxpyDesign(problem, solver, options)
     if backend == "casadi":
         return MimoCasadiDesign(problem, solver, options)
@@ -622,11 +659,12 @@ def solve_mimo(
     solver: str | None = None,
     options: Mapping[str, object] | None = None,
     start: np.ndarray | None = None,
+    direct: bool = True,
 ) -> MimoDesignResult:
     """Solve the MIMO problem on its whole grid with one backend.
 
     ``start`` (taps) is the NLP's starting point (the previous working set's
-    solution); the SDP needs none.
+    solution); the SDP needs none. ``direct``: see :func:`build_mimo`.
     """
     if backend == "casadi":
         y0 = None
@@ -634,7 +672,7 @@ def solve_mimo(
             T = problem.data.T
             y0 = np.linalg.lstsq(T, np.asarray(start, float).ravel(), rcond=None)[0]
         return MimoCasadiDesign(problem, solver, options, y0=y0).solve()
-    return build_mimo(problem, backend, solver, options).solve()
+    return build_mimo(problem, backend, solver, options, direct).solve()
 
 
 # -- dense certification by a working set -----------------------------------------------------
@@ -727,6 +765,7 @@ def certify_mimo(
     initial: int = 32,
     tol: float = 1e-9,
     max_rounds: int = 30,
+    direct: bool = True,
 ) -> MimoCertificate:
     """Solve the MIMO problem on a dense grid by a working set of its frequencies.
 
@@ -745,6 +784,8 @@ def certify_mimo(
         Violation below which a frequency is not added.
     max_rounds : int
         Most solves.
+    direct : bool
+        Hand each working set's SDP to Clarabel directly (see :func:`build_mimo`).
 
     Returns
     -------
@@ -771,7 +812,7 @@ def certify_mimo(
         idx = np.array(sorted(work))
         sub = problem.on_frequencies(omega[idx], P[idx])
         start_taps: np.ndarray | None = None if result is None or not result.success else result.l
-        result = solve_mimo(sub, backend, solver, start=start_taps)
+        result = solve_mimo(sub, backend, solver, start=start_taps, direct=direct)
         if not result.success:
             break
         L = np.einsum("ik,kab->iab", phi, cast(np.ndarray, result.l))  # success: taps set

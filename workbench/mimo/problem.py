@@ -158,6 +158,11 @@ class MimoDesignProblem:
         The options (the paper's design (iii) by default).
     sample_time : float
         T_s, s.
+    omega, P : numpy.ndarray, optional
+        The grid (default: ``settings.grid`` points in ``[0, pi]``) and P_wy on it.
+    pwy_ss : tuple of numpy.ndarray, optional
+        ``(A, B, C)`` of ``P_wy(z) = C (zI - A)^{-1} B`` (in ``z = e^{jw}``): the
+        realisation :meth:`hinf_exact` needs.
     """
 
     def __init__(
@@ -167,7 +172,9 @@ class MimoDesignProblem:
         sample_time: float = defaults.SAMPLE_TIME,
         omega: np.ndarray | None = None,
         P: np.ndarray | None = None,
+        pwy_ss: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> None:
+        self.pwy_ss = pwy_ss
         self.settings = settings if settings is not None else MimoDesignSettings()
         self.sample_time = check_positive("sample_time", sample_time, "s")
         self.pwy = pwy
@@ -181,8 +188,18 @@ class MimoDesignProblem:
     def from_loop(
         cls, loop: object, settings: MimoDesignSettings | None = None
     ) -> MimoDesignProblem:
-        """The problem for an inner loop with ``Pwy_normalised(omega)`` and ``sample_time``."""
-        return cls(loop.Pwy_normalised, settings, float(loop.sample_time))  # type: ignore[attr-defined]
+        """The problem for an inner loop with ``Pwy_normalised(omega)`` and ``sample_time``.
+
+        A loop with ``A, B, C, Ks, N`` (:class:`~workbench.mimo.MimoInnerLoop`) also
+        gives the realisation ``P_wy = C (zI - A + B Ks)^{-1} B N`` (separation principle).
+        """
+        ss = None
+        if all(hasattr(loop, k) for k in ("A", "B", "C", "Ks", "N")):
+            A, B, C, Ks, N = (
+                np.asarray(getattr(loop, k), float) for k in ("A", "B", "C", "Ks", "N")
+            )
+            ss = (A - B @ Ks, B @ N, C)
+        return cls(loop.Pwy_normalised, settings, float(loop.sample_time), pwy_ss=ss)  # type: ignore[attr-defined]
 
     def on_frequencies(self, omega: np.ndarray, P: np.ndarray | None = None) -> MimoDesignProblem:
         """The same problem on other frequencies (a working set); ``settings.grid`` follows."""
@@ -192,8 +209,17 @@ class MimoDesignProblem:
         if w.size < 2 or np.unique(w).size != w.size or w.min() < 0 or w.max() > np.pi:
             raise OptionError("omega", "at least 2 distinct frequencies in [0, pi]", w.size)
         return MimoDesignProblem(
-            self.pwy, replace(self.settings, grid=w.size), self.sample_time, w, P
+            self.pwy, replace(self.settings, grid=w.size), self.sample_time, w, P, self.pwy_ss
         )
+
+    def hinf_exact(self, taps: np.ndarray):  # noqa: ANN201 - ExactNorm or None
+        """``sup sigma_max(Q (I - P L))`` over all frequencies (:mod:`workbench.mimo.hinfnorm`).
+
+        None without :attr:`pwy_ss`.
+        """
+        from .hinfnorm import hinf_exact
+
+        return hinf_exact(self, taps)
 
     # -- the grid -------------------------------------------------------------------------
     @cached_property
@@ -242,25 +268,41 @@ class MimoDesignProblem:
     @cached_property
     def data(self) -> MimoGridData:
         """The grid maps in the coordinates y (see the module notes)."""
-        st = self.settings
+        st, m = self.settings, self.m
         a, f = self._maps(self.omega, self.P, self.Q)
         K, nx = self.omega.size, a.shape[-1]
-        rows = [a.real.reshape(-1, nx), a.imag.reshape(-1, nx)]
-        if st.bounded:
-            rows += [f.real.reshape(-1, nx) / st.g, f.imag.reshape(-1, nx) / st.g]
-        stack = np.vstack(rows)
-        u, sv, vt = np.linalg.svd(stack, full_matrices=False)
-        keep = sv > sv[0] * 1e-13
-        T = vt[keep].T / sv[keep]
-        u = u[:, keep]
-        r, size = T.shape[1], K * self.m * self.m
-        A = (u[:size] + 1j * u[size : 2 * size]).reshape(K, self.m, self.m, r)
-        if st.bounded:
-            F = (u[2 * size : 3 * size] + 1j * u[3 * size :]).reshape(K, self.m, self.m, r)
-            F = F * st.g
-        else:
-            F = (f.reshape(-1, nx) @ T).reshape(K, self.m, self.m, r)
-        return MimoGridData(T=T, A=A, F=F)
+        # Column c of Q P L and of L depends only on the taps of column c of L: the stacked map
+        # is block diagonal, and so is an SVD of it (one per column), which keeps each entry
+        # of Q (I - P L) a function of m * len(powers) coordinates, not all (sparse cone programs)
+        column = np.arange(nx) % m  # x index (k, a, b) is L_k[a, b]
+        parts = []
+        for c in range(m):
+            cols = column == c
+            rows = [a.real[:, :, c][..., cols], a.imag[:, :, c][..., cols]]
+            if st.bounded:
+                rows += [f.real[:, :, c][..., cols] / st.g, f.imag[:, :, c][..., cols] / st.g]
+            u, sv, vt = np.linalg.svd(np.vstack([x.reshape(-1, cols.sum()) for x in rows]), False)
+            parts.append((cols, u, sv, vt))
+        top = max(float(sv[0]) for _, _, sv, _ in parts)
+        T_cols, A_cols, F_cols = [], [], []
+        for c, (cols, u, sv, vt) in enumerate(parts):
+            keep = sv > top * 1e-13
+            Tc = np.zeros((nx, int(keep.sum())))
+            Tc[cols] = vt[keep].T / sv[keep]
+            uc = u[:, keep].reshape(-1 if not st.bounded else 4, K, m, int(keep.sum()))
+            Ac = np.zeros((K, m, m, Tc.shape[1]), complex)
+            Ac[:, :, c] = uc[0] + 1j * uc[1]
+            if st.bounded:
+                Fc = np.zeros_like(Ac)
+                Fc[:, :, c] = (uc[2] + 1j * uc[3]) * st.g
+            else:
+                Fc = (f.reshape(-1, nx) @ Tc).reshape(K, m, m, Tc.shape[1])
+            T_cols.append(Tc)
+            A_cols.append(Ac)
+            F_cols.append(Fc)
+        return MimoGridData(
+            T=np.hstack(T_cols), A=np.concatenate(A_cols, -1), F=np.concatenate(F_cols, -1)
+        )
 
     def convergence_map(self, omega_r: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(B_r, A_r)``: ``Q (I - P L)`` at omega_r is ``B_r - A_r y``; (m, m) and (m, m, r)."""

@@ -1,0 +1,263 @@
+"""The MIMO semidefinite program handed to Clarabel directly, assembled with numpy.
+
+The SDP of :class:`~workbench.mimo.backends.MimoCvxpyDesign`, the same
+constraints in the same coordinates ``y``, written out at once as Clarabel's
+cone program ``min c^T x`` subject to ``b - A x = s`` in the cones:
+
+* ``x = [y; gamma; t]`` (``t`` only with the convergence term);
+* ``gamma_max - gamma >= 0`` and ``gamma >= 0`` (a non-negative cone of 2);
+* per grid frequency ``[[gamma I, E], [E^T, gamma I]]`` in the cone of
+  positive semidefinite ``4m x 4m`` matrices (``E`` the real embedding of
+  ``Q (I - P L)``), and ``[[g I, L], [L^T, g I]]`` for bounded methods;
+* ``[[t I, E_r], [E_r^T, t I]]`` for the convergence term.
+
+Clarabel takes a symmetric matrix as the upper triangle, column by column,
+with the off-diagonal entries scaled by ``sqrt 2`` (``svec``; then ``<svec X,
+svec Y> = tr(X Y)``). Only the off-diagonal block depends on ``y`` and only the
+diagonal on ``gamma``; the sparse ``A`` is built in one vectorised step (the
+cvxpy formulation compiles each of the thousands of matrix inequalities
+separately, which took longer than the solve). Clarabel's multipliers of the
+cones are the matrices ``Z_i, W_i, Z_r`` of
+:meth:`~workbench.mimo.problem.MimoDesignProblem.dual_bound`, which turns them
+into a rigorous lower bound.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from functools import cache
+
+import numpy as np
+
+from .problem import MimoDesignProblem
+
+__all__ = ["MimoClarabelDesign", "svec_index", "smat"]
+
+#: Clarabel statuses whose point is handed on (and measured again on the grid).
+SOLVED = ("Solved", "AlmostSolved")
+
+
+@cache
+def svec_index(n: int) -> np.ndarray:
+    """``(n, n)`` row of each entry ``(i, j)`` in Clarabel's ``svec`` of an n x n matrix.
+
+    The upper triangle column by column: ``(0,0), (0,1), (1,1), (0,2), ...``;
+    symmetric (``[i, j]`` and ``[j, i]`` name the same row).
+    """
+    i, j = np.triu_indices(n)
+    order = np.lexsort((i, j))  # column-major: by column j, then row i
+    idx = np.empty((n, n), int)
+    rows = np.arange(order.size)
+    idx[i[order], j[order]] = rows
+    idx[j[order], i[order]] = rows
+    idx.setflags(write=False)
+    return idx
+
+
+def smat(z: np.ndarray, n: int) -> np.ndarray:
+    """The symmetric matrices ``(..., n, n)`` of Clarabel's ``svec`` vectors ``(..., n(n+1)/2)``."""
+    S = svec_index(n)
+    Z = np.asarray(z)[..., S]
+    off = ~np.eye(n, dtype=bool)
+    Z[..., off] /= np.sqrt(2.0)
+    return Z
+
+
+def _embedding_pattern(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the real embedding ``[[X, -Y], [Y, X]]`` of a complex m x m matrix sits.
+
+    Returns the svec rows of the ``4m x 4m`` matrix inequality holding its
+    entries (the upper-right block), the index of each entry in the vector
+    ``[Re E row by row, Im E row by row]`` (2 m^2), and its sign.
+    """
+    h = 2 * m
+    i, j = np.divmod(np.arange(h * h), h)
+    a, b = i % m, j % m
+    same = (i < m) == (j < m)
+    src = np.where(same, a * m + b, m * m + a * m + b)
+    sign = np.where(same, 1.0, np.where(i < m, -1.0, 1.0))
+    return svec_index(2 * h)[i, h + j], src, sign
+
+
+class MimoClarabelDesign:
+    """The SDP of a MIMO design problem as Clarabel's cone program (module notes).
+
+    Parameters
+    ----------
+    problem : MimoDesignProblem
+        The problem.
+    options : mapping, optional
+        Clarabel settings by name (e.g. ``max_iter``, ``direct_solve_method``).
+    """
+
+    backend = "clarabel"
+    solver = "CLARABEL"
+
+    def __init__(
+        self, problem: MimoDesignProblem, options: Mapping[str, object] | None = None
+    ) -> None:
+        import clarabel
+        import scipy.sparse as sp
+
+        self.problem = problem
+        self.options = dict(options or {})
+        start = time.perf_counter()
+        st, m = problem.settings, problem.m
+        K, n4, mm = problem.omega.size, 4 * m, m * m
+        ne, nt = 2 * mm, n4 * (n4 + 1) // 2
+        d = problem.data
+        nx = d.n  # the coordinates y of the taps (x = T y)
+        conv = st.convergence_term
+        ig = nx  # gamma, then t, then the entries e_i of each block of inequalities
+        self.nx, self.ig = nx, ig
+        rows = [np.array([0, 1])]
+        cols = [np.array([ig, ig])]
+        vals = [np.array([1.0, -1.0])]
+        bvec = [np.array([st.gamma_max, 0.0])]
+        # each block of inequalities: the embedded matrix is e_i = const_i - coef_i y (the
+        # real and imaginary parts of a complex m x m, row by row), its own variables tied
+        # to y by equations: an entry of Q (I - P L) or of L depends on the coordinates of
+        # one column of L only (MimoDesignProblem.data), so the ties are sparse and every
+        # inequality involves 2 m^2 + 1 variables, not all of y
+        A = d.A.reshape(K, mm, nx)
+        eye_c = np.r_[np.eye(m).ravel(), np.zeros(mm)]
+        blocks = [(np.concatenate([A.real, A.imag], axis=1), problem.Q[:, None] * eye_c, ig, 0.0)]
+        if st.bounded:
+            F = d.F.reshape(K, mm, nx)
+            blocks.append(
+                (-np.concatenate([F.real, F.imag], axis=1), np.zeros((K, ne)), None, st.g)
+            )
+        first = nx + 1 + int(conv)
+        ncol = first + len(blocks) * K * ne
+        tie_rows = 2 + np.arange(len(blocks) * K * ne).reshape(len(blocks), K, ne)
+        for j, (coef, const, _, _) in enumerate(blocks):
+            nz = coef != 0
+            rows += [tie_rows[j].ravel(), np.broadcast_to(tie_rows[j][:, :, None], coef.shape)[nz]]
+            cols += [
+                first + j * K * ne + np.arange(K * ne),
+                np.broadcast_to(np.arange(nx), coef.shape)[nz],
+            ]
+            vals += [np.ones(K * ne), coef[nz]]
+            bvec.append(const.ravel())
+        cones = [clarabel.NonnegativeConeT(2), clarabel.ZeroConeT(len(blocks) * K * ne)]
+        offset = 2 + len(blocks) * K * ne
+        rows_off, src, sign = _embedding_pattern(m)
+        diag = svec_index(n4)[np.arange(n4), np.arange(n4)]
+        w = np.sqrt(2.0) * sign
+        self._starts: list[int] = []  # first row of each block's cones
+        for j, (_, _, scale_col, scale) in enumerate(blocks):
+            base = offset + nt * np.arange(K)
+            rows.append((base[:, None] + rows_off[None, :]).ravel())
+            cols.append((first + j * K * ne + ne * np.arange(K)[:, None] + src[None, :]).ravel())
+            vals.append(np.tile(-w, K))
+            b = np.zeros((K, nt))
+            self._diagonal(b, base, diag, scale_col, scale, rows, cols, vals)
+            bvec.append(b.ravel())
+            cones += [clarabel.PSDTriangleConeT(n4)] * K
+            self._starts.append(offset)
+            offset += K * nt
+        if conv:  # one inequality at omega_r, directly in y
+            B_r, A_r = problem.convergence_map()
+            a_r = A_r.reshape(mm, nx)
+            coef = np.concatenate([a_r.real, a_r.imag])
+            const = np.r_[B_r.real.ravel(), B_r.imag.ravel()]
+            rows.append(np.repeat(offset + rows_off, nx))
+            cols.append(np.tile(np.arange(nx), rows_off.size))
+            vals.append((w[:, None] * coef[src]).ravel())
+            b = np.zeros((1, nt))
+            b[0, rows_off] = w * const[src]
+            self._diagonal(b, np.array([offset]), diag, ig + 1, 0.0, rows, cols, vals)
+            bvec.append(b.ravel())
+            cones.append(clarabel.PSDTriangleConeT(n4))
+            self._starts.append(offset)
+            offset += nt
+        self.nt, self.n4, self.K = nt, n4, K
+        self.P = sp.csc_matrix((ncol, ncol))
+        self.A = sp.csc_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(offset, ncol),
+        )
+        self.b = np.concatenate(bvec)
+        self.c = np.zeros(ncol)
+        self.c[ig : ig + 1 + int(conv)] = 1.0
+        self.cones = cones
+        self.build_seconds = time.perf_counter() - start
+
+    @staticmethod
+    def _diagonal(b, base, diag, scale_col, scale, rows, cols, vals) -> None:  # noqa: ANN001
+        """The diagonal ``s I`` of the inequalities at rows ``base``: a variable or a constant."""
+        if scale_col is None:
+            b[:, diag] = scale
+            return
+        on = (base[:, None] + diag[None, :]).ravel()
+        rows.append(on)
+        cols.append(np.full(on.size, scale_col))
+        vals.append(np.full(on.size, -1.0))
+
+    def settings(self):  # noqa: ANN201 - clarabel.DefaultSettings
+        """Clarabel's settings: quiet, then the options given."""
+        import clarabel
+
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        for key, value in self.options.items():
+            setattr(settings, key, value)
+        return settings
+
+    def solve(self):  # noqa: ANN201 - MimoDesignResult (imported late: no cycle)
+        """Solve; the result's ``solve_seconds`` includes building the cone program."""
+        import clarabel
+
+        from .backends import MimoDesignResult
+
+        st = self.problem.settings
+        start = time.perf_counter()
+        sol = clarabel.DefaultSolver(
+            self.P, self.c, self.A, self.b, self.cones, self.settings()
+        ).solve()
+        status = str(sol.status)
+        x = np.asarray(sol.x)
+        success = status in SOLVED and x.size == self.c.size and bool(np.all(np.isfinite(x)))
+        head = dict(
+            method=st.method,
+            backend=self.backend,
+            solver=self.solver,
+            status=status,
+            success=success,
+            infeasible="Infeasible" in status,
+            iterations=int(sol.iterations),
+            solve_seconds=time.perf_counter() - start + self.build_seconds,
+        )
+        if not success:
+            return MimoDesignResult.assemble(self.problem, head, None)
+        return MimoDesignResult.assemble(
+            self.problem,
+            head,
+            self.problem.data.T @ x[: self.nx],
+            float(x[self.ig]),
+            self._dual_bound(np.asarray(sol.z)),
+        )
+
+    def multipliers(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """``(Z, W, Z_r)`` of :meth:`MimoDesignProblem.dual_bound` from Clarabel's ``z``."""
+        st = self.problem.settings
+        parts = []
+        for start, count in zip(self._starts, self._counts(), strict=True):
+            vec = z[start : start + count * self.nt].reshape(count, self.nt)
+            parts.append(smat(vec, self.n4))
+        Z = parts.pop(0)
+        W = parts.pop(0) if st.bounded else None
+        Z_r = parts.pop(0)[0] if st.convergence_term else None
+        return Z, W, Z_r
+
+    def _counts(self) -> list[int]:
+        st = self.problem.settings
+        return [self.K] + ([self.K] if st.bounded else []) + ([1] if st.convergence_term else [])
+
+    def _dual_bound(self, z: np.ndarray) -> float | None:
+        Z, W, Z_r = self.multipliers(z)
+        try:
+            return self.problem.dual_bound(Z, W=W, Z_r=Z_r)
+        except np.linalg.LinAlgError:
+            return None
