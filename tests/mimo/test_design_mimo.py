@@ -33,10 +33,12 @@ def test_backends_agree_and_certificate(small, both):
     cv, ca = both["cvxpy"], both["casadi"]
     assert cv.success and ca.success
     assert ca.objective == pytest.approx(cv.objective, rel=1e-4)
-    # the SDP's dual bound is below both solutions' cost, and close to it
-    assert cv.dual_bound is not None and ca.dual_bound is None
-    assert cv.dual_bound <= min(cv.objective, ca.objective) + 1e-9
-    assert cv.objective - cv.dual_bound < 1e-3 * cv.objective
+    # each backend's certified lower bound is below both solutions' cost, and close to it
+    for r in (cv, ca):
+        assert r.dual_bound is not None
+        assert r.dual_bound <= min(cv.objective, ca.objective) + 1e-12
+        assert r.objective - r.dual_bound < 1e-6 * r.objective
+        assert r.verified["passed"], r.verified["reason"]
     for r in (cv, ca):
         assert r.max_abs_L <= 20 * (1 + 1e-6) and r.violation < 1e-6
         assert r.spectral_radius <= r.hinf + 1e-12
@@ -85,3 +87,67 @@ def test_decentralised_baseline_on_the_coupled_plant(small, both):
     L = small.response(dec.l, small.omega)
     assert np.all(L[:, ~np.eye(4, dtype=bool)] == 0)
     assert sigma_over(L).max() <= 20 * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("method", ["hinf", "hinf-bounded", "proposed"])
+def test_direct_cone_program_is_the_cvxpy_sdp(loop4, method):
+    """The SDP handed to Clarabel directly and the cvxpy formulation: one optimum."""
+    p = MimoDesignProblem.from_loop(loop4, MimoDesignSettings(method=method, taps=2, grid=20))
+    direct, ref = solve_mimo(p, "cvxpy"), solve_mimo(p, "cvxpy", direct=False)
+    assert direct.backend == "clarabel" and ref.backend == "cvxpy"
+    assert direct.objective == pytest.approx(ref.objective, rel=1e-6)
+    for r in (direct, ref):  # each bound is below both optima
+        assert r.dual_bound <= min(direct.objective, ref.objective) + 1e-12
+
+
+def test_nlp_dual_bound_is_a_bound_of_the_sdp(loop4):
+    """The bound built from IPOPT's multipliers is below the SDP's optimum (weak duality)."""
+    p = MimoDesignProblem.from_loop(loop4, MimoDesignSettings(method="proposed", taps=1, grid=16))
+    sdp, nlp = solve_mimo(p, "cvxpy"), solve_mimo(p, "casadi")
+    assert nlp.dual_bound is not None and sdp.dual_bound is not None
+    assert nlp.dual_bound <= sdp.objective + 1e-12
+    assert sdp.objective - nlp.dual_bound < 1e-6
+
+
+def test_causal_realisation_has_the_gain_of_the_error(small, both):
+    """sigma_max of the causal state-space G equals that of Q (I - P L) (independent: P's modes)."""
+    from workbench.mimo.hinfnorm import causal_realisation
+
+    taps = both["cvxpy"].l
+    A, B, C, D = causal_realisation(small.pwy_ss, small.qfilter.sos, taps, small.powers)
+    w = np.array([0.0, 1e-3, 0.05, 0.4, 1.7, 3.1])
+    z = np.exp(1j * w)
+    G = np.stack([C @ np.linalg.solve(zi * np.eye(A.shape[0]) - A, B) + D for zi in z])
+    assert sigma_over(G) == pytest.approx(sigma_over(small.error_map(taps, w)), rel=1e-10)
+
+
+def test_hinf_exact_against_a_dense_grid(small, both):
+    """The supremum over all frequencies: at least every grid value, within 1e-7 of 2e5 points."""
+    taps = both["cvxpy"].l
+    norm = small.hinf_exact(taps)
+    grid = sigma_over(small.error_map(taps, np.linspace(0, np.pi, 200_001))).max()
+    assert norm.value >= grid * (1 - 1e-12)
+    assert norm.value <= grid * (1 + 1e-7)
+    assert norm.state_space == pytest.approx(norm.attained, rel=1e-8)  # AB13DD and the peak
+
+
+def test_hinf_exact_with_lag_taps(loop4):
+    """Powers below 1 (lag taps) enter the causal realisation too."""
+    p = MimoDesignProblem.from_loop(
+        loop4, MimoDesignSettings(method="hinf-bounded", taps=2, lag_taps=2, grid=16)
+    )
+    rng = np.random.default_rng(3)
+    taps = 0.3 * rng.standard_normal((4, 4, 4))
+    norm = p.hinf_exact(taps)
+    grid = sigma_over(p.error_map(taps, np.linspace(0, np.pi, 200_001))).max()
+    assert grid * (1 - 1e-12) <= norm.value <= grid * (1 + 1e-7)
+
+
+def test_decentralised_on_the_dense_grid(small):
+    dec = decentralised(small, frequencies=20_000)
+    d = dec.dense
+    # the supremum over all frequencies is at least the value at every point of either grid
+    assert d.hinf_exact >= max(d.hinf, dec.hinf) * (1 - 1e-12)
+    assert d.spectral_radius <= d.hinf + 1e-12
+    assert d.hinf_exact == pytest.approx(d.hinf_exact_state_space, rel=1e-8)
+    assert dec.as_dict()["dense"]["frequencies"] == 20_000

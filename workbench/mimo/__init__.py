@@ -31,6 +31,7 @@ from .. import defaults
 from .backends import (
     BACKENDS,
     Decentralised,
+    DenseFigures,
     MimoCertificate,
     MimoDesignResult,
     certify_mimo,
@@ -61,6 +62,7 @@ __all__ = [
     "MimoDesignResult",
     "MimoCertificate",
     "Decentralised",
+    "DenseFigures",
     "solve_mimo",
     "certify_mimo",
     "decentralised",
@@ -123,8 +125,38 @@ class MimoDesign:
             out["decentralised"] = np.asarray(self.baseline.l)
         return out
 
+    def comparison(self) -> dict[str, dict[str, object]]:
+        """The MIMO and the decentralised design side by side on the coupled plant.
+
+        For each: the largest singular value of ``Q (I - P L)`` on the design grid,
+        on the dense grid and over all frequencies (``hinf_exact``), and the
+        largest spectral radius on the dense grid.
+        """
+        c = self.certificate
+        out: dict[str, dict[str, object]] = {
+            "mimo": {
+                "hinf_grid": self.result.hinf,
+                "hinf_dense": c.hinf,
+                "spectral_radius_dense": c.spectral_radius,
+                "hinf_exact": c.hinf_exact,
+                "frequencies": c.frequencies,
+            }
+        }
+        b = self.baseline
+        if b is not None:
+            d = b.dense
+            out["decentralised"] = {
+                "hinf_grid": b.hinf,
+                "hinf_dense": None if d is None else d.hinf,
+                "spectral_radius_dense": None if d is None else d.spectral_radius,
+                "hinf_exact": None if d is None else d.hinf_exact,
+                "frequencies": None if d is None else d.frequencies,
+            }
+        return out
+
     def as_dict(self) -> dict[str, object]:
-        """The ``design --json`` keys, then ``dense``, ``per_channel`` and ``decentralised``."""
+        """The ``design --json`` keys, then ``dense``, ``per_channel``, ``decentralised``
+        and ``comparison`` (:meth:`comparison`)."""
         out = self.result.as_dict()
         out["dense"] = self.certificate.as_dict()
         taps = cast(np.ndarray, self.certificate.l)  # a design holds a certified (taps set) result
@@ -138,6 +170,7 @@ class MimoDesign:
             .tolist(),
         }
         out["decentralised"] = None if self.baseline is None else self.baseline.as_dict()
+        out["comparison"] = self.comparison()
         out["model"] = {
             k: v
             for k, v in self.loop.model.summary().items()
@@ -198,7 +231,9 @@ def design_mimo(
         )
     }
     head["solve_seconds"] = cert.seconds
-    result = MimoDesignResult.assemble(problem, head, np.asarray(cert.l).ravel())
-    result = MimoDesignResult(**{**vars(result), "dual_bound": cert.lower_bound})
-    base = decentralised(problem) if baseline else None
+    result = MimoDesignResult.assemble(
+        problem, head, np.asarray(cert.l).ravel(), dual_bound=cert.lower_bound
+    )
+    result = MimoDesignResult(**{**vars(result), "hinf_exact": cert.hinf_exact})
+    base = decentralised(problem, frequencies=frequencies) if baseline else None
     return MimoDesign(loop, problem, cert, result, base)

@@ -51,6 +51,7 @@ __all__ = [
     "MimoCasadiDesign",
     "MimoCertificate",
     "Decentralised",
+    "DenseFigures",
     "solve_mimo",
     "certify_mimo",
     "decentralised",
@@ -415,7 +416,7 @@ _IPOPT = {
     "ipopt.sb": "yes",
     "print_time": False,
     "ipopt.tol": 1e-10,
-    "ipopt.mu_strategy": "adaptive",
+    "ipopt.mu_strategy": "monotone",
     "ipopt.max_iter": 3000,
 }
 
@@ -453,6 +454,7 @@ class MimoCasadiDesign:
         y0: np.ndarray | None = None,
     ) -> None:
         import casadi as ca
+        import scipy.sparse
 
         self.solver = choose_solver(solver, defaults.DESIGN_CASADI_SOLVER, ["ipopt"])
         self.problem, self.options = problem, {**_IPOPT, **dict(options or {})}
@@ -486,7 +488,9 @@ class MimoCasadiDesign:
             """Linear ties X_i = const_i - M_i y of the blocks ``cols``; their start values."""
             M = np.concatenate([Mr, Mi], axis=1).reshape(K * 2 * m * m, r)
             c = np.concatenate([const.real.reshape(K, -1), const.imag.reshape(K, -1)], axis=1)
-            lin = ca.vec(Zb[: 2 * m * m, cols]) - (ca.DM(c.ravel()) - ca.mtimes(ca.DM(M), yx))
+            # sparse: an entry depends on the coordinates of its column of L only
+            tie_map = ca.DM(scipy.sparse.csc_matrix(M))
+            lin = ca.vec(Zb[: 2 * m * m, cols]) - (ca.DM(c.ravel()) - ca.mtimes(tie_map, yx))
             return lin, (c.ravel() - M @ start_y).reshape(K, 2 * m * m)
 
         eye = np.eye(m)
@@ -707,6 +711,9 @@ class MimoCertificate:
         Wall time, s.
     converged : bool
         Whether the working set stopped growing.
+    hinf_exact : float or None
+        ``sup sigma_max(Q (I - P L))`` of the certified taps over all frequencies
+        (:meth:`MimoDesignProblem.hinf_exact`; None without a realisation of P_wy).
     """
 
     result: MimoDesignResult
@@ -721,6 +728,7 @@ class MimoCertificate:
     upper_bound: float | None
     seconds: float
     converged: bool
+    hinf_exact: float | None = None
 
     @property
     def success(self) -> bool:
@@ -741,6 +749,7 @@ class MimoCertificate:
             "seconds": self.seconds,
             "converged": self.converged,
             "success": self.success,
+            "hinf_exact": self.hinf_exact,
         }
 
 
@@ -766,6 +775,7 @@ def certify_mimo(
     tol: float = 1e-9,
     max_rounds: int = 30,
     direct: bool = True,
+    exact: bool = True,
 ) -> MimoCertificate:
     """Solve the MIMO problem on a dense grid by a working set of its frequencies.
 
@@ -786,6 +796,8 @@ def certify_mimo(
         Most solves.
     direct : bool
         Hand each working set's SDP to Clarabel directly (see :func:`build_mimo`).
+    exact : bool
+        Also compute ``hinf_exact`` of the certified taps.
 
     Returns
     -------
@@ -848,6 +860,7 @@ def certify_mimo(
     if st.convergence_term:
         conv = float(sigma_over(sub.error_map(taps, np.array([st.omega_r])))[0])
     upper = hinf + conv if hinf <= st.gamma_max else None
+    norm = problem.hinf_exact(taps) if exact else None
     return MimoCertificate(
         result=result,
         frequencies=frequencies,
@@ -861,6 +874,7 @@ def certify_mimo(
         upper_bound=upper,
         seconds=time.perf_counter() - start,
         converged=converged,
+        hinf_exact=None if norm is None else float(norm.value),
     )
 
 
@@ -885,6 +899,9 @@ class Decentralised:
         Largest spectral radius of ``Q (I - P L)`` on the coupled plant, over the grid.
     max_abs_L : float
         Largest singular value of the diagonal L over the grid.
+    dense : DenseFigures or None
+        The same L measured on the coupled plant on the dense grid, with the
+        supremum over all frequencies.
     """
 
     channel_results: tuple
@@ -893,6 +910,7 @@ class Decentralised:
     hinf: float
     spectral_radius: float
     max_abs_L: float
+    dense: DenseFigures | None = None
 
     def as_dict(self) -> dict[str, object]:
         """Plain values."""
@@ -902,12 +920,69 @@ class Decentralised:
             "hinf_coupled": self.hinf,
             "spectral_radius_coupled": self.spectral_radius,
             "max_abs_L": self.max_abs_L,
+            "dense": None if self.dense is None else self.dense.as_dict(),
             "channels": [r.as_dict() for r in self.channel_results],
         }
 
 
+@dataclass(frozen=True)
+class DenseFigures:
+    """A MIMO L measured on the coupled plant on a dense grid and over all frequencies.
+
+    Parameters
+    ----------
+    frequencies : int
+        Dense grid size in ``[0, pi]``.
+    hinf, spectral_radius, max_abs_L : float
+        Largest singular value and largest spectral radius of ``Q (I - P L)``,
+        largest singular value of L, over the dense grid.
+    hinf_exact : float or None
+        ``sup sigma_max(Q (I - P L))`` over all frequencies
+        (:meth:`MimoDesignProblem.hinf_exact`), None without a realisation of P_wy.
+    hinf_exact_state_space : float or None
+        ``AB13DD``'s value of it alone (an independent check).
+    """
+
+    frequencies: int
+    hinf: float
+    spectral_radius: float
+    max_abs_L: float
+    hinf_exact: float | None
+    hinf_exact_state_space: float | None
+
+    @classmethod
+    def measure(
+        cls,
+        problem: MimoDesignProblem,
+        taps: np.ndarray,
+        frequencies: int = defaults.CERTIFY_FREQUENCIES,
+        exact: bool = True,
+    ) -> DenseFigures:
+        """Measure the taps on ``frequencies`` points and (``exact``) over all frequencies."""
+        frequencies = check_int("frequencies", frequencies, 2)
+        omega = np.linspace(0.0, np.pi, frequencies)
+        E = problem.error_map(taps, omega)
+        L = problem.response(taps, omega)
+        norm = problem.hinf_exact(taps) if exact else None
+        return cls(
+            frequencies=frequencies,
+            hinf=float(sigma_over(E).max()),
+            spectral_radius=float(np.abs(np.linalg.eigvals(E)).max()),
+            max_abs_L=float(sigma_over(L).max()),
+            hinf_exact=None if norm is None else float(norm.value),
+            hinf_exact_state_space=None if norm is None else norm.state_space,
+        )
+
+    def as_dict(self) -> dict[str, object]:
+        """Plain values."""
+        return dict(vars(self))
+
+
 def decentralised(
-    problem: MimoDesignProblem, backend: str = defaults.DESIGN_BACKEND, solver: str | None = None
+    problem: MimoDesignProblem,
+    backend: str = defaults.DESIGN_BACKEND,
+    solver: str | None = None,
+    frequencies: int | None = None,
 ) -> Decentralised:
     """Design one SISO filter (38) per diagonal channel and measure them on the coupled plant.
 
@@ -917,6 +992,9 @@ def decentralised(
         The MIMO problem (its settings give the SISO ones; lag taps stay zero).
     backend, solver : str
         A SISO backend of :mod:`workbench.design` and its solver.
+    frequencies : int, optional
+        Also measure the diagonal L on the coupled plant on this dense grid and
+        over all frequencies (:class:`DenseFigures`).
 
     Returns
     -------
@@ -943,6 +1021,7 @@ def decentralised(
     for j, res in enumerate(results):
         taps[offset : offset + st.taps, j, j] = res.l
     ev = problem.evaluate(taps)
+    dense = None if frequencies is None else DenseFigures.measure(problem, taps, frequencies)
     return Decentralised(
         tuple(results),
         taps,
@@ -950,4 +1029,5 @@ def decentralised(
         ev.hinf,
         ev.spectral_radius,
         ev.max_abs_L,
+        dense,
     )
