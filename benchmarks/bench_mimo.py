@@ -1,104 +1,174 @@
 """Benchmark: the 4x4 MIMO design on 1000 frequencies, each backend, working set vs whole grid.
 
-Baseline (measured in the same run): the cvxpy SDP with one LMI per frequency of the
-whole 1000-point grid, solved by Clarabel. Against it:
+The design is the MIMO default (method ``proposed``, 10 taps of each of the 16
+entries of L, g = 5) on the 1000-point grid; the grid maps (P_wy on the grid and
+the SVD of the change of variables) are built once and shared by every path.
+Measured in one run:
 
-* cvxpy SDP by the working set (``certify_mimo`` with the grid as the dense grid):
-  target at most 0.5x the baseline;
-* CasADi NLP (IPOPT) by the working set: target at most 3x the cvxpy working set;
-* optionally (``--whole-casadi``) the CasADi NLP on the whole grid, reported only.
+* the SDP on the whole grid (2001 matrix inequalities of 16 x 16), handed to
+  Clarabel as one cone program (``workbench.mimo.conic``): at most 60 s (an
+  absolute target, scaled with the import baseline when the machine is loaded);
+* the same SDP through cvxpy (one matrix inequality per frequency, compiled,
+  then Clarabel) against the direct cone program on a 100-point grid (cvxpy
+  took over 25 min on 1000 points): the direct path at most 0.5x;
+* the SDP by the working set (``certify_mimo`` with the 1000 points as its dense
+  grid: the same optimum): at most 0.5x the whole grid;
+* the CasADi NLP (IPOPT) by the working set: at most 3x the SDP's working set;
+* every path reaches the same optimum within 1e-4 relative, and each gives a
+  certified lower bound (the NLP's from IPOPT's multipliers) below every
+  optimum and within 1e-6 of its own (rows that are met or missed like the
+  times).
 
-Every path must reach the same optimum (within 1e-4 relative) and the working-set
-designs must satisfy the constraints on the whole grid (largest singular value of
-Q (I - P L) at most the optimum). Exit code 1 when a target or a check is missed.
-
-Run ``python benchmarks/bench_mimo.py [--taps S] [--grid K] [--method M]``.
+Each expensive path runs once per repeat (``--quick``: once; else 3 repeats,
+interleaved, medians). Run ``python benchmarks/bench_mimo.py [--quick]``.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
 import time
 
+import numpy as np
+from benchlib import BASELINE_IMPORT, Row, main_for, process_seconds, ratio_row, seconds_row
+
+from workbench import defaults
 from workbench.mimo import MimoDesignProblem, MimoDesignSettings, MimoInnerLoop, certify_mimo
-from workbench.mimo.backends import MimoCasadiDesign, MimoCvxpyDesign
+from workbench.mimo.backends import MimoCvxpyDesign
+from workbench.mimo.conic import MimoClarabelDesign
 
-TARGET_WORKING_SET, TARGET_CASADI = 0.5, 3.0
+GRID, SMALL_GRID = 1000, 100
+TARGET_WHOLE_S, TARGET_DIRECT, TARGET_WORKING_SET, TARGET_CASADI = 60.0, 0.5, 0.5, 3.0
+AGREE, GAP = 1e-4, 1e-6
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--taps", type=int, default=10)
-    parser.add_argument("--grid", type=int, default=1000)
-    parser.add_argument("--method", default="hinf-bounded")
-    parser.add_argument("--whole-casadi", action="store_true")
-    args = parser.parse_args(argv)
-    loop = MimoInnerLoop.paper_mimo()
-    settings = MimoDesignSettings(method=args.method, taps=args.taps, grid=args.grid)
+def _problem(loop: MimoInnerLoop, grid: int) -> MimoDesignProblem:
+    settings = MimoDesignSettings(taps=defaults.LEARNING_TAPS, grid=grid)
     problem = MimoDesignProblem.from_loop(loop, settings)
-    t0 = time.perf_counter()
-    _ = problem.data  # the grid maps (shared by every path)
-    prep = time.perf_counter() - t0
+    _ = problem.data  # the grid maps, shared by every path
+    return problem
+
+
+def rows(quick: bool = False) -> list[Row]:
+    """The benchmark's rows (module notes)."""
+    repeat = 1 if quick else 3
+    loop = MimoInnerLoop.paper_mimo()
+    problem, small = _problem(loop, GRID), _problem(loop, SMALL_GRID)
     print(
-        f"4x4 design {args.method}, {args.taps} taps, {args.grid} frequencies "
-        f"(grid maps {prep:.2f} s, shared)"
+        f"4x4 design {problem.settings.method}, {problem.settings.taps} taps, g = "
+        f"{problem.settings.g:g}, {GRID} frequencies ({problem.data.n} coordinates)",
+        flush=True,
     )
-    rows: dict[str, tuple[float, float, float]] = {}
+    found: dict[str, tuple[float, float | None, float | None]] = {}  # objective, bound, hinf
 
-    def record(name: str, fn) -> None:  # noqa: ANN001
-        t = time.perf_counter()
-        obj, hinf = fn()
-        rows[name] = (time.perf_counter() - t, obj, hinf)
-        print(
-            f"  {name:32s} {rows[name][0]:9.2f} s   objective {obj:.8f}   "
-            f"sigma_max on the grid {hinf:.8f}",
-            flush=True,
-        )
-
-    def whole(cls):  # noqa: ANN001, ANN202
-        def run():  # noqa: ANN202
-            r = cls(problem).solve()
-            if not r.success:
-                raise SystemExit(f"{cls.__name__} on the whole grid: {r.status}")
-            return r.objective, r.hinf
-
-        return run
+    def whole() -> None:
+        r = MimoClarabelDesign(problem).solve()
+        if not r.success:
+            raise RuntimeError(f"the whole-grid SDP: {r.status}")
+        found["SDP, whole grid"] = (float(r.objective), r.dual_bound, r.hinf)
 
     def working(backend: str):  # noqa: ANN202
-        def run():  # noqa: ANN202
-            c = certify_mimo(problem, backend, frequencies=args.grid)
+        def run() -> None:
+            c = certify_mimo(problem, backend, frequencies=GRID, exact=False)
             if not c.success:
-                raise SystemExit(f"{backend} working set: {c.result.status}")
+                raise RuntimeError(f"{backend} working set: {c.result.status}")
             ev = problem.evaluate(c.l)
-            obj = ev.hinf + (ev.convergence_at_omega_r if settings.convergence_term else 0)
-            return obj, ev.hinf
+            found[f"{backend} working set"] = (
+                float(ev.hinf + ev.convergence_at_omega_r),
+                c.lower_bound,
+                ev.hinf,
+            )
+            print(
+                f"  {backend}: {c.rounds} rounds, working set {c.working_set}, "
+                f"bound {c.lower_bound}",
+                flush=True,
+            )
 
         return run
 
-    record("cvxpy SDP, whole grid (baseline)", whole(MimoCvxpyDesign))
-    record("cvxpy SDP, working set", working("cvxpy"))
-    record("casadi NLP, working set", working("casadi"))
-    if args.whole_casadi:
-        record("casadi NLP, whole grid", whole(MimoCasadiDesign))
-    base_t, base_obj, _ = rows["cvxpy SDP, whole grid (baseline)"]
-    ok = True
-    for name, (_, obj, _hinf) in rows.items():
-        if abs(obj - base_obj) > 1e-4 * abs(base_obj):
-            print(f"MISSED: {name} objective {obj:.8f} differs from the baseline {base_obj:.8f}")
-            ok = False
-    ws = rows["cvxpy SDP, working set"][0] / base_t
-    cas = rows["casadi NLP, working set"][0] / rows["cvxpy SDP, working set"][0]
-    print(f"ratio cvxpy working set / whole grid: {ws:.3f} (target <= {TARGET_WORKING_SET})")
-    print(f"ratio casadi working set / cvxpy working set: {cas:.3f} (target <= {TARGET_CASADI})")
-    if ws > TARGET_WORKING_SET:
-        print("MISSED: working-set target")
-        ok = False
-    if cas > TARGET_CASADI:
-        print("MISSED: casadi target")
-        ok = False
-    return 0 if ok else 1
+    def direct_small() -> None:
+        r = MimoClarabelDesign(small).solve()
+        found["SDP direct, 100 points"] = (float(r.objective), r.dual_bound, None)
+
+    def cvxpy_small() -> None:
+        r = MimoCvxpyDesign(small).solve()
+        found["SDP cvxpy, 100 points"] = (float(r.objective), r.dual_bound, None)
+
+    fns = {
+        "whole": whole,
+        "sdp_ws": working("cvxpy"),
+        "nlp_ws": working("casadi"),
+        "direct_small": direct_small,
+        "cvxpy_small": cvxpy_small,
+    }
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    base: list[float] = []
+    for _ in range(repeat):
+        base.append(process_seconds(BASELINE_IMPORT))
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+            print(f"  {name}: {times[name][-1]:.2f} s", flush=True)
+    t = {name: float(np.median(ts)) for name, ts in times.items()}
+    b = float(np.median(base))
+    out = [
+        seconds_row(
+            f"SDP on the whole {GRID}-point grid, cone program to Clarabel",
+            t["whole"],
+            TARGET_WHOLE_S,
+            b,
+            "import numpy, scipy.linalg",
+        ),
+        ratio_row(
+            f"SDP direct cone program on {SMALL_GRID} points",
+            t["direct_small"],
+            t["cvxpy_small"],
+            TARGET_DIRECT,
+            "the SDP through cvxpy",
+        ),
+        ratio_row(
+            f"SDP by the working set on {GRID} points",
+            t["sdp_ws"],
+            t["whole"],
+            TARGET_WORKING_SET,
+            "the SDP on the whole grid",
+        ),
+        ratio_row(
+            f"CasADi NLP (IPOPT) by the working set on {GRID} points",
+            t["nlp_ws"],
+            t["sdp_ws"],
+            TARGET_CASADI,
+            "the SDP by the working set",
+        ),
+    ]
+    big = {k: v for k, v in found.items() if "100 points" not in k}
+    ref = big["SDP, whole grid"][0]
+    spread = max(abs(v[0] - ref) for v in big.values()) / ref
+    small_ref = found["SDP cvxpy, 100 points"][0]
+    small_spread = abs(found["SDP direct, 100 points"][0] - small_ref) / small_ref
+    out.append(
+        Row(
+            f"same optimum on {GRID} points (whole SDP, both working sets) and on {SMALL_GRID}",
+            f"<= {AGREE:g} relative",
+            f"{spread:.1e}, {small_spread:.1e}",
+            f"whole-grid SDP {ref:.8f}",
+            bool(spread <= AGREE and small_spread <= AGREE),
+        )
+    )
+    lowest = min(v[0] for v in big.values())
+    bounds = {k: v[1] for k, v in big.items()}
+    ok = all(v is not None and v <= lowest + 1e-12 for v in bounds.values())
+    gaps = {k: (big[k][0] - v) / big[k][0] for k, v in bounds.items() if v is not None}
+    out.append(
+        Row(
+            "certified lower bound of each path below every optimum, gap to its own",
+            f"<= {GAP:g} relative",
+            ", ".join(f"{k}: {g:.1e}" for k, g in gaps.items()),
+            f"lowest optimum {lowest:.8f}",
+            bool(ok and all(g <= GAP for g in gaps.values())),
+        )
+    )
+    return out
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main_for(rows))

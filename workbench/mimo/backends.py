@@ -4,26 +4,27 @@
     A semidefinite program: at every grid frequency the linear matrix
     inequality ``[[gamma I, E], [E^T, gamma I]] >= 0`` on the real embedding
     ``E`` (2m x 2m) of ``Q (I - P L)``, the same for ``L`` with ``g`` and for
-    the convergence term with ``t``; solved by Clarabel (default) or SCS. The
-    multipliers give a rigorous lower bound
-    (:meth:`~workbench.mimo.problem.MimoDesignProblem.dual_bound`).
+    the convergence term with ``t``; solved by Clarabel (default) or SCS. With
+    Clarabel the same SDP is by default handed to it as one cone program
+    assembled with numpy (:class:`~workbench.mimo.conic.MimoClarabelDesign`,
+    reported as backend ``clarabel``): cvxpy compiles every matrix inequality
+    on its own, which took longer than the solve. The multipliers give a
+    rigorous lower bound (:meth:`~workbench.mimo.problem.MimoDesignProblem.dual_bound`).
 ``casadi`` (:class:`MimoCasadiDesign`)
-    A smooth NLP solved by IPOPT. ``sigma_max(E) <= gamma`` is posed as
-    ``H = I - (E/gamma)^H (E/gamma) >= 0`` and a Hermitian matrix is positive
-    semidefinite exactly when all elementary symmetric functions of its
-    eigenvalues ``e_1(H), ..., e_m(H)`` are non-negative (its characteristic
-    polynomial has real roots; Descartes' rule of signs). Those are
-    polynomials in the entries of H, obtained from the traces ``tr(H^k)`` by
-    Newton's identities: m smooth inequalities per frequency, no extra
-    variables. The convergence term is ``E_r = t V``, ``sigma_max(V) <= 1`` (a
-    direction, as the SISO NLP does, so that ``E_r = 0`` at the optimum is
-    not the apex of a cone). The NLP gives no certificate (``dual_bound`` None).
+    A smooth NLP solved by IPOPT: ``sigma_max(E_i) <= gamma`` as
+    ``gamma^2 I - E_i^H E_i = C_i C_i^H`` with a lower-triangular ``C_i``
+    (see the class). IPOPT's multipliers of the linear ties of ``E_i`` to the
+    taps are, up to one factor, the off-diagonal blocks of the SDP's
+    multipliers; completed and corrected they give the same kind of rigorous
+    lower bound (:meth:`MimoCasadiDesign._dual_bound`).
 
 :func:`certify_mimo` solves either on a working set of a dense grid and adds
 the local maxima of the violation until none is left, as
-:func:`workbench.design.certify_dense` does for m = 1. :func:`decentralised`
-designs one SISO filter (38) per diagonal channel and measures the diagonal L
-on the coupled plant.
+:func:`workbench.design.certify_dense` does for m = 1 (with its choice of
+peaks and neighbours). :func:`decentralised` designs one SISO filter (38) per
+diagonal channel and measures the diagonal L on the coupled plant, on the
+design grid and (:class:`DenseFigures`) on a dense grid and over all
+frequencies.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ import numpy as np
 
 from .. import defaults
 from ..design._solvers import choose_solver
+from ..design.certify import _local_maxima
 from ..design.result import JSON_KEYS as DESIGN_JSON_KEYS
 from ..design.result import Verification, _verify
 from ..errors import OptionError, check_int, check_positive
@@ -753,19 +755,6 @@ class MimoCertificate:
         }
 
 
-def _peaks(excess: np.ndarray, spread: int) -> set[int]:
-    """Local maxima of a positive excess, each with neighbours at 1, 4, 16, ... samples."""
-    left = np.r_[-np.inf, excess[:-1]]
-    right = np.r_[excess[1:], -np.inf]
-    peaks = np.flatnonzero((excess > 0) & (excess >= left) & (excess >= right))
-    if peaks.size == 0:
-        return set()
-    steps = 4 ** np.arange(int(np.log(max(spread, 1)) / np.log(4)) + 1)
-    offsets = np.r_[0, steps, -steps]
-    idx = (peaks[:, None] + offsets[None, :]).ravel()
-    return set(idx[(idx >= 0) & (idx < excess.size)].tolist())
-
-
 def certify_mimo(
     problem: MimoDesignProblem,
     backend: str = defaults.DESIGN_BACKEND,
@@ -830,9 +819,9 @@ def certify_mimo(
         L = np.einsum("ik,kab->iab", phi, cast(np.ndarray, result.l))  # success: taps set
         E = Q[:, None, None] * (eye - P @ L)
         excess = sigma_over(E) - result.hinf
-        new = _peaks(excess - tol, spread)
+        new = _local_maxima(excess - tol, spread)
         if st.bounded:
-            new |= _peaks(sigma_over(L) - st.g - tol, spread)
+            new |= _local_maxima(sigma_over(L) - st.g - tol, spread)
         new -= work
         if not new:
             converged = True

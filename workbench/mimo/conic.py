@@ -36,6 +36,13 @@ __all__ = ["MimoClarabelDesign", "svec_index", "smat"]
 
 #: Clarabel statuses whose point is handed on (and measured again on the grid).
 SOLVED = ("Solved", "AlmostSolved")
+#: Settings tried in turn after a numerical failure (Clarabel's default faer factorisation
+#: stopped with NumericalError on the 400-point grid at 10 taps; without equilibration it
+#: solved, as did the slower QDLDL).
+RETRIES: tuple[dict[str, object], ...] = (
+    {"equilibrate_enable": False},
+    {"direct_solve_method": "qdldl"},
+)
 
 
 @cache
@@ -195,27 +202,36 @@ class MimoClarabelDesign:
         cols.append(np.full(on.size, scale_col))
         vals.append(np.full(on.size, -1.0))
 
-    def settings(self):  # noqa: ANN201 - clarabel.DefaultSettings
-        """Clarabel's settings: quiet, then the options given."""
+    def settings(self, extra: Mapping[str, object] | None = None):  # noqa: ANN201
+        """Clarabel's settings: quiet, then the options given, then ``extra``."""
         import clarabel
 
         settings = clarabel.DefaultSettings()
         settings.verbose = False
-        for key, value in self.options.items():
+        for key, value in {**self.options, **dict(extra or {})}.items():
             setattr(settings, key, value)
         return settings
 
-    def solve(self):  # noqa: ANN201 - MimoDesignResult (imported late: no cycle)
-        """Solve; the result's ``solve_seconds`` includes building the cone program."""
+    def _solver(self, settings):  # noqa: ANN001, ANN202 - clarabel objects
         import clarabel
 
+        return clarabel.DefaultSolver(self.P, self.c, self.A, self.b, self.cones, settings)
+
+    def solve(self):  # noqa: ANN201 - MimoDesignResult (imported late: no cycle)
+        """Solve; the result's ``solve_seconds`` includes building the cone program.
+
+        Without options of its own, a numerical failure is retried with
+        :data:`RETRIES` (the status of the last attempt is reported).
+        """
         from .backends import MimoDesignResult
 
         st = self.problem.settings
         start = time.perf_counter()
-        sol = clarabel.DefaultSolver(
-            self.P, self.c, self.A, self.b, self.cones, self.settings()
-        ).solve()
+        sol = self._solver(self.settings()).solve()
+        for retry in RETRIES if str(sol.status) not in SOLVED and not self.options else ():
+            sol = self._solver(self.settings(retry)).solve()
+            if str(sol.status) in SOLVED:
+                break
         status = str(sol.status)
         x = np.asarray(sol.x)
         success = status in SOLVED and x.size == self.c.size and bool(np.all(np.isfinite(x)))
