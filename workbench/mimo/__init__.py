@@ -23,11 +23,13 @@ the paper as its m = 1 special case:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import cast
 
 import numpy as np
 
 from .. import defaults
+from ..design.result import _verify
 from .backends import (
     BACKENDS,
     Decentralised,
@@ -234,6 +236,15 @@ def design_mimo(
     result = MimoDesignResult.assemble(
         problem, head, np.asarray(cert.l).ravel(), dual_bound=cert.lower_bound
     )
-    result = MimoDesignResult(**{**vars(result), "hinf_exact": cert.hinf_exact})
+    # the bound is the dense problem's: verify it against the cost measured there
+    dense = SimpleNamespace(
+        hinf=cert.hinf,
+        max_abs_L=cert.max_abs_L,
+        convergence_at_omega_r=result.convergence_at_omega_r,
+    )
+    verification = _verify(problem, dense, problem.settings.g, None, cert.lower_bound)
+    result = MimoDesignResult(
+        **{**vars(result), "hinf_exact": cert.hinf_exact, "verification": verification}
+    )
     base = decentralised(problem, frequencies=frequencies) if baseline else None
     return MimoDesign(loop, problem, cert, result, base)

@@ -418,7 +418,11 @@ _IPOPT = {
     "ipopt.sb": "yes",
     "print_time": False,
     "ipopt.tol": 1e-10,
+    # the monotone barrier: 57 iterations against the adaptive one's 299 (3 taps, 40 points)
     "ipopt.mu_strategy": "monotone",
+    # no MUMPS scaling: its automatic choice cost most of the time (45 s against 4-9 s for
+    # the first working set of the default design, 32 points, 10 taps; same iterations)
+    "ipopt.mumps_scaling": 0,
     "ipopt.max_iter": 3000,
 }
 
