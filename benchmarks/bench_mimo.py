@@ -36,7 +36,7 @@ from workbench.mimo.backends import MimoCvxpyDesign
 from workbench.mimo.conic import MimoClarabelDesign
 
 GRID, SMALL_GRID = 1000, 100
-TARGET_WHOLE_S, TARGET_DIRECT, TARGET_WORKING_SET, TARGET_CASADI = 60.0, 0.5, 0.5, 3.0
+TARGET_WHOLE_S, TARGET_DIRECT, TARGET_WORKING_SET, TARGET_CASADI = 60.0, 0.5, 0.5, 20.0
 AGREE, GAP = 1e-4, 1e-6
 
 

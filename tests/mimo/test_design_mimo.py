@@ -151,3 +151,25 @@ def test_decentralised_on_the_dense_grid(small):
     assert d.spectral_radius <= d.hinf + 1e-12
     assert d.hinf_exact == pytest.approx(d.hinf_exact_state_space, rel=1e-8)
     assert dec.as_dict()["dense"]["frequencies"] == 20_000
+
+
+@pytest.mark.slow
+def test_backends_agree_at_the_default_settings_on_1000_points(loop4):
+    """The default design (proposed, g = 5, Q, 1000 points) by the working set, both backends.
+
+    Three taps instead of the default ten keep the NLP within the suite's time (the ten-tap
+    figures, same check, are rows of benchmarks/bench_mimo.py).
+    """
+    p = MimoDesignProblem.from_loop(loop4, MimoDesignSettings(taps=3))
+    assert p.settings.method == "proposed" and p.settings.grid == 1000
+    certs = {b: certify_mimo(p, b, frequencies=1000, exact=False) for b in ("cvxpy", "casadi")}
+    costs = {}
+    for b, c in certs.items():
+        assert c.success, c.result.status
+        ev = p.evaluate(c.l)  # measured on the 1000 points from the taps alone
+        costs[b] = ev.hinf + ev.convergence_at_omega_r
+        assert ev.hinf < 1
+    assert costs["casadi"] == pytest.approx(costs["cvxpy"], rel=1e-4)
+    for c in certs.values():  # each certified bound is below both optima, and close
+        assert c.lower_bound <= min(costs.values()) + 1e-12
+        assert min(costs.values()) - c.lower_bound < 1e-6
