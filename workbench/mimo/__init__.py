@@ -242,7 +242,7 @@ def design_mimo(
         max_abs_L=cert.max_abs_L,
         convergence_at_omega_r=result.convergence_at_omega_r,
     )
-    verification = _verify(problem, dense, problem.settings.g, None, cert.lower_bound)
+    verification = _verify(problem, dense, problem.settings.g, None, cert.lower_bound)  # type: ignore[arg-type]
     result = MimoDesignResult(
         **{**vars(result), "hinf_exact": cert.hinf_exact, "verification": verification}
     )

@@ -176,7 +176,7 @@ class MimoDesignResult:
             )
         taps = problem.taps_array(x)
         ev = problem.evaluate(taps, gamma=gamma)
-        verification = _verify(problem, ev, g, gamma, dual_bound)
+        verification = _verify(problem, ev, g, gamma, dual_bound)  # type: ignore[arg-type]
         objective = ev.hinf + (
             ev.convergence_at_omega_r if problem.settings.convergence_term else 0
         )

@@ -129,7 +129,9 @@ class MimoClarabelDesign:
         # inequality involves 2 m^2 + 1 variables, not all of y
         A = d.A.reshape(K, mm, nx)
         eye_c = np.r_[np.eye(m).ravel(), np.zeros(mm)]
-        blocks = [(np.concatenate([A.real, A.imag], axis=1), problem.Q[:, None] * eye_c, ig, 0.0)]
+        blocks: list[tuple[np.ndarray, np.ndarray, int | None, float]] = [
+            (np.concatenate([A.real, A.imag], axis=1), problem.Q[:, None] * eye_c, ig, 0.0)
+        ]
         if st.bounded:
             F = d.F.reshape(K, mm, nx)
             blocks.append(
