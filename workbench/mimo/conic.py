@@ -36,11 +36,13 @@ __all__ = ["MimoClarabelDesign", "svec_index", "smat"]
 
 #: Clarabel statuses whose point is handed on (and measured again on the grid).
 SOLVED = ("Solved", "AlmostSolved")
-#: Settings tried in turn after a numerical failure (Clarabel's default faer factorisation
-#: stopped with NumericalError on the 400-point grid at 10 taps; without equilibration it
-#: solved, as did the slower QDLDL).
-RETRIES: tuple[dict[str, object], ...] = (
+#: Settings of the first attempt, then of those tried in turn after a numerical failure:
+#: without Ruiz equilibration first (with it, Clarabel's default faer factorisation stopped
+#: with NumericalError on the 400- and 1000-point grids at 10 taps; without it, it solved
+#: them), then with it, then with the slower QDLDL factorisation.
+ATTEMPTS: tuple[dict[str, object], ...] = (
     {"equilibrate_enable": False},
+    {},
     {"direct_solve_method": "qdldl"},
 )
 
@@ -222,16 +224,17 @@ class MimoClarabelDesign:
     def solve(self):  # noqa: ANN201 - MimoDesignResult (imported late: no cycle)
         """Solve; the result's ``solve_seconds`` includes building the cone program.
 
-        Without options of its own, a numerical failure is retried with
-        :data:`RETRIES` (the status of the last attempt is reported).
+        Without options of its own, the settings of :data:`ATTEMPTS` are tried in
+        turn until one solves (the status of the last attempt is reported, the
+        settings used are :attr:`attempt`).
         """
         from .backends import MimoDesignResult
 
         st = self.problem.settings
         start = time.perf_counter()
-        sol = self._solver(self.settings()).solve()
-        for retry in RETRIES if str(sol.status) not in SOLVED and not self.options else ():
-            sol = self._solver(self.settings(retry)).solve()
+        for attempt in ATTEMPTS if not self.options else ({},):
+            sol = self._solver(self.settings(attempt)).solve()
+            self.attempt = attempt
             if str(sol.status) in SOLVED:
                 break
         status = str(sol.status)
