@@ -4,26 +4,27 @@
     A semidefinite program: at every grid frequency the linear matrix
     inequality ``[[gamma I, E], [E^T, gamma I]] >= 0`` on the real embedding
     ``E`` (2m x 2m) of ``Q (I - P L)``, the same for ``L`` with ``g`` and for
-    the convergence term with ``t``; solved by Clarabel (default) or SCS. The
-    multipliers give a rigorous lower bound
-    (:meth:`~workbench.mimo.problem.MimoDesignProblem.dual_bound`).
+    the convergence term with ``t``; solved by Clarabel (default) or SCS. With
+    Clarabel the same SDP is by default handed to it as one cone program
+    assembled with numpy (:class:`~workbench.mimo.conic.MimoClarabelDesign`,
+    reported as backend ``clarabel``): cvxpy compiles every matrix inequality
+    on its own, which took longer than the solve. The multipliers give a
+    rigorous lower bound (:meth:`~workbench.mimo.problem.MimoDesignProblem.dual_bound`).
 ``casadi`` (:class:`MimoCasadiDesign`)
-    A smooth NLP solved by IPOPT. ``sigma_max(E) <= gamma`` is posed as
-    ``H = I - (E/gamma)^H (E/gamma) >= 0`` and a Hermitian matrix is positive
-    semidefinite exactly when all elementary symmetric functions of its
-    eigenvalues ``e_1(H), ..., e_m(H)`` are non-negative (its characteristic
-    polynomial has real roots; Descartes' rule of signs). Those are
-    polynomials in the entries of H, obtained from the traces ``tr(H^k)`` by
-    Newton's identities: m smooth inequalities per frequency, no extra
-    variables. The convergence term is ``E_r = t V``, ``sigma_max(V) <= 1`` (a
-    direction, as the SISO NLP does, so that ``E_r = 0`` at the optimum is
-    not the apex of a cone). The NLP gives no certificate (``dual_bound`` None).
+    A smooth NLP solved by IPOPT: ``sigma_max(E_i) <= gamma`` as
+    ``gamma^2 I - E_i^H E_i = C_i C_i^H`` with a lower-triangular ``C_i``
+    (see the class). IPOPT's multipliers of the linear ties of ``E_i`` to the
+    taps are, up to one factor, the off-diagonal blocks of the SDP's
+    multipliers; completed and corrected they give the same kind of rigorous
+    lower bound (:meth:`MimoCasadiDesign._dual_bound`).
 
 :func:`certify_mimo` solves either on a working set of a dense grid and adds
 the local maxima of the violation until none is left, as
-:func:`workbench.design.certify_dense` does for m = 1. :func:`decentralised`
-designs one SISO filter (38) per diagonal channel and measures the diagonal L
-on the coupled plant.
+:func:`workbench.design.certify_dense` does for m = 1 (with its choice of
+peaks and neighbours). :func:`decentralised` designs one SISO filter (38) per
+diagonal channel and measures the diagonal L on the coupled plant, on the
+design grid and (:class:`DenseFigures`) on a dense grid and over all
+frequencies.
 """
 
 from __future__ import annotations
@@ -38,6 +39,9 @@ import numpy as np
 
 from .. import defaults
 from ..design._solvers import choose_solver
+from ..design.certify import _local_maxima
+from ..design.result import JSON_KEYS as DESIGN_JSON_KEYS
+from ..design.result import Verification, _verify
 from ..errors import OptionError, check_int, check_positive
 from .problem import MimoDesignProblem, embed
 
@@ -49,6 +53,7 @@ __all__ = [
     "MimoCasadiDesign",
     "MimoCertificate",
     "Decentralised",
+    "DenseFigures",
     "solve_mimo",
     "certify_mimo",
     "decentralised",
@@ -60,29 +65,9 @@ BACKENDS = ("cvxpy", "casadi")
 #: cvxpy solvers with semidefinite cones this backend offers.
 SDP_SOLVERS = ("CLARABEL", "SCS")
 
-#: Keys of :meth:`MimoDesignResult.as_dict`: the ``workbench design --json`` keys, then
-#: the MIMO figures.
-JSON_KEYS = (
-    "method",
-    "backend",
-    "solver",
-    "status",
-    "l",
-    "hinf",
-    "max_abs_L",
-    "convergence_at_omega_r",
-    "objective",
-    "iterations",
-    "solve_seconds",
-    "dual_bound",
-    "verified",
-    "hinf_exact",
-    "channels",
-    "powers",
-    "spectral_radius",
-    "violation",
-    "grid",
-)
+#: Keys of :meth:`MimoDesignResult.as_dict`: the ``workbench design --json`` keys
+#: (:data:`workbench.design.result.JSON_KEYS`), then the MIMO figures.
+JSON_KEYS = DESIGN_JSON_KEYS + ("channels", "powers", "spectral_radius", "violation", "grid")
 
 
 @dataclass(frozen=True)
@@ -125,6 +110,11 @@ class MimoDesignResult:
         Powers of q in L.
     grid : int
         Number of grid frequencies.
+    verification : Verification or None
+        The success rule of ``workbench design`` applied to the taps (:attr:`verified`).
+    hinf_exact : float or None
+        ``sup sigma_max(Q (I - P L))`` over all frequencies
+        (:meth:`MimoDesignProblem.hinf_exact`), where computed (the final design).
     """
 
     method: str
@@ -148,6 +138,8 @@ class MimoDesignResult:
     channels: int
     powers: tuple[int, ...] = field(default_factory=tuple)
     grid: int = 0
+    verification: Verification | None = None
+    hinf_exact: float | None = None
 
     @classmethod
     def assemble(
@@ -173,9 +165,18 @@ class MimoDesignResult:
             none: dict[str, Any] = dict.fromkeys(
                 ("l", "hinf", "max_abs_L", "convergence_at_omega_r", "spectral_radius")
             )
-            return cls(objective=None, dual_bound=None, violation=None, **none, **base)
+            failed = Verification.failed("no taps to verify")
+            return cls(
+                objective=None,
+                dual_bound=None,
+                violation=None,
+                verification=failed,
+                **none,
+                **base,
+            )
         taps = problem.taps_array(x)
         ev = problem.evaluate(taps, gamma=gamma)
+        verification = _verify(problem, ev, g, gamma, dual_bound)  # type: ignore[arg-type]
         objective = ev.hinf + (
             ev.convergence_at_omega_r if problem.settings.convergence_term else 0
         )
@@ -188,6 +189,7 @@ class MimoDesignResult:
             objective=float(objective),
             dual_bound=dual_bound,
             violation=ev.violation,
+            verification=verification,
             **base,
         )
 
@@ -202,40 +204,13 @@ class MimoDesignResult:
     def verified(self) -> dict[str, object]:
         """The success rule of ``workbench design`` applied to these taps.
 
-        The fields of :class:`workbench.design.result.Verification`: the objective
-        and the largest violation of a constraint, measured from the taps on the
-        grid, the gap to the dual bound where the backend gives one, and whether
-        both are within :data:`workbench.defaults.DESIGN_VERIFY_TOL`.
+        :class:`workbench.design.result.Verification` as plain values: the
+        objective and the largest violation of a constraint, measured from the
+        taps on the grid, and the gap to the dual bound (both backends give
+        one), each within :data:`workbench.defaults.DESIGN_VERIFY_TOL`.
         """
-        from .. import defaults
-
-        tol = float(defaults.DESIGN_VERIFY_TOL)
-        gap = self.gap
-        reasons = []
-        if self.objective is None or self.violation is None:
-            reasons.append("no taps to verify")
-        else:
-            if self.violation > tol:
-                reasons.append(f"a constraint is violated by {self.violation:.3g}")
-            if gap is not None and abs(gap) / max(1.0, abs(self.objective)) > tol:
-                reasons.append(f"the objective is {gap:.3g} above the dual bound")
-        return {
-            "objective": self.objective,
-            "solver_objective": None,
-            "dual_bound": self.dual_bound,
-            "gap": gap,
-            "violation": self.violation,
-            "tolerance": tol,
-            "passed": not reasons,
-            "reason": "; ".join(reasons),
-        }
-
-    @property
-    def hinf_exact(self) -> None:
-        """Not computed for a MIMO design: the supremum over all frequencies of the
-        largest singular value needs a MIMO H-inf norm of the non-causal loop; the
-        dense-grid maximum (``dense`` in ``workbench mimo design --json``) stands in."""
-        return None
+        v = self.verification or Verification.failed("not verified")
+        return v.as_dict()
 
     def as_dict(self) -> dict[str, object]:
         """The result under :data:`JSON_KEYS` (lists and floats, None as null)."""
@@ -443,7 +418,11 @@ _IPOPT = {
     "ipopt.sb": "yes",
     "print_time": False,
     "ipopt.tol": 1e-10,
-    "ipopt.mu_strategy": "adaptive",
+    # the monotone barrier: 57 iterations against the adaptive one's 299 (3 taps, 40 points)
+    "ipopt.mu_strategy": "monotone",
+    # no MUMPS scaling: its automatic choice cost most of the time (45 s against 4-9 s for
+    # the first working set of the default design, 32 points, 10 taps; same iterations)
+    "ipopt.mumps_scaling": 0,
     "ipopt.max_iter": 3000,
 }
 
@@ -481,6 +460,7 @@ class MimoCasadiDesign:
         y0: np.ndarray | None = None,
     ) -> None:
         import casadi as ca
+        import scipy.sparse
 
         self.solver = choose_solver(solver, defaults.DESIGN_CASADI_SOLVER, ["ipopt"])
         self.problem, self.options = problem, {**_IPOPT, **dict(options or {})}
@@ -514,7 +494,9 @@ class MimoCasadiDesign:
             """Linear ties X_i = const_i - M_i y of the blocks ``cols``; their start values."""
             M = np.concatenate([Mr, Mi], axis=1).reshape(K * 2 * m * m, r)
             c = np.concatenate([const.real.reshape(K, -1), const.imag.reshape(K, -1)], axis=1)
-            lin = ca.vec(Zb[: 2 * m * m, cols]) - (ca.DM(c.ravel()) - ca.mtimes(ca.DM(M), yx))
+            # sparse: an entry depends on the coordinates of its column of L only
+            tie_map = ca.DM(scipy.sparse.csc_matrix(M))
+            lin = ca.vec(Zb[: 2 * m * m, cols]) - (ca.DM(c.ravel()) - ca.mtimes(tie_map, yx))
             return lin, (c.ravel() - M @ start_y).reshape(K, 2 * m * m)
 
         eye = np.eye(m)
@@ -593,13 +575,65 @@ class MimoCasadiDesign:
             solve_seconds=seconds,
         )
         self.y_opt = xs[: self.r]
+        bound = None
+        if ok and np.all(np.isfinite(xs)):
+            bound = self._dual_bound(np.asarray(sol["lam_g"]).ravel())
         res = MimoDesignResult.assemble(
-            self.problem, head, self.problem.data.T @ xs[: self.r], float(xs[self.r])
+            self.problem, head, self.problem.data.T @ xs[: self.r], float(xs[self.r]), bound
         )
         if res.success and res.violation is not None and res.violation > 1e-6 * max(st.g, 1.0):
             fields = {**vars(res), "success": False, "status": status + " (violates the grid)"}
             res = MimoDesignResult(**fields)
         return res
+
+    def _dual_bound(self, lam: np.ndarray) -> float | None:
+        """A rigorous lower bound from IPOPT's multipliers of the linear ties.
+
+        The multiplier ``lambda_i`` of the tie ``e_i = b_i - A_i y`` (the real and
+        imaginary parts of ``Q (I - P L)``) is, up to one positive factor, the
+        off-diagonal block ``Z_i12 = embed(Lambda_i)`` of the SDP's multiplier
+        (both make the Lagrangian independent of y); the bound ties (on ``L / g``)
+        and the convergence tie give ``W_i12`` and ``Z_r12`` alike. Each block is
+        completed to the positive semidefinite matrix of least trace
+        (``[[U S U^T, B], [B^T, V S V^T]]`` for ``B = U S V^T``), the factor set
+        by ``sum_i tr Z_i = 1`` (the SDP's condition on gamma), both signs tried,
+        and :meth:`MimoDesignProblem.dual_bound` makes the point exactly dual
+        feasible and evaluates it: the larger of the two bounds is valid.
+        """
+        p, st, m = self.problem, self.problem.settings, self.problem.m
+        K, mm = p.omega.size, m * m
+        parts, at = [], 0
+        for _ in range(2 if st.bounded else 1):
+            parts.append(lam[at : at + K * 2 * mm].reshape(K, 2 * mm))
+            at += K * 3 * mm  # the ties, then the Gram equations
+        lam_r = lam[at : at + 2 * mm].reshape(1, 2 * mm) if st.convergence_term else None
+        scale_l = 1.0 / st.g  # the bound ties are on L / g
+
+        def complete(v: np.ndarray) -> np.ndarray:
+            B = embed((v[:, :mm] + 1j * v[:, mm:]).reshape(-1, m, m))
+            U, S, Vt = np.linalg.svd(B)
+            top = (U * S[:, None, :]) @ np.swapaxes(U, 1, 2)
+            bottom = (np.swapaxes(Vt, 1, 2) * S[:, None, :]) @ Vt
+            return np.block([[top, B], [np.swapaxes(B, 1, 2), bottom]])
+
+        Z0 = complete(parts[0])
+        trace = float(np.trace(Z0, axis1=1, axis2=2).sum())
+        if not np.isfinite(trace) or trace <= 0:
+            return None
+        best = None
+        for sign in (1.0, -1.0):
+            f = sign / trace
+            Z = complete(f * parts[0])
+            W = complete(f * scale_l * parts[1]) if st.bounded else None
+            # the convergence tie is E_r - t V = b_r - A_r y - t V: y enters with the other sign
+            Z_r = complete(-f * lam_r)[0] if lam_r is not None else None
+            try:
+                value = p.dual_bound(Z, W=W, Z_r=Z_r)
+            except np.linalg.LinAlgError:
+                continue
+            if np.isfinite(value) and (best is None or value > best):
+                best = float(value)
+        return best
 
 
 def build_mimo(
@@ -607,9 +641,22 @@ def build_mimo(
     backend: str = defaults.DESIGN_BACKEND,
     solver: str | None = None,
     options: Mapping[str, object] | None = None,
-):  # noqa: ANN201 - one of the two designs
-    """The backend's formulation of ``problem`` (``.solve()`` solves it)."""
+    direct: bool = True,
+):  # noqa: ANN201 - one of the designs
+    """The backend's formulation of ``problem`` (``.solve()`` solves it).
+
+    With the cvxpy backend and Clarabel (the default) and ``direct``, the SDP
+    is handed to Clarabel as a cone program assembled at once
+    (:class:`~workbench.mimo.conic.MimoClarabelDesign`, backend ``clarabel``):
+    the same problem, without cvxpy's compilation of one matrix inequality
+    per frequency (which takes longer than the solve on 1000 frequencies).
+    """
     if backend == "cvxpy":
+        chosen = (solver or defaults.DESIGN_CVXPY_SOLVER).upper()
+        if direct and chosen == "CLARABEL":
+            from .conic import MimoClarabelDesign
+
+            return MimoClarabelDesign(problem, options)
         return MimoCvxpyDesign(problem, solver, options)
     if backend == "casadi":
         return MimoCasadiDesign(problem, solver, options)
@@ -622,11 +669,12 @@ def solve_mimo(
     solver: str | None = None,
     options: Mapping[str, object] | None = None,
     start: np.ndarray | None = None,
+    direct: bool = True,
 ) -> MimoDesignResult:
     """Solve the MIMO problem on its whole grid with one backend.
 
     ``start`` (taps) is the NLP's starting point (the previous working set's
-    solution); the SDP needs none.
+    solution); the SDP needs none. ``direct``: see :func:`build_mimo`.
     """
     if backend == "casadi":
         y0 = None
@@ -634,7 +682,7 @@ def solve_mimo(
             T = problem.data.T
             y0 = np.linalg.lstsq(T, np.asarray(start, float).ravel(), rcond=None)[0]
         return MimoCasadiDesign(problem, solver, options, y0=y0).solve()
-    return build_mimo(problem, backend, solver, options).solve()
+    return build_mimo(problem, backend, solver, options, direct).solve()
 
 
 # -- dense certification by a working set -----------------------------------------------------
@@ -669,6 +717,9 @@ class MimoCertificate:
         Wall time, s.
     converged : bool
         Whether the working set stopped growing.
+    hinf_exact : float or None
+        ``sup sigma_max(Q (I - P L))`` of the certified taps over all frequencies
+        (:meth:`MimoDesignProblem.hinf_exact`; None without a realisation of P_wy).
     """
 
     result: MimoDesignResult
@@ -683,6 +734,7 @@ class MimoCertificate:
     upper_bound: float | None
     seconds: float
     converged: bool
+    hinf_exact: float | None = None
 
     @property
     def success(self) -> bool:
@@ -703,20 +755,8 @@ class MimoCertificate:
             "seconds": self.seconds,
             "converged": self.converged,
             "success": self.success,
+            "hinf_exact": self.hinf_exact,
         }
-
-
-def _peaks(excess: np.ndarray, spread: int) -> set[int]:
-    """Local maxima of a positive excess, each with neighbours at 1, 4, 16, ... samples."""
-    left = np.r_[-np.inf, excess[:-1]]
-    right = np.r_[excess[1:], -np.inf]
-    peaks = np.flatnonzero((excess > 0) & (excess >= left) & (excess >= right))
-    if peaks.size == 0:
-        return set()
-    steps = 4 ** np.arange(int(np.log(max(spread, 1)) / np.log(4)) + 1)
-    offsets = np.r_[0, steps, -steps]
-    idx = (peaks[:, None] + offsets[None, :]).ravel()
-    return set(idx[(idx >= 0) & (idx < excess.size)].tolist())
 
 
 def certify_mimo(
@@ -727,6 +767,8 @@ def certify_mimo(
     initial: int = 32,
     tol: float = 1e-9,
     max_rounds: int = 30,
+    direct: bool = True,
+    exact: bool = True,
 ) -> MimoCertificate:
     """Solve the MIMO problem on a dense grid by a working set of its frequencies.
 
@@ -745,6 +787,10 @@ def certify_mimo(
         Violation below which a frequency is not added.
     max_rounds : int
         Most solves.
+    direct : bool
+        Hand each working set's SDP to Clarabel directly (see :func:`build_mimo`).
+    exact : bool
+        Also compute ``hinf_exact`` of the certified taps.
 
     Returns
     -------
@@ -771,15 +817,15 @@ def certify_mimo(
         idx = np.array(sorted(work))
         sub = problem.on_frequencies(omega[idx], P[idx])
         start_taps: np.ndarray | None = None if result is None or not result.success else result.l
-        result = solve_mimo(sub, backend, solver, start=start_taps)
+        result = solve_mimo(sub, backend, solver, start=start_taps, direct=direct)
         if not result.success:
             break
         L = np.einsum("ik,kab->iab", phi, cast(np.ndarray, result.l))  # success: taps set
         E = Q[:, None, None] * (eye - P @ L)
         excess = sigma_over(E) - result.hinf
-        new = _peaks(excess - tol, spread)
+        new = _local_maxima(excess - tol, spread)
         if st.bounded:
-            new |= _peaks(sigma_over(L) - st.g - tol, spread)
+            new |= _local_maxima(sigma_over(L) - st.g - tol, spread)
         new -= work
         if not new:
             converged = True
@@ -807,6 +853,7 @@ def certify_mimo(
     if st.convergence_term:
         conv = float(sigma_over(sub.error_map(taps, np.array([st.omega_r])))[0])
     upper = hinf + conv if hinf <= st.gamma_max else None
+    norm = problem.hinf_exact(taps) if exact else None
     return MimoCertificate(
         result=result,
         frequencies=frequencies,
@@ -820,6 +867,7 @@ def certify_mimo(
         upper_bound=upper,
         seconds=time.perf_counter() - start,
         converged=converged,
+        hinf_exact=None if norm is None else float(norm.value),
     )
 
 
@@ -844,6 +892,9 @@ class Decentralised:
         Largest spectral radius of ``Q (I - P L)`` on the coupled plant, over the grid.
     max_abs_L : float
         Largest singular value of the diagonal L over the grid.
+    dense : DenseFigures or None
+        The same L measured on the coupled plant on the dense grid, with the
+        supremum over all frequencies.
     """
 
     channel_results: tuple
@@ -852,6 +903,7 @@ class Decentralised:
     hinf: float
     spectral_radius: float
     max_abs_L: float
+    dense: DenseFigures | None = None
 
     def as_dict(self) -> dict[str, object]:
         """Plain values."""
@@ -861,12 +913,69 @@ class Decentralised:
             "hinf_coupled": self.hinf,
             "spectral_radius_coupled": self.spectral_radius,
             "max_abs_L": self.max_abs_L,
+            "dense": None if self.dense is None else self.dense.as_dict(),
             "channels": [r.as_dict() for r in self.channel_results],
         }
 
 
+@dataclass(frozen=True)
+class DenseFigures:
+    """A MIMO L measured on the coupled plant on a dense grid and over all frequencies.
+
+    Parameters
+    ----------
+    frequencies : int
+        Dense grid size in ``[0, pi]``.
+    hinf, spectral_radius, max_abs_L : float
+        Largest singular value and largest spectral radius of ``Q (I - P L)``,
+        largest singular value of L, over the dense grid.
+    hinf_exact : float or None
+        ``sup sigma_max(Q (I - P L))`` over all frequencies
+        (:meth:`MimoDesignProblem.hinf_exact`), None without a realisation of P_wy.
+    hinf_exact_state_space : float or None
+        ``AB13DD``'s value of it alone (an independent check).
+    """
+
+    frequencies: int
+    hinf: float
+    spectral_radius: float
+    max_abs_L: float
+    hinf_exact: float | None
+    hinf_exact_state_space: float | None
+
+    @classmethod
+    def measure(
+        cls,
+        problem: MimoDesignProblem,
+        taps: np.ndarray,
+        frequencies: int = defaults.CERTIFY_FREQUENCIES,
+        exact: bool = True,
+    ) -> DenseFigures:
+        """Measure the taps on ``frequencies`` points and (``exact``) over all frequencies."""
+        frequencies = check_int("frequencies", frequencies, 2)
+        omega = np.linspace(0.0, np.pi, frequencies)
+        E = problem.error_map(taps, omega)
+        L = problem.response(taps, omega)
+        norm = problem.hinf_exact(taps) if exact else None
+        return cls(
+            frequencies=frequencies,
+            hinf=float(sigma_over(E).max()),
+            spectral_radius=float(np.abs(np.linalg.eigvals(E)).max()),
+            max_abs_L=float(sigma_over(L).max()),
+            hinf_exact=None if norm is None else float(norm.value),
+            hinf_exact_state_space=None if norm is None else norm.state_space,
+        )
+
+    def as_dict(self) -> dict[str, object]:
+        """Plain values."""
+        return dict(vars(self))
+
+
 def decentralised(
-    problem: MimoDesignProblem, backend: str = defaults.DESIGN_BACKEND, solver: str | None = None
+    problem: MimoDesignProblem,
+    backend: str = defaults.DESIGN_BACKEND,
+    solver: str | None = None,
+    frequencies: int | None = None,
 ) -> Decentralised:
     """Design one SISO filter (38) per diagonal channel and measure them on the coupled plant.
 
@@ -876,6 +985,9 @@ def decentralised(
         The MIMO problem (its settings give the SISO ones; lag taps stay zero).
     backend, solver : str
         A SISO backend of :mod:`workbench.design` and its solver.
+    frequencies : int, optional
+        Also measure the diagonal L on the coupled plant on this dense grid and
+        over all frequencies (:class:`DenseFigures`).
 
     Returns
     -------
@@ -902,6 +1014,7 @@ def decentralised(
     for j, res in enumerate(results):
         taps[offset : offset + st.taps, j, j] = res.l
     ev = problem.evaluate(taps)
+    dense = None if frequencies is None else DenseFigures.measure(problem, taps, frequencies)
     return Decentralised(
         tuple(results),
         taps,
@@ -909,4 +1022,5 @@ def decentralised(
         ev.hinf,
         ev.spectral_radius,
         ev.max_abs_L,
+        dense,
     )
