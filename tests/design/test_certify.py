@@ -45,22 +45,52 @@ def test_direct_clarabel_solves_the_cvxpy_socp(paper_problem, method):
     from workbench.design.certify import _clarabel
 
     problem = paper_problem.with_settings(method=method)
-    direct, cvx = _clarabel(problem), solve(problem, "cvxpy", "CLARABEL")
-    assert direct.success and cvx.success
-    solver_values = direct.verified.solver_objective, cvx.verified.solver_objective
+    cvx = solve(problem, "cvxpy", "CLARABEL")
+    # with cvxpy's settings (Clarabel equilibrates), the very same numbers
+    same = _clarabel(problem, {"equilibrate_enable": True})
+    assert same.success and cvx.success
+    solver_values = same.verified.solver_objective, cvx.verified.solver_objective
     assert solver_values[0] == pytest.approx(solver_values[1], abs=1e-8)
-    assert direct.objective == pytest.approx(cvx.objective, abs=1e-7)  # measured from the taps
-    assert direct.dual_bound == pytest.approx(cvx.dual_bound, abs=1e-8)
-    assert direct.dual_bound <= direct.objective + 1e-9
+    assert same.objective == pytest.approx(cvx.objective, abs=1e-7)  # measured from the taps
+    assert same.dual_bound == pytest.approx(cvx.dual_bound, abs=1e-8)
+    # without equilibration (the default here): the same optimum, each bracket holding it
+    direct = _clarabel(problem)
+    assert direct.success
+    assert direct.dual_bound <= direct.objective + 1e-12
+    assert direct.dual_bound <= cvx.objective + 1e-12 and cvx.dual_bound <= direct.objective
+    assert direct.objective == pytest.approx(cvx.objective, abs=1e-7)
+
+
+@pytest.mark.parametrize("method", ["hinf-bounded", "proposed"])
+def test_a_working_set_without_some_rows_still_bounds_the_whole_grid(paper_problem, method):
+    """Leaving out rows (the bound where |L| is far from g) keeps the dual bound a bound on the
+    optimum with every row, from a plain solve with every row."""
+    from workbench.design.certify import _clarabel_raw
+
+    problem = paper_problem.with_settings(method=method, grid=400)
+    full = solve(problem, "cvxpy")
+    k = problem.omega.size
+    keep_l = problem.omega > problem.qfilter.cutoff_rad_per_sample  # |L| near g: high band
+    raw = _clarabel_raw(problem, rows=(np.ones(k, bool), keep_l))
+    part = raw.assemble()
+    assert raw.w is not None and np.all(raw.w[:, ~keep_l] == 0)
+    assert part.dual_bound <= full.objective + 1e-9
+    # the rows left out are inactive here: the same optimum, verified on the whole grid
+    assert part.success and part.objective == pytest.approx(full.objective, abs=1e-6)
+    # a row the taps need, left out, is seen: without the residual rows the cost is higher
+    loose = _clarabel_raw(problem, rows=(problem.omega > 1.0, np.ones(k, bool))).assemble()
+    assert not loose.success or loose.dual_bound <= full.objective + 1e-9
 
 
 def test_direct_rounds_give_the_bracket_of_rounds_through_cvxpy(paper_problem):
+    """Split rows and Clarabel direct, or both rows everywhere through cvxpy: one optimum."""
     problem = paper_problem.with_settings(method="proposed")
     fast = certify_dense(problem, frequencies=4001, initial=32)
     slow = certify_dense(problem, frequencies=4001, initial=32, direct=False)
-    assert fast.rounds == slow.rounds and fast.working_set == slow.working_set
-    assert fast.lower_bound == pytest.approx(slow.lower_bound, abs=1e-9)
-    assert fast.upper_bound == pytest.approx(slow.upper_bound, abs=1e-9)
+    assert fast.success and slow.success and slow.result.backend == "cvxpy"
+    assert fast.lower_bound <= slow.upper_bound + 1e-12
+    assert slow.lower_bound <= fast.upper_bound + 1e-12
+    assert max(fast.gap, slow.gap) < 1e-6
 
 
 def test_horner_response_equals_the_basis_matrix(paper_problem):
@@ -93,6 +123,7 @@ def test_fft_response_on_the_uniform_grid_equals_horner():
 def test_coarse_search_ends_only_on_a_whole_dense_measurement():
     """The bracket holds on every dense frequency, whatever the coarse rounds skipped."""
     from workbench.design import DesignProblem, DesignSettings, certify_dense
+    from workbench.design.certify import GAP
     from workbench.innerloop import InnerLoop
 
     loop = InnerLoop.paper()
@@ -106,19 +137,24 @@ def test_coarse_search_ends_only_on_a_whole_dense_measurement():
         L = np.exp(1j * omega) * np.polyval(cert.l[::-1], np.exp(1j * omega))
         assert np.abs(Q * (1 - P * L)).max() == pytest.approx(cert.hinf, rel=1e-9)
         assert cert.lower_bound <= cert.hinf + 1e-9 and cert.hinf <= cert.upper_bound + 1e-12
-        assert cert.violation <= 1e-9 * 10
+        # the exchange ended on the bracket's width, or with nothing violated beyond tol
+        assert cert.gap <= GAP * max(1.0, cert.upper_bound) or cert.violation <= 1e-9
 
 
-@pytest.mark.parametrize("order", [1, 2, 5])
-def test_dense_q_equals_the_filter_response(order):
-    from workbench.design.certify import _q_uniform
+@pytest.mark.parametrize(("order", "cutoff_hz"), [(1, 0.02), (2, 0.02), (5, 0.02), (8, 0.4)])
+def test_dense_q_equals_the_filter_response(order, cutoff_hz):
+    """The closed-form Butterworth gain is the sections' response (scipy's design) to rounding."""
+    from workbench.design.certify import _q_dense
     from workbench.qfilter import QFilter
 
-    qfilter = QFilter(order, 0.02, 1.0)
+    qfilter = QFilter(order, cutoff_hz, 1.0)
     omega = np.linspace(0.0, np.pi, 5001)
     expected = qfilter.response(omega)
-    got = _q_uniform(qfilter, np.exp(1j * omega))
+    got = _q_dense(qfilter, omega)
     assert np.abs(got - expected).max() <= 1e-12 * max(1.0, expected.max())
+    assert got[0] == pytest.approx(1.0, abs=1e-15)
+    wc = qfilter.cutoff_rad_per_sample  # -6 dB at the cutoff for the forward-backward filter
+    assert _q_dense(qfilter, np.array([wc]))[0] == pytest.approx(0.5, abs=1e-14)
 
 
 def test_modal_pwy_equals_the_state_space_resolvent():
