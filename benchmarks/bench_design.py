@@ -10,7 +10,8 @@ run. Targets (issue 3):
   the parametric CasADi NLP): each re-solve at most 1.2x one bare solve;
 * beyond the paper: the design certified on 100,000 frequencies by the
   working-set method in no more time than the plain 1000-point design, both
-  from the inner loop (P_wy evaluated on their grids) to the taps.
+  from the inner loop (P_wy evaluated on their grids) to the taps; the row
+  counts only a certificate that passes the success rule on the dense grid.
 
 The design problem's grid data (P_wy on the grid, the SVD of the change of
 variables) is built once and shared by every path, bare solver included.
@@ -159,19 +160,22 @@ def rows(quick: bool = False) -> list[Row]:
         bare_data.append(probe.cvx.get_problem_data(cp.CLARABEL)[0])
     names = ("bare", "cvxpy", "casadi", "whole")
     best = {name: np.full(values.size, np.inf) for name in names}
-    for _ in range(max(1, args.repeat // 2)):
+    # best per g over at least 3 passes: one busy spell on this shared machine must not
+    # decide the worst of 20 ratios (bare and re-solve are timed back to back per g)
+    for npass in range(max(3, args.repeat // 2)):
         design = build(problem, "cvxpy")
         nlp = build(problem, "casadi")
         whole = CasadiDesign(problem, exchange=False, warm_start=False)
-        for d in (design, nlp, whole):
+        for d in (design, nlp) + ((whole,) if npass == 0 else ()):
             d.solve()  # the build and first solve are not part of the sweep
         for k, g in enumerate(values):
             steps = {
                 "bare": (bare_clarabel, (bare_data[k],), {}),
                 "cvxpy": (design.solve, (), {"g": float(g)}),
                 "casadi": (nlp.solve, (), {"g": float(g)}),
-                "whole": (whole.solve, (), {"g": float(g)}),
             }
+            if npass == 0:  # the earlier way, a reference only: one pass
+                steps["whole"] = (whole.solve, (), {"g": float(g)})
             for name, (fn, pos, kw) in steps.items():
                 t0 = time.perf_counter()
                 fn(*pos, **kw)
@@ -225,22 +229,26 @@ def rows(quick: bool = False) -> list[Row]:
         cert = certify_dense(DesignProblem.from_loop(loop, settings))
         plain = solve(DesignProblem.from_loop(loop, settings))
         ratio = t_dense / t_plain
-        ok = ratio <= TARGET_DENSE
-        out.append(
-            ratio_row(
-                f"{method}: certified on 100,000 frequencies",
-                t_dense,
-                t_plain,
-                TARGET_DENSE,
-                "plain 1000-point design",
-            )
+        # a fast certificate counts only if it is one: the success rule passed on the dense
+        # grid (its cost there within the tolerance of its dual bound, nothing violated)
+        ver = cert.verified
+        ok = ratio <= TARGET_DENSE and cert.success
+        row = ratio_row(
+            f"{method}: certified on 100,000 frequencies",
+            t_dense,
+            t_plain,
+            TARGET_DENSE,
+            "plain 1000-point design",
         )
+        if not cert.success:
+            row = Row(row.figure, row.target, f"{row.measured}, NOT verified", row.baseline, False)
+        out.append(row)
         print(
             f"  {method:<13} plain {1e3 * t_plain:6.1f} ms ({plain.objective:.8f}), dense "
             f"{1e3 * t_dense:6.1f} ms, ratio {ratio:.2f} (rounds through cvxpy {1e3 * t_via:6.1f} "
             f"ms, ratio {t_via / t_plain:.2f}): optimum in [{cert.lower_bound:.8f}, "
-            f"{cert.upper_bound:.8f}], {cert.rounds} rounds, working set {cert.working_set} "
-            f"{'ok' if ok else 'MISSED'}"
+            f"{cert.upper_bound:.8f}] (width {ver.gap:.1e}, verified {ver.passed}), "
+            f"{cert.rounds} rounds, working set {cert.working_set} {'ok' if ok else 'MISSED'}"
         )
     return out
 

@@ -165,3 +165,32 @@ def test_modal_pwy_equals_the_state_space_resolvent():
     q = np.exp(1j * omega * loop.model.sample_time)
     direct = np.asarray(loop.Pwy_system(q), complex).reshape(-1)
     assert np.allclose(loop.Pwy(omega), direct, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("method", ["hinf", "hinf-bounded", "proposed"])
+def test_the_certificate_carries_the_success_rule_on_the_dense_grid(method):
+    """``verified`` of a certificate: its numbers measured again here, on the whole grid."""
+    from workbench.design import DesignProblem, DesignSettings
+    from workbench.innerloop import InnerLoop
+
+    problem = DesignProblem.from_loop(InnerLoop.paper(), DesignSettings(method=method))
+    cert = certify_dense(problem)
+    ver = cert.verified
+    assert cert.success and ver.passed and ver.reason == ""
+    omega = np.linspace(0.0, np.pi, cert.frequencies)
+    P = np.asarray(problem.pwy(omega)).ravel()
+    Q = problem.qfilter.response(omega)
+    L = np.exp(1j * omega) * np.polyval(cert.l[::-1], np.exp(1j * omega))
+    hinf = np.abs(Q * (1 - P * L)).max()
+    cost = hinf + (cert.upper_bound - cert.hinf)  # the convergence term does not depend on it
+    assert ver.objective == pytest.approx(cost, rel=1e-9)
+    assert ver.dual_bound == cert.lower_bound <= ver.objective
+    assert 0 <= ver.gap <= ver.tolerance * max(1.0, ver.objective)
+    if method != "hinf":
+        assert np.abs(L).max() <= problem.settings.g * (1 + 1e-12)
+    assert ver.violation <= ver.tolerance
+
+
+def test_a_certificate_cut_short_says_why(paper_problem):
+    cert = certify_dense(paper_problem.with_settings(method="hinf-bounded"), max_rounds=1)
+    assert not cert.verified.passed and "did not settle" in cert.verified.reason

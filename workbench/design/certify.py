@@ -35,7 +35,7 @@ from .. import defaults
 from ..errors import check_int, check_positive, check_range
 from ..qfilter import QFilter
 from .problem import DesignProblem
-from .result import DesignResult, SolveReport
+from .result import DesignResult, SolveReport, Verification
 
 __all__ = ["DenseCertificate", "certify_dense"]
 
@@ -120,9 +120,51 @@ class DenseCertificate:
         return self._exact[1]
 
     @property
+    def verified(self) -> Verification:
+        """The one success rule applied on the dense grid to the certified taps.
+
+        As for every backend's result (:class:`~workbench.design.result.Verification`),
+        with the dense grid for the problem's: the objective is the cost of the
+        certified taps measured on the whole dense grid (:attr:`upper_bound`), the
+        certificate is the working set's dual bound (:attr:`lower_bound`), and the
+        largest violation of (38) is measured there (``hinf - gamma_max`` and
+        ``(max |L| - g) / max(g, 1)``).
+        """
+        if self.l is None or self.hinf is None or self.max_abs_L is None:
+            return Verification.failed("no certified taps (the working-set solve failed)")
+        assert self._problem is not None  # a certificate with taps keeps its problem
+        st = self._problem.settings
+        tol = defaults.DESIGN_VERIFY_TOL
+        parts = [0.0, self.hinf - st.gamma_max]
+        if st.bounded:
+            parts.append((self.max_abs_L - self.result.g) / max(self.result.g, 1.0))
+        violation = max(parts)
+        objective = self.upper_bound
+        gap = self.gap
+        reasons = []
+        if violation > tol:
+            reasons.append(f"a constraint of (38) is violated by {violation:.2e} on the dense grid")
+        if objective is None or gap is None:
+            reasons.append("no bracket (no certificate, or gamma above gamma_max)")
+        elif abs(gap) > tol * max(1.0, abs(objective)):
+            reasons.append(f"the dense cost is {gap:.2e} from the certificate")
+        if not self.converged:
+            reasons.append(f"the working set did not settle in {self.rounds} rounds")
+        return Verification(
+            objective=objective,
+            solver_objective=self.result.verified.solver_objective,
+            dual_bound=self.lower_bound,
+            gap=gap,
+            violation=violation,
+            tolerance=tol,
+            passed=not reasons,
+            reason="; ".join(reasons) + (f" (tolerance {tol:g})" if reasons else ""),
+        )
+
+    @property
     def success(self) -> bool:
-        """Whether the working set converged to a design feasible on the dense grid."""
-        return self.result.success and self.violation is not None and self.converged
+        """Whether the certified taps pass the success rule on the dense grid (:attr:`verified`)."""
+        return self.result is not None and self.result.success and self.verified.passed
 
     @property
     def gap(self) -> float | None:
