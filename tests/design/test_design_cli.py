@@ -136,3 +136,23 @@ def test_bad_method_is_an_argparse_error():
     with pytest.raises(SystemExit) as exc:
         main(["design", "--method", "h2"])
     assert exc.value.code == 2
+
+
+@pytest.mark.parametrize("backend", ["cvxpy", "casadi"])
+@pytest.mark.parametrize("method", ["hinf", "hinf-bounded", "proposed"])
+def test_json_has_the_exact_norm_and_verification_for_every_design(capsys, method, backend):
+    """``hinf_exact`` and ``verified`` in ``design --json`` for designs (i), (ii), (iii), both
+    backends, against the API's own solve and a denser grid than the command's."""
+    import numpy as np
+
+    from workbench.design import DesignProblem, DesignSettings, solve
+
+    args = ["design", "--method", method, "--backend", backend, "--grid", "300", "--json"]
+    assert main(args) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["verified"]["passed"] is True and doc["verified"]["objective"] == doc["objective"]
+    problem = DesignProblem.paper(DesignSettings(method=method, grid=300))
+    ref = solve(problem, backend)
+    assert doc["hinf_exact"] == pytest.approx(ref.hinf_exact, rel=1e-9)
+    dense = problem.on_frequencies(np.linspace(0.0, np.pi, 20_000)).evaluate(doc["l"]).hinf
+    assert doc["hinf"] <= doc["hinf_exact"] and dense <= doc["hinf_exact"] * (1 + 1e-12)

@@ -62,3 +62,10 @@ def test_a_success_is_feasible_and_certified(small, method, backend):
     if method != "hinf":
         assert ev.max_abs_L <= problem.settings.g * (1 + 1e-6)
     assert res.dual_bound <= cost + 1e-9 and cost - res.dual_bound <= 1e-6
+
+
+@pytest.mark.parametrize("backend", ["cvxpy", "casadi"])
+def test_every_installed_solver_has_a_cap_above(backend):
+    """A solver installed later must get its iteration cap here, not be skipped silently."""
+    missing = [s for s in installed_solvers(backend) if (backend, s) not in CAPS]
+    assert not missing, f"no iteration-cap case for {backend} solvers {missing}"
