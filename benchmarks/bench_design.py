@@ -151,7 +151,7 @@ def rows(quick: bool = False) -> list[Row]:
     print(
         f"\ng-sweep, {values.size} values of g in [5, 40], design (ii): each re-solve of the "
         "built problem against a bare Clarabel solve of the same g; each pass builds the "
-        "designs afresh and sweeps g once in order (best per g over passes)"
+        "designs afresh and sweeps g once in order (best per g over the passes)"
     )
     probe = build(problem, "cvxpy")
     bare_data = []
@@ -160,9 +160,9 @@ def rows(quick: bool = False) -> list[Row]:
         bare_data.append(probe.cvx.get_problem_data(cp.CLARABEL)[0])
     names = ("bare", "cvxpy", "casadi", "whole")
     best = {name: np.full(values.size, np.inf) for name in names}
-    # best per g over at least 3 passes: one busy spell on this shared machine must not
+    # best per g over at least 5 passes: one busy spell on this shared machine must not
     # decide the worst of 20 ratios (bare and re-solve are timed back to back per g)
-    for npass in range(max(3, args.repeat // 2)):
+    for npass in range(max(5, args.repeat)):
         design = build(problem, "cvxpy")
         nlp = build(problem, "casadi")
         whole = CasadiDesign(problem, exchange=False, warm_start=False)

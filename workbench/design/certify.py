@@ -51,7 +51,8 @@ class DenseCertificate:
     frequencies : int
         Size of the dense grid in ``[0, pi]``.
     working_set : int
-        Number of frequencies in the last working set.
+        Number of frequencies in the last working set (each carries the
+        residual's constraint, the bound's or both).
     rounds : int
         Number of solves.
     l : numpy.ndarray or None
@@ -67,8 +68,12 @@ class DenseCertificate:
         Bracket of the optimum of (38) on the dense grid.
     seconds : float
         Wall time of the whole certification, in s (the dense P_wy included).
+    objective : float or None
+        The cost of (38) of the certified taps on the dense grid (``upper_bound``
+        when they keep ``gamma <= gamma_max`` there).
     converged : bool
-        Whether the working set stopped growing before ``max_rounds`` (the
+        Whether the exchange ended before ``max_rounds``: the bracket at most
+        ``gap`` wide, or no dense frequency violated beyond ``tol`` (the
         bracket is valid either way, but wider when it did not).
 
     The all-frequency figures :attr:`hinf_exact` and :attr:`upper_bound_exact`
@@ -87,6 +92,7 @@ class DenseCertificate:
     upper_bound: float | None
     seconds: float
     converged: bool = True
+    objective: float | None = None
     _problem: DesignProblem | None = field(default=None, repr=False, compare=False)
 
     @cached_property
@@ -131,7 +137,11 @@ class DenseCertificate:
         ``(max |L| - g) / max(g, 1)``).
         """
         if self.l is None or self.hinf is None or self.max_abs_L is None:
-            return Verification.failed("no certified taps (the working-set solve failed)")
+            if self.result is not None and self.result.infeasible:
+                why = "a working set is infeasible, so is the dense grid (more constraints)"
+            else:
+                why = "no certified taps (the working-set solver returned no point)"
+            return Verification.failed(why)
         assert self._problem is not None  # a certificate with taps keeps its problem
         st = self._problem.settings
         tol = defaults.DESIGN_VERIFY_TOL
@@ -139,13 +149,14 @@ class DenseCertificate:
         if st.bounded:
             parts.append((self.max_abs_L - self.result.g) / max(self.result.g, 1.0))
         violation = max(parts)
-        objective = self.upper_bound
-        gap = self.gap
+        objective = self.objective
+        lower = self.lower_bound
+        gap = None if objective is None or lower is None else objective - lower
         reasons = []
         if violation > tol:
             reasons.append(f"a constraint of (38) is violated by {violation:.2e} on the dense grid")
         if objective is None or gap is None:
-            reasons.append("no bracket (no certificate, or gamma above gamma_max)")
+            reasons.append("no certificate (dual bound) to check the dense cost against")
         elif abs(gap) > tol * max(1.0, abs(objective)):
             reasons.append(f"the dense cost is {gap:.2e} from the certificate")
         if not self.converged:
@@ -658,7 +669,7 @@ def certify_dense(
             result = raw.assemble()
         else:
             result = build(sub, backend, solver).solve()
-        if not result.success:
+        if result.l is None:  # no point to go on from (an inaccurate one is: see below)
             break
         taps = np.asarray(result.l, float)
         assert result.hinf is not None  # a success has taps, measured on the working set
@@ -709,7 +720,7 @@ def certify_dense(
             added = np.union1d(add_r, add_l)
             on_r[added] = True
             on_l[added] = g is not None
-    if result is None or not result.success or dense is None:
+    if result is None or result.l is None or dense is None:
         return DenseCertificate(
             result=result,  # type: ignore[arg-type]
             frequencies=frequencies,
@@ -735,6 +746,7 @@ def certify_dense(
         violation=dense.violation,
         lower_bound=result.dual_bound,
         upper_bound=dense.upper if dense.hinf <= st.gamma_max else None,
+        objective=dense.upper,
         seconds=time.perf_counter() - start,
         converged=converged,
         _problem=problem,
