@@ -564,13 +564,27 @@ def certify_dense(
     """Solve (38) on a dense grid by adding violated frequencies to a working set.
 
     Each round solves (38) on the working set; its taps are measured on a
-    coarse sub-grid, and the local maxima of the violation found there (refined
-    on the dense grid) join the working set with a few neighbours each. A round
-    whose coarse search finds no new violation measures the whole dense grid,
-    and the exchange ends when the bracket of the optimum on the dense grid,
+    coarse sub-grid and on the dense points beside the active ones, and the
+    local maxima of the violation found there (refined on the dense grid) join
+    the working set with a few neighbours each (:func:`_with_neighbours`). A
+    round whose coarse search finds nothing new, or whose excess seen leaves
+    room for the bracket to close, measures the whole dense grid, and the
+    exchange ends when the bracket of the optimum on the dense grid,
     ``[dual bound of the working set, cost of the taps on the dense grid]``, is
     at most ``gap * max(1, cost)`` wide, or no frequency of the dense grid is
-    violated by more than ``tol`` any more.
+    violated by more than ``tol`` any more. Points that earlier rounds added
+    and that have fallen far from active (below ``1 - DROP`` of gamma and g)
+    leave the working set, unless the working-set optimum ever falls (then the
+    set only grows, and the exchange ends). With Clarabel direct, each
+    frequency carries only the constraint whose peak brought it in (the first
+    set carries both); a constraint left out where the taps break it joins
+    before the round counts.
+
+    The bracket is rigorous whatever the rounds did: the working set is a
+    subset of the dense grid's constraints, so its dual bound bounds the dense
+    optimum from below, and the taps (scaled into ``|L| <= g``) are measured on
+    every dense frequency. :attr:`DenseCertificate.verified` applies the success
+    rule of every backend to them on the dense grid.
 
     Parameters
     ----------
