@@ -37,6 +37,19 @@ def test_compare_solvers_quick(tmp_path, capsys):
     # every solver's row carries the verification and the all-frequency norm
     rows = doc["rows"]
     assert len(doc["verified"]) == len(rows) >= 6
+    # every installed solver of both backends is in the table for every design (SCS, slow,
+    # only without --quick), each with its verification and all-frequency norm
+    from workbench.design import installed_solvers
+
+    expected = {
+        (m, b, s)
+        for m in ("hinf", "hinf-bounded", "proposed")
+        for b in ("cvxpy", "casadi")
+        for s in installed_solvers(b)
+        if (b, s) not in study.SLOW
+    }
+    assert {(r["method"], r["backend"], r["solver"]) for r in rows} == expected
+    assert all({"hinf_exact", "verified", "gap", "violation"} <= set(r) for r in rows)
     for r in rows:
         if r["verified"]:
             assert r["violation"] <= r["tolerance"] and abs(r["gap"]) <= r["tolerance"]
