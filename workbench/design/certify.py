@@ -253,6 +253,18 @@ def _with_neighbours(
     return np.unique(idx[(idx >= 0) & (idx < n)])
 
 
+def local_maxima(excess: np.ndarray, spread: int) -> set[int]:
+    """The positive local maxima of ``excess`` with their neighbours, as a set of indices.
+
+    The widest neighbourhood of :func:`_with_neighbours` (distances 1, R, R^2, ... up
+    to ``spread``) around every peak of :func:`_peaks`: the rule for an exchange that
+    does not track how close its working set already is (the MIMO certification).
+    """
+    return set(
+        _with_neighbours(_peaks(excess), np.array([], dtype=int), spread, excess.size).tolist()
+    )
+
+
 def _coarse_violations(
     taps: np.ndarray,
     gamma: float,

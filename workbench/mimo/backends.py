@@ -39,7 +39,7 @@ import numpy as np
 
 from .. import defaults
 from ..design._solvers import choose_solver
-from ..design.certify import _local_maxima
+from ..design.certify import local_maxima
 from ..design.result import JSON_KEYS as DESIGN_JSON_KEYS
 from ..design.result import Verification, _verify
 from ..errors import OptionError, check_int, check_positive
@@ -823,9 +823,9 @@ def certify_mimo(
         L = np.einsum("ik,kab->iab", phi, cast(np.ndarray, result.l))  # success: taps set
         E = Q[:, None, None] * (eye - P @ L)
         excess = sigma_over(E) - result.hinf
-        new = _local_maxima(excess - tol, spread)
+        new = local_maxima(excess - tol, spread)
         if st.bounded:
-            new |= _local_maxima(sigma_over(L) - st.g - tol, spread)
+            new |= local_maxima(sigma_over(L) - st.g - tol, spread)
         new -= work
         if not new:
             converged = True
