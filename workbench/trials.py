@@ -56,9 +56,10 @@ if TYPE_CHECKING:
     from .learning import LearningFilter
     from .progress import RunProgress
     from .qfilter import QFilter
-    from .runstore import RunStore
+    from .runstore import RunStore, StoredRun
 
 __all__ = [
+    "RunSettings",
     "TrialSettings",
     "Trial",
     "TrialRun",
@@ -71,6 +72,7 @@ __all__ = [
     "check_limits",
     "run_bytes",
     "markov",
+    "take_over",
 ]
 
 #: Signals of a trial: name -> (unit, meaning).
@@ -101,41 +103,30 @@ METRICS: dict[str, tuple[str, str]] = {
 
 
 @dataclass(frozen=True)
-class TrialSettings:
-    """How a run of trials goes.
+class RunSettings:
+    """What every run of trials is given: how many, when it counts as converged, the limits.
+
+    The base of :class:`TrialSettings` and of the MIMO runs'
+    :class:`~workbench.mimo.trials.MimoTrialSettings` (the limits hold for
+    every controlled heater there).
 
     Parameters
     ----------
     trials : int
-        Number of trials K (>= 1).
+        Number of trials K (1 to 1000).
     threshold : float
         RMS of the true error below which a trial counts as converged, K (> 0).
     u_min, u_max : float or None
         Actuator limits of the controlled heat flow, W (None: no limit);
         ``u_min < u_max`` when both are given.
-    fast : bool
-        Use the lifted whole-trial path when the plant offers its linear model.
-    interlocks : InterlockSettings
-        Plausible ranges and safety limits checked on every sample
-        (:mod:`workbench.interlocks`).
-    cooldown : CooldownSettings
-        How a measured real-time plant returns to ambient between trials
-        (:mod:`workbench.cooldown`).
     """
 
     trials: int = defaults.TRIALS
     threshold: float = defaults.RMS_THRESHOLD
     u_min: float | None = defaults.HEAT_FLOW_MIN
     u_max: float | None = defaults.HEAT_FLOW_MAX
-    fast: bool = True
-    interlocks: InterlockSettings = field(default_factory=InterlockSettings)
-    cooldown: CooldownSettings = field(default_factory=CooldownSettings)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.interlocks, InterlockSettings):
-            raise OptionError("interlocks", "an InterlockSettings", self.interlocks)
-        if not isinstance(self.cooldown, CooldownSettings):
-            raise OptionError("cooldown", "a CooldownSettings", self.cooldown)
         object.__setattr__(self, "trials", check_int("trials", self.trials, 1, 1000))
         inf = float("inf")
         object.__setattr__(
@@ -160,6 +151,41 @@ class TrialSettings:
     def to_dict(self) -> dict[str, object]:
         """The settings as plain values."""
         return asdict(self)
+
+
+@dataclass(frozen=True)
+class TrialSettings(RunSettings):
+    """How a run of trials goes.
+
+    Parameters
+    ----------
+    trials : int
+        Number of trials K (>= 1).
+    threshold : float
+        RMS of the true error below which a trial counts as converged, K (> 0).
+    u_min, u_max : float or None
+        Actuator limits of the controlled heat flow, W (None: no limit);
+        ``u_min < u_max`` when both are given.
+    fast : bool
+        Use the lifted whole-trial path when the plant offers its linear model.
+    interlocks : InterlockSettings
+        Plausible ranges and safety limits checked on every sample
+        (:mod:`workbench.interlocks`).
+    cooldown : CooldownSettings
+        How a measured real-time plant returns to ambient between trials
+        (:mod:`workbench.cooldown`).
+    """
+
+    fast: bool = True
+    interlocks: InterlockSettings = field(default_factory=InterlockSettings)
+    cooldown: CooldownSettings = field(default_factory=CooldownSettings)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.interlocks, InterlockSettings):
+            raise OptionError("interlocks", "an InterlockSettings", self.interlocks)
+        if not isinstance(self.cooldown, CooldownSettings):
+            raise OptionError("cooldown", "a CooldownSettings", self.cooldown)
+        super().__post_init__()
 
 
 @dataclass(frozen=True)
@@ -858,6 +884,37 @@ def _reopen(
         ``resume``: not a run folder, a complete run, trials not 1..j, or
         settings that differ from this run's.
     """
+    store, stored = take_over(path, run_config, lambda first: np.array_equal(first["reference"], r))
+    trials = [
+        Trial(k, dict(sig), dict(stored.metrics[k]))
+        for k, sig in zip(stored.trial_numbers, stored.trials, strict=True)
+    ]
+    for t in trials:
+        t.metrics["saturated"] = int(t.metrics["saturated"])
+    return store, trials
+
+
+def take_over(
+    path: str | os.PathLike[str],
+    run_config: Mapping[str, object],
+    same_reference: Callable[[Mapping[str, np.ndarray]], bool],
+) -> tuple[RunStore, StoredRun]:
+    """Check that the run folder ``path`` can be resumed as this run; take it over.
+
+    ``same_reference`` says whether the signals of the folder's first trial have
+    this run's reference. Used by the SISO and the MIMO runs.
+
+    Returns
+    -------
+    RunStore, StoredRun
+        The store (now this process's) and what the folder had completed.
+
+    Raises
+    ------
+    OptionError
+        ``resume``: not a run folder, a complete run, trials not 1..j, another
+        reference, settings that differ from ``run_config``, or a live owner.
+    """
     from .runstore import RunStore, load_run
 
     folder = Path(path)
@@ -869,22 +926,14 @@ def _reopen(
     _same_run(stored.config, run_config, str(path))
     if stored.trial_numbers != list(range(1, len(stored.trial_numbers) + 1)):
         raise OptionError("resume", "a run folder whose complete trials are 1, 2, ...", str(path))
-    if stored.trial_numbers and not np.array_equal(stored.trials[0]["reference"], r):
+    if stored.trial_numbers and not same_reference(stored.trials[0]):
         raise OptionError("resume", "a run folder with the same reference", str(path))
     try:  # take the folder over: its owner must be dead; a partial trial is dropped
         store = RunStore.resume(folder)
     except OptionError as exc:
         raise OptionError("resume", exc.allowed, exc.value) from None
     completed = store.completed
-    if completed is not None:
-        stored = completed
-    trials = [
-        Trial(k, dict(sig), dict(stored.metrics[k]))
-        for k, sig in zip(stored.trial_numbers, stored.trials, strict=True)
-    ]
-    for t in trials:
-        t.metrics["saturated"] = int(t.metrics["saturated"])
-    return store, trials
+    return store, (completed if completed is not None else stored)
 
 
 #: Entries of config.json that must match for a run to be resumed.

@@ -107,3 +107,70 @@ def test_mismatched_reference_refused(design, loop4):
     ref = MimoReference(np.zeros((100, 3)), 1.0, "x")
     with pytest.raises(OptionError, match="reference"):
         run_mimo_trials(make_plant("pde"), loop4, problem.qfilter, fir, ref)
+
+
+def _small(design, loop4, **kw):
+    """Four short trials on midr:3 with noise, drift and limits: what resume is tested on."""
+    problem, fir = design
+    return run_mimo_trials(
+        make_plant("midr:3"),
+        loop4,
+        problem.qfilter,
+        fir,
+        default_mimo_reference(samples=300),
+        DisturbanceSettings(heat_flow=0.0, seed=5),
+        MimoTrialSettings(trials=4, u_min=-20.0, u_max=20.0),
+        **kw,
+    )
+
+
+def test_resume_after_ctrl_c_gives_the_uninterrupted_run(design, loop4, tmp_path):
+    whole = _small(design, loop4)
+    out = tmp_path / "run"
+
+    def stop_after_two(trial, total):
+        if trial.k == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        _small(design, loop4, out=out, progress=stop_after_two)
+    before = load_run(out)
+    assert before.status["status"] == "interrupted" and before.trial_numbers == [1, 2]
+    resumed = _small(design, loop4, resume=out)
+    # the same run: the noise of trial k and the learning state v do not depend on the stop
+    assert resumed.metric("rms").tolist() == whole.metric("rms").tolist()
+    assert [t.k for t in resumed.trials] == [1, 2, 3, 4]
+    after = load_run(out)
+    assert after.status["status"] == "complete" and after.trial_numbers == [1, 2, 3, 4]
+    for k in range(4):
+        for j in range(4):
+            np.testing.assert_array_equal(
+                after.trials[k][f"v_{j + 1}"], whole.trials[k].signals["v"][:, j]
+            )
+
+
+def test_resume_and_a_second_run_are_refused_where_they_do_not_fit(design, loop4, tmp_path):
+    from workbench.runstore import run_state
+
+    out = tmp_path / "run"
+    _small(design, loop4, out=out)
+    assert run_state(out) == "complete" and (out / "lock.json").is_file()
+    with pytest.raises(OptionError, match="out must be a folder without an earlier run"):
+        _small(design, loop4, out=out)  # a complete run is never overwritten
+    with pytest.raises(OptionError, match="resume must be a run folder of a run that did not"):
+        _small(design, loop4, resume=out)
+    status = json.loads((out / "status.json").read_text())
+    status["status"] = "interrupted"  # as if it had been
+    (out / "status.json").write_text(json.dumps(status))
+    problem, fir = design
+    with pytest.raises(OptionError, match=r"same settings \(disturbances differs\)"):
+        run_mimo_trials(
+            make_plant("midr:3"), loop4, problem.qfilter, fir,
+            default_mimo_reference(samples=300), DisturbanceSettings(heat_flow=0.0, seed=6),
+            MimoTrialSettings(trials=4, u_min=-20.0, u_max=20.0), resume=out,
+        )  # fmt: skip
+    siso = tmp_path / "siso"
+    siso.mkdir()
+    (siso / "config.json").write_text(json.dumps({"command": "simulate", "plant": "pde"}))
+    with pytest.raises(OptionError, match="resume must be a run folder of MIMO trials"):
+        _small(design, loop4, resume=siso)

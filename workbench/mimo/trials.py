@@ -28,8 +28,9 @@ from __future__ import annotations
 import csv
 import os
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -39,7 +40,11 @@ from ..errors import OptionError, check_int, check_positive, check_range
 from ..plants.protocol import Plant
 from ..qfilter import QFilter
 from ..reference import DEFAULT_PROFILE
+from ..trials import RunSettings
 from .innerloop import MimoInnerLoop
+
+if TYPE_CHECKING:
+    from ..runstore import RunStore
 
 __all__ = [
     "MimoReference",
@@ -273,8 +278,8 @@ def load_mimo_reference(
 
 
 @dataclass(frozen=True)
-class MimoTrialSettings:
-    """How a MIMO run goes.
+class MimoTrialSettings(RunSettings):
+    """How a MIMO run goes (the checks of :class:`workbench.trials.RunSettings`).
 
     Parameters
     ----------
@@ -286,36 +291,8 @@ class MimoTrialSettings:
         Actuator limits of every controlled heater, W (None: none).
     """
 
-    trials: int = defaults.TRIALS
-    threshold: float = defaults.RMS_THRESHOLD
     u_min: float | None = None
     u_max: float | None = None
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "trials", check_int("trials", self.trials, 1, 1000))
-        inf = float("inf")
-        object.__setattr__(
-            self,
-            "threshold",
-            check_range("threshold", self.threshold, 0, inf, low_open=True, high_open=True),
-        )
-        for name in ("u_min", "u_max"):
-            val = getattr(self, name)
-            if val is not None:
-                object.__setattr__(self, name, check_range(name, val, -1e4, 1e4, unit="W"))
-        if self.u_min is not None and self.u_max is not None and not self.u_min < self.u_max:
-            raise OptionError("u_max", f"greater than u_min = {self.u_min:g} W", self.u_max)
-
-    @property
-    def limits(self) -> tuple[float, float]:
-        """(lower, upper) heat-flow limit, W."""
-        lo = -np.inf if self.u_min is None else self.u_min
-        hi = np.inf if self.u_max is None else self.u_max
-        return float(lo), float(hi)
-
-    def to_dict(self) -> dict[str, object]:
-        """Plain values."""
-        return asdict(self)
 
 
 @dataclass(frozen=True)
@@ -454,10 +431,11 @@ def run_mimo_trials(
     disturbances: DisturbanceSettings | None = None,
     settings: MimoTrialSettings | None = None,
     *,
-    out: str | os.PathLike[str] | None = None,
+    out: str | os.PathLike[str] | RunStore | None = None,
     config: Mapping[str, object] | None = None,
     designs: Mapping[str, object] | None = None,
     progress: Callable[[MimoTrial, int], None] | None = None,
+    resume: str | os.PathLike[str] | None = None,
 ) -> MimoTrialRun:
     """Run K MIMO ILC trials against ``plant``.
 
@@ -477,20 +455,35 @@ def run_mimo_trials(
         Ambient drift, noise (every sensor), disturbing heat flow.
     settings : MimoTrialSettings, optional
         Trials, threshold, actuator limits of every heater.
-    out : path-like, optional
-        Run folder written as the run goes (:class:`workbench.runstore.RunStore`).
+    out : path-like or RunStore, optional
+        Run folder written as the run goes (:class:`workbench.runstore.RunStore`),
+        or a store the caller opened on it (before its design). Not with ``resume``.
     config, designs : mapping, optional
         Extra entries for ``config.json`` and ``designs.json``.
     progress : callable, optional
         ``progress(trial, K)`` after each trial.
+    resume : path-like, optional
+        The run folder of an interrupted MIMO run with the same settings: its
+        complete trials are kept and the run goes on from the next one, with
+        ``v`` restored from the last; the noise of trial k depends on the seed
+        and k only, so the result is that of an uninterrupted run.
 
     Returns
     -------
     MimoTrialRun
+        The trials (with those of a resumed folder); ``run_dir`` set if saved.
+
+    Raises
+    ------
+    OptionError
+        For a plant without the loop's channels, a reference of other channels
+        or sample time, or a run folder that cannot be resumed as this run.
     """
+    if out is not None and resume is not None:
+        raise ValueError("give one of out and resume")
     disturbances = disturbances or DisturbanceSettings()
     settings = settings or MimoTrialSettings()
-    store = None
+    store: RunStore | None = None
     result: MimoTrialRun | None = None
     try:
         ch = _Channels(plant, loop)
@@ -509,41 +502,57 @@ def run_mimo_trials(
             raise OptionError(
                 "disturbance_segment", f"a segment from 1 to {segments}", disturbances.segment
             )
-        if out is not None:
-            from ..runstore import RunStore
-
-            store = RunStore(out)
-            store.write_config(
-                {
-                    **dict(config or {}),
-                    "kind": "mimo",
-                    "plant": plant.describe().name,
-                    "plant_details": plant.describe().details,
-                    "channels": {
-                        "inputs": list(loop.model.input_names),
-                        "outputs": list(loop.model.output_names),
-                    },
-                    "trials": settings.to_dict(),
-                    "disturbances": disturbances.to_dict(),
-                    "reference": {"source": reference.source, "samples": reference.samples},
-                    "sample_time": ts,
-                    "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
-                    "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
-                    "learning_filter": {"powers": learning.powers, "taps": learning.taps},
-                }
-            )
-            store.write_designs(dict(designs or {}))
         r = np.asarray(reference.values, float)
         p = r.shape[0]
+        if settings.trials * p * m > defaults.MAX_RUN_SAMPLES:  # the run keeps every signal
+            most = max(1, defaults.MAX_RUN_SAMPLES // (p * m))
+            raise OptionError(
+                "trials",
+                f"at most {most} for a reference of {p} samples of {m} channels (trials x "
+                f"samples x channels <= {defaults.MAX_RUN_SAMPLES})",
+                settings.trials,
+            )
+        model = loop.model
+        run_config = {
+            **dict(config or {}),
+            "kind": "mimo",
+            "plant": plant.describe().name,
+            "plant_details": plant.describe().details,
+            "channels": {"inputs": list(model.input_names), "outputs": list(model.output_names)},
+            "model": {
+                "order": model.model.order,
+                "input_segments": list(model.input_segments),
+                "output_segments": list(model.output_segments),
+            },
+            "trials": settings.to_dict(),
+            "disturbances": disturbances.to_dict(),
+            "reference": {"source": reference.source, "samples": reference.samples},
+            "sample_time": ts,
+            "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
+            "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
+            "learning_filter": {"powers": learning.powers, "taps": learning.taps},
+        }
+        done: list[MimoTrial] = []
+        if resume is not None:
+            store, done = _reopen(resume, run_config, r)
+        elif out is not None:
+            from ..runstore import RunStore
+
+            store = out if isinstance(out, RunStore) else RunStore(out)
+            store.write_config(run_config)
+            store.write_designs(dict(designs or {}))
         other = next(s for s in range(1, segments + 2) if s != disturbances.segment)
         dist = Disturbances(disturbances, settings.trials, p, ts, segments, other)
         lo, hi = settings.limits
         Aa, Ba, KL, Ca, N, G = loop.Aa, loop.Ba, loop.KL, loop.Ca, loop.N, loop.gain
         A_obs = Aa - KL @ Ca
-        result = MimoTrialRun(ch.name, settings)
+        result = MimoTrialRun(ch.name, settings, list(done))
         v = np.zeros((p, m))
+        if done:
+            last = done[-1].signals
+            v = qfilter.apply(last["v"] + learning.apply(last["e_measured"]))
         desc = _descriptions(m)
-        for k in range(1, settings.trials + 1):
+        for k in range(len(done) + 1, settings.trials + 1):
             interrupt.check()
             d = dist.trial(k)
             noise = _noise(disturbances, k, p, m)
@@ -587,16 +596,7 @@ def run_mimo_trials(
                 "e_measured": e_meas,
                 "noise": noise,
             }
-            metrics = {
-                "rms": np.sqrt(np.mean(e**2, axis=0)),
-                "rms_measured": np.sqrt(np.mean(e_meas**2, axis=0)),
-                "max_abs_e": np.abs(e).max(axis=0),
-                "max_abs_u": np.abs(u_app).max(axis=0),
-                "saturated": sat.astype(float),
-                "rms_total": np.array(float(np.sqrt(np.mean(e**2)))),
-                "rms_max": np.array(float(np.sqrt(np.mean(e**2, axis=0)).max())),
-            }
-            trial = MimoTrial(k, signals, metrics)
+            trial = MimoTrial(k, signals, _metrics(e, e_meas, u_app, sat))
             result.trials.append(trial)
             if store is not None:
                 sig, met = trial.flat()
@@ -605,11 +605,12 @@ def run_mimo_trials(
                 progress(trial, settings.trials)
             v = qfilter.apply(v + learning.apply(e_meas))
     except KeyboardInterrupt:
+        interrupt.clear()  # acted on here: the next run of a library user starts clean
         if store is not None:
-            done = len(result.trials) if result is not None else 0
-            store.close("interrupted", f"after {done} complete trials")
+            done_k = len(result.trials) if result is not None else 0
+            store.close("interrupted", f"after {done_k} complete trials")
         raise
-    except Exception as exc:
+    except BaseException as exc:
         if store is not None:
             store.close("failed", f"{type(exc).__name__}: {exc}")
         raise
@@ -617,8 +618,72 @@ def run_mimo_trials(
         plant.stop()
     if store is not None:
         store.close("complete")
-        result.run_dir = store.path
+        result.run_dir = Path(store.path)
     return result
+
+
+def _metrics(e: np.ndarray, e_meas: np.ndarray, u: np.ndarray, sat: np.ndarray) -> dict:
+    """The numbers of :data:`METRICS` per channel, and ``rms_total``, ``rms_max``."""
+    rms = np.sqrt(np.mean(e**2, axis=0))
+    return {
+        "rms": rms,
+        "rms_measured": np.sqrt(np.mean(e_meas**2, axis=0)),
+        "max_abs_e": np.abs(e).max(axis=0),
+        "max_abs_u": np.abs(u).max(axis=0),
+        "saturated": np.asarray(sat, float),
+        "rms_total": np.array(float(np.sqrt(np.mean(e**2)))),
+        "rms_max": np.array(float(rms.max())),
+    }
+
+
+def _reopen(
+    path: str | os.PathLike[str], run_config: Mapping[str, object], r: np.ndarray
+) -> tuple[RunStore, list[MimoTrial]]:
+    """Take an interrupted MIMO run folder over; return its store and its complete trials.
+
+    Raises
+    ------
+    OptionError
+        ``resume``: not a MIMO run folder, or one that cannot be resumed as this
+        run (:func:`workbench.trials.take_over`).
+    """
+    import json
+
+    from ..trials import take_over
+
+    m = r.shape[1]
+    try:
+        kind = json.loads((Path(path) / "config.json").read_text()).get("kind")
+    except (OSError, ValueError, AttributeError):
+        kind = None
+    if kind != "mimo":
+        raise OptionError("resume", "a run folder of MIMO trials", str(path))
+
+    def same(first: Mapping[str, np.ndarray]) -> bool:
+        return all(
+            f"reference_{j + 1}" in first and np.array_equal(first[f"reference_{j + 1}"], r[:, j])
+            for j in range(m)
+        )
+
+    store, stored = take_over(path, run_config, same)
+    trials = [
+        _unflatten(k, sig, stored.metrics[k], m)
+        for k, sig in zip(stored.trial_numbers, stored.trials, strict=True)
+    ]
+    return store, trials
+
+
+def _unflatten(
+    k: int, sig: Mapping[str, np.ndarray], met: Mapping[str, float], m: int
+) -> MimoTrial:
+    """A :class:`MimoTrial` from the per-channel entries of a run folder (inverse of ``flat``)."""
+    signals = {name: np.asarray(sig[name], float) for name in COMMON}
+    for name in SIGNALS:
+        signals[name] = np.column_stack([np.asarray(sig[f"{name}_{j}"]) for j in range(1, m + 1)])
+    metrics = {name: np.array([met[f"{name}_{j}"] for j in range(1, m + 1)]) for name in METRICS}
+    for name in ("rms_total", "rms_max"):
+        metrics[name] = np.array(float(met[name]))
+    return MimoTrial(k, signals, metrics)
 
 
 def rod_profiles(
