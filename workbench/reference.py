@@ -22,7 +22,14 @@ import numpy as np
 from . import defaults
 from .errors import OptionError, check_int, check_positive
 
-__all__ = ["Reference", "default_reference", "load_reference", "DEFAULT_PROFILE"]
+__all__ = [
+    "Reference",
+    "default_reference",
+    "load_reference",
+    "read_columns",
+    "profile",
+    "DEFAULT_PROFILE",
+]
 
 #: The default profile: (fraction of the trial, temperature in K) at the ends of the
 #: transitions; between two points with different temperatures a raised cosine.
@@ -87,13 +94,22 @@ def default_reference(
     """
     p = check_int("samples", samples, 20)
     ts = check_positive("sample_time", sample_time, "s")
-    x = np.arange(p) / (p - 1)
-    values = np.zeros(p)
+    return Reference(profile(np.arange(p) / (p - 1)), ts, "default")
+
+
+def profile(x: np.ndarray) -> np.ndarray:
+    """:data:`DEFAULT_PROFILE` at the fractions ``x`` of a trial (in [0, 1]), K.
+
+    Also the shape of every heated channel of the MIMO default reference
+    (:func:`workbench.mimo.default_mimo_reference`).
+    """
+    x = np.asarray(x, float)
+    values = np.zeros(x.shape)
     for (x0, y0), (x1, y1) in zip(DEFAULT_PROFILE[:-1], DEFAULT_PROFILE[1:], strict=True):
         inside = (x >= x0) & (x <= x1)
         frac = (x[inside] - x0) / (x1 - x0)
         values[inside] = y0 + (y1 - y0) * (0.5 - 0.5 * np.cos(np.pi * frac))
-    return Reference(values, ts, "default")
+    return values
 
 
 def load_reference(
@@ -121,6 +137,27 @@ def load_reference(
         samples or a time column that is not 0, T_s, 2 T_s, ...
     """
     ts = check_positive("sample_time", sample_time, "s")
+    return Reference(read_columns(path, 1, ts)[:, 0].copy(), ts, str(Path(path)))
+
+
+def read_columns(
+    path: str | os.PathLike[str], columns: int = 1, sample_time: float = defaults.SAMPLE_TIME
+) -> np.ndarray:
+    """The references of a CSV file, shape (P, ``columns``), K.
+
+    The file has ``columns`` values per line, or a time column (s, 0, T_s,
+    2 T_s, ...) and then ``columns`` values; a first line that is not numeric
+    is a header; lines starting with ``#`` are comments. The reader of
+    :func:`load_reference` (one column) and of the MIMO references.
+
+    Raises
+    ------
+    OptionError
+        ``reference``, naming the file and what is wrong with it (as
+        :func:`load_reference`).
+    """
+    ts = check_positive("sample_time", sample_time, "s")
+    m = check_int("columns", columns, 1)
     p = Path(path)
     if not p.is_file():
         raise OptionError("reference", "an existing CSV file", str(path))
@@ -148,10 +185,13 @@ def load_reference(
     if len(rows) < 2:
         raise OptionError("reference", "a CSV file with at least 2 samples", f"{p.name}")
     width = len(rows[0])
-    if width not in (1, 2):
-        raise OptionError(
-            "reference", "a CSV file of 1 column (K) or 2 columns (s, K)", f"{p.name}: {width}"
+    if width not in (m, m + 1):
+        allowed = (
+            "a CSV file of 1 column (K) or 2 columns (s, K)"
+            if m == 1
+            else f"a CSV file of {m} columns (K) or {m + 1} columns (s, then {m} K)"
         )
+        raise OptionError("reference", allowed, f"{p.name}: {width}")
     data = np.empty((len(rows), width))
     for i, row in enumerate(rows):
         if len(row) != width or not _numeric(row):
@@ -161,7 +201,7 @@ def load_reference(
         data[i] = [float(c) for c in row]
     if not np.all(np.isfinite(data)):
         raise OptionError("reference", "finite numbers only", f"{p.name}")
-    if width == 2:
+    if width == m + 1:
         expected = np.arange(len(rows)) * ts
         if not np.allclose(data[:, 0], expected, rtol=0, atol=1e-6 * ts):
             raise OptionError(
@@ -169,7 +209,7 @@ def load_reference(
                 f"a time column 0, {ts:g}, {2 * ts:g}, ... s (the sample time)",
                 f"{p.name}: {data[:3, 0].tolist()}...",
             )
-    return Reference(data[:, -1].copy(), ts, str(p))
+    return data[:, width - m :]
 
 
 def _numeric(row: list[str]) -> bool:

@@ -274,6 +274,7 @@ def write_report(
     disturbances,
     threshold: float,
     bound: float,
+    sections: Sequence[str] = (),
 ) -> dict[str, Path]:
     """Draw Figs. 3 to 8 into ``out/figures`` and write ``out/report.html``.
 
@@ -304,6 +305,8 @@ def write_report(
         RMS threshold of the trials, K.
     bound : float
         The bound g on |L| of designs (ii) and (iii).
+    sections : sequence of str
+        HTML fragments appended after the figures (the MIMO section of ``reproduce --mimo``).
 
     Returns
     -------
@@ -390,6 +393,7 @@ def write_report(
             f"<h2>{key.replace('fig', 'Fig. ')}</h2><p>{html.escape(captions[key])}</p>"
             f"<img alt='{key}' src='data:image/png;base64,{data}'>"
         )
+    parts.extend(sections)
     parts.append("</body></html>")
     report = out / "report.html"
     report.write_text("\n".join(parts))

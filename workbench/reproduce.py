@@ -33,6 +33,7 @@ from .errors import OptionError
 
 if TYPE_CHECKING:
     from .design import DesignResult
+    from .mimo.section import SectionSettings
 
 __all__ = ["PAPER", "Row", "Reproduction", "reproduce", "verdicts"]
 
@@ -243,7 +244,7 @@ def reproduce(
     plant: str = defaults.PLANT,
     seed: int = defaults.SEED,
     progress: Callable[[str], None] | None = None,
-    mimo: bool = False,
+    mimo: bool | SectionSettings = False,
 ) -> Reproduction:
     """Reproduce the case study of the paper into the folder ``out``.
 
@@ -257,9 +258,11 @@ def reproduce(
         Seed of the measurement noise.
     progress : callable, optional
         Called with a line of text at every step.
-    mimo : bool
+    mimo : bool or SectionSettings
         Also the MIMO section (:func:`workbench.mimo.section.mimo_section`) into
-        ``out/mimo`` (opt-in: it adds the 4x4 designs and trials).
+        ``out/mimo`` and ``report.html`` (opt-in: it adds the 4x4 designs and
+        trials), with these sizes (True: the defaults of
+        :class:`~workbench.mimo.section.SectionSettings`).
 
     Returns
     -------
@@ -295,7 +298,7 @@ def _reproduce(
     plant: str,
     seed: int,
     progress: Callable[[str], None] | None,
-    mimo: bool = False,
+    mimo: bool | SectionSettings = False,
 ) -> Reproduction:
     from . import report
     from .analysis import design_model
@@ -420,8 +423,21 @@ def _reproduce(
         if key.startswith("hinf_exact"):
             why += ": the exact supremum, at least the grid's maximum above"
         result.rows.append(Row(key, quantity, None, value, "1", "not stated", why))
+    sections = []
+    if mimo:
+        from .mimo.section import SectionSettings, mimo_section
+
+        settings = mimo if isinstance(mimo, SectionSettings) else SectionSettings()
+        section = mimo_section(
+            out / "mimo", plant=plant, seed=seed, settings=settings, progress=say
+        )
+        result.rows.extend(_mimo_rows(section))
+        sections.append((out / "mimo" / "section.html").read_text())
+        result.files["mimo"] = out / "mimo" / "note.md"
+        result.files["mimo_run"] = Path(str(section["run_dir"]))
+        lap("mimo")
     # -- figures and report ------------------------------------------------------------------
-    say("report: figures 3 to 8, table")
+    say("report: figures 3 to 8, table" + (", MIMO section" if sections else ""))
     dist = Disturbances(
         disturbances, defaults.TRIALS, reference.samples, reference.sample_time, model.rod.segments
     )
@@ -439,28 +455,62 @@ def _reproduce(
         disturbances=disturbances,
         threshold=runs["iii"].settings.threshold,
         bound=problems["ii"].settings.g,
+        sections=sections,
     )
     lap("report")
-    if mimo:
-        from .mimo.section import mimo_section
-
-        section = mimo_section(out / "mimo", plant=plant, seed=seed, progress=say)
-        result.files["mimo"] = out / "mimo" / "note.md"
-        result.rows.append(
-            Row(
-                "mimo_hinf",
-                "4x4 design: max sigma Q(I-PL), dense grid",
-                None,
-                section["designs"],
-                "1",
-                "beyond the paper (issue 12)",
-                "beyond the paper: the paper designs one channel; below 1 is convergence",
-            )
-        )
-        lap("mimo")
     result.seconds["total"] = sum(result.seconds.values())
     from .jsonio import to_jsonable
 
     (out / "summary.json").write_text(json.dumps(to_jsonable(result.summary()), indent=2) + "\n")
     result.files["summary"] = out / "summary.json"
     return result
+
+
+def _mimo_rows(n: dict[str, Any]) -> list[Row]:
+    """The rows of the table that the MIMO section adds (not stated in the paper)."""
+    why = "beyond the paper (issue 12)"
+    designs, base = n["designs"], n["decentralised"]
+    rms = np.asarray(n["rms"])
+    k = len(rms)
+    converged = bool(np.all(rms[-1] < rms[0] / 5))
+    return [
+        Row(
+            "mimo_hinf",
+            "4x4 design (iii): max sigma Q(I-PL), dense grid",
+            None,
+            {b: d["hinf_dense"] for b, d in designs.items()},
+            "1",
+            why,
+            "below 1: monotonic convergence (largest singular value)"
+            if all(d["hinf_dense"] < 1 for d in designs.values())
+            else "not below 1 on every backend",
+        ),
+        Row(
+            "mimo_hinf_decentralised",
+            "decentralised (4 SISO designs): max sigma Q(I-PL), coupled plant, dense grid",
+            None,
+            base["hinf_coupled"],
+            "1",
+            why,
+            f"the cost of ignoring the coupling: "
+            f"{base['hinf_coupled'] - designs[next(iter(designs))]['hinf_dense']:+.2g}",
+        ),
+        Row(
+            "mimo_rms_first",
+            "4x4 trials: RMS per channel, trial 1",
+            None,
+            rms[0].tolist(),
+            "K",
+            why,
+            "",
+        ),
+        Row(
+            "mimo_rms_last",
+            f"4x4 trials: RMS per channel, trial {k}",
+            None,
+            rms[-1].tolist(),
+            "K",
+            why,
+            f"every channel below a fifth of trial 1: {'yes' if converged else 'no'}",
+        ),
+    ]

@@ -72,18 +72,8 @@ def add_trial_options(p: argparse.ArgumentParser, *, rig: bool) -> None:
         default=defaults.TRIAL_DESIGN,
         help=f"ILC design (default {defaults.TRIAL_DESIGN})",
     )
-    p.add_argument(
-        "--backend",
-        choices=("cvxpy", "casadi"),
-        default=defaults.DESIGN_BACKEND,
-        help="design backend",
-    )
-    p.add_argument(
-        "--trials",
-        type=int,
-        default=defaults.TRIALS,
-        help=f"number of trials (default {defaults.TRIALS})",
-    )
+    add_backend_option(p, "design backend")
+    add_trials_option(p)
     add_plant_options(p)
     p.add_argument(
         "--map", default=None, metavar="MAP", help="map file (TOML) of an fmu:PATH plant"
@@ -96,48 +86,7 @@ def add_trial_options(p: argparse.ArgumentParser, *, rig: bool) -> None:
         "in process, any other in a child process that a crash or hang cannot take the "
         f"run down with), process or in-process (default {defaults.FMU_ISOLATION})",
     )
-    p.add_argument(
-        "--noise",
-        type=float,
-        default=defaults.NOISE_STD,
-        help=f"std of the measurement noise added to simulated plants only, K "
-        f"(default {defaults.NOISE_STD:g})",
-    )
-    p.add_argument("--reference", default=None, help="CSV file of the reference (K per sample)")
-    p.add_argument("--u-min", type=float, default=None, help="lower limit of the heat flow, W")
-    p.add_argument("--u-max", type=float, default=None, help="upper limit of the heat flow, W")
-    p.add_argument(
-        "--disturbance-heat-flow",
-        type=float,
-        default=defaults.DISTURBANCE_HEAT_FLOW,
-        help=f"heat flow of Peltier {defaults.DISTURBANCE_SEGMENT} once on, W "
-        f"(default {defaults.DISTURBANCE_HEAT_FLOW:g})",
-    )
-    p.add_argument(
-        "--disturbance-from-trial",
-        type=int,
-        default=defaults.DISTURBANCE_FROM_TRIAL,
-        help=f"first trial with it (default {defaults.DISTURBANCE_FROM_TRIAL})",
-    )
-    p.add_argument(
-        "--disturbance-start",
-        type=float,
-        default=defaults.DISTURBANCE_START,
-        help=f"time in the trial at which it comes on, s (default {defaults.DISTURBANCE_START:g})",
-    )
-    p.add_argument(
-        "--ambient-rise",
-        type=float,
-        default=defaults.AMBIENT_RISE,
-        help=f"rise of the ambient temperature of a simulated plant over the run, K "
-        f"(default {defaults.AMBIENT_RISE:g})",
-    )
-    p.add_argument(
-        "--threshold",
-        type=float,
-        default=defaults.RMS_THRESHOLD,
-        help=f"RMS error that counts as converged, K (default {defaults.RMS_THRESHOLD:g})",
-    )
+    add_signal_options(p)
     p.add_argument(
         "--law",
         default="paper",
@@ -152,16 +101,9 @@ def add_trial_options(p: argparse.ArgumentParser, *, rig: bool) -> None:
         metavar="KEY=VALUE",
         help="a parameter of the law (repeatable), e.g. weight_change=0.1",
     )
-    p.add_argument(
-        "--out",
-        default=None,
-        help=f"run folder (default: a new folder in ./{defaults.RUNS_DIR})",
-    )
-    p.add_argument(
-        "--resume",
-        default=None,
-        metavar="RUN_DIR",
-        help="continue an interrupted run from its last complete trial (its settings come "
+    add_out_options(
+        p,
+        "continue an interrupted run from its last complete trial (its settings come "
         "from the folder; interlock, cool-down and connection options from the command line)",
     )
     g = p.add_argument_group("interlocks (checked on every sample; see README)")
@@ -265,6 +207,139 @@ def add_trial_options(p: argparse.ArgumentParser, *, rig: bool) -> None:
     p.set_defaults(_run_defaults={name: p.get_default(name) for name in _RUN_OPTIONS})
 
 
+def add_backend_option(p: argparse.ArgumentParser, text: str) -> None:
+    """``--backend``: cvxpy or casadi (also ``workbench mimo``)."""
+    p.add_argument(
+        "--backend", choices=("cvxpy", "casadi"), default=defaults.DESIGN_BACKEND, help=text
+    )
+
+
+def add_trials_option(p: argparse.ArgumentParser) -> None:
+    """``--trials`` (also ``workbench mimo simulate``)."""
+    p.add_argument(
+        "--trials",
+        type=int,
+        default=defaults.TRIALS,
+        help=f"number of trials (default {defaults.TRIALS})",
+    )
+
+
+def add_signal_options(
+    p: argparse.ArgumentParser,
+    *,
+    reference: str = "CSV file of the reference (K per sample)",
+    u_min: float | None = None,
+    u_max: float | None = None,
+    heaters: str = "the heat flow",
+    heat_flow: float | None = None,
+) -> None:
+    """The reference, noise, limits, disturbances and threshold of a run (SISO and MIMO).
+
+    ``u_min``, ``u_max``, ``heat_flow`` are the defaults (MIMO: the limits of
+    every heater, no disturbing heat flow; ``heat_flow`` None: that of
+    :mod:`workbench.defaults`); ``heaters`` names what the limits hold.
+    """
+    if heat_flow is None:
+        heat_flow = defaults.DISTURBANCE_HEAT_FLOW
+
+    def given(x: float | None) -> str:
+        return "" if x is None else f" (default {x:g})"
+
+    p.add_argument(
+        "--noise",
+        type=float,
+        default=defaults.NOISE_STD,
+        help=f"std of the measurement noise added to simulated plants only, K "
+        f"(default {defaults.NOISE_STD:g})",
+    )
+    p.add_argument("--reference", default=None, help=reference)
+    p.add_argument(
+        "--u-min", type=float, default=u_min, help=f"lower limit of {heaters}, W{given(u_min)}"
+    )
+    p.add_argument(
+        "--u-max", type=float, default=u_max, help=f"upper limit of {heaters}, W{given(u_max)}"
+    )
+    p.add_argument(
+        "--disturbance-heat-flow",
+        type=float,
+        default=heat_flow,
+        help=f"heat flow of Peltier {defaults.DISTURBANCE_SEGMENT} once on, W "
+        f"(default {heat_flow:g})",
+    )
+    p.add_argument(
+        "--disturbance-from-trial",
+        type=int,
+        default=defaults.DISTURBANCE_FROM_TRIAL,
+        help=f"first trial with it (default {defaults.DISTURBANCE_FROM_TRIAL})",
+    )
+    p.add_argument(
+        "--disturbance-start",
+        type=float,
+        default=defaults.DISTURBANCE_START,
+        help=f"time in the trial at which it comes on, s (default {defaults.DISTURBANCE_START:g})",
+    )
+    p.add_argument(
+        "--ambient-rise",
+        type=float,
+        default=defaults.AMBIENT_RISE,
+        help=f"rise of the ambient temperature of a simulated plant over the run, K "
+        f"(default {defaults.AMBIENT_RISE:g})",
+    )
+    p.add_argument(
+        "--threshold",
+        type=float,
+        default=defaults.RMS_THRESHOLD,
+        help=f"RMS error that counts as converged, K (default {defaults.RMS_THRESHOLD:g})",
+    )
+
+
+def add_out_options(p: argparse.ArgumentParser, resume: str) -> None:
+    """``--out`` and ``--resume RUN_DIR`` (``resume``: its help)."""
+    p.add_argument(
+        "--out",
+        default=None,
+        help=f"run folder (default: a new folder in ./{defaults.RUNS_DIR})",
+    )
+    p.add_argument("--resume", default=None, metavar="RUN_DIR", help=resume)
+
+
+def disturbance_settings(args: argparse.Namespace) -> Any:
+    """The :class:`~workbench.disturbances.DisturbanceSettings` of the options of
+    :func:`add_signal_options` and ``--seed``."""
+    from ..disturbances import DisturbanceSettings
+
+    return DisturbanceSettings(
+        heat_flow=args.disturbance_heat_flow,
+        from_trial=args.disturbance_from_trial,
+        start=args.disturbance_start,
+        ambient_rise=args.ambient_rise,
+        noise_std=args.noise,
+        seed=args.seed,
+    )
+
+
+def refuse_run_options(args: argparse.Namespace) -> None:
+    """With ``--resume``, refuse any option that defines a run (``args._run_defaults``).
+
+    Raises
+    ------
+    OptionError
+        ``resume``, naming the first such option given.
+    """
+    given = [
+        name
+        for name, default in args._run_defaults.items()
+        if getattr(args, name) != default and name != "out"
+    ]
+    if args.out is not None:
+        given.insert(0, "out")
+    if given:
+        flag = "--" + given[0].replace("_", "-")
+        raise OptionError(
+            "resume", f"given without {flag}: a resumed run keeps the settings of its folder", flag
+        )
+
+
 def _safety(args: argparse.Namespace) -> dict[str, Any]:
     """Interlock and cool-down settings from the command line."""
     from ..cooldown import CooldownSettings
@@ -338,7 +413,6 @@ def execute(args: argparse.Namespace, command: str) -> int:
         return _resume(args, command)
     from ..analysis import design_model
     from ..design import DesignProblem, DesignSettings, solve
-    from ..disturbances import DisturbanceSettings
     from ..innerloop import InnerLoop
     from ..progress import RunProgress
     from ..reference import default_reference, load_reference
@@ -352,14 +426,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
         u_max=args.u_max,
         **_safety(args),
     )
-    disturbances = DisturbanceSettings(
-        heat_flow=args.disturbance_heat_flow,
-        from_trial=args.disturbance_from_trial,
-        start=args.disturbance_start,
-        ambient_rise=args.ambient_rise,
-        noise_std=args.noise,
-        seed=args.seed,
-    )
+    disturbances = disturbance_settings(args)
     interval = _interval(args.progress_interval)
     ts = defaults.SAMPLE_TIME
     reference = (
@@ -485,18 +552,7 @@ def _resume(args: argparse.Namespace, command: str) -> int:
     from ..runstore import load_run
     from ..trials import TrialSettings, run_trials
 
-    given = [
-        name
-        for name, default in args._run_defaults.items()
-        if getattr(args, name) != default and name != "out"
-    ]
-    if args.out is not None:
-        given.insert(0, "out")
-    if given:
-        flag = "--" + given[0].replace("_", "-")
-        raise OptionError(
-            "resume", f"given without {flag}: a resumed run keeps the settings of its folder", flag
-        )
+    refuse_run_options(args)
     folder = Path(args.resume)
     try:
         cfg = json.loads((folder / "config.json").read_text())

@@ -10,6 +10,14 @@ from typing import Any
 from .. import defaults
 from ..errors import OptionError
 from ._common import add_json_flag, add_plant_options, print_json
+from ._trials import (
+    add_backend_option,
+    add_out_options,
+    add_signal_options,
+    add_trials_option,
+    disturbance_settings,
+    refuse_run_options,
+)
 
 __all__ = ["register", "run_model", "run_design", "run_simulate"]
 
@@ -22,52 +30,22 @@ def _add_design_options(p: argparse.ArgumentParser) -> None:
     from ..design import METHODS
 
     p.add_argument("--method", choices=METHODS, default="proposed", help="design (i), (ii), (iii)")
-    p.add_argument(
-        "--backend",
-        choices=("cvxpy", "casadi"),
-        default=defaults.DESIGN_BACKEND,
-        help="cvxpy (SDP, Clarabel or SCS) or casadi (NLP, IPOPT)",
-    )
+    add_backend_option(p, "cvxpy (SDP, Clarabel or SCS) or casadi (NLP, IPOPT)")
     p.add_argument("--solver", default=None, help="CLARABEL or SCS (cvxpy), ipopt (casadi)")
-    p.add_argument(
-        "--g",
-        type=float,
-        default=defaults.MIMO_DESIGN_G,
-        help=f"bound on the largest singular value of L (default {defaults.MIMO_DESIGN_G:g})",
-    )
-    p.add_argument(
-        "--omega-r",
-        type=float,
-        default=defaults.DESIGN_OMEGA_R,
-        help="frequency of the convergence term, rad/sample in [0, pi]",
-    )
-    p.add_argument(
-        "--taps",
-        type=int,
-        default=defaults.LEARNING_TAPS,
-        help="forward taps q^1..q^s of every entry of L (default 10)",
-    )
-    p.add_argument(
-        "--lag-taps",
-        type=int,
-        default=0,
-        help="taps q^0, q^-1, ... of every entry of L (default 0, as (27))",
-    )
-    p.add_argument(
-        "--grid",
-        type=int,
-        default=defaults.DESIGN_GRID,
-        help="design grid frequencies in [0, pi] (default 1000)",
-    )
-    p.add_argument(
-        "--frequencies",
-        type=int,
-        default=defaults.CERTIFY_FREQUENCIES,
-        help="dense certification grid (working set; default 100000)",
-    )
-    p.add_argument("--q-order", type=int, default=defaults.QFILTER_ORDER)
-    p.add_argument("--cutoff-hz", type=float, default=defaults.QFILTER_CUTOFF_HZ)
-    p.add_argument("--gamma-max", type=float, default=defaults.DESIGN_GAMMA_MAX)
+    for flag, kind, default, text in (
+        ("--g", float, defaults.MIMO_DESIGN_G, "bound on the largest singular value of L"),
+        ("--omega-r", float, defaults.DESIGN_OMEGA_R, "frequency of the convergence term, "
+         "rad/sample in [0, pi]"),
+        ("--taps", int, defaults.LEARNING_TAPS, "forward taps q^1..q^s of every entry of L"),
+        ("--lag-taps", int, 0, "taps q^0, q^-1, ... of every entry of L (0: as (27))"),
+        ("--grid", int, defaults.DESIGN_GRID, "design grid frequencies in [0, pi]"),
+        ("--frequencies", int, defaults.CERTIFY_FREQUENCIES, "dense certification grid "
+         "(working set)"),
+        ("--q-order", int, defaults.QFILTER_ORDER, "order of the Butterworth Q-filter"),
+        ("--cutoff-hz", float, defaults.QFILTER_CUTOFF_HZ, "cutoff of the Q-filter, Hz"),
+        ("--gamma-max", float, defaults.DESIGN_GAMMA_MAX, "upper bound on gamma"),
+    ):  # fmt: skip
+        p.add_argument(flag, type=kind, default=default, help=f"{text} (default {default:g})")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -105,47 +83,35 @@ def register(sub: argparse._SubParsersAction) -> None:
     s = msub.add_parser(
         "simulate",
         help="MIMO ILC trials on pde or midr:M, saved in a run folder",
-        description="Design as 'mimo design', then K trials of all four channels with noise "
-        "on every sensor, ambient drift and limits on every heater.",
+        description="Takes the run folder, designs as 'mimo design', then runs K trials of "
+        "all four channels with noise on every sensor, ambient drift and limits on every "
+        "heater; the figures go into RUN_DIR/figures. --resume continues an interrupted run.",
     )
     _add_model_options(s)
     _add_design_options(s)
     add_plant_options(s)
-    s.add_argument("--trials", type=int, default=defaults.TRIALS)
-    s.add_argument(
-        "--reference",
-        metavar="CSV",
-        default=None,
-        help="references: 4 columns (K), or time (s) and 4 columns",
+    add_trials_option(s)
+    add_signal_options(
+        s,
+        reference="CSV file of the references: 4 columns (K), or time (s) and 4 columns "
+        "(default: segments 1 and 2 heated and 3 and 4 at ambient, then the reverse)",
+        u_min=defaults.MIMO_HEAT_FLOW_MIN,
+        u_max=defaults.MIMO_HEAT_FLOW_MAX,
+        heaters="every heater",
+        heat_flow=0.0,
     )
-    s.add_argument(
-        "--u-min",
-        type=float,
-        default=defaults.MIMO_HEAT_FLOW_MIN,
-        help=f"lower heat-flow limit of every heater, W (default {defaults.MIMO_HEAT_FLOW_MIN:g})",
+    add_out_options(
+        s,
+        "continue an interrupted MIMO run from its last complete trial (its settings and "
+        "L come from the folder; no design)",
     )
-    s.add_argument(
-        "--u-max",
-        type=float,
-        default=defaults.MIMO_HEAT_FLOW_MAX,
-        help=f"upper heat-flow limit of every heater, W (default {defaults.MIMO_HEAT_FLOW_MAX:g})",
-    )
-    s.add_argument("--noise", type=float, default=defaults.NOISE_STD, help="sensor noise, K")
-    s.add_argument(
-        "--ambient-rise",
-        type=float,
-        default=defaults.AMBIENT_RISE,
-        help="ambient drift over the run, K",
-    )
-    s.add_argument(
-        "--disturbance-heat-flow",
-        type=float,
-        default=0.0,
-        help="extra heat flow at segment 3 from trial 5, W (default 0)",
-    )
-    s.add_argument("--out", default=None, help="run folder (default: new folder in ./runs)")
     add_json_flag(s)
-    s.set_defaults(func=run_simulate)
+    s.set_defaults(
+        func=run_simulate,
+        _run_defaults={
+            a.dest: a.default for a in s._actions if a.dest not in ("help", "json", "resume", "out")
+        },
+    )
 
 
 def _settings(args: argparse.Namespace):  # noqa: ANN202
@@ -195,20 +161,6 @@ def run_model(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_figures(design, folder: Path) -> dict[str, str]:  # noqa: ANN001
-    import numpy as np
-
-    from ..mimo import report
-
-    omega = np.linspace(0, np.pi, 4000)
-    ts = design.problem.sample_time
-    curves = design.curves(omega)
-    files = {"sigma": str(report.figure_sigma(omega, curves, folder / "mimo_sigma.png", ts))}
-    E = {name: design.problem.error_map(t, omega) for name, t in design.taps().items()}
-    files["channels"] = str(report.figure_channels(omega, E, folder / "mimo_channels.png", ts))
-    return files
-
-
 def run_design(args: argparse.Namespace) -> int:
     from ..mimo import design_mimo
 
@@ -225,7 +177,9 @@ def run_design(args: argparse.Namespace) -> int:
     )
     out: dict[str, Any] = design.as_dict()
     if args.figures is not None:
-        out["figures"] = _write_figures(design, Path(args.figures))
+        from ..mimo.report import design_figures
+
+        out["figures"] = {k: str(v) for k, v in design_figures(design, Path(args.figures)).items()}
     if args.json:
         print_json(out)
         return 0
@@ -260,92 +214,181 @@ def run_design(args: argparse.Namespace) -> int:
 
 
 def run_simulate(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from ..disturbances import DisturbanceSettings
-    from ..mimo import (
-        MimoTrialSettings,
-        default_mimo_reference,
-        design_mimo,
-        load_mimo_reference,
-        report,
-        run_mimo_trials,
-    )
-    from ..mimo.trials import rod_profiles
+    """``workbench mimo simulate``: take the run folder, design, run the trials, figures."""
+    if args.resume is not None:
+        return _resume(args)
+    from ..mimo import MimoTrialSettings, default_mimo_reference, design_mimo, load_mimo_reference
+    from ..mimo.report import design_figures
+    from ..mimo.trials import check_plant_spec
     from ..plants import make_plant
+    from ..runstore import RunStore, new_run_dir
+    from ._trials import _give_back
 
-    kind = args.plant.partition(":")[0].strip().lower()
-    if kind not in ("pde", "midr", "fmu"):
-        raise OptionError(
-            "plant",
-            "pde, midr:M or fmu:PATH (a plant with all four inputs and outputs)",
-            args.plant,
-        )
+    check_plant_spec(args.plant)
     settings = _settings(args)
-    trial_settings = MimoTrialSettings(trials=args.trials, u_min=args.u_min, u_max=args.u_max)
-    dist = DisturbanceSettings(
-        heat_flow=args.disturbance_heat_flow,
-        noise_std=args.noise,
-        ambient_rise=args.ambient_rise,
-        seed=args.seed,
+    if args.frequencies < 2:
+        raise OptionError("frequencies", "an integer >= 2", args.frequencies)
+    trial_settings = MimoTrialSettings(
+        trials=args.trials, threshold=args.threshold, u_min=args.u_min, u_max=args.u_max
     )
+    dist = disturbance_settings(args)
     reference = (
         default_mimo_reference() if args.reference is None else load_mimo_reference(args.reference)
     )
-    make_plant(args.plant).stop()  # a bad plant is refused before the design
-    design = design_mimo(
-        settings,
-        order=args.order,
-        backend=args.backend,
-        solver=args.solver,
-        frequencies=args.frequencies,
-    )
-    if args.out is None:
-        from ..runstore import new_run_dir
+    plant = make_plant(args.plant)  # a bad plant is refused before the design
+    made = args.out is None or not Path(args.out).exists()
+    store = None
+    started = False
+    try:  # the run folder is this run's before the design (one owner, as for simulate)
+        store = RunStore(new_run_dir(defaults.RUNS_DIR, "mimo") if args.out is None else args.out)
+        if not args.json:
+            sys.stderr.write(f"workbench mimo simulate: design with {args.backend} ...\n")
+        design = design_mimo(
+            settings,
+            order=args.order,
+            backend=args.backend,
+            solver=args.solver,
+            frequencies=args.frequencies,
+        )
+        files = design_figures(design, store.path / "figures")  # kept if the run is cut short
+        started = True  # from here run_mimo_trials records how the run ended
+        from ..mimo import run_mimo_trials
 
-        args.out = new_run_dir(defaults.RUNS_DIR, "mimo")
+        run = run_mimo_trials(
+            plant,
+            design.loop,
+            design.problem.qfilter,
+            design.learning_filter,
+            reference,
+            dist,
+            trial_settings,
+            out=store,
+            config={
+                "command": "mimo simulate",
+                "design": settings.method,
+                "backend": args.backend,
+                "seed": args.seed,
+            },
+            designs={"mimo": design.as_dict()},
+            progress=_tick(args),
+        )
+    except KeyboardInterrupt:
+        from .. import interrupt
 
+        interrupt.clear()
+        if store is not None and not started:
+            _give_back(store, made, "interrupted before the first trial", "interrupted")
+        raise
+    except BaseException as exc:
+        if store is not None and not started:
+            _give_back(store, made, f"{type(exc).__name__}: {exc}")
+        raise
+    finally:
+        plant.stop()
+    return _report(args, run, reference, dist, files, design.loop.model, design.as_dict())
+
+
+def _tick(args: argparse.Namespace):  # noqa: ANN202
     def tick(trial, total) -> None:  # noqa: ANN001
         if not args.json:
             rms = ", ".join(f"{v:.4f}" for v in trial.metrics["rms"])
             sys.stderr.write(f"trial {trial.k}/{total}: RMS per channel {rms} K\n")
 
-    run = run_mimo_trials(
-        make_plant(args.plant),
-        design.loop,
-        design.problem.qfilter,
-        design.learning_filter,
-        reference,
-        dist,
-        trial_settings,
-        out=args.out,
-        config={"command": "mimo simulate", "design": settings.method, "backend": args.backend},
-        designs={"mimo": design.as_dict()},
-        progress=tick,
+    return tick
+
+
+def _resume(args: argparse.Namespace) -> int:
+    """Continue the MIMO run in ``args.resume`` with the settings and L of its folder."""
+    import json
+
+    import numpy as np
+
+    from ..disturbances import DisturbanceSettings
+    from ..mimo import (
+        FirMatrix,
+        MimoInnerLoop,
+        MimoReference,
+        MimoTrialSettings,
+        default_mimo_reference,
+        load_mimo_reference,
+        mimo_model,
+        run_mimo_trials,
     )
-    folder = Path(run.run_dir or args.out) / "figures"
-    files = _write_figures(design, folder)
-    rms = run.metric("rms")
-    files["rms"] = str(report.figure_rms(rms, folder / "mimo_rms.png", trial_settings.threshold))
-    last = run.trials[-1]
-    p = reference.samples
-    instants = [float(t) for t in (p * 0.2, p * 0.35, p * 0.7, p * 0.85)]
-    z, prof = rod_profiles(
-        design.loop.model.rod, last, instants, design.loop.model.input_segments, dist.segment
+    from ..mimo.trials import check_plant_spec
+    from ..plants import make_plant
+    from ..qfilter import QFilter
+    from ..runstore import load_run
+
+    refuse_run_options(args)
+    folder = Path(args.resume)
+    try:
+        cfg = json.loads((folder / "config.json").read_text())
+        kind, spec, model_cfg = cfg["kind"], cfg["plant"], cfg["model"]
+        trials_cfg, dist_cfg = dict(cfg["trials"]), dict(cfg["disturbances"])
+        ref_cfg, q_cfg, l_cfg = cfg["reference"], cfg["qfilter"], cfg["learning_filter"]
+        ts = float(cfg["sample_time"])
+    except (OSError, ValueError, KeyError, TypeError):
+        raise OptionError(
+            "resume", "a MIMO run folder with a readable config.json", str(folder)
+        ) from None
+    if kind != "mimo":
+        raise OptionError("resume", "a run folder of workbench mimo simulate", str(folder))
+    check_plant_spec(spec)
+    model = mimo_model(
+        order=int(model_cfg["order"]),
+        input_segments=tuple(model_cfg["input_segments"]),
+        output_segments=tuple(model_cfg["output_segments"]),
+        sample_time=ts,
     )
-    rod = design.loop.model.rod
-    sensors = (np.array(design.loop.model.output_segments) - 0.5) * rod.segment_length
-    idx = [int(round(t)) for t in instants]
-    files["profile"] = str(
-        report.figure_profiles(
-            z, prof, instants, sensors, reference.values[idx], folder / "mimo_profile.png"
+    loop = MimoInnerLoop.design(model)
+    m = loop.m
+    stored = load_run(folder)
+    if stored.trials:
+        first = stored.trials[0]
+        values = np.column_stack([first[f"reference_{j}"] for j in range(1, m + 1)])
+        reference = MimoReference(values, ts, ref_cfg["source"])
+    elif ref_cfg["source"] == "default":
+        reference = default_mimo_reference(int(ref_cfg["samples"]), ts, m)
+    else:
+        reference = load_mimo_reference(ref_cfg["source"], m, ts)
+    dist = DisturbanceSettings(**dist_cfg)
+    plant = make_plant(spec)
+    if not args.json:
+        sys.stderr.write(
+            f"workbench mimo simulate: resuming {folder} after "
+            f"{len(stored.trial_numbers)} complete trials\n"
         )
-    )
+    try:
+        run = run_mimo_trials(
+            plant,
+            loop,
+            QFilter(order=int(q_cfg["order"]), cutoff_hz=float(q_cfg["cutoff_hz"])),
+            FirMatrix(np.asarray(l_cfg["taps"], float), tuple(l_cfg["powers"])),
+            reference,
+            dist,
+            MimoTrialSettings(**trials_cfg),
+            config=cfg,
+            resume=folder,
+            progress=_tick(args),
+        )
+    finally:
+        plant.stop()
+    figures = {p.stem.removeprefix("mimo_"): p for p in (folder / "figures").glob("mimo_*.png")}
+    return _report(args, run, reference, dist, figures, model, stored.designs.get("mimo"))
+
+
+def _report(args, run, reference, dist, files, model, design) -> int:  # noqa: ANN001
+    """Figures of the trials, then the table of RMS per trial and channel (or ``--json``)."""
+    from ..mimo.report import trial_figures
+
+    folder = Path(run.run_dir) / "figures"
+    files = {**files, **trial_figures(run, reference, model, folder, dist.segment)}
+    rms = run.metric("rms")
     summary = {
         "run_dir": str(run.run_dir),
         **run.summary(),
-        "figures": files,
-        "design": design.as_dict(),
+        "figures": {k: str(v) for k, v in files.items()},
+        "design": design,
     }
     if args.json:
         print_json(summary)

@@ -7,6 +7,7 @@ import sys
 import time
 
 from .. import defaults
+from ..errors import OptionError
 from ._common import add_json_flag, add_plant_options, print_json
 
 __all__ = ["register", "run"]
@@ -26,13 +27,68 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"output folder DIR (default: a new folder in ./{defaults.RUNS_DIR})",
     )
     add_plant_options(p)
-    p.add_argument(
+    m = p.add_argument_group("the MIMO section (beyond the paper; with --mimo only)")
+    m.add_argument(
         "--mimo",
         action="store_true",
-        help="also the 4x4 MIMO section (designs with both backends, trials) in DIR/mimo",
+        help="also the 4x4 MIMO section in DIR/mimo and report.html: the 4x4 models, design "
+        "(iii) with both backends certified on a dense grid, the decentralised baseline, "
+        "trials of all four channels (a run folder DIR/mimo/run)",
     )
+    for flag, default, text in _MIMO_OPTIONS:
+        m.add_argument(flag, default=None, metavar="N", help=f"{text} (default {default})")
     add_json_flag(p)
     p.set_defaults(func=run)
+
+
+#: The sizes of the MIMO section: (flag, default shown, meaning).
+_MIMO_OPTIONS = (
+    ("--mimo-taps", "2", "forward taps of every entry of the 4x4 L"),
+    ("--mimo-grid", str(defaults.DESIGN_GRID), "design grid frequencies"),
+    ("--mimo-frequencies", "20000", "dense certification grid"),
+    ("--mimo-orders", "1-12", "Bernstein orders M of the 4x4 model table, a range"),
+    ("--mimo-trials", str(defaults.TRIALS), "number of MIMO trials"),
+    ("--mimo-backends", "cvxpy,casadi", "backends of the design; the first one's L runs"),
+)
+
+
+def _mimo_settings(args: argparse.Namespace):  # noqa: ANN202
+    """The MIMO section's sizes from the ``--mimo-*`` options (False without ``--mimo``)."""
+    given = {
+        f[2:].replace("-", "_"): getattr(args, f[2:].replace("-", "_")) for f, _, _ in _MIMO_OPTIONS
+    }
+    if not args.mimo:
+        for name, value in given.items():
+            if value is not None:
+                raise OptionError(name, "given with --mimo only", value)
+        return False
+    from ..mimo.section import SectionSettings
+    from ..mimo.trials import check_plant_spec
+
+    check_plant_spec(args.plant)
+
+    kw: dict[str, object] = {}
+    for name in ("taps", "grid", "frequencies", "trials"):
+        text = given[f"mimo_{name}"]
+        if text is not None:
+            try:
+                kw[name] = int(text)
+            except ValueError:
+                raise OptionError(f"mimo_{name}", "an integer", text) from None
+    if given["mimo_orders"] is not None:
+        lo, _, hi = given["mimo_orders"].partition("-")
+        try:
+            kw["orders"] = tuple(range(int(lo), int(hi or lo) + 1))
+        except ValueError:
+            raise OptionError("mimo_orders", "a range like 1-12", given["mimo_orders"]) from None
+        if not kw["orders"]:
+            raise OptionError("mimo_orders", "a range like 1-12", given["mimo_orders"])
+    if given["mimo_backends"] is not None:
+        kw["backends"] = tuple(b.strip() for b in given["mimo_backends"].split(","))
+    try:
+        return SectionSettings(**kw)  # type: ignore[arg-type]
+    except OptionError as exc:  # named by its option of this command
+        raise OptionError(f"mimo_{exc.option}", exc.allowed, exc.value) from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
 
     make_plant(args.plant).stop()  # refuse a bad plant or seed before any work
     DisturbanceSettings(seed=args.seed)
+    mimo = _mimo_settings(args)
     start = time.perf_counter()
 
     def progress(msg: str) -> None:
@@ -52,9 +109,7 @@ def run(args: argparse.Namespace) -> int:
         from ..runstore import new_run_dir
 
         args.out = new_run_dir(defaults.RUNS_DIR, "reproduce")
-    result = reproduce(
-        args.out, plant=args.plant, seed=args.seed, progress=progress, mimo=args.mimo
-    )
+    result = reproduce(args.out, plant=args.plant, seed=args.seed, progress=progress, mimo=mimo)
     if args.json:
         print_json(result.summary())
         return 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -11,7 +12,24 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["figure_sigma", "figure_channels", "figure_rms", "figure_profiles"]
+if TYPE_CHECKING:
+    from . import MimoDesign
+    from .model import MimoModel
+    from .trials import MimoReference, MimoTrialRun
+
+__all__ = [
+    "figure_sigma",
+    "figure_channels",
+    "figure_rms",
+    "figure_profiles",
+    "design_figures",
+    "trial_figures",
+    "PROFILE_INSTANTS",
+]
+
+#: The instants of the profile figure, as shares of the trial: two while segments 1 and 2
+#: are heated (rising, plateau), two while 3 and 4 are (the default reference).
+PROFILE_INSTANTS = (0.2, 0.35, 0.7, 0.85)
 
 _DPI = 110
 
@@ -35,22 +53,33 @@ def figure_sigma(
     path: Path,
     sample_time: float = 1.0,
 ) -> Path:
-    """Largest singular value and spectral radius of ``Q (I - P L)`` over frequency.
+    """Singular values and spectral radius of ``Q (I - P L)`` over frequency, one panel a design.
 
-    ``curves`` maps a design's name to (sigma_max, spectral radius) on ``omega`` (rad/sample).
+    ``curves`` maps a design's name to (singular values, spectral radius) on
+    ``omega`` (rad/sample): the singular values as (K, m), largest first, or
+    the largest alone as (K,).
     """
     fig, axes = plt.subplots(1, len(curves), figsize=(5.2 * len(curves), 3.8), sharey=True)
     axes = np.atleast_1d(axes)
     f = _freq_hz(omega[1:], sample_time)
     for ax, (name, (sv, rho)) in zip(axes, curves.items(), strict=True):
-        ax.semilogx(f, sv[1:], label="largest singular value")
+        sv = np.asarray(sv).reshape(len(omega), -1)
+        ax.semilogx(f, sv[1:, 0], lw=2, label="largest singular value")
+        for j in range(1, sv.shape[1]):
+            ax.semilogx(
+                f,
+                sv[1:, j],
+                lw=0.9,
+                color="0.45",
+                label="other singular values" if j == 1 else None,
+            )
         ax.semilogx(f, rho[1:], "--", label="spectral radius")
         ax.axhline(1.0, color="k", lw=0.8)
-        ax.set_title(f"{name}: max sigma = {sv.max():.4f}")
+        ax.set_title(f"{name}: max sigma = {sv[:, 0].max():.4f}")
         ax.set_xlabel("frequency (Hz)")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("Q(I - P L), coupled plant")
-    axes[0].legend()
+    axes[0].legend(fontsize=8)
     return _save(fig, path)
 
 
@@ -109,3 +138,66 @@ def figure_profiles(
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, path)
+
+
+def design_figures(design: MimoDesign, folder: Path, points: int = 4000) -> dict[str, Path]:
+    """The coupled (``sigma``) and per-channel (``channels``) figures of a MIMO design.
+
+    Its MIMO L and, if it has one, the decentralised baseline, on ``points``
+    frequencies in [0, pi].
+    """
+    omega = np.linspace(0, np.pi, points)
+    ts = design.problem.sample_time
+    errors = {name: design.problem.error_map(t, omega) for name, t in design.taps().items()}
+    curves = {
+        name: (np.linalg.svd(E, compute_uv=False), np.abs(np.linalg.eigvals(E)).max(axis=1))
+        for name, E in errors.items()
+    }
+    folder = Path(folder)
+    return {
+        "sigma": figure_sigma(omega, curves, folder / "mimo_sigma.png", ts),
+        "channels": figure_channels(omega, errors, folder / "mimo_channels.png", ts),
+    }
+
+
+def trial_figures(
+    run: MimoTrialRun,
+    reference: MimoReference,
+    model: MimoModel,
+    folder: Path,
+    disturbance_segment: int | None = None,
+    instants: Sequence[float] = PROFILE_INSTANTS,
+) -> dict[str, Path]:
+    """RMS per trial and channel (``rms``) and the profile along the rod (``profile``).
+
+    Parameters
+    ----------
+    run : MimoTrialRun
+        The trials; the profile is that of the last one.
+    reference : MimoReference
+        Its references.
+    model : MimoModel
+        The design model (rod, heated segments, sensors).
+    folder : Path
+        Where the PNG files go.
+    disturbance_segment : int, optional
+        The segment of the disturbing heat flow (replayed with the trial's inputs).
+    instants : sequence of float
+        Instants of the profile, as shares of the trial in [0, 1].
+    """
+    from .trials import rod_profiles
+
+    folder = Path(folder)
+    files = {"rms": figure_rms(run.metric("rms"), folder / "mimo_rms.png", run.settings.threshold)}
+    p, ts = reference.samples, reference.sample_time
+    idx = sorted({min(int(round(p * f)), p - 1) for f in instants})
+    times = [i * ts for i in idx]
+    rod = model.rod
+    z, profiles = rod_profiles(
+        rod, run.trials[-1], times, model.input_segments, disturbance_segment
+    )
+    sensors = (np.array(model.output_segments) - 0.5) * rod.segment_length
+    files["profile"] = figure_profiles(
+        z, profiles, times, sensors, reference.values[idx], folder / "mimo_profile.png"
+    )
+    return files

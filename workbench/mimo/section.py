@@ -30,25 +30,53 @@ class SectionSettings:
     Parameters
     ----------
     taps : int
-        Forward taps of every entry of L.
+        Forward taps of every entry of L (1 to :data:`~workbench.defaults.MAX_LEARNING_TAPS`).
     grid : int
-        Design grid.
+        Design grid (2 to :data:`~workbench.defaults.MAX_DESIGN_GRID`).
     frequencies : int
-        Dense certification grid.
+        Dense certification grid (>= 2).
     orders : tuple of int
-        Bernstein orders of the model table.
+        Bernstein orders of the model table (each 1 to :data:`~workbench.defaults.MAX_ORDER`).
     trials : int
-        Number of trials.
+        Number of trials (1 to 1000).
     samples : int
-        Samples per trial.
+        Samples per trial (>= 40).
+    backends : tuple of str
+        The backends that design L (the first one's L runs the trials).
+
+    Raises
+    ------
+    OptionError
+        For a value out of its range, named as above.
     """
 
-    taps: int = 3
+    taps: int = 2
     grid: int = defaults.DESIGN_GRID
     frequencies: int = 20_000
     orders: tuple[int, ...] = tuple(range(1, 13))
     trials: int = defaults.TRIALS
     samples: int = defaults.TRIAL_SAMPLES
+    backends: tuple[str, ...] = ("cvxpy", "casadi")
+
+    def __post_init__(self) -> None:
+        from ..errors import OptionError, check_int
+
+        for name, low, high in (
+            ("taps", 1, defaults.MAX_LEARNING_TAPS),
+            ("grid", 2, defaults.MAX_DESIGN_GRID),
+            ("frequencies", 2, None),
+            ("trials", 1, 1000),
+            ("samples", 40, defaults.MAX_REFERENCE_SAMPLES),
+        ):
+            object.__setattr__(self, name, check_int(name, getattr(self, name), low, high))
+        orders = tuple(check_int("orders", M, 1, defaults.MAX_ORDER) for M in self.orders)
+        if not orders:
+            raise OptionError("orders", "at least one Bernstein order", self.orders)
+        object.__setattr__(self, "orders", orders)
+        known = ("cvxpy", "casadi")
+        if not self.backends or any(b not in known for b in self.backends):
+            raise OptionError("backends", "one or both of cvxpy, casadi", self.backends)
+        object.__setattr__(self, "backends", tuple(dict.fromkeys(self.backends)))
 
 
 def mimo_section(
@@ -64,7 +92,8 @@ def mimo_section(
     Parameters
     ----------
     out : path-like
-        Folder of the section.
+        Folder of the section: ``figures/``, the run folder ``run/``, ``mimo.json``,
+        ``note.md`` and ``section.html`` (the fragment ``report.html`` embeds).
     plant : str
         Plant of the trials (``pde`` or ``midr:M``).
     seed : int
@@ -77,9 +106,16 @@ def mimo_section(
     Returns
     -------
     dict
-        Model table, both backends' designs, the baseline, RMS per trial and channel.
+        Model table, each backend's design, the baseline, RMS per trial and channel.
+
+    Raises
+    ------
+    RunFailure
+        If a design fails (an interrupt during a design is a KeyboardInterrupt).
     """
+    from .. import interrupt
     from ..disturbances import DisturbanceSettings
+    from ..errors import RunFailure
     from ..plants import make_plant
     from . import (
         MimoDesignSettings,
@@ -88,12 +124,13 @@ def mimo_section(
         default_mimo_reference,
         design_mimo,
         mimo_model,
-        report,
         run_mimo_trials,
         sigma_over,
     )
-    from .trials import rod_profiles
+    from .report import design_figures, trial_figures
+    from .trials import check_plant_spec
 
+    check_plant_spec(plant)
     st = settings or SectionSettings()
     say = progress or (lambda _m: None)
     out = Path(out)
@@ -107,7 +144,7 @@ def mimo_section(
         seconds[name] = time.perf_counter() - clock
         clock = time.perf_counter()
 
-    say("mimo: 4x4 MIDR(M) models, transmission zeros")
+    say(f"mimo: 4x4 MIDR(M) models for M = {_orders(st.orders)}, transmission zeros")
     table = []
     for M in st.orders:
         s = mimo_model(order=M).summary()
@@ -119,30 +156,30 @@ def mimo_section(
     loop = MimoInnerLoop.paper_mimo()
     ds = MimoDesignSettings(method="proposed", taps=st.taps, grid=st.grid)
     designs = {}
-    for backend in ("cvxpy", "casadi"):
+    for i, backend in enumerate(st.backends):
         say(f"mimo: design (iii) 4x4 with {backend}, working set on {st.frequencies} frequencies")
-        designs[backend] = design_mimo(
-            ds, backend=backend, frequencies=st.frequencies, baseline=backend == "cvxpy", loop=loop
-        )
+        try:
+            designs[backend] = design_mimo(
+                ds, backend=backend, frequencies=st.frequencies, baseline=i == 0, loop=loop
+            )
+        except RunFailure:
+            interrupt.check()  # a solver that swallowed Ctrl-C or SIGTERM: an interrupt
+            raise
+        interrupt.check()
     lap("design")
-    design = designs["cvxpy"]
-    omega = np.linspace(0, np.pi, 4000)
-    ts = loop.sample_time
-    files = {
-        "sigma": report.figure_sigma(omega, design.curves(omega), figures / "mimo_sigma.png", ts),
-        "channels": report.figure_channels(
-            omega,
-            {n: design.problem.error_map(t, omega) for n, t in design.taps().items()},
-            figures / "mimo_channels.png",
-            ts,
-        ),
-    }
-    say(f"mimo: {st.trials} trials on {plant}")
+    design = designs[st.backends[0]]
+    files = design_figures(design, figures)
+    say(f"mimo: {st.trials} trials on {plant} with the {st.backends[0]} design")
     reference = default_mimo_reference(samples=st.samples)
     dist = DisturbanceSettings(heat_flow=0.0, seed=seed)
     trial_settings = MimoTrialSettings(
         trials=st.trials, u_min=defaults.MIMO_HEAT_FLOW_MIN, u_max=defaults.MIMO_HEAT_FLOW_MAX
     )
+
+    def tick(trial, total) -> None:  # noqa: ANN001
+        rms = ", ".join(f"{v:.4f}" for v in trial.metrics["rms"])
+        say(f"  mimo trial {trial.k}/{total}: RMS per channel {rms} K")
+
     run = run_mimo_trials(
         make_plant(plant),
         loop,
@@ -152,32 +189,41 @@ def mimo_section(
         dist,
         trial_settings,
         out=out / "run",
-        config={"command": "mimo section", "design": "proposed", "backend": "cvxpy"},
+        config={
+            "command": "mimo section",
+            "design": "proposed",
+            "backend": st.backends[0],
+            "seed": seed,
+        },
         designs={b: d.as_dict() for b, d in designs.items()},
+        progress=tick,
     )
     lap("trials")
-    rms = run.metric("rms")
-    files["rms"] = report.figure_rms(rms, figures / "mimo_rms.png", trial_settings.threshold)
-    p = reference.samples
-    instants = [float(round(p * f)) for f in (0.2, 0.35, 0.7, 0.85)]
-    rod = loop.model.rod
-    z, prof = rod_profiles(rod, run.trials[-1], instants, loop.model.input_segments, dist.segment)
-    sensors = (np.array(loop.model.output_segments) - 0.5) * rod.segment_length
-    idx = [int(t) for t in instants]
-    files["profile"] = report.figure_profiles(
-        z, prof, instants, sensors, reference.values[idx], figures / "mimo_profile.png"
-    )
+    files |= trial_figures(run, reference, loop.model, figures, dist.segment)
     base = design.baseline
     assert base is not None
     dense = np.linspace(0.0, np.pi, st.frequencies)
     E_dec = design.problem.error_map(base.l, dense)
+    rms = run.metric("rms")
     numbers: dict[str, object] = {
+        "settings": {
+            "taps": st.taps,
+            "grid": st.grid,
+            "frequencies": st.frequencies,
+            "g": ds.g,
+            "trials": st.trials,
+            "samples": st.samples,
+            "plant": plant,
+            "seed": seed,
+            "u_limits": list(trial_settings.limits),
+        },
         "model_table": table,
         "designs": {
             b: {
                 "hinf_grid": d.result.hinf,
                 "hinf_dense": d.certificate.hinf,
                 "spectral_radius_dense": d.certificate.spectral_radius,
+                "max_sigma_L": d.certificate.max_abs_L,
                 "dual_bound": d.certificate.lower_bound,
                 "working_set": d.certificate.working_set,
                 "seconds": d.certificate.seconds,
@@ -193,31 +239,58 @@ def mimo_section(
         },
         "rms": rms,
         "rms_ratio_last_first": rms[-1] / rms[0],
+        "trials_to_threshold": run.trials_to_threshold,
+        "threshold": trial_settings.threshold,
         "run_dir": str(run.run_dir),
         "figures": {k: str(v) for k, v in files.items()},
         "seconds": seconds,
     }
     (out / "mimo.json").write_text(json.dumps(to_jsonable(numbers), indent=2) + "\n")
     (out / "note.md").write_text(_note(numbers, st, plant))
+    (out / "section.html").write_text(section_html(numbers, files))
     return numbers
 
 
+def _orders(orders: tuple[int, ...]) -> str:
+    if len(orders) > 2 and orders == tuple(range(orders[0], orders[-1] + 1)):
+        return f"{orders[0]}-{orders[-1]}"
+    return ", ".join(str(M) for M in orders)
+
+
+def _design_rows(n: dict) -> list[tuple[str, float, float, object]]:
+    """(design, max sigma, max spectral radius, dual bound) of each design, dense grid."""
+    names = {"cvxpy": "MIMO, cvxpy SDP", "casadi": "MIMO, CasADi NLP"}
+    rows = [
+        (names[b], d["hinf_dense"], d["spectral_radius_dense"], d["dual_bound"])
+        for b, d in n["designs"].items()
+    ]
+    b = n["decentralised"]
+    rows.append(
+        (
+            "decentralised (4 SISO designs)",
+            b["hinf_coupled"],
+            b["spectral_radius_coupled"],
+            None,
+        )
+    )
+    return rows
+
+
 def _note(n: dict, st: SectionSettings, plant: str) -> str:
-    d, b = n["designs"], n["decentralised"]
+    b = n["decentralised"]
     lines = [
         "# MIMO ILC of all four segments",
         "",
-        f"4x4 design (iii), {st.taps} taps per entry, g = {defaults.MIMO_DESIGN_G:g}, "
-        f"certified on {st.frequencies} frequencies.",
+        f"4x4 design (iii), {st.taps} taps per entry, g = {n['settings']['g']:g}, "
+        f"certified on {st.frequencies} frequencies (the decentralised design on the same grid).",
         "",
-        "| design | max sigma Q(I-PL), coupled plant | max spectral radius |",
-        "| --- | --- | --- |",
-        f"| MIMO, cvxpy SDP | {d['cvxpy']['hinf_dense']:.6f} | "
-        f"{d['cvxpy']['spectral_radius_dense']:.6f} |",
-        f"| MIMO, CasADi NLP | {d['casadi']['hinf_dense']:.6f} | "
-        f"{d['casadi']['spectral_radius_dense']:.6f} |",
-        f"| decentralised (4 SISO designs), same dense grid | {b['hinf_coupled']:.6f} | "
-        f"{b['spectral_radius_coupled']:.6f} |",
+        "| design | max sigma Q(I-PL), coupled plant | max spectral radius | dual bound |",
+        "| --- | --- | --- | --- |",
+    ]
+    for name, h, rho, bound in _design_rows(n):
+        shown = "-" if bound is None else f"{bound:.6f}"
+        lines.append(f"| {name} | {h:.6f} | {rho:.6f} | {shown} |")
+    lines += [
         "",
         "Per-channel SISO optima of the decentralised design (coupling ignored): "
         + ", ".join(f"{h:.4f}" for h in b["hinf_channels"])
@@ -232,3 +305,74 @@ def _note(n: dict, st: SectionSettings, plant: str) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+#: Captions of the section's figures in ``report.html``.
+CAPTIONS = {
+    "sigma": "Singular values (the largest bold) and spectral radius of Q(I - P L) over "
+    "frequency on the coupled 4x4 plant: the MIMO design and the decentralised one "
+    "(four SISO designs of (38), one per diagonal channel). Below 1 at every frequency "
+    "is monotonic convergence in the sense of the largest singular value.",
+    "channels": "Diagonal entries |[Q(I - P L)]_jj| of both designs.",
+    "rms": "RMS of the true tracking error per trial and channel.",
+    "profile": "Temperature along the rod at four instants of the last trial (lines; the "
+    "trial's applied heat flows replayed on the finite-volume PDE model) against the "
+    "references at the four sensors (x).",
+}
+
+
+def section_html(n: dict, files: dict[str, Path]) -> str:
+    """The MIMO section of ``report.html``: tables of the numbers and the embedded figures."""
+    import base64
+    import html
+
+    st = n["settings"]
+    parts = [
+        "<h2>Beyond the paper: MIMO ILC of all four segments</h2>",
+        f"<p>The 4x4 problem (every heater in, every midpoint out): design (iii) with "
+        f"{st['taps']} forward taps per entry of L, g = {st['g']:g}, on a grid of "
+        f"{st['grid']} frequencies, certified on {st['frequencies']} by a working set; "
+        f"{st['trials']} trials on plant <code>{html.escape(str(st['plant']))}</code> with "
+        f"noise on every sensor, ambient drift and heat-flow limits "
+        f"[{st['u_limits'][0]:g}, {st['u_limits'][1]:g}] W on every heater.</p>",
+        "<table><tr><th>design</th><th>max sigma Q(I-PL), coupled plant</th>"
+        "<th>max spectral radius</th><th>dual bound</th></tr>",
+    ]
+    for name, h, rho, bound in _design_rows(n):
+        shown = "-" if bound is None else f"{bound:.6f}"
+        parts.append(f"<tr><td>{name}</td><td>{h:.6f}</td><td>{rho:.6f}</td><td>{shown}</td></tr>")
+    parts.append("</table>")
+    parts.append(
+        "<p>The 4x4 MIDR(M) models and their minimal realisations:</p>"
+        "<table><tr><th>M</th><th>states</th><th>minimal</th>"
+        "<th>transmission zeros</th><th>in the RHP</th></tr>"
+        + "".join(
+            f"<tr><td>{r['order']}</td><td>{r['full_states']}</td><td>{r['minimal_states']}"
+            f"</td><td>{r['zeros']}</td><td>"
+            + (", ".join(f"{complex(z).real:.4g}" for z in r["rhp_zeros"]) or "none")
+            + "</td></tr>"
+            for r in n["model_table"]
+        )
+        + "</table>"
+    )
+    rms = np.asarray(n["rms"])
+    parts.append(
+        "<p>RMS of the true tracking error per trial and channel:</p><table><tr><th>trial</th>"
+        + "".join(f"<th>RMS channel {j + 1} (K)</th>" for j in range(rms.shape[1]))
+        + "</tr>"
+        + "".join(
+            f"<tr><td>{k}</td>" + "".join(f"<td>{v:.4f}</td>" for v in row) + "</tr>"
+            for k, row in enumerate(rms, start=1)
+        )
+        + "<tr><td>last / first</td>"
+        + "".join(f"<td>{v:.3f}</td>" for v in rms[-1] / rms[0])
+        + "</tr></table>"
+    )
+    for key, caption in CAPTIONS.items():
+        if key in files:
+            data = base64.b64encode(Path(files[key]).read_bytes()).decode("ascii")
+            parts.append(
+                f"<h3>MIMO: {key}</h3><p>{html.escape(caption)}</p>"
+                f"<img alt='mimo {key}' src='data:image/png;base64,{data}'>"
+            )
+    return "\n".join(parts)

@@ -25,7 +25,6 @@ per channel (``y_1``, ``u_1``, ...) and numbers per channel (``rms_1``, ...).
 
 from __future__ import annotations
 
-import csv
 import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -39,7 +38,7 @@ from ..disturbances import Disturbances, DisturbanceSettings
 from ..errors import OptionError, check_int, check_positive, check_range
 from ..plants.protocol import Plant
 from ..qfilter import QFilter
-from ..reference import DEFAULT_PROFILE
+from ..reference import DEFAULT_PROFILE, profile, read_columns
 from ..trials import RunSettings
 from .innerloop import MimoInnerLoop
 
@@ -56,6 +55,7 @@ __all__ = [
     "load_mimo_reference",
     "run_mimo_trials",
     "rod_profiles",
+    "check_plant_spec",
     "SIGNALS",
     "METRICS",
 ]
@@ -169,17 +169,6 @@ class MimoReference:
         return int(self.values.shape[1])
 
 
-def _profile(x: np.ndarray, height: float) -> np.ndarray:
-    """The SISO default profile's raised-cosine shape on ``x`` in [0, 1], scaled to ``height``."""
-    out = np.zeros_like(x)
-    for (x0, y0), (x1, y1) in zip(DEFAULT_PROFILE[:-1], DEFAULT_PROFILE[1:], strict=True):
-        inside = (x >= x0) & (x <= x1)
-        frac = (x[inside] - x0) / (x1 - x0)
-        out[inside] = y0 + (y1 - y0) * (0.5 - 0.5 * np.cos(np.pi * frac))
-    peak = max(v for _, v in DEFAULT_PROFILE)
-    return out * (height / peak)
-
-
 def default_mimo_reference(
     samples: int = defaults.TRIAL_SAMPLES,
     sample_time: float = defaults.SAMPLE_TIME,
@@ -211,9 +200,10 @@ def default_mimo_reference(
     height = check_range("height", height, -50.0, 50.0, unit="K")
     values = np.zeros((p, m))
     half = p // 2
+    peak = max(v for _, v in DEFAULT_PROFILE)
     first, second = (
-        _profile(np.linspace(0, 1, half), height),
-        _profile(np.linspace(0, 1, p - half), height),
+        profile(np.linspace(0, 1, half)) * (height / peak),
+        profile(np.linspace(0, 1, p - half)) * (height / peak),
     )
     lead = (m + 1) // 2
     values[:half, :lead] = first[:, None]
@@ -228,7 +218,8 @@ def load_mimo_reference(
 ) -> MimoReference:
     """Read references from a CSV file: m columns (K), or a time column (s) and m columns.
 
-    A first line that is not numeric is a header; lines starting with ``#`` are comments.
+    A first line that is not numeric is a header; lines starting with ``#`` are
+    comments (the reader of :func:`workbench.reference.load_reference`).
 
     Raises
     ------
@@ -237,44 +228,7 @@ def load_mimo_reference(
     """
     ts = check_positive("sample_time", sample_time, "s")
     m = check_int("channels", channels, 1)
-    p = Path(path)
-    if not p.is_file():
-        raise OptionError("reference", "an existing CSV file", str(path))
-    try:
-        with p.open(newline="", encoding="utf-8") as fh:
-            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
-    except UnicodeDecodeError:
-        raise OptionError("reference", "a UTF-8 text CSV file", p.name) from None
-    rows = [[c.strip() for c in r] for r in rows if any(c.strip() for c in r)]
-
-    def numeric(row: list[str]) -> bool:
-        try:
-            [float(c) for c in row]
-        except ValueError:
-            return False
-        return True
-
-    if rows and not numeric(rows[0]):
-        rows = rows[1:]
-    if len(rows) < 2:
-        raise OptionError("reference", "a CSV file with at least 2 samples", p.name)
-    width = len(rows[0])
-    if width not in (m, m + 1):
-        raise OptionError(
-            "reference",
-            f"a CSV file of {m} columns (K) or {m + 1} (s, then K)",
-            f"{p.name}: {width}",
-        )
-    if any(len(r) != width or not numeric(r) for r in rows):
-        raise OptionError("reference", f"{width} numeric columns on every line", p.name)
-    data = np.array([[float(c) for c in r] for r in rows])
-    if not np.all(np.isfinite(data)):
-        raise OptionError("reference", "finite numbers only", p.name)
-    if width == m + 1:
-        if not np.allclose(data[:, 0], np.arange(len(rows)) * ts, rtol=0, atol=1e-6 * ts):
-            raise OptionError("reference", f"a time column 0, {ts:g}, {2 * ts:g}, ... s", p.name)
-        data = data[:, 1:]
-    return MimoReference(data.copy(), ts, str(p))
+    return MimoReference(read_columns(path, m, ts).copy(), ts, str(Path(path)))
 
 
 @dataclass(frozen=True)
@@ -414,6 +368,24 @@ class _Channels:
         self.theta_a = names.index("theta_a")
         self.y = np.array([outs.index(n) for n in model.output_names])
         self.name = info.name
+
+
+def check_plant_spec(spec: str) -> str:
+    """Refuse, before any work, a plant that cannot have all four heaters and sensors.
+
+    Raises
+    ------
+    OptionError
+        ``plant``, unless ``spec`` is ``pde``, ``midr:M`` or ``fmu:PATH``.
+    """
+    kind = str(spec).partition(":")[0].strip().lower()
+    if kind not in ("pde", "midr", "fmu"):
+        raise OptionError(
+            "plant",
+            "pde, midr:M or fmu:PATH for MIMO trials (a plant with every heater and sensor)",
+            spec,
+        )
+    return spec
 
 
 def _noise(settings: DisturbanceSettings, k: int, p: int, m: int) -> np.ndarray:
@@ -692,13 +664,15 @@ def rod_profiles(
     instants: Sequence[float],
     input_segments: Sequence[int],
     disturbance_segment: int | None = None,
-    cells_per_segment: int = 15,
+    cells_per_segment: int = defaults.PDE_CELLS_PER_SEGMENT,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The temperature along the rod at ``instants`` (s) of a trial, from the applied inputs.
 
     The trial's applied heat flows and ambient temperature are replayed on the
-    finite-volume model of the PDE (:class:`workbench.plants.pde.FiniteVolume`),
-    which gives the temperature of every cell, not only at the sensors.
+    finite-volume model of the PDE (:class:`workbench.plants.pde.FiniteVolume`,
+    with the ``pde`` plant's cells by default, so that on that plant the profile
+    passes through the true sensor readings), which gives the temperature of
+    every cell, not only at the sensors.
 
     Returns
     -------
