@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from workbench.cli import main
@@ -63,3 +64,110 @@ def test_bad_input_one_line_exit_2(capsys, argv, flag):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and flag in err[0]
+
+
+SMALL = ["--taps", "1", "--grid", "48", "--frequencies", "600", "--plant", "midr:3"]
+
+
+@pytest.mark.parametrize(
+    ("lines", "why"),
+    [
+        (["1,2,3,4"], "at least 2 samples"),
+        (["t,a,b,c,d", "0,1,2,3,4"], "at least 2 samples"),  # a header and one line
+        (["1,2,3", "1,2,3"], "4 columns (K) or 5 columns"),
+        (["1,2,3,4", "1,x,3,4"], "numeric column(s) on every line"),
+        (["0,1,2,3,4", "2,1,2,3,4"], "a time column 0, 1, 2"),
+        (["1,2,3,nan", "1,2,3,4"], "finite numbers only"),
+    ],
+)
+def test_a_bad_reference_csv_is_one_line_exit_2_before_the_design(
+    tmp_path, capsys, monkeypatch, lines, why
+):
+    import workbench.mimo as mimo
+
+    def no_design(*a, **k):
+        raise AssertionError("designed before the reference was checked")
+
+    monkeypatch.setattr(mimo, "design_mimo", no_design)
+    csv = tmp_path / "ref.csv"
+    csv.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "run"
+    argv = ["mimo", "simulate", *SMALL, "--reference", str(csv), "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--reference" in err[0] and why in err[0], err
+    assert not out.exists()
+
+
+def _profile_csv(path, samples=240):
+    """Four references with a time column: channel j a sine bump delayed by j * 20 s."""
+    t = np.arange(samples, dtype=float)
+    cols = [np.where((t >= 20 * j) & (t < 20 * j + 120), 2 * np.sin(np.pi * (t - 20 * j) / 120), 0)
+            for j in range(4)]  # fmt: skip
+    rows = ["time,r1,r2,r3,r4"] + [
+        ",".join(f"{v:.6f}" for v in (t[i], *(c[i] for c in cols))) for i in range(samples)
+    ]
+    path.write_text("\n".join(rows) + "\n")
+    return np.column_stack(cols)
+
+
+def test_any_four_column_profile_runs_and_resumes_as_the_uninterrupted_run(
+    tmp_path, capsys, monkeypatch
+):
+    import workbench.cli.mimo as cli_mimo
+    from workbench.disturbances import DisturbanceSettings
+    from workbench.mimo import (
+        FirMatrix,
+        MimoInnerLoop,
+        MimoTrialSettings,
+        load_mimo_reference,
+        run_mimo_trials,
+    )
+    from workbench.plants import make_plant
+    from workbench.qfilter import QFilter
+    from workbench.runstore import load_run
+
+    csv = tmp_path / "profile.csv"
+    wanted = _profile_csv(csv)
+    real_tick = cli_mimo._tick
+
+    def stop_after_one(args):
+        tick = real_tick(args)
+
+        def stopping(trial, total):
+            tick(trial, total)
+            if trial.k == 1:
+                raise KeyboardInterrupt
+
+        return stopping
+
+    monkeypatch.setattr(cli_mimo, "_tick", stop_after_one)
+    cut = tmp_path / "cut"
+    argv = ["mimo", "simulate", *SMALL, "--trials", "3", "--reference", str(csv)]
+    assert main([*argv, "--out", str(cut)]) == 130
+    capsys.readouterr()
+    stored = load_run(cut)
+    assert stored.status["status"] == "interrupted" and stored.trial_numbers == [1]
+    for j in range(4):  # the CSV's profile is what every channel was asked to follow
+        np.testing.assert_allclose(stored.trials[0][f"reference_{j + 1}"], wanted[:, j], atol=1e-6)
+    assert stored.config["reference"]["source"] == str(csv)
+    monkeypatch.setattr(cli_mimo, "_tick", real_tick)
+    assert main(["mimo", "simulate", "--resume", str(cut), "--trials", "5"]) == 2  # settings kept
+    assert "--trials" in capsys.readouterr().err
+    code, resumed = _json(capsys, ["mimo", "simulate", "--resume", str(cut), "--json"])
+    assert code == 0 and np.asarray(resumed["rms"]).shape == (3, 4)
+    assert set(resumed["figures"]) == {"sigma", "channels", "rms", "profile"}
+    assert load_run(cut).status["status"] == "complete"
+    # the same three trials, uninterrupted, from the L and settings the folder recorded
+    cfg = stored.config
+    whole = run_mimo_trials(
+        make_plant("midr:3"),
+        MimoInnerLoop.paper_mimo(),
+        QFilter(cfg["qfilter"]["order"], cfg["qfilter"]["cutoff_hz"]),
+        FirMatrix(np.asarray(cfg["learning_filter"]["taps"]), cfg["learning_filter"]["powers"]),
+        load_mimo_reference(csv),
+        DisturbanceSettings(**cfg["disturbances"]),
+        MimoTrialSettings(**cfg["trials"]),
+    )
+    assert resumed["rms"] == whole.metric("rms").tolist()  # bit for bit
+    assert np.all(np.asarray(resumed["max_abs_u"]) <= 20.0 + 1e-12)

@@ -174,3 +174,23 @@ def test_resume_and_a_second_run_are_refused_where_they_do_not_fit(design, loop4
     (siso / "config.json").write_text(json.dumps({"command": "simulate", "plant": "pde"}))
     with pytest.raises(OptionError, match="resume must be a run folder of MIMO trials"):
         _small(design, loop4, resume=siso)
+
+
+def test_default_profile_heats_1_and_2_then_3_and_4_at_low_frequency():
+    from workbench import defaults
+
+    ref = default_mimo_reference()
+    r, p = ref.values, ref.samples
+    half = p // 2
+    assert r.shape == (defaults.TRIAL_SAMPLES, 4)
+    # first half: segments 1 and 2 heated to the plateau, 3 and 4 held at ambient; then reversed
+    assert np.all(r[:half, 2:] == 0) and np.all(r[half:, :2] == 0)
+    assert r[:half, :2].max() == pytest.approx(4.0, abs=1e-3)
+    assert r[half:, 2:].max() == pytest.approx(4.0, abs=1e-3)
+    np.testing.assert_array_equal(r[:, 0], r[:, 1])
+    # smooth, with its energy far below the Q-filter's cutoff (as Fig. 7's reference)
+    f = np.fft.rfftfreq(p, ref.sample_time)
+    energy = np.abs(np.fft.rfft(r, axis=0)) ** 2
+    low = energy[f < defaults.QFILTER_CUTOFF_HZ / 4].sum(axis=0)
+    assert np.all(low / energy.sum(axis=0) > 0.995)
+    assert np.abs(np.diff(r, axis=0)).max() < 0.05  # K per sample: no steps
