@@ -407,6 +407,31 @@ def _give_back(store: Any, made: bool, reason: str, status: str = "failed") -> N
         store.close(status, reason)
 
 
+class FolderGuard:
+    """The run folder a command took before its design, until the trials start.
+
+    ``store`` is set once the folder is taken, ``started`` once the runner
+    records how the run ends; :meth:`failed` (in the command's ``except
+    BaseException``) gives the folder back if the command failed before that.
+    Used by ``simulate``, ``run`` and ``mimo simulate``.
+    """
+
+    def __init__(self, made: bool) -> None:
+        self.made = made
+        self.store: Any = None
+        self.started = False
+
+    def failed(self, exc: BaseException) -> None:
+        """Record why the command failed; clear an interrupt in flight (it is raised on)."""
+        if isinstance(exc, KeyboardInterrupt):
+            interrupt.clear()  # in flight; the clean-up below must not raise it again
+            reason, status = "interrupted before the first trial", "interrupted"
+        else:
+            reason, status = f"{type(exc).__name__}: {exc}", "failed"
+        if self.store is not None and not self.started:
+            _give_back(self.store, self.made, reason, status)
+
+
 def execute(args: argparse.Namespace, command: str) -> int:
     """Run ``workbench simulate`` or ``workbench run``; return the exit code."""
     if args.resume is not None:
@@ -437,16 +462,13 @@ def execute(args: argparse.Namespace, command: str) -> int:
     check_limits(settings, disturbances)
     law_params = _law_params(args, settings)
     plant = _make_plant(args, command, args.plant, args.map)
-    store = None
-    started = False
-    made = True
+    guard = FolderGuard(made=args.out is None or not Path(args.out).exists())
     try:
         reserve = run_bytes(settings.trials, reference.samples)
         if args.out is not None:
-            made = not Path(args.out).exists()
-            store = RunStore(args.out, reserve=reserve)
+            store = guard.store = RunStore(args.out, reserve=reserve)
         else:
-            store = RunStore(new_run_dir(defaults.RUNS_DIR, command), reserve=reserve)
+            store = guard.store = RunStore(new_run_dir(defaults.RUNS_DIR, command), reserve=reserve)
         out = store.path
         say = sys.stderr.write
         say(f"workbench {command}: design model and inner loop ... ")
@@ -457,7 +479,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
         result = solve(problem, args.backend)
         if not result.success:
             say(f"failed: {result.status}\n")
-            _give_back(store, made, f"the design failed: {result.status}")
+            _give_back(store, guard.made, f"the design failed: {result.status}")
             return 1
         say(f"H-inf norm {result.hinf:.3f}, max|L| {result.max_abs_L:.2f}\n")
         law = _make_law(
@@ -469,7 +491,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
             f"workbench {command}: {settings.trials} trials on plant {info.name} ({kind}) "
             f"-> {out}\n"
         )
-        started = True  # from here run_trials records how the run ended
+        guard.started = True  # from here run_trials records how the run ended
         trial_run = run_to_folder(
             store,
             plant,
@@ -491,14 +513,8 @@ def execute(args: argparse.Namespace, command: str) -> int:
             reporter=RunProgress(settings.trials, reference.samples, interval=interval),
             law=law,
         )
-    except KeyboardInterrupt:
-        interrupt.clear()  # in flight; the clean-up below must not raise it again
-        if store is not None and not started:
-            _give_back(store, made, "interrupted before the first trial", "interrupted")
-        raise
     except BaseException as exc:
-        if store is not None and not started:
-            _give_back(store, made, f"{type(exc).__name__}: {exc}")
+        guard.failed(exc)
         raise
     finally:
         plant.stop()  # idempotent; run_to_folder stops it too

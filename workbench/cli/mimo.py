@@ -115,7 +115,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _settings(args: argparse.Namespace):  # noqa: ANN202
+    """The design options, checked (with ``--frequencies``) before any work."""
     from ..mimo import MimoDesignSettings
+
+    if args.frequencies < 2:
+        raise OptionError("frequencies", "an integer >= 2", args.frequencies)
 
     return MimoDesignSettings(
         method=args.method,
@@ -161,20 +165,28 @@ def run_model(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_design(args: argparse.Namespace) -> int:
+def _design(args: argparse.Namespace, settings, baseline: bool):  # noqa: ANN001, ANN202
+    """The design of ``mimo design`` and ``mimo simulate``; an interrupt stays one."""
+    from .. import interrupt
+    from ..errors import RunFailure
     from ..mimo import design_mimo
 
-    settings = _settings(args)
-    if args.frequencies < 2:
-        raise OptionError("frequencies", "an integer >= 2", args.frequencies)
-    design = design_mimo(
-        settings,
-        order=args.order,
-        backend=args.backend,
-        solver=args.solver,
-        frequencies=args.frequencies,
-        baseline=not args.no_baseline,
-    )
+    try:
+        return design_mimo(
+            settings,
+            order=args.order,
+            backend=args.backend,
+            solver=args.solver,
+            frequencies=args.frequencies,
+            baseline=baseline,
+        )
+    except RunFailure:
+        interrupt.check()  # a solver that swallowed Ctrl-C or SIGTERM: exit 130 or 143
+        raise
+
+
+def run_design(args: argparse.Namespace) -> int:
+    design = _design(args, _settings(args), baseline=not args.no_baseline)
     out: dict[str, Any] = design.as_dict()
     if args.figures is not None:
         from ..mimo.report import design_figures
@@ -217,17 +229,15 @@ def run_simulate(args: argparse.Namespace) -> int:
     """``workbench mimo simulate``: take the run folder, design, run the trials, figures."""
     if args.resume is not None:
         return _resume(args)
-    from ..mimo import MimoTrialSettings, default_mimo_reference, design_mimo, load_mimo_reference
+    from ..mimo import MimoTrialSettings, default_mimo_reference, load_mimo_reference
     from ..mimo.report import design_figures
     from ..mimo.trials import check_plant_spec
     from ..plants import make_plant
     from ..runstore import RunStore, new_run_dir
-    from ._trials import _give_back
+    from ._trials import FolderGuard
 
     check_plant_spec(args.plant)
     settings = _settings(args)
-    if args.frequencies < 2:
-        raise OptionError("frequencies", "an integer >= 2", args.frequencies)
     trial_settings = MimoTrialSettings(
         trials=args.trials, threshold=args.threshold, u_min=args.u_min, u_max=args.u_max
     )
@@ -237,21 +247,15 @@ def run_simulate(args: argparse.Namespace) -> int:
     )
     plant = make_plant(args.plant)  # a bad plant is refused before the design
     made = args.out is None or not Path(args.out).exists()
-    store = None
-    started = False
+    guard = FolderGuard(made)
     try:  # the run folder is this run's before the design (one owner, as for simulate)
-        store = RunStore(new_run_dir(defaults.RUNS_DIR, "mimo") if args.out is None else args.out)
+        out = new_run_dir(defaults.RUNS_DIR, "mimo") if args.out is None else args.out
+        store = guard.store = RunStore(out)
         if not args.json:
             sys.stderr.write(f"workbench mimo simulate: design with {args.backend} ...\n")
-        design = design_mimo(
-            settings,
-            order=args.order,
-            backend=args.backend,
-            solver=args.solver,
-            frequencies=args.frequencies,
-        )
+        design = _design(args, settings, baseline=True)
         files = design_figures(design, store.path / "figures")  # kept if the run is cut short
-        started = True  # from here run_mimo_trials records how the run ended
+        guard.started = True  # from here run_mimo_trials records how the run ended
         from ..mimo import run_mimo_trials
 
         run = run_mimo_trials(
@@ -272,16 +276,8 @@ def run_simulate(args: argparse.Namespace) -> int:
             designs={"mimo": design.as_dict()},
             progress=_tick(args),
         )
-    except KeyboardInterrupt:
-        from .. import interrupt
-
-        interrupt.clear()
-        if store is not None and not started:
-            _give_back(store, made, "interrupted before the first trial", "interrupted")
-        raise
     except BaseException as exc:
-        if store is not None and not started:
-            _give_back(store, made, f"{type(exc).__name__}: {exc}")
+        guard.failed(exc)
         raise
     finally:
         plant.stop()

@@ -39,6 +39,7 @@ from ..errors import OptionError, check_int, check_positive, check_range
 from ..plants.protocol import Plant
 from ..qfilter import QFilter
 from ..reference import DEFAULT_PROFILE, profile, read_columns
+from ..trials import METRICS as SISO_METRICS
 from ..trials import RunSettings
 from .innerloop import MimoInnerLoop
 
@@ -79,14 +80,9 @@ COMMON: dict[str, tuple[str, str]] = {
     "theta_a": ("K", "ambient temperature relative to its initial value"),
     "disturbance_heat_flow": ("W", "heat flow of the disturbing Peltier element"),
 }
-#: Per-channel numbers (``<name>_<j>``) and the whole-trial ``rms``, ``rms_max``.
-METRICS: dict[str, tuple[str, str]] = {
-    "rms": ("K", "RMS of the true tracking error"),
-    "rms_measured": ("K", "RMS of the measured tracking error"),
-    "max_abs_e": ("K", "largest |true tracking error|"),
-    "max_abs_u": ("W", "largest |applied heat flow|"),
-    "saturated": ("1", "samples at which the control law hit an actuator limit"),
-}
+#: Per-channel numbers (``<name>_<j>``), those of a SISO trial, and the whole-trial
+#: ``rms_total``, ``rms_max``.
+METRICS: dict[str, tuple[str, str]] = dict(SISO_METRICS)
 
 
 @dataclass(frozen=True)
