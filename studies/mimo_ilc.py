@@ -22,7 +22,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="studies_out/mimo")
     parser.add_argument("--plant", default="pde")
-    parser.add_argument("--taps", type=int, default=3)
+    parser.add_argument(
+        "--taps",
+        type=int,
+        default=SectionSettings.taps,
+        help=f"forward taps of every entry of L (default {SectionSettings.taps})",
+    )
     parser.add_argument("--quick", action="store_true", help="reduced size (tests)")
     args = parser.parse_args(argv)
     if args.quick:

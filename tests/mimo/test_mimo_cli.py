@@ -171,3 +171,25 @@ def test_any_four_column_profile_runs_and_resumes_as_the_uninterrupted_run(
     )
     assert resumed["rms"] == whole.metric("rms").tolist()  # bit for bit
     assert np.all(np.asarray(resumed["max_abs_u"]) <= 20.0 + 1e-12)
+
+
+@pytest.mark.parametrize("argv", [["mimo", "design"], ["reproduce", "--mimo"]])
+def test_a_sigterm_a_solver_turned_into_a_failure_stays_an_interrupt(
+    tmp_path, capsys, monkeypatch, argv
+):
+    """IPOPT stops on SIGTERM with a failed status; the command ends 143, not 1."""
+    import signal
+
+    import workbench.mimo as mimo
+    from workbench import interrupt
+    from workbench.errors import RunFailure
+
+    def stopped(*a, **k):
+        interrupt.request(signal.SIGTERM)  # as the handler does when the signal lands
+        raise RunFailure("MIMO design with casadi: NonIpopt_Exception_Thrown")
+
+    monkeypatch.setattr(mimo, "design_mimo", stopped)
+    if argv[0] == "reproduce":
+        argv = [*argv, "--mimo-orders", "1", "--out", str(tmp_path / "out")]
+    assert main(argv) == 143
+    assert "interrupted (SIGTERM)" in capsys.readouterr().err

@@ -53,6 +53,8 @@ def test_every_channel_converges_in_the_run_folder(reproduced):
             np.testing.assert_allclose(t[f"y_measured_{j}"] - t[f"y_{j}"], t[f"noise_{j}"])
             assert 0.5 * defaults.NOISE_STD < np.std(t[f"noise_{j}"]) < 2 * defaults.NOISE_STD
     assert last["theta_a"][-1] > first["theta_a"][-1] > 0  # the ambient drifts over the run
+    noise = np.column_stack([first[f"noise_{j}"] for j in range(1, 5)])
+    assert np.abs(np.corrcoef(noise.T) - np.eye(4)).max() < 0.15  # a generator per sensor
 
 
 def test_figures_and_the_section_of_the_report(reproduced):
