@@ -423,18 +423,26 @@ def _reproduce(
         if key.startswith("hinf_exact"):
             why += ": the exact supremum, at least the grid's maximum above"
         result.rows.append(Row(key, quantity, None, value, "1", "not stated", why))
-    sections = []
+    sections: list[str] = []
+    mimo_files: dict[str, Path] = {}
+    failure: BaseException | None = None
     if mimo:
         from .mimo.section import SectionSettings, mimo_section
 
         settings = mimo if isinstance(mimo, SectionSettings) else SectionSettings()
-        section = mimo_section(
-            out / "mimo", plant=plant, seed=seed, settings=settings, progress=say
-        )
-        result.rows.extend(_mimo_rows(section))
-        sections.append((out / "mimo" / "section.html").read_text())
-        result.files["mimo"] = out / "mimo" / "note.md"
-        result.files["mimo_run"] = Path(str(section["run_dir"]))
+        try:
+            section = mimo_section(
+                out / "mimo", plant=plant, seed=seed, settings=settings, progress=say
+            )
+        except BaseException as exc:  # the paper's part is reported all the same, then raised
+            failure = exc
+        else:
+            result.rows.extend(_mimo_rows(section))
+            sections.append((out / "mimo" / "section.html").read_text())
+            mimo_files = {
+                "mimo": out / "mimo" / "note.md",
+                "mimo_run": Path(str(section["run_dir"])),
+            }
         lap("mimo")
     # -- figures and report ------------------------------------------------------------------
     say("report: figures 3 to 8, table" + (", MIMO section" if sections else ""))
@@ -458,11 +466,14 @@ def _reproduce(
         sections=sections,
     )
     lap("report")
+    result.files.update(mimo_files)
     result.seconds["total"] = sum(result.seconds.values())
     from .jsonio import to_jsonable
 
     (out / "summary.json").write_text(json.dumps(to_jsonable(result.summary()), indent=2) + "\n")
     result.files["summary"] = out / "summary.json"
+    if failure is not None:
+        raise failure
     return result
 
 

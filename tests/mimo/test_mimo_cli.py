@@ -193,3 +193,8 @@ def test_a_sigterm_a_solver_turned_into_a_failure_stays_an_interrupt(
         argv = [*argv, "--mimo-orders", "1", "--out", str(tmp_path / "out")]
     assert main(argv) == 143
     assert "interrupted (SIGTERM)" in capsys.readouterr().err
+    if argv[0] == "reproduce":  # the paper's part is kept: its report and summary
+        out = tmp_path / "out"
+        summary = json.loads((out / "summary.json").read_text())
+        assert "hinf_iii" in {r["key"] for r in summary["table"]}
+        assert "Beyond the paper" not in (out / "report.html").read_text()

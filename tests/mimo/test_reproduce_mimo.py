@@ -71,6 +71,8 @@ def test_summary_rows_and_numbers_agree_with_the_run(reproduced):
     summary = json.loads((reproduced / "summary.json").read_text())
     table = {row["key"]: row["this_run"] for row in summary["table"]}
     mimo = json.loads((reproduced / "mimo" / "mimo.json").read_text())
+    assert summary["files"]["mimo_run"] == str(reproduced / "mimo" / "run")
+    assert summary["seconds"]["mimo"] > 0
     assert mimo["settings"]["taps"] == 1 and mimo["settings"]["frequencies"] == 1000
     hinf = table["mimo_hinf"]
     assert hinf["cvxpy"] < 1 and hinf["casadi"] == pytest.approx(hinf["cvxpy"], rel=1e-4)
