@@ -35,27 +35,27 @@ def register(sub: argparse._SubParsersAction) -> None:
         "(iii) with both backends certified on a dense grid, the decentralised baseline, "
         "trials of all four channels (a run folder DIR/mimo/run)",
     )
-    for flag, default, text in _MIMO_OPTIONS:
-        m.add_argument(flag, default=None, metavar="N", help=f"{text} (default {default})")
+    for flag, metavar, default, text in _MIMO_OPTIONS:
+        m.add_argument(flag, default=None, metavar=metavar, help=f"{text} (default {default})")
     add_json_flag(p)
     p.set_defaults(func=run)
 
 
-#: The sizes of the MIMO section: (flag, default shown, meaning).
+#: The sizes of the MIMO section: (flag, metavar, default shown, meaning).
 _MIMO_OPTIONS = (
-    ("--mimo-taps", "2", "forward taps of every entry of the 4x4 L"),
-    ("--mimo-grid", str(defaults.DESIGN_GRID), "design grid frequencies"),
-    ("--mimo-frequencies", "20000", "dense certification grid"),
-    ("--mimo-orders", "1-12", "Bernstein orders M of the 4x4 model table, a range"),
-    ("--mimo-trials", str(defaults.TRIALS), "number of MIMO trials"),
-    ("--mimo-backends", "cvxpy,casadi", "backends of the design; the first one's L runs"),
+    ("--mimo-taps", "N", defaults.MIMO_SECTION_TAPS, "forward taps of every entry of the 4x4 L"),
+    ("--mimo-grid", "N", defaults.DESIGN_GRID, "design grid frequencies"),
+    ("--mimo-frequencies", "N", defaults.MIMO_SECTION_FREQUENCIES, "dense certification grid"),
+    ("--mimo-orders", "M1-M2", "1-12", "Bernstein orders M of the 4x4 model table"),
+    ("--mimo-trials", "K", defaults.TRIALS, "number of MIMO trials"),
+    ("--mimo-backends", "LIST", "cvxpy,casadi", "backends of the design; the first one's L runs"),
 )
 
 
 def _mimo_settings(args: argparse.Namespace):  # noqa: ANN202
     """The MIMO section's sizes from the ``--mimo-*`` options (False without ``--mimo``)."""
     given = {
-        f[2:].replace("-", "_"): getattr(args, f[2:].replace("-", "_")) for f, _, _ in _MIMO_OPTIONS
+        f[2:].replace("-", "_"): getattr(args, f[2:].replace("-", "_")) for f, *_ in _MIMO_OPTIONS
     }
     if not args.mimo:
         for name, value in given.items():

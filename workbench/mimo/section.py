@@ -50,9 +50,9 @@ class SectionSettings:
         For a value out of its range, named as above.
     """
 
-    taps: int = 2
+    taps: int = defaults.MIMO_SECTION_TAPS
     grid: int = defaults.DESIGN_GRID
-    frequencies: int = 20_000
+    frequencies: int = defaults.MIMO_SECTION_FREQUENCIES
     orders: tuple[int, ...] = tuple(range(1, 13))
     trials: int = defaults.TRIALS
     samples: int = defaults.TRIAL_SAMPLES
