@@ -40,6 +40,7 @@ from ..plants.protocol import Plant
 from ..qfilter import QFilter
 from ..reference import DEFAULT_PROFILE, profile, read_columns
 from ..trials import METRICS as SISO_METRICS
+from ..trials import SIGNALS as SISO_SIGNALS
 from ..trials import RunSettings
 from .innerloop import MimoInnerLoop
 
@@ -74,11 +75,9 @@ SIGNALS: dict[str, tuple[str, str]] = {
     "e_measured": ("K", "measured tracking error of channel j, used by the ILC law"),
     "noise": ("K", "measurement noise of sensor j"),
 }
-#: Signals common to all channels.
+#: Signals common to all channels (as in a SISO trial).
 COMMON: dict[str, tuple[str, str]] = {
-    "time": ("s", "time since the start of the trial"),
-    "theta_a": ("K", "ambient temperature relative to its initial value"),
-    "disturbance_heat_flow": ("W", "heat flow of the disturbing Peltier element"),
+    name: SISO_SIGNALS[name] for name in ("time", "theta_a", "disturbance_heat_flow")
 }
 #: Per-channel numbers (``<name>_<j>``), those of a SISO trial, and the whole-trial
 #: ``rms_total``, ``rms_max``.
