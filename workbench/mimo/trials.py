@@ -20,7 +20,11 @@ controlled heaters, its heat flow adds to what the controller commands there
 is the SISO trial of :mod:`workbench.trials` (tested to 1e-6).
 
 A run folder is written with :class:`workbench.runstore.RunStore`: signals
-per channel (``y_1``, ``u_1``, ...) and numbers per channel (``rms_1``, ...).
+per channel (``y_1``, ``u_1``, ...) and numbers per channel (``rms_1``, ...),
+with the SISO run's guarantees (one owner by its lock, a live status, a
+complete run never overwritten); an interrupted run is continued with
+``resume`` (the checks of :func:`workbench.trials.take_over`), with the result
+of an uninterrupted run.
 """
 
 from __future__ import annotations
