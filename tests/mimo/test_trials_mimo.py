@@ -194,3 +194,18 @@ def test_default_profile_heats_1_and_2_then_3_and_4_at_low_frequency():
     low = energy[f < defaults.QFILTER_CUTOFF_HZ / 4].sum(axis=0)
     assert np.all(low / energy.sum(axis=0) > 0.995)
     assert np.abs(np.diff(r, axis=0)).max() < 0.05  # K per sample: no steps
+
+
+def test_a_folder_a_live_run_owns_is_refused_before_any_trial(design, loop4, tmp_path):
+    from workbench.runstore import RunStore
+
+    out = tmp_path / "run"
+    owner = RunStore(out)  # a live run of this process holds the lock and beats
+    try:
+        status = json.loads((out / "status.json").read_text())
+        assert status["status"] == "running" and status["owner"]["pid"] > 0
+        with pytest.raises(OptionError, match="a folder that no other run is writing to"):
+            _small(design, loop4, out=out)
+    finally:
+        owner.close("interrupted", "test")
+    assert load_run(out).trial_numbers == []
