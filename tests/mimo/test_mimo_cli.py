@@ -189,6 +189,8 @@ def test_a_sigterm_a_solver_turned_into_a_failure_stays_an_interrupt(
         raise RunFailure("MIMO design with casadi: NonIpopt_Exception_Thrown")
 
     monkeypatch.setattr(mimo, "design_mimo", stopped)
+    # the recorded signal outlives main(): put it back, or a later bare Ctrl-C reads 143
+    monkeypatch.setattr(interrupt, "_last", interrupt.last_signal())
     if argv[0] == "reproduce":
         argv = [*argv, "--mimo-orders", "1", "--out", str(tmp_path / "out")]
     assert main(argv) == 143
