@@ -20,16 +20,20 @@ controlled heaters, its heat flow adds to what the controller commands there
 is the SISO trial of :mod:`workbench.trials` (tested to 1e-6).
 
 A run folder is written with :class:`workbench.runstore.RunStore`: signals
-per channel (``y_1``, ``u_1``, ...) and numbers per channel (``rms_1``, ...).
+per channel (``y_1``, ``u_1``, ...) and numbers per channel (``rms_1``, ...),
+with the SISO run's guarantees (one owner by its lock, a live status, a
+complete run never overwritten); an interrupted run is continued with
+``resume`` (the checks of :func:`workbench.trials.take_over`), with the result
+of an uninterrupted run.
 """
 
 from __future__ import annotations
 
-import csv
 import os
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -38,8 +42,14 @@ from ..disturbances import Disturbances, DisturbanceSettings
 from ..errors import OptionError, check_int, check_positive, check_range
 from ..plants.protocol import Plant
 from ..qfilter import QFilter
-from ..reference import DEFAULT_PROFILE
+from ..reference import DEFAULT_PROFILE, profile, read_columns
+from ..trials import METRICS as SISO_METRICS
+from ..trials import SIGNALS as SISO_SIGNALS
+from ..trials import RunSettings
 from .innerloop import MimoInnerLoop
+
+if TYPE_CHECKING:
+    from ..runstore import RunStore
 
 __all__ = [
     "MimoReference",
@@ -51,6 +61,7 @@ __all__ = [
     "load_mimo_reference",
     "run_mimo_trials",
     "rod_profiles",
+    "check_plant_spec",
     "SIGNALS",
     "METRICS",
 ]
@@ -68,20 +79,13 @@ SIGNALS: dict[str, tuple[str, str]] = {
     "e_measured": ("K", "measured tracking error of channel j, used by the ILC law"),
     "noise": ("K", "measurement noise of sensor j"),
 }
-#: Signals common to all channels.
+#: Signals common to all channels (as in a SISO trial).
 COMMON: dict[str, tuple[str, str]] = {
-    "time": ("s", "time since the start of the trial"),
-    "theta_a": ("K", "ambient temperature relative to its initial value"),
-    "disturbance_heat_flow": ("W", "heat flow of the disturbing Peltier element"),
+    name: SISO_SIGNALS[name] for name in ("time", "theta_a", "disturbance_heat_flow")
 }
-#: Per-channel numbers (``<name>_<j>``) and the whole-trial ``rms``, ``rms_max``.
-METRICS: dict[str, tuple[str, str]] = {
-    "rms": ("K", "RMS of the true tracking error"),
-    "rms_measured": ("K", "RMS of the measured tracking error"),
-    "max_abs_e": ("K", "largest |true tracking error|"),
-    "max_abs_u": ("W", "largest |applied heat flow|"),
-    "saturated": ("1", "samples at which the control law hit an actuator limit"),
-}
+#: Per-channel numbers (``<name>_<j>``), those of a SISO trial, and the whole-trial
+#: ``rms_total``, ``rms_max``.
+METRICS: dict[str, tuple[str, str]] = dict(SISO_METRICS)
 
 
 @dataclass(frozen=True)
@@ -164,17 +168,6 @@ class MimoReference:
         return int(self.values.shape[1])
 
 
-def _profile(x: np.ndarray, height: float) -> np.ndarray:
-    """The SISO default profile's raised-cosine shape on ``x`` in [0, 1], scaled to ``height``."""
-    out = np.zeros_like(x)
-    for (x0, y0), (x1, y1) in zip(DEFAULT_PROFILE[:-1], DEFAULT_PROFILE[1:], strict=True):
-        inside = (x >= x0) & (x <= x1)
-        frac = (x[inside] - x0) / (x1 - x0)
-        out[inside] = y0 + (y1 - y0) * (0.5 - 0.5 * np.cos(np.pi * frac))
-    peak = max(v for _, v in DEFAULT_PROFILE)
-    return out * (height / peak)
-
-
 def default_mimo_reference(
     samples: int = defaults.TRIAL_SAMPLES,
     sample_time: float = defaults.SAMPLE_TIME,
@@ -206,9 +199,10 @@ def default_mimo_reference(
     height = check_range("height", height, -50.0, 50.0, unit="K")
     values = np.zeros((p, m))
     half = p // 2
+    peak = max(v for _, v in DEFAULT_PROFILE)
     first, second = (
-        _profile(np.linspace(0, 1, half), height),
-        _profile(np.linspace(0, 1, p - half), height),
+        profile(np.linspace(0, 1, half)) * (height / peak),
+        profile(np.linspace(0, 1, p - half)) * (height / peak),
     )
     lead = (m + 1) // 2
     values[:half, :lead] = first[:, None]
@@ -223,7 +217,8 @@ def load_mimo_reference(
 ) -> MimoReference:
     """Read references from a CSV file: m columns (K), or a time column (s) and m columns.
 
-    A first line that is not numeric is a header; lines starting with ``#`` are comments.
+    A first line that is not numeric is a header; lines starting with ``#`` are
+    comments (the reader of :func:`workbench.reference.load_reference`).
 
     Raises
     ------
@@ -232,49 +227,12 @@ def load_mimo_reference(
     """
     ts = check_positive("sample_time", sample_time, "s")
     m = check_int("channels", channels, 1)
-    p = Path(path)
-    if not p.is_file():
-        raise OptionError("reference", "an existing CSV file", str(path))
-    try:
-        with p.open(newline="", encoding="utf-8") as fh:
-            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
-    except UnicodeDecodeError:
-        raise OptionError("reference", "a UTF-8 text CSV file", p.name) from None
-    rows = [[c.strip() for c in r] for r in rows if any(c.strip() for c in r)]
-
-    def numeric(row: list[str]) -> bool:
-        try:
-            [float(c) for c in row]
-        except ValueError:
-            return False
-        return True
-
-    if rows and not numeric(rows[0]):
-        rows = rows[1:]
-    if len(rows) < 2:
-        raise OptionError("reference", "a CSV file with at least 2 samples", p.name)
-    width = len(rows[0])
-    if width not in (m, m + 1):
-        raise OptionError(
-            "reference",
-            f"a CSV file of {m} columns (K) or {m + 1} (s, then K)",
-            f"{p.name}: {width}",
-        )
-    if any(len(r) != width or not numeric(r) for r in rows):
-        raise OptionError("reference", f"{width} numeric columns on every line", p.name)
-    data = np.array([[float(c) for c in r] for r in rows])
-    if not np.all(np.isfinite(data)):
-        raise OptionError("reference", "finite numbers only", p.name)
-    if width == m + 1:
-        if not np.allclose(data[:, 0], np.arange(len(rows)) * ts, rtol=0, atol=1e-6 * ts):
-            raise OptionError("reference", f"a time column 0, {ts:g}, {2 * ts:g}, ... s", p.name)
-        data = data[:, 1:]
-    return MimoReference(data.copy(), ts, str(p))
+    return MimoReference(read_columns(path, m, ts).copy(), ts, str(Path(path)))
 
 
 @dataclass(frozen=True)
-class MimoTrialSettings:
-    """How a MIMO run goes.
+class MimoTrialSettings(RunSettings):
+    """How a MIMO run goes (the checks of :class:`workbench.trials.RunSettings`).
 
     Parameters
     ----------
@@ -286,36 +244,8 @@ class MimoTrialSettings:
         Actuator limits of every controlled heater, W (None: none).
     """
 
-    trials: int = defaults.TRIALS
-    threshold: float = defaults.RMS_THRESHOLD
     u_min: float | None = None
     u_max: float | None = None
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "trials", check_int("trials", self.trials, 1, 1000))
-        inf = float("inf")
-        object.__setattr__(
-            self,
-            "threshold",
-            check_range("threshold", self.threshold, 0, inf, low_open=True, high_open=True),
-        )
-        for name in ("u_min", "u_max"):
-            val = getattr(self, name)
-            if val is not None:
-                object.__setattr__(self, name, check_range(name, val, -1e4, 1e4, unit="W"))
-        if self.u_min is not None and self.u_max is not None and not self.u_min < self.u_max:
-            raise OptionError("u_max", f"greater than u_min = {self.u_min:g} W", self.u_max)
-
-    @property
-    def limits(self) -> tuple[float, float]:
-        """(lower, upper) heat-flow limit, W."""
-        lo = -np.inf if self.u_min is None else self.u_min
-        hi = np.inf if self.u_max is None else self.u_max
-        return float(lo), float(hi)
-
-    def to_dict(self) -> dict[str, object]:
-        """Plain values."""
-        return asdict(self)
 
 
 @dataclass(frozen=True)
@@ -439,6 +369,24 @@ class _Channels:
         self.name = info.name
 
 
+def check_plant_spec(spec: str) -> str:
+    """Refuse, before any work, a plant that cannot have all four heaters and sensors.
+
+    Raises
+    ------
+    OptionError
+        ``plant``, unless ``spec`` is ``pde``, ``midr:M`` or ``fmu:PATH``.
+    """
+    kind = str(spec).partition(":")[0].strip().lower()
+    if kind not in ("pde", "midr", "fmu"):
+        raise OptionError(
+            "plant",
+            "pde, midr:M or fmu:PATH for MIMO trials (a plant with every heater and sensor)",
+            spec,
+        )
+    return spec
+
+
 def _noise(settings: DisturbanceSettings, k: int, p: int, m: int) -> np.ndarray:
     """Noise of every sensor in trial k, (P, m): sensor 1 is the SISO run's noise of trial k."""
     rng = np.random.default_rng(np.random.SeedSequence(settings.seed, spawn_key=(k,)))
@@ -454,10 +402,11 @@ def run_mimo_trials(
     disturbances: DisturbanceSettings | None = None,
     settings: MimoTrialSettings | None = None,
     *,
-    out: str | os.PathLike[str] | None = None,
+    out: str | os.PathLike[str] | RunStore | None = None,
     config: Mapping[str, object] | None = None,
     designs: Mapping[str, object] | None = None,
     progress: Callable[[MimoTrial, int], None] | None = None,
+    resume: str | os.PathLike[str] | None = None,
 ) -> MimoTrialRun:
     """Run K MIMO ILC trials against ``plant``.
 
@@ -477,20 +426,35 @@ def run_mimo_trials(
         Ambient drift, noise (every sensor), disturbing heat flow.
     settings : MimoTrialSettings, optional
         Trials, threshold, actuator limits of every heater.
-    out : path-like, optional
-        Run folder written as the run goes (:class:`workbench.runstore.RunStore`).
+    out : path-like or RunStore, optional
+        Run folder written as the run goes (:class:`workbench.runstore.RunStore`),
+        or a store the caller opened on it (before its design). Not with ``resume``.
     config, designs : mapping, optional
         Extra entries for ``config.json`` and ``designs.json``.
     progress : callable, optional
         ``progress(trial, K)`` after each trial.
+    resume : path-like, optional
+        The run folder of an interrupted MIMO run with the same settings: its
+        complete trials are kept and the run goes on from the next one, with
+        ``v`` restored from the last; the noise of trial k depends on the seed
+        and k only, so the result is that of an uninterrupted run.
 
     Returns
     -------
     MimoTrialRun
+        The trials (with those of a resumed folder); ``run_dir`` set if saved.
+
+    Raises
+    ------
+    OptionError
+        For a plant without the loop's channels, a reference of other channels
+        or sample time, or a run folder that cannot be resumed as this run.
     """
+    if out is not None and resume is not None:
+        raise ValueError("give one of out and resume")
     disturbances = disturbances or DisturbanceSettings()
     settings = settings or MimoTrialSettings()
-    store = None
+    store: RunStore | None = None
     result: MimoTrialRun | None = None
     try:
         ch = _Channels(plant, loop)
@@ -509,41 +473,57 @@ def run_mimo_trials(
             raise OptionError(
                 "disturbance_segment", f"a segment from 1 to {segments}", disturbances.segment
             )
-        if out is not None:
-            from ..runstore import RunStore
-
-            store = RunStore(out)
-            store.write_config(
-                {
-                    **dict(config or {}),
-                    "kind": "mimo",
-                    "plant": plant.describe().name,
-                    "plant_details": plant.describe().details,
-                    "channels": {
-                        "inputs": list(loop.model.input_names),
-                        "outputs": list(loop.model.output_names),
-                    },
-                    "trials": settings.to_dict(),
-                    "disturbances": disturbances.to_dict(),
-                    "reference": {"source": reference.source, "samples": reference.samples},
-                    "sample_time": ts,
-                    "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
-                    "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
-                    "learning_filter": {"powers": learning.powers, "taps": learning.taps},
-                }
-            )
-            store.write_designs(dict(designs or {}))
         r = np.asarray(reference.values, float)
         p = r.shape[0]
+        if settings.trials * p * m > defaults.MAX_RUN_SAMPLES:  # the run keeps every signal
+            most = max(1, defaults.MAX_RUN_SAMPLES // (p * m))
+            raise OptionError(
+                "trials",
+                f"at most {most} for a reference of {p} samples of {m} channels (trials x "
+                f"samples x channels <= {defaults.MAX_RUN_SAMPLES})",
+                settings.trials,
+            )
+        model = loop.model
+        run_config = {
+            **dict(config or {}),
+            "kind": "mimo",
+            "plant": plant.describe().name,
+            "plant_details": plant.describe().details,
+            "channels": {"inputs": list(model.input_names), "outputs": list(model.output_names)},
+            "model": {
+                "order": model.model.order,
+                "input_segments": list(model.input_segments),
+                "output_segments": list(model.output_segments),
+            },
+            "trials": settings.to_dict(),
+            "disturbances": disturbances.to_dict(),
+            "reference": {"source": reference.source, "samples": reference.samples},
+            "sample_time": ts,
+            "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
+            "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
+            "learning_filter": {"powers": learning.powers, "taps": learning.taps},
+        }
+        done: list[MimoTrial] = []
+        if resume is not None:
+            store, done = _reopen(resume, run_config, r)
+        elif out is not None:
+            from ..runstore import RunStore
+
+            store = out if isinstance(out, RunStore) else RunStore(out)
+            store.write_config(run_config)
+            store.write_designs(dict(designs or {}))
         other = next(s for s in range(1, segments + 2) if s != disturbances.segment)
         dist = Disturbances(disturbances, settings.trials, p, ts, segments, other)
         lo, hi = settings.limits
         Aa, Ba, KL, Ca, N, G = loop.Aa, loop.Ba, loop.KL, loop.Ca, loop.N, loop.gain
         A_obs = Aa - KL @ Ca
-        result = MimoTrialRun(ch.name, settings)
+        result = MimoTrialRun(ch.name, settings, list(done))
         v = np.zeros((p, m))
+        if done:
+            last = done[-1].signals
+            v = qfilter.apply(last["v"] + learning.apply(last["e_measured"]))
         desc = _descriptions(m)
-        for k in range(1, settings.trials + 1):
+        for k in range(len(done) + 1, settings.trials + 1):
             interrupt.check()
             d = dist.trial(k)
             noise = _noise(disturbances, k, p, m)
@@ -587,16 +567,7 @@ def run_mimo_trials(
                 "e_measured": e_meas,
                 "noise": noise,
             }
-            metrics = {
-                "rms": np.sqrt(np.mean(e**2, axis=0)),
-                "rms_measured": np.sqrt(np.mean(e_meas**2, axis=0)),
-                "max_abs_e": np.abs(e).max(axis=0),
-                "max_abs_u": np.abs(u_app).max(axis=0),
-                "saturated": sat.astype(float),
-                "rms_total": np.array(float(np.sqrt(np.mean(e**2)))),
-                "rms_max": np.array(float(np.sqrt(np.mean(e**2, axis=0)).max())),
-            }
-            trial = MimoTrial(k, signals, metrics)
+            trial = MimoTrial(k, signals, _metrics(e, e_meas, u_app, sat))
             result.trials.append(trial)
             if store is not None:
                 sig, met = trial.flat()
@@ -605,11 +576,12 @@ def run_mimo_trials(
                 progress(trial, settings.trials)
             v = qfilter.apply(v + learning.apply(e_meas))
     except KeyboardInterrupt:
+        interrupt.clear()  # acted on here: the next run of a library user starts clean
         if store is not None:
-            done = len(result.trials) if result is not None else 0
-            store.close("interrupted", f"after {done} complete trials")
+            done_k = len(result.trials) if result is not None else 0
+            store.close("interrupted", f"after {done_k} complete trials")
         raise
-    except Exception as exc:
+    except BaseException as exc:
         if store is not None:
             store.close("failed", f"{type(exc).__name__}: {exc}")
         raise
@@ -617,8 +589,72 @@ def run_mimo_trials(
         plant.stop()
     if store is not None:
         store.close("complete")
-        result.run_dir = store.path
+        result.run_dir = Path(store.path)
     return result
+
+
+def _metrics(e: np.ndarray, e_meas: np.ndarray, u: np.ndarray, sat: np.ndarray) -> dict:
+    """The numbers of :data:`METRICS` per channel, and ``rms_total``, ``rms_max``."""
+    rms = np.sqrt(np.mean(e**2, axis=0))
+    return {
+        "rms": rms,
+        "rms_measured": np.sqrt(np.mean(e_meas**2, axis=0)),
+        "max_abs_e": np.abs(e).max(axis=0),
+        "max_abs_u": np.abs(u).max(axis=0),
+        "saturated": np.asarray(sat, float),
+        "rms_total": np.array(float(np.sqrt(np.mean(e**2)))),
+        "rms_max": np.array(float(rms.max())),
+    }
+
+
+def _reopen(
+    path: str | os.PathLike[str], run_config: Mapping[str, object], r: np.ndarray
+) -> tuple[RunStore, list[MimoTrial]]:
+    """Take an interrupted MIMO run folder over; return its store and its complete trials.
+
+    Raises
+    ------
+    OptionError
+        ``resume``: not a MIMO run folder, or one that cannot be resumed as this
+        run (:func:`workbench.trials.take_over`).
+    """
+    import json
+
+    from ..trials import take_over
+
+    m = r.shape[1]
+    try:
+        kind = json.loads((Path(path) / "config.json").read_text()).get("kind")
+    except (OSError, ValueError, AttributeError):
+        kind = None
+    if kind != "mimo":
+        raise OptionError("resume", "a run folder of MIMO trials", str(path))
+
+    def same(first: Mapping[str, np.ndarray]) -> bool:
+        return all(
+            f"reference_{j + 1}" in first and np.array_equal(first[f"reference_{j + 1}"], r[:, j])
+            for j in range(m)
+        )
+
+    store, stored = take_over(path, run_config, same)
+    trials = [
+        _unflatten(k, sig, stored.metrics[k], m)
+        for k, sig in zip(stored.trial_numbers, stored.trials, strict=True)
+    ]
+    return store, trials
+
+
+def _unflatten(
+    k: int, sig: Mapping[str, np.ndarray], met: Mapping[str, float], m: int
+) -> MimoTrial:
+    """A :class:`MimoTrial` from the per-channel entries of a run folder (inverse of ``flat``)."""
+    signals = {name: np.asarray(sig[name], float) for name in COMMON}
+    for name in SIGNALS:
+        signals[name] = np.column_stack([np.asarray(sig[f"{name}_{j}"]) for j in range(1, m + 1)])
+    metrics = {name: np.array([met[f"{name}_{j}"] for j in range(1, m + 1)]) for name in METRICS}
+    for name in ("rms_total", "rms_max"):
+        metrics[name] = np.array(float(met[name]))
+    return MimoTrial(k, signals, metrics)
 
 
 def rod_profiles(
@@ -627,13 +663,15 @@ def rod_profiles(
     instants: Sequence[float],
     input_segments: Sequence[int],
     disturbance_segment: int | None = None,
-    cells_per_segment: int = 15,
+    cells_per_segment: int = defaults.PDE_CELLS_PER_SEGMENT,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The temperature along the rod at ``instants`` (s) of a trial, from the applied inputs.
 
     The trial's applied heat flows and ambient temperature are replayed on the
-    finite-volume model of the PDE (:class:`workbench.plants.pde.FiniteVolume`),
-    which gives the temperature of every cell, not only at the sensors.
+    finite-volume model of the PDE (:class:`workbench.plants.pde.FiniteVolume`,
+    with the ``pde`` plant's cells by default, so that on that plant the profile
+    passes through the true sensor readings), which gives the temperature of
+    every cell, not only at the sensors.
 
     Returns
     -------
