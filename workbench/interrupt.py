@@ -26,6 +26,7 @@ __all__ = [
     "request",
     "requested",
     "clear",
+    "reset",
     "check",
     "deferred",
     "last_signal",
@@ -53,6 +54,18 @@ def requested() -> bool:
 def clear() -> None:
     """Forget a recorded interrupt (once it has been acted on)."""
     _flag.clear()
+
+
+def reset() -> None:
+    """Forget a recorded interrupt and its signal: the state of a fresh process.
+
+    :func:`clear` keeps the signal, so that the exit code of an interrupt still in
+    flight is right; a new command starts from here, so that a bare
+    :class:`KeyboardInterrupt` in it reads as Ctrl-C, not as an earlier SIGTERM.
+    """
+    global _last
+    _flag.clear()
+    _last = signal.SIGINT
 
 
 def last_signal() -> signal.Signals:

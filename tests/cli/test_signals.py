@@ -102,3 +102,20 @@ def loop_parts():
     from workbench.reference import default_reference
 
     return InnerLoop.paper(), QFilter(), LearningFilter(np.zeros(10)), default_reference(100)
+
+
+def test_a_bare_ctrl_c_after_a_sigterm_run_reads_as_ctrl_c(monkeypatch):
+    """main() run twice in one process: the second run's Ctrl-C is 130, whatever came before."""
+    from workbench import cli
+
+    def term(args):
+        interrupt.request(signal.SIGTERM)
+        interrupt.check()
+
+    def bare(args):
+        raise KeyboardInterrupt
+
+    for func, code in ((term, 143), (bare, 130)):
+        monkeypatch.setattr(cli, "_run", func)
+        assert cli.main(["model"]) == code
+    assert not interrupt.requested() and interrupt.last_signal() == signal.SIGINT

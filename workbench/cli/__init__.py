@@ -123,7 +123,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     # first, before any heavy import: SIGTERM (``kill``, ``timeout``) is handled like
     # Ctrl-C (plants stop, results are kept) and both become the exit codes of the shell
-    interrupt.clear()
+    interrupt.reset()  # nothing of an earlier main() in this process carries over
     previous = interrupt.install()
     words = list(sys.argv[1:] if argv is None else argv)
     command = next((w for w in words if not w.startswith("-")), "?")
@@ -151,7 +151,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     finally:
         interrupt.restore(previous)
-        interrupt.clear()  # a library user's next run starts clean
+        interrupt.reset()  # a library user's next run starts clean (the code is returned)
 
 
 def entry() -> None:
