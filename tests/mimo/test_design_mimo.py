@@ -173,3 +173,51 @@ def test_backends_agree_at_the_default_settings_on_1000_points(loop4):
     for c in certs.values():  # each certified bound is below both optima, and close
         assert c.lower_bound <= min(costs.values()) + 1e-12
         assert min(costs.values()) - c.lower_bound < 1e-6
+
+
+def test_support_resolve_bound_is_below_the_optimum(loop4, monkeypatch):
+    """The re-solve on the multipliers' support (taken when the gap misses the
+    tolerance, forced here with a zero tolerance) gives a bound below the optimum
+    of the whole grid's SDP solved independently (cvxpy), and the higher bound is kept."""
+    from workbench import defaults
+    from workbench.mimo.conic import MimoClarabelDesign
+
+    p = MimoDesignProblem.from_loop(loop4, MimoDesignSettings(method="proposed", taps=2, grid=40))
+    ref = solve_mimo(p, "cvxpy", direct=False)
+    plain = MimoClarabelDesign(p).solve()
+    monkeypatch.setattr(defaults, "DESIGN_VERIFY_TOL", 0.0)
+    design = MimoClarabelDesign(p)
+    res = design.solve()
+    assert design.support_bound is not None
+    assert design.support_bound <= ref.objective + 1e-12
+    assert res.dual_bound == max(design.support_bound, plain.dual_bound)
+    assert res.objective == pytest.approx(plain.objective, abs=1e-12)  # taps of the whole grid
+    assert not res.verified["passed"]  # no gap passes a zero tolerance
+
+
+_CLI = ["mimo", "design", "--method", "hinf-bounded", "--taps", "1", "--grid", "24"]
+_CLI += ["--frequencies", "300", "--no-baseline"]
+
+
+@pytest.mark.parametrize("json_out", [True, False])
+def test_cli_exit_code_is_verified_passed(capsys, monkeypatch, json_out):
+    """``workbench mimo design`` exits 0 exactly when ``verified.passed`` (as ``workbench
+    design``): a verification that fails (forced with a zero tolerance) exits 1."""
+    import json
+
+    from workbench import defaults
+    from workbench.cli import main
+
+    argv = _CLI + (["--json"] if json_out else [])
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    if json_out:
+        doc = json.loads(out)
+        assert doc["verified"]["passed"] and doc["verified"]["gap"] <= 1e-6
+    monkeypatch.setattr(defaults, "DESIGN_VERIFY_TOL", 0.0)
+    assert main(argv) == 1
+    out = capsys.readouterr().out
+    if json_out:
+        assert json.loads(out)["verified"]["passed"] is False
+    else:
+        assert "not verified" in out and "from the certificate" in out

@@ -226,10 +226,17 @@ def run_design(args: argparse.Namespace) -> int:
     out: dict[str, Any] = design.as_dict()
     if args.figures is not None:
         out["figures"] = _write_figures(design, Path(args.figures))
+    ver = design.result.verification
+    passed = ver is not None and ver.passed
     if args.json:
         print_json(out)
-        return 0
+        return 0 if passed else 1
     r, c = design.result, design.certificate
+    if not passed:
+        reason = "not verified" if ver is None else ver.reason
+        print(f"MIMO design {r.method} with {r.backend}/{r.solver}: {r.status}")
+        print(f"not verified: the solver reports {r.status!r}; {reason}")
+        return 1
     print(
         f"MIMO design {r.method} with {r.backend}/{r.solver}: {r.status}, "
         f"{design.problem.m} channels, powers {r.powers[0]}..{r.powers[-1]}"

@@ -30,6 +30,7 @@ from functools import cache
 
 import numpy as np
 
+from .. import defaults
 from .problem import MimoDesignProblem
 
 __all__ = ["MimoClarabelDesign", "svec_index", "smat"]
@@ -45,6 +46,9 @@ ATTEMPTS: tuple[dict[str, object], ...] = (
     {},
     {"direct_solve_method": "qdldl"},
 )
+#: A frequency whose multipliers' trace is above this fraction of the largest (of its kind:
+#: error or bound on L) is in the support of the dual solution (see ``MimoClarabelDesign.solve``).
+SUPPORT_FRACTION = 1e-4
 
 
 @cache
@@ -98,19 +102,27 @@ class MimoClarabelDesign:
         The problem.
     options : mapping, optional
         Clarabel settings by name (e.g. ``max_iter``, ``direct_solve_method``).
+    support : bool
+        Re-solve on the support of the multipliers when the gap misses the
+        tolerance (:meth:`solve`).
     """
 
     backend = "clarabel"
     solver = "CLARABEL"
 
     def __init__(
-        self, problem: MimoDesignProblem, options: Mapping[str, object] | None = None
+        self,
+        problem: MimoDesignProblem,
+        options: Mapping[str, object] | None = None,
+        support: bool = True,
     ) -> None:
         import clarabel
         import scipy.sparse as sp
 
         self.problem = problem
         self.options = dict(options or {})
+        self.support = support
+        self.support_bound: float | None = None
         start = time.perf_counter()
         st, m = problem.settings, problem.m
         K, n4, mm = problem.omega.size, 4 * m, m * m
@@ -227,6 +239,15 @@ class MimoClarabelDesign:
         Without options of its own, the settings of :data:`ATTEMPTS` are tried in
         turn until one solves (the status of the last attempt is reported, the
         settings used are :attr:`attempt`).
+
+        When the objective measured from the taps is further from the dual bound
+        than :data:`workbench.defaults.DESIGN_VERIFY_TOL` (Clarabel stops
+        ``AlmostSolved`` on the larger working sets at 10 taps, its multipliers
+        accurate to ~1e-6), the problem is solved again on the frequencies in the
+        support of the multipliers only (:data:`SUPPORT_FRACTION`): fewer
+        constraints, so a relaxation whose dual bound is a rigorous lower bound
+        of this problem too; the higher of the two bounds is reported (and the
+        support's as :attr:`support_bound`). The taps stay those of the whole grid.
         """
         from .backends import MimoDesignResult
 
@@ -252,13 +273,36 @@ class MimoClarabelDesign:
         )
         if not success:
             return MimoDesignResult.assemble(self.problem, head, None)
-        return MimoDesignResult.assemble(
-            self.problem,
-            head,
-            self.problem.data.T @ x[: self.nx],
-            float(x[self.ig]),
-            self._dual_bound(np.asarray(sol.z)),
-        )
+        z = np.asarray(sol.z)
+        taps, gamma = self.problem.data.T @ x[: self.nx], float(x[self.ig])
+        result = MimoDesignResult.assemble(self.problem, head, taps, gamma, self._dual_bound(z))
+        gap, obj = result.gap, result.objective
+        tol = defaults.DESIGN_VERIFY_TOL
+        if self.support and obj is not None and (gap is None or gap > tol * max(1.0, abs(obj))):
+            self.support_bound = self._support_solve(z)
+            if self.support_bound is not None and (
+                result.dual_bound is None or self.support_bound > result.dual_bound
+            ):
+                head["solve_seconds"] = time.perf_counter() - start + self.build_seconds
+                result = MimoDesignResult.assemble(
+                    self.problem, head, taps, gamma, self.support_bound
+                )
+        return result
+
+    def _support_solve(self, z: np.ndarray) -> float | None:
+        """The dual bound of the problem on the support of the multipliers ``z`` (or None)."""
+        Z, W, _ = self.multipliers(z)
+        keep = np.zeros(self.K, bool)
+        for M in (Z, W):
+            if M is not None:
+                tr = np.trace(M, axis1=1, axis2=2)
+                keep |= tr > SUPPORT_FRACTION * max(float(tr.max()), 0.0)
+        if keep.all() or not keep.any():
+            return None
+        p = self.problem
+        sub = p.on_frequencies(p.omega[keep], np.asarray(p.P)[keep])
+        res = MimoClarabelDesign(sub, self.options, support=False).solve()
+        return res.dual_bound if res.success else None
 
     def multipliers(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """``(Z, W, Z_r)`` of :meth:`MimoDesignProblem.dual_bound` from Clarabel's ``z``."""

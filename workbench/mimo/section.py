@@ -179,6 +179,8 @@ def mimo_section(
                 "hinf_dense": d.certificate.hinf,
                 "spectral_radius_dense": d.certificate.spectral_radius,
                 "dual_bound": d.certificate.lower_bound,
+                # the success rule of `workbench design` on the dense grid (gap, passed)
+                "verified": d.result.verified,
                 "working_set": d.certificate.working_set,
                 "seconds": d.certificate.seconds,
             }
