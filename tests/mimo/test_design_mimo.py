@@ -180,17 +180,25 @@ def test_support_resolve_bound_is_below_the_optimum(loop4, monkeypatch):
     tolerance, forced here with a zero tolerance) gives a bound below the optimum
     of the whole grid's SDP solved independently (cvxpy), and the higher bound is kept."""
     from workbench import defaults
+    from workbench.mimo import conic
     from workbench.mimo.conic import MimoClarabelDesign
 
     p = MimoDesignProblem.from_loop(loop4, MimoDesignSettings(method="proposed", taps=2, grid=40))
     ref = solve_mimo(p, "cvxpy", direct=False)
     plain = MimoClarabelDesign(p).solve()
     monkeypatch.setattr(defaults, "DESIGN_VERIFY_TOL", 0.0)
-    design = MimoClarabelDesign(p)
-    res = design.solve()
-    assert design.support_bound is not None
-    assert design.support_bound <= ref.objective + 1e-12
-    assert res.dual_bound == max(design.support_bound, plain.dual_bound)
+    bounds = []
+    support = MimoClarabelDesign._support_solve
+
+    def spy(self, z, fraction):
+        bounds.append(support(self, z, fraction))
+        return bounds[-1]
+
+    monkeypatch.setattr(MimoClarabelDesign, "_support_solve", spy)
+    res = MimoClarabelDesign(p).solve()
+    assert len(bounds) == len(conic.SUPPORT_FRACTIONS) and None not in bounds
+    assert max(bounds) <= ref.objective + 1e-12  # weak duality: each support is a relaxation
+    assert res.dual_bound == max(*bounds, plain.dual_bound)
     assert res.objective == pytest.approx(plain.objective, abs=1e-12)  # taps of the whole grid
     assert not res.verified["passed"]  # no gap passes a zero tolerance
 

@@ -47,8 +47,11 @@ ATTEMPTS: tuple[dict[str, object], ...] = (
     {"direct_solve_method": "qdldl"},
 )
 #: A frequency whose multipliers' trace is above this fraction of the largest (of its kind:
-#: error or bound on L) is in the support of the dual solution (see ``MimoClarabelDesign.solve``).
-SUPPORT_FRACTION = 1e-4
+#: error or bound on L) is in the support of the dual solution (``MimoClarabelDesign.solve``),
+#: tried in turn, the smallest support first, until the gap is within the tolerance (on the
+#: 251-point final working set of the default design: 1e-2 kept 9.2e-8 in 1.2 s, 1e-4 6.6e-7
+#: in 5 s; the whole working set stopped AlmostSolved at 1.64e-6).
+SUPPORT_FRACTIONS = (1e-2, 1e-4)
 
 
 @cache
@@ -244,10 +247,10 @@ class MimoClarabelDesign:
         than :data:`workbench.defaults.DESIGN_VERIFY_TOL` (Clarabel stops
         ``AlmostSolved`` on the larger working sets at 10 taps, its multipliers
         accurate to ~1e-6), the problem is solved again on the frequencies in the
-        support of the multipliers only (:data:`SUPPORT_FRACTION`): fewer
+        support of the multipliers only (:data:`SUPPORT_FRACTIONS`): fewer
         constraints, so a relaxation whose dual bound is a rigorous lower bound
-        of this problem too; the higher of the two bounds is reported (and the
-        support's as :attr:`support_bound`). The taps stay those of the whole grid.
+        of this problem too; the highest bound is reported (the best of the
+        supports' as :attr:`support_bound`). The taps stay those of the whole grid.
         """
         from .backends import MimoDesignResult
 
@@ -278,25 +281,26 @@ class MimoClarabelDesign:
         result = MimoDesignResult.assemble(self.problem, head, taps, gamma, self._dual_bound(z))
         gap, obj = result.gap, result.objective
         tol = defaults.DESIGN_VERIFY_TOL
-        if self.support and obj is not None and (gap is None or gap > tol * max(1.0, abs(obj))):
-            self.support_bound = self._support_solve(z)
-            if self.support_bound is not None and (
-                result.dual_bound is None or self.support_bound > result.dual_bound
-            ):
-                head["solve_seconds"] = time.perf_counter() - start + self.build_seconds
-                result = MimoDesignResult.assemble(
-                    self.problem, head, taps, gamma, self.support_bound
-                )
+        for fraction in SUPPORT_FRACTIONS if self.support else ():
+            if obj is None or (gap is not None and gap <= tol * max(1.0, abs(obj))):
+                break
+            bound = self._support_solve(z, fraction)
+            if bound is None or (result.dual_bound is not None and bound <= result.dual_bound):
+                continue
+            self.support_bound = bound
+            head["solve_seconds"] = time.perf_counter() - start + self.build_seconds
+            result = MimoDesignResult.assemble(self.problem, head, taps, gamma, bound)
+            gap = result.gap
         return result
 
-    def _support_solve(self, z: np.ndarray) -> float | None:
+    def _support_solve(self, z: np.ndarray, fraction: float) -> float | None:
         """The dual bound of the problem on the support of the multipliers ``z`` (or None)."""
         Z, W, _ = self.multipliers(z)
         keep = np.zeros(self.K, bool)
         for M in (Z, W):
             if M is not None:
                 tr = np.trace(M, axis1=1, axis2=2)
-                keep |= tr > SUPPORT_FRACTION * max(float(tr.max()), 0.0)
+                keep |= tr > fraction * max(float(tr.max()), 0.0)
         if keep.all() or not keep.any():
             return None
         p = self.problem
