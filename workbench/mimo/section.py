@@ -225,6 +225,8 @@ def mimo_section(
                 "spectral_radius_dense": d.certificate.spectral_radius,
                 "max_sigma_L": d.certificate.max_abs_L,
                 "dual_bound": d.certificate.lower_bound,
+                # the success rule of `workbench design` on the dense grid (gap, passed)
+                "verified": d.result.verified,
                 "working_set": d.certificate.working_set,
                 "seconds": d.certificate.seconds,
             }
