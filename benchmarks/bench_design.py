@@ -197,7 +197,11 @@ def rows(quick: bool = False) -> list[Row]:
             )
         print(
             f"  {label:<36} re-solve / bare solve: mean {mean:.2f}, worst {worst:.2f} "
-            f"(target {TARGET_SWEEP}) {'ok' if ok else 'MISSED'}"
+            + (
+                f"(target {TARGET_SWEEP}) {'ok' if ok else 'MISSED'}"
+                if backend != "whole"
+                else "(reference only: the earlier way, no target)"
+            )
         )
     # the warm-started sweep reaches what fresh solves reach
     nlp = build(problem, "casadi")
