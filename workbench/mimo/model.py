@@ -32,7 +32,7 @@ from .. import defaults
 from ..analysis import MAX_SAMPLE_TIME
 from ..errors import OptionError, RunFailure, check_range
 from ..midr import MIDR, MidrModel
-from ..minreal import Cancellation
+from ..minreal import Cancellation, modal_reduction
 from ..rod import Rod
 
 __all__ = [
@@ -46,13 +46,6 @@ __all__ = [
 
 #: The default channels: every Peltier element and every midpoint of the paper's rod.
 ALL_SEGMENTS = (1, 2, 3, 4)
-
-
-def _measure(w: np.ndarray, v: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[float, float]:
-    """Relative PBH measures of one mode for the input columns ``b`` and output rows ``c``."""
-    ctrb = np.linalg.norm(w @ b) / (np.linalg.norm(w) * np.linalg.norm(b))
-    obsv = np.linalg.norm(c @ v) / (np.linalg.norm(c) * np.linalg.norm(v))
-    return float(ctrb), float(obsv)
 
 
 def transmission_zeros(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -135,63 +128,33 @@ def minimal_realization_mimo(
     A, B, C = np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C)
     iu = [sys.input_labels.index(n) for n in inputs]
     iy = [sys.output_labels.index(n) for n in outputs]
-    lam, V = scipy.linalg.eig(A)
-    if np.linalg.cond(V) > 1e12:
-        raise ValueError("minimal_realization_mimo: A is not diagonalizable to working accuracy")
-    W = np.linalg.inv(V)
     b, c = B[:, iu], C[iy, :]
-    measures = [_measure(W[k], V[:, k], b, c) for k in range(len(lam))]
-    drop = [k for k, (mc, mo) in enumerate(measures) if min(mc, mo) < tol and lam[k].real < 0]
-    keep = [k for k in range(len(lam)) if k not in drop]
-    zeros = transmission_zeros(A, b, c) if len(iu) == len(iy) else np.array([])
-    cancelled = []
-    for k in drop:
-        z = zeros[np.argmin(np.abs(zeros - lam[k]))] if len(zeros) else np.nan
-        cancelled.append(Cancellation(complex(lam[k]), complex(z), *measures[k]))
-    kept_min = min((min(measures[k]) for k in keep), default=np.inf)
-    dropped_max = max((min(measures[k]) for k in drop), default=0.0)
-    margin = kept_min / dropped_max if dropped_max > 0 else np.inf
-
-    keep.sort(key=lambda k: (abs(lam[k]), lam[k].imag))
-    lam_k, V_k, W_k = lam[keep], V[:, keep], W[keep, :]
-    if np.all(np.abs(lam_k.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam_k))):
-        V_r, W_r = V_k.real, W_k.real
-        bk = np.linalg.norm(W_r @ b, axis=1)
-        ck = np.linalg.norm(c @ V_r, axis=0)
-        scale = np.sqrt(bk / np.where(ck > 0, ck, 1.0))
-        # the sign makes the first input's entry positive (for one input: as minreal does)
-        first = (W_r @ b)[:, 0]
-        scale = np.where(scale > 0, scale, 1.0) * np.sign(np.where(first != 0, first, 1.0))
-        V_r, W_r = V_r * scale, W_r / scale[:, None]
-    else:
-        _, V_r = scipy.linalg.cdf2rdf(lam_k, V_k)
-        V_r = np.real(V_r)
-        W_r = np.linalg.pinv(V_r)
-    A_m = W_r @ A @ V_r
-    A_m = np.where(np.abs(A_m) > 1e-13 * np.abs(A_m).max(), A_m, 0.0)
+    red = modal_reduction(
+        A,
+        B,
+        b,
+        c,
+        tol,
+        lambda: transmission_zeros(A, b, c) if len(iu) == len(iy) else np.array([]),
+        "minimal_realization_mimo",
+    )
+    # a carried input is exact unless it excites a cancelled mode that the outputs observe
     inexact = [
-        name
-        for name in carried
-        if name in sys.input_labels
-        and any(
-            measures[k][1] >= tol
-            and _measure(W[k], V[:, k], B[:, [sys.input_labels.index(name)]], c)[0] >= tol
-            for k in drop
-        )
+        n for n in carried if n in sys.input_labels and sys.input_labels.index(n) in red.inexact
     ]
     names = list(inputs) + [n for n in carried if n in sys.input_labels and n not in inexact]
     cols = [sys.input_labels.index(n) for n in names]
     system = ct.ss(
-        A_m,
-        W_r @ B[:, cols],
-        c @ V_r,
+        red.A,
+        red.W @ B[:, cols],
+        c @ red.V,
         np.zeros((len(iy), len(cols))),
         inputs=names,
         outputs=list(outputs),
-        states=[f"mode_{k}" for k in range(1, len(keep) + 1)],
+        states=[f"mode_{k}" for k in range(1, red.A.shape[0] + 1)],
         name=f"{sys.name}_min",
     )
-    return MimoMinimal(system, tuple(cancelled), float(margin), tuple(inexact))
+    return MimoMinimal(system, red.cancelled, red.margin, tuple(inexact))
 
 
 @dataclass(frozen=True)
