@@ -110,7 +110,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import defaults, interrupt
+from . import defaults, fsio, interrupt
 from .errors import OptionError, RunFailure
 from .jsonio import to_jsonable
 
@@ -131,58 +131,29 @@ _PARTIAL = "partial_trial_"
 _LOCK = "lock.json"
 _STATUS = "status.json"
 _RESERVE = ".reserve"
-_TMP = ".tmp"
+_TMP = fsio.TMP_SUFFIX
 #: Files that mark a folder as a run folder (the first ones a RunStore writes).
 _MARKERS = (_LOCK, _STATUS)
 
 
-# -- small durable file operations ----------------------------------------------------------
-def _fsync_dir(folder: Path) -> None:
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _write_tmp(path: Path, data: bytes, sync: bool) -> Path:
-    """Write ``data`` to ``path``'s temporary name (fsynced if ``sync``); return that name."""
-    tmp = path.with_name(path.name + _TMP)
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-    try:
-        view = memoryview(data)
-        while view:
-            n = os.write(fd, view)
-            view = view[n:]
-        if sync:
-            os.fsync(fd)
-    finally:
-        os.close(fd)
-    return tmp
+# -- small durable file operations (no link followed: workbench.fsio) --------------------
+_fsync_dir = fsio.fsync_dir
+_fsync_file = fsio.fsync_file
+_write_tmp = fsio.write_tmp
 
 
 def _durable_write(path: Path, data: bytes, sync_dir: bool = True) -> None:
     """Write ``data`` to ``path`` atomically and durably: temporary file, fsync, rename, and
     (``sync_dir``) fsync of the folder; without it the caller fsyncs the folder later, once
     for several files (the rename is durable only then)."""
-    os.replace(_write_tmp(path, data, sync=True), path)
-    if sync_dir:
-        _fsync_dir(path.parent)
+    fsio.replace_file(path, data, sync=True, sync_dir=sync_dir)
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
     """Replace ``path`` atomically (a reader sees the old or the new file), not durably: for
     advisory files (the running status, the heartbeat) that a crash of the machine may
     leave one version behind without losing anything."""
-    os.replace(_write_tmp(path, data, sync=False), path)
-
-
-def _fsync_file(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+    fsio.replace_file(path, data, sync=False)
 
 
 # -- HDF5 attributes and checksums ----------------------------------------------------------
@@ -381,7 +352,7 @@ class FolderLock:
         self.folder = folder
         self.path = folder / _LOCK
         try:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            fd = fsio.open_nofollow(self.path, os.O_RDWR | os.O_CREAT)
         except OSError as exc:
             raise OptionError("out", "a writable folder", f"{folder} ({_why(exc)})") from None
         try:
@@ -790,7 +761,7 @@ class RunStore:
 
     def _write_reserve(self, nbytes: int) -> None:
         path = self.path / _RESERVE
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        fd = fsio.open_nofollow(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
         try:
             block = b"\0" * min(nbytes, 1 << 16)
             fallocate = getattr(os, "posix_fallocate", None)
