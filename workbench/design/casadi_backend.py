@@ -242,7 +242,7 @@ class CasadiDesign:
         a = np.zeros((2, capacity, n))
         b[:, : work_h.size] = d.b[:, work_h]
         a[:, : work_h.size] = d.A[:, work_h]
-        parts = [[g], b_r, a_r.ravel(order="F"), b[0], b[1]]
+        parts: list[np.ndarray] = [np.array([g]), b_r, a_r.ravel(order="F"), b[0], b[1]]
         parts += [a[0].ravel(order="F"), a[1].ravel(order="F")]
         if self.problem.settings.bounded:
             f = np.zeros((2, capacity, n))

@@ -104,7 +104,7 @@ class ConstrainedLaw:
         if math.isfinite(self.lo):
             rows.append(-out_u)
             self._bounded.append("lo")
-        self.A = sp.vstack(rows).tocsc()
+        self.A = sp.vstack(rows, format="csc")
         self.nvar = nvar
         self.n_eq = nx + p
 
