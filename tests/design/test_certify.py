@@ -56,7 +56,9 @@ def test_direct_clarabel_solves_the_cvxpy_socp(paper_problem, method):
     # without equilibration (the default here): the same optimum, each bracket holding it
     direct = _clarabel(problem)
     assert direct.success
-    assert direct.dual_bound <= direct.objective + 1e-12
+    # a rigorous bound on the optimum; taps that overstep |L| <= g by the solver's tolerance
+    # (within the success rule's) may cost less than the optimum, by no more than that
+    assert direct.dual_bound <= direct.objective + max(direct.violation, 1e-12)
     assert direct.dual_bound <= cvx.objective + 1e-12 and cvx.dual_bound <= direct.objective
     assert direct.objective == pytest.approx(cvx.objective, abs=1e-7)
 

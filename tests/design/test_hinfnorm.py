@@ -129,20 +129,20 @@ def test_bad_state_space_refused(delay_problem):
 def test_design_i_is_accurate_where_its_taps_are_1e7(designs):
     """The split form of P L keeps the accuracy the 1e7 taps of design (i) would cancel: its
     value at the peak equals a 40-digit evaluation of Q |1 - P L| from the taps themselves."""
-    mp = pytest.importorskip("mpmath")
+    import mpmath as mp  # in the test extra: a missing one is a failure, not a skip
     problem, res = designs["hinf", "cvxpy"]
     assert np.abs(res.l).max() > 1e6
     exact = res.exact
-    mp.mp.dps = 40
-    a, b, c = (mp.matrix(m.tolist()) for m in problem.pwy_ss)
-    z = mp.exp(1j * mp.mpf(exact.frequency))
-    p = (c * mp.lu_solve(z * mp.eye(a.rows) - a, b))[0]
-    big_l = sum(mp.mpf(float(lk)) * z ** (k + 1) for k, lk in enumerate(res.l))
-    h = 1
-    for sec in problem.qfilter.sos:
-        num = sum(mp.mpf(float(sec[i])) * z ** (-i) for i in range(3))
-        h *= num / sum(mp.mpf(float(sec[3 + i])) * z ** (-i) for i in range(3))
-    reference = float(abs(h) ** 2 * abs(1 - p * big_l))
+    with mp.workdps(40):  # mpmath's precision is global: restored on leaving
+        a, b, c = (mp.matrix(m.tolist()) for m in problem.pwy_ss)
+        z = mp.exp(1j * mp.mpf(exact.frequency))
+        p = (c * mp.lu_solve(z * mp.eye(a.rows) - a, b))[0]
+        big_l = sum(mp.mpf(float(lk)) * z ** (k + 1) for k, lk in enumerate(res.l))
+        h = 1
+        for sec in problem.qfilter.sos:
+            num = sum(mp.mpf(float(sec[i])) * z ** (-i) for i in range(3))
+            h *= num / sum(mp.mpf(float(sec[3 + i])) * z ** (-i) for i in range(3))
+        reference = float(abs(h) ** 2 * abs(1 - p * big_l))
     assert exact.attained == pytest.approx(reference, rel=1e-10)
     assert reference <= exact.value
 

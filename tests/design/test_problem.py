@@ -151,4 +151,11 @@ def test_casadi_reaches_a_zero_optimum(delay_problem):
     # gamma* = 0 sits at the apex of every cone; the NLP form must still converge
     r = solve(delay_problem, "casadi")
     assert r.success and r.hinf < 1e-6
-    assert np.allclose(r.l, [1.0, 0.0, 0.0, 0.0], atol=1e-5)
+    # P L = 1 where Q passes (|Q| >= 0.5, omega <= 0.13 rad/sample); there the four taps differ
+    # only by terms of order omega^2 and beyond, so the NLP's tolerance leaves them free to
+    # about 1e-4 (2.3e-4 on an AMD EPYC, where 1e-5 failed): L = q within 1e-3
+    omega = np.linspace(0.0, np.pi, 4001)
+    band = np.abs(delay_problem.qfilter.response(omega)) >= 0.5
+    pl = np.exp(-1j * omega) * (np.exp(1j * np.outer(omega, np.arange(1, 5))) @ r.l)
+    assert np.abs(1.0 - pl[band]).max() < 1e-6
+    assert np.allclose(r.l, [1.0, 0.0, 0.0, 0.0], atol=1e-3)
