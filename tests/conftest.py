@@ -231,6 +231,35 @@ def _no_leftovers(
             _fail(lines, request.node.nodeid)
 
 
+# the per-test limit of pyproject's ``timeout`` for a test marked slow (pytest-timeout)
+SLOW_TIMEOUT = 900
+GUARDS = ("_tree_guard", "_no_leftovers_in_module")
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Slow tests get SLOW_TIMEOUT; tests that share a module's fixture share a worker.
+
+    A module- or class-scoped fixture is built once per worker that runs a test
+    using it: under ``--dist loadgroup`` the ``xdist_group`` of the module keeps
+    those tests on one worker, so an expensive one (a whole ``reproduce``) is built
+    once, not once per core.
+    """
+    for item in items:
+        if item.get_closest_marker("slow") and not item.get_closest_marker("timeout"):
+            item.add_marker(pytest.mark.timeout(SLOW_TIMEOUT))
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None or item.get_closest_marker("xdist_group"):
+            continue
+        shared = [
+            name
+            for name, defs in info.name2fixturedefs.items()
+            if defs and defs[-1].scope in ("class", "module", "package") and name not in GUARDS
+        ]
+        if shared:
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _blas_policy():
     threads.apply()

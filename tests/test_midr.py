@@ -103,8 +103,10 @@ def test_static_gain_converges_to_exact_static_solution(rod):
         A, B, C = model.matrices(rod)
         g = float(-(C[1] @ np.linalg.solve(A, B[:, 0])))
         errs.append(abs(g - ref) / ref)
-    assert all(b < a for a, b in zip(errs, errs[1:], strict=False)), errs
-    assert errs[-1] < 1e-8
+    # strictly down to the rounding floor of the solve (5e-12 from M = 8 on: there M = 12 is
+    # not below M = 8 on every CPU), and there to stay
+    assert all(b < a or b < 1e-10 for a, b in zip(errs, errs[1:], strict=False)), errs
+    assert errs[-2] < 1e-10 and errs[-1] < 1e-10
 
 
 def test_high_order_many_segments_stays_accurate(rod):
