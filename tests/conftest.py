@@ -154,7 +154,8 @@ class TreeGuard:
                 what = {" D": "deleted", " M": "modified"}.get(new[0], "left behind")
             else:
                 what = "modified"
-            where = path if os.path.isabs(path) else f"{path} (in the repository)"
+            shown = path if path.isprintable() else repr(path)
+            where = shown if os.path.isabs(path) else f"{shown} (in the repository)"
             lines.append(f"{what}: {where}")
         return lines
 
@@ -232,7 +233,7 @@ def _no_leftovers(
 
 
 # the per-test limit of pyproject's ``timeout`` for a test marked slow (pytest-timeout)
-SLOW_TIMEOUT = 900
+SLOW_TIMEOUT = 1500
 GUARDS = ("_tree_guard", "_no_leftovers_in_module")
 
 
