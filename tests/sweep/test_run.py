@@ -116,6 +116,9 @@ def test_same_bits_with_two_workers_and_with_dask(serial, tmp_path):
         host="127.0.0.1",
         scheduler_port=0,
         dashboard_address=None,
+        # the scheduler's HTTP server (no dashboard) defaults to port 8787: with it in use
+        # elsewhere it warns and moves; on a free port of its own from the start
+        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
     ) as cluster:
         dask = tmp_path / "dask"
         outcome, _ = run_study(
