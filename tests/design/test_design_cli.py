@@ -53,7 +53,7 @@ def test_json_keys_exactly_and_paper_value(capsys):
     assert doc["hinf"] <= doc["hinf_exact"] <= doc["hinf"] * (1 + 1e-3)
 
 
-def test_casadi_json_on_a_real_stdout_is_clean():
+def test_casadi_json_on_a_real_stdout_is_clean(capsys):
     # a subprocess has a real stdout, where solver banners would land
     out = subprocess.run(
         [
@@ -80,14 +80,10 @@ def test_casadi_json_on_a_real_stdout_is_clean():
     # a real solve, judged by the success rule: exit 0, verified, and cvxpy's optimum
     assert out.returncode == 0 and doc["status"] == "Solve_Succeeded"
     assert doc["verified"]["passed"] is True and doc["verified"]["gap"] <= 1e-6
-    ref = subprocess.run(
-        [sys.executable, "-m", "workbench.cli", "design", "--method", "hinf", "--grid", "200",
-         "--json"],
-        capture_output=True,
-        text=True,
-        check=True,
-    )  # fmt: skip
-    assert doc["objective"] == pytest.approx(json.loads(ref.stdout)["objective"], abs=1e-6)
+    # cvxpy's optimum in this process (only CasADi's banners need the real stdout)
+    assert main(["design", "--method", "hinf", "--grid", "200", "--json"]) == 0
+    ref = json.loads(capsys.readouterr().out)
+    assert doc["objective"] == pytest.approx(ref["objective"], abs=1e-6)
 
 
 def test_human_output_and_exports(tmp_path, capsys):
