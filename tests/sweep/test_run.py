@@ -87,7 +87,7 @@ def test_serial_run_keeps_failures_and_writes_everything(serial):
     assert ds["rms"].dims == ("method", "truth_conductivity", "sample", "trial")
     assert ds["margin"].attrs["units"] == "1" and ds["truth_convection"].attrs["units"]
     assert ds.attrs["spec"].strip() == SPEC.strip()
-    status = ds["status"].values
+    status = ds["task_status"].values
     assert np.all(status[:, 0] == 1) and np.all(status[:, 1] == 2)
     assert all("conductivity" in e for e in ds["error"].values[:, 1].ravel())
     # trials only for the first sample, RMS falls from trial 1 to trial 2
@@ -198,7 +198,7 @@ def test_resume_after_sigint_computes_no_task_twice(tmp_path):
     first = _done(out / STORE)
     assert 4 <= first < 24
     partial = _open(out)  # the dataset holds what was done
-    assert int((partial["status"].values == 1).sum()) == first
+    assert int((partial["task_status"].values == 1).sum()) == first
 
     # resumed in this process (the interrupted run above was the pool's)
     outcome, _ = run_study(

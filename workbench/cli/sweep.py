@@ -5,8 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ._common import add_json_flag, print_json
+
+if TYPE_CHECKING:
+    from ..sweep import Study
 
 __all__ = ["register", "run", "JSON_KEYS"]
 
@@ -19,6 +23,7 @@ JSON_KEYS = (
     "skipped",
     "computed",
     "failed",
+    "retried",
     "interrupted",
     "seconds",
     "dataset",
@@ -36,8 +41,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "write one labelled dataset (results.nc), a table (table.csv), figures and a summary "
         "into --out. Results are stored as tasks finish; --resume skips completed tasks.",
     )
-    p.add_argument("spec", metavar="SPEC.toml", help="the study spec")
-    p.add_argument("--out", default=None, help="study folder (default: studies/out/<name>)")
+    p.add_argument("spec", metavar="SPEC", help="the study spec (a TOML file)")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="study folder: new, empty, or a study to go on with (--resume); "
+        "default studies/out/<name of the study>",
+    )
     p.add_argument(
         "--workers",
         type=int,
@@ -50,13 +60,34 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="ADDRESS",
         help="address of an existing Dask scheduler, e.g. tcp://HOST:8786 (instead of --workers)",
     )
-    p.add_argument("--resume", action="store_true", help="go on with the study in --out")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on with the study in --out: only the tasks not completed are computed",
+    )
     add_json_flag(p)
     p.set_defaults(func=run)
 
 
+def _default_out(study: Study, spec: str) -> Path:
+    """``studies/out/<name>``, refused if the name (from the spec) leads out of it."""
+    from .. import fsio
+    from ..errors import ConfigError
+
+    base = Path("studies/out")
+    try:
+        return fsio.inside(base, study.name)
+    except ValueError:
+        raise ConfigError(
+            spec,
+            "study.name",
+            f"a name whose folder stays inside {base}/ (or give --out)",
+            study.name,
+        ) from None
+
+
 def run(args: argparse.Namespace) -> int:
-    from ..errors import OptionError
+    from ..errors import ConfigError, OptionError
     from ..sweep import load_spec, run_study
 
     if args.scheduler is not None and args.workers is not None:
@@ -66,8 +97,13 @@ def run(args: argparse.Namespace) -> int:
     workers = 1 if args.workers is None else args.workers
     if args.scheduler is None and not 1 <= workers <= 512:
         raise OptionError("workers", "an integer in [1, 512]", workers)
-    study = load_spec(args.spec)  # every problem of the spec is refused here, before any work
-    out = Path(args.out) if args.out else Path("studies/out") / study.name
+    try:  # every problem of the spec is refused here, before any work
+        study = load_spec(args.spec)
+    except OptionError as exc:
+        if type(exc) is OptionError and exc.option == "spec":  # the positional, not a flag
+            raise ConfigError("SPEC", "", exc.allowed, exc.value) from None
+        raise
+    out = Path(args.out) if args.out is not None else _default_out(study, args.spec)
     outcome, written = run_study(
         study,
         out,
@@ -84,6 +120,7 @@ def run(args: argparse.Namespace) -> int:
         "skipped": outcome.skipped,
         "computed": outcome.computed,
         "failed": outcome.failed,
+        "retried": outcome.retried,
         "interrupted": outcome.interrupted,
         "seconds": outcome.seconds,
         **{k: written[k] for k in ("dataset", "table", "figures", "summary")},
@@ -93,7 +130,9 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(
         f"{study.name}: {outcome.computed} tasks computed, {outcome.skipped} from before, "
-        f"{outcome.failed} failed, in {outcome.seconds:.1f} s ({outcome.executor})"
+        f"{outcome.failed} failed"
+        + (f", {outcome.retried} tried again after their worker died" if outcome.retried else "")
+        + f", in {outcome.seconds:.1f} s ({outcome.executor})"
     )
     for entry in written["summary"]["entries"]:
         for label, s in entry["groups"].items():

@@ -25,11 +25,13 @@ envelope).
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .. import fsio
 from .spec import Study
 
 __all__ = ["draw", "summarise"]
@@ -206,11 +208,13 @@ def draw(study: Study, ds: Any, folder: Path) -> list[Path]:
     files = []
     for n, fig in enumerate(study.figures):
         name = fig.get("file") or f"{n + 1:02d}_{fig['kind']}_{fig.get('value', 'values')}.png"
+        path = fsio.inside(folder, name)  # a plain name from the spec (checked there)
         f = _figure(study, ds, fig, plt)
         f.tight_layout()
-        path = folder / name
-        f.savefig(path, dpi=130)
+        buf = io.BytesIO()
+        f.savefig(buf, dpi=130, format=path.suffix[1:].lower())
         plt.close(f)
+        fsio.replace_file(path, buf.getvalue())  # no link followed
         files.append(path)
     return files
 

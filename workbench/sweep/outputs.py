@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Output", "OUTPUTS", "GROUPS", "MODEL_OMEGA", "BAND", "EXTRA_DIMS"]
+__all__ = ["Output", "OUTPUTS", "GROUPS", "MODEL_OMEGA", "BAND", "EXTRA_DIMS", "BOOKKEEPING"]
 
 #: Frequencies of the model error against the exact PDE, rad/s (as studies/bernstein_order.py).
 MODEL_OMEGA = np.r_[0.0, np.logspace(-4, np.log10(np.pi), 120)]
@@ -96,7 +96,7 @@ OUTPUTS: dict[str, Output] = {
             deterministic=False,
         ),
         _o("success", "design", "1", "the solver reports a solution", kind="bool"),
-        _o("status", "design", "1", "the solver's status", kind="str"),
+        _o("solver_status", "design", "1", "the solver's status", kind="str"),
         _o("objective", "design", "1", "optimal value of the cost of (38)"),
         _o("hinf", "design", "1", "max |Q (1 - P_wy L)| on the design grid"),
         _o("max_abs_L", "design", "1", "max |L| on the design grid"),
@@ -129,6 +129,23 @@ OUTPUTS: dict[str, Output] = {
             "1",
             "first trial with RMS below the threshold (NaN: none)",
         ),
-        _o("final_rms", "trials", "K", "RMS of the true error in the last trial"),
+        _o("final_rms", "trials", "K", "RMS of the true error in trial K (NaN: stopped before)"),
+        _o(
+            "trials_completed",
+            "trials",
+            "1",
+            "trials completed (K unless the trials stopped)",
+            kind="int",
+        ),
+        _o(
+            "trials_stop",
+            "trials",
+            "1",
+            "why the trials stopped before trial K (an interlock, a plant fault); '' if not",
+            kind="str",
+        ),
     ]
 }
+
+#: Variables of the dataset that are not outputs: the task's bookkeeping.
+BOOKKEEPING = ("task_status", "error", "seconds", "task_key")

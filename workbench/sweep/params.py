@@ -10,9 +10,11 @@ of the design rod's, so the plant is the nominal rod unless perturbed.
 
 from __future__ import annotations
 
+import difflib
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from decimal import Decimal
 
 from .. import defaults
 from ..design import BACKENDS, METHODS
@@ -28,22 +30,35 @@ __all__ = [
     "UNITS",
     "check_point",
     "defaults_for",
+    "did_you_mean",
     "resolve",
 ]
 
-#: Unit spellings accepted in a spec, per SI unit: spelling -> factor to SI.
-UNITS: dict[str, dict[str, float]] = {
-    "m": {"m": 1.0, "cm": 1e-2, "mm": 1e-3},
-    "kg/m^3": {"kg/m^3": 1.0, "g/cm^3": 1e3},
-    "J/(kg K)": {"J/(kg K)": 1.0, "J/(kg*K)": 1.0, "kJ/(kg K)": 1e3},
-    "W/(m^2 K)": {"W/(m^2 K)": 1.0, "W/(m^2*K)": 1.0},
-    "W/(m K)": {"W/(m K)": 1.0, "W/(m*K)": 1.0},
-    "s": {"s": 1.0, "ms": 1e-3, "min": 60.0},
-    "Hz": {"Hz": 1.0, "mHz": 1e-3},
-    "K": {"K": 1.0, "mK": 1e-3},
-    "rad/sample": {"rad/sample": 1.0},
-    "1": {"1": 1.0},
+
+def _units(table: dict[str, str]) -> dict[str, Decimal]:
+    return {name: Decimal(factor) for name, factor in table.items()}
+
+
+#: Unit spellings accepted in a spec, per SI unit: spelling -> exact factor to SI.
+UNITS: dict[str, dict[str, Decimal]] = {
+    "m": _units({"m": "1", "cm": "0.01", "mm": "0.001"}),
+    "kg/m^3": _units({"kg/m^3": "1", "g/cm^3": "1000"}),
+    "J/(kg K)": _units({"J/(kg K)": "1", "J/(kg*K)": "1", "kJ/(kg K)": "1000"}),
+    "W/(m^2 K)": _units({"W/(m^2 K)": "1", "W/(m^2*K)": "1"}),
+    "W/(m K)": _units({"W/(m K)": "1", "W/(m*K)": "1"}),
+    "s": _units({"s": "1", "ms": "0.001", "min": "60"}),
+    "Hz": _units({"Hz": "1", "mHz": "0.001"}),
+    "K": _units({"K": "1", "mK": "0.001"}),
+    "rad/sample": _units({"rad/sample": "1"}),
+    "1": _units({"1": "1"}),
 }
+
+
+def did_you_mean(name: str, known: Iterable[str]) -> str:
+    """`` (did you mean 'x'?)`` for the known name closest to a misspelt ``name``, or ''."""
+    by_lower = {k.lower(): k for k in known}
+    close = difflib.get_close_matches(name.lower(), list(by_lower), n=1, cutoff=0.6)
+    return f" (did you mean {by_lower[close[0]]!r}?)" if close else ""
 
 
 @dataclass(frozen=True)
@@ -91,7 +106,8 @@ class Param:
         """``value`` validated (ints stay ints, floats become float), else OptionError."""
         if self.kind == "str":
             if not isinstance(value, str) or (self.choices and value not in self.choices):
-                raise OptionError(where, self.allowed(), value)
+                hint = did_you_mean(value, self.choices) if isinstance(value, str) else ""
+                raise OptionError(where, self.allowed() + hint, value)
             return value
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise OptionError(where, self.allowed(), value)

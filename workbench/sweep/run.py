@@ -4,47 +4,71 @@ Every executor sends the same thing, the task function
 :func:`workbench.sweep.task.run_task` with a task's parameters (plain numbers
 and strings) and its groups, and gets back plain results; the models are built
 and cached by the workers. The main process alone writes the store, one
-result at a time as it arrives, so the study keeps everything finished when
-it fails or is interrupted:
+result at a time as it arrives (with Ctrl-C and SIGTERM deferred while it does),
+so the study keeps everything finished when it fails or is interrupted:
 
-* ``workers = 1`` and no scheduler: the tasks run in this process, in order;
-* ``workers = N > 1``: a :class:`concurrent.futures.ProcessPoolExecutor` of N
-  fresh (spawned) processes, each limited to one BLAS thread, ignoring SIGINT
-  (Ctrl-C reaches the whole process group; only this process decides);
-* a scheduler address: :class:`distributed.Client` on an existing Dask cluster.
+* ``workers = 1`` and no scheduler: the tasks run in this process, in order
+  (:class:`InProcess`);
+* ``workers = N > 1``: N local worker processes (:class:`~workbench.sweep.pool.LocalPool`):
+  a dead worker's task is tried again, workers die with this process;
+* a scheduler address: :class:`distributed.Client` on an existing Dask cluster
+  (:class:`DaskExecutor`; the scheduler retries a dead worker's tasks itself).
 
-At most a bounded number of tasks is in flight at any time, so Ctrl-C
-cancels the rest at once; the tasks already running are waited for and kept
-(a second Ctrl-C abandons them). A task that raises is recorded as failed with
-its error line and the study goes on.
+At most a bounded number of tasks is in flight at any time. Ctrl-C (or SIGTERM)
+is acknowledged at once on the progress stream ("stopping: N tasks running ..."):
+no task is started any more, the running ones are waited for at most
+:data:`STOP_SECONDS` (a second Ctrl-C: not at all) and then left, and the dataset
+and table are written with every finished task. A task that raises is recorded as
+failed with its error line and the study goes on.
 """
 
 from __future__ import annotations
 
 import os
-import signal
 import sys
 import time
-from collections.abc import Callable, Generator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Protocol, TextIO
 
 from .. import __version__, interrupt
 from ..errors import OptionError, RunFailure
+from .folder import (
+    DATASET,
+    FIGURES,
+    SPEC,
+    STORE,
+    SUMMARY,
+    TABLE,
+    open_study_folder,
+    write_text,
+)
+from .pool import MAX_ATTEMPTS, Keep, LocalPool, error_line
 from .spec import Study, Task
 from .store import TaskStore, build_dataset, missing, write_dataset, write_table
 from .task import limit_threads, run_task
 
-__all__ = ["Outcome", "Progress", "run_study", "finish", "STORE", "DATASET", "TABLE"]
+__all__ = [
+    "Outcome",
+    "Progress",
+    "Executor",
+    "InProcess",
+    "DaskExecutor",
+    "run_study",
+    "finish",
+    "STORE",
+    "DATASET",
+    "TABLE",
+    "STOP_SECONDS",
+]
 
-STORE = "tasks.sqlite"
-DATASET = "results.nc"
-TABLE = "table.csv"
 #: Seconds between snapshots of the dataset while a study runs.
 SNAPSHOT_SECONDS = 60.0
-#: Longest wait for the tasks running when Ctrl-C arrives, s.
-DRAIN_SECONDS = 120.0
+#: Longest wait for the tasks running when Ctrl-C (or SIGTERM) arrives, s; then they are left.
+STOP_SECONDS = 5.0
+#: Failed tasks whose error gets a line of its own on the progress stream (all: table.csv).
+SHOWN_FAILURES = 10
 
 
 @dataclass
@@ -67,6 +91,10 @@ class Outcome:
         Wall time, s.
     executor : str
         ``process``, ``pool:N`` or ``dask:ADDRESS``.
+    retried : int
+        Tasks tried again because the worker running them died (local pool).
+    abandoned : int
+        Tasks running when an interrupt came that were left unfinished.
     """
 
     total: int
@@ -76,6 +104,8 @@ class Outcome:
     interrupted: bool
     seconds: float
     executor: str
+    retried: int = 0
+    abandoned: int = 0
 
 
 class Progress:
@@ -125,6 +155,13 @@ class Progress:
         self.stream.write(("\r\x1b[K" if self._tty else "") + self.line() + end)
         self.stream.flush()
 
+    def say(self, text: str) -> None:
+        """Print ``text`` as a line of its own (at once)."""
+        if self.stream is None:
+            return
+        self.stream.write(("\r\x1b[K" if self._tty else "") + text + "\n")
+        self.stream.flush()
+
 
 def _clock(seconds: float) -> str:
     s = int(round(seconds))
@@ -133,82 +170,67 @@ def _clock(seconds: float) -> str:
     return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
 
 
-def _error_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split()) or "no message"
-    return f"{type(exc).__name__}: {text}"[:500]
+# -- executors: each runs tasks and gives every finished one to keep(task, result, error) ----
+class Executor(Protocol):
+    """What :func:`run_study` needs of a way to run tasks."""
+
+    name: str
+    retried: int
+
+    def run(self, keep: Keep) -> None:
+        """Run every task; give each finished one to ``keep`` as it arrives."""
+
+    def stop(self) -> int:
+        """Start no more tasks; how many are running."""
+
+    def drain(self, keep: Keep, timeout: float) -> None:
+        """Keep what the running tasks finish within ``timeout`` s."""
+
+    def abandon(self) -> int:
+        """Give up the running tasks; how many there were."""
+
+    def close(self) -> None:
+        """Release the workers (killed if tasks are left on them)."""
 
 
-# -- executors: each yields (task, result or None, error or None) as tasks finish ---------------
-Outcomes = Generator[tuple[Task, dict[str, Any] | None, str | None], None, None]
+class InProcess:
+    """The tasks, one after the other, in this process (Ctrl-C interrupts the running one)."""
 
+    def __init__(self, tasks: list[Task]) -> None:
+        self.name = "process"
+        self.retried = 0
+        self._tasks = tasks
+        self._running = False
 
-def _in_process(tasks: list[Task]) -> Outcomes:
-    limit_threads()
-    for t in tasks:
-        interrupt.check()
-        try:
-            result = run_task(t.params, t.compute)
-        except Exception as exc:  # a failed task is recorded, the study goes on
-            yield t, None, _error_line(exc)
-        else:
-            yield t, result, None
+    def run(self, keep: Keep) -> None:
+        limit_threads()
+        for t in self._tasks:
+            interrupt.check()
+            self._running = True
+            try:
+                result, error = run_task(t.params, t.compute), None
+            except Exception as exc:  # a failed task is recorded, the study goes on
+                result, error = None, error_line(exc)
+            self._running = False
+            with interrupt.deferred():
+                keep(t, result, error)
 
+    def stop(self) -> int:
+        return int(self._running)
 
-def _worker_init() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    limit_threads()
+    def drain(self, keep: Keep, timeout: float) -> None:
+        return None  # the running task was interrupted with this process
+
+    def abandon(self) -> int:
+        left, self._running = int(self._running), False
+        return left
+
+    def close(self) -> None:
+        return None
 
 
 def _window(workers: int) -> int:
     return max(4 * workers, 8)
-
-
-def _pool(tasks: list[Task], workers: int) -> Outcomes:
-    import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-
-    ctx = multiprocessing.get_context("spawn")
-    ex = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init)
-    queue = iter(tasks)
-    running: dict[Any, Task] = {}
-
-    def fill() -> None:
-        while len(running) < _window(workers):
-            t = next(queue, None)
-            if t is None:
-                return
-            running[ex.submit(run_task, t.params, t.compute)] = t
-
-    def harvest(futures: Any) -> Outcomes:
-        for f in futures:
-            t = running.pop(f)
-            exc = f.exception()
-            if exc is None:
-                yield t, f.result(), None
-            else:
-                if isinstance(exc, KeyboardInterrupt | SystemExit):
-                    raise RunFailure(f"a worker of the pool stopped: {_error_line(exc)}")
-                yield t, None, _error_line(exc)
-
-    try:
-        fill()
-        while running:
-            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
-            yield from harvest(done)
-            fill()
-    except KeyboardInterrupt:
-        # keep what is running: cancel the rest, wait (bounded) for the ones started
-        for f in list(running):
-            if f.cancel():
-                running.pop(f)
-        try:
-            done, _ = wait(list(running), timeout=DRAIN_SECONDS)
-            yield from harvest([f for f in done if not f.cancelled()])
-        except KeyboardInterrupt:  # a second Ctrl-C: leave them
-            pass
-        raise
-    finally:
-        ex.shutdown(wait=False, cancel_futures=True)
 
 
 def _connect(address: str) -> Any:
@@ -220,67 +242,93 @@ def _connect(address: str) -> Any:
     try:
         return Client(address, timeout="10s", set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
-        raise RunFailure(f"no Dask scheduler at {address}: {_error_line(exc)}") from None
+        raise RunFailure(f"no Dask scheduler at {address}: {error_line(exc)}") from None
 
 
-def _dask(tasks: list[Task], address: str, client: Any = None) -> Outcomes:
-    from distributed import as_completed
+class DaskExecutor:
+    """The tasks on a Dask cluster through ``client`` (a window of them in flight)."""
 
-    own = client is None
-    client = _connect(address) if own else client
-    try:
-        threads = sum(client.nthreads().values()) or 1
-        queue = iter(tasks)
-        running: dict[Any, Task] = {}
-        futures: dict[Any, Any] = {}
-        ac = as_completed(loop=client.loop)
+    def __init__(self, tasks: list[Task], client: Any, address: str) -> None:
+        self.name = f"dask:{address}"
+        self.retried = 0
+        self._client = client
+        self._todo = iter(tasks)
+        self._flight: dict[str, tuple[Any, Task]] = {}
+        self._stopped = False
+        self._ac: Any = None
 
-        def fill() -> None:
-            while len(running) < _window(threads):
-                t = next(queue, None)
-                if t is None:
-                    return
-                f = client.submit(
-                    run_task, t.params, t.compute, key=f"workbench-sweep-{t.key}", pure=False
+    def _fill(self) -> None:
+        window = _window(sum(self._client.nthreads().values()) or 1)
+        while not self._stopped and len(self._flight) < window:
+            t = next(self._todo, None)
+            if t is None:
+                return
+            f = self._client.submit(
+                run_task, t.params, t.compute, key=f"workbench-sweep-{t.key}", pure=False
+            )
+            self._flight[f.key] = (f, t)
+            self._ac.add(f)
+
+    def _take(self, f: Any, keep: Keep) -> None:
+        entry = self._flight.get(f.key)
+        if entry is None:
+            return
+        t = entry[1]
+        if f.status == "error":
+            result, error = None, error_line(f.exception())
+        elif f.status == "cancelled":
+            result, error = None, "CancelledError: the cluster cancelled the task"
+        else:
+            result, error = f.result(), None
+        with interrupt.deferred():
+            del self._flight[f.key]
+            keep(t, result, error)
+        f.release()
+
+    def run(self, keep: Keep) -> None:
+        from distributed import as_completed
+
+        self._ac = as_completed(loop=self._client.loop)
+        self._fill()
+        for f in self._ac:
+            self._take(f, keep)
+            self._fill()
+
+    def stop(self) -> int:
+        self._stopped = True
+        return len(self._flight)
+
+    def drain(self, keep: Keep, timeout: float) -> None:
+        from distributed import wait
+
+        deadline = time.monotonic() + timeout
+        while self._flight:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            try:
+                done, _ = wait(
+                    [f for f, _ in self._flight.values()],
+                    timeout=left,
+                    return_when="FIRST_COMPLETED",
                 )
-                running[f.key] = t
-                futures[f.key] = f
-                ac.add(f)
+            except TimeoutError:
+                return
+            for f in done:
+                self._take(f, keep)
 
-        fill()
-        try:
-            for f in ac:
-                t = running.pop(f.key)
-                futures.pop(f.key, None)
-                if f.status == "error":
-                    yield t, None, _error_line(f.exception())
-                elif f.status == "cancelled":
-                    yield t, None, "CancelledError: the cluster cancelled the task"
-                else:
-                    yield t, f.result(), None
-                f.release()
-                fill()
-        except BaseException:
-            if futures:
-                client.cancel(list(futures.values()))
-            raise
-    finally:
-        if own:
-            client.close()
+    def abandon(self) -> int:
+        left = len(self._flight)
+        if self._flight:
+            self._client.cancel([f for f, _ in self._flight.values()])
+            self._flight.clear()
+        return left
+
+    def close(self) -> None:
+        self.abandon()
 
 
 # -- the study --------------------------------------------------------------------------------
-def _prepare(out: Path, resume: bool) -> None:
-    if (out / STORE).exists() and not resume:
-        raise OptionError("out", "a folder without a study in it (or give --resume)", str(out))
-    if out.exists() and not out.is_dir():
-        raise OptionError("out", "a folder", str(out))
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OptionError("out", "a folder that can be made", f"{out}: {exc.strerror}") from None
-
-
 def finish(study: Study, out: Path, store: TaskStore, figures: bool = True) -> dict[str, Any]:
     """Write the dataset, the table, the figures and the summary from the store.
 
@@ -289,6 +337,9 @@ def finish(study: Study, out: Path, store: TaskStore, figures: bool = True) -> d
     dict
         Paths written and the summary (see :func:`workbench.sweep.figures.summarise`).
     """
+    import json
+
+    from ..jsonio import to_jsonable
     from .figures import draw, summarise
 
     ds = build_dataset(study, store)
@@ -297,22 +348,67 @@ def finish(study: Study, out: Path, store: TaskStore, figures: bool = True) -> d
         write_table(study, ds, out / TABLE)
     drawn: list[str] = []
     if figures:
-        drawn = [str(p) for p in draw(study, ds, out / "figures")]
+        drawn = [str(p) for p in draw(study, ds, out / FIGURES)]
     summary = summarise(study, ds)
     with interrupt.deferred():
-        import json
-
-        from ..jsonio import to_jsonable
-
-        tmp = out / "summary.json.part"
-        tmp.write_text(json.dumps(to_jsonable(summary), indent=1))
-        os.replace(tmp, out / "summary.json")
+        write_text(out, SUMMARY, json.dumps(to_jsonable(summary), indent=1))
     return {
         "dataset": str(out / DATASET),
         "table": str(out / TABLE),
         "figures": drawn,
         "summary": summary,
     }
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
+def _stop(executor: Executor, keep: Keep, meter: Progress, seconds: float) -> int:
+    """After Ctrl-C or SIGTERM: say so at once, keep what finishes soon, leave the rest."""
+    interrupt.clear()  # acted on here; a second one cuts the wait short
+    running = executor.stop()
+    done = meter.done + meter.failed + meter.skipped
+    if running and executor.name != "process":
+        wait = f"waiting up to {seconds:g} s for them (Ctrl-C again: stop now)"
+    else:
+        wait, seconds = "the one in this process is left", 0.0
+    meter.say(
+        f"stopping: {_plural(running, 'task')} running"
+        + (f", {wait}" if running else "")
+        + f"; {_plural(done, 'finished task')} kept"
+    )
+    try:
+        executor.drain(keep, seconds)
+    except KeyboardInterrupt:
+        interrupt.clear()
+    left = executor.abandon()
+    if left:
+        meter.say(f"stopped: {_plural(left, 'task')} left unfinished (--resume computes them)")
+    return left
+
+
+def _executor(
+    todo: list[Task],
+    workers: int,
+    client: Any,
+    scheduler: str | None,
+    on_lost: Callable[[Task, str, int], None],
+) -> Executor:
+    if client is not None:
+        return DaskExecutor(todo, client, str(scheduler))
+    if workers == 1:
+        return InProcess(todo)
+    return LocalPool(todo, workers, on_lost=on_lost)
+
+
+def _check_executor(workers: int, scheduler: str | None) -> None:
+    if scheduler is None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 512
+    ):
+        raise OptionError("workers", "an integer in [1, 512]", workers)
+    if scheduler is not None and not scheduler.strip():
+        raise OptionError("scheduler", "an address such as tcp://HOST:PORT", scheduler)
 
 
 def run_study(
@@ -324,6 +420,7 @@ def run_study(
     resume: bool = False,
     progress: TextIO | None = sys.stderr,
     on_result: Callable[[Task, bool], None] | None = None,
+    stop_seconds: float = STOP_SECONDS,
 ) -> tuple[Outcome, dict[str, Any]]:
     """Run every task of ``study`` not completed yet; results into the folder ``out``.
 
@@ -332,8 +429,10 @@ def run_study(
     study : Study
         The parsed spec.
     out : path-like
-        Folder of the study: ``spec.toml``, ``tasks.sqlite``, ``results.nc``,
-        ``table.csv``, ``summary.json``, ``figures/``.
+        Folder of the study (new, empty, or a study with ``resume``; see
+        :func:`workbench.sweep.folder.open_study_folder`): ``lock.json``,
+        ``spec.toml``, ``tasks.sqlite``, ``results.nc``, ``table.csv``,
+        ``summary.json``, ``figures/``. Held by this process while it runs.
     workers : int
         Local processes (1: this process). Ignored with ``scheduler``. The pool
         spawns fresh interpreters, so a script that calls this with
@@ -343,9 +442,11 @@ def run_study(
     resume : bool
         Go on with a study already in ``out``, skipping its completed tasks.
     progress : text stream, optional
-        Where the progress line goes (None: nowhere).
+        Where the progress lines go (None: nowhere).
     on_result : callable, optional
         Called as ``on_result(task, ok)`` after each result is stored.
+    stop_seconds : float
+        Longest wait for the running tasks after Ctrl-C or SIGTERM, s.
 
     Returns
     -------
@@ -354,83 +455,96 @@ def run_study(
         table are written with what is done and KeyboardInterrupt propagates.
     """
     out = Path(out)
-    if scheduler is None and (
-        isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 512
-    ):
-        raise OptionError("workers", "an integer in [1, 512]", workers)
-    if scheduler is not None and not scheduler.strip():
-        raise OptionError("scheduler", "an address such as tcp://HOST:PORT", scheduler)
+    _check_executor(workers, scheduler)
     client = _connect(scheduler) if scheduler else None  # no folder for a cluster not there
+    ended = "failed"
     try:
-        _prepare(out, resume)
-    except BaseException:
-        if client is not None:
-            client.close()
-        raise
-    store = TaskStore(out / STORE)
-    t0 = time.perf_counter()
-    try:
-        with interrupt.deferred():
-            (out / "spec.toml").write_text(study.text)
-            store.set_meta("spec", study.text)
-            store.set_meta("workbench_version", __version__)
-        done = store.done()
-        todo = missing(study, done)
-        total = len({t.key for t in study.tasks})
-        skipped = total - len(todo)
-        executor = (
-            f"dask:{scheduler}" if scheduler else ("process" if workers == 1 else f"pool:{workers}")
-        )
-        session = store.new_session(executor)
-        meter = Progress(total, skipped, progress)
-        meter.show(force=True)
-        outcome = Outcome(total, skipped, 0, 0, False, 0.0, executor)
-        if scheduler:
-            stream = _dask(todo, str(scheduler), client)
-        elif workers == 1:
-            stream = _in_process(todo)
-        else:
-            stream = _pool(todo, workers)
-        last_snapshot = time.perf_counter()
-
-        def keep(task: Task, result: dict[str, Any] | None, error: str | None) -> None:
-            with interrupt.deferred():
-                store.record(task.key, session, result, error)
-            ok = error is None
-            outcome.computed += ok
-            outcome.failed += not ok
-            meter.update(ok)
-            if on_result is not None:
-                on_result(task, ok)
-
+        lock = open_study_folder(out, resume)
         try:
-            for task, result, error in stream:
-                keep(task, result, error)
-                if time.perf_counter() - last_snapshot > SNAPSHOT_SECONDS:
-                    with interrupt.deferred():
-                        write_dataset(build_dataset(study, store), out / DATASET)
-                    last_snapshot = time.perf_counter()
-        except KeyboardInterrupt:
-            # interrupted here rather than inside the executor: let it keep its running tasks
+            store = TaskStore(out / STORE)
             try:
-                item = stream.throw(KeyboardInterrupt())
-                while True:
-                    keep(*item)
-                    item = next(stream)
-            except (KeyboardInterrupt, StopIteration):
-                pass
-            outcome.interrupted = True
-            outcome.seconds = time.perf_counter() - t0
-            meter.show(force=True)
-            with interrupt.deferred():
-                ds = build_dataset(study, store)
-                write_dataset(ds, out / DATASET)
-                write_table(study, ds, out / TABLE)
+                result = _run(
+                    study, out, store, workers, client, scheduler, progress, on_result, stop_seconds
+                )
+            finally:
+                store.close()
+            ended = "interrupted" if result[0].interrupted else "complete"
+            return result
+        except KeyboardInterrupt:
+            ended = "interrupted"
             raise
-        outcome.seconds = time.perf_counter() - t0
-        written = finish(study, out, store)
-        return outcome, written
+        finally:
+            lock.release(ended=ended)
     finally:
-        store.close()
         if client is not None:
             client.close()
+
+
+def _run(
+    study: Study,
+    out: Path,
+    store: TaskStore,
+    workers: int,
+    client: Any,
+    scheduler: str | None,
+    progress: TextIO | None,
+    on_result: Callable[[Task, bool], None] | None,
+    stop_seconds: float,
+) -> tuple[Outcome, dict[str, Any]]:
+    t0 = time.perf_counter()
+    with interrupt.deferred():
+        write_text(out, SPEC, study.text)
+        store.set_meta("spec", study.text)
+        store.set_meta("workbench_version", __version__)
+    todo = missing(study, store.done())
+    total = len({t.key for t in study.tasks})
+    skipped = total - len(todo)
+    meter = Progress(total, skipped, progress)
+    outcome = Outcome(total, skipped, 0, 0, False, 0.0, "")
+    last_snapshot = time.perf_counter()
+
+    def lost(task: Task, reason: str, attempt: int) -> None:
+        store.record_lost(task.key, session, reason)
+        meter.say(
+            f"sweep: the worker running task {study.label(task.index)} died ({reason}); "
+            f"trying it again (attempt {attempt + 1} of {MAX_ATTEMPTS})"
+        )
+
+    def keep(task: Task, result: dict[str, Any] | None, error: str | None) -> None:
+        nonlocal last_snapshot
+        store.record(task.key, session, result, error)
+        ok = error is None
+        outcome.computed += ok
+        outcome.failed += not ok
+        if not ok and outcome.failed <= SHOWN_FAILURES:
+            more = " (further failures: in table.csv)" if outcome.failed == SHOWN_FAILURES else ""
+            meter.say(f"sweep: task {study.label(task.index)} failed: {error}{more}")
+        meter.update(ok)
+        if on_result is not None:
+            on_result(task, ok)
+        if time.perf_counter() - last_snapshot > SNAPSHOT_SECONDS:
+            write_dataset(build_dataset(study, store), out / DATASET)
+            last_snapshot = time.perf_counter()
+
+    executor = _executor(todo, workers, client, scheduler, lost)
+    outcome.executor = executor.name
+    session = store.new_session(executor.name)
+    meter.show(force=True)
+    try:
+        executor.run(keep)
+    except KeyboardInterrupt:
+        outcome.abandoned = _stop(executor, keep, meter, stop_seconds)
+        outcome.interrupted = True
+        outcome.seconds = time.perf_counter() - t0
+        meter.show(force=True)
+        interrupt.clear()
+        with interrupt.deferred():
+            ds = build_dataset(study, store)
+            write_dataset(ds, out / DATASET)
+            write_table(study, ds, out / TABLE)
+        raise
+    finally:
+        outcome.retried = executor.retried
+        executor.close()
+    outcome.seconds = time.perf_counter() - t0
+    return outcome, finish(study, out, store)

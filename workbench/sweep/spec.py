@@ -57,12 +57,23 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from ..errors import OptionError
+from ..errors import ConfigError, OptionError
 from ..rod import Rod, load_rod
 from .outputs import GROUPS, OUTPUTS
-from .params import PARAMS, ROD_NAMES, UNITS, check_point, defaults_for, resolve
+from .params import PARAMS, check_point, defaults_for, did_you_mean, resolve
+from .values import check_keys, grid_values, spec_value
 
-__all__ = ["Axis", "Draw", "Task", "Study", "load_spec", "parse_spec", "FIGURE_KINDS"]
+__all__ = [
+    "Axis",
+    "Draw",
+    "Task",
+    "Study",
+    "load_spec",
+    "parse_spec",
+    "check_name",
+    "FIGURE_KINDS",
+    "FIGURE_FORMATS",
+]
 
 #: Figure kinds and the keys each takes (required, optional).
 FIGURE_KINDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
@@ -78,6 +89,8 @@ _STUDY = ("name", "description", "rod", "compute", "trial_samples")
 _SUMMARY = ("value", "by", "below")
 _DISTS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "lognormal": ("median", "sigma")}
 _MAX_TASKS = 10_000_000
+#: File name endings of a figure's ``file`` (the format matplotlib writes).
+FIGURE_FORMATS = ("png", "pdf", "svg")
 
 
 @dataclass(frozen=True)
@@ -145,104 +158,41 @@ class Study:
         """The output variables the study computes."""
         return [o.name for o in OUTPUTS.values() if o.group in self.compute]
 
+    def label(self, index: tuple[int, ...]) -> str:
+        """Where a task sits, in words: ``method=proposed,sample=19``."""
+        coords: list[Any] = [a.values[i] for a, i in zip(self.axes, index, strict=False)]
+        if self.draws:
+            coords.append(index[-1])
+        return ",".join(f"{d}={v}" for d, v in zip(self.dims, coords, strict=True))
+
 
 def _err(where: str, allowed: str, value: object) -> OptionError:
     return OptionError(where, allowed, value)
 
 
-def _check_keys(table: object, allowed: Sequence[str], where: str) -> Mapping[str, Any]:
-    if not isinstance(table, Mapping):
-        raise _err(where, "a table", table)
-    for key in table:
-        if key not in allowed:
-            raise _err(
-                f"{where}.{key}" if where else key, "a known key: " + ", ".join(allowed), key
-            )
-    return table
+def _one_of(where: str, what: str, value: object, known: Sequence[str]) -> OptionError:
+    """The error for a name that is not one of ``known``, with the closest known one."""
+    hint = did_you_mean(value, known) if isinstance(value, str) else ""
+    return OptionError(where, f"{what}{hint}: " + ", ".join(known), value)
 
 
-def _value(name: str, raw: object, where: str, rod: Rod) -> Any:
-    """A spec value of parameter ``name`` in SI units (not yet range-checked)."""
-    param = PARAMS[name]
-    if param.kind == "str":
-        return raw
-    if isinstance(raw, str):
-        text = raw.strip()
-        num, _, unit = text.partition(" ")
-        unit = " ".join(unit.split())
-        try:
-            x = float(num)
-        except ValueError:
-            raise _err(where, f"a number or 'VALUE UNIT' ({param.unit})", raw) from None
-        if unit == "%":
-            base = name[6:] if name.startswith("truth_") else name
-            if base not in ROD_NAMES:
-                raise _err(where, "a percentage only for rod parameters", raw)
-            return x / 100.0 * float(getattr(rod, base))
-        factors = UNITS.get(param.unit, {})
-        if unit not in factors:
-            raise _err(
-                where, f"'VALUE UNIT' with a unit of {param.unit}: " + ", ".join(factors), raw
-            )
-        return x * factors[unit]
-    if isinstance(raw, bool) or not isinstance(raw, int | float):
-        raise _err(where, param.allowed(), raw)
-    return raw
+def check_name(name: object, where: str, what: str) -> str:
+    """``name`` if it is a plain file or folder name (one path component), else OptionError.
 
-
-def _grid_values(name: str, raw: object, where: str, rod: Rod) -> tuple[Any, ...]:
-    param = PARAMS[name]
-    if isinstance(raw, list):
-        if not raw:
-            raise _err(where, "a non-empty list or a range table", raw)
-        values = [_value(name, v, f"{where}[{i}]", rod) for i, v in enumerate(raw)]
-    elif isinstance(raw, Mapping):
-        if param.kind == "str":
-            raise _err(where, "a list of values", dict(raw))
-        keys = set(raw)
-        _check_keys(raw, ("start", "stop", "num", "step", "scale"), where)
-        if not {"start", "stop"} <= keys:
-            raise _err(where, "a range with start and stop", dict(raw))
-        start = float(_value(name, raw["start"], f"{where}.start", rod))
-        stop = float(_value(name, raw["stop"], f"{where}.stop", rod))
-        scale = raw.get("scale", "linear")
-        if scale not in ("linear", "log"):
-            raise _err(f"{where}.scale", "linear or log", scale)
-        if not (math.isfinite(start) and math.isfinite(stop)) or stop < start:
-            raise _err(where, "a range with finite start <= stop", f"{start:g} .. {stop:g}")
-        if "num" in raw and "step" in raw:
-            raise _err(where, "num or step, not both", dict(raw))
-        if "num" in raw:
-            num = raw["num"]
-            if isinstance(num, bool) or not isinstance(num, int) or not 1 <= num <= 100_000:
-                raise _err(f"{where}.num", "an integer in [1, 100000]", num)
-            if scale == "log":
-                if start <= 0:
-                    raise _err(f"{where}.start", "> 0 on a log scale", start)
-                arr = np.geomspace(start, stop, num)
-            else:
-                arr = np.linspace(start, stop, num)
-        else:
-            if scale == "log":
-                raise _err(f"{where}.scale", "log only with num", scale)
-            step = raw.get("step", 1)
-            if isinstance(step, bool) or not isinstance(step, int | float) or not step > 0:
-                raise _err(f"{where}.step", "a number > 0", step)
-            count = int(math.floor((stop - start) / step + 1e-9)) + 1
-            if count > 100_000:
-                raise _err(where, "a range of at most 100000 values", count)
-            arr = np.asarray(start + step * np.arange(count), dtype=float)
-        values = [v.item() for v in arr]
-        if param.kind == "int":
-            if not all(float(v).is_integer() for v in values):
-                raise _err(where, "a range of integers", dict(raw))
-            values = [int(v) for v in values]
-    else:
-        raise _err(where, "a list of values or a range { start, stop, num | step }", raw)
-    checked = tuple(param.check(v, where) for v in values)
-    if len(set(checked)) != len(checked):
-        raise _err(where, "distinct values (a dimension's coordinates)", list(checked))
-    return checked
+    A name from a spec becomes a path (the study's default folder, a figure's file); one
+    that is absolute, climbs out with ``..`` or holds a separator could write anywhere.
+    """
+    if not isinstance(name, str) or not name.strip():
+        raise _err(where, f"{what}: a non-empty text", name)
+    if (
+        "/" in name
+        or "\\" in name
+        or "\0" in name
+        or name in (".", "..")
+        or len(name.encode()) > 255
+    ):
+        raise _err(where, f"{what}: a plain name (no folder, no '/' or '..')", name)
+    return name
 
 
 def _draw(name: str, raw: object, where: str, rod: Rod) -> Draw:
@@ -253,7 +203,7 @@ def _draw(name: str, raw: object, where: str, rod: Rod) -> Draw:
         raise _err(where, "a table { dist = ..., ... }", raw)
     dist = raw.get("dist")
     if dist not in _DISTS:
-        raise _err(f"{where}.dist", "one of " + ", ".join(_DISTS), dist)
+        raise _one_of(f"{where}.dist", "a distribution", dist, list(_DISTS))
     table = raw
     ka, kb = _DISTS[dist]
     for key in table:
@@ -261,14 +211,14 @@ def _draw(name: str, raw: object, where: str, rod: Rod) -> Draw:
             raise _err(f"{where}.{key}", f"{ka} and {kb} for dist = {dist}", key)
     if ka not in table or kb not in table:
         raise _err(where, f"{ka} and {kb} for dist = {dist}", dict(table))
-    a = float(_value(name, table[ka], f"{where}.{ka}", rod))
+    a = float(spec_value(name, table[ka], f"{where}.{ka}", rod))
     if dist == "lognormal":
         b = table[kb]
         if isinstance(b, bool) or not isinstance(b, int | float):
             raise _err(f"{where}.sigma", "a number > 0 (standard deviation of ln)", b)
         b = float(b)
     else:
-        b = float(_value(name, table[kb], f"{where}.{kb}", rod))
+        b = float(spec_value(name, table[kb], f"{where}.{kb}", rod))
     if not (math.isfinite(a) and math.isfinite(b)):
         raise _err(where, "finite parameters of the distribution", (a, b))
     if dist == "uniform":
@@ -328,13 +278,14 @@ def _figures(raw: object, study: Study, where: str) -> list[dict[str, Any]]:
         raise _err(where, "an array of tables [[figure]]", raw)
     out = []
     dims = set(study.dims)
+    files: dict[str, str] = {}
     for n, fig in enumerate(raw):
         w = f"{where}[{n}]"
         if not isinstance(fig, Mapping) or fig.get("kind") not in FIGURE_KINDS:
             kind = fig.get("kind") if isinstance(fig, Mapping) else fig
-            raise _err(f"{w}.kind", "one of " + ", ".join(FIGURE_KINDS), kind)
+            raise _one_of(f"{w}.kind", "a kind of figure", kind, list(FIGURE_KINDS))
         need, opt = FIGURE_KINDS[fig["kind"]]
-        _check_keys(fig, ("kind", *need, *opt), w)
+        check_keys(fig, ("kind", *need, *opt), w)
         for key in need:
             if key not in fig:
                 raise _err(f"{w}.{key}", "given", None)
@@ -343,21 +294,28 @@ def _figures(raw: object, study: Study, where: str) -> list[dict[str, Any]]:
             names.append(fig["value"])
         for v in names:
             if v not in study.outputs:
-                raise _err(
-                    f"{w}.value", "an output the study computes: " + ", ".join(study.outputs), v
-                )
+                key = "values" if "values" in fig and v != fig.get("value") else "value"
+                raise _one_of(f"{w}.{key}", "an output the study computes", v, study.outputs)
         for key in ("x", "y", "by"):
             if key in fig and fig[key] not in dims:
-                raise _err(
-                    f"{w}.{key}", "a dimension of the study: " + ", ".join(study.dims), fig[key]
-                )
-        for key, val in dict(fig.get("select", {})).items():
+                raise _one_of(f"{w}.{key}", "a dimension of the study", fig[key], study.dims)
+        select = fig.get("select", {})
+        if not isinstance(select, Mapping):
+            raise _err(f"{w}.select", "a table { dimension = value }", select)
+        for key, val in select.items():
             if key not in dims:
-                raise _err(f"{w}.select.{key}", "a dimension of the study", key)
+                raise _one_of(f"{w}.select.{key}", "a dimension of the study", key, study.dims)
             axis = next((a for a in study.axes if a.name == key), None)
             if axis is not None and val not in axis.values:
                 raise _err(f"{w}.select.{key}", "one of the axis's values", val)
-        out.append(dict(fig))
+        default = f"{n + 1:02d}_{fig['kind']}_{fig.get('value', 'values')}.png"
+        file = check_name(fig.get("file", default), f"{w}.file", "a file name in figures/")
+        if file.rpartition(".")[2].lower() not in FIGURE_FORMATS:
+            raise _err(f"{w}.file", "a name ending in ." + ", .".join(FIGURE_FORMATS), file)
+        if file in files:
+            raise _err(f"{w}.file", f"a name no other figure has ({files[file]} has it)", file)
+        files[file] = w
+        out.append({**fig, "file": file})
     return out
 
 
@@ -369,13 +327,15 @@ def _summaries(raw: object, study: Study, where: str) -> list[dict[str, Any]]:
     out = []
     for n, s in enumerate(raw):
         w = f"{where}[{n}]"
-        _check_keys(s, _SUMMARY, w)
+        check_keys(s, _SUMMARY, w)
         if s.get("value") not in study.outputs:
-            raise _err(f"{w}.value", "an output the study computes", s.get("value"))
+            raise _one_of(
+                f"{w}.value", "an output the study computes", s.get("value"), study.outputs
+            )
         if OUTPUTS[s["value"]].kind not in ("float", "int", "bool") or OUTPUTS[s["value"]].dim:
             raise _err(f"{w}.value", "a scalar number", s["value"])
         if "by" in s and s["by"] not in study.dims:
-            raise _err(f"{w}.by", "a dimension of the study", s["by"])
+            raise _one_of(f"{w}.by", "a dimension of the study", s["by"], study.dims)
         if "below" in s and (
             isinstance(s["below"], bool) or not isinstance(s["below"], int | float)
         ):
@@ -389,43 +349,52 @@ def parse_spec(text: str, source: str = "spec") -> Study:
 
     Raises
     ------
-    OptionError
-        The first problem: an unknown key or parameter, a value out of range, an
-        impossible range or distribution; its option is ``<source>: <key>``.
+    ConfigError
+        The first problem, named by the file (``source``) and the key: an unknown
+        key or parameter (with the closest known one), a value out of range, an
+        impossible range or distribution. A problem in the rod file the spec names
+        is that file's :class:`~workbench.errors.ConfigError`.
     """
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise OptionError(f"{source}", "valid TOML", str(exc).splitlines()[0]) from None
-    src = f"{source}: "
+        raise ConfigError(source, "", "valid TOML", str(exc).splitlines()[0]) from None
     try:
         return _parse(data, text, source)
+    except ConfigError:
+        raise  # the rod file's own
     except OptionError as exc:
-        if exc.option.startswith(src):
-            raise
-        raise OptionError(src + exc.option, exc.allowed, exc.value) from None
+        raise ConfigError(source, exc.option, exc.allowed, exc.value) from None
 
 
 def _parse(data: Mapping[str, Any], text: str, source: str) -> Study:
-    _check_keys(data, _TOP, "")
-    head = _check_keys(data.get("study", {}), _STUDY, "study")
-    rod = load_rod(head.get("rod", "paper_rod.toml"))
+    check_keys(data, _TOP, "")
+    head = check_keys(data.get("study", {}), _STUDY, "study")
+    try:
+        rod = load_rod(head.get("rod", "paper_rod.toml"))
+    except ConfigError:
+        raise
+    except OptionError as exc:
+        raise _err("study.rod", exc.allowed, exc.value) from None
     compute = head.get("compute", ["model", "design", "margin"])
-    if not isinstance(compute, list) or not compute or any(c not in GROUPS for c in compute):
+    if not isinstance(compute, list) or not compute:
         raise _err("study.compute", "a non-empty list of " + ", ".join(GROUPS), compute)
+    for c in compute:
+        if c not in GROUPS:
+            raise _one_of("study.compute", "a list of groups", c, GROUPS)
     groups = set(compute)
     if groups & {"margin", "trials"}:
         groups.add("design")
     ordered = tuple(g for g in GROUPS if g in groups)
-    name = head.get("name", Path(source).stem)
-    if not isinstance(name, str) or not name:
-        raise _err("study.name", "a non-empty string", name)
+    name = check_name(
+        head.get("name", Path(source).stem), "study.name", "the study's name (its folder)"
+    )
 
     used: dict[str, str] = {}
 
     def claim(pname: str, table: str) -> None:
         if pname not in PARAMS:
-            raise _err(f"{table}.{pname}", "a known parameter: " + ", ".join(PARAMS), pname)
+            raise _one_of(f"{table}.{pname}", "a known parameter", pname, list(PARAMS))
         if pname in used:
             raise _err(f"{table}.{pname}", f"given once (it is in [{used[pname]}] too)", pname)
         used[pname] = table
@@ -437,7 +406,7 @@ def _parse(data: Mapping[str, Any], text: str, source: str) -> Study:
     for pname, raw in table.items():
         claim(pname, "fixed")
         fixed[pname] = PARAMS[pname].check(
-            _value(pname, raw, f"fixed.{pname}", rod), f"fixed.{pname}"
+            spec_value(pname, raw, f"fixed.{pname}", rod), f"fixed.{pname}"
         )
     axes = []
     grid = data.get("grid", {})
@@ -445,7 +414,7 @@ def _parse(data: Mapping[str, Any], text: str, source: str) -> Study:
         raise _err("grid", "a table", grid)
     for pname, raw in grid.items():
         claim(pname, "grid")
-        axes.append(Axis(pname, _grid_values(pname, raw, f"grid.{pname}", rod)))
+        axes.append(Axis(pname, grid_values(pname, raw, f"grid.{pname}", rod)))
     rnd = data.get("random", {})
     if not isinstance(rnd, Mapping):
         raise _err("random", "a table", rnd)
@@ -518,13 +487,7 @@ def _expand(study: Study) -> None:
             for name, x in study.drawn.items():
                 values[name] = float(x[sample])
         params = resolve(values, base)
-        where = (
-            ""
-            if not index
-            else "task "
-            + ",".join(f"{d}={v}" for d, v in zip(study.dims, _coords(study, index), strict=True))
-            + ": "
-        )
+        where = f"task {study.label(index)}: " if index else ""
         check_point(params, where)
         compute = study.compute
         if (
@@ -548,26 +511,27 @@ def _expand(study: Study) -> None:
     study.tasks = tasks
 
 
-def _coords(study: Study, index: tuple[int, ...]) -> list[Any]:
-    out: list[Any] = [a.values[i] for a, i in zip(study.axes, index, strict=False)]
-    if study.draws:
-        out.append(index[-1])
-    return out
-
-
 def load_spec(path: str | os.PathLike[str]) -> Study:
     """Read and check a spec file (see the module notes).
 
     Raises
     ------
     OptionError
-        For a missing file or the first problem in it (``spec.toml: grid.g ...``).
+        ``spec``, for a missing file; :class:`~workbench.errors.ConfigError` (named by
+        the file as given and the key) for an unreadable file or the first problem in it
+        (``studies/x.toml: grid.g ...``).
     """
     p = Path(path)
     if not p.is_file():
-        raise OptionError("spec", "an existing study spec (TOML)", str(path))
+        raise OptionError("spec", "an existing study spec (a TOML file)", os.fspath(path))
     try:
-        text = p.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise OptionError("spec", "a readable text file", f"{path}: {exc}") from None
-    return parse_spec(text, p.name)
+        text = p.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ConfigError(
+            os.fspath(path), "", "a readable file", exc.strerror or str(exc)
+        ) from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            os.fspath(path), "", "a UTF-8 text file (TOML)", f"byte {exc.start} is not UTF-8"
+        ) from None
+    return parse_spec(text, os.fspath(path))

@@ -21,6 +21,7 @@ task.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
@@ -32,15 +33,22 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
-from .outputs import EXTRA_DIMS, MODEL_OMEGA, OUTPUTS
+from .. import __version__, fsio
+from .outputs import BOOKKEEPING, EXTRA_DIMS, MODEL_OMEGA, OUTPUTS
 from .params import PARAMS
 from .spec import Study
 
-__all__ = ["TaskStore", "build_dataset", "write_dataset", "write_table", "STATUS"]
+__all__ = ["TaskStore", "build_dataset", "write_dataset", "write_table", "STATUS", "db_files"]
 
-#: Codes of the ``status`` variable.
+#: Codes of the ``task_status`` variable.
 STATUS = {"missing": 0, "done": 1, "failed": 2}
+#: Outputs stored under another name by earlier versions: old name -> name.
+_RENAMED = {"status": "solver_status"}
+
+
+def db_files(name: str) -> tuple[str, ...]:
+    """The files SQLite keeps for the database ``name`` (the database, its log and index)."""
+    return (name, name + "-wal", name + "-shm", name + "-journal")
 
 
 class TaskStore:
@@ -54,6 +62,10 @@ class TaskStore:
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
+        # SQLite opens its files by name: none of them may be a link, and the database
+        # is created here, as a regular file that no link stands for
+        fsio.refuse_links(self.path.parent, db_files(self.path.name))
+        os.close(fsio.open_nofollow(self.path, os.O_RDWR | os.O_CREAT))
         self._db = sqlite3.connect(self.path, isolation_level=None, timeout=30.0)
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=NORMAL")  # durable against a crash of the process
@@ -68,6 +80,9 @@ class TaskStore:
                 status TEXT);
             CREATE TABLE IF NOT EXISTS sessions (
                 session INTEGER PRIMARY KEY AUTOINCREMENT, started REAL, executor TEXT);
+            CREATE TABLE IF NOT EXISTS lost (
+                id INTEGER PRIMARY KEY AUTOINCREMENT, key TEXT NOT NULL, session INTEGER,
+                reason TEXT, at REAL);
             """
         )
 
@@ -117,13 +132,28 @@ class TaskStore:
                 (key, session, status),
             )
 
+    def record_lost(self, key: str, session: int, reason: str) -> None:
+        """Record an attempt at a task lost with its worker (the task is tried again)."""
+        self._db.execute(
+            "INSERT INTO lost (key, session, reason, at) VALUES (?, ?, ?, ?)",
+            (key, session, reason, time.time()),
+        )
+
+    def lost(self) -> list[tuple[str, int, str]]:
+        """Every attempt lost with its worker, in order: (key, session, reason)."""
+        return list(self._db.execute("SELECT key, session, reason FROM lost ORDER BY id"))
+
     def results(self) -> dict[str, tuple[str, dict[str, Any] | None, str | None]]:
         """Every recorded task: key -> (status, result or None, error or None)."""
         out: dict[str, tuple[str, dict[str, Any] | None, str | None]] = {}
         for key, status, text, error in self._db.execute(
             "SELECT key, status, result, error FROM results"
         ):
-            out[key] = (status, None if text is None else json.loads(text), error)
+            result = None if text is None else json.loads(text)
+            for old, new in _RENAMED.items():
+                if result is not None and old in result and new not in result:
+                    result[new] = result.pop(old)
+            out[key] = (status, result, error)
         return out
 
     def computations(self) -> list[tuple[str, int, str]]:
@@ -136,7 +166,10 @@ def _fill(kind: str) -> Any:
 
 
 def build_dataset(study: Study, store: TaskStore):  # noqa: ANN201 - xarray.Dataset
-    """The study's labelled dataset from what the store holds (missing tasks: NaN, status 0).
+    """The study's labelled dataset from what the store holds (missing tasks: NaN, task_status 0).
+
+    Every output is a variable of its own name; the task's bookkeeping (its status,
+    error, time and key) are variables of names no output has (:data:`BOOKKEEPING`).
 
     Parameters
     ----------
@@ -240,22 +273,29 @@ def build_dataset(study: Study, store: TaskStore):  # noqa: ANN201 - xarray.Data
             values = np.arange(start, start + size)
             attrs = {"units": "1", "long_name": EXTRA_DIMS[extra]}
         coords[extra] = (extra, values, attrs)
-    variables["status"] = (
-        dims,
-        status,
-        {
-            "long_name": "task status",
-            "flag_values": "0 1 2",
-            "flag_meanings": "missing done failed",
-        },
-    )
-    variables["error"] = (dims, error, {"long_name": "error of a failed task"})
-    variables["seconds"] = (
-        dims,
-        seconds,
-        {"units": "s", "long_name": "wall time of the task", "deterministic": 0},
-    )
-    variables["task_key"] = (dims, key_var, {"long_name": "hash of parameters and version"})
+    bookkeeping = {
+        "task_status": (
+            dims,
+            status,
+            {
+                "long_name": "status of the task (not of a solver: see solver_status)",
+                "flag_values": "0 1 2",
+                "flag_meanings": "missing done failed",
+            },
+        ),
+        "error": (dims, error, {"long_name": "error of a failed task"}),
+        "seconds": (
+            dims,
+            seconds,
+            {"units": "s", "long_name": "wall time of the task", "deterministic": 0},
+        ),
+        "task_key": (dims, key_var, {"long_name": "hash of parameters and version"}),
+    }
+    assert tuple(bookkeeping) == BOOKKEEPING
+    clash = (set(variables) | set(coords)) & set(bookkeeping)
+    if clash:  # pragma: no cover - outputs and parameters are named apart (tested)
+        raise RuntimeError(f"variables named twice in the dataset: {sorted(clash)}")
+    variables.update(bookkeeping)
     fixed = (
         {
             k: {"value": v, "unit": PARAMS[k].unit}
@@ -283,36 +323,39 @@ def build_dataset(study: Study, store: TaskStore):  # noqa: ANN201 - xarray.Data
 
 
 def write_dataset(ds: Any, path: str | os.PathLike[str]) -> Path:
-    """Write the dataset as NetCDF-4 (h5netcdf), atomically (a reader never sees half a file)."""
+    """Write the dataset as NetCDF-4 (h5netcdf), atomically (a reader never sees half a
+    file) and without following a link (:func:`workbench.fsio.replace_file`)."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".part")
-    ds.to_netcdf(tmp, engine="h5netcdf")
-    os.replace(tmp, path)
+    buf = io.BytesIO()
+    ds.to_netcdf(buf, engine="h5netcdf")
+    fsio.replace_file(path, buf.getvalue())
     return path
 
 
 def write_table(study: Study, ds: Any, path: str | os.PathLike[str]) -> Path:
-    """One CSV row per task: coordinates, drawn values, scalar outputs, status and error."""
+    """One CSV row per task: coordinates, drawn values, scalar outputs (each under its own
+    name), the task's status, error and key; written like :func:`write_dataset`."""
     path = Path(path)
     scalar = [n for n in ds.data_vars if ds[n].dims == study.dims and n not in ("task_key",)]
     drawn = list(study.drawn)
     header = [*study.dims, *drawn, *[n for n in scalar if n not in drawn], "task_key"]
-    tmp = path.with_name(path.name + ".part")
-    with tmp.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for task in study.tasks:
-            row: list[Any] = []
-            for d, i in zip(study.dims, task.index, strict=True):
-                row.append(ds[d].values[i])
-            for name in drawn:
-                row.append(repr(float(ds[name].values[task.index[-1]])))
-            for name in header[len(study.dims) + len(drawn) : -1]:
-                v = ds[name].values[task.index]
-                row.append(repr(float(v)) if isinstance(v, float | np.floating) else v)
-            row.append(task.key)
-            w.writerow(row)
-    os.replace(tmp, path)
+    if len(set(header)) != len(header):  # pragma: no cover - names are apart (tested)
+        raise RuntimeError(f"columns named twice in the table: {header}")
+    fh = io.StringIO(newline="")
+    w = csv.writer(fh)
+    w.writerow(header)
+    for task in study.tasks:
+        row: list[Any] = []
+        for d, i in zip(study.dims, task.index, strict=True):
+            row.append(ds[d].values[i])
+        for name in drawn:
+            row.append(repr(float(ds[name].values[task.index[-1]])))
+        for name in header[len(study.dims) + len(drawn) : -1]:
+            v = ds[name].values[task.index]
+            row.append(repr(float(v)) if isinstance(v, float | np.floating) else v)
+        row.append(task.key)
+        w.writerow(row)
+    fsio.replace_file(path, fh.getvalue().encode())
     return path
 
 

@@ -213,7 +213,7 @@ def _design_facts(p: Mapping[str, Any]) -> dict[str, object]:
     _, r = _design(p)
     return {
         "success": bool(r.success),
-        "status": str(r.status),
+        "solver_status": str(r.status),
         "objective": _none(r.objective),
         "hinf": _none(r.hinf),
         "max_abs_L": _none(r.max_abs_L),
@@ -254,14 +254,20 @@ def _margin(p: Mapping[str, Any]) -> dict[str, object]:
 def _trials(p: Mapping[str, Any]) -> dict[str, object]:
     from .. import defaults
     from ..disturbances import DisturbanceSettings
+    from ..errors import PlantFault
     from ..plants import make_plant
     from ..reference import default_reference
-    from ..trials import TrialSettings, run_trials
+    from ..trials import Trial, TrialRun, TrialSettings, run_trials
 
     k = int(p["trials"])
     problem, r = _design(p)
     if k == 0 or r.l is None:
-        return {"trials_to_threshold": float("nan"), "final_rms": float("nan")}
+        return {
+            "trials_to_threshold": float("nan"),
+            "final_rms": float("nan"),
+            "trials_completed": 0,
+            "trials_stop": "" if k == 0 else "not run: the design gave no learning filter",
+        }
     ts = float(p["sample_time"])
     plant = make_plant(
         str(p["plant"]),
@@ -271,15 +277,24 @@ def _trials(p: Mapping[str, Any]) -> dict[str, object]:
         input_segment=int(p["input_segment"]),
         output_segment=int(p["output_segment"]),
     )
-    run = run_trials(
-        plant,
-        _loop(p),
-        problem.qfilter,
-        r.learning_filter,
-        default_reference(defaults.TRIAL_SAMPLES, ts),
-        DisturbanceSettings(noise_std=float(p["noise"]), seed=int(p["seed"])),
-        TrialSettings(trials=k),
-    )
+    settings = TrialSettings(trials=k)
+    done: list[Trial] = []  # the completed trials, kept if a later one stops
+    stop = ""
+    try:
+        run_trials(
+            plant,
+            _loop(p),
+            problem.qfilter,
+            r.learning_filter,
+            default_reference(defaults.TRIAL_SAMPLES, ts),
+            DisturbanceSettings(noise_std=float(p["noise"]), seed=int(p["seed"])),
+            settings,
+            progress=lambda trial, total: done.append(trial),
+        )
+    except PlantFault as exc:  # an interlock or a plant fault: the trials stop, the task not
+        text = " ".join(str(exc).split())
+        stop = f"trial {len(done) + 1}: {type(exc).__name__}: {text}"[:500]
+    run = TrialRun(str(p["plant"]), settings, done)
     first = run.trials_to_threshold
     rms = run.metric("rms")
     return {
@@ -287,7 +302,9 @@ def _trials(p: Mapping[str, Any]) -> dict[str, object]:
         "rms_measured": run.metric("rms_measured").tolist(),
         "max_abs_u": run.metric("max_abs_u").tolist(),
         "trials_to_threshold": float("nan") if first is None else float(first),
-        "final_rms": float(rms[-1]),
+        "final_rms": float(rms[-1]) if len(done) == k else float("nan"),
+        "trials_completed": len(done),
+        "trials_stop": stop,
     }
 
 
