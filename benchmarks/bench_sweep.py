@@ -30,7 +30,8 @@ import time
 from pathlib import Path
 
 from workbench.sweep import TaskStore, parse_spec, run_study
-from workbench.sweep.run import _dask, _in_process, _pool
+from workbench.sweep.pool import LocalPool
+from workbench.sweep.run import DaskExecutor, Executor, InProcess, _connect
 from workbench.sweep.task import clear_cache, limit_threads, run_task
 
 SPEEDUP_TARGET = 1.7
@@ -63,20 +64,21 @@ truth_convection = {{ start = 100, stop = 200, num = {tasks} }}
 """
 
 
-def _steady(stream) -> tuple[float, float, int]:  # noqa: ANN001
+def _steady(executor: Executor) -> tuple[float, float, int]:
     """(seconds to the first result, seconds from the first to the last, results)."""
     t0 = time.perf_counter()
-    first = last = None
-    n = 0
-    for _, _, error in stream:
+    times: list[float] = []
+
+    def keep(task, result, error) -> None:  # noqa: ANN001
         if error is not None:
             raise SystemExit(f"bench_sweep: a task failed: {error}")
-        now = time.perf_counter()
-        first = now if first is None else first
-        last = now
-        n += 1
-    assert first is not None and last is not None
-    return first - t0, last - first, n
+        times.append(time.perf_counter())
+
+    try:
+        executor.run(keep)
+    finally:
+        executor.close()
+    return times[0] - t0, times[-1] - times[0], len(times)
 
 
 def _cpu(folder: Path) -> float:
@@ -135,9 +137,9 @@ def main(argv: list[str] | None = None) -> int:
     for t in cheap:
         run_task(t.params, t.compute)
     direct = (time.perf_counter() - t0) / len(cheap)
-    _, span, n = _steady(_in_process(cheap))
+    _, span, n = _steady(InProcess(cheap))
     process = span / (n - 1)
-    start, span, n = _steady(_pool(cheap, 1))
+    start, span, n = _steady(LocalPool(cheap, 1))
     pool = span / (n - 1)
     print(
         f"per task: direct loop {direct * 1e3:.2f} ms, in-process executor "
@@ -159,7 +161,11 @@ def main(argv: list[str] | None = None) -> int:
         scheduler_port=0,
         dashboard_address=None,
     ) as cluster:
-        start, span, n = _steady(_dask(cheap, cluster.scheduler_address))
+        client = _connect(cluster.scheduler_address)
+        try:
+            start, span, n = _steady(DaskExecutor(cheap, client, cluster.scheduler_address))
+        finally:
+            client.close()
     dask = span / (n - 1)
     print(
         f"per task: Dask (LocalCluster, 1 worker process) {dask * 1e3:.2f} ms "

@@ -196,3 +196,42 @@ def test_cli_refuses_before_any_work(tmp_path, capsys):
     spec.write_text(BASE)
     assert main(["sweep", str(spec), "--workers", "0"]) == 2
     assert "--workers" in capsys.readouterr().err
+
+
+def test_cli_names_the_spec_argument_and_the_file_and_key(tmp_path, capsys, monkeypatch):
+    """Issue 18: the positional SPEC (there is no --spec), the file as a file (not a flag)."""
+    from workbench.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["sweep", "nosuch.toml"]) == 2
+    line = capsys.readouterr().err.strip()
+    assert line == (
+        "workbench sweep: error: SPEC must be an existing study spec (a TOML file), "
+        "got 'nosuch.toml'"
+    )
+    (tmp_path / "s24-g-nan.toml").write_text(BASE + '[grid]\ng = [1, "nan"]\n')
+    assert main(["sweep", "s24-g-nan.toml"]) == 2
+    line = capsys.readouterr().err.strip()
+    assert line.startswith("workbench sweep: error: s24-g-nan.toml: grid.g[1] must be"), line
+    assert "--s24" not in line
+
+
+@pytest.mark.parametrize(
+    "text, key, hint",
+    [
+        ("[fixed]\ncutof_hz = 0.02\n", "fixed.cutof_hz", "cutoff_hz"),
+        ("[grid]\ntruth_convektion = [1, 2]\n", "grid.truth_convektion", "truth_convection"),
+        ('[fixed]\nmethod = "propsed"\n', "fixed.method", "proposed"),
+        ('[fixed]\ncutoff_hz = "20 Mhz"\n', "fixed.cutoff_hz", "mHz"),
+        ('[[figure]]\nkind = "histgram"\nvalue = "margin"\n', "figure[0].kind", "histogram"),
+        ('[[figure]]\nkind = "histogram"\nvalue = "margni"\n', "figure[0].value", "margin"),
+        ('[[summary]]\nvalue = "margin"\nbelwo = 1\n', "summary[0].belwo", "below"),
+    ],
+)
+def test_a_typo_gets_the_closest_valid_name(text, key, hint):
+    with pytest.raises(OptionError) as info:
+        parse_spec(BASE + text, "t.toml")
+    message = str(info.value)
+    assert message.startswith(f"t.toml: {key} must be"), message
+    assert f"(did you mean {hint!r}?)" in message, message
+    assert "\n" not in message

@@ -5,10 +5,11 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 import xarray as xr
 
-from workbench.sweep import load_spec, run_study
-from workbench.sweep.run import DATASET
+from workbench.sweep import TaskStore, load_spec, run_study
+from workbench.sweep.run import DATASET, STORE
 
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
@@ -114,3 +115,42 @@ def load_spec_text(text):
     from workbench.sweep import parse_spec
 
     return parse_spec(text, "readme.toml")
+
+
+def _cover(study):
+    """Tasks that take every value of every grid axis at least once (a diagonal through the
+    grid), at the first Monte Carlo sample and, if some samples run no trials, at the first
+    of those too: one step of every case of the spec."""
+    sizes = [len(a.values) for a in study.axes]
+    steps = max(sizes, default=1)
+    samples = [0]
+    if study.trial_samples is not None and study.trial_samples < study.samples:
+        samples.append(study.trial_samples)
+    wanted = set()
+    for s in samples if study.draws else [None]:
+        for i in range(steps):
+            index = tuple(i % n for n in sizes) + ((s,) if s is not None else ())
+            wanted.add(index)
+    return [t for t in study.tasks if t.index in wanted]
+
+
+@pytest.mark.parametrize("path", sorted(STUDIES.glob("*.toml")), ids=lambda p: p.name)
+def test_every_study_spec_runs_one_step_of_every_case(path, tmp_path):
+    """Issue 18: every shipped spec runs without a failed task or a traceback, its figures
+    and summaries drawn; the cases: every value of every axis, with and without trials."""
+    study = load_spec(path)
+    study.tasks = _cover(study)
+    axes = {a.name: set(a.values) for a in study.axes}
+    for name, values in axes.items():
+        assert {t.params[name] for t in study.tasks} == values
+    outcome, written = run_study(study, tmp_path, progress=None)
+    store = TaskStore(tmp_path / STORE)
+    try:
+        errors = [e for _, _, e in store.results().values() if e]
+    finally:
+        store.close()
+    assert outcome.failed == 0 and not errors, errors
+    assert outcome.computed == len({t.key for t in study.tasks})
+    assert len(written["figures"]) == len(study.figures)
+    assert all(Path(f).stat().st_size > 0 for f in written["figures"])
+    assert len(written["summary"]["entries"]) == len(study.summaries)

@@ -65,6 +65,20 @@ def _label(ds: Any, name: str) -> str:
     return name + ("" if unit == "1" else f" ({unit})")
 
 
+def _per_trial(arr: np.ndarray) -> list[np.ndarray]:
+    """Median, 10 %, 90 %, min and max over the rows of ``arr`` per column, NaN ignored
+    (NaN where no row has a value)."""
+    out = [np.full(arr.shape[1], np.nan) for _ in range(5)]
+    some = np.isfinite(arr).any(axis=0)
+    if some.any():
+        part = arr[:, some]
+        stats = [np.nanmedian(part, axis=0), *np.nanpercentile(part, [10, 90], axis=0)]
+        stats += [np.nanmin(part, axis=0), np.nanmax(part, axis=0)]
+        for o, v in zip(out, stats, strict=True):
+            o[some] = v
+    return out
+
+
 def _figure(study: Study, ds: Any, fig: dict[str, Any], plt: Any) -> Any:
     kind = fig["kind"]
     by = fig.get("by")
@@ -113,20 +127,26 @@ def _figure(study: Study, ds: Any, fig: dict[str, Any], plt: Any) -> Any:
         k = view[trial].values
         for n, (label, part) in enumerate(_groups(view, by)):
             arr = part[value].values.reshape(-1, k.size)
-            arr = arr[np.isfinite(arr).all(axis=1)]
+            # every task with a trial, also those whose trials stopped early (the worst
+            # ones): per trial, the statistics of the tasks that reached it
+            arr = arr[np.isfinite(arr).any(axis=1)]
             if not arr.size:
                 continue
+            stopped = int((~np.isfinite(arr)).any(axis=1).sum())
+            med, lo, hi, least, most = _per_trial(arr)
             c = f"C{n}"
             ax.semilogy(
                 k,
-                np.median(arr, axis=0),
+                med,
                 "o-",
                 color=c,
-                label=f"{label} median (n = {arr.shape[0]})".strip(),
+                label=f"{label} median (n = {arr.shape[0]}".strip()
+                + (f", {stopped} stopped early" if stopped else "")
+                + ")",
             )
-            ax.fill_between(k, *np.percentile(arr, [10, 90], axis=0), color=c, alpha=0.25)
-            ax.plot(k, arr.min(axis=0), ":", color=c, lw=0.8)
-            ax.plot(k, arr.max(axis=0), ":", color=c, lw=0.8)
+            ax.fill_between(k, lo, hi, color=c, alpha=0.25)
+            ax.plot(k, least, ":", color=c, lw=0.8)
+            ax.plot(k, most, ":", color=c, lw=0.8)
         if "threshold" in fig:
             ax.axhline(float(fig["threshold"]), color="k", ls="--", lw=1)
         ax.set_xlabel(trial)

@@ -195,9 +195,18 @@ class LocalPool:
     def _fill(self) -> None:
         if self._stopped:
             return
-        for w in self._workers:
-            while len(w.given) < DEPTH and self._todo:
-                w.submit(self._todo.popleft())
+        for n in range(len(self._workers)):
+            while len(self._workers[n].given) < DEPTH and self._todo:
+                w, t = self._workers[n], self._todo.popleft()
+                try:
+                    w.submit(t)
+                except BrokenProcessPool:  # it died: what it was given is harvested as lost
+                    self._todo.appendleft(t)
+                    if w.given:
+                        break
+                    w.kill()  # it died idle: nothing to try again
+                    self._count_death(exit_reason(w.process))
+                    self._workers[n] = self._new()
 
     def _harvest(self, keep: Keep) -> None:
         """Keep every finished task in order; replace the workers that died."""
@@ -224,7 +233,6 @@ class LocalPool:
         (_, victim), *rest = w.given
         w.given = []
         w.kill()
-        self._deaths += 1
         if self._stopped:  # stopping: what it ran is left, like every running task
             self._workers[n] = self._new()
             return
@@ -236,7 +244,9 @@ class LocalPool:
                 keep(
                     victim,
                     None,
-                    f"WorkerDied: the worker running it died {attempt} times (last: {reason})",
+                    f"WorkerDied: the worker running it died {attempt} time"
+                    + ("s" if attempt != 1 else "")
+                    + f" (last: {reason})",
                 )
         else:
             again.insert(0, victim)
@@ -244,11 +254,15 @@ class LocalPool:
             if self._on_lost is not None:
                 self._on_lost(victim, reason, attempt)
         self._todo.extendleft(reversed(again))
+        self._count_death(reason)
+        self._workers[n] = self._new()
+
+    def _count_death(self, reason: str) -> None:
+        self._deaths += 1
         if self._deaths > self._max * len(self._workers):
             raise RunFailure(
                 f"the workers of the pool keep dying before they finish a task (last: {reason})"
             )
-        self._workers[n] = self._new()
 
     def run(self, keep: Keep) -> None:
         """Run every task; each result goes to ``keep`` as it arrives (in this thread)."""

@@ -370,7 +370,8 @@ def _stop(executor: Executor, keep: Keep, meter: Progress, seconds: float) -> in
     running = executor.stop()
     done = meter.done + meter.failed + meter.skipped
     if running and executor.name != "process":
-        wait = f"waiting up to {seconds:g} s for them (Ctrl-C again: stop now)"
+        them = "it" if running == 1 else "them"
+        wait = f"waiting up to {seconds:g} s for {them} (Ctrl-C again: stop now)"
     else:
         wait, seconds = "the one in this process is left", 0.0
     meter.say(
@@ -384,7 +385,8 @@ def _stop(executor: Executor, keep: Keep, meter: Progress, seconds: float) -> in
         interrupt.clear()
     left = executor.abandon()
     if left:
-        meter.say(f"stopped: {_plural(left, 'task')} left unfinished (--resume computes them)")
+        them = "it" if left == 1 else "them"
+        meter.say(f"stopped: {_plural(left, 'task')} left unfinished (--resume computes {them})")
     return left
 
 

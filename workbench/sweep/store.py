@@ -256,7 +256,11 @@ def build_dataset(study: Study, store: TaskStore):  # noqa: ANN201 - xarray.Data
         if name in scalars:
             variables[name] = (dims, scalars[name], attrs)
             continue
-        width = max((len(v) for v in arrays[name].values()), default=0)
+        # one length per extra dimension, the longest of every output along it
+        width = max(
+            (len(v) for n in arrays if OUTPUTS[n].dim == o.dim for v in arrays[n].values()),
+            default=0,
+        )
         if o.dim == "model_frequency":
             width = MODEL_OMEGA.size
         data = np.full((*shape, width), math.nan)
