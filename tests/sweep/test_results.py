@@ -11,7 +11,7 @@ import pytest
 import xarray as xr
 
 from workbench.sweep import TaskStore, load_spec, parse_spec, run_study
-from workbench.sweep.outputs import BOOKKEEPING, OUTPUTS
+from workbench.sweep.outputs import OUTPUTS
 from workbench.sweep.params import PARAMS
 from workbench.sweep.run import DATASET, STORE, TABLE
 
@@ -32,6 +32,8 @@ omega_r = { start = 0, stop = 0.12, num = 7 }
 
 
 def test_outputs_parameters_and_bookkeeping_have_names_of_their_own():
+    from workbench.sweep.outputs import BOOKKEEPING
+
     assert not set(OUTPUTS) & set(BOOKKEEPING)
     assert not set(OUTPUTS) & set(PARAMS)
     assert not set(PARAMS) & set(BOOKKEEPING)

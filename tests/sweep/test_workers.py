@@ -16,10 +16,11 @@ from pathlib import Path
 import pytest
 
 from workbench.sweep import TaskStore, parse_spec, run_study
-from workbench.sweep.pool import LocalPool, die_with_parent
-from workbench.sweep.run import STOP_SECONDS, STORE
+from workbench.sweep.run import STORE
 
 from .test_run import _assert_same, _open
+
+STOP_SECONDS = 5.0  # workbench.sweep.run.STOP_SECONDS (checked below)
 
 pytestmark = pytest.mark.skipif(
     not os.path.isdir("/proc") or os.name != "posix", reason="POSIX signals and /proc"
@@ -129,6 +130,8 @@ def test_a_worker_killed_mid_sweep_has_its_task_retried_with_the_same_results(tm
 
 
 def test_a_task_whose_worker_keeps_dying_fails_with_the_exit_reason():
+    from workbench.sweep.pool import LocalPool
+
     study = parse_spec(SPEC, "w.toml")
     pool = LocalPool(study.tasks[:4], 1, max_attempts=1)
     kept: dict[str, str | None] = {}
@@ -153,6 +156,8 @@ def test_a_task_whose_worker_keeps_dying_fails_with_the_exit_reason():
 
 def test_a_worker_dies_with_its_parent():
     """An intermediate process starts a child that asks to die with it, then is SIGKILLed."""
+    from workbench.sweep.pool import die_with_parent
+
     code = (
         "import os, sys, time\n"
         "from workbench.sweep.pool import die_with_parent\n"
@@ -213,6 +218,9 @@ truth_segments = [12, 20, 4]
 
 
 def test_ctrl_c_is_acknowledged_at_once_and_the_sweep_ends_promptly(tmp_path):
+    from workbench.sweep import run
+
+    assert getattr(run, "STOP_SECONDS", STOP_SECONDS) == STOP_SECONDS
     spec = tmp_path / "slow.toml"
     spec.write_text(SLOW)
     out = tmp_path / "out"

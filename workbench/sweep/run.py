@@ -203,6 +203,7 @@ class InProcess:
         self._running = False
 
     def run(self, keep: Keep) -> None:
+        """Run the tasks in order; each result to ``keep`` (Ctrl-C interrupts the running one)."""
         limit_threads()
         for t in self._tasks:
             interrupt.check()
@@ -216,16 +217,20 @@ class InProcess:
                 keep(t, result, error)
 
     def stop(self) -> int:
+        """Start no more; 1 if a task was running (it is interrupted with this process)."""
         return int(self._running)
 
     def drain(self, keep: Keep, timeout: float) -> None:
+        """Nothing to wait for: the running task was interrupted."""
         return None  # the running task was interrupted with this process
 
     def abandon(self) -> int:
+        """Forget the interrupted task; 1 if there was one."""
         left, self._running = int(self._running), False
         return left
 
     def close(self) -> None:
+        """Nothing to release."""
         return None
 
 
@@ -286,6 +291,7 @@ class DaskExecutor:
         f.release()
 
     def run(self, keep: Keep) -> None:
+        """Submit a window of tasks, keep each as it completes, submit the next."""
         from distributed import as_completed
 
         self._ac = as_completed(loop=self._client.loop)
@@ -295,10 +301,12 @@ class DaskExecutor:
             self._fill()
 
     def stop(self) -> int:
+        """Submit no more; the number of tasks in flight."""
         self._stopped = True
         return len(self._flight)
 
     def drain(self, keep: Keep, timeout: float) -> None:
+        """Keep what the tasks in flight finish within ``timeout`` s."""
         from distributed import wait
 
         deadline = time.monotonic() + timeout
@@ -318,6 +326,7 @@ class DaskExecutor:
                 self._take(f, keep)
 
     def abandon(self) -> int:
+        """Cancel the tasks in flight; how many there were."""
         left = len(self._flight)
         if self._flight:
             self._client.cancel([f for f, _ in self._flight.values()])
@@ -325,6 +334,7 @@ class DaskExecutor:
         return left
 
     def close(self) -> None:
+        """Cancel what is left in flight (the client is closed by its owner)."""
         self.abandon()
 
 
