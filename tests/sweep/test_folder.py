@@ -6,7 +6,6 @@ from __future__ import annotations
 import collections
 import json
 import os
-import sqlite3
 import subprocess
 import sys
 import time
@@ -18,6 +17,9 @@ from workbench.cli import main
 from workbench.errors import OptionError
 from workbench.sweep import TaskStore, parse_spec, run_study
 from workbench.sweep.run import STORE
+
+from .test_run import _done as _rows
+from .test_workers import SPEC
 
 pytestmark = pytest.mark.skipif(os.name != "posix", reason="POSIX links and signals")
 
@@ -143,26 +145,7 @@ def test_the_store_is_not_opened_through_a_link(tmp_path):
     assert victim.read_bytes() == b""
 
 
-RESUME_SPEC = """
-[study]
-name = "twice"
-compute = ["design", "margin"]
-
-[fixed]
-grid = 300
-frequencies = 20000
-
-[grid]
-g = { start = 5, stop = 40, num = 10 }
-"""
-
-
-def _rows(db: Path) -> int:
-    try:
-        with sqlite3.connect(db, timeout=5) as con:
-            return con.execute("SELECT COUNT(*) FROM results").fetchone()[0]
-    except sqlite3.OperationalError:
-        return 0
+RESUME_SPEC = SPEC.replace('"workers"', '"twice"').replace("num = 12", "num = 10")
 
 
 def _sweep(spec: Path, out: Path, *extra: str) -> subprocess.Popen:

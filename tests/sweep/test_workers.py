@@ -7,7 +7,6 @@ import collections
 import multiprocessing
 import os
 import signal
-import sqlite3
 import subprocess
 import sys
 import time
@@ -19,6 +18,7 @@ from workbench.sweep import TaskStore, parse_spec, run_study
 from workbench.sweep.run import STORE
 
 from .test_run import _assert_same, _open
+from .test_run import _done as _rows
 
 STOP_SECONDS = 5.0  # workbench.sweep.run.STOP_SECONDS (checked below)
 
@@ -38,14 +38,6 @@ frequencies = 20000
 [grid]
 g = { start = 5, stop = 40, num = 12 }
 """
-
-
-def _rows(db: Path) -> int:
-    try:
-        with sqlite3.connect(db, timeout=5) as con:
-            return con.execute("SELECT COUNT(*) FROM results").fetchone()[0]
-    except sqlite3.OperationalError:
-        return 0
 
 
 def _session(sid: int) -> list[tuple[int, str]]:
@@ -93,9 +85,12 @@ def _wait_rows(proc: subprocess.Popen, db: Path, rows: int, seconds: float = 300
 
 
 def _reap(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
+    """End the child's whole session (its workers too, even if it died before them)."""
+    try:
         os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(10)
+    except ProcessLookupError:
+        pass
+    proc.wait(10)
     for stream in (proc.stdin, proc.stdout, proc.stderr):
         if stream is not None:
             stream.close()
