@@ -243,17 +243,33 @@ class TrialRun:
 
     @property
     def trials_to_threshold(self) -> int | None:
-        """The first trial whose true RMS error is below the threshold (None if none)."""
+        """The first trial whose true RMS error is below the threshold (None if none).
+
+        Later trials may be above it again: see :attr:`threshold_held_from`.
+        """
         for t in self.trials:
             if t.metrics["rms"] < self.settings.threshold:
                 return t.k
         return None
 
+    @property
+    def threshold_held_from(self) -> int | None:
+        """The trial from which every trial to the last is below the threshold (None if
+        the last one is not)."""
+        held = None
+        for t in reversed(self.trials):
+            if not t.metrics["rms"] < self.settings.threshold:
+                break
+            held = t.k
+        return held
+
     def summary(self) -> dict[str, object]:
-        """Per-trial lists of every metric, and the trial that met the threshold."""
+        """Per-trial lists of every metric, the first trial below the threshold and the one
+        from which the RMS stayed below it."""
         out: dict[str, object] = {name: self.metric(name).tolist() for name in METRICS}
         out["saturated"] = [int(s) for s in self.metric("saturated")]
         out["trials_to_threshold"] = self.trials_to_threshold
+        out["threshold_held_from"] = self.threshold_held_from
         return out
 
 
@@ -499,7 +515,7 @@ def run_trials(
     plant: Plant,
     loop: InnerLoop,
     qfilter: QFilter,
-    learning: LearningFilter,
+    learning: LearningFilter | None,
     reference: Reference,
     disturbances: DisturbanceSettings | None = None,
     settings: TrialSettings | None = None,
@@ -526,8 +542,8 @@ def run_trials(
         The inner loop (control law (16), observer (20), N).
     qfilter : QFilter
         The zero-phase Q-filter.
-    learning : LearningFilter
-        The learning filter L.
+    learning : LearningFilter or None
+        The learning filter L (None: a ``law`` that uses none; recorded as null).
     reference : Reference
         The reference of every trial, K.
     disturbances : DisturbanceSettings, optional
@@ -604,7 +620,7 @@ def run_trials(
             "sample_time": loop.model.sample_time,
             "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
             "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
-            "learning_filter": learning.coefficients,
+            "learning_filter": None if learning is None else learning.coefficients,
             "law": law.describe(),
         }
         done: list[Trial] = []

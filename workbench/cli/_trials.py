@@ -30,6 +30,7 @@ JSON_KEYS = (
     "saturated",
     "trials_to_threshold",
     "run_dir",
+    "threshold_held_from",
 )
 
 #: The designs a run can use: (ii) and (iii) of the paper.
@@ -474,16 +475,19 @@ def execute(args: argparse.Namespace, command: str) -> int:
         say(f"workbench {command}: design model and inner loop ... ")
         loop = InnerLoop.design(design_model())
         say(f"N = {loop.N:.4f}\n")
-        say(f"workbench {command}: design {args.design} with {args.backend} ... ")
         problem = DesignProblem.from_loop(loop, DesignSettings(method=args.design))
-        result = solve(problem, args.backend)
-        if not result.success:
-            say(f"failed: {result.status}\n")
-            _give_back(store, guard.made, f"the design failed: {result.status}")
-            return 1
-        say(f"H-inf norm {result.hinf:.3f}, max|L| {result.max_abs_L:.2f}\n")
+        result = None  # L is designed only for a law that uses it
+        if "learning" in _law_uses(args.law):
+            say(f"workbench {command}: design {args.design} with {args.backend} ... ")
+            result = solve(problem, args.backend)
+            if not result.success:
+                say(f"failed: {result.status}\n")
+                _give_back(store, guard.made, f"the design failed: {result.status}")
+                return 1
+            say(f"H-inf norm {result.hinf:.3f}, max|L| {result.max_abs_L:.2f}\n")
+        learning = None if result is None else result.learning_filter
         law = _make_law(
-            args.law, law_params, loop, reference, settings, problem.qfilter, result.learning_filter
+            command, args.law, law_params, loop, reference, settings, problem.qfilter, learning
         )
         info = plant.describe()
         kind = "simulated, noise added" if info.simulated else "measured, no noise added"
@@ -497,19 +501,19 @@ def execute(args: argparse.Namespace, command: str) -> int:
             plant,
             loop,
             problem.qfilter,
-            result.learning_filter,
+            learning,
             reference,
             disturbances,
             settings,
             config={
                 "command": command,
-                "design": args.design,
+                "design": None if result is None else args.design,
                 "backend": args.backend,
                 "seed": args.seed,
                 "rig_config": getattr(args, "rig", None),
                 "time_scale": getattr(args, "time_scale", None),
             },
-            designs={args.design: result.as_dict()},
+            designs={} if result is None else {args.design: result.as_dict()},
             reporter=RunProgress(settings.trials, reference.samples, interval=interval),
             law=law,
         )
@@ -540,12 +544,33 @@ def _law_params(args: argparse.Namespace, settings: Any) -> dict[str, object]:
     return dict(params)
 
 
-def _make_law(name, params, loop, reference, settings, qfilter, learning):  # type: ignore[no-untyped-def]
-    """The learning law of the run (:mod:`workbench.laws`)."""
-    from ..laws import LawContext, make_law
+def _law_uses(name: str) -> tuple[str, ...]:
+    """The parts of the design (``qfilter``, ``learning``) the law ``name`` uses."""
+    from ..laws import LAWS
+
+    return tuple(getattr(LAWS[name], "uses", ("qfilter", "learning")))
+
+
+def _make_law(command, name, params, loop, reference, settings, qfilter, learning):  # type: ignore[no-untyped-def]
+    """The learning law of the run (:mod:`workbench.laws`), its convergence check said
+    in one line (and a forced failure of it as a one-line warning)."""
+    import warnings
+
+    from ..laws import ConvergenceWarning, LawContext, make_law
 
     context = LawContext(loop, max(reference.samples, 2), settings.limits, qfilter, learning)
-    return make_law(name, context, params)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ConvergenceWarning)
+        law = make_law(name, context, params)
+    for w in caught:
+        if issubclass(w.category, ConvergenceWarning):
+            sys.stderr.write(f"workbench {command}: warning: {w.message}\n")
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    check = getattr(law, "convergence", None)
+    if check is not None:
+        sys.stderr.write(f"workbench {command}: law {name}: {check.summary()}\n")
+    return law
 
 
 def _interval(value: float) -> float:
@@ -609,9 +634,10 @@ def _resume(args: argparse.Namespace, command: str) -> int:
         loop = InnerLoop.design(design_model())
         say(f"N = {loop.N:.4f}\n")
         qfilter = QFilter(order=int(q_cfg["order"]), cutoff_hz=float(q_cfg["cutoff_hz"]))
-        learning = LearningFilter(np.asarray(coefficients, float))
+        learning = None if coefficients is None else LearningFilter(np.asarray(coefficients, float))
         law_cfg = cfg.get("law") or {"name": "paper", "params": {}}
         law = _make_law(
+            command,
             str(law_cfg.get("name", "paper")),
             dict(law_cfg.get("params") or {}),
             loop,
@@ -657,10 +683,21 @@ def _report(args: argparse.Namespace, trial_run: Any, threshold: float) -> int:
     for k, row in enumerate(zip(*(doc[key] for key in JSON_KEYS[:5]), strict=True), start=1):
         rms, rms_m, max_e, max_u, sat = row
         print(f"{k:5d} {rms:7.4f} K {rms_m:9.4f} K {max_e:6.3f} K {max_u:6.1f} W {sat:5d}")
-    k_thr = doc["trials_to_threshold"]
-    print(
-        f"RMS < {threshold:g} K "
-        + (f"from trial {k_thr}" if k_thr is not None else "not reached")
-        + f"; run folder {doc['run_dir']}"
-    )
+    print(f"{_threshold_text(doc, threshold)}; run folder {doc['run_dir']}")
     return 0
+
+
+def _threshold_text(doc: dict[str, Any], threshold: float) -> str:
+    """When the RMS first fell below the threshold, and from which trial it stayed below."""
+    first, held, last = doc["trials_to_threshold"], doc["threshold_held_from"], len(doc["rms"])
+    head = f"RMS < {threshold:g} K"
+    if first is None:
+        return f"{head} not reached"
+    if held == first:
+        return f"{head} from trial {first} on"
+    above = sum(1 for r in doc["rms"][first:] if not r < threshold)
+    again = f"above it again in {above} later trial{'s' if above != 1 else ''}"
+    if held is None:
+        return f"{head} first at trial {first}, {again} (the last, {last}, too)"
+    return f"{head} first at trial {first}, {again}, below from trial {held} to the last ({last})"
+

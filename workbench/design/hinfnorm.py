@@ -19,6 +19,12 @@ exactly (to a relative 1e-9, rounded up), in two independent ways:
    the best value found are dropped, the others halved, until every bound is
    within a relative 1e-9 of the best value.
 
+A learning filter with powers of z below 1 (a causal part, as in a
+finite-preview inverse, or a plain gain) is ``L = z^{-delay} (l_1 z + ... +
+l_s z^s)``; since ``|z^{delay}| = 1`` on the unit circle, ``|1 - P L| =
+|z^{delay} - P (l_1 z + ... + l_s z^s)|``, the same function with the 1 moved
+to the power ``delay`` (argument ``delay`` of :func:`hinf_exact`).
+
 The second is the figure reported: the first alone is not accurate enough for
 design (i). Its taps are of order 1e7 and the symplectic pencil of the
 realisation then places its unit-circle eigenvalues only to about 2e-7 (the
@@ -52,6 +58,14 @@ _MAX_LEVELS = 80
 _FIRST = 1024
 #: Most intervals kept at one level (a bound that does not close stops there).
 _MAX_INTERVALS = 200_000
+#: Taps above which the polynomial part of ``P L`` is evaluated by Horner's rule in extended
+#: precision (s vector steps, whatever the frequencies), not as a matrix of powers (s
+#: complex powers per frequency: 1.3 ms per frequency at s = 801). Shorter L, the paper's
+#: designs among them, keep the matrix form.
+_HORNER = 32
+#: Most states of the causal realisation handed to ``AB13DD`` (its cost is cubic in them;
+#: a longer L, as a finite-preview inverse or a shifted gain, is left to the verified bound).
+_AB13DD_STATES = 40
 
 
 @dataclass(frozen=True)
@@ -69,7 +83,9 @@ class ExactNorm:
         Where ``attained`` is reached, in rad/sample.
     state_space : float or None
         The norm of the causal realisation by ``AB13DD`` (an independent
-        estimate; not accurate for design (i)), or None where slycot fails.
+        estimate; not accurate for design (i)), or None where slycot fails
+        or the realisation has more than 40 states (a long L: AB13DD takes
+        seconds there, 3 s at 75).
     state_space_frequency : float or None
         Where ``AB13DD`` places the peak, in rad/sample.
     converged : bool
@@ -106,9 +122,23 @@ def _markov(
     for _ in range(s):
         powers.append(A @ powers[-1])
     h = np.array([cc @ p for p in powers[:s]])  # h[j-1] = c A^{j-1} b, Markov parameters
-    cm = np.array([sum(ll[k - 1] * h[k - m - 1] for k in range(m + 1, s + 1)) for m in range(s)])
-    b_l = sum(ll[k - 1] * powers[k] for k in range(1, s + 1))
+    if s > _HORNER:  # a long L: c_m = sum_{k > m} l_k h_{k-m-1} as s dot products
+        cm = np.array([ll[m:] @ h[: s - m] for m in range(s)])
+        b_l: object = np.stack(powers[1:], axis=1) @ ll
+    else:
+        cm = np.array(
+            [sum(ll[k - 1] * h[k - m - 1] for k in range(m + 1, s + 1)) for m in range(s)]
+        )
+        b_l = sum(ll[k - 1] * powers[k] for k in range(1, s + 1))
     return np.asarray(cm, float), np.asarray(b_l, float)
+
+
+def _horner(c: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """``sum_m c_m z^m`` at every z, by Horner's rule (in the precision of ``z``)."""
+    acc = np.full(z.shape, c[-1], dtype=z.dtype)
+    for ck in c[-2::-1]:
+        acc = acc * z + ck
+    return acc
 
 
 def _series(*systems: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
@@ -131,8 +161,19 @@ def _sos_system(sos: np.ndarray) -> tuple[np.ndarray, ...]:
     return _series(*parts)
 
 
+def _padded(taps: np.ndarray, delay: int) -> np.ndarray:
+    """``l_1 .. l_s`` with zeros appended up to ``s = delay + 1`` (so ``delay <= s - 1``)."""
+    taps = np.asarray(taps, float).ravel()
+    if isinstance(delay, bool) or not isinstance(delay, int | np.integer) or delay < 0:
+        raise ValueError(f"delay: an integer >= 0, not {delay!r}")
+    return np.r_[taps, np.zeros(max(0, int(delay) + 1 - taps.size))]
+
+
 def causal_realisation(
-    pwy_ss: tuple[np.ndarray, np.ndarray, np.ndarray], sos: np.ndarray, taps: np.ndarray
+    pwy_ss: tuple[np.ndarray, np.ndarray, np.ndarray],
+    sos: np.ndarray | None,
+    taps: np.ndarray,
+    delay: int = 0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """A causal ``(A, B, C, D)`` with ``|G(e^{jw})| = |Q (1 - P_wy L)|(w)`` for every w.
 
@@ -140,19 +181,23 @@ def causal_realisation(
     ----------
     pwy_ss : tuple of numpy.ndarray
         ``(A, b, c)`` of the strictly proper ``P_wy(z) = c (zI - A)^{-1} b``.
-    sos : numpy.ndarray
-        Second-order sections of the one-way Butterworth filter H (Q = |H|^2).
+    sos : numpy.ndarray or None
+        Second-order sections of the one-way Butterworth filter H (Q = |H|^2);
+        None: no Q-filter (Q = 1).
     taps : numpy.ndarray
-        ``l_1 .. l_s`` of L.
+        ``l_1 .. l_s`` of ``L = z^{-delay} (l_1 z + ... + l_s z^s)``.
+    delay : int
+        Powers of z the taps are shifted down by (0: the learning filter (27)).
 
     Returns
     -------
     tuple of numpy.ndarray
-        ``G = H^2 z^{-(s-1)} (1 - P L)`` (discrete time, the sample time of P).
+        ``G = H^2 z^{-(s-1)} (z^{delay} - P L z^{delay})`` (discrete time, the
+        sample time of P; taps padded with zeros to ``s >= delay + 1``).
     """
     a, b, c = (np.atleast_2d(np.asarray(m, float)) for m in pwy_ss)
     b, c = b.reshape(-1, 1), c.reshape(1, -1)
-    taps = np.asarray(taps, float).ravel()
+    taps = _padded(taps, delay)
     s, n = taps.size, a.shape[0]
     cm, b_l = _markov(a, b, c, taps)
     if s == 1:
@@ -163,9 +208,15 @@ def causal_realisation(
         be = np.zeros((s - 1 + n, 1))
         be[0, 0] = 1.0
         coef = -cm[s - 2 :: -1].copy()  # delay j = 1 .. s-1 carries -c_{s-1-j}
-        coef[-1] += 1.0  # the delayed 1 of 1 - P L
+        d = -cm[s - 1]
+        if delay < s - 1:
+            coef[s - 2 - delay] += 1.0  # the 1 of 1 - P L, delayed s - 1 - delay samples
+        else:
+            d += 1.0
         ce = np.hstack([coef[None, :], -c])
-        e = (ae, be, ce, np.array([[-cm[s - 1]]]))
+        e = (ae, be, ce, np.array([[d]]))
+    if sos is None:
+        return e
     h = _sos_system(sos)
     return _series(h, h, e)  # type: ignore[return-value]
 
@@ -179,9 +230,10 @@ class _Function:
     cancel.
     """
 
-    def __init__(self, pwy_ss, qfilter, taps) -> None:  # noqa: ANN001
+    def __init__(self, pwy_ss, qfilter, taps, delay: int = 0) -> None:  # noqa: ANN001
         a, b, c = (np.atleast_2d(np.asarray(m, float)) for m in pwy_ss)
         self.cm, b_l = _markov(a, b.reshape(-1, 1), c.reshape(1, -1), np.asarray(taps, float))
+        self.delay = int(delay)  # the 1 of 1 - P L at this power of z (module notes)
         self.lam, v = np.linalg.eig(a)
         if np.linalg.cond(v) > 1e10:
             raise np.linalg.LinAlgError("P_wy's A is nearly defective")
@@ -190,18 +242,24 @@ class _Function:
         self.rho = (c.reshape(-1) @ v) * np.linalg.solve(v, b_l.astype(complex))
         self.m = np.arange(self.cm.size)
         self.qfilter = qfilter
-        self.order = int(qfilter.order)
-        self.tc: float | None = float(np.tan(qfilter.cutoff_rad_per_sample / 2))
-        w = np.linspace(0.0, 3.0, 31)
-        formula = 1.0 / (1.0 + (np.tan(w / 2) / self.tc) ** (2 * self.order))
-        if np.abs(formula - qfilter.response(w)).max() > 1e-12:  # not a bilinear Butterworth
-            self.tc = None
+        self.tc: float | None = None
+        if qfilter is not None:
+            self.order = int(qfilter.order)
+            self.tc = float(np.tan(qfilter.cutoff_rad_per_sample / 2))
+            w = np.linspace(0.0, 3.0, 31)
+            formula = 1.0 / (1.0 + (np.tan(w / 2) / self.tc) ** (2 * self.order))
+            if np.abs(formula - qfilter.response(w)).max() > 1e-12:  # not a bilinear Butterworth
+                self.tc = None
         eps = np.finfo(float).eps
         # rounding of one value of E: the modal sum in double, the polynomial in long double
         self.rounding = 16 * eps * (1.0 + np.abs(self.rho).sum() / (1 - np.abs(self.lam).max()))
-        self.rounding += 16 * float(np.finfo(np.longdouble).eps) * float(np.abs(self.cm).sum())
+        # Horner's rule on s terms: 2 s roundings at most per term (Higham, Sect. 5.1)
+        steps = 16 if self.m.size <= _HORNER else 4 * self.m.size
+        self.rounding += steps * float(np.finfo(np.longdouble).eps) * float(np.abs(self.cm).sum())
 
     def q(self, w: np.ndarray) -> np.ndarray:
+        if self.qfilter is None:
+            return np.ones_like(w)
         if self.tc is None:
             return self.qfilter.response(w)  # type: ignore[no-any-return]
         # the bilinear Butterworth formula (checked against the filter in __init__): the same
@@ -213,14 +271,27 @@ class _Function:
         """``E``, ``dE/dw`` and ``d^2E/dw^2`` at ``w`` (rad/sample)."""
         z = np.exp(1j * w)
         zl = np.exp(1j * w.astype(np.longdouble))
-        poly = np.asarray((zl[:, None] ** self.m[None, :]) @ self.cm.astype(np.longdouble))
-        zm = z[:, None] ** self.m[None, :]
         g = 1.0 / (z[:, None] - self.lam[None, :])
         zc = z[:, None]
-        e = (1.0 - poly).astype(complex) - g @ self.rho
-        de = -(zm * (1j * self.m)[None, :]) @ self.cm + (1j * zc * g**2) @ self.rho
-        d2e = (zm * (self.m**2)[None, :]) @ self.cm - (zc * g**2 - 2 * zc**2 * g**3) @ self.rho
-        return e, de, d2e
+        if self.m.size > _HORNER:  # a long L (module constants): Horner, extended precision
+            cl, ml = self.cm.astype(np.longdouble), self.m.astype(np.longdouble)
+            poly = _horner(cl, zl)
+            d1 = np.asarray(_horner(ml * cl, zl), complex)
+            d2 = np.asarray(_horner(ml * ml * cl, zl), complex)
+            de = -1j * d1 + (1j * zc * g**2) @ self.rho
+            d2e = d2 - (zc * g**2 - 2 * zc**2 * g**3) @ self.rho
+        else:
+            poly = np.asarray((zl[:, None] ** self.m[None, :]) @ self.cm.astype(np.longdouble))
+            zm = z[:, None] ** self.m[None, :]
+            de = -(zm * (1j * self.m)[None, :]) @ self.cm + (1j * zc * g**2) @ self.rho
+            d2e = (zm * (self.m**2)[None, :]) @ self.cm - (zc * g**2 - 2 * zc**2 * g**3) @ self.rho
+        if not self.delay:
+            return (1.0 - poly).astype(complex) - g @ self.rho, de, d2e
+        k = self.delay
+        unit = zl**k
+        e = (unit - poly).astype(complex) - g @ self.rho
+        zk = np.asarray(unit, complex)
+        return e, de + 1j * k * zk, d2e - k * k * zk
 
     def value(self, w: np.ndarray) -> np.ndarray:
         return self.q(w) * np.abs(self.terms(w)[0])
@@ -235,7 +306,7 @@ class _Function:
         )
         d = np.where(inside, 1.0 - np.abs(self.lam)[None, :], d_ends)
         poles = (np.abs(self.rho)[None, :] * (1.0 / d**2 + 6.0 / d**3 + 6.0 / d**4)).sum(axis=1)
-        return float(np.abs(self.cm) @ self.m**3) + poles
+        return float(np.abs(self.cm) @ self.m**3) + float(self.delay) ** 3 + poles
 
     def _q_taylor(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``dQ/dw`` at the midpoints and ``sup |d^2 Q / dw^2|`` on each interval.
@@ -322,6 +393,8 @@ def hinf_exact(
     qfilter: object,
     taps: np.ndarray,
     rtol: float = RTOL,
+    delay: int = 0,
+    max_intervals: int = _MAX_INTERVALS,
 ) -> ExactNorm:
     """The supremum over all frequencies of ``|Q (1 - P_wy L)|`` (module notes).
 
@@ -329,20 +402,31 @@ def hinf_exact(
     ----------
     pwy_ss : tuple of numpy.ndarray
         ``(A, b, c)`` of ``P_wy(z) = c (zI - A)^{-1} b`` (stable A).
-    qfilter : QFilter
-        The zero-phase Butterworth Q-filter (26).
+    qfilter : QFilter or None
+        The zero-phase Butterworth Q-filter (26); None: no Q-filter (Q = 1).
     taps : array_like
         ``l_1 .. l_s`` of the learning filter L (27).
     rtol : float
         Relative accuracy of the result (default :data:`RTOL`).
+    delay : int
+        ``L = z^{-delay} (l_1 z + ... + l_s z^s)``: the taps shifted down by
+        ``delay`` powers of z (default 0, the learning filter (27); a gain
+        ``gamma`` is ``taps = [gamma]``, ``delay = 1``).
+    max_intervals : int
+        Most intervals the branch-and-bound keeps at a level; beyond them it
+        stops with ``converged = False`` and ``value`` the (rigorous) bound
+        reached (a budget for a caller that only asks whether it is below 1).
 
     Returns
     -------
     ExactNorm
     """
-    taps = np.asarray(taps, float).ravel()
-    f = _Function(pwy_ss, qfilter, taps)
-    gain, freq = _ab13dd(causal_realisation(pwy_ss, qfilter.sos, taps))  # type: ignore[attr-defined]
+    taps = _padded(taps, delay)
+    f = _Function(pwy_ss, qfilter, taps, delay)
+    sos = None if qfilter is None else qfilter.sos  # type: ignore[attr-defined]
+    gain, freq = None, None
+    if taps.size - 1 + f.lam.size + 4 * len(sos if sos is not None else ()) <= _AB13DD_STATES:
+        gain, freq = _ab13dd(causal_realisation(pwy_ss, sos, taps, delay))
     edges = np.linspace(0.0, np.pi, _FIRST + 1)
     lo, hi = edges[:-1], edges[1:]
     seeds = np.array([0.0, np.pi] + ([freq] if freq is not None and 0 <= freq <= np.pi else []))
@@ -360,7 +444,7 @@ def hinf_exact(
             break
         lo, hi = lo[keep], hi[keep]
         mid = 0.5 * (lo + hi)
-        if lo.size > _MAX_INTERVALS or np.all(hi - lo < 1e-13):
+        if lo.size > max_intervals or np.all(hi - lo < 1e-13):
             break  # the bound of these intervals is what there is
         lo, hi = np.concatenate([lo, mid]), np.concatenate([mid, hi])
     top = best * (1.0 + rtol) if converged else float(max(best, f.upper(lo, hi)[0].max()))

@@ -18,6 +18,16 @@ name               update                                       needs from the u
 :func:`make_law` builds one by name from a :class:`LawContext` and its
 parameters (validated; an unknown key or a value out of range is one
 :class:`~workbench.errors.OptionError` naming it and its range).
+
+Every law checks its condition of monotone convergence for the model it is
+given when it is built, before trial 1 (:class:`Convergence`, in its
+``convergence`` attribute and in ``describe()``): (29) by the exact
+all-frequency norm for ``paper``, ``p-type`` and ``inverse-model``, the
+conditioning of the lifted normal matrix for ``norm-optimal`` and
+``constrained``, ``beta ||G||^2 < 2`` for ``gradient``, the robust bound of
+each design for ``data-driven``. Parameters that fail it are refused with a
+:class:`ConvergenceError` (an OptionError: one line naming the margin and
+where) unless ``force = 1``, which warns (:class:`ConvergenceWarning`).
 """
 
 from __future__ import annotations
@@ -26,6 +36,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from ..errors import OptionError
+from ._convergence import Convergence, ConvergenceError, ConvergenceWarning
 from .base import LawContext, LearningLaw, Param, check_params
 from .constrained import ConstrainedLaw
 from .datadriven import DataDrivenLaw
@@ -41,6 +52,9 @@ __all__ = [
     "LawContext",
     "Param",
     "check_params",
+    "Convergence",
+    "ConvergenceError",
+    "ConvergenceWarning",
     "make_law",
     "parse_law_params",
     "PaperLaw",

@@ -91,11 +91,11 @@ class TrialModel:
         """``G^T e`` as the closed loop run backwards in time on e, then reversed."""
         return self.simulate(np.asarray(e, float)[::-1])[::-1].copy()
 
-    def gain_bound(self, points: int = 4096) -> float:
-        """An upper estimate of ``||G||_2``: the peak of ``|P_wy|`` on a frequency grid (x 1.02)."""
-        omega = np.linspace(0.0, np.pi, points)
-        z = np.exp(1j * omega)
-        a, b, c, d = self.a, self.b[:, 0], self.c[0], self.d[0]
-        eye = np.eye(a.shape[0])
-        peak = max(abs(c @ np.linalg.solve(zi * eye - a, b) + d) for zi in z)
-        return 1.02 * float(peak)
+    def gain_bound(self) -> float:
+        """A rigorous upper bound on ``||G||_2``: the sum of the absolute Markov parameters, K/K.
+
+        See :func:`workbench.laws._convergence.lifted_gain_bound`.
+        """
+        from ._convergence import lifted_gain_bound
+
+        return lifted_gain_bound(self.g_y)

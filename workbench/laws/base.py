@@ -17,6 +17,12 @@ given the last trial only.
 A law is built from a :class:`LawContext` (what the design knows: the inner
 loop and its model, Q, L, the trial length and the actuator limits) and its
 own validated parameters (:class:`Param`).
+
+The built-in laws also declare ``uses`` (which parts of the design they use:
+``"qfilter"``, ``"learning"``; the command line designs L only for a law that
+uses it) and carry ``convergence``, the check of their condition of monotone
+convergence on the model, made when they are built
+(:mod:`workbench.laws._convergence`).
 """
 
 from __future__ import annotations

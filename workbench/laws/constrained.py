@@ -15,6 +15,18 @@ every sample is a variable, linked by the dynamics as equalities), whose KKT
 matrix is banded: Clarabel factors it in O(P n^3) per interior-point
 iteration instead of the O(P^3) of the condensed dense QP. The constant part
 (dynamics, costs) is assembled once; a trial changes only the vectors.
+
+Convergence, as the QP guarantees it: when trial k's demanded heat flow lies
+within the tightened limits, ``delta = 0`` is feasible, so the optimum has
+``w_e ||e_{k+1}||^2 + w_v ||v_{k+1}||^2 + w_Delta ||delta||^2 <= w_e ||e_k||^2 +
+w_v ||v_k||^2`` on the model: with ``w_v = 0`` the model's error never grows.
+On the model a feasible trial's successor is feasible again (its predicted
+heat flow is the QP's), so from the first trial inside the limits on, every
+step has the guarantee. Checked when the law is built: the weights give a
+Hessian ``w_e G^T G + (w_Delta + w_v) I`` whose condition number is at most
+1e8 (as for norm-optimal); checked on every trial: whether the step started
+feasible (:attr:`ConstrainedLaw.uncertified` lists the trials that did not:
+the QP then pulls the demand back inside the limits first).
 """
 
 from __future__ import annotations
@@ -26,6 +38,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import OptionError, RunFailure
+from ._convergence import FORCE, Convergence, enforce, quadratic_certificate
 from ._model import TrialModel
 from .base import LawContext, Param, check_params
 
@@ -44,11 +57,28 @@ class ConstrainedLaw:
         ``weight_error`` (1/K^2, in (0, 1e6], default 1), ``weight_change``
         (1/K^2, in (0, 1e6], default 0.1), ``weight_input`` (1/K^2, in
         [0, 1e6], default 0), ``margin`` (W, in [0, 1e3], default 0: the
-        limits tightened by it, for model error and noise).
+        limits tightened by it, for model error and noise), ``force`` (0 or
+        1, default 0: refuse weights whose Hessian is too ill-conditioned; 1:
+        warn and run).
+
+    Attributes
+    ----------
+    convergence : Convergence
+        The check of the weights (see the module notes).
+    uncertified : list of int
+        The updates (counted from 1, the first after the law was built: trial
+        1's in a run from scratch) that started from a demanded heat flow
+        outside the tightened limits, so without the monotone guarantee.
+
+    Raises
+    ------
+    ConvergenceError
+        The Hessian's condition number may exceed 1e8 and ``force`` is 0.
     """
 
     name = "constrained"
     needs = ("v", "e_measured", "u_demand")
+    uses: tuple[str, ...] = ()
     PARAMS = {
         "weight_error": Param(1.0, 0.0, 1e6, "1/K^2", "weight w_e on the error", low_open=True),
         "weight_change": Param(
@@ -56,6 +86,7 @@ class ConstrainedLaw:
         ),
         "weight_input": Param(0.0, 0.0, 1e6, "1/K^2", "weight w_v on the input"),
         "margin": Param(0.0, 0.0, 1e3, "W", "the limits tightened by this much"),
+        "force": FORCE,
     }
 
     def __init__(self, context: LawContext, params: Mapping[str, object] | None = None) -> None:
@@ -68,6 +99,18 @@ class ConstrainedLaw:
             raise OptionError("law_param margin", f"less than {(hi - lo) / 2:g} W", m)
         self.lo, self.hi = lo + m, hi - m
         self.model = TrialModel(context.loop, context.samples)
+        we, wd, wv = (
+            float(self.params[k]) for k in ("weight_error", "weight_change", "weight_input")
+        )
+        self.convergence: Convergence = quadratic_certificate(self.name, self.model.g_y, we, wd, wv)
+        enforce(
+            self.convergence,
+            bool(self.params["force"]),
+            f"weight_error {we:g}, weight_change {wd:g}, weight_input {wv:g}",
+            "raise weight_change (or weight_input) relative to weight_error",
+        )
+        self.uncertified: list[int] = []
+        self._updates = 0
         self._assemble()
 
     def _assemble(self) -> None:
@@ -123,6 +166,10 @@ class ConstrainedLaw:
         e = np.asarray(signals["e_measured"], float)
         u = np.asarray(signals["u_demand"], float)
         p = self.model.p
+        self._updates += 1
+        tol = 1e-6 * max(1.0, float(np.max(np.abs(u))))
+        if np.any(u > self.hi + tol) or np.any(u < self.lo - tol):
+            self.uncertified.append(self._updates)  # delta = 0 infeasible: no descent guarantee
         q = np.zeros(self.nvar)
         q[: self.nd] = 2.0 * self.wv * v
         q[self.nd + self.nx :] = -2.0 * self.we * e
@@ -142,9 +189,10 @@ class ConstrainedLaw:
         return v + delta
 
     def describe(self) -> dict[str, object]:
-        """Name, parameters and the limits the QP enforces (W)."""
+        """Name, parameters, the limits the QP enforces (W) and the convergence check."""
         return {
             "name": self.name,
             "params": dict(self.params),
             "limits": [self.lo, self.hi],
+            "convergence": self.convergence.as_dict(),
         }

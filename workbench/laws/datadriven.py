@@ -70,6 +70,7 @@ import numpy as np
 
 from .. import defaults
 from ..errors import RunFailure
+from ._convergence import Convergence
 from ._robust import robust_design, worst_case
 from .base import LawContext, Param, check_params
 
@@ -200,10 +201,13 @@ class DataDrivenLaw:
         ``attempted`` (the redesign rule fired), ``redesigned`` (a new L is in
         use), ``gamma`` (of the L in use), ``current`` (the worst case of the L
         that was in use, under the new estimate).
+    convergence : Convergence
+        The robust bound of the L in use (pending before the first design).
     """
 
     name = "data-driven"
     needs = ("v", "e_measured", "u", "u_demand")
+    uses: tuple[str, ...] = ()
     PARAMS = {
         "excite_trials": Param(2, 1, 10, "trials", "excitation trials after trial 1", integer=True),
         "amplitude": Param(2.0, 0.0, 10.0, "K", "excitation amplitude", low_open=True),
@@ -493,6 +497,30 @@ class DataDrivenLaw:
             v = self.next_input(signals)
         return v
 
+    @property
+    def convergence(self) -> Convergence:
+        """The robust (38) bound of the L in use on the estimate (pending before the first).
+
+        There is no model before trial 1: the condition is checked at every design,
+        ``max_w |Q|(|1 - P_hat L| + W |L|) < gamma_max`` on 20,000 uniform frequencies
+        (a dense grid, not an all-frequency supremum), and an L that fails it is never
+        used. It bounds ``|Q(1 - P L)|`` for every P within W of the estimate.
+        """
+        gmax = float(self.params["gamma_max"])
+        condition = "max_w |Q|(|1 - P_hat L| + W |L|) < gamma_max (robust (38))"
+        sense = "||v_k - v_inf||_2 over an infinite trial, by (29), for every P within W"
+        method = "20,000-frequency grid on the law's estimate and its bound W"
+        if self.gamma is None:
+            where = "(pending: no estimate before its excitation trials; an L without it is "
+            where += "never used)"
+            return Convergence(self.name, condition, None, gmax, None, where, None, None, sense,
+                               method)  # fmt: skip
+        ok = self.gamma < gmax
+        return Convergence(
+            self.name, condition, self.gamma, gmax, ok, "(on the estimate)", None,
+            self.gamma if ok else None, sense, method,
+        )  # fmt: skip
+
     def describe(self) -> dict[str, object]:
-        """Name and parameters."""
+        """Name and parameters (the bound of each design is in :attr:`log`)."""
         return {"name": self.name, "params": dict(self.params)}

@@ -3,8 +3,13 @@
 ``G^T e`` is computed as the inner closed loop run on the time-reversed error
 and reversed again (:meth:`~workbench.laws._model.TrialModel.simulate_adjoint`):
 a simulation of P samples, no lifted matrix. The step is
-``beta = step / ||G||^2`` with ``||G||`` bounded by the peak of ``|P_wy|``;
-for ``0 < step < 2`` the error of the model decreases monotonically.
+``beta = step / ||g||_1^2`` with ``||g||_1``, the sum of the absolute Markov
+parameters, a rigorous upper bound on the lifted plant's ``||G||_2``
+(1.019 against 0.968 at P = 1200 on the design model). On the model
+``e_{k+1} = (I - beta G G^T) e_k``, whose norm is at most 1 exactly when
+``beta ||G||_2^2 <= 2``: the law checks ``beta ||g||_1^2 = step < 2`` when built
+and refuses a larger step (or, with ``force = 1``, warns and runs it);
+below it ``||e_{k+1}|| <= ||e_k||`` on every trial.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ._convergence import FORCE, Convergence, enforce, gradient_certificate
 from ._model import TrialModel
 from .base import LawContext, Param, check_params
 
@@ -27,15 +33,27 @@ class GradientLaw:
     context : LawContext
         The inner loop (its design model is simulated) and the trial length.
     params : mapping, optional
-        ``step`` (1, relative to ``1 / ||G||^2``, in (0, 2), default 1).
+        ``step`` (1, relative to ``1 / ||g||_1^2``, in (0, 10], default 1;
+        monotone below 2), ``force`` (0 or 1, default 0: refuse a step of 2 or
+        more; 1: warn and run).
+
+    Attributes
+    ----------
+    convergence : Convergence
+        The check of ``beta ||G||_2^2 < 2``.
+
+    Raises
+    ------
+    ConvergenceError
+        ``step >= 2`` and ``force`` is 0.
     """
 
     name = "gradient"
     needs = ("v", "e_measured")
+    uses: tuple[str, ...] = ()
     PARAMS = {
-        "step": Param(
-            1.0, 0.0, 2.0, "1", "step relative to 1/||G||^2", low_open=True, high_open=True
-        ),
+        "step": Param(1.0, 0.0, 10.0, "1", "step relative to 1/||g||_1^2", low_open=True),
+        "force": FORCE,
     }
 
     def __init__(self, context: LawContext, params: Mapping[str, object] | None = None) -> None:
@@ -43,6 +61,13 @@ class GradientLaw:
         self.model = TrialModel(context.loop, context.samples)
         self.norm = self.model.gain_bound()
         self.beta = float(self.params["step"]) / self.norm**2
+        self.convergence: Convergence = gradient_certificate(self.name, self.model.g_y, self.beta)
+        enforce(
+            self.convergence,
+            bool(self.params["force"]),
+            f"step {self.params['step']:g}",
+            "take a step below 2",
+        )
 
     def next_input(self, signals: Mapping[str, np.ndarray]) -> np.ndarray:
         """``v + beta G^T e``, K (the adjoint by time-reversed simulation)."""
@@ -50,5 +75,10 @@ class GradientLaw:
         return v + self.beta * self.model.simulate_adjoint(signals["e_measured"])
 
     def describe(self) -> dict[str, object]:
-        """Name, parameters and the gain bound used (K/K)."""
-        return {"name": self.name, "params": dict(self.params), "gain_bound": self.norm}
+        """Name, parameters, the gain bound used (K/K) and the convergence check."""
+        return {
+            "name": self.name,
+            "params": dict(self.params),
+            "gain_bound": self.norm,
+            "convergence": self.convergence.as_dict(),
+        }

@@ -11,6 +11,12 @@ its impulse response taken from a dense frequency grid (inverse FFT), and cut
 to a finite preview of ``preview`` samples ahead and ``lag`` samples behind:
 a non-causal FIR filter that ILC can apply because the whole error of the
 last trial is known.
+
+The update is the paper's law (25) with ``L = gamma L_inv``: monotonically
+convergent on the model when (29) ``sup_w |Q(1 - gamma P_wy L_inv)| < 1`` over
+all frequencies, checked when the law is built on the cut FIR itself (the
+cut, not the ideal inverse, is what runs): 0.807 at 0.068 rad/sample for the
+defaults on the design model.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ._convergence import FORCE, Convergence, enforce, frequency_certificate
 from .base import LawContext, Param, check_params
 
 __all__ = ["InverseModelLaw"]
@@ -38,22 +45,32 @@ class InverseModelLaw:
         [0, 2000], default 400: the inverse of the slow minimum-phase part has a
         long causal tail), ``regularization`` (rho, 1, in (0, 1], default 1e-2:
         smaller asks for large inputs at the trial's end), ``qfilter`` (0 or 1,
-        default 1).
+        default 1), ``force`` (0 or 1, default 0: refuse parameters that fail
+        (29); 1: warn and run).
 
     Attributes
     ----------
     taps : ndarray, shape (lag + preview + 1,)
         The FIR ``(L_inv e)(p) = sum_j taps[j + lag] e(p + j)``, j = -lag .. preview.
+    convergence : Convergence
+        The check of (29) on the model.
+
+    Raises
+    ------
+    ConvergenceError
+        The parameters fail (29) on the model and ``force`` is 0.
     """
 
     name = "inverse-model"
     needs = ("v", "e_measured")
+    uses = ("qfilter",)
     PARAMS = {
         "gain": Param(0.5, 0.0, 2.0, "1", "learning gain gamma", low_open=True, high_open=True),
         "preview": Param(400, 1, 2000, "samples", "samples of preview", integer=True),
         "lag": Param(400, 0, 2000, "samples", "samples behind", integer=True),
         "regularization": Param(1e-2, 0.0, 1.0, "1", "Tikhonov rho of the inverse", low_open=True),
         "qfilter": Param(1, 0, 1, "1", "apply the designed Q-filter (1) or not (0)", integer=True),
+        "force": FORCE,
     }
 
     def __init__(self, context: LawContext, params: Mapping[str, object] | None = None) -> None:
@@ -71,6 +88,21 @@ class InverseModelLaw:
         idx = np.arange(-self.lag, self.preview + 1)
         self.taps = c[(-idx) % n]
         self.q = context.qfilter if self.params["qfilter"] else None
+        # L = gain sum_j taps_j z^j = z^-(lag + 1) (gain taps_{-lag} z + ... ), hinf_exact's form
+        self.convergence: Convergence = frequency_certificate(
+            self.name,
+            loop,
+            self.q,
+            self.gain * self.taps,
+            self.lag + 1,
+            "sup_w |Q(1 - gain P_wy L_inv)| < 1",
+        )
+        enforce(
+            self.convergence,
+            bool(self.params["force"]),
+            f"gain {self.gain:g}, preview {self.preview}, lag {self.lag}, regularization {rho:g}",
+            "lower the gain or lengthen the preview and lag",
+        )
 
     def response(self, omega: np.ndarray) -> np.ndarray:
         """Response ``sum_j taps_j e^{j omega j}`` of the cut FIR (omega in rad/sample)."""
@@ -90,5 +122,9 @@ class InverseModelLaw:
         return self.q.apply(v) if self.q is not None else v
 
     def describe(self) -> dict[str, object]:
-        """Name and parameters."""
-        return {"name": self.name, "params": dict(self.params)}
+        """Name, parameters and the convergence check."""
+        return {
+            "name": self.name,
+            "params": dict(self.params),
+            "convergence": self.convergence.as_dict(),
+        }
