@@ -137,7 +137,10 @@ def test_data_driven_on_the_quiet_pde(loop):
     """No noise, no disturbance, no drift: below 0.1 K within 6 trials, and the bound
     the design guarantees is what the exact PDE gives (to 0.01)."""
     quiet = DisturbanceSettings(noise_std=0.0, ambient_rise=0.0, heat_flow=0.0)
+    assert make_law("data-driven", LawContext(loop, 1200)).convergence.certified is None
     law, run = _protocol_run(loop, Rod.paper(), trials=6, dist=quiet)
+    # its convergence check is the robust bound of the L in use (pending before trial 1)
+    assert law.convergence.certified and law.convergence.value == law.gamma < 1.0
     assert run.trials_to_threshold is not None and run.trials_to_threshold <= 6
     omega = np.linspace(0.0, np.pi, 20_000)
     q = law.qfilter.response(omega)

@@ -11,7 +11,14 @@ from workbench.analysis import design_model
 from workbench.disturbances import Disturbances, DisturbanceSettings
 from workbench.errors import OptionError
 from workbench.innerloop import InnerLoop
-from workbench.laws import LAWS, LawContext, PaperLaw, make_law, parse_law_params
+from workbench.laws import (
+    LAWS,
+    ConvergenceWarning,
+    LawContext,
+    PaperLaw,
+    make_law,
+    parse_law_params,
+)
 from workbench.laws._model import TrialModel
 from workbench.learning import LearningFilter
 from workbench.lifted import markov
@@ -128,7 +135,9 @@ def test_gradient_law_converges_monotonically_on_the_design_model(dloop, ref):
 
 def test_p_type_is_arimotos_update():
     loop = InnerLoop.paper()
-    law = make_law("p-type", LawContext(loop, 5), {"gain": 0.5, "shift": 2, "qfilter": 0})
+    params = {"gain": 0.5, "shift": 2, "qfilter": 0, "force": 1}  # not convergent: forced
+    with pytest.warns(ConvergenceWarning, match="running anyway"):
+        law = make_law("p-type", LawContext(loop, 5), params)
     v = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
     e = np.array([1.0, 0.0, 2.0, 4.0, 6.0])
     assert law.next_input({"v": v, "e_measured": e}).tolist() == [2.0, 4.0, 6.0, 4.0, 5.0]
@@ -137,7 +146,8 @@ def test_p_type_is_arimotos_update():
 def test_inverse_model_is_a_stable_inversion_of_p_wy(dloop, ref):
     """Its FIR times P_wy (the loop's own modal formula) is |P|^2 / (|P|^2 + rho) on the
     whole band; it looks ahead (non-causal); on the design model it converges on every trial."""
-    law = make_law("inverse-model", LawContext(dloop, P), {"qfilter": 0})
+    law = make_law("inverse-model", LawContext(dloop, P, qfilter=QFilter()))
+    assert law.convergence.certified  # (29) with Q, checked when built
     omega = np.linspace(0.0, np.pi, 300)
     pw = dloop.Pwy(omega)
     np.testing.assert_allclose(
@@ -179,7 +189,8 @@ def test_run_folder_records_the_law(tmp_path, dloop, ref):
     )
     cfg = json.loads((tmp_path / "run" / "config.json").read_text())
     assert cfg["law"]["name"] == "gradient"
-    assert cfg["law"]["params"] == {"step": 0.5}
+    assert cfg["law"]["params"] == {"step": 0.5, "force": 0}
+    assert cfg["law"]["convergence"]["certified"] is True
 
 
 @pytest.mark.parametrize(
@@ -187,9 +198,9 @@ def test_run_folder_records_the_law(tmp_path, dloop, ref):
     [
         ("norm-optimal", {"weight_change": 0}, r"law_param weight_change must be a number in \(0"),
         ("norm-optimal", {"weight_error": "x"}, "law_param weight_error"),
-        ("gradient", {"step": 2}, r"law_param step must be a number in \(0, 2\)"),
+        ("gradient", {"step": 11}, r"law_param step must be a number in \(0, 10\]"),
         ("p-type", {"shift": 1.5}, "law_param shift must be an integer"),
-        ("p-type", {"gains": 1}, r"a parameter of law p-type \(gain, shift, qfilter\)"),
+        ("p-type", {"gains": 1}, r"a parameter of law p-type \(gain, shift, qfilter, force\)"),
         ("paper", {}, "given a Q-filter and a learning filter"),
         ("constrained", {}, "given actuator limits"),
         ("nope", {}, "law must be one of"),
@@ -220,7 +231,7 @@ def test_law_params_from_the_command_line():
 @pytest.mark.parametrize(
     ("argv", "text"),
     [
-        (["--law", "gradient", "--law-param", "step=3"], "--law-param step must be"),
+        (["--law", "gradient", "--law-param", "step=11"], "--law-param step must be"),
         (["--law", "foo"], "--law must be one of"),
         (["--law", "constrained"], "constrained needs --u-min or --u-max"),
         (["--law-param", "gain"], "--law-param must be KEY=VALUE"),

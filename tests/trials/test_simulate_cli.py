@@ -18,6 +18,7 @@ KEYS = (
     "saturated",
     "trials_to_threshold",
     "run_dir",
+    "threshold_held_from",
 )
 
 
