@@ -65,7 +65,7 @@ NEEDS = {
     "p-type": "a gain and a shift (no model)",
     "inverse-model": "the model, a gain, preview and regularisation",
     "norm-optimal": "the model, weights on error and input change",
-    "gradient": "the model, a step (relative to 1/||G||^2)",
+    "gradient": "the model, a step (relative to 1/||g||_1^2 >= 1/||G||^2)",
     "constrained": "the model, weights, the actuator limits, a margin (a QP solver)",
     "data-driven": "no model: excitation trials (amplitude), a confidence level, g",
 }

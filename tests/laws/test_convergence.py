@@ -226,10 +226,8 @@ def test_constrained_law_says_which_steps_started_outside_the_limits(dloop):
         make_plant("design"), dloop, QFilter(), None, default_reference(400), QUIET, settings,
         law=law,
     )  # fmt: skip
-    inside = [
-        bool(-8.0 - 1e-6 <= t.signals["u_demand"].min() and t.signals["u_demand"].max() <= 9.0 + 1e-6)
-        for t in run.trials
-    ]
+    demands = [t.signals["u_demand"] for t in run.trials]
+    inside = [bool(-8.0 - 1e-6 <= u.min() and u.max() <= 9.0 + 1e-6) for u in demands]
     assert inside[0] is False and law.uncertified[0] == 1
     assert law.uncertified == [k for k, ok in enumerate(inside, start=1) if not ok]
     first = inside.index(True)
@@ -238,9 +236,7 @@ def test_constrained_law_says_which_steps_started_outside_the_limits(dloop):
     assert np.all(np.diff(rms[first:]) < 0)  # and monotone from there
 
 
-def test_cli_refuses_a_divergent_law_in_one_line_and_force_runs_it_with_a_warning(
-    tmp_path, capsys
-):
+def test_cli_refuses_a_divergent_law_in_one_line_and_force_runs_it_warning(tmp_path, capsys):
     from workbench.cli import main
 
     argv = ["simulate", "--plant", "design", "--trials", "1", "--law", "p-type"]

@@ -700,4 +700,3 @@ def _threshold_text(doc: dict[str, Any], threshold: float) -> str:
     if held is None:
         return f"{head} first at trial {first}, {again} (the last, {last}, too)"
     return f"{head} first at trial {first}, {again}, below from trial {held} to the last ({last})"
-
