@@ -184,6 +184,9 @@ def test_one_l_in_two_representations_has_one_norm():
     c = hinf_exact(ss, QFilter(), np.array([0.0, 0.3]))
     d = hinf_exact(ss, QFilter(), np.array([0.0, 0.0, 0.3, 0.0]), delay=1)
     assert d.value == pytest.approx(c.value, rel=2 * RTOL)
+    # the causal realisation of a delayed L (AB13DD's route) has the same norm
+    for res in (b, d):
+        assert res.state_space == pytest.approx(res.value, rel=1e-8)
 
 
 def test_norm_optimal_refuses_weights_its_cholesky_factor_cannot_be_trusted_with(dloop):
