@@ -39,6 +39,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections import OrderedDict
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -63,6 +64,7 @@ __all__ = [
     "gradient_certificate",
     "lifted_gain_bound",
     "quadratic_certificate",
+    "quadratic_checked",
 ]
 
 #: The parameter every law has: run even when its convergence condition fails.
@@ -366,6 +368,27 @@ def quadratic_certificate(
         sense,
         "rigorous bound from the lifted model's Markov parameters",
     )
+
+
+def quadratic_checked(
+    law: str, params: Mapping[str, float | int], markov_y: np.ndarray
+) -> Convergence:
+    """:func:`quadratic_certificate` of the weights in a law's ``params``, enforced.
+
+    Raises
+    ------
+    ConvergenceError
+        The check fails and ``params["force"]`` is 0.
+    """
+    we, wd, wv = (float(params[k]) for k in ("weight_error", "weight_change", "weight_input"))
+    conv = quadratic_certificate(law, markov_y, we, wd, wv)
+    enforce(
+        conv,
+        bool(params["force"]),
+        f"weight_error {we:g}, weight_change {wd:g}, weight_input {wv:g}",
+        "raise weight_change (or weight_input) relative to weight_error",
+    )
+    return conv
 
 
 def gradient_certificate(law: str, markov_y: np.ndarray, beta: float) -> Convergence:

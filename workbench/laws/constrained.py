@@ -38,7 +38,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import OptionError, RunFailure
-from ._convergence import FORCE, Convergence, enforce, quadratic_certificate
+from ._convergence import FORCE, Convergence, quadratic_checked
 from ._model import TrialModel
 from .base import LawContext, Param, check_params
 
@@ -99,16 +99,7 @@ class ConstrainedLaw:
             raise OptionError("law_param margin", f"less than {(hi - lo) / 2:g} W", m)
         self.lo, self.hi = lo + m, hi - m
         self.model = TrialModel(context.loop, context.samples)
-        we, wd, wv = (
-            float(self.params[k]) for k in ("weight_error", "weight_change", "weight_input")
-        )
-        self.convergence: Convergence = quadratic_certificate(self.name, self.model.g_y, we, wd, wv)
-        enforce(
-            self.convergence,
-            bool(self.params["force"]),
-            f"weight_error {we:g}, weight_change {wd:g}, weight_input {wv:g}",
-            "raise weight_change (or weight_input) relative to weight_error",
-        )
+        self.convergence: Convergence = quadratic_checked(self.name, self.params, self.model.g_y)
         self.uncertified: list[int] = []
         self._updates = 0
         self._assemble()

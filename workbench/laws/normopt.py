@@ -33,7 +33,7 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
 from ..errors import OptionError
-from ._convergence import FORCE, Convergence, enforce, quadratic_certificate
+from ._convergence import FORCE, Convergence, quadratic_checked
 from ._model import TrialModel
 from .base import LawContext, Param, check_params
 
@@ -83,13 +83,7 @@ class NormOptimalLaw:
         wd = float(self.params["weight_change"])
         wv = float(self.params["weight_input"])
         self.we, self.wv = we, wv
-        self.convergence: Convergence = quadratic_certificate(self.name, self.model.g_y, we, wd, wv)
-        enforce(
-            self.convergence,
-            bool(self.params["force"]),
-            f"weight_error {we:g}, weight_change {wd:g}, weight_input {wv:g}",
-            "raise weight_change (or weight_input) relative to weight_error",
-        )
+        self.convergence: Convergence = quadratic_checked(self.name, self.params, self.model.g_y)
         g = self.model.matrix("y")
         h = we * (g.T @ g)
         h[np.diag_indices_from(h)] += wd + wv
