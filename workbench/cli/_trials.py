@@ -100,7 +100,8 @@ def add_trial_options(p: argparse.ArgumentParser, *, rig: bool) -> None:
         action="append",
         default=None,
         metavar="KEY=VALUE",
-        help="a parameter of the law (repeatable), e.g. weight_change=0.1",
+        help="a parameter of the law (repeatable), e.g. weight_change=0.1; force=1 runs a law "
+        "whose convergence check fails for the model (with a warning)",
     )
     add_out_options(
         p,
