@@ -21,7 +21,7 @@ class PTypeLaw:
     (29) ``sup_w |Q(1 - gamma P_wy e^{j w d})| < 1`` over all frequencies. That
     asks ``|1 - gamma P_wy e^{j w d}| < 1`` wherever Q is near 1, so the phase of
     ``P_wy e^{j w d}`` within 90 degrees there: P_wy of the rod lags 117 degrees
-    at 0.02 rad/sample (Q = 1.00) and 167 at 0.05 (Q = 0.97), so a shift of one
+    at 0.02 rad/sample (Q = 1.00) and 167 at 0.05 (Q = 0.98), so a shift of one
     sample (the relative degree) gives 1.081 at 0.021 rad/sample, whatever the
     gain (Q cuts only above its cutoff, 0.126 rad/sample). The shift has to
     advance the error by about the loop's apparent delay: the defaults
