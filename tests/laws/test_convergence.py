@@ -138,6 +138,18 @@ def test_the_paper_law_checks_the_designs_own_exact_norm(dloop, design):
     assert none.convergence.certified  # L = 0: no learning, v = 0 on every trial
 
 
+def test_a_design_below_1_on_its_grid_but_not_between_is_refused():
+    """Design (iii) with g = 2 and omega_r = 0 (a cell of studies/g_omega_map.toml) meets
+    gamma < 1 on its 1000-point grid (0.99999999999) but not between the grid points: the
+    paper law's exact check finds 1.00005 at 0.031 rad/sample and refuses it."""
+    loop = InnerLoop.paper()
+    problem = DesignProblem.from_loop(loop, DesignSettings(method="proposed", g=2.0, omega_r=0.0))
+    result = solve(problem)
+    assert result.success and result.hinf < 1.0 < result.hinf_exact
+    with pytest.raises(ConvergenceError, match=r"fails, 1\.0000\d* at 0\.03\d* rad/sample"):
+        make_law("paper", _ctx(loop, learning=result.learning_filter))
+
+
 @pytest.mark.parametrize(
     ("name", "params"),
     [

@@ -140,7 +140,7 @@ class Convergence:
         verdict = "certified" if self.certified else "NOT certified"
         op = "<" if self.certified else ">="
         return (
-            f"{self.condition}: {self.value:.4g} {op} {self.bound:g} {self.where} "
+            f"{self.condition}: {_number(self.value, self.bound)} {op} {self.bound:g} {self.where} "
             f"(margin {self.margin:+.3g}; {self.method}): {verdict}"
         )
 
@@ -188,8 +188,17 @@ class ConvergenceWarning(UserWarning):
     """A law runs without its convergence guarantee (its parameters were forced)."""
 
 
+def _number(value: float, bound: float) -> str:
+    """``value`` with 4 significant digits, more where it would read as ``bound``."""
+    for digits in range(4, 13):
+        text = f"{value:.{digits}g}"
+        if value == bound or float(text) != bound:
+            return text
+    return repr(value)
+
+
 def _failure(conv: Convergence, params: str, hint: str) -> str:
-    value = "unknown" if conv.value is None else f"{conv.value:.4g}"
+    value = "unknown" if conv.value is None else _number(conv.value, conv.bound)
     margin = "" if conv.margin is None else f", margin {conv.margin:+.3g}"
     return (
         f"law {conv.law} ({params}) is not certified to converge monotonically on this model: "
