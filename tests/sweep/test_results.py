@@ -165,3 +165,34 @@ def test_the_envelope_shows_the_tasks_whose_trials_stopped(tmp_path):
     assert most.tolist() == [3.0, 9.0, 0.5, 0.25]  # the stopped rod's 9 K in trial 2 is shown
     assert least.tolist() == [1.0, 0.5, 0.25, 0.125]
     assert median.tolist() == [2.0, 1.0, 0.375, 0.1875]  # trials 3, 4: the two that got there
+
+
+REFUSED = """
+[study]
+name = "refused"
+compute = ["design", "margin", "trials"]
+
+[fixed]
+method = "proposed"
+omega_r = 0.0
+trials = 2
+
+[grid]
+g = [2.0]
+"""
+
+
+def test_a_task_whose_law_refuses_its_learning_filter_keeps_the_design_and_says_why(tmp_path):
+    """Design (iii) with g = 2, omega_r = 0 is below 1 on its grid but 1.000045 between grid
+    points: the paper law refuses it before trial 1, and the task records that as its stop."""
+    spec = tmp_path / "refused.toml"
+    spec.write_text(REFUSED)
+    out = tmp_path / "out"
+    outcome, _ = run_study(load_spec(spec), out, progress=None)
+    assert outcome.computed == 1 and outcome.failed == 0
+    with xr.open_dataset(out / DATASET, engine="h5netcdf") as ds:
+        point = ds.isel(g=0).load()
+    assert int(point["task_status"]) == 1
+    assert float(point["margin"]) > 0  # computed before the trials
+    assert str(point["trials_stop"].values).startswith("not run: ")
+    assert int(point["trials_completed"]) == 0

@@ -255,6 +255,7 @@ def _trials(p: Mapping[str, Any]) -> dict[str, object]:
     from .. import defaults
     from ..disturbances import DisturbanceSettings
     from ..errors import PlantFault
+    from ..laws import ConvergenceError
     from ..plants import make_plant
     from ..reference import default_reference
     from ..trials import Trial, TrialRun, TrialSettings, run_trials
@@ -294,6 +295,8 @@ def _trials(p: Mapping[str, Any]) -> dict[str, object]:
     except PlantFault as exc:  # an interlock or a plant fault: the trials stop, the task not
         text = " ".join(str(exc).split())
         stop = f"trial {len(done) + 1}: {type(exc).__name__}: {text}"[:500]
+    except ConvergenceError as exc:  # the law refuses L before trial 1: a result, not a crash
+        stop = f"not run: {' '.join(str(exc).split())}"[:500]
     run = TrialRun(str(p["plant"]), settings, done)
     first = run.trials_to_threshold
     rms = run.metric("rms")
