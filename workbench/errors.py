@@ -8,6 +8,9 @@ allowed range and the value that was given. The command line prints that line
 
 from __future__ import annotations
 
+import re
+from collections.abc import Iterable
+
 __all__ = [
     "Reconstructible",
     "OptionError",
@@ -22,6 +25,7 @@ __all__ = [
     "check_int",
     "check_positive",
     "check_range",
+    "closest",
 ]
 
 
@@ -43,6 +47,33 @@ class Reconstructible:
         return (_rebuild, (type(self), self.args, dict(self.__dict__)))  # type: ignore[attr-defined]
 
 
+def closest(value: object, names: Iterable[str]) -> str | None:
+    """The name in ``names`` closest to ``value`` (difflib, case ignored), or None.
+
+    What "did you mean ...?" suggests for a misspelt command, option or choice.
+    """
+    if not isinstance(value, str) or not value.strip():
+        return None
+    import difflib
+
+    by_lower = {str(n).lower(): str(n) for n in names if str(n)}
+    wanted = value.strip().lower()
+    if wanted in by_lower:  # the right name in the wrong case (CLARABEL for Clarabel)
+        return by_lower[wanted]
+    match = difflib.get_close_matches(wanted, list(by_lower), n=1, cutoff=0.6)
+    return by_lower[match[0]] if match else None
+
+
+def _listed(allowed: str) -> list[str]:
+    """The names of an ``allowed`` text of the form "one of a, b or c" (else none)."""
+    rest = allowed.removeprefix("one of ")
+    if rest == allowed:
+        return []
+    rest = rest.removeprefix("the installed ")
+    names = [n.strip().strip("'\"") for n in re.split(r",\s*|\s+or\s+", rest)]
+    return [n for n in names if n and " " not in n]
+
+
 class OptionError(Reconstructible, ValueError):
     """A value outside its allowed range.
 
@@ -55,19 +86,31 @@ class OptionError(Reconstructible, ValueError):
         The allowed range, in words (``an integer >= 1``).
     value : object
         The value that was given.
+    hint : str, optional
+        What to try instead, in words. By default, for an ``allowed`` of the form
+        "one of a, b or c" and a text value, the closest of those names
+        (``did you mean proposed?``).
     """
 
-    def __init__(self, option: str, allowed: str, value: object) -> None:
+    def __init__(self, option: str, allowed: str, value: object, hint: str | None = None) -> None:
         self.option = option
         self.allowed = allowed
         self.value = value
-        super().__init__(f"{option} must be {allowed}, got {value!r}")
+        if hint is None:
+            near = closest(value, _listed(allowed))
+            hint = f"did you mean {near}?" if near is not None and near != value else ""
+        self.hint = hint
+        super().__init__(f"{option} must be {allowed}, got {value!r}{self._hint()}")
+
+    def _hint(self) -> str:
+        hint = getattr(self, "hint", "")
+        return f" ({hint})" if hint else ""
 
     def as_flag(self) -> str:
         """The message with the option spelled as a command-line flag."""
         head, _, rest = self.option.partition(" ")
         flag = "--" + head.replace("_", "-") + (f" {rest}" if rest else "")
-        return f"{flag} must be {self.allowed}, got {self.value!r}"
+        return f"{flag} must be {self.allowed}, got {self.value!r}{self._hint()}"
 
 
 class ConfigError(OptionError):

@@ -10,15 +10,21 @@ file or a run that goes on is the result. So the workbench
 * defers both inside :func:`deferred` blocks (file writes), raising after the
   block instead;
 * checks the record at safe points (:func:`check`, between trials), so an
-  interrupt that a library swallowed still ends the run there.
+  interrupt that a library swallowed still ends the run there;
+* says at once that it heard one (:func:`announcing`: the command line's
+  "interrupted (SIGINT), stopping ..."), whatever the code it lands in does next;
+* keeps an interrupt that lands in a destructor or a callback, where Python can
+  only print it and drop it, out of the user's view (:func:`unraisable_hook`):
+  it is recorded and acted on at the next safe point.
 """
 
 from __future__ import annotations
 
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from typing import Any
 
 __all__ = [
     "install",
@@ -31,19 +37,67 @@ __all__ = [
     "deferred",
     "last_signal",
     "exit_code",
+    "announcing",
+    "unraisable_hook",
 ]
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _flag = threading.Event()
 _depth = 0  # nesting of deferred() blocks in the main thread
 _last = signal.SIGINT  # the signal recorded last
+_announce: Callable[[signal.Signals], None] | None = None  # told of each new interrupt
 
 
 def request(signum: int = signal.SIGINT) -> None:
-    """Record an interrupt (as a signal handler does), by ``signum``."""
+    """Record an interrupt (as a signal handler does), by ``signum``.
+
+    An interrupt that is not yet on record is announced (:func:`announcing`).
+    """
     global _last
     _last = signal.Signals(signum)
+    fresh = not _flag.is_set()
     _flag.set()
+    if fresh and _announce is not None:
+        try:
+            _announce(_last)
+        except Exception:  # a message must never stop the interrupt itself
+            pass
+
+
+@contextmanager
+def announcing(callback: Callable[[signal.Signals], None]) -> Iterator[None]:
+    """Within the block, ``callback(signal)`` is called at once for each new interrupt.
+
+    The command line acknowledges Ctrl-C and SIGTERM with it the moment they
+    land (in the signal handler, before the code that was running unwinds),
+    so that a run that takes its time to stop safely is not silent meanwhile.
+    """
+    global _announce
+    previous, _announce = _announce, callback
+    try:
+        yield
+    finally:
+        _announce = previous
+
+
+def unraisable_hook(previous: Callable[[Any], object]) -> Callable[[Any], object]:
+    """A :data:`sys.unraisablehook` that drops a :class:`KeyboardInterrupt` silently.
+
+    Python cannot raise an exception out of a destructor, a weakref callback or
+    a library's C callback; it prints a traceback and drops it. An interrupt
+    there is on record already (:func:`request`), and the next safe point acts
+    on it (:func:`check`); the traceback would only hide that. Anything else
+    goes to ``previous``.
+    """
+
+    def hook(unraisable: Any) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            if not _flag.is_set():  # a bare KeyboardInterrupt: as Ctrl-C
+                request(signal.SIGINT)
+            return
+        previous(unraisable)
+
+    return hook
 
 
 def requested() -> bool:

@@ -1,18 +1,28 @@
-"""Progress of a run of trials on the console: per trial, and throttled per sample.
+"""Progress on the console: the command line's stderr, and a run of trials on it.
 
-A trial on the rig lasts 20 minutes and a run hours, so the runner reports, at
-most every ``interval`` seconds of wall time, where it is: the trial and
-sample, the measured temperature against the reference, the heater powers,
-the previous trial's RMS error and the time left (extrapolated from the pace
-so far, cool-downs included). Every completed trial gets one line.
+The console (:class:`Console`): while a command runs, ``sys.stderr`` is the
+channel of its progress lines, which ``--quiet`` silences; :func:`notice` is
+for what is always said (an error, an interrupt, a warning), and an interrupt's
+"stopping ..." is held open on its line until the command has stopped, so that
+it ends as one line. :func:`elapsed` is the wall time since the process
+started (the interpreter's start and the imports included), for every "in N s".
+
+A run of trials (:class:`RunProgress`): a trial on the rig lasts 20 minutes and
+a run hours, so the runner reports, at most every ``interval`` seconds of wall
+time, where it is: the trial and sample, the measured temperature against the
+reference, the heater powers, the previous trial's RMS error and the time left
+(extrapolated from the pace so far, cool-downs included). Every completed trial
+gets one line.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
 import time
-from collections.abc import Callable, Mapping
-from typing import TYPE_CHECKING, TextIO
+from collections.abc import Callable, Iterator, Mapping
+from typing import TYPE_CHECKING, Any, TextIO
 
 from . import defaults
 
@@ -20,7 +30,190 @@ if TYPE_CHECKING:
     from .cooldown import CooldownStatus
     from .trials import Trial
 
-__all__ = ["RunProgress", "format_duration"]
+__all__ = [
+    "RunProgress",
+    "format_duration",
+    "process_start",
+    "elapsed",
+    "Console",
+    "console",
+    "notice",
+]
+
+
+def _started_at() -> float:
+    """The process's start on the :func:`time.monotonic` clock, s.
+
+    From ``/proc/self/stat`` (the kernel's start time of the process, in clock
+    ticks since boot, against ``CLOCK_BOOTTIME``): the interpreter's own start
+    and every import count. Where that is missing, the moment this module was
+    first imported.
+    """
+    try:
+        with open("/proc/self/stat", "rb") as fh:
+            fields = fh.read().rsplit(b")", 1)[1].split()
+        ticks = int(fields[19])  # field 22 of proc(5); fields[0] is field 3 (the state)
+        since = time.clock_gettime(time.CLOCK_BOOTTIME) - ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, AttributeError):
+        return _IMPORTED
+    if not 0 <= since < 10 * 365 * 86400:  # a clock that cannot be trusted
+        return _IMPORTED
+    return time.monotonic() - since
+
+
+_IMPORTED = time.monotonic()
+_START: float | None = None
+
+
+def process_start() -> float:
+    """When this process started, on the :func:`time.monotonic` clock, s (cached)."""
+    global _START
+    if _START is None:
+        _START = _started_at()
+    return _START
+
+
+def elapsed() -> float:
+    """Wall time since this process started, s: what a user's stopwatch says."""
+    return time.monotonic() - process_start()
+
+
+def _label(line: str) -> str:
+    """The speaker of a line: ``workbench simulate:`` of ``workbench simulate: error: ...``."""
+    head, sep, _ = line.partition(": ")
+    return head + ":" if sep else ""
+
+
+class Console:
+    """``sys.stderr`` while a command runs: its progress channel.
+
+    Whatever the command and its libraries write to ``sys.stderr`` is progress:
+    passed through, or dropped with ``quiet``. :meth:`notice` writes a line that
+    is always shown (an error, an interrupt). :meth:`hold` writes a line and keeps
+    it open ("workbench run: starting ...", "interrupted (SIGINT), stopping ..."):
+    a held line, a notice or :meth:`complete` of the same speaker (the words up to
+    the first ": ") go on on it, so that a command that starts and is refused, or is
+    interrupted and stops, says so on one line; any other output first ends it.
+    Attributes other than ``write`` and ``flush`` are those of the stream it wraps.
+
+    Parameters
+    ----------
+    stream : file
+        The real stderr.
+    quiet : bool
+        Drop progress (``--quiet``); notices and held lines are still written.
+    """
+
+    def __init__(self, stream: TextIO, quiet: bool = False) -> None:
+        self.stream = stream
+        self.quiet = bool(quiet)
+        self._held = ""  # the speaker of the open held line ("" when none is open)
+        self._line_start = True  # the last character written ended a line
+
+    def _put(self, text: str) -> None:
+        if not text:
+            return
+        try:
+            self.stream.write(text)
+            self.stream.flush()
+        except RuntimeError:  # reentered: a signal handler's line while the stream wrote
+            with contextlib.suppress(Exception):
+                os.write(self.stream.fileno(), text.encode(errors="replace"))
+        except (OSError, ValueError):  # stderr closed or full: the exit code says it
+            return
+        self._line_start = text.endswith("\n")
+
+    def _go_on(self, line: str) -> str:
+        """The part of ``line`` to write: the rest after its speaker if the held line is
+        its speaker's, else all of it on a line of its own."""
+        speaker = _label(line)
+        if self._held and speaker == self._held:
+            return " " + line[len(speaker) :].strip()
+        self._held = ""
+        return line if self._line_start else "\n" + line
+
+    def write(self, text: str) -> int:
+        """Progress: written (after ending a held line), or dropped when quiet."""
+        if self.quiet or not text:
+            return len(text)
+        self.release()
+        self._put(text)
+        return len(text)
+
+    def flush(self) -> None:
+        with contextlib.suppress(OSError, ValueError):
+            self.stream.flush()
+
+    def notice(self, line: str) -> None:
+        """Write ``line``, quiet or not: on the held line of its speaker, or on its own."""
+        text = self._go_on(line.rstrip("\n"))
+        self._held = ""
+        self._put(text + "\n")
+
+    def hold(self, line: str) -> None:
+        """Write ``line`` (quiet or not) and keep the line open for its speaker."""
+        text = self._go_on(line.rstrip("\n"))
+        self._put(text)
+        self._held = _label(line) or line
+
+    def complete(self, tail: str) -> bool:
+        """End the held line with ``tail``; False (nothing written) if none is open."""
+        if not self._held:
+            return False
+        self._held = ""
+        self._put((" " + tail.strip() if tail.strip() else "") + "\n")
+        return True
+
+    def release(self) -> None:
+        """End a held line (output of another kind follows: the command's result)."""
+        if self._held:
+            self._held = ""
+            self._put("\n")
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.stream, name)
+
+
+class _Results:
+    """``sys.stdout`` while a command runs: a held line on stderr ends before a result."""
+
+    def __init__(self, stream: TextIO, console: Console) -> None:
+        self.stream, self.console = stream, console
+
+    def write(self, text: str) -> int:
+        if text:
+            self.console.release()
+        return self.stream.write(text)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.stream, name)
+
+
+@contextlib.contextmanager
+def console(quiet: bool = False) -> Iterator[Console]:
+    """``sys.stderr`` as a :class:`Console` within the block (the one of the command line),
+    and ``sys.stdout`` such that a line held on it ends before the command's results."""
+    previous, out = sys.stderr, sys.stdout
+    current = previous if isinstance(previous, Console) else Console(previous, quiet)
+    sys.stderr = current  # type: ignore[assignment]
+    if not isinstance(out, _Results):
+        sys.stdout = _Results(out, current)  # type: ignore[assignment]
+    try:
+        yield current
+    finally:
+        sys.stderr, sys.stdout = previous, out
+
+
+def notice(line: str) -> None:
+    """A line that is always shown (an error, a warning, a safety message), even with
+    ``--quiet``: on the command line's console, or on plain stderr elsewhere."""
+    out = sys.stderr
+    if isinstance(out, Console):
+        out.notice(line)
+        return
+    with contextlib.suppress(OSError, ValueError):
+        out.write(line.rstrip("\n") + "\n")
+        out.flush()
 
 
 def format_duration(seconds: float) -> str:

@@ -211,6 +211,10 @@ def test_loop_accepts_large_weights_and_names_its_flags(capsys):
     "args", [["--taps", "201"], ["--export", "/nonexistent/dir/L.mat"], ["--export", "L.txt"]]
 )
 def test_design_bad_input_before_any_solve(capsys, args):
-    assert main(["design", "--method", "proposed", "--backend", "cvxpy", *args]) == 2
+    try:  # refused by the parser (SystemExit) or by the command's check (the return code)
+        code = main(["design", "--method", "proposed", "--backend", "cvxpy", *args])
+    except SystemExit as exc:
+        code = exc.code
+    assert code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err

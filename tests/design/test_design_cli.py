@@ -132,10 +132,9 @@ def test_not_installed_solver_names_the_installed(capsys):
     assert "CLARABEL" in capsys.readouterr().err
 
 
-def test_bad_method_is_an_argparse_error():
-    with pytest.raises(SystemExit) as exc:
-        main(["design", "--method", "h2"])
-    assert exc.value.code == 2
+def test_bad_method_is_an_argparse_error(capsys):
+    assert main(["design", "--method", "h2"]) == 2  # the parser's refusal, returned
+    assert "--method must be one of" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("backend", ["cvxpy", "casadi"])

@@ -9,6 +9,7 @@ from workbench.cli import main
 
 def test_export_then_validate_json(tmp_path, capsys):
     out = tmp_path / "build" / "rod.fmu"
+    out.parent.mkdir()  # an output file's folder must exist (issue 17)
     assert main(["fmu", "export", "--kind", "cs", "--fmi", "2", "--out", str(out), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     assert info["fmi_version"] == "2.0" and info["kind"] == "cs" and out.is_file()
@@ -50,8 +51,11 @@ def test_bad_order_is_an_option_error(tmp_path, capsys):
 def test_an_out_that_cannot_be_written_is_one_line_and_exit_2(tmp_path, capsys):
     (tmp_path / "file").write_text("")
     for out, allowed in [
-        (tmp_path / "file" / "x.fmu", "a file in a folder that can be made"),
-        (tmp_path, "the path of an .fmu file, not a folder"),
+        (tmp_path / "file" / "x.fmu", "a file in a folder that exists"),
+        (tmp_path / "none" / "x.fmu", "a file in a folder that exists"),
+        (tmp_path, "a file name ending in .fmu, not a folder"),
+        (f"{tmp_path}/", "a file name ending in .fmu, not a folder"),
+        (tmp_path / "x.zip", "a file name ending in .fmu"),
     ]:
         assert main(["fmu", "export", "--out", str(out)]) == 2
         err = capsys.readouterr().err

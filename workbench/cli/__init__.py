@@ -2,30 +2,32 @@
 
 Each subcommand lives in ``workbench/cli/<name>.py`` and provides
 ``register(subparsers)``, which adds its parser and sets ``func`` to a
-function ``run(args) -> int``. Bad input is one line on stderr and exit code 2.
+function ``run(args) -> int``. :func:`build_parser` then gives every command
+the shared mechanisms of :mod:`._parser` (one-line refusals with the closest
+valid name, ranges said by the option's own check, ``--quiet``). Bad input is
+one line on stderr and exit code 2.
+
+Ctrl-C and SIGTERM: recorded from the package's first line
+(:mod:`workbench._startup`), acknowledged at once on stderr ("interrupted
+(SIGINT), stopping ..."), and the command ends on the same line ("stopped;
+results so far are kept") with exit code 130 or 143, never a traceback. A long
+command says "starting ..." before it loads its libraries; ``--quiet`` leaves
+only errors.
 """
 
 from __future__ import annotations
 
-import signal
+import argparse
+import contextlib
+import importlib
+import os
 import sys
+import warnings
+from collections.abc import Iterator, Sequence
 
-# Started as the program (``workbench ...`` or ``python -m workbench.cli``, whose argv[0]
-# is "-m" while this package loads)? Then Ctrl-C and SIGTERM are recorded from here on,
-# before anything else is imported, and main() acts on one that came before it started.
-_early: list[int] = []
-if sys.argv and (sys.argv[0] == "-m" or sys.argv[0].rsplit("/", 1)[-1] == "workbench"):
-    for _s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(_s, lambda signum, frame: _early.append(signum))
-
-import argparse  # noqa: E402
-import contextlib  # noqa: E402
-import importlib  # noqa: E402
-import os  # noqa: E402
-from collections.abc import Sequence  # noqa: E402
-
-from .. import interrupt, threads  # noqa: E402
-from ..errors import OptionError, RunFailure  # noqa: E402
+from .. import _startup, interrupt, progress, threads
+from ..errors import OptionError, RunFailure
+from ._parser import Parser, finish, listing, reached, unparsed
 
 __all__ = ["main", "entry", "build_parser"]
 
@@ -43,27 +45,32 @@ SUBCOMMANDS = [
     "mimo",
 ]
 
+#: Commands done in about a second: no "starting ..." line before their result.
+QUICK = ("model", "loop", "rig drivers")
 
-class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are one line and exit code 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
-        raise SystemExit(2)
+#: Commands whose steps are a word of their own (``workbench fmu export``).
+_STEPPED = ("fmu", "rig", "mimo")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of ``workbench`` with every available subcommand."""
-    parser = _Parser(
+    parser = Parser(
         prog="workbench",
         description="Model the heated rod (MIDR), design its inner loop and ILC, and run "
-        "trials against a model, the PDE or an FMU. Every command takes --json.",
+        "trials against a model, the PDE, an FMU or a rig. Every command takes --json "
+        "(except rig emulate, a server) and --quiet.",
     )
     from .. import __version__
 
     parser.add_argument("--version", action="version", version=f"workbench {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    sub.required = True
+    parser.add_argument(
+        "--quiet",
+        "-q",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help="no progress lines on stderr (errors are still said)",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     for name in SUBCOMMANDS:
         try:
             module = importlib.import_module(f"{__name__}.{name}")
@@ -72,7 +79,23 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # not built yet
             raise
         module.register(sub)
-    return parser
+    return finish(parser)
+
+
+def _command_of(words: list[str]) -> str:
+    """The command the words name (``simulate``, ``fmu export``), read before parsing."""
+    options = words[: words.index("--")] if "--" in words else words
+    for i, word in enumerate(options):
+        if not word.startswith("-"):
+            step = options[i + 1] if i + 1 < len(options) else "-"
+            return f"{word} {step}" if word in _STEPPED and not step.startswith("-") else word
+    return ""
+
+
+def _flagged(words: list[str], *flags: str) -> bool:
+    """Whether one of ``flags`` is among the options of ``words`` (before a ``--``)."""
+    options = words[: words.index("--")] if "--" in words else words
+    return any(w in flags for w in options)
 
 
 def _failures() -> tuple[type[BaseException], ...]:
@@ -90,11 +113,7 @@ def _failures() -> tuple[type[BaseException], ...]:
 def _say(command: str, message: str) -> None:
     """One line on stderr (newlines of a message folded, so it stays one line)."""
     line = " ".join(str(message).split()) or "(no message)"
-    try:
-        sys.stderr.write(f"workbench {command}: error: {line}\n")
-        sys.stderr.flush()
-    except (OSError, ValueError):  # no stderr (closed, full): the exit code says it
-        pass
+    progress.notice(f"workbench {command}: error: {line}")
 
 
 def _refuse_nul(words: list[str]) -> None:
@@ -108,10 +127,26 @@ def _refuse_nul(words: list[str]) -> None:
             else:
                 option = f"argument {i + 1}"
             value = word.partition("=")[2] if word.startswith("--") else word
-            sys.stderr.write(
-                f"workbench: error: {option} must be a text without NUL bytes, got {value!r}\n"
+            progress.notice(
+                f"workbench: error: {option} must be a text without NUL bytes, got {value!r}"
             )
             raise SystemExit(2)
+
+
+@contextlib.contextmanager
+def _warnings_as_lines(command: str) -> Iterator[None]:
+    """A warning is one line that names the command (shown with ``--quiet`` too)."""
+
+    def show(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001
+        text = " ".join(str(message).split())
+        progress.notice(f"workbench {command or '?'}: warning: {text}")
+
+    previous = warnings.showwarning
+    warnings.showwarning = show  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        warnings.showwarning = previous
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -119,39 +154,78 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     0 ok, 1 failure of the work, 2 bad input, 130 Ctrl-C, 143 SIGTERM. Ctrl-C
     and SIGTERM are honoured from the first moment (also while the subcommands
-    and their libraries are being imported) and end in one line, never a traceback.
+    and their libraries are being imported), acknowledged at once, and end in
+    one line, never a traceback.
     """
     # first, before any heavy import: SIGTERM (``kill``, ``timeout``) is handled like
     # Ctrl-C (plants stop, results are kept) and both become the exit codes of the shell
     interrupt.reset()  # nothing of an earlier main() in this process carries over
     previous = interrupt.install()
     words = list(sys.argv[1:] if argv is None else argv)
-    command = next((w for w in words if not w.startswith("-")), "?")
+    command = _command_of(words)
+    unraisable = sys.unraisablehook
+    sys.unraisablehook = interrupt.unraisable_hook(unraisable)
     try:
-        if _early:  # a signal while this package loaded
-            interrupt.request(_early[-1])
-            _early.clear()
+        with progress.console(quiet=_flagged(words, "--quiet", "-q")) as console:
+            label = f"workbench {command}: " if command else "workbench: "
+
+            def acknowledge(signum: object) -> None:
+                name = getattr(signum, "name", signum)
+                console.hold(f"{label}interrupted ({name}), stopping ...")
+
+            with interrupt.announcing(acknowledge), _warnings_as_lines(command):
+                return _main(words, command, console)
+    finally:
+        sys.unraisablehook = unraisable
+        interrupt.restore(previous)
+        interrupt.reset()  # a library user's next run starts clean (the code is returned)
+
+
+def _main(words: list[str], command: str, console: progress.Console) -> int:
+    """:func:`main` inside its console: parse, run, end an interrupt on its line."""
+    try:
+        if _startup.early:  # a signal while the package loaded
+            interrupt.request(_startup.early[-1])
+            _startup.early.clear()
             interrupt.check()
         _refuse_nul(words)
-        parser = build_parser()
-        args = parser.parse_args(argv)
-        command = args.command
-        return _run(args)
+        if _starts(command, words):  # within the first second, before the libraries load
+            console.hold(f"workbench {command}: starting ...")
+        with interrupt.deferred():  # no interrupt inside an extension's import: after it
+            parser = build_parser()
+        try:
+            args = parser.parse_args(words)
+        except SystemExit as exc:  # refused (2, said in one line) or --help, --version (0)
+            return exc.code if isinstance(exc.code, int) else 2
+        leaf, complete = reached(parser, args)
+        if not complete:  # ``workbench`` or ``workbench fmu`` alone: what it takes
+            sys.stdout.write(listing(leaf))
+            return 0
+        command = getattr(args, "_command", None) or args.command
+        code = _run(args, leaf)
+        console.complete("stopped" if interrupt.requested() else "")  # a line left open
+        return code
     except KeyboardInterrupt:
         signame = interrupt.last_signal().name
-        with contextlib.suppress(OSError, ValueError):
-            sys.stderr.write(
-                f"workbench {command}: interrupted ({signame}); results so far are kept\n"
-            )
+        if not console.complete("stopped; results so far are kept"):
+            label = f"workbench {command}" if command else "workbench"
+            console.notice(f"{label}: interrupted ({signame}); results so far are kept")
         return interrupt.exit_code()
     except Exception as exc:  # building the parser itself failed: a bug, in one line
         if os.environ.get("WORKBENCH_DEBUG"):
             raise
         _say(command, f"internal error ({type(exc).__name__}: {exc}); please report it")
         return 1
-    finally:
-        interrupt.restore(previous)
-        interrupt.reset()  # a library user's next run starts clean (the code is returned)
+
+
+def _starts(command: str, words: list[str]) -> bool:
+    """Whether ``command`` says "starting ..." first: a command that takes its time."""
+    if not command or _flagged(words, "-h", "--help", "--version", "--quiet", "-q"):
+        return False
+    name = command.partition(" ")[0]
+    if name not in SUBCOMMANDS or (name in _STEPPED and " " not in command):
+        return False
+    return command not in QUICK
 
 
 def entry() -> None:
@@ -166,7 +240,8 @@ def entry() -> None:
     if code in (130, 143):
         import atexit
 
-        atexit._run_exitfuncs()  # what a normal exit runs (temporary folders, finalizers)
+        with interrupt.deferred():  # a second Ctrl-C does not cut the clean-up short
+            atexit._run_exitfuncs()  # what a normal exit runs (temporary folders, finalizers)
         for stream in (sys.stdout, sys.stderr):
             with contextlib.suppress(Exception):
                 stream.flush()
@@ -174,31 +249,36 @@ def entry() -> None:
     raise SystemExit(code)
 
 
-def _run(args: argparse.Namespace) -> int:
+def _run(args: argparse.Namespace, leaf: argparse.ArgumentParser) -> int:
+    command = getattr(args, "_command", None) or args.command
     try:
         threads.apply()  # the BLAS threading policy (workbench/threads.py), before any work
         return int(args.func(args) or 0)
     except OptionError as exc:
-        _say(args.command, exc.as_flag())
+        _say(command, exc.as_flag())
         return 2
     except _failures() as exc:
-        _say(args.command, str(exc))
+        _say(command, str(exc))
         return 1
     except BrokenPipeError:  # the reader went away (``workbench ... | head``)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except MemoryError:
-        _say(args.command, "out of memory: make the problem smaller (see --help for the bounds)")
+        _say(command, "out of memory: make the problem smaller (see --help for the bounds)")
         return 1
     except OSError as exc:  # a file system failure the command did not name itself
         where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
-        _say(args.command, f"{exc.strerror or exc}{where}")
+        _say(command, f"{exc.strerror or exc}{where}")
         return 1
     except Exception as exc:  # the one safety net: a bug, said in one line
+        refusal = unparsed(leaf, args)  # a number no check read: the bad input, not a bug
+        if refusal is not None:
+            _say(command, refusal)
+            return 2
         if os.environ.get("WORKBENCH_DEBUG"):
             raise
         _say(
-            args.command,
+            command,
             f"internal error ({type(exc).__name__}: {exc}); please report it with the "
             "command (WORKBENCH_DEBUG=1 shows the traceback)",
         )

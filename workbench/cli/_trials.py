@@ -17,7 +17,7 @@ from typing import Any
 
 from .. import defaults, interrupt
 from ..errors import OptionError
-from ._common import add_json_flag, add_plant_options, print_json
+from ._common import SIMULATED, add_json_flag, add_plant_options, output_folder, print_json
 
 __all__ = ["JSON_KEYS", "DESIGNS", "add_trial_options", "execute"]
 
@@ -74,7 +74,7 @@ def add_trial_options(p: argparse.ArgumentParser, *, rig: bool) -> None:
     )
     add_backend_option(p, "design backend")
     add_trials_option(p)
-    add_plant_options(p)
+    add_plant_options(p, (*SIMULATED, "rig") if rig else SIMULATED)
     p.add_argument(
         "--map", default=None, metavar="MAP", help="map file (TOML) of an fmu:PATH plant"
     )
@@ -298,6 +298,7 @@ def add_out_options(p: argparse.ArgumentParser, resume: str) -> None:
     p.add_argument(
         "--out",
         default=None,
+        type=output_folder,
         help=f"run folder (default: a new folder in ./{defaults.RUNS_DIR})",
     )
     p.add_argument("--resume", default=None, metavar="RUN_DIR", help=resume)

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 
 from .. import defaults
 from ..errors import OptionError
-from ._common import add_json_flag, print_json
+from ._common import add_json_flag, output_file, print_json
 
 __all__ = ["register", "run"]
 
@@ -92,29 +91,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--export",
         metavar="FILE",
         default=None,
-        help="write L and Q for a real-time target to FILE (.json or .mat)",
+        type=output_file(".json", ".mat"),
+        help="write L and Q for a real-time target to FILE (.json or .mat, in a folder that "
+        "exists)",
     )
     add_json_flag(p)
     p.set_defaults(func=run)
-
-
-def _export_path(text: str) -> Path:
-    """The export file, checked before the solve: a .json or .mat in a writable folder."""
-    path = Path(text)
-    folder = path.parent if str(path.parent) else Path(".")
-    if path.suffix.lower() not in (".json", ".mat") or path.is_dir():
-        raise OptionError("export", "a file ending in .json or .mat", text)
-    if not folder.is_dir() or not os.access(folder, os.W_OK):
-        raise OptionError("export", "a .json or .mat file in a writable folder", text)
-    return path
 
 
 def run(args: argparse.Namespace) -> int:
     from ..design import DesignProblem, DesignSettings, solve
     from ..design.export import save_json, save_mat
 
-    if args.export is not None and Path(args.export).suffix.lower() not in (".json", ".mat"):
-        raise OptionError("export", "a file name ending in .json or .mat", args.export)
     settings = DesignSettings(
         method=args.method,
         g=args.g,
@@ -125,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
         cutoff_hz=args.cutoff_hz,
         gamma_max=args.gamma_max,
     )
-    path = None if args.export is None else _export_path(args.export)
+    path = None if args.export is None else Path(args.export)  # checked by its type
     problem = DesignProblem.paper(settings)
     result = solve(problem, backend=args.backend, solver=args.solver)
     if path is not None and result.success:

@@ -13,11 +13,11 @@ passes, 1 when it does not, 2 for a bad file, map or option.
 from __future__ import annotations
 
 import argparse
-import sys
 
 from .. import defaults
 from ..fmu.errors import ExportError, FmuError
-from ._common import add_json_flag, print_json
+from ..progress import notice
+from ._common import add_json_flag, input_file, output_file, print_json
 
 __all__ = ["register", "run"]
 
@@ -55,13 +55,21 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="TOML",
         help=f"export recipe (default {defaults.FMU_CONFIG} of the checkout)",
     )
-    e.add_argument("--out", required=True, metavar="PATH", help="the .fmu file to write")
+    e.add_argument(
+        "--out",
+        required=True,
+        metavar="PATH",
+        type=output_file(".fmu"),
+        help="the .fmu file to write (in a folder that exists)",
+    )
     add_json_flag(e)
     e.set_defaults(func=run)
 
     v = actions.add_parser("validate", help="check an FMU with fmpy and against the model")
     v.add_argument("path", metavar="PATH", help="the .fmu file")
-    v.add_argument("--map", default=None, metavar="MAP", help="map file (TOML) of the FMU")
+    v.add_argument(
+        "--map", default=None, metavar="MAP", type=input_file, help="map file (TOML) of the FMU"
+    )
     v.add_argument(
         "--fmu-isolation",
         choices=("auto", "process", "in-process"),
@@ -91,11 +99,11 @@ def run(args: argparse.Namespace) -> int:
         if args.action == "export":
             return _export(args)
         return _validate(args)
-    except FmuError as exc:
-        sys.stderr.write(f"workbench fmu {args.action}: error: {exc}\n")
+    except FmuError as exc:  # a bad file or map: bad input (its own message, not a flag's)
+        notice(f"workbench fmu {args.action}: error: {exc}")
         return 2
     except ExportError as exc:
-        sys.stderr.write(f"workbench fmu {args.action}: error: {exc}\n")
+        notice(f"workbench fmu {args.action}: error: {exc}")
         return 1
 
 

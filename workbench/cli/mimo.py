@@ -9,7 +9,7 @@ from typing import Any
 
 from .. import defaults
 from ..errors import OptionError
-from ._common import add_json_flag, add_plant_options, print_json
+from ._common import add_json_flag, add_plant_options, output_folder, print_json
 from ._trials import (
     add_backend_option,
     add_out_options,
@@ -76,6 +76,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--figures",
         metavar="DIR",
         default=None,
+        type=output_folder,
         help="write the coupled and per-channel figures into DIR",
     )
     add_json_flag(d)
@@ -89,7 +90,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     _add_model_options(s)
     _add_design_options(s)
-    add_plant_options(s)
+    add_plant_options(s, ("pde", "midr", "fmu"))  # every heater and sensor
     add_trials_option(s)
     add_signal_options(
         s,
@@ -116,10 +117,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _settings(args: argparse.Namespace):  # noqa: ANN202
     """The design options, checked (with ``--frequencies``) before any work."""
+    from ..errors import check_int
     from ..mimo import MimoDesignSettings
 
-    if args.frequencies < 2:
-        raise OptionError("frequencies", "an integer >= 2", args.frequencies)
+    check_int("frequencies", args.frequencies, 2)
+    _check_solver(args)
 
     return MimoDesignSettings(
         method=args.method,
@@ -132,6 +134,18 @@ def _settings(args: argparse.Namespace):  # noqa: ANN202
         cutoff_hz=args.cutoff_hz,
         gamma_max=args.gamma_max,
     )
+
+
+def _check_solver(args: argparse.Namespace) -> None:
+    """``--solver``, refused before the design (seconds to minutes) if its backend has none
+    of that name (an empty name included: the default is had by leaving it out)."""
+    if args.solver is None:
+        return
+    from ..design._solvers import choose_solver
+    from ..mimo.backends import SDP_SOLVERS
+
+    available = list(SDP_SOLVERS) if args.backend == "cvxpy" else ["ipopt"]
+    choose_solver(args.solver, "", available)  # no default: the name given must be one
 
 
 def _orders(text: str) -> list[int]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -10,7 +11,14 @@ import numpy as np
 from .. import defaults
 from ..errors import OptionError
 from ..rod import PARAMETERS, Rod, load_rod
-from ._common import add_json_flag, parse_assignments, parse_float_list, print_json
+from ._common import (
+    add_json_flag,
+    check_output_file,
+    output_file,
+    parse_assignments,
+    parse_float_list,
+    print_json,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..analysis import DesignModel
@@ -87,22 +95,35 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--mat",
         default=None,
-        metavar="FILE",
-        help="also write the full, minimal and discrete models to a MATLAB .mat file",
+        metavar="FILE.mat",
+        type=output_file(".mat"),
+        help="also write the full, minimal and discrete models to this MATLAB file (a new "
+        "file, or one replaced whole; in a folder that exists)",
     )
     add_json_flag(p)
     p.set_defaults(func=run)
 
 
-def export_mat(dm: DesignModel, path: str) -> None:
+def export_mat(dm: DesignModel, path: str) -> Path:
     """Write the full (13), minimal and discrete (14) models to a MATLAB ``.mat`` file.
 
     Variables ``full_A, full_B, full_C`` (all inputs and outputs), ``min_A, min_B,
     min_C`` and ``disc_A, disc_B, disc_C`` (all inputs, the measured output),
     the signal names, ``Ts`` (s) and a ``units`` note. Temperatures in K relative
     to the initial ambient temperature, heat flows in W, time in s.
+
+    The file is written whole under a temporary name in its folder and renamed over
+    ``path`` (:mod:`workbench.fsio`: a reader never sees half of it, a link at
+    ``path`` is replaced, not followed); the name is used as given, never with a
+    suffix added. Returns the file written.
     """
+    import io
+
     from scipy.io import savemat
+
+    from ..fsio import replace_file
+
+    target = check_output_file(path, (".mat",), "mat")  # also for a caller of the API
 
     doc: dict[str, object] = {"Ts": dm.sample_time}
     stages = (("full", dm.full_lti), ("min", dm.continuous_lti), ("disc", dm.discrete_lti))
@@ -113,10 +134,15 @@ def export_mat(dm: DesignModel, path: str) -> None:
         doc[f"{tag}_outputs"] = np.array(sys.output_labels, dtype=object)
         doc[f"{tag}_states"] = np.array(sys.state_labels, dtype=object)
     doc["units"] = "states and outputs K (relative to initial ambient), Qdot W, theta_a K, t s"
+    buffer = io.BytesIO()
+    savemat(buffer, doc, do_compression=True, appendmat=False)
     try:
-        savemat(path, doc, do_compression=True)
+        replace_file(target, buffer.getvalue(), sync=True)
     except OSError as exc:
-        raise OptionError("mat", "a writable file path", path) from exc
+        raise OptionError(
+            "mat", f"a file that can be written ({exc.strerror or exc})", path
+        ) from None
+    return target
 
 
 def report(dm: DesignModel, omegas: list[float] | None = None) -> dict[str, object]:
@@ -202,8 +228,8 @@ def run(args: argparse.Namespace) -> int:
 
     dm = design_model(rod, args.order, args.input_segment, output_segment, args.ts)
     doc = report(dm, omegas)
-    if args.mat:
-        export_mat(dm, args.mat)
+    if args.mat is not None:
+        doc["mat_file"] = str(export_mat(dm, args.mat))
     if args.json:
         print_json(doc)
         return 0
@@ -235,5 +261,10 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"omega = {entry['omega']:g} rad/s: model {abs(m):.6g} K/W, exact {abs(e):.6g} "
             f"K/W, relative error {err:.2e}"
+        )
+    if args.mat is not None:
+        print(
+            f"MATLAB file {doc['mat_file']}: full_*, min_* and disc_* (A, B, C, D and the "
+            f"signal names), Ts = {dm.sample_time:g} s"
         )
     return 0

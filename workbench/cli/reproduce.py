@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
 from .. import defaults
 from ..errors import OptionError
-from ._common import add_json_flag, add_plant_options, print_json
+from ._common import add_json_flag, add_plant_options, output_folder, print_json
 
 __all__ = ["register", "run"]
 
@@ -24,6 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--out",
         default=None,
+        type=output_folder,
         help=f"output folder DIR (default: a new folder in ./{defaults.RUNS_DIR})",
     )
     add_plant_options(p)
@@ -99,10 +99,10 @@ def run(args: argparse.Namespace) -> int:
     make_plant(args.plant).stop()  # refuse a bad plant or seed before any work
     DisturbanceSettings(seed=args.seed)
     mimo = _mimo_settings(args)
-    start = time.perf_counter()
+    from ..progress import elapsed  # the whole process: start-up and imports included
 
     def progress(msg: str) -> None:
-        sys.stderr.write(f"[{time.perf_counter() - start:5.1f} s] {msg}\n")
+        sys.stderr.write(f"[{elapsed():5.1f} s] {msg}\n")
         sys.stderr.flush()
 
     if args.out is None:
@@ -120,5 +120,5 @@ def run(args: argparse.Namespace) -> int:
     for r in result.rows:
         unit = "-" if r.unit in ("", "1") else r.unit
         print(f"{r.quantity:{width}s}  {unit:>5s}  {_fmt(r.paper):>8s}  {_fmt(r.run)}")
-    print(f"report: {result.files['report']}  (in {result.seconds['total']:.1f} s)")
+    print(f"report: {result.files['report']}  (in {elapsed():.1f} s)")
     return 0

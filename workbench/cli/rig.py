@@ -20,7 +20,7 @@ from typing import Any
 
 from .. import defaults
 from ..errors import OptionError, check_range
-from ._common import add_json_flag, add_rig_option, print_json
+from ._common import add_json_flag, add_rig_option, plant_spec, print_json
 
 __all__ = ["register", "run_drivers", "run_check", "run_emulate"]
 
@@ -70,7 +70,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--port", type=int, default=None, help="port (default: the configuration's; 0: any free)"
     )
     e.add_argument(
-        "--plant", default="pde", help="the simulated rod: pde | midr:M | fmu:PATH (default pde)"
+        "--plant",
+        default="pde",
+        type=plant_spec(("pde", "midr", "fmu")),
+        help="the simulated rod: pde | midr:M | fmu:PATH (default pde)",
     )
     e.add_argument(
         "--time-scale",

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ._common import add_json_flag, print_json
+from ._common import add_json_flag, output_folder, print_json
 
 __all__ = ["register", "run", "JSON_KEYS"]
 
@@ -37,7 +37,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "into --out. Results are stored as tasks finish; --resume skips completed tasks.",
     )
     p.add_argument("spec", metavar="SPEC.toml", help="the study spec")
-    p.add_argument("--out", default=None, help="study folder (default: studies/out/<name>)")
+    p.add_argument(
+        "--out", default=None, type=output_folder, help="study folder (default: studies/out/<name>)"
+    )
     p.add_argument(
         "--workers",
         type=int,
