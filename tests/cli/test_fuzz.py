@@ -1,15 +1,23 @@
-"""Faulty input nobody listed: every numeric option of every subcommand, broken rod files.
+"""Faulty input nobody listed: every numeric and text option of every subcommand, broken files.
 
 Whatever the value, the command line ends in one of three ways: exit 0 (the value
 was fine), exit 2 with exactly one line on stderr naming what to change (bad input,
 refused before any work), or exit 1 whose last line says what failed. Never a
 traceback.
+
+Every case also shows that it reached the check of the option it names: at least
+one of its values is refused by a line that names that option (a NUL byte, which
+the entry point refuses for any option, does not count), no value is refused for
+another option's sake (the rest of the command line is valid), and a number that
+does not parse is refused with the option's range, by the option's own check.
+Deleting a check therefore fails its case (``test_a_deleted_check_fails_its_case``).
 """
 
 from __future__ import annotations
 
 import argparse
 import random
+import re
 from pathlib import Path
 
 import pytest
@@ -20,30 +28,56 @@ from workbench.rod import models_dir
 #: Values no option should choke on (NaN, infinities, overflow, denormals, signs, junk).
 NASTY = ["nan", "inf", "-inf", "1e308", "-1e308", "1e400", "1e-320", "-1", "0", "x", ""]
 
-#: Arguments that make a subcommand cheap enough to run hundreds of times.
+#: Arguments that make a subcommand cheap enough to run hundreds of times, and valid, so
+#: that the option under test is what is refused.
 CHEAP = {
     ("simulate",): ["--plant", "design", "--trials", "1", "--reference", "short.csv"],
     ("run",): ["--plant", "design", "--trials", "1", "--reference", "short.csv"],
-    ("fmu", "validate"): ["no-such.fmu"],
+    ("fmu", "validate"): ["no-such.fmu"],  # every option is checked before the FMU is opened
     # a server: a valid value makes it serve, briefly, on a free loopback port
     ("rig", "emulate"): ["--port", "0", "--duration", "0.2", "--plant", "midr:3"],
+    ("rig", "check"): ["--rig", str(models_dir() / "rig_modbus.toml")],
+    ("sweep",): ["tiny.toml"],
 }
+
+#: A study of one cheap task (its folder and scheduler are what is fuzzed).
+TINY_SPEC = '[study]\nname = "tiny"\ncompute = ["model"]\n\n[grid]\norder = [1]\n'
+
+
+def _leaves() -> list[tuple[tuple[str, ...], argparse.ArgumentParser]]:
+    """(subcommand path, parser) of every command (a parser without steps)."""
+    found = []
+
+    def walk(parser: argparse.ArgumentParser, path: tuple[str, ...]) -> None:
+        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        if not subs:
+            found.append((path, parser))
+        for action in subs:
+            for name, sub in action.choices.items():
+                walk(sub, (*path, name))
+
+    walk(build_parser(), ())
+    return found
+
+
+def _is_numeric(action: argparse.Action) -> bool:
+    """An option whose value is read as a number (``int``, ``float`` or the like)."""
+    if action.type is None:
+        return False
+    try:
+        return isinstance(action.type("1"), int | float)
+    except Exception:
+        return False
 
 
 def _numeric_options() -> list[tuple[tuple[str, ...], str]]:
     """(subcommand path, option) for every option of every subcommand that takes a number."""
-    found = []
-
-    def walk(parser: argparse.ArgumentParser, path: tuple[str, ...]) -> None:
-        for action in parser._actions:
-            if isinstance(action, argparse._SubParsersAction):
-                for name, sub in action.choices.items():
-                    walk(sub, (*path, name))
-            elif action.option_strings and action.nargs != 0 and action.type in (int, float):
-                found.append((path, action.option_strings[0]))
-
-    walk(build_parser(), ())
-    return found
+    return [
+        (path, action.option_strings[0])
+        for path, parser in _leaves()
+        for action in parser._actions
+        if action.option_strings and action.nargs != 0 and _is_numeric(action)
+    ]
 
 
 OPTIONS = _numeric_options()
@@ -71,13 +105,39 @@ def _check(argv: list[str], code: int, err: str) -> None:
     assert "internal error" not in err, f"{where}: {err[-500:]}"
 
 
+def _names(line: str, option: str, value: str) -> bool:
+    """Whether a refusal names ``option`` (as a flag) or, for a file, the file it read."""
+    if re.search(rf"(^|[\s(]){re.escape(option)}([\s:=,)]|$)", line):
+        return True
+    return len(value.strip()) > 1 and f"{value}:" in line  # "rod.toml: key must be ..."
+
+
+def _fuzz(capsys, path, option, values, argv_of) -> None:
+    """Run every value; check each outcome and that the option's own check was reached."""
+    refusals = []
+    for n, value in enumerate(values):
+        argv = argv_of(n, value)
+        code, err = _run(capsys, argv)
+        _check(argv, code, err)
+        if code != 2 or "\0" in value:  # a NUL byte is refused for every option alike
+            continue
+        line = err.strip().splitlines()[-1]
+        assert _names(line, option, value), f"{' '.join(argv)}: refused for another reason: {line}"
+        bare = re.search(r"must be (an integer|a number), got", line)
+        assert not bare, f"{' '.join(argv)}: refused without the range of {option}: {line}"
+        refusals.append(line)
+    assert refusals, f"{' '.join(path)} {option}: no value refused: its check was never reached"
+
+
 @pytest.fixture
-def cheap_work(monkeypatch, tmp_path):
+def cheap_work(monkeypatch, tmp_path, write_guard):
     """The design of simulate once (the fuzzed options do not change it); no reproduction,
-    no FMU build; run folders in tmp_path."""
+    no FMU build, no 4x4 design, no sweep beyond its checks; every file in tmp_path (the
+    commands run two folders down, so that ``..`` stays inside it too)."""
     import workbench.design
     import workbench.fmu.export
     import workbench.reproduce
+    import workbench.sweep.run
 
     real = workbench.design.solve
     cache: dict = {}
@@ -93,6 +153,11 @@ def cheap_work(monkeypatch, tmp_path):
     def no_reproduction(*args, **kwargs):
         raise SystemExit(0)  # reached only with valid options: that is all this test asks
 
+    def no_scheduler(address):
+        from workbench.errors import RunFailure
+
+        raise RunFailure(f"no Dask scheduler at {address} (none in this test)")
+
     monkeypatch.setattr(workbench.reproduce, "reproduce", no_reproduction)
     import workbench.mimo
 
@@ -101,21 +166,37 @@ def cheap_work(monkeypatch, tmp_path):
     for name in ("export_fmu", "build_fmu", "export"):
         if hasattr(workbench.fmu.export, name):
             monkeypatch.setattr(workbench.fmu.export, name, no_reproduction)
-    monkeypatch.chdir(tmp_path)
-    (tmp_path / "short.csv").write_text("\n".join(["0.5"] * 120))  # 2 minutes, not 20
-    return tmp_path
+    # a sweep stops once its options are checked, where it would take its folder
+    monkeypatch.setattr(workbench.sweep.run, "_prepare", no_reproduction, raising=False)
+    monkeypatch.setattr(workbench.sweep.run, "_connect", no_scheduler, raising=False)
+    cwd = tmp_path / "cwd" / "here"
+    cwd.mkdir(parents=True)
+    monkeypatch.chdir(cwd)
+    (cwd / "short.csv").write_text("\n".join(["0.5"] * 120))  # 2 minutes, not 20
+    (cwd / "tiny.toml").write_text(TINY_SPEC)
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "someone's.txt").write_text("not to be touched")
+    yield cwd
+    assert write_guard.attempts == [], f"wrote outside its folders: {write_guard.attempts}"
+
+
+def _writes_folder(path: tuple[str, ...], option: str) -> bool:
+    parser = dict(_leaves())[path]
+    action = parser._option_string_actions[option]
+    return getattr(action.type, "writes", None) == "folder"
 
 
 @pytest.mark.parametrize(("path", "option"), OPTIONS, ids=[" ".join(p) + o for p, o in OPTIONS])
 def test_nasty_numbers_for_every_numeric_option(capsys, cheap_work, path, option):
-    for n, value in enumerate(NASTY):
+    def argv_of(n: int, value: str) -> list[str]:
         argv = [*path, *CHEAP.get(path, []), f"{option}={value}"]
         if path in (("simulate",), ("run",), ("reproduce",)):
             argv += ["--out", str(cheap_work / f"{'-'.join(path)}{option}{n}")]
         if path == ("fmu", "export"):
             argv += ["--out", str(cheap_work / f"x{n}.fmu")]
-        code, err = _run(capsys, argv)
-        _check(argv, code, err)
+        return argv
+
+    _fuzz(capsys, path, option, NASTY, argv_of)
 
 
 def _rod_mutations(rng: random.Random, n: int) -> list[bytes]:
@@ -155,7 +236,7 @@ def _rod_mutations(rng: random.Random, n: int) -> list[bytes]:
     return out
 
 
-def test_broken_rod_files(capsys, tmp_path):
+def test_broken_rod_files(capsys, tmp_path, write_guard):
     rng = random.Random(8)
     for i, data in enumerate(_rod_mutations(rng, 120)):
         f = tmp_path / f"rod{i}.toml"
@@ -191,23 +272,15 @@ def test_broken_reference_files(capsys, cheap_work):
 
 def _text_options() -> list[tuple[tuple[str, ...], str]]:
     """(subcommand path, option) for every option that takes a text (a file, a name)."""
-    found = []
-
-    def walk(parser: argparse.ArgumentParser, path: tuple[str, ...]) -> None:
-        for action in parser._actions:
-            if isinstance(action, argparse._SubParsersAction):
-                for name, sub in action.choices.items():
-                    walk(sub, (*path, name))
-            elif (
-                action.option_strings
-                and action.nargs != 0
-                and action.type is None
-                and action.choices is None
-            ):
-                found.append((path, action.option_strings[0]))
-
-    walk(build_parser(), ())
-    return found
+    return [
+        (path, action.option_strings[0])
+        for path, parser in _leaves()
+        for action in parser._actions
+        if action.option_strings
+        and action.nargs != 0
+        and action.choices is None
+        and not _is_numeric(action)
+    ]
 
 
 TEXTS = ["", " ", "\x00", "a\x00b", "/dev/null", "/dev/zero", "/proc/self/mem", "/", "..",
@@ -220,9 +293,42 @@ TEXT_OPTIONS = _text_options()
     ("path", "option"), TEXT_OPTIONS, ids=[" ".join(p) + o for p, o in TEXT_OPTIONS]
 )
 def test_nasty_texts_for_every_text_option(capsys, cheap_work, path, option):
-    for n, value in enumerate(TEXTS):
+    writes_folder = _writes_folder(path, option)
+
+    def argv_of(n: int, value: str) -> list[str]:
+        if value == "/" and writes_folder:  # a full folder, but inside this test's own
+            value = str(cheap_work.parent.parent / "full")
         argv = [*path, *CHEAP.get(path, []), f"{option}={value}"]
-        if option != "--out" and path in (("simulate",), ("reproduce",), ("fmu", "export")):
+        if option != "--out" and path in (("simulate",), ("reproduce",)):
             argv += ["--out", str(cheap_work / f"{'-'.join(path)}{option}{n}")]
-        code, err = _run(capsys, argv)
-        _check(argv, code, err)
+        if option != "--out" and path == ("fmu", "export"):
+            argv += ["--out", str(cheap_work / f"x{n}.fmu")]
+        return argv
+
+    _fuzz(capsys, path, option, TEXTS, argv_of)
+    full = cheap_work.parent.parent / "full"
+    assert [p.name for p in full.iterdir()] == ["someone's.txt"], "wrote into a full folder"
+
+
+def test_a_deleted_check_fails_its_case(capsys, cheap_work, monkeypatch):
+    """The case of ``mimo simulate --disturbance-heat-flow`` (which once passed with its
+    range check deleted) fails when the check is taken out: it tests the check."""
+    import workbench.disturbances
+
+    real = workbench.disturbances.check_range
+
+    def without_the_heat_flow_check(option, value, *args, **kwargs):
+        if option == "disturbance_heat_flow":
+            return value  # deleted: whatever was given goes on
+        return real(option, value, *args, **kwargs)
+
+    monkeypatch.setattr(workbench.disturbances, "check_range", without_the_heat_flow_check)
+    path, option = ("mimo", "simulate"), "--disturbance-heat-flow"
+
+    def argv_of(n: int, value: str) -> list[str]:
+        return [*path, f"{option}={value}"]
+
+    with pytest.raises(AssertionError, match="its check was never reached"):
+        _fuzz(capsys, path, option, NASTY, argv_of)
+    monkeypatch.setattr(workbench.disturbances, "check_range", real)
+    _fuzz(capsys, path, option, NASTY, argv_of)  # and passes with it

@@ -174,14 +174,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 console.hold(f"{label}interrupted ({name}), stopping ...")
 
             with interrupt.announcing(acknowledge), _warnings_as_lines(command):
-                return _main(words, command, console)
+                return _main(words, command, console, program=argv is None)
     finally:
         sys.unraisablehook = unraisable
         interrupt.restore(previous)
         interrupt.reset()  # a library user's next run starts clean (the code is returned)
 
 
-def _main(words: list[str], command: str, console: progress.Console) -> int:
+def _main(words: list[str], command: str, console: progress.Console, program: bool) -> int:
     """:func:`main` inside its console: parse, run, end an interrupt on its line."""
     try:
         if _startup.early:  # a signal while the package loaded
@@ -189,7 +189,7 @@ def _main(words: list[str], command: str, console: progress.Console) -> int:
             _startup.early.clear()
             interrupt.check()
         _refuse_nul(words)
-        if _starts(command, words):  # within the first second, before the libraries load
+        if program and _starts(command, words):  # the program: within its first second
             console.hold(f"workbench {command}: starting ...")
         with interrupt.deferred():  # no interrupt inside an extension's import: after it
             parser = build_parser()

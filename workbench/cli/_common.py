@@ -183,6 +183,9 @@ def check_output_file(text: str, suffixes: Sequence[str] = (), option: str = "ou
     if not text.strip():
         raise OptionError(option, f"a file name{ending}", text)
     path = Path(text)
+    limit = _name_max(Path("."))
+    if any(len(os.fsencode(part)) > limit for part in path.parts if part != os.sep):
+        raise OptionError(option, f"a path whose names are at most {limit} bytes", text)
     if text.endswith(("/", os.sep)) or path.name in ("", ".", "..") or path.is_dir():
         raise OptionError(option, f"a file name{ending}, not a folder", text)
     if suffixes and not path.name.lower().endswith(tuple(s.lower() for s in suffixes)):
@@ -192,9 +195,6 @@ def check_output_file(text: str, suffixes: Sequence[str] = (), option: str = "ou
         raise OptionError(
             option, f"a file in a folder that exists (there is no folder {str(folder)!r})", text
         )
-    limit = _name_max(folder)
-    if len(os.fsencode(path.name)) > limit:
-        raise OptionError(option, f"a file name of at most {limit} bytes", text)
     try:
         mode = os.stat(path).st_mode
     except FileNotFoundError:
@@ -266,8 +266,11 @@ def input_file(text: str) -> str:
         raise OptionError("file", f"a file that can be read ({exc.strerror})", text) from None
     if not stat.S_ISREG(mode):
         raise OptionError("file", "a regular file (not a folder, device or pipe)", text)
-    if not os.access(text, os.R_OK):
-        raise OptionError("file", "a file you may read", text)
+    try:
+        with open(text, "rb") as fh:  # a regular file: never blocks
+            fh.read(1)
+    except OSError as exc:
+        raise OptionError("file", f"a file that can be read ({exc.strerror})", text) from None
     return text
 
 

@@ -71,6 +71,9 @@ class Parser(argparse.ArgumentParser):
             ) from None
         except argparse.ArgumentTypeError as exc:
             raise argparse.ArgumentError(None, f"{_flag(action)}: {exc}") from None
+        except OSError as exc:  # a path the system refuses to look at (a name too long)
+            why = exc.strerror or type(exc).__name__
+            raise argparse.ArgumentError(None, f"{_flag(action)} {arg_string!r}: {why}") from None
         except (TypeError, ValueError):  # not a number: the option's own check says the range
             text = Unparsed(arg_string)
             text.kind = "an integer" if convert is int else "a number"
@@ -140,17 +143,17 @@ def _unknown(
     if not (word.startswith("-") and len(word) > 1):
         return f"unexpected argument {word!r}; {leaf.prog} --help says what it takes"
     flag = word.partition("=")[0]
-    options = sorted(s for s in leaf._option_string_actions if s.startswith("--"))
-    near = closest(flag, options)
-    if near is not None:
-        return f"no option {flag} (did you mean {near}?)"
     others = [
         " ".join(path)
         for path, parser in walk(root)
         if path and _subparsers(parser) is None and flag in parser._option_string_actions
     ]
-    if others:
+    if others and flag.startswith("--"):  # a real option, of other commands
         return f"no option {flag} here; it is an option of {', '.join(others)}"
+    options = sorted(s for s in leaf._option_string_actions if s.startswith("--"))
+    near = closest(flag, options)
+    if near is not None:
+        return f"no option {flag} (did you mean {near}?)"
     return f"no option {flag}; {leaf.prog} --help lists the options"
 
 

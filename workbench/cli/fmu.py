@@ -134,7 +134,11 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _validate(args: argparse.Namespace) -> int:
+    from ..errors import check_int
     from ..fmu.validate import validate_fmu
+
+    if args.order is not None:  # before the FMU is opened: the option's own refusal
+        check_int("order", args.order, 1, defaults.MAX_ORDER)
 
     report = validate_fmu(
         args.path, args.map, order=args.order, kind=args.kind, isolation=args.fmu_isolation

@@ -120,6 +120,7 @@ def _settings(args: argparse.Namespace):  # noqa: ANN202
     from ..errors import check_int
     from ..mimo import MimoDesignSettings
 
+    check_int("order", args.order, 1, defaults.MAX_ORDER)  # before the design: its own refusal
     check_int("frequencies", args.frequencies, 2)
     _check_solver(args)
 

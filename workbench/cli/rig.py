@@ -173,9 +173,12 @@ def _checked_repeats(value: int) -> int:
 def run_check(args: argparse.Namespace) -> int:
     """Connect to the rig, read, write zeros, time the round trip; heat nothing."""
     from ..plants.protocol import Checkable
-    from ..rig.driver import build_rig_plant
+    from ..rig.driver import build_rig_plant, installed_drivers
 
     repeats = _checked_repeats(args.repeats)
+    names = [entry.name for entry in installed_drivers()]
+    if args.driver not in names:  # named as --driver (rig check has no --plant)
+        raise OptionError("driver", "one of " + ", ".join(names), args.driver)
     # the check paces nothing: any sample time inside the watchdog will do
     plant = build_rig_plant(args.driver, args.rig, sample_time=1e-3)
     if not isinstance(plant, Checkable):

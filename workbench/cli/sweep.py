@@ -65,9 +65,9 @@ def run(args: argparse.Namespace) -> int:
         raise OptionError(
             "workers", "not given with --scheduler (the cluster has its own)", args.workers
         )
-    workers = 1 if args.workers is None else args.workers
-    if args.scheduler is None and not 1 <= workers <= 512:
-        raise OptionError("workers", "an integer in [1, 512]", workers)
+    from ..errors import check_int
+
+    workers = 1 if args.workers is None else check_int("workers", args.workers, 1, 512)
     study = load_spec(args.spec)  # every problem of the spec is refused here, before any work
     out = Path(args.out) if args.out else Path("studies/out") / study.name
     outcome, written = run_study(
