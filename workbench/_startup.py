@@ -12,7 +12,7 @@ A library user's process (``import workbench``) is left alone.
 Only modules built into the interpreter are imported here.
 """
 
-import _signal
+import _signal  # type: ignore[import-not-found]  # built in; typeshed has no stub
 import sys
 
 __all__ = ["early", "is_program"]

@@ -141,6 +141,7 @@ class Console:
         return len(text)
 
     def flush(self) -> None:
+        """Flush the stream (a closed or full stderr is no error of the command)."""
         with contextlib.suppress(OSError, ValueError):
             self.stream.flush()
 

@@ -112,6 +112,18 @@ def _names(line: str, option: str, value: str) -> bool:
     return len(value.strip()) > 1 and f"{value}:" in line  # "rod.toml: key must be ..."
 
 
+def _unreadable(path: tuple[str, ...], option: str, value: str) -> bool:
+    """Whether ``value`` is no number for a numeric ``option`` (``ten`` for ``--trials``)."""
+    action = dict(_leaves())[path]._option_string_actions[option]
+    if not _is_numeric(action):
+        return False
+    try:
+        action.type(value)  # type: ignore[misc]
+    except ValueError:
+        return True
+    return False
+
+
 def _fuzz(capsys, path, option, values, argv_of) -> None:
     """Run every value; check each outcome and that the option's own check was reached."""
     refusals = []
@@ -123,8 +135,9 @@ def _fuzz(capsys, path, option, values, argv_of) -> None:
             continue
         line = err.strip().splitlines()[-1]
         assert _names(line, option, value), f"{' '.join(argv)}: refused for another reason: {line}"
-        bare = re.search(r"must be (an integer|a number), got", line)
-        assert not bare, f"{' '.join(argv)}: refused without the range of {option}: {line}"
+        if _unreadable(path, option, value):  # the option's check, with its range
+            ranged = f"{option} must be " in line and not re.search(r"must be an? \w+, got", line)
+            assert ranged, f"{' '.join(argv)}: refused without the range of {option}: {line}"
         refusals.append(line)
     assert refusals, f"{' '.join(path)} {option}: no value refused: its check was never reached"
 

@@ -135,7 +135,7 @@ def export_mat(dm: DesignModel, path: str) -> Path:
         doc[f"{tag}_states"] = np.array(sys.state_labels, dtype=object)
     doc["units"] = "states and outputs K (relative to initial ambient), Qdot W, theta_a K, t s"
     buffer = io.BytesIO()
-    savemat(buffer, doc, do_compression=True, appendmat=False)
+    savemat(buffer, doc, do_compression=True, appendmat=False)  # type: ignore[arg-type]  # file-like: documented
     try:
         replace_file(target, buffer.getvalue(), sync=True)
     except OSError as exc:
