@@ -23,6 +23,7 @@ from pathlib import Path
 import pytest
 
 from workbench.cli import build_parser, main
+from workbench.cli._parser import commands
 from workbench.rod import models_dir
 
 #: Values no option should choke on (NaN, infinities, overflow, denormals, signs, junk).
@@ -46,18 +47,7 @@ TINY_SPEC = '[study]\nname = "tiny"\ncompute = ["model"]\n\n[grid]\norder = [1]\
 
 def _leaves() -> list[tuple[tuple[str, ...], argparse.ArgumentParser]]:
     """(subcommand path, parser) of every command (a parser without steps)."""
-    found = []
-
-    def walk(parser: argparse.ArgumentParser, path: tuple[str, ...]) -> None:
-        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-        if not subs:
-            found.append((path, parser))
-        for action in subs:
-            for name, sub in action.choices.items():
-                walk(sub, (*path, name))
-
-    walk(build_parser(), ())
-    return found
+    return commands(build_parser())
 
 
 def _is_numeric(action: argparse.Action) -> bool:

@@ -15,23 +15,14 @@ from pathlib import Path
 import pytest
 
 from workbench.cli import build_parser, main
+from workbench.cli._parser import commands
 
 README = Path(__file__).resolve().parents[2] / "README.md"
 
 
 def _leaves() -> list[tuple[tuple[str, ...], argparse.ArgumentParser]]:
-    found = []
-
-    def walk(parser: argparse.ArgumentParser, path: tuple[str, ...]) -> None:
-        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-        if not subs:
-            found.append((path, parser))
-        for action in subs:
-            for name, sub in action.choices.items():
-                walk(sub, (*path, name))
-
-    walk(build_parser(), ())
-    return found
+    """(subcommand path, parser) of every command (a parser without steps)."""
+    return commands(build_parser())
 
 
 def _steps() -> list[tuple[tuple[str, ...], argparse._SubParsersAction]]:

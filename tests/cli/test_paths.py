@@ -15,21 +15,12 @@ from pathlib import Path
 import pytest
 
 from workbench.cli import build_parser, main
+from workbench.cli._parser import commands
 
 
 def _leaves() -> list[tuple[tuple[str, ...], argparse.ArgumentParser]]:
-    found = []
-
-    def walk(parser: argparse.ArgumentParser, path: tuple[str, ...]) -> None:
-        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-        if not subs:
-            found.append((path, parser))
-        for action in subs:
-            for name, sub in action.choices.items():
-                walk(sub, (*path, name))
-
-    walk(build_parser(), ())
-    return found
+    """(subcommand path, parser) of every command (a parser without steps)."""
+    return commands(build_parser())
 
 
 def _writes(action: argparse.Action) -> str | None:
@@ -156,3 +147,11 @@ def test_a_name_without_the_suffix_is_refused_not_extended(capsys, tmp_path):
     code, err = _code(capsys, ["model", "--mat", str(tmp_path / "model")])
     assert code == 2 and "--mat must be a file name ending in .mat" in err, err
     assert _tree(tmp_path) == []
+
+
+def test_a_name_with_a_control_character_is_refused(capsys, tmp_path, no_write_outside):
+    """A fuzz case once left a MAT-file named ``a\\x01b`` in the repository."""
+    for name in ("a\x01b", "a\x01b.mat", "model\t.mat"):
+        code, err = _code(capsys, ["model", "--mat", str(tmp_path / name)])
+        assert code == 2 and "--mat must be a name without control characters" in err, err
+    assert _tree(tmp_path) == [] and no_write_outside == []

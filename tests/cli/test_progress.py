@@ -138,3 +138,31 @@ class TestConsole:
         out = capsys.readouterr()
         assert out.err == "workbench design: starting ...\n"
         assert out.out == "design proposed with cvxpy/CLARABEL: optimal\n"
+
+
+WARNS = """
+import sys, warnings
+from workbench import cli
+
+real = cli.build_parser
+
+def build():
+    parser = real()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    p = sub.add_parser("warns")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=lambda args: warnings.warn("margin 0.98 < 1\\nat 0.02 rad/sample") or 0)
+    return parser
+
+cli.build_parser = build
+sys.argv = ["workbench", "warns", "--quiet"]
+raise SystemExit(cli.main())
+"""
+
+
+def test_a_warning_of_the_program_is_one_line_even_when_quiet(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-c", WARNS], capture_output=True, text=True, timeout=120, cwd=tmp_path
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == "workbench warns: warning: margin 0.98 < 1 at 0.02 rad/sample\n"

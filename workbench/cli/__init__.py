@@ -27,7 +27,7 @@ from collections.abc import Iterator, Sequence
 
 from .. import _startup, interrupt, progress, threads
 from ..errors import OptionError, RunFailure
-from ._parser import Parser, finish, listing, reached, unparsed
+from ._parser import Parser, commands, finish, listing, reached, unparsed
 
 __all__ = ["main", "entry", "build_parser"]
 
@@ -57,8 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = Parser(
         prog="workbench",
         description="Model the heated rod (MIDR), design its inner loop and ILC, and run "
-        "trials against a model, the PDE, an FMU or a rig. Every command takes --json "
-        "(except rig emulate, a server) and --quiet.",
+        "trials against a model, the PDE, an FMU or a rig.",
     )
     from .. import __version__
 
@@ -79,7 +78,14 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # not built yet
             raise
         module.register(sub)
-    return finish(parser)
+    finish(parser)
+    plain = [" ".join(p) for p, c in commands(parser) if "--json" not in c._option_string_actions]
+    parser.description = (
+        (parser.description or "")
+        + " Every command takes --quiet and --json"
+        + (f" (but {', '.join(plain)})." if plain else ".")
+    )
+    return parser
 
 
 def _command_of(words: list[str]) -> str:
@@ -116,7 +122,7 @@ def _say(command: str, message: str) -> None:
     progress.notice(f"workbench {command}: error: {line}")
 
 
-def _refuse_nul(words: list[str]) -> None:
+def _refuse_nul(words: list[str]) -> bool:
     """No file name or value holds a NUL byte: refuse one, naming its option (exit 2)."""
     for i, word in enumerate(words):
         if "\0" in word:
@@ -130,12 +136,16 @@ def _refuse_nul(words: list[str]) -> None:
             progress.notice(
                 f"workbench: error: {option} must be a text without NUL bytes, got {value!r}"
             )
-            raise SystemExit(2)
+            return True
+    return False
 
 
 @contextlib.contextmanager
 def _warnings_as_lines(command: str) -> Iterator[None]:
-    """A warning is one line that names the command (shown with ``--quiet`` too)."""
+    """A warning is one line that names the command (shown with ``--quiet`` too).
+
+    For the program only: a caller of :func:`main` keeps its own warning machinery.
+    """
 
     def show(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001
         text = " ".join(str(message).split())
@@ -173,7 +183,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 name = getattr(signum, "name", signum)
                 console.hold(f"{label}interrupted ({name}), stopping ...")
 
-            with interrupt.announcing(acknowledge), _warnings_as_lines(command):
+            lines = _warnings_as_lines(command) if argv is None else contextlib.nullcontext()
+            with interrupt.announcing(acknowledge), lines:
                 return _main(words, command, console, program=argv is None)
     finally:
         sys.unraisablehook = unraisable
@@ -188,7 +199,8 @@ def _main(words: list[str], command: str, console: progress.Console, program: bo
             interrupt.request(_startup.early[-1])
             _startup.early.clear()
             interrupt.check()
-        _refuse_nul(words)
+        if _refuse_nul(words):
+            return 2
         if program and _starts(command, words):  # the program: within its first second
             console.hold(f"workbench {command}: starting ...")
         with interrupt.deferred():  # no interrupt inside an extension's import: after it

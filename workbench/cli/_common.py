@@ -6,11 +6,13 @@ The paths: every option that names a file the command writes takes
 ``type=input_file``. They are checked while the command line is parsed, so before
 any work, and refused with one line under the flag the user typed (exit 2):
 
-* a file to write: not empty, not a folder (nor a name ending in ``/``), in a folder
-  that exists and may be written, with the suffix the format needs where it has
-  one, a regular file if it exists already (no device, no pipe). Nothing is ever
-  appended to the name: ``--mat model`` writes ``model``.
-* a folder to write: not empty, not an existing file; missing parents are made.
+* a file to write: not empty, no control character in it, not a folder (nor a
+  name ending in ``/``), in a folder that exists and may be written, with the
+  suffix the format needs where it has one, a regular file if it exists already
+  (no device, no pipe). Nothing is ever appended to the name: ``--mat model``
+  is refused, ``--mat model.mat`` writes ``model.mat``.
+* a folder to write: not empty, no control character, not an existing file;
+  missing parents are made.
 * a file to read: an existing, readable regular file.
 """
 
@@ -162,6 +164,12 @@ def _first_existing(path: Path) -> Path:
     return Path(".")
 
 
+def _refuse_controls(option: str, text: str) -> None:
+    """A name to write holds no control character (a tab, an escape, ``\\x01``)."""
+    if any(ord(c) < 32 or ord(c) == 127 for c in text):
+        raise OptionError(option, "a name without control characters", text)
+
+
 def check_output_file(text: str, suffixes: Sequence[str] = (), option: str = "out") -> Path:
     """The file ``text`` names, checked as one this command may write; else OptionError.
 
@@ -182,6 +190,7 @@ def check_output_file(text: str, suffixes: Sequence[str] = (), option: str = "ou
     ending = f" ending in {_words(list(suffixes))}" if suffixes else ""
     if not text.strip():
         raise OptionError(option, f"a file name{ending}", text)
+    _refuse_controls(option, text)
     path = Path(text)
     limit = _name_max(Path("."))
     if any(len(os.fsencode(part)) > limit for part in path.parts if part != os.sep):
@@ -218,6 +227,7 @@ def check_output_folder(text: str, option: str = "out") -> Path:
     """
     if not text.strip():
         raise OptionError(option, "a folder name (not empty)", text)
+    _refuse_controls(option, text)
     path = Path(text)
     existing = _first_existing(path)
     limit = _name_max(existing if existing.is_dir() else Path("."))

@@ -27,7 +27,7 @@ from typing import Any
 from ..errors import OptionError, closest
 from ..progress import notice
 
-__all__ = ["Parser", "Unparsed", "finish", "walk", "reached", "unparsed", "listing"]
+__all__ = ["Parser", "Unparsed", "finish", "walk", "commands", "reached", "unparsed", "listing"]
 
 
 class Unparsed(str):
@@ -120,6 +120,13 @@ def walk(
             yield from walk(child, (*path, name))
 
 
+def commands(
+    parser: argparse.ArgumentParser,
+) -> list[tuple[tuple[str, ...], argparse.ArgumentParser]]:
+    """Every command under ``parser`` (a parser without steps) with its path."""
+    return [(path, p) for path, p in walk(parser) if path and _subparsers(p) is None]
+
+
 def reached(
     root: argparse.ArgumentParser, ns: argparse.Namespace
 ) -> tuple[argparse.ArgumentParser, bool]:
@@ -143,11 +150,7 @@ def _unknown(
     if not (word.startswith("-") and len(word) > 1):
         return f"unexpected argument {word!r}; {leaf.prog} --help says what it takes"
     flag = word.partition("=")[0]
-    others = [
-        " ".join(path)
-        for path, parser in walk(root)
-        if path and _subparsers(parser) is None and flag in parser._option_string_actions
-    ]
+    others = [" ".join(path) for path, p in commands(root) if flag in p._option_string_actions]
     if others and flag.startswith("--"):  # a real option, of other commands
         return f"no option {flag} here; it is an option of {', '.join(others)}"
     options = sorted(s for s in leaf._option_string_actions if s.startswith("--"))
