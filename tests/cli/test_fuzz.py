@@ -135,7 +135,7 @@ def _fuzz(capsys, path, option, values, argv_of) -> None:
 @pytest.fixture
 def cheap_work(monkeypatch, tmp_path, write_guard):
     """The design of simulate once (the fuzzed options do not change it); no reproduction,
-    no FMU build, no 4x4 design, no sweep beyond its checks; every file in tmp_path (the
+    no FMU build, no 4x4 design, no sweep's tasks; every file in tmp_path (the
     commands run two folders down, so that ``..`` stays inside it too)."""
     import workbench.design
     import workbench.fmu.export
@@ -169,8 +169,8 @@ def cheap_work(monkeypatch, tmp_path, write_guard):
     for name in ("export_fmu", "build_fmu", "export"):
         if hasattr(workbench.fmu.export, name):
             monkeypatch.setattr(workbench.fmu.export, name, no_reproduction)
-    # a sweep stops once its options are checked, where it would take its folder
-    monkeypatch.setattr(workbench.sweep.run, "_prepare", no_reproduction, raising=False)
+    # a sweep stops once its options are checked and its folder taken, before its tasks
+    monkeypatch.setattr(workbench.sweep.run, "_run", no_reproduction, raising=False)
     monkeypatch.setattr(workbench.sweep.run, "_connect", no_scheduler, raising=False)
     cwd = tmp_path / "cwd" / "here"
     cwd.mkdir(parents=True)
