@@ -20,7 +20,7 @@ from typing import Any
 
 from .. import defaults
 from ..errors import OptionError, check_range
-from ._common import add_json_flag, add_rig_option, print_json
+from ._common import add_json_flag, add_rig_option, plant_spec, print_json
 
 __all__ = ["register", "run_drivers", "run_check", "run_emulate"]
 
@@ -70,7 +70,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--port", type=int, default=None, help="port (default: the configuration's; 0: any free)"
     )
     e.add_argument(
-        "--plant", default="pde", help="the simulated rod: pde | midr:M | fmu:PATH (default pde)"
+        "--plant",
+        default="pde",
+        type=plant_spec(("pde", "midr", "fmu")),
+        help="the simulated rod: pde | midr:M | fmu:PATH (default pde)",
     )
     e.add_argument(
         "--time-scale",
@@ -170,9 +173,12 @@ def _checked_repeats(value: int) -> int:
 def run_check(args: argparse.Namespace) -> int:
     """Connect to the rig, read, write zeros, time the round trip; heat nothing."""
     from ..plants.protocol import Checkable
-    from ..rig.driver import build_rig_plant
+    from ..rig.driver import build_rig_plant, installed_drivers
 
     repeats = _checked_repeats(args.repeats)
+    names = [entry.name for entry in installed_drivers()]
+    if args.driver not in names:  # named as --driver (rig check has no --plant)
+        raise OptionError("driver", "one of " + ", ".join(names), args.driver)
     # the check paces nothing: any sample time inside the watchdog will do
     plant = build_rig_plant(args.driver, args.rig, sample_time=1e-3)
     if not isinstance(plant, Checkable):

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ._common import add_json_flag, print_json
+from ._common import add_json_flag, output_folder, print_json
 
 if TYPE_CHECKING:
     from ..sweep import Study
@@ -45,6 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--out",
         default=None,
+        type=output_folder,
         help="study folder: new, empty, or a study to go on with (--resume); "
         "default studies/out/<name of the study>",
     )
@@ -87,16 +88,14 @@ def _default_out(study: Study, spec: str) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..errors import ConfigError, OptionError
+    from ..errors import ConfigError, OptionError, check_int
     from ..sweep import load_spec, run_study
 
     if args.scheduler is not None and args.workers is not None:
         raise OptionError(
             "workers", "not given with --scheduler (the cluster has its own)", args.workers
         )
-    workers = 1 if args.workers is None else args.workers
-    if args.scheduler is None and not 1 <= workers <= 512:
-        raise OptionError("workers", "an integer in [1, 512]", workers)
+    workers = 1 if args.workers is None else check_int("workers", args.workers, 1, 512)
     try:  # every problem of the spec is refused here, before any work
         study = load_spec(args.spec)
     except OptionError as exc:
