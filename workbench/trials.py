@@ -655,13 +655,12 @@ def run_trials(
             with shielded():
                 switch_off(plant)
     except BaseException as exc:
-        off_error = _safe_exit(plant, realtime and connected, success=False)
-        if sink is not None:
-            with shielded(), contextlib.suppress(Exception):
-                sink.flush()  # nothing measured is lost: the samples of the cut trial too
         interrupted = isinstance(exc, KeyboardInterrupt)
         if interrupted:
-            interrupt.clear()  # acted on here: the next run of a library user starts clean
+            # acted on here, first: a record left set would be raised again by the first
+            # deferred write below (the cut trial's samples) and cut the store's close short
+            interrupt.clear()
+        off_error = _safe_exit(plant, realtime and connected, success=False)
         if store is not None:
             ndone = len(result.trials) if result is not None else 0
             message = (
@@ -669,7 +668,8 @@ def run_trials(
             )
             if off_error is not None:
                 message += f"; switching off failed: {off_error}"
-            store.close("interrupted" if interrupted and off_error is None else "failed", message)
+            status = "interrupted" if interrupted and off_error is None else "failed"
+            _end_store(store, sink, status, message)
         if off_error is not None:
             raise off_error from exc
         raise
@@ -682,6 +682,26 @@ def run_trials(
         store.close("complete")
         result.run_dir = Path(store.path)
     return result
+
+
+def _end_store(store: RunStore, sink: _Sink | None, status: str, message: str) -> None:
+    """The end of a run that did not complete: the cut trial's samples flushed (nothing
+    measured is lost; its streamed file stays, :meth:`RunStore.resume` drops it), then the
+    final status and the exports (:meth:`RunStore.close`), on every way out.
+
+    A second Ctrl-C or SIGTERM meanwhile is recorded, not raised, until the status is
+    written (the run is on its way out already); a flush that fails (the full disk that
+    ended the run) does not keep the status from being written."""
+    with shielded():
+        if sink is not None:
+            try:
+                sink.flush()
+            except BaseException:  # noqa: BLE001 - the run's own exception is raised on
+                pass
+        try:
+            store.close(status, message)
+        except KeyboardInterrupt:
+            interrupt.clear()  # a second signal, recorded during the close: it is done
 
 
 def _paper_law(loop, qfilter, learning, p, settings):  # type: ignore[no-untyped-def]
@@ -927,8 +947,9 @@ def take_over(
     Raises
     ------
     OptionError
-        ``resume``: not a run folder, a complete run, trials not 1..j, another
-        reference, settings that differ from ``run_config``, or a live owner.
+        ``resume``: not a run folder, a damaged trial in it (a torn last one apart), a
+        complete run, trials not 1..j, another reference, settings that differ from
+        ``run_config``, a symbolic link in it, or a live owner.
     """
     from .runstore import RunStore, load_run
 
@@ -936,6 +957,7 @@ def take_over(
     if not (folder / "config.json").is_file():
         raise OptionError("resume", "a run folder (with config.json)", str(path))
     stored = load_run(folder)
+    stored.require_intact("resume")  # a damaged trial: refused, nothing deleted
     if stored.status.get("status") == "complete":
         raise OptionError("resume", "a run folder of a run that did not complete", str(path))
     _same_run(stored.config, run_config, str(path))

@@ -290,10 +290,12 @@ def test_every_write_is_durable_before_it_counts(tmp_path, monkeypatch):
     assert load_run(store.path).trial_numbers == [1, 2]
 
 
-def test_trials_h5_is_the_record_and_a_torn_trial_does_not_count(tmp_path):
+def test_trials_h5_is_the_record_and_a_torn_last_trial_does_not_count(tmp_path):
     """status.json is advisory (not fsynced while the run goes): a crash of the machine may
-    leave it behind trials.h5, whose trials count. A power loss mid-write may leave a trial's
-    name on disk without its data: its CRC-32 does not check, it is not read, resume drops it."""
+    leave it behind trials.h5, whose trials count. A power loss mid-write may leave the last
+    trial's name on disk without its data: its CRC-32 does not check, it is reported as torn
+    (not read, the state not damaged), and resume drops it. Damage to any other trial is
+    refused, never dropped (tests/trials/test_damage.py)."""
     store = RunStore(tmp_path / "run")
     for k in (1, 2, 3):
         store.write_trial(k, _signals(k=k), {"rms": 1.0 / k}, SIGNALS)
@@ -301,32 +303,25 @@ def test_trials_h5_is_the_record_and_a_torn_trial_does_not_count(tmp_path):
     status = json.loads((store.path / "status.json").read_text())
     (store.path / "status.json").write_text(json.dumps({**status, "trials_completed": [1]}))
     assert load_run(store.path).trial_numbers == [1, 2, 3]  # the older status lags
+    # as a power loss while trial 3 was written leaves it: not yet reported, data torn
+    (store.path / "status.json").write_text(json.dumps({**status, "trials_completed": [1, 2]}))
     with h5py.File(store.h5_path, "a") as f:
         f["trial_003/y"][10:20] = 0.0  # data blocks that never reached the disk
-        f["trial_002"].attrs["rms"] = 0.75  # a number torn alike
     run = load_run(store.path)
-    assert run.trial_numbers == [1] and list(run.metrics) == [1]
+    assert run.trial_numbers == [1, 2] and list(run.metrics) == [1, 2]
+    assert run.torn == 3 and list(run.damaged) == [3] and "checksum" in run.damaged[3]
+    assert run.state == "interrupted" and run.damage == "" and run_state(store.path) == run.state
     again = RunStore.resume(store.path)
-    assert again.completed.trial_numbers == [1]
+    assert again.completed.trial_numbers == [1, 2]
     with h5py.File(store.h5_path, "r", locking=False) as f:
-        assert sorted(f) == ["trial_001"]  # the torn groups are gone
-    again.write_trial(2, _signals(k=2), {"rms": 0.5}, SIGNALS)
+        assert sorted(f) == ["trial_001", "trial_002"]  # the torn group is gone
+    again.write_trial(3, _signals(k=3), {"rms": 0.5}, SIGNALS)
     again.close()
     run = load_run(store.path)
-    assert run.trial_numbers == [1, 2] and run.metrics[2] == {"rms": 0.5}
-    assert np.array_equal(run.trials[1]["y"], _signals(k=2)["y"])
-    assert scipy.io.loadmat(store.mat_path)["y"].shape == (2, 50)
-    # a trial that does not check before one that does is damage, not a torn last write:
-    # resume refuses to drop it (reading skips it)
-    with h5py.File(store.h5_path, "a") as f:
-        f["trial_001/u"][0] = 7.0
-    status = json.loads((store.path / "status.json").read_text())
-    (store.path / "status.json").write_text(json.dumps({**status, "status": "interrupted"}))
-    assert load_run(store.path).trial_numbers == [2]
-    with pytest.raises(RunFailure, match="trials.h5 is damaged: trial_001 does not check"):
-        RunStore.resume(store.path)
-    with h5py.File(store.h5_path, "r") as f:
-        assert sorted(f) == ["trial_001", "trial_002"]  # nothing deleted
+    assert run.trial_numbers == [1, 2, 3] and run.metrics[3] == {"rms": 0.5}
+    assert run.damaged == {} and run.state == "complete"
+    assert np.array_equal(run.trials[2]["y"], _signals(k=3)["y"])
+    assert scipy.io.loadmat(store.mat_path)["y"].shape == (3, 50)
 
 
 def test_streamed_trial_equals_a_whole_trial(tmp_path):

@@ -37,6 +37,7 @@ SUBCOMMANDS = [
     "simulate",
     "run",
     "reproduce",
+    "salvage",
     "fmu",
     "rig",
     "sweep",

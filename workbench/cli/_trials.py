@@ -441,7 +441,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
     from ..innerloop import InnerLoop
     from ..progress import RunProgress
     from ..reference import default_reference, load_reference
-    from ..runstore import RunStore, new_run_dir
+    from ..runstore import RunStore
     from ..trials import TrialSettings, check_limits, limit_work, run_bytes, run_to_folder
 
     settings = TrialSettings(
@@ -465,10 +465,10 @@ def execute(args: argparse.Namespace, command: str) -> int:
     guard = FolderGuard(made=args.out is None or not Path(args.out).exists())
     try:
         reserve = run_bytes(settings.trials, reference.samples)
-        if args.out is not None:
+        if args.out is not None:  # a refused run takes back what it made, no more
             store = guard.store = RunStore(args.out, reserve=reserve)
         else:
-            store = guard.store = RunStore(new_run_dir(defaults.RUNS_DIR, command), reserve=reserve)
+            store = guard.store = RunStore.in_new_folder(defaults.RUNS_DIR, command, reserve)
         out = store.path
         say = sys.stderr.write
         say(f"workbench {command}: design model and inner loop ... ")
@@ -590,6 +590,7 @@ def _resume(args: argparse.Namespace, command: str) -> int:
     settings = TrialSettings(**trials_cfg, **_safety(args))
     disturbances = DisturbanceSettings(**dist_cfg)
     stored = load_run(folder)
+    stored.require_intact("resume")  # a damaged trial: refused before any work, nothing deleted
     if stored.trials:
         reference = Reference(np.asarray(stored.trials[0]["reference"]), ts, ref_cfg["source"])
     elif ref_cfg["source"] == "default":

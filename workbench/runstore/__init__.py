@@ -93,8 +93,9 @@ status can still be written on a disk that filled up.
 
 from __future__ import annotations
 
-from ._owner import FolderLock, check_out_folder, new_run_dir, prepare_run_dir, run_state
-from ._record import StoredRun, export_run, load_run
+from ._owner import FolderLock, check_out_folder, new_run_dir, prepare_run_dir
+from ._record import StoredRun, export_run, load_run, run_state
+from ._salvage import Salvage, salvage_run
 from ._store import RunStore
 
 __all__ = [
@@ -107,4 +108,6 @@ __all__ = [
     "export_run",
     "FolderLock",
     "check_out_folder",
+    "salvage_run",
+    "Salvage",
 ]

@@ -16,7 +16,17 @@ import h5py
 
 from .. import defaults, fsio
 from ..errors import OptionError
-from ._files import _LOCK, _MARKERS, _RESERVE, _STATUS, _TMP, _json_bytes, _read_json, _why
+from ._files import (
+    _LOCK,
+    _MARKERS,
+    _RESERVE,
+    _STATUS,
+    _TMP,
+    _json_bytes,
+    _read_json,
+    _refuse_links,
+    _why,
+)
 
 
 # -- owners ---------------------------------------------------------------------------------
@@ -124,7 +134,15 @@ class FolderLock:
         self.folder = folder
         self.path = folder / _LOCK
         try:
-            fd = fsio.open_nofollow(self.path, os.O_RDWR | os.O_CREAT)
+            try:
+                fd = fsio.open_nofollow(self.path, os.O_RDWR | os.O_CREAT | os.O_EXCL)
+                self.created = True  # by this lock: a refused run takes it back (remove)
+            except FileExistsError:
+                fd = fsio.open_nofollow(self.path, os.O_RDWR)
+                self.created = False
+        except fsio.LinkRefused:
+            _refuse_links(folder, "out")  # names the link
+            raise
         except OSError as exc:
             raise OptionError("out", "a writable folder", f"{folder} ({_why(exc)})") from None
         try:
@@ -181,11 +199,20 @@ class FolderLock:
         """Whether this object still holds the lock."""
         return self._fd is not None
 
-    def release(self, ended: str | None = None) -> None:
-        """Give the folder up (idempotent); ``ended`` is recorded as how the owner ended."""
+    def release(self, ended: str | None = None, remove: bool = False) -> None:
+        """Give the folder up (idempotent); ``ended`` is recorded as how the owner ended.
+        ``remove`` (a refused run takes back what it made): remove ``lock.json`` if this
+        lock made it, while the lock is still held, or else put the previous owner's
+        record back."""
         if self._fd is None:
             return
-        if ended is not None:
+        if remove and self.created:
+            with contextlib.suppress(OSError):
+                self.path.unlink()
+        elif remove and self.previous:
+            with contextlib.suppress(OSError):
+                self._write(self.previous)
+        elif ended is not None:
             with contextlib.suppress(OSError):
                 self._write({**self.record, "ended": ended})
         with contextlib.suppress(OSError):
@@ -204,7 +231,29 @@ def _check_out_path(path: str | os.PathLike[str]) -> Path:
     p = Path(text)
     if p.exists() and not p.is_dir():
         raise OptionError("out", "a folder", str(text))
+    if os.path.lexists(p):
+        _refuse_links(p, "out")
     return p
+
+
+def _missing_folders(path: str | os.PathLike[str]) -> list[Path]:
+    """``path`` and those of its parents that do not exist, outermost first: what making
+    it makes (and a refused run removes again)."""
+    missing: list[Path] = []
+    p = Path(os.path.abspath(os.fspath(path)))
+    while not os.path.lexists(p) and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    return missing[::-1]
+
+
+def _remove_folders(made: list[Path]) -> None:
+    """Remove the folders of :func:`_missing_folders` again, innermost first, if empty."""
+    for folder in reversed(made):
+        try:
+            folder.rmdir()
+        except OSError:
+            return  # not empty (not only ours), or gone
 
 
 def check_out_folder(path: str | os.PathLike[str], what: str = "a run folder") -> Path:
@@ -258,7 +307,7 @@ def prepare_run_dir(path: str | os.PathLike[str]) -> Path:
     p = _check_out_path(path)
     if p.is_dir() and any(p.iterdir()):
         check_out_folder(p)
-        state = run_state(p)
+        state = _recorded_state(p)
         if state == "running":
             owner = _read_json(p / _LOCK)
             raise OptionError(
@@ -294,10 +343,11 @@ def _completed_trials(p: Path) -> list[int]:
         return [0]  # unreadable: treat as holding a run
 
 
-def run_state(path: str | os.PathLike[str]) -> str:
-    """How a run folder stands: ``running`` (its owner lives), ``dead`` (it does not,
-    though the status says running), or its recorded ``complete``, ``interrupted``,
-    ``failed``; ``none`` for a folder without a status."""
+def _recorded_state(path: str | os.PathLike[str]) -> str:
+    """How a run folder stands by its status: ``running`` (its owner lives), ``dead`` (it
+    does not, though the status says running), or its recorded ``complete``,
+    ``interrupted``, ``failed``; ``none`` for a folder without a status. Its trials are
+    not read (:func:`workbench.runstore.run_state` checks them too)."""
     p = Path(path)
     status = _read_json(p / _STATUS)
     recorded = status.get("status")

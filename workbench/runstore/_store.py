@@ -27,7 +27,11 @@ from ._files import (
     _fsync_dir,
     _fsync_file,
     _json_bytes,
+    _make_room,
+    _open_h5,
+    _refuse_links,
     _why,
+    _write_failure,
     _write_tmp,
 )
 from ._owner import (
@@ -35,18 +39,18 @@ from ._owner import (
     _clean_leftovers,
     _completed_trials,
     _is_run_folder,
+    _missing_folders,
+    _recorded_state,
+    _remove_folders,
+    new_run_dir,
     prepare_run_dir,
-    run_state,
 )
-from ._record import (
-    _NOT_METRICS,
-    StoredRun,
-    _complete_groups,
-    _save_mat_tmp,
-    _set_attrs,
-    _trial_crc,
-    load_run,
-)
+from ._record import StoredRun, _save_mat_tmp, _set_attrs, _trial_crc, load_run
+
+#: Disk room allocated ahead of HDF5's writes (:func:`~._files._make_room`), bytes: per
+#: signal (its object header, attributes, a new chunk) and per write (groups, indexes).
+_ROOM_PER_SIGNAL = 4096
+_ROOM_MARGIN = 64 * 1024
 
 
 class RunStore:
@@ -68,21 +72,64 @@ class RunStore:
     """
 
     def __init__(self, path: str | os.PathLike[str], reserve: int = 0) -> None:
+        made = _missing_folders(path)
         self.path = prepare_run_dir(path)
-        lock = FolderLock(self.path, "run")
-        if _completed_trials(self.path) or run_state(self.path) == "complete":
-            lock.release()  # a run that ended while we waited for the folder
-            raise OptionError("out", "a folder without an earlier run in it", str(path))
-        self._open(lock, clean=True, reserve=reserve)
         try:
+            lock = FolderLock(self.path, "run")
+        except BaseException:
+            _remove_folders(made)  # refused: nothing of this run stays behind
+            raise
+        try:
+            if _completed_trials(self.path) or _recorded_state(self.path) == "complete":
+                # a run that ended while we waited for the folder
+                raise OptionError("out", "a folder without an earlier run in it", str(path))
+            self._open(lock, clean=True, reserve=reserve)
             self._set_status("running", now=True)  # marks the folder as a run folder at once
         except BaseException:
-            self._stop_beat.set()
-            self._status_changed.set()
-            lock.release()
+            self._give_up(lock, take_back=made)
             raise
 
+    @classmethod
+    def in_new_folder(
+        cls, base: str | os.PathLike[str], prefix: str = "run", reserve: int = 0
+    ) -> RunStore:
+        """A store on a new folder ``base/<prefix>-YYYYmmdd-HHMMSS[-n]``
+        (:func:`new_run_dir`); if the store refuses it (the space check, say), the folder
+        is removed again, with ``base`` and its parents if this call made them.
+
+        Raises
+        ------
+        OptionError
+            ``out``, as :class:`RunStore` does.
+        """
+        made = _missing_folders(base)
+        path = new_run_dir(base, prefix)
+        try:
+            return cls(path, reserve=reserve)
+        except BaseException:
+            _remove_folders([*made, path])
+            raise
+
+    def _give_up(self, lock: FolderLock, take_back: list[Path] | None) -> None:
+        """Undo an open that failed: stop the status thread, and give the folder up. With
+        ``take_back`` (a new run refused), remove what this open made: the reserve,
+        ``lock.json`` if the lock made it, and the folders it made (``take_back``)."""
+        stop = getattr(self, "_stop_beat", None)
+        if stop is not None:
+            stop.set()
+            self._status_changed.set()
+        if take_back is None:
+            lock.release(remove=True)  # the folder as it was: the previous owner's record
+            return
+        for name in (_RESERVE, _STATUS + _TMP):
+            with contextlib.suppress(OSError):
+                (self.path / name).unlink()
+        lock.release(ended="refused", remove=True)
+        _remove_folders(take_back)
+
     def _open(self, lock: FolderLock, clean: bool, reserve: int = 0) -> None:
+        """Set the store up on a folder whose lock is held; the caller gives the lock up
+        (:meth:`_give_up`) if this raises."""
         self._lock = lock
         self._trials: list[int] = []
         self._metrics: dict[int, dict[str, float]] = {}
@@ -102,13 +149,9 @@ class RunStore:
                 _clean_leftovers(self.path)
             self.probe(reserve)
         except OSError as exc:
-            lock.release()
             raise OptionError(
                 "out", "a writable folder with free space", f"{self.path} ({_why(exc)})"
             ) from None
-        except OptionError:
-            lock.release()
-            raise
         self._stop_beat = threading.Event()
         self._status_changed = threading.Event()
         self._beat = threading.Thread(target=self._heartbeat, name="runstore-status")
@@ -121,8 +164,12 @@ class RunStore:
         """Take over a run folder whose owner is dead (or that ended interrupted or failed).
 
         A trial that was being written when the run stopped is dropped (its
-        partial group and streamed file); the trials completed before are kept
-        and the folder goes on as a running run of this process.
+        partial group, its streamed file, or its group torn by a kill or a power
+        loss: the last trial, never reported complete); the trials completed before
+        are kept and the folder goes on as a running run of this process. A folder
+        with any other damaged trial is refused and left as it is (see
+        :meth:`StoredRun.require_intact`: ``workbench salvage`` copies its good trials
+        into a new folder that can be resumed).
 
         Returns
         -------
@@ -135,79 +182,52 @@ class RunStore:
         Raises
         ------
         OptionError
-            ``run``, if the folder is not a run folder, its owner lives or the run is complete.
+            ``run``, if the folder is not a run folder, holds a symbolic link, its owner
+            lives, the run is complete or a trial in it is damaged.
         """
         p = Path(path)
         if not p.is_dir() or not _is_run_folder(p):
             raise OptionError("run", "an existing run folder", str(path))
-        state = run_state(p)
-        if state == "complete":
+        _refuse_links(p, "run")
+        if _recorded_state(p) == "complete":
             raise OptionError("run", "a run folder that did not complete", f"{path} (complete)")
         lock = FolderLock(p, "run")
         self = cls.__new__(cls)
         self.path = p
-        self._open(lock, clean=True)
         try:
+            stored = load_run(p)  # under the lock: no one else writes it now
+            stored.require_intact("run")  # refused before anything in it is touched
+            self._open(lock, clean=True)
             with interrupt.deferred():
-                kept = self._drop_partial_trials()
-            self.completed = load_run(p, trials=kept)
-            self._trials = list(self.completed.trial_numbers)
-            self._metrics = dict(self.completed.metrics)
-            self._signals = dict(
-                zip(self.completed.trial_numbers, self.completed.trials, strict=True)
-            )
-            self._read_descriptions()
+                self._drop_unfinished(stored.torn)
+            self.completed = stored
+            self._trials = list(stored.trial_numbers)
+            self._metrics = dict(stored.metrics)
+            self._signals = dict(zip(stored.trial_numbers, stored.trials, strict=True))
+            self._descriptions = dict(stored.descriptions)
             self._set_status(
                 "running", f"resumed after {len(self._trials)} complete trials", now=True
             )
         except BaseException:
-            self._lock.release()
-            self._stop_beat.set()
-            self._status_changed.set()
+            self._give_up(lock, take_back=None)
             raise
         return self
 
-    def _drop_partial_trials(self) -> list[int]:
-        """Remove partial groups of trials.h5, and trial groups that do not check (torn by a
-        kill or power loss mid-write); return the complete trials it holds."""
-        if not self.h5_path.is_file():
-            return []
-        kept: list[int] = []
-        try:
-            with h5py.File(self.h5_path, "a", locking=False) as f:
-                good = {key: group[0] for key, group in _complete_groups(f)}
-                torn = [key for key in f if key.startswith("trial_") and key not in good]
-                last = max(good.values(), default=0)
-                for key in torn:  # only the trial being written when the run died can be torn
-                    number = key.removeprefix("trial_")
-                    if not number.isdigit() or int(number) < last:
-                        raise RunFailure(
-                            f"run folder {self.path}: trials.h5 is damaged: {key} does not "
-                            f"check against its CRC-32, and trial {last} after it does"
-                        )
-                for key in list(f):
-                    if key.startswith(_PARTIAL) or key in torn:
-                        del f[key]
-                kept = list(good.values())
-            _fsync_file(self.h5_path)
-        except (OSError, KeyError, ValueError) as exc:
-            raise RunFailure(f"run folder {self.path}: trials.h5 cannot be read ({exc})") from None
-        return sorted(kept)
-
-    def _read_descriptions(self) -> None:
-        if not self.h5_path.is_file() or not self._trials:
+    def _drop_unfinished(self, torn: int | None) -> None:
+        """Remove what the run that died was writing: partial groups of trials.h5 and the
+        torn last trial ``torn`` (its streamed file went with the leftovers)."""
+        if not os.path.lexists(self.h5_path):
             return
-        with h5py.File(self.h5_path, "r", locking=False) as f:
-            g = f[f"trial_{self._trials[-1]:03d}"]
-            for name in g:
-                self._descriptions[name] = (
-                    str(g[name].attrs.get("unit", "")),
-                    str(g[name].attrs.get("description", "")),
-                )
-            for name in g.attrs:
-                if name not in _NOT_METRICS and not name.endswith("_unit"):
-                    unit = str(g.attrs.get(f"{name}_unit", ""))
-                    self._descriptions.setdefault(name, (unit, ""))
+        doomed = {f"trial_{torn:03d}", f"trial_{torn}"} if torn is not None else set()
+        with self._io("trials.h5 (dropping the trial the run was writing)"):
+            f = _open_h5(self.h5_path, locking=False)
+            try:
+                for key in list(f):
+                    if key.startswith(_PARTIAL) or key in doomed:
+                        del f[key]
+            finally:
+                f.close()
+            _fsync_file(self.h5_path)
 
     # -- files -----------------------------------------------------------------------------
     @property
@@ -227,11 +247,13 @@ class RunStore:
 
     @contextlib.contextmanager
     def _io(self, what: str) -> Iterator[None]:
-        """Turn a failing write into a one-line :class:`RunFailure` naming the folder."""
+        """Turn a failing write (an OSError, or h5py's RuntimeError) into a one-line
+        :class:`RunFailure` naming the folder, what and why (and the free space, for a
+        full disk)."""
         try:
             yield
-        except OSError as exc:
-            raise RunFailure(f"run folder {self.path}: cannot write {what}: {_why(exc)}") from None
+        except (OSError, RuntimeError) as exc:
+            raise RunFailure(_write_failure(self.path, what, exc)) from None
 
     def probe(self, nbytes: int) -> None:
         """Check that ``nbytes`` can be written into the folder (before the work starts).
@@ -347,7 +369,7 @@ class RunStore:
             path, exc = self._sync_errors[0]
             self._sync_errors.clear()
             name = path.name.removesuffix(_TMP)
-            raise RunFailure(f"run folder {self.path}: cannot write {name}: {_why(exc)}")
+            raise RunFailure(_write_failure(self.path, name, exc))
 
     # -- whole trials ------------------------------------------------------------------------
     def write_trial(
@@ -388,6 +410,10 @@ class RunStore:
         # (peak memory as before, when the export read trials.h5 back; 10 us a trial)
         arrays = {name: np.array(value, dtype=float) for name, value in signals.items()}
         f = self._trials_file()
+        # the disk blocks this trial takes, allocated before HDF5 writes (_make_room): a
+        # full disk is this one-line failure, not HDF5's crash
+        data = sum(a.nbytes for a in arrays.values())
+        _make_room(f.id.get_vfd_handle(), data + _ROOM_PER_SIGNAL * len(arrays) + _ROOM_MARGIN)
         # written under a temporary name and renamed when complete: a write that stops
         # half-way (error, Ctrl-C) leaves no group that looks like a complete trial
         final, partial = f"trial_{k:03d}", f"{_PARTIAL}{k:03d}"
@@ -428,7 +454,7 @@ class RunStore:
     def _trials_file(self) -> h5py.File:
         """``trials.h5``, opened once (at the first trial) and kept open until the end."""
         if self._h5 is None:
-            f = h5py.File(self.h5_path, "a", locking=False)
+            f = _open_h5(self.h5_path, locking=False)  # no link followed
             if "format" not in f.attrs:
                 f.attrs["format"] = "workbench run, one group per trial"
                 f.attrs["temperatures"] = "relative to the initial ambient temperature"
@@ -464,7 +490,10 @@ class RunStore:
         with interrupt.deferred(), self._io(f"trial {k} (streamed)"):
             self._discard_stream(k)
             self._descriptions.update(descriptions)
-            f = h5py.File(self._stream_path(k), "w", libver="latest", locking=False)
+            # a new file (its old name removed, a link planted there too), made exclusively
+            f = _open_h5(self._stream_path(k), libver="latest", locking=False)
+            self._streams[k] = f
+            _make_room(f.id.get_vfd_handle(), _ROOM_MARGIN + _ROOM_PER_SIGNAL * len(descriptions))
             f.attrs["trial"] = k
             for name, (unit, meaning) in descriptions.items():
                 ds = f.create_dataset(
@@ -473,7 +502,6 @@ class RunStore:
                 ds.attrs["unit"] = unit
                 ds.attrs["description"] = meaning
             f.swmr_mode = True  # from here every flush leaves a readable file
-            self._streams[k] = f
         self._set_status("running", trial_in_progress=k)
 
     def _discard_stream(self, k: int) -> None:
@@ -507,6 +535,8 @@ class RunStore:
         if len(sizes) > 1 or any(len(s) != 1 for s in sizes):
             raise ValueError("append_samples needs 1-D arrays of one length")
         with interrupt.deferred(), self._io(f"trial {k} (streamed)"):
+            room = sum(col.nbytes + _ROOM_PER_SIGNAL for col in cols.values()) + _ROOM_MARGIN
+            _make_room(f.id.get_vfd_handle(), room)
             for name, col in cols.items():
                 ds = f[name]
                 n = ds.shape[0]
@@ -547,8 +577,15 @@ class RunStore:
             self._free_reserve()  # room for the last files on a full disk
             for k in list(self._streams):
                 f = self._streams.pop(k)
+                samples = 0
+                with contextlib.suppress(Exception):
+                    samples = max((f[name].shape[0] for name in f), default=0)
                 with contextlib.suppress(Exception):
                     f.close()  # the partial file stays for inspection; resume drops it
+                message = (message + "; " if message else "") + (
+                    f"trial {k} was cut after {samples} samples, kept in "
+                    f"{self._stream_path(k).name} (not a complete trial: resume runs it again)"
+                )
             self._close_trials_file()  # every trial in it was flushed and fsynced already
             error: BaseException | None = None
             unrecorded: RunFailure | None = None
@@ -564,8 +601,8 @@ class RunStore:
                 message = (message + "; " if message else "") + f"exports not written: {exc}"
                 try:  # the reason, on its own
                     self._set_status(status, message, heartbeat=False, durable=True)
-                except RunFailure as again:
-                    unrecorded = again
+                except RunFailure as again:  # a read-only or full disk: say how it ended too
+                    unrecorded = RunFailure(f"{again} (the run ended {status}: {message})")
             self._lock.release(ended=status)
         self._beat.join(timeout=5.0)  # it has nothing left to write; do not leave it running
         if unrecorded is not None:
@@ -697,6 +734,4 @@ class RunStore:
                 else:
                     _atomic_write(self.path / _STATUS, data)
             except OSError as exc:
-                raise RunFailure(
-                    f"run folder {self.path}: cannot write status.json: {_why(exc)}"
-                ) from None
+                raise RunFailure(_write_failure(self.path, "status.json", exc)) from None

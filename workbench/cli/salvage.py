@@ -1,0 +1,70 @@
+"""``workbench salvage``: the good trials of a damaged run folder, copied into a new one.
+
+A run folder whose ``trials.h5`` holds a damaged trial (one that does not check against
+its CRC-32) is never changed by the workbench: ``--resume`` refuses it and names the
+damage. ``workbench salvage RUN_DIR --out NEW_DIR`` copies its config, designs and the
+intact trials 1, 2, ..., j before the first damaged one into ``NEW_DIR``, says what it
+left out and why, and prints the command that continues ``NEW_DIR``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..errors import OptionError
+from ._common import add_json_flag, print_json
+
+__all__ = ["register", "run"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "salvage",
+        help="copy the good trials of a damaged run folder into a new one",
+        description="Copy config.json, designs.json and the intact trials 1..j before the "
+        "first damaged one of RUN_DIR into the new run folder NEW_DIR (RUN_DIR is only "
+        "read); NEW_DIR can then be resumed (simulate/run --resume NEW_DIR). Says which "
+        "trials it left out and why.",
+    )
+    p.add_argument("run_dir", metavar="RUN_DIR", help="the run folder to salvage")
+    p.add_argument(
+        "--out", required=True, metavar="NEW_DIR", help="the new run folder (new or empty)"
+    )
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..runstore import salvage_run
+
+    try:
+        done = salvage_run(args.run_dir, args.out)
+    except OptionError as exc:
+        if exc.option != "run":
+            raise
+        sys.stderr.write(f"workbench salvage: error: RUN_DIR must be {exc.allowed}, "
+                         f"got {exc.value!r}\n")  # fmt: skip
+        return 2
+    if args.json:
+        print_json(
+            {
+                "source": str(done.source),
+                "run_dir": str(done.path),
+                "kept": done.kept,
+                "left_out": {str(k): why for k, why in done.left_out.items()},
+                "notes": list(done.notes),
+                "status": done.status,
+                "resume": done.command,
+            }
+        )
+        return 0
+    kept = f"trials 1-{done.kept[-1]}" if done.kept else "no trial"
+    print(f"salvaged {done.source} into {done.path}: {kept} kept")
+    for trials, why in done.left_out_runs:
+        print(f"left out: {trials}: {why}")
+    for note in done.notes:
+        print(f"not copied: {note}")
+    if done.command:
+        print(f"continue it with: {done.command}")
+    return 0
