@@ -149,3 +149,59 @@ def test_resume_refuses_other_settings_and_complete_runs(tmp_path, loop, qfilter
     with pytest.raises(OptionError, match="resume must be a run folder"):
         run_trials(make_plant("midr:3"), loop, qfilter, learning, default_reference(300), None,
                    TrialSettings(trials=2), resume=tmp_path / "nothing")  # fmt: skip
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_mid_stream_leaves_a_final_status_and_the_exports(tmp_path, sig):
+    """``workbench run`` on a paced simulated plant streams trial 2 sample by sample when the
+    signal comes: the status is final (``interrupted``, naming the cut trial), metrics.json
+    and trials.mat hold trial 1, the reserve is given back, the cut trial's samples stay
+    readable in its streamed file; a resume drops that file and runs trial 2 again."""
+    import scipy.io
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "workbench.cli", "run", "--plant", "midr:3", "--time-scale",
+           "400", "--max-missed", "1000000", "--trials", "3", "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    partial = out / "trial_002.partial.h5"
+    deadline = time.monotonic() + TIMEOUT
+    while time.monotonic() < deadline and proc.poll() is None:
+        if partial.exists() and partial.stat().st_size > 0:
+            break
+        time.sleep(0.01)
+    time.sleep(0.3)  # some samples of trial 2 streamed
+    proc.send_signal(sig)
+    try:
+        err = proc.communicate(timeout=TIMEOUT)[1]
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        pytest.fail("the run did not end after the signal")
+    assert proc.returncode == 128 + sig, err[-2000:]
+    assert "Traceback" not in err and err.strip().splitlines()[-1].endswith(
+        "results so far are kept"
+    )
+    status = json.loads((out / "status.json").read_text())
+    assert status["status"] == "interrupted" and status["trials_completed"] == [1]
+    assert "trial 2 was cut after" in status["message"] and status["heartbeat"] is None
+    assert json.loads((out / "metrics.json").read_text())["trials"] == [1]
+    mat = scipy.io.loadmat(out / "trials.mat")
+    assert mat["u"].shape == (1, 1200) and mat["trial"].ravel().tolist() == [1.0]
+    assert not (out / ".reserve").exists() and not list(out.glob("*.tmp"))
+    import h5py
+
+    with h5py.File(partial, "r", libver="latest", swmr=True) as f:
+        cut = f["y_measured"].shape[0]
+        assert 0 < cut < 1200 and np.isfinite(f["y_measured"][()]).all()
+    assert f"cut after {cut} samples" in status["message"]
+    stored = load_run(out)
+    assert stored.state == "interrupted" and stored.trial_numbers == [1] and not stored.damaged
+    if sig != signal.SIGTERM:
+        return
+    again = subprocess.run([sys.executable, "-m", "workbench.cli", "run", "--resume", str(out),
+                            "--max-missed", "1000000"],  # safety settings are not kept
+                           capture_output=True, text=True, timeout=TIMEOUT)  # fmt: skip
+    assert again.returncode == 0, again.stderr[-2000:]
+    done = load_run(out)
+    assert done.state == "complete" and done.trial_numbers == [1, 2, 3]
+    assert not partial.exists()

@@ -114,11 +114,13 @@ def _refuse_links(folder: Path, option: str) -> None:
     try:
         fsio.refuse_links(folder)
     except fsio.LinkRefused as exc:
-        what = "is" if exc.path == folder else f"holds {exc.path.name}, which is"
+        what = (
+            "the folder is a symbolic link"
+            if exc.path == folder
+            else f"{exc.path.name} in it is a symbolic link or not a regular file"
+        )
         raise OptionError(
-            option,
-            "a run folder without symbolic links",
-            f"{folder} ({what} a symbolic link or not a regular file; nothing was written)",
+            option, "a run folder without symbolic links", f"{folder} ({what}; nothing was written)"
         ) from None
 
 
