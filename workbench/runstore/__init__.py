@@ -27,6 +27,11 @@ A run folder holds
 ``lock.json``
     The owner: PID, host, start time. Held (``flock``) while the run lives.
 
+The folder is a package of concept files: :mod:`._owner` (the lock, live or dead
+owners, which folders a run may take), :mod:`._record` (reading back: checksums,
+damage, :func:`load_run`), :mod:`._store` (the writer, :class:`RunStore`),
+:mod:`._salvage` (:func:`salvage_run`) and :mod:`._files` (small file operations).
+
 Guarantees
 ----------
 *One owner.* A run folder is written by one run at a time: opening it takes
@@ -52,7 +57,8 @@ folder fsynced) before :meth:`RunStore.write_trial` returns, so a trial the run
 has reported is on disk, whatever happens next. The checksum is what makes one
 fsync enough: a power loss in the middle of a trial's write can leave its name on
 disk without its data, and such a group does not check (:meth:`RunStore.resume`
-drops it if it is the last trial, refuses a damaged file otherwise). ``metrics.json``,
+drops it if it is the last trial and was never reported, refuses the folder otherwise:
+see *Damage*). ``metrics.json``,
 ``trials.mat`` and the final ``status.json`` are written to temporary names,
 fsynced together and renamed into place (the status last), and the folder fsynced
 once. A new ``config.json`` or ``designs.json`` is renamed into place and fsynced
@@ -84,11 +90,34 @@ goes on would otherwise make the run's next write fail. (Within the process that
 open it with ``locking=False`` too, as :func:`load_run` does: HDF5 refuses a second
 open of a file with another locking flag.)
 
+*Damage is reported, never deleted.* A trial group that does not check is never
+skipped silently: :func:`load_run` names it with why (:attr:`StoredRun.damaged`) and
+says ``damaged`` (as does :func:`run_state`), unless it is the torn last trial of a run
+that died writing it (one ``status.json`` never listed: every trial it lists was
+fsynced before, so its damage came later), :attr:`StoredRun.torn`, the only damage
+:meth:`RunStore.resume` drops. Any other damage makes :meth:`RunStore.resume` refuse the
+folder, untouched, with the way out: :func:`salvage_run` (``workbench salvage``) copies
+the config, the designs and the intact trials 1..j before the first damaged one into a
+new folder that resumes.
+
+*No link followed.* Every file of a run folder is created or replaced through
+:mod:`workbench.fsio` (exclusively, under a temporary name in the folder, renamed over);
+``trials.h5`` and a streamed trial's file are created by HDF5's exclusive mode (which no
+link passes) and an existing ``trials.h5`` is opened only if it is a regular file, the one
+HDF5 opened; ``trials.mat`` is made in memory and written through :mod:`workbench.fsio`.
+A folder that is a link or holds one is refused (``out``, ``run``) by a new run,
+:meth:`RunStore.resume` and :func:`salvage_run`.
+
 *Space first.* Opening a folder checks the free space against the run's size and
 makes a small reserve file (a probe: its first block written, the rest allocated
 on the disk, so that a full disk or a read-only folder is found before any work;
 :meth:`RunStore.probe`) that is given back when the run ends, so that the final
-status can still be written on a disk that filled up.
+status can still be written on a disk that filled up. The disk room a trial (or a
+streamed trial's next samples) takes is allocated before HDF5 writes it
+(``fallocate``): HDF5 does not survive a failed write (its next flush crashes the
+process), so a disk that fills up mid-run is a :class:`~workbench.errors.RunFailure`
+naming the folder and the free space, the trials before intact. A new run refused by
+these checks removes what it made (its folders, its lock file), nothing else.
 """
 
 from __future__ import annotations

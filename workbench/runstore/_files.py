@@ -124,6 +124,29 @@ def _refuse_links(folder: Path, option: str) -> None:
         ) from None
 
 
+def _write_reserve(path: Path, nbytes: int) -> None:
+    """The reserve file ``path``: a first block written (refused by a read-only or full disk),
+    then ``nbytes`` allocated on the disk (written and fsynced where nothing allocates)."""
+    fd = fsio.open_nofollow(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+    try:
+        block = b"\0" * min(nbytes, 1 << 16)
+        fallocate = getattr(os, "posix_fallocate", None)
+        if fallocate is not None:
+            os.write(fd, block[:4096])  # the probe: refused by a read-only or full disk
+            try:
+                fallocate(fd, 0, nbytes)
+                return
+            except OSError as exc:
+                if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
+                    raise  # a full disk, a quota
+        left = nbytes
+        while left > 0:
+            left -= os.write(fd, block[: min(left, len(block))])
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 # -- HDF5 files: no link followed, room made before HDF5 writes -----------------------------
 def _open_h5(path: Path, **kwargs: Any) -> h5py.File:
     """An HDF5 file of the run folder opened for writing, never through a link.

@@ -14,7 +14,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .. import defaults, fsio, interrupt
+from .. import defaults, interrupt
 from ..errors import OptionError, RunFailure
 from ..jsonio import to_jsonable
 from ._files import (
@@ -32,6 +32,7 @@ from ._files import (
     _refuse_links,
     _why,
     _write_failure,
+    _write_reserve,
     _write_tmp,
 )
 from ._owner import (
@@ -279,32 +280,11 @@ class RunStore:
                     errno.ENOSPC,
                     f"{free / 1e6:.1f} MB free, the run needs about {nbytes / 1e6:.1f} MB",
                 )
-            self._write_reserve(defaults.RUN_RESERVE_BYTES)
+            _write_reserve(self.path / _RESERVE, defaults.RUN_RESERVE_BYTES)
         except OSError as exc:
             raise OptionError(
                 "out", "a writable folder with free space", f"{self.path} ({_why(exc)})"
             ) from None
-
-    def _write_reserve(self, nbytes: int) -> None:
-        path = self.path / _RESERVE
-        fd = fsio.open_nofollow(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
-        try:
-            block = b"\0" * min(nbytes, 1 << 16)
-            fallocate = getattr(os, "posix_fallocate", None)
-            if fallocate is not None:
-                os.write(fd, block[:4096])  # the probe: refused by a read-only or full disk
-                try:
-                    fallocate(fd, 0, nbytes)
-                    return
-                except OSError as exc:
-                    if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
-                        raise  # a full disk, a quota
-            left = nbytes
-            while left > 0:
-                left -= os.write(fd, block[: min(left, len(block))])
-            os.fsync(fd)
-        finally:
-            os.close(fd)
 
     def _free_reserve(self) -> None:
         with contextlib.suppress(OSError):
