@@ -40,7 +40,7 @@ def _last_line(err: str) -> str:
 # -- injected: the allocation before a trial's write fails ---------------------------------------
 _INJECT = """
 import ctypes, errno, sys
-import workbench.runstore._files as files
+import workbench.runstore as store
 calls = []
 def fallocate(fd, mode, offset, length):
     calls.append(1)
@@ -48,7 +48,7 @@ def fallocate(fd, mode, offset, length):
         ctypes.set_errno(errno.{code})
         return -1
     return 0
-files._fallocate[:] = [fallocate]
+store._fallocate[:] = [fallocate]
 from workbench.cli import main
 sys.exit(main(sys.argv[1:]))
 """
