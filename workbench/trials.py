@@ -655,12 +655,13 @@ def run_trials(
             with shielded():
                 switch_off(plant)
     except BaseException as exc:
+        off_error = _safe_exit(plant, realtime and connected, success=False)
+        if sink is not None:
+            with shielded(), contextlib.suppress(BaseException):  # the interrupt, raised again
+                sink.flush()  # by its deferred write, is this one: the status is written below
         interrupted = isinstance(exc, KeyboardInterrupt)
         if interrupted:
-            # acted on here, first: a record left set would be raised again by the first
-            # deferred write below (the cut trial's samples) and cut the store's close short
-            interrupt.clear()
-        off_error = _safe_exit(plant, realtime and connected, success=False)
+            interrupt.clear()  # acted on here: the next run of a library user starts clean
         if store is not None:
             ndone = len(result.trials) if result is not None else 0
             message = (
@@ -668,8 +669,7 @@ def run_trials(
             )
             if off_error is not None:
                 message += f"; switching off failed: {off_error}"
-            status = "interrupted" if interrupted and off_error is None else "failed"
-            _end_store(store, sink, status, message)
+            store.close("interrupted" if interrupted and off_error is None else "failed", message)
         if off_error is not None:
             raise off_error from exc
         raise
@@ -682,26 +682,6 @@ def run_trials(
         store.close("complete")
         result.run_dir = Path(store.path)
     return result
-
-
-def _end_store(store: RunStore, sink: _Sink | None, status: str, message: str) -> None:
-    """The end of a run that did not complete: the cut trial's samples flushed (nothing
-    measured is lost; its streamed file stays, :meth:`RunStore.resume` drops it), then the
-    final status and the exports (:meth:`RunStore.close`), on every way out.
-
-    A second Ctrl-C or SIGTERM meanwhile is recorded, not raised, until the status is
-    written (the run is on its way out already); a flush that fails (the full disk that
-    ended the run) does not keep the status from being written."""
-    with shielded():
-        if sink is not None:
-            try:
-                sink.flush()
-            except BaseException:  # noqa: BLE001 - the run's own exception is raised on
-                pass
-        try:
-            store.close(status, message)
-        except KeyboardInterrupt:
-            interrupt.clear()  # a second signal, recorded during the close: it is done
 
 
 def _paper_law(loop, qfilter, learning, p, settings):  # type: ignore[no-untyped-def]
