@@ -52,7 +52,8 @@ folder fsynced) before :meth:`RunStore.write_trial` returns, so a trial the run
 has reported is on disk, whatever happens next. The checksum is what makes one
 fsync enough: a power loss in the middle of a trial's write can leave its name on
 disk without its data, and such a group does not check (:meth:`RunStore.resume`
-drops it if it is the last trial, refuses a damaged file otherwise). ``metrics.json``,
+drops it if it is the last trial and was never reported, refuses the folder otherwise:
+see *Damage*). ``metrics.json``,
 ``trials.mat`` and the final ``status.json`` are written to temporary names,
 fsynced together and renamed into place (the status last), and the folder fsynced
 once. A new ``config.json`` or ``designs.json`` is renamed into place and fsynced
@@ -84,28 +85,56 @@ goes on would otherwise make the run's next write fail. (Within the process that
 open it with ``locking=False`` too, as :func:`load_run` does: HDF5 refuses a second
 open of a file with another locking flag.)
 
+*Damage is reported, never deleted.* A trial group that does not check is never
+skipped silently: :func:`load_run` names it with why (:attr:`StoredRun.damaged`) and
+says ``damaged`` (as does :func:`run_state`), unless it is the torn last trial of a run
+that died writing it (one ``status.json`` never listed: every trial it lists was
+fsynced before, so its damage came later), :attr:`StoredRun.torn`, the only damage
+:meth:`RunStore.resume` drops. Any other damage makes :meth:`RunStore.resume` refuse the
+folder, untouched, with the way out: :func:`salvage_run` (``workbench salvage``) copies
+the config, the designs and the intact trials 1..j before the first damaged one into a
+new folder that resumes.
+
+*No link followed.* Every file of a run folder is created or replaced through
+:mod:`workbench.fsio` (exclusively, under a temporary name in the folder, renamed over);
+``trials.h5`` and a streamed trial's file are created by HDF5's exclusive mode (which no
+link passes) and an existing ``trials.h5`` is opened only if it is a regular file, the one
+HDF5 opened; ``trials.mat`` is made in memory and written through :mod:`workbench.fsio`.
+A folder that is a link or holds one is refused (``out``, ``run``) by a new run,
+:meth:`RunStore.resume` and :func:`salvage_run`.
+
 *Space first.* Opening a folder checks the free space against the run's size and
 makes a small reserve file (a probe: its first block written, the rest allocated
 on the disk, so that a full disk or a read-only folder is found before any work;
 :meth:`RunStore.probe`) that is given back when the run ends, so that the final
-status can still be written on a disk that filled up.
+status can still be written on a disk that filled up. The disk room a trial (or a
+streamed trial's next samples) takes is allocated before HDF5 writes it
+(``fallocate``): HDF5 does not survive a failed write (its next flush crashes the
+process), so a disk that fills up mid-run is a :class:`~workbench.errors.RunFailure`
+naming the folder and the free space, the trials before intact. A new run refused by
+these checks removes what it made (its folders, its lock file), nothing else.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import errno
 import fcntl
+import io
 import json
 import os
+import re
 import socket
+import stat
 import sys
 import threading
 import time
 import zlib
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
@@ -124,9 +153,13 @@ __all__ = [
     "export_run",
     "FolderLock",
     "check_out_folder",
+    "salvage_run",
+    "Salvage",
 ]
 
 #: Name prefix of a trial's HDF5 group while it is being written.
+
+
 _PARTIAL = "partial_trial_"
 _LOCK = "lock.json"
 _STATUS = "status.json"
@@ -202,33 +235,98 @@ def _trial_crc(signals: Mapping[str, np.ndarray], metrics: Mapping[str, object])
 _NOT_METRICS = ("trial", "crc32")
 
 
-def _read_group(g: h5py.Group) -> tuple[int, dict[str, np.ndarray], dict[str, float], dict]:
-    """(k, signals, numbers, units) of a trial's group; ValueError if it does not check.
+def _read_group(
+    g: h5py.Group,
+) -> tuple[int, dict[str, np.ndarray], dict[str, float], dict[str, tuple[str, str]]]:
+    """(k, signals, numbers, descriptions) of a trial's group; ValueError if it does not
+    check. The descriptions are (unit, meaning) of every signal and number.
 
     A group without ``crc32`` (written before the checksum was) is taken as it is.
     """
     k = int(g.attrs["trial"])
     signals = {name: g[name][()] for name in g}
-    units = {name: str(g[name].attrs.get("unit", "")) for name in g}
+    descriptions = {
+        name: (str(g[name].attrs.get("unit", "")), str(g[name].attrs.get("description", "")))
+        for name in g
+    }
     raw = {n: v for n, v in g.attrs.items() if n not in _NOT_METRICS and not n.endswith("_unit")}
     metrics = {n: float(v) for n, v in raw.items()}
     for name in raw:
-        units[name] = str(g.attrs.get(f"{name}_unit", ""))
+        descriptions[name] = (str(g.attrs.get(f"{name}_unit", "")), "")
     crc = g.attrs.get("crc32")
     if crc is not None and int(crc) != _trial_crc(signals, metrics):
-        raise ValueError(f"trial {k} does not match its checksum")
-    return k, signals, metrics, units
+        raise ValueError("does not match its checksum (CRC-32): its data or numbers changed")
+    return k, signals, metrics, descriptions
 
 
-def _complete_groups(f: h5py.File) -> Iterator[tuple[str, tuple]]:
-    """(name, _read_group) of every complete, intact trial in ``trials.h5``, in order."""
-    for key in sorted(f, key=lambda name: (len(name), name)):  # trial_999 before trial_1000
-        if not key.startswith("trial_"):
+def _trial_number(key: str) -> int | None:
+    """k of a group named ``trial_<k>``, None for any other name."""
+    digits = key.removeprefix("trial_")
+    return int(digits) if key.startswith("trial_") and digits.isdigit() else None
+
+
+@dataclass
+class _Scan:
+    """What the trial groups of ``trials.h5`` hold: the intact trials (in order), the
+    damaged ones (k -> why), and what is wrong with the file beyond single trials."""
+
+    good: list[tuple[int, dict[str, np.ndarray], dict[str, float], dict]] = field(
+        default_factory=list
+    )
+    damaged: dict[int, str] = field(default_factory=dict)
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def last(self) -> int:
+        """The highest trial number in the file, intact or not (0 if none)."""
+        return max([k for k, *_ in self.good] + list(self.damaged), default=0)
+
+
+def _scan(f: h5py.File, only: Iterable[int] | None = None) -> _Scan:
+    """Read and check every trial group of ``trials.h5`` (``only``: read only these of the
+    intact ones; every group is checked). A group being written (``partial_trial_<k>``) is
+    no trial and not looked at."""
+    scan = _Scan()
+    wanted = None if only is None else set(only)
+    keys = [key for key in f if key.startswith("trial_")]
+    for key in sorted(keys, key=lambda name: (len(name), name)):  # trial_999 before trial_1000
+        number = _trial_number(key)
+        if number is None:
+            scan.problems.append(f"a group {key!r} that is not a trial's name")
             continue
         try:
-            yield key, _read_group(f[key])
-        except (KeyError, ValueError, OSError, RuntimeError, TypeError):
-            continue  # torn by a kill or power loss mid-write: not a complete trial
+            k, signals, metrics, descriptions = _read_group(f[key])
+        except ValueError as exc:
+            scan.damaged[number] = " ".join(str(exc).split())
+            continue
+        except Exception as exc:  # noqa: BLE001 - whatever a damaged HDF5 group raises
+            why = " ".join(str(exc).split()) or type(exc).__name__
+            scan.damaged[number] = f"cannot be read ({why})"
+            continue
+        if k != number:
+            scan.damaged[number] = f"is marked as trial {k}"
+            continue
+        if wanted is None or k in wanted:
+            scan.good.append((k, signals, metrics, descriptions))
+    return scan
+
+
+def _listed_complete(status: Mapping[str, object]) -> set[int]:
+    """The trials that status.json lists as complete (each was on disk when it was listed)."""
+    listed = status.get("trials_completed")
+    if not isinstance(listed, list):
+        return set()
+    return {int(k) for k in listed if isinstance(k, int | float) and not isinstance(k, bool)}
+
+
+def _torn(scan: _Scan, status: Mapping[str, object]) -> int | None:
+    """The trial that a kill or a power loss tore while the run wrote it, if any: only the
+    last trial in the file can be, and only if the run never reported it (every trial
+    status.json lists was fsynced before it was listed, so its damage came later)."""
+    last = scan.last
+    if last in scan.damaged and last not in _listed_complete(status):
+        return last
+    return None
 
 
 def _json_bytes(obj: object) -> bytes:
@@ -243,8 +341,168 @@ def _read_json(path: Path) -> dict:
     return doc if isinstance(doc, dict) else {}
 
 
-def _why(exc: OSError) -> str:
-    return exc.strerror or str(exc)
+def _why(exc: BaseException) -> str:
+    """A failed write in a few words: the OS's reason (also inside h5py's long message)."""
+    oserror = _os_error(exc)
+    if oserror is not None:
+        return oserror.strerror or str(oserror)
+    return " ".join(str(exc).split("(")[0].split()) or type(exc).__name__  # h5py's first words
+
+
+_H5_ERRNO = re.compile(r"errno = (\d+)")
+
+
+def _os_error(exc: BaseException) -> OSError | None:
+    """The operating system's error of a failed write: ``exc`` itself, or the one h5py names
+    in its long text (HDF5 reports ``errno = 28`` there, also in a RuntimeError); None if
+    there is none."""
+    if isinstance(exc, OSError) and exc.errno is not None and "errno =" not in str(exc):
+        return exc
+    found = _H5_ERRNO.search(str(exc))
+    code = int(found.group(1)) if found else getattr(exc, "errno", None)
+    if isinstance(code, int):
+        return OSError(code, os.strerror(code))
+    return exc if isinstance(exc, OSError) else None
+
+
+def _free_space(folder: Path) -> str:
+    """The free space of ``folder``'s file system in words (``0.2 MB free``), "" if unknown."""
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return ""
+    return f"{st.f_bavail * st.f_frsize / 1e6:.1f} MB free"
+
+
+def _write_failure(folder: Path, what: str, exc: BaseException) -> str:
+    """One line for a write that failed: the folder, what, why, and for a full disk (or
+    quota) the free space."""
+    line = f"run folder {folder}: cannot write {what}: {_why(exc)}"
+    oserror = _os_error(exc)
+    if oserror is not None and oserror.errno in (errno.ENOSPC, errno.EDQUOT):
+        free = _free_space(folder)
+        line += f" ({free})" if free else ""
+    return line
+
+
+def _refuse_links(folder: Path, option: str) -> None:
+    """Refuse (:class:`~workbench.errors.OptionError` ``option``) a run folder that is a
+    symbolic link or holds one (or anything but regular files and folders): a link
+    planted there would make a write land on its target."""
+    try:
+        fsio.refuse_links(folder)
+    except fsio.LinkRefused as exc:
+        what = (
+            "the folder is a symbolic link"
+            if exc.path == folder
+            else f"{exc.path.name} in it is a symbolic link or not a regular file"
+        )
+        raise OptionError(
+            option, "a run folder without symbolic links", f"{folder} ({what}; nothing was written)"
+        ) from None
+
+
+def _write_reserve(path: Path, nbytes: int) -> None:
+    """The reserve file ``path``: a first block written (refused by a read-only or full disk),
+    then ``nbytes`` allocated on the disk (written and fsynced where nothing allocates)."""
+    fd = fsio.open_nofollow(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+    try:
+        block = b"\0" * min(nbytes, 1 << 16)
+        fallocate = getattr(os, "posix_fallocate", None)
+        if fallocate is not None:
+            os.write(fd, block[:4096])  # the probe: refused by a read-only or full disk
+            try:
+                fallocate(fd, 0, nbytes)
+                return
+            except OSError as exc:
+                if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
+                    raise  # a full disk, a quota
+        left = nbytes
+        while left > 0:
+            left -= os.write(fd, block[: min(left, len(block))])
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+# -- HDF5 files: no link followed, room made before HDF5 writes -----------------------------
+def _open_h5(path: Path, **kwargs: Any) -> h5py.File:
+    """An HDF5 file of the run folder opened for writing, never through a link.
+
+    A new file is created with HDF5's mode ``x`` (``O_CREAT | O_EXCL``: a name that exists,
+    a planted link included, is refused, never followed); an existing one must be a
+    regular file (``lstat``), and the file HDF5 opened must be that file (its device and
+    inode), so that a link swapped in between is refused too.
+
+    Raises
+    ------
+    fsio.LinkRefused
+        If ``path`` is a link or not a regular file.
+    """
+    try:
+        before = os.lstat(path)
+    except FileNotFoundError:
+        try:
+            return h5py.File(path, "x", **kwargs)
+        except FileExistsError:  # made in between: a link, or not ours
+            raise fsio.LinkRefused(path) from None
+    if not stat.S_ISREG(before.st_mode):
+        raise fsio.LinkRefused(path)
+    f = h5py.File(path, "a", **kwargs)
+    opened = os.fstat(f.id.get_vfd_handle())
+    if (opened.st_dev, opened.st_ino) != (before.st_dev, before.st_ino):
+        f.close()
+        raise fsio.LinkRefused(path)
+    return f
+
+
+_FALLOC_FL_KEEP_SIZE = 1  # linux/falloc.h
+_fallocate: list[Callable[[int, int, int, int], int] | None] = []
+
+
+def _keep_size_fallocate() -> Callable[[int, int, int, int], int] | None:
+    """The C library's ``fallocate`` (Linux), None where there is none."""
+    if not _fallocate:
+        fn = None
+        with contextlib.suppress(OSError, AttributeError):
+            libc = ctypes.CDLL(None, use_errno=True)
+            fn = libc.fallocate
+            fn.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int64, ctypes.c_int64]
+            fn.restype = ctypes.c_int
+        _fallocate.append(fn)
+    return _fallocate[0]
+
+
+def _make_room(fd: int, nbytes: int) -> None:
+    """Allocate disk blocks for the next ``nbytes`` written past the end of the open file
+    ``fd``, its size unchanged (``fallocate`` with ``FALLOC_FL_KEEP_SIZE``), before HDF5
+    writes them.
+
+    HDF5 does not survive a write that fails: with a full disk its next flush or close
+    crashes the process (a segfault, measured with h5py 3.16 and HDF5 2.0) after pages
+    of tracebacks, so a full disk must be found before HDF5 writes, never by HDF5. Where
+    the file system cannot allocate ahead (no ``fallocate``), the free space (and a
+    read-only mount) is checked instead; that leaves a race with other writers of the
+    disk, the allocation does not.
+
+    Raises
+    ------
+    OSError
+        ``ENOSPC`` (or ``EDQUOT``, ``EROFS``, ...) if the room cannot be had.
+    """
+    fallocate = _keep_size_fallocate()
+    if fallocate is not None:
+        end = os.fstat(fd).st_size
+        if fallocate(fd, _FALLOC_FL_KEEP_SIZE, end, nbytes) == 0:
+            return
+        code = ctypes.get_errno()
+        if code not in (errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL):
+            raise OSError(code, os.strerror(code))
+    st = os.fstatvfs(fd)
+    if st.f_flag & os.ST_RDONLY:
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS))
+    if st.f_bavail * st.f_frsize < nbytes:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
 
 # -- owners ---------------------------------------------------------------------------------
@@ -352,7 +610,15 @@ class FolderLock:
         self.folder = folder
         self.path = folder / _LOCK
         try:
-            fd = fsio.open_nofollow(self.path, os.O_RDWR | os.O_CREAT)
+            try:
+                fd = fsio.open_nofollow(self.path, os.O_RDWR | os.O_CREAT | os.O_EXCL)
+                self.created = True  # by this lock: a refused run takes it back (remove)
+            except FileExistsError:
+                fd = fsio.open_nofollow(self.path, os.O_RDWR)
+                self.created = False
+        except fsio.LinkRefused:
+            _refuse_links(folder, "out")  # names the link
+            raise
         except OSError as exc:
             raise OptionError("out", "a writable folder", f"{folder} ({_why(exc)})") from None
         try:
@@ -409,11 +675,20 @@ class FolderLock:
         """Whether this object still holds the lock."""
         return self._fd is not None
 
-    def release(self, ended: str | None = None) -> None:
-        """Give the folder up (idempotent); ``ended`` is recorded as how the owner ended."""
+    def release(self, ended: str | None = None, remove: bool = False) -> None:
+        """Give the folder up (idempotent); ``ended`` is recorded as how the owner ended.
+        ``remove`` (a refused run takes back what it made): remove ``lock.json`` if this
+        lock made it, while the lock is still held, or else put the previous owner's
+        record back."""
         if self._fd is None:
             return
-        if ended is not None:
+        if remove and self.created:
+            with contextlib.suppress(OSError):
+                self.path.unlink()
+        elif remove and self.previous:
+            with contextlib.suppress(OSError):
+                self._write(self.previous)
+        elif ended is not None:
             with contextlib.suppress(OSError):
                 self._write({**self.record, "ended": ended})
         with contextlib.suppress(OSError):
@@ -432,7 +707,29 @@ def _check_out_path(path: str | os.PathLike[str]) -> Path:
     p = Path(text)
     if p.exists() and not p.is_dir():
         raise OptionError("out", "a folder", str(text))
+    if os.path.lexists(p):
+        _refuse_links(p, "out")
     return p
+
+
+def _missing_folders(path: str | os.PathLike[str]) -> list[Path]:
+    """``path`` and those of its parents that do not exist, outermost first: what making
+    it makes (and a refused run removes again)."""
+    missing: list[Path] = []
+    p = Path(os.path.abspath(os.fspath(path)))
+    while not os.path.lexists(p) and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    return missing[::-1]
+
+
+def _remove_folders(made: list[Path]) -> None:
+    """Remove the folders of :func:`_missing_folders` again, innermost first, if empty."""
+    for folder in reversed(made):
+        try:
+            folder.rmdir()
+        except OSError:
+            return  # not empty (not only ours), or gone
 
 
 def check_out_folder(path: str | os.PathLike[str], what: str = "a run folder") -> Path:
@@ -486,7 +783,7 @@ def prepare_run_dir(path: str | os.PathLike[str]) -> Path:
     p = _check_out_path(path)
     if p.is_dir() and any(p.iterdir()):
         check_out_folder(p)
-        state = run_state(p)
+        state = _recorded_state(p)
         if state == "running":
             owner = _read_json(p / _LOCK)
             raise OptionError(
@@ -522,10 +819,11 @@ def _completed_trials(p: Path) -> list[int]:
         return [0]  # unreadable: treat as holding a run
 
 
-def run_state(path: str | os.PathLike[str]) -> str:
-    """How a run folder stands: ``running`` (its owner lives), ``dead`` (it does not,
-    though the status says running), or its recorded ``complete``, ``interrupted``,
-    ``failed``; ``none`` for a folder without a status."""
+def _recorded_state(path: str | os.PathLike[str]) -> str:
+    """How a run folder stands by its status: ``running`` (its owner lives), ``dead`` (it
+    does not, though the status says running), or its recorded ``complete``,
+    ``interrupted``, ``failed``; ``none`` for a folder without a status. Its trials are
+    not read (:func:`workbench.runstore.run_state` checks them too)."""
     p = Path(path)
     status = _read_json(p / _STATUS)
     recorded = status.get("status")
@@ -543,6 +841,12 @@ def _clean_leftovers(p: Path) -> None:
         if x.name.endswith(_TMP) or x.name.endswith(".partial.h5") or x.name == _RESERVE:
             with contextlib.suppress(OSError):
                 x.unlink()
+
+
+#: Disk room allocated ahead of HDF5's writes (:func:`_make_room`), bytes: per
+#: signal (its object header, attributes, a new chunk) and per write (groups, indexes).
+_ROOM_PER_SIGNAL = 4096
+_ROOM_MARGIN = 64 * 1024
 
 
 class RunStore:
@@ -564,21 +868,64 @@ class RunStore:
     """
 
     def __init__(self, path: str | os.PathLike[str], reserve: int = 0) -> None:
+        made = _missing_folders(path)
         self.path = prepare_run_dir(path)
-        lock = FolderLock(self.path, "run")
-        if _completed_trials(self.path) or run_state(self.path) == "complete":
-            lock.release()  # a run that ended while we waited for the folder
-            raise OptionError("out", "a folder without an earlier run in it", str(path))
-        self._open(lock, clean=True, reserve=reserve)
         try:
+            lock = FolderLock(self.path, "run")
+        except BaseException:
+            _remove_folders(made)  # refused: nothing of this run stays behind
+            raise
+        try:
+            if _completed_trials(self.path) or _recorded_state(self.path) == "complete":
+                # a run that ended while we waited for the folder
+                raise OptionError("out", "a folder without an earlier run in it", str(path))
+            self._open(lock, clean=True, reserve=reserve)
             self._set_status("running", now=True)  # marks the folder as a run folder at once
         except BaseException:
-            self._stop_beat.set()
-            self._status_changed.set()
-            lock.release()
+            self._give_up(lock, take_back=made)
             raise
 
+    @classmethod
+    def in_new_folder(
+        cls, base: str | os.PathLike[str], prefix: str = "run", reserve: int = 0
+    ) -> RunStore:
+        """A store on a new folder ``base/<prefix>-YYYYmmdd-HHMMSS[-n]``
+        (:func:`new_run_dir`); if the store refuses it (the space check, say), the folder
+        is removed again, with ``base`` and its parents if this call made them.
+
+        Raises
+        ------
+        OptionError
+            ``out``, as :class:`RunStore` does.
+        """
+        made = _missing_folders(base)
+        path = new_run_dir(base, prefix)
+        try:
+            return cls(path, reserve=reserve)
+        except BaseException:
+            _remove_folders([*made, path])
+            raise
+
+    def _give_up(self, lock: FolderLock, take_back: list[Path] | None) -> None:
+        """Undo an open that failed: stop the status thread, and give the folder up. With
+        ``take_back`` (a new run refused), remove what this open made: the reserve,
+        ``lock.json`` if the lock made it, and the folders it made (``take_back``)."""
+        stop = getattr(self, "_stop_beat", None)
+        if stop is not None:
+            stop.set()
+            self._status_changed.set()
+        if take_back is None:
+            lock.release(remove=True)  # the folder as it was: the previous owner's record
+            return
+        for name in (_RESERVE, _STATUS + _TMP):
+            with contextlib.suppress(OSError):
+                (self.path / name).unlink()
+        lock.release(ended="refused", remove=True)
+        _remove_folders(take_back)
+
     def _open(self, lock: FolderLock, clean: bool, reserve: int = 0) -> None:
+        """Set the store up on a folder whose lock is held; the caller gives the lock up
+        (:meth:`_give_up`) if this raises."""
         self._lock = lock
         self._trials: list[int] = []
         self._metrics: dict[int, dict[str, float]] = {}
@@ -598,13 +945,9 @@ class RunStore:
                 _clean_leftovers(self.path)
             self.probe(reserve)
         except OSError as exc:
-            lock.release()
             raise OptionError(
                 "out", "a writable folder with free space", f"{self.path} ({_why(exc)})"
             ) from None
-        except OptionError:
-            lock.release()
-            raise
         self._stop_beat = threading.Event()
         self._status_changed = threading.Event()
         self._beat = threading.Thread(target=self._heartbeat, name="runstore-status")
@@ -617,8 +960,12 @@ class RunStore:
         """Take over a run folder whose owner is dead (or that ended interrupted or failed).
 
         A trial that was being written when the run stopped is dropped (its
-        partial group and streamed file); the trials completed before are kept
-        and the folder goes on as a running run of this process.
+        partial group, its streamed file, or its group torn by a kill or a power
+        loss: the last trial, never reported complete); the trials completed before
+        are kept and the folder goes on as a running run of this process. A folder
+        with any other damaged trial is refused and left as it is (see
+        :meth:`StoredRun.require_intact`: ``workbench salvage`` copies its good trials
+        into a new folder that can be resumed).
 
         Returns
         -------
@@ -631,79 +978,52 @@ class RunStore:
         Raises
         ------
         OptionError
-            ``run``, if the folder is not a run folder, its owner lives or the run is complete.
+            ``run``, if the folder is not a run folder, holds a symbolic link, its owner
+            lives, the run is complete or a trial in it is damaged.
         """
         p = Path(path)
         if not p.is_dir() or not _is_run_folder(p):
             raise OptionError("run", "an existing run folder", str(path))
-        state = run_state(p)
-        if state == "complete":
+        _refuse_links(p, "run")
+        if _recorded_state(p) == "complete":
             raise OptionError("run", "a run folder that did not complete", f"{path} (complete)")
         lock = FolderLock(p, "run")
         self = cls.__new__(cls)
         self.path = p
-        self._open(lock, clean=True)
         try:
+            stored = load_run(p)  # under the lock: no one else writes it now
+            stored.require_intact("run")  # refused before anything in it is touched
+            self._open(lock, clean=True)
             with interrupt.deferred():
-                kept = self._drop_partial_trials()
-            self.completed = load_run(p, trials=kept)
-            self._trials = list(self.completed.trial_numbers)
-            self._metrics = dict(self.completed.metrics)
-            self._signals = dict(
-                zip(self.completed.trial_numbers, self.completed.trials, strict=True)
-            )
-            self._read_descriptions()
+                self._drop_unfinished(stored.torn)
+            self.completed = stored
+            self._trials = list(stored.trial_numbers)
+            self._metrics = dict(stored.metrics)
+            self._signals = dict(zip(stored.trial_numbers, stored.trials, strict=True))
+            self._descriptions = dict(stored.descriptions)
             self._set_status(
                 "running", f"resumed after {len(self._trials)} complete trials", now=True
             )
         except BaseException:
-            self._lock.release()
-            self._stop_beat.set()
-            self._status_changed.set()
+            self._give_up(lock, take_back=None)
             raise
         return self
 
-    def _drop_partial_trials(self) -> list[int]:
-        """Remove partial groups of trials.h5, and trial groups that do not check (torn by a
-        kill or power loss mid-write); return the complete trials it holds."""
-        if not self.h5_path.is_file():
-            return []
-        kept: list[int] = []
-        try:
-            with h5py.File(self.h5_path, "a", locking=False) as f:
-                good = {key: group[0] for key, group in _complete_groups(f)}
-                torn = [key for key in f if key.startswith("trial_") and key not in good]
-                last = max(good.values(), default=0)
-                for key in torn:  # only the trial being written when the run died can be torn
-                    number = key.removeprefix("trial_")
-                    if not number.isdigit() or int(number) < last:
-                        raise RunFailure(
-                            f"run folder {self.path}: trials.h5 is damaged: {key} does not "
-                            f"check against its CRC-32, and trial {last} after it does"
-                        )
-                for key in list(f):
-                    if key.startswith(_PARTIAL) or key in torn:
-                        del f[key]
-                kept = list(good.values())
-            _fsync_file(self.h5_path)
-        except (OSError, KeyError, ValueError) as exc:
-            raise RunFailure(f"run folder {self.path}: trials.h5 cannot be read ({exc})") from None
-        return sorted(kept)
-
-    def _read_descriptions(self) -> None:
-        if not self.h5_path.is_file() or not self._trials:
+    def _drop_unfinished(self, torn: int | None) -> None:
+        """Remove what the run that died was writing: partial groups of trials.h5 and the
+        torn last trial ``torn`` (its streamed file went with the leftovers)."""
+        if not os.path.lexists(self.h5_path):
             return
-        with h5py.File(self.h5_path, "r", locking=False) as f:
-            g = f[f"trial_{self._trials[-1]:03d}"]
-            for name in g:
-                self._descriptions[name] = (
-                    str(g[name].attrs.get("unit", "")),
-                    str(g[name].attrs.get("description", "")),
-                )
-            for name in g.attrs:
-                if name not in _NOT_METRICS and not name.endswith("_unit"):
-                    unit = str(g.attrs.get(f"{name}_unit", ""))
-                    self._descriptions.setdefault(name, (unit, ""))
+        doomed = {f"trial_{torn:03d}", f"trial_{torn}"} if torn is not None else set()
+        with self._io("trials.h5 (dropping the trial the run was writing)"):
+            f = _open_h5(self.h5_path, locking=False)
+            try:
+                for key in list(f):
+                    if key.startswith(_PARTIAL) or key in doomed:
+                        del f[key]
+            finally:
+                f.close()
+            _fsync_file(self.h5_path)
 
     # -- files -----------------------------------------------------------------------------
     @property
@@ -723,11 +1043,13 @@ class RunStore:
 
     @contextlib.contextmanager
     def _io(self, what: str) -> Iterator[None]:
-        """Turn a failing write into a one-line :class:`RunFailure` naming the folder."""
+        """Turn a failing write (an OSError, or h5py's RuntimeError) into a one-line
+        :class:`RunFailure` naming the folder, what and why (and the free space, for a
+        full disk)."""
         try:
             yield
-        except OSError as exc:
-            raise RunFailure(f"run folder {self.path}: cannot write {what}: {_why(exc)}") from None
+        except (OSError, RuntimeError) as exc:
+            raise RunFailure(_write_failure(self.path, what, exc)) from None
 
     def probe(self, nbytes: int) -> None:
         """Check that ``nbytes`` can be written into the folder (before the work starts).
@@ -753,32 +1075,11 @@ class RunStore:
                     errno.ENOSPC,
                     f"{free / 1e6:.1f} MB free, the run needs about {nbytes / 1e6:.1f} MB",
                 )
-            self._write_reserve(defaults.RUN_RESERVE_BYTES)
+            _write_reserve(self.path / _RESERVE, defaults.RUN_RESERVE_BYTES)
         except OSError as exc:
             raise OptionError(
                 "out", "a writable folder with free space", f"{self.path} ({_why(exc)})"
             ) from None
-
-    def _write_reserve(self, nbytes: int) -> None:
-        path = self.path / _RESERVE
-        fd = fsio.open_nofollow(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
-        try:
-            block = b"\0" * min(nbytes, 1 << 16)
-            fallocate = getattr(os, "posix_fallocate", None)
-            if fallocate is not None:
-                os.write(fd, block[:4096])  # the probe: refused by a read-only or full disk
-                try:
-                    fallocate(fd, 0, nbytes)
-                    return
-                except OSError as exc:
-                    if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
-                        raise  # a full disk, a quota
-            left = nbytes
-            while left > 0:
-                left -= os.write(fd, block[: min(left, len(block))])
-            os.fsync(fd)
-        finally:
-            os.close(fd)
 
     def _free_reserve(self) -> None:
         with contextlib.suppress(OSError):
@@ -843,7 +1144,7 @@ class RunStore:
             path, exc = self._sync_errors[0]
             self._sync_errors.clear()
             name = path.name.removesuffix(_TMP)
-            raise RunFailure(f"run folder {self.path}: cannot write {name}: {_why(exc)}")
+            raise RunFailure(_write_failure(self.path, name, exc))
 
     # -- whole trials ------------------------------------------------------------------------
     def write_trial(
@@ -884,6 +1185,10 @@ class RunStore:
         # (peak memory as before, when the export read trials.h5 back; 10 us a trial)
         arrays = {name: np.array(value, dtype=float) for name, value in signals.items()}
         f = self._trials_file()
+        # the disk blocks this trial takes, allocated before HDF5 writes (_make_room): a
+        # full disk is this one-line failure, not HDF5's crash
+        data = sum(a.nbytes for a in arrays.values())
+        _make_room(f.id.get_vfd_handle(), data + _ROOM_PER_SIGNAL * len(arrays) + _ROOM_MARGIN)
         # written under a temporary name and renamed when complete: a write that stops
         # half-way (error, Ctrl-C) leaves no group that looks like a complete trial
         final, partial = f"trial_{k:03d}", f"{_PARTIAL}{k:03d}"
@@ -924,7 +1229,7 @@ class RunStore:
     def _trials_file(self) -> h5py.File:
         """``trials.h5``, opened once (at the first trial) and kept open until the end."""
         if self._h5 is None:
-            f = h5py.File(self.h5_path, "a", locking=False)
+            f = _open_h5(self.h5_path, locking=False)  # no link followed
             if "format" not in f.attrs:
                 f.attrs["format"] = "workbench run, one group per trial"
                 f.attrs["temperatures"] = "relative to the initial ambient temperature"
@@ -960,7 +1265,10 @@ class RunStore:
         with interrupt.deferred(), self._io(f"trial {k} (streamed)"):
             self._discard_stream(k)
             self._descriptions.update(descriptions)
-            f = h5py.File(self._stream_path(k), "w", libver="latest", locking=False)
+            # a new file (its old name removed, a link planted there too), made exclusively
+            f = _open_h5(self._stream_path(k), libver="latest", locking=False)
+            self._streams[k] = f
+            _make_room(f.id.get_vfd_handle(), _ROOM_MARGIN + _ROOM_PER_SIGNAL * len(descriptions))
             f.attrs["trial"] = k
             for name, (unit, meaning) in descriptions.items():
                 ds = f.create_dataset(
@@ -969,7 +1277,6 @@ class RunStore:
                 ds.attrs["unit"] = unit
                 ds.attrs["description"] = meaning
             f.swmr_mode = True  # from here every flush leaves a readable file
-            self._streams[k] = f
         self._set_status("running", trial_in_progress=k)
 
     def _discard_stream(self, k: int) -> None:
@@ -1003,6 +1310,8 @@ class RunStore:
         if len(sizes) > 1 or any(len(s) != 1 for s in sizes):
             raise ValueError("append_samples needs 1-D arrays of one length")
         with interrupt.deferred(), self._io(f"trial {k} (streamed)"):
+            room = sum(col.nbytes + _ROOM_PER_SIGNAL for col in cols.values()) + _ROOM_MARGIN
+            _make_room(f.id.get_vfd_handle(), room)
             for name, col in cols.items():
                 ds = f[name]
                 n = ds.shape[0]
@@ -1043,8 +1352,15 @@ class RunStore:
             self._free_reserve()  # room for the last files on a full disk
             for k in list(self._streams):
                 f = self._streams.pop(k)
+                samples = 0
+                with contextlib.suppress(Exception):
+                    samples = max((f[name].shape[0] for name in f), default=0)
                 with contextlib.suppress(Exception):
                     f.close()  # the partial file stays for inspection; resume drops it
+                message = (message + "; " if message else "") + (
+                    f"trial {k} was cut after {samples} samples, kept in "
+                    f"{self._stream_path(k).name} (not a complete trial: resume runs it again)"
+                )
             self._close_trials_file()  # every trial in it was flushed and fsynced already
             error: BaseException | None = None
             unrecorded: RunFailure | None = None
@@ -1060,8 +1376,8 @@ class RunStore:
                 message = (message + "; " if message else "") + f"exports not written: {exc}"
                 try:  # the reason, on its own
                     self._set_status(status, message, heartbeat=False, durable=True)
-                except RunFailure as again:
-                    unrecorded = again
+                except RunFailure as again:  # a read-only or full disk: say how it ended too
+                    unrecorded = RunFailure(f"{again} (the run ended {status}: {message})")
             self._lock.release(ended=status)
         self._beat.join(timeout=5.0)  # it has nothing left to write; do not leave it running
         if unrecorded is not None:
@@ -1193,9 +1509,7 @@ class RunStore:
                 else:
                     _atomic_write(self.path / _STATUS, data)
             except OSError as exc:
-                raise RunFailure(
-                    f"run folder {self.path}: cannot write status.json: {_why(exc)}"
-                ) from None
+                raise RunFailure(_write_failure(self.path, "status.json", exc)) from None
 
 
 def _save_mat_tmp(
@@ -1220,15 +1534,18 @@ def _save_mat_tmp(
         data[name] = np.array([metrics[k][name] for k in numbers])
     data["trial"] = np.array(numbers, dtype=float)
     data["units"] = {n: units.get(n, "") for n in data if n != "trial"}
-    tmp = folder / ("trials.mat" + _TMP)
-    scipy.io.savemat(tmp, data, do_compression=False)
-    return tmp
+    # savemat opens a name as it finds it (a link planted there is followed): the file is
+    # made in memory and written through fsio (created exclusively, no link followed)
+    buffer = io.BytesIO()
+    scipy.io.savemat(buffer, data, do_compression=False)  # type: ignore[arg-type]  # a file object: documented
+    return _write_tmp(folder / "trials.mat", buffer.getvalue(), sync=False)
 
 
 def export_run(path: str | os.PathLike[str]) -> Path:
     """Write ``trials.mat`` of a run folder from its ``trials.h5`` (after a SIGKILL, say:
-    a run that ends otherwise writes it itself)."""
+    a run that ends otherwise writes it itself): its intact trials."""
     p = Path(path)
+    _refuse_links(p, "run")
     run = load_run(p)
     tmp = _save_mat_tmp(p, run.trial_numbers, run.trials, run.metrics, run.units)
     _fsync_file(tmp)
@@ -1257,7 +1574,19 @@ class StoredRun:
         Unit of every signal and number.
     state : str
         :func:`run_state` when it was read: ``running``, ``dead``, ``complete``,
-        ``interrupted``, ``failed`` or ``none``.
+        ``interrupted``, ``failed``, ``damaged`` or ``none``.
+    damaged : dict of int to str
+        Trials in ``trials.h5`` that are not read because they do not check (their
+        CRC-32, or HDF5 cannot read them): trial number -> why. Never silently left out.
+    torn : int or None
+        The one of ``damaged`` that is the last trial, cut while the run wrote it (a kill
+        or a power loss; the run never reported it): the only damage :meth:`RunStore.resume`
+        drops. Any other damaged trial makes the state ``damaged``.
+    problems : tuple of str
+        What is wrong beyond single trials (``trials.h5`` cannot be opened, a group that
+        is not a trial's name).
+    descriptions : dict of str to (str, str)
+        Unit and meaning of every signal and number.
     """
 
     path: Path
@@ -1269,6 +1598,36 @@ class StoredRun:
     metrics: dict[int, dict[str, float]]
     units: dict[str, str]
     state: str = field(default="none")
+    damaged: dict[int, str] = field(default_factory=dict)
+    torn: int | None = None
+    problems: tuple[str, ...] = ()
+    descriptions: dict[str, tuple[str, str]] = field(default_factory=dict)
+
+    @property
+    def damage(self) -> str:
+        """The damage in one line ("" if none): each damaged trial (the torn last one
+        apart) and each problem, with why."""
+        parts = [f"trial {k} {why}" for k, why in sorted(self.damaged.items()) if k != self.torn]
+        return "; ".join(parts + list(self.problems))
+
+    def require_intact(self, option: str = "run") -> None:
+        """Refuse to go on with a damaged folder (a torn last trial apart, which
+        :meth:`RunStore.resume` drops): nothing in it is deleted, and the message says how
+        to salvage its good trials into a new folder.
+
+        Raises
+        ------
+        OptionError
+            ``option``, naming the damaged trials and why.
+        """
+        if self.damage and self.state != "running":  # a live run: its owner refuses
+            raise OptionError(
+                option,
+                "a run folder without damaged trials",
+                f"{self.path} ({self.damage}; nothing was deleted: workbench salvage "
+                f"{self.path} --out NEW_DIR copies the good trials into a new run folder "
+                "to resume)",
+            )
 
     @property
     def signal_names(self) -> list[str]:
@@ -1285,18 +1644,20 @@ class StoredRun:
 def load_run(path: str | os.PathLike[str], trials: list[int] | None = None) -> StoredRun:
     """Read a run folder (what :class:`RunStore` wrote, complete or not, live or dead).
 
-    Only complete trials are read: the groups ``trial_<k>`` of ``trials.h5``
-    (the record of the run) that check against their CRC-32; a trial whose
-    writing was cut short (a partial group, or one torn by a kill or a power
-    loss) is left out. ``status.json``'s list of trials is not needed: it is
-    advisory, and may lag behind ``trials.h5`` after a crash of the machine.
+    Only intact trials are read: the groups ``trial_<k>`` of ``trials.h5`` (the record of
+    the run) that check against their CRC-32. None is left out silently: a trial that does
+    not check is named in :attr:`StoredRun.damaged` with why, and the state is ``damaged``
+    unless it is a torn last trial (:attr:`StoredRun.torn`: its writing cut short by a kill
+    or a power loss, which :meth:`RunStore.resume` drops). ``status.json``'s list of trials
+    is not needed for reading (it is advisory, and may lag behind ``trials.h5`` after a
+    crash of the machine); it tells a torn last trial from one damaged after it was done.
 
     Parameters
     ----------
     path : path-like
         The run folder.
     trials : list of int, optional
-        Read only these trials (of the complete ones).
+        Read only these trials (of the intact ones); every trial is checked.
 
     Raises
     ------
@@ -1306,27 +1667,216 @@ def load_run(path: str | os.PathLike[str], trials: list[int] | None = None) -> S
     p = Path(path)
     if not p.is_dir():
         raise OptionError("run", "an existing run folder", str(path))
-    numbers: list[int] = []
-    out_trials: list[dict[str, np.ndarray]] = []
-    metrics: dict[int, dict[str, float]] = {}
-    units: dict[str, str] = {}
-    if (p / "trials.h5").is_file():
-        with h5py.File(p / "trials.h5", "r", locking=False) as f:
-            for _, (k, signals, numbers_k, units_k) in _complete_groups(f):
-                if trials is not None and k not in trials:
-                    continue
-                numbers.append(k)
-                out_trials.append(signals)
-                metrics[k] = numbers_k
-                units.update(units_k)
+    status = _read_json(p / _STATUS)
+    scan = _read_trials(p, trials)
+    descriptions: dict[str, tuple[str, str]] = {}
+    for _, _, _, described in scan.good:
+        descriptions.update(described)
+    units = {name: unit for name, (unit, _) in descriptions.items()}
+    torn = _torn(scan, status)
+    recorded = _recorded_state(p)
+    damaged = bool(scan.problems or set(scan.damaged) - {torn})
     return StoredRun(
         p,
         _read_json(p / "config.json"),
         _read_json(p / "designs.json"),
-        _read_json(p / _STATUS),
-        numbers,
-        out_trials,
-        metrics,
+        status,
+        [k for k, *_ in scan.good],
+        [signals for _, signals, _, _ in scan.good],
+        {k: metrics for k, _, metrics, _ in scan.good},
         units,
-        run_state(p),
+        "damaged" if damaged and recorded != "running" else recorded,
+        dict(scan.damaged),
+        torn,
+        tuple(scan.problems),
+        descriptions,
     )
+
+
+def _read_trials(p: Path, only: Iterable[int] | None = None) -> _Scan:
+    """:func:`_scan` of the folder's ``trials.h5`` (empty if there is none), a file that
+    cannot be opened as a problem."""
+    path = p / "trials.h5"
+    if not os.path.lexists(path):
+        return _Scan()
+    try:
+        with h5py.File(path, "r", locking=False) as f:
+            return _scan(f, only)
+    except Exception as exc:  # noqa: BLE001 - whatever HDF5 raises for a damaged file
+        why = " ".join(str(exc).split()) or type(exc).__name__
+        return _Scan(problems=[f"trials.h5 cannot be read ({why})"])
+
+
+def run_state(path: str | os.PathLike[str]) -> str:
+    """How a run folder stands: ``running`` (its owner lives), ``dead`` (it does not,
+    though the status says running), ``damaged`` (a trial in ``trials.h5`` does not
+    check, a torn last trial apart: see :func:`load_run`), or its recorded ``complete``,
+    ``interrupted``, ``failed``; ``none`` for a folder without a status.
+
+    Every trial of a run that is not running is read to check it (the cost of reading
+    the folder); the status of a live run is taken as it is."""
+    p = Path(path)
+    recorded = _recorded_state(p)
+    if recorded == "running":
+        return recorded
+    scan = _read_trials(p)
+    if scan.problems or set(scan.damaged) - {_torn(scan, _read_json(p / _STATUS))}:
+        return "damaged"
+    return recorded
+
+
+# -- salvage: the good trials of a damaged folder into a new one -----------------------------
+@dataclass(frozen=True)
+class Salvage:
+    """What :func:`salvage_run` copied and what it left out.
+
+    Attributes
+    ----------
+    source, path : Path
+        The damaged run folder (left as it was) and the new one.
+    kept : list of int
+        The trials copied: the intact trials 1, 2, ..., j before the first one that is
+        damaged or missing, bit for bit (their CRC-32 checks in the new folder).
+    left_out : dict of int to str
+        Every other trial of the source, with why (damaged, or after a damaged one).
+    notes : tuple of str
+        What else was not copied (a streamed trial cut short, an unreadable file).
+    status : str
+        The new folder's status: ``interrupted`` (it can be resumed), or ``complete`` for
+        an intact complete run copied whole.
+    """
+
+    source: Path
+    path: Path
+    kept: list[int]
+    left_out: dict[int, str]
+    notes: tuple[str, ...]
+    status: str
+
+    @property
+    def left_out_runs(self) -> list[tuple[str, str]]:
+        """:attr:`left_out` as (``trial 3`` or ``trials 4-9``, why), runs of one reason
+        together."""
+        return grouped(self.left_out)
+
+    @property
+    def command(self) -> str:
+        """The command that continues the new folder ("" if it cannot be resumed)."""
+        config = _read_json(self.path / "config.json")
+        command = config.get("command")
+        if self.status == "complete" or command not in ("simulate", "run", "mimo simulate"):
+            return ""
+        return f"workbench {command} --resume {self.path}"
+
+
+def _choose(stored: StoredRun) -> tuple[list[int], dict[int, str]]:
+    """(kept, left out with why): the intact trials 1..j before the first gap, the rest."""
+    numbers = sorted(set(stored.trial_numbers) | set(stored.damaged))
+    kept: list[int] = []
+    left: dict[int, str] = {}
+    gap: str | None = None  # why the run of intact trials from 1 ended
+    for k in numbers:
+        if k in stored.damaged:
+            torn = " (cut while the run wrote it)" if k == stored.torn else ""
+            left[k] = f"{stored.damaged[k]}{torn}"
+            gap = gap or f"after the damaged trial {k}"
+        elif gap is None and k == len(kept) + 1:
+            kept.append(k)
+        else:
+            gap = gap or f"after the missing trial {len(kept) + 1}"
+            left[k] = f"intact, but {gap} (computed again when resumed)"
+    return kept, left
+
+
+def grouped(left: dict[int, str]) -> list[tuple[str, str]]:
+    """``left_out`` as (``trial 3`` or ``trials 4-9``, why), runs of one reason together."""
+    runs: list[list] = []
+    for k, why in sorted(left.items()):
+        if runs and runs[-1][2] == why and runs[-1][1] == k - 1:
+            runs[-1][1] = k
+        else:
+            runs.append([k, k, why])
+    return [(f"trial {a}" if a == b else f"trials {a}-{b}", why) for a, b, why in runs]
+
+
+def _notes(stored: StoredRun) -> list[str]:
+    notes = list(stored.problems)
+    for cut in sorted(stored.path.glob("trial_*.partial.h5")):
+        notes.append(f"{cut.name}: a streamed trial cut short, not copied (resumed, it runs again)")
+    for name in ("config.json", "designs.json"):
+        if os.path.lexists(stored.path / name) and not getattr(stored, name.split(".")[0]):
+            notes.append(f"{name} cannot be read: not copied")
+    if not stored.config:
+        notes.append("without config.json the new folder cannot be resumed")
+    return notes
+
+
+def salvage_run(source: str | os.PathLike[str], out: str | os.PathLike[str]) -> Salvage:
+    """Copy the good trials of the run folder ``source`` into the new run folder ``out``.
+
+    ``source`` is only read, never changed. ``out`` gets its ``config.json`` and
+    ``designs.json`` and the intact trials 1, 2, ..., j before the first damaged (or
+    missing) one, written as :class:`RunStore` writes trials (each checks against its
+    CRC-32), with ``metrics.json`` and ``trials.mat``, and the status ``interrupted``: a
+    ``--resume`` of ``out`` continues from trial j + 1 as the run would have (the trials
+    of a simulated plant are computed again exactly). What is left out, and why, is in
+    the result and in ``out``'s status message.
+
+    Parameters
+    ----------
+    source : path-like
+        A run folder that no live run writes (a damaged one, typically).
+    out : path-like
+        A new or empty folder.
+
+    Returns
+    -------
+    Salvage
+        What was kept and what was left out.
+
+    Raises
+    ------
+    OptionError
+        ``run``: ``source`` is not a run folder, holds a symbolic link or is being
+        written by a live run; ``out``: as :class:`RunStore` refuses a folder (not new or
+        empty, links, no space), or the same folder as ``source``.
+    """
+    src = Path(source)
+    if not src.is_dir() or not (_is_run_folder(src) or os.path.lexists(src / "trials.h5")):
+        raise OptionError("run", "an existing run folder", str(source))
+    _refuse_links(src, "run")
+    target = Path(os.path.abspath(os.fspath(out)))
+    here = Path(os.path.abspath(src))
+    if target == here or here in target.parents:
+        raise OptionError("out", f"a new folder outside the run folder {source}", str(out))
+    stored = load_run(src)
+    if stored.state == "running":
+        owner = stored.status.get("owner") or _read_json(src / _LOCK)
+        raise OptionError(
+            "run", "a run folder that no run is writing to", f"{src} ({_describe_owner(owner)})"
+        )
+    kept, left = _choose(stored)
+    notes = _notes(stored)
+    index = {k: i for i, k in enumerate(stored.trial_numbers)}
+    size = sum(a.nbytes for k in kept for a in stored.trials[index[k]].values())
+    store = RunStore(out, reserve=2 * size + (1 << 20))  # trials.h5 and trials.mat
+    try:
+        if stored.config:
+            store.write_config(stored.config)
+        if stored.designs:
+            store.write_designs(stored.designs)
+        for k in kept:
+            i = index[k]
+            store.write_trial(k, stored.trials[i], stored.metrics[k], stored.descriptions)
+    except BaseException as exc:
+        store.close("failed", f"salvage of {src} failed: {type(exc).__name__}: {exc}")
+        raise
+    whole = not left and not notes and stored.state == "complete"
+    status = "complete" if whole else "interrupted"
+    message = f"salvaged from {src}: " + (f"trials 1-{kept[-1]} kept" if kept else "no trial kept")
+    if left:
+        message += "; left out: " + "; ".join(f"{k}: {why}" for k, why in grouped(left))
+    if notes:
+        message += "; " + "; ".join(notes)
+    store.close(status, message)
+    return Salvage(src, store.path, kept, left, tuple(notes), status)

@@ -673,8 +673,8 @@ def run_trials(
     except BaseException as exc:
         off_error = _safe_exit(plant, realtime and connected, success=False)
         if sink is not None:
-            with shielded(), contextlib.suppress(Exception):
-                sink.flush()  # nothing measured is lost: the samples of the cut trial too
+            with shielded(), contextlib.suppress(BaseException):  # the interrupt, raised again
+                sink.flush()  # by its deferred write, is this one: the status is written below
         interrupted = isinstance(exc, KeyboardInterrupt)
         if interrupted:
             interrupt.clear()  # acted on here: the next run of a library user starts clean
@@ -943,8 +943,9 @@ def take_over(
     Raises
     ------
     OptionError
-        ``resume``: not a run folder, a complete run, trials not 1..j, another
-        reference, settings that differ from ``run_config``, or a live owner.
+        ``resume``: not a run folder, a damaged trial in it (a torn last one apart), a
+        complete run, trials not 1..j, another reference, settings that differ from
+        ``run_config``, a symbolic link in it, or a live owner.
     """
     from .runstore import RunStore, load_run
 
@@ -952,6 +953,7 @@ def take_over(
     if not (folder / "config.json").is_file():
         raise OptionError("resume", "a run folder (with config.json)", str(path))
     stored = load_run(folder)
+    stored.require_intact("resume")  # a damaged trial: refused, nothing deleted
     if stored.status.get("status") == "complete":
         raise OptionError("resume", "a run folder of a run that did not complete", str(path))
     _same_run(stored.config, run_config, str(path))

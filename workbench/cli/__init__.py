@@ -39,6 +39,7 @@ SUBCOMMANDS = [
     "simulate",
     "run",
     "reproduce",
+    "salvage",
     "fmu",
     "rig",
     "sweep",
