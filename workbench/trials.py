@@ -243,17 +243,33 @@ class TrialRun:
 
     @property
     def trials_to_threshold(self) -> int | None:
-        """The first trial whose true RMS error is below the threshold (None if none)."""
+        """The first trial whose true RMS error is below the threshold (None if none).
+
+        Later trials may be above it again: see :attr:`threshold_held_from`.
+        """
         for t in self.trials:
             if t.metrics["rms"] < self.settings.threshold:
                 return t.k
         return None
 
+    @property
+    def threshold_held_from(self) -> int | None:
+        """The trial from which every trial to the last is below the threshold (None if
+        the last one is not)."""
+        held = None
+        for t in reversed(self.trials):
+            if not t.metrics["rms"] < self.settings.threshold:
+                break
+            held = t.k
+        return held
+
     def summary(self) -> dict[str, object]:
-        """Per-trial lists of every metric, and the trial that met the threshold."""
+        """Per-trial lists of every metric, the first trial below the threshold and the one
+        from which the RMS stayed below it."""
         out: dict[str, object] = {name: self.metric(name).tolist() for name in METRICS}
         out["saturated"] = [int(s) for s in self.metric("saturated")]
         out["trials_to_threshold"] = self.trials_to_threshold
+        out["threshold_held_from"] = self.threshold_held_from
         return out
 
 
@@ -499,7 +515,7 @@ def run_trials(
     plant: Plant,
     loop: InnerLoop,
     qfilter: QFilter,
-    learning: LearningFilter,
+    learning: LearningFilter | None,
     reference: Reference,
     disturbances: DisturbanceSettings | None = None,
     settings: TrialSettings | None = None,
@@ -526,8 +542,8 @@ def run_trials(
         The inner loop (control law (16), observer (20), N).
     qfilter : QFilter
         The zero-phase Q-filter.
-    learning : LearningFilter
-        The learning filter L.
+    learning : LearningFilter or None
+        The learning filter L (None: a ``law`` that uses none; recorded as null).
     reference : Reference
         The reference of every trial, K.
     disturbances : DisturbanceSettings, optional
@@ -604,7 +620,7 @@ def run_trials(
             "sample_time": loop.model.sample_time,
             "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
             "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
-            "learning_filter": learning.coefficients,
+            "learning_filter": None if learning is None else learning.coefficients,
             "law": law.describe(),
         }
         done: list[Trial] = []
@@ -657,8 +673,8 @@ def run_trials(
     except BaseException as exc:
         off_error = _safe_exit(plant, realtime and connected, success=False)
         if sink is not None:
-            with shielded(), contextlib.suppress(Exception):
-                sink.flush()  # nothing measured is lost: the samples of the cut trial too
+            with shielded(), contextlib.suppress(BaseException):  # the interrupt, raised again
+                sink.flush()  # by its deferred write, is this one: the status is written below
         interrupted = isinstance(exc, KeyboardInterrupt)
         if interrupted:
             interrupt.clear()  # acted on here: the next run of a library user starts clean
@@ -927,8 +943,9 @@ def take_over(
     Raises
     ------
     OptionError
-        ``resume``: not a run folder, a complete run, trials not 1..j, another
-        reference, settings that differ from ``run_config``, or a live owner.
+        ``resume``: not a run folder, a damaged trial in it (a torn last one apart), a
+        complete run, trials not 1..j, another reference, settings that differ from
+        ``run_config``, a symbolic link in it, or a live owner.
     """
     from .runstore import RunStore, load_run
 
@@ -936,6 +953,7 @@ def take_over(
     if not (folder / "config.json").is_file():
         raise OptionError("resume", "a run folder (with config.json)", str(path))
     stored = load_run(folder)
+    stored.require_intact("resume")  # a damaged trial: refused, nothing deleted
     if stored.status.get("status") == "complete":
         raise OptionError("resume", "a run folder of a run that did not complete", str(path))
     _same_run(stored.config, run_config, str(path))
