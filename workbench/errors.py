@@ -107,9 +107,11 @@ class OptionError(Reconstructible, ValueError):
         return f" ({hint})" if hint else ""
 
     def as_flag(self) -> str:
-        """The message with the option spelled as a command-line flag."""
+        """The message with the option spelled as a command-line flag (a positional
+        argument, named by its upper-case metavar such as ``RUN_DIR``, as it is)."""
         head, _, rest = self.option.partition(" ")
-        flag = "--" + head.replace("_", "-") + (f" {rest}" if rest else "")
+        name = head if head.isupper() else "--" + head.replace("_", "-")
+        flag = name + (f" {rest}" if rest else "")
         return f"{flag} must be {self.allowed}, got {self.value!r}{self._hint()}"
 
 

@@ -39,6 +39,7 @@ CHEAP = {
     ("rig", "emulate"): ["--port", "0", "--duration", "0.2", "--plant", "midr:3"],
     ("rig", "check"): ["--rig", str(models_dir() / "rig_modbus.toml")],
     ("sweep",): ["tiny.toml"],
+    # ("salvage",): the run folder of one short trial, made once (tiny_run)
 }
 
 #: A study of one cheap task (its folder and scheduler are what is fuzzed).
@@ -132,8 +133,21 @@ def _fuzz(capsys, path, option, values, argv_of) -> None:
     assert refusals, f"{' '.join(path)} {option}: no value refused: its check was never reached"
 
 
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """A run folder of one short trial on the design plant: what ``salvage`` reads."""
+    from workbench.cli import main
+
+    here = tmp_path_factory.mktemp("tiny-run")
+    (here / "short.csv").write_text("\n".join(["0.5"] * 120))
+    run = here / "run"
+    argv = ["simulate", "--plant", "design", "--trials", "1", "--reference"]
+    assert main([*argv, str(here / "short.csv"), "--out", str(run), "--quiet"]) == 0
+    return run
+
+
 @pytest.fixture
-def cheap_work(monkeypatch, tmp_path, write_guard):
+def cheap_work(monkeypatch, tmp_path, write_guard, tiny_run):
     """The design of simulate once (the fuzzed options do not change it); no reproduction,
     no FMU build, no 4x4 design, no sweep's tasks; every file in tmp_path (the
     commands run two folders down, so that ``..`` stays inside it too)."""
@@ -172,6 +186,7 @@ def cheap_work(monkeypatch, tmp_path, write_guard):
     # a sweep stops once its options are checked and its folder taken, before its tasks
     monkeypatch.setattr(workbench.sweep.run, "_run", no_reproduction, raising=False)
     monkeypatch.setattr(workbench.sweep.run, "_connect", no_scheduler, raising=False)
+    monkeypatch.setitem(CHEAP, ("salvage",), [str(tiny_run)])
     cwd = tmp_path / "cwd" / "here"
     cwd.mkdir(parents=True)
     monkeypatch.chdir(cwd)

@@ -46,6 +46,7 @@ REQUIRED = {
     ("fmu", "validate"): ["x.fmu"],
     ("rig", "check"): ["--rig", "x.toml"],
     ("sweep",): ["x.toml"],
+    ("salvage",): ["x", "--out", "y"],
 }
 
 LEAVES = _leaves()

@@ -10,10 +10,9 @@ left out and why, and prints the command that continues ``NEW_DIR``.
 from __future__ import annotations
 
 import argparse
-import sys
 
 from ..errors import OptionError
-from ._common import add_json_flag, print_json
+from ._common import add_json_flag, output_folder, print_json
 
 __all__ = ["register", "run"]
 
@@ -29,7 +28,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("run_dir", metavar="RUN_DIR", help="the run folder to salvage")
     p.add_argument(
-        "--out", required=True, metavar="NEW_DIR", help="the new run folder (new or empty)"
+        "--out",
+        required=True,
+        metavar="NEW_DIR",
+        type=output_folder,
+        help="the new run folder (new or empty)",
     )
     add_json_flag(p)
     p.set_defaults(func=run)
@@ -43,9 +46,7 @@ def run(args: argparse.Namespace) -> int:
     except OptionError as exc:
         if exc.option != "run":
             raise
-        sys.stderr.write(f"workbench salvage: error: RUN_DIR must be {exc.allowed}, "
-                         f"got {exc.value!r}\n")  # fmt: skip
-        return 2
+        raise OptionError("RUN_DIR", exc.allowed, exc.value) from None
     if args.json:
         print_json(
             {
