@@ -382,3 +382,27 @@ __all__ += ["MIMO_DESIGN_G"]
 MIMO_SECTION_TAPS = 2
 MIMO_SECTION_FREQUENCIES = 20_000
 __all__ += ["MIMO_SECTION_TAPS", "MIMO_SECTION_FREQUENCIES"]
+
+# -- watching runs in a browser (issue 21: workbench.monitor) --------------------------------
+#: Address the monitor binds to: loopback only, unless --host says otherwise.
+MONITOR_HOST = "127.0.0.1"
+#: Port of the monitor (0: a free one, printed with the URL).
+MONITOR_PORT = 8765
+#: Seconds between two looks at a watched run's files (its streamed trial, trials.h5,
+#: status.json): a sample is on the page within this plus the push, well inside 1 s.
+MONITOR_POLL = 0.1
+#: Seconds between two scans of the root for run and study folders (the index page).
+MONITOR_SCAN = 2.0
+#: Deepest folder level under the root searched for run and study folders.
+MONITOR_DEPTH = 4
+#: Seconds the monitor that ``workbench run --monitor`` starts stays up after the run ended,
+#: so that the page shows how it ended.
+MONITOR_LINGER = 60.0
+__all__ += [
+    "MONITOR_HOST",
+    "MONITOR_PORT",
+    "MONITOR_POLL",
+    "MONITOR_SCAN",
+    "MONITOR_DEPTH",
+    "MONITOR_LINGER",
+]

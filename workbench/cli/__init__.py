@@ -41,6 +41,7 @@ SUBCOMMANDS = [
     "rig",
     "sweep",
     "mimo",
+    "monitor",
 ]
 
 

@@ -203,6 +203,12 @@ def add_trial_options(p: argparse.ArgumentParser, *, rig: bool) -> None:
             metavar="S",
             help=f"length of --cooldown pause (default {defaults.COOLDOWN_PAUSE:g})",
         )
+        r.add_argument(
+            "--monitor",
+            action="store_true",
+            help="watch the run in a browser: starts workbench monitor for its folder in a "
+            "process of its own and prints the URL",
+        )
     add_json_flag(p)
     p.set_defaults(_run_defaults={name: p.get_default(name) for name in _RUN_OPTIONS})
 
@@ -470,6 +476,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
         else:
             store = guard.store = RunStore(new_run_dir(defaults.RUNS_DIR, command), reserve=reserve)
         out = store.path
+        _start_monitor(args, out)
         say = sys.stderr.write
         say(f"workbench {command}: design model and inner loop ... ")
         loop = InnerLoop.design(design_model())
@@ -519,6 +526,14 @@ def execute(args: argparse.Namespace, command: str) -> int:
     finally:
         plant.stop()  # idempotent; run_to_folder stops it too
     return _report(args, trial_run, settings.threshold)
+
+
+def _start_monitor(args: argparse.Namespace, folder: Path) -> None:
+    """``--monitor``: the monitor of the run folder, in its own process (the URL printed)."""
+    if getattr(args, "monitor", False):
+        from ..monitor.launch import start_for_run
+
+        start_for_run(folder)
 
 
 def _law_params(args: argparse.Namespace, settings: Any) -> dict[str, object]:
@@ -603,6 +618,7 @@ def _resume(args: argparse.Namespace, command: str) -> int:
         if args.time_scale is None and cfg.get("time_scale"):
             args.time_scale = float(cfg["time_scale"])
     plant = _make_plant(args, command, spec, cfg.get("plant_details", {}).get("map"))
+    _start_monitor(args, folder)
     try:
         say = sys.stderr.write
         say(f"workbench {command}: design model and inner loop ... ")

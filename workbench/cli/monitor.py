@@ -1,0 +1,99 @@
+"""``workbench monitor``: watch runs and studies in a browser (a read-only local web app)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from .. import defaults
+
+__all__ = ["register", "run"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "monitor",
+        help="watch run and study folders live in a browser (read-only local web app)",
+        description="Serve a read-only web page of the run folders and study folders under "
+        "--root: each run's measured output against the reference on every channel, the "
+        "heat flows, the previous trial, RMS per trial, late samples, interlock margins, "
+        "cool-down and time left, updated within a second of a sample reaching the disk; "
+        "a study's tasks and figures as they fill. Binds to 127.0.0.1 unless --host says "
+        "otherwise. Ctrl-C stops it.",
+    )
+    p.add_argument(
+        "run_dir",
+        nargs="*",
+        metavar="RUN_DIR",
+        help="run or study folders to list (default: every one found under --root)",
+    )
+    p.add_argument(
+        "--root",
+        default=None,
+        metavar="DIR",
+        help="the folder whose run and study folders may be shown, nothing outside it "
+        f"(default: the folder of the RUN_DIRs, else ./{defaults.RUNS_DIR} if it exists, "
+        "else the current folder)",
+    )
+    p.add_argument(
+        "--host",
+        default=defaults.MONITOR_HOST,
+        help=f"address to bind to (default {defaults.MONITOR_HOST}: this machine only; "
+        "another address lets anyone who can reach it read the runs)",
+    )
+    p.add_argument(
+        "--port",
+        type=int,
+        default=defaults.MONITOR_PORT,
+        help=f"TCP port (default {defaults.MONITOR_PORT}; 0: a free one, printed)",
+    )
+    p.add_argument(
+        "--linger",
+        type=float,
+        default=None,
+        metavar="S",
+        help="stop S seconds after every RUN_DIR has stopped running (default: serve until "
+        "Ctrl-C; workbench run --monitor uses it)",
+    )
+    p.set_defaults(func=run)
+
+
+def _root(args: argparse.Namespace) -> Path:
+    if args.root is not None:
+        return Path(args.root)
+    if args.run_dir:
+        parents = [os.path.realpath(Path(d).parent) for d in args.run_dir]
+        try:
+            return Path(os.path.commonpath(parents))
+        except ValueError:
+            return Path.cwd()
+    runs = Path(defaults.RUNS_DIR)
+    return runs if runs.is_dir() else Path.cwd()
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+
+    from ..errors import RunFailure
+
+    try:
+        import aiohttp  # noqa: F401
+        import aiohttp_sse  # noqa: F401
+        import plotly  # noqa: F401
+    except ImportError as exc:
+        raise RunFailure(
+            f"the monitor needs its packages (missing {exc.name}): pip install 'workbench[monitor]'"
+        ) from None
+    from ..monitor import MonitorSettings, serve
+
+    settings = MonitorSettings(
+        root=_root(args),
+        runs=tuple(Path(d) for d in args.run_dir),
+        host=args.host,
+        port=args.port,
+        linger=args.linger,
+    )
+    serve(settings)
+    sys.stderr.write("workbench monitor: stopped\n")
+    return 0

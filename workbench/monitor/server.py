@@ -1,0 +1,108 @@
+"""Serving the monitor: bind, print the URL, serve until Ctrl-C (or the runs ended).
+
+:func:`serve` runs the application of :mod:`workbench.monitor.app` on its own
+asyncio loop in this process (the monitor is a process of its own, apart from
+any run: a run never waits for it). Ctrl-C and SIGTERM stop it cleanly: the
+live streams are ended, the connections closed, the files let go.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import signal
+import sys
+from typing import TextIO
+
+from ..errors import OptionError
+from .app import MonitorSettings, accept_hosts, build_app, is_loopback, runs_ended
+from .paths import relative
+
+__all__ = ["serve", "url_of", "OPEN_WARNING"]
+
+#: Printed when the monitor binds to an address other hosts can reach.
+OPEN_WARNING = (
+    "warning: --host {host} is not a loopback address: anyone who can reach it can read "
+    "every run under {root} (the monitor has no login); use 127.0.0.1 unless that is meant"
+)
+
+
+def url_of(host: str, port: int, path: str = "/") -> str:
+    """``http://HOST:PORT/path`` (an IPv6 address in brackets)."""
+    h = f"[{host}]" if ":" in host and not host.startswith("[") else host
+    if h in ("0.0.0.0", "[::]"):
+        h = "127.0.0.1" if h == "0.0.0.0" else "[::1]"
+    return f"http://{h}:{port}{path}"
+
+
+async def _serve(settings: MonitorSettings, out: TextIO, err: TextIO) -> None:
+    from aiohttp import web
+
+    app = build_app(settings)
+    runner = web.AppRunner(app, handle_signals=False, access_log=None, handler_cancellation=True)
+    await runner.setup()
+    site = web.TCPSite(runner, settings.host, settings.port, shutdown_timeout=2.0)
+    try:
+        await site.start()
+    except OSError as exc:
+        await runner.cleanup()
+        why = exc.strerror or str(exc)
+        raise OptionError(
+            "port", "a free port on that address (0: any free one)", f"{settings.port} ({why})"
+        ) from None
+    port = int(runner.addresses[0][1])
+    accept_hosts(app, settings.host, port)
+    root = settings.real_root
+    if not is_loopback(settings.host):
+        err.write(OPEN_WARNING.format(host=settings.host, root=root) + "\n")
+        err.flush()
+    out.write(f"workbench monitor: {url_of(settings.host, port)} (root {root}; Ctrl-C to stop)\n")
+    for p in settings.runs:
+        rel = relative(root, p)
+        kind = "run" if (p / "status.json").exists() or (p / "lock.json").exists() else "study"
+        out.write(f"  {rel}: {url_of(settings.host, port, f'/{kind}/{rel}')}\n")
+    out.flush()
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    for s in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(s, stop.set)
+    linger = None
+    if settings.linger is not None and settings.runs:
+        linger = loop.create_task(_linger(app, settings.linger, stop))
+    try:
+        await stop.wait()
+    finally:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(s)
+        if linger is not None:
+            linger.cancel()
+        await runner.cleanup()
+
+
+async def _linger(app: object, seconds: float, stop: asyncio.Event) -> None:
+    """Set ``stop`` once the runs given have not been running for ``seconds`` (a run that
+    starts running again, a resumed one, starts the count anew)."""
+    loop = asyncio.get_running_loop()
+    since = loop.time()
+    while loop.time() - since < seconds:
+        if not await asyncio.to_thread(runs_ended, app):  # type: ignore[arg-type]
+            since = loop.time()
+        await asyncio.sleep(min(1.0, max(seconds, 0.05)))
+    stop.set()
+
+
+def serve(settings: MonitorSettings, out: TextIO | None = None, err: TextIO | None = None) -> None:
+    """Serve the monitor until Ctrl-C or SIGTERM (or the runs ended, with ``linger``).
+
+    Parameters
+    ----------
+    settings : MonitorSettings
+        Root, folders, address, port.
+    out, err : text streams, optional
+        Where the URL and the warnings go (stdout, stderr).
+
+    Raises
+    ------
+    OptionError
+        ``port``, if the address cannot be bound.
+    """
+    asyncio.run(_serve(settings, out or sys.stdout, err or sys.stderr))
