@@ -237,6 +237,12 @@ def _rms_figure(reader: RunReader) -> dict[str, Any]:
         "RMS error per trial", "trial (1)", f"RMS ({unit})", type="log", tickformat=".2g"
     )
     layout["xaxis"].update(dtick=1, rangemode="tozero")
+    if not ks:
+        layout["annotations"] = [
+            {"text": "no complete trial yet", "showarrow": False, "xref": "paper",
+             "yref": "paper", "x": 0.5, "y": 0.5, "font": {"size": 14, "color": "#59636e"}}
+        ]  # fmt: skip
+        layout["yaxis"]["type"] = "linear"
     return {"data": traces, "layout": layout}
 
 

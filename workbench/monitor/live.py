@@ -79,6 +79,11 @@ class Hub:
             self._task = asyncio.get_running_loop().create_task(self._run())
         return q
 
+    @property
+    def polling(self) -> bool:
+        """Whether the poller runs (someone listens)."""
+        return self._task is not None and not self._task.done()
+
     def leave(self, q: asyncio.Queue[Event]) -> None:
         """Remove a listener (the poller stops when none is left)."""
         self.listeners.discard(q)
@@ -204,7 +209,7 @@ class RunHub(Hub):
 
     def _build(self) -> str:
         r = self.reader
-        if not self.polled:
+        if not self.polled or not self.polling:  # nobody keeps it up to date: look now
             r.poll()
             r.poll()  # trials.h5 is read once it held still for one poll
             self.polled = True

@@ -38,9 +38,11 @@ async def _serve(settings: MonitorSettings, out: TextIO, err: TextIO) -> None:
     from aiohttp import web
 
     app = build_app(settings)
-    runner = web.AppRunner(app, handle_signals=False, access_log=None, handler_cancellation=True)
+    runner = web.AppRunner(
+        app, handle_signals=False, access_log=None, handler_cancellation=True, shutdown_timeout=2.0
+    )
     await runner.setup()
-    site = web.TCPSite(runner, settings.host, settings.port, shutdown_timeout=2.0)
+    site = web.TCPSite(runner, settings.host, settings.port)
     try:
         await site.start()
     except OSError as exc:
