@@ -134,7 +134,7 @@ def test_figures_are_valid_plotly_with_units_dashes_and_distinct_legends(tmp_pat
         assert len(names) == len(set(names)), names
     out = figs["output"]
     assert "(K" in out["layout"]["yaxis"]["title"]["text"]
-    assert out["layout"]["xaxis"]["title"]["text"] == "time in the trial (s)"
+    assert out["layout"]["xaxis"]["title"]["text"] == "time in the trial (s), sample k at k T_s"
     traces = {t["name"]: t for t in out["data"]}
     cur, ref, prev = (
         traces["y_measured, trial 3"],

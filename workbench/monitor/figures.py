@@ -60,14 +60,13 @@ def jsonable(obj: Any) -> Any:
     return obj
 
 
-def x_values(trial: TrialData, time: Series | None, start: int, ts: float) -> np.ndarray:
-    """The time axis of samples ``start..`` of a trial: its ``time`` signal, else k T_s, s."""
-    n = trial.samples
-    if time is not None and time.name in trial.signals:
-        t = np.asarray(trial.signals[time.name][start:n], float)
-        if t.size and np.all(np.isfinite(t)):
-            return t
-    return (start + np.arange(max(0, n - start))) * ts
+def x_values(trial: TrialData, start: int, ts: float) -> np.ndarray:
+    """The time axis of samples ``start..`` of a trial, s: sample k at k T_s, its deadline.
+
+    ILC compares trials sample by sample, so every trial is drawn on the same axis;
+    how late a reading came (its ``time`` signal) is in the late-samples panel.
+    """
+    return (start + np.arange(max(0, trial.samples - start))) * ts
 
 
 def _thin(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -131,13 +130,12 @@ def _signal_figure(
     reader: RunReader, kind: str, pairs: Sequence[tuple[Series, Series | None]], title: str
 ) -> dict[str, Any]:
     cur, prev = reader.current, reader.previous
-    lay = reader.current_layout
     ts = reader.sample_time
     traces: list[dict[str, Any] | None] = []
     live = cur is not None and not cur.complete
     if cur is not None:
-        x_cur = x_values(cur, lay.time, 0, ts)
-        x_prev = x_values(prev, reader.layout.time, 0, ts) if prev is not None else None
+        x_cur = x_values(cur, 0, ts)
+        x_prev = x_values(prev, 0, ts) if prev is not None else None
         for j, (s, ref) in enumerate(pairs):
             color = PALETTE[j % len(PALETTE)]
             traces.append(
@@ -188,10 +186,9 @@ def _signal_figure(
         ytitle = f"temperature ({_unit(signals, 'K')}, relative to the initial ambient)"
     else:
         ytitle = f"heat flow ({_unit(signals, 'W')})"
-    time_unit = lay.time.unit if lay.time is not None and lay.time.unit else "s"
     return {
         "data": [t for t in traces if t is not None],
-        "layout": _layout(title, f"time in the trial ({time_unit})", ytitle),
+        "layout": _layout(title, "time in the trial (s), sample k at k T_s", ytitle),
     }
 
 

@@ -174,7 +174,7 @@ class RunHub(Hub):
             live = self.reader.live
             lay = self.reader.current_layout
             if live is not None and live.k == k:
-                x = x_values(live, lay.time, start, self.reader.sample_time)
+                x = x_values(live, start, self.reader.sample_time)
                 series = {s.name: new[s.name] for s in lay.series if s.name in new}
                 events.append(
                     (

@@ -292,6 +292,41 @@ function extend(id, ev, offset) {
   if (idx.length) Plotly.extendTraces(div, { x: xs, y: ys }, idx);
 }
 
+// samples are drawn at most every DRAW_EVERY ms: one redraw for all that came meanwhile
+const DRAW_EVERY = 250;
+let batch = [];
+let batchTimer = null;
+
+function queueSamples(ev) {
+  batch.push(ev);
+  if (batchTimer === null) batchTimer = setTimeout(drawBatch, DRAW_EVERY);
+}
+
+function merged(events) {
+  // consecutive events of one trial and version as one: x and every series end to end
+  const out = [];
+  for (const ev of events) {
+    const last = out[out.length - 1];
+    if (last && last.version === ev.version && last.trial === ev.trial &&
+        last.start + last.x.length === ev.start &&
+        Object.keys(last.series).join() === Object.keys(ev.series).join()) {
+      last.x = last.x.concat(ev.x);
+      for (const k of Object.keys(ev.series)) last.series[k] = last.series[k].concat(ev.series[k]);
+    } else {
+      out.push({ ...ev, x: ev.x.slice(), series: Object.fromEntries(
+        Object.entries(ev.series).map(([k, v]) => [k, v.slice()])) });
+    }
+  }
+  return out;
+}
+
+function drawBatch() {
+  batchTimer = null;
+  const events = merged(batch);
+  batch = [];
+  for (const ev of events) applySamples(ev);
+}
+
 function applySamples(ev) {
   if (!run.ready || run.loading) { run.pending.push(ev); return; }
   if (ev.version !== run.version || ev.trial !== run.trial) {
@@ -305,13 +340,14 @@ function applySamples(ev) {
   extend("fig-output", ev, offset);
   extend("fig-heat", ev, offset);
   run.n = end;
+  document.body.dataset.samples = String(run.n);
 }
 
 function runPage() {
   run.rel = relFromLocation("/run/");
   stream("/api/events/run/" + encodePath(run.rel), {
     hello: () => loadRun(),
-    samples: applySamples,
+    samples: queueSamples,
     reload: () => loadRun(),
     panels: (p) => { if (run.ready) renderPanels(p); },
     problem: (p) => connection("problem: " + p.error, false),
