@@ -388,9 +388,9 @@ __all__ += ["MIMO_SECTION_TAPS", "MIMO_SECTION_FREQUENCIES"]
 MONITOR_HOST = "127.0.0.1"
 #: Port of the monitor (0: a free one, printed with the URL).
 MONITOR_PORT = 8765
-#: Seconds between two looks at a watched run's files (its streamed trial, trials.h5,
-#: status.json): a sample is on the page within this plus the push, well inside 1 s.
-MONITOR_POLL = 0.1
+#: Seconds between two looks at a watched run's files (its streamed trial, trials.h5):
+#: a sample is on the page within this plus the push, well inside 1 s (bench_monitor).
+MONITOR_POLL = 0.2
 #: Seconds between two scans of the root for run and study folders (the index page).
 MONITOR_SCAN = 2.0
 #: Deepest folder level under the root searched for run and study folders.

@@ -39,7 +39,7 @@ from aiohttp import web
 from .. import defaults
 from ..errors import OptionError, check_range
 from .index import Index, is_run_folder
-from .live import Event, Hub, IndexHub, RunHub, StudyHub
+from .live import Event, Hub, IndexHub, RunHub, StudyHub, frame
 from .paths import PathRefused, relative, resolve
 from .studies import is_study_folder
 
@@ -278,6 +278,8 @@ async def api_figure(request: web.Request) -> web.Response:
 
 # -- live events ---------------------------------------------------------------------------
 async def _stream(request: web.Request, hub: Hub, first: list[Event]) -> web.StreamResponse:
+    """One page's event stream (aiohttp-sse's response: headers, pings, a kernel timeout for
+    a peer that stopped reading); the frames are the hub's, encoded once for all pages."""
     from aiohttp_sse import sse_response
 
     q = hub.listen()
@@ -285,12 +287,12 @@ async def _stream(request: web.Request, hub: Hub, first: list[Event]) -> web.Str
         async with sse_response(request, ping_interval=5.0) as resp:
             for event in first:
                 if event is not None:
-                    await resp.send(event[1], event=event[0])
+                    await resp.write(event)
             while True:
                 event = await q.get()
                 if event is None:
                     break
-                await resp.send(event[1], event=event[0])
+                await resp.write(event)
     except (ConnectionResetError, asyncio.CancelledError):
         pass
     finally:
@@ -300,18 +302,18 @@ async def _stream(request: web.Request, hub: Hub, first: list[Event]) -> web.Str
 
 async def events_index(request: web.Request) -> web.StreamResponse:
     hub = _state(request).index_hub
-    return await _stream(request, hub, [("index", await hub.lines())])
+    return await _stream(request, hub, [frame("index", await hub.lines())])
 
 
 async def events_run(request: web.Request) -> web.StreamResponse:
     hub = _run_hub(request)
     hello = json.dumps({"path": hub.rel})
-    return await _stream(request, hub, [("hello", hello)])
+    return await _stream(request, hub, [frame("hello", hello)])
 
 
 async def events_study(request: web.Request) -> web.StreamResponse:
     hub = _study_hub(request)
-    return await _stream(request, hub, [("study", await hub.summary())])
+    return await _stream(request, hub, [frame("study", await hub.summary())])
 
 
 # -- the application -----------------------------------------------------------------------

@@ -1,9 +1,10 @@
 """Live pushes: one poller per watched folder, shared by every page that watches it.
 
-A :class:`RunHub` polls its run folder (:class:`~workbench.monitor.reader.RunReader`)
-every :data:`~workbench.defaults.MONITOR_POLL` s, in a worker thread, while at
-least one page listens, and sends every listener the same server-sent events,
-each serialised once:
+A :class:`RunHub` looks at its run folder (:class:`~workbench.monitor.reader.RunReader`,
+in a worker thread) while at least one page listens: right after the run wrote
+(:class:`~workbench.monitor.watch.FolderWatch`), at most every
+:data:`~workbench.defaults.MONITOR_POLL` s, and sends every listener the same
+server-sent events, each serialised once:
 
 ``samples``
     ``{version, trial, start, x, series}``: the samples ``start..`` of the
@@ -41,18 +42,29 @@ from .figures import jsonable, run_figures, x_values
 from .index import Index
 from .panels import panels, rms_table
 from .reader import RunReader, config_value
+from .watch import FolderWatch
 
-__all__ = ["Hub", "RunHub", "IndexHub", "StudyHub", "Event", "QUEUE_SIZE"]
+__all__ = ["Hub", "RunHub", "IndexHub", "StudyHub", "Event", "QUEUE_SIZE", "frame"]
 
 #: Events a listener may have waiting before it is dropped.
 QUEUE_SIZE = 256
+#: Seconds between two computations of the panels while nothing but samples changes.
+PANELS_EVERY = 1.0
 
-#: An event as sent: (name, JSON text), or None to end the stream.
-Event = tuple[str, str] | None
+#: An event as sent: its server-sent-events frame (encoded once for every listener), or
+#: None to end the stream.
+Event = bytes | None
 
 
 def _dumps(obj: Any) -> str:
     return json.dumps(jsonable(obj), separators=(",", ":"), allow_nan=False)
+
+
+def frame(name: str, text: str) -> bytes:
+    """The event-stream frame of event ``name`` with data ``text`` (as aiohttp-sse writes
+    one: a ``data:`` line per line of the text, a blank line after)."""
+    lines = "".join(f"data: {line}\r\n" for line in text.splitlines() or [""])
+    return f"event: {name}\r\n{lines}\r\n".encode()
 
 
 class Hub:
@@ -90,7 +102,7 @@ class Hub:
 
     def send(self, name: str, payload: Any) -> None:
         """Queue one event for every listener (serialised once)."""
-        event: Event = (name, payload if isinstance(payload, str) else _dumps(payload))
+        event: Event = frame(name, payload if isinstance(payload, str) else _dumps(payload))
         for q in list(self.listeners):
             try:
                 q.put_nowait(event)
@@ -117,11 +129,14 @@ class Hub:
                     await self.tick()
                 except Exception as exc:  # noqa: BLE001 - the monitor goes on; the page says it
                     self.send("problem", {"error": f"{type(exc).__name__}: {exc}"})
-                wait = self.interval - (time.monotonic() - started)
-                await asyncio.sleep(max(wait, 0.01))
+                await self.pause(started)
         finally:
             self._task = None
             self.idle()
+
+    async def pause(self, started: float) -> None:
+        """Wait until the next poll (``interval`` after ``started``)."""
+        await asyncio.sleep(max(self.interval - (time.monotonic() - started), 0.01))
 
     async def tick(self) -> None:
         """One poll and its events."""
@@ -162,6 +177,14 @@ class RunHub(Hub):
         self._panels_text = ""
         self._panels_sent = 0.0
         self.polled = False
+        self._watch: FolderWatch | None = None
+
+    async def pause(self, started: float) -> None:
+        """Wait for the run's next write (at least ``interval`` after the last look, at
+        most :data:`PANELS_EVERY`): :class:`~workbench.monitor.watch.FolderWatch`."""
+        if self._watch is None:
+            self._watch = FolderWatch(self.path, self.interval, PANELS_EVERY)
+        await self._watch.next()
 
     def _poll(self) -> tuple[list[tuple[str, Any]], str | None]:
         up = self.reader.poll()
@@ -189,10 +212,14 @@ class RunHub(Hub):
                     )  # fmt: skip
                 )
         now = time.time()
+        # the panels: at once when the trials or the status changed, else at most every
+        # PANELS_EVERY s (they move with the samples and the clock)
+        if not (up.reload or up.status or now - self._panels_sent >= PANELS_EVERY):
+            return events, None
         text = _dumps(panels(self.reader, now))
-        due = self.reader.state == "running" and now - self._panels_sent >= 1.0
-        if text != self._panels_text or due:
-            self._panels_text, self._panels_sent = text, now
+        self._panels_sent = now
+        if text != self._panels_text or self.reader.state == "running":
+            self._panels_text = text
             return events, text
         return events, None
 
@@ -204,6 +231,9 @@ class RunHub(Hub):
             self.send("panels", panel_text)
 
     def idle(self) -> None:
+        if self._watch is not None:
+            self._watch.close()
+            self._watch = None
         with self._lock:
             self.reader.close()
 

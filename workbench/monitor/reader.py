@@ -42,6 +42,9 @@ __all__ = ["TrialData", "RunReader", "Update", "config_value"]
 _STREAM = re.compile(r"^trial_(\d+)\.partial\.h5$")
 #: Complete trials whose signals are kept (the current and the previous one).
 KEEP_SIGNALS = 2
+#: Seconds between two reads of status.json and config.json (the run rewrites its status
+#: every 2 s, and within 0.25 s of a trial's end).
+STATUS_EVERY = 0.5
 
 
 @dataclass
@@ -238,6 +241,7 @@ class RunReader:
         self._h5_pending: tuple[int, int, int] | None = None
         self._config_sig: tuple[int, int, int] | None = None
         self._status_text = ""
+        self._json_read = -math.inf
 
     # -- what the page needs ---------------------------------------------------------------
     @property
@@ -315,6 +319,10 @@ class RunReader:
         self._drop_stream()
 
     def _poll_json(self, update: Update) -> None:
+        now = time.monotonic()
+        if now - self._json_read < STATUS_EVERY:
+            return
+        self._json_read = now
         sig = _signature(self.path / "config.json")
         if sig != self._config_sig:
             doc = _read_json(self.path / "config.json")
