@@ -38,8 +38,17 @@ by = "segments"
 def test_a_study_is_read_while_it_fills(tmp_path):
     (tmp_path / "s.toml").write_text(SPEC)
     out = tmp_path / "study"
+    cmd = [
+        sys.executable,
+        "-m",
+        "workbench.cli",
+        "sweep",
+        str(tmp_path / "s.toml"),
+        "--out",
+        str(out),
+    ]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "workbench.cli", "sweep", str(tmp_path / "s.toml"), "--out", str(out)],
+        cmd,
         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
