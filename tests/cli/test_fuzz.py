@@ -27,6 +27,8 @@ CHEAP = {
     ("fmu", "validate"): ["no-such.fmu"],
     # a server: a valid value makes it serve, briefly, on a free loopback port
     ("rig", "emulate"): ["--port", "0", "--duration", "0.2", "--plant", "midr:3"],
+    # the monitor of a finished run, stopping as soon as it has started
+    ("monitor",): ["--linger", "0", "--root", ".", "done-run"],
 }
 
 
@@ -103,6 +105,8 @@ def cheap_work(monkeypatch, tmp_path):
             monkeypatch.setattr(workbench.fmu.export, name, no_reproduction)
     monkeypatch.chdir(tmp_path)
     (tmp_path / "short.csv").write_text("\n".join(["0.5"] * 120))  # 2 minutes, not 20
+    (tmp_path / "done-run").mkdir()
+    (tmp_path / "done-run" / "status.json").write_text('{"status": "complete"}')
     return tmp_path
 
 

@@ -9,6 +9,7 @@ live streams are ended, the connections closed, the files let go.
 from __future__ import annotations
 
 import asyncio
+import errno
 import signal
 import sys
 from typing import TextIO
@@ -45,11 +46,17 @@ async def _serve(settings: MonitorSettings, out: TextIO, err: TextIO) -> None:
     site = web.TCPSite(runner, settings.host, settings.port)
     try:
         await site.start()
-    except OSError as exc:
+    except (OSError, UnicodeError, ValueError) as exc:
         await runner.cleanup()
-        why = exc.strerror or str(exc)
+        why = getattr(exc, "strerror", None) or str(exc)
+        if isinstance(exc, OSError) and exc.errno in (errno.EADDRINUSE, errno.EACCES):
+            raise OptionError(
+                "port", "a free port on that address (0: any free one)", f"{settings.port} ({why})"
+            ) from None
         raise OptionError(
-            "port", "a free port on that address (0: any free one)", f"{settings.port} ({why})"
+            "host",
+            "an address of this machine to bind to, e.g. 127.0.0.1",
+            f"{settings.host} ({why})",
         ) from None
     port = int(runner.addresses[0][1])
     accept_hosts(app, settings.host, port)
@@ -105,6 +112,6 @@ def serve(settings: MonitorSettings, out: TextIO | None = None, err: TextIO | No
     Raises
     ------
     OptionError
-        ``port``, if the address cannot be bound.
+        ``port`` if the port is taken, ``host`` if the address cannot be bound.
     """
     asyncio.run(_serve(settings, out or sys.stdout, err or sys.stderr))
