@@ -40,6 +40,8 @@ CHEAP = {
     ("rig", "check"): ["--rig", str(models_dir() / "rig_modbus.toml")],
     ("sweep",): ["tiny.toml"],
     # ("salvage",): the run folder of one short trial, made once (tiny_run)
+    # the monitor of a finished run, stopping as soon as it has started
+    ("monitor",): ["--linger", "0", "--root", ".", "done-run"],
 }
 
 #: A study of one cheap task (its folder and scheduler are what is fuzzed).
@@ -192,6 +194,8 @@ def cheap_work(monkeypatch, tmp_path, write_guard, tiny_run):
     monkeypatch.chdir(cwd)
     (cwd / "short.csv").write_text("\n".join(["0.5"] * 120))  # 2 minutes, not 20
     (cwd / "tiny.toml").write_text(TINY_SPEC)
+    (cwd / "done-run").mkdir()
+    (cwd / "done-run" / "status.json").write_text('{"status": "complete"}')
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "someone's.txt").write_text("not to be touched")
     yield cwd
