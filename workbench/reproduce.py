@@ -8,20 +8,31 @@ of designs (ii) and (iii) against the default plant with the disturbances of
 Section V (Figs. 7 and 8). The result is a folder with
 
 ``report.html``
-    Figs. 3 to 8 and a table that sets each number the paper states beside
-    the value of this run (the PNG files are also in ``figures/``);
+    A header (workbench version, date, command, plant, noise, seeds), Figs. 3
+    to 8, a table that sets each number the paper states beside the value of
+    this run with a verdict, and the rules of the verdicts (the PNG files are
+    also in ``figures/``);
 ``summary.json``
-    The same table, machine-readable;
+    The same table and header, machine-readable;
 ``runs/hinf-bounded``, ``runs/proposed``
-    The two run folders of the trials (see :mod:`workbench.runstore`).
+    The two run folders of the trials (see :mod:`workbench.runstore`);
+``reproduction.json``
+    What this reproduction is: its settings, command, state and its own entries.
+
+A reproduction can be run again into its folder: ``resume=True`` continues an
+interrupted one (each section is a run folder or a file: the run folders are
+continued, the finished files kept), ``force=True`` replaces it (only its own
+entries are removed, and they are named first). The designs are computed again
+(they are deterministic, and checked against the run folders' records).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -30,132 +41,14 @@ import numpy as np
 
 from . import defaults
 from .errors import OptionError
+from .verdicts import PAPER, RULES, Row, below_from, verdicts
 
 if TYPE_CHECKING:
     from .design import DesignResult
     from .mimo.section import SectionSettings
+    from .trials import TrialRun
 
-__all__ = ["PAPER", "Row", "Reproduction", "reproduce", "verdicts"]
-
-#: The numbers the paper states: key -> (quantity, value, unit, where).
-PAPER: dict[str, tuple[str, object, str, str]] = {
-    "full_states": ("states of the MIDR(3) model (13)", 13, "1", "Sec. III"),
-    "minimal_states": ("states of the minimal realisation (14)", 10, "1", "Sec. III"),
-    "cancelled": ("cancelled stable pole-zero pairs", 3, "1", "Sec. III"),
-    "zeros": ("zeros of the minimal model", 9, "1", "Sec. III"),
-    "rhp_zero": ("right-half-plane zero", 0.1011, "1/s", "Sec. III"),
-    "relative_degree": ("relative degree of the discrete model", 1, "1", "Sec. III"),
-    "N": ("static feedforward gain N", 4.8575, "W/K", "Sec. V"),
-    "closed_loop_states": ("order of the inner closed loop (21)", 21, "1", "Sec. V"),
-    "pwy_at_cutoff": ("|P_wy| at the Q cutoff 0.02 Hz", 0.03, "1", "Sec. V (approx.)"),
-    "hinf_i": ("H-inf norm |Q(1-P L)|, design (i)", 0.093, "1", "Sec. V, Fig. 5"),
-    "hinf_ii": ("H-inf norm |Q(1-P L)|, design (ii)", 0.869, "1", "Sec. V, Fig. 6"),
-    "hinf_iii": ("H-inf norm |Q(1-P L)|, design (iii)", 0.931, "1", "Sec. V, Fig. 6"),
-    "max_L_ii": ("max |L|, design (ii)", 20.0, "1", "(39), g = 20"),
-    "max_L_iii": ("max |L|, design (iii)", 20.0, "1", "(38), g = 20"),
-    "trials_iii": (
-        "trials until RMS < 0.1 K, design (iii)",
-        3,
-        "1",
-        "Sec. V (experiment; reference only plotted in Fig. 7)",
-    ),
-}
-
-#: How close a run value must be to the paper's to agree: the paper's last digit (absolute),
-#: or a relative share for the value the paper reads off a figure ("approximately 0.03").
-AGREE_ABS = {"rhp_zero": 5e-5, "N": 5e-5, "hinf_ii": 5e-4, "hinf_iii": 5e-4}
-AGREE_REL = {"pwy_at_cutoff": 0.25}
-
-
-def _close(key: str, paper: float, value: float) -> bool:
-    if key in AGREE_REL:
-        return abs(value - paper) <= AGREE_REL[key] * abs(paper)
-    return abs(value - paper) <= AGREE_ABS.get(key, 0.0)
-
-
-def verdicts(
-    values: dict[str, object], certificates: dict[str, dict[str, tuple[float, float | None]]]
-) -> dict[str, str]:
-    """What each comparison of :data:`PAPER` with a run means, as a line of text.
-
-    Parameters
-    ----------
-    values : dict
-        This run's values, by key of :data:`PAPER` (per backend a dict where the
-        designs differ by backend).
-    certificates : dict
-        Per design tag (``i``, ``ii``, ``iii``) and backend: ``(dual bound,
-        H-infinity norm over all frequencies)`` of the design.
-
-    Returns
-    -------
-    dict of str to str
-        ``agrees ...``, ``improves on the paper ...`` or ``differs ...`` per key.
-    """
-    out: dict[str, str] = {}
-    for key, (_, paper, _, _) in PAPER.items():
-        run = values.get(key)
-        if run is None and key == "trials_iii":
-            out[key] = "differs: the simulated RMS error never fell below the threshold"
-            continue
-        if run is None:
-            out[key] = "not computed in this run"
-            continue
-        if key == "trials_iii":
-            out[key] = (
-                f"differs, and may: the paper's {paper} trials to the threshold are its rig "
-                f"experiment (Sec. V); this run's {run} come from a simulation of the "
-                "reproduction's plant, with its own noise and disturbances"
-            )
-            continue
-        if key.startswith("max_L"):
-            worst: Any = max(run.values()) if isinstance(run, dict) else run
-            ok = float(worst) <= float(paper) * (1 + 1e-6)  # type: ignore[arg-type]
-            out[key] = (
-                f"agrees: the paper states the bound g = {paper:g}, which holds "
-                f"(largest max |L| {float(worst):.4f})"
-                if ok
-                else f"differs: max |L| {float(worst):.4f} breaks the bound g = {paper:g}"
-            )
-            continue
-        if key.startswith("hinf_"):
-            tag = key.split("_")[1]
-            per: dict[str, Any] = run if isinstance(run, dict) else {"run": run}
-            cert = certificates.get(tag, {})
-            best = min(per, key=lambda b: float(per[b]))
-            value = float(per[best])
-            bound, exact = cert.get(best, (None, None))
-            extra = []
-            if bound is not None:
-                extra.append(f"certified lower bound {bound:.4f} on this grid")
-            if exact is not None:
-                extra.append(f"{exact:.4f} over all frequencies")
-            detail = f" ({', '.join(extra)})" if extra else ""
-            if all(_close(key, float(paper), float(v)) for v in per.values()):  # type: ignore[arg-type]
-                out[key] = f"agrees: {value:.4f} against {paper}{detail}"
-            elif value < float(paper):  # type: ignore[arg-type]
-                out[key] = (
-                    f"improves on the paper: {value:.4f} against the paper's {paper}{detail}; "
-                    "no 10-tap L does better on the paper's grid than the certified bound"
-                )
-            else:
-                out[key] = f"differs: {value:.4f} against {paper}{detail}"
-            continue
-        if isinstance(paper, int) and not isinstance(paper, bool):
-            count = run["count"] if isinstance(run, dict) else run
-            out[key] = f"agrees: {count}" if count == paper else f"differs: {count} against {paper}"
-            continue
-        nums = run if isinstance(run, list) else [run]
-        ok = len(nums) == 1 and _close(key, float(paper), float(nums[0]))  # type: ignore[arg-type]
-        shown = ", ".join(f"{float(v):.4g}" for v in nums)  # type: ignore[arg-type]
-        if ok and key in AGREE_REL:
-            out[key] = f"agrees within the paper's reading of its figure: {shown} against ~{paper}"
-        elif ok:
-            out[key] = f"agrees: {shown} against {paper}"
-        else:
-            out[key] = f"differs: {shown} against {paper}"
-    return out
-
+__all__ = ["PAPER", "RULES", "ENTRIES", "Row", "Reproduction", "reproduce", "verdicts"]
 
 #: Design names of the paper's three designs.
 DESIGNS = {"i": "hinf", "ii": "hinf-bounded", "iii": "proposed"}
@@ -163,49 +56,11 @@ DESIGNS = {"i": "hinf", "ii": "hinf-bounded", "iii": "proposed"}
 #: The backends every design is solved with.
 BACKENDS = ("cvxpy", "casadi")
 
+#: The entries of a reproduction folder that are the reproduction's own (``force``
+#: removes those, and nothing else; ``lock.json`` is the folder's lock and stays).
+ENTRIES = ("report.html", "summary.json", "figures", "runs", "mimo", "reproduction.json")
 
-@dataclass(frozen=True)
-class Row:
-    """One line of the comparison table.
-
-    Attributes
-    ----------
-    key : str
-        Identifier (a key of :data:`PAPER`).
-    quantity : str
-        What it is.
-    paper : object
-        The paper's value.
-    run : object
-        This run's value (per backend where the designs differ by backend).
-    unit : str
-        Unit.
-    source : str
-        Where the paper states it.
-    verdict : str
-        What the comparison means: it agrees, improves on the paper, or
-        differs (and why); see :func:`verdicts`.
-    """
-
-    key: str
-    quantity: str
-    paper: object
-    run: object
-    unit: str
-    source: str
-    verdict: str = ""
-
-    def as_dict(self) -> dict[str, object]:
-        """The row as plain values."""
-        return {
-            "key": self.key,
-            "quantity": self.quantity,
-            "paper": self.paper,
-            "this_run": self.run,
-            "unit": self.unit,
-            "source": self.source,
-            "verdict": self.verdict,
-        }
+_MANIFEST = "reproduction.json"
 
 
 @dataclass
@@ -222,20 +77,97 @@ class Reproduction:
         Wall time of each step, s.
     files : dict of str to Path
         Report, summary and figures.
+    header : dict of str to str
+        Version, date, command, plant, noise, seeds (the report's header).
     """
 
     out: Path
     rows: list[Row] = field(default_factory=list)
     seconds: dict[str, float] = field(default_factory=dict)
     files: dict[str, Path] = field(default_factory=dict)
+    header: dict[str, str] = field(default_factory=dict)
 
     def summary(self) -> dict[str, object]:
         """The content of ``summary.json``."""
         return {
+            "header": self.header,
             "table": [r.as_dict() for r in self.rows],
             "seconds": self.seconds,
             "files": {k: str(v) for k, v in self.files.items()},
         }
+
+
+def _write_json(path: Path, doc: Mapping[str, object]) -> None:
+    from .fsio import replace_file
+    from .jsonio import to_jsonable
+
+    replace_file(path, (json.dumps(to_jsonable(doc), indent=2) + "\n").encode())
+
+
+def _read_manifest(out: Path) -> dict[str, Any]:
+    try:
+        doc = json.loads((out / _MANIFEST).read_text())
+    except (OSError, ValueError):
+        return {}
+    return doc if isinstance(doc, dict) else {}
+
+
+def _state(out: Path) -> str:
+    """``new``, ``complete`` or ``interrupted`` (an earlier reproduction that did not end)."""
+    manifest = _read_manifest(out)
+    if manifest.get("status") == "complete" or (not manifest and (out / "summary.json").exists()):
+        return "complete"
+    if manifest or any((out / name).exists() for name in ENTRIES):
+        return "interrupted"
+    return "new"
+
+
+def _own_entries(out: Path) -> list[str]:
+    """The reproduction's entries that exist, as a reader is told of them."""
+    shown = []
+    for name in ENTRIES:
+        p = out / name
+        if p.is_dir() and not p.is_symlink():
+            count = sum(1 for x in p.rglob("*") if x.is_file())
+            shown.append(f"{name}/ ({count} files)")
+        elif p.exists() or p.is_symlink():
+            shown.append(name)
+    return shown
+
+
+def _remove_own(out: Path) -> None:
+    for name in ENTRIES:
+        p = out / name
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        elif p.exists() or p.is_symlink():
+            p.unlink()
+
+
+def _settings(plant: str, seed: int, mimo: bool | SectionSettings) -> dict[str, object]:
+    from dataclasses import asdict, is_dataclass
+
+    shown: object = asdict(mimo) if is_dataclass(mimo) else bool(mimo)  # type: ignore[arg-type]
+    return {"plant": plant, "seed": seed, "mimo": shown}
+
+
+def _check_same(out: Path, manifest: Mapping[str, Any], settings: Mapping[str, object]) -> None:
+    """Refuse to resume with other settings than the folder's reproduction was made with."""
+    from .jsonio import to_jsonable
+
+    before = manifest.get("settings")
+    if not isinstance(before, dict):
+        return  # a reproduction of an earlier version: the run folders check their settings
+    now = json.loads(json.dumps(to_jsonable(settings)))
+    for key in ("plant", "seed", "mimo"):
+        if before.get(key) != now.get(key):
+            shown = before.get(key) if key != "mimo" else ("on" if before.get(key) else "off")
+            raise OptionError(
+                key,
+                f"as the interrupted reproduction in {out} was made (--resume continues it with "
+                f"its options: {key} {shown})",
+                now.get(key) if key != "mimo" else ("on" if now.get(key) else "off"),
+            )
 
 
 def reproduce(
@@ -245,13 +177,16 @@ def reproduce(
     seed: int = defaults.SEED,
     progress: Callable[[str], None] | None = None,
     mimo: bool | SectionSettings = False,
+    resume: bool = False,
+    force: bool = False,
+    command: str | None = None,
 ) -> Reproduction:
     """Reproduce the case study of the paper into the folder ``out``.
 
     Parameters
     ----------
     out : path-like
-        Output folder (made; must not hold an earlier reproduction).
+        Output folder (made if missing).
     plant : str
         Plant of the trials (see :func:`workbench.plants.make_plant`).
     seed : int
@@ -263,6 +198,15 @@ def reproduce(
         ``out/mimo`` and ``report.html`` (opt-in: it adds the 4x4 designs and
         trials), with these sizes (True: the defaults of
         :class:`~workbench.mimo.section.SectionSettings`).
+    resume : bool
+        Continue the interrupted reproduction in ``out`` (same settings): its
+        complete run folders and finished files are kept, an interrupted run
+        folder is continued from its last complete trial.
+    force : bool
+        Replace the reproduction in ``out``: its own entries (:data:`ENTRIES`)
+        are named (through ``progress``) and removed first; nothing else is.
+    command : str, optional
+        The command line, for the report's header (default: this Python call).
 
     Returns
     -------
@@ -272,17 +216,73 @@ def reproduce(
     ------
     OptionError
         ``out``, if it is empty, a file, a folder of other files, holds an earlier
-        reproduction or another run is writing to it (before any work).
+        reproduction and neither ``resume`` nor ``force`` is given, or another run
+        is writing to it; ``resume`` for a folder without an interrupted
+        reproduction or with other settings; all before any work.
     """
     from .runstore import FolderLock, check_out_folder
 
+    say = progress or (lambda _msg: None)
+    if resume and force:
+        raise OptionError("resume", "not given with --force (one of the two)", True)
     out = check_out_folder(out, "a reproduction folder")
     lock = FolderLock(out, "reproduce")  # one reproduction per folder, before any work
     ended = "failed"
+    settings = _settings(plant, seed, mimo)
+    manifest = _read_manifest(out)
     try:
-        if (out / "summary.json").exists() or (out / "runs").exists():
-            raise OptionError("out", "a folder without an earlier reproduction in it", str(out))
-        result = _reproduce(out, plant=plant, seed=seed, progress=progress, mimo=mimo)
+        state = _state(out)
+        if state != "new" and not (resume or force):
+            what = "a finished" if state == "complete" else "an interrupted"
+            raise OptionError(
+                "out",
+                "a folder without an earlier reproduction (--resume continues an interrupted "
+                "one, --force replaces it)",
+                f"{out} (it holds {what} reproduction)",
+            )
+        if resume and state != "interrupted":
+            raise OptionError(
+                "resume",
+                "a folder with an interrupted reproduction (--force replaces a finished one)",
+                f"{out} ({'a finished reproduction' if state == 'complete' else 'none in it'})",
+            )
+        if resume:
+            _check_same(out, manifest, settings)
+        if force and state != "new":
+            say(
+                f"--force: removing the earlier reproduction in {out}: "
+                + ", ".join(_own_entries(out))
+            )
+            _remove_own(out)
+            manifest = {}
+        now = time.strftime("%Y-%m-%d %H:%M:%S %z")
+        if not resume or not manifest:
+            from . import __version__
+
+            manifest = {
+                "kind": "workbench reproduction",
+                "workbench": __version__,
+                "settings": settings,
+                "command": command or _python_call(plant, seed, mimo),
+                "started": now,
+                "resumed": [],
+                "entries": list(ENTRIES),
+            }
+        else:
+            manifest["resumed"] = [*manifest.get("resumed", []), now]
+        _write_json(out / _MANIFEST, manifest | {"status": "running"})
+        try:
+            result = _reproduce(
+                out, plant=plant, seed=seed, progress=say, mimo=mimo, resume=resume,
+                manifest=manifest,
+            )  # fmt: skip
+        except KeyboardInterrupt:
+            _write_json(out / _MANIFEST, manifest | {"status": "interrupted"})
+            raise
+        except BaseException:
+            _write_json(out / _MANIFEST, manifest | {"status": "failed"})
+            raise
+        _write_json(out / _MANIFEST, manifest | {"status": "complete"})
         ended = "complete"
         return result
     except KeyboardInterrupt:
@@ -292,24 +292,135 @@ def reproduce(
         lock.release(ended=ended)
 
 
+def _python_call(plant: str, seed: int, mimo: object) -> str:
+    return f"workbench.reproduce(plant={plant!r}, seed={seed!r}, mimo={bool(mimo)!r}) (Python)"
+
+
+def _header(
+    manifest: Mapping[str, Any],
+    config: Mapping[str, Any],
+    disturbances: Any,
+    threshold: float,
+    grid: int,
+) -> dict[str, str]:
+    """The report's header: what made it, when, and the settings a reader must know."""
+    simulated = bool(config.get("plant_simulated", True))
+    d = disturbances
+    trials = config.get("trials", {})
+    samples = config.get("reference", {}).get("samples", "?")
+    header = {
+        "workbench": str(manifest.get("workbench", "")),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S %z"),
+        "command": str(manifest.get("command", "")),
+        "started": str(manifest.get("started", "")),
+        "plant": f"{config.get('plant', '?')}: "
+        + ("simulated (not the design model)" if simulated else "measured (a rig)"),
+        "noise": f"{d.noise_std:g} K (standard deviation, white, Gaussian) added to the "
+        "measured output"
+        if simulated
+        else "the sensors' own (a measured plant gets no added noise)",
+        "seeds": f"noise seed {d.seed} (the noise of trial k depends on the seed and k only); "
+        "the designs draw no random numbers",
+        "disturbances": f"Qdot_{d.segment} = {d.heat_flow:g} W from trial {d.from_trial} "
+        f"(rising at {d.start:g} s over {d.ramp:g} s); ambient rise {d.ambient_rise:g} K "
+        "over the run",
+        "trials": f"{trials.get('trials', '?')} of {samples} samples, T_s = "
+        f"{config.get('sample_time', 1.0):g} s, RMS threshold {threshold:g} K",
+        "designs": f"(38) on {grid} frequencies in [0, pi], with cvxpy and CasADi "
+        "(the figures and the trials use the cvxpy designs)",
+    }
+    if manifest.get("resumed"):
+        header["resumed"] = ", ".join(manifest["resumed"])
+    return header
+
+
+def _designs(loop: Any, say: Callable[[str], None]) -> tuple[dict, dict]:
+    from .design import DesignProblem, DesignSettings, solve
+
+    designs: dict[str, dict[str, DesignResult]] = {}
+    problems = {}
+    for tag, method in DESIGNS.items():
+        problems[tag] = DesignProblem.from_loop(loop, DesignSettings(method=method))
+        for backend in BACKENDS:
+            say(f"design ({tag}) {method} with {backend}")
+            res = solve(problems[tag], backend)
+            if not res.success:
+                raise RuntimeError(f"design ({tag}) with {backend} failed: {res.status}")
+            designs.setdefault(tag, {})[backend] = res
+    return designs, problems
+
+
+def _stored_trials(folder: Path, expected: Mapping[str, object], settings: Any) -> TrialRun:
+    """A complete run folder as a TrialRun, refused if it was made with other settings."""
+    from .jsonio import to_jsonable
+    from .runstore import load_run
+    from .trials import Trial, TrialRun
+
+    stored = load_run(folder)
+    wanted = json.loads(json.dumps(to_jsonable(expected)))
+    for key, value in wanted.items():
+        have = stored.config.get(key)
+        same = have == value or (
+            isinstance(value, list)
+            and isinstance(have, list)
+            and len(have) == len(value)
+            and np.allclose(have, value, rtol=1e-9, atol=0.0)
+        )
+        if not same:
+            raise OptionError(
+                "resume",
+                "a reproduction whose run folders were made with its settings",
+                f"{folder} ({key} differs)",
+            )
+    trials = [
+        Trial(k, dict(sig), dict(stored.metrics[k]))
+        for k, sig in zip(stored.trial_numbers, stored.trials, strict=True)
+    ]
+    return TrialRun(str(stored.config.get("plant", "")), settings, trials, run_dir=folder)
+
+
+def _trials_section(
+    folder: Path, plant: str, args: tuple, kwargs: dict[str, Any], resume: bool, say: Callable
+) -> TrialRun:
+    """Run the trials into ``folder``; on resume, continue it or take it as it is."""
+    from .plants import make_plant
+    from .runstore import load_run, run_state
+    from .trials import run_trials
+
+    settings = args[-1]
+    if resume and folder.is_dir():
+        state = run_state(folder)
+        done = load_run(folder).trial_numbers if (folder / "config.json").is_file() else []
+        if state == "complete":
+            say(f"  {folder.name}: complete ({len(done)} trials), kept")
+            config = kwargs["config"]
+            expected = {"design": config["design"], "learning_filter": args[2].coefficients}
+            return _stored_trials(folder, expected, settings)
+        if done:
+            say(
+                f"  {folder.name}: {len(done)} complete trials kept, continuing from {done[-1] + 1}"
+            )
+            return run_trials(make_plant(plant), *args, resume=folder, **kwargs)
+    return run_trials(make_plant(plant), *args, out=folder, **kwargs)
+
+
 def _reproduce(
     out: Path,
     *,
     plant: str,
     seed: int,
-    progress: Callable[[str], None] | None,
-    mimo: bool | SectionSettings = False,
+    progress: Callable[[str], None],
+    mimo: bool | SectionSettings,
+    resume: bool,
+    manifest: Mapping[str, Any],
 ) -> Reproduction:
-    from . import report
     from .analysis import design_model
-    from .design import DesignProblem, DesignSettings, solve
     from .disturbances import Disturbances, DisturbanceSettings
     from .innerloop import InnerLoop
-    from .plants import make_plant
     from .reference import default_reference
-    from .trials import TrialSettings, run_to_folder
+    from .trials import TrialSettings
 
-    say = progress or (lambda _msg: None)
+    say = progress
     figures = out / "figures"
     try:
         figures.mkdir(parents=True, exist_ok=True)
@@ -327,31 +438,19 @@ def _reproduce(
     # -- Section III: model -------------------------------------------------------
     say("model: MIDR(3), minimal realisation, ZOH discretisation")
     model = design_model()
-    zeros = model.zeros
-    rhp = model.rhp_zeros
     lap("model")
     # -- Section IV: inner loop ------------------------------------------------------
     say("inner loop: LQR, observer, feedforward")
     loop = InnerLoop.design(model)
-    cutoff = defaults.QFILTER_CUTOFF_HZ
-    pwy_cut = float(np.abs(loop.Pwy(2 * np.pi * cutoff))[0])
+    pwy_cut = float(np.abs(loop.Pwy(2 * np.pi * defaults.QFILTER_CUTOFF_HZ))[0])
     lap("inner loop")
     # -- designs (i), (ii), (iii), both backends --------------------------------------
-    designs: dict[str, dict[str, DesignResult]] = {}
-    problems = {}
-    for tag, method in DESIGNS.items():
-        problems[tag] = DesignProblem.from_loop(loop, DesignSettings(method=method))
-        for backend in BACKENDS:
-            say(f"design ({tag}) {method} with {backend}")
-            res = solve(problems[tag], backend)
-            if not res.success:
-                raise RuntimeError(f"design ({tag}) with {backend} failed: {res.status}")
-            designs.setdefault(tag, {})[backend] = res
+    designs, problems = _designs(loop, say)
     lap("designs")
     # -- Section V: trials of (ii) and (iii) ---------------------------------------------
     reference = default_reference()
     disturbances = DisturbanceSettings(seed=seed)
-    runs = {}
+    runs: dict[str, TrialRun] = {}
     for tag in ("ii", "iii"):
         method = DESIGNS[tag]
         res = designs[tag]["cvxpy"]
@@ -360,69 +459,25 @@ def _reproduce(
         def tick(trial, total, tag=tag):
             say(f"  ({tag}) trial {trial.k}/{total}: RMS {trial.rms:.4f} K")
 
-        runs[tag] = run_to_folder(
+        runs[tag] = _trials_section(
             out / "runs" / method,
-            make_plant(plant),
-            loop,
-            problems[tag].qfilter,
-            res.learning_filter,
-            reference,
-            disturbances,
-            TrialSettings(),
-            config={"command": "reproduce", "design": method, "backend": "cvxpy"},
-            designs={f"{method}/{b}": designs[tag][b].as_dict() for b in BACKENDS},
-            progress=tick,
-        )
+            plant,
+            (loop, problems[tag].qfilter, res.learning_filter, reference, disturbances,
+             TrialSettings()),
+            {
+                "config": {"command": "reproduce", "design": method, "backend": "cvxpy"},
+                "designs": {f"{method}/{b}": designs[tag][b].as_dict() for b in BACKENDS},
+                "progress": tick,
+            },
+            resume,
+            say,
+        )  # fmt: skip
     lap("trials")
-
-    # -- the table ------------------------------------------------------------------------
-    def backends(tag: str, attr: str) -> dict[str, float]:
-        return {b: float(getattr(designs[tag][b], attr)) for b in BACKENDS}
-
-    values: dict[str, object] = {
-        "full_states": int(model.full_lti.nstates),
-        "minimal_states": int(model.continuous_lti.nstates),
-        "cancelled": len(model.minimal.cancelled),
-        "zeros": {"count": int(zeros.size), "values": [complex(z) for z in zeros]},
-        "rhp_zero": [float(z.real) for z in rhp],
-        "relative_degree": int(model.discrete_relative_degree),
-        "N": float(loop.N),
-        "closed_loop_states": int(loop.closed_loop.nstates),
-        "pwy_at_cutoff": pwy_cut,
-        "hinf_i": backends("i", "hinf"),
-        "hinf_ii": backends("ii", "hinf"),
-        "hinf_iii": backends("iii", "hinf"),
-        "max_L_ii": backends("ii", "max_abs_L"),
-        "max_L_iii": backends("iii", "max_abs_L"),
-        "trials_iii": runs["iii"].trials_to_threshold,
-    }
-    certificates = {
-        tag: {b: (designs[tag][b].dual_bound, designs[tag][b].hinf_exact) for b in BACKENDS}
-        for tag in DESIGNS
-    }
-    verdict = verdicts(values, certificates)  # type: ignore[arg-type]
-    for key, (quantity, paper, unit, source) in PAPER.items():
-        result.rows.append(Row(key, quantity, paper, values[key], unit, source, verdict[key]))
-    extra = {
-        "trials_ii": (
-            f"trials until RMS < {runs['ii'].settings.threshold:g} K, design (ii)",
-            runs["ii"].trials_to_threshold,
-        ),
-        "rms_iii_trial_10_over_1": (
-            f"RMS(trial {runs['iii'].settings.trials}) / RMS(trial 1), design (iii)",
-            runs["iii"].metric("rms")[-1] / runs["iii"].metric("rms")[0],
-        ),
-    }
-    for tag in DESIGNS:
-        extra[f"hinf_exact_{tag}"] = (
-            f"H-inf norm |Q(1-P L)| over all frequencies, design ({tag})",
-            {b: designs[tag][b].hinf_exact for b in BACKENDS},
-        )
-    for key, (quantity, value) in extra.items():
-        why = "not stated in the paper"
-        if key.startswith("hinf_exact"):
-            why += ": the exact supremum, at least the grid's maximum above"
-        result.rows.append(Row(key, quantity, None, value, "1", "not stated", why))
+    config = json.loads((out / "runs" / DESIGNS["iii"] / "config.json").read_text())
+    threshold = runs["iii"].settings.threshold
+    grid = problems["iii"].settings.grid
+    result.header = _header(manifest, config, disturbances, threshold, grid)
+    result.rows = _rows(model, loop, pwy_cut, designs, runs, config, disturbances, grid)
     sections: list[str] = []
     mimo_files: dict[str, Path] = {}
     failure: BaseException | None = None
@@ -432,8 +487,9 @@ def _reproduce(
         settings = mimo if isinstance(mimo, SectionSettings) else SectionSettings()
         try:
             section = mimo_section(
-                out / "mimo", plant=plant, seed=seed, settings=settings, progress=say
-            )
+                out / "mimo", plant=plant, seed=seed, settings=settings, progress=say,
+                resume=resume,
+            )  # fmt: skip
         except BaseException as exc:  # the paper's part is reported all the same, then raised
             failure = exc
         else:
@@ -445,6 +501,8 @@ def _reproduce(
             }
         lap("mimo")
     # -- figures and report ------------------------------------------------------------------
+    from . import report
+
     say("report: figures 3 to 8, table" + (", MIMO section" if sections else ""))
     dist = Disturbances(
         disturbances, defaults.TRIALS, reference.samples, reference.sample_time, model.rod.segments
@@ -461,20 +519,120 @@ def _reproduce(
         rows=[r.as_dict() for r in result.rows],
         plant=plant,
         disturbances=disturbances,
-        threshold=runs["iii"].settings.threshold,
+        threshold=threshold,
         bound=problems["ii"].settings.g,
         sections=sections,
+        header=result.header,
+        rules=RULES,
+        simulated=bool(config.get("plant_simulated", True)),
+        keep=resume,
     )
     lap("report")
     result.files.update(mimo_files)
     result.seconds["total"] = sum(result.seconds.values())
-    from .jsonio import to_jsonable
-
-    (out / "summary.json").write_text(json.dumps(to_jsonable(result.summary()), indent=2) + "\n")
     result.files["summary"] = out / "summary.json"
+    _write_json(out / "summary.json", result.summary())
     if failure is not None:
         raise failure
     return result
+
+
+def _rows(
+    model: Any,
+    loop: Any,
+    pwy_cut: float,
+    designs: Mapping[str, Mapping[str, DesignResult]],
+    runs: Mapping[str, TrialRun],
+    config: Mapping[str, Any],
+    disturbances: Any,
+    grid: int,
+) -> list[Row]:
+    """The comparison table: the paper's numbers with verdicts, then what it does not state."""
+
+    def backends(tag: str, attr: str) -> dict[str, float]:
+        return {b: float(getattr(designs[tag][b], attr)) for b in BACKENDS}
+
+    zeros = model.zeros
+    iii = runs["iii"]
+    threshold = iii.settings.threshold
+    measured = iii.metric("rms_measured")
+    first_measured = next((k for k, v in enumerate(measured, 1) if v < threshold), None)
+    values: dict[str, object] = {
+        "full_states": int(model.full_lti.nstates),
+        "minimal_states": int(model.continuous_lti.nstates),
+        "cancelled": len(model.minimal.cancelled),
+        "zeros": {"count": int(zeros.size), "values": [complex(z) for z in zeros]},
+        "rhp_zero": [float(z.real) for z in model.rhp_zeros],
+        "relative_degree": int(model.discrete_relative_degree),
+        "N": float(loop.N),
+        "closed_loop_states": int(loop.closed_loop.nstates),
+        "pwy_at_cutoff": pwy_cut,
+        "hinf_i": backends("i", "hinf"),
+        "hinf_ii": backends("ii", "hinf"),
+        "hinf_iii": backends("iii", "hinf"),
+        "max_L_ii": backends("ii", "max_abs_L"),
+        "max_L_iii": backends("iii", "max_abs_L"),
+        "trials_iii": first_measured,
+    }
+    certificates = {
+        tag: {b: (designs[tag][b].dual_bound, designs[tag][b].hinf_exact) for b in BACKENDS}
+        for tag in DESIGNS
+    }
+    trials = {
+        "measured": measured.tolist(),
+        "threshold": threshold,
+        "noise": disturbances.noise_std,
+        "plant": config.get("plant", "?"),
+        "simulated": bool(config.get("plant_simulated", True)),
+    }
+    verdict = verdicts(values, certificates, trials=trials, grid=grid)
+    rows = [
+        Row(key, quantity, paper, values[key], unit, source, verdict[key])
+        for key, (quantity, paper, unit, source) in PAPER.items()
+    ]
+    simulated = bool(config.get("plant_simulated", True))
+    true_what = (
+        "the true (noise-free) error of the simulation; no rig can measure it"
+        if simulated
+        else "a measured plant has no true error"
+    )
+    extra: list[tuple[str, str, object, str, str]] = [
+        (
+            "trials_iii_true",
+            f"trials until the true RMS < {threshold:g} K, design (iii)",
+            iii.trials_to_threshold,
+            "1",
+            f"not stated in the paper: {true_what}; " + below_from(iii.metric("rms"), threshold),
+        ),
+        (
+            "trials_ii",
+            f"trials until the true RMS < {runs['ii'].settings.threshold:g} K, design (ii)",
+            runs["ii"].trials_to_threshold,
+            "1",
+            "not stated in the paper: " + below_from(runs["ii"].metric("rms"), threshold),
+        ),
+        (
+            "rms_iii_trial_10_over_1",
+            f"true RMS(trial {iii.settings.trials}) / RMS(trial 1), design (iii)",
+            iii.metric("rms")[-1] / iii.metric("rms")[0],
+            "1",
+            "not stated in the paper",
+        ),
+    ]
+    for tag in DESIGNS:
+        extra.append(
+            (
+                f"hinf_exact_{tag}",
+                f"H-inf norm |Q(1-P L)| over all frequencies (exact), design ({tag})",
+                {b: designs[tag][b].hinf_exact for b in BACKENDS},
+                "1",
+                "not stated in the paper: the exact supremum over [0, pi] (not a grid), "
+                "at least the grid's maximum above",
+            )
+        )
+    for key, quantity, value, unit, why in extra:
+        rows.append(Row(key, quantity, None, value, unit, "not stated", why))
+    return rows
 
 
 def _mimo_rows(n: dict[str, Any]) -> list[Row]:
@@ -504,11 +662,11 @@ def _mimo_rows(n: dict[str, Any]) -> list[Row]:
             "1",
             why,
             f"the cost of ignoring the coupling: "
-            f"{base['hinf_coupled'] - designs[next(iter(designs))]['hinf_dense']:+.2g}",
+            f"{base['hinf_coupled'] - designs[next(iter(designs))]['hinf_dense']:+.5g}",
         ),
         Row(
             "mimo_rms_first",
-            "4x4 trials: RMS per channel, trial 1",
+            "4x4 trials: true RMS per channel, trial 1",
             None,
             rms[0].tolist(),
             "K",
@@ -517,7 +675,7 @@ def _mimo_rows(n: dict[str, Any]) -> list[Row]:
         ),
         Row(
             "mimo_rms_last",
-            f"4x4 trials: RMS per channel, trial {k}",
+            f"4x4 trials: true RMS per channel, trial {k}",
             None,
             rms[-1].tolist(),
             "K",

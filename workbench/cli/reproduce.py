@@ -26,6 +26,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help=f"output folder DIR (default: a new folder in ./{defaults.RUNS_DIR})",
     )
+    again = p.add_mutually_exclusive_group()
+    again.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the interrupted reproduction in DIR with its options: complete run "
+        "folders and finished files are kept, an interrupted run folder goes on from its last "
+        "complete trial",
+    )
+    again.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the reproduction in DIR: its own files and folders (named first) are "
+        "removed, nothing else",
+    )
     add_plant_options(p)
     m = p.add_argument_group("the MIMO section (beyond the paper; with --mimo only)")
     m.add_argument(
@@ -91,6 +105,22 @@ def _mimo_settings(args: argparse.Namespace):  # noqa: ANN202
         raise OptionError(f"mimo_{exc.option}", exc.allowed, exc.value) from None
 
 
+def _command(args: argparse.Namespace) -> str:
+    """The command line of this reproduction with every setting spelled out (for the
+    report's header; ``--resume`` and ``--force`` are said there apart)."""
+    import shlex
+
+    words = ["workbench", "reproduce", "--out", str(args.out), "--plant", args.plant]
+    words += ["--seed", str(args.seed)]
+    if args.mimo:
+        words.append("--mimo")
+        for flag, *_ in _MIMO_OPTIONS:
+            value = getattr(args, flag[2:].replace("-", "_"))
+            if value is not None:
+                words += [flag, str(value)]
+    return shlex.join(words)
+
+
 def run(args: argparse.Namespace) -> int:
     from ..disturbances import DisturbanceSettings
     from ..plants import make_plant
@@ -106,19 +136,36 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.flush()
 
     if args.out is None:
+        if args.resume:
+            raise OptionError("resume", "given with --out DIR (the folder to continue)", True)
         from ..runstore import new_run_dir
 
         args.out = new_run_dir(defaults.RUNS_DIR, "reproduce")
-    result = reproduce(args.out, plant=args.plant, seed=args.seed, progress=progress, mimo=mimo)
+    result = reproduce(
+        args.out,
+        plant=args.plant,
+        seed=args.seed,
+        progress=progress,
+        mimo=mimo,
+        resume=args.resume,
+        force=args.force,
+        command=_command(args),
+    )
     if args.json:
         print_json(result.summary())
         return 0
-    from ..report import _fmt
+    from ..verdicts import cell
 
+    rows = [r.as_dict() for r in result.rows]
     width = max(len(r.quantity) for r in result.rows)
-    print(f"{'quantity':{width}s}  {'unit':>5s}  {'paper':>8s}  this run")
-    for r in result.rows:
+    print(f"{'quantity':{width}s}  {'unit':>5s}  {'paper':>8s}  {'verdict':<9s}  this run")
+    for r, row in zip(result.rows, rows, strict=True):
         unit = "-" if r.unit in ("", "1") else r.unit
-        print(f"{r.quantity:{width}s}  {unit:>5s}  {_fmt(r.paper):>8s}  {_fmt(r.run)}")
+        word = r.verdict.split(":")[0] if r.paper is not None else "-"
+        word = "improves" if word.startswith("improves") else word
+        print(
+            f"{r.quantity:{width}s}  {unit:>5s}  {cell(row, 'paper'):>8s}  {word:<9s}  "
+            f"{cell(row, 'this_run')}"
+        )
     print(f"report: {result.files['report']}  (in {result.seconds['total']:.1f} s)")
     return 0

@@ -6,11 +6,10 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from .. import figstyle
+from ..figstyle import plt
 
 if TYPE_CHECKING:
     from . import MimoDesign
@@ -34,13 +33,10 @@ PROFILE_INSTANTS = (0.2, 0.35, 0.7, 0.85)
 _DPI = 110
 
 
-def _save(fig: plt.Figure, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=_DPI)
-    plt.close(fig)
-    return path
+def _save(fig: plt.Figure, path: Path, text: str = "") -> Path:
+    """Write the figure in the one style (:mod:`workbench.figstyle`), ``text`` under it."""
+    figstyle.note(fig, text)
+    return figstyle.save(fig, path, dpi=_DPI)
 
 
 def _freq_hz(omega: np.ndarray, ts: float) -> np.ndarray:
@@ -62,58 +58,85 @@ def figure_sigma(
     fig, axes = plt.subplots(1, len(curves), figsize=(5.2 * len(curves), 3.8), sharey=True)
     axes = np.atleast_1d(axes)
     f = _freq_hz(omega[1:], sample_time)
+    largest, others, radius = figstyle.COLORS[0], "0.55", figstyle.COLORS[1]
     for ax, (name, (sv, rho)) in zip(axes, curves.items(), strict=True):
         sv = np.asarray(sv).reshape(len(omega), -1)
-        ax.semilogx(f, sv[1:, 0], lw=2, label="largest singular value")
+        ax.semilogx(f, sv[1:, 0], lw=2.4, color=largest, label="largest singular value")
         for j in range(1, sv.shape[1]):
             ax.semilogx(
                 f,
                 sv[1:, j],
                 lw=0.9,
-                color="0.45",
+                color=others,
                 label="other singular values" if j == 1 else None,
             )
-        ax.semilogx(f, rho[1:], "--", label="spectral radius")
-        ax.axhline(1.0, color="k", lw=0.8)
-        ax.set_title(f"{name}: max sigma = {sv[:, 0].max():.4f}")
+        ax.semilogx(f, rho[1:], "--", lw=1.3, color=radius, label="spectral radius")
+        ax.axhline(1.0, **dict(figstyle.REFERENCE, label="1: limit of monotonic convergence"))
+        ax.set_title(f"{name}: max sigma = {sv[:, 0].max():.4f}", fontsize=9)
         ax.set_xlabel("frequency (Hz)")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_ylabel("Q(I - P L), coupled plant")
-    axes[0].legend(fontsize=8)
-    return _save(fig, path)
+    axes[0].set_ylabel("sigma, rho of Q(I - P L), coupled plant (1)")
+    figstyle.legend_outside(axes[-1])
+    return _save(
+        fig,
+        path,
+        "Where the spectral radius (dashed) meets the largest singular value, it lies on it.",
+    )
 
 
 def figure_channels(
     omega: np.ndarray, E: Mapping[str, np.ndarray], path: Path, sample_time: float = 1.0
 ) -> Path:
-    """Per-channel ``|[Q (I - P L)]_jj|`` over frequency for each design (E: (K, m, m))."""
+    """Per-channel ``|[Q (I - P L)]_jj|`` over frequency for each design (E: (K, m, m)).
+
+    Channels whose curves coincide (1 and 4, 2 and 3 of the symmetric rod) are drawn
+    dashed over a wider line and named under the figure.
+    """
     fig, axes = plt.subplots(1, len(E), figsize=(5.2 * len(E), 3.8), sharey=True)
     axes = np.atleast_1d(axes)
     f = _freq_hz(omega[1:], sample_time)
+    notes = []
     for ax, (name, e) in zip(axes, E.items(), strict=True):
-        for j in range(e.shape[1]):
-            ax.semilogx(f, np.abs(e[1:, j, j]), label=f"channel {j + 1}")
-        ax.set_title(f"{name}: diagonal entries")
+        m = e.shape[1]
+        text = figstyle.plot_family(
+            ax,
+            f,
+            [np.abs(e[1:, j, j]) for j in range(m)],
+            [f"channel {j + 1}" for j in range(m)],
+            logy=False,
+        )
+        ax.set_xscale("log")
+        if text:
+            notes.append(f"{name}: {text}")
+        ax.set_title(f"{name}: diagonal entries", fontsize=9)
         ax.set_xlabel("frequency (Hz)")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_ylabel("|Q(I - P L)|_jj")
-    axes[0].legend()
-    return _save(fig, path)
+    axes[0].set_ylabel("|Q(I - P L)|_jj (1)")
+    figstyle.legend_outside(axes[-1])
+    return _save(fig, path, " ".join(notes))
 
 
 def figure_rms(rms: np.ndarray, path: Path, threshold: float, title: str = "") -> Path:
     """RMS of the true tracking error per trial (rows) and channel (columns)."""
     fig, ax = plt.subplots(figsize=(6, 3.8))
+    ax.set_yscale("log")
     k = np.arange(1, rms.shape[0] + 1)
-    for j in range(rms.shape[1]):
-        ax.semilogy(k, rms[:, j], "o-", label=f"channel {j + 1}")
-    ax.axhline(threshold, color="k", lw=0.8, ls=":", label=f"{threshold:g} K")
-    ax.set_xlabel("trial")
-    ax.set_ylabel("RMS error (K)")
-    ax.set_title(title or "MIMO ILC: RMS per trial and channel")
+    text = figstyle.plot_family(
+        ax,
+        k,
+        [rms[:, j] for j in range(rms.shape[1])],
+        [f"channel {j + 1}" for j in range(rms.shape[1])],
+        marker="o",
+        markersize=4,
+    )
+    ax.axhline(threshold, **dict(figstyle.REFERENCE, label=f"threshold {threshold:g} K"))
+    ax.set_xlabel("trial k (1)")
+    ax.set_ylabel("RMS of the true error (K)")
+    ax.set_xticks(k)
+    ax.set_title(title or "MIMO ILC: RMS per trial and channel", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    return _save(fig, path)
+    figstyle.legend_outside(ax)
+    return _save(fig, path, text)
 
 
 def figure_profiles(
@@ -129,14 +152,16 @@ def figure_profiles(
     ``reference`` is (len(instants), m) at the sensor positions ``sensors`` (m).
     """
     fig, ax = plt.subplots(figsize=(6.4, 4))
-    for i, t in enumerate(instants):
-        (line,) = ax.plot(z * 100, profiles[i], label=f"t = {t:g} s")
-        ax.plot(sensors * 100, reference[i], "x", ms=9, mew=2, color=line.get_color())
+    for style, i, t in zip(
+        figstyle.palette(len(instants)), range(len(instants)), instants, strict=True
+    ):
+        ax.plot(z * 100, profiles[i], label=f"t = {t:g} s", **style)
+        ax.plot(sensors * 100, reference[i], "x", ms=9, mew=2, color=style["color"])
     ax.set_xlabel("position along the rod (cm)")
-    ax.set_ylabel("temperature (K, relative)")
-    ax.set_title("last trial: profile (lines) and references at the sensors (x)")
+    ax.set_ylabel("temperature, relative (K)")
+    ax.set_title("last trial: profile (lines) and references at the sensors (x)", fontsize=9)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    figstyle.legend_outside(ax)
     return _save(fig, path)
 
 

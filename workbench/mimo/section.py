@@ -86,6 +86,7 @@ def mimo_section(
     seed: int = defaults.SEED,
     settings: SectionSettings | None = None,
     progress: Callable[[str], None] | None = None,
+    resume: bool = False,
 ) -> dict[str, object]:
     """Write the MIMO section into ``out`` (made); return its numbers.
 
@@ -102,6 +103,11 @@ def mimo_section(
         Sizes.
     progress : callable, optional
         Called with a line of text at every step.
+    resume : bool
+        Continue a section that was interrupted: a finished one (``mimo.json``,
+        ``note.md`` and ``section.html`` written) is taken as it is; otherwise the
+        designs are computed again and the run folder ``run/`` is continued from
+        its last complete trial (or taken as it is, if complete).
 
     Returns
     -------
@@ -124,7 +130,6 @@ def mimo_section(
         default_mimo_reference,
         design_mimo,
         mimo_model,
-        run_mimo_trials,
         sigma_over,
     )
     from .report import design_figures, trial_figures
@@ -134,6 +139,9 @@ def mimo_section(
     st = settings or SectionSettings()
     say = progress or (lambda _m: None)
     out = Path(out)
+    if resume and all((out / n).is_file() for n in ("mimo.json", "note.md", "section.html")):
+        say(f"mimo: the section in {out} is finished, kept")
+        return json.loads((out / "mimo.json").read_text())
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     seconds: dict[str, float] = {}
@@ -180,23 +188,29 @@ def mimo_section(
         rms = ", ".join(f"{v:.4f}" for v in trial.metrics["rms"])
         say(f"  mimo trial {trial.k}/{total}: RMS per channel {rms} K")
 
-    run = run_mimo_trials(
-        make_plant(plant),
-        loop,
-        design.problem.qfilter,
-        design.learning_filter,
-        reference,
-        dist,
-        trial_settings,
-        out=out / "run",
-        config={
-            "command": "mimo section",
-            "design": "proposed",
-            "backend": st.backends[0],
-            "seed": seed,
+    run = _run_section_trials(
+        out / "run",
+        resume,
+        say,
+        (
+            make_plant(plant),
+            loop,
+            design.problem.qfilter,
+            design.learning_filter,
+            reference,
+            dist,
+            trial_settings,
+        ),
+        {
+            "config": {
+                "command": "mimo section",
+                "design": "proposed",
+                "backend": st.backends[0],
+                "seed": seed,
+            },
+            "designs": {b: d.as_dict() for b, d in designs.items()},
+            "progress": tick,
         },
-        designs={b: d.as_dict() for b, d in designs.items()},
-        progress=tick,
     )
     lap("trials")
     files |= trial_figures(run, reference, loop.model, figures, dist.segment)
@@ -247,10 +261,46 @@ def mimo_section(
         "figures": {k: str(v) for k, v in files.items()},
         "seconds": seconds,
     }
-    (out / "mimo.json").write_text(json.dumps(to_jsonable(numbers), indent=2) + "\n")
-    (out / "note.md").write_text(_note(numbers, st, plant))
-    (out / "section.html").write_text(section_html(numbers, files))
+    from ..fsio import replace_file
+
+    # the page last: a section with its three files is a finished one (``resume`` keeps it)
+    replace_file(out / "mimo.json", (json.dumps(to_jsonable(numbers), indent=2) + "\n").encode())
+    replace_file(out / "note.md", _note(numbers, st, plant).encode())
+    replace_file(out / "section.html", section_html(numbers, files).encode())
     return numbers
+
+
+def _run_section_trials(
+    folder: Path, resume: bool, say: Callable[[str], None], args: tuple, kwargs: dict
+) -> object:
+    """The section's MIMO trials into ``folder``: new, continued, or read back if complete."""
+    from ..runstore import load_run, run_state
+    from .trials import MimoTrialRun, _unflatten, run_mimo_trials
+
+    if resume and (folder / "config.json").is_file():
+        stored = load_run(folder)
+        done = stored.trial_numbers
+        if run_state(folder) == "complete":
+            say(f"  mimo run: complete ({len(done)} trials), kept")
+            taps = np.asarray(stored.config.get("learning_filter", {}).get("taps", []), float)
+            if taps.shape != np.shape(args[3].taps) or not np.allclose(taps, args[3].taps):
+                from ..errors import OptionError
+
+                raise OptionError(
+                    "resume",
+                    "a reproduction whose MIMO run was made with its design",
+                    f"{folder} (learning_filter differs)",
+                )
+            m = args[1].m
+            trials = [
+                _unflatten(k, sig, stored.metrics[k], m)
+                for k, sig in zip(done, stored.trials, strict=True)
+            ]
+            return MimoTrialRun(str(stored.config.get("plant", "")), args[6], trials, folder)
+        if done:
+            say(f"  mimo run: {len(done)} complete trials kept, continuing from {done[-1] + 1}")
+            return run_mimo_trials(*args, resume=folder, **kwargs)
+    return run_mimo_trials(*args, out=folder, **kwargs)
 
 
 def _orders(orders: tuple[int, ...]) -> str:
@@ -315,7 +365,9 @@ CAPTIONS = {
     "frequency on the coupled 4x4 plant: the MIMO design and the decentralised one "
     "(four SISO designs of (38), one per diagonal channel). Below 1 at every frequency "
     "is monotonic convergence in the sense of the largest singular value.",
-    "channels": "Diagonal entries |[Q(I - P L)]_jj| of both designs.",
+    "channels": "Diagonal entries |[Q(I - P L)]_jj| of both designs. Channels whose entries "
+    "coincide (by the rod's symmetry, 1 with 4 and 2 with 3) are named under the figure and "
+    "drawn dashed over a wider line.",
     "rms": "RMS of the true tracking error per trial and channel.",
     "profile": "Temperature along the rod at four instants of the last trial (lines; the "
     "trial's applied heat flows replayed on the finite-volume PDE model) against the "
