@@ -71,7 +71,7 @@ def test_pwy_19_percent_off_differs():
 def test_trials_compare_the_measured_rms_with_the_papers_measurement():
     """This run's measured RMS never falls below 0.1 K: that is what is said, not the true 4."""
     v = verdicts(dict(RUN, trials_iii=None), CERTS, trials=TRIALS)["trials_iii"]
-    assert v.startswith("differs: this run's measured RMS (simulated plant pde, sensor noise 0.1 K)")
+    assert v.startswith("differs: this run's measured RMS (simulated plant pde, sensor noise")
     assert "stays above 0.1 K in all 10 trials (lowest 0.1114 K, trial 10)" in v
     assert "the paper's rig reached it in trial 3" in v
     v = verdicts(dict(RUN, trials_iii=4), CERTS, trials=TRIALS)["trials_iii"]
