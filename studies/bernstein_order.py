@@ -7,9 +7,13 @@ how the build time grows with the number of states n = S M + 1, for the build
 (exact integer matrices, refinement with exact residuals in BLAS) and for the
 earlier one (Fraction matrices, long-double residual products outside BLAS),
 measured in the same run.
-Results land in a folder: ``table.csv``, ``results.json`` and PNG figures.
+Results land in a folder (default ``studies/out/bernstein_order`` beside this
+file): ``table.csv``, ``results.json`` and PNG figures. Progress: a line per
+(S, M) on stderr with its numbers and the time since the start.
 
-Run ``python studies/bernstein_order.py [--out DIR] [--quick]``.
+Run ``python studies/bernstein_order.py [--out DIR] [--quick]``: M = 1-12 on 4, 8
+and 16 segments, about 15 s on the project's 2-core machine (the test suite runs
+it); ``--quick`` is M = 1-4 on 4 and 8 segments.
 """
 
 from __future__ import annotations
@@ -21,13 +25,13 @@ import sys
 import time
 from pathlib import Path
 
-import matplotlib
+from workbench.steps import Steps
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+STEPS = Steps()  # before the heavy imports: the first line does not wait for them
+
 import numpy as np  # noqa: E402
 
-from workbench import exact  # noqa: E402
+from workbench import exact, figstyle  # noqa: E402
 from workbench.analysis import design_model  # noqa: E402
 from workbench.cli._common import to_jsonable  # noqa: E402
 from workbench.midr import (  # noqa: E402
@@ -36,6 +40,9 @@ from workbench.midr import (  # noqa: E402
     _structural_matrices,
 )
 from workbench.rod import Rod  # noqa: E402
+
+#: Where the study writes unless told (covered by the repository's .gitignore).
+DEFAULT_OUT = Path(__file__).resolve().parent / "out" / "bernstein_order"
 
 #: Frequencies of the error analysis, rad/s: the ILC band (<= 0.1) and up to Nyquist.
 OMEGA = np.r_[0.0, np.logspace(-4, np.log10(np.pi), 120)]
@@ -168,89 +175,110 @@ def conclusion(rows: list[dict], segments: int) -> str:
     return "\n".join(lines)
 
 
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
-    return path
-
-
 def plots(rows: list[dict], out: Path) -> list[Path]:
     """Poles/zeros vs M, RHP zeros vs M, error vs omega, build time."""
+    plt = figstyle.plt
     files = []
     seg_counts = sorted({r["segments"] for r in rows})
     base = [r for r in rows if r["segments"] == seg_counts[0]]
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    pole_c, zero_c = figstyle.COLORS[0], figstyle.COLORS[1]
     for r in base:
         p, z = np.asarray(r["poles"]), np.asarray(r["zeros"])
         ax.scatter(
-            np.full(len(p), r["order"]),
+            np.full(len(p), r["order"]) - 0.12,
             p.real,
             marker="x",
-            color="C0",
+            color=pole_c,
             label="poles" if r is base[0] else None,
         )
         ax.scatter(
-            np.full(len(z), r["order"]),
+            np.full(len(z), r["order"]) + 0.12,
             z.real,
             marker="o",
             facecolors="none",
-            color="C3",
+            edgecolors=zero_c,
             label="zeros" if r is base[0] else None,
         )
     ax.set_yscale("symlog", linthresh=1e-3)
-    ax.set_xlabel("Bernstein order M")
+    ax.set_xlabel("Bernstein order M (1)")
     ax.set_ylabel("real part (1/s)")
-    ax.set_title(f"Poles and zeros of the minimal model ({seg_counts[0]} segments)")
+    ax.set_xticks(sorted({r["order"] for r in base}))
+    ax.set_title(f"Poles and zeros of the minimal model ({seg_counts[0]} segments)", fontsize=9)
     ax.grid(True, alpha=0.3)
-    ax.legend()
-    files.append(_save(fig, out / "poles_zeros.png"))
+    figstyle.legend_outside(ax)
+    figstyle.note(
+        fig,
+        "Poles (x) left of each order, zeros (o) right of it; "
+        "symlog axis, linear within +-1e-3 1/s.",
+    )
+    files.append(figstyle.save(fig, out / "poles_zeros.png"))
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for s in seg_counts:
+    markers = ("o", "s", "^", "D")
+    for n, (s, style) in enumerate(zip(seg_counts, figstyle.palette(len(seg_counts)), strict=True)):
         pts = [
             (r["order"], float(z.real)) for r in rows if r["segments"] == s for z in r["rhp_zeros"]
         ]
         if pts:
             m, z = zip(*pts, strict=True)
-            ax.semilogy(m, z, "o", label=f"{s} segments")
-    ax.axhline(0.1011, color="k", lw=0.8, ls="--", label="paper, M = 3: 0.1011")
-    ax.set_xlabel("Bernstein order M")
+            ax.semilogy(
+                np.asarray(m) + 0.1 * (n - 1), z, markers[n % 4], mfc="none", color=style["color"],
+                label=f"{s} segments",
+            )  # fmt: skip
+    ax.axhline(0.1011, **dict(figstyle.REFERENCE, linestyle="--", label="paper, M = 3: 0.1011"))
+    ax.set_xlabel("Bernstein order M (1)")
     ax.set_ylabel("right-half-plane zeros (1/s)")
-    ax.set_title("Where the RHP zeros go as M grows")
+    ax.set_title("Where the RHP zeros go as M grows", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    files.append(_save(fig, out / "rhp_zeros.png"))
+    figstyle.legend_outside(ax)
+    files.append(figstyle.save(fig, out / "rhp_zeros.png"))
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for r in base:
-        ax.loglog(OMEGA[1:], np.maximum(r["rel_error"][1:], 1e-16), label=f"M = {r['order']}")
-    ax.axvline(BAND, color="k", lw=0.8, ls=":")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    text = figstyle.plot_family(
+        ax,
+        OMEGA[1:],
+        [np.maximum(r["rel_error"][1:], 1e-16) for r in base],
+        [f"M = {r['order']}" for r in base],
+        ordered=True,
+    )
+    ax.axvline(BAND, **dict(figstyle.REFERENCE, label=f"ILC band edge {BAND:g} rad/s"))
     ax.set_xlabel("angular frequency omega (rad/s)")
-    ax.set_ylabel("relative error of G(j omega)")
-    ax.set_title(f"MIDR(M) against the exact PDE, Qdot_1 -> theta_mid_2 ({seg_counts[0]} seg.)")
+    ax.set_ylabel("relative error of G(j omega) (1)")
+    ax.set_title(
+        f"MIDR(M) against the exact PDE, Qdot_1 -> theta_mid_2 ({seg_counts[0]} seg.)", fontsize=9
+    )
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(ncol=3, fontsize=7)
-    files.append(_save(fig, out / "frequency_error.png"))
+    figstyle.legend_outside(ax)
+    figstyle.note(fig, text)
+    files.append(figstyle.save(fig, out / "frequency_error.png"))
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     pts = sorted(rows, key=lambda r: r["states"])
     n = [r["states"] for r in pts]
-    ax.loglog(n, [r["midr_seconds"] for r in pts], "o", label="build (exact integers, BLAS)")
-    ax.loglog(n, [r["earlier_seconds"] for r in pts], "x", label="earlier (long double)")
-    ax.loglog(n, [r["build_seconds"] for r in pts], ".", label="build + analysis")
-    ax.set_xlabel("states n = S M + 1")
+    c = figstyle.COLORS
+    ax.loglog(n, [r["midr_seconds"] for r in pts], "o", mfc="none", color=c[0],
+              label="build (exact integers, BLAS)")  # fmt: skip
+    ax.loglog(
+        n, [r["earlier_seconds"] for r in pts], "x", color=c[1], label="earlier (long double)"
+    )
+    ax.loglog(n, [r["build_seconds"] for r in pts], "^", mfc="none", color=c[2],
+              label="build + analysis")  # fmt: skip
+    ax.set_xlabel("states n = S M + 1 (1)")
     ax.set_ylabel("time (s)")
+    ax.set_title("Build time against the number of states", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    files.append(_save(fig, out / "build_time.png"))
+    figstyle.legend_outside(ax)
+    files.append(figstyle.save(fig, out / "build_time.png"))
     return files
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("studies/out/bernstein_order"))
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
     parser.add_argument("--orders", default="1-12", help="range of M, e.g. 1-12")
     parser.add_argument("--segments", default="4,8,16", help="segment counts, e.g. 4,8,16")
     parser.add_argument("--quick", action="store_true", help="M = 1..4 on 4 and 8 segments")
@@ -271,17 +299,17 @@ def main(argv: list[str] | None = None) -> int:
         f"{'S':>3} {'M':>3} {'states':>6} {'min':>4} {'RHP zeros (1/s)':<28} "
         f"{'err<=0.1':>9} {'err DC':>9} {'build s':>8}"
     )
-    print(header)
+    STEPS(f"bernstein_order: M = {orders[0]}-{orders[-1]} on {seg_counts} segments")
+    STEPS(header)
     for s in seg_counts:
         for m in orders:
             r = analyse(rod, m, s)
             rows.append(r)
             rhp = _fmt_zeros(r["rhp_zeros"])
-            print(
+            STEPS(
                 f"{s:>3} {m:>3} {r['states']:>6} {r['minimal_states']:>4} {rhp:<28.28} "
                 f"{r['max_rel_error_band']:>9.2e} {r['dc_rel_error']:>9.2e} "
-                f"{r['build_seconds']:>8.3f}",
-                flush=True,
+                f"{r['build_seconds']:>8.3f}"
             )
     with (args.out / "table.csv").open("w", newline="") as fh:
         keys = [
@@ -316,6 +344,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     )
     files = plots(rows, args.out)
+    STEPS("figures")
     print()
     print(text)
     print(f"\nresults in {args.out}: table.csv, results.json, " + ", ".join(f.name for f in files))

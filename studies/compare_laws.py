@@ -26,11 +26,14 @@ Output (``--out``, default ``studies/out/compare_laws``):
   mode) and the design model's, on the three rods;
 * ``results.json``: all of it.
 
+Progress: a line per run of trials on stderr, with the time since the start.
+
 Run ``python studies/compare_laws.py [--quick] [--out DIR]``. The full study
 runs 7 laws x (3 rods + 4 further noise levels) x 10 trials of 1200 samples
 plus the constrained case: about 90 s on the project's 2-core machine (82 s
-measured, loaded by other work). ``--quick`` runs 4 trials on ``pde`` at two
-noise levels (and the constrained case in full): about 15 s.
+measured, loaded by other work). ``--quick`` runs every case at a reduced size: 4
+trials on each rod, one trial at each noise level, and the constrained case in
+full (what the test suite runs).
 """
 
 from __future__ import annotations
@@ -43,12 +46,13 @@ import sys
 import time
 from pathlib import Path
 
-import matplotlib
+from workbench.steps import Steps
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+STEPS = Steps()  # before the heavy imports: the first line does not wait for them
+
 import numpy as np  # noqa: E402
 
+from workbench import figstyle  # noqa: E402
 from workbench.design import DesignProblem, DesignSettings, solve  # noqa: E402
 from workbench.disturbances import DisturbanceSettings  # noqa: E402
 from workbench.innerloop import InnerLoop  # noqa: E402
@@ -79,6 +83,8 @@ MARGIN = 2.0
 NOISES: tuple[float, ...] = (0.0, 0.05, 0.1, 0.2, 0.4)
 THRESHOLD = TrialSettings().threshold
 SAMPLES = 1200
+#: Where the study writes unless told (covered by the repository's .gitignore).
+DEFAULT_OUT = Path(__file__).resolve().parent / "out" / "compare_laws"
 
 
 class _Timed:
@@ -142,6 +148,10 @@ class Study:
             settings,
             law=timed,
         )
+        STEPS(
+            f"{name} on {plant}, noise {noise:g} K, limits {list(limits)} W: "
+            f"{len(run.trials)} trials, final RMS {run.metric('rms')[-1]:.4f} K"
+        )
         return law, run, timed.times
 
 
@@ -161,7 +171,9 @@ def _row(name, plant, noise, run, times):
     }
 
 
-def run_cases(study, plant_names, noises):
+def run_cases(study, plant_names, noises, noise_trials=None):
+    """Every law on every rod at 0.1 K, and on pde at every noise level (``noise_trials``
+    trials each; by default the study's, the 0.1 K run on pde then serving both)."""
     rows, noise_rows, finals, estimates = [], [], {}, {}
     for name in LAWS:
         for plant in plant_names:
@@ -169,12 +181,13 @@ def run_cases(study, plant_names, noises):
             rows.append(_row(name, plant, 0.1, run, times))
             if plant == "pde":
                 finals[name] = run.trials[-1].signals["v"]
-                noise_rows.append(rows[-1])
+                if noise_trials is None:
+                    noise_rows.append(rows[-1])
             if name == "data-driven":
                 estimates[plant] = law
         for noise in noises:
-            if noise != 0.1:
-                _, run, times = study.run(name, "pde", noise)
+            if noise != 0.1 or noise_trials is not None:
+                _, run, times = study.run(name, "pde", noise, trials=noise_trials)
                 noise_rows.append(_row(name, "pde", noise, run, times))
     noise_rows.sort(key=lambda r: (list(LAWS).index(r["law"]), r["noise"]))
     return rows, noise_rows, finals, estimates
@@ -210,47 +223,72 @@ def constrained_case(study, trials=10):
     return out, verdict
 
 
+def _lines(ax, x, ys, labels, **common):
+    """The laws in distinct styles (coincident ones shown and returned as a sentence)."""
+    return figstyle.plot_family(ax, x, ys, labels, **common)
+
+
 def figures(rows, noise_rows, finals, out, ts):
+    plt = figstyle.plt
     fig, ax = plt.subplots(figsize=(7, 4))
-    for r in rows:
-        if r["plant"] == "pde":
-            ax.semilogy(np.arange(1, len(r["rms"]) + 1), r["rms"], marker="o", label=r["law"])
-    ax.axhline(THRESHOLD, color="k", lw=0.8, ls="--")
+    ax.set_yscale("log")
+    pde = [r for r in rows if r["plant"] == "pde"]
+    text = _lines(
+        ax,
+        [np.arange(1, len(r["rms"]) + 1) for r in pde],
+        [r["rms"] for r in pde],
+        [r["law"] for r in pde],
+        marker="o",
+        markersize=4,
+    )
+    ax.axhline(THRESHOLD, **dict(figstyle.REFERENCE, label=f"threshold {THRESHOLD:g} K"))
     ax.set(
-        xlabel="trial",
+        xlabel="trial k (1)",
         ylabel="RMS of the true error (K)",
         title="pde, Section V protocol (noise 0.1 K, disturbance from trial 5, drift, limits)",
     )
     ax.title.set_fontsize(9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "rms_per_trial.png", dpi=120)
-    plt.close(fig)
+    ax.grid(True, which="both", alpha=0.3)
+    figstyle.legend_outside(ax)
+    figstyle.note(fig, text)
+    figstyle.save(fig, out / "rms_per_trial.png")
 
     fig, ax = plt.subplots(figsize=(7, 4))
-    for name, v in finals.items():
-        ax.plot(np.arange(v.size) * ts, v, label=name)
+    text = _lines(
+        ax, [np.arange(v.size) * ts for v in finals.values()], list(finals.values()), list(finals)
+    )
     ax.set(xlabel="time (s)", ylabel="final ILC input v (K)", title="pde, last trial")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "final_input.png", dpi=120)
-    plt.close(fig)
+    ax.title.set_fontsize(9)
+    ax.grid(True, alpha=0.3)
+    figstyle.legend_outside(ax)
+    figstyle.note(fig, text)
+    figstyle.save(fig, out / "final_input.png")
 
     fig, ax = plt.subplots(figsize=(7, 4))
-    for name in LAWS:
-        pts = sorted((r["noise"], r["final_rms"]) for r in noise_rows if r["law"] == name)
-        ax.semilogy(*zip(*pts, strict=True), marker="o", label=name)
-    ax.axhline(THRESHOLD, color="k", lw=0.8, ls="--")
+    ax.set_yscale("log")
+    series = [
+        sorted((r["noise"], r["final_rms"]) for r in noise_rows if r["law"] == n) for n in LAWS
+    ]
+    text = _lines(
+        ax,
+        [np.array([p[0] for p in pts]) for pts in series],
+        [np.array([p[1] for p in pts]) for pts in series],
+        list(LAWS),
+        marker="o",
+        markersize=4,
+    )
+    ax.axhline(THRESHOLD, **dict(figstyle.REFERENCE, label=f"threshold {THRESHOLD:g} K"))
     trials = len(noise_rows[0]["rms"])
     ax.set(
         xlabel="measurement noise std (K)",
         ylabel=f"RMS after trial {trials} (K)",
         title="pde, Section V protocol: sensitivity to noise",
     )
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "noise_sensitivity.png", dpi=120)
-    plt.close(fig)
+    ax.title.set_fontsize(9)
+    ax.grid(True, which="both", alpha=0.3)
+    figstyle.legend_outside(ax)
+    figstyle.note(fig, text)
+    figstyle.save(fig, out / "noise_sensitivity.png")
 
 
 def exact_pwy(loop, rod, omega):
@@ -265,32 +303,37 @@ def frf_figure(study, estimates, out):
     omega = np.logspace(-3.5, np.log10(np.pi), 400)
     loop = study.loop
     model = loop.Pwy(omega / loop.model.sample_time)
-    fig, axes = plt.subplots(2, len(estimates), figsize=(4.2 * len(estimates), 6), squeeze=False)
+    fig, axes = figstyle.plt.subplots(
+        2, len(estimates), figsize=(4.2 * len(estimates), 6), squeeze=False, sharex=True
+    )
+    c = figstyle.COLORS
     summary = {}
     for col, (plant, law) in enumerate(estimates.items()):
         exact = exact_pwy(loop, study.rods[plant], omega)
         est = law.response(omega)[0]
         w = law.uncertainty(omega)
         ax = axes[0, col]
-        ax.loglog(omega, np.abs(exact), "k", label="exact PDE (modal, ZOH)")
-        ax.loglog(omega, np.abs(model), "b--", lw=0.8, label="design model")
-        ax.loglog(omega, np.abs(est), "r", label="estimate from the trials")
+        ax.loglog(omega, np.abs(exact), color=c[6], lw=2.2, label="exact PDE (modal, ZOH)")
+        ax.loglog(omega, np.abs(model), "--", color=c[0], lw=1.2, label="design model")
+        ax.loglog(omega, np.abs(est), color=c[1], lw=1.0, label="estimate from the trials")
         ax.fill_between(
             omega,
             np.maximum(np.abs(est) - w, 1e-6),
             np.abs(est) + w,
-            color="r",
+            color=c[1],
             alpha=0.2,
-            label="+- W",
+            label="estimate +- W",
         )
         ax.set(title=plant, ylim=(1e-5, 2))
+        ax.title.set_fontsize(9)
+        ax.grid(True, which="both", alpha=0.3)
         if col == 0:
-            ax.set_ylabel("|P_wy|")
-            ax.legend(fontsize=7)
+            ax.set_ylabel("|P_wy| (1)")
         ax = axes[1, col]
-        ax.semilogx(omega, np.unwrap(np.angle(exact)), "k")
-        ax.semilogx(omega, np.unwrap(np.angle(est)), "r")
+        ax.semilogx(omega, np.unwrap(np.angle(exact)), color=c[6], lw=2.2, label="exact PDE")
+        ax.semilogx(omega, np.unwrap(np.angle(est)), color=c[1], lw=1.0, label="estimate")
         ax.set(xlabel="omega (rad/sample)")
+        ax.grid(True, which="both", alpha=0.3)
         if col == 0:
             ax.set_ylabel("phase (rad)")
         q = law.qfilter.response(omega)
@@ -304,9 +347,11 @@ def frf_figure(study, estimates, out):
             "left_out_pairs": list(law.left_out),
             "redesigns": int(sum(bool(e["redesigned"]) for e in law.log)),
         }
-    fig.tight_layout()
-    fig.savefig(out / "datadriven_frf.png", dpi=120)
-    plt.close(fig)
+    figstyle.legend_outside(axes[0, -1])
+    figstyle.note(
+        fig, "The estimate (thin) is drawn over the exact response (wide, black)."
+    )
+    figstyle.save(fig, out / "datadriven_frf.png")
     return summary
 
 
@@ -320,18 +365,19 @@ def _write_csv(path, rows, keys):
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="reduced size (the test)")
-    p.add_argument("--out", default="studies/out/compare_laws", help="output folder")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
     args = p.parse_args(argv)
     noises: tuple[float, ...]
-    if args.quick:
-        trials, plant_names, noises = 4, ["pde"], (0.0, 0.1)
+    noise_trials = None
+    if args.quick:  # every case (law, rod, noise level): 4 trials on the rods, 1 per noise level
+        trials, plant_names, noises, noise_trials = 4, list(plants()), NOISES, 1
     else:
         trials, plant_names, noises = 10, list(plants()), NOISES
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     study = Study(trials)
-    rows, noise_rows, finals, estimates = run_cases(study, plant_names, noises)
+    rows, noise_rows, finals, estimates = run_cases(study, plant_names, noises, noise_trials)
     con_rows, verdict = constrained_case(study)
     figures(rows, noise_rows, finals, out, study.loop.model.sample_time)
     frf = frf_figure(study, estimates, out)

@@ -8,10 +8,15 @@ rule: largest violation, objective minus certificate, tolerance, passed; time,
 iterations, status) and plots Figs. 5 and 6 of the paper (|L| and |Q(1 - P_wy L)| against
 frequency). Sweeps over g and over omega_r re-solve the problem built once
 (cvxpy Parameters; a parametric CasADi NLP) and are timed against a rebuild.
-Results land in a folder: ``table.csv``, ``results.json``, ``fig5.png``,
-``fig6.png``, ``sweep_g.png``, ``sweep_omega_r.png``.
+Results land in a folder (default ``studies/out/compare_solvers`` beside this
+file): ``table.csv``, ``results.json``, ``fig5.png``, ``fig6.png``, ``sweep_g.png``,
+``sweep_omega_r.png``. Progress: a line per solve and per re-solve of a sweep on
+stderr, with the time since the start.
 
-Run ``python studies/compare_solvers.py [--out DIR] [--quick]``.
+Run ``python studies/compare_solvers.py [--out DIR] [--quick]``: about 3 minutes
+on the project's 2-core machine (SCS on the 1000-point grid and the 20-value
+sweeps take most of it); ``--quick`` (a 200-point grid, 4-value sweeps, every
+solver) about 40 s.
 """
 
 from __future__ import annotations
@@ -23,12 +28,13 @@ import sys
 import time
 from pathlib import Path
 
-import matplotlib
+from workbench.steps import Steps
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+STEPS = Steps()  # before the heavy imports: the first line does not wait for them
+
 import numpy as np  # noqa: E402
 
+from workbench import figstyle  # noqa: E402
 from workbench.cli._common import to_jsonable  # noqa: E402
 from workbench.design import (  # noqa: E402
     METHODS,
@@ -39,8 +45,10 @@ from workbench.design import (  # noqa: E402
     installed_solvers,
 )
 
-#: Solvers left out of ``--quick`` because they take seconds each (first-order SCS).
+#: Solvers that take seconds each (first-order SCS); ``--quick`` runs them on its grid too.
 SLOW = {("cvxpy", "SCS")}
+#: Where the study writes unless told (covered by the repository's .gitignore).
+DEFAULT_OUT = Path(__file__).resolve().parent / "out" / "compare_solvers"
 COLUMNS = (
     "method",
     "backend",
@@ -84,84 +92,52 @@ def fmt(value: object, digits: int = 8) -> str:
     return str(value)
 
 
-def solve_all(base: DesignProblem, quick: bool) -> list[DesignResult]:
-    """Every method with every installed solver of both backends."""
+def solve_all(base: DesignProblem, skip: set[tuple[str, str]] = frozenset()) -> list[DesignResult]:
+    """Every method with every installed solver of both backends (but those in ``skip``)."""
     results = []
+    pairs = [
+        (b, s) for b in ("cvxpy", "casadi") for s in installed_solvers(b) if (b, s) not in skip
+    ]
+    total = len(METHODS) * len(pairs)
     for method in METHODS:
         problem = base.with_settings(method=method)
-        for backend in ("cvxpy", "casadi"):
-            for solver in installed_solvers(backend):
-                if quick and (backend, solver) in SLOW:
-                    continue
-                results.append(build(problem, backend, solver).solve())
-                r = results[-1]
-                verdict = "verified" if r.success else f"NOT verified: {r.verified.reason}"
-                print(
-                    f"  {method:<13} {backend:<6} {solver:<9} {r.status:<34} "
-                    f"hinf {fmt(r.hinf)}  exact {fmt(r.hinf_exact)}  bound {fmt(r.dual_bound)}  "
-                    f"{r.solve_seconds:.3f} s  {verdict}",
-                    flush=True,
-                )
+        for backend, solver in pairs:
+            STEPS(f"solve {len(results) + 1}/{total}: {method} with {backend} {solver} ...")
+            results.append(build(problem, backend, solver).solve())
+            r = results[-1]
+            verdict = "verified" if r.success else f"NOT verified: {r.verified.reason}"
+            STEPS(
+                f"  {method:<13} {backend:<6} {solver:<9} {r.status:<34} "
+                f"hinf {fmt(r.hinf)}  exact {fmt(r.hinf_exact)}  bound {fmt(r.dual_bound)}  "
+                f"{r.solve_seconds:.3f} s  {verdict}"
+            )
     return results
 
 
-#: Frequencies of the figures, rad/sample: log-spaced, finer than any design grid.
-PLOT_OMEGA = np.logspace(-3.5, np.log10(np.pi), 1500)
-
-
-def plot_design(ax_l, ax_c, problem: DesignProblem, result: DesignResult, **style) -> None:
-    w = PLOT_OMEGA
-    f = w / (2 * np.pi * problem.sample_time)
-    L = result.learning_filter.response(w)
-    conv = np.abs(problem.qfilter.response(w) * (1 - problem.pwy(w) * L))
-    ax_l.semilogx(f, np.abs(L), **style)
-    ax_c.semilogx(f, conv, **style)
-
-
 def figures(base: DesignProblem, best: dict[str, DesignResult], out: Path) -> None:
-    """Fig. 5 (design i) and Fig. 6 (designs ii gray, iii black dashed)."""
-    fig, (ax_l, ax_c) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-    plot_design(ax_l, ax_c, base.with_settings(method="hinf"), best["hinf"], color="k")
-    ax_l.set_yscale("log")
-    ax_l.set_ylabel("|L|")
-    ax_c.set_ylabel("|Q(1 - P_wy L)|")
-    ax_c.set_xlabel("frequency (Hz)")
-    ax_l.set_title(f"Fig. 5: H-infinity design (i), norm {best['hinf'].hinf:.4f}")
-    for ax in (ax_l, ax_c):
-        ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "fig5.png", dpi=120)
-    plt.close(fig)
+    """Fig. 5 (design i) and Fig. 6 (designs ii and iii), as the report draws them."""
+    from workbench.report import figure_design
 
-    fig, (ax_l, ax_c) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-    plot_design(
-        ax_l,
-        ax_c,
-        base.with_settings(method="hinf-bounded"),
-        best["hinf-bounded"],
-        color="0.6",
-        lw=2,
-        label=f"(ii) H-inf, |L| <= g: {best['hinf-bounded'].hinf:.3f}",
+    labels = {
+        "ii": f"(ii) H-inf, |L| <= g: {best['hinf-bounded'].hinf:.3f}",
+        "iii": f"(iii) proposed, omega_r = 0: {best['proposed'].hinf:.3f}",
+    }
+    figure_design(
+        base.pwy,
+        base.qfilter,
+        {"i": best["hinf"].learning_filter},
+        out / "fig5.png",
+        f"Fig. 5: H-infinity design (i), norm {best['hinf'].hinf:.4f} on the grid",
     )
-    plot_design(
-        ax_l,
-        ax_c,
-        base.with_settings(method="proposed"),
-        best["proposed"],
-        color="k",
-        ls="--",
-        label=f"(iii) proposed, omega_r = 0: {best['proposed'].hinf:.3f}",
+    figure_design(
+        base.pwy,
+        base.qfilter,
+        {"ii": best["hinf-bounded"].learning_filter, "iii": best["proposed"].learning_filter},
+        out / "fig6.png",
+        f"Fig. 6: bounded H-infinity (ii) and proposed (iii), |L| <= {base.settings.g:g} (dotted)",
+        bound=base.settings.g,
+        labels=labels,
     )
-    ax_l.set_ylabel("|L|")
-    ax_c.set_ylabel("|Q(1 - P_wy L)|")
-    ax_c.set_xlabel("frequency (Hz)")
-    ax_l.legend()
-    ax_l.set_title("Fig. 6: bounded H-infinity (ii) and proposed (iii) designs")
-    for ax in (ax_l, ax_c):
-        ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "fig6.png", dpi=120)
-    plt.close(fig)
 
 
 def sweep(
@@ -174,7 +150,13 @@ def sweep(
         t0 = time.perf_counter()
         design = build(problem, backend)
         build_seconds = time.perf_counter() - t0
-        results = [design.solve(**{name: float(v)}) for v in values]
+        results = []
+        for v in values:
+            results.append(design.solve(**{name: float(v)}))
+            STEPS(
+                f"  sweep {name} = {float(v):.4g} ({len(results)}/{values.size}, {backend}): "
+                f"hinf {results[-1].hinf:.6f}, {results[-1].solve_seconds:.3f} s"
+            )
         t0 = time.perf_counter()
         build(problem.with_settings(**{name: float(values[0])}), backend).solve()
         rebuild = time.perf_counter() - t0
@@ -190,57 +172,79 @@ def sweep(
             "max_abs_L": [r.max_abs_L for r in results],
         }
         mean = float(np.mean(doc[backend]["resolve_seconds"]))
-        print(
-            f"  sweep {name} ({values.size} values, {backend}): re-solve {1e3 * mean:.1f} ms "
-            f"each vs rebuild and solve {1e3 * rebuild:.1f} ms",
-            flush=True,
+        STEPS(
+            f"sweep {name} ({values.size} values, {backend}): re-solve {1e3 * mean:.1f} ms "
+            f"each vs rebuild and solve {1e3 * rebuild:.1f} ms"
         )
     return doc
 
 
-def plot_sweeps(g_doc: dict, w_doc: dict, backends: list[str], out: Path) -> None:
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for backend, style in zip(backends, ("-o", "--x"), strict=False):
-        ax.plot(g_doc["values"], g_doc[backend]["hinf"], style, label=backend)
-    ax.set_xlabel("g (bound on |L|)")
-    ax.set_ylabel("H-infinity norm of Q(1 - P_wy L)")
-    ax.set_title("Design (ii): the price of bounding |L|")
+def _sweep_figure(
+    doc: dict,
+    backends: list[str],
+    series: list[tuple[str, str]],
+    path: Path,
+    xlabel: str,
+    ylabel: str,
+    title: str,
+) -> None:
+    """Values of a sweep against its parameter, one line per (series, backend)."""
+    fig, ax = figstyle.plt.subplots(figsize=(6.4, 4.0))
+    ys, labels = [], []
+    for key, name in series:
+        for backend in backends:
+            ys.append(doc[backend][key])
+            labels.append(f"{name} ({backend})")
+    text = figstyle.plot_family(ax, np.asarray(doc["values"]), ys, labels, marker="o", markersize=3)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
     ax.grid(True, alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "sweep_g.png", dpi=120)
-    plt.close(fig)
+    figstyle.legend_outside(ax)
+    figstyle.note(fig, text)
+    figstyle.save(fig, path)
 
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for backend, style in zip(backends, ("-o", "--x"), strict=False):
-        ax.plot(w_doc["values"], w_doc[backend]["hinf"], style, label=f"H-inf ({backend})")
-        conv = w_doc[backend]["convergence_at_omega_r"]
-        ax.plot(w_doc["values"], conv, style, alpha=0.5, label=f"|Q(1-PL)| at omega_r ({backend})")
-    ax.set_xlabel("omega_r (rad/sample)")
-    ax.set_title("Design (iii) for other omega_r")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "sweep_omega_r.png", dpi=120)
-    plt.close(fig)
+
+def plot_sweeps(g_doc: dict, w_doc: dict, backends: list[str], out: Path) -> None:
+    _sweep_figure(
+        g_doc,
+        backends,
+        [("hinf", "H-inf norm")],
+        out / "sweep_g.png",
+        "g, the bound on |L| (1)",
+        "H-infinity norm of Q(1 - P_wy L) (1)",
+        "Design (ii): the price of bounding |L|",
+    )
+    _sweep_figure(
+        w_doc,
+        backends,
+        [("hinf", "H-inf norm"), ("convergence_at_omega_r", "|Q(1-PL)| at omega_r")],
+        out / "sweep_omega_r.png",
+        "omega_r (rad/sample)",
+        "|Q(1 - P_wy L)|: maximum and at omega_r (1)",
+        "Design (iii) for other omega_r",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("studies/out/compare_solvers"))
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
     parser.add_argument(
-        "--quick", action="store_true", help="200-point grid, short sweeps, no SCS (for tests)"
+        "--quick", action="store_true", help="200-point grid, 4-value sweeps (every solver)"
+    )
+    parser.add_argument(
+        "--skip-slow", action="store_true", help=f"leave out the slow solvers {sorted(SLOW)}"
     )
     args = parser.parse_args(argv)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     grid = 200 if args.quick else 1000
     base = DesignProblem.paper(DesignSettings(grid=grid))
-    print(
+    STEPS(
         f"designs on a {grid}-point grid; solvers: cvxpy {installed_solvers('cvxpy')}, "
         f"casadi {installed_solvers('casadi')}"
     )
-    results = solve_all(base, args.quick)
+    results = solve_all(base, SLOW if args.skip_slow else set())
     rows = [row(r) for r in results]
     with (out / "table.csv").open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=COLUMNS)
@@ -256,12 +260,14 @@ def main(argv: list[str] | None = None) -> int:
         ok = [r for r in results if r.method == method and r.success]
         best[method] = min(ok, key=lambda r: r.objective)
     figures(base, best, out)
+    STEPS("figures 5 and 6")
 
     n = 4 if args.quick else 20
     backends = ["cvxpy", "casadi"]
     g_doc = sweep(base, "g", np.linspace(5.0, 40.0, n), "hinf-bounded", backends)
     w_doc = sweep(base, "omega_r", np.linspace(0.0, 0.5, n), "proposed", backends)
     plot_sweeps(g_doc, w_doc, backends, out)
+    STEPS("sweep figures")
 
     spread = {}
     for method in METHODS:

@@ -115,3 +115,60 @@ def test_save_writes_whole_files_and_linting_collects(tmp_path):
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [p for p in problems if "'a' and 'b'" in p and p.startswith("f.png: ")]
     assert not list((tmp_path / "sub").glob("*.tmp"))
+
+
+def test_every_kind_of_sweep_figure_can_be_read(tmp_path):
+    """The figures of ``workbench sweep`` (workbench/sweep/figures.py), every kind, on a
+    labelled dataset shaped like a sweep's: lines told apart, legends outside, units."""
+    from types import SimpleNamespace
+
+    import xarray as xr
+
+    from workbench.sweep.figures import draw
+
+    rng = np.random.default_rng(0)
+    methods, orders, g = ["hinf-bounded", "proposed"], np.arange(1, 13), np.array([10.0, 20.0])
+    w = np.logspace(-3, 0, 60)
+    err = np.array([[[10.0 ** -(m // 2) * (1 + x) for x in w] for _ in g] for m in orders])
+    ds = xr.Dataset(
+        {
+            "margin": (
+                ("method", "g", "sample"),
+                0.8 + 0.1 * rng.random((2, 2, 40)),
+                {"units": "1"},
+            ),
+            "rms": (
+                ("method", "g", "sample", "trial"),
+                np.exp(-np.arange(10) / 3)[None, None, None] * (1 + rng.random((2, 2, 40, 1))),
+                {"units": "K"},
+            ),  # fmt: skip
+            "hinf": (("method", "g"), [[0.87, 0.8], [0.93, 0.9]], {"units": "1"}),
+            "rel_error": (("order", "g", "omega"), err, {"units": "1"}),
+            "poles_real": (("order", "g", "root"), -rng.random((12, 2, 3)), {"units": "1/s"}),
+            "build_seconds": (("order", "g"), 1e-3 * orders[:, None] ** 2 + 0 * g, {"units": "s"}),
+        },
+        coords={
+            "method": methods,
+            "g": g,
+            "sample": np.arange(40),
+            "trial": np.arange(1, 11),
+            "order": orders,
+            "omega": w,
+            "root": np.arange(3),
+        },  # fmt: skip
+    )
+    ds["g"].attrs["units"] = "1"
+    ds["omega"].attrs["units"] = "rad/s"
+    figures = [
+        {"kind": "heatmap", "x": "g", "y": "method", "value": "hinf"},
+        {"kind": "histogram", "value": "margin", "by": "method", "threshold": 1.0},
+        {"kind": "envelope", "value": "rms", "by": "method", "threshold": 0.1},
+        {"kind": "line", "x": "order", "value": "build_seconds", "by": "g", "yscale": "log"},
+        {"kind": "scatter", "x": "order", "values": ["poles_real"], "by": "g"},
+        {"kind": "spectrum", "value": "rel_error", "by": "order", "threshold": 0.1},
+    ]
+    study = SimpleNamespace(name="t", dims=["method", "g", "order"], figures=figures)
+    with figstyle.linting() as problems:
+        files = draw(study, ds, tmp_path)
+    assert len(files) == len(figures) and all(f.stat().st_size > 0 for f in files)
+    assert problems == []

@@ -16,7 +16,7 @@ What a reader must be able to do with a figure, and how this module sees to it:
 - **check it**: :func:`lint` lists what a reader could not tell apart or read (two
   labelled lines of one style, a legend entry whose line is hidden or empty, a legend
   over the data, an axis without a unit, a log axis with fewer than three labels);
-  inside :func:`linting` every figure :func:`save` writes is checked.
+  inside :func:`linting` every figure that is saved is checked.
 
 Figures are written as PNG through :mod:`workbench.fsio` (a temporary name renamed over
 the final one), so a figure on disk is always whole.
@@ -75,6 +75,9 @@ COLORS = (
 
 #: Line styles beyond the colours: lines 1-8 solid, 9-16 dashed, ...
 LINESTYLES = ("-", "--", "-.", ":")
+
+#: Markers of the lines drawn over a coincident first one, at staggered points.
+MARKERS = ("s", "^", "D", "v", "o", "P", "X", "*")
 
 #: Dash patterns of the lines drawn over a coincident first one (none of LINESTYLES).
 OVERLAYS = ((0, (6.0, 3.0)), (0, (1.5, 2.0)), (0, (8.0, 2.0, 2.0, 2.0)), (0, (3.0, 1.0)))
@@ -231,10 +234,20 @@ def plot_family(
     groups = coincident(ys, log=log) if same_x else []
     widths = [linewidth] * n
     for group in groups:
-        widths[group[0]] = linewidth + 1.2 * len(group)
+        widths[group[0]] = linewidth + 1.2
+        first = chosen[group[0]]
+        taken = {(str(c.get("color")), c.get("linestyle")) for c in chosen}
+        if first.get("linestyle") != "-" and (str(first.get("color")), "-") not in taken:
+            first["linestyle"] = "-"  # the wide line under the others: solid
         for rank, i in enumerate(group[1:]):
             chosen[i]["linestyle"] = OVERLAYS[rank % len(OVERLAYS)]
-            widths[i] = max(0.8, linewidth + 1.2 * (len(group) - rank - 2))
+            chosen[i]["marker"] = MARKERS[rank % len(MARKERS)]
+            chosen[i]["markersize"] = 5.0
+            chosen[i]["markerfacecolor"] = "none"
+            points = len(np.atleast_1d(xs[i]))
+            step = max(1, points // 12)
+            chosen[i]["markevery"] = ((rank * step) // max(1, len(group) - 1) % step, step)
+            widths[i] = max(0.9, linewidth - 0.2)
     for i in range(n):
         style = {"linewidth": widths[i], **common, **chosen[i]}
         ax.plot(xs[i], ys[i], label=labels[i], **style)
@@ -244,7 +257,7 @@ def plot_family(
     for group in groups:
         names = [labels[i] for i in group]
         parts.append(", ".join(names[:-1]) + f" and {names[-1]} coincide")
-    return "; ".join(parts) + " (each later one dashed over a wider first line)."
+    return "; ".join(parts) + " (drawn dashed with markers over a wider first line)."
 
 
 def legend_outside(ax: Any, *, where: str = "right", **kwargs: Any) -> Any:
@@ -271,10 +284,16 @@ def legend_outside(ax: Any, *, where: str = "right", **kwargs: Any) -> Any:
     return legend
 
 
-def note(fig: Any, text: str) -> None:
-    """A line of small text under the axes (what a caption would say; :func:`save` keeps it)."""
+def note(fig: Any, text: str, width: int = 110) -> None:
+    """Small text under the figure (what a caption would say), wrapped at ``width`` characters.
+
+    It is placed below the figure's lower edge, under the axis labels; :func:`save`
+    without fixed margins (a fitted bounding box) takes it in.
+    """
     if text:
-        fig.text(0.01, 0.005, text, fontsize=7, ha="left", va="bottom", wrap=True)
+        import textwrap
+
+        fig.text(0.01, -0.01, textwrap.fill(text, width), fontsize=7, ha="left", va="top")
 
 
 def _plain(value: float, _pos: object = None) -> str:
@@ -364,6 +383,7 @@ def save(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     style_log_axes(fig)
+    fig._workbench_name = path.name  # what linting() calls it
     buf = io.BytesIO()
     if margins is None:
         fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.08)
@@ -383,10 +403,6 @@ def save(
                 kw[key] = margins[key]
         fig.subplots_adjust(**kw)
         fig.savefig(buf, format="png", dpi=dpi)
-    if _CHECKS:
-        problems = lint(fig)
-        for sink in _CHECKS:
-            sink.extend(f"{path.name}: {p}" for p in problems)
     plt.close(fig)
     replace_file(path, buf.getvalue())
     return path
@@ -394,24 +410,33 @@ def save(
 
 # -- the check ---------------------------------------------------------------------------
 
-_CHECKS: list[list[str]] = []
-
-
 @contextlib.contextmanager
 def linting() -> Iterator[list[str]]:
-    """While active, every figure :func:`save` writes is checked by :func:`lint`.
+    """While active, every matplotlib figure that is saved is checked by :func:`lint` first.
+
+    Whatever saves it (:func:`save`, or ``Figure.savefig`` called directly), so that
+    a test sees every figure a piece of code makes.
 
     Yields
     ------
     list of str
         Grows by one line per problem, ``"<file>: <problem>"``.
     """
+    from matplotlib.figure import Figure
+
     found: list[str] = []
-    _CHECKS.append(found)
+    original = Figure.savefig
+
+    def checked(self: Any, fname: Any, *args: Any, **kwargs: Any) -> Any:
+        name = getattr(self, "_workbench_name", None) or Path(str(fname)).name
+        found.extend(f"{name}: {p}" for p in lint(self))
+        return original(self, fname, *args, **kwargs)
+
+    Figure.savefig = checked  # type: ignore[method-assign]
     try:
         yield found
     finally:
-        _CHECKS.remove(found)
+        Figure.savefig = original  # type: ignore[method-assign]
 
 
 _UNIT = re.compile(r"\([^()]*\)\s*$")

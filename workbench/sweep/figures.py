@@ -59,11 +59,32 @@ def _tick(v: Any) -> str:
 
 
 def _label(ds: Any, name: str) -> str:
-    unit = ds[name].attrs.get("units", "1")
-    return name + ("" if unit == "1" else f" ({unit})")
+    """``name (unit)``; a text axis (methods, plants) has no unit."""
+    if name in ds.variables and ds[name].dtype.kind in "OSU":
+        return name
+    unit = ds[name].attrs.get("units", "1") if name in ds.variables else "1"
+    return f"{name} ({unit})"
+
+
+def _styles(groups: list[tuple[str, Any]], by: str | None) -> list[dict[str, Any]]:
+    """Distinct styles for the groups (an ordered family when ``by`` is numeric)."""
+    from .. import figstyle
+
+    numeric = by is not None and all(_is_number(label.partition(" = ")[2]) for label, _ in groups)
+    return figstyle.palette(len(groups), ordered=numeric)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _figure(study: Study, ds: Any, fig: dict[str, Any], plt: Any) -> Any:
+    from .. import figstyle
+
     kind = fig["kind"]
     by = fig.get("by")
     f, ax = plt.subplots(figsize=(6.4, 4.4))
@@ -93,97 +114,131 @@ def _figure(study: Study, ds: Any, fig: dict[str, Any], plt: Any) -> Any:
         view, note = _select(study, ds, fig, set(study.dims))
         finite = view[value].values[np.isfinite(view[value].values.astype(float))]
         bins = np.histogram_bin_edges(finite, bins=int(fig.get("bins", 40))) if finite.size else 10
-        for label, part in _groups(view, by):
+        groups = _groups(view, by)
+        for (label, part), style in zip(groups, _styles(groups, by), strict=True):
             v = part[value].values.astype(float).ravel()
             v = v[np.isfinite(v)]
-            ax.hist(v, bins=bins, alpha=0.55, label=f"{label} (n = {v.size})".strip())
+            ax.hist(
+                v, bins=bins, histtype="step", linewidth=1.6, color=style["color"],
+                linestyle=style["linestyle"], label=f"{label} (n = {v.size})".strip(),
+            )  # fmt: skip
         if "threshold" in fig:
             ax.axvline(
-                float(fig["threshold"]), color="k", ls="--", lw=1, label=f"{fig['threshold']:g}"
+                float(fig["threshold"]),
+                **dict(figstyle.REFERENCE, linestyle="--", label=f"{fig['threshold']:g}"),
             )
         ax.set_xlabel(_label(ds, value))
-        ax.set_ylabel("tasks")
-        ax.legend(fontsize=8)
+        ax.set_ylabel("tasks (1)")
+        figstyle.legend_outside(ax)
     elif kind == "envelope":
         value = fig["value"]
         view, note = _select(study, ds, fig, set(study.dims))
         trial = view[value].dims[-1]
         k = view[trial].values
-        for n, (label, part) in enumerate(_groups(view, by)):
+        groups = _groups(view, by)
+        for (label, part), style in zip(groups, _styles(groups, by), strict=True):
             arr = part[value].values.reshape(-1, k.size)
             arr = arr[np.isfinite(arr).all(axis=1)]
             if not arr.size:
                 continue
-            c = f"C{n}"
+            c = style["color"]
             ax.semilogy(
                 k,
                 np.median(arr, axis=0),
-                "o-",
+                marker="o",
+                linestyle=style["linestyle"],
                 color=c,
                 label=f"{label} median (n = {arr.shape[0]})".strip(),
             )
-            ax.fill_between(k, *np.percentile(arr, [10, 90], axis=0), color=c, alpha=0.25)
+            ax.fill_between(k, *np.percentile(arr, [10, 90], axis=0), color=c, alpha=0.2)
             ax.plot(k, arr.min(axis=0), ":", color=c, lw=0.8)
             ax.plot(k, arr.max(axis=0), ":", color=c, lw=0.8)
         if "threshold" in fig:
-            ax.axhline(float(fig["threshold"]), color="k", ls="--", lw=1)
-        ax.set_xlabel(trial)
-        ax.set_ylabel(_label(ds, value) + "; band 10-90 %, dotted: extremes")
-        ax.legend(fontsize=8)
+            ax.axhline(
+                float(fig["threshold"]),
+                **dict(figstyle.REFERENCE, linestyle="--", label=f"threshold {fig['threshold']:g}"),
+            )
+        ax.set_xlabel(f"{trial} (1)")
+        ax.set_ylabel(_label(ds, value))
+        figstyle.legend_outside(ax)
+        figstyle.note(f, "Band: 10-90 % of the tasks; dotted: the extremes.")
     elif kind == "line":
         x, value = fig["x"], fig["value"]
         view, note = _select(study, ds, fig, {x} | ({by} if by else set()))
-        for label, part in _groups(view, by):
-            ax.plot(part[x].values, part[value].values, "o-", label=label or None)
         ax.set_xscale(fig.get("xscale", "linear"))
         ax.set_yscale(fig.get("yscale", "linear"))
+        groups = _groups(view, by)
+        text = figstyle.plot_family(
+            ax,
+            [part[x].values for _, part in groups],
+            [part[value].values for _, part in groups],
+            [label or value for label, _ in groups],
+            styles=_styles(groups, by),
+            marker="o",
+            markersize=4,
+        )
         ax.set_xlabel(_label(ds, x))
         ax.set_ylabel(_label(ds, value))
         if by:
-            ax.legend(fontsize=8)
+            figstyle.legend_outside(ax)
+        figstyle.note(f, text)
     elif kind == "scatter":
         x = fig["x"]
         view, note = _select(study, ds, fig, {x} | ({by} if by else set()))
         markers = ["x", "o", "s", "^", "d"]
-        n = 0
-        for name in fig["values"]:
-            for label, part in _groups(view, by):
-                arr = part[name].transpose(x, ...).values
-                xs = np.repeat(part[x].values[:, None], arr.shape[-1], axis=1)
-                ok = np.isfinite(arr)
-                ax.scatter(
-                    xs[ok],
-                    arr[ok],
-                    marker=markers[n % len(markers)],
-                    facecolors="none" if n % 2 else None,
-                    color=f"C{n}",
-                    label=f"{name} {label}".strip(),
-                )
-                n += 1
+        series = [
+            (name, label, part) for name in fig["values"] for label, part in _groups(view, by)
+        ]
+        colors = figstyle.palette(len(series))
+        for n, (name, label, part) in enumerate(series):
+            arr = part[name].transpose(x, ...).values
+            xs = np.repeat(part[x].values[:, None], arr.shape[-1], axis=1)
+            ok = np.isfinite(arr)
+            marker = markers[n % len(markers)]
+            filled = marker in ("x", "+")
+            color = colors[n]["color"]
+            face = {"color": color} if filled else {"facecolors": "none", "edgecolors": color}
+            ax.scatter(xs[ok], arr[ok], marker=marker, label=f"{name} {label}".strip(), **face)
         if "hline" in fig:
-            ax.axhline(float(fig["hline"]), color="k", lw=0.8, ls="--", label=f"{fig['hline']:g}")
+            ax.axhline(
+                float(fig["hline"]),
+                **dict(figstyle.REFERENCE, linestyle="--", label=f"{fig['hline']:g}"),
+            )
         yscale = fig.get("yscale", "linear")
         if yscale == "symlog":
             ax.set_yscale("symlog", linthresh=1e-3)
         else:
             ax.set_yscale(yscale)
         ax.set_xlabel(_label(ds, x))
-        ax.set_ylabel(", ".join(fig["values"]))
-        ax.legend(fontsize=7)
+        units = {ds[v].attrs.get("units", "1") for v in fig["values"] if v in ds.variables}
+        shown = units.pop() if len(units) == 1 else "1"
+        ax.set_ylabel(", ".join(fig["values"]) + f" ({shown})")
+        figstyle.legend_outside(ax)
     elif kind == "spectrum":
         value = fig["value"]
         view, note = _select(study, ds, fig, {by} if by else set())
         freq = view[value].dims[-1]
         w = view[freq].values
         pos = w > 0
-        for label, part in _groups(view, by):
-            ax.loglog(w[pos], np.maximum(part[value].values[pos], 1e-16), label=label or None)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        groups = _groups(view, by)
+        text = figstyle.plot_family(
+            ax,
+            w[pos],
+            [np.maximum(part[value].values[pos], 1e-16) for _, part in groups],
+            [label or value for label, _ in groups],
+            styles=_styles(groups, by),
+        )
         if "threshold" in fig:
-            ax.axvline(float(fig["threshold"]), color="k", lw=0.8, ls=":")
+            ax.axvline(
+                float(fig["threshold"]), **dict(figstyle.REFERENCE, label=f"{fig['threshold']:g}")
+            )
         ax.set_xlabel(_label(ds, freq))
         ax.set_ylabel(_label(ds, value))
         if by:
-            ax.legend(ncol=3, fontsize=7)
+            figstyle.legend_outside(ax)
+        figstyle.note(f, text)
     ax.grid(True, which="both", alpha=0.3)
     ax.set_title(
         (title or f"{study.name}: {fig.get('value', ', '.join(fig.get('values', [])))}")
@@ -197,21 +252,14 @@ def draw(study: Study, ds: Any, folder: Path) -> list[Path]:
     """Draw the spec's figures into ``folder`` (PNG); their paths."""
     if not study.figures:
         return []
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .. import figstyle
 
     folder.mkdir(parents=True, exist_ok=True)
     files = []
     for n, fig in enumerate(study.figures):
         name = fig.get("file") or f"{n + 1:02d}_{fig['kind']}_{fig.get('value', 'values')}.png"
-        f = _figure(study, ds, fig, plt)
-        f.tight_layout()
-        path = folder / name
-        f.savefig(path, dpi=130)
-        plt.close(f)
-        files.append(path)
+        f = _figure(study, ds, fig, figstyle.plt)
+        files.append(figstyle.save(f, folder / name, dpi=130))
     return files
 
 
