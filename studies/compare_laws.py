@@ -304,7 +304,12 @@ def frf_figure(study, estimates, out):
     loop = study.loop
     model = loop.Pwy(omega / loop.model.sample_time)
     fig, axes = figstyle.plt.subplots(
-        2, len(estimates), figsize=(4.2 * len(estimates), 6), squeeze=False, sharex=True
+        2,
+        len(estimates),
+        figsize=(4.2 * len(estimates), 6),
+        squeeze=False,
+        sharex=True,
+        sharey="row",
     )
     c = figstyle.COLORS
     summary = {}
@@ -348,9 +353,7 @@ def frf_figure(study, estimates, out):
             "redesigns": int(sum(bool(e["redesigned"]) for e in law.log)),
         }
     figstyle.legend_outside(axes[0, -1])
-    figstyle.note(
-        fig, "The estimate (thin) is drawn over the exact response (wide, black)."
-    )
+    figstyle.note(fig, "The estimate (thin) is drawn over the exact response (wide, black).")
     figstyle.save(fig, out / "datadriven_frf.png")
     return summary
 

@@ -49,6 +49,8 @@ DESIGNS = {"ii": "hinf-bounded", "iii": "proposed"}
 #: RMS of the true error that counts as converged, K (the trials' default).
 THRESHOLD = TrialSettings().threshold
 PLANTS = ["design", "midr:3", "midr:6", "pde"]
+#: Where the study writes unless told (covered by the repository's .gitignore).
+DEFAULT_OUT = Path(__file__).resolve().parent / "out" / "ilc_trials"
 NOISES = [0.0, 0.1, 0.2]
 
 
@@ -239,7 +241,7 @@ def plot(rows, plants, noises, out: Path) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="every case, 2 trials of 400 samples")
-    parser.add_argument("--out", default="studies/out/ilc_trials", help="output folder")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
     args = parser.parse_args(argv)
     trials, samples = (2, 400) if args.quick else (10, 1200)
     plants, noises = PLANTS, NOISES

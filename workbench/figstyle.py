@@ -37,6 +37,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
 import numpy as np  # noqa: E402
+from matplotlib.collections import PolyCollection  # noqa: E402
 from matplotlib.colors import to_hex, to_rgba  # noqa: E402
 from matplotlib.ticker import (  # noqa: E402
     FuncFormatter,
@@ -410,6 +411,7 @@ def save(
 
 # -- the check ---------------------------------------------------------------------------
 
+
 @contextlib.contextmanager
 def linting() -> Iterator[list[str]]:
     """While active, every matplotlib figure that is saved is checked by :func:`lint` first.
@@ -500,10 +502,16 @@ def _in_view(artist: Any, ax: Any) -> bool:
     box = ax.bbox
     if hasattr(artist, "get_xydata"):
         pts = _display(artist)
+    elif isinstance(artist, PolyCollection) and any(
+        len(p.vertices) > 1 for p in artist.get_paths()
+    ):
+        verts = np.vstack([p.vertices for p in artist.get_paths()])  # fills, filled areas
+        with np.errstate(all="ignore"):
+            pts = artist.get_transform().transform(verts)
     elif hasattr(artist, "get_offsets") and len(artist.get_offsets()):
         pts = artist.get_offset_transform().transform(np.asarray(artist.get_offsets(), float))
     else:
-        return True  # patches, fills: drawn where they are
+        return True  # patches: drawn where they are
     ok = np.isfinite(pts).all(axis=1)
     pts = pts[ok]
     inside = (
@@ -632,6 +640,8 @@ def lint(fig: Any) -> list[str]:
             if _label(low) is None:
                 continue
             for j in order[a_pos + 1 :]:
+                if _style_key(lines[j]) == _style_key(low):
+                    continue  # one family in one style (the other singular values): it shows
                 if _covers(lines[j], low, ax):
                     problems.append(
                         f"{where}: {_label(low)!r} is hidden under {lines[j].get_label()!r}"

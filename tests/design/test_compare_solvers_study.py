@@ -1,10 +1,13 @@
-"""The solver comparison study runs at reduced size (studies are code)."""
+"""The solver comparison study runs at reduced size (studies are code), never silent."""
 
 import importlib.util
 import json
+import re
 from pathlib import Path
 
 import pytest
+
+from workbench import figstyle
 
 STUDY = Path(__file__).resolve().parents[2] / "studies" / "compare_solvers.py"
 
@@ -13,7 +16,9 @@ def test_compare_solvers_quick(tmp_path, capsys):
     spec = importlib.util.spec_from_file_location("compare_solvers", STUDY)
     study = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(study)
-    assert study.main(["--quick", "--out", str(tmp_path)]) == 0
+    with figstyle.linting() as problems:
+        assert study.main(["--quick", "--out", str(tmp_path)]) == 0
+    assert problems == []
     for name in (
         "table.csv",
         "results.json",
@@ -33,12 +38,17 @@ def test_compare_solvers_quick(tmp_path, capsys):
         sweep = doc["sweep_g"][backend]
         assert len(sweep["hinf"]) == 4 and all(s for s in sweep["status"])
         assert sweep["hinf"] == sorted(sweep["hinf"], reverse=True)  # looser g, lower norm
-    assert "best H-infinity norms" in capsys.readouterr().out
+    out, err = capsys.readouterr()
+    assert "best H-infinity norms" in out
+    # a line per solve and per re-solve of a sweep, each with the time since the start
+    steps = [ln for ln in err.splitlines() if re.match(r"\[\s*\d+\.\d s\] ", ln)]
+    solves = [ln for ln in steps if re.search(r"solve \d+/\d+: ", ln)]
+    assert len(solves) == len(doc["rows"]) and sum(" sweep g = " in ln for ln in steps) == 8
     # every solver's row carries the verification and the all-frequency norm
     rows = doc["rows"]
     assert len(doc["verified"]) == len(rows) >= 6
     # every installed solver of both backends is in the table for every design (SCS, slow,
-    # only without --quick), each with its verification and all-frequency norm
+    # too), each with its verification and all-frequency norm
     from workbench.design import installed_solvers
 
     expected = {
@@ -46,7 +56,6 @@ def test_compare_solvers_quick(tmp_path, capsys):
         for m in ("hinf", "hinf-bounded", "proposed")
         for b in ("cvxpy", "casadi")
         for s in installed_solvers(b)
-        if (b, s) not in study.SLOW
     }
     assert {(r["method"], r["backend"], r["solver"]) for r in rows} == expected
     assert all({"hinf_exact", "verified", "gap", "violation"} <= set(r) for r in rows)

@@ -9,9 +9,10 @@ from workbench import figstyle, report
 from workbench.disturbances import Disturbances, DisturbanceSettings
 
 
-@pytest.fixture
-def drawn(tmp_path, monkeypatch, loop, qfilter, learning, reference):
+@pytest.fixture(scope="module")
+def drawn(tmp_path_factory, loop, qfilter, learning, reference):
     """Write a report with settings other than the defaults; keep every figure's lines."""
+    tmp_path = tmp_path_factory.mktemp("report")
     settings = DisturbanceSettings(segment=4, from_trial=3, noise_std=0.05)
     figures = {}
     save = figstyle.save
@@ -28,11 +29,11 @@ def drawn(tmp_path, monkeypatch, loop, qfilter, learning, reference):
         figures[path.name + ":suptitle"] = fig._suptitle.get_text() if fig._suptitle else ""
         return save(fig, path, **kw)
 
-    monkeypatch.setattr(figstyle, "save", keep)
     dist = Disturbances(settings, 6, reference.samples, reference.sample_time, 4)
     rms = {"ii": np.linspace(1.0, 0.3, 6), "iii": np.linspace(1.0, 0.1, 6)}
     measured = {tag: np.sqrt(v**2 + 0.05**2) for tag, v in rms.items()}
-    with figstyle.linting() as problems:
+    with pytest.MonkeyPatch.context() as mp, figstyle.linting() as problems:
+        mp.setattr(figstyle, "save", keep)
         files = report.write_report(
             tmp_path,
             loop=loop,
