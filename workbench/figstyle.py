@@ -133,13 +133,21 @@ def palette(n: int, *, ordered: bool = False) -> list[dict[str, Any]]:
 
 
 def coincident(
-    ys: Sequence[np.ndarray], *, log: bool = False, tol: float = 0.004, share: float = 0.5
+    ys: Sequence[np.ndarray],
+    *,
+    log: bool = False,
+    tol: float = 0.004,
+    share: float = 0.75,
+    x: np.ndarray | None = None,
+    logx: bool = False,
 ) -> list[list[int]]:
     """Groups of curves (sampled on one x) that lie on top of each other.
 
     Two curves coincide where they differ by less than ``tol`` of the joint range
     of all of them (in log10 for a log axis: about a pixel on a figure 250 pixels
-    high); they are a group if they do on at least ``share`` of the points.
+    high); they are a group if they do on at least ``share`` of the x axis as drawn
+    (each point weighted by its share of the axis, so that the dense end of a
+    linear grid on a log axis does not outweigh the rest).
 
     Parameters
     ----------
@@ -150,7 +158,11 @@ def coincident(
     tol : float
         Tolerance, a share of the joint range.
     share : float
-        Share of the points on which two curves must coincide.
+        Share of the x axis on which two curves must coincide.
+    x : ndarray, optional
+        The abscissa (default: evenly spaced).
+    logx : bool
+        The x axis is logarithmic.
 
     Returns
     -------
@@ -166,6 +178,12 @@ def coincident(
     finite = stacked[np.isfinite(stacked)]
     span = float(finite.max() - finite.min()) if finite.size else 0.0
     atol = tol * span if span > 0 else 1e-12
+    n = stacked.shape[1]
+    xs = np.arange(n, dtype=float) if x is None else np.asarray(x, float)
+    if logx:
+        xs = np.log10(np.where(xs > 0, xs, np.nan))
+    weight = np.abs(np.gradient(xs)) if n > 1 else np.ones(n)
+    weight = np.where(np.isfinite(weight), weight, 0.0)
     groups: list[list[int]] = []
     taken: set[int] = set()
     for i in range(len(data)):
@@ -178,7 +196,8 @@ def coincident(
             with np.errstate(invalid="ignore"):
                 close = np.abs(data[i] - data[j]) <= atol
             ok = np.isfinite(data[i]) & np.isfinite(data[j])
-            if ok.any() and np.count_nonzero(close & ok) >= share * np.count_nonzero(ok):
+            total = float(weight[ok].sum())
+            if total > 0 and float(weight[close & ok].sum()) >= share * total:
                 group.append(j)
         if len(group) > 1:
             groups.append(group)
@@ -232,7 +251,8 @@ def plot_family(
     chosen = [dict(s) for s in (styles if styles is not None else palette(n, ordered=ordered))]
     log = ax.get_yscale() == "log" if logy is None else logy
     same_x = all(np.shape(a) == np.shape(xs[0]) and np.array_equal(a, xs[0]) for a in xs)
-    groups = coincident(ys, log=log) if same_x else []
+    logx = ax.get_xscale() == "log"
+    groups = coincident(ys, log=log, x=xs[0], logx=logx) if same_x else []
     widths = [linewidth] * n
     for group in groups:
         widths[group[0]] = linewidth + 1.2
@@ -312,8 +332,9 @@ def _plain(value: float, _pos: object = None) -> str:
 def style_log_axes(fig: Any) -> None:
     """Readable ticks on every log axis of ``fig`` for its current limits.
 
-    Up to one decade: 1-9 labelled; up to three: 1, 2, 5 labelled (plain numbers,
-    0.05 0.1 0.2 ...); wider: decades labelled, 2 and 5 as unlabelled minor ticks.
+    Up to 0.6 decades: 1-9 labelled; up to 1.5: 1, 2, 3, 5; up to three: 1, 2, 5
+    (plain numbers: 0.05 0.1 0.2 ...); wider: decades labelled, 2 and 5 as unlabelled
+    minor ticks.
     """
     for ax in fig.axes:
         for axis, limits in ((ax.xaxis, ax.get_xlim), (ax.yaxis, ax.get_ylim)):
@@ -324,7 +345,12 @@ def style_log_axes(fig: Any) -> None:
                 continue
             span = math.log10(hi / lo)
             if span <= 3.0:
-                subs = tuple(range(1, 10)) if span <= 1.0 else (1.0, 2.0, 5.0)
+                if span <= 0.6:
+                    subs: tuple[float, ...] = tuple(float(k) for k in range(1, 10))
+                elif span <= 1.5:
+                    subs = (1.0, 2.0, 3.0, 5.0)
+                else:
+                    subs = (1.0, 2.0, 5.0)
                 axis.set_major_locator(LogLocator(base=10.0, subs=subs))
                 axis.set_major_formatter(FuncFormatter(_plain))
                 axis.set_minor_locator(LogLocator(base=10.0, subs=tuple(range(2, 10))))

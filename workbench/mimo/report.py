@@ -98,6 +98,7 @@ def figure_channels(
     notes = []
     for ax, (name, e) in zip(axes, E.items(), strict=True):
         m = e.shape[1]
+        ax.set_xscale("log")
         text = figstyle.plot_family(
             ax,
             f,
@@ -105,7 +106,6 @@ def figure_channels(
             [f"channel {j + 1}" for j in range(m)],
             logy=False,
         )
-        ax.set_xscale("log")
         if text:
             notes.append(f"{name}: {text}")
         ax.set_title(f"{name}: diagonal entries", fontsize=9)
