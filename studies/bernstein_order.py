@@ -227,7 +227,7 @@ def plots(rows: list[dict], out: Path) -> list[Path]:
                 np.asarray(m) + 0.1 * (n - 1), z, markers[n % 4], mfc="none", color=style["color"],
                 label=f"{s} segments",
             )  # fmt: skip
-    ax.axhline(0.1011, **dict(figstyle.REFERENCE, linestyle="--", label="paper, M = 3: 0.1011"))
+    ax.axhline(0.1011, **figstyle.reference(linestyle="--", label="paper, M = 3: 0.1011"))
     ax.set_xlabel("Bernstein order M (1)")
     ax.set_ylabel("right-half-plane zeros (1/s)")
     ax.set_title("Where the RHP zeros go as M grows", fontsize=9)
@@ -245,7 +245,7 @@ def plots(rows: list[dict], out: Path) -> list[Path]:
         [f"M = {r['order']}" for r in base],
         ordered=True,
     )
-    ax.axvline(BAND, **dict(figstyle.REFERENCE, label=f"ILC band edge {BAND:g} rad/s"))
+    ax.axvline(BAND, **figstyle.reference(label=f"ILC band edge {BAND:g} rad/s"))
     ax.set_xlabel("angular frequency omega (rad/s)")
     ax.set_ylabel("relative error of G(j omega) (1)")
     ax.set_title(

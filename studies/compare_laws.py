@@ -241,7 +241,7 @@ def figures(rows, noise_rows, finals, out, ts):
         marker="o",
         markersize=4,
     )
-    ax.axhline(THRESHOLD, **dict(figstyle.REFERENCE, label=f"threshold {THRESHOLD:g} K"))
+    ax.axhline(THRESHOLD, **figstyle.reference(label=f"threshold {THRESHOLD:g} K"))
     ax.set(
         xlabel="trial k (1)",
         ylabel="RMS of the true error (K)",
@@ -277,7 +277,7 @@ def figures(rows, noise_rows, finals, out, ts):
         marker="o",
         markersize=4,
     )
-    ax.axhline(THRESHOLD, **dict(figstyle.REFERENCE, label=f"threshold {THRESHOLD:g} K"))
+    ax.axhline(THRESHOLD, **figstyle.reference(label=f"threshold {THRESHOLD:g} K"))
     trials = len(noise_rows[0]["rms"])
     ax.set(
         xlabel="measurement noise std (K)",

@@ -195,7 +195,7 @@ def _rms_figure(rows, styles, labels, title, path):
     for r, style in zip(rows, styles, strict=True):
         if r["stopped"] and r["rms"]:
             ax.plot(len(r["rms"]), r["rms"][-1], "X", ms=9, color=style["color"])
-    ax.axhline(THRESHOLD, **dict(figstyle.REFERENCE, label=f"threshold {THRESHOLD:g} K"))
+    ax.axhline(THRESHOLD, **figstyle.reference(label=f"threshold {THRESHOLD:g} K"))
     ax.set_xlabel("trial k (1)")
     ax.set_ylabel("RMS of the true error (K)")
     ax.set_title(title, fontsize=9)

@@ -49,6 +49,7 @@ from matplotlib.ticker import (  # noqa: E402
 __all__ = [
     "COLORS",
     "REFERENCE",
+    "reference",
     "plt",
     "palette",
     "coincident",
@@ -85,6 +86,15 @@ OVERLAYS = ((0, (6.0, 3.0)), (0, (1.5, 2.0)), (0, (8.0, 2.0, 2.0, 2.0)), (0, (3.
 
 #: Style of reference lines (thresholds, cutoffs, bounds): grey, thin, dotted.
 REFERENCE: dict[str, Any] = {"color": "0.35", "linewidth": 0.9, "linestyle": ":"}
+
+
+def reference(label: str | None = None, **changes: Any) -> dict[str, Any]:
+    """Keyword arguments of a reference line (:data:`REFERENCE`), with its label."""
+    out: dict[str, Any] = dict(REFERENCE, **changes)
+    if label is not None:
+        out["label"] = label
+    return out
+
 
 #: Legend text size, pt.
 LEGEND_SIZE = 7.5
@@ -526,15 +536,14 @@ def _covers(top: Any, low: Any, ax: Any) -> bool:
 
 def _in_view(artist: Any, ax: Any) -> bool:
     box = ax.bbox
+    paths: list[Any] = list(artist.get_paths()) if isinstance(artist, PolyCollection) else []
     if hasattr(artist, "get_xydata"):
         pts = _display(artist)
-    elif isinstance(artist, PolyCollection) and any(
-        len(p.vertices) > 1 for p in artist.get_paths()
-    ):
-        verts = np.vstack([p.vertices for p in artist.get_paths()])  # fills, filled areas
+    elif any(np.shape(p.vertices)[0] > 1 for p in paths):
+        verts = np.vstack([p.vertices for p in paths])  # fills, filled areas
         with np.errstate(all="ignore"):
             pts = artist.get_transform().transform(verts)
-    elif hasattr(artist, "get_offsets") and len(artist.get_offsets()):
+    elif hasattr(artist, "get_offsets") and len(np.asarray(artist.get_offsets())):
         pts = artist.get_offset_transform().transform(np.asarray(artist.get_offsets(), float))
     else:
         return True  # patches: drawn where they are

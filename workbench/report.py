@@ -15,6 +15,7 @@ import html
 import os
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -67,7 +68,7 @@ def _bode(axes, f_hz: np.ndarray, h: np.ndarray, style: Mapping[str, object]) ->
 
 
 def _cutoff_line(ax, cutoff_hz: float, text: bool = False) -> None:
-    ax.axvline(cutoff_hz, **figstyle.REFERENCE)
+    ax.axvline(cutoff_hz, **figstyle.reference())
     if text:
         ax.annotate(
             f"Q cutoff {cutoff_hz:g} Hz",
@@ -162,8 +163,8 @@ def figure_design(
         top.loglog(f, np.abs(big_l), **dict(style, label=label))
         bottom.semilogx(f, conv, **dict(style, label=f"{label}: max {float(np.max(conv)):.3f}"))
     if bound is not None:
-        top.axhline(bound, **dict(figstyle.REFERENCE, label=f"bound g = {bound:g}"))
-    bottom.axhline(1.0, **dict(figstyle.REFERENCE, label="1: limit of monotonic convergence"))
+        top.axhline(bound, **figstyle.reference(label=f"bound g = {bound:g}"))
+    bottom.axhline(1.0, **figstyle.reference(label="1: limit of monotonic convergence"))
     top.set_ylabel("|L| (1)")
     bottom.set_ylabel("|Q (1 - P_wy L)| (1)")
     bottom.set_xlabel("frequency (Hz)")
@@ -236,7 +237,7 @@ def figure_rms(
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     for tag, values in rms.items():
         k = np.arange(1, len(values) + 1)
-        base = {"color": STYLES[tag]["color"]}
+        base: dict[str, Any] = {"color": STYLES[tag]["color"]}
         if simulated:
             ax.plot(
                 k, values, marker="o", markersize=4, linestyle="-", linewidth=1.6,
@@ -246,7 +247,7 @@ def figure_rms(
             k, rms_measured[tag], marker="x", markersize=5, linestyle="--", linewidth=1.0,
             label=f"{STYLES[tag]['label']}: measured error", **base,
         )  # fmt: skip
-    ax.axhline(threshold, **dict(figstyle.REFERENCE, label=f"threshold {threshold:g} K"))
+    ax.axhline(threshold, **figstyle.reference(label=f"threshold {threshold:g} K"))
     ax.axvline(
         from_trial,
         color="0.85",

@@ -21,7 +21,7 @@ The rules (:data:`RULES`, printed in the report):
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from decimal import Decimal
 from typing import Any
@@ -305,7 +305,7 @@ def verdicts(
     return out
 
 
-def below_from(rms: Sequence[float], threshold: float) -> str:
+def below_from(rms: Iterable[float], threshold: float) -> str:
     """Where a series of RMS values is below ``threshold``, in words.
 
     ``"first below in trial 4; above again in trials 5-6; below from trial 7 on"``.

@@ -71,7 +71,7 @@ def figure_sigma(
                 label="other singular values" if j == 1 else None,
             )
         ax.semilogx(f, rho[1:], "--", lw=1.3, color=radius, label="spectral radius")
-        ax.axhline(1.0, **dict(figstyle.REFERENCE, label="1: limit of monotonic convergence"))
+        ax.axhline(1.0, **figstyle.reference(label="1: limit of monotonic convergence"))
         ax.set_title(f"{name}: max sigma = {sv[:, 0].max():.4f}", fontsize=9)
         ax.set_xlabel("frequency (Hz)")
         ax.grid(True, which="both", alpha=0.3)
@@ -129,7 +129,7 @@ def figure_rms(rms: np.ndarray, path: Path, threshold: float, title: str = "") -
         marker="o",
         markersize=4,
     )
-    ax.axhline(threshold, **dict(figstyle.REFERENCE, label=f"threshold {threshold:g} K"))
+    ax.axhline(threshold, **figstyle.reference(label=f"threshold {threshold:g} K"))
     ax.set_xlabel("trial k (1)")
     ax.set_ylabel("RMS of the true error (K)")
     ax.set_xticks(k)

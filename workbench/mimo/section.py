@@ -14,11 +14,15 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .. import defaults
 from ..jsonio import to_jsonable
+
+if TYPE_CHECKING:
+    from .trials import MimoTrialRun
 
 __all__ = ["SectionSettings", "mimo_section"]
 
@@ -272,10 +276,11 @@ def mimo_section(
 
 def _run_section_trials(
     folder: Path, resume: bool, say: Callable[[str], None], args: tuple, kwargs: dict
-) -> object:
+) -> MimoTrialRun:
     """The section's MIMO trials into ``folder``: new, continued, or read back if complete."""
     from ..runstore import load_run, run_state
-    from .trials import MimoTrialRun, _unflatten, run_mimo_trials
+    from .trials import MimoTrialRun as Run
+    from .trials import _unflatten, run_mimo_trials
 
     if resume and (folder / "config.json").is_file():
         stored = load_run(folder)
@@ -296,7 +301,7 @@ def _run_section_trials(
                 _unflatten(k, sig, stored.metrics[k], m)
                 for k, sig in zip(done, stored.trials, strict=True)
             ]
-            return MimoTrialRun(str(stored.config.get("plant", "")), args[6], trials, folder)
+            return Run(str(stored.config.get("plant", "")), args[6], trials, folder)
         if done:
             say(f"  mimo run: {len(done)} complete trials kept, continuing from {done[-1] + 1}")
             return run_mimo_trials(*args, resume=folder, **kwargs)

@@ -125,7 +125,7 @@ def _figure(study: Study, ds: Any, fig: dict[str, Any], plt: Any) -> Any:
         if "threshold" in fig:
             ax.axvline(
                 float(fig["threshold"]),
-                **dict(figstyle.REFERENCE, linestyle="--", label=f"{fig['threshold']:g}"),
+                **figstyle.reference(linestyle="--", label=f"{fig['threshold']:g}"),
             )
         ax.set_xlabel(_label(ds, value))
         ax.set_ylabel("tasks (1)")
@@ -156,7 +156,7 @@ def _figure(study: Study, ds: Any, fig: dict[str, Any], plt: Any) -> Any:
         if "threshold" in fig:
             ax.axhline(
                 float(fig["threshold"]),
-                **dict(figstyle.REFERENCE, linestyle="--", label=f"threshold {fig['threshold']:g}"),
+                **figstyle.reference(linestyle="--", label=f"threshold {fig['threshold']:g}"),
             )
         ax.set_xlabel(f"{trial} (1)")
         ax.set_ylabel(_label(ds, value))
@@ -202,7 +202,7 @@ def _figure(study: Study, ds: Any, fig: dict[str, Any], plt: Any) -> Any:
         if "hline" in fig:
             ax.axhline(
                 float(fig["hline"]),
-                **dict(figstyle.REFERENCE, linestyle="--", label=f"{fig['hline']:g}"),
+                **figstyle.reference(linestyle="--", label=f"{fig['hline']:g}"),
             )
         yscale = fig.get("yscale", "linear")
         if yscale == "symlog":
@@ -231,9 +231,7 @@ def _figure(study: Study, ds: Any, fig: dict[str, Any], plt: Any) -> Any:
             styles=_styles(groups, by),
         )
         if "threshold" in fig:
-            ax.axvline(
-                float(fig["threshold"]), **dict(figstyle.REFERENCE, label=f"{fig['threshold']:g}")
-            )
+            ax.axvline(float(fig["threshold"]), **figstyle.reference(label=f"{fig['threshold']:g}"))
         ax.set_xlabel(_label(ds, freq))
         ax.set_ylabel(_label(ds, value))
         if by:
