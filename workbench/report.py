@@ -270,26 +270,12 @@ def figure_rms(
     return _save(fig, path)
 
 
-def _figures(
-    out: Path,
-    *,
-    loop,
-    qfilter,
-    learning: Mapping[str, object],
-    reference,
-    disturbance: np.ndarray,
-    rms: Mapping[str, np.ndarray],
-    rms_measured: Mapping[str, np.ndarray],
-    plant: str,
-    disturbances,
-    threshold: float,
-    bound: float,
-    simulated: bool,
-    keep: bool,
-) -> dict[str, Path]:
-    """Draw the figures (those already in ``out/figures`` kept if ``keep``)."""
+def _figures(out: Path, keep: bool, a: Mapping[str, Any]) -> dict[str, Path]:
+    """Draw the figures (those already in ``out/figures`` kept if ``keep``); ``a`` holds the
+    arguments of :func:`write_report` by name."""
     fig_dir = out / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
+    loop, qfilter, learning, dist = a["loop"], a["qfilter"], a["learning"], a["disturbances"]
     cutoff = qfilter.cutoff_hz
     ts = loop.model.sample_time
 
@@ -312,27 +298,27 @@ def _figures(
                 qfilter,
                 {"ii": learning["ii"], "iii": learning["iii"]},
                 p,
-                f"Fig. 6: designs (ii) and (iii), |L| <= {bound:g} (dotted)",
-                bound=bound,
+                f"Fig. 6: designs (ii) and (iii), |L| <= {a['bound']:g} (dotted)",
+                bound=a["bound"],
             ),
         ),
         "fig7": (
             "fig7_reference.png",
             lambda p: figure_reference(
-                reference, disturbance, p, cutoff, disturbances.segment, disturbances.from_trial
+                a["reference"], a["disturbance"], p, cutoff, dist.segment, dist.from_trial
             ),
         ),
         "fig8": (
             "fig8_rms.png",
             lambda p: figure_rms(
-                rms,
-                rms_measured,
+                a["rms"],
+                a["rms_measured"],
                 p,
-                threshold,
-                plant,
-                disturbances.from_trial,
-                disturbances.noise_std,
-                simulated,
+                a["threshold"],
+                a["plant"],
+                dist.from_trial,
+                dist.noise_std,
+                a["simulated"],
             ),
         ),
     }
@@ -453,22 +439,21 @@ def write_report(
     from .fsio import replace_file
 
     out = Path(out)
-    files = _figures(
-        out,
-        loop=loop,
-        qfilter=qfilter,
-        learning=learning,
-        reference=reference,
-        disturbance=disturbance,
-        rms=rms,
-        rms_measured=rms_measured,
-        plant=plant,
-        disturbances=disturbances,
-        threshold=threshold,
-        bound=bound,
-        simulated=simulated,
-        keep=keep,
-    )
+    drawn = {
+        "loop": loop,
+        "qfilter": qfilter,
+        "learning": learning,
+        "reference": reference,
+        "disturbance": disturbance,
+        "rms": rms,
+        "rms_measured": rms_measured,
+        "plant": plant,
+        "disturbances": disturbances,
+        "threshold": threshold,
+        "bound": bound,
+        "simulated": simulated,
+    }
+    files = _figures(out, keep, drawn)
     captions = _captions(plant, disturbances, threshold, simulated, rms_measured)
     kind = "simulated" if simulated else "measured (a rig)"
     parts = [
