@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import fsio
 from .spec import Study
 
 __all__ = ["draw", "summarise"]
@@ -80,6 +81,20 @@ def _is_number(text: str) -> bool:
     except ValueError:
         return False
     return True
+
+
+def _per_trial(arr: np.ndarray) -> list[np.ndarray]:
+    """Median, 10 %, 90 %, min and max over the rows of ``arr`` per column, NaN ignored
+    (NaN where no row has a value)."""
+    out = [np.full(arr.shape[1], np.nan) for _ in range(5)]
+    some = np.isfinite(arr).any(axis=0)
+    if some.any():
+        part = arr[:, some]
+        stats = [np.nanmedian(part, axis=0), *np.nanpercentile(part, [10, 90], axis=0)]
+        stats += [np.nanmin(part, axis=0), np.nanmax(part, axis=0)]
+        for o, v in zip(out, stats, strict=True):
+            o[some] = v
+    return out
 
 
 def _figure(study: Study, ds: Any, fig: dict[str, Any], plt: Any) -> Any:
@@ -138,21 +153,27 @@ def _figure(study: Study, ds: Any, fig: dict[str, Any], plt: Any) -> Any:
         groups = _groups(view, by)
         for (label, part), style in zip(groups, _styles(groups, by), strict=True):
             arr = part[value].values.reshape(-1, k.size)
-            arr = arr[np.isfinite(arr).all(axis=1)]
+            # every task with a trial, also those whose trials stopped early (the worst
+            # ones): per trial, the statistics of the tasks that reached it
+            arr = arr[np.isfinite(arr).any(axis=1)]
             if not arr.size:
                 continue
+            stopped = int((~np.isfinite(arr)).any(axis=1).sum())
+            med, lo, hi, least, most = _per_trial(arr)
             c = style["color"]
             ax.semilogy(
                 k,
-                np.median(arr, axis=0),
+                med,
                 marker="o",
                 linestyle=style["linestyle"],
                 color=c,
-                label=f"{label} median (n = {arr.shape[0]})".strip(),
+                label=f"{label} median (n = {arr.shape[0]}".strip()
+                + (f", {stopped} stopped early" if stopped else "")
+                + ")",
             )
-            ax.fill_between(k, *np.percentile(arr, [10, 90], axis=0), color=c, alpha=0.2)
-            ax.plot(k, arr.min(axis=0), ":", color=c, lw=0.8)
-            ax.plot(k, arr.max(axis=0), ":", color=c, lw=0.8)
+            ax.fill_between(k, lo, hi, color=c, alpha=0.2)
+            ax.plot(k, least, ":", color=c, lw=0.8)
+            ax.plot(k, most, ":", color=c, lw=0.8)
         if "threshold" in fig:
             ax.axhline(
                 float(fig["threshold"]),
@@ -256,8 +277,9 @@ def draw(study: Study, ds: Any, folder: Path) -> list[Path]:
     files = []
     for n, fig in enumerate(study.figures):
         name = fig.get("file") or f"{n + 1:02d}_{fig['kind']}_{fig.get('value', 'values')}.png"
+        path = fsio.inside(folder, name)  # a plain name from the spec (checked there)
         f = _figure(study, ds, fig, figstyle.plt)
-        files.append(figstyle.save(f, folder / name, dpi=130))
+        files.append(figstyle.save(f, path, dpi=130))  # written through fsio: no link followed
     return files
 
 
