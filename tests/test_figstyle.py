@@ -73,7 +73,7 @@ def test_a_hidden_line_is_found_and_plot_family_shows_it():
     text = figstyle.plot_family(ax, X, [y, y, 2 * y], ["norm-optimal", "constrained", "paper"])
     ax.set(xlabel="x (1)", ylabel="y (1)")
     figstyle.legend_outside(ax)
-    assert text.startswith("norm-optimal and constrained coincide")
+    assert text.startswith("Coincide on much of the axis: norm-optimal and constrained (")
     assert figstyle.lint(fig) == []
     assert len(set(_styles(fig))) == 3
     plt.close(fig)

@@ -146,15 +146,15 @@ def coincident(
     ys: Sequence[np.ndarray],
     *,
     log: bool = False,
-    tol: float = 0.004,
-    share: float = 0.75,
+    tol: float = 0.006,
+    share: float = 0.4,
     x: np.ndarray | None = None,
     logx: bool = False,
 ) -> list[list[int]]:
     """Groups of curves (sampled on one x) that lie on top of each other.
 
     Two curves coincide where they differ by less than ``tol`` of the joint range
-    of all of them (in log10 for a log axis: about a pixel on a figure 250 pixels
+    of all of them (in log10 for a log axis: one or two pixels on a figure 250 pixels
     high); they are a group if they do on at least ``share`` of the x axis as drawn
     (each point weighted by its share of the axis, so that the dense end of a
     linear grid on a log axis does not outweigh the rest).
@@ -253,8 +253,8 @@ def plot_family(
     Returns
     -------
     str
-        A sentence naming the curves that coincide ("M = 4 and M = 5 coincide
-        (the later dashed over the first)"), or ``""``.
+        A sentence naming the curves that coincide ("Coincide on much of the axis:
+        M = 4 and M = 5 (drawn dashed ...)"), or ``""``.
     """
     n = len(ys)
     xs = list(x) if isinstance(x, list | tuple) else [np.asarray(x)] * n
@@ -287,8 +287,12 @@ def plot_family(
     parts = []
     for group in groups:
         names = [labels[i] for i in group]
-        parts.append(", ".join(names[:-1]) + f" and {names[-1]} coincide")
-    return "; ".join(parts) + " (drawn dashed with markers over a wider first line)."
+        parts.append(", ".join(names[:-1]) + f" and {names[-1]}")
+    return (
+        "Coincide on much of the axis: "
+        + "; ".join(parts)
+        + " (drawn dashed with markers over a wider first line)."
+    )
 
 
 def legend_outside(ax: Any, *, where: str = "right", **kwargs: Any) -> Any:
@@ -395,14 +399,14 @@ def save(
     dpi: int = _DPI,
     margins: Mapping[str, float] | None = None,
 ) -> Path:
-    """Style the log axes, lay ``fig`` out, write it as PNG to ``path`` and close it.
+    """Style the log axes, lay ``fig`` out, write it to ``path`` and close it.
 
     Parameters
     ----------
     fig : Figure
         The figure.
     path : path-like
-        The PNG file (replaced atomically; its folder is made).
+        The file, PNG (or the format its suffix names); replaced atomically, its folder made.
     dpi : int
         Resolution, dots per inch.
     margins : mapping, optional
@@ -422,8 +426,9 @@ def save(
     style_log_axes(fig)
     fig._workbench_name = path.name  # what linting() calls it
     buf = io.BytesIO()
+    fmt = path.suffix[1:].lower() or "png"
     if margins is None:
-        fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.08)
+        fig.savefig(buf, format=fmt, dpi=dpi, bbox_inches="tight", pad_inches=0.08)
     else:
         right_room, top_room = _legend_room(fig)
         w, h = fig.get_size_inches()
@@ -439,7 +444,7 @@ def save(
             if key in margins:
                 kw[key] = margins[key]
         fig.subplots_adjust(**kw)
-        fig.savefig(buf, format="png", dpi=dpi)
+        fig.savefig(buf, format=fmt, dpi=dpi)
     plt.close(fig)
     replace_file(path, buf.getvalue())
     return path
@@ -514,8 +519,10 @@ def _display(line: Any) -> np.ndarray:
 
 
 def _covers(top: Any, low: Any, ax: Any) -> bool:
-    """Whether ``top`` hides ``low``: on one x, within about a pixel on half the points or
-    more, solid and at least as wide, and ``low`` has no marker of its own showing."""
+    """Whether ``top`` hides ``low``: on one x, within about a pixel along half of the drawn
+    x axis or more, solid and at least as wide, and ``low`` has no marker of its own showing
+    (:func:`plot_family` treats as coincident a little more than this, so that what it
+    draws passes)."""
     a, b = np.asarray(low.get_xydata(), float), np.asarray(top.get_xydata(), float)
     if a.shape != b.shape or not np.allclose(a[:, 0], b[:, 0], equal_nan=True):
         return False
@@ -531,7 +538,9 @@ def _covers(top: Any, low: Any, ax: Any) -> bool:
     if not ok.any():
         return False
     dist = np.hypot(*(da[ok] - db[ok]).T)
-    return bool(np.mean(dist <= 1.5) >= 0.5)
+    weight = np.abs(np.gradient(da[ok][:, 0])) if ok.sum() > 1 else np.ones(1)
+    total = float(weight.sum())
+    return bool(total > 0 and float(weight[dist <= 1.5].sum()) >= 0.5 * total)
 
 
 def _in_view(artist: Any, ax: Any) -> bool:

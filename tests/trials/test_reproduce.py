@@ -158,7 +158,7 @@ def _interrupt_at(out, mark: str, *extra: str) -> str:
             proc.wait()
     err = (seen + rest).decode()
     assert proc.returncode == 130, err[-2000:]
-    assert "interrupted (SIGINT); results so far are kept" in err
+    assert "interrupted (SIGINT), stopping ... stopped; results so far are kept" in err
     return err
 
 
@@ -218,6 +218,5 @@ def test_resume_with_other_settings_is_refused(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--seed must be as the interrupted reproduction" in err
     assert "seed 1" in err
-    with pytest.raises(SystemExit) as stop:
-        main(["reproduce", "--out", str(out), "--resume", "--force"])
-    assert stop.value.code == 2 and "not allowed with argument" in capsys.readouterr().err
+    assert main(["reproduce", "--out", str(out), "--resume", "--force"]) == 2
+    assert "--force: not allowed with argument --resume" in capsys.readouterr().err

@@ -90,7 +90,7 @@ def figure_channels(
     """Per-channel ``|[Q (I - P L)]_jj|`` over frequency for each design (E: (K, m, m)).
 
     Channels whose curves coincide (1 and 4, 2 and 3 of the symmetric rod) are drawn
-    dashed over a wider line and named under the figure.
+    dashed with markers over a wider line and named under the figure.
     """
     fig, axes = plt.subplots(1, len(E), figsize=(5.2 * len(E), 3.8), sharey=True)
     axes = np.atleast_1d(axes)

@@ -371,8 +371,8 @@ CAPTIONS = {
     "(four SISO designs of (38), one per diagonal channel). Below 1 at every frequency "
     "is monotonic convergence in the sense of the largest singular value.",
     "channels": "Diagonal entries |[Q(I - P L)]_jj| of both designs. Channels whose entries "
-    "coincide (by the rod's symmetry, 1 with 4 and 2 with 3) are named under the figure and "
-    "drawn dashed over a wider line.",
+    "coincide (1 with 4 and 2 with 3 by the rod's symmetry, and all four far from the peak) "
+    "are named under the figure and drawn dashed with markers over a wider line.",
     "rms": "RMS of the true tracking error per trial and channel.",
     "profile": "Temperature along the rod at four instants of the last trial (lines; the "
     "trial's applied heat flows replayed on the finite-volume PDE model) against the "
