@@ -275,9 +275,9 @@ def plot_family(
             chosen[i]["marker"] = MARKERS[rank % len(MARKERS)]
             chosen[i]["markersize"] = 5.0
             chosen[i]["markerfacecolor"] = "none"
-            points = len(np.atleast_1d(xs[i]))
-            step = max(1, points // 12)
-            chosen[i]["markevery"] = ((rank * step) // max(1, len(group) - 1) % step, step)
+            # evenly spaced along the line as drawn (a share of the axes' diagonal), each
+            # overlay's markers between the others'
+            chosen[i]["markevery"] = (0.02 + 0.08 * rank / max(1, len(group) - 1), 0.08)
             widths[i] = max(0.9, linewidth - 0.2)
     for i in range(n):
         style = {"linewidth": widths[i], **common, **chosen[i]}

@@ -107,13 +107,17 @@ def figure_channels(
             logy=False,
         )
         if text:
-            notes.append(f"{name}: {text}")
+            notes.append((name, text))
         ax.set_title(f"{name}: diagonal entries", fontsize=9)
         ax.set_xlabel("frequency (Hz)")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("|Q(I - P L)|_jj (1)")
     figstyle.legend_outside(axes[-1])
-    return _save(fig, path, " ".join(notes))
+    if len({t for _, t in notes}) == 1 and len(notes) == len(E):
+        said = f"Both panels: {notes[0][1]}"  # one sentence where the panels agree
+    else:
+        said = " ".join(f"{name}: {t}" for name, t in notes)
+    return _save(fig, path, said)
 
 
 def figure_rms(rms: np.ndarray, path: Path, threshold: float, title: str = "") -> Path:
