@@ -118,10 +118,7 @@ def figures(base: DesignProblem, best: dict[str, DesignResult], out: Path) -> No
     """Fig. 5 (design i) and Fig. 6 (designs ii and iii), as the report draws them."""
     from workbench.report import figure_design
 
-    labels = {
-        "ii": f"(ii) H-inf, |L| <= g: {best['hinf-bounded'].hinf:.3f}",
-        "iii": f"(iii) proposed, omega_r = 0: {best['proposed'].hinf:.3f}",
-    }
+    labels = {"ii": "(ii) H-inf, |L| <= g", "iii": "(iii) proposed, omega_r = 0"}
     figure_design(
         base.pwy,
         base.qfilter,

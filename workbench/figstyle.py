@@ -275,9 +275,13 @@ def plot_family(
             chosen[i]["marker"] = MARKERS[rank % len(MARKERS)]
             chosen[i]["markersize"] = 5.0
             chosen[i]["markerfacecolor"] = "none"
-            # evenly spaced along the line as drawn (a share of the axes' diagonal), each
-            # overlay's markers between the others'
-            chosen[i]["markevery"] = (0.02 + 0.08 * rank / max(1, len(group) - 1), 0.08)
+            # each overlay's markers between the others': on a few points, every k-th point
+            # in turn; on a dense line, evenly along it as drawn (a share of the diagonal)
+            k = len(group) - 1
+            if len(np.atleast_1d(xs[i])) <= 30:
+                chosen[i]["markevery"] = (rank, k)
+            else:
+                chosen[i]["markevery"] = (0.02 + 0.08 * rank / k, 0.08)
             widths[i] = max(0.9, linewidth - 0.2)
     for i in range(n):
         style = {"linewidth": widths[i], **common, **chosen[i]}
