@@ -478,27 +478,8 @@ def _reproduce(
     grid = problems["iii"].settings.grid
     result.header = _header(manifest, config, disturbances, threshold, grid)
     result.rows = _rows(model, loop, pwy_cut, designs, runs, config, disturbances, grid)
-    sections: list[str] = []
-    mimo_files: dict[str, Path] = {}
-    failure: BaseException | None = None
+    sections, mimo_files, failure = _mimo_part(out, result, plant, seed, mimo, resume, say)
     if mimo:
-        from .mimo.section import SectionSettings, mimo_section
-
-        settings = mimo if isinstance(mimo, SectionSettings) else SectionSettings()
-        try:
-            section = mimo_section(
-                out / "mimo", plant=plant, seed=seed, settings=settings, progress=say,
-                resume=resume,
-            )  # fmt: skip
-        except BaseException as exc:  # the paper's part is reported all the same, then raised
-            failure = exc
-        else:
-            result.rows.extend(_mimo_rows(section))
-            sections.append((out / "mimo" / "section.html").read_text())
-            mimo_files = {
-                "mimo": out / "mimo" / "note.md",
-                "mimo_run": Path(str(section["run_dir"])),
-            }
         lap("mimo")
     # -- figures and report ------------------------------------------------------------------
     from . import report
@@ -535,6 +516,33 @@ def _reproduce(
     if failure is not None:
         raise failure
     return result
+
+
+def _mimo_part(
+    out: Path,
+    result: Reproduction,
+    plant: str,
+    seed: int,
+    mimo: bool | SectionSettings,
+    resume: bool,
+    say: Callable[[str], None],
+) -> tuple[list[str], dict[str, Path], BaseException | None]:
+    """The MIMO section (if asked for): its HTML, its files, and what stopped it (to be raised
+    once the paper's part is reported)."""
+    if not mimo:
+        return [], {}, None
+    from .mimo.section import SectionSettings, mimo_section
+
+    settings = mimo if isinstance(mimo, SectionSettings) else SectionSettings()
+    try:
+        section = mimo_section(
+            out / "mimo", plant=plant, seed=seed, settings=settings, progress=say, resume=resume
+        )
+    except BaseException as exc:  # the paper's part is reported all the same, then raised
+        return [], {}, exc
+    result.rows.extend(_mimo_rows(section))
+    files = {"mimo": out / "mimo" / "note.md", "mimo_run": Path(str(section["run_dir"]))}
+    return [(out / "mimo" / "section.html").read_text()], files, None
 
 
 def _rows(
