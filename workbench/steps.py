@@ -1,4 +1,4 @@
-"""Progress of a long computation in steps: one line per step, with the time since its start.
+"""Progress of a long computation in steps: one line per step, with the time since the start.
 
 The studies (``studies/*.py``) run for minutes; each step (a design, a case of
 trials, a figure) says what it is and when, on stderr, flushed at once, so that
@@ -6,8 +6,9 @@ a reader knows it is alive and how far it is::
 
     [  12.4 s] design (iii) proposed with casadi ipopt: hinf 0.93130, 0.31 s, verified
 
-The module imports nothing heavy: a study imports it first, before NumPy and
-matplotlib, so that its first line comes before the imports' seconds.
+The time is that of the whole process (its start and imports included, as the
+command line counts it: :func:`workbench.progress.elapsed`). The module imports
+nothing heavy: a study imports it first, before NumPy and matplotlib.
 """
 
 from __future__ import annotations
@@ -27,20 +28,23 @@ class Steps:
     ----------
     stream : file, optional
         Where the lines go (``sys.stderr`` at the time of each line by default).
-    clock : callable
-        Monotonic clock, s (injectable for tests).
+    clock : callable, optional
+        Monotonic clock, s (injectable for tests); then the time counts from this
+        object's making. Without it, from the start of the process.
     """
 
     def __init__(
-        self, stream: TextIO | None = None, clock: Callable[[], float] = time.monotonic
+        self, stream: TextIO | None = None, clock: Callable[[], float] | None = None
     ) -> None:
+        from .progress import process_start
+
         self._stream = stream
-        self._clock = clock
-        self.start = clock()
+        self._clock = clock or time.monotonic
+        self.start = clock() if clock is not None else process_start()
         self.lines = 0
 
     def elapsed(self) -> float:
-        """Seconds since this object was made."""
+        """Seconds since the start (of the process, or of this object with a ``clock``)."""
         return self._clock() - self.start
 
     def __call__(self, text: str) -> None:
