@@ -44,6 +44,7 @@ SUBCOMMANDS = [
     "rig",
     "sweep",
     "mimo",
+    "monitor",
 ]
 
 #: Commands done in about a second: no "starting ..." line before their result.
