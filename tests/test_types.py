@@ -99,4 +99,6 @@ def test_the_lock_pins_every_requirement_of_the_test_environment():
     for requirement in project["dependencies"] + project["optional-dependencies"]["test"]:
         match = re.match(r"[A-Za-z0-9._-]+", requirement)
         assert match is not None, requirement
+        if _norm(match.group(0)) == _norm(project["name"]):
+            continue  # an extra of the project itself (workbench[monitor])
         assert _norm(match.group(0)) in pinned, f"{requirement}: run bash .ci/refresh-pins"
