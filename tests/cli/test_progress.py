@@ -72,8 +72,9 @@ def test_elapsed_counts_the_whole_process():
 
 def test_reproduce_reports_the_time_of_the_whole_process(monkeypatch, capsys, tmp_path):
     import workbench.reproduce
+    from workbench.verdicts import Row
 
-    row = SimpleNamespace(quantity="trials until RMS < 0.1 K", unit="", paper=3, run=3)
+    row = Row("trials_iii", "trials until RMS < 0.1 K", 3, 3, "", "Sec. V", "agrees")
     result = SimpleNamespace(rows=[row], files={"report": "report.html"}, seconds={"total": 0.01})
     monkeypatch.setattr(workbench.reproduce, "reproduce", lambda *a, **k: result)
     before = progress.elapsed()  # this test process has run for a while already

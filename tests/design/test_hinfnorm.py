@@ -130,6 +130,7 @@ def test_design_i_is_accurate_where_its_taps_are_1e7(designs):
     """The split form of P L keeps the accuracy the 1e7 taps of design (i) would cancel: its
     value at the peak equals a 40-digit evaluation of Q |1 - P L| from the taps themselves."""
     import mpmath as mp  # in the test extra: a missing one is a failure, not a skip
+
     problem, res = designs["hinf", "cvxpy"]
     assert np.abs(res.l).max() > 1e6
     exact = res.exact

@@ -85,9 +85,27 @@ def test_a_study_is_read_while_it_fills(tmp_path):
     files = sorted(p.name for p in out.iterdir())
     assert files == [
         "figures",
+        "lock.json",  # the study's owner record, kept (as a run folder's is)
         "results.nc",
         "spec.toml",
         "summary.json",
         "table.csv",
         "tasks.sqlite",
     ]
+
+
+def test_a_study_that_only_holds_its_lock_is_a_study_not_a_run(tmp_path):
+    from workbench.monitor.index import is_run_folder
+    from workbench.monitor.studies import is_study_folder
+
+    study, run = tmp_path / "study", tmp_path / "run"
+    study.mkdir()
+    run.mkdir()
+    (study / "lock.json").write_text(json.dumps({"pid": 1, "kind": "sweep"}))
+    (run / "lock.json").write_text(json.dumps({"pid": 1, "kind": "run"}))
+    assert is_study_folder(study) and not is_run_folder(study)
+    assert is_run_folder(run) and not is_study_folder(run)
+    (tmp_path / "elsewhere.json").write_text(json.dumps({"kind": "sweep"}))
+    (run / "lock.json").unlink()
+    (run / "lock.json").symlink_to(tmp_path / "elsewhere.json")  # a planted link is not read
+    assert not is_study_folder(run)

@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 
 from .. import defaults
+from ._common import add_json_flag
 
 __all__ = ["register", "run"]
 
@@ -56,6 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="stop S seconds after every RUN_DIR has stopped running (default: serve until "
         "Ctrl-C; workbench run --monitor uses it)",
     )
+    add_json_flag(p)  # the URLs as one JSON line (url, root, pages)
     p.set_defaults(func=run)
 
 
@@ -94,6 +96,6 @@ def run(args: argparse.Namespace) -> int:
         port=args.port,
         linger=args.linger,
     )
-    serve(settings)
+    serve(settings, as_json=args.json)
     sys.stderr.write("workbench monitor: stopped\n")
     return 0

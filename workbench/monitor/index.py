@@ -27,12 +27,12 @@ from .studies import StudyReader, is_study_folder
 
 __all__ = ["is_run_folder", "find_folders", "Index", "run_summary"]
 
-_MARKERS = ("status.json", "lock.json")
-
 
 def is_run_folder(path: Path) -> bool:
-    """Whether ``path`` is a run folder."""
-    return any((path / m).is_file() for m in _MARKERS)
+    """Whether ``path`` is a run folder (a study's owner lock does not make one)."""
+    if (path / "status.json").is_file():
+        return True
+    return (path / "lock.json").is_file() and not is_study_folder(path)
 
 
 def find_folders(root: Path, depth: int = defaults.MONITOR_DEPTH, limit: int = 2000) -> list[Path]:

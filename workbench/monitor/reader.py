@@ -232,6 +232,7 @@ class RunReader:
         self.layout = Layout()
         self.stream: _Stream | None = None
         self.error = ""
+        self._h5_damage = ""  # what load_run said it could not read in trials.h5
         self.version = 0
         #: Wall time at which trial k's group was on disk (trials.h5's time then), s.
         self.completed_at: dict[int, float] = {}
@@ -304,6 +305,8 @@ class RunReader:
             self._poll_trials(update)
         except Exception as exc:  # noqa: BLE001 - a damaged trials.h5: said, tried again
             errors.append(f"trials.h5 cannot be read ({type(exc).__name__}: {exc})")
+        if self._h5_damage:  # load_run read what it could and said what it could not
+            errors.append(f"trials.h5: {self._h5_damage}")
         try:
             self._poll_stream(update)
         except Exception as exc:  # noqa: BLE001 - a torn streamed file: tried again
@@ -360,6 +363,7 @@ class RunReader:
 
         run = load_run(self.path)
         self._h5_seen, self._h5_pending = sig, None
+        self._h5_damage = run.damage
         numbers = set(run.trial_numbers)
         if numbers == set(self.trials):
             return

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import asyncio
 import errno
+import json
 import signal
 import sys
 from typing import TextIO
 
 from ..errors import OptionError
 from .app import MonitorSettings, accept_hosts, build_app, is_loopback, runs_ended
+from .index import is_run_folder
 from .paths import relative
 
 __all__ = ["serve", "url_of", "OPEN_WARNING"]
@@ -35,7 +37,9 @@ def url_of(host: str, port: int, path: str = "/") -> str:
     return f"http://{h}:{port}{path}"
 
 
-async def _serve(settings: MonitorSettings, out: TextIO, err: TextIO) -> None:
+async def _serve(
+    settings: MonitorSettings, out: TextIO, err: TextIO, as_json: bool = False
+) -> None:
     from aiohttp import web
 
     app = build_app(settings)
@@ -64,11 +68,19 @@ async def _serve(settings: MonitorSettings, out: TextIO, err: TextIO) -> None:
     if not is_loopback(settings.host):
         err.write(OPEN_WARNING.format(host=settings.host, root=root) + "\n")
         err.flush()
-    out.write(f"workbench monitor: {url_of(settings.host, port)} (root {root}; Ctrl-C to stop)\n")
+    pages = {}
     for p in settings.runs:
         rel = relative(root, p)
-        kind = "run" if (p / "status.json").exists() or (p / "lock.json").exists() else "study"
-        out.write(f"  {rel}: {url_of(settings.host, port, f'/{kind}/{rel}')}\n")
+        kind = "run" if is_run_folder(p) else "study"
+        pages[rel] = url_of(settings.host, port, f"/{kind}/{rel}")
+    if as_json:  # one line for a script: where the monitor and each folder's page are
+        doc = {"url": url_of(settings.host, port), "root": str(root), "pages": pages}
+        out.write(json.dumps(doc) + "\n")
+    else:
+        home = url_of(settings.host, port)
+        out.write(f"workbench monitor: {home} (root {root}; Ctrl-C to stop)\n")
+        for rel, url in pages.items():
+            out.write(f"  {rel}: {url}\n")
     out.flush()
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
@@ -99,7 +111,12 @@ async def _linger(app: object, seconds: float, stop: asyncio.Event) -> None:
     stop.set()
 
 
-def serve(settings: MonitorSettings, out: TextIO | None = None, err: TextIO | None = None) -> None:
+def serve(
+    settings: MonitorSettings,
+    out: TextIO | None = None,
+    err: TextIO | None = None,
+    as_json: bool = False,
+) -> None:
     """Serve the monitor until Ctrl-C or SIGTERM (or the runs ended, with ``linger``).
 
     Parameters
@@ -108,10 +125,12 @@ def serve(settings: MonitorSettings, out: TextIO | None = None, err: TextIO | No
         Root, folders, address, port.
     out, err : text streams, optional
         Where the URL and the warnings go (stdout, stderr).
+    as_json : bool
+        Print the URLs as one JSON line (``url``, ``root``, ``pages``) instead of text.
 
     Raises
     ------
     OptionError
         ``port`` if the port is taken, ``host`` if the address cannot be bound.
     """
-    asyncio.run(_serve(settings, out or sys.stdout, err or sys.stderr))
+    asyncio.run(_serve(settings, out or sys.stdout, err or sys.stderr, as_json))

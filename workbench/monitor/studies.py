@@ -37,9 +37,33 @@ STORE = "tasks.sqlite"
 SPEC = "spec.toml"
 
 
+#: The owner lock of a study folder, and the kind of owner it records for a study.
+LOCK, STUDY_KIND = "lock.json", "sweep"
+
+
+def lock_kind(path: Path) -> str:
+    """The kind of owner ``path/lock.json`` records (``run``, ``sweep``...), "" if none."""
+    try:
+        with open(path / LOCK, "rb", opener=_nofollow) as f:
+            doc = json.loads(f.read(65536))
+    except (OSError, ValueError, UnicodeDecodeError):
+        return ""
+    kind = doc.get("kind") if isinstance(doc, dict) else None
+    return kind if isinstance(kind, str) else ""
+
+
+def _nofollow(name: str, flags: int) -> int:
+    return os.open(name, flags | os.O_NOFOLLOW)
+
+
 def is_study_folder(path: Path) -> bool:
-    """Whether ``path`` is a study folder (holds a task store or a spec and results)."""
-    return (path / STORE).is_file() or ((path / SPEC).is_file() and (path / "results.nc").is_file())
+    """Whether ``path`` is a study folder: it holds a task store, a spec and results, or
+    the owner lock of a study (written first, before the spec)."""
+    return (
+        (path / STORE).is_file()
+        or ((path / SPEC).is_file() and (path / "results.nc").is_file())
+        or lock_kind(path) == STUDY_KIND
+    )
 
 
 def store_holders(path: Path) -> set[int]:
