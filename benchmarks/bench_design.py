@@ -33,10 +33,10 @@ import cvxpy as cp
 import numpy as np
 from benchlib import Row, main_for, ratio_row
 
+from workbench.control.innerloop import InnerLoop
 from workbench.design import DesignProblem, DesignSettings, build, solve
 from workbench.design.casadi_backend import CasadiDesign
 from workbench.design.certify import certify_dense
-from workbench.innerloop import InnerLoop
 
 METHODS = ("hinf", "hinf-bounded", "proposed")
 TARGET_CVXPY, TARGET_CASADI, TARGET_SWEEP, TARGET_DENSE = 2.0, 3.0, 1.2, 1.0

@@ -36,11 +36,11 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.fmi.plant import FmuPlant
 from workbench.fmu.export import ExportConfig, export_fmu
-from workbench.midr import MIDR
+from workbench.model.midr import MIDR
+from workbench.model.rod import Rod
 from workbench.plants import make_plant, zoh
-from workbench.plants.fmu import FmuPlant
-from workbench.rod import Rod
 
 GOAL_US = 15.0
 #: Per-step target of an FMU in a child process, microseconds.

@@ -73,14 +73,14 @@ def _copies(law, signals, baseline, repeat):
 
 
 def rows(quick: bool = False) -> list[Row]:
+    from workbench.control.innerloop import InnerLoop
     from workbench.design import DesignProblem, DesignSettings, solve
-    from workbench.disturbances import DisturbanceSettings
-    from workbench.innerloop import InnerLoop
     from workbench.laws import LAWS, LawContext, make_law
     from workbench.laws._model import TrialModel
     from workbench.plants import make_plant
-    from workbench.reference import default_reference
-    from workbench.trials import TrialSettings, run_trials
+    from workbench.runner.trials import TrialSettings, run_trials
+    from workbench.signals.disturbances import DisturbanceSettings
+    from workbench.signals.reference import default_reference
 
     repeat = 3 if quick else 7
     loop = InnerLoop.paper()

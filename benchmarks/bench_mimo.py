@@ -36,7 +36,7 @@ import time
 import numpy as np
 from benchlib import BASELINE_IMPORT, Row, main_for, process_seconds, ratio_row
 
-from workbench import defaults
+from workbench.core import defaults
 from workbench.mimo import MimoDesignProblem, MimoDesignSettings, MimoInnerLoop, certify_mimo
 from workbench.mimo.backends import MimoCvxpyDesign
 from workbench.mimo.conic import MimoClarabelDesign

@@ -19,7 +19,7 @@ Measured:
    a busy spell of the shared machine slows both alike;
 2. the pacing's lateness at T_s = 50 ms (``--ts``) over ``--samples`` samples:
    the driver through ``step_timed`` (absolute deadlines of
-   :class:`workbench.clock.Pacer` on the wall clock), the baseline sleeping to
+   :class:`workbench.core.clock.Pacer` on the wall clock), the baseline sleeping to
    the same kind of absolute deadlines by hand, both at once in two threads.
    Lateness is the time from a sample's deadline to the moment its sensors are
    read.
@@ -98,7 +98,7 @@ def main() -> int:
 
     from pymodbus.client import ModbusTcpClient
 
-    from workbench.clock import MonotonicClock
+    from workbench.core.clock import MonotonicClock
     from workbench.plants import make_plant
 
     proc, port = start_emulator()

@@ -19,14 +19,14 @@ from __future__ import annotations
 import numpy as np
 from benchlib import Row, interleaved, main_for, ratio_row
 
-from workbench.midr import (
+from workbench.model.midr import (
     MIDR,
     _refined_solve,
     _refined_solve_longdouble,
     _structural_integers,
     _structural_matrices,
 )
-from workbench.rod import Rod
+from workbench.model.rod import Rod
 
 
 def rows(quick: bool = False) -> list[Row]:

@@ -214,7 +214,7 @@ def _done(folder: Path) -> int:
 
 
 def _lateness(folder: Path, ts: float) -> dict[int, np.ndarray]:
-    from workbench.runstore import load_run
+    from workbench.runfolder.store import load_run
 
     run = load_run(folder)
     out = {}

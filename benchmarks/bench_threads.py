@@ -1,6 +1,6 @@
 """Benchmark: the BLAS threading policy of the workbench's own computations (issue 10).
 
-The policy (:mod:`workbench.threads`, :data:`workbench.defaults.BLAS_THREADS` = 1)
+The policy (:mod:`workbench.core.threads`, :data:`workbench.core.defaults.BLAS_THREADS` = 1)
 against OpenBLAS's default of one thread per core, set for each run with
 threadpoolctl (no environment variable), interleaved in the same process on
 workloads the commands run:
@@ -29,15 +29,15 @@ TARGET = 1.1
 def rows(quick: bool = False) -> list[Row]:
     from threadpoolctl import threadpool_limits
 
-    from workbench import defaults
-    from workbench.analysis import design_model
+    from workbench.control.innerloop import InnerLoop
+    from workbench.core import defaults
     from workbench.design import DesignProblem, DesignSettings, certify_dense, solve
-    from workbench.disturbances import DisturbanceSettings
-    from workbench.innerloop import InnerLoop
+    from workbench.model.analysis import design_model
+    from workbench.model.rod import Rod
     from workbench.plants import make_plant
-    from workbench.reference import default_reference
-    from workbench.rod import Rod
-    from workbench.trials import TrialSettings, run_trials
+    from workbench.runner.trials import TrialSettings, run_trials
+    from workbench.signals.disturbances import DisturbanceSettings
+    from workbench.signals.reference import default_reference
 
     rod16 = Rod.paper().with_params(segments=16)
     loop = InnerLoop.paper()

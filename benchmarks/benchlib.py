@@ -213,7 +213,7 @@ def main_for(rows_fn: Callable[..., list[Row]], argv: Sequence[str] | None = Non
     parser = argparse.ArgumentParser(description=(rows_fn.__module__ or "benchmark"))
     parser.add_argument("--quick", action="store_true", help="fewer repeats")
     args = parser.parse_args(argv)
-    from workbench import threads
+    from workbench.core import threads
 
     threads.apply()  # the workbench's BLAS policy, as every command applies it
     name = Path(sys.argv[0]).stem

@@ -111,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", default=None, help="comma-separated benchmark names")
     parser.add_argument("--json", default=None, metavar="FILE", help="also write the rows")
     args = parser.parse_args(argv)
-    from workbench import threads
+    from workbench.core import threads
 
     threads.apply()  # the workbench's BLAS policy, as every command applies it
     only = set(args.only.split(",")) if args.only else None

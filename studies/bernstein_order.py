@@ -25,21 +25,18 @@ import sys
 import time
 from pathlib import Path
 
-from workbench.steps import Steps
+from workbench.runner.steps import Steps
 
 STEPS = Steps()  # before the heavy imports: the first line does not wait for them
 
 import numpy as np  # noqa: E402
 
-from workbench import exact, figstyle  # noqa: E402
-from workbench.analysis import design_model  # noqa: E402
 from workbench.cli._common import to_jsonable  # noqa: E402
-from workbench.midr import (  # noqa: E402
-    MIDR,
-    _refined_solve_longdouble,
-    _structural_matrices,
-)
-from workbench.rod import Rod  # noqa: E402
+from workbench.core import figstyle  # noqa: E402
+from workbench.model import exact
+from workbench.model.analysis import design_model  # noqa: E402
+from workbench.model.midr import MIDR, _refined_solve_longdouble, _structural_matrices
+from workbench.model.rod import Rod  # noqa: E402
 
 #: Where the study writes unless told (covered by the repository's .gitignore).
 DEFAULT_OUT = Path(__file__).resolve().parent / "out" / "bernstein_order"
@@ -290,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
         orders = list(range(int(lo), int(hi or lo) + 1))
         seg_counts = [int(s) for s in args.segments.split(",")]
     args.out.mkdir(parents=True, exist_ok=True)
-    from workbench import threads
+    from workbench.core import threads
 
     threads.apply()  # the workbench's BLAS policy, as the commands apply it
     rod = Rod.paper()

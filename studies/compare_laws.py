@@ -22,7 +22,7 @@ Output (``--out``, default ``studies/out/compare_laws``):
 * ``final_input.png``: the final ILC input v of each law on ``pde`` against time;
 * ``datadriven_frf.png``: the data-driven law's estimate of P_wy with its
   uncertainty bound W, against the exact sampled PDE response of the inner
-  loop (:mod:`workbench.sweep.truth`: the rod's modal series, ZOH mode by
+  loop (:mod:`workbench.model.truth`: the rod's modal series, ZOH mode by
   mode) and the design model's, on the three rods;
 * ``results.json``: all of it.
 
@@ -46,22 +46,22 @@ import sys
 import time
 from pathlib import Path
 
-from workbench.steps import Steps
+from workbench.runner.steps import Steps
 
 STEPS = Steps()  # before the heavy imports: the first line does not wait for them
 
 import numpy as np  # noqa: E402
 
-from workbench import figstyle  # noqa: E402
+from workbench.control.innerloop import InnerLoop  # noqa: E402
+from workbench.core import figstyle  # noqa: E402
 from workbench.design import DesignProblem, DesignSettings, solve  # noqa: E402
-from workbench.disturbances import DisturbanceSettings  # noqa: E402
-from workbench.innerloop import InnerLoop  # noqa: E402
 from workbench.laws import LAWS, LawContext, make_law  # noqa: E402
+from workbench.model.rod import Rod  # noqa: E402
+from workbench.model.truth import exact_plant, loop_response  # noqa: E402
 from workbench.plants import make_plant  # noqa: E402
-from workbench.reference import default_reference  # noqa: E402
-from workbench.rod import Rod  # noqa: E402
-from workbench.sweep.truth import exact_plant, loop_response  # noqa: E402
-from workbench.trials import TrialSettings, run_trials  # noqa: E402
+from workbench.runner.trials import TrialSettings, run_trials  # noqa: E402
+from workbench.signals.disturbances import DisturbanceSettings  # noqa: E402
+from workbench.signals.reference import default_reference  # noqa: E402
 
 #: What each law asks of the user.
 NEEDS = {

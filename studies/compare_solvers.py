@@ -28,15 +28,15 @@ import sys
 import time
 from pathlib import Path
 
-from workbench.steps import Steps
+from workbench.runner.steps import Steps
 
 STEPS = Steps()  # before the heavy imports: the first line does not wait for them
 
 import numpy as np  # noqa: E402
 
-from workbench import figstyle  # noqa: E402
 from workbench.cli._common import to_jsonable  # noqa: E402
-from workbench.design import (  # noqa: E402
+from workbench.core import figstyle  # noqa: E402
+from workbench.design import (
     METHODS,
     DesignProblem,
     DesignResult,
@@ -116,7 +116,7 @@ def solve_all(base: DesignProblem, skip: set[tuple[str, str]] = frozenset()) -> 
 
 def figures(base: DesignProblem, best: dict[str, DesignResult], out: Path) -> None:
     """Fig. 5 (design i) and Fig. 6 (designs ii and iii), as the report draws them."""
-    from workbench.report import figure_design
+    from workbench.report.html import figure_design
 
     labels = {"ii": "(ii) H-inf, |L| <= g", "iii": "(iii) proposed, omega_r = 0"}
     figure_design(

@@ -1,7 +1,7 @@
 """Study: co-simulate the rod with its exported FMUs against the internal model.
 
 Three FMUs of MIDR(3) on four segments are exported (co-simulation FMI 3.0 and
-2.0, model exchange FMI 3.0) and driven through :class:`workbench.plants.fmu.FmuPlant`:
+2.0, model exchange FMI 3.0) and driven through :class:`workbench.fmi.plant.FmuPlant`:
 
 1. open loop, on the standard validation sequence (steps on every heat flow and
    on the ambient temperature, one hour), against the internal ``midr:3``
@@ -28,19 +28,19 @@ import sys
 import time
 from pathlib import Path
 
-from workbench.steps import Steps
+from workbench.runner.steps import Steps
 
 STEPS = Steps()  # before the heavy imports: the first line does not wait for them
 
 import numpy as np  # noqa: E402
 
-from workbench import figstyle  # noqa: E402
+from workbench.core import figstyle  # noqa: E402
+from workbench.core.jsonio import to_jsonable  # noqa: E402
+from workbench.fmi.plant import FmuPlant  # noqa: E402
 from workbench.fmu.export import ExportConfig, export_fmu  # noqa: E402
 from workbench.fmu.validate import standard_inputs  # noqa: E402
-from workbench.jsonio import to_jsonable  # noqa: E402
+from workbench.model.rod import Rod  # noqa: E402
 from workbench.plants import make_plant  # noqa: E402
-from workbench.plants.fmu import FmuPlant  # noqa: E402
-from workbench.rod import Rod  # noqa: E402
 
 KINDS = {"CS FMI 3": ("cs", 3), "CS FMI 2": ("cs", 2), "ME FMI 3": ("me", 3)}
 #: Where the study writes unless told (covered by the repository's .gitignore).
@@ -58,11 +58,11 @@ def open_loop(plant, u: np.ndarray) -> tuple[np.ndarray, float]:
 
 def closed_loop(plant, trials: int, samples: int) -> tuple[list[float], float]:
     """RMS of the true error per ILC trial on ``plant``, and the wall-clock seconds."""
+    from workbench.control.innerloop import InnerLoop
+    from workbench.control.qfilter import QFilter
     from workbench.design import DesignProblem, DesignSettings, solve
-    from workbench.innerloop import InnerLoop
-    from workbench.qfilter import QFilter
-    from workbench.reference import default_reference
-    from workbench.trials import TrialSettings, run_trials
+    from workbench.runner.trials import TrialSettings, run_trials
+    from workbench.signals.reference import default_reference
 
     loop = _cached("loop", InnerLoop.paper)
     learning = _cached(

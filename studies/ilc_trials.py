@@ -30,20 +30,20 @@ import json
 import sys
 from pathlib import Path
 
-from workbench.steps import Steps
+from workbench.runner.steps import Steps
 
 STEPS = Steps()  # before the heavy imports: the first line does not wait for them
 
 import numpy as np  # noqa: E402
 
-from workbench import figstyle  # noqa: E402
+from workbench.control.innerloop import InnerLoop  # noqa: E402
+from workbench.core import figstyle  # noqa: E402
+from workbench.core.errors import RunFailure  # noqa: E402
 from workbench.design import DesignProblem, DesignSettings, solve  # noqa: E402
-from workbench.disturbances import DisturbanceSettings  # noqa: E402
-from workbench.errors import RunFailure  # noqa: E402
-from workbench.innerloop import InnerLoop  # noqa: E402
 from workbench.plants import make_plant  # noqa: E402
-from workbench.reference import default_reference  # noqa: E402
-from workbench.trials import TrialSettings, run_trials  # noqa: E402
+from workbench.runner.trials import TrialSettings, run_trials  # noqa: E402
+from workbench.signals.disturbances import DisturbanceSettings  # noqa: E402
+from workbench.signals.reference import default_reference  # noqa: E402
 
 DESIGNS = {"ii": "hinf-bounded", "iii": "proposed"}
 #: RMS of the true error that counts as converged, K (the trials' default).

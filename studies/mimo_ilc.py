@@ -16,7 +16,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from workbench.steps import Steps
+from workbench.runner.steps import Steps
 
 STEPS = Steps()  # before the heavy imports: the first line does not wait for them
 

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from workbench import threads
+from workbench.core import threads
 
 # tool caches: their appearance or growth is not a test's leftover
 CACHES = frozenset(

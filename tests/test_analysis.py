@@ -4,8 +4,8 @@ import control as ct
 import numpy as np
 import pytest
 
-from workbench.analysis import design_model, relative_degree
-from workbench.minreal import minimal_realization
+from workbench.model.analysis import design_model, relative_degree
+from workbench.systems.minreal import minimal_realization
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +83,7 @@ def test_other_orders_give_a_minimal_model(order):
 )
 def test_every_carried_input_is_reproduced_exactly(segments, order, u, y):
     """Inputs carried along in the minimal model keep their transfer to y; others are named."""
-    from workbench.rod import Rod
+    from workbench.model.rod import Rod
 
     dm = design_model(Rod.paper().with_params(segments=segments), order, u, y)
     omegas = np.r_[0.0, np.logspace(-3, 0, 12)]

@@ -4,8 +4,8 @@ import time
 
 import pytest
 
-from workbench.clock import Clock, MonotonicClock, Pacer, ScaledClock, VirtualClock
-from workbench.errors import OptionError
+from workbench.core.clock import Clock, MonotonicClock, Pacer, ScaledClock, VirtualClock
+from workbench.core.errors import OptionError
 
 
 def test_clocks_are_clocks():

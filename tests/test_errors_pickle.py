@@ -7,7 +7,7 @@ import pickle
 
 import pytest
 
-from workbench.errors import (
+from workbench.core.errors import (
     CommunicationError,
     ConfigError,
     InterlockTripped,
@@ -15,8 +15,8 @@ from workbench.errors import (
     PlantCrashed,
     RunFailure,
 )
-from workbench.fmu.errors import ConfigFileError, FmuError, FmuRuntimeError
-from workbench.rig.driver import RigConfigError
+from workbench.fmi.errors import ConfigFileError, FmuError, FmuRuntimeError
+from workbench.plants.drivers import RigConfigError
 
 
 @pytest.mark.parametrize(

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from workbench import exact
-from workbench.rod import Rod
+from workbench.model import exact
+from workbench.model.rod import Rod
 
 
 @pytest.fixture(scope="module")

@@ -1,9 +1,9 @@
 """The figure style and its check: every figure's lines can be told apart and read.
 
-The check (:func:`workbench.figstyle.lint`) is tested here on figures made to break
+The check (:func:`workbench.core.figstyle.lint`) is tested here on figures made to break
 each rule; the figures of the report, the studies and the sweeps are checked where
 they are drawn (tests/trials/test_report.py, tests/test_studies.py, ...), inside
-:func:`workbench.figstyle.linting`.
+:func:`workbench.core.figstyle.linting`.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from matplotlib.colors import to_rgba
 
-from workbench import figstyle
-from workbench.figstyle import plt
+from workbench.core import figstyle
+from workbench.core.figstyle import plt
 
 X = np.logspace(-3, 0, 200)
 

@@ -1,4 +1,4 @@
-"""workbench.fsio: files are created and replaced without following a planted link."""
+"""workbench.core.fsio: files are created and replaced without following a planted link."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from workbench import fsio
+from workbench.core import fsio
 
 
 def test_replace_file_replaces_a_link_not_its_target(tmp_path):

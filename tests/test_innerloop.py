@@ -4,8 +4,8 @@ import control as ct
 import numpy as np
 import pytest
 
-from workbench.errors import OptionError
-from workbench.innerloop import InnerLoop, InnerLoopSettings
+from workbench.control.innerloop import InnerLoop, InnerLoopSettings
+from workbench.core.errors import OptionError
 
 
 @pytest.fixture(scope="module")

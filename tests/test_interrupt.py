@@ -5,7 +5,7 @@ import signal
 
 import pytest
 
-from workbench import interrupt
+from workbench.core import interrupt
 
 
 @pytest.fixture(autouse=True)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from workbench.errors import OptionError
-from workbench.learning import LearningFilter
+from workbench.control.learning import LearningFilter
+from workbench.core.errors import OptionError
 
 
 def test_apply_matches_response_on_a_complex_exponential():

@@ -1,13 +1,13 @@
-"""workbench.lti against python-control, the library it stands in for on the fast paths."""
+"""workbench.systems.lti against python-control, the library it stands in for on the fast paths."""
 
 import control as ct
 import numpy as np
 import pytest
 
-from workbench.analysis import design_model
-from workbench.lti import Realization
-from workbench.midr import MIDR
-from workbench.rod import Rod
+from workbench.model.analysis import design_model
+from workbench.model.midr import MIDR
+from workbench.model.rod import Rod
+from workbench.systems.lti import Realization
 
 
 @pytest.fixture(scope="module")

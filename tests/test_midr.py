@@ -4,10 +4,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from workbench import exact
-from workbench.errors import OptionError
-from workbench.midr import MIDR
-from workbench.rod import Rod
+from workbench.core.errors import OptionError
+from workbench.model import exact
+from workbench.model.midr import MIDR
+from workbench.model.rod import Rod
 
 
 @pytest.fixture(scope="module")

@@ -1,9 +1,9 @@
 """The fast MIDR build: exact integer matrices, exact residuals, no loss of accuracy.
 
 The structural matrices are checked against the exact rationals of
-:func:`workbench.midr._structural_matrices`; the refined solve against the
+:func:`workbench.model.midr._structural_matrices`; the refined solve against the
 residual identity in exact rational arithmetic; the model's agreement with the
-exact PDE (:mod:`workbench.exact`), order by order up to M = 12, against the
+exact PDE (:mod:`workbench.model.exact`), order by order up to M = 12, against the
 errors the earlier long-double build had (measured on the main branch before
 the change, rounded up in the fourth digit).
 """
@@ -13,8 +13,8 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from workbench import exact
-from workbench.midr import (
+from workbench.model import exact
+from workbench.model.midr import (
     MIDR,
     _local_constants,
     _refined_solve,
@@ -22,7 +22,7 @@ from workbench.midr import (
     _structural_integers,
     _structural_matrices,
 )
-from workbench.rod import Rod
+from workbench.model.rod import Rod
 
 #: omega (rad/s) of the study in studies/bernstein_order.py: DC, then up to Nyquist.
 OMEGA = np.r_[0.0, np.logspace(-4, np.log10(np.pi), 120)]

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import scipy.signal as sig
 
-from workbench.errors import OptionError
-from workbench.qfilter import PADDINGS, QFilter
+from workbench.control.qfilter import PADDINGS, QFilter
+from workbench.core.errors import OptionError
 
 
 def test_paper_filter_unit_dc_gain_and_half_power_at_cutoff():

@@ -2,8 +2,8 @@
 
 import pytest
 
-from workbench.errors import OptionError
-from workbench.rod import PARAMETERS, Rod, load_rod, models_dir
+from workbench.core.errors import OptionError
+from workbench.model.rod import PARAMETERS, Rod, load_rod, models_dir
 
 
 def test_paper_rod_in_si_units():

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from workbench import figstyle
+from workbench.core import figstyle
 
 STUDIES = Path(__file__).resolve().parent.parent / "studies"
 SHIPPED = sorted(p.stem for p in STUDIES.glob("*.py"))

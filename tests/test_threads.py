@@ -5,7 +5,7 @@ import os
 import subprocess
 import sys
 
-from workbench import defaults, threads
+from workbench.core import defaults, threads
 
 
 def test_policy_is_applied_to_every_loaded_blas_library():
@@ -34,7 +34,7 @@ def _command_threads(env: dict[str, str]) -> dict[str, int]:
         "from workbench.cli import main\n"
         "with contextlib.redirect_stdout(io.StringIO()):\n"
         "    main(['model', '--json'])\n"
-        "from workbench.threads import blas_threads\n"
+        "from workbench.core.threads import blas_threads\n"
         "print(json.dumps(blas_threads()))\n"
     )
     clean = {k: v for k, v in os.environ.items() if k not in threads.USER_VARIABLES}

@@ -1,10 +1,10 @@
 """workbench: model, design ILC for and validate a spatially distributed heating rod.
 
 The package follows the paper of Mandra et al. (``../shared/paper``): the rod
-(:mod:`workbench.rod`), its MIDR approximation (:mod:`workbench.midr`), the
-exact Laplace-domain reference (:mod:`workbench.exact`), the minimal
-realisation and discretization (:mod:`workbench.analysis`), the inner loop
-(:mod:`workbench.innerloop`).
+(:mod:`workbench.model.rod`), its MIDR approximation (:mod:`workbench.model.midr`), the
+exact Laplace-domain reference (:mod:`workbench.model.exact`), the minimal
+realisation and discretization (:mod:`workbench.model.analysis`), the inner loop
+(:mod:`workbench.control.innerloop`).
 
 The names below are imported on first use (PEP 562), so that ``import
 workbench`` and every command pay only for the modules they need.
@@ -18,13 +18,13 @@ from . import _startup  # noqa: F401  first: the command line's signals (see the
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from .errors import OptionError
+from .core.errors import OptionError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .analysis import DesignModel, design_model
-    from .innerloop import InnerLoop, InnerLoopSettings
-    from .midr import MIDR, MidrModel
-    from .rod import PARAMETERS, Rod, load_rod
+    from .control.innerloop import InnerLoop, InnerLoopSettings
+    from .model.analysis import DesignModel, design_model
+    from .model.midr import MIDR, MidrModel
+    from .model.rod import PARAMETERS, Rod, load_rod
 
 #: Where each public name lives.
 _LAZY = {

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from workbench import defaults
 from workbench.cli import main
+from workbench.core import defaults
 
 
 def _run(capsys, argv):
@@ -40,7 +40,7 @@ def test_once_a_traceback_now_one_line(capsys, tmp_path, monkeypatch, argv, word
 
 
 def test_a_rod_file_key_is_named_by_file_and_key(capsys, tmp_path):
-    from workbench.rod import models_dir
+    from workbench.model.rod import models_dir
 
     f = tmp_path / "rod.toml"
     f.write_text((models_dir() / "paper_rod.toml").read_text().replace("0.040", "nan"))

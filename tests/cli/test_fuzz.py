@@ -24,7 +24,7 @@ import pytest
 
 from workbench.cli import build_parser, main
 from workbench.cli._parser import commands
-from workbench.rod import models_dir
+from workbench.model.rod import models_dir
 
 #: Values no option should choke on (NaN, infinities, overflow, denormals, signs, junk).
 NASTY = ["nan", "inf", "-inf", "1e308", "-1e308", "1e400", "1e-320", "-1", "0", "x", ""]
@@ -155,7 +155,7 @@ def cheap_work(monkeypatch, tmp_path, write_guard, tiny_run):
     commands run two folders down, so that ``..`` stays inside it too)."""
     import workbench.design
     import workbench.fmu.export
-    import workbench.reproduce
+    import workbench.report.reproduce
     import workbench.sweep.run
 
     real = workbench.design.solve
@@ -173,11 +173,11 @@ def cheap_work(monkeypatch, tmp_path, write_guard, tiny_run):
         raise SystemExit(0)  # reached only with valid options: that is all this test asks
 
     def no_scheduler(address):
-        from workbench.errors import RunFailure
+        from workbench.core.errors import RunFailure
 
         raise RunFailure(f"no Dask scheduler at {address} (none in this test)")
 
-    monkeypatch.setattr(workbench.reproduce, "reproduce", no_reproduction)
+    monkeypatch.setattr(workbench.report.reproduce, "reproduce", no_reproduction)
     import workbench.mimo
 
     # the 4x4 design takes seconds to minutes: valid options stop where it would start
@@ -335,16 +335,16 @@ def test_nasty_texts_for_every_text_option(capsys, cheap_work, path, option):
 def test_a_deleted_check_fails_its_case(capsys, cheap_work, monkeypatch):
     """The case of ``mimo simulate --disturbance-heat-flow`` (which once passed with its
     range check deleted) fails when the check is taken out: it tests the check."""
-    import workbench.disturbances
+    import workbench.signals.disturbances
 
-    real = workbench.disturbances.check_range
+    real = workbench.signals.disturbances.check_range
 
     def without_the_heat_flow_check(option, value, *args, **kwargs):
         if option == "disturbance_heat_flow":
             return value  # deleted: whatever was given goes on
         return real(option, value, *args, **kwargs)
 
-    monkeypatch.setattr(workbench.disturbances, "check_range", without_the_heat_flow_check)
+    monkeypatch.setattr(workbench.signals.disturbances, "check_range", without_the_heat_flow_check)
     path, option = ("mimo", "simulate"), "--disturbance-heat-flow"
 
     def argv_of(n: int, value: str) -> list[str]:
@@ -352,5 +352,5 @@ def test_a_deleted_check_fails_its_case(capsys, cheap_work, monkeypatch):
 
     with pytest.raises(AssertionError, match="its check was never reached"):
         _fuzz(capsys, path, option, NASTY, argv_of)
-    monkeypatch.setattr(workbench.disturbances, "check_range", real)
+    monkeypatch.setattr(workbench.signals.disturbances, "check_range", real)
     _fuzz(capsys, path, option, NASTY, argv_of)  # and passes with it

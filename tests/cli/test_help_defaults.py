@@ -4,8 +4,8 @@ import argparse
 
 import pytest
 
-from workbench import defaults
 from workbench.cli import build_parser
+from workbench.core import defaults
 
 #: Changed defaults (unusual values no help text would repeat by chance) and what help shows.
 CHANGED = {

@@ -61,7 +61,7 @@ def test_model_command_does_without_python_control():
         "with contextlib.redirect_stdout(io.StringIO()):\n"
         "    assert main(['model', '--json', '--freq', '0,0.01']) == 0\n"
     )
-    assert "workbench.analysis" in loaded and "slycot" in loaded
+    assert "workbench.model.analysis" in loaded and "slycot" in loaded
     assert _heavy(loaded) == []
 
 
@@ -69,4 +69,4 @@ def test_import_workbench_is_light_and_names_still_resolve():
     loaded = _loaded_after("import workbench")
     assert _heavy(loaded) == [] and "numpy" not in loaded
     loaded = _loaded_after("from workbench import MIDR, Rod, design_model; MIDR(3)")
-    assert "workbench.midr" in loaded and "control" not in loaded
+    assert "workbench.model.midr" in loaded and "control" not in loaded

@@ -3,7 +3,7 @@
 import pytest
 
 from workbench import cli
-from workbench.errors import RunFailure
+from workbench.core.errors import RunFailure
 
 
 def _register_failing(monkeypatch, exc):
@@ -31,7 +31,7 @@ def test_run_failure_is_one_line_and_exit_1(monkeypatch, capsys):
 
 
 def test_fmu_runtime_error_is_one_line_and_exit_1(monkeypatch, capsys):
-    from workbench.fmu.errors import FmuRuntimeError
+    from workbench.fmi.errors import FmuRuntimeError
 
     _register_failing(monkeypatch, FmuRuntimeError("rod.fmu", "doStep failed", "theta_mid_2"))
     assert cli.main(["boom"]) == 1

@@ -13,8 +13,8 @@ def _separated_radius(**weights):
     """rho(A_cl) from the regulator and observer poles (separation principle), by the API."""
     import numpy as np
 
-    from workbench.analysis import design_model
-    from workbench.innerloop import InnerLoop, InnerLoopSettings
+    from workbench.control.innerloop import InnerLoop, InnerLoopSettings
+    from workbench.model.analysis import design_model
 
     loop = InnerLoop.design(design_model(), InnerLoopSettings(**weights))
     poles = np.concatenate(
@@ -156,7 +156,7 @@ def test_console_script_entry_point():
 
 
 def test_model_reads_another_rod_file(tmp_path, capsys):
-    from workbench.rod import models_dir
+    from workbench.model.rod import models_dir
 
     text = (models_dir() / "paper_rod.toml").read_text()
     f = tmp_path / "long.toml"

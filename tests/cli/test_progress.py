@@ -9,8 +9,8 @@ import subprocess
 import sys
 from types import SimpleNamespace
 
-from workbench import progress
 from workbench.cli import main
+from workbench.runner import progress
 
 HEAVY = ("numpy", "scipy", "casadi", "cvxpy", "h5py", "matplotlib", "control")
 
@@ -65,18 +65,18 @@ def test_quiet_says_nothing_but_the_refusal(tmp_path):
 
 def test_elapsed_counts_the_whole_process():
     """The interpreter's start and the imports count (``reproduce`` said 7.6 s for 13.4 s)."""
-    code = "import time\ntime.sleep(0.6)\nfrom workbench.progress import elapsed\nprint(elapsed())"
+    code = "import time\ntime.sleep(0.6)\nfrom workbench.runner.progress import elapsed\nprint(elapsed())"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert 0.6 <= float(out.stdout) < 60, out
 
 
 def test_reproduce_reports_the_time_of_the_whole_process(monkeypatch, capsys, tmp_path):
-    import workbench.reproduce
-    from workbench.verdicts import Row
+    import workbench.report.reproduce
+    from workbench.report.verdicts import Row
 
     row = Row("trials_iii", "trials until RMS < 0.1 K", 3, 3, "", "Sec. V", "agrees")
     result = SimpleNamespace(rows=[row], files={"report": "report.html"}, seconds={"total": 0.01})
-    monkeypatch.setattr(workbench.reproduce, "reproduce", lambda *a, **k: result)
+    monkeypatch.setattr(workbench.report.reproduce, "reproduce", lambda *a, **k: result)
     before = progress.elapsed()  # this test process has run for a while already
     assert main(["reproduce", "--plant", "design", "--out", str(tmp_path / "r")]) == 0
     said = capsys.readouterr().out.strip().splitlines()[-1]

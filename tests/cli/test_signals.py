@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench import interrupt
+from workbench.core import interrupt
 
 pytestmark = pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
 
@@ -137,11 +137,11 @@ def _signal_at_import(tmp_path: Path, module: str, signum: int, *args: str):
 #: imports (before the command line's handler of the main branch existed), the parser's
 #: NumPy, the design's cvxpy, the trial runner, the run folder's h5py.
 POINTS = [
-    ("workbench.errors", signal.SIGINT),
+    ("workbench.core.errors", signal.SIGINT),
     ("workbench.cli", signal.SIGTERM),
     ("numpy", signal.SIGINT),
     ("cvxpy", signal.SIGTERM),
-    ("workbench.trials", signal.SIGINT),
+    ("workbench.runner.trials", signal.SIGINT),
     ("h5py", signal.SIGTERM),
 ]
 
@@ -238,7 +238,7 @@ def test_an_interrupt_in_a_destructor_is_acted_on_at_the_next_safe_point(monkeyp
 def test_an_interrupt_does_not_leak_into_the_next_run_of_a_library_user(loop_parts):
     """Ctrl-C during a file write (deferred), caught by the user; the next run goes through."""
     from workbench.plants import make_plant
-    from workbench.trials import TrialSettings, run_trials
+    from workbench.runner.trials import TrialSettings, run_trials
 
     with pytest.raises(KeyboardInterrupt):
         with interrupt.deferred():
@@ -260,10 +260,10 @@ def test_the_exit_code_follows_the_signal():
 
 @pytest.fixture(scope="module")
 def loop_parts():
-    from workbench.innerloop import InnerLoop
-    from workbench.learning import LearningFilter
-    from workbench.qfilter import QFilter
-    from workbench.reference import default_reference
+    from workbench.control.innerloop import InnerLoop
+    from workbench.control.learning import LearningFilter
+    from workbench.control.qfilter import QFilter
+    from workbench.signals.reference import default_reference
 
     return InnerLoop.paper(), QFilter(), LearningFilter(np.zeros(10)), default_reference(100)
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from workbench.core.errors import OptionError
 from workbench.design import build, installed_solvers, solve
-from workbench.errors import OptionError
 
 #: The cheap solvers of each backend (SCS, a first-order method, runs in the study only).
 SOLVERS = [("cvxpy", "CLARABEL"), ("cvxpy", "ECOS"), ("casadi", "ipopt")]

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from workbench.core.errors import OptionError
 from workbench.design import solve
 from workbench.design.certify import certify_dense
-from workbench.errors import OptionError
 
 
 @pytest.mark.parametrize("method", ["hinf", "hinf-bounded", "proposed"])
@@ -124,9 +124,9 @@ def test_fft_response_on_the_uniform_grid_equals_horner():
 
 def test_coarse_search_ends_only_on_a_whole_dense_measurement():
     """The bracket holds on every dense frequency, whatever the coarse rounds skipped."""
+    from workbench.control.innerloop import InnerLoop
     from workbench.design import DesignProblem, DesignSettings, certify_dense
     from workbench.design.certify import GAP
-    from workbench.innerloop import InnerLoop
 
     loop = InnerLoop.paper()
     for method in ("hinf", "hinf-bounded"):
@@ -146,8 +146,8 @@ def test_coarse_search_ends_only_on_a_whole_dense_measurement():
 @pytest.mark.parametrize(("order", "cutoff_hz"), [(1, 0.02), (2, 0.02), (5, 0.02), (8, 0.4)])
 def test_dense_q_equals_the_filter_response(order, cutoff_hz):
     """The closed-form Butterworth gain is the sections' response (scipy's design) to rounding."""
+    from workbench.control.qfilter import QFilter
     from workbench.design.certify import _q_dense
-    from workbench.qfilter import QFilter
 
     qfilter = QFilter(order, cutoff_hz, 1.0)
     omega = np.linspace(0.0, np.pi, 5001)
@@ -160,7 +160,7 @@ def test_dense_q_equals_the_filter_response(order, cutoff_hz):
 
 
 def test_modal_pwy_equals_the_state_space_resolvent():
-    from workbench.innerloop import InnerLoop
+    from workbench.control.innerloop import InnerLoop
 
     loop = InnerLoop.paper()
     omega = np.linspace(0.0, np.pi, 97) / loop.model.sample_time
@@ -172,8 +172,8 @@ def test_modal_pwy_equals_the_state_space_resolvent():
 @pytest.mark.parametrize("method", ["hinf", "hinf-bounded", "proposed"])
 def test_the_certificate_carries_the_success_rule_on_the_dense_grid(method):
     """``verified`` of a certificate: its numbers measured again here, on the whole grid."""
+    from workbench.control.innerloop import InnerLoop
     from workbench.design import DesignProblem, DesignSettings
-    from workbench.innerloop import InnerLoop
 
     problem = DesignProblem.from_loop(InnerLoop.paper(), DesignSettings(method=method))
     cert = certify_dense(problem)

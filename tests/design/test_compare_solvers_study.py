@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from workbench import figstyle
+from workbench.core import figstyle
 
 STUDY = Path(__file__).resolve().parents[2] / "studies" / "compare_solvers.py"
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import scipy.io
 
+from workbench.control.learning import LearningFilter
+from workbench.control.qfilter import QFilter
 from workbench.design.export import load_json, load_mat, save_json, save_mat
-from workbench.learning import LearningFilter
-from workbench.qfilter import QFilter
 
 
 @pytest.fixture

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from workbench.control.qfilter import QFilter
 from workbench.design import DesignProblem, DesignSettings, certify_dense, solve
 from workbench.design.hinfnorm import RTOL, causal_realisation, hinf_exact
-from workbench.qfilter import QFilter
 
 #: A one-step delay P = 1/z (one state at the origin) and L = l_1 z + l_2 z^2: 1 - P L = 1 - l_1
 #: - l_2 z, and with a first-order Butterworth Q = 1 / (1 + x / t_c^2), x = tan^2(w / 2).

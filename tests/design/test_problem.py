@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from workbench.core.errors import OptionError
 from workbench.design import METHODS, DesignProblem, DesignSettings, solve
-from workbench.errors import OptionError
 
 
 @pytest.mark.parametrize(

@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from workbench import interrupt
+from workbench.core import interrupt
 from workbench.design import DesignProblem, DesignSettings, build
 
 

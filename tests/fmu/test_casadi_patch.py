@@ -12,8 +12,8 @@ import zipfile
 import pytest
 from fmpy.validation import validate_fmu
 
+from workbench.fmi.errors import ExportError
 from workbench.fmu import casadi_patch
-from workbench.fmu.errors import ExportError
 from workbench.fmu.export import ExportConfig, dae_builder
 
 N_EQUATIONS = 13 + 4  # states and outputs of MIDR(3) on 4 segments

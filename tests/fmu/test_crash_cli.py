@@ -52,7 +52,7 @@ def _child_pids(folder: Path) -> list[int]:
                 cwd = os.readlink(entry / "cwd")
             except OSError:
                 continue
-            if "workbench.fmu.child" in cmd and cwd.startswith(str(folder)):
+            if "workbench.fmi.child" in cmd and cwd.startswith(str(folder)):
                 pids.append(int(entry.name))
     return pids
 

@@ -9,10 +9,10 @@ import fmpy
 import numpy as np
 import pytest
 
-from workbench.errors import OptionError
+from workbench.core.errors import OptionError
 from workbench.fmu.export import ExportConfig, Interface, load_export_config
 from workbench.fmu.validate import standard_inputs, validate_fmu
-from workbench.rod import PARAMETERS, Rod
+from workbench.model.rod import PARAMETERS, Rod
 
 
 @pytest.mark.parametrize("name", ["cs3_fmu", "cs2_fmu", "me3_fmu"])

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from workbench.cli import main
-from workbench.fmu.errors import FmuError, FmuRuntimeError
-from workbench.fmu.mapping import FmuMap, MappedVariable, load_map
-from workbench.plants.fmu import FmuPlant
+from workbench.fmi.errors import FmuError, FmuRuntimeError
+from workbench.fmi.mapping import FmuMap, MappedVariable, load_map
+from workbench.fmi.plant import FmuPlant
 
 
 def _rewrite(src, dst, rename=None, drop=None, replace=None):
@@ -270,8 +270,8 @@ def test_a_freed_fmi2_plant_leaves_no_dangling_logger(cs2_fmu):
 
     code = (
         "import gc, numpy as np\n"
-        "from workbench.plants.fmu import FmuPlant\n"
-        "from workbench.fmu.errors import FmuRuntimeError\n"
+        "from workbench.fmi.plant import FmuPlant\n"
+        "from workbench.fmi.errors import FmuRuntimeError\n"
         f"first = FmuPlant({str(cs2_fmu)!r}); first.reset()\n"
         f"second = FmuPlant({str(cs2_fmu)!r}); second.reset(); second.stop()\n"
         "del second; gc.collect()\n"

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from workbench import defaults
 from workbench.cli import main
-from workbench.fmu.errors import ConfigFileError, ExportError, FmuError
+from workbench.core import defaults
+from workbench.fmi.errors import ConfigFileError, ExportError, FmuError
+from workbench.fmi.plant import FmuPlant
 from workbench.fmu.export import ExportConfig, export_fmu, load_export_config
-from workbench.plants.fmu import FmuPlant
 
 from .conftest import build_faulty, faulty_description
 
@@ -126,7 +126,7 @@ def test_a_member_that_expands_beyond_the_limit_is_refused(faulty, tmp_path, mon
         FmuPlant(bomb)
     assert str(err.value) == (
         "bomb.fmu: member 'resources/z' expands to 8388608 bytes, more than the limit of "
-        "4194304 bytes (workbench.defaults.FMU_MAX_MEMBER_BYTES); refused"
+        "4194304 bytes (workbench.core.defaults.FMU_MAX_MEMBER_BYTES); refused"
     )
     assert main(["fmu", "validate", str(bomb)]) == 2
     assert "FMU_MAX_MEMBER_BYTES" in _one_line(capsys)
@@ -146,12 +146,12 @@ def test_the_total_expanded_size_and_member_count_are_capped(faulty, tmp_path, m
 
 def test_extraction_counts_the_bytes_it_writes(faulty, tmp_path, monkeypatch):
     """A header may understate a member's size: the bytes produced are counted too."""
-    from workbench.fmu.archive import extract_fmu, open_fmu
+    from workbench.fmi.archive import extract_fmu, open_fmu
 
     fmu = _with_members(faulty("ok"), tmp_path / "x.fmu", [("resources/z", bytes(3 << 20))])
     archive = open_fmu(fmu)
     monkeypatch.setattr(defaults, "FMU_MAX_TOTAL_BYTES", 2 * 2**20)
-    monkeypatch.setattr("workbench.fmu.archive._check_members", lambda p, zf: zf.infolist())
+    monkeypatch.setattr("workbench.fmi.archive._check_members", lambda p, zf: zf.infolist())
     (tmp_path / "out").mkdir()
     with pytest.raises(FmuError, match="expands beyond the limits"):
         extract_fmu(archive, tmp_path / "out")

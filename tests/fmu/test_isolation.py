@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.errors import PlantCrashed, PlantFault, PlantTimeout
-from workbench.fmu.errors import FmuError, FmuRuntimeError
-from workbench.plants.fmu import FmuPlant
+from workbench.core.errors import PlantCrashed, PlantFault, PlantTimeout
+from workbench.fmi.errors import FmuError, FmuRuntimeError
+from workbench.fmi.plant import FmuPlant
 
 U = np.array([1.0, 2.0, 3.0, 4.0, 0.0])
 
@@ -185,7 +185,7 @@ def test_the_child_dies_with_its_parent(faulty, tmp_path):
     """A SIGKILLed workbench leaves no FMU process behind (PR_SET_PDEATHSIG)."""
     code = (
         "import os, sys\n"
-        "from workbench.plants.fmu import FmuPlant\n"
+        "from workbench.fmi.plant import FmuPlant\n"
         f"p = FmuPlant({str(faulty('ok'))!r})\n"
         "print(p._driver.proc.pid, flush=True)\n"
         "os.kill(os.getpid(), 9)\n"
@@ -282,14 +282,14 @@ def test_no_fmu_folder_is_left_in_the_temporary_folder(faulty, monkeypatch, tmp_
 def test_folders_left_by_a_killed_workbench_are_swept_by_the_next(faulty, tmp_path, monkeypatch):
     import tempfile
 
-    from workbench.fmu import archive
+    from workbench.fmi import archive
 
     scratch = tmp_path / "tmp"
     scratch.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(scratch))
     code = (
         "import os\n"
-        "from workbench.plants.fmu import FmuPlant\n"
+        "from workbench.fmi.plant import FmuPlant\n"
         f"p = FmuPlant({str(faulty('ok'))!r}, isolation='in-process')\n"
         "os.kill(os.getpid(), 9)\n"
     )
@@ -352,8 +352,8 @@ def test_a_full_disk_while_extracting_is_one_line(faulty, monkeypatch, tmp_path)
     import errno
     import tempfile
 
-    from workbench.errors import RunFailure
-    from workbench.fmu import archive
+    from workbench.core.errors import RunFailure
+    from workbench.fmi import archive
 
     scratch = tmp_path / "tmp"
     scratch.mkdir()

@@ -7,10 +7,10 @@ import shutil
 import numpy as np
 import pytest
 
+from workbench.fmi.plant import FmuPlant
 from workbench.fmu.validate import standard_inputs
+from workbench.model.rod import Rod
 from workbench.plants import Plant, make_plant
-from workbench.plants.fmu import FmuPlant
-from workbench.rod import Rod
 
 
 def _run(plant, u):
@@ -96,7 +96,7 @@ def test_variable_communication_step_sizes(cs3_fmu):
     import fmpy
     from fmpy.fmi3 import FMU3Slave
 
-    from workbench.midr import MIDR
+    from workbench.model.midr import MIDR
     from workbench.plants import zoh
 
     md = fmpy.read_model_description(str(cs3_fmu))

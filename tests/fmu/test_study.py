@@ -7,7 +7,7 @@ import json
 import re
 from pathlib import Path
 
-from workbench import figstyle
+from workbench.core import figstyle
 
 STUDY = Path(__file__).resolve().parents[2] / "studies" / "fmu_cosim.py"
 

@@ -6,12 +6,12 @@ import fmpy
 import numpy as np
 import pytest
 
-from workbench.fmu.errors import FmuError
-from workbench.fmu.mapping import load_map
+from workbench.fmi.errors import FmuError
+from workbench.fmi.mapping import load_map
+from workbench.fmi.plant import FmuPlant
 from workbench.fmu.validate import validate_fmu
+from workbench.model.rod import Rod
 from workbench.plants import make_plant
-from workbench.plants.fmu import FmuPlant
-from workbench.rod import Rod
 
 
 def test_vendor_fmu_speaks_its_own_language(vendor_fmu):

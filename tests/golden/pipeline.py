@@ -60,14 +60,14 @@ def _hex(x: float) -> str:
 def figures() -> dict[str, object]:
     """Every figure: the model, the inner loop, P_wy, designs (i)-(iii) with both backends,
     their dual bounds and all-frequency norms, and the trial RMS of every plant."""
-    from workbench import defaults, threads
-    from workbench.analysis import design_model
+    from workbench.control.innerloop import InnerLoop
+    from workbench.core import defaults, threads
     from workbench.design import DesignProblem, DesignSettings, solve
-    from workbench.disturbances import DisturbanceSettings
-    from workbench.innerloop import InnerLoop
+    from workbench.model.analysis import design_model
     from workbench.plants import make_plant
-    from workbench.reference import default_reference
-    from workbench.trials import TrialSettings, run_trials
+    from workbench.runner.trials import TrialSettings, run_trials
+    from workbench.signals.disturbances import DisturbanceSettings
+    from workbench.signals.reference import default_reference
 
     threads.apply()
     out: dict[str, object] = {}
@@ -126,8 +126,7 @@ def figures() -> dict[str, object]:
 
 
 def _mimo() -> dict[str, object]:
-    from workbench import defaults
-    from workbench.disturbances import DisturbanceSettings
+    from workbench.core import defaults
     from workbench.mimo import (
         MimoDesignSettings,
         MimoInnerLoop,
@@ -137,6 +136,7 @@ def _mimo() -> dict[str, object]:
         run_mimo_trials,
     )
     from workbench.plants import make_plant
+    from workbench.signals.disturbances import DisturbanceSettings
 
     loop = MimoInnerLoop.paper_mimo()
     out: dict[str, object] = {"N": np.asarray(loop.N).tolist()}

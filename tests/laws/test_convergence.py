@@ -14,19 +14,19 @@ import math
 import numpy as np
 import pytest
 
-from workbench.analysis import design_model
+from workbench.control.innerloop import InnerLoop
+from workbench.control.learning import LearningFilter
+from workbench.control.qfilter import QFilter
+from workbench.core.errors import OptionError
 from workbench.design import DesignProblem, DesignSettings, solve
 from workbench.design.hinfnorm import RTOL, hinf_exact
-from workbench.disturbances import DisturbanceSettings
-from workbench.errors import OptionError
-from workbench.innerloop import InnerLoop
 from workbench.laws import LAWS, ConvergenceError, ConvergenceWarning, LawContext, make_law
 from workbench.laws._model import TrialModel
-from workbench.learning import LearningFilter
+from workbench.model.analysis import design_model
 from workbench.plants import make_plant
-from workbench.qfilter import QFilter
-from workbench.reference import default_reference
-from workbench.trials import TrialSettings, run_trials
+from workbench.runner.trials import TrialSettings, run_trials
+from workbench.signals.disturbances import DisturbanceSettings
+from workbench.signals.reference import default_reference
 
 #: The protocol of issue 17's command: no noise, no disturbance, no drift, seed 1.
 QUIET = DisturbanceSettings(heat_flow=0.0, ambient_rise=0.0, noise_std=0.0, seed=1)

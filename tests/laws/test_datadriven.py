@@ -1,7 +1,7 @@
 """The data-driven law (issue 13): a robust (38) on P_wy estimated from the trials.
 
 Checked against what it does not use: the exact sampled PDE response of the
-inner loop (:mod:`workbench.sweep.truth`, the rod's modal series, ZOH mode by
+inner loop (:mod:`workbench.model.truth`, the rod's modal series, ZOH mode by
 mode), the nominal design of :mod:`workbench.design`, a brute-force worst
 case over the uncertainty set, and an uninterrupted run for ``--resume``.
 """
@@ -13,18 +13,18 @@ import dataclasses
 import numpy as np
 import pytest
 
+from workbench.control.innerloop import InnerLoop
+from workbench.control.learning import LearningFilter
+from workbench.control.qfilter import QFilter
 from workbench.design import DesignProblem, DesignSettings, solve
-from workbench.disturbances import DisturbanceSettings
-from workbench.innerloop import InnerLoop
 from workbench.laws import DataDrivenLaw, LawContext, make_law
 from workbench.laws._robust import robust_design, worst_case
-from workbench.learning import LearningFilter
+from workbench.model.rod import Rod
+from workbench.model.truth import exact_plant, loop_response
 from workbench.plants import make_plant
-from workbench.qfilter import QFilter
-from workbench.reference import default_reference
-from workbench.rod import Rod
-from workbench.sweep.truth import exact_plant, loop_response
-from workbench.trials import TrialSettings, run_trials
+from workbench.runner.trials import TrialSettings, run_trials
+from workbench.signals.disturbances import DisturbanceSettings
+from workbench.signals.reference import default_reference
 
 #: The stated number: below 0.1 K within this many trials (the first three
 #: of them are v = 0 and two excitation trials), with the Section V protocol.

@@ -7,10 +7,11 @@ import json
 import numpy as np
 import pytest
 
-from workbench.analysis import design_model
-from workbench.disturbances import Disturbances, DisturbanceSettings
-from workbench.errors import OptionError
-from workbench.innerloop import InnerLoop
+from workbench.control.innerloop import InnerLoop
+from workbench.control.learning import LearningFilter
+from workbench.control.lifted import markov
+from workbench.control.qfilter import QFilter
+from workbench.core.errors import OptionError
 from workbench.laws import (
     LAWS,
     ConvergenceWarning,
@@ -20,13 +21,12 @@ from workbench.laws import (
     parse_law_params,
 )
 from workbench.laws._model import TrialModel
-from workbench.learning import LearningFilter
-from workbench.lifted import markov
-from workbench.persample import Channels
+from workbench.model.analysis import design_model
 from workbench.plants import make_plant
-from workbench.qfilter import QFilter
-from workbench.reference import default_reference
-from workbench.trials import TrialSettings, run_to_folder, run_trials, simulate_trial
+from workbench.runner.persample import Channels
+from workbench.runner.trials import TrialSettings, run_to_folder, run_trials, simulate_trial
+from workbench.signals.disturbances import Disturbances, DisturbanceSettings
+from workbench.signals.reference import default_reference
 
 P = 400  # samples of a trial in these tests (the laws are built for any P)
 

@@ -179,7 +179,7 @@ def test_support_resolve_bound_is_below_the_optimum(loop4, monkeypatch):
     """The re-solve on the multipliers' support (taken when the gap misses the
     tolerance, forced here with a zero tolerance) gives a bound below the optimum
     of the whole grid's SDP solved independently (cvxpy), and the higher bound is kept."""
-    from workbench import defaults
+    from workbench.core import defaults
     from workbench.mimo import conic
     from workbench.mimo.conic import MimoClarabelDesign
 
@@ -213,8 +213,8 @@ def test_cli_exit_code_is_verified_passed(capsys, monkeypatch, json_out):
     design``): a verification that fails (forced with a zero tolerance) exits 1."""
     import json
 
-    from workbench import defaults
     from workbench.cli import main
+    from workbench.core import defaults
 
     argv = _CLI + (["--json"] if json_out else [])
     assert main(argv) == 0

@@ -115,7 +115,7 @@ def test_any_four_column_profile_runs_and_resumes_as_the_uninterrupted_run(
     tmp_path, capsys, monkeypatch
 ):
     import workbench.cli.mimo as cli_mimo
-    from workbench.disturbances import DisturbanceSettings
+    from workbench.control.qfilter import QFilter
     from workbench.mimo import (
         FirMatrix,
         MimoInnerLoop,
@@ -124,8 +124,8 @@ def test_any_four_column_profile_runs_and_resumes_as_the_uninterrupted_run(
         run_mimo_trials,
     )
     from workbench.plants import make_plant
-    from workbench.qfilter import QFilter
-    from workbench.runstore import load_run
+    from workbench.runfolder.store import load_run
+    from workbench.signals.disturbances import DisturbanceSettings
 
     csv = tmp_path / "profile.csv"
     wanted = _profile_csv(csv)
@@ -181,8 +181,8 @@ def test_a_sigterm_a_solver_turned_into_a_failure_stays_an_interrupt(
     import signal
 
     import workbench.mimo as mimo
-    from workbench import interrupt
-    from workbench.errors import RunFailure
+    from workbench.core import interrupt
+    from workbench.core.errors import RunFailure
 
     def stopped(*a, **k):
         interrupt.request(signal.SIGTERM)  # as the handler does when the signal lands

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from workbench.errors import OptionError
+from workbench.core.errors import OptionError
 from workbench.mimo import mimo_model
 from workbench.mimo.model import transmission_zeros
 from workbench.mimo.trials import FirMatrix, default_mimo_reference, load_mimo_reference

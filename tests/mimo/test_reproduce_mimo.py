@@ -14,9 +14,9 @@ import re
 import numpy as np
 import pytest
 
-from workbench import defaults
 from workbench.cli import main
-from workbench.runstore import load_run, run_state
+from workbench.core import defaults
+from workbench.runfolder.store import load_run, run_state
 
 REDUCED = [
     "--mimo-taps",

@@ -3,10 +3,8 @@
 import numpy as np
 import pytest
 
-from workbench.analysis import design_model
+from workbench.control.innerloop import InnerLoop
 from workbench.design import DesignProblem, DesignSettings, solve
-from workbench.disturbances import DisturbanceSettings
-from workbench.innerloop import InnerLoop
 from workbench.mimo import (
     FirMatrix,
     MimoDesignProblem,
@@ -17,9 +15,11 @@ from workbench.mimo import (
     mimo_model,
     run_mimo_trials,
 )
+from workbench.model.analysis import design_model
 from workbench.plants import make_plant
-from workbench.reference import default_reference
-from workbench.trials import TrialSettings, run_trials
+from workbench.runner.trials import TrialSettings, run_trials
+from workbench.signals.disturbances import DisturbanceSettings
+from workbench.signals.reference import default_reference
 
 #: Today's SISO numbers (workbench design / reproduce): N, designs (ii) and (iii).
 N_PAPER = 4.8575

@@ -7,9 +7,9 @@ import pytest
 import scipy.linalg
 
 from workbench import MIDR, Rod
-from workbench.analysis import design_model
-from workbench.errors import OptionError
-from workbench.exact import ambient_transfer, static_gain, transfer
+from workbench.core.errors import OptionError
+from workbench.model.analysis import design_model
+from workbench.model.exact import ambient_transfer, static_gain, transfer
 from workbench.plants import LinearPlant, Plant, make_plant, zoh
 from workbench.plants.pde import FiniteVolume
 

@@ -5,9 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from workbench.errors import ImplausibleValue, PlantFault
-from workbench.plants import make_plant
-from workbench.plants.protocol import (
+from workbench.core.errors import ImplausibleValue, PlantFault
+from workbench.core.protocols import (
     Checkable,
     Connectable,
     Plant,
@@ -19,6 +18,7 @@ from workbench.plants.protocol import (
     heat_flow_inputs,
     midpoint_outputs,
 )
+from workbench.plants import make_plant
 
 
 def test_signal_range_default_is_unlimited():

@@ -16,7 +16,7 @@ from typing import Any
 
 import pytest
 
-from workbench.rig.driver import read_config
+from workbench.plants.drivers import read_config
 from workbench.rig.emulator import Emulator, Fault
 from workbench.rig.modbus.config import ModbusConfig, parse
 

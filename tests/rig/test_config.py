@@ -17,9 +17,9 @@ from typing import Any
 import pytest
 
 from workbench.cli import main
-from workbench.errors import OptionError
+from workbench.core.errors import OptionError
 from workbench.plants import make_plant
-from workbench.rig.driver import RigConfigError, read_config
+from workbench.plants.drivers import RigConfigError, read_config
 from workbench.rig.modbus.codec import decode, encode
 from workbench.rig.modbus.config import parse
 
@@ -315,7 +315,7 @@ def test_sample_time_must_be_shorter_than_the_watchdog(make_config) -> None:
     path, _ = make_config(watchdog=0.5)
     with pytest.raises(OptionError, match="watchdog"):
         make_plant("rig:modbus", sample_time=1.0, rig_config=str(path))
-    from workbench.clock import ScaledClock
+    from workbench.core.clock import ScaledClock
 
     # at time-scale 10 a 1 s sample is 0.1 s of wall time: inside the watchdog
     plant = make_plant("rig:modbus", sample_time=1.0, rig_config=str(path), clock=ScaledClock(10))

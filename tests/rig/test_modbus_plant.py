@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from workbench.clock import ScaledClock
-from workbench.errors import CommunicationError, ImplausibleValue, PlantFault, PlantTimeout
+from workbench.core.clock import ScaledClock
+from workbench.core.errors import CommunicationError, ImplausibleValue, PlantFault, PlantTimeout
+from workbench.core.protocols import Checkable, Connectable, RealTime
 from workbench.plants import make_plant
-from workbench.plants.protocol import Checkable, Connectable, RealTime
 from workbench.rig.emulator import Emulator, parse_fault
 
 #: Plant seconds per wall second of these tests: a 1 s sample lasts 50 ms.

@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.disturbances import DisturbanceSettings  # noqa: F401 - for killable.py
-from workbench.innerloop import InnerLoop
-from workbench.learning import LearningFilter
-from workbench.qfilter import QFilter
-from workbench.reference import default_reference
+from workbench.control.innerloop import InnerLoop
+from workbench.control.learning import LearningFilter
+from workbench.control.qfilter import QFilter
+from workbench.signals.disturbances import DisturbanceSettings  # noqa: F401 - for killable.py
+from workbench.signals.reference import default_reference
 
 HERE = Path(__file__).parent
 

@@ -19,7 +19,7 @@ import signal
 import sys
 import threading
 
-from workbench.rig.driver import read_config
+from workbench.plants.drivers import read_config
 from workbench.rig.emulator import Emulator
 from workbench.rig.modbus.config import parse
 

@@ -15,16 +15,16 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.clock import Pacer, VirtualClock
-from workbench.errors import CommunicationError, ImplausibleValue
-from workbench.plants import make_plant
-from workbench.plants.protocol import (
+from workbench.core.clock import Pacer, VirtualClock
+from workbench.core.errors import CommunicationError, ImplausibleValue
+from workbench.core.protocols import (
     PlantInfo,
     Sample,
     check_signals,
     heat_flow_inputs,
     midpoint_outputs,
 )
+from workbench.plants import make_plant
 
 S = 4
 

@@ -21,16 +21,16 @@ def _load(name):
 
 def main():
     mode, out, log, scale, trials = sys.argv[1:6]
-    from workbench import interrupt
+    from workbench.core import interrupt
 
     interrupt.clear()
     interrupt.install()
-    from workbench.clock import ScaledClock
-    from workbench.cooldown import CooldownSettings
-    from workbench.interlocks import InterlockSettings
+    from workbench.core.clock import ScaledClock
     from workbench.plants import make_plant
     from workbench.plants.paced import PacedPlant
-    from workbench.trials import TrialSettings, run_trials
+    from workbench.runner.cooldown import CooldownSettings
+    from workbench.runner.interlocks import InterlockSettings
+    from workbench.runner.trials import TrialSettings, run_trials
 
     helpers = _load("conftest")
     loop, qfilter = helpers.InnerLoop.paper(), helpers.QFilter()

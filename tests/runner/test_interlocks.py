@@ -7,15 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from workbench import defaults
-from workbench.disturbances import DisturbanceSettings
-from workbench.errors import ImplausibleValue, InterlockTripped, OptionError, PlantFault
-from workbench.interlocks import Interlocks, InterlockSettings
+from workbench.core import defaults
+from workbench.core.errors import ImplausibleValue, InterlockTripped, OptionError, PlantFault
+from workbench.core.protocols import PlantInfo, heat_flow_inputs, midpoint_outputs
 from workbench.plants import make_plant
-from workbench.plants.protocol import PlantInfo, heat_flow_inputs, midpoint_outputs
-from workbench.reference import Reference
-from workbench.runstore import load_run
-from workbench.trials import TrialSettings, run_trials
+from workbench.runfolder.store import load_run
+from workbench.runner.interlocks import Interlocks, InterlockSettings
+from workbench.runner.trials import TrialSettings, run_trials
+from workbench.signals.disturbances import DisturbanceSettings
+from workbench.signals.reference import Reference
 
 
 def info(simulated=True, ts=1.0, act=(-math.inf, math.inf), sen=(-math.inf, math.inf)):
@@ -142,7 +142,7 @@ def test_whole_trial_check_raises_what_the_per_sample_check_raises(kind):
 
 # -- issue 8: a run whose commands or temperatures leave the plausible range stops ------------
 def _huge_reference(scale):
-    from workbench.reference import default_reference
+    from workbench.signals.reference import default_reference
 
     r = default_reference(300)
     return Reference(r.values * scale, r.sample_time, "huge")

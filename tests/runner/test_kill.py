@@ -13,14 +13,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.clock import VirtualClock
-from workbench.disturbances import DisturbanceSettings
-from workbench.errors import OptionError
+from workbench.core.clock import VirtualClock
+from workbench.core.errors import OptionError
 from workbench.plants import make_plant
 from workbench.plants.paced import PacedPlant
-from workbench.reference import default_reference
-from workbench.runstore import load_run
-from workbench.trials import TrialSettings, run_trials
+from workbench.runfolder.store import load_run
+from workbench.runner.trials import TrialSettings, run_trials
+from workbench.signals.disturbances import DisturbanceSettings
+from workbench.signals.reference import default_reference
 
 HERE = Path(__file__).parent
 TIMEOUT = 90.0  # s: the longest any wait on the child may take

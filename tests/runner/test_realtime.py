@@ -8,23 +8,23 @@ import re
 import numpy as np
 import pytest
 
-from workbench.clock import VirtualClock
-from workbench.cooldown import CooldownSettings
-from workbench.disturbances import DisturbanceSettings
-from workbench.errors import (
+from workbench.core.clock import VirtualClock
+from workbench.core.errors import (
     CommunicationError,
     ImplausibleValue,
     InterlockTripped,
     OptionError,
     RunFailure,
 )
-from workbench.interlocks import InterlockSettings
 from workbench.plants import make_plant
 from workbench.plants.paced import PacedPlant
-from workbench.progress import RunProgress
-from workbench.reference import default_reference
-from workbench.runstore import load_run
-from workbench.trials import TrialSettings, run_trials
+from workbench.runfolder.store import load_run
+from workbench.runner.cooldown import CooldownSettings
+from workbench.runner.interlocks import InterlockSettings
+from workbench.runner.progress import RunProgress
+from workbench.runner.trials import TrialSettings, run_trials
+from workbench.signals.disturbances import DisturbanceSettings
+from workbench.signals.reference import default_reference
 
 QUICK_COOL = CooldownSettings(tolerance=0.5, hold=5.0, timeout=5000.0)
 

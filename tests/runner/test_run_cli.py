@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 from workbench.cli import main
-from workbench.reference import default_reference
-from workbench.runstore import load_run
+from workbench.runfolder.store import load_run
+from workbench.signals.reference import default_reference
 
 
 @pytest.mark.parametrize(

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from workbench.cli import main
-from workbench.errors import OptionError
+from workbench.core.errors import OptionError
 from workbench.sweep import TaskStore, parse_spec, run_study
 from workbench.sweep.run import STORE
 

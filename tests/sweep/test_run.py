@@ -132,7 +132,7 @@ def test_same_bits_with_two_workers_and_with_dask(serial, tmp_path):
 
 
 def test_out_with_a_study_needs_resume(serial):
-    from workbench.errors import OptionError
+    from workbench.core.errors import OptionError
 
     with pytest.raises(OptionError, match="resume"):
         run_study(parse_spec(SPEC, "det.toml"), serial[0], progress=None)

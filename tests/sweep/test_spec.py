@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from workbench.errors import OptionError
-from workbench.rod import Rod
+from workbench.core.errors import OptionError
+from workbench.model.rod import Rod
 from workbench.sweep import parse_spec, task_key
 from workbench.sweep.params import PARAMS
 

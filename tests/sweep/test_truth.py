@@ -3,20 +3,20 @@
 import numpy as np
 import pytest
 
-from workbench import exact
-from workbench.analysis import design_model
+from workbench.control.innerloop import InnerLoop
+from workbench.core.errors import OptionError, RunFailure
 from workbench.design import DesignProblem, DesignSettings, solve
-from workbench.errors import OptionError, RunFailure
-from workbench.innerloop import InnerLoop
-from workbench.plants.pde import FiniteVolume
-from workbench.rod import Rod
-from workbench.sweep.truth import (
+from workbench.model import exact
+from workbench.model.analysis import design_model
+from workbench.model.rod import Rod
+from workbench.model.truth import (
     ModalPlant,
     convergence_margin,
     exact_plant,
     loop_response,
     midr_plant,
 )
+from workbench.plants.pde import FiniteVolume
 
 OMEGA = np.linspace(0.0, np.pi, 401)
 
@@ -94,7 +94,7 @@ def test_midr_truth_segments_refused():
 
 def test_too_many_modes_is_a_run_failure(monkeypatch):
     # the rod refuses a conductivity low enough to need 2e5 modes at T_s = 1 s: lower the cap
-    import workbench.sweep.truth as truth
+    import workbench.model.truth as truth
 
     monkeypatch.setattr(truth, "_MAX_MODES", 10)
     with pytest.raises(RunFailure, match="modes"):

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workbench.innerloop import InnerLoop
-from workbench.learning import LearningFilter
-from workbench.qfilter import QFilter
-from workbench.reference import default_reference
+from workbench.control.innerloop import InnerLoop
+from workbench.control.learning import LearningFilter
+from workbench.control.qfilter import QFilter
+from workbench.signals.reference import default_reference
 
 
 @pytest.fixture(scope="session")

@@ -20,13 +20,13 @@ import numpy as np
 import pytest
 import scipy.io
 
-from workbench.errors import OptionError
-from workbench.runstore import RunStore, load_run, run_state
+from workbench.core.errors import OptionError
+from workbench.runfolder.store import RunStore, load_run, run_state
 
 
 def salvage_run(source, out):
-    """workbench.runstore.salvage_run (imported here: the tests of the rest run without it)."""
-    from workbench.runstore import salvage_run as salvage
+    """workbench.runfolder.store.salvage_run (imported here: the tests of the rest run without it)."""
+    from workbench.runfolder.store import salvage_run as salvage
 
     return salvage(source, out)
 

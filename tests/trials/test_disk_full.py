@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.errors import OptionError
-from workbench.runstore import RunStore, load_run
+from workbench.core.errors import OptionError
+from workbench.runfolder.store import RunStore, load_run
 
 TIMEOUT = 240.0  # s: the longest any command of these tests may take
 

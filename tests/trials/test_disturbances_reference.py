@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workbench.disturbances import Disturbances, DisturbanceSettings
-from workbench.errors import OptionError
-from workbench.reference import default_reference, load_reference
+from workbench.core.errors import OptionError
+from workbench.signals.disturbances import Disturbances, DisturbanceSettings
+from workbench.signals.reference import default_reference, load_reference
 
 
 def test_peltier_disturbance_switches_on_from_trial_5():

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from workbench.design import DesignProblem, DesignSettings, solve
-from workbench.disturbances import DisturbanceSettings
 from workbench.plants import make_plant
-from workbench.reference import default_reference
-from workbench.trials import run_trials
+from workbench.runner.trials import run_trials
+from workbench.signals.disturbances import DisturbanceSettings
+from workbench.signals.reference import default_reference
 
 
 @pytest.fixture(scope="module")

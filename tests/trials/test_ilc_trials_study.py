@@ -14,8 +14,8 @@ import json
 import re
 from pathlib import Path
 
-from workbench import figstyle
-from workbench.trials import TrialSettings
+from workbench.core import figstyle
+from workbench.runner.trials import TrialSettings
 
 STUDY = Path(__file__).resolve().parents[2] / "studies" / "ilc_trials.py"
 
@@ -71,7 +71,7 @@ def test_ilc_trials_study_full_size(tmp_path, capsys):
 def test_a_stop_in_the_first_trials_is_a_row(tmp_path):
     """Any plant fault of a case, whenever it comes, ends that case only."""
     study = _load()
-    from workbench.interlocks import InterlockSettings
+    from workbench.runner.interlocks import InterlockSettings
 
     tight = TrialSettings(trials=3, interlocks=InterlockSettings(max_heat_flow=12.0))
     rows = study.run_cases(["design"], [0.0], 3, samples=300, settings=tight, say=lambda _m: None)

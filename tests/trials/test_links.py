@@ -18,13 +18,13 @@ import h5py
 import numpy as np
 import pytest
 
-from workbench.errors import OptionError, RunFailure
-from workbench.runstore import RunStore, export_run, load_run
+from workbench.core.errors import OptionError, RunFailure
+from workbench.runfolder.store import RunStore, export_run, load_run
 
 
 def salvage_run(source, out):
-    """workbench.runstore.salvage_run (imported here: the tests of the rest run without it)."""
-    from workbench.runstore import salvage_run as salvage
+    """workbench.runfolder.store.salvage_run (imported here: the tests of the rest run without it)."""
+    from workbench.runfolder.store import salvage_run as salvage
 
     return salvage(source, out)
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workbench import figstyle, report
-from workbench.disturbances import Disturbances, DisturbanceSettings
+from workbench.core import figstyle
+from workbench.report import html as report
+from workbench.signals.disturbances import Disturbances, DisturbanceSettings
 
 
 @pytest.fixture(scope="module")

@@ -19,8 +19,8 @@ import time
 import pytest
 
 from workbench.cli import main
-from workbench.reproduce import PAPER
-from workbench.runstore import load_run
+from workbench.report.reproduce import PAPER
+from workbench.runfolder.store import load_run
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +90,7 @@ def test_report_and_summary(reproduced, capsys):
         assert run["max_L_iii"][backend] == pytest.approx(20.0, abs=1e-3)
     # the header: what made it, when, with which settings, on what kind of plant
     header = summary["header"]
-    from workbench import __version__
+    from workbench.core.version import __version__
 
     assert header["workbench"] == __version__ and re.match(r"\d{4}-\d\d-\d\d ", header["date"])
     assert header["command"] == f"workbench reproduce --out {reproduced} --plant pde --seed 1"

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import scipy.io
 
-from workbench.errors import OptionError
+from workbench.core.errors import OptionError
 from workbench.plants import make_plant
-from workbench.runstore import RunStore, load_run, new_run_dir
-from workbench.trials import SIGNALS, TrialSettings, run_trials
+from workbench.runfolder.store import RunStore, load_run, new_run_dir
+from workbench.runner.trials import SIGNALS, TrialSettings, run_trials
 
 
 class FailingPlant:
@@ -156,6 +156,6 @@ def test_the_run_store_does_not_need_the_command_line_layer():
     import subprocess
     import sys
 
-    code = "import sys, workbench.runstore; print('workbench.cli' in sys.modules)"
+    code = "import sys, workbench.runfolder.store; print('workbench.cli' in sys.modules)"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "False"

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from workbench.cli import main
-from workbench.runstore import load_run
+from workbench.runfolder.store import load_run
 
 #: The documented ``--json`` contract, written out (scripts rely on these names and this order).
 KEYS = (
@@ -141,8 +141,8 @@ def test_an_error_in_the_design_stops_the_plant(tmp_path, monkeypatch, capsys):
 
 
 def test_help_shows_the_defaults_of_workbench_defaults(monkeypatch, capsys):
-    from workbench import defaults
     from workbench.cli import build_parser
+    from workbench.core import defaults
 
     for name, value in [("TRIALS", 7), ("NOISE_STD", 0.25), ("RMS_THRESHOLD", 0.05),
                         ("DISTURBANCE_HEAT_FLOW", 12.5), ("AMBIENT_RISE", 4.5)]:  # fmt: skip

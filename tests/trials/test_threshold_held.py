@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from workbench.cli._trials import _threshold_text
-from workbench.trials import METRICS, Trial, TrialRun, TrialSettings
+from workbench.runner.trials import METRICS, Trial, TrialRun, TrialSettings
 
 #: Issue 18's case: below at trial 4, above in trials 5-7 (the disturbance), below from 8.
 RMS = [1.1, 0.4, 0.15, 0.09, 0.13, 0.12, 0.11, 0.08, 0.07, 0.06]

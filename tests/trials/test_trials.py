@@ -6,10 +6,10 @@ import control as ct
 import numpy as np
 import pytest
 
-from workbench.disturbances import Disturbances, DisturbanceSettings
-from workbench.errors import OptionError
+from workbench.core.errors import OptionError
 from workbench.plants import LinearPlant, make_plant
-from workbench.trials import SIGNALS, TrialSettings, markov, run_trials, simulate_trial
+from workbench.runner.trials import SIGNALS, TrialSettings, markov, run_trials, simulate_trial
+from workbench.signals.disturbances import Disturbances, DisturbanceSettings
 
 
 class ProtocolOnly:
@@ -201,7 +201,7 @@ class CountsStops(ProtocolOnly):
 
 
 def test_a_bad_reference_sample_time_stops_the_plant(loop, qfilter, learning, reference):
-    from workbench.reference import Reference
+    from workbench.signals.reference import Reference
 
     plant = CountsStops(make_plant("midr:3"))
     coarse = Reference(reference.values, 2.0, "coarse")
@@ -226,7 +226,7 @@ def test_a_bad_disturbance_segment_is_named_and_stops_the_plant(
 def test_a_run_folder_that_cannot_be_made_stops_the_plant(
     loop, qfilter, learning, reference, tmp_path
 ):
-    from workbench.trials import run_to_folder
+    from workbench.runner.trials import run_to_folder
 
     (tmp_path / "file").write_text("")
     plant = CountsStops(make_plant("midr:3"))

@@ -2,8 +2,8 @@
 
 import pytest
 
-from workbench.reproduce import verdicts
-from workbench.verdicts import RULES, below_from, format_value, tolerance
+from workbench.report.reproduce import verdicts
+from workbench.report.verdicts import RULES, below_from, format_value, tolerance
 
 #: A run whose values are those of the paper's Sec. III and V (typed in from the paper).
 RUN = {

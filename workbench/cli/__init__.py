@@ -25,8 +25,10 @@ import sys
 import warnings
 from collections.abc import Iterator, Sequence
 
-from .. import _startup, interrupt, progress, threads
-from ..errors import OptionError, RunFailure
+from .. import _startup
+from ..core import interrupt, threads
+from ..core.errors import OptionError, RunFailure
+from ..runner import progress
 from ._parser import Parser, commands, finish, listing, reached, unparsed
 
 __all__ = ["main", "entry", "build_parser"]
@@ -61,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Model the heated rod (MIDR), design its inner loop and ILC, and run "
         "trials against a model, the PDE, an FMU or a rig.",
     )
-    from .. import __version__
+    from ..core.version import __version__
 
     parser.add_argument("--version", action="version", version=f"workbench {__version__}")
     parser.add_argument(
@@ -110,7 +112,7 @@ def _failures() -> tuple[type[BaseException], ...]:
     """Exception classes whose message is one line for the user (exit code 1)."""
     classes: list[type[BaseException]] = [RunFailure]
     try:
-        from ..fmu.errors import FmuRuntimeError
+        from ..fmi.errors import FmuRuntimeError
     except ImportError:  # pragma: no cover - the FMU layer is optional for the CLI
         pass
     else:

@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from .. import defaults
-from ..errors import OptionError, closest
-from ..jsonio import to_jsonable  # re-exported: the subcommands and studies use it here
+from ..core import defaults
+from ..core.errors import OptionError, closest
+from ..core.jsonio import to_jsonable  # re-exported: the subcommands and studies use it here
 
 __all__ = [
     "to_jsonable",

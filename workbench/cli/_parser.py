@@ -12,7 +12,7 @@ registered, so that each command gets the same mechanisms without doing anything
 * a number that does not parse (``--trials ten``) is handed, as :class:`Unparsed`,
   to the option's own check, which refuses it with its range (``--trials must be an
   integer from 1 to 100000, got 'ten'``): the range is said where it is checked;
-* a ``type=`` check that raises :class:`~workbench.errors.OptionError` (the output
+* a ``type=`` check that raises :class:`~workbench.core.errors.OptionError` (the output
   paths of :mod:`._common`) is reported under the flag the user typed;
 * every command takes ``--quiet`` and knows its own name (``fmu export``), and a
   command given without its step (``workbench``, ``workbench mimo``) lists its steps.
@@ -24,8 +24,8 @@ import argparse
 from collections.abc import Iterator, Sequence
 from typing import Any
 
-from ..errors import OptionError, closest
-from ..progress import notice
+from ..core.errors import OptionError, closest
+from ..runner.progress import notice
 
 __all__ = ["Parser", "Unparsed", "finish", "walk", "commands", "reached", "unparsed", "listing"]
 

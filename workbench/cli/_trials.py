@@ -15,8 +15,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .. import defaults, interrupt
-from ..errors import OptionError
+from ..core import defaults, interrupt
+from ..core.errors import OptionError
 from ._common import SIMULATED, add_json_flag, add_plant_options, output_folder, print_json
 
 __all__ = ["JSON_KEYS", "DESIGNS", "add_trial_options", "execute"]
@@ -245,7 +245,7 @@ def add_signal_options(
 
     ``u_min``, ``u_max``, ``heat_flow`` are the defaults (MIMO: the limits of
     every heater, no disturbing heat flow; ``heat_flow`` None: that of
-    :mod:`workbench.defaults`); ``heaters`` names what the limits hold.
+    :mod:`workbench.core.defaults`); ``heaters`` names what the limits hold.
     """
     if heat_flow is None:
         heat_flow = defaults.DISTURBANCE_HEAT_FLOW
@@ -313,9 +313,9 @@ def add_out_options(p: argparse.ArgumentParser, resume: str) -> None:
 
 
 def disturbance_settings(args: argparse.Namespace) -> Any:
-    """The :class:`~workbench.disturbances.DisturbanceSettings` of the options of
+    """The :class:`~workbench.signals.disturbances.DisturbanceSettings` of the options of
     :func:`add_signal_options` and ``--seed``."""
-    from ..disturbances import DisturbanceSettings
+    from ..signals.disturbances import DisturbanceSettings
 
     return DisturbanceSettings(
         heat_flow=args.disturbance_heat_flow,
@@ -351,8 +351,8 @@ def refuse_run_options(args: argparse.Namespace) -> None:
 
 def _safety(args: argparse.Namespace) -> dict[str, Any]:
     """Interlock and cool-down settings from the command line."""
-    from ..cooldown import CooldownSettings
-    from ..interlocks import InterlockSettings
+    from ..runner.cooldown import CooldownSettings
+    from ..runner.interlocks import InterlockSettings
 
     interlocks = InterlockSettings(
         max_heat_flow=args.max_heat_flow,
@@ -375,7 +375,7 @@ def _safety(args: argparse.Namespace) -> dict[str, Any]:
 
 def _make_plant(args: argparse.Namespace, command: str, spec: str, map_path: str | None):
     """The plant, unconnected: a rig through its driver, a simulated one (paced if asked)."""
-    from ..errors import check_range
+    from ..core.errors import check_range
     from ..plants import make_plant
 
     ts = defaults.SAMPLE_TIME
@@ -391,7 +391,7 @@ def _make_plant(args: argparse.Namespace, command: str, spec: str, map_path: str
                 "with workbench run",
                 spec,
             )
-        from ..clock import ScaledClock
+        from ..core.clock import ScaledClock
 
         clock = ScaledClock(scale) if scale is not None else None
         return make_plant(spec, sample_time=ts, rig_config=rig, clock=clock)  # type: ignore[call-arg]
@@ -400,7 +400,7 @@ def _make_plant(args: argparse.Namespace, command: str, spec: str, map_path: str
     isolation = getattr(args, "fmu_isolation", defaults.FMU_ISOLATION)
     plant = make_plant(spec, sample_time=ts, map_path=map_path, fmu_isolation=isolation)
     if scale is not None:
-        from ..clock import ScaledClock
+        from ..core.clock import ScaledClock
         from ..plants.paced import PacedPlant
 
         return PacedPlant(plant, ScaledClock(scale))
@@ -445,13 +445,13 @@ def execute(args: argparse.Namespace, command: str) -> int:
     """Run ``workbench simulate`` or ``workbench run``; return the exit code."""
     if args.resume is not None:
         return _resume(args, command)
-    from ..analysis import design_model
+    from ..control.innerloop import InnerLoop
     from ..design import DesignProblem, DesignSettings, solve
-    from ..innerloop import InnerLoop
-    from ..progress import RunProgress
-    from ..reference import default_reference, load_reference
-    from ..runstore import RunStore
-    from ..trials import TrialSettings, check_limits, limit_work, run_bytes, run_to_folder
+    from ..model.analysis import design_model
+    from ..runfolder.store import RunStore
+    from ..runner.progress import RunProgress
+    from ..runner.trials import TrialSettings, check_limits, limit_work, run_bytes, run_to_folder
+    from ..signals.reference import default_reference, load_reference
 
     settings = TrialSettings(
         trials=args.trials,
@@ -591,7 +591,7 @@ def _make_law(command, name, params, loop, reference, settings, qfilter, learnin
 
 
 def _interval(value: float) -> float:
-    from ..errors import check_range
+    from ..core.errors import check_range
 
     return check_range("progress_interval", value, 0, 1e6, unit="s")
 
@@ -600,15 +600,15 @@ def _resume(args: argparse.Namespace, command: str) -> int:
     """Continue the run in ``args.resume`` with the settings of its folder."""
     import numpy as np
 
-    from ..analysis import design_model
-    from ..disturbances import DisturbanceSettings
-    from ..innerloop import InnerLoop
-    from ..learning import LearningFilter
-    from ..progress import RunProgress
-    from ..qfilter import QFilter
-    from ..reference import Reference, default_reference, load_reference
-    from ..runstore import load_run
-    from ..trials import TrialSettings, run_trials
+    from ..control.innerloop import InnerLoop
+    from ..control.learning import LearningFilter
+    from ..control.qfilter import QFilter
+    from ..model.analysis import design_model
+    from ..runfolder.store import load_run
+    from ..runner.progress import RunProgress
+    from ..runner.trials import TrialSettings, run_trials
+    from ..signals.disturbances import DisturbanceSettings
+    from ..signals.reference import Reference, default_reference, load_reference
 
     refuse_run_options(args)
     folder = Path(args.resume)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .. import defaults
-from ..errors import OptionError
+from ..core import defaults
+from ..core.errors import OptionError
 from ._common import add_json_flag, output_file, print_json
 
 __all__ = ["register", "run"]

@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import argparse
 
-from .. import defaults
-from ..fmu.errors import ExportError, FmuError
-from ..progress import notice
+from ..core import defaults
+from ..fmi.errors import ExportError, FmuError
+from ..runner.progress import notice
 from ._common import add_json_flag, input_file, output_file, print_json
 
 __all__ = ["register", "run"]
@@ -134,7 +134,7 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from ..errors import check_int
+    from ..core.errors import check_int
     from ..fmu.validate import validate_fmu
 
     if args.order is not None:  # before the FMU is opened: the option's own refusal

@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-from .. import defaults
+from ..core import defaults
 from ._common import add_json_flag, print_json
 
 __all__ = ["register", "run"]
@@ -56,8 +56,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..analysis import design_model
-    from ..innerloop import InnerLoop, InnerLoopSettings
+    from ..control.innerloop import InnerLoop, InnerLoopSettings
+    from ..model.analysis import design_model
 
     settings = InnerLoopSettings(
         qs_output=args.qs,

@@ -7,8 +7,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .. import defaults
-from ..errors import OptionError
+from ..core import defaults
+from ..core.errors import OptionError
 from ._common import add_json_flag, add_plant_options, output_folder, print_json
 from ._trials import (
     add_backend_option,
@@ -117,7 +117,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _settings(args: argparse.Namespace):  # noqa: ANN202
     """The design options, checked (with ``--frequencies``) before any work."""
-    from ..errors import check_int
+    from ..core.errors import check_int
     from ..mimo import MimoDesignSettings
 
     check_int("order", args.order, 1, defaults.MAX_ORDER)  # before the design: its own refusal
@@ -182,8 +182,8 @@ def run_model(args: argparse.Namespace) -> int:
 
 def _design(args: argparse.Namespace, settings, baseline: bool):  # noqa: ANN001, ANN202
     """The design of ``mimo design`` and ``mimo simulate``; an interrupt stays one."""
-    from .. import interrupt
-    from ..errors import RunFailure
+    from ..core import interrupt
+    from ..core.errors import RunFailure
     from ..mimo import design_mimo
 
     try:
@@ -255,7 +255,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     from ..mimo.report import design_figures
     from ..mimo.trials import check_plant_spec
     from ..plants import make_plant
-    from ..runstore import RunStore, new_run_dir
+    from ..runfolder.store import RunStore, new_run_dir
     from ._trials import FolderGuard
 
     check_plant_spec(args.plant)
@@ -321,7 +321,7 @@ def _resume(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from ..disturbances import DisturbanceSettings
+    from ..control.qfilter import QFilter
     from ..mimo import (
         FirMatrix,
         MimoInnerLoop,
@@ -334,8 +334,8 @@ def _resume(args: argparse.Namespace) -> int:
     )
     from ..mimo.trials import check_plant_spec
     from ..plants import make_plant
-    from ..qfilter import QFilter
-    from ..runstore import load_run
+    from ..runfolder.store import load_run
+    from ..signals.disturbances import DisturbanceSettings
 
     refuse_run_options(args)
     folder = Path(args.resume)

@@ -8,9 +8,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .. import defaults
-from ..errors import OptionError
-from ..rod import PARAMETERS, Rod, load_rod
+from ..core import defaults
+from ..core.errors import OptionError
+from ..model.rod import PARAMETERS, Rod, load_rod
 from ._common import (
     add_json_flag,
     check_output_file,
@@ -21,7 +21,7 @@ from ._common import (
 )
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..analysis import DesignModel
+    from ..model.analysis import DesignModel
 
 __all__ = ["register", "run", "report"]
 
@@ -113,7 +113,7 @@ def export_mat(dm: DesignModel, path: str) -> Path:
     to the initial ambient temperature, heat flows in W, time in s.
 
     The file is written whole under a temporary name in its folder and renamed over
-    ``path`` (:mod:`workbench.fsio`: a reader never sees half of it, a link at
+    ``path`` (:mod:`workbench.core.fsio`: a reader never sees half of it, a link at
     ``path`` is replaced, not followed); the name is used as given, never with a
     suffix added. Returns the file written.
     """
@@ -121,7 +121,7 @@ def export_mat(dm: DesignModel, path: str) -> Path:
 
     from scipy.io import savemat
 
-    from ..fsio import replace_file
+    from ..core.fsio import replace_file
 
     target = check_output_file(path, (".mat",), "mat")  # also for a caller of the API
 
@@ -147,7 +147,7 @@ def export_mat(dm: DesignModel, path: str) -> Path:
 
 def report(dm: DesignModel, omegas: list[float] | None = None) -> dict[str, object]:
     """The analysis of a design model as the JSON document of ``workbench model``."""
-    from .. import exact
+    from ..model import exact
 
     disc = dm.siso_discrete_lti
     out: dict[str, object] = {
@@ -224,7 +224,7 @@ def run(args: argparse.Namespace) -> int:
     output_segment = args.output_segment
     if output_segment is None:
         output_segment = min(defaults.OUTPUT_SEGMENT, rod.segments)
-    from ..analysis import design_model
+    from ..model.analysis import design_model
 
     dm = design_model(rod, args.order, args.input_segment, output_segment, args.ts)
     doc = report(dm, omegas)

@@ -6,7 +6,7 @@ import argparse
 import os
 from pathlib import Path
 
-from .. import defaults
+from ..core import defaults
 from ._common import add_json_flag
 
 __all__ = ["register", "run"]
@@ -77,7 +77,7 @@ def _root(args: argparse.Namespace) -> Path:
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from ..errors import RunFailure
+    from ..core.errors import RunFailure
 
     try:
         import aiohttp  # noqa: F401

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .. import defaults
-from ..errors import OptionError
+from ..core import defaults
+from ..core.errors import OptionError
 from ._common import add_json_flag, add_plant_options, output_folder, print_json
 
 __all__ = ["register", "run"]
@@ -122,14 +122,14 @@ def _command(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..disturbances import DisturbanceSettings
     from ..plants import make_plant
-    from ..reproduce import reproduce
+    from ..report.reproduce import reproduce
+    from ..signals.disturbances import DisturbanceSettings
 
     make_plant(args.plant).stop()  # refuse a bad plant or seed before any work
     DisturbanceSettings(seed=args.seed)
     mimo = _mimo_settings(args)
-    from ..progress import elapsed  # the whole process: start-up and imports included
+    from ..runner.progress import elapsed  # the whole process: start-up and imports included
 
     def progress(msg: str) -> None:
         sys.stderr.write(f"[{elapsed():5.1f} s] {msg}\n")
@@ -138,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is None:
         if args.resume:
             raise OptionError("resume", "given with --out DIR (the folder to continue)", True)
-        from ..runstore import new_run_dir
+        from ..runfolder.store import new_run_dir
 
         args.out = new_run_dir(defaults.RUNS_DIR, "reproduce")
     result = reproduce(
@@ -154,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(result.summary())
         return 0
-    from ..verdicts import cell
+    from ..report.verdicts import cell
 
     rows = [r.as_dict() for r in result.rows]
     width = max(len(r.quantity) for r in result.rows)

@@ -18,8 +18,8 @@ import sys
 import time
 from typing import Any
 
-from .. import defaults
-from ..errors import OptionError, check_range
+from ..core import defaults
+from ..core.errors import OptionError, check_range
 from ._common import add_json_flag, add_rig_option, plant_spec, print_json
 
 __all__ = ["register", "run_drivers", "run_check", "run_emulate"]
@@ -129,7 +129,7 @@ def _driver_option(p: argparse.ArgumentParser) -> None:
 
 def run_drivers(args: argparse.Namespace) -> int:
     """List every entry point of workbench.drivers; load each to report its version."""
-    from ..rig.driver import installed_drivers
+    from ..plants.drivers import installed_drivers
 
     rows = []
     for entry in installed_drivers():
@@ -165,15 +165,15 @@ def run_drivers(args: argparse.Namespace) -> int:
 
 
 def _checked_repeats(value: int) -> int:
-    from ..errors import check_int
+    from ..core.errors import check_int
 
     return check_int("repeats", value, 1, 10_000)
 
 
 def run_check(args: argparse.Namespace) -> int:
     """Connect to the rig, read, write zeros, time the round trip; heat nothing."""
-    from ..plants.protocol import Checkable
-    from ..rig.driver import build_rig_plant, installed_drivers
+    from ..core.protocols import Checkable
+    from ..plants.drivers import build_rig_plant, installed_drivers
 
     repeats = _checked_repeats(args.repeats)
     names = [entry.name for entry in installed_drivers()]
@@ -229,7 +229,7 @@ def _takes_repeats(plant: object) -> bool:
 
 def run_emulate(args: argparse.Namespace) -> int:
     """Serve the register map until Ctrl-C, SIGTERM or --duration."""
-    from ..rig.driver import read_config
+    from ..plants.drivers import read_config
     from ..rig.emulator import Emulator, parse_fault
     from ..rig.modbus.config import parse
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..errors import OptionError
+from ..core.errors import OptionError
 from ._common import add_json_flag, output_folder, print_json
 
 __all__ = ["register", "run"]
@@ -39,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..runstore import salvage_run
+    from ..runfolder.store import salvage_run
 
     try:
         done = salvage_run(args.run_dir, args.out)

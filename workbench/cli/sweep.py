@@ -72,8 +72,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _default_out(study: Study, spec: str) -> Path:
     """``studies/out/<name>``, refused if the name (from the spec) leads out of it."""
-    from .. import fsio
-    from ..errors import ConfigError
+    from ..core import fsio
+    from ..core.errors import ConfigError
 
     base = Path("studies/out")
     try:
@@ -88,7 +88,7 @@ def _default_out(study: Study, spec: str) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..errors import ConfigError, OptionError, check_int
+    from ..core.errors import ConfigError, OptionError, check_int
     from ..sweep import load_spec, run_study
 
     if args.scheduler is not None and args.workers is not None:

@@ -19,8 +19,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from .. import defaults
-from ..errors import OptionError
+from ..core import defaults
+from ..core.errors import OptionError
 from .certify import DenseCertificate, certify_dense
 from .problem import METHODS, DesignProblem, DesignSettings, Evaluation, GridData
 from .result import JSON_KEYS, DesignResult

@@ -2,7 +2,7 @@
 
 CasADi's IPOPT interface catches the KeyboardInterrupt that a signal raises in
 its callbacks, warns and goes on solving (a large design then runs for minutes
-and gigabytes). So the backend solves inside :func:`workbench.interrupt.deferred`
+and gigabytes). So the backend solves inside :func:`workbench.core.interrupt.deferred`
 (signals are recorded, not raised into C++) and gives IPOPT an iteration
 callback that stops the solve as soon as one is recorded; the interrupt is
 raised when the solver has returned.
@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 
 import casadi as ca
 
-from .. import interrupt
+from ..core import interrupt
 
 __all__ = ["StopOnInterrupt", "with_stop_on_interrupt"]
 

@@ -30,7 +30,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .. import defaults, interrupt
+from ..core import defaults, interrupt
 from ._interrupts import with_stop_on_interrupt
 from ._solvers import choose_solver
 from .problem import DesignProblem

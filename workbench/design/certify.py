@@ -31,9 +31,9 @@ from functools import cached_property
 
 import numpy as np
 
-from .. import defaults
-from ..errors import check_int, check_positive, check_range
-from ..qfilter import QFilter
+from ..control.qfilter import QFilter
+from ..core import defaults
+from ..core.errors import check_int, check_positive, check_range
 from .problem import DesignProblem
 from .result import DesignResult, SolveReport, Verification
 
@@ -521,7 +521,7 @@ def _pwy_dense(problem: DesignProblem, omega: np.ndarray, unit: np.ndarray) -> n
 
     With ``(A, b, c)`` of :attr:`DesignProblem.pwy_ss` and ``A = V diag(p) V^-1``,
     ``P_wy(q) = sum_k r_k / (q - p_k)``, one pass over the grid per mode in place,
-    as :meth:`workbench.innerloop.InnerLoop.Pwy` evaluates it, without a second
+    as :meth:`workbench.control.innerloop.InnerLoop.Pwy` evaluates it, without a second
     complex exponential of the grid. Checked against ``problem.pwy`` at a few
     points; a nearly defective ``A``, a problem without a state space, or a
     disagreement beyond rounding evaluates ``problem.pwy`` on the whole grid.

@@ -16,7 +16,7 @@ from collections.abc import Mapping
 import cvxpy as cp
 import numpy as np
 
-from .. import defaults
+from ..core import defaults
 from ._solvers import choose_solver
 from .problem import DesignProblem
 from .result import DesignResult, SolveReport

@@ -13,7 +13,7 @@ Both files hold the same fields::
                   the form to run on a target, exact at any order
     Q_order       n
     Q_cutoff_hz   cutoff of the one-way filter, in Hz
-    Q_padding     end handling of the forward-backward pass (see workbench.qfilter)
+    Q_padding     end handling of the forward-backward pass (see workbench.control.qfilter)
 
 plus, in JSON, an optional ``design`` record (the result's metrics).
 """
@@ -27,9 +27,9 @@ from typing import Any
 import numpy as np
 import scipy.io
 
-from ..jsonio import to_jsonable
-from ..learning import LearningFilter
-from ..qfilter import QFilter
+from ..control.learning import LearningFilter
+from ..control.qfilter import QFilter
+from ..core.jsonio import to_jsonable
 
 __all__ = ["filter_record", "save_json", "save_mat", "load_json", "load_mat"]
 

@@ -38,10 +38,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .. import defaults
-from ..errors import OptionError, check_int, check_positive, check_range
-from ..learning import LearningFilter
-from ..qfilter import QFilter
+from ..control.learning import LearningFilter
+from ..control.qfilter import QFilter
+from ..core import defaults
+from ..core.errors import OptionError, check_int, check_positive, check_range
 
 if TYPE_CHECKING:
     from .hinfnorm import ExactNorm
@@ -248,7 +248,7 @@ class DesignProblem:
     @classmethod
     def paper(cls, settings: DesignSettings | None = None) -> DesignProblem:
         """The problem for the paper's inner loop (:meth:`InnerLoop.paper`)."""
-        from ..innerloop import InnerLoop
+        from ..control.innerloop import InnerLoop
 
         return cls.from_loop(InnerLoop.paper(), settings)
 

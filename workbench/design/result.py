@@ -8,8 +8,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .. import defaults
-from ..learning import LearningFilter
+from ..control.learning import LearningFilter
+from ..core import defaults
 
 if TYPE_CHECKING:
     from .hinfnorm import ExactNorm
@@ -273,7 +273,7 @@ class DesignResult:
 
     @property
     def learning_filter(self) -> LearningFilter:
-        """The designed L as a :class:`~workbench.learning.LearningFilter`."""
+        """The designed L as a :class:`~workbench.control.learning.LearningFilter`."""
         if self.l is None:
             raise ValueError(f"no learning filter: the solver reported {self.status!r}")
         return LearningFilter(self.l)

@@ -2,14 +2,14 @@
 
 * :mod:`~workbench.fmu.export` builds FMUs of the MIDR model (model exchange
   through CasADi, co-simulation with an exact zero-order-hold layer);
-* :mod:`~workbench.fmu.mapping` says which variable of an FMU is which
+* :mod:`~workbench.fmi.mapping` says which variable of an FMU is which
   workbench signal, in which unit;
 * :mod:`~workbench.fmu.validate` checks an FMU with fmpy and against the
   internal model;
 * :mod:`~workbench.fmu.casadi_patch` is the one place where CasADi's generated
   files are corrected.
 
-The plant that drives an FMU in the trial loop is :class:`workbench.plants.fmu.FmuPlant`.
+The plant that drives an FMU in the trial loop is :class:`workbench.fmi.plant.FmuPlant`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from .errors import ExportError, FmuError, FmuRuntimeError
+from ..fmi.errors import ExportError, FmuError, FmuRuntimeError
 
 if TYPE_CHECKING:  # pragma: no cover
     from .export import ExportConfig, Interface, export_fmu, load_export_config

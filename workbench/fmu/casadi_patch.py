@@ -15,7 +15,7 @@ needs three corrections before fmpy accepts and simulates it:
    returns ``fmi3OK``.
 
 Every patch checks that it finds exactly what it expects (text and counts) and
-raises :class:`~workbench.fmu.errors.ExportError` otherwise, so a CasADi
+raises :class:`~workbench.fmi.errors.ExportError` otherwise, so a CasADi
 release that changes its output stops the export with a message pointing here
 instead of producing a broken FMU. ``tests/fmu/test_casadi_patch.py`` runs the
 checks on a fresh export.
@@ -28,8 +28,8 @@ from pathlib import Path
 
 import casadi as ca
 
-from .errors import ExportError
-from .units import unit_definitions_xml
+from ..core.units import unit_definitions_xml
+from ..fmi.errors import ExportError
 
 __all__ = ["PATCHED_FOR", "patch_model_description", "patch_wrapper", "patch_export"]
 

@@ -1,6 +1,6 @@
 """Export the MIDR(M) rod model as an FMU: model exchange through CasADi, co-simulation on top.
 
-Two routes, one model. Both start from :class:`workbench.midr.MidrModel`'s
+Two routes, one model. Both start from :class:`workbench.model.midr.MidrModel`'s
 CasADi functions ``rhs`` and ``output`` wrapped in the FMU's interface: its
 variable names and units (see :class:`Interface`; the workbench's own names and
 SI units by default, or a vendor's, such as degC absolute temperatures and heat
@@ -40,14 +40,15 @@ from pathlib import Path
 import casadi as ca
 import fmpy
 
-from .. import __version__, defaults
-from ..errors import OptionError, check_int, check_positive
-from ..midr import MIDR
-from ..rod import PARAMETERS, Rod, load_rod
+from ..core import defaults
+from ..core.errors import OptionError, check_int, check_positive
+from ..core.units import PERCENT, UNITS, Unit, unit_definitions_xml, xml_escape
+from ..core.version import __version__
+from ..fmi.archive import METADATA_PATH, owned_folder
+from ..fmi.errors import ConfigFileError, ExportError
+from ..model.midr import MIDR
+from ..model.rod import PARAMETERS, Rod, load_rod
 from . import casadi_patch
-from .archive import METADATA_PATH, owned_folder
-from .errors import ConfigFileError, ExportError
-from .units import PERCENT, UNITS, Unit, unit_definitions_xml, xml_escape
 
 __all__ = [
     "Interface",
@@ -112,7 +113,7 @@ class Interface:
         convention (temperatures relative to the initial ambient).
     parameters : tuple of (str, str, str)
         (workbench name, FMU name, FMU unit) for each of the physical
-        parameters of :data:`workbench.rod.PARAMETERS`; the workbench names in
+        parameters of :data:`workbench.model.rod.PARAMETERS`; the workbench names in
         SI units by default.
     """
 
@@ -365,7 +366,7 @@ def load_export_config(
     Parameters
     ----------
     path : path-like, optional
-        The recipe; :data:`workbench.defaults.FMU_CONFIG` of the checkout if
+        The recipe; :data:`workbench.core.defaults.FMU_CONFIG` of the checkout if
         None and it exists, else the defaults.
     **overrides
         ``order``, ``segments``, ``kind``, ``fmi`` or ``sample_time``; None values are ignored.
@@ -459,7 +460,7 @@ def build_model(config: ExportConfig) -> FmuModel:
     """The rod model of ``config`` in the FMU's names and units.
 
     Conversions to SI happen here, at the FMU's edge; the MIDR model inside is
-    :class:`workbench.midr.MidrModel` unchanged.
+    :class:`workbench.model.midr.MidrModel` unchanged.
     """
     itf = config.interface
     S = config.segments
@@ -577,7 +578,7 @@ def _metadata(config: ExportConfig, files: Mapping[str, str]) -> dict[str, objec
     """What ``resources/workbench.json`` records: how the FMU was made, and its binaries.
 
     ``binaries`` maps every binary's path in the archive to its SHA-256: the
-    mark by which :class:`~workbench.plants.fmu.FmuPlant` recognises the
+    mark by which :class:`~workbench.fmi.plant.FmuPlant` recognises the
     workbench's own, unchanged FMUs (run in process; any other FMU runs in a
     child process).
     """

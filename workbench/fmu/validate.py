@@ -1,6 +1,6 @@
 """Validation of an FMU: fmpy's check of its description, then a run against the internal model.
 
-The numerical comparison drives the FMU through :class:`~workbench.plants.fmu.FmuPlant`
+The numerical comparison drives the FMU through :class:`~workbench.fmi.plant.FmuPlant`
 (with its map, if any) on the standard input sequence of
 :func:`standard_inputs` and compares every midpoint temperature with the
 internal ``midr:M`` plant of :func:`workbench.plants.make_plant` (the exact
@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 from fmpy.validation import validate_fmu as fmpy_validate
 
-from .. import defaults
-from ..errors import PlantFault, check_int, check_positive
-from ..rod import PARAMETERS, Rod
-from .archive import open_fmu
-from .errors import FmuRuntimeError
+from ..core import defaults
+from ..core.errors import PlantFault, check_int, check_positive
+from ..fmi.archive import open_fmu
+from ..fmi.errors import FmuRuntimeError
+from ..model.rod import PARAMETERS, Rod
 
 __all__ = ["ValidationReport", "standard_inputs", "validate_fmu"]
 
@@ -153,10 +153,10 @@ def validate_fmu(
     path : path-like
         The FMU.
     map_path : path-like, optional
-        Its map (:mod:`workbench.fmu.mapping`).
+        Its map (:mod:`workbench.fmi.mapping`).
     order : int, optional
         MIDR order of the internal model; what the workbench recorded in the
-        FMU if it exported it, else :data:`workbench.defaults.ORDER`.
+        FMU if it exported it, else :data:`workbench.core.defaults.ORDER`.
     sample_time, duration : float
         s.
     kind : {"auto", "cs", "me"}
@@ -164,7 +164,7 @@ def validate_fmu(
     tolerance : float
         K.
     isolation : {"auto", "process", "in-process"}
-        Where the FMU's native code runs (:class:`~workbench.plants.fmu.FmuPlant`).
+        Where the FMU's native code runs (:class:`~workbench.fmi.plant.FmuPlant`).
 
     Returns
     -------
@@ -175,8 +175,8 @@ def validate_fmu(
     FmuError
         If the file or the map is bad (missing, corrupt, no binary, unknown variable, unit).
     """
+    from ..fmi.plant import FmuPlant
     from ..plants import make_plant
-    from ..plants.fmu import FmuPlant
 
     archive = open_fmu(path)
     problems = [str(p).strip() for p in fmpy_validate(str(archive.path))]

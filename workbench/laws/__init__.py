@@ -17,7 +17,7 @@ name               update                                       needs from the u
 
 :func:`make_law` builds one by name from a :class:`LawContext` and its
 parameters (validated; an unknown key or a value out of range is one
-:class:`~workbench.errors.OptionError` naming it and its range).
+:class:`~workbench.core.errors.OptionError` naming it and its range).
 
 Every law checks its condition of monotone convergence for the model it is
 given when it is built, before trial 1 (:class:`Convergence`, in its
@@ -35,7 +35,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from ..errors import OptionError
+from ..core.errors import OptionError
 from ._convergence import Convergence, ConvergenceError, ConvergenceWarning
 from .base import LawContext, LearningLaw, Param, check_params
 from .constrained import ConstrainedLaw

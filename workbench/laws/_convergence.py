@@ -8,7 +8,7 @@ left side and its bound, the margin between them, where it is closest (a
 frequency, or the lifted plant's gain), the guaranteed rate and the sense of
 "monotone". Parameters that violate it are refused with one line naming the
 margin and the frequency (:class:`ConvergenceError`, an
-:class:`~workbench.errors.OptionError`: exit 2 on the command line) unless the
+:class:`~workbench.core.errors.OptionError`: exit 2 on the command line) unless the
 law is given ``force = 1``; then it warns (:class:`ConvergenceWarning`) and runs.
 
 The conditions, by law:
@@ -45,13 +45,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import OptionError
+from ..core.errors import OptionError
 from .base import Param
 
 if TYPE_CHECKING:
+    from ..control.innerloop import InnerLoop
+    from ..control.qfilter import QFilter
     from ..design.hinfnorm import ExactNorm
-    from ..innerloop import InnerLoop
-    from ..qfilter import QFilter
 
 __all__ = [
     "FORCE",

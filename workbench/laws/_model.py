@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..innerloop import InnerLoop
-from ..lifted import markov
+from ..control.innerloop import InnerLoop
+from ..control.lifted import markov
 
 __all__ = ["TrialModel"]
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..learning import LearningFilter
+from ..control.learning import LearningFilter
 
 __all__ = ["RobustDesign", "robust_design", "worst_case"]
 

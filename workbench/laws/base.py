@@ -3,7 +3,7 @@
 A learning law maps the record of trial k (the signals it declares it needs:
 its ILC input ``v`` (K), its measured error ``e_measured`` (K), the applied
 heat flow ``u`` (W), ...) to the ILC input ``v_{k+1}`` of the next trial (K).
-The runner (:func:`workbench.trials.run_trials`), run folders, plants,
+The runner (:func:`workbench.runner.trials.run_trials`), run folders, plants,
 disturbances and the report work with any law; the run folder's
 ``config.json`` records :meth:`LearningLaw.describe`.
 
@@ -34,12 +34,12 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
-from ..errors import OptionError
+from ..core.errors import OptionError
 
 if TYPE_CHECKING:
-    from ..innerloop import InnerLoop
-    from ..learning import LearningFilter
-    from ..qfilter import QFilter
+    from ..control.innerloop import InnerLoop
+    from ..control.learning import LearningFilter
+    from ..control.qfilter import QFilter
 
 __all__ = ["LearningLaw", "LawContext", "Param", "check_params"]
 
@@ -53,7 +53,7 @@ class LearningLaw(Protocol):
     name : str
         The law's registered name (``workbench simulate --law NAME``).
     needs : tuple of str
-        The signals of a trial (:data:`workbench.trials.SIGNALS`) the law reads.
+        The signals of a trial (:data:`workbench.runner.trials.SIGNALS`) the law reads.
     """
 
     name: str

@@ -37,7 +37,7 @@ from collections.abc import Mapping
 import numpy as np
 import scipy.sparse as sp
 
-from ..errors import OptionError, RunFailure
+from ..core.errors import OptionError, RunFailure
 from ._convergence import FORCE, Convergence, quadratic_checked
 from ._model import TrialModel
 from .base import LawContext, Param, check_params

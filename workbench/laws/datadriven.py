@@ -68,16 +68,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .. import defaults
-from ..errors import RunFailure
+from ..core import defaults
+from ..core.errors import RunFailure
 from ._convergence import Convergence
 from ._robust import robust_design, worst_case
 from .base import LawContext, Param, check_params
 
 if TYPE_CHECKING:
+    from ..control.learning import LearningFilter
+    from ..control.qfilter import QFilter
     from ..design import DesignProblem
-    from ..learning import LearningFilter
-    from ..qfilter import QFilter
 
 __all__ = ["DataDrivenLaw", "laguerre", "laguerre_response"]
 

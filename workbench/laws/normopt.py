@@ -32,7 +32,7 @@ from collections.abc import Mapping
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
-from ..errors import OptionError
+from ..core.errors import OptionError
 from ._convergence import FORCE, Convergence, quadratic_checked
 from ._model import TrialModel
 from .base import LawContext, Param, check_params

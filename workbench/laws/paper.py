@@ -6,7 +6,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ..errors import OptionError
+from ..core.errors import OptionError
 from ._convergence import FORCE, Convergence, enforce, frequency_certificate
 from .base import LawContext, Param, check_params
 

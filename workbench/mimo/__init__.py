@@ -28,7 +28,7 @@ from typing import cast
 
 import numpy as np
 
-from .. import defaults
+from ..core import defaults
 from ..design.result import _verify
 from .backends import (
     BACKENDS,
@@ -213,7 +213,7 @@ def design_mimo(
     -------
     MimoDesign
     """
-    from ..errors import RunFailure
+    from ..core.errors import RunFailure
 
     loop = loop if loop is not None else MimoInnerLoop.design(mimo_model(order=order))
     problem = MimoDesignProblem.from_loop(loop, settings)

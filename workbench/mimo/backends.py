@@ -37,12 +37,12 @@ from typing import Any, cast
 
 import numpy as np
 
-from .. import defaults
+from ..core import defaults
+from ..core.errors import OptionError, check_int, check_positive
 from ..design._solvers import choose_solver
 from ..design.certify import local_maxima
 from ..design.result import JSON_KEYS as DESIGN_JSON_KEYS
 from ..design.result import Verification, _verify
-from ..errors import OptionError, check_int, check_positive
 from .problem import MimoDesignProblem, embed
 
 __all__ = [
@@ -207,7 +207,7 @@ class MimoDesignResult:
         :class:`workbench.design.result.Verification` as plain values: the
         objective and the largest violation of a constraint, measured from the
         taps on the grid, and the gap to the dual bound (both backends give
-        one), each within :data:`workbench.defaults.DESIGN_VERIFY_TOL`.
+        one), each within :data:`workbench.core.defaults.DESIGN_VERIFY_TOL`.
         """
         v = self.verification or Verification.failed("not verified")
         return v.as_dict()
@@ -1005,7 +1005,7 @@ def decentralised(
 
         res = solve(DesignProblem(pjj, siso, problem.sample_time), backend, solver)
         if not res.success:
-            from ..errors import RunFailure
+            from ..core.errors import RunFailure
 
             raise RunFailure(f"decentralised design of channel {j + 1}: {res.status}")
         results.append(res)

@@ -30,7 +30,7 @@ from functools import cache
 
 import numpy as np
 
-from .. import defaults
+from ..core import defaults
 from .problem import MimoDesignProblem
 
 __all__ = ["MimoClarabelDesign", "svec_index", "smat"]
@@ -244,7 +244,7 @@ class MimoClarabelDesign:
         settings used are :attr:`attempt`).
 
         When the objective measured from the taps is further from the dual bound
-        than :data:`workbench.defaults.DESIGN_VERIFY_TOL` (Clarabel stops
+        than :data:`workbench.core.defaults.DESIGN_VERIFY_TOL` (Clarabel stops
         ``AlmostSolved`` on the larger working sets at 10 taps, its multipliers
         accurate to ~1e-6), the problem is solved again on the frequencies in the
         support of the multipliers only (:data:`SUPPORT_FRACTIONS`): fewer

@@ -15,7 +15,7 @@ m x m feedforward ``N = (C (I - A + B K_s)^-1 B)^-1`` gives the loop from w to
 y unit DC gain on every channel (``P_wy(1) = I``). By the separation principle
 ``P_wy(q) = C (q I - A + B K_s)^-1 B N``, an m x m frequency response.
 
-With m = 1 every formula is that of :class:`workbench.innerloop.InnerLoop`
+With m = 1 every formula is that of :class:`workbench.control.innerloop.InnerLoop`
 (the same weights, the same Riccati equations), and the numbers are the
 paper's (tested: N = 4.8575 W/K).
 """
@@ -28,8 +28,8 @@ from functools import cached_property
 import control as ct
 import numpy as np
 
-from ..errors import OptionError
-from ..innerloop import InnerLoopSettings
+from ..control.innerloop import InnerLoopSettings
+from ..core.errors import OptionError
 from .model import MimoModel, mimo_model
 
 __all__ = ["MimoInnerLoop", "InnerLoopSettings"]

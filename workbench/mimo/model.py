@@ -7,11 +7,11 @@ heat flows of ``input_segments`` as the control inputs, the midpoints of
 system), carries the ambient temperature as a disturbance input, cancels the
 modes that no chosen input excites or no chosen output sees
 (:func:`minimal_realization_mimo`, the Popov-Belevitch-Hautus test of
-:mod:`workbench.minreal` with the input and output *sets*), and discretises the
+:mod:`workbench.systems.minreal` with the input and output *sets*), and discretises the
 result for a zero-order hold.
 
 With one input and one output this is the SISO design model of
-:mod:`workbench.analysis` exactly: the same modes cancelled, the same real
+:mod:`workbench.model.analysis` exactly: the same modes cancelled, the same real
 modal coordinates and scaling (tested), so the inner loop designed on it
 reproduces the paper's numbers.
 """
@@ -28,12 +28,12 @@ import control as ct
 import numpy as np
 import scipy.linalg
 
-from .. import defaults
-from ..analysis import MAX_SAMPLE_TIME
-from ..errors import OptionError, RunFailure, check_range
-from ..midr import MIDR, MidrModel
-from ..minreal import Cancellation, modal_reduction
-from ..rod import Rod
+from ..core import defaults
+from ..core.errors import OptionError, RunFailure, check_range
+from ..model.analysis import MAX_SAMPLE_TIME
+from ..model.midr import MIDR, MidrModel
+from ..model.rod import Rod
+from ..systems.minreal import Cancellation, modal_reduction
 
 __all__ = [
     "MimoMinimal",
@@ -102,7 +102,7 @@ def minimal_realization_mimo(
 ) -> MimoMinimal:
     """Cancel the stable modes that the chosen inputs do not excite or the outputs do not see.
 
-    The generalisation of :func:`workbench.minreal.minimal_realization` to sets
+    The generalisation of :func:`workbench.systems.minreal.minimal_realization` to sets
     of inputs and outputs: a mode is kept if its left eigenvector is not
     orthogonal to the input columns *and* its right eigenvector is not
     orthogonal to the output rows (relative norms), and each kept mode is

@@ -31,10 +31,10 @@ from functools import cached_property
 
 import numpy as np
 
-from .. import defaults
+from ..control.qfilter import QFilter
+from ..core import defaults
+from ..core.errors import OptionError, check_int, check_positive, check_range
 from ..design.problem import DesignSettings
-from ..errors import OptionError, check_int, check_positive, check_range
-from ..qfilter import QFilter
 
 __all__ = [
     "MimoDesignSettings",
@@ -64,7 +64,7 @@ class MimoDesignSettings(DesignSettings):
 
     Notes
     -----
-    The default ``g`` is :data:`workbench.defaults.MIMO_DESIGN_G` (5), not the
+    The default ``g`` is :data:`workbench.core.defaults.MIMO_DESIGN_G` (5), not the
     SISO 20: see there. Pass ``g=20`` for the paper's SISO designs.
     """
 

@@ -8,8 +8,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .. import figstyle
-from ..figstyle import plt
+from ..core import figstyle
+from ..core.figstyle import plt
 
 if TYPE_CHECKING:
     from . import MimoDesign
@@ -34,7 +34,7 @@ _DPI = 110
 
 
 def _save(fig: plt.Figure, path: Path, text: str = "") -> Path:
-    """Write the figure in the one style (:mod:`workbench.figstyle`), ``text`` under it."""
+    """Write the figure in the one style (:mod:`workbench.core.figstyle`), ``text`` under it."""
     figstyle.note(fig, text)
     return figstyle.save(fig, path, dpi=_DPI)
 

@@ -18,8 +18,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .. import defaults
-from ..jsonio import to_jsonable
+from ..core import defaults
+from ..core.jsonio import to_jsonable
 
 if TYPE_CHECKING:
     from .trials import MimoTrialRun
@@ -34,13 +34,13 @@ class SectionSettings:
     Parameters
     ----------
     taps : int
-        Forward taps of every entry of L (1 to :data:`~workbench.defaults.MAX_LEARNING_TAPS`).
+        Forward taps of every entry of L (1 to :data:`~workbench.core.defaults.MAX_LEARNING_TAPS`).
     grid : int
-        Design grid (2 to :data:`~workbench.defaults.MAX_DESIGN_GRID`).
+        Design grid (2 to :data:`~workbench.core.defaults.MAX_DESIGN_GRID`).
     frequencies : int
         Dense certification grid (>= 2).
     orders : tuple of int
-        Bernstein orders of the model table (each 1 to :data:`~workbench.defaults.MAX_ORDER`).
+        Bernstein orders of the model table (each 1 to :data:`~workbench.core.defaults.MAX_ORDER`).
     trials : int
         Number of trials (1 to 1000).
     samples : int
@@ -63,7 +63,7 @@ class SectionSettings:
     backends: tuple[str, ...] = ("cvxpy", "casadi")
 
     def __post_init__(self) -> None:
-        from ..errors import OptionError, check_int
+        from ..core.errors import OptionError, check_int
 
         for name, low, high in (
             ("taps", 1, defaults.MAX_LEARNING_TAPS),
@@ -123,10 +123,10 @@ def mimo_section(
     RunFailure
         If a design fails (an interrupt during a design is a KeyboardInterrupt).
     """
-    from .. import interrupt
-    from ..disturbances import DisturbanceSettings
-    from ..errors import RunFailure
+    from ..core import interrupt
+    from ..core.errors import RunFailure
     from ..plants import make_plant
+    from ..signals.disturbances import DisturbanceSettings
     from . import (
         MimoDesignSettings,
         MimoInnerLoop,
@@ -265,7 +265,7 @@ def mimo_section(
         "figures": {k: str(v) for k, v in files.items()},
         "seconds": seconds,
     }
-    from ..fsio import replace_file
+    from ..core.fsio import replace_file
 
     # the page last: a section with its three files is a finished one (``resume`` keeps it)
     replace_file(out / "mimo.json", (json.dumps(to_jsonable(numbers), indent=2) + "\n").encode())
@@ -278,7 +278,7 @@ def _run_section_trials(
     folder: Path, resume: bool, say: Callable[[str], None], args: tuple, kwargs: dict
 ) -> MimoTrialRun:
     """The section's MIMO trials into ``folder``: new, continued, or read back if complete."""
-    from ..runstore import load_run, run_state
+    from ..runfolder.store import load_run, run_state
     from .trials import MimoTrialRun as Run
     from .trials import _unflatten, run_mimo_trials
 
@@ -289,7 +289,7 @@ def _run_section_trials(
             say(f"  mimo run: complete ({len(done)} trials), kept")
             taps = np.asarray(stored.config.get("learning_filter", {}).get("taps", []), float)
             if taps.shape != np.shape(args[3].taps) or not np.allclose(taps, args[3].taps):
-                from ..errors import OptionError
+                from ..core.errors import OptionError
 
                 raise OptionError(
                     "resume",

@@ -11,19 +11,19 @@ trial the loop runs sample by sample through the
 actuator limits of every heater, the observer fed with the applied heat flows
 and the measured temperatures.
 
-Disturbances as in :mod:`workbench.disturbances`: the ambient drift over the
+Disturbances as in :mod:`workbench.signals.disturbances`: the ambient drift over the
 run, noise on every sensor (sensor j of trial k from the generator of the SISO
 run's trial k, sensor 1 taking exactly the SISO noise), and the heat flow of a
 Peltier element from a given trial on; if that element is one of the
 controlled heaters, its heat flow adds to what the controller commands there
 (an unknown input disturbance). With one channel and the SISO settings this
-is the SISO trial of :mod:`workbench.trials` (tested to 1e-6).
+is the SISO trial of :mod:`workbench.runner.trials` (tested to 1e-6).
 
-A run folder is written with :class:`workbench.runstore.RunStore`: signals
+A run folder is written with :class:`workbench.runfolder.store.RunStore`: signals
 per channel (``y_1``, ``u_1``, ...) and numbers per channel (``rms_1``, ...),
 with the SISO run's guarantees (one owner by its lock, a live status, a
 complete run never overwritten); an interrupted run is continued with
-``resume`` (the checks of :func:`workbench.trials.take_over`), with the result
+``resume`` (the checks of :func:`workbench.runner.trials.take_over`), with the result
 of an uninterrupted run.
 """
 
@@ -37,19 +37,19 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .. import defaults, interrupt
-from ..disturbances import Disturbances, DisturbanceSettings
-from ..errors import OptionError, check_int, check_positive, check_range
-from ..plants.protocol import Plant
-from ..qfilter import QFilter
-from ..reference import DEFAULT_PROFILE, profile, read_columns
-from ..trials import METRICS as SISO_METRICS
-from ..trials import SIGNALS as SISO_SIGNALS
-from ..trials import RunSettings
+from ..control.qfilter import QFilter
+from ..core import defaults, interrupt
+from ..core.errors import OptionError, check_int, check_positive, check_range
+from ..core.protocols import Plant
+from ..runner.trials import METRICS as SISO_METRICS
+from ..runner.trials import SIGNALS as SISO_SIGNALS
+from ..runner.trials import RunSettings
+from ..signals.disturbances import Disturbances, DisturbanceSettings
+from ..signals.reference import DEFAULT_PROFILE, profile, read_columns
 from .innerloop import MimoInnerLoop
 
 if TYPE_CHECKING:
-    from ..runstore import RunStore
+    from ..runfolder.store import RunStore
 
 __all__ = [
     "MimoReference",
@@ -218,7 +218,7 @@ def load_mimo_reference(
     """Read references from a CSV file: m columns (K), or a time column (s) and m columns.
 
     A first line that is not numeric is a header; lines starting with ``#`` are
-    comments (the reader of :func:`workbench.reference.load_reference`).
+    comments (the reader of :func:`workbench.signals.reference.load_reference`).
 
     Raises
     ------
@@ -232,7 +232,7 @@ def load_mimo_reference(
 
 @dataclass(frozen=True)
 class MimoTrialSettings(RunSettings):
-    """How a MIMO run goes (the checks of :class:`workbench.trials.RunSettings`).
+    """How a MIMO run goes (the checks of :class:`workbench.runner.trials.RunSettings`).
 
     Parameters
     ----------
@@ -427,7 +427,7 @@ def run_mimo_trials(
     settings : MimoTrialSettings, optional
         Trials, threshold, actuator limits of every heater.
     out : path-like or RunStore, optional
-        Run folder written as the run goes (:class:`workbench.runstore.RunStore`),
+        Run folder written as the run goes (:class:`workbench.runfolder.store.RunStore`),
         or a store the caller opened on it (before its design). Not with ``resume``.
     config, designs : mapping, optional
         Extra entries for ``config.json`` and ``designs.json``.
@@ -507,7 +507,7 @@ def run_mimo_trials(
         if resume is not None:
             store, done = _reopen(resume, run_config, r)
         elif out is not None:
-            from ..runstore import RunStore
+            from ..runfolder.store import RunStore
 
             store = out if isinstance(out, RunStore) else RunStore(out)
             store.write_config(run_config)
@@ -616,11 +616,11 @@ def _reopen(
     ------
     OptionError
         ``resume``: not a MIMO run folder, or one that cannot be resumed as this
-        run (:func:`workbench.trials.take_over`).
+        run (:func:`workbench.runner.trials.take_over`).
     """
     import json
 
-    from ..trials import take_over
+    from ..runner.trials import take_over
 
     m = r.shape[1]
     try:

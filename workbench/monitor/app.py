@@ -36,8 +36,8 @@ from pathlib import Path
 
 from aiohttp import web
 
-from .. import defaults
-from ..errors import OptionError, check_range
+from ..core import defaults
+from ..core.errors import OptionError, check_range
 from .index import Index, is_run_folder
 from .live import Event, Hub, IndexHub, RunHub, StudyHub, frame
 from .paths import PathRefused, relative, resolve
@@ -355,7 +355,7 @@ def accept_hosts(app: web.Application, host: str, port: int) -> None:
 
 def runs_ended(app: web.Application) -> bool:
     """Whether every folder given on the command line has stopped running."""
-    from ..runstore import run_state
+    from ..runfolder.store import run_state
 
     st = app[_KEY]
     with contextlib.suppress(OSError):

@@ -5,7 +5,7 @@
 and returns at once: a thread reads the URL the monitor prints and writes it
 on the run's console. The run never waits for the monitor and is not slowed
 by it (another process; it only reads the run folder). The monitor stops by
-itself ``S`` seconds (:data:`~workbench.defaults.MONITOR_LINGER`) after the run
+itself ``S`` seconds (:data:`~workbench.core.defaults.MONITOR_LINGER`) after the run
 stopped running, however it ended, or with the run on Ctrl-C (the terminal
 sends it to both).
 """
@@ -20,7 +20,7 @@ import threading
 from collections.abc import Callable
 from pathlib import Path
 
-from .. import defaults
+from ..core import defaults
 
 __all__ = ["start_for_run", "MonitorProcess"]
 

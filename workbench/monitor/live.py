@@ -3,7 +3,7 @@
 A :class:`RunHub` looks at its run folder (:class:`~workbench.monitor.reader.RunReader`,
 in a worker thread) while at least one page listens: right after the run wrote
 (:class:`~workbench.monitor.watch.FolderWatch`), at most every
-:data:`~workbench.defaults.MONITOR_POLL` s, and sends every listener the same
+:data:`~workbench.core.defaults.MONITOR_POLL` s, and sends every listener the same
 server-sent events, each serialised once:
 
 ``samples``
@@ -37,7 +37,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .. import defaults
+from ..core import defaults
 from .figures import jsonable, run_figures, x_values
 from .index import Index
 from .panels import panels, rms_table

@@ -3,7 +3,7 @@
 Everything here is computed from what the run folder holds: the limits from
 ``config.json`` (``trials.interlocks``, ``trials.cooldown``, the actuator limits
 ``u_min``/``u_max``) and the samples of the current trial, with the same rules
-as :mod:`workbench.interlocks` (the rate of rise over ``rate_window`` as the
+as :mod:`workbench.runner.interlocks` (the rate of rise over ``rate_window`` as the
 difference of two samples ``round(rate_window / T_s)`` apart; missed deadlines
 counted in a row). A margin is ``limit - worst value so far`` in the limit's
 unit: zero or less is where the interlock trips.
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ..progress import format_duration
+from ..runner.progress import format_duration
 from .channels import Layout
 from .reader import RunReader, TrialData, config_value
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .. import fsio
+from ..core import fsio
 
 __all__ = ["PathRefused", "resolve", "relative", "is_inside"]
 

@@ -15,7 +15,7 @@ import signal
 import sys
 from typing import TextIO
 
-from ..errors import OptionError
+from ..core.errors import OptionError
 from .app import MonitorSettings, accept_hosts, build_app, is_loopback, runs_ended
 from .index import is_run_folder
 from .paths import relative

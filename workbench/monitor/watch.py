@@ -3,7 +3,7 @@ spare time.
 
 A run on a real-time plant takes sample k at its deadline, computes, commands,
 and then writes the sample to disk in the time left before the next deadline
-(:mod:`workbench.trials`). A monitor that looked at the files on a timer of its
+(:mod:`workbench.runner.trials`). A monitor that looked at the files on a timer of its
 own would now and then do its work (read, encode, send to every page) just as a
 deadline falls, and on a busy machine that work competes with the run for a
 core. :class:`FolderWatch` wakes the monitor when the run has written (Linux

@@ -3,7 +3,7 @@
 :func:`make_plant` builds one by name:
 
 ``design``
-    The 10-state minimal design model (14) of :func:`workbench.analysis.design_model`,
+    The 10-state minimal design model (14) of :func:`workbench.model.analysis.design_model`,
     all inputs, the measured midpoint as its one output. Trials on it have no
     modelling error.
 ``midr:M``
@@ -12,14 +12,14 @@
 ``pde``
     The fine finite-volume reference of the PDE (:mod:`.pde`), which does not use MIDR.
 ``fmu:PATH``
-    An FMU, co-simulation or model exchange (:class:`workbench.plants.fmu.FmuPlant`);
+    An FMU, co-simulation or model exchange (:class:`workbench.fmi.plant.FmuPlant`);
     a vendor's FMU with its map file (``map_path``).
 ``rig:NAME``
     The real rig through the driver ``NAME`` (entry-point group ``workbench.drivers``,
     :mod:`workbench.rig`) and its configuration file (``rig_config``); built
     unconnected, connected by the runner when the run starts.
 
-The default plant of the trials (:data:`workbench.defaults.PLANT`) is ``pde``:
+The default plant of the trials (:data:`workbench.core.defaults.PLANT`) is ``pde``:
 it is independent of the method the controller was designed with, so that the
 trials carry the modelling error of MIDR(3) and of the minimal realisation,
 as the rig does.
@@ -27,11 +27,18 @@ as the rig does.
 
 from __future__ import annotations
 
-from .. import defaults
-from ..errors import OptionError
-from ..rod import Rod
-from .model import DiscreteModel, LinearModelSource, LinearPlant, zoh
-from .protocol import Plant, PlantInfo, Signal, heat_flow_inputs, midpoint_outputs
+from ..core import defaults
+from ..core.errors import OptionError
+from ..core.protocols import (
+    LinearModelSource,
+    Plant,
+    PlantInfo,
+    Signal,
+    heat_flow_inputs,
+    midpoint_outputs,
+)
+from ..model.rod import Rod
+from .model import DiscreteModel, LinearPlant, zoh
 
 __all__ = [
     "Plant",
@@ -77,16 +84,16 @@ def make_plant(
     order, input_segment, output_segment : int
         For ``design``: MIDR order and the channel the design model is reduced for.
     map_path : str, optional
-        For ``fmu:PATH``: the map file of the FMU (:mod:`workbench.fmu.mapping`).
+        For ``fmu:PATH``: the map file of the FMU (:mod:`workbench.fmi.mapping`).
     fmu_isolation : {"auto", "process", "in-process"}
         For ``fmu:PATH``: where the FMU's native code runs (see
-        :class:`~workbench.plants.fmu.FmuPlant`; other FMUs than the workbench's
+        :class:`~workbench.fmi.plant.FmuPlant`; other FMUs than the workbench's
         own run in a child process by default).
     rig_config : str, optional
         For ``rig:NAME``: the rig configuration (TOML) of the driver ``NAME``.
     clock : Clock, optional
         For ``rig:NAME``: the clock the rig paces itself on (wall time by default;
-        a :class:`workbench.clock.ScaledClock` for an emulator).
+        a :class:`workbench.core.clock.ScaledClock` for an emulator).
 
     Returns
     -------
@@ -102,7 +109,7 @@ def make_plant(
     kind, sep, arg = spec.partition(":")
     kind = kind.strip().lower()
     if kind == "rig" and sep and arg:
-        from ..rig.driver import build_rig_plant  # drivers are looked up only when asked for
+        from .drivers import build_rig_plant  # drivers are looked up only when asked for
 
         if map_path is not None:
             raise OptionError("map", "given only with --plant fmu:PATH", map_path)
@@ -110,8 +117,8 @@ def make_plant(
     if rig_config is not None:
         raise OptionError("rig", "given only with --plant rig:NAME", rig_config)
     if kind == "fmu" and sep and arg:
-        from ..fmu.errors import ConfigFileError, FmuError
-        from .fmu import FmuPlant  # fmpy is imported only when an FMU is asked for
+        from ..fmi.errors import ConfigFileError, FmuError
+        from ..fmi.plant import FmuPlant  # fmpy is imported only when an FMU is asked for
 
         try:
             return FmuPlant(arg, map_path, sample_time=sample_time, isolation=fmu_isolation)
@@ -140,7 +147,7 @@ def make_plant(
 
 
 def _midr_plant(rod: Rod, sample_time: float, order: int) -> LinearPlant:
-    from ..midr import MIDR
+    from ..model.midr import MIDR
 
     a, b, c = MIDR(order).build(rod.segments).matrices(rod)
     return LinearPlant.from_continuous(
@@ -158,7 +165,7 @@ def _midr_plant(rod: Rod, sample_time: float, order: int) -> LinearPlant:
 def _design_plant(
     rod: Rod, sample_time: float, order: int, input_segment: int, output_segment: int
 ) -> LinearPlant:
-    from ..analysis import design_model
+    from ..model.analysis import design_model
 
     model = design_model(rod, order, input_segment, output_segment, sample_time)
     d = model.discrete_lti

@@ -14,7 +14,7 @@ reference uses) stores only the diagonal, so that a step costs O(n).
 Besides the per-sample verbs of the protocol a :class:`LinearPlant` offers
 :meth:`LinearPlant.discrete_model`, the numbers behind it. A trial runner that
 knows how to simulate a linear plant in closed loop in one compiled pass (see
-:mod:`workbench.trials`) uses it; every other caller, and every other plant,
+:mod:`workbench.runner.trials`) uses it; every other caller, and every other plant,
 goes through ``reset``/``step``.
 """
 
@@ -27,8 +27,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import scipy.linalg
 
-from ..errors import check_positive
-from .protocol import PlantInfo, Signal
+from ..core.errors import check_positive
+from ..core.protocols import PlantInfo, Signal
 
 __all__ = ["DiscreteModel", "LinearPlant", "LinearModelSource", "zoh"]
 
@@ -108,7 +108,7 @@ class LinearModelSource(Protocol):
 
 @dataclass
 class LinearPlant:
-    """A discrete linear plant behind the :class:`~workbench.plants.protocol.Plant` protocol.
+    """A discrete linear plant behind the :class:`~workbench.core.protocols.Plant` protocol.
 
     Parameters
     ----------

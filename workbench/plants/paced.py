@@ -1,8 +1,8 @@
 """A simulated plant run in (scaled) real time: the dry run of a rig run.
 
 :class:`PacedPlant` wraps any plant into a
-:class:`~workbench.plants.protocol.RealTime` one that paces itself on the
-absolute deadlines of a clock (:class:`~workbench.clock.Pacer`). ``workbench
+:class:`~workbench.core.protocols.RealTime` one that paces itself on the
+absolute deadlines of a clock (:class:`~workbench.core.clock.Pacer`). ``workbench
 run --plant pde --time-scale 100`` runs the trials as on the rig (real-time
 pacing, per-sample streaming into the run folder, progress, interlocks,
 ``--resume``), on a model: a dry run before the hardware. The numbers are those
@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..clock import Clock, Pacer
-from .protocol import Plant, PlantInfo, Sample
+from ..core.clock import Clock, Pacer
+from ..core.protocols import Plant, PlantInfo, Sample
 
 __all__ = ["PacedPlant"]
 
@@ -28,7 +28,7 @@ class PacedPlant:
     plant : Plant
         The simulated plant.
     clock : Clock
-        The clock to pace on (:class:`~workbench.clock.ScaledClock` for a dry run).
+        The clock to pace on (:class:`~workbench.core.clock.ScaledClock` for a dry run).
     """
 
     def __init__(self, plant: Plant, clock: Clock) -> None:

@@ -17,7 +17,7 @@ zero-order-hold model is diagonal in modal coordinates ``xi = V^T theta``::
 An odd number of cells per segment puts a cell centre on each segment
 midpoint, where the sensors are. The scheme is second order in ``dz``; with
 the default 75 cells per segment the frequency response at the sensors agrees
-with :func:`workbench.exact.transfer` to a few parts in 10^5.
+with :func:`workbench.model.exact.transfer` to a few parts in 10^5.
 """
 
 from __future__ import annotations
@@ -27,11 +27,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .. import defaults
-from ..errors import OptionError, check_int, check_positive
-from ..rod import Rod
+from ..core import defaults
+from ..core.errors import OptionError, check_int, check_positive
+from ..core.protocols import heat_flow_inputs, midpoint_outputs
+from ..model.rod import Rod
 from .model import LinearPlant
-from .protocol import heat_flow_inputs, midpoint_outputs
 
 __all__ = ["FiniteVolume"]
 

@@ -8,6 +8,13 @@
   map over a simulated rod, with a watchdog and injectable faults.
 """
 
-from .driver import GROUP, Driver, DriverEntry, RigConfigError, installed_drivers, load_driver
+from ..plants.drivers import (
+    GROUP,
+    Driver,
+    DriverEntry,
+    RigConfigError,
+    installed_drivers,
+    load_driver,
+)
 
 __all__ = ["GROUP", "Driver", "DriverEntry", "RigConfigError", "installed_drivers", "load_driver"]

@@ -58,8 +58,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import defaults
-from ..errors import OptionError, check_int, check_range
+from ..core import defaults
+from ..core.errors import OptionError, check_int, check_range
 from .modbus.codec import decode, encode
 from .modbus.config import ModbusConfig, SignalMap
 
@@ -183,7 +183,7 @@ class Emulator:
         The rig's T_s, s (for ``slow`` and the plant's resolution).
     substeps : int, optional
         Plant steps per sample (a command acts within ``sample_time / substeps``);
-        by default :data:`workbench.defaults.EMULATOR_SUBSTEPS`, fewer at high time
+        by default :data:`workbench.core.defaults.EMULATOR_SUBSTEPS`, fewer at high time
         scales so that the plant is stepped at most :data:`MAX_STEP_RATE` times per
         wall second.
         Plant steps per sample (the resolution at which a command acts).
@@ -534,7 +534,7 @@ class Emulator:
         RunFailure
             If it cannot listen (port taken, address not local) within ``timeout`` s.
         """
-        from ..errors import RunFailure
+        from ..core.errors import RunFailure
 
         if self._thread is not None:
             raise RuntimeError("the emulator is already started")

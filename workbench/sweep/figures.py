@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import fsio
+from ..core import fsio
 from .spec import Study
 
 __all__ = ["draw", "summarise"]
@@ -69,7 +69,7 @@ def _label(ds: Any, name: str) -> str:
 
 def _styles(groups: list[tuple[str, Any]], by: str | None) -> list[dict[str, Any]]:
     """Distinct styles for the groups (an ordered family when ``by`` is numeric)."""
-    from .. import figstyle
+    from ..core import figstyle
 
     numeric = by is not None and all(_is_number(label.partition(" = ")[2]) for label, _ in groups)
     return figstyle.palette(len(groups), ordered=numeric)
@@ -98,7 +98,7 @@ def _per_trial(arr: np.ndarray) -> list[np.ndarray]:
 
 
 def _figure(study: Study, ds: Any, fig: dict[str, Any], plt: Any) -> Any:
-    from .. import figstyle
+    from ..core import figstyle
 
     kind = fig["kind"]
     by = fig.get("by")
@@ -271,7 +271,7 @@ def draw(study: Study, ds: Any, folder: Path) -> list[Path]:
     """Draw the spec's figures into ``folder`` (PNG); their paths."""
     if not study.figures:
         return []
-    from .. import figstyle
+    from ..core import figstyle
 
     folder.mkdir(parents=True, exist_ok=True)
     files = []

@@ -1,6 +1,6 @@
 """The study folder: which folder may take a study, its owner, and its files.
 
-A study folder holds ``lock.json`` (its owner, :class:`workbench.runstore.FolderLock`:
+A study folder holds ``lock.json`` (its owner, :class:`workbench.runfolder.store.FolderLock`:
 the same ``flock`` as a run folder, released by the operating system however the
 owner dies), ``tasks.sqlite`` (:class:`~workbench.sweep.store.TaskStore`),
 ``spec.toml``, ``results.nc``, ``table.csv``, ``summary.json`` and ``figures/``.
@@ -10,7 +10,7 @@ study folder with ``resume``; a folder holding anything else is refused, so that
 study never replaces a user's ``table.csv``. A second process on the same study is
 refused while the first lives, with the owner's PID in the message. Study folders
 often sit in a shared ``runs/`` folder, so a folder whose entries are symbolic links
-is refused, and every file is written through :mod:`workbench.fsio` (a new file under
+is refused, and every file is written through :mod:`workbench.core.fsio` (a new file under
 an exclusive temporary name, renamed over the old one; no link followed).
 """
 
@@ -20,9 +20,9 @@ import json
 import os
 from pathlib import Path
 
-from .. import fsio
-from ..errors import OptionError
-from ..runstore import FolderLock
+from ..core import fsio
+from ..core.errors import OptionError
+from ..runfolder.store import FolderLock
 
 __all__ = [
     "LOCK",

@@ -16,11 +16,11 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from decimal import Decimal
 
-from .. import defaults
+from ..core import defaults
+from ..core.errors import OptionError
 from ..design import BACKENDS, METHODS
-from ..errors import OptionError
-from ..rod import PARAMETERS as ROD_PARAMETERS
-from ..rod import Rod
+from ..model.rod import PARAMETERS as ROD_PARAMETERS
+from ..model.rod import Rod
 
 __all__ = [
     "Param",

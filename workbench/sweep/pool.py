@@ -39,8 +39,8 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from typing import Any
 
-from .. import interrupt
-from ..errors import RunFailure
+from ..core import interrupt
+from ..core.errors import RunFailure
 from .spec import Task
 from .task import limit_threads, run_task
 

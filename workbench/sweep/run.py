@@ -32,8 +32,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, TextIO
 
-from .. import __version__, interrupt
-from ..errors import OptionError, RunFailure
+from ..core import interrupt
+from ..core.errors import OptionError, RunFailure
+from ..core.version import __version__
 from .folder import (
     DATASET,
     FIGURES,
@@ -349,7 +350,7 @@ def finish(study: Study, out: Path, store: TaskStore, figures: bool = True) -> d
     """
     import json
 
-    from ..jsonio import to_jsonable
+    from ..core.jsonio import to_jsonable
     from .figures import draw, summarise
 
     ds = build_dataset(study, store)

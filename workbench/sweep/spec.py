@@ -56,9 +56,9 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
-from ..errors import ConfigError, OptionError
-from ..rod import Rod, load_rod
+from ..core.errors import ConfigError, OptionError
+from ..core.version import __version__
+from ..model.rod import Rod, load_rod
 from .outputs import GROUPS, OUTPUTS
 from .params import PARAMS, check_point, defaults_for, did_you_mean, resolve
 from .values import check_keys, grid_values, spec_value
@@ -353,7 +353,7 @@ def parse_spec(text: str, source: str = "spec") -> Study:
         The first problem, named by the file (``source``) and the key: an unknown
         key or parameter (with the closest known one), a value out of range, an
         impossible range or distribution. A problem in the rod file the spec names
-        is that file's :class:`~workbench.errors.ConfigError`.
+        is that file's :class:`~workbench.core.errors.ConfigError`.
     """
     try:
         data = tomllib.loads(text)
@@ -517,7 +517,7 @@ def load_spec(path: str | os.PathLike[str]) -> Study:
     Raises
     ------
     OptionError
-        ``spec``, for a missing file; :class:`~workbench.errors.ConfigError` (named by
+        ``spec``, for a missing file; :class:`~workbench.core.errors.ConfigError` (named by
         the file as given and the key) for an unreadable file or the first problem in it
         (``studies/x.toml: grid.g ...``).
     """

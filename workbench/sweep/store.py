@@ -33,7 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__, fsio
+from ..core import fsio
+from ..core.version import __version__
 from .outputs import BOOKKEEPING, EXTRA_DIMS, MODEL_OMEGA, OUTPUTS
 from .params import PARAMS
 from .spec import Study
@@ -328,7 +329,7 @@ def build_dataset(study: Study, store: TaskStore):  # noqa: ANN201 - xarray.Data
 
 def write_dataset(ds: Any, path: str | os.PathLike[str]) -> Path:
     """Write the dataset as NetCDF-4 (h5netcdf), atomically (a reader never sees half a
-    file) and without following a link (:func:`workbench.fsio.replace_file`)."""
+    file) and without following a link (:func:`workbench.core.fsio.replace_file`)."""
     path = Path(path)
     buf = io.BytesIO()
     ds.to_netcdf(buf, engine="h5netcdf")

@@ -89,7 +89,7 @@ _ROD = ("length", "width", "height", "density", "specific_heat", "convection", "
 
 
 def _rod(p: Mapping[str, Any], prefix: str = ""):  # noqa: ANN202 - a Rod
-    from ..rod import Rod
+    from ..model.rod import Rod
 
     values: dict[str, Any] = {n: float(p[prefix + n]) for n in _ROD}
     return Rod(**values, segments=int(p["segments"]))
@@ -107,7 +107,7 @@ def _model_key(p: Mapping[str, Any]) -> tuple:
 
 
 def _design_model(p: Mapping[str, Any]):  # noqa: ANN202
-    from ..analysis import design_model
+    from ..model.analysis import design_model
 
     def build():  # noqa: ANN202
         return design_model(
@@ -122,7 +122,7 @@ def _design_model(p: Mapping[str, Any]):  # noqa: ANN202
 
 
 def _loop(p: Mapping[str, Any]):  # noqa: ANN202
-    from ..innerloop import InnerLoop
+    from ..control.innerloop import InnerLoop
 
     return _cached("loop", _model_key(p), lambda: InnerLoop.design(_design_model(p)))
 
@@ -151,7 +151,7 @@ def _design(p: Mapping[str, Any]):  # noqa: ANN202 - (DesignProblem, DesignResul
 
 
 def _truth(p: Mapping[str, Any]):  # noqa: ANN202 - a ModalPlant
-    from .truth import exact_plant, midr_plant
+    from ..model.truth import exact_plant, midr_plant
 
     order, segs = int(p["truth_order"]), int(p["truth_segments"]) or int(p["segments"])
     args = (int(p["input_segment"]), int(p["output_segment"]), float(p["sample_time"]))
@@ -173,7 +173,7 @@ def _sorted(values: np.ndarray) -> np.ndarray:
 
 
 def _model_facts(p: Mapping[str, Any]) -> dict[str, object]:
-    from .. import exact
+    from ..model import exact
 
     t0 = time.perf_counter()
     dm = _design_model(p)
@@ -226,7 +226,7 @@ def _design_facts(p: Mapping[str, Any]) -> dict[str, object]:
 
 
 def _margin(p: Mapping[str, Any]) -> dict[str, object]:
-    from .truth import ModalPlant, convergence_margin
+    from ..model.truth import ModalPlant, convergence_margin
 
     problem, r = _design(p)
     if r.l is None:
@@ -252,13 +252,13 @@ def _margin(p: Mapping[str, Any]) -> dict[str, object]:
 
 
 def _trials(p: Mapping[str, Any]) -> dict[str, object]:
-    from .. import defaults
-    from ..disturbances import DisturbanceSettings
-    from ..errors import PlantFault
+    from ..core import defaults
+    from ..core.errors import PlantFault
     from ..laws import ConvergenceError
     from ..plants import make_plant
-    from ..reference import default_reference
-    from ..trials import Trial, TrialRun, TrialSettings, run_trials
+    from ..runner.trials import Trial, TrialRun, TrialSettings, run_trials
+    from ..signals.disturbances import DisturbanceSettings
+    from ..signals.reference import default_reference
 
     k = int(p["trials"])
     problem, r = _design(p)

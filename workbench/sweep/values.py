@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import OptionError
-from ..rod import Rod
+from ..core.errors import OptionError
+from ..model.rod import Rod
 from .params import PARAMS, ROD_NAMES, UNITS, did_you_mean
 
 __all__ = ["decimal_of", "spec_value", "grid_values", "check_keys", "MAX_AXIS"]

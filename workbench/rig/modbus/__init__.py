@@ -25,7 +25,7 @@ class ModbusDriver:
         """The workbench's version with pymodbus's (``0.1.0 (pymodbus 3.16.1)``)."""
         import pymodbus
 
-        from ... import __version__
+        from ...core.version import __version__
 
         return f"{__version__} (pymodbus {pymodbus.__version__})"
 

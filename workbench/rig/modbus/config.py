@@ -39,9 +39,9 @@ unit, and within which limits::
     address = 0
 
 Units go through the same table as the FMU map files
-(:mod:`workbench.fmu.units`). Everything is checked by :func:`parse` before
+(:mod:`workbench.core.units`). Everything is checked by :func:`parse` before
 any connection; a bad entry is one line naming the key and the file
-(:class:`~workbench.rig.driver.RigConfigError`).
+(:class:`~workbench.plants.drivers.RigConfigError`).
 """
 
 from __future__ import annotations
@@ -52,9 +52,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from ... import defaults
-from ...fmu.units import PERCENT, UNITS
-from ..driver import RigConfigError
+from ...core import defaults
+from ...core.units import PERCENT, UNITS
+from ...plants.drivers import RigConfigError
 
 __all__ = ["DTYPES", "Register", "SignalMap", "Connection", "ModbusConfig", "parse"]
 
@@ -122,7 +122,7 @@ class SignalMap:
     scale, offset : float
         Raw register value to the value in ``unit``.
     unit : str
-        As in :data:`workbench.fmu.units.UNITS`, or ``%`` of ``full_scale``.
+        As in :data:`workbench.core.units.UNITS`, or ``%`` of ``full_scale``.
     full_scale : float or None
         W at 100 % (unit ``%`` only).
     low, high : float

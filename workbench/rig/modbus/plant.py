@@ -1,6 +1,6 @@
 """The rig behind a Modbus/TCP I/O module, as a plant (pymodbus's sync client).
 
-:class:`ModbusRigPlant` implements :class:`~workbench.plants.protocol.Plant`
+:class:`ModbusRigPlant` implements :class:`~workbench.core.protocols.Plant`
 and the capabilities ``Connectable``, ``RealTime`` and ``Checkable``:
 
 * Built unconnected: building it checks the configuration against the sample
@@ -8,14 +8,14 @@ and the capabilities ``Connectable``, ``RealTime`` and ``Checkable``:
   connection, reads the sensors, captures the ambient temperature that the
   outputs are relative to, and commands every heater to zero (confirmed).
 * :meth:`step_timed`: call ``k`` of a trial writes the heat flows at once
-  (each checked against its range first: :class:`~workbench.errors.ImplausibleValue`,
+  (each checked against its range first: :class:`~workbench.core.errors.ImplausibleValue`,
   never a clip), waits for the absolute deadline ``t0 + k T_s`` on the
-  plant's clock (:class:`~workbench.clock.Pacer`), reads every sensor and the
+  plant's clock (:class:`~workbench.core.clock.Pacer`), reads every sensor and the
   heat flows back, and checks every reading against its plausible range.
 * A failed request is retried (reconnecting if the connection was lost) within
   the sample, at most ``retries`` times, each waiting at most ``timeout`` for its
-  reply; then :class:`~workbench.errors.PlantTimeout` (no reply in time) or
-  :class:`~workbench.errors.CommunicationError` (connection lost, request refused).
+  reply; then :class:`~workbench.core.errors.PlantTimeout` (no reply in time) or
+  :class:`~workbench.core.errors.CommunicationError` (connection lost, request refused).
 * With an enable relay configured, every sample also checks that it is still
   closed (a device whose watchdog tripped opens it: the heaters would do nothing
   while their registers still hold the commands).
@@ -35,9 +35,9 @@ from typing import Any
 
 import numpy as np
 
-from ...clock import Clock, Pacer
-from ...errors import CommunicationError, ImplausibleValue, OptionError, PlantTimeout
-from ...plants.protocol import PlantInfo, Sample, Signal
+from ...core.clock import Clock, Pacer
+from ...core.errors import CommunicationError, ImplausibleValue, OptionError, PlantTimeout
+from ...core.protocols import PlantInfo, Sample, Signal
 from .codec import decode, encode
 from .config import ModbusConfig, SignalMap
 

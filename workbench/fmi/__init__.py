@@ -1,0 +1,1 @@
+"""Running FMUs: archive checks, the ctypes FMI layer, the child process, name maps and the FMU plant."""

@@ -1,0 +1,1 @@
+"""The trial runner: records, engines, persistence, safety and progress."""

@@ -1,0 +1,274 @@
+"""The per-sample trial: the inner loop driving a plant one sample after another.
+
+This is the engine of :mod:`workbench.runner.trials` for every plant that does not
+offer its linear model (FMUs, rigs, the per-sample check of the lifted path)
+and for every real-time plant. Each sample ``i`` of a trial:
+
+1. the reading of sample ``i`` is checked by the interlocks
+   (:class:`~workbench.runner.interlocks.Interlocks`), with the synthetic noise added
+   to the measured output of a *simulated* plant only;
+2. the control law (16) gives the demand, clipped to the actuator limits of
+   the trial settings; the observer (20) takes the applied u and the measured y;
+3. the command (every plant input) is checked by the interlocks *before* it is
+   sent: a command outside its plausible range is never sent;
+4. the plant takes it: ``step`` for a simulated plant, ``step_timed`` for a
+   real-time one (:class:`~workbench.core.protocols.RealTime`: it writes the
+   command, waits for the absolute deadline ``t0 + (i+1) T_s`` of its clock and
+   reads the sensors; the sample records the plant's timestamps, the inputs
+   read back and whether the deadline was missed);
+5. the sample is handed to ``on_sample`` (streamed into the run folder and
+   reported as progress) as soon as it is complete.
+
+:func:`switch_off` and :func:`shielded` are the safe way out that the runner
+takes on every exit.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..core import defaults, interrupt
+from ..core.errors import CommunicationError, OptionError
+from ..core.protocols import Plant, PlantInfo, RealTime
+from ..signals.disturbances import TrialDisturbance
+from .interlocks import Interlocks
+
+if TYPE_CHECKING:
+    from ..control.innerloop import InnerLoop
+
+__all__ = ["Channels", "PerSampleLoop", "switch_off", "shielded", "off_inputs"]
+
+
+class Channels:
+    """Where the controlled input, the ambient input, the disturbing input and y are."""
+
+    def __init__(self, plant: Plant, loop: InnerLoop, disturbance_segment: int) -> None:
+        info = plant.describe()
+        names = [s.name for s in info.inputs]
+        outs = [s.name for s in info.outputs]
+        model = loop.model
+        self.heat = {int(n.split("_")[1]): i for i, n in enumerate(names) if n.startswith("Qdot_")}
+        # the disturbance first: a segment the plant does not have is a bad setting of it
+        if disturbance_segment not in self.heat or disturbance_segment == model.input_segment:
+            raise OptionError(
+                "disturbance_segment",
+                f"a segment from 1 to {len(self.heat)} other than the controlled "
+                f"{model.input_segment}",
+                disturbance_segment,
+            )
+        for name in (model.input_name, "theta_a"):
+            if name not in names:
+                raise OptionError("plant", f"a plant with an input {name}", info.name)
+        if model.output_name not in outs:
+            raise OptionError("plant", f"a plant with an output {model.output_name}", info.name)
+        if abs(info.sample_time - model.sample_time) > 1e-9 * model.sample_time:
+            raise OptionError(
+                "plant", f"a plant with sample time {model.sample_time:g} s", info.sample_time
+            )
+        self.n_inputs = len(names)
+        self.u = names.index(model.input_name)
+        self.theta_a = names.index("theta_a")
+        self.y = outs.index(model.output_name)
+        self.disturbance = self.heat[disturbance_segment]
+        self.actuators = [i for i, s in enumerate(info.inputs) if s.kind == "actuator"]
+        self.actuator_names = [info.inputs[i].name for i in self.actuators]
+        self.name = info.name
+
+    def exogenous(self, d: TrialDisturbance) -> np.ndarray:
+        """Plant inputs of every sample without the control input, shape (P, m)."""
+        out = np.zeros((d.theta_a.size, self.n_inputs))
+        for seg, col in self.heat.items():
+            if col != self.u and seg - 1 < d.heat_flows.shape[1]:
+                out[:, col] = d.heat_flows[:, seg - 1]
+        out[:, self.theta_a] = d.theta_a
+        return out
+
+
+def off_inputs(ch: Channels, theta_a: float = 0.0) -> np.ndarray:
+    """The plant inputs with every heater at zero (W) and the ambient input ``theta_a`` (K)."""
+    out = np.zeros(ch.n_inputs)
+    out[ch.theta_a] = theta_a
+    return out
+
+
+#: Called with (sample index, the sample's values) when a sample is complete.
+OnSample = Callable[[int, dict[str, float]], None]
+
+
+class PerSampleLoop:
+    """One trial, sample by sample, through the plant protocol.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant (a :class:`~workbench.core.protocols.RealTime` one is paced by itself).
+    loop : InnerLoop
+        Control law and observer.
+    ch : Channels
+        Where the signals are.
+    limits : tuple of float
+        Actuator limits of the controlled heat flow, W (the control law saturates there).
+    guard : Interlocks, optional
+        Checked on every reading, command and deadline.
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        loop: InnerLoop,
+        ch: Channels,
+        limits: tuple[float, float],
+        guard: Interlocks | None = None,
+    ) -> None:
+        self.plant, self.loop, self.ch, self.limits, self.guard = plant, loop, ch, limits, guard
+        info: PlantInfo = plant.describe()
+        self.realtime = isinstance(plant, RealTime)
+        self.measured = not info.simulated
+
+    def __call__(
+        self,
+        w: np.ndarray,
+        exo: np.ndarray,
+        noise: np.ndarray,
+        on_sample: OnSample | None = None,
+    ) -> dict[str, np.ndarray]:
+        """Run the trial with input ``w`` (K), exogenous inputs ``exo`` and noise (K).
+
+        Returns
+        -------
+        dict
+            ``y`` (true output, NaN on a measured plant), ``y_measured``, ``u``,
+            ``u_demand``; for a real-time plant also ``time`` (s), ``late``
+            (0/1), ``applied`` (P, actuators; NaN where not read back) and
+            ``theta_a`` (the ambient: the sensor of a measured plant).
+        """
+        plant, loop, ch, guard = self.plant, self.loop, self.ch, self.guard
+        rt, measured = self.realtime, self.measured
+        p = w.size
+        noise = np.zeros(p) if measured else np.asarray(noise, float)
+        y_true = np.full(p, np.nan)
+        y_meas = np.empty(p)
+        u_app = np.empty(p)
+        u_dem = np.empty(p)
+        times = np.arange(p) * loop.model.sample_time
+        late = np.zeros(p)
+        applied = np.full((p, len(ch.actuators)), np.nan)
+        theta_a = exo[:, ch.theta_a].copy()
+        zhat = np.zeros(loop.n + 1)
+        outputs = np.asarray(plant.reset(), float)
+        if rt:
+            times[0] = 0.0
+            if measured:
+                theta_a[0] = float(plant.ambient())  # type: ignore[attr-defined]
+        if guard is not None:
+            guard.start()
+        lo, hi = self.limits
+        for i in range(p):
+            interrupt.check()  # an interrupt a plant's library swallowed ends the trial here
+            y = float(outputs[ch.y])
+            ym = y + noise[i]
+            if guard is not None:
+                readings = outputs.copy()
+                readings[ch.y] = ym
+                guard.reading(i, readings)
+                guard.timing(i, bool(late[i]))
+            if not measured:
+                y_true[i] = y
+            y_meas[i] = ym
+            demand = loop.control(zhat, w[i])
+            u = min(max(demand, lo), hi)
+            zhat = loop.observe(zhat, u, ym)
+            inputs = exo[i].copy()
+            inputs[ch.u] = u
+            u_dem[i], u_app[i] = demand, u
+            if guard is not None:
+                guard.command(i, inputs)
+            if rt:
+                sample = plant.step_timed(inputs)  # type: ignore[attr-defined]
+                outputs = np.asarray(sample.outputs, float)
+                if sample.applied is not None:
+                    applied[i] = np.asarray(sample.applied, float)[ch.actuators]
+                if i + 1 < p:
+                    times[i + 1] = float(sample.time)
+                    late[i + 1] = 1.0 if sample.late else 0.0
+                    if measured:
+                        amb = sample.ambient
+                        theta_a[i + 1] = float(plant.ambient() if amb is None else amb)  # type: ignore[attr-defined]
+            else:
+                outputs = np.asarray(plant.step(inputs), float)
+            if on_sample is not None:
+                values = {
+                    "time": float(times[i]),
+                    "y": float(y_true[i]),
+                    "y_measured": ym,
+                    "u": u,
+                    "u_demand": float(demand),
+                    "theta_a": float(theta_a[i]),
+                    "late": float(late[i]),
+                }
+                for j, name in enumerate(ch.actuator_names):
+                    values[f"applied_{name}"] = float(applied[i, j])
+                    values[f"command_{name}"] = float(inputs[ch.actuators[j]])
+                on_sample(i, values)
+        out: dict[str, np.ndarray] = {
+            "y": y_true,
+            "y_measured": y_meas,
+            "u": u_app,
+            "u_demand": u_dem,
+        }
+        if rt:
+            out.update(time=times, late=late, applied=applied, theta_a=theta_a)
+        return out
+
+
+@contextmanager
+def shielded() -> Iterator[None]:
+    """A block that Ctrl-C and SIGTERM do not interrupt (they are recorded, not raised).
+
+    For switching the heaters off: a second Ctrl-C must not cut that short. The
+    recorded interrupt is not raised afterwards (the way out is already taken).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    previous = {s: signal.signal(s, lambda signum, frame: interrupt.request()) for s in sigs}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def switch_off(
+    plant: Plant, tolerance: float = defaults.HEATERS_OFF_TOLERANCE
+) -> np.ndarray | None:
+    """Command every heater of a real-time plant to zero and confirm it by reading back.
+
+    Returns
+    -------
+    ndarray or None
+        The values read back (W); None for a plant that is not real-time (a
+        simulated plant has no heater left on once its trial has ended).
+
+    Raises
+    ------
+    CommunicationError
+        The plant could not confirm zero on every actuator.
+    """
+    if not isinstance(plant, RealTime):
+        return None
+    back = np.asarray(plant.all_off(), float).reshape(-1)
+    if not np.all(np.abs(back) <= tolerance):  # NaN is not zero
+        bad = int(np.flatnonzero(~(np.abs(back) <= tolerance))[0])
+        raise CommunicationError(
+            plant.describe().name,  # type: ignore[attr-defined]
+            f"heaters not confirmed off: actuator {bad + 1} reads back {back[bad]:g} W",
+        )
+    return back

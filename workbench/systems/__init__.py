@@ -1,0 +1,1 @@
+"""Realisations and analysis: state space, minimal realisation, zeros, ZOH discretisation, the design model."""
