@@ -18,7 +18,11 @@ from . import _startup  # noqa: F401  first: the command line's signals (see the
 import importlib
 from typing import TYPE_CHECKING, Any
 
+from . import _aliases
 from .core.errors import OptionError
+from .core.version import __version__
+
+_aliases.install()  # the module paths before the layer packages (workbench._aliases)
 
 if TYPE_CHECKING:  # pragma: no cover
     from .control.innerloop import InnerLoop, InnerLoopSettings
@@ -28,15 +32,15 @@ if TYPE_CHECKING:  # pragma: no cover
 
 #: Where each public name lives.
 _LAZY = {
-    "DesignModel": "analysis",
-    "design_model": "analysis",
-    "InnerLoop": "innerloop",
-    "InnerLoopSettings": "innerloop",
-    "MIDR": "midr",
-    "MidrModel": "midr",
-    "PARAMETERS": "rod",
-    "Rod": "rod",
-    "load_rod": "rod",
+    "DesignModel": "systems.analysis",
+    "design_model": "systems.analysis",
+    "InnerLoop": "control.innerloop",
+    "InnerLoopSettings": "control.innerloop",
+    "MIDR": "model.midr",
+    "MidrModel": "model.midr",
+    "PARAMETERS": "model.rod",
+    "Rod": "model.rod",
+    "load_rod": "model.rod",
 }
 
 
@@ -65,4 +69,3 @@ __all__ = [
     "InnerLoop",
     "InnerLoopSettings",
 ]
-__version__ = "0.1.0"

@@ -1,4 +1,4 @@
-"""Errors of the workbench.
+"""Errors of the workbench, all under one root, :class:`WorkbenchError`.
 
 Every bad value a user can give is refused with an :class:`OptionError`, a
 :class:`ValueError` whose message is one line that names the option, the
@@ -12,6 +12,7 @@ import re
 from collections.abc import Iterable
 
 __all__ = [
+    "WorkbenchError",
     "Reconstructible",
     "OptionError",
     "ConfigError",
@@ -74,7 +75,16 @@ def _listed(allowed: str) -> list[str]:
     return [n for n in names if n and " " not in n]
 
 
-class OptionError(Reconstructible, ValueError):
+class WorkbenchError(Reconstructible, Exception):
+    """The root of every error the workbench raises: ``except WorkbenchError`` catches them all.
+
+    Its families are :class:`OptionError` (a bad value: a ValueError, exit code 2 on the
+    command line), :class:`RunFailure` (a run that could not go on: a RuntimeError, exit code 1),
+    and the FMU errors of :mod:`workbench.fmi.errors`.
+    """
+
+
+class OptionError(WorkbenchError, ValueError):
     """A value outside its allowed range.
 
     Parameters
@@ -139,7 +149,7 @@ class ConfigError(OptionError):
         return str(self)
 
 
-class RunFailure(Reconstructible, RuntimeError):
+class RunFailure(WorkbenchError, RuntimeError):
     """A run that failed on its way (a plant call, a solver, a file system).
 
     Its message is one line that says what failed; the command line prints it

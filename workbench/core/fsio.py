@@ -22,6 +22,8 @@ import stat
 from collections.abc import Iterable
 from pathlib import Path
 
+from .errors import WorkbenchError
+
 __all__ = [
     "TMP_SUFFIX",
     "LinkRefused",
@@ -42,7 +44,7 @@ _NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 _CLOEXEC = getattr(os, "O_CLOEXEC", 0)
 
 
-class LinkRefused(OSError):
+class LinkRefused(WorkbenchError, OSError):
     """A name in a folder the workbench writes is a symbolic link (or not a regular file)."""
 
     def __init__(self, path: Path) -> None:

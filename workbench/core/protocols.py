@@ -16,6 +16,9 @@ runner asks for with ``isinstance``:
 :class:`Checkable`
     A dry check of the connection, the signals and their limits that heats
     nothing (``workbench rig check``).
+:class:`LinearModelSource`
+    A simulated linear plant that can say which discrete model it is
+    (:class:`DiscreteModel`), so that a whole trial can be computed at once.
 
 Conventions
 -----------
@@ -61,6 +64,8 @@ __all__ = [
     "check_signals",
     "heat_flow_inputs",
     "midpoint_outputs",
+    "DiscreteModel",
+    "LinearModelSource",
 ]
 
 _KINDS = ("actuator", "environment", "sensor")
@@ -322,3 +327,49 @@ def midpoint_outputs(
         Plausible range of every reading, K relative to the initial ambient.
     """
     return tuple(Signal(f"theta_mid_{i}", "K", "sensor", low, high) for i in range(1, segments + 1))
+
+
+# -- a plant that can say which discrete linear model it is -------------------------------
+@dataclass(frozen=True)
+class DiscreteModel:
+    """The numbers of a discrete linear plant, for a fast whole-trial simulation.
+
+    Parameters
+    ----------
+    a : ndarray, shape (n, n) or (n,)
+        State matrix; a 1-D array is the diagonal of a diagonal state matrix.
+    b : ndarray, shape (n, m)
+        Input matrix (inputs in the order of :attr:`PlantInfo.inputs`).
+    c : ndarray, shape (q, n)
+        Output matrix (outputs in the order of :attr:`PlantInfo.outputs`).
+    x0 : ndarray, shape (n,)
+        State at the start of every trial.
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    x0: np.ndarray
+
+    @property
+    def diagonal(self) -> bool:
+        """Whether :attr:`a` holds only the diagonal of the state matrix."""
+        return self.a.ndim == 1
+
+    @property
+    def n_states(self) -> int:
+        """Number of states n."""
+        return self.a.shape[0]
+
+    def dense_a(self) -> np.ndarray:
+        """The state matrix as a dense (n, n) array."""
+        return np.diag(self.a) if self.diagonal else self.a
+
+
+@runtime_checkable
+class LinearModelSource(Protocol):
+    """A plant that can say which discrete linear model it is (an optional extra verb)."""
+
+    def discrete_model(self) -> DiscreteModel:
+        """The model's matrices and the state every trial starts from."""
+        ...

@@ -38,6 +38,8 @@ import sys
 import time
 from collections.abc import Callable
 
+from ..core.errors import WorkbenchError
+
 __all__ = ["Channel", "ChannelClosed", "ChannelTimeout", "MAX_FRAME", "main"]
 
 #: Largest frame either side accepts, bytes (a garbled length is refused, not allocated).
@@ -45,15 +47,15 @@ MAX_FRAME = 1 << 20
 _HEADER = struct.Struct("<I")
 
 
-class ChannelClosed(Exception):
+class ChannelClosed(WorkbenchError):
     """The other end closed its pipe (it died, or exited)."""
 
 
-class ChannelTimeout(Exception):
+class ChannelTimeout(WorkbenchError):
     """No complete frame arrived in time."""
 
 
-class ChannelGarbled(Exception):
+class ChannelGarbled(WorkbenchError):
     """A frame longer than :data:`MAX_FRAME`: the other end wrote something else."""
 
 

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from ..core.errors import OptionError, Reconstructible, RunFailure
+from ..core.errors import OptionError, RunFailure, WorkbenchError
 
 __all__ = ["FmuError", "FmuRuntimeError", "ExportError", "ConfigFileError"]
 
 
-class FmuError(Reconstructible, ValueError):
+class FmuError(WorkbenchError, ValueError):
     """A bad FMU file or map: missing, corrupt, no binary, unknown variable, unit mismatch.
 
     Parameters
@@ -26,7 +26,7 @@ class FmuError(Reconstructible, ValueError):
         super().__init__(f"{fmu}: {message}")
 
 
-class FmuRuntimeError(Reconstructible, RuntimeError):
+class FmuRuntimeError(WorkbenchError, RuntimeError):
     """An FMU call failed or returned a non-finite value during a simulation.
 
     The trial runner catches it, keeps the trials completed so far and reports

@@ -22,13 +22,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 import scipy.linalg
 
 from ..core.errors import check_positive
-from ..core.protocols import PlantInfo, Signal
+from ..core.protocols import DiscreteModel, LinearModelSource, PlantInfo, Signal
 
 __all__ = ["DiscreteModel", "LinearPlant", "LinearModelSource", "zoh"]
 
@@ -59,51 +58,6 @@ def zoh(a: np.ndarray, b: np.ndarray, sample_time: float) -> tuple[np.ndarray, n
     block[:n, n:] = b * sample_time
     e = scipy.linalg.expm(block)
     return e[:n, :n], e[:n, n:]
-
-
-@dataclass(frozen=True)
-class DiscreteModel:
-    """The numbers of a discrete linear plant, for a fast whole-trial simulation.
-
-    Parameters
-    ----------
-    a : ndarray, shape (n, n) or (n,)
-        State matrix; a 1-D array is the diagonal of a diagonal state matrix.
-    b : ndarray, shape (n, m)
-        Input matrix (inputs in the order of :attr:`PlantInfo.inputs`).
-    c : ndarray, shape (q, n)
-        Output matrix (outputs in the order of :attr:`PlantInfo.outputs`).
-    x0 : ndarray, shape (n,)
-        State at the start of every trial.
-    """
-
-    a: np.ndarray
-    b: np.ndarray
-    c: np.ndarray
-    x0: np.ndarray
-
-    @property
-    def diagonal(self) -> bool:
-        """Whether :attr:`a` holds only the diagonal of the state matrix."""
-        return self.a.ndim == 1
-
-    @property
-    def n_states(self) -> int:
-        """Number of states n."""
-        return self.a.shape[0]
-
-    def dense_a(self) -> np.ndarray:
-        """The state matrix as a dense (n, n) array."""
-        return np.diag(self.a) if self.diagonal else self.a
-
-
-@runtime_checkable
-class LinearModelSource(Protocol):
-    """A plant that can say which discrete linear model it is (an optional extra verb)."""
-
-    def discrete_model(self) -> DiscreteModel:
-        """The model's matrices and the state every trial starts from."""
-        ...
 
 
 @dataclass

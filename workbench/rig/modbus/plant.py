@@ -36,7 +36,13 @@ from typing import Any
 import numpy as np
 
 from ...core.clock import Clock, Pacer
-from ...core.errors import CommunicationError, ImplausibleValue, OptionError, PlantTimeout
+from ...core.errors import (
+    CommunicationError,
+    ImplausibleValue,
+    OptionError,
+    PlantTimeout,
+    WorkbenchError,
+)
 from ...core.protocols import PlantInfo, Sample, Signal
 from .codec import decode, encode
 from .config import ModbusConfig, SignalMap
@@ -75,7 +81,7 @@ def read_plan(signals: Sequence[SignalMap]) -> list[tuple[str, int, int]]:
     return [(t, a, c) for t, a, c in plan]
 
 
-class _Refused(Exception):
+class _Refused(WorkbenchError):
     """The device answered with a Modbus exception code."""
 
     def __init__(self, code: int) -> None:
