@@ -58,6 +58,7 @@ def __dir__() -> list[str]:
 
 
 __all__ = [
+    "__version__",
     "OptionError",
     "MIDR",
     "MidrModel",

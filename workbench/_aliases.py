@@ -40,7 +40,7 @@ MOVED = {
     "workbench.disturbances": "workbench.signals.disturbances",
     "workbench.lti": "workbench.systems.lti",
     "workbench.minreal": "workbench.systems.minreal",
-    "workbench.analysis": "workbench.systems.analysis",
+    "workbench.analysis": "workbench.model.analysis",
     "workbench.innerloop": "workbench.control.innerloop",
     "workbench.qfilter": "workbench.control.qfilter",
     "workbench.learning": "workbench.control.learning",

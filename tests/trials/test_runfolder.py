@@ -157,7 +157,10 @@ def test_two_reproduce_into_one_folder(tmp_path, capsys):
 
     out = tmp_path / "rep"
     out.mkdir()
-    code = "import sys, time; from pathlib import Path; from workbench.runfolder.store import FolderLock;"
+    code = (
+        "import sys, time; from pathlib import Path; "
+        "from workbench.runfolder.store import FolderLock;"
+    )
     code += f"lock = FolderLock(Path({str(out)!r}), 'reproduce'); print('ready', flush=True);"
     code += "time.sleep(120)"
     proc = subprocess.Popen(

@@ -208,7 +208,7 @@ def _rod_from_args(args: argparse.Namespace) -> Rod:
         raise
 
 
-def _fmt(values, limit: int = 12) -> str:
+def format_value(values, limit: int = 12) -> str:
     """Complex values as ``a`` or ``a±bj`` (conjugates once), at most ``limit`` of them."""
     shown = [v for v in np.asarray(values, dtype=complex) if v.imag >= -1e-12 * max(1, abs(v))]
     text = [f"{v.real:.5g}" + (f"±{v.imag:.4g}j" if abs(v.imag) > 1e-12 else "") for v in shown]
@@ -245,15 +245,15 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"  cancelled pole {c.pole.real:+.6g} 1/s with zero {c.zero.real:+.6g} 1/s ({c.reason})"
         )
-    print("poles (1/s): " + _fmt(dm.poles))
-    print("zeros (1/s): " + _fmt(dm.zeros))
-    print("RHP zeros (1/s): " + _fmt(dm.rhp_zeros))
+    print("poles (1/s): " + format_value(dm.poles))
+    print("zeros (1/s): " + format_value(dm.zeros))
+    print("RHP zeros (1/s): " + format_value(dm.rhp_zeros))
     print(f"DC gain: {dm.dc_gain:.6g} K/W")
     d: Any = doc["discrete"]
     print(
         f"ZOH, T_s = {d['ts']:g} s: {d['states']} states, relative degree "
         f"{d['relative_degree']}, zeros outside the unit circle: "
-        + _fmt(dm.discrete_zeros[np.abs(dm.discrete_zeros) > 1])
+        + format_value(dm.discrete_zeros[np.abs(dm.discrete_zeros) > 1])
     )
     for entry in doc.get("frequency_response", []):  # type: ignore[attr-defined]
         m, e = entry["model"], entry["exact"]

@@ -1,3 +1,4 @@
-"""Foundation: errors, defaults, threads, interrupts, JSON, files, units, clocks and the plant protocols.
+"""Foundation: errors, defaults, threads, interrupts, JSON, files, units, clocks and the plant
+protocols.
 
 The lowest layer: it imports nothing else of the workbench."""

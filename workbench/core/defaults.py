@@ -236,7 +236,7 @@ LATE_TOLERANCE = 0.1
 MIN_TIME_SCALE = 0.01
 __all__ += ["LATE_TOLERANCE", "MIN_TIME_SCALE"]
 
-# -- safety: plausible ranges and interlocks (workbench.runner.interlocks; issues 8 and 9) -----------
+# -- safety: plausible ranges and interlocks (workbench.runner.interlocks; issues 8 and 9) ---
 #: Largest plausible |heat flow| of one Peltier element, W: every command to every actuator
 #: (the controlled element and the disturbing one) is checked against it before it is sent,
 #: for simulated plants too, and a run stops at the first command outside it. The rig's
@@ -321,7 +321,7 @@ __all__ += [
     "STREAM_INTERVAL",
 ]
 
-# -- run folders: ownership, heartbeat, space (workbench.runfolder.store, issue 8) -------------------
+# -- run folders: ownership, heartbeat, space (workbench.runfolder.store, issue 8) ---
 #: Seconds between two heartbeats of a live run in its status.json.
 RUN_HEARTBEAT = 2.0
 #: Age of the last heartbeat, s, after which a run of another host counts as dead.

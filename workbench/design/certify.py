@@ -627,7 +627,7 @@ def certify_dense(
     -------
     DenseCertificate
     """
-    from . import build
+    from .solve import build
 
     start = time.perf_counter()
     frequencies = check_int("frequencies", frequencies, 2)

@@ -1,1 +1,2 @@
-"""Running FMUs: archive checks, the ctypes FMI layer, the child process, name maps and the FMU plant."""
+"""Running FMUs: archive checks, the ctypes FMI layer, the child process, name maps and the FMU
+plant."""

@@ -99,10 +99,8 @@ class _Isolated:
         self.busy = False  # a request is out without its reply: the child cannot be asked
         self.messages: list[str] = []
         self._log_path = Path(folder) / "child.log"
-        import workbench
-
         env = dict(os.environ)
-        root = str(Path(workbench.__file__).resolve().parents[1])
+        root = str(Path(__file__).resolve().parents[2])  # the folder that holds workbench/
         env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
         to_child_r, to_child_w = os.pipe()
         to_parent_r, to_parent_w = os.pipe()

@@ -38,8 +38,8 @@ lock left by a dead process is recognised and taken over.
 *A dead run can be told from a live one.* While the folder is open a thread
 rewrites ``status.json`` every :data:`~workbench.core.defaults.RUN_HEARTBEAT`
 seconds (``heartbeat``, Unix time), and when a trial ends or begins (at most
-every :data:`~workbench.core.defaults.RUN_STATUS_INTERVAL` s: the trials done). :func:`run_state` (and
-:attr:`StoredRun.state`) say ``dead`` for a folder whose status is
+every :data:`~workbench.core.defaults.RUN_STATUS_INTERVAL` s: the trials done).
+:func:`run_state` (and :attr:`StoredRun.state`) say ``dead`` for a folder whose status is
 ``running`` but whose owner process is gone (same host: the PID and its start
 time; another host: a heartbeat older than :data:`~workbench.core.defaults.RUN_STALE_AFTER`).
 
@@ -1168,7 +1168,8 @@ class RunStore:
             Unit and meaning of each signal and number, stored as attributes.
         """
         # No Ctrl-C or SIGTERM inside: h5py turns one that lands in its callbacks into
-        # other errors; the interrupt is raised once the trial is on disk (workbench.core.interrupt).
+        # other errors; the interrupt is raised once the trial is on disk
+        # (workbench.core.interrupt).
         with interrupt.deferred(), self._io(f"trial {k} to trials.h5"):
             self._write_trial(k, signals, metrics, descriptions)
 

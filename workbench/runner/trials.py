@@ -476,7 +476,8 @@ def limit_work(trials: int, samples: int) -> None:
     Raises
     ------
     OptionError
-        ``trials``, if ``trials * samples`` exceeds :data:`~workbench.core.defaults.MAX_RUN_SAMPLES`.
+        ``trials``, if ``trials * samples`` exceeds
+        :data:`~workbench.core.defaults.MAX_RUN_SAMPLES`.
     """
     if trials * samples > defaults.MAX_RUN_SAMPLES:
         most = max(1, defaults.MAX_RUN_SAMPLES // max(samples, 1))

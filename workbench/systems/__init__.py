@@ -1,1 +1,2 @@
-"""Realisations and analysis: state space, minimal realisation, zeros, ZOH discretisation, the design model."""
+"""Realisations: state-space models, minimal realisation, transmission zeros, ZOH
+discretisation (generic: nothing here knows the rod)."""
