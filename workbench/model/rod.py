@@ -195,7 +195,7 @@ class Rod:
 def models_dir() -> Path:
     """The folder of rod definitions: ``$WORKBENCH_MODELS`` or ``models/`` of the checkout."""
     env = os.environ.get("WORKBENCH_MODELS")
-    return Path(env) if env else Path(__file__).resolve().parent.parent / "models"
+    return Path(env) if env else Path(__file__).resolve().parents[2] / "models"
 
 
 def load_rod(path: str | os.PathLike[str]) -> Rod:
