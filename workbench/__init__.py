@@ -32,8 +32,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 #: Where each public name lives.
 _LAZY = {
-    "DesignModel": "systems.analysis",
-    "design_model": "systems.analysis",
+    "DesignModel": "model.analysis",
+    "design_model": "model.analysis",
     "InnerLoop": "control.innerloop",
     "InnerLoopSettings": "control.innerloop",
     "MIDR": "model.midr",

@@ -72,11 +72,19 @@ class _Finder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
             return None
         return importlib.util.spec_from_loader(fullname, self)
 
+    def __init__(self) -> None:
+        self._specs: dict[str, importlib.machinery.ModuleSpec | None] = {}
+
     def create_module(self, spec: importlib.machinery.ModuleSpec) -> ModuleType:
-        return importlib.import_module(MOVED[spec.name])
+        module = importlib.import_module(MOVED[spec.name])
+        self._specs[module.__name__] = module.__spec__
+        return module
 
     def exec_module(self, module: ModuleType) -> None:
-        """Nothing to run: the module was run at its new home."""
+        """Nothing to run (the module ran at its new home); the import system has just set
+        the module's ``__spec__`` to the old name's: give it back its own, so that its
+        relative imports resolve from where it lives."""
+        module.__spec__ = self._specs.pop(module.__name__, module.__spec__)
 
 
 def install() -> None:
