@@ -33,9 +33,9 @@ import numpy as np  # noqa: E402
 
 from workbench.cli._common import to_jsonable  # noqa: E402
 from workbench.core import figstyle  # noqa: E402
-from workbench.model import exact
+from workbench.model import exact  # noqa: E402
 from workbench.model.analysis import design_model  # noqa: E402
-from workbench.model.midr import MIDR, _refined_solve_longdouble, _structural_matrices
+from workbench.model.midr import MIDR, _refined_solve_longdouble, _structural_matrices  # noqa: E402
 from workbench.model.rod import Rod  # noqa: E402
 
 #: Where the study writes unless told (covered by the repository's .gitignore).

@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 
 from workbench.cli._common import to_jsonable  # noqa: E402
 from workbench.core import figstyle  # noqa: E402
-from workbench.design import (
+from workbench.design import (  # noqa: E402
     METHODS,
     DesignProblem,
     DesignResult,

@@ -221,7 +221,12 @@ def _exception_classes() -> list[type]:
             continue
         mod = importlib.import_module(info.name)
         for _, obj in inspect.getmembers(mod, inspect.isclass):
-            if obj.__module__ == mod.__name__ and issubclass(obj, BaseException):
+            # warnings are categories of a message, not errors that are raised
+            if (
+                obj.__module__ == mod.__name__
+                and issubclass(obj, BaseException)
+                and not issubclass(obj, Warning)
+            ):
                 found.append(obj)
     return found
 

@@ -12,7 +12,7 @@ workbench`` and every command pay only for the modules they need.
 
 from __future__ import annotations
 
-from . import _startup  # noqa: F401  first: the command line's signals (see there)
+from .core import startup as _startup  # noqa: F401  first: the command line's signals (see there)
 
 # isort: split
 import importlib

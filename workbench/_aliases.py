@@ -59,6 +59,9 @@ MOVED = {
     "workbench.cooldown": "workbench.runner.cooldown",
     "workbench.progress": "workbench.runner.progress",
     "workbench.reproduce": "workbench.report.reproduce",
+    "workbench.verdicts": "workbench.report.verdicts",
+    "workbench.figstyle": "workbench.core.figstyle",
+    "workbench.steps": "workbench.runner.steps",
 }
 
 

@@ -65,7 +65,10 @@ def test_quiet_says_nothing_but_the_refusal(tmp_path):
 
 def test_elapsed_counts_the_whole_process():
     """The interpreter's start and the imports count (``reproduce`` said 7.6 s for 13.4 s)."""
-    code = "import time\ntime.sleep(0.6)\nfrom workbench.runner.progress import elapsed\nprint(elapsed())"
+    code = (
+        "import time\ntime.sleep(0.6)\nfrom workbench.runner.progress import elapsed\n"
+        "print(elapsed())"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert 0.6 <= float(out.stdout) < 60, out
 

@@ -26,7 +26,7 @@ pytestmark = pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
 def _handler_installed(pid: int) -> bool:
     """Whether process ``pid`` catches SIGTERM: the workbench's first line has run.
 
-    Python itself catches only SIGINT; ``workbench/_startup.py`` adds SIGTERM as the
+    Python itself catches only SIGINT; ``workbench/core/startup.py`` adds SIGTERM as the
     package's first line. Before that the interpreter is starting (``site`` and the
     environment's ``.pth`` files), and a signal there is the interpreter's to handle.
     """

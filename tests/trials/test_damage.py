@@ -25,7 +25,7 @@ from workbench.runfolder.store import RunStore, load_run, run_state
 
 
 def salvage_run(source, out):
-    """workbench.runfolder.store.salvage_run (imported here: the tests of the rest run without it)."""
+    """``runfolder.store.salvage_run`` (imported here: the other tests run without it)."""
     from workbench.runfolder.store import salvage_run as salvage
 
     return salvage(source, out)

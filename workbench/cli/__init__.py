@@ -8,7 +8,7 @@ valid name, ranges said by the option's own check, ``--quiet``). Bad input is
 one line on stderr and exit code 2.
 
 Ctrl-C and SIGTERM: recorded from the package's first line
-(:mod:`workbench._startup`), acknowledged at once on stderr ("interrupted
+(:mod:`workbench.core.startup`), acknowledged at once on stderr ("interrupted
 (SIGINT), stopping ..."), and the command ends on the same line ("stopped;
 results so far are kept") with exit code 130 or 143, never a traceback. A long
 command says "starting ..." before it loads its libraries; ``--quiet`` leaves
@@ -25,8 +25,8 @@ import sys
 import warnings
 from collections.abc import Iterator, Sequence
 
-from .. import _startup
 from ..core import interrupt, threads
+from ..core import startup as _startup
 from ..core.errors import OptionError, RunFailure
 from ..runner import progress
 from ._parser import Parser, commands, finish, listing, reached, unparsed

@@ -142,7 +142,7 @@ def _check_solver(args: argparse.Namespace) -> None:
     of that name (an empty name included: the default is had by leaving it out)."""
     if args.solver is None:
         return
-    from ..design._solvers import choose_solver
+    from ..design.solvers import choose_solver
     from ..mimo.backends import SDP_SOLVERS
 
     available = list(SDP_SOLVERS) if args.backend == "cvxpy" else ["ipopt"]

@@ -32,9 +32,9 @@ import numpy as np
 
 from ..core import defaults, interrupt
 from ._interrupts import with_stop_on_interrupt
-from ._solvers import choose_solver
 from .problem import DesignProblem
 from .result import DesignResult, SolveReport
+from .solvers import choose_solver
 
 __all__ = ["CasadiDesign", "installed_solvers", "NLP_SOLVERS"]
 

@@ -17,9 +17,9 @@ import cvxpy as cp
 import numpy as np
 
 from ..core import defaults
-from ._solvers import choose_solver
 from .problem import DesignProblem
 from .result import DesignResult, SolveReport
+from .solvers import choose_solver
 
 __all__ = ["CvxpyDesign", "installed_solvers"]
 

@@ -39,10 +39,10 @@ import numpy as np
 
 from ..core import defaults
 from ..core.errors import OptionError, check_int, check_positive
-from ..design._solvers import choose_solver
 from ..design.certify import local_maxima
 from ..design.result import JSON_KEYS as DESIGN_JSON_KEYS
 from ..design.result import Verification, _verify
+from ..design.solvers import choose_solver
 from .problem import MimoDesignProblem, embed
 
 __all__ = [

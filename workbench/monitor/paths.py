@@ -25,11 +25,12 @@ import os
 from pathlib import Path
 
 from ..core import fsio
+from ..core.errors import WorkbenchError
 
 __all__ = ["PathRefused", "resolve", "relative", "is_inside"]
 
 
-class PathRefused(ValueError):
+class PathRefused(WorkbenchError, ValueError):
     """A request named a path outside the root, or not a plain relative name."""
 
 
