@@ -97,167 +97,228 @@ def _per_trial(arr: np.ndarray) -> list[np.ndarray]:
     return out
 
 
-def _figure(study: Study, ds: Any, fig: dict[str, Any], plt: Any) -> Any:
+def _heatmap(study: Study, ds: Any, fig: dict[str, Any], f: Any, ax: Any) -> str:
+    """A value over two coordinates, as coloured cells.
+
+    Returns the note of the selection made ("" if none).
+    """
+    x, y, value = fig["x"], fig["y"], fig["value"]
+    view, note = _select(study, ds, fig, {x, y})
+    data = view[value].transpose(y, x).values.astype(float)
+    if fig.get("log"):
+        data = np.log10(data)
+    xs, ys = view[x].values, view[y].values
+    mesh = ax.pcolormesh(
+        np.arange(xs.size + 1), np.arange(ys.size + 1), data, cmap="viridis", shading="flat"
+    )
+    ax.set_xticks(np.arange(xs.size) + 0.5, [_tick(v) for v in xs], rotation=45, fontsize=7)
+    ax.set_yticks(np.arange(ys.size) + 0.5, [_tick(v) for v in ys], fontsize=7)
+    for (j, i), v in np.ndenumerate(data):
+        if np.isfinite(v) and data.size <= 150:
+            ax.text(i + 0.5, j + 0.5, f"{v:.3g}", ha="center", va="center", fontsize=6, color="w")
+    f.colorbar(mesh, ax=ax, label=("log10 " if fig.get("log") else "") + _label(ds, value))
+    ax.set_xlabel(_label(ds, x))
+    ax.set_ylabel(_label(ds, y))
+    return note
+
+
+def _histogram(study: Study, ds: Any, fig: dict[str, Any], f: Any, ax: Any) -> str:
+    """The distribution of a value over the tasks, per group.
+
+    Returns the note of the selection made ("" if none).
+    """
     from ..core import figstyle
 
-    kind = fig["kind"]
     by = fig.get("by")
+    value = fig["value"]
+    view, note = _select(study, ds, fig, set(study.dims))
+    finite = view[value].values[np.isfinite(view[value].values.astype(float))]
+    bins = np.histogram_bin_edges(finite, bins=int(fig.get("bins", 40))) if finite.size else 10
+    groups = _groups(view, by)
+    for (label, part), style in zip(groups, _styles(groups, by), strict=True):
+        v = part[value].values.astype(float).ravel()
+        v = v[np.isfinite(v)]
+        ax.hist(
+            v, bins=bins, histtype="step", linewidth=1.6, color=style["color"],
+            linestyle=style["linestyle"], label=f"{label} (n = {v.size})".strip(),
+        )  # fmt: skip
+    if "threshold" in fig:
+        ax.axvline(
+            float(fig["threshold"]),
+            **figstyle.reference(linestyle="--", label=f"{fig['threshold']:g}"),
+        )
+    ax.set_xlabel(_label(ds, value))
+    ax.set_ylabel("tasks (1)")
+    figstyle.legend_outside(ax)
+    return note
+
+
+def _envelope(study: Study, ds: Any, fig: dict[str, Any], f: Any, ax: Any) -> str:
+    """A value per trial: the median, the 10-90 % band and the extremes, per group.
+
+    Returns the note of the selection made ("" if none).
+    """
+    from ..core import figstyle
+
+    by = fig.get("by")
+    value = fig["value"]
+    view, note = _select(study, ds, fig, set(study.dims))
+    trial = view[value].dims[-1]
+    k = view[trial].values
+    groups = _groups(view, by)
+    for (label, part), style in zip(groups, _styles(groups, by), strict=True):
+        arr = part[value].values.reshape(-1, k.size)
+        # every task with a trial, also those whose trials stopped early (the worst
+        # ones): per trial, the statistics of the tasks that reached it
+        arr = arr[np.isfinite(arr).any(axis=1)]
+        if not arr.size:
+            continue
+        stopped = int((~np.isfinite(arr)).any(axis=1).sum())
+        med, lo, hi, least, most = _per_trial(arr)
+        c = style["color"]
+        ax.semilogy(
+            k,
+            med,
+            marker="o",
+            linestyle=style["linestyle"],
+            color=c,
+            label=f"{label} median (n = {arr.shape[0]}".strip()
+            + (f", {stopped} stopped early" if stopped else "")
+            + ")",
+        )
+        ax.fill_between(k, lo, hi, color=c, alpha=0.2)
+        ax.plot(k, least, ":", color=c, lw=0.8)
+        ax.plot(k, most, ":", color=c, lw=0.8)
+    if "threshold" in fig:
+        ax.axhline(
+            float(fig["threshold"]),
+            **figstyle.reference(linestyle="--", label=f"threshold {fig['threshold']:g}"),
+        )
+    ax.set_xlabel(f"{trial} (1)")
+    ax.set_ylabel(_label(ds, value))
+    figstyle.legend_outside(ax)
+    figstyle.note(f, "Band: 10-90 % of the tasks; dotted: the extremes.")
+    return note
+
+
+def _line(study: Study, ds: Any, fig: dict[str, Any], f: Any, ax: Any) -> str:
+    """A value against one coordinate, one line per group.
+
+    Returns the note of the selection made ("" if none).
+    """
+    from ..core import figstyle
+
+    by = fig.get("by")
+    x, value = fig["x"], fig["value"]
+    view, note = _select(study, ds, fig, {x} | ({by} if by else set()))
+    ax.set_xscale(fig.get("xscale", "linear"))
+    ax.set_yscale(fig.get("yscale", "linear"))
+    groups = _groups(view, by)
+    text = figstyle.plot_family(
+        ax,
+        [part[x].values for _, part in groups],
+        [part[value].values for _, part in groups],
+        [label or value for label, _ in groups],
+        styles=_styles(groups, by),
+        marker="o",
+        markersize=4,
+    )
+    ax.set_xlabel(_label(ds, x))
+    ax.set_ylabel(_label(ds, value))
+    if by:
+        figstyle.legend_outside(ax)
+    figstyle.note(f, text)
+    return note
+
+
+def _scatter(study: Study, ds: Any, fig: dict[str, Any], f: Any, ax: Any) -> str:
+    """Values of every task against one coordinate, one marker per series.
+
+    Returns the note of the selection made ("" if none).
+    """
+    from ..core import figstyle
+
+    by = fig.get("by")
+    x = fig["x"]
+    view, note = _select(study, ds, fig, {x} | ({by} if by else set()))
+    markers = ["x", "o", "s", "^", "d"]
+    series = [(name, label, part) for name in fig["values"] for label, part in _groups(view, by)]
+    colors = figstyle.palette(len(series))
+    for n, (name, label, part) in enumerate(series):
+        arr = part[name].transpose(x, ...).values
+        xs = np.repeat(part[x].values[:, None], arr.shape[-1], axis=1)
+        ok = np.isfinite(arr)
+        marker = markers[n % len(markers)]
+        filled = marker in ("x", "+")
+        color = colors[n]["color"]
+        face = {"color": color} if filled else {"facecolors": "none", "edgecolors": color}
+        ax.scatter(xs[ok], arr[ok], marker=marker, label=f"{name} {label}".strip(), **face)
+    if "hline" in fig:
+        ax.axhline(
+            float(fig["hline"]),
+            **figstyle.reference(linestyle="--", label=f"{fig['hline']:g}"),
+        )
+    yscale = fig.get("yscale", "linear")
+    if yscale == "symlog":
+        ax.set_yscale("symlog", linthresh=1e-3)
+    else:
+        ax.set_yscale(yscale)
+    ax.set_xlabel(_label(ds, x))
+    units = {ds[v].attrs.get("units", "1") for v in fig["values"] if v in ds.variables}
+    shown = units.pop() if len(units) == 1 else "1"
+    ax.set_ylabel(", ".join(fig["values"]) + f" ({shown})")
+    figstyle.legend_outside(ax)
+    return note
+
+
+def _spectrum(study: Study, ds: Any, fig: dict[str, Any], f: Any, ax: Any) -> str:
+    """A value over frequency (log-log), one line per group.
+
+    Returns the note of the selection made ("" if none).
+    """
+    from ..core import figstyle
+
+    by = fig.get("by")
+    value = fig["value"]
+    view, note = _select(study, ds, fig, {by} if by else set())
+    freq = view[value].dims[-1]
+    w = view[freq].values
+    pos = w > 0
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    groups = _groups(view, by)
+    text = figstyle.plot_family(
+        ax,
+        w[pos],
+        [np.maximum(part[value].values[pos], 1e-16) for _, part in groups],
+        [label or value for label, _ in groups],
+        styles=_styles(groups, by),
+    )
+    if "threshold" in fig:
+        ax.axvline(float(fig["threshold"]), **figstyle.reference(label=f"{fig['threshold']:g}"))
+    ax.set_xlabel(_label(ds, freq))
+    ax.set_ylabel(_label(ds, value))
+    if by:
+        figstyle.legend_outside(ax)
+    figstyle.note(f, text)
+    return note
+
+
+#: The figure kinds of a spec and what draws each.
+_KINDS = {
+    "heatmap": _heatmap,
+    "histogram": _histogram,
+    "envelope": _envelope,
+    "line": _line,
+    "scatter": _scatter,
+    "spectrum": _spectrum,
+}
+
+
+def _figure(study: Study, ds: Any, fig: dict[str, Any], plt: Any) -> Any:
     f, ax = plt.subplots(figsize=(6.4, 4.4))
     title = fig.get("title", "")
-    if kind == "heatmap":
-        x, y, value = fig["x"], fig["y"], fig["value"]
-        view, note = _select(study, ds, fig, {x, y})
-        data = view[value].transpose(y, x).values.astype(float)
-        if fig.get("log"):
-            data = np.log10(data)
-        xs, ys = view[x].values, view[y].values
-        mesh = ax.pcolormesh(
-            np.arange(xs.size + 1), np.arange(ys.size + 1), data, cmap="viridis", shading="flat"
-        )
-        ax.set_xticks(np.arange(xs.size) + 0.5, [_tick(v) for v in xs], rotation=45, fontsize=7)
-        ax.set_yticks(np.arange(ys.size) + 0.5, [_tick(v) for v in ys], fontsize=7)
-        for (j, i), v in np.ndenumerate(data):
-            if np.isfinite(v) and data.size <= 150:
-                ax.text(
-                    i + 0.5, j + 0.5, f"{v:.3g}", ha="center", va="center", fontsize=6, color="w"
-                )
-        f.colorbar(mesh, ax=ax, label=("log10 " if fig.get("log") else "") + _label(ds, value))
-        ax.set_xlabel(_label(ds, x))
-        ax.set_ylabel(_label(ds, y))
-    elif kind == "histogram":
-        value = fig["value"]
-        view, note = _select(study, ds, fig, set(study.dims))
-        finite = view[value].values[np.isfinite(view[value].values.astype(float))]
-        bins = np.histogram_bin_edges(finite, bins=int(fig.get("bins", 40))) if finite.size else 10
-        groups = _groups(view, by)
-        for (label, part), style in zip(groups, _styles(groups, by), strict=True):
-            v = part[value].values.astype(float).ravel()
-            v = v[np.isfinite(v)]
-            ax.hist(
-                v, bins=bins, histtype="step", linewidth=1.6, color=style["color"],
-                linestyle=style["linestyle"], label=f"{label} (n = {v.size})".strip(),
-            )  # fmt: skip
-        if "threshold" in fig:
-            ax.axvline(
-                float(fig["threshold"]),
-                **figstyle.reference(linestyle="--", label=f"{fig['threshold']:g}"),
-            )
-        ax.set_xlabel(_label(ds, value))
-        ax.set_ylabel("tasks (1)")
-        figstyle.legend_outside(ax)
-    elif kind == "envelope":
-        value = fig["value"]
-        view, note = _select(study, ds, fig, set(study.dims))
-        trial = view[value].dims[-1]
-        k = view[trial].values
-        groups = _groups(view, by)
-        for (label, part), style in zip(groups, _styles(groups, by), strict=True):
-            arr = part[value].values.reshape(-1, k.size)
-            # every task with a trial, also those whose trials stopped early (the worst
-            # ones): per trial, the statistics of the tasks that reached it
-            arr = arr[np.isfinite(arr).any(axis=1)]
-            if not arr.size:
-                continue
-            stopped = int((~np.isfinite(arr)).any(axis=1).sum())
-            med, lo, hi, least, most = _per_trial(arr)
-            c = style["color"]
-            ax.semilogy(
-                k,
-                med,
-                marker="o",
-                linestyle=style["linestyle"],
-                color=c,
-                label=f"{label} median (n = {arr.shape[0]}".strip()
-                + (f", {stopped} stopped early" if stopped else "")
-                + ")",
-            )
-            ax.fill_between(k, lo, hi, color=c, alpha=0.2)
-            ax.plot(k, least, ":", color=c, lw=0.8)
-            ax.plot(k, most, ":", color=c, lw=0.8)
-        if "threshold" in fig:
-            ax.axhline(
-                float(fig["threshold"]),
-                **figstyle.reference(linestyle="--", label=f"threshold {fig['threshold']:g}"),
-            )
-        ax.set_xlabel(f"{trial} (1)")
-        ax.set_ylabel(_label(ds, value))
-        figstyle.legend_outside(ax)
-        figstyle.note(f, "Band: 10-90 % of the tasks; dotted: the extremes.")
-    elif kind == "line":
-        x, value = fig["x"], fig["value"]
-        view, note = _select(study, ds, fig, {x} | ({by} if by else set()))
-        ax.set_xscale(fig.get("xscale", "linear"))
-        ax.set_yscale(fig.get("yscale", "linear"))
-        groups = _groups(view, by)
-        text = figstyle.plot_family(
-            ax,
-            [part[x].values for _, part in groups],
-            [part[value].values for _, part in groups],
-            [label or value for label, _ in groups],
-            styles=_styles(groups, by),
-            marker="o",
-            markersize=4,
-        )
-        ax.set_xlabel(_label(ds, x))
-        ax.set_ylabel(_label(ds, value))
-        if by:
-            figstyle.legend_outside(ax)
-        figstyle.note(f, text)
-    elif kind == "scatter":
-        x = fig["x"]
-        view, note = _select(study, ds, fig, {x} | ({by} if by else set()))
-        markers = ["x", "o", "s", "^", "d"]
-        series = [
-            (name, label, part) for name in fig["values"] for label, part in _groups(view, by)
-        ]
-        colors = figstyle.palette(len(series))
-        for n, (name, label, part) in enumerate(series):
-            arr = part[name].transpose(x, ...).values
-            xs = np.repeat(part[x].values[:, None], arr.shape[-1], axis=1)
-            ok = np.isfinite(arr)
-            marker = markers[n % len(markers)]
-            filled = marker in ("x", "+")
-            color = colors[n]["color"]
-            face = {"color": color} if filled else {"facecolors": "none", "edgecolors": color}
-            ax.scatter(xs[ok], arr[ok], marker=marker, label=f"{name} {label}".strip(), **face)
-        if "hline" in fig:
-            ax.axhline(
-                float(fig["hline"]),
-                **figstyle.reference(linestyle="--", label=f"{fig['hline']:g}"),
-            )
-        yscale = fig.get("yscale", "linear")
-        if yscale == "symlog":
-            ax.set_yscale("symlog", linthresh=1e-3)
-        else:
-            ax.set_yscale(yscale)
-        ax.set_xlabel(_label(ds, x))
-        units = {ds[v].attrs.get("units", "1") for v in fig["values"] if v in ds.variables}
-        shown = units.pop() if len(units) == 1 else "1"
-        ax.set_ylabel(", ".join(fig["values"]) + f" ({shown})")
-        figstyle.legend_outside(ax)
-    elif kind == "spectrum":
-        value = fig["value"]
-        view, note = _select(study, ds, fig, {by} if by else set())
-        freq = view[value].dims[-1]
-        w = view[freq].values
-        pos = w > 0
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        groups = _groups(view, by)
-        text = figstyle.plot_family(
-            ax,
-            w[pos],
-            [np.maximum(part[value].values[pos], 1e-16) for _, part in groups],
-            [label or value for label, _ in groups],
-            styles=_styles(groups, by),
-        )
-        if "threshold" in fig:
-            ax.axvline(float(fig["threshold"]), **figstyle.reference(label=f"{fig['threshold']:g}"))
-        ax.set_xlabel(_label(ds, freq))
-        ax.set_ylabel(_label(ds, value))
-        if by:
-            figstyle.legend_outside(ax)
-        figstyle.note(f, text)
+    note = _KINDS[fig["kind"]](study, ds, fig, f, ax)
     ax.grid(True, which="both", alpha=0.3)
     ax.set_title(
         (title or f"{study.name}: {fig.get('value', ', '.join(fig.get('values', [])))}")

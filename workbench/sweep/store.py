@@ -166,27 +166,11 @@ def _fill(kind: str) -> Any:
     return "" if kind == "str" else math.nan
 
 
-def build_dataset(study: Study, store: TaskStore):  # noqa: ANN201 - xarray.Dataset
-    """The study's labelled dataset from what the store holds (missing tasks: NaN, task_status 0).
-
-    Every output is a variable of its own name; the task's bookkeeping (its status,
-    error, time and key) are variables of names no output has (:data:`BOOKKEEPING`).
-
-    Parameters
-    ----------
-    study : Study
-        The parsed spec.
-    store : TaskStore
-        Its task store.
-
-    Returns
-    -------
-    xarray.Dataset
-    """
-    import xarray as xr
-
+def _collect(study: Study, store: TaskStore) -> tuple[Any, ...]:
+    """Per task of the grid: (scalar outputs, array outputs by index, status, error, wall
+    time in s, task key) from what the store holds."""
     records = store.results()
-    dims, shape = study.dims, study.shape
+    shape = study.shape
     names = study.outputs
     scalars: dict[str, np.ndarray] = {}
     arrays: dict[str, dict[tuple[int, ...], list[float]]] = {}
@@ -222,6 +206,11 @@ def build_dataset(study: Study, store: TaskStore):  # noqa: ANN201 - xarray.Data
                 scalars[name][idx] = v if OUTPUTS[name].kind == "str" else float(v)
             else:
                 arrays[name][idx] = list(v)
+    return scalars, arrays, status, error, seconds, key_var
+
+
+def _parameters(study: Study) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(variables, coordinates) of the spec's axes and Monte Carlo draws."""
     variables: dict[str, Any] = {}
     coords: dict[str, Any] = {}
     for axis in study.axes:
@@ -246,6 +235,80 @@ def build_dataset(study: Study, store: TaskStore):  # noqa: ANN201 - xarray.Data
                     "distribution_parameters": json.dumps([d.a, d.b]),
                 },
             )
+    return variables, coords
+
+
+def _bookkeeping(dims: Any, status: Any, error: Any, seconds: Any, key_var: Any) -> dict[str, Any]:
+    """The variables of each task's bookkeeping (:data:`BOOKKEEPING`)."""
+    return {
+        "task_status": (
+            dims,
+            status,
+            {
+                "long_name": "status of the task (not of a solver: see solver_status)",
+                "flag_values": "0 1 2",
+                "flag_meanings": "missing done failed",
+            },
+        ),
+        "error": (dims, error, {"long_name": "error of a failed task"}),
+        "seconds": (
+            dims,
+            seconds,
+            {"units": "s", "long_name": "wall time of the task", "deterministic": 0},
+        ),
+        "task_key": (dims, key_var, {"long_name": "hash of parameters and version"}),
+    }
+
+
+def _attributes(study: Study, status: Any) -> dict[str, Any]:
+    """The dataset's global attributes: the spec, the rod, fixed parameters, counts."""
+    fixed = (
+        {
+            k: {"value": v, "unit": PARAMS[k].unit}
+            for k, v in study.tasks[0].params.items()
+            if k not in study.dims and k not in study.drawn
+        }
+        if study.tasks
+        else {}
+    )
+    return {
+        "title": study.name,
+        "description": study.description,
+        "source": study.source,
+        "spec": study.text,
+        "workbench_version": __version__,
+        "rod": json.dumps(study.rod.describe()),
+        "parameters": json.dumps(fixed),
+        "compute": " ".join(study.compute),
+        "tasks": len(study.tasks),
+        "tasks_done": int((status == 1).sum()),
+        "tasks_failed": int((status == 2).sum()),
+        "Conventions": "CF-1.10",
+    }
+
+
+def build_dataset(study: Study, store: TaskStore):  # noqa: ANN201 - xarray.Dataset
+    """The study's labelled dataset from what the store holds (missing tasks: NaN, task_status 0).
+
+    Every output is a variable of its own name; the task's bookkeeping (its status,
+    error, time and key) are variables of names no output has (:data:`BOOKKEEPING`).
+
+    Parameters
+    ----------
+    study : Study
+        The parsed spec.
+    store : TaskStore
+        Its task store.
+
+    Returns
+    -------
+    xarray.Dataset
+    """
+    import xarray as xr
+
+    scalars, arrays, status, error, seconds, key_var = _collect(study, store)
+    dims, shape, names = study.dims, study.shape, study.outputs
+    variables, coords = _parameters(study)
     for name in names:
         o = OUTPUTS[name]
         attrs = {"units": o.unit, "long_name": o.meaning, "deterministic": int(o.deterministic)}
@@ -278,53 +341,13 @@ def build_dataset(study: Study, store: TaskStore):  # noqa: ANN201 - xarray.Data
             values = np.arange(start, start + size)
             attrs = {"units": "1", "long_name": EXTRA_DIMS[extra]}
         coords[extra] = (extra, values, attrs)
-    bookkeeping = {
-        "task_status": (
-            dims,
-            status,
-            {
-                "long_name": "status of the task (not of a solver: see solver_status)",
-                "flag_values": "0 1 2",
-                "flag_meanings": "missing done failed",
-            },
-        ),
-        "error": (dims, error, {"long_name": "error of a failed task"}),
-        "seconds": (
-            dims,
-            seconds,
-            {"units": "s", "long_name": "wall time of the task", "deterministic": 0},
-        ),
-        "task_key": (dims, key_var, {"long_name": "hash of parameters and version"}),
-    }
+    bookkeeping = _bookkeeping(dims, status, error, seconds, key_var)
     assert tuple(bookkeeping) == BOOKKEEPING
     clash = (set(variables) | set(coords)) & set(bookkeeping)
     if clash:  # pragma: no cover - outputs and parameters are named apart (tested)
         raise RuntimeError(f"variables named twice in the dataset: {sorted(clash)}")
     variables.update(bookkeeping)
-    fixed = (
-        {
-            k: {"value": v, "unit": PARAMS[k].unit}
-            for k, v in study.tasks[0].params.items()
-            if k not in dims and k not in study.drawn
-        }
-        if study.tasks
-        else {}
-    )
-    attrs = {
-        "title": study.name,
-        "description": study.description,
-        "source": study.source,
-        "spec": study.text,
-        "workbench_version": __version__,
-        "rod": json.dumps(study.rod.describe()),
-        "parameters": json.dumps(fixed),
-        "compute": " ".join(study.compute),
-        "tasks": len(study.tasks),
-        "tasks_done": int((status == 1).sum()),
-        "tasks_failed": int((status == 2).sum()),
-        "Conventions": "CF-1.10",
-    }
-    return xr.Dataset(variables, coords=coords, attrs=attrs)
+    return xr.Dataset(variables, coords=coords, attrs=_attributes(study, status))
 
 
 def write_dataset(ds: Any, path: str | os.PathLike[str]) -> Path:
