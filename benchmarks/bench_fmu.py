@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.fmi.plant import FmuPlant
-from workbench.fmu.export import ExportConfig, export_fmu
+from workbench.fmu import ExportConfig, export_fmu
 from workbench.model.midr import MIDR
 from workbench.model.rod import Rod
 from workbench.plants import make_plant, zoh

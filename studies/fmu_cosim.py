@@ -37,7 +37,7 @@ import numpy as np  # noqa: E402
 from workbench.core import figstyle  # noqa: E402
 from workbench.core.jsonio import to_jsonable  # noqa: E402
 from workbench.fmi.plant import FmuPlant  # noqa: E402
-from workbench.fmu.export import ExportConfig, export_fmu  # noqa: E402
+from workbench.fmu import ExportConfig, export_fmu  # noqa: E402
 from workbench.fmu.validate import standard_inputs  # noqa: E402
 from workbench.model.rod import Rod  # noqa: E402
 from workbench.plants import make_plant  # noqa: E402

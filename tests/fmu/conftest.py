@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from workbench.fmu.export import ExportConfig, export_fmu, load_export_config
+from workbench.fmu import ExportConfig, export_fmu, load_export_config
 
 DATA = Path(__file__).resolve().parent / "data"
 

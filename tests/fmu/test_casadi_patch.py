@@ -14,7 +14,8 @@ from fmpy.validation import validate_fmu
 
 from workbench.fmi.errors import ExportError
 from workbench.fmu import casadi_patch
-from workbench.fmu.export import ExportConfig, dae_builder
+from workbench.fmu.me import dae_builder
+from workbench.fmu.settings import ExportConfig
 
 N_EQUATIONS = 13 + 4  # states and outputs of MIDR(3) on 4 segments
 

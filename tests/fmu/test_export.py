@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from workbench.core.errors import OptionError
-from workbench.fmu.export import ExportConfig, Interface, load_export_config
+from workbench.fmu import ExportConfig, Interface, load_export_config
 from workbench.fmu.validate import standard_inputs, validate_fmu
 from workbench.model.rod import PARAMETERS, Rod
 
@@ -108,7 +108,7 @@ def test_standard_inputs_step_every_channel():
 
 
 def test_export_higher_order_other_segments(fmu_dir):
-    from workbench.fmu.export import export_fmu
+    from workbench.fmu import export_fmu
 
     path = export_fmu(ExportConfig(order=2, segments=3, kind="cs", fmi=3), fmu_dir / "m2s3.fmu")
     report = validate_fmu(path, duration=600.0)

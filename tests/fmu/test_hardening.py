@@ -14,7 +14,7 @@ from workbench.cli import main
 from workbench.core import defaults
 from workbench.fmi.errors import ConfigFileError, ExportError, FmuError
 from workbench.fmi.plant import FmuPlant
-from workbench.fmu.export import ExportConfig, export_fmu, load_export_config
+from workbench.fmu import ExportConfig, export_fmu, load_export_config
 
 from .conftest import build_faulty, faulty_description
 
@@ -270,7 +270,7 @@ def test_a_full_disk_during_export_is_one_line_and_leaves_no_build_folder(
 def test_the_build_folder_goes_on_ctrl_c(tmp_path, monkeypatch):
     import tempfile
 
-    import workbench.fmu.export as export
+    import workbench.fmu.cs as cs
 
     scratch = tmp_path / "scratch"
     scratch.mkdir()
@@ -279,7 +279,7 @@ def test_the_build_folder_goes_on_ctrl_c(tmp_path, monkeypatch):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(export, "_compile", interrupted)
+    monkeypatch.setattr(cs, "compile_library", interrupted)
     with pytest.raises(KeyboardInterrupt):
         export_fmu(ExportConfig(), tmp_path / "rod.fmu")
     assert list(scratch.iterdir()) == []

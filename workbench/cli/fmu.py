@@ -108,7 +108,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from ..fmu.export import export_fmu, load_export_config
+    from ..fmu.export import export_fmu
+    from ..fmu.recipe import load_export_config
 
     config = load_export_config(
         args.config, order=args.order, segments=args.segments, kind=args.kind, fmi=args.fmi
