@@ -6,6 +6,11 @@ The numerical comparison drives the FMU through :class:`~workbench.fmi.plant.Fmu
 internal ``midr:M`` plant of :func:`workbench.plants.make_plant` (the exact
 zero-order-hold discretisation of MIDR(M), the plant the trial runner uses)
 for a rod with the FMU's parameter values.
+
+It checks any FMU (the workbench's or a vendor's) and uses nothing of the export
+side; it lives in this package, not with the FMU runner of :mod:`workbench.fmi`,
+because its reference is a plant of :func:`workbench.plants.make_plant`, a layer
+above :mod:`workbench.fmi`.
 """
 
 from __future__ import annotations
