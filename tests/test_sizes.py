@@ -22,7 +22,6 @@ LONGER: dict[str, str] = {
     "core/figstyle.py": "the one figure style (702 lines): split when it next grows",
     "design/certify.py": "the SISO and dense certifications, made one by the design side",
     "design/certify.py:certify_dense": "the dense MIMO certification, made one with the SISO",
-    "fmu/export.py": "the FMU exporter: split along its responsibilities (issue 19)",
     "mimo/backends.py": "the MIMO copy of the backends: removed by the design side",
     "mimo/section.py:mimo_section": "the MIMO copy of the report: removed with mimo/",
     "mimo/trials.py": "the MIMO copy of the trial runner: removed by the run side",
