@@ -11,6 +11,7 @@ from workbench.innerloop import InnerLoop
 from workbench.plants.pde import FiniteVolume
 from workbench.rod import Rod
 from workbench.sweep.truth import (
+    MarginGrid,
     ModalPlant,
     convergence_margin,
     exact_plant,
@@ -114,3 +115,78 @@ def test_margin_on_the_design_grid_is_the_designs_hinf(loop):
     # on a dense grid it can only be larger, and not by much for a smooth response
     dense, _ = convergence_margin(loop, problem.qfilter, result.l, nominal, 20000)
     assert result.hinf - 1e-12 <= dense < result.hinf + 1e-2
+
+
+# -- the margin of one design on many plants (MarginGrid) ------------------------------------
+@pytest.fixture(scope="module")
+def designed(loop):
+    problem = DesignProblem.from_loop(loop, DesignSettings(method="proposed", grid=300))
+    return problem, solve(problem)
+
+
+def _truths():
+    rod = Rod.paper()
+    yield exact_plant(rod)
+    for changes in (
+        {"convection": 190.0, "conductivity": 40.0},
+        {"density": 6500.0, "specific_heat": 500.0},
+        {"convection": 60.0, "conductivity": 64.0, "density": 9500.0},
+    ):
+        yield exact_plant(rod.with_params(changes))
+    yield midr_plant(rod, 3, 4)  # the design model's own order: few modes, no series
+    yield midr_plant(rod.with_params({"conductivity": 45.0}), 5, 12)
+
+
+@pytest.mark.parametrize("frequencies", [2, 9, 5000, 100_000])
+def test_margin_from_a_few_points_is_the_whole_grids_to_the_bit(loop, designed, frequencies):
+    """The maximum found where the cheap evaluation puts it is the maximum of every point
+    computed exactly, its value and its (first) frequency, bit for bit."""
+    problem, result = designed
+    grid = MarginGrid(loop, problem.qfilter, result.l, frequencies)
+    for truth in _truths():
+        fast, dense = grid.margin(truth), grid.dense(truth)
+        assert fast == dense, truth.name
+        assert dense == convergence_margin(loop, problem.qfilter, result.l, truth, frequencies)
+        at = grid.points(truth)
+        if frequencies >= 5000:
+            assert at is not None and at.size <= 64, truth.name  # a few points, not the grid
+
+
+def test_a_value_does_not_depend_on_the_points_computed_with_it(loop, designed):
+    """Every value at a set of two or more points is the whole grid's there."""
+    problem, result = designed
+    grid = MarginGrid(loop, problem.qfilter, result.l, 100_000)
+    truth = exact_plant(Rod.paper().with_params({"convection": 140.0}))
+    full = grid.values(truth.at(grid.loop.q))
+    rng = np.random.default_rng(3)
+    for n in (2, 3, 5, 8, 17, 64, 1000):
+        at = np.sort(rng.choice(full.size, n, replace=False))
+        assert grid.values(truth.at(grid.loop.q[at]), at).tobytes() == full[at].tobytes(), n
+
+
+def test_the_cheap_evaluation_is_within_its_bound():
+    """The fast modes as one polynomial in 1/q: the error, against the exact sum, is
+    within the bound it states, and that bound is tiny."""
+    from workbench.sweep.truth import _series
+
+    omega = np.linspace(0.0, np.pi, 20_001)
+    q = np.exp(1j * omega)
+    for truth in _truths():
+        g, bound = _series(truth, np.conj(q))
+        exact = truth.at(q)
+        assert np.max(np.abs(g - exact)) <= bound, truth.name
+        assert bound < 1e-12 * truth.dc_gain, truth.name
+
+
+def test_a_plant_the_series_cannot_bound_is_computed_at_every_point(loop, designed):
+    """A pole on the unit circle (between two grid points) has no bounded series: every point."""
+    problem, result = designed
+    grid = MarginGrid(loop, problem.qfilter, result.l, 2000)
+    truth = exact_plant(Rod.paper())
+    pole = np.exp(0.1234567j)
+    marginal = ModalPlant(
+        np.r_[pole, truth.poles], np.r_[1e-6, truth.gains], truth.delay_gain, 1.0, "marginal"
+    )
+    assert np.isfinite(grid.dense(marginal)[0])
+    assert grid.points(marginal) is None
+    assert grid.margin(marginal) == grid.dense(marginal)

@@ -32,6 +32,8 @@ _caches: dict[str, OrderedDict[Hashable, Any]] = {}
 _key_locks: dict[tuple[str, Hashable], threading.Lock] = {}
 #: Entries kept per cache (the study's distinct design models, designs, truth rods).
 _CACHE_SIZE = 64
+#: Fewer of the caches whose entries are arrays over the margin's grid (about 9 MB at 1e5 points).
+_CACHE_SIZES = {"loop_grid": 2, "margin_grid": 4}
 _stats = {"hits": 0, "misses": 0}
 
 
@@ -64,7 +66,7 @@ def _cached(name: str, key: Hashable, build: Callable[[], Any]) -> Any:
         with _lock:
             _stats["misses"] += 1
             cache[key] = value
-            while len(cache) > _CACHE_SIZE:
+            while len(cache) > _CACHE_SIZES.get(name, _CACHE_SIZE):
                 old, _ = cache.popitem(last=False)
                 _key_locks.pop((name, old), None)
     return value
@@ -225,24 +227,41 @@ def _design_facts(p: Mapping[str, Any]) -> dict[str, object]:
     }
 
 
-def _margin(p: Mapping[str, Any]) -> dict[str, object]:
-    from .truth import ModalPlant, convergence_margin
+def _loop_grid(p: Mapping[str, Any]):  # noqa: ANN202 - a LoopGrid
+    from .truth import LoopGrid
 
-    problem, r = _design(p)
+    freq = int(p["frequencies"])
+
+    def build():  # noqa: ANN202
+        return LoopGrid(_loop(p), np.linspace(0.0, np.pi, freq))
+
+    return _cached("loop_grid", (_model_key(p), freq), build)
+
+
+def _margin_grid(p: Mapping[str, Any]):  # noqa: ANN202 - (MarginGrid, nominal margin)
+    """The design's margin grid and its margin on the design model (once per design)."""
+    from .truth import MarginGrid, ModalPlant
+
+    def build():  # noqa: ANN202
+        problem, r = _design(p)
+        grid = MarginGrid(_loop_grid(p), problem.qfilter, r.l)
+        d = _loop(p).model.siso_discrete  # the design model itself, as a modal plant
+        lam, V = np.linalg.eig(np.asarray(d.A))
+        res = (np.asarray(d.C)[0] @ V) * np.linalg.solve(V, np.asarray(d.B)[:, 0])
+        nominal = ModalPlant(lam, res, 0.0, _loop(p).model.sample_time, "design model")
+        return grid, grid.margin(nominal)[0]
+
+    key = (_model_key(p), tuple(p[n] for n in _DESIGN), int(p["frequencies"]))
+    return _cached("margin_grid", key, build)
+
+
+def _margin(p: Mapping[str, Any]) -> dict[str, object]:
+    _, r = _design(p)
     if r.l is None:
         nan = float("nan")
         return {"nominal_margin": nan, "margin": nan, "margin_omega": nan, "monotonic": False}
-    loop = _loop(p)
-    freq = int(p["frequencies"])
-
-    def nominal() -> ModalPlant:  # the design model itself, as a modal plant
-        d = loop.model.siso_discrete
-        lam, V = np.linalg.eig(np.asarray(d.A))
-        res = (np.asarray(d.C)[0] @ V) * np.linalg.solve(V, np.asarray(d.B)[:, 0])
-        return ModalPlant(lam, res, 0.0, loop.model.sample_time, "design model")
-
-    nominal_margin, _ = convergence_margin(loop, problem.qfilter, r.l, nominal(), freq)
-    margin, omega = convergence_margin(loop, problem.qfilter, r.l, _truth(p), freq)
+    grid, nominal_margin = _margin_grid(p)
+    margin, omega = grid.margin(_truth(p))
     return {
         "nominal_margin": nominal_margin,
         "margin": margin,

@@ -36,6 +36,15 @@ so ``P_true = G_d C_w / (1 + G_d C_y)`` (evaluated in a form without the
 controller's pole at ``q = 1``, see :func:`loop_response`). With ``G_d`` the design model this is
 the loop's own ``P_wy`` (tested), with the true plant it is the response the
 ILC law sees on the rig.
+
+A study asks the margin of one design on many truth plants (1000 rods, 1e5
+frequencies each). :class:`MarginGrid` keeps what does not depend on the plant
+(the loop's terms, ``Q`` and ``L`` on the grid) and finds the maximum in two
+passes: a cheap evaluation of the plant (its fast modes summed as one short
+polynomial in ``q^-1``, with a bound on the error) tells the few points where the
+maximum can be, and only those are computed exactly, by the operations the
+whole grid uses, so that the margin and its frequency are those of the whole
+grid to the last bit (:func:`convergence_margin` computes every point).
 """
 
 from __future__ import annotations
@@ -48,12 +57,34 @@ from .. import defaults, exact
 from ..errors import OptionError, RunFailure, check_int, check_positive
 from ..rod import Rod
 
-__all__ = ["ModalPlant", "exact_plant", "midr_plant", "loop_response", "convergence_margin"]
+__all__ = [
+    "ModalPlant",
+    "exact_plant",
+    "midr_plant",
+    "LoopGrid",
+    "loop_response",
+    "MarginGrid",
+    "convergence_margin",
+]
 
 #: Modes whose discrete pole ``e^{p T}`` is below this are lumped into one delay term.
 _NEGLIGIBLE = 1e-18
 #: Most modes the exact series keeps (a tiny T_s needs many).
 _MAX_MODES = 200_000
+#: Every point of a grid.
+_ALL = slice(None)
+#: The cheap evaluation's series is cut where its rest is below this, relative to sum |g|/(1-|p|).
+_SERIES_TOLERANCE = 1e-15
+#: Cost of a mode summed as it is (subtract, divide, add) in terms of a Horner step (multiply, add).
+_DIVIDE_COST = 3.5
+#: Rounding allowed for in |Q (1 - P L)|, relative to max |Q (1 - P L)| + |Q| (1 + |P L|): far above
+#: it (1e-13 at most, measured), far below the differences that tell grid points apart.
+_SLACK = 1e-9
+#: Largest share of the grid evaluated exactly by MarginGrid.margin (else: every point).
+_MOST_EXACT = 0.05
+#: Fewest points evaluated exactly together: numpy multiplies the complex numbers of an array
+#: of one element by another loop than those of longer arrays, which rounds differently.
+_FEWEST_EXACT = 8
 
 
 @dataclass(frozen=True)
@@ -84,10 +115,22 @@ class ModalPlant:
 
     def response(self, omega: np.ndarray) -> np.ndarray:
         """``G_d(e^{j omega})`` at normalised frequencies ``omega`` (rad/sample), K/W."""
-        q = np.exp(1j * np.atleast_1d(np.asarray(omega, dtype=float)))
+        return self.at(np.exp(1j * np.atleast_1d(np.asarray(omega, dtype=float))))
+
+    def at(self, q: np.ndarray) -> np.ndarray:
+        """``G_d(q)`` at points ``q`` of the complex plane, K/W.
+
+        The modes are added one after the other, in place (no temporary per mode),
+        each value by the same operations whatever the other points are: the value
+        at a point does not depend on the array it is part of.
+        """
+        q = np.asarray(q, dtype=complex)
         out = self.delay_gain / q
+        term = np.empty_like(out)
         for g, p in zip(self.gains, self.poles, strict=True):
-            out = out + g / (q - p)
+            np.subtract(q, p, out=term)
+            np.divide(g, term, out=term)
+            np.add(out, term, out=out)
         return out
 
     @property
@@ -219,8 +262,8 @@ def _bilinear(F: np.ndarray, rows: np.ndarray, cols: np.ndarray, q: np.ndarray) 
     return np.stack([rows @ np.linalg.solve(qq * eye - F, cols) for qq in q], axis=-1)
 
 
-def loop_response(loop: object, plant: np.ndarray, omega: np.ndarray) -> np.ndarray:
-    """Closed-loop response w -> y of an inner loop around another plant.
+class LoopGrid:
+    """The inner loop's part of ``P_true`` on a grid ``q = e^{j omega}``, plant apart.
 
     The observer's disturbance state integrates (its eigenvalue is exactly 1),
     so ``C_w`` and ``C_y`` have a pole at ``q = 1``; with
@@ -231,7 +274,77 @@ def loop_response(loop: object, plant: np.ndarray, omega: np.ndarray) -> np.ndar
             / ((q - 1)(1 + G K_s R K_L1) + G K_L2 (1 - C R K_L1)),
 
     finite at every frequency, and ``P(1) = N C R B / (1 - C R K_L1)`` does not
-    depend on the plant (integral action).
+    depend on the plant (integral action). The terms without ``G`` are computed
+    once here, for any number of plants.
+
+    Parameters
+    ----------
+    loop : InnerLoop
+        The inner loop (gains designed on its model).
+    omega : numpy.ndarray
+        Normalised frequencies, rad/sample.
+    """
+
+    def __init__(self, loop: object, omega: np.ndarray) -> None:
+        A, B, C = loop.A, loop.B, loop.C  # type: ignore[attr-defined]
+        Ks, KL = loop.Ks, loop.KL  # type: ignore[attr-defined]
+        n = A.shape[0]
+        KL1 = KL[:n]
+        self.N = float(loop.N)  # type: ignore[attr-defined]
+        self.KL2 = float(KL[n, 0])
+        F = A - B @ Ks - KL1 @ C
+        self.omega = np.atleast_1d(np.asarray(omega, dtype=float))
+        self.q = np.exp(1j * self.omega)
+        m = _bilinear(F, np.vstack([Ks, C]), np.hstack([B, KL1]), self.q)
+        ks_b, ks_kl, c_b, c_kl = m[0, 0], m[0, 1], m[1, 0], m[1, 1]
+        self.d = np.subtract(self.q, 1.0)
+        # (q - 1)(1 - K_s R B) + K_L2 C R B, the numerator over G N; K_s R K_L1 and
+        # 1 - C R K_L1 of the denominator. Every product of two complex numbers is
+        # written with its operands in a fixed order (see the note in `response`).
+        num = np.subtract(1.0, ks_b)
+        np.multiply(num, self.d, out=num)
+        np.add(num, np.multiply(self.KL2, c_b), out=num)
+        self.num = num
+        self.ks_kl = ks_kl
+        self.one_c_kl = np.subtract(1.0, c_kl)
+
+    def response(self, plant: np.ndarray, at: np.ndarray | slice = _ALL) -> np.ndarray:
+        """``P = G C_w / (1 + G C_y)`` from the plant's response ``G`` at the points ``at``.
+
+        Parameters
+        ----------
+        plant : numpy.ndarray
+            The plant's sampled response u -> y at ``omega[at]``, K/W.
+        at : numpy.ndarray of int or slice
+            Which points of the grid (all by default).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``P_true`` (dimensionless) at ``omega[at]``; each value computed by the
+            same operations whatever ``at`` is.
+        """
+        # A complex product rounds differently with its operands swapped (the
+        # multiply uses fused multiply-adds), so each is written as one call in a
+        # fixed order, never left to an expression: numpy evaluates ``a * (b + c)``
+        # in place as ``(b + c) * a`` when the temporary is large (256 kB and more),
+        # which made a value depend on the size of the array it was computed in.
+        # The order here is the one the margin of a grid of 16384 points or more
+        # had (the default 100,000 among them).
+        g = np.asarray(plant, dtype=complex)
+        num = np.multiply(g, self.N)
+        np.multiply(num, self.num[at], out=num)
+        den = np.multiply(g, self.ks_kl[at])
+        np.add(den, 1.0, out=den)
+        np.multiply(den, self.d[at], out=den)
+        right = np.multiply(g, self.KL2)
+        np.multiply(right, self.one_c_kl[at], out=right)
+        np.add(den, right, out=den)
+        return np.divide(num, den, out=num)
+
+
+def loop_response(loop: object, plant: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """Closed-loop response w -> y of an inner loop around another plant.
 
     Parameters
     ----------
@@ -245,21 +358,191 @@ def loop_response(loop: object, plant: np.ndarray, omega: np.ndarray) -> np.ndar
     Returns
     -------
     numpy.ndarray
-        ``P = G C_w / (1 + G C_y)`` (dimensionless), see the module notes.
+        ``P = G C_w / (1 + G C_y)`` (dimensionless), see :class:`LoopGrid`.
     """
-    A, B, C = loop.A, loop.B, loop.C  # type: ignore[attr-defined]
-    Ks, KL, N = loop.Ks, loop.KL, float(loop.N)  # type: ignore[attr-defined]
-    n = A.shape[0]
-    KL1, KL2 = KL[:n], float(KL[n, 0])
-    F = A - B @ Ks - KL1 @ C
-    q = np.exp(1j * np.atleast_1d(np.asarray(omega, dtype=float)))
-    m = _bilinear(F, np.vstack([Ks, C]), np.hstack([B, KL1]), q)
-    ks_b, ks_kl, c_b, c_kl = m[0, 0], m[0, 1], m[1, 0], m[1, 1]
-    g = np.asarray(plant, dtype=complex)
-    d = q - 1.0
-    num = g * N * (d * (1.0 - ks_b) + KL2 * c_b)
-    den = d * (1.0 + g * ks_kl) + g * KL2 * (1.0 - c_kl)
-    return num / den
+    return LoopGrid(loop, omega).response(plant)
+
+
+def _series(plant: ModalPlant, z: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """``G_d`` at ``q = 1 / z`` (``|z| = 1``) to within a bound, cheaply; None if it cannot.
+
+    The slow modes are summed as they are; each fast one (``|p| < t``) is the
+    geometric series ``g / (q - p) = sum_k g p^k z^(k+1)``, so that all of them
+    together are one polynomial in ``z`` of a few terms (Horner), with the rest
+    of the series, ``sum |g| |p|^(m+1) / (1 - |p|)``, as the bound. ``t`` is chosen
+    to cost the fewest passes over the grid. The bound holds for this sum; the
+    rounding of it and of the exact sum is added as ``4 (modes + m + 2) eps S``,
+    ``S = sum |g| / (1 - |p|) + |delay|``, a bound on every partial sum.
+    """
+    p, g = np.asarray(plant.poles), np.asarray(plant.gains)
+    r = np.abs(p)
+    if p.size == 0 or not np.all(np.isfinite(p)) or np.max(r) >= 1.0:
+        return None
+    weight = np.abs(g) / (1.0 - r)
+    total = float(np.sum(weight) + abs(plant.delay_gain))
+    if not np.isfinite(total) or total == 0.0:
+        return None
+    order = np.argsort(-r, kind="stable")
+    floor = _SERIES_TOLERANCE * total
+    rest = np.cumsum(weight[order][::-1])[::-1]  # sum of the weights from each rank on
+    best = (_DIVIDE_COST * order.size, order.size, 0)  # every mode as it is
+    for slow in range(order.size):  # the `slow` largest |p| as they are, the rest a series
+        top = float(r[order[slow]])
+        terms = 0
+        if top > 0.0 and rest[slow] > floor:
+            terms = int(np.ceil(np.log(floor / rest[slow]) / np.log(top)))
+        cost = _DIVIDE_COST * slow + terms
+        if cost < best[0]:
+            best = (cost, slow, terms)
+    _, slow, terms = best
+    fast = order[slow:]
+    coef = np.zeros(terms + 1, dtype=complex)  # sum_n g_n p_n^k, k = 0 .. terms
+    power = g[fast].astype(complex)
+    for k in range(terms + 1):
+        coef[k] = np.sum(power)
+        power = power * p[fast]
+    coef[0] += plant.delay_gain
+    out = np.full(z.shape, coef[terms])
+    for c in coef[-2::-1]:
+        np.multiply(out, z, out=out)
+        out += c
+    np.multiply(out, z, out=out)
+    q = np.conj(z)
+    term = np.empty_like(out)
+    for n in order[:slow]:
+        np.subtract(q, p[n], out=term)
+        np.divide(g[n], term, out=term)
+        out += term
+    bound = float(np.sum(weight[fast] * r[fast] ** (terms + 1)))
+    bound += 4.0 * (p.size + terms + 2) * np.finfo(float).eps * total
+    return out, bound
+
+
+class MarginGrid:
+    """``|Q (1 - P_true L)|`` on a grid of ``[0, pi]`` for one design, any truth plant.
+
+    What does not depend on the truth plant (the loop's terms, ``Q``, ``L`` on the
+    grid) is computed once, so that the margin of many plants costs what their own
+    responses cost. :meth:`margin` gives the bits the whole grid gives
+    (:meth:`dense`), at a fraction of its cost: a cheap evaluation of the truth
+    plant (:func:`_series`, with a bound on its error) finds the few points where
+    the maximum can be, and only there is the margin computed exactly as on the
+    whole grid (each value by the same operations whatever the other points are).
+    A point is left out only when its value, by the bound, is below one the cheap
+    evaluation proves is reached; so the maximum and the first point that
+    reaches it are the whole grid's.
+
+    Parameters
+    ----------
+    loop : InnerLoop or LoopGrid
+        The inner loop designed on the model (or its terms on the grid, shared
+        between designs of one loop).
+    qfilter : QFilter
+        The Q-filter of the design.
+    coefficients : numpy.ndarray
+        Taps ``l_1 .. l_s`` of L (27).
+    frequencies : int
+        Size of the equally spaced grid in ``[0, pi]`` (rad/sample); with a
+        LoopGrid, its size.
+    """
+
+    def __init__(
+        self,
+        loop: object,
+        qfilter: object,
+        coefficients: np.ndarray,
+        frequencies: int = defaults.CERTIFY_FREQUENCIES,
+    ) -> None:
+        if isinstance(loop, LoopGrid):
+            self.loop = loop
+        else:
+            frequencies = check_int("frequencies", frequencies, 2)
+            self.loop = LoopGrid(loop, np.linspace(0.0, np.pi, frequencies))
+        self.omega = self.loop.omega
+        z = self.loop.q
+        L = np.zeros_like(z)
+        for lj in np.asarray(coefficients, dtype=float)[::-1]:  # Horner: z (l_1 + z (l_2 + ...))
+            L = np.add(lj, L)
+            np.multiply(L, z, out=L)  # in this order (see LoopGrid.response)
+        self.L = L
+        self.Q = np.asarray(qfilter.response(self.omega))  # type: ignore[attr-defined]
+        self._QL = np.abs(self.Q) * np.abs(L)
+        self._z = np.conj(z)
+        self._alpha_d = np.abs(self.loop.N * self.loop.num * self.loop.d)
+        self._beta = self.loop.d * self.loop.ks_kl + self.loop.KL2 * self.loop.one_c_kl
+
+    def values(self, plant: np.ndarray, at: np.ndarray | slice = _ALL) -> np.ndarray:
+        """``|Q (1 - P_true L)|`` at ``omega[at]`` from the plant's response there."""
+        out = np.multiply(self.loop.response(plant, at), self.L[at])
+        np.subtract(1.0, out, out=out)
+        np.multiply(out, self.Q[at], out=out)
+        return np.abs(out)
+
+    def dense(self, plant: ModalPlant) -> tuple[float, float]:
+        """The margin and its frequency, every point of the grid computed exactly."""
+        value = self.values(plant.at(self.loop.q))
+        k = int(np.argmax(value))
+        return float(value[k]), float(self.omega[k])
+
+    def points(self, plant: ModalPlant) -> np.ndarray | None:
+        """The points of the grid where the maximum for ``plant`` can be (None: any).
+
+        A point is left out only when its value, by the bound of the cheap
+        evaluation (:func:`_series`), is below one that evaluation proves is reached
+        somewhere. Always at least :data:`_FEWEST_EXACT` points; None when the cheap
+        evaluation cannot bound its error or leaves more than :data:`_MOST_EXACT`
+        of the grid.
+        """
+        cheap = _series(plant, self._z)
+        if cheap is None:
+            return None
+        g, dg = cheap
+        PL = self.loop.response(g) * self.L
+        value = np.abs(self.Q * (1.0 - PL))
+        if not np.all(np.isfinite(value)):
+            return None
+        # |P(G) - P(G')| = |N num d| |G - G'| / (|den(G)| |den(G')|), den(G) = d + G beta
+        den = np.abs(self.loop.d + g * self._beta)
+        room = den - np.abs(self._beta) * dg
+        if not np.all(room > 0.0):
+            return None
+        err = self._QL * (self._alpha_d * dg / (den * room))
+        err += _SLACK * (float(value.max()) + np.abs(self.Q) * (1.0 + np.abs(PL)))
+        reached = float(np.max(value - err))
+        at = np.flatnonzero(value + err >= reached)
+        n = self.omega.size
+        if at.size > _MOST_EXACT * n:
+            return None
+        if at.size < _FEWEST_EXACT:  # never one point alone (see _FEWEST_EXACT)
+            lo = min(max(int(at[0]) - _FEWEST_EXACT // 2, 0), max(n - _FEWEST_EXACT, 0))
+            at = np.union1d(at, np.arange(lo, min(lo + _FEWEST_EXACT, n)))
+        return at
+
+    def margin(self, plant: ModalPlant) -> tuple[float, float]:
+        """``max |Q (1 - P_true L)|`` on the grid and where it is (the bits of :meth:`dense`).
+
+        Computed exactly at :meth:`points` only (every value by the operations the
+        whole grid uses, whatever the other points are): the maximum and the first
+        point that reaches it are those of the whole grid.
+
+        Parameters
+        ----------
+        plant : ModalPlant
+            The sampled truth plant.
+
+        Returns
+        -------
+        margin : float
+            The maximum.
+        omega : float
+            The first frequency of the grid where it is reached, rad/sample.
+        """
+        at = self.points(plant)
+        if at is None:
+            return self.dense(plant)
+        exact = self.values(plant.at(self.loop.q[at]), at)
+        k = int(np.argmax(exact))
+        return float(exact[k]), float(self.omega[at[k]])
 
 
 def convergence_margin(
@@ -270,6 +553,10 @@ def convergence_margin(
     frequencies: int = defaults.CERTIFY_FREQUENCIES,
 ) -> tuple[float, float]:
     """``max_w |Q (1 - P_true L)|`` on a dense grid of ``[0, pi]``, and where it is.
+
+    Every point of the grid computed exactly (:meth:`MarginGrid.dense`); a study
+    that asks it of many plants keeps one :class:`MarginGrid` per design and asks
+    :meth:`MarginGrid.margin`, which gives the same bits.
 
     Parameters
     ----------
@@ -291,14 +578,4 @@ def convergence_margin(
     omega : float
         Frequency of the maximum, rad/sample.
     """
-    frequencies = check_int("frequencies", frequencies, 2)
-    omega = np.linspace(0.0, np.pi, frequencies)
-    P = loop_response(loop, plant.response(omega), omega)
-    taps = np.asarray(coefficients, dtype=float)
-    z = np.exp(1j * omega)
-    L = np.zeros_like(z)
-    for lj in taps[::-1]:  # Horner: sum_j l_j z^j = z (l_1 + z (l_2 + ...))
-        L = z * (lj + L)
-    value = np.abs(qfilter.response(omega) * (1.0 - P * L))  # type: ignore[attr-defined]
-    k = int(np.argmax(value))
-    return float(value[k]), float(omega[k])
+    return MarginGrid(loop, qfilter, coefficients, frequencies).dense(plant)
