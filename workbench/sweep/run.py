@@ -542,6 +542,12 @@ def _run(
     outcome.executor = executor.name
     session = store.new_session(executor.name)
     meter.show(force=True)
+    if client is not None:
+        from .cluster import allocator_note
+
+        note = allocator_note(client)
+        if note:
+            meter.say(note)
     try:
         executor.run(keep)
     except KeyboardInterrupt:

@@ -1,0 +1,182 @@
+"""Dask workers for studies: glibc's allocator defaults in the workers the workbench starts and
+in ``dask worker`` processes started with the README's configuration file; a note otherwise."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from workbench.sweep import parse_spec
+from workbench.sweep.cluster import (
+    TRIM_VARIABLE,
+    WORKER_CONFIG_YAML,
+    allocator_note,
+    local_cluster,
+    worker_trim_threshold,
+)
+from workbench.sweep.run import DaskExecutor, _connect
+from workbench.sweep.task import run_task
+
+pytestmark = pytest.mark.skipif(os.name != "posix", reason="glibc's allocator, POSIX processes")
+
+#: Two real design-and-margin tasks (the design of the first is cached for the second).
+SPEC = """
+[study]
+name = "cluster"
+compute = ["design", "margin"]
+[fixed]
+grid = 300
+frequencies = 20000
+[grid]
+truth_convection = [110.0, 170.0]
+"""
+
+
+@pytest.fixture
+def environ():
+    """This process's environment as it was (a nanny writes its variables into it)."""
+    saved = dict(os.environ)
+    yield
+    os.environ.clear()
+    os.environ.update(saved)
+
+
+def _results(executor) -> dict[str, dict]:
+    got: dict[str, dict] = {}
+
+    def keep(task, result, error):
+        assert error is None, error
+        got[task.key] = result
+
+    try:
+        executor.run(keep)
+    finally:
+        executor.close()
+    return got
+
+
+def test_local_cluster_workers_run_with_glibcs_defaults_and_the_same_bits(environ):
+    os.environ.pop(TRIM_VARIABLE, None)
+    tasks = parse_spec(SPEC, "c.toml").tasks
+    with local_cluster(1) as cluster:
+        client = _connect(cluster.scheduler_address)
+        try:
+            assert set(client.run(worker_trim_threshold).values()) == {None}
+            assert allocator_note(client) is None
+            got = _results(DaskExecutor(tasks, client, cluster.scheduler_address))
+        finally:
+            client.close()
+    assert TRIM_VARIABLE not in os.environ  # not leaked into this process either
+    for t in tasks:
+        mine = run_task(t.params, t.compute)
+        for name in ("margin", "margin_omega", "nominal_margin", "hinf", "l"):
+            assert got[t.key][name] == mine[name], name
+
+
+def test_a_worker_with_dasks_default_is_noted(environ):
+    from distributed import LocalCluster
+
+    with LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=True,
+        protocol="tcp",
+        host="127.0.0.1",
+        scheduler_port=0,
+        dashboard_address=None,
+    ) as cluster:
+        client = _connect(cluster.scheduler_address)
+        try:
+            assert set(client.run(worker_trim_threshold).values()) == {"65536"}
+            note = allocator_note(client)
+        finally:
+            client.close()
+    assert note is not None and "1 of 1 Dask workers" in note and TRIM_VARIABLE in note
+    assert "\n" not in note
+
+
+def _wait_for(path: Path, proc: subprocess.Popen, seconds: float) -> None:
+    end = time.monotonic() + seconds
+    while not path.exists() and time.monotonic() < end and proc.poll() is None:
+        time.sleep(0.1)
+    assert path.exists(), proc.communicate(timeout=10)
+
+
+def test_dask_worker_with_the_readme_configuration_file(tmp_path, environ):
+    """``dask scheduler`` and ``dask worker`` as the README starts them, the configuration
+    file in the folder DASK_CONFIG names: the worker process has no trim threshold."""
+    config = tmp_path / "dask"
+    config.mkdir()
+    (config / "workbench.yaml").write_text(WORKER_CONFIG_YAML)
+    env = {k: v for k, v in os.environ.items() if k != TRIM_VARIABLE}
+    env["DASK_CONFIG"] = str(config)
+    dask = [str(Path(sys.executable).with_name("dask"))]
+    file = tmp_path / "scheduler.json"
+    procs = []
+    try:
+        procs.append(
+            subprocess.Popen(
+                [
+                    *dask,
+                    "scheduler",
+                    "--host",
+                    "127.0.0.1",
+                    "--port",
+                    "0",
+                    "--no-dashboard",
+                    "--scheduler-file",
+                    str(file),
+                ],
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                start_new_session=True,
+            )
+        )
+        _wait_for(file, procs[0], 120)
+        procs.append(
+            subprocess.Popen(
+                [
+                    *dask,
+                    "worker",
+                    "--scheduler-file",
+                    str(file),
+                    "--nthreads",
+                    "1",
+                    "--host",
+                    "127.0.0.1",
+                    "--no-dashboard",
+                ],
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                start_new_session=True,
+            )
+        )
+        address = json.loads(file.read_text())["address"]
+        client = _connect(address)
+        try:
+            client.wait_for_workers(1, timeout=120)
+            assert set(client.run(worker_trim_threshold).values()) == {None}
+            assert allocator_note(client) is None
+        finally:
+            client.close()
+    finally:
+        for p in reversed(procs):
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGTERM)
+            try:
+                p.wait(20)
+            except subprocess.TimeoutExpired:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(p.pid, signal.SIGKILL)
+                p.wait(10)
+            p.stderr.close()
