@@ -1,42 +1,71 @@
-"""Benchmark of ``workbench sweep``: parallel speed-up and the cost of each execution path.
+"""Benchmark of ``workbench sweep``: the robustness study, Dask against the local pool, overheads.
 
-All in one run, against baselines measured in the same run:
+All against baselines measured in the same run; each row is printed as it is measured.
 
-1. 400 design-and-margin tasks (design (iii) for 400 values of g, each solved, and the
-   convergence margin on the exact PDE of a perturbed rod): the whole study with
-   ``--workers 2`` (a local process pool) against ``--workers 1`` (this process).
-   Target: at least 1.7x on 2 cores.
-2. Per-task overhead of the process pool and of the Dask path (a ``LocalCluster`` on
-   127.0.0.1 with one worker process, started and stopped here), against calling the task
-   function in a loop, measured on 400 cheap tasks (model facts of a cached model) from the
-   first result to the last (the start-up of the workers is reported apart).
-   Targets: pool below 5 ms per task, Dask below 15 ms per task.
+1. **The robustness study** (``studies/robustness.toml``: 1000 rods, 2000 tasks, 100 of
+   them with trials) on 2 workers, today's task function against the one of commit
+   7ff9183 (``sweep_baseline.py``: the margin on the whole dense grid, twice per task),
+   both through the same pool, store and dataset. Run on a subset: every 25th task
+   of the study (80 tasks, 4 with trials: the study's share; quick: every 50th, 40
+   tasks), and extrapolated to the study as *start-up + 2000 x the time per task +
+   the writing of the results*, each part measured on the subset's run (start-up: to
+   the first result; time per task: from the first result to the last over the
+   tasks between). Targets: at most 1/3 of the baseline (3x faster), and the
+   subset's ``results.nc`` equal to the baseline's bit for bit.
+2. **Dask against the local pool**, one worker process each, on the same real
+   design-and-margin tasks of the study (the design cached after the first): the
+   cluster started by :func:`workbench.sweep.cluster.local_cluster` (workers with
+   glibc's allocator defaults). Target: the median CPU time per task on Dask at most
+   1.2x the pool's, and the time per task from the first result to the last
+   likewise. (Not quick: the same with Dask's default nanny, whose
+   ``MALLOC_TRIM_THRESHOLD_=65536`` these rows are about, reported.)
+3. **Speed-up** of 2 workers over 1 on design-and-margin tasks that each solve a
+   design (design (iii) over g): at least 1.7x. It needs two idle cores; the row
+   says how many the runs obtained (the tasks' CPU time over the wall time).
+4. **Overhead per task** of the pool and of Dask on cheap tasks (model facts of a
+   cached model), against the task function in a loop: pool below 5 ms, Dask below
+   15 ms.
 
-The speed-up needs two idle cores. So that a miss on a shared machine can be told from a
-slow pool, each run also reports the cores it actually obtained: the CPU time of its tasks
-(the thread CPU time each task records) over the run's wall time (ideally 1.0 and 2.0), and the
-load average before and after. Exit code 1 when a target is missed.
-
-Run ``python benchmarks/bench_sweep.py [--tasks 400] [--frequencies 20000]``.
+Run ``python benchmarks/bench_sweep.py [--quick]``.
 """
 
 from __future__ import annotations
 
-import argparse
+import copy
 import os
-import sys
+import statistics
 import tempfile
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from workbench.sweep import TaskStore, parse_spec, run_study
+import numpy as np
+from benchlib import ROOT, Row, main_for
+
+import workbench.sweep.pool as pool_module
+from workbench.sweep import TaskStore, load_spec, parse_spec, run_study
+from workbench.sweep.cluster import local_cluster
+from workbench.sweep.outputs import OUTPUTS
 from workbench.sweep.pool import LocalPool
-from workbench.sweep.run import DaskExecutor, Executor, InProcess, _connect
+from workbench.sweep.run import DaskExecutor, Executor, _connect
+from workbench.sweep.spec import Study, Task
 from workbench.sweep.task import clear_cache, limit_threads, run_task
 
+#: Seconds this benchmark asks for in ``run_all.py --quick`` (about 40 s on an idle machine).
+QUICK_SECONDS = 90
+#: The study of row 1.
+ROBUSTNESS = ROOT / "studies" / "robustness.toml"
+#: Row 1: at most this share of the baseline's time (3x faster).
+STUDY_TARGET = 1 / 3
+#: Row 2: Dask's time per task against the pool's.
+DASK_TARGET = 1.2
 SPEEDUP_TARGET = 1.7
 POOL_OVERHEAD_TARGET = 5e-3
 DASK_OVERHEAD_TARGET = 15e-3
+
+
+def _load() -> str:
+    return f"load {os.getloadavg()[0]:.1f}"
 
 
 def design_spec(tasks: int, frequencies: int) -> str:
@@ -64,6 +93,221 @@ truth_convection = {{ start = 100, stop = 200, num = {tasks} }}
 """
 
 
+# -- 1. the robustness study against the baseline --------------------------------------------
+def subset(study: Study, step: int) -> Study:
+    """The study with every ``step``-th of its tasks (the dataset keeps the study's shape)."""
+    part = copy.copy(study)
+    part.tasks = study.tasks[::step]
+    return part
+
+
+def timed_study(study: Study, folder: Path, task_fn: Callable | None = None) -> dict[str, float]:
+    """Run ``study`` on 2 workers (with ``task_fn`` in place of run_task); its phases, s."""
+    stamps: list[float] = []
+    saved = pool_module.run_task
+    if task_fn is not None:
+        pool_module.run_task = task_fn  # what the pool sends to its workers
+    try:
+        t0 = time.perf_counter()
+        outcome, _ = run_study(
+            study,
+            folder,
+            workers=2,
+            progress=None,
+            on_result=lambda t, ok: stamps.append(time.perf_counter()),
+        )
+        end = time.perf_counter()
+    finally:
+        pool_module.run_task = saved
+    if outcome.failed or outcome.computed != len(study.tasks):
+        raise SystemExit(f"bench_sweep: the subset study did not complete: {outcome}")
+    n = len(stamps)
+    return {
+        "start": stamps[0] - t0,
+        "per_task": (stamps[-1] - stamps[0]) / (n - 1),
+        "finish": end - stamps[-1],
+        "wall": end - t0,
+        "tasks": n,
+    }
+
+
+def extrapolated(phases: dict[str, float], tasks: int) -> float:
+    """Start-up + ``tasks`` x the time per task + the writing of the results, s."""
+    return phases["start"] + (tasks - 1) * phases["per_task"] + phases["finish"]
+
+
+def same_results(a: Path, b: Path) -> tuple[int, list[str]]:
+    """(outputs compared, names that differ) between two study folders' results.nc."""
+    import xarray as xr
+
+    with (
+        xr.open_dataset(a / "results.nc", engine="h5netcdf") as x,
+        xr.open_dataset(b / "results.nc", engine="h5netcdf") as y,
+    ):
+        names = [n for n in x.data_vars if n in OUTPUTS and OUTPUTS[n].deterministic]
+        differ = []
+        for name in names:
+            u, v = x[name].values, y[name].values
+            same = u.tobytes() == v.tobytes() if u.dtype.kind == "f" else np.array_equal(u, v)
+            if not same:
+                differ.append(name)
+    return len(names), differ
+
+
+def study_rows(quick: bool, tmp: Path) -> Iterator[Row]:
+    import sweep_baseline
+
+    study = load_spec(ROBUSTNESS)
+    total = len(study.tasks)
+    step = 50 if quick else 25
+    part = subset(study, step)
+    n = len(part.tasks)
+    trials = sum("trials" in t.compute for t in part.tasks)
+    runs: dict[str, list[dict[str, float]]] = {"base": [], "mine": []}
+    order = ["base", "mine"] if quick else ["base", "mine", "mine", "base"]
+    for k, which in enumerate(order):
+        fn = sweep_baseline.run_task if which == "base" else None
+        runs[which].append(timed_study(part, tmp / f"study-{k}-{which}", fn))
+    base = statistics.median(extrapolated(r, total) for r in runs["base"])
+    mine = statistics.median(extrapolated(r, total) for r in runs["mine"])
+    per = {w: statistics.median(r["per_task"] for r in rs) for w, rs in runs.items()}
+    ratio = mine / base
+    yield Row(
+        f"robustness study, {total} tasks on 2 workers (extrapolated from {n}: every "
+        f"{step}th, {trials} with trials)",
+        f"<= {STUDY_TARGET:.3f}x (3x faster)",
+        f"{ratio:.3f}x ({mine:.0f} s; {per['mine'] * 1e3:.0f} ms/task), {_load()}",
+        f"task function of {sweep_baseline.COMMIT[:7]}: {base:.0f} s "
+        f"({per['base'] * 1e3:.0f} ms/task)",
+        bool(ratio <= STUDY_TARGET),
+    )
+    compared, differ = same_results(tmp / "study-0-base", tmp / "study-1-mine")
+    yield Row(
+        f"robustness subset ({n} tasks): results.nc against the baseline's",
+        "bit for bit",
+        f"{compared - len(differ)} of {compared} outputs identical"
+        + (f" (differ: {', '.join(differ)})" if differ else ""),
+        f"task function of {sweep_baseline.COMMIT[:7]}",
+        not differ,
+    )
+
+
+# -- 2. Dask against the local pool on real tasks ---------------------------------------------
+def _per_task(executor: Executor) -> tuple[float, float]:
+    """(median CPU s of a task, s per task from the first result to the last), design excluded."""
+    stamps: list[float] = []
+    cpu: list[float] = []
+
+    def keep(task, result, error) -> None:  # noqa: ANN001
+        if error is not None:
+            raise SystemExit(f"bench_sweep: a task failed: {error}")
+        stamps.append(time.perf_counter())
+        cpu.append(float(result["cpu_seconds"]))
+
+    try:
+        executor.run(keep)
+    finally:
+        executor.close()
+    # results arrive in order on one worker; the first task builds the design
+    return statistics.median(cpu[1:]), (stamps[-1] - stamps[1]) / (len(stamps) - 2)
+
+
+def _dask(tasks: list[Task], default_nanny: bool = False) -> tuple[float, float]:
+    if default_nanny:
+        from distributed import LocalCluster
+
+        cluster_cm = LocalCluster(
+            n_workers=1,
+            threads_per_worker=1,
+            processes=True,
+            protocol="tcp",
+            host="127.0.0.1",
+            scheduler_port=0,
+            dashboard_address=None,
+        )
+    else:
+        cluster_cm = local_cluster(1)
+    saved = dict(os.environ)  # a default nanny writes its variables into this process
+    try:
+        with cluster_cm as cluster:
+            client = _connect(cluster.scheduler_address)
+            try:
+                return _per_task(DaskExecutor(tasks, client, cluster.scheduler_address))
+            finally:
+                client.close()
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+
+
+def dask_rows(quick: bool) -> Iterator[Row]:
+    study = load_spec(ROBUSTNESS)
+    tasks = [t for t in study.tasks if "trials" not in t.compute][: 60 if quick else 200]
+    got: dict[str, list[tuple[float, float]]] = {"pool": [], "dask": []}
+    for _ in range(1 if quick else 2):
+        got["pool"].append(_per_task(LocalPool(tasks, 1)))
+        got["dask"].append(_dask(tasks))
+    cpu = {k: statistics.median(c for c, _ in v) for k, v in got.items()}
+    per = {k: statistics.median(s for _, s in v) for k, v in got.items()}
+    label = f"{len(tasks) - 1} real design-and-margin tasks, 1 worker process"
+    r = cpu["dask"] / cpu["pool"]
+    yield Row(
+        f"Dask (local_cluster): median CPU per task against the local pool ({label})",
+        f"<= {DASK_TARGET:g}x",
+        f"{r:.2f}x ({cpu['dask'] * 1e3:.1f} ms), {_load()}",
+        f"local pool: {cpu['pool'] * 1e3:.1f} ms",
+        bool(r <= DASK_TARGET),
+    )
+    r = per["dask"] / per["pool"]
+    yield Row(
+        f"Dask (local_cluster): time per task, first result to last ({label})",
+        f"<= {DASK_TARGET:g}x",
+        f"{r:.2f}x ({per['dask'] * 1e3:.1f} ms), {_load()}",
+        f"local pool: {per['pool'] * 1e3:.1f} ms",
+        bool(r <= DASK_TARGET),
+    )
+    if not quick:
+        c, _ = _dask(tasks, default_nanny=True)
+        yield Row(
+            "Dask with the nanny's default MALLOC_TRIM_THRESHOLD_=65536: median CPU per task",
+            "reported (what local_cluster avoids)",
+            f"{c / cpu['pool']:.2f}x ({c * 1e3:.1f} ms)",
+            f"local pool: {cpu['pool'] * 1e3:.1f} ms",
+            True,
+        )
+
+
+# -- 3. speed-up and 4. overheads --------------------------------------------------------------
+def _cpu(folder: Path) -> float:
+    """CPU seconds of the tasks stored in a study folder."""
+    store = TaskStore(folder / "tasks.sqlite")
+    try:
+        return sum(float(r[1]["cpu_seconds"]) for r in store.results().values() if r[1])
+    finally:
+        store.close()
+
+
+def speedup_rows(quick: bool, tmp: Path) -> Iterator[Row]:
+    tasks = 8 if quick else 400
+    study = parse_spec(design_spec(tasks, 20_000), "bench.toml")
+    clear_cache()
+    t0 = time.perf_counter()
+    run_study(study, tmp / "one", workers=1, progress=None)
+    one = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    run_study(study, tmp / "two", workers=2, progress=None)
+    two = time.perf_counter() - t0
+    cores = _cpu(tmp / "two") / two
+    ratio = one / two
+    yield Row(
+        f"{tasks} design-and-margin tasks (a design each): 2 workers against 1",
+        f">= {SPEEDUP_TARGET}x (2 idle cores)",
+        f"{ratio:.2f}x ({two:.1f} s; {cores:.2f} cores obtained), {_load()}",
+        f"1 worker: {one:.1f} s ({_cpu(tmp / 'one') / one:.2f} cores obtained)",
+        bool(ratio >= SPEEDUP_TARGET),
+    )
+
+
 def _steady(executor: Executor) -> tuple[float, float, int]:
     """(seconds to the first result, seconds from the first to the last, results)."""
     t0 = time.perf_counter()
@@ -81,107 +325,47 @@ def _steady(executor: Executor) -> tuple[float, float, int]:
     return times[0] - t0, times[-1] - times[0], len(times)
 
 
-def _cpu(folder: Path) -> float:
-    """CPU seconds of the tasks stored in a study folder."""
-    store = TaskStore(folder / "tasks.sqlite")
-    try:
-        return sum(float(r[1]["cpu_seconds"]) for r in store.results().values() if r[1])
-    finally:
-        store.close()
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--tasks", type=int, default=400, help="tasks of each measurement")
-    parser.add_argument(
-        "--frequencies", type=int, default=20_000, help="dense grid of the margin (default 20000)"
-    )
-    args = parser.parse_args(argv)
-    limit_threads()
-    print(
-        f"cores: {os.cpu_count()}, load average before: "
-        + ", ".join(f"{x:.2f}" for x in os.getloadavg())
-    )
-    misses = []
-
-    # 1. speed-up of the whole study, 2 workers against 1
-    study = parse_spec(design_spec(args.tasks, args.frequencies), "bench.toml")
-    with tempfile.TemporaryDirectory() as tmp:
-        clear_cache()
-        t0 = time.perf_counter()
-        run_study(study, Path(tmp) / "one", workers=1, progress=None)
-        one = time.perf_counter() - t0
-        cores_one = _cpu(Path(tmp) / "one") / one
-        t0 = time.perf_counter()
-        run_study(study, Path(tmp) / "two", workers=2, progress=None)
-        two = time.perf_counter() - t0
-        cores_two = _cpu(Path(tmp) / "two") / two
-    ratio = one / two
-    print(
-        f"{args.tasks} design-and-margin tasks: 1 worker {one:.1f} s "
-        f"({one / args.tasks * 1e3:.0f} ms/task, {cores_one:.2f} cores obtained), "
-        f"2 workers {two:.1f} s ({cores_two:.2f} cores obtained): "
-        f"{ratio:.2f}x (target >= {SPEEDUP_TARGET}x)"
-    )
-    print(
-        f"  the machine gave the 2-worker run {cores_two / max(cores_one, 1e-9):.2f}x the CPU "
-        "of the 1-worker run (2x on idle cores)"
-    )
-    if ratio < SPEEDUP_TARGET:
-        misses.append(f"speed-up {ratio:.2f}x < {SPEEDUP_TARGET}x")
-
-    # 2. per-task overhead of each path against the task function in a loop
-    cheap = parse_spec(cheap_spec(args.tasks), "cheap.toml").tasks
+def overhead_rows(quick: bool) -> Iterator[Row]:
+    cheap = parse_spec(cheap_spec(100 if quick else 400), "cheap.toml").tasks
     run_task(cheap[0].params, cheap[0].compute)  # the model, cached from here on
     t0 = time.perf_counter()
     for t in cheap:
         run_task(t.params, t.compute)
     direct = (time.perf_counter() - t0) / len(cheap)
-    _, span, n = _steady(InProcess(cheap))
-    process = span / (n - 1)
-    start, span, n = _steady(LocalPool(cheap, 1))
+    _, span, n = _steady(LocalPool(cheap, 1))
     pool = span / (n - 1)
-    print(
-        f"per task: direct loop {direct * 1e3:.2f} ms, in-process executor "
-        f"{process * 1e3:.2f} ms, pool (1 process) {pool * 1e3:.2f} ms "
-        f"(+{(pool - direct) * 1e3:.2f} ms; start-up {start:.1f} s)"
+    yield Row(
+        f"overhead per cheap task, local pool (1 process, {len(cheap)} tasks)",
+        f"< {POOL_OVERHEAD_TARGET * 1e3:g} ms",
+        f"{(pool - direct) * 1e3:.2f} ms ({pool * 1e3:.2f} ms/task), {_load()}",
+        f"task function in a loop: {direct * 1e3:.2f} ms",
+        bool(pool - direct < POOL_OVERHEAD_TARGET),
     )
-    if pool - direct > POOL_OVERHEAD_TARGET:
-        misses.append(
-            f"pool overhead {(pool - direct) * 1e3:.2f} ms > {POOL_OVERHEAD_TARGET * 1e3:.0f} ms"
-        )
-    from distributed import LocalCluster
-
-    with LocalCluster(
-        n_workers=1,
-        threads_per_worker=1,
-        processes=True,
-        protocol="tcp",
-        host="127.0.0.1",
-        scheduler_port=0,
-        dashboard_address=None,
-    ) as cluster:
+    with local_cluster(1) as cluster:
         client = _connect(cluster.scheduler_address)
         try:
-            start, span, n = _steady(DaskExecutor(cheap, client, cluster.scheduler_address))
+            _, span, n = _steady(DaskExecutor(cheap, client, cluster.scheduler_address))
         finally:
             client.close()
     dask = span / (n - 1)
-    print(
-        f"per task: Dask (LocalCluster, 1 worker process) {dask * 1e3:.2f} ms "
-        f"(+{(dask - direct) * 1e3:.2f} ms; start-up {start:.1f} s)"
+    yield Row(
+        f"overhead per cheap task, Dask (local_cluster, 1 worker process, {len(cheap)} tasks)",
+        f"< {DASK_OVERHEAD_TARGET * 1e3:g} ms",
+        f"{(dask - direct) * 1e3:.2f} ms ({dask * 1e3:.2f} ms/task), {_load()}",
+        f"task function in a loop: {direct * 1e3:.2f} ms",
+        bool(dask - direct < DASK_OVERHEAD_TARGET),
     )
-    if dask - direct > DASK_OVERHEAD_TARGET:
-        misses.append(
-            f"Dask overhead {(dask - direct) * 1e3:.2f} ms > {DASK_OVERHEAD_TARGET * 1e3:.0f} ms"
-        )
-    print("load average after: " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
-    if misses:
-        print("MISSED: " + "; ".join(misses))
-        return 1
-    print("all targets met")
-    return 0
+
+
+def rows(quick: bool = False) -> Iterator[Row]:
+    """The rows, each as it is measured (see the module notes)."""
+    limit_threads()
+    with tempfile.TemporaryDirectory() as tmp:
+        yield from study_rows(quick, Path(tmp))
+        yield from dask_rows(quick)
+        yield from overhead_rows(quick)
+        yield from speedup_rows(quick, Path(tmp))
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main_for(rows))

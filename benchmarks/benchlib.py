@@ -22,7 +22,7 @@ import statistics
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -35,6 +35,7 @@ __all__ = [
     "process_seconds",
     "BASELINE_IMPORT",
     "print_table",
+    "row_text",
     "main_for",
     "ROOT",
     "USER_ENV",
@@ -208,8 +209,22 @@ def print_table(rows: Sequence[Row], file=None) -> None:
     print(f"\n{len(rows)} rows, {len(rows) - missed} met, {missed} missed", file=file)
 
 
-def main_for(rows_fn: Callable[..., list[Row]], argv: Sequence[str] | None = None) -> int:
-    """Run one benchmark on its own: its table, a machine-readable line per row, exit code."""
+def row_text(row: Row) -> str:
+    """One row on one line, as it is measured: verdict, figure, measured, target, baseline."""
+    verdict = "ok    " if row.ok else "MISSED"
+    base = "" if row.baseline in ("", "-") else f"; {row.baseline}"
+    return f"{verdict} {row.bench + ': ' if row.bench else ''}{row.figure}: {row.measured} " + (
+        f"(target {row.target}{base})"
+    )
+
+
+def main_for(rows_fn: Callable[..., Iterable[Row]], argv: Sequence[str] | None = None) -> int:
+    """Run one benchmark on its own: each row as it is measured, the table, the exit code.
+
+    ``rows_fn(quick=...)`` may return a list or be a generator (its rows are then
+    printed as they come); with ``BENCH_ROWS`` set each row is also printed as a
+    machine-readable line (:meth:`Row.line`) at once.
+    """
     parser = argparse.ArgumentParser(description=(rows_fn.__module__ or "benchmark"))
     parser.add_argument("--quick", action="store_true", help="fewer repeats")
     args = parser.parse_args(argv)
@@ -217,9 +232,12 @@ def main_for(rows_fn: Callable[..., list[Row]], argv: Sequence[str] | None = Non
 
     threads.apply()  # the workbench's BLAS policy, as every command applies it
     name = Path(sys.argv[0]).stem
-    rows = [Row(**{**asdict(r), "bench": r.bench or name}) for r in rows_fn(quick=args.quick)]
+    machine_lines = bool(os.environ.get("BENCH_ROWS"))
+    rows = []
+    for r in rows_fn(quick=args.quick):
+        r = Row(**{**asdict(r), "bench": r.bench or name})
+        rows.append(r)
+        print(r.line() if machine_lines else row_text(r), flush=True)
+    print()
     print_table(rows)
-    if os.environ.get("BENCH_ROWS"):
-        for r in rows:
-            print(r.line())
     return 0 if rows and all(r.ok for r in rows) else 1

@@ -8,6 +8,7 @@ verdicts and the exit code is 1 exactly when a row misses. No timing here.
 import importlib.util
 import shutil
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -82,3 +83,52 @@ def test_the_benchmarks_of_issue_10_give_rows(name):
     source = (BENCH / f"bench_{name}.py").read_text()
     assert "def rows(quick: bool = False)" in source
     assert "main_for(rows)" in source
+
+
+SLOW = """
+import subprocess, sys, time
+from benchlib import Row
+QUICK_SECONDS = 4
+def rows(quick=False):
+    helper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
+    yield Row(f"first {helper.pid}", "<= 2x", "1.00x", "base: 1 s", True)
+    time.sleep(120)
+    yield Row("never measured", "<= 2x", "1.00x", "base: 1 s", True)
+"""
+
+
+def _gone(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return True
+    return stat[stat.rfind(")") + 2] in "ZX"
+
+
+def test_rows_are_shown_as_measured_and_a_benchmark_over_its_budget_is_stopped(runner):
+    """Quick: the budget the benchmark asks for; the row measured before it is shown at once
+    and kept, the rest is a missed row, and the benchmark's own processes end with it."""
+    module, folder = runner
+    (folder / "bench_slow.py").write_text(SLOW)
+    path = module.discover()[0]
+    assert module.budgets([path], quick=True) == {path: 4.0}
+    shown = []
+    rows = module.run(path, quick=True, show=lambda r: shown.append((time.monotonic(), r)))
+    done = time.monotonic()
+    assert [r.ok for r in rows] == [True, False]
+    assert rows[0].figure.startswith("first ") and "budget" in rows[1].figure
+    assert "4 s" in rows[1].target and all(r.bench == "bench_slow" for r in rows)
+    assert [r for _, r in shown] == rows and done - shown[0][0] > 2.0  # shown before the end
+    assert _gone(int(rows[0].figure.split()[1]))  # what it started was stopped with it
+
+
+def test_quick_budgets_share_the_total(runner):
+    module, folder = runner
+    for name in "abcdefghijklmnopqrstuvwxyz":
+        (folder / f"bench_{name}.py").write_text(EXIT_ONLY)
+    (folder / "bench_zz.py").write_text("QUICK_SECONDS = 100\n" + EXIT_ONLY)
+    files = module.discover()
+    quick = module.budgets(files, quick=True)
+    assert sum(quick.values()) == pytest.approx(module.QUICK_TOTAL)
+    assert quick[files[-1]] == pytest.approx(5 * quick[files[0]])  # 100 s asked against 20
+    assert set(module.budgets(files, quick=False).values()) == {module.FULL_SECONDS}

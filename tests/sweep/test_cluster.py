@@ -18,11 +18,13 @@ from workbench.sweep import parse_spec
 from workbench.sweep.cluster import (
     TRIM_VARIABLE,
     WORKER_CONFIG_YAML,
+    DaskExecutor,
     allocator_note,
     local_cluster,
     worker_trim_threshold,
 )
-from workbench.sweep.run import DaskExecutor, _connect
+from workbench.sweep.run import _connect
+from workbench.sweep.spec import task_key
 from workbench.sweep.task import run_task
 
 pytestmark = pytest.mark.skipif(os.name != "posix", reason="glibc's allocator, POSIX processes")
@@ -180,3 +182,64 @@ def test_dask_worker_with_the_readme_configuration_file(tmp_path, environ):
                     os.killpg(p.pid, signal.SIGKILL)
                 p.wait(10)
             p.stderr.close()
+
+
+CHEAP = """
+[study]
+name = "cheap"
+compute = ["model"]
+[grid]
+truth_convection = { start = 100, stop = 200, num = 40 }
+"""
+
+
+def test_short_tasks_go_in_batches_and_a_batch_that_fails_whole_goes_again_task_by_task(
+    monkeypatch,
+):
+    """A batch lost as a whole (as when its worker keeps dying) is run again a task at a
+    time: only its culprit fails, every other task keeps its result, each recorded once."""
+    from distributed import LocalCluster
+
+    import workbench.sweep.cluster as cluster
+
+    tasks = parse_spec(CHEAP, "cheap.toml").tasks
+    culprit = tasks[20].key
+    real = cluster.run_batch
+    # the function reaches the worker pickled by value: what it sees goes through a module
+    monkeypatch.setattr(cluster, "_sizes_seen", [], raising=False)
+
+    def fragile(batch):
+        cluster._sizes_seen.append(len(batch))
+        if any(task_key(p, c) == culprit for p, c in batch):
+            raise RuntimeError("the worker died")  # the whole batch lost
+        return real(batch)
+
+    monkeypatch.setattr(cluster, "run_batch", fragile)
+    monkeypatch.setattr(cluster, "BATCH_SECONDS", 1000.0)  # as large as allowed
+    with LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=False,
+        protocol="tcp",
+        host="127.0.0.1",
+        scheduler_port=0,
+        dashboard_address=None,
+    ) as c:
+        client = _connect(c.scheduler_address)
+        kept: dict[str, tuple] = {}
+
+        def keep(task, result, error):
+            assert task.key not in kept
+            kept[task.key] = (result, error)
+
+        executor = DaskExecutor(tasks, client, c.scheduler_address)
+        try:
+            executor.run(keep)
+        finally:
+            executor.close()
+            client.close()
+    assert set(kept) == {t.key for t in tasks}
+    sizes = cluster._sizes_seen
+    assert max(sizes) > 1 and sizes.count(1) > 1  # batches, then the lost one task by task
+    assert kept.pop(culprit) == (None, "RuntimeError: the worker died")
+    assert all(error is None and result["states"] > 0 for result, error in kept.values())

@@ -200,15 +200,10 @@ def test_sigkill_of_a_sweep_leaves_no_process_behind(tmp_path):
 SLOW = """
 [study]
 name = "slow"
-compute = ["margin"]
-
-[fixed]
-grid = 300
-frequencies = 1000000
-truth_order = 12
+compute = ["design"]
 
 [grid]
-truth_segments = [12, 20, 4]
+grid = [2000, 20000, 19999]   # the first in seconds, the others in a minute or more
 """
 
 

@@ -61,6 +61,8 @@ MAX_ATTEMPTS = 3
 DEPTH = 2
 #: Seconds between two looks at the parent by the watchdog (where prctl is missing).
 WATCH_SECONDS = 0.5
+#: Longest wait for the exit status of a worker whose death the pool has seen, s.
+EXIT_SECONDS = 2.0
 _PR_SET_PDEATHSIG = 1
 
 #: ``keep(task, result, error)``: record one finished task (result or error line).
@@ -116,6 +118,10 @@ def exit_reason(process: Any) -> str:
     if process is None:
         return "its exit status is unknown"
     code = process.exitcode
+    if code is None:  # its pipe closed as it died; the kernel has not reported it yet
+        with contextlib.suppress(Exception):
+            process.join(EXIT_SECONDS)
+        code = process.exitcode
     if code is None:
         return f"process {process.pid} stopped answering"
     if code < 0:

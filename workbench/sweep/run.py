@@ -33,7 +33,9 @@ from pathlib import Path
 from typing import Any, Protocol, TextIO
 
 from .. import __version__, interrupt
-from ..errors import OptionError, RunFailure
+from ..errors import OptionError
+from .cluster import DaskExecutor
+from .cluster import connect as _connect
 from .folder import (
     DATASET,
     FIGURES,
@@ -232,110 +234,6 @@ class InProcess:
     def close(self) -> None:
         """Nothing to release."""
         return None
-
-
-def _window(workers: int) -> int:
-    return max(4 * workers, 8)
-
-
-def _connect(address: str) -> Any:
-    """A :class:`distributed.Client` of the scheduler at ``address``, or RunFailure."""
-    try:
-        from distributed import Client
-    except ImportError:  # pragma: no cover - installed with the workbench
-        raise OptionError("scheduler", "usable with dask.distributed installed", address) from None
-    try:
-        return Client(address, timeout="10s", set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise RunFailure(f"no Dask scheduler at {address}: {error_line(exc)}") from None
-
-
-class DaskExecutor:
-    """The tasks on a Dask cluster through ``client`` (a window of them in flight)."""
-
-    def __init__(self, tasks: list[Task], client: Any, address: str) -> None:
-        self.name = f"dask:{address}"
-        self.retried = 0
-        self._client = client
-        self._todo = iter(tasks)
-        self._flight: dict[str, tuple[Any, Task]] = {}
-        self._stopped = False
-        self._ac: Any = None
-
-    def _fill(self) -> None:
-        window = _window(sum(self._client.nthreads().values()) or 1)
-        while not self._stopped and len(self._flight) < window:
-            t = next(self._todo, None)
-            if t is None:
-                return
-            f = self._client.submit(
-                run_task, t.params, t.compute, key=f"workbench-sweep-{t.key}", pure=False
-            )
-            self._flight[f.key] = (f, t)
-            self._ac.add(f)
-
-    def _take(self, f: Any, keep: Keep) -> None:
-        entry = self._flight.get(f.key)
-        if entry is None:
-            return
-        t = entry[1]
-        if f.status == "error":
-            result, error = None, error_line(f.exception())
-        elif f.status == "cancelled":
-            result, error = None, "CancelledError: the cluster cancelled the task"
-        else:
-            result, error = f.result(), None
-        with interrupt.deferred():
-            del self._flight[f.key]
-            keep(t, result, error)
-        f.release()
-
-    def run(self, keep: Keep) -> None:
-        """Submit a window of tasks, keep each as it completes, submit the next."""
-        from distributed import as_completed
-
-        self._ac = as_completed(loop=self._client.loop)
-        self._fill()
-        for f in self._ac:
-            self._take(f, keep)
-            self._fill()
-
-    def stop(self) -> int:
-        """Submit no more; the number of tasks in flight."""
-        self._stopped = True
-        return len(self._flight)
-
-    def drain(self, keep: Keep, timeout: float) -> None:
-        """Keep what the tasks in flight finish within ``timeout`` s."""
-        from distributed import wait
-
-        deadline = time.monotonic() + timeout
-        while self._flight:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return
-            try:
-                done, _ = wait(
-                    [f for f, _ in self._flight.values()],
-                    timeout=left,
-                    return_when="FIRST_COMPLETED",
-                )
-            except TimeoutError:
-                return
-            for f in done:
-                self._take(f, keep)
-
-    def abandon(self) -> int:
-        """Cancel the tasks in flight; how many there were."""
-        left = len(self._flight)
-        if self._flight:
-            self._client.cancel([f for f, _ in self._flight.values()])
-            self._flight.clear()
-        return left
-
-    def close(self) -> None:
-        """Cancel what is left in flight (the client is closed by its owner)."""
-        self.abandon()
 
 
 # -- the study --------------------------------------------------------------------------------
