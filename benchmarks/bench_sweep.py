@@ -213,31 +213,12 @@ def _per_task(executor: Executor) -> tuple[float, float]:
 
 
 def _dask(tasks: list[Task], default_nanny: bool = False) -> tuple[float, float]:
-    if default_nanny:
-        from distributed import LocalCluster
-
-        cluster_cm = LocalCluster(
-            n_workers=1,
-            threads_per_worker=1,
-            processes=True,
-            protocol="tcp",
-            host="127.0.0.1",
-            scheduler_port=0,
-            dashboard_address=None,
-        )
-    else:
-        cluster_cm = local_cluster(1)
-    saved = dict(os.environ)  # a default nanny writes its variables into this process
-    try:
-        with cluster_cm as cluster:
-            client = _connect(cluster.scheduler_address)
-            try:
-                return _per_task(DaskExecutor(tasks, client, cluster.scheduler_address))
-            finally:
-                client.close()
-    finally:
-        os.environ.clear()
-        os.environ.update(saved)
+    with local_cluster(1, glibc_defaults=not default_nanny) as cluster:
+        client = _connect(cluster.scheduler_address)
+        try:
+            return _per_task(DaskExecutor(tasks, client, cluster.scheduler_address))
+        finally:
+            client.close()
 
 
 def dask_rows(quick: bool) -> Iterator[Row]:
@@ -250,22 +231,15 @@ def dask_rows(quick: bool) -> Iterator[Row]:
     cpu = {k: statistics.median(c for c, _ in v) for k, v in got.items()}
     per = {k: statistics.median(s for _, s in v) for k, v in got.items()}
     label = f"{len(tasks) - 1} real design-and-margin tasks, 1 worker process"
-    r = cpu["dask"] / cpu["pool"]
-    yield Row(
-        f"Dask (local_cluster): median CPU per task against the local pool ({label})",
-        f"<= {DASK_TARGET:g}x",
-        f"{r:.2f}x ({cpu['dask'] * 1e3:.1f} ms), {_load()}",
-        f"local pool: {cpu['pool'] * 1e3:.1f} ms",
-        bool(r <= DASK_TARGET),
-    )
-    r = per["dask"] / per["pool"]
-    yield Row(
-        f"Dask (local_cluster): time per task, first result to last ({label})",
-        f"<= {DASK_TARGET:g}x",
-        f"{r:.2f}x ({per['dask'] * 1e3:.1f} ms), {_load()}",
-        f"local pool: {per['pool'] * 1e3:.1f} ms",
-        bool(r <= DASK_TARGET),
-    )
+    for what, t in (("median CPU per task", cpu), ("time per task, first result to last", per)):
+        r = t["dask"] / t["pool"]
+        yield Row(
+            f"Dask (local_cluster): {what} against the local pool ({label})",
+            f"<= {DASK_TARGET:g}x",
+            f"{r:.2f}x ({t['dask'] * 1e3:.1f} ms), {_load()}",
+            f"local pool: {t['pool'] * 1e3:.1f} ms",
+            bool(r <= DASK_TARGET),
+        )
     if not quick:
         c, _ = _dask(tasks, default_nanny=True)
         yield Row(
@@ -325,6 +299,16 @@ def _steady(executor: Executor) -> tuple[float, float, int]:
     return times[0] - t0, times[-1] - times[0], len(times)
 
 
+def _overhead(where: str, per_task: float, direct: float, target: float) -> Row:
+    return Row(
+        f"overhead per cheap task, {where}",
+        f"< {target * 1e3:g} ms",
+        f"{(per_task - direct) * 1e3:.2f} ms ({per_task * 1e3:.2f} ms/task), {_load()}",
+        f"task function in a loop: {direct * 1e3:.2f} ms",
+        bool(per_task - direct < target),
+    )
+
+
 def overhead_rows(quick: bool) -> Iterator[Row]:
     cheap = parse_spec(cheap_spec(100 if quick else 400), "cheap.toml").tasks
     run_task(cheap[0].params, cheap[0].compute)  # the model, cached from here on
@@ -334,12 +318,8 @@ def overhead_rows(quick: bool) -> Iterator[Row]:
     direct = (time.perf_counter() - t0) / len(cheap)
     _, span, n = _steady(LocalPool(cheap, 1))
     pool = span / (n - 1)
-    yield Row(
-        f"overhead per cheap task, local pool (1 process, {len(cheap)} tasks)",
-        f"< {POOL_OVERHEAD_TARGET * 1e3:g} ms",
-        f"{(pool - direct) * 1e3:.2f} ms ({pool * 1e3:.2f} ms/task), {_load()}",
-        f"task function in a loop: {direct * 1e3:.2f} ms",
-        bool(pool - direct < POOL_OVERHEAD_TARGET),
+    yield _overhead(
+        f"local pool (1 process, {len(cheap)} tasks)", pool, direct, POOL_OVERHEAD_TARGET
     )
     with local_cluster(1) as cluster:
         client = _connect(cluster.scheduler_address)
@@ -348,13 +328,8 @@ def overhead_rows(quick: bool) -> Iterator[Row]:
         finally:
             client.close()
     dask = span / (n - 1)
-    yield Row(
-        f"overhead per cheap task, Dask (local_cluster, 1 worker process, {len(cheap)} tasks)",
-        f"< {DASK_OVERHEAD_TARGET * 1e3:g} ms",
-        f"{(dask - direct) * 1e3:.2f} ms ({dask * 1e3:.2f} ms/task), {_load()}",
-        f"task function in a loop: {direct * 1e3:.2f} ms",
-        bool(dask - direct < DASK_OVERHEAD_TARGET),
-    )
+    where = f"Dask (local_cluster, 1 worker process, {len(cheap)} tasks)"
+    yield _overhead(where, dask, direct, DASK_OVERHEAD_TARGET)
 
 
 def rows(quick: bool = False) -> Iterator[Row]:

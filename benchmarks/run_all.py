@@ -13,12 +13,13 @@ that whatever it starts ends with it):
   ``BENCH_ROWS=1``; its rows are the ``BENCH-ROW`` lines it prints, and without
   such lines it is one row judged by its exit code.
 
-Rows are printed here as they arrive. With ``--quick`` every benchmark has a
-time budget (``QUICK_SECONDS = N`` in its source asks for one, else
-:data:`QUICK_DEFAULT`; scaled down together so that the run takes at most
-:data:`QUICK_TOTAL`), passed to it as ``BENCH_BUDGET``: a benchmark still
-running at its budget is stopped (SIGTERM, then SIGKILL), keeps the rows it
-gave and gets a missed row saying so. A benchmark that raises or crashes is a
+Rows are printed here as they arrive. With ``--quick`` the run takes at most
+:data:`QUICK_TOTAL`: each benchmark in turn gets a budget, its share of what
+the ones before it left, by what it asks for (``QUICK_SECONDS = N`` in its
+source, else :data:`QUICK_DEFAULT`) against what those after it ask for,
+passed to it as ``BENCH_BUDGET``. A benchmark still running at its budget is
+stopped (SIGTERM, then SIGKILL), keeps the rows it gave and gets a missed row
+saying so. A benchmark that raises or crashes is a
 missed row. Exit code 0 only when every row of every benchmark meets its target.
 """
 
@@ -66,15 +67,15 @@ def discover(only: set[str] | None = None) -> list[Path]:
     return files
 
 
-def budgets(files: list[Path], quick: bool) -> dict[Path, float]:
-    """Seconds each benchmark may run (see the module notes)."""
+def budgets(files: list[Path], quick: bool, total: float = QUICK_TOTAL) -> dict[Path, float]:
+    """Seconds each of ``files`` may run: with ``quick``, ``total`` shared as they ask."""
     if not quick:
         return {f: FULL_SECONDS for f in files}
     asked = {}
     for f in files:
         m = _ASKED.search(f.read_text())
         asked[f] = float(m.group(1)) if m else QUICK_DEFAULT
-    scale = min(1.0, QUICK_TOTAL / max(sum(asked.values()), 1e-9))
+    scale = max(total, 0.0) / max(sum(asked.values()), 1e-9)
     return {f: s * scale for f, s in asked.items()}
 
 
@@ -223,17 +224,19 @@ def main(argv: list[str] | None = None) -> int:
     if not files:
         print(f"no benchmark matches {args.only!r}", file=sys.stderr)
         return 2
-    limits = budgets(files, args.quick)
     print(f"machine: {machine()}", flush=True)
+    start = time.perf_counter()
 
     def show(row: Row) -> None:
         print("  " + row_text(row), flush=True)
 
     rows: list[Row] = []
-    for path in files:
+    for k, path in enumerate(files):
         t0 = time.perf_counter()
-        print(f"{path.stem}: running (budget {limits[path]:.0f} s)", flush=True)
-        got = run(path, args.quick, limits[path], show)
+        # what the ones before left of the total, shared by this one and those after it
+        budget = budgets(files[k:], args.quick, QUICK_TOTAL - (t0 - start))[path]
+        print(f"{path.stem}: running (budget {budget:.0f} s)", flush=True)
+        got = run(path, args.quick, budget, show)
         rows += got
         verdict = "ok" if all(r.ok for r in got) else "MISSED"
         print(

@@ -88,7 +88,7 @@ def test_the_benchmarks_of_issue_10_give_rows(name):
 SLOW = """
 import subprocess, sys, time
 from benchlib import Row
-QUICK_SECONDS = 4
+QUICK_SECONDS = 60
 def rows(quick=False):
     helper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
     yield Row(f"first {helper.pid}", "<= 2x", "1.00x", "base: 1 s", True)
@@ -110,10 +110,13 @@ def test_rows_are_shown_as_measured_and_a_benchmark_over_its_budget_is_stopped(r
     and kept, the rest is a missed row, and the benchmark's own processes end with it."""
     module, folder = runner
     (folder / "bench_slow.py").write_text(SLOW)
-    path = module.discover()[0]
-    assert module.budgets([path], quick=True) == {path: 4.0}
+    (folder / "bench_then.py").write_text(EXIT_ONLY)
+    path, then = module.discover()
+    assert module.budgets([path, then], quick=True, total=8.0) == {path: 6.0, then: 2.0}
     shown = []
-    rows = module.run(path, quick=True, show=lambda r: shown.append((time.monotonic(), r)))
+    rows = module.run(
+        path, quick=True, budget=4.0, show=lambda r: shown.append((time.monotonic(), r))
+    )
     done = time.monotonic()
     assert [r.ok for r in rows] == [True, False]
     assert rows[0].figure.startswith("first ") and "budget" in rows[1].figure
@@ -132,3 +135,21 @@ def test_quick_budgets_share_the_total(runner):
     assert sum(quick.values()) == pytest.approx(module.QUICK_TOTAL)
     assert quick[files[-1]] == pytest.approx(5 * quick[files[0]])  # 100 s asked against 20
     assert set(module.budgets(files, quick=False).values()) == {module.FULL_SECONDS}
+
+
+def test_a_quick_run_keeps_to_its_total_and_says_which_benchmark_was_stopped(
+    runner, monkeypatch, capsys
+):
+    """The budgets of those after a slow benchmark are what it left: the run ends in about
+    the total, every benchmark has its rows, the stopped one a missed row; exit code 1."""
+    module, folder = runner
+    (folder / "bench_a.py").write_text(ROWS_OK)
+    (folder / "bench_b.py").write_text(SLOW)
+    (folder / "bench_c.py").write_text(EXIT_ONLY)
+    monkeypatch.setattr(module, "QUICK_TOTAL", 12.0)
+    t0 = time.monotonic()
+    assert module.main(["--quick"]) == 1
+    assert time.monotonic() - t0 < 12.0 + module.STOP_GRACE + 10.0
+    out = capsys.readouterr().out
+    assert "stopped at its quick budget" in out and "fast thing" in out
+    assert "bench_c: 1 rows, ok" in out and "4 rows, 3 met, 1 missed" in out

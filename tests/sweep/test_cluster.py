@@ -84,17 +84,8 @@ def test_local_cluster_workers_run_with_glibcs_defaults_and_the_same_bits(enviro
 
 
 def test_a_worker_with_dasks_default_is_noted(environ):
-    from distributed import LocalCluster
-
-    with LocalCluster(
-        n_workers=1,
-        threads_per_worker=1,
-        processes=True,
-        protocol="tcp",
-        host="127.0.0.1",
-        scheduler_port=0,
-        dashboard_address=None,
-    ) as cluster:
+    os.environ.pop(TRIM_VARIABLE, None)
+    with local_cluster(1, glibc_defaults=False) as cluster:
         client = _connect(cluster.scheduler_address)
         try:
             assert set(client.run(worker_trim_threshold).values()) == {"65536"}
@@ -102,6 +93,7 @@ def test_a_worker_with_dasks_default_is_noted(environ):
         finally:
             client.close()
     assert note is not None and "1 of 1 Dask workers" in note and TRIM_VARIABLE in note
+    assert TRIM_VARIABLE not in os.environ  # the nanny's, not left in this process
     assert "\n" not in note
 
 
@@ -198,7 +190,6 @@ def test_short_tasks_go_in_batches_and_a_batch_that_fails_whole_goes_again_task_
 ):
     """A batch lost as a whole (as when its worker keeps dying) is run again a task at a
     time: only its culprit fails, every other task keeps its result, each recorded once."""
-    from distributed import LocalCluster
 
     import workbench.sweep.cluster as cluster
 
@@ -216,15 +207,7 @@ def test_short_tasks_go_in_batches_and_a_batch_that_fails_whole_goes_again_task_
 
     monkeypatch.setattr(cluster, "run_batch", fragile)
     monkeypatch.setattr(cluster, "BATCH_SECONDS", 1000.0)  # as large as allowed
-    with LocalCluster(
-        n_workers=1,
-        threads_per_worker=1,
-        processes=False,
-        protocol="tcp",
-        host="127.0.0.1",
-        scheduler_port=0,
-        dashboard_address=None,
-    ) as c:
+    with local_cluster(1, processes=False) as c:
         client = _connect(c.scheduler_address)
         kept: dict[str, tuple] = {}
 

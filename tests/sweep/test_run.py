@@ -101,22 +101,14 @@ def test_serial_run_keeps_failures_and_writes_everything(serial):
 
 
 def test_same_bits_with_two_workers_and_with_dask(serial, tmp_path):
-    from distributed import LocalCluster
+    from workbench.sweep.cluster import local_cluster
 
     ref = _open(serial[0])
     pool = tmp_path / "pool"
     outcome, _ = run_study(parse_spec(SPEC, "det.toml"), pool, workers=2, progress=None)
     assert outcome.executor == "pool:2" and outcome.computed == 6
     _assert_same(ref, _open(pool))
-    with LocalCluster(
-        n_workers=1,
-        threads_per_worker=2,
-        processes=False,
-        protocol="tcp",
-        host="127.0.0.1",
-        scheduler_port=0,
-        dashboard_address=None,
-    ) as cluster:
+    with local_cluster(1, 2, processes=False) as cluster:  # two threads share the caches
         dask = tmp_path / "dask"
         outcome, _ = run_study(
             parse_spec(SPEC, "det.toml"),

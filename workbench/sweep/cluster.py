@@ -1,4 +1,7 @@
-"""Dask workers for studies: the allocator setting the tasks need, a local cluster that has it.
+"""Studies on Dask: the executor, the allocator setting the workers need, a local cluster.
+
+:class:`DaskExecutor` runs a study's tasks on an existing cluster through a
+``distributed.Client`` (:func:`connect`), in batches when they are short.
 
 Dask's nanny starts every worker process with ``MALLOC_TRIM_THRESHOLD_=65536``
 (its ``distributed.nanny.pre-spawn-environ``), so that freed memory goes back to
@@ -6,9 +9,9 @@ the system at once. Setting that variable at all turns off glibc's dynamic
 thresholds: every array above 128 kB is then a fresh memory mapping, zeroed page
 by page on first touch, and a study's tasks make many (1e5 complex frequencies
 are 1.6 MB). Measured on design-and-margin tasks of ``studies/robustness.toml``
-(one worker process, the design cached): 25 ms and no page fault per task with
-glibc's defaults, 48 ms and 5100 page faults with the variable set (the code
-before the margin was made faster: 0.19 s against 1.0 s, 190k page faults).
+(one process, the design cached, load about 15 on 2 cores): 25 ms of CPU and no
+page fault per task with glibc's defaults, 48 ms and 5100 page faults with the
+variable set (the dense margin of before: 0.19 s against 1.0 s, 190k page faults).
 
 The fix is Dask's own: ``distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_``
 set to None (null in YAML) before the nanny starts, so that the worker process
@@ -74,19 +77,27 @@ distributed:
 
 
 @contextlib.contextmanager
-def local_cluster(workers: int = 1, threads: int = 1) -> Iterator[Any]:
+def local_cluster(
+    workers: int = 1, threads: int = 1, *, processes: bool = True, glibc_defaults: bool = True
+) -> Iterator[Any]:
     """A Dask ``LocalCluster`` on 127.0.0.1 whose workers have glibc's allocator defaults.
 
-    Worker processes (one nanny each), the scheduler on an ephemeral port, no
-    dashboard; closed on leaving the block. A ``MALLOC_TRIM_THRESHOLD_`` in this
-    process's own environment is still passed on (it is the user's).
+    The scheduler on an ephemeral port, no dashboard; closed on leaving the block,
+    and this process's environment left as it was (a nanny writes its variables
+    into the process that runs it). A ``MALLOC_TRIM_THRESHOLD_`` in this process's
+    own environment is still passed on (it is the user's).
 
     Parameters
     ----------
     workers : int
-        Worker processes.
+        Workers.
     threads : int
         Threads per worker (1: one task at a time per process, as the local pool).
+    processes : bool
+        Worker processes, each started by a nanny (else threads of this process).
+    glibc_defaults : bool
+        Start the workers without Dask's ``MALLOC_TRIM_THRESHOLD_`` (False: with it,
+        as Dask does; for comparison).
 
     Yields
     ------
@@ -95,11 +106,12 @@ def local_cluster(workers: int = 1, threads: int = 1) -> Iterator[Any]:
     import dask
     from distributed import LocalCluster
 
-    with dask.config.set(WORKER_CONFIG):  # read by each nanny as it is made
+    saved = dict(os.environ)
+    with dask.config.set(WORKER_CONFIG if glibc_defaults else {}):  # read by each nanny made
         cluster = LocalCluster(
             n_workers=workers,
             threads_per_worker=threads,
-            processes=True,
+            processes=processes,
             protocol="tcp",
             host="127.0.0.1",
             scheduler_port=0,
@@ -109,6 +121,12 @@ def local_cluster(workers: int = 1, threads: int = 1) -> Iterator[Any]:
         yield cluster
     finally:
         cluster.close()
+        for name in set(os.environ) | set(saved):
+            if os.environ.get(name) != saved.get(name):
+                if name in saved:
+                    os.environ[name] = saved[name]
+                else:
+                    del os.environ[name]
 
 
 def worker_trim_threshold() -> str | None:

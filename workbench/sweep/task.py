@@ -5,7 +5,10 @@ local process pool, a Dask worker): it receives parameters, never models, and
 builds what it needs. What repeats between the tasks a worker runs is kept in
 a per-process cache keyed by exactly the parameters it depends on: the design
 model of one rod and order, its inner loop, the design of one problem and
-solver, the truth plant of one rod. A cached object is the one a fresh build
+solver, the truth plant of one rod, and the margin's grid of one design (the
+loop's terms, Q and L on the dense grid, and the design's nominal margin;
+:class:`workbench.sweep.truth.MarginGrid`), so that a task of a Monte Carlo study
+computes only what its truth rod changes. A cached object is the one a fresh build
 gives (the builds are deterministic), so a result does not depend on which
 worker ran the task or what it ran before. BLAS runs on one thread in every
 process that runs tasks, so that N workers use N cores and no more, and so
