@@ -223,7 +223,7 @@ def _dask(tasks: list[Task], default_nanny: bool = False) -> tuple[float, float]
 
 def dask_rows(quick: bool) -> Iterator[Row]:
     study = load_spec(ROBUSTNESS)
-    tasks = [t for t in study.tasks if "trials" not in t.compute][: 60 if quick else 200]
+    tasks = [t for t in study.tasks if "trials" not in t.compute][: 120 if quick else 300]
     got: dict[str, list[tuple[float, float]]] = {"pool": [], "dask": []}
     for _ in range(1 if quick else 2):
         got["pool"].append(_per_task(LocalPool(tasks, 1)))
