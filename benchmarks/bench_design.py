@@ -38,6 +38,9 @@ from workbench.design.casadi_backend import CasadiDesign
 from workbench.design.certify import certify_dense
 from workbench.innerloop import InnerLoop
 
+#: Seconds asked for in ``run_all.py --quick`` (its quick run: 162 s at load 12, 2 cores).
+QUICK_SECONDS = 60
+
 METHODS = ("hinf", "hinf-bounded", "proposed")
 TARGET_CVXPY, TARGET_CASADI, TARGET_SWEEP, TARGET_DENSE = 2.0, 3.0, 1.2, 1.0
 

@@ -46,6 +46,10 @@ TARGET_DIRECT, TARGET_WORKING_SET, TARGET_CASADI = 1.0, 0.5, 20.0
 AGREE, GAP = 1e-4, 1e-6
 
 
+#: Seconds asked for in ``run_all.py --quick`` (its quick run: 527 s at load 12, 2 cores).
+QUICK_SECONDS = 180
+
+
 def _problem(loop: MimoInnerLoop, grid: int) -> MimoDesignProblem:
     settings = MimoDesignSettings(taps=defaults.LEARNING_TAPS, grid=grid)
     problem = MimoDesignProblem.from_loop(loop, settings)

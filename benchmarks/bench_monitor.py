@@ -49,6 +49,9 @@ from typing import Any
 
 import numpy as np
 
+#: Seconds asked for in ``run_all.py --quick`` (four 15 s trials in real time).
+QUICK_SECONDS = 60
+
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 

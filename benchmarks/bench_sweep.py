@@ -51,8 +51,8 @@ from workbench.sweep.run import DaskExecutor, Executor, _connect
 from workbench.sweep.spec import Study, Task
 from workbench.sweep.task import clear_cache, limit_threads, run_task
 
-#: Seconds this benchmark asks for in ``run_all.py --quick`` (about 40 s on an idle machine).
-QUICK_SECONDS = 90
+#: Seconds asked for in ``run_all.py --quick`` (its quick run took 120 s at load 12 on 2 cores).
+QUICK_SECONDS = 45
 #: The study of row 1.
 ROBUSTNESS = ROOT / "studies" / "robustness.toml"
 #: Row 1: at most this share of the baseline's time (3x faster).

@@ -14,12 +14,13 @@ that whatever it starts ends with it):
   such lines it is one row judged by its exit code.
 
 Rows are printed here as they arrive. With ``--quick`` the run takes at most
-:data:`QUICK_TOTAL`: each benchmark in turn gets a budget, its share of what
-the ones before it left, by what it asks for (``QUICK_SECONDS = N`` in its
-source, else :data:`QUICK_DEFAULT`) against what those after it ask for,
-passed to it as ``BENCH_BUDGET``. A benchmark still running at its budget is
-stopped (SIGTERM, then SIGKILL), keeps the rows it gave and gets a missed row
-saying so. A benchmark that raises or crashes is a
+:data:`QUICK_TOTAL`: the benchmarks run in the order of what they ask for
+(``QUICK_SECONDS = N`` in the source, its quick run on a lightly loaded machine;
+else :data:`QUICK_DEFAULT`), least first, and each gets a budget (see
+:func:`budget_for`), passed to it as ``BENCH_BUDGET``: on a loaded machine the
+quick ones finish and the longest are stopped. A benchmark still running at its
+budget is stopped (SIGTERM, then SIGKILL), keeps the rows it gave and gets a
+missed row saying so. The table lists them by name. A benchmark that raises or crashes is a
 missed row. Exit code 0 only when every row of every benchmark meets its target.
 """
 
@@ -49,8 +50,12 @@ from benchlib import ROW_MARK, USER_ENV, Row, machine, print_table, row_text  # 
 
 #: Wall time of a whole ``--quick`` run, s (the project's 2-core machine); budgets share it.
 QUICK_TOTAL = 270.0
-#: Budget of a benchmark in ``--quick`` that asks for none, s.
+#: What a benchmark asks for in ``--quick`` when it asks for nothing, s.
 QUICK_DEFAULT = 20.0
+#: A benchmark may take this many times what it asks for (a loaded machine), time allowing.
+STRETCH = 4.0
+#: Seconds kept for each benchmark still to run (it starts, and says how far it got).
+FLOOR = 5.0
 #: Longest run of one benchmark without ``--quick``, s.
 FULL_SECONDS = 3600.0
 #: Seconds between SIGTERM and SIGKILL when a benchmark is stopped.
@@ -67,16 +72,29 @@ def discover(only: set[str] | None = None) -> list[Path]:
     return files
 
 
-def budgets(files: list[Path], quick: bool, total: float = QUICK_TOTAL) -> dict[Path, float]:
-    """Seconds each of ``files`` may run: with ``quick``, ``total`` shared as they ask."""
+def asked(path: Path) -> float:
+    """Seconds a benchmark asks for in ``--quick`` (``QUICK_SECONDS = N``, else the default)."""
+    m = _ASKED.search(path.read_text())
+    return float(m.group(1)) if m else QUICK_DEFAULT
+
+
+def order(files: list[Path], quick: bool) -> list[Path]:
+    """The order to run them in: by name; with ``quick`` those that ask least first."""
+    return sorted(files, key=asked) if quick else list(files)
+
+
+def budget_for(path: Path, after: list[Path], left: float, quick: bool) -> float:
+    """Seconds ``path`` may run, ``left`` of the total remaining and ``after`` still to run.
+
+    Up to :data:`STRETCH` times what it asks for, or its share of ``left`` by what it
+    and those after it ask for if that is more; never so much that those after it get
+    less than :data:`FLOOR` each, never less than :data:`FLOOR` itself.
+    """
     if not quick:
-        return {f: FULL_SECONDS for f in files}
-    asked = {}
-    for f in files:
-        m = _ASKED.search(f.read_text())
-        asked[f] = float(m.group(1)) if m else QUICK_DEFAULT
-    scale = max(total, 0.0) / max(sum(asked.values()), 1e-9)
-    return {f: s * scale for f, s in asked.items()}
+        return FULL_SECONDS
+    mine = asked(path)
+    share = left * mine / max(mine + sum(asked(p) for p in after), 1e-9)
+    return max(FLOOR, min(left - FLOOR * len(after), max(STRETCH * mine, share)))
 
 
 def _command(path: Path, quick: bool) -> list[str]:
@@ -115,7 +133,8 @@ def run(
     show: Callable[[Row], None] | None = None,
 ) -> list[Row]:
     """The rows of one benchmark, each tagged with its name and shown as it arrives."""
-    budget = budgets([path], quick)[path] if budget is None else budget
+    if budget is None:
+        budget = budget_for(path, [], QUICK_TOTAL, quick)
     env = {**USER_ENV, "BENCH_ROWS": "1", "BENCH_BUDGET": f"{budget:.0f}"}
     t0 = time.perf_counter()
     proc = subprocess.Popen(
@@ -191,11 +210,13 @@ def child(path: Path, quick: bool) -> int:
     from workbench import threads
 
     threads.apply()  # the workbench's BLAS policy, as every command applies it
-    spec = importlib.util.spec_from_file_location(f"_bench_{path.stem}", path)
+    # under its own name, which its worker processes import to find what it sends them
+    spec = importlib.util.spec_from_file_location(path.stem, path)
     assert spec is not None and spec.loader is not None
     count, ok = 0, True
     try:
         module = importlib.util.module_from_spec(spec)
+        sys.modules[path.stem] = module
         spec.loader.exec_module(module)
         for r in module.rows(quick=quick):
             print(r.line(), flush=True)
@@ -230,19 +251,19 @@ def main(argv: list[str] | None = None) -> int:
     def show(row: Row) -> None:
         print("  " + row_text(row), flush=True)
 
-    rows: list[Row] = []
-    for k, path in enumerate(files):
+    got_by: dict[Path, list[Row]] = {}
+    todo = order(files, args.quick)
+    for k, path in enumerate(todo):
         t0 = time.perf_counter()
-        # what the ones before left of the total, shared by this one and those after it
-        budget = budgets(files[k:], args.quick, QUICK_TOTAL - (t0 - start))[path]
-        print(f"{path.stem}: running (budget {budget:.0f} s)", flush=True)
-        got = run(path, args.quick, budget, show)
-        rows += got
+        limit = budget_for(path, todo[k + 1 :], QUICK_TOTAL - (t0 - start), args.quick)
+        print(f"{path.stem}: running (budget {limit:.0f} s)", flush=True)
+        got = got_by[path] = run(path, args.quick, limit, show)
         verdict = "ok" if all(r.ok for r in got) else "MISSED"
         print(
             f"{path.stem}: {len(got)} rows, {verdict} ({time.perf_counter() - t0:.0f} s)",
             flush=True,
         )
+    rows = [r for path in files for r in got_by[path]]  # the table by name
     print()
     print_table(rows)
     if args.json:

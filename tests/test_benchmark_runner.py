@@ -112,7 +112,8 @@ def test_rows_are_shown_as_measured_and_a_benchmark_over_its_budget_is_stopped(r
     (folder / "bench_slow.py").write_text(SLOW)
     (folder / "bench_then.py").write_text(EXIT_ONLY)
     path, then = module.discover()
-    assert module.budgets([path, then], quick=True, total=8.0) == {path: 6.0, then: 2.0}
+    assert module.asked(path) == 60.0 and module.asked(then) == module.QUICK_DEFAULT
+    assert module.order([path, then], quick=True) == [then, path]  # least first
     shown = []
     rows = module.run(
         path, quick=True, budget=4.0, show=lambda r: shown.append((time.monotonic(), r))
@@ -125,16 +126,17 @@ def test_rows_are_shown_as_measured_and_a_benchmark_over_its_budget_is_stopped(r
     assert _gone(int(rows[0].figure.split()[1]))  # what it started was stopped with it
 
 
-def test_quick_budgets_share_the_total(runner):
+def test_quick_budgets_stretch_when_there_is_time_and_keep_a_floor_for_the_rest(runner):
     module, folder = runner
-    for name in "abcdefghijklmnopqrstuvwxyz":
-        (folder / f"bench_{name}.py").write_text(EXIT_ONLY)
-    (folder / "bench_zz.py").write_text("QUICK_SECONDS = 100\n" + EXIT_ONLY)
-    files = module.discover()
-    quick = module.budgets(files, quick=True)
-    assert sum(quick.values()) == pytest.approx(module.QUICK_TOTAL)
-    assert quick[files[-1]] == pytest.approx(5 * quick[files[0]])  # 100 s asked against 20
-    assert set(module.budgets(files, quick=False).values()) == {module.FULL_SECONDS}
+    (folder / "bench_a.py").write_text(EXIT_ONLY)
+    (folder / "bench_b.py").write_text("QUICK_SECONDS = 100\n" + EXIT_ONLY)
+    a, b = module.discover()
+    stretch, floor = module.STRETCH, module.FLOOR
+    assert module.budget_for(a, [b], 300.0, True) == pytest.approx(stretch * 20)
+    assert module.budget_for(a, [b], 10_000.0, True) == pytest.approx(10_000 * 20 / 120)
+    assert module.budget_for(a, [b, b], 50.0, True) == pytest.approx(50 - 2 * floor)
+    assert module.budget_for(b, [a] * 30, 60.0, True) == floor
+    assert module.budget_for(a, [], 1.0, False) == module.FULL_SECONDS
 
 
 def test_a_quick_run_keeps_to_its_total_and_says_which_benchmark_was_stopped(
