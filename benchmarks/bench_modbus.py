@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 TARGET_MEDIAN, TARGET_P99, TARGET_LATE_FRACTION, TARGET_LATE_MARGIN = 1.3, 2.0, 0.10, 0.002
-#: Seconds asked for in ``run_all.py --quick`` (its quick run: 117 s at load 12, 2 cores).
+#: Seconds asked for by run_all.py in its quick mode (its quick run: 117 s at load 12, 2 cores).
 QUICK_SECONDS = 40
 
 ROOT = Path(__file__).resolve().parents[1]

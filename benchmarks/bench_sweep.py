@@ -6,8 +6,9 @@ All against baselines measured in the same run; each row is printed as it is mea
    them with trials) on 2 workers, today's task function against the one of commit
    7ff9183 (``sweep_baseline.py``: the margin on the whole dense grid, twice per task),
    both through the same pool, store and dataset. Run on a subset: every 25th task
-   of the study (80 tasks, 4 with trials: the study's share; quick: every 50th, 40
-   tasks), and extrapolated to the study as *start-up + 2000 x the time per task +
+   of the study (80 tasks, 4 with trials: the study's share; quick: every 100th, 20
+   tasks, 2 with trials, twice the share, which brings the two closer), and
+   extrapolated to the study as *start-up + 2000 x the time per task +
    the writing of the results*, each part measured on the subset's run (start-up: to
    the first result; time per task: from the first result to the last over the
    tasks between). Targets: at most 1/3 of the baseline (3x faster), and the
@@ -17,11 +18,12 @@ All against baselines measured in the same run; each row is printed as it is mea
    cluster started by :func:`workbench.sweep.cluster.local_cluster` (workers with
    glibc's allocator defaults). Target: the median CPU time per task on Dask at most
    1.2x the pool's, and the time per task from the first result to the last
-   likewise. (Not quick: the same with Dask's default nanny, whose
-   ``MALLOC_TRIM_THRESHOLD_=65536`` these rows are about, reported.)
+   likewise (120 tasks, quick; 300 else). Not quick: the same with Dask's default
+   nanny, whose ``MALLOC_TRIM_THRESHOLD_=65536`` these rows are about, reported.
 3. **Speed-up** of 2 workers over 1 on design-and-margin tasks that each solve a
-   design (design (iii) over g): at least 1.7x. It needs two idle cores; the row
-   says how many the runs obtained (the tasks' CPU time over the wall time).
+   design (design (iii) over g; 400 tasks, quick 6): at least 1.7x. It needs two
+   idle cores; the row says how many the runs obtained (the tasks' CPU time over
+   the wall time).
 4. **Overhead per task** of the pool and of Dask on cheap tasks (model facts of a
    cached model), against the task function in a loop: pool below 5 ms, Dask below
    15 ms.
@@ -38,6 +40,7 @@ import tempfile
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from benchlib import ROOT, Row, main_for
@@ -52,7 +55,7 @@ from workbench.sweep.spec import Study, Task
 from workbench.sweep.task import clear_cache, limit_threads, run_task
 
 #: Seconds asked for in ``run_all.py --quick`` (its quick run took 120 s at load 12 on 2 cores).
-QUICK_SECONDS = 45
+QUICK_SECONDS = 50
 #: The study of row 1.
 ROBUSTNESS = ROOT / "studies" / "robustness.toml"
 #: Row 1: at most this share of the baseline's time (3x faster).
@@ -159,7 +162,7 @@ def study_rows(quick: bool, tmp: Path) -> Iterator[Row]:
 
     study = load_spec(ROBUSTNESS)
     total = len(study.tasks)
-    step = 50 if quick else 25
+    step = 100 if quick else 25
     part = subset(study, step)
     n = len(part.tasks)
     trials = sum("trials" in t.compute for t in part.tasks)
@@ -212,8 +215,9 @@ def _per_task(executor: Executor) -> tuple[float, float]:
     return statistics.median(cpu[1:]), (stamps[-1] - stamps[1]) / (len(stamps) - 2)
 
 
-def _dask(tasks: list[Task], default_nanny: bool = False) -> tuple[float, float]:
-    with local_cluster(1, glibc_defaults=not default_nanny) as cluster:
+def _on_dask_default(tasks: list[Task]) -> tuple[float, float]:
+    """:func:`_per_task` on a cluster with Dask's own nanny settings."""
+    with local_cluster(1, glibc_defaults=False) as cluster:
         client = _connect(cluster.scheduler_address)
         try:
             return _per_task(DaskExecutor(tasks, client, cluster.scheduler_address))
@@ -221,13 +225,13 @@ def _dask(tasks: list[Task], default_nanny: bool = False) -> tuple[float, float]
             client.close()
 
 
-def dask_rows(quick: bool) -> Iterator[Row]:
+def dask_rows(quick: bool, client: Any, address: str) -> Iterator[Row]:
     study = load_spec(ROBUSTNESS)
     tasks = [t for t in study.tasks if "trials" not in t.compute][: 120 if quick else 300]
     got: dict[str, list[tuple[float, float]]] = {"pool": [], "dask": []}
     for _ in range(1 if quick else 2):
         got["pool"].append(_per_task(LocalPool(tasks, 1)))
-        got["dask"].append(_dask(tasks))
+        got["dask"].append(_per_task(DaskExecutor(tasks, client, address)))
     cpu = {k: statistics.median(c for c, _ in v) for k, v in got.items()}
     per = {k: statistics.median(s for _, s in v) for k, v in got.items()}
     label = f"{len(tasks) - 1} real design-and-margin tasks, 1 worker process"
@@ -241,7 +245,7 @@ def dask_rows(quick: bool) -> Iterator[Row]:
             bool(r <= DASK_TARGET),
         )
     if not quick:
-        c, _ = _dask(tasks, default_nanny=True)
+        c, _ = _on_dask_default(tasks)
         yield Row(
             "Dask with the nanny's default MALLOC_TRIM_THRESHOLD_=65536: median CPU per task",
             "reported (what local_cluster avoids)",
@@ -262,7 +266,7 @@ def _cpu(folder: Path) -> float:
 
 
 def speedup_rows(quick: bool, tmp: Path) -> Iterator[Row]:
-    tasks = 8 if quick else 400
+    tasks = 6 if quick else 400
     study = parse_spec(design_spec(tasks, 20_000), "bench.toml")
     clear_cache()
     t0 = time.perf_counter()
@@ -309,7 +313,7 @@ def _overhead(where: str, per_task: float, direct: float, target: float) -> Row:
     )
 
 
-def overhead_rows(quick: bool) -> Iterator[Row]:
+def overhead_rows(quick: bool, client: Any, address: str) -> Iterator[Row]:
     cheap = parse_spec(cheap_spec(100 if quick else 400), "cheap.toml").tasks
     run_task(cheap[0].params, cheap[0].compute)  # the model, cached from here on
     t0 = time.perf_counter()
@@ -321,12 +325,7 @@ def overhead_rows(quick: bool) -> Iterator[Row]:
     yield _overhead(
         f"local pool (1 process, {len(cheap)} tasks)", pool, direct, POOL_OVERHEAD_TARGET
     )
-    with local_cluster(1) as cluster:
-        client = _connect(cluster.scheduler_address)
-        try:
-            _, span, n = _steady(DaskExecutor(cheap, client, cluster.scheduler_address))
-        finally:
-            client.close()
+    _, span, n = _steady(DaskExecutor(cheap, client, address))
     dask = span / (n - 1)
     where = f"Dask (local_cluster, 1 worker process, {len(cheap)} tasks)"
     yield _overhead(where, dask, direct, DASK_OVERHEAD_TARGET)
@@ -337,8 +336,13 @@ def rows(quick: bool = False) -> Iterator[Row]:
     limit_threads()
     with tempfile.TemporaryDirectory() as tmp:
         yield from study_rows(quick, Path(tmp))
-        yield from dask_rows(quick)
-        yield from overhead_rows(quick)
+        with local_cluster(1) as cluster:  # one cluster for rows 2 and 4
+            client = _connect(cluster.scheduler_address)
+            try:
+                yield from dask_rows(quick, client, cluster.scheduler_address)
+                yield from overhead_rows(quick, client, cluster.scheduler_address)
+            finally:
+                client.close()
         yield from speedup_rows(quick, Path(tmp))
 
 
