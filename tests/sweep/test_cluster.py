@@ -126,6 +126,9 @@ def test_dask_worker_with_the_readme_configuration_file(tmp_path, environ):
                     "--port",
                     "0",
                     "--no-dashboard",
+                    # its HTTP server binds even without a dashboard: 8787 by default
+                    "--dashboard-address",
+                    "127.0.0.1:0",
                     "--scheduler-file",
                     str(file),
                 ],
