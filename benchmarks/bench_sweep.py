@@ -21,8 +21,10 @@ All against baselines measured in the same run; each row is printed as it is mea
    likewise (120 tasks, quick; 300 else). Not quick: the same with Dask's default
    nanny, whose ``MALLOC_TRIM_THRESHOLD_=65536`` these rows are about, reported.
 3. **Speed-up** of 2 workers over 1 on design-and-margin tasks that each solve a
-   design (design (iii) over g; 400 tasks, quick 6): at least 1.7x. It needs two
-   idle cores; the row says how many the runs obtained (the tasks' CPU time over
+   design (design (iii) over g; 400 tasks, quick 10), each side on worker processes
+   of the local pool, the time per task once each worker has given its first result
+   (that one also starts the process and builds the model): at least 1.7x. It needs
+   two idle cores; the row says how many the runs obtained (the tasks' CPU time over
    the wall time).
 4. **Overhead per task** of the pool and of Dask on cheap tasks (model facts of a
    cached model), against the task function in a loop: pool below 5 ms, Dask below
@@ -46,13 +48,13 @@ import numpy as np
 from benchlib import ROOT, Row, main_for
 
 import workbench.sweep.pool as pool_module
-from workbench.sweep import TaskStore, load_spec, parse_spec, run_study
+from workbench.sweep import load_spec, parse_spec, run_study
 from workbench.sweep.cluster import local_cluster
 from workbench.sweep.outputs import OUTPUTS
 from workbench.sweep.pool import LocalPool
 from workbench.sweep.run import DaskExecutor, Executor, _connect
 from workbench.sweep.spec import Study, Task
-from workbench.sweep.task import clear_cache, limit_threads, run_task
+from workbench.sweep.task import limit_threads, run_task
 
 #: Seconds asked for in ``run_all.py --quick`` (its quick run took 120 s at load 12 on 2 cores).
 QUICK_SECONDS = 50
@@ -196,8 +198,9 @@ def study_rows(quick: bool, tmp: Path) -> Iterator[Row]:
 
 
 # -- 2. Dask against the local pool on real tasks ---------------------------------------------
-def _per_task(executor: Executor) -> tuple[float, float]:
-    """(median CPU s of a task, s per task from the first result to the last), design excluded."""
+def _collect(executor: Executor) -> tuple[float, list[float], list[float]]:
+    """Run ``executor``: (its start, the time of each result, the CPU s of each task)."""
+    t0 = time.perf_counter()
     stamps: list[float] = []
     cpu: list[float] = []
 
@@ -211,6 +214,12 @@ def _per_task(executor: Executor) -> tuple[float, float]:
         executor.run(keep)
     finally:
         executor.close()
+    return t0, stamps, cpu
+
+
+def _per_task(executor: Executor) -> tuple[float, float]:
+    """(median CPU s of a task, s per task from the first result to the last), design excluded."""
+    _, stamps, cpu = _collect(executor)
     # results arrive in order on one worker; the first task builds the design
     return statistics.median(cpu[1:]), (stamps[-1] - stamps[1]) / (len(stamps) - 2)
 
@@ -256,50 +265,35 @@ def dask_rows(quick: bool, client: Any, address: str) -> Iterator[Row]:
 
 
 # -- 3. speed-up and 4. overheads --------------------------------------------------------------
-def _cpu(folder: Path) -> float:
-    """CPU seconds of the tasks stored in a study folder."""
-    store = TaskStore(folder / "tasks.sqlite")
-    try:
-        return sum(float(r[1]["cpu_seconds"]) for r in store.results().values() if r[1])
-    finally:
-        store.close()
+def _steady_rate(workers: int, tasks: list[Task]) -> tuple[float, float]:
+    """(s per task once every worker has given its first result, cores obtained) on the pool.
+
+    Each worker's first task also starts its process and builds its model and loop;
+    the rate is taken after them, as a long study sees it.
+    """
+    _, stamps, cpu = _collect(LocalPool(tasks, workers))
+    span = stamps[-1] - stamps[workers - 1]
+    return span / (len(stamps) - workers), sum(cpu[workers:]) / span
 
 
-def speedup_rows(quick: bool, tmp: Path) -> Iterator[Row]:
-    tasks = 6 if quick else 400
-    study = parse_spec(design_spec(tasks, 20_000), "bench.toml")
-    clear_cache()
-    t0 = time.perf_counter()
-    run_study(study, tmp / "one", workers=1, progress=None)
-    one = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    run_study(study, tmp / "two", workers=2, progress=None)
-    two = time.perf_counter() - t0
-    cores = _cpu(tmp / "two") / two
+def speedup_rows(quick: bool) -> Iterator[Row]:
+    tasks = parse_spec(design_spec(10 if quick else 400, 20_000), "bench.toml").tasks
+    one, cores_one = _steady_rate(1, tasks)
+    two, cores_two = _steady_rate(2, tasks)
     ratio = one / two
     yield Row(
-        f"{tasks} design-and-margin tasks (a design each): 2 workers against 1",
+        f"{len(tasks)} design-and-margin tasks (a design each): 2 worker processes against 1, "
+        "time per task after each worker's first",
         f">= {SPEEDUP_TARGET}x (2 idle cores)",
-        f"{ratio:.2f}x ({two:.1f} s; {cores:.2f} cores obtained), {_load()}",
-        f"1 worker: {one:.1f} s ({_cpu(tmp / 'one') / one:.2f} cores obtained)",
+        f"{ratio:.2f}x ({two:.2f} s; {cores_two:.2f} cores obtained), {_load()}",
+        f"1 worker: {one:.2f} s ({cores_one:.2f} cores obtained)",
         bool(ratio >= SPEEDUP_TARGET),
     )
 
 
 def _steady(executor: Executor) -> tuple[float, float, int]:
     """(seconds to the first result, seconds from the first to the last, results)."""
-    t0 = time.perf_counter()
-    times: list[float] = []
-
-    def keep(task, result, error) -> None:  # noqa: ANN001
-        if error is not None:
-            raise SystemExit(f"bench_sweep: a task failed: {error}")
-        times.append(time.perf_counter())
-
-    try:
-        executor.run(keep)
-    finally:
-        executor.close()
+    t0, times, _ = _collect(executor)
     return times[0] - t0, times[-1] - times[0], len(times)
 
 
@@ -343,7 +337,7 @@ def rows(quick: bool = False) -> Iterator[Row]:
                 yield from overhead_rows(quick, client, cluster.scheduler_address)
             finally:
                 client.close()
-        yield from speedup_rows(quick, Path(tmp))
+        yield from speedup_rows(quick)
 
 
 if __name__ == "__main__":
