@@ -62,7 +62,7 @@ DEPTH = 2
 #: Seconds between two looks at the parent by the watchdog (where prctl is missing).
 WATCH_SECONDS = 0.5
 #: Longest wait for the exit status of a worker whose death the pool has seen, s.
-EXIT_SECONDS = 2.0
+EXIT_SECONDS = 10.0
 _PR_SET_PDEATHSIG = 1
 
 #: ``keep(task, result, error)``: record one finished task (result or error line).
@@ -118,10 +118,16 @@ def exit_reason(process: Any) -> str:
     if process is None:
         return "its exit status is unknown"
     code = process.exitcode
-    if code is None:  # its pipe closed as it died; the kernel has not reported it yet
+    deadline = time.monotonic() + EXIT_SECONDS
+    while code is None and time.monotonic() < deadline:
+        # Its pipe closed as it died and the kernel has not reported it yet, or the
+        # executor's own thread reaped it first (our waitpid then fails) and has not yet
+        # stored the status: wait (bounded), letting that thread run.
         with contextlib.suppress(Exception):
-            process.join(EXIT_SECONDS)
+            process.join(0.05)
         code = process.exitcode
+        if code is None:
+            time.sleep(0.01)
     if code is None:
         return f"process {process.pid} stopped answering"
     if code < 0:
