@@ -5,7 +5,10 @@ local process pool, a Dask worker): it receives parameters, never models, and
 builds what it needs. What repeats between the tasks a worker runs is kept in
 a per-process cache keyed by exactly the parameters it depends on: the design
 model of one rod and order, its inner loop, the design of one problem and
-solver, the truth plant of one rod. A cached object is the one a fresh build
+solver, the truth plant of one rod, and the margin's grid of one design (the
+loop's terms, Q and L on the dense grid, and the design's nominal margin;
+:class:`workbench.model.truth.MarginGrid`), so that a task of a Monte Carlo study
+computes only what its truth rod changes. A cached object is the one a fresh build
 gives (the builds are deterministic), so a result does not depend on which
 worker ran the task or what it ran before. BLAS runs on one thread in every
 process that runs tasks, so that N workers use N cores and no more, and so
@@ -32,6 +35,8 @@ _caches: dict[str, OrderedDict[Hashable, Any]] = {}
 _key_locks: dict[tuple[str, Hashable], threading.Lock] = {}
 #: Entries kept per cache (the study's distinct design models, designs, truth rods).
 _CACHE_SIZE = 64
+#: Fewer of the caches whose entries are arrays over the margin's grid (about 9 MB at 1e5 points).
+_CACHE_SIZES = {"loop_grid": 2, "margin_grid": 4}
 _stats = {"hits": 0, "misses": 0}
 
 
@@ -64,7 +69,7 @@ def _cached(name: str, key: Hashable, build: Callable[[], Any]) -> Any:
         with _lock:
             _stats["misses"] += 1
             cache[key] = value
-            while len(cache) > _CACHE_SIZE:
+            while len(cache) > _CACHE_SIZES.get(name, _CACHE_SIZE):
                 old, _ = cache.popitem(last=False)
                 _key_locks.pop((name, old), None)
     return value
@@ -225,24 +230,41 @@ def _design_facts(p: Mapping[str, Any]) -> dict[str, object]:
     }
 
 
-def _margin(p: Mapping[str, Any]) -> dict[str, object]:
-    from ..model.truth import ModalPlant, convergence_margin
+def _loop_grid(p: Mapping[str, Any]):  # noqa: ANN202 - a LoopGrid
+    from ..model.truth import LoopGrid
 
-    problem, r = _design(p)
+    freq = int(p["frequencies"])
+
+    def build():  # noqa: ANN202
+        return LoopGrid(_loop(p), np.linspace(0.0, np.pi, freq))
+
+    return _cached("loop_grid", (_model_key(p), freq), build)
+
+
+def _margin_grid(p: Mapping[str, Any]):  # noqa: ANN202 - (MarginGrid, nominal margin)
+    """The design's margin grid and its margin on the design model (once per design)."""
+    from ..model.truth import MarginGrid, ModalPlant
+
+    def build():  # noqa: ANN202
+        problem, r = _design(p)
+        grid = MarginGrid(_loop_grid(p), problem.qfilter, r.l)
+        d = _loop(p).model.siso_discrete  # the design model itself, as a modal plant
+        lam, V = np.linalg.eig(np.asarray(d.A))
+        res = (np.asarray(d.C)[0] @ V) * np.linalg.solve(V, np.asarray(d.B)[:, 0])
+        nominal = ModalPlant(lam, res, 0.0, _loop(p).model.sample_time, "design model")
+        return grid, grid.margin(nominal)[0]
+
+    key = (_model_key(p), tuple(p[n] for n in _DESIGN), int(p["frequencies"]))
+    return _cached("margin_grid", key, build)
+
+
+def _margin(p: Mapping[str, Any]) -> dict[str, object]:
+    _, r = _design(p)
     if r.l is None:
         nan = float("nan")
         return {"nominal_margin": nan, "margin": nan, "margin_omega": nan, "monotonic": False}
-    loop = _loop(p)
-    freq = int(p["frequencies"])
-
-    def nominal() -> ModalPlant:  # the design model itself, as a modal plant
-        d = loop.model.siso_discrete
-        lam, V = np.linalg.eig(np.asarray(d.A))
-        res = (np.asarray(d.C)[0] @ V) * np.linalg.solve(V, np.asarray(d.B)[:, 0])
-        return ModalPlant(lam, res, 0.0, loop.model.sample_time, "design model")
-
-    nominal_margin, _ = convergence_margin(loop, problem.qfilter, r.l, nominal(), freq)
-    margin, omega = convergence_margin(loop, problem.qfilter, r.l, _truth(p), freq)
+    grid, nominal_margin = _margin_grid(p)
+    margin, omega = grid.margin(_truth(p))
     return {
         "nominal_margin": nominal_margin,
         "margin": margin,
