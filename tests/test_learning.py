@@ -55,3 +55,43 @@ def test_bad_coefficients_refused(bad):
     with pytest.raises(OptionError) as err:
         LearningFilter(bad)
     assert err.value.option == "coefficients"
+
+
+def test_matrix_filter_with_lag_taps_acts_channel_by_channel():
+    """An m x m filter: (L e)(p) = sum_k L_k e(p + k), zero outside the trial."""
+    taps = np.zeros((3, 2, 2))
+    taps[0] = [[1.0, 0.0], [0.0, 2.0]]  # q^-1: delays
+    taps[2] = [[0.0, 1.0], [0.0, 0.0]]  # q^1 from channel 2 into channel 1
+    L = LearningFilter(taps, (-1, 0, 1))
+    assert (L.m, L.taps, L.siso) == (2, 3, False) and L.matrices.shape == (3, 2, 2)
+    e = np.column_stack([np.arange(1.0, 6.0), 10 * np.arange(1.0, 6.0)])
+    out = L.apply(e)
+    assert out[:, 0].tolist() == [20.0, 31.0, 42.0, 53.0, 4.0]
+    assert out[:, 1].tolist() == [0.0, 20.0, 40.0, 60.0, 80.0]
+    w = np.array([0.0, 0.4])
+    expect = np.einsum("k,kab->ab", np.exp(1j * 0.4 * np.array([-1, 0, 1])), taps)
+    np.testing.assert_allclose(L.response(w)[1], expect, atol=1e-15)
+    assert L.response(w).shape == (2, 2, 2)
+
+
+def test_scalar_filter_is_the_one_channel_case():
+    L = LearningFilter([0.5, 0.25])
+    assert (L.m, L.siso, L.powers) == (1, True, (1, 2)) and L.matrices.shape == (2, 1, 1)
+    M = LearningFilter(L.matrices, L.powers)
+    e = np.random.default_rng(2).standard_normal(50)
+    np.testing.assert_allclose(M.apply(e[:, None])[:, 0], L.apply(e), atol=1e-15)
+    assert L != M and L == LearningFilter([0.5, 0.25], (1, 2))
+
+
+@pytest.mark.parametrize(
+    ("taps", "powers", "option"),
+    [
+        (np.ones((2, 2, 3)), (), "coefficients"),
+        ([1.0, 2.0], (1,), "powers"),
+        ([1.0, 2.0], (1, 1), "powers"),
+    ],
+)
+def test_bad_matrix_filters_refused(taps, powers, option):
+    with pytest.raises(OptionError) as err:
+        LearningFilter(taps, powers)
+    assert err.value.option == option

@@ -109,8 +109,11 @@ def test_param_and_segments_change_the_model(capsys):
     [
         (["--order", "0"], "--order"),
         (["--segments", "0"], "--segments"),
-        (["--input-segment", "5"], "--input-segment"),
-        (["--output-segment", "0"], "--output-segment"),
+        (["--input-segment", "5"], "--inputs"),
+        (["--output-segment", "0"], "--outputs"),
+        (["--inputs", "1,2"], "--outputs"),  # not square
+        (["--inputs", "1,1", "--outputs", "1,2"], "--inputs"),
+        (["--inputs", "1,2,3,4", "--outputs", "1,2,3,5"], "--outputs"),
         (["--param", "length=-1"], "--param length"),
         (["--param", "colour=3"], "--param"),
         (["--param", "length"], "--param"),

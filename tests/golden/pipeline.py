@@ -82,7 +82,7 @@ def figures() -> dict[str, object]:
     omega = np.array([0.0, 1e-3, 1e-2, 2 * np.pi * defaults.QFILTER_CUTOFF_HZ, 0.3, 1.0, 3.0])
     P = np.asarray(loop.Pwy(omega)).reshape(-1)
     out["loop"] = {
-        "N": float(loop.N),
+        "N": float(loop.N[0, 0]),
         "spectral_radius": float(loop.spectral_radius),
         "pwy_abs": np.abs(P).tolist(),
         "pwy_angle": np.angle(P).tolist(),

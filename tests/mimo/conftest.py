@@ -2,16 +2,16 @@
 
 import pytest
 
-from workbench.mimo import MimoInnerLoop, mimo_model
+from workbench.control.innerloop import InnerLoop
 
 
 @pytest.fixture(scope="session")
 def loop4():
     """The 4x4 inner loop with the paper's weights (all heaters, all midpoints)."""
-    return MimoInnerLoop.paper_mimo()
+    return InnerLoop.paper_mimo()
 
 
 @pytest.fixture(scope="session")
 def loop1():
-    """The SISO channel of the paper (Qdot_1 -> theta_mid_2) through the MIMO code."""
-    return MimoInnerLoop.design(mimo_model(input_segments=(1,), output_segments=(2,)))
+    """The SISO channel of the paper (Qdot_1 -> theta_mid_2): the one code's 1x1 case."""
+    return InnerLoop.paper()

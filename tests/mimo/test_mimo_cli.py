@@ -47,7 +47,7 @@ def test_design_json_contract_and_figures(capsys, tmp_path):
 def test_model_table(capsys):
     code, rows = _json(capsys, ["mimo", "model", "--orders", "1-4", "--json"])
     assert code == 0
-    assert [r["full_states"] for r in rows] == [5, 9, 13, 17]
+    assert [r["states"] for r in rows] == [5, 9, 13, 17]  # the `workbench model` document
     assert all(r["rhp_zeros"] == [] for r in rows)
 
 

@@ -3,10 +3,12 @@
 import numpy as np
 import pytest
 
+from workbench.control.learning import LearningFilter
 from workbench.core.errors import OptionError
 from workbench.mimo import mimo_model
-from workbench.mimo.model import transmission_zeros
-from workbench.mimo.trials import FirMatrix, default_mimo_reference, load_mimo_reference
+from workbench.mimo.trials import default_mimo_reference, load_mimo_reference
+from workbench.model.analysis import design_model
+from workbench.systems.lti import transmission_zeros
 
 
 @pytest.mark.parametrize("order", [1, 3, 6, 12])
@@ -37,14 +39,18 @@ def test_transmission_zeros_of_a_known_system():
     A = np.array([[0.0, 1.0], [-3.0, -4.0]])
     B = np.array([[0.0], [1.0]])
     C = np.array([[2.0, 1.0]])
-    np.testing.assert_allclose(transmission_zeros(A, B, C), [-2.0], atol=1e-12)
+    np.testing.assert_allclose(transmission_zeros(A, B, C, np.zeros((1, 1))), [-2.0], atol=1e-12)
 
 
 def test_bad_channels_refused():
-    with pytest.raises(OptionError, match="outputs"):
-        mimo_model(input_segments=(1, 2), output_segments=(1,))
+    with pytest.raises(OptionError, match="outputs") as err:
+        design_model(inputs=(1, 2), outputs=(1,))
+    assert "square" in str(err.value)
     with pytest.raises(OptionError, match="inputs"):
-        mimo_model(input_segments=(1, 5))
+        design_model(inputs=(1, 5), outputs=(1, 2))
+    for bad in ("1,1", "0", "x", (1.5,), (), "2,"):
+        with pytest.raises(OptionError, match="inputs"):
+            design_model(inputs=bad, outputs=2)
 
 
 def test_loop_unit_dc_gain_and_closed_loop(loop4):
@@ -62,10 +68,10 @@ def test_loop_unit_dc_gain_and_closed_loop(loop4):
     np.testing.assert_allclose(J @ loop4.N @ J, loop4.N, atol=1e-9)
 
 
-def test_fir_matrix_apply_matches_response():
+def test_matrix_learning_filter_apply_matches_response():
     rng = np.random.default_rng(0)
     taps = rng.standard_normal((4, 2, 2))
-    fir = FirMatrix(taps, (-1, 0, 1, 2))
+    fir = LearningFilter(taps, (-1, 0, 1, 2))
     p = 256
     k = 5
     w = 2 * np.pi * k / p

@@ -12,10 +12,8 @@ from workbench.mimo import (
     MimoReference,
     MimoTrialSettings,
     certify_mimo,
-    mimo_model,
     run_mimo_trials,
 )
-from workbench.model.analysis import design_model
 from workbench.plants import make_plant
 from workbench.runner.trials import TrialSettings, run_trials
 from workbench.signals.disturbances import DisturbanceSettings
@@ -26,26 +24,13 @@ N_PAPER = 4.8575
 HINF_II, HINF_III = 0.869427, 0.931301
 
 
-def test_minimal_model_is_the_siso_design_model():
-    mimo = mimo_model(input_segments=(1,), output_segments=(2,))
-    siso = design_model()
-    a, b = mimo.continuous, siso.continuous
-    cols = [b.input_labels.index(n) for n in ("Qdot_1", "theta_a")]
-    assert a.nstates == b.nstates == 10
-    np.testing.assert_allclose(np.asarray(a.A), np.asarray(b.A), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(np.asarray(a.B), np.asarray(b.B)[:, cols], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(np.asarray(a.C), np.asarray(b.C), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(np.sort_complex(mimo.zeros), siso.zeros, atol=1e-9)
-    assert mimo.rhp_zeros.real == pytest.approx([0.1011], abs=5e-5)
-
-
 def test_inner_loop_gives_todays_N_and_P_wy(loop1):
     siso = InnerLoop.paper()
     assert loop1.N.shape == (1, 1)
     assert loop1.N[0, 0] == pytest.approx(siso.N, abs=1e-9)
     assert loop1.N[0, 0] == pytest.approx(N_PAPER, abs=5e-5)
     w = np.linspace(0, np.pi, 50)
-    np.testing.assert_allclose(loop1.Pwy(w)[:, 0, 0], siso.Pwy(w), atol=1e-12)
+    np.testing.assert_allclose(loop1.Pwy(w, squeeze=False)[:, 0, 0], siso.Pwy(w), atol=1e-12)
     assert loop1.spectral_radius == pytest.approx(siso.spectral_radius, abs=1e-12)
 
 

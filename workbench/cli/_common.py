@@ -39,6 +39,8 @@ __all__ = [
     "add_json_flag",
     "add_plant_options",
     "add_rig_option",
+    "add_channel_options",
+    "channels_from_args",
     "parse_float_list",
     "parse_assignments",
     "check_output_file",
@@ -282,6 +284,51 @@ def input_file(text: str) -> str:
     except OSError as exc:
         raise OptionError("file", f"a file that can be read ({exc.strerror})", text) from None
     return text
+
+
+def add_channel_options(parser: argparse.ArgumentParser, aliases: bool = False) -> None:
+    """Add ``--inputs`` and ``--outputs``: the channel set of the problem.
+
+    The values are checked in one place, :func:`workbench.model.analysis.check_channels`
+    (:func:`channels_from_args`). ``aliases`` adds the older single-channel spellings
+    ``--input-segment`` and ``--output-segment``.
+    """
+    from ..core import defaults
+
+    parser.add_argument(
+        "--inputs",
+        *(["--input-segment"] if aliases else []),
+        dest="inputs",
+        default=None,
+        metavar="I,...",
+        help="heated segments of the control inputs, from 1 (default "
+        f"{defaults.INPUT_SEGMENT}, the paper's; 1,2,3,4 for the 4x4 problem)",
+    )
+    parser.add_argument(
+        "--outputs",
+        *(["--output-segment"] if aliases else []),
+        dest="outputs",
+        default=None,
+        metavar="J,...",
+        help="segments whose midpoints are measured, as many as the inputs (default "
+        f"{defaults.OUTPUT_SEGMENT}, the paper's; 1,2,3,4 for the 4x4 problem)",
+    )
+
+
+def channels_from_args(
+    args: argparse.Namespace, segments: int | None = None
+) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """The channel set of ``--inputs``/``--outputs``, checked (OptionError: exit 2).
+
+    Without ``--outputs`` the paper's output segment, or the last one of a shorter rod.
+    """
+    from ..core import defaults
+    from ..model.analysis import check_channels
+
+    segments = defaults.SEGMENTS if segments is None else segments
+    ins = defaults.INPUT_SEGMENT if args.inputs is None else args.inputs
+    outs = min(defaults.OUTPUT_SEGMENT, segments) if args.outputs is None else args.outputs
+    return check_channels(ins, outs, segments)
 
 
 def parse_float_list(option: str, text: str) -> list[float]:

@@ -483,7 +483,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
         say = sys.stderr.write
         say(f"workbench {command}: design model and inner loop ... ")
         loop = InnerLoop.design(design_model())
-        say(f"N = {loop.N:.4f}\n")
+        say(f"N = {loop.N[0, 0]:.4f}\n")
         problem = DesignProblem.from_loop(loop, DesignSettings(method=args.design))
         result = None  # L is designed only for a law that uses it
         if "learning" in _law_uses(args.law):
@@ -651,7 +651,7 @@ def _resume(args: argparse.Namespace, command: str) -> int:
         say = sys.stderr.write
         say(f"workbench {command}: design model and inner loop ... ")
         loop = InnerLoop.design(design_model())
-        say(f"N = {loop.N:.4f}\n")
+        say(f"N = {loop.N[0, 0]:.4f}\n")
         qfilter = QFilter(order=int(q_cfg["order"]), cutoff_hz=float(q_cfg["cutoff_hz"]))
         learning = None if coefficients is None else LearningFilter(np.asarray(coefficients, float))
         law_cfg = cfg.get("law") or {"name": "paper", "params": {}}

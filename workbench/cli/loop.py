@@ -7,7 +7,7 @@ import argparse
 import numpy as np
 
 from ..core import defaults
-from ._common import add_json_flag, print_json
+from ._common import add_channel_options, add_json_flag, channels_from_args, print_json
 
 __all__ = ["register", "run"]
 
@@ -20,8 +20,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "loop",
         help="design the inner loop (LQR, observer, feedforward)",
         description="LQR state feedback, state and disturbance observer and static "
-        "feedforward on the paper's design model (Sections III-IV).",
+        "feedforward on the design model of a channel set (Sections III-IV; the paper's "
+        "channel by default, --inputs 1,2,3,4 --outputs 1,2,3,4 for the 4x4 loop).",
     )
+    add_channel_options(p)
     p.add_argument(
         "--rs", type=float, default=defaults.RS, help=f"LQR weight R_s (default {defaults.RS:g})"
     )
@@ -59,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from ..control.innerloop import InnerLoop, InnerLoopSettings
     from ..model.analysis import design_model
 
+    inputs, outputs = channels_from_args(args)
     settings = InnerLoopSettings(
         qs_output=args.qs,
         rs=args.rs,
@@ -66,19 +69,27 @@ def run(args: argparse.Namespace) -> int:
         qo_disturbance=args.qo_disturbance,
         ro=args.ro,
     )
-    loop = InnerLoop.design(design_model(), settings)
+    loop = InnerLoop.design(design_model(inputs=inputs, outputs=outputs), settings)
     doc = loop.summary()
-    mag = float(np.abs(loop.Pwy(2 * np.pi * CUTOFF_HZ))[0])
+    cut = loop.Pwy(2 * np.pi * CUTOFF_HZ, squeeze=False)[0]
+    # one channel: |P_wy|; several: the largest singular value of P_wy at the cutoff
+    mag = float(abs(cut[0, 0])) if loop.siso else float(np.linalg.norm(cut, 2))
     doc["Pwy_at_cutoff"] = {"f_hz": CUTOFF_HZ, "magnitude": mag}
     if args.json:
         print_json(doc)
         return 0
-    print(f"static feedforward N = {loop.N:.4f} W/K")
+    if loop.siso:
+        print(f"static feedforward N = {loop.N[0, 0]:.4f} W/K")
+    else:
+        print(f"static feedforward N ({loop.m} x {loop.m}, W/K):")
+        for row in loop.N:
+            print("  " + "  ".join(f"{v:9.4f}" for v in row))
     print(
         f"closed loop: {doc['closed_loop_states']} states, spectral radius "
         f"{doc['spectral_radius']:.6f} (< 1: condition (28) holds)"
     )
-    print(f"|P_wy| at {CUTOFF_HZ} Hz = {mag:.4f}")
+    what = "|P_wy|" if loop.siso else "largest singular value of P_wy"
+    print(f"{what} at {CUTOFF_HZ} Hz = {mag:.4f}")
     print(f"K_s ({doc['coordinates']}): " + " ".join(f"{k:.4f}" for k in loop.Ks.ravel()))
     print("K_L: " + " ".join(f"{k:.4f}" for k in loop.KL.ravel()))
     return 0

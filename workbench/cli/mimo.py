@@ -172,7 +172,7 @@ def run_model(args: argparse.Namespace) -> int:
     for r in rows:
         rhp = ", ".join(f"{z.real:.4g}" for z in r["rhp_zeros"]) or "none"
         print(
-            f"{r['order']:2d}  {r['full_states']:4d}  {r['minimal_states']:7d}  "
+            f"{r['order']:2d}  {r['states']:4d}  {r['minimal_states']:7d}  "
             f"{len(r['zeros']):5d}  {rhp}"
         )
     if args.orders is None:
@@ -354,8 +354,8 @@ def _resume(args: argparse.Namespace) -> int:
     check_plant_spec(spec)
     model = mimo_model(
         order=int(model_cfg["order"]),
-        input_segments=tuple(model_cfg["input_segments"]),
-        output_segments=tuple(model_cfg["output_segments"]),
+        inputs=tuple(model_cfg["input_segments"]),
+        outputs=tuple(model_cfg["output_segments"]),
         sample_time=ts,
     )
     loop = MimoInnerLoop.design(model)

@@ -12,7 +12,9 @@ from ..core import defaults
 from ..core.errors import OptionError
 from ..model.rod import PARAMETERS, Rod, load_rod
 from ._common import (
+    add_channel_options,
     add_json_flag,
+    channels_from_args,
     check_output_file,
     output_file,
     parse_assignments,
@@ -58,21 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"number of segments >= 1 (default: the rod file's, {defaults.SEGMENTS} in the "
         "paper's)",
     )
-    p.add_argument(
-        "--input-segment",
-        type=int,
-        default=defaults.INPUT_SEGMENT,
-        metavar="I",
-        help=f"heated segment of the control input, from 1 (default {defaults.INPUT_SEGMENT})",
-    )
-    p.add_argument(
-        "--output-segment",
-        type=int,
-        default=None,
-        metavar="J",
-        help=f"segment whose midpoint is measured, from 1 (default {defaults.OUTPUT_SEGMENT}, "
-        "or the last one on a shorter rod)",
-    )
+    add_channel_options(p, aliases=True)
     p.add_argument(
         "--param",
         action="append",
@@ -147,46 +135,7 @@ def export_mat(dm: DesignModel, path: str) -> Path:
 
 def report(dm: DesignModel, omegas: list[float] | None = None) -> dict[str, object]:
     """The analysis of a design model as the JSON document of ``workbench model``."""
-    from ..model import exact
-
-    disc = dm.siso_discrete_lti
-    out: dict[str, object] = {
-        "order": dm.model.order,
-        "segments": dm.model.segments,
-        "states": dm.full_lti.nstates,
-        "minimal_states": dm.continuous_lti.nstates,
-        "poles": dm.poles,
-        "zeros": dm.zeros,
-        "rhp_zeros": dm.rhp_zeros,
-        "cancelled": [c.pole for c in dm.minimal.cancelled],
-        "cancelled_pairs": [
-            {"pole": c.pole, "zero": c.zero, "reason": c.reason} for c in dm.minimal.cancelled
-        ],
-        "dc_gain": dm.dc_gain,
-        "discrete": {
-            "ts": dm.sample_time,
-            "states": disc.nstates,
-            "zeros": dm.discrete_zeros,
-            "relative_degree": dm.discrete_relative_degree,
-        },
-        "units": {
-            "poles": "1/s",
-            "zeros": "1/s",
-            "dc_gain": "K/W",
-            "ts": "s",
-            "frequency_response": "K/W at omega in rad/s",
-        },
-    }
-    if omegas is not None:
-        w = np.asarray(omegas, dtype=float)
-        model = dm.full_response(w)
-        z_out = dm.rod.midpoints[dm.output_segment - 1]
-        ref = exact.transfer(dm.rod, 1j * w, dm.input_segment, z_out)
-        out["frequency_response"] = [
-            {"omega": float(wi), "model": complex(mi), "exact": complex(ei)}
-            for wi, mi, ei in zip(w, model, ref, strict=True)
-        ]
-    return out
+    return dm.summary(omegas)
 
 
 def _rod_from_args(args: argparse.Namespace) -> Rod:
@@ -221,46 +170,52 @@ def run(args: argparse.Namespace) -> int:
     if omegas is not None and max(omegas) > MAX_FREQ:  # the exact solution overflows beyond
         raise OptionError("freq", f"angular frequencies from 0 to {MAX_FREQ:g} rad/s", args.freq)
     rod = _rod_from_args(args)
-    output_segment = args.output_segment
-    if output_segment is None:
-        output_segment = min(defaults.OUTPUT_SEGMENT, rod.segments)
+    inputs, outputs = channels_from_args(args, rod.segments)
     from ..model.analysis import design_model
 
-    dm = design_model(rod, args.order, args.input_segment, output_segment, args.ts)
+    dm = design_model(rod, args.order, inputs, outputs, args.ts)
     doc = report(dm, omegas)
     if args.mat is not None:
         doc["mat_file"] = str(export_mat(dm, args.mat))
     if args.json:
         print_json(doc)
         return 0
+    one = dm.channels == 1
     print(
         f"MIDR(M={dm.model.order}) of rod '{rod.name}', {rod.segments} segments: "
         f"{doc['states']} states, built in {dm.build_seconds * 1e3:.1f} ms"
     )
-    print(
-        f"minimal realisation for Qdot_{dm.input_segment} -> theta_mid_{dm.output_segment}: "
-        f"{doc['minimal_states']} states"
+    channels = ", ".join(
+        f"{u} -> {y}" for u, y in zip(dm.input_names, dm.output_names, strict=True)
     )
+    print(f"minimal realisation for {channels}: {doc['minimal_states']} states")
     for c in dm.minimal.cancelled:
         print(
             f"  cancelled pole {c.pole.real:+.6g} 1/s with zero {c.zero.real:+.6g} 1/s ({c.reason})"
         )
+    kind = "zeros" if one else "transmission zeros"
     print("poles (1/s): " + format_value(dm.poles))
-    print("zeros (1/s): " + format_value(dm.zeros))
+    print(f"{kind} (1/s): " + format_value(dm.zeros))
     print("RHP zeros (1/s): " + format_value(dm.rhp_zeros))
-    print(f"DC gain: {dm.dc_gain:.6g} K/W")
+    if one:
+        print(f"DC gain: {dm.dc_gain:.6g} K/W")
+    else:
+        print("DC gain (K/W):")
+        for row in np.atleast_2d(dm.dc_gain):
+            print("  " + "  ".join(f"{v:10.6g}" for v in row))
     d: Any = doc["discrete"]
     print(
         f"ZOH, T_s = {d['ts']:g} s: {d['states']} states, relative degree "
-        f"{d['relative_degree']}, zeros outside the unit circle: "
+        f"{d['relative_degree']}, {kind} outside the unit circle: "
         + format_value(dm.discrete_zeros[np.abs(dm.discrete_zeros) > 1])
     )
     for entry in doc.get("frequency_response", []):  # type: ignore[attr-defined]
-        m, e = entry["model"], entry["exact"]
-        err = abs(m - e) / abs(e) if abs(e) > 0 else float("nan")
+        m, e = np.asarray(entry["model"]), np.asarray(entry["exact"])
+        err = float(np.abs(m - e).max() / np.abs(e).max()) if np.abs(e).max() > 0 else float("nan")
         print(
-            f"omega = {entry['omega']:g} rad/s: model {abs(m):.6g} K/W, exact {abs(e):.6g} "
-            f"K/W, relative error {err:.2e}"
+            f"omega = {entry['omega']:g} rad/s: model {np.abs(m).max():.6g} K/W, exact "
+            f"{np.abs(e).max():.6g} K/W{'' if one else ' (largest entry)'}, "
+            f"relative error {err:.2e}"
         )
     if args.mat is not None:
         print(

@@ -213,7 +213,7 @@ class LiftedLoop:
         t = _series_inverse(np.r_[1.0, -loop_gain[1:]], p)
         ft = np.fft.rfft(t, nf)
         # impulse responses of u and y to the channels [w, exogenous inputs, noise, s]
-        fu = np.column_stack([loop.N * ft, (ft * fky)[:, None] * fg, ft * fky, ft])
+        fu = np.column_stack([loop.N[0, 0] * ft, (ft * fky)[:, None] * fg, ft * fky, ft])
         fy = fg[:, [ch.u]] * fu
         fy[:, 1 : m + 1] += fg
         h_u = np.fft.irfft(fu, nf, axis=0)[:p]

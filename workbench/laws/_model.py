@@ -46,9 +46,9 @@ class TrialModel:
         a, b, c = (np.asarray(m, float) for m in (loop.A, loop.B, loop.C))
         ks = np.asarray(loop.Ks, float).reshape(1, -1)
         self.a = a - b[:, :1] @ ks
-        self.b = b[:, :1] * loop.N
+        self.b = b[:, :1] * loop.N[0, 0]
         self.c = np.vstack([c[:1], -ks])
-        self.d = np.array([0.0, loop.N])
+        self.d = np.array([0.0, loop.N[0, 0]])
         self.p = int(samples)
         h = markov(self.a, self.b, self.c, self.p)[:, :, 0]  # (P, 2): y and u
         self.g_y = h[:, 0] + 0.0

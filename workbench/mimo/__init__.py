@@ -23,13 +23,18 @@ the paper as its m = 1 special case:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from types import SimpleNamespace
 from typing import cast
 
 import numpy as np
 
+from ..control.innerloop import InnerLoop as MimoInnerLoop
+from ..control.learning import LearningFilter as FirMatrix
 from ..core import defaults
 from ..design.result import _verify
+from ..model.analysis import ALL_SEGMENTS, design_model
+from ..model.analysis import DesignModel as MimoModel
 from .backends import (
     BACKENDS,
     Decentralised,
@@ -41,11 +46,8 @@ from .backends import (
     sigma_over,
     solve_mimo,
 )
-from .innerloop import MimoInnerLoop
-from .model import MimoModel, mimo_model
 from .problem import MimoDesignProblem, MimoDesignSettings
 from .trials import (
-    FirMatrix,
     MimoReference,
     MimoTrialRun,
     MimoTrialSettings,
@@ -53,6 +55,9 @@ from .trials import (
     load_mimo_reference,
     run_mimo_trials,
 )
+
+#: The 4x4 design model (every heater in, every midpoint out) of :func:`design_model`.
+mimo_model = partial(design_model, inputs=ALL_SEGMENTS, outputs=ALL_SEGMENTS)
 
 __all__ = [
     "BACKENDS",
@@ -176,7 +181,7 @@ class MimoDesign:
         out["model"] = {
             k: v
             for k, v in self.loop.model.summary().items()
-            if k in ("order", "full_states", "minimal_states", "zeros", "rhp_zeros")
+            if k in ("order", "states", "minimal_states", "zeros", "rhp_zeros")
         }
         out["N"] = self.loop.N
         return out
@@ -215,7 +220,7 @@ def design_mimo(
     """
     from ..core.errors import RunFailure
 
-    loop = loop if loop is not None else MimoInnerLoop.design(mimo_model(order=order))
+    loop = loop if loop is not None else MimoInnerLoop.paper_mimo(order)
     problem = MimoDesignProblem.from_loop(loop, settings)
     cert = certify_mimo(problem, backend, solver, frequencies=frequencies)
     if not cert.success:

@@ -199,7 +199,12 @@ class MimoDesignProblem:
                 np.asarray(getattr(loop, k), float) for k in ("A", "B", "C", "Ks", "N")
             )
             ss = (A - B @ Ks, B @ N, C)
-        return cls(loop.Pwy_normalised, settings, float(loop.sample_time), pwy_ss=ss)  # type: ignore[attr-defined]
+        ts = float(loop.sample_time)  # type: ignore[attr-defined]
+
+        def pwy(omega: np.ndarray) -> np.ndarray:
+            return loop.Pwy(np.asarray(omega, float) / ts, squeeze=False)  # type: ignore[attr-defined]
+
+        return cls(pwy, settings, ts, pwy_ss=ss)
 
     def on_frequencies(self, omega: np.ndarray, P: np.ndarray | None = None) -> MimoDesignProblem:
         """The same problem on other frequencies (a working set); ``settings.grid`` follows."""

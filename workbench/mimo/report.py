@@ -12,8 +12,8 @@ from ..core import figstyle
 from ..core.figstyle import plt
 
 if TYPE_CHECKING:
+    from ..model.analysis import DesignModel as MimoModel
     from . import MimoDesign
-    from .model import MimoModel
     from .trials import MimoReference, MimoTrialRun
 
 __all__ = [

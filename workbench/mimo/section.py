@@ -161,7 +161,8 @@ def mimo_section(
     for M in st.orders:
         s = mimo_model(order=M).summary()
         table.append(
-            {k: s[k] for k in ("order", "full_states", "minimal_states", "cancelled")}
+            {"order": s["order"], "full_states": s["states"]}
+            | {"minimal_states": s["minimal_states"], "cancelled": len(s["cancelled"])}
             | {"zeros": len(s["zeros"]), "rhp_zeros": s["rhp_zeros"]}
         )
     lap("model")

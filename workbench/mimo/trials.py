@@ -1,7 +1,7 @@
 """MIMO ILC trials: m references, m heaters, m sensors, trial after trial.
 
 Trial k drives the plant from the same initial state with the m-channel
-inner loop (:class:`~workbench.mimo.innerloop.MimoInnerLoop`) and the ILC
+inner loop (:class:`~workbench.control.innerloop.InnerLoop`) and the ILC
 input ``w_k = y_ref + v_k`` with ``v_{k+1} = Q(v_k + L e_k)``: ``e_k`` the
 *measured* error of every channel over the whole previous trial, ``L`` the
 m x m matrix of FIR filters ``(L e)(p) = sum_k L_k e(p + k)`` (samples beyond
@@ -37,6 +37,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..control.innerloop import InnerLoop
+from ..control.learning import LearningFilter
 from ..control.qfilter import QFilter
 from ..core import defaults, interrupt
 from ..core.errors import OptionError, check_int, check_positive, check_range
@@ -46,7 +48,6 @@ from ..runner.trials import SIGNALS as SISO_SIGNALS
 from ..runner.trials import RunSettings
 from ..signals.disturbances import Disturbances, DisturbanceSettings
 from ..signals.reference import DEFAULT_PROFILE, profile, read_columns
-from .innerloop import MimoInnerLoop
 
 if TYPE_CHECKING:
     from ..runfolder.store import RunStore
@@ -56,7 +57,6 @@ __all__ = [
     "MimoTrialSettings",
     "MimoTrial",
     "MimoTrialRun",
-    "FirMatrix",
     "default_mimo_reference",
     "load_mimo_reference",
     "run_mimo_trials",
@@ -86,57 +86,6 @@ COMMON: dict[str, tuple[str, str]] = {
 #: Per-channel numbers (``<name>_<j>``), those of a SISO trial, and the whole-trial
 #: ``rms_total``, ``rms_max``.
 METRICS: dict[str, tuple[str, str]] = dict(SISO_METRICS)
-
-
-@dataclass(frozen=True)
-class FirMatrix:
-    """An m x m matrix of FIR filters ``L(q) = sum_k L_k q^k``.
-
-    Parameters
-    ----------
-    taps : array_like
-        ``(len(powers), m, m)``, dimensionless (W/K through N in the loop).
-    powers : sequence of int
-        The power k of q of each tap matrix (forward shift for k > 0).
-    """
-
-    taps: np.ndarray
-    powers: tuple[int, ...]
-
-    def __post_init__(self) -> None:
-        taps = np.array(self.taps, dtype=float)
-        powers = tuple(int(k) for k in self.powers)
-        if taps.ndim != 3 or taps.shape[1] != taps.shape[2] or taps.shape[0] != len(powers):
-            raise OptionError("taps", "an array (len(powers), m, m)", taps.shape)
-        if not np.all(np.isfinite(taps)) or len(set(powers)) != len(powers):
-            raise OptionError("taps", "finite taps with distinct powers", powers)
-        taps.setflags(write=False)
-        object.__setattr__(self, "taps", taps)
-        object.__setattr__(self, "powers", powers)
-
-    @property
-    def m(self) -> int:
-        """Number of channels."""
-        return int(self.taps.shape[1])
-
-    def apply(self, e: np.ndarray) -> np.ndarray:
-        """``(L e)(p) = sum_k L_k e(p + k)`` on one trial ``e`` of shape (P, m)."""
-        e = np.asarray(e, float)
-        n = e.shape[0]
-        out = np.zeros_like(e)
-        for k, Lk in zip(self.powers, self.taps, strict=True):
-            if abs(k) >= n:
-                continue
-            if k >= 0:
-                out[: n - k] += e[k:] @ Lk.T
-            else:
-                out[-k:] += e[: n + k] @ Lk.T
-        return out
-
-    def response(self, omega: np.ndarray) -> np.ndarray:
-        """``L(e^{j omega})`` at normalised frequencies (rad/sample), (K, m, m)."""
-        phi = np.exp(1j * np.multiply.outer(np.atleast_1d(omega), self.powers))
-        return np.einsum("ik,kab->iab", phi, self.taps)
 
 
 @dataclass(frozen=True)
@@ -346,7 +295,7 @@ class MimoTrialRun:
 class _Channels:
     """Where the controlled heaters, the ambient input and the sensors are in the plant."""
 
-    def __init__(self, plant: Plant, loop: MimoInnerLoop) -> None:
+    def __init__(self, plant: Plant, loop: InnerLoop) -> None:
         info = plant.describe()
         names = [s.name for s in info.inputs]
         outs = [s.name for s in info.outputs]
@@ -395,9 +344,9 @@ def _noise(settings: DisturbanceSettings, k: int, p: int, m: int) -> np.ndarray:
 
 def run_mimo_trials(
     plant: Plant,
-    loop: MimoInnerLoop,
+    loop: InnerLoop,
     qfilter: QFilter,
-    learning: FirMatrix,
+    learning: LearningFilter,
     reference: MimoReference,
     disturbances: DisturbanceSettings | None = None,
     settings: MimoTrialSettings | None = None,
@@ -414,12 +363,12 @@ def run_mimo_trials(
     ----------
     plant : Plant
         The plant (stopped at the end, also after an error or Ctrl-C).
-    loop : MimoInnerLoop
+    loop : InnerLoop
         Control law, observer, N.
     qfilter : QFilter
         The zero-phase Q-filter (every channel).
-    learning : FirMatrix
-        L.
+    learning : LearningFilter
+        L (m x m).
     reference : MimoReference
         References, (P, m), K.
     disturbances : DisturbanceSettings, optional
@@ -501,7 +450,7 @@ def run_mimo_trials(
             "sample_time": ts,
             "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
             "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
-            "learning_filter": {"powers": learning.powers, "taps": learning.taps},
+            "learning_filter": {"powers": learning.powers, "taps": learning.coefficients},
         }
         done: list[MimoTrial] = []
         if resume is not None:

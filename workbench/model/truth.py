@@ -249,7 +249,7 @@ def loop_response(loop: object, plant: np.ndarray, omega: np.ndarray) -> np.ndar
         ``P = G C_w / (1 + G C_y)`` (dimensionless), see the module notes.
     """
     A, B, C = loop.A, loop.B, loop.C  # type: ignore[attr-defined]
-    Ks, KL, N = loop.Ks, loop.KL, float(loop.N)  # type: ignore[attr-defined]
+    Ks, KL, N = loop.Ks, loop.KL, float(loop.N[0, 0])  # type: ignore[attr-defined]
     n = A.shape[0]
     KL1, KL2 = KL[:n], float(KL[n, 0])
     F = A - B @ Ks - KL1 @ C

@@ -574,7 +574,7 @@ def _rows(
         "zeros": {"count": int(zeros.size), "values": [complex(z) for z in zeros]},
         "rhp_zero": [float(z.real) for z in model.rhp_zeros],
         "relative_degree": int(model.discrete_relative_degree),
-        "N": float(loop.N),
+        "N": float(loop.N[0, 0]),
         "closed_loop_states": int(loop.closed_loop.nstates),
         "pwy_at_cutoff": pwy_cut,
         "hinf_i": backends("i", "hinf"),

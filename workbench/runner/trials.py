@@ -618,7 +618,7 @@ def run_trials(
             "disturbances": disturbances.to_dict(),
             "reference": {"source": reference.source, "samples": reference.samples},
             "sample_time": loop.model.sample_time,
-            "inner_loop": {"N": loop.N, "Ks": loop.Ks, "KL": loop.KL},
+            "inner_loop": {"N": float(loop.N[0, 0]), "Ks": loop.Ks, "KL": loop.KL},
             "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
             "learning_filter": None if learning is None else learning.coefficients,
             "law": law.describe(),

@@ -14,7 +14,7 @@ above it; the gap is reported.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
@@ -75,7 +75,8 @@ class MinimalRealization:
     Attributes
     ----------
     realization : Realization
-        The minimal model; all inputs of the full model, the one chosen output.
+        The minimal model; the inputs of the full model it reproduces exactly
+        (every one, except :attr:`inexact_inputs`), the chosen output(s).
         State ``mode_k`` is the k-th kept mode, slowest first, scaled so that
         its entries in the chosen input and output columns have equal size.
         :attr:`system` is the same model in python-control.
@@ -93,6 +94,9 @@ class MinimalRealization:
         reproduce: a cancelled mode (uncontrollable from the chosen input) is
         observable and excited by them. Their columns are dropped from
         :attr:`system`.
+
+    With several inputs and outputs the PBH measures are of the input columns
+    and output rows together (:func:`modal_reduction`).
     """
 
     realization: Realization
@@ -234,17 +238,24 @@ def modal_reduction(
 
 
 def minimal_realization(
-    sys: Any, input: str, output: str, tol: float = defaults.CANCEL_TOL
+    sys: Any,
+    input: str | Sequence[str],
+    output: str | Sequence[str],
+    tol: float = defaults.CANCEL_TOL,
 ) -> MinimalRealization:
-    """Cancel the stable pole-zero pairs of the channel ``input -> output``.
+    """Cancel the stable pole-zero pairs of the channels ``input -> output``.
 
     Parameters
     ----------
     sys : Realization or control.StateSpace
         Continuous-time model with named signals, diagonalizable A.
-    input, output : str
-        The channel that decides which modes are kept (the other inputs are
-        carried along in the kept coordinates).
+    input, output : str or sequence of str
+        The channel (a name each) or the channel set (as many outputs as
+        inputs or not) that decides which modes are kept: a mode is kept if the
+        inputs excite it and the outputs see it (:func:`modal_reduction`). The
+        other inputs are carried along in the kept coordinates; the outputs are
+        those named, in that order. One channel is the paper's case (its
+        arithmetic is that of the PBH measures of one column and one row).
     tol : float
         Relative PBH measure below which a mode is cancelled, in (0, 1).
 
@@ -260,28 +271,31 @@ def minimal_realization(
     tol = check_range("tol", tol, 0.0, 1.0, low_open=True, high_open=True)
     sys = Realization.of(sys)
     A, B, C = np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C)
-    iu = sys.input_labels.index(input)
-    iy = sys.output_labels.index(output)
+    ins = (input,) if isinstance(input, str) else tuple(input)
+    outs = (output,) if isinstance(output, str) else tuple(output)
+    iu = [sys.input_labels.index(n) for n in ins]
+    iy = [sys.output_labels.index(n) for n in outs]
+    one = len(iu) == 1 and len(iy) == 1  # one column and one row: vectors, not matrices
     red = modal_reduction(
         A,
         B,
-        B[:, iu],
-        C[iy, :],
+        B[:, iu[0]] if one else B[:, iu],
+        C[iy[0], :] if one else C[iy, :],
         tol,
-        lambda: transmission_zeros(A, B[:, [iu]], C[[iy], :], np.zeros((1, 1))),
+        lambda: transmission_zeros(A, B[:, iu], C[iy, :], np.zeros((len(iy), len(iu)))),
     )
     W_r, V_r = red.W, red.V
     inexact = [sys.input_labels[j] for j in red.inexact]
     cols = [j for j, name in enumerate(sys.input_labels) if name not in inexact]
     B_m = W_r @ B[:, cols]
-    C_m = C[[iy], :] @ V_r
+    C_m = C[iy, :] @ V_r
     system = Realization(
         red.A,
         B_m,
         C_m,
-        np.asarray(sys.D)[[iy], :][:, cols],
+        np.asarray(sys.D)[iy, :][:, cols],
         tuple(sys.input_labels[j] for j in cols),
-        (output,),
+        outs,
         tuple(f"mode_{k}" for k in range(1, red.A.shape[0] + 1)),
         f"{sys.name}_min",
     )
