@@ -42,7 +42,7 @@ def test_bad_options_refused(paper_problem):
 
 @pytest.mark.parametrize("method", ["hinf", "hinf-bounded", "proposed"])
 def test_direct_clarabel_solves_the_cvxpy_socp(paper_problem, method):
-    from workbench.design.certify import _clarabel
+    from workbench.design.conic import clarabel_solve as _clarabel
 
     problem = paper_problem.with_settings(method=method)
     cvx = solve(problem, "cvxpy", "CLARABEL")
@@ -67,7 +67,7 @@ def test_direct_clarabel_solves_the_cvxpy_socp(paper_problem, method):
 def test_a_working_set_without_some_rows_still_bounds_the_whole_grid(paper_problem, method):
     """Leaving out rows (the bound where |L| is far from g) keeps the dual bound a bound on the
     optimum with every row, from a plain solve with every row."""
-    from workbench.design.certify import _clarabel_raw
+    from workbench.design.conic import clarabel_socp as _clarabel_raw
 
     problem = paper_problem.with_settings(method=method, grid=400)
     full = solve(problem, "cvxpy")
@@ -96,7 +96,7 @@ def test_direct_rounds_give_the_bracket_of_rounds_through_cvxpy(paper_problem):
 
 
 def test_horner_response_equals_the_basis_matrix(paper_problem):
-    from workbench.design.certify import _response
+    from workbench.design.dense import _response
 
     omega = np.linspace(0.0, np.pi, 257)
     taps = np.random.default_rng(3).normal(size=paper_problem.taps)
@@ -113,7 +113,7 @@ def test_a_working_set_that_runs_out_of_rounds_is_not_a_success(paper_problem):
 
 
 def test_fft_response_on_the_uniform_grid_equals_horner():
-    from workbench.design.certify import FFT_TAPS, _response, _response_uniform
+    from workbench.design.dense import FFT_TAPS, _response, _response_uniform
 
     rng = np.random.default_rng(7)
     unit = np.exp(1j * np.linspace(0.0, np.pi, 100_000))
@@ -147,7 +147,7 @@ def test_coarse_search_ends_only_on_a_whole_dense_measurement():
 def test_dense_q_equals_the_filter_response(order, cutoff_hz):
     """The closed-form Butterworth gain is the sections' response (scipy's design) to rounding."""
     from workbench.control.qfilter import QFilter
-    from workbench.design.certify import _q_dense
+    from workbench.design.dense import _q_dense
 
     qfilter = QFilter(order, cutoff_hz, 1.0)
     omega = np.linspace(0.0, np.pi, 5001)

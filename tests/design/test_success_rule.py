@@ -3,7 +3,7 @@
 import pytest
 
 from workbench.design import build, installed_solvers
-from workbench.design.certify import _clarabel
+from workbench.design.conic import clarabel_solve as _clarabel
 
 #: An iteration cap per solver, far below what each needs on these problems.
 CAPS = {

@@ -7,26 +7,29 @@ Reduced sizes (2 taps, coarse grids) keep the tests short; the full 10-tap desig
 import numpy as np
 import pytest
 
-from workbench.mimo import (
-    MimoDesignProblem,
-    MimoDesignSettings,
-    certify_mimo,
+from workbench.design import (
+    DesignProblem,
+    DesignSettings,
+    certify_dense,
     decentralised,
-    sigma_over,
-    solve_mimo,
+    sigma_max,
+    solve,
 )
+
+#: The 4x4 designs' bound on sigma_max(L) (workbench.core.defaults.MIMO_DESIGN_G).
+G = 5.0
 
 
 @pytest.fixture(scope="module")
 def small(loop4):
-    return MimoDesignProblem.from_loop(
-        loop4, MimoDesignSettings(method="hinf-bounded", taps=1, grid=24)
+    return DesignProblem.from_loop(
+        loop4, DesignSettings(method="hinf-bounded", taps=1, grid=24, g=G)
     )
 
 
 @pytest.fixture(scope="module")
 def both(small):
-    return {b: solve_mimo(small, b) for b in ("cvxpy", "casadi")}
+    return {b: solve(small, b) for b in ("cvxpy", "casadi")}
 
 
 def test_backends_agree_and_certificate(small, both):
@@ -38,7 +41,7 @@ def test_backends_agree_and_certificate(small, both):
         assert r.dual_bound is not None
         assert r.dual_bound <= min(cv.objective, ca.objective) + 1e-12
         assert r.objective - r.dual_bound < 1e-6 * r.objective
-        assert r.verified["passed"], r.verified["reason"]
+        assert r.verified.passed, r.verified.reason
     for r in (cv, ca):
         assert r.max_abs_L <= 20 * (1 + 1e-6) and r.violation < 1e-6
         assert r.spectral_radius <= r.hinf + 1e-12
@@ -55,7 +58,7 @@ def test_measures_are_independent_of_the_solver(small, both):
 
 @pytest.fixture(scope="module")
 def certificates(small):
-    return {b: certify_mimo(small, b, frequencies=2000, initial=12) for b in ("cvxpy", "casadi")}
+    return {b: certify_dense(small, b, frequencies=2000, initial=12) for b in ("cvxpy", "casadi")}
 
 
 @pytest.mark.parametrize("backend", ["cvxpy", "casadi"])
@@ -86,14 +89,14 @@ def test_decentralised_baseline_on_the_coupled_plant(small, both):
     assert dec.hinf_channels[1] == pytest.approx(dec.hinf_channels[2], rel=1e-6)
     L = small.response(dec.l, small.omega)
     assert np.all(L[:, ~np.eye(4, dtype=bool)] == 0)
-    assert sigma_over(L).max() <= 20 * (1 + 1e-6)
+    assert sigma_max(L).max() <= 20 * (1 + 1e-6)
 
 
 @pytest.mark.parametrize("method", ["hinf", "hinf-bounded", "proposed"])
 def test_direct_cone_program_is_the_cvxpy_sdp(loop4, method):
     """The SDP handed to Clarabel directly and the cvxpy formulation: one optimum."""
-    p = MimoDesignProblem.from_loop(loop4, MimoDesignSettings(method=method, taps=2, grid=20))
-    direct, ref = solve_mimo(p, "cvxpy"), solve_mimo(p, "cvxpy", direct=False)
+    p = DesignProblem.from_loop(loop4, DesignSettings(method=method, taps=2, grid=20, g=G))
+    direct, ref = solve(p, "cvxpy"), solve(p, "cvxpy", direct=False)
     assert direct.backend == "clarabel" and ref.backend == "cvxpy"
     assert direct.objective == pytest.approx(ref.objective, rel=1e-6)
     for r in (direct, ref):  # each bound is below both optima
@@ -102,8 +105,8 @@ def test_direct_cone_program_is_the_cvxpy_sdp(loop4, method):
 
 def test_nlp_dual_bound_is_a_bound_of_the_sdp(loop4):
     """The bound built from IPOPT's multipliers is below the SDP's optimum (weak duality)."""
-    p = MimoDesignProblem.from_loop(loop4, MimoDesignSettings(method="proposed", taps=1, grid=16))
-    sdp, nlp = solve_mimo(p, "cvxpy"), solve_mimo(p, "casadi")
+    p = DesignProblem.from_loop(loop4, DesignSettings(method="proposed", taps=1, grid=16, g=G))
+    sdp, nlp = solve(p, "cvxpy"), solve(p, "casadi")
     assert nlp.dual_bound is not None and sdp.dual_bound is not None
     assert nlp.dual_bound <= sdp.objective + 1e-12
     assert sdp.objective - nlp.dual_bound < 1e-6
@@ -111,21 +114,21 @@ def test_nlp_dual_bound_is_a_bound_of_the_sdp(loop4):
 
 def test_causal_realisation_has_the_gain_of_the_error(small, both):
     """sigma_max of the causal state-space G equals that of Q (I - P L) (independent: P's modes)."""
-    from workbench.mimo.hinfnorm import causal_realisation
+    from workbench.design.hinfnorm import causal_realisation
 
     taps = both["cvxpy"].l
     A, B, C, D = causal_realisation(small.pwy_ss, small.qfilter.sos, taps, small.powers)
     w = np.array([0.0, 1e-3, 0.05, 0.4, 1.7, 3.1])
     z = np.exp(1j * w)
     G = np.stack([C @ np.linalg.solve(zi * np.eye(A.shape[0]) - A, B) + D for zi in z])
-    assert sigma_over(G) == pytest.approx(sigma_over(small.error_map(taps, w)), rel=1e-10)
+    assert sigma_max(G) == pytest.approx(sigma_max(small.error_map(taps, w)), rel=1e-10)
 
 
 def test_hinf_exact_against_a_dense_grid(small, both):
     """The supremum over all frequencies: at least every grid value, within 1e-7 of 2e5 points."""
     taps = both["cvxpy"].l
     norm = small.hinf_exact(taps)
-    grid = sigma_over(small.error_map(taps, np.linspace(0, np.pi, 200_001))).max()
+    grid = sigma_max(small.error_map(taps, np.linspace(0, np.pi, 200_001))).max()
     assert norm.value >= grid * (1 - 1e-12)
     assert norm.value <= grid * (1 + 1e-7)
     assert norm.state_space == pytest.approx(norm.attained, rel=1e-8)  # AB13DD and the peak
@@ -133,13 +136,13 @@ def test_hinf_exact_against_a_dense_grid(small, both):
 
 def test_hinf_exact_with_lag_taps(loop4):
     """Powers below 1 (lag taps) enter the causal realisation too."""
-    p = MimoDesignProblem.from_loop(
-        loop4, MimoDesignSettings(method="hinf-bounded", taps=2, lag_taps=2, grid=16)
+    p = DesignProblem.from_loop(
+        loop4, DesignSettings(method="hinf-bounded", taps=2, lag_taps=2, grid=16, g=G)
     )
     rng = np.random.default_rng(3)
     taps = 0.3 * rng.standard_normal((4, 4, 4))
     norm = p.hinf_exact(taps)
-    grid = sigma_over(p.error_map(taps, np.linspace(0, np.pi, 200_001))).max()
+    grid = sigma_max(p.error_map(taps, np.linspace(0, np.pi, 200_001))).max()
     assert grid * (1 - 1e-12) <= norm.value <= grid * (1 + 1e-7)
 
 
@@ -160,9 +163,9 @@ def test_backends_agree_at_the_default_settings_on_1000_points(loop4):
     Three taps instead of the default ten keep the NLP within the suite's time (the ten-tap
     figures, same check, are rows of benchmarks/bench_mimo.py).
     """
-    p = MimoDesignProblem.from_loop(loop4, MimoDesignSettings(taps=3))
+    p = DesignProblem.from_loop(loop4, DesignSettings(taps=3, g=G))
     assert p.settings.method == "proposed" and p.settings.grid == 1000
-    certs = {b: certify_mimo(p, b, frequencies=1000, exact=False) for b in ("cvxpy", "casadi")}
+    certs = {b: certify_dense(p, b, frequencies=1000) for b in ("cvxpy", "casadi")}
     costs = {}
     for b, c in certs.items():
         assert c.success, c.result.status
@@ -180,11 +183,11 @@ def test_support_resolve_bound_is_below_the_optimum(loop4, monkeypatch):
     tolerance, forced here with a zero tolerance) gives a bound below the optimum
     of the whole grid's SDP solved independently (cvxpy), and the higher bound is kept."""
     from workbench.core import defaults
-    from workbench.mimo import conic
-    from workbench.mimo.conic import MimoClarabelDesign
+    from workbench.design import conic
+    from workbench.design.conic import ClarabelSdpDesign as MimoClarabelDesign
 
-    p = MimoDesignProblem.from_loop(loop4, MimoDesignSettings(method="proposed", taps=2, grid=40))
-    ref = solve_mimo(p, "cvxpy", direct=False)
+    p = DesignProblem.from_loop(loop4, DesignSettings(method="proposed", taps=2, grid=40, g=G))
+    ref = solve(p, "cvxpy", direct=False)
     plain = MimoClarabelDesign(p).solve()
     monkeypatch.setattr(defaults, "DESIGN_VERIFY_TOL", 0.0)
     bounds = []
@@ -200,7 +203,7 @@ def test_support_resolve_bound_is_below_the_optimum(loop4, monkeypatch):
     assert max(bounds) <= ref.objective + 1e-12  # weak duality: each support is a relaxation
     assert res.dual_bound == max(*bounds, plain.dual_bound)
     assert res.objective == pytest.approx(plain.objective, abs=1e-12)  # taps of the whole grid
-    assert not res.verified["passed"]  # no gap passes a zero tolerance
+    assert not res.verified.passed  # no gap passes a zero tolerance
 
 
 _CLI = ["mimo", "design", "--method", "hinf-bounded", "--taps", "1", "--grid", "24"]

@@ -180,6 +180,7 @@ def test_a_sigterm_a_solver_turned_into_a_failure_stays_an_interrupt(
     """IPOPT stops on SIGTERM with a failed status; the command ends 143, not 1."""
     import signal
 
+    import workbench.design as design
     import workbench.mimo as mimo
     from workbench.core import interrupt
     from workbench.core.errors import RunFailure
@@ -188,7 +189,8 @@ def test_a_sigterm_a_solver_turned_into_a_failure_stays_an_interrupt(
         interrupt.request(signal.SIGTERM)  # as the handler does when the signal lands
         raise RunFailure("MIMO design with casadi: NonIpopt_Exception_Thrown")
 
-    monkeypatch.setattr(mimo, "design_mimo", stopped)
+    monkeypatch.setattr(mimo, "design_mimo", stopped)  # the report's MIMO section
+    monkeypatch.setattr(design, "design", stopped)  # workbench mimo design: the pipeline
     # the recorded signal outlives main(): put it back, or a later bare Ctrl-C reads 143
     monkeypatch.setattr(interrupt, "_last", interrupt.last_signal())
     if argv[0] == "reproduce":

@@ -1,30 +1,35 @@
-"""``workbench design``: design the learning filter L by (38) for the paper's inner loop."""
+"""``workbench design``: design the learning filter L by (38) for the loop of a channel set."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 from ..core import defaults
 from ..core.errors import OptionError
-from ._common import add_json_flag, output_file, print_json
+from ._common import (
+    add_channel_options,
+    add_json_flag,
+    channels_from_args,
+    output_file,
+    print_json,
+)
 
-__all__ = ["register", "run"]
+__all__ = ["register", "run", "add_design_options", "settings_from_args"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def add_design_options(
+    p: argparse.ArgumentParser, mimo: bool = False, baseline: bool = True
+) -> None:
+    """The options of problem (38) and its solve, shared by ``design`` and ``mimo``.
+
+    ``mimo``: the 4x4 short name's defaults (g, a dense certification by default);
+    ``baseline``: offer ``--no-baseline``.
+    """
     from ..design import BACKENDS, METHODS
 
-    p = sub.add_parser(
-        "design",
-        help="design the learning filter L (H-infinity, bounded, proposed)",
-        description="Solve the ILC design problem (38) on a frequency grid with a cvxpy SOCP "
-        "or a CasADi NLP and print the learning filter and its measures. Every result is "
-        "verified from its taps (constraints of (38) and the distance of the objective from "
-        f"its certificate, within {defaults.DESIGN_VERIFY_TOL:g}, whatever the solver's status). "
-        "Exit code 1 when the "
-        "result does not pass (the solver's status and the reason are printed).",
-    )
+    g_default = defaults.MIMO_DESIGN_G if mimo else defaults.DESIGN_G
     p.add_argument(
         "--method",
         choices=METHODS,
@@ -35,7 +40,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--backend",
         choices=BACKENDS,
         default=defaults.DESIGN_BACKEND,
-        help=f"cvxpy (SOCP) or casadi (NLP) (default {defaults.DESIGN_BACKEND})",
+        help=f"cvxpy (SOCP; SDP for several channels) or casadi (NLP) "
+        f"(default {defaults.DESIGN_BACKEND})",
     )
     p.add_argument(
         "--solver",
@@ -46,92 +52,180 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--g",
         type=float,
-        default=defaults.DESIGN_G,
-        help=f"bound on |L| (default {defaults.DESIGN_G:g})",
+        default=None,
+        help=f"bound on |L| (the largest singular value of L for several channels) "
+        f"(default {g_default:g}"
+        + ("" if mimo else f" for one channel, {defaults.MIMO_DESIGN_G:g} for several")
+        + ")",
     )
+    for flag, kind, default, text in (
+        ("--omega-r", float, defaults.DESIGN_OMEGA_R,
+         "frequency of the convergence term, rad/sample in [0, pi]"),
+        ("--taps", int, defaults.LEARNING_TAPS, "taps s of L (of each entry of L)"),
+        ("--lag-taps", int, 0, "taps q^0, q^-1, ... of each entry of L (0: as (27))"),
+        ("--grid", int, defaults.DESIGN_GRID, "grid frequencies in [0, pi]"),
+        ("--q-order", int, defaults.QFILTER_ORDER, "order n of the one-way Butterworth Q-filter"),
+        ("--cutoff-hz", float, defaults.QFILTER_CUTOFF_HZ, "Q-filter cutoff in Hz, below Nyquist"),
+        ("--gamma-max", float, defaults.DESIGN_GAMMA_MAX,
+         "upper bound on gamma for 'gamma < 1' of (38), in (0, 1]"),
+    ):  # fmt: skip
+        p.add_argument(flag, type=kind, default=default, help=f"{text} (default {default:g})")
+    dense = defaults.CERTIFY_FREQUENCIES if mimo else None
     p.add_argument(
-        "--omega-r",
-        type=float,
-        default=defaults.DESIGN_OMEGA_R,
-        help="frequency of the convergence term, rad/sample in [0, pi] "
-        f"(default {defaults.DESIGN_OMEGA_R:g})",
-    )
-    p.add_argument(
-        "--taps",
+        "--frequencies",
         type=int,
-        default=defaults.LEARNING_TAPS,
-        help=f"taps s of L (default {defaults.LEARNING_TAPS})",
+        default=dense,
+        metavar="F",
+        help="certify the design on a dense grid of F frequencies by the working set "
+        + (
+            f"(default {dense})"
+            if mimo
+            else "(default: one channel solves on the grid; several by the working set on it)"
+        ),
     )
-    p.add_argument(
-        "--grid",
-        type=int,
-        default=defaults.DESIGN_GRID,
-        help=f"grid frequencies in [0, pi] (default {defaults.DESIGN_GRID})",
+    if baseline:
+        p.add_argument(
+            "--no-baseline", action="store_true", help="skip the decentralised design (m > 1)"
+        )
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "design",
+        help="design the learning filter L (H-infinity, bounded, proposed)",
+        description="Solve the ILC design problem (38) on a frequency grid (a cvxpy SOCP, an "
+        "SDP for several channels, or a CasADi NLP) and print the learning filter and its "
+        "measures. Every result is verified from its taps (constraints of (38) and the "
+        "distance of the objective from its certificate, within "
+        f"{defaults.DESIGN_VERIFY_TOL:g}, whatever the solver's status). Exit code 1 when the "
+        "result does not pass (the solver's status and the reason are printed).",
     )
-    p.add_argument(
-        "--q-order",
-        type=int,
-        default=defaults.QFILTER_ORDER,
-        help=f"order n of the one-way Butterworth Q-filter (default {defaults.QFILTER_ORDER})",
-    )
-    p.add_argument(
-        "--cutoff-hz",
-        type=float,
-        default=defaults.QFILTER_CUTOFF_HZ,
-        help=f"Q-filter cutoff in Hz, below Nyquist (default {defaults.QFILTER_CUTOFF_HZ:g})",
-    )
-    p.add_argument(
-        "--gamma-max",
-        type=float,
-        default=defaults.DESIGN_GAMMA_MAX,
-        help="upper bound on gamma for 'gamma < 1' of (38), in (0, 1] "
-        f"(default {defaults.DESIGN_GAMMA_MAX:g})",
-    )
+    add_channel_options(p)
+    p.add_argument("--order", type=int, default=defaults.ORDER, help="Bernstein order M")
+    add_design_options(p)
+    _add_output_options(p)
+    p.set_defaults(func=run)
+
+
+def _add_output_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--export",
         metavar="FILE",
         default=None,
         type=output_file(".json", ".mat"),
-        help="write L and Q for a real-time target to FILE (.json or .mat, in a folder that "
-        "exists)",
+        help="write L, Q, the model and P_wy to FILE (.json or .mat, in a folder that exists): "
+        "for a real-time target, and to check the design without the workbench",
     )
     add_json_flag(p)
-    p.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    from ..design import DesignProblem, DesignSettings, solve
-    from ..design.export import save_json, save_mat
+def settings_from_args(args: argparse.Namespace, channels: int = 1) -> Any:
+    """The design options (with ``--frequencies``), checked before any work."""
+    from ..core.errors import check_int
+    from ..design import DesignSettings
 
-    settings = DesignSettings(
+    check_int("order", args.order, 1, defaults.MAX_ORDER)  # before the design: its own refusal
+    if args.frequencies is not None:
+        check_int("frequencies", args.frequencies, 2)
+    _check_solver(args, channels)
+    g = args.g
+    if g is None:
+        g = defaults.DESIGN_G if channels == 1 else defaults.MIMO_DESIGN_G
+    return DesignSettings(
         method=args.method,
-        g=args.g,
+        g=g,
         omega_r=args.omega_r,
         taps=args.taps,
+        lag_taps=args.lag_taps,
         grid=args.grid,
         q_order=args.q_order,
         cutoff_hz=args.cutoff_hz,
         gamma_max=args.gamma_max,
     )
+
+
+def _check_solver(args: argparse.Namespace, channels: int) -> None:
+    """``--solver``, refused before the design (seconds to minutes for several channels)
+    if its backend has none of that name (an empty name included: the default is had by
+    leaving it out)."""
+    if args.solver is None or channels == 1:
+        return  # one channel: the backend's own check, before its solve
+    from ..design.solvers import SDP_SOLVERS, choose_solver
+
+    available = list(SDP_SOLVERS) if args.backend == "cvxpy" else ["ipopt"]
+    choose_solver(args.solver, "", available)  # no default: the name given must be one
+
+
+def pipeline(args: argparse.Namespace, settings: Any, loop: Any, baseline: bool) -> Any:
+    """The certified design of ``design`` and ``mimo design``; an interrupt stays one."""
+    from ..core import interrupt
+    from ..core.errors import RunFailure
+    from ..design import design
+
+    frequencies = args.frequencies if args.frequencies is not None else settings.grid
+    try:
+        return design(
+            settings,
+            backend=args.backend,
+            solver=args.solver,
+            frequencies=frequencies,
+            baseline=baseline,
+            loop=loop,
+        )
+    except RunFailure:
+        interrupt.check()  # a solver that swallowed Ctrl-C or SIGTERM: exit 130 or 143
+        raise
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..control.innerloop import InnerLoop
+    from ..design import DesignProblem, solve
+    from ..design.export import plant_record, save_json, save_mat
+    from ..model.analysis import design_model
+
+    inputs, outputs = channels_from_args(args)
+    settings = settings_from_args(args, len(inputs))
     path = None if args.export is None else Path(args.export)  # checked by its type
-    problem = DesignProblem.paper(settings)
-    result = solve(problem, backend=args.backend, solver=args.solver)
-    if path is not None and result.success:
+    loop = InnerLoop.design(design_model(order=args.order, inputs=inputs, outputs=outputs))
+    certified = args.frequencies is not None or loop.m > 1 or settings.lag_taps > 0
+    if certified:
+        made = pipeline(args, settings, loop, baseline=not args.no_baseline)
+        problem, result, doc = made.problem, made.result, made.as_dict()
+        taps = made.certificate.l
+    else:
+        problem = DesignProblem.from_loop(loop, settings)
+        result = solve(problem, backend=args.backend, solver=args.solver)
+        doc, taps = result.as_dict(), result.l
+    if getattr(args, "figures", None) is not None and certified:
+        from ..mimo.report import design_figures
+
+        figures = design_figures(made, Path(args.figures))
+        doc["figures"] = {k: str(v) for k, v in figures.items()}
+    if path is not None and taps is not None:
+        L, plant = problem.learning_filter(taps), plant_record(problem, loop)
         try:
-            if path.suffix.lower() == ".json":
-                save_json(path, result.learning_filter, problem.qfilter, result.as_dict())
-            else:
-                save_mat(path, result.learning_filter, problem.qfilter)
+            save = save_json if path.suffix.lower() == ".json" else save_mat
+            save(path, L, problem.qfilter, doc, plant)
         except OSError as exc:
             raise OptionError("export", "a writable .json or .mat file", str(path)) from exc
     if args.json:
-        print_json(result.as_dict())
+        print_json(doc)
         return 0 if result.success else 1
+    if certified:
+        _print_certified(made, doc)
+    else:
+        _print_result(result)
+    if path is not None and taps is not None:
+        print(f"  L, Q, the model and P_wy written to {args.export}")
+    return 0 if result.success else 1
+
+
+def _print_result(result: Any) -> None:
     print(f"design {result.method} with {result.backend}/{result.solver}: {result.status}")
     if not result.success:
         what = "infeasible" if result.infeasible else "not verified"
         print(f"{what}: the solver reports {result.status!r}; {result.verified.reason}")
-        return 1
+        return
     print(f"  H-infinity max |Q(1 - P_wy L)| on the grid = {result.hinf:.6f}")
     if result.hinf_exact is not None:
         print(f"  H-infinity over all frequencies (exact) = {result.hinf_exact:.9f}")
@@ -145,7 +239,39 @@ def run(args: argparse.Namespace) -> int:
         f"certificate {ver.gap:.2e} (tolerance {ver.tolerance:g})"
     )
     print(f"  {result.iterations} iterations, {result.solve_seconds:.3f} s")
-    print("  l = " + " ".join(f"{v:.6g}" for v in result.l))  # type: ignore[union-attr]
-    if args.export is not None:
-        print(f"  L and Q written to {args.export}")
-    return 0
+    print("  l = " + " ".join(f"{v:.6g}" for v in result.l))
+
+
+def _print_certified(made: Any, doc: dict[str, Any]) -> None:
+    r, c = made.result, made.certificate
+    print(
+        f"design {r.method} with {r.backend}/{r.solver}: {r.status}, {made.problem.m} "
+        f"channel(s) ({', '.join(made.loop.inputs)} -> {', '.join(made.loop.outputs)}), "
+        f"powers {r.powers[0]}..{r.powers[-1]}"
+    )
+    if not r.success:
+        print(f"not verified: the solver reports {r.status!r}; {r.verified.reason}")
+        return
+    print(
+        f"  largest singular value of Q(I - P L): {r.hinf:.6f} on the grid of {r.grid}, "
+        f"{c.hinf:.6f} on the dense grid of {c.frequencies} (working set {c.working_set})"
+    )
+    exact = c.hinf_exact
+    if exact is not None:
+        print(f"  over all frequencies (exact) = {exact:.9f}")
+    print(f"  largest singular value of L = {c.max_abs_L:.4f}; spectral radius ", end="")
+    print(f"{c.spectral_radius:.6f}")
+    bound = "n/a" if c.lower_bound is None else f"{c.lower_bound:.8f}"
+    print(f"  objective {r.objective:.8f}, dual bound {bound}, {c.seconds:.2f} s")
+    b = made.baseline
+    if b is not None:
+        print(
+            "  decentralised (one design per channel): per channel "
+            + ", ".join(f"{h:.4f}" for h in b.hinf_channels)
+        )
+        print(
+            f"    on the coupled plant: largest singular value {b.hinf:.6f}, "
+            f"spectral radius {b.spectral_radius:.6f}"
+        )
+    for name, file in doc.get("figures", {}).items():
+        print(f"  figure {name}: {file}")

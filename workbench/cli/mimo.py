@@ -5,13 +5,11 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
 
 from ..core import defaults
 from ..core.errors import OptionError
 from ._common import add_json_flag, add_plant_options, output_folder, print_json
 from ._trials import (
-    add_backend_option,
     add_out_options,
     add_signal_options,
     add_trials_option,
@@ -19,7 +17,7 @@ from ._trials import (
     refuse_run_options,
 )
 
-__all__ = ["register", "run_model", "run_design", "run_simulate"]
+__all__ = ["register", "run_model", "run_simulate"]
 
 
 def _add_model_options(p: argparse.ArgumentParser) -> None:
@@ -27,25 +25,9 @@ def _add_model_options(p: argparse.ArgumentParser) -> None:
 
 
 def _add_design_options(p: argparse.ArgumentParser) -> None:
-    from ..design import METHODS
+    from .design import add_design_options
 
-    p.add_argument("--method", choices=METHODS, default="proposed", help="design (i), (ii), (iii)")
-    add_backend_option(p, "cvxpy (SDP, Clarabel or SCS) or casadi (NLP, IPOPT)")
-    p.add_argument("--solver", default=None, help="CLARABEL or SCS (cvxpy), ipopt (casadi)")
-    for flag, kind, default, text in (
-        ("--g", float, defaults.MIMO_DESIGN_G, "bound on the largest singular value of L"),
-        ("--omega-r", float, defaults.DESIGN_OMEGA_R, "frequency of the convergence term, "
-         "rad/sample in [0, pi]"),
-        ("--taps", int, defaults.LEARNING_TAPS, "forward taps q^1..q^s of every entry of L"),
-        ("--lag-taps", int, 0, "taps q^0, q^-1, ... of every entry of L (0: as (27))"),
-        ("--grid", int, defaults.DESIGN_GRID, "design grid frequencies in [0, pi]"),
-        ("--frequencies", int, defaults.CERTIFY_FREQUENCIES, "dense certification grid "
-         "(working set)"),
-        ("--q-order", int, defaults.QFILTER_ORDER, "order of the Butterworth Q-filter"),
-        ("--cutoff-hz", float, defaults.QFILTER_CUTOFF_HZ, "cutoff of the Q-filter, Hz"),
-        ("--gamma-max", float, defaults.DESIGN_GAMMA_MAX, "upper bound on gamma"),
-    ):  # fmt: skip
-        p.add_argument(flag, type=kind, default=default, help=f"{text} (default {default:g})")
+    add_design_options(p, mimo=True, baseline=False)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -66,12 +48,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     d = msub.add_parser(
         "design",
         help="design the 4x4 L by (38) with the largest singular value",
-        description="Model -> 4x4 inner loop -> L certified on a dense grid by a working set "
-        "-> the decentralised baseline on the coupled plant. Exit 1 when the solver fails.",
+        description="workbench design --inputs 1,2,3,4 --outputs 1,2,3,4 with a dense "
+        "certification by default: model -> 4x4 inner loop -> L certified on a dense grid by "
+        "a working set -> the decentralised baseline on the coupled plant. Exit 1 when the "
+        "result does not pass the success rule.",
     )
+    from .design import _add_output_options, add_design_options
+    from .design import run as run_design
+
     _add_model_options(d)
-    _add_design_options(d)
-    d.add_argument("--no-baseline", action="store_true", help="skip the decentralised design")
+    add_design_options(d, mimo=True)
     d.add_argument(
         "--figures",
         metavar="DIR",
@@ -79,8 +65,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=output_folder,
         help="write the coupled and per-channel figures into DIR",
     )
-    add_json_flag(d)
-    d.set_defaults(func=run_design)
+    _add_output_options(d)
+    every = ",".join(str(j) for j in range(1, defaults.SEGMENTS + 1))  # all four
+    d.set_defaults(func=run_design, inputs=every, outputs=every)
     s = msub.add_parser(
         "simulate",
         help="MIMO ILC trials on pde or midr:M, saved in a run folder",
@@ -117,36 +104,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _settings(args: argparse.Namespace):  # noqa: ANN202
     """The design options, checked (with ``--frequencies``) before any work."""
-    from ..core.errors import check_int
-    from ..mimo import MimoDesignSettings
+    from .design import settings_from_args
 
-    check_int("order", args.order, 1, defaults.MAX_ORDER)  # before the design: its own refusal
-    check_int("frequencies", args.frequencies, 2)
-    _check_solver(args)
-
-    return MimoDesignSettings(
-        method=args.method,
-        g=args.g,
-        omega_r=args.omega_r,
-        taps=args.taps,
-        lag_taps=args.lag_taps,
-        grid=args.grid,
-        q_order=args.q_order,
-        cutoff_hz=args.cutoff_hz,
-        gamma_max=args.gamma_max,
-    )
-
-
-def _check_solver(args: argparse.Namespace) -> None:
-    """``--solver``, refused before the design (seconds to minutes) if its backend has none
-    of that name (an empty name included: the default is had by leaving it out)."""
-    if args.solver is None:
-        return
-    from ..design.solvers import choose_solver
-    from ..mimo.backends import SDP_SOLVERS
-
-    available = list(SDP_SOLVERS) if args.backend == "cvxpy" else ["ipopt"]
-    choose_solver(args.solver, "", available)  # no default: the name given must be one
+    return settings_from_args(args, defaults.SEGMENTS)
 
 
 def _orders(text: str) -> list[int]:
@@ -198,53 +158,6 @@ def _design(args: argparse.Namespace, settings, baseline: bool):  # noqa: ANN001
     except RunFailure:
         interrupt.check()  # a solver that swallowed Ctrl-C or SIGTERM: exit 130 or 143
         raise
-
-
-def run_design(args: argparse.Namespace) -> int:
-    design = _design(args, _settings(args), baseline=not args.no_baseline)
-    out: dict[str, Any] = design.as_dict()
-    if args.figures is not None:
-        from ..mimo.report import design_figures
-
-        out["figures"] = {k: str(v) for k, v in design_figures(design, Path(args.figures)).items()}
-    ver = design.result.verification
-    passed = ver is not None and ver.passed
-    if args.json:
-        print_json(out)
-        return 0 if passed else 1
-    r, c = design.result, design.certificate
-    if not passed:
-        reason = "not verified" if ver is None else ver.reason
-        print(f"MIMO design {r.method} with {r.backend}/{r.solver}: {r.status}")
-        print(f"not verified: the solver reports {r.status!r}; {reason}")
-        return 1
-    print(
-        f"MIMO design {r.method} with {r.backend}/{r.solver}: {r.status}, "
-        f"{design.problem.m} channels, powers {r.powers[0]}..{r.powers[-1]}"
-    )
-    print(
-        f"  largest singular value of Q(I - P L): {r.hinf:.6f} on the grid of {r.grid}, "
-        f"{c.hinf:.6f} on the dense grid of {c.frequencies} (working set {c.working_set})"
-    )
-    print(
-        f"  largest singular value of L = {c.max_abs_L:.4f}; "
-        f"spectral radius {c.spectral_radius:.6f}"
-    )
-    bound = "n/a" if c.lower_bound is None else f"{c.lower_bound:.8f}"
-    print(f"  objective {r.objective:.8f}, dual bound {bound}, {c.seconds:.2f} s")
-    if design.baseline is not None:
-        b = design.baseline
-        print(
-            "  decentralised (one SISO design per channel): per channel "
-            + ", ".join(f"{h:.4f}" for h in b.hinf_channels)
-        )
-        print(
-            f"    on the coupled plant: largest singular value {b.hinf:.6f}, "
-            f"spectral radius {b.spectral_radius:.6f}"
-        )
-    for name, path in out.get("figures", {}).items():
-        print(f"  figure {name}: {path}")
-    return 0
 
 
 def run_simulate(args: argparse.Namespace) -> int:

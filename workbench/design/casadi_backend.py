@@ -152,7 +152,7 @@ class CasadiDesign:
     ) -> None:
         self.problem = problem
         self.solver = choose_solver(solver, defaults.DESIGN_CASADI_SOLVER, installed_solvers())
-        st, d = problem.settings, problem.data
+        st, d = problem.settings, problem.scalar_data
         self._K, self._n = problem.omega.size, d.n
         self._options = {
             "print_time": False,
@@ -237,7 +237,7 @@ class CasadiDesign:
         a_r: np.ndarray,
     ) -> np.ndarray:
         """The parameter vector: the rows of the working sets, zeros in the empty rows."""
-        d, n = self.problem.data, self._n
+        d, n = self.problem.scalar_data, self._n
         b = np.zeros((2, capacity))
         a = np.zeros((2, capacity, n))
         b[:, : work_h.size] = d.b[:, work_h]
@@ -298,7 +298,7 @@ class CasadiDesign:
                 break
             xs = np.asarray(sol["x"]).ravel()
             y, gamma = xs[: self._n], float(xs[self._n])
-            d = prob.data
+            d = prob.scalar_data
             resid = np.hypot(*(d.b - np.einsum("cks,s->ck", d.A, y)))
             new_h = np.setdiff1d(np.flatnonzero(resid - gamma > EXCHANGE_TOL), work_h)
             new_f = np.empty(0, int)
@@ -397,7 +397,7 @@ class CasadiDesign:
         (the bound on L is posed as ``|F_i y|^2 / g^2 - 1 <= 0``), and the multiplier
         of ``r - t v = 0`` is ``z_r`` itself.
         """
-        st, d = self.problem.settings, self.problem.data
+        st, d = self.problem.settings, self.problem.scalar_data
         cap = self._capacity(max(work_h.size, work_f.size))
         z = np.zeros((2, self._K))
         z[:, work_h] = 2.0 * lam[: work_h.size] * (d.b[:, work_h] - d.A[:, work_h] @ y)

@@ -1,9 +1,12 @@
-"""The H-infinity norm of ``Q (1 - P_wy L)`` over all frequencies, not a grid.
+"""The H-infinity norm of ``Q (I - P_wy L)`` over all frequencies, not a grid, for m channels.
 
 Every grid figure of a design (``hinf``) is a maximum over finitely many
-frequencies; between them ``|Q (1 - P_wy L)|`` can be higher. The function is
-rational in ``z = e^{j w}`` and its supremum over ``[0, pi]`` is computed here
-exactly (to a relative 1e-9, rounded up), in two independent ways:
+frequencies; between them ``sigma_max(Q (I - P_wy L))`` can be higher. The
+function is rational in ``z = e^{j w}`` and its supremum over ``[0, pi]`` is
+computed here (:func:`hinf_exact`, one function for every m).
+
+**One channel** (the fast path): exactly (to a relative 1e-9, rounded up), in
+two independent ways:
 
 1. **A causal realisation and its discrete-time H-infinity norm.** With
    ``Q = H(z) H(1/z)`` (the one-way Butterworth filter run forward and
@@ -40,6 +43,20 @@ writing ``P L`` without the cancellation of the large taps: with
 the polynomial part and the causal part computed once in extended precision
 (``c_m`` are of order 2e4 for design (i), ``b_L`` of order 10, against taps of
 1e7). This is also the realisation handed to ``AB13DD``.
+
+**m channels**: Q is the same filter ``H(z) H(1/z)`` on every channel, so on
+the unit circle ``Q = |H|^2`` is a scalar and, with ``s`` the largest power of
+q in L,
+
+.. math:: \\sigma_{max}(Q (I - P L)) = \\sigma_{max}(H^2 (z^{-s} I - P L_c)),
+          \\quad L_c(z) = z^{-s} L(z) = \\sum_k L_k z^{k - s},
+
+``L_c`` a causal FIR matrix (lag taps included). ``G = (H^2 I) (z^{-s} I - P
+L_c)`` is a causal, stable m x m system whose H-infinity norm ``AB13DD``
+computes (slycot, as for one channel); its peak is then refined by maximising
+``sigma_max(Q (I - P L))``, evaluated directly from P_wy's modes, around
+``AB13DD``'s frequency and around the peaks of a 4096-point grid: the value
+reported is the larger of the two, and both are kept (:class:`ExactNorm`).
 """
 
 from __future__ import annotations
@@ -48,10 +65,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ExactNorm", "causal_realisation", "hinf_exact", "RTOL"]
+__all__ = ["ExactNorm", "causal_realisation", "hinf_exact", "RTOL", "MATRIX_RTOL"]
 
 #: Relative accuracy of :func:`hinf_exact` (the bound is within it of a value attained).
 RTOL = 1e-9
+#: Agreement (relative) of AB13DD's norm and the refined direct peak for ``converged``
+#: (m channels).
+MATRIX_RTOL = 1e-8
+#: Grid on which the direct refinement looks for peaks besides AB13DD's (m channels).
+_SCAN = 4096
 #: Most halvings of the frequency intervals before the branch-and-bound gives up.
 _MAX_LEVELS = 80
 #: Intervals of the first level of the branch-and-bound, equally spaced in [0, pi].
@@ -70,13 +92,14 @@ _AB13DD_STATES = 40
 
 @dataclass(frozen=True)
 class ExactNorm:
-    """The supremum of ``|Q (1 - P_wy L)|`` over all frequencies.
+    """The supremum of ``sigma_max(Q (I - P_wy L))`` over all frequencies.
 
     Parameters
     ----------
     value : float
-        The supremum, rounded up: no frequency has a higher value (to
-        rounding); within ``RTOL`` of ``attained``.
+        The supremum: one channel, rounded up, no frequency has a higher value
+        (to rounding), within ``RTOL`` of ``attained``; m channels, the larger
+        of AB13DD's norm and the refined direct peak.
     attained : float
         The largest value found at a frequency (a lower bound).
     frequency : float
@@ -89,7 +112,9 @@ class ExactNorm:
     state_space_frequency : float or None
         Where ``AB13DD`` places the peak, in rad/sample.
     converged : bool
-        Whether the bound closed to ``RTOL`` (else ``value`` is the bound reached).
+        Whether the bound closed to ``RTOL`` (else ``value`` is the bound
+        reached); m channels: whether AB13DD and the direct peak agree to
+        :data:`MATRIX_RTOL`.
     """
 
     value: float
@@ -174,27 +199,35 @@ def causal_realisation(
     sos: np.ndarray | None,
     taps: np.ndarray,
     delay: int = 0,
+    powers: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """A causal ``(A, B, C, D)`` with ``|G(e^{jw})| = |Q (1 - P_wy L)|(w)`` for every w.
+    """A causal ``(A, B, C, D)`` with ``sigma_max G(e^{jw}) = sigma_max Q (I - P_wy L)(w)``.
 
     Parameters
     ----------
     pwy_ss : tuple of numpy.ndarray
-        ``(A, b, c)`` of the strictly proper ``P_wy(z) = c (zI - A)^{-1} b``.
+        ``(A, B, C)`` of the strictly proper ``P_wy(z) = C (zI - A)^{-1} B``.
     sos : numpy.ndarray or None
         Second-order sections of the one-way Butterworth filter H (Q = |H|^2);
         None: no Q-filter (Q = 1).
     taps : numpy.ndarray
-        ``l_1 .. l_s`` of ``L = z^{-delay} (l_1 z + ... + l_s z^s)``.
+        ``l_1 .. l_s`` of ``L = z^{-delay} (l_1 z + ... + l_s z^s)`` (one channel),
+        or ``(len(powers), m, m)`` matrices.
     delay : int
         Powers of z the taps are shifted down by (0: the learning filter (27)).
+    powers : array_like of int, optional
+        Powers of q of the matrices, ascending, consecutive (m channels; then
+        ``delay`` must be 0).
 
     Returns
     -------
     tuple of numpy.ndarray
-        ``G = H^2 z^{-(s-1)} (z^{delay} - P L z^{delay})`` (discrete time, the
-        sample time of P; taps padded with zeros to ``s >= delay + 1``).
+        One channel: ``G = H^2 z^{-(s-1)} (z^{delay} - P L z^{delay})`` (discrete
+        time, the sample time of P; taps padded with zeros to ``s >= delay + 1``);
+        m channels ``G = (H^2 I) (z^{-s} I - P L_c)`` (module notes).
     """
+    if powers is not None:
+        return _matrix_realisation(pwy_ss, sos, taps, powers)
     a, b, c = (np.atleast_2d(np.asarray(m, float)) for m in pwy_ss)
     b, c = b.reshape(-1, 1), c.reshape(1, -1)
     taps = _padded(taps, delay)
@@ -219,6 +252,119 @@ def causal_realisation(
         return e
     h = _sos_system(sos)
     return _series(h, h, e)  # type: ignore[return-value]
+
+
+def _matrix_realisation(
+    pwy_ss: tuple[np.ndarray, np.ndarray, np.ndarray],
+    sos: np.ndarray,
+    taps: np.ndarray,
+    powers: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`causal_realisation` of m channels: the delay line of ``L_c``, P, H per channel."""
+    a, b, c = (np.atleast_2d(np.asarray(x, float)) for x in pwy_ss)
+    taps = np.asarray(taps, float)
+    powers = np.asarray(powers, int)
+    m = b.shape[1]
+    if taps.shape != (powers.size, m, m) or a.shape[0] != a.shape[1]:
+        raise ValueError(f"taps of shape {(powers.size, m, m)} and a square A expected")
+    s = int(powers[-1])
+    if s < 1:
+        raise ValueError("L needs a positive power of q (taps >= 1)")
+    delays = s - powers  # L_c = sum_i taps[i] z^-delays[i], delays descending to 0
+    depth = int(max(s, delays.max()))  # the delay line holds u(t-1) .. u(t-depth)
+    n = a.shape[0]
+    shift = np.kron(np.eye(depth, k=-1), np.eye(m))
+    b_line = np.zeros((m * depth, m))
+    b_line[:m] = np.eye(m)
+    c_l = np.zeros((m, m * depth))  # L_c's output from the delay line
+    d_l = np.zeros((m, m))
+    for tap, d in zip(taps, delays, strict=True):
+        if d == 0:
+            d_l = tap
+        else:
+            c_l[:, m * (d - 1) : m * d] = tap
+    pick = np.zeros((m, m * depth))  # z^-s u
+    pick[:, m * (s - 1) : m * s] = np.eye(m)
+    big_a = np.block([[shift, np.zeros((m * depth, n))], [b @ c_l, a]])
+    big_b = np.vstack([b_line, b @ d_l])
+    big_c = np.hstack([pick, -c])
+    e = (big_a, big_b, big_c, np.zeros((m, m)))
+    ah, bh, ch, dh = _sos_system(np.asarray(sos, float))
+    eye = np.eye(m)
+    h = (np.kron(eye, ah), np.kron(eye, bh), np.kron(eye, ch), np.kron(eye, dh))
+    return _series(e, h, h)  # type: ignore[return-value]
+
+
+def _matrix_sigma(
+    pwy_ss: tuple[np.ndarray, np.ndarray, np.ndarray],
+    qfilter: object,
+    taps: np.ndarray,
+    powers: np.ndarray,
+):  # noqa: ANN202 - a function of the frequencies
+    """``w -> sigma_max(Q (I - P L))(w)`` from P_wy's modes (the resolvent if nearly defective)."""
+    a, b, c = (np.atleast_2d(np.asarray(x, float)) for x in pwy_ss)
+    lam, V = np.linalg.eig(a)
+    if np.abs(lam).max() >= 1.0:
+        raise np.linalg.LinAlgError("P_wy is not stable: its H-infinity norm is infinite")
+    modal = np.linalg.cond(V) <= 1e8
+    cv, wb = c @ V, np.linalg.solve(V, b) if modal else b
+    m = b.shape[1]
+
+    def sigma(w: np.ndarray) -> np.ndarray:
+        w = np.atleast_1d(np.asarray(w, float))
+        z = np.exp(1j * w)
+        if modal:
+            P = np.einsum("ik,wk,kj->wij", cv, 1.0 / (z[:, None] - lam[None, :]), wb)
+        else:
+            eye = np.eye(a.shape[0])
+            P = np.stack([c @ np.linalg.solve(zi * eye - a, b) for zi in z])
+        L = np.einsum("ik,kab->iab", np.exp(1j * np.multiply.outer(w, powers)), taps)
+        E = qfilter.response(w)[:, None, None] * (np.eye(m) - P @ L)  # type: ignore[attr-defined]
+        return np.linalg.norm(E, ord=2, axis=(1, 2))  # type: ignore[no-any-return]
+
+    return sigma
+
+
+def _matrix_norm(
+    pwy_ss: tuple[np.ndarray, np.ndarray, np.ndarray],
+    qfilter: object,
+    taps: np.ndarray,
+    powers: np.ndarray,
+) -> ExactNorm:
+    """:func:`hinf_exact` of m channels (module notes): AB13DD, then a direct refinement."""
+    from scipy.optimize import minimize_scalar
+
+    taps, powers = np.asarray(taps, float), np.asarray(powers, int)
+    system = _matrix_realisation(pwy_ss, qfilter.sos, taps, powers)  # type: ignore[attr-defined]
+    gain, freq = _ab13dd(system)
+    sigma = _matrix_sigma(pwy_ss, qfilter, taps, powers)
+    scan = np.linspace(0.0, np.pi, _SCAN)
+    values = sigma(scan)
+    top = [int(k) for k in np.argsort(values)[-8:]]
+    step = scan[1]
+    starts = [(max(0.0, scan[k] - step), min(np.pi, scan[k] + step)) for k in top]
+    if freq is not None and 0.0 <= freq <= np.pi:
+        starts.append((max(0.0, freq - step), min(np.pi, freq + step)))
+    best, at = float(values.max()), float(scan[values.argmax()])
+    for lo, hi in starts:
+        opt = minimize_scalar(
+            lambda w: -float(sigma(np.array([w]))[0]),
+            bounds=(lo, hi),
+            method="bounded",
+            options={"xatol": 1e-12},
+        )
+        if -opt.fun > best:
+            best, at = float(-opt.fun), float(opt.x)
+    value = best if gain is None else max(best, gain)
+    converged = gain is not None and abs(gain - best) <= MATRIX_RTOL * max(best, 1e-300)
+    return ExactNorm(
+        value=value,
+        attained=best,
+        frequency=at,
+        state_space=gain,
+        state_space_frequency=freq,
+        converged=converged,
+    )
 
 
 class _Function:
@@ -380,9 +526,9 @@ def _ab13dd(system: tuple[np.ndarray, ...]) -> tuple[float | None, float | None]
     except ImportError:  # pragma: no cover - slycot is a dependency
         return None, None
     a, b, c, d = system
-    n = a.shape[0]
+    n, m, p = a.shape[0], b.shape[1], c.shape[0]
     try:
-        gpeak, fpeak = ab13dd("D", "I", "S", "D", n, 1, 1, a, np.eye(n), b, c, d, tol=1e-12)
+        gpeak, fpeak = ab13dd("D", "I", "S", "D", n, m, p, a, np.eye(n), b, c, d, tol=1e-12)
     except Exception:  # noqa: BLE001 - any SLICOT failure leaves the verified bound alone
         return None, None
     return float(gpeak), float(fpeak)
@@ -392,20 +538,24 @@ def hinf_exact(
     pwy_ss: tuple[np.ndarray, np.ndarray, np.ndarray],
     qfilter: object,
     taps: np.ndarray,
+    powers: np.ndarray | None = None,
     rtol: float = RTOL,
     delay: int = 0,
     max_intervals: int = _MAX_INTERVALS,
 ) -> ExactNorm:
-    """The supremum over all frequencies of ``|Q (1 - P_wy L)|`` (module notes).
+    """The supremum over all frequencies of ``sigma_max(Q (I - P_wy L))`` (module notes).
 
     Parameters
     ----------
     pwy_ss : tuple of numpy.ndarray
-        ``(A, b, c)`` of ``P_wy(z) = c (zI - A)^{-1} b`` (stable A).
+        ``(A, B, C)`` of ``P_wy(z) = C (zI - A)^{-1} B`` (stable A).
     qfilter : QFilter or None
         The zero-phase Butterworth Q-filter (26); None: no Q-filter (Q = 1).
     taps : array_like
-        ``l_1 .. l_s`` of the learning filter L (27).
+        ``l_1 .. l_s`` of the learning filter L (27) of one channel, or the
+        ``(len(powers), m, m)`` matrices.
+    powers : array_like of int, optional
+        The powers of q of the matrices (m channels; consecutive, at least one > 0).
     rtol : float
         Relative accuracy of the result (default :data:`RTOL`).
     delay : int
@@ -420,7 +570,16 @@ def hinf_exact(
     Returns
     -------
     ExactNorm
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        For an unstable (or, one channel, nearly defective) P_wy.
     """
+    if powers is not None:
+        if delay:
+            raise ValueError("delay: 0 for the matrices of m channels (give their powers)")
+        return _matrix_norm(pwy_ss, qfilter, taps, powers)
     taps = _padded(taps, delay)
     f = _Function(pwy_ss, qfilter, taps, delay)
     sos = None if qfilter is None else qfilter.sos  # type: ignore[attr-defined]

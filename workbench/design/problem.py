@@ -1,32 +1,44 @@
-"""The frequency-domain ILC design problem (38) on a grid, apart from any solver.
+"""The frequency-domain ILC design problem (38) on a grid, apart from any solver, for m channels.
 
-With ``L(e^{j w}) = phi(w)^T l``, ``phi(w) = (e^{j w}, ..., e^{j s w})``, the
-problem on the grid ``0 = w_1 < ... < w_K = pi`` (rad/sample) is::
+L is an m x m matrix of non-causal FIR filters ``L(q) = sum_k L_k q^k`` over
+the powers ``k = 1 - lag_taps, ..., taps`` (``taps`` forward shifts as in (27),
+optionally ``lag_taps`` of ``q^0, q^-1, ...``); for one channel and no lag taps
+this is the paper's ``L(e^{jw}) = phi(w)^T l``, ``phi(w) = (e^{jw}, ..., e^{jsw})``.
+Q is the zero-phase Butterworth filter (26) on every channel. On the grid
+``0 = w_1 < ... < w_K = pi`` (rad/sample) the problem is::
 
-    minimize    gamma + c |Q(w_r) (1 - P(w_r) L(w_r))|
-    subject to  |Q(w_i) (1 - P(w_i) L(w_i))| <= gamma <= gamma_max,
-                |L(w_i)| <= g                              (bounded methods),
+    minimize    gamma + c sigma_max(Q(w_r) (I - P(w_r) L(w_r)))
+    subject to  sigma_max(Q(w_i) (I - P(w_i) L(w_i))) <= gamma <= gamma_max,
+                sigma_max(L(w_i)) <= g                     (bounded methods),
 
 for the three designs of the paper: ``hinf`` (i: c = 0, no bound on L),
-``hinf-bounded`` (ii, (39): c = 0) and ``proposed`` (iii, (38): c = 1). The
-strict ``gamma < 1`` of (38) is posed as ``gamma <= gamma_max`` with
-``gamma_max = 1`` by default; lower it to ask for a margin (and to see an
-infeasible problem: with ``gamma_max = 1`` the problem is always feasible,
-since ``L = 0`` gives ``gamma = max Q = 1``).
+``hinf-bounded`` (ii, (39): c = 0) and ``proposed`` (iii, (38): c = 1). For one
+channel the largest singular value is the modulus. The strict ``gamma < 1`` of
+(38) is posed as ``gamma <= gamma_max`` with ``gamma_max = 1`` by default;
+lower it to ask for a margin (and to see an infeasible problem: with
+``gamma_max = 1`` the problem is always feasible, since ``L = 0`` gives
+``gamma = max Q = 1``).
 
-Each |.| is the Euclidean norm of a (real, imaginary) pair, so the problem is a
-second-order cone program in the taps. Well conditioned it is not: for design
-(i) the optimal taps are of order 1e7, because Q is below 1e-70 near
-``w = pi`` and only a huge L can matter there. The problem is therefore posed
-in coordinates ``y`` with ``l = T y`` where ``T = V S^{-1}`` comes from the SVD
-``U S V^T`` of the stacked real grid matrix of the constraints, ``[Q P phi]``
-for (i) and ``[Q P phi; phi / g]`` for (ii) and (iii). In ``y`` the
-constraint matrix has orthonormal columns, and every backend reaches the same
-optimum.
+Two forms of the same problem, chosen by shape (:attr:`DesignProblem.scalar`):
 
-:meth:`DesignProblem.dual_bound` turns approximate multipliers from any backend
-into a rigorous lower bound on the optimum (weak duality after restoring dual
-feasibility exactly), the certificate of a result.
+* **one channel, the paper's powers** (the fast path): every |.| is the
+  Euclidean norm of a (real, imaginary) pair, a second-order cone program in
+  the taps (:class:`GridData`);
+* **m channels** (or lag taps): every ``sigma_max(.) <= t`` is a linear matrix
+  inequality on the real embedding of the complex matrix, a semidefinite
+  program (:class:`MatrixGridData`).
+
+Well conditioned neither is in the taps: for design (i) the optimal taps are of
+order 1e7, because Q is below 1e-70 near ``w = pi`` and only a huge L can
+matter there. The problem is therefore posed in coordinates ``y`` with
+``l = T y``, ``T = V S^{-1}`` from the SVD ``U S V^T`` of the stacked real grid
+map of the constraints, ``[Q P phi]`` for (i) and ``[Q P phi; phi / g]`` for (ii)
+and (iii) (for m channels one SVD per column of L, so that each entry of
+``Q (I - P L)`` depends on the coordinates of one column only). In ``y`` the
+constraint map has orthonormal columns, and every backend reaches the same
+optimum. :meth:`DesignProblem.dual_bound` turns approximate multipliers from
+any backend into a rigorous lower bound on the optimum (:mod:`.dual`), the
+certificate of a result.
 """
 
 from __future__ import annotations
@@ -34,7 +46,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -42,14 +54,27 @@ from ..control.learning import LearningFilter
 from ..control.qfilter import QFilter
 from ..core import defaults
 from ..core.errors import OptionError, check_int, check_positive, check_range
+from .dual import embed, sdp_bound, socp_bound
 
 if TYPE_CHECKING:
     from .hinfnorm import ExactNorm
 
-__all__ = ["METHODS", "DesignSettings", "DesignProblem", "GridData", "Evaluation"]
+__all__ = [
+    "METHODS",
+    "MAX_LAG_TAPS",
+    "DesignSettings",
+    "DesignProblem",
+    "GridData",
+    "MatrixGridData",
+    "Evaluation",
+    "embed",
+    "sigma_max",
+]
 
 #: The three designs of the paper, Section V: (i), (ii) and (iii).
 METHODS = ("hinf", "hinf-bounded", "proposed")
+#: Most lag taps (powers q^0, q^-1, ...) of each entry of L.
+MAX_LAG_TAPS = 100
 
 
 @dataclass(frozen=True)
@@ -61,12 +86,14 @@ class DesignSettings:
     method : str
         One of :data:`METHODS`.
     g : float
-        Bound on ``|L(e^{j w})|`` (dimensionless, > 0); unused by ``hinf``.
+        Bound on ``sigma_max(L(e^{j w}))`` (``|L|`` for one channel;
+        dimensionless, > 0); unused by ``hinf``. The paper's 20 by default; the
+        4x4 designs use :data:`workbench.core.defaults.MIMO_DESIGN_G` (see there).
     omega_r : float
         Frequency of the convergence term of ``proposed``, in rad/sample, in
         ``[0, pi]``.
     taps : int
-        Number s of coefficients of L (27), >= 1.
+        Number s of forward taps ``q^1 .. q^s`` of (each entry of) L (27), >= 1.
     grid : int
         Number K of grid frequencies, equally spaced in ``[0, pi]``, >= 2.
     q_order : int
@@ -75,6 +102,9 @@ class DesignSettings:
         Cutoff of the Q-filter, in Hz, below the Nyquist frequency.
     gamma_max : float
         Upper bound on gamma standing for ``gamma < 1`` of (38), in (0, 1].
+    lag_taps : int
+        Number of taps ``q^0, q^-1, ..., q^(1 - lag_taps)`` of each entry of L
+        (0 to :data:`MAX_LAG_TAPS`; 0, the default, is the paper's (27)).
     """
 
     method: str = "proposed"
@@ -85,6 +115,7 @@ class DesignSettings:
     q_order: int = defaults.QFILTER_ORDER
     cutoff_hz: float = defaults.QFILTER_CUTOFF_HZ
     gamma_max: float = defaults.DESIGN_GAMMA_MAX
+    lag_taps: int = 0
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -102,10 +133,11 @@ class DesignSettings:
             "gamma_max",
             check_range("gamma_max", self.gamma_max, 0.0, 1.0, low_open=True),
         )
+        set_(self, "lag_taps", check_int("lag_taps", self.lag_taps, 0, MAX_LAG_TAPS))
 
     @property
     def bounded(self) -> bool:
-        """Whether ``|L| <= g`` is a constraint (designs (ii) and (iii))."""
+        """Whether ``sigma_max(L) <= g`` is a constraint (designs (ii) and (iii))."""
         return self.method != "hinf"
 
     @property
@@ -113,10 +145,22 @@ class DesignSettings:
         """Whether the cost has the convergence term at ``omega_r`` (design (iii))."""
         return self.method == "proposed"
 
+    @property
+    def powers(self) -> np.ndarray:
+        """The powers k of ``q^k`` in L, ascending."""
+        return np.arange(1 - self.lag_taps, self.taps + 1)
+
+
+def sigma_max(M: np.ndarray) -> np.ndarray:
+    """Largest singular value of each matrix of a stack ``(K, p, m)``."""
+    if M.shape[-1] == 1:
+        return np.abs(M[:, 0, 0])
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(np.conj(np.swapaxes(M, -1, -2)) @ M)[:, -1], 0))
+
 
 @dataclass(frozen=True)
 class GridData:
-    """The problem in the well-conditioned coordinates ``y`` (``l = T y``).
+    """The one-channel problem in the well-conditioned coordinates ``y`` (``l = T y``).
 
     Per grid point i the residual ``b_i - A_i y`` (a real/imaginary pair) is
     ``Q (1 - P L)`` and ``F_i y`` is L.
@@ -146,26 +190,53 @@ class GridData:
 
 
 @dataclass(frozen=True)
+class MatrixGridData:
+    """The m-channel problem in the coordinates ``y`` (``x = T y``, x the taps as a vector).
+
+    Parameters
+    ----------
+    T : numpy.ndarray
+        ``(n_x, r)``, ``n_x = len(powers) m^2``; ``x.reshape(len(powers), m, m)`` are the L_k.
+    A : numpy.ndarray
+        ``(K, m, m, r)`` complex: ``Q (I - P L) = Q I - A y`` at each grid frequency.
+    F : numpy.ndarray
+        ``(K, m, m, r)`` complex: ``L = F y``.
+    """
+
+    T: np.ndarray
+    A: np.ndarray
+    F: np.ndarray
+
+    @property
+    def n(self) -> int:
+        """Number r of free coordinates."""
+        return int(self.T.shape[1])
+
+
+@dataclass(frozen=True)
 class Evaluation:
     """A learning filter measured on the grid of a problem.
 
     Parameters
     ----------
     hinf : float
-        ``max_i |Q (1 - P L)|`` over the grid.
+        ``max_i sigma_max(Q (I - P L))`` over the grid.
     max_abs_L : float
-        ``max_i |L|`` over the grid.
+        ``max_i sigma_max(L)`` over the grid.
     convergence_at_omega_r : float
-        ``|Q (1 - P L)|`` at ``omega_r``.
+        ``sigma_max(Q (I - P L))`` at ``omega_r``.
     violation : float
-        Largest violation of a constraint of (38) on the grid by ``l`` with
+        Largest violation of a constraint of (38) on the grid by the taps with
         ``gamma`` set to the value given (0 if none).
+    spectral_radius : float
+        Largest spectral radius of ``Q (I - P L)`` over the grid (``hinf`` for one channel).
     """
 
     hinf: float
     max_abs_L: float
     convergence_at_omega_r: float
     violation: float
+    spectral_radius: float
 
 
 class DesignProblem:
@@ -175,18 +246,24 @@ class DesignProblem:
     ----------
     pwy : callable
         ``pwy(omega) -> complex array``: the frequency response of the inner
-        loop P_wy (30) at normalised frequencies ``omega`` in rad/sample.
+        loop P_wy (30) at normalised frequencies ``omega`` in rad/sample, shape
+        ``(K,)`` for one channel or ``(K, m, m)``.
     settings : DesignSettings, optional
         The options; the defaults are the paper's design (iii).
     sample_time : float
         Sampling period T_s, in s (sets the Q-filter's Nyquist frequency).
     pwy_ss : tuple of numpy.ndarray, optional
-        ``(A, b, c)`` of a discrete state-space realisation
-        ``P_wy(z) = c (zI - A)^{-1} b`` of the same P_wy; with it, results carry
+        ``(A, B, C)`` of a discrete state-space realisation
+        ``P_wy(z) = C (zI - A)^{-1} B`` of the same P_wy; with it, results carry
         the H-infinity norm over all frequencies (:mod:`workbench.design.hinfnorm`).
+    omega, P : numpy.ndarray, optional
+        The grid (default: ``settings.grid`` points in ``[0, pi]``) and P_wy on it.
+    scalar : bool, optional
+        Pose a one-channel problem without lag taps as the SOCP (default) or,
+        with ``False``, in the m-channel form (an SDP with m = 1: the same problem).
     """
 
-    #: ``(A, b, c)`` of P_wy, or None (then no all-frequency norm).
+    #: ``(A, B, C)`` of P_wy, or None (then no all-frequency norm).
     pwy_ss: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def __init__(
@@ -195,15 +272,24 @@ class DesignProblem:
         settings: DesignSettings | None = None,
         sample_time: float = defaults.SAMPLE_TIME,
         pwy_ss: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+        *,
+        omega: np.ndarray | None = None,
+        P: np.ndarray | None = None,
+        scalar: bool | None = None,
     ) -> None:
         settings = settings if settings is not None else DesignSettings()
-        self._setup(pwy, settings, check_positive("sample_time", sample_time, "s"))
+        self._scalar = scalar
+        self._setup(pwy, settings, check_positive("sample_time", sample_time, "s"), omega, P)
         if pwy_ss is not None:
             a, b, c = (np.atleast_2d(np.asarray(m, float)) for m in pwy_ss)
             n = a.shape[0]
-            if a.shape != (n, n) or b.size != n or c.size != n:
-                raise OptionError("pwy_ss", "(A, b, c) of a SISO system, A square", a.shape)
-            self.pwy_ss = (a, b.reshape(n, 1), c.reshape(1, n))
+            if b.shape[0] != n and b.size == n:  # a SISO b or c given as a vector
+                b = b.reshape(n, 1)
+            if c.shape[-1] != n and c.size == n:
+                c = c.reshape(1, n)
+            if a.shape != (n, n) or b.shape[0] != n or c.shape[1] != n:
+                raise OptionError("pwy_ss", "(A, B, C) of one system, A square", a.shape)
+            self.pwy_ss = (a, b, c)
 
     def _setup(
         self,
@@ -215,15 +301,30 @@ class DesignProblem:
     ) -> None:
         self.settings, self.sample_time, self.pwy = settings, sample_time, pwy
         self.qfilter = QFilter(settings.q_order, settings.cutoff_hz, sample_time)
-
         self.omega = np.linspace(0.0, np.pi, settings.grid) if omega is None else omega
         if P is not None:
-            self.__dict__["P"] = P
+            self.__dict__["P"] = self._shaped(P, self.omega.size)
+
+    def _copy(self, settings: DesignSettings, omega=None, P=None) -> DesignProblem:  # noqa: ANN001
+        new = object.__new__(DesignProblem)
+        new.pwy_ss, new._scalar = self.pwy_ss, self._scalar
+        new._setup(self.pwy, settings, self.sample_time, omega, P)
+        return new
+
+    @staticmethod
+    def _shaped(P: np.ndarray, K: int) -> np.ndarray:
+        """P_wy values as ``(K, p, m)``: a one-channel ``(K,)`` becomes ``(K, 1, 1)``."""
+        P = np.asarray(P, complex)
+        if P.ndim == 1 or (P.ndim == 3 and P.shape[1:] == (1, 1)):
+            P = P.reshape(-1, 1, 1)
+        if P.ndim != 3 or P.shape[0] != K or P.shape[1] != P.shape[2]:
+            raise OptionError("pwy", f"a response of shape ({K},) or ({K}, m, m)", P.shape)
+        return P
 
     @cached_property
     def P(self) -> np.ndarray:
-        """P_wy (30) on the grid (complex), evaluated when first needed."""
-        return np.asarray(self.pwy(self.omega), complex).reshape(-1)
+        """P_wy (30) on the grid (complex), ``(K, m, m)``, evaluated when first needed."""
+        return self._shaped(self.pwy(self.omega), self.omega.size)
 
     @cached_property
     def Q(self) -> np.ndarray:
@@ -231,19 +332,27 @@ class DesignProblem:
         return self.qfilter.response(self.omega)
 
     @classmethod
-    def from_loop(cls, loop: object, settings: DesignSettings | None = None) -> DesignProblem:
-        """The problem for an inner loop with ``Pwy(omega_rad_per_s)`` and ``model.sample_time``."""
-        ts = float(loop.model.sample_time)  # type: ignore[attr-defined]
+    def from_loop(
+        cls, loop: Any, settings: DesignSettings | None = None, scalar: bool | None = None
+    ) -> DesignProblem:
+        """The problem for an inner loop with ``Pwy(omega_rad_per_s)`` and ``model.sample_time``.
+
+        A loop with ``A, B, C, Ks, N`` (:class:`~workbench.control.innerloop.InnerLoop`)
+        also gives the realisation ``P_wy = C (zI - A + B Ks)^{-1} B N`` (the
+        plant modes of the closed loop, by the separation principle). ``scalar``:
+        as for the constructor.
+        """
+        ts = float(loop.model.sample_time)
 
         def pwy(omega: np.ndarray) -> np.ndarray:
-            return loop.Pwy(np.asarray(omega) / ts)  # type: ignore[attr-defined]
+            return loop.Pwy(np.asarray(omega) / ts)  # type: ignore[no-any-return]
 
-        # P_wy = N C (qI - A + B K_s)^{-1} B, the plant modes of the closed loop (see InnerLoop.Pwy)
         ss = None
         if all(hasattr(loop, k) for k in ("A", "B", "C", "Ks", "N")):
-            a_cl = loop.A - loop.B @ loop.Ks  # type: ignore[attr-defined]
-            ss = (a_cl, loop.B * loop.N, loop.C)  # type: ignore[attr-defined]
-        return cls(pwy, settings, sample_time=ts, pwy_ss=ss)
+            N = np.asarray(loop.N)
+            b = loop.B * N[0, 0] if N.size == 1 else loop.B @ N
+            ss = (loop.A - loop.B @ loop.Ks, b, loop.C)
+        return cls(pwy, settings, sample_time=ts, pwy_ss=ss, scalar=scalar)
 
     @classmethod
     def paper(cls, settings: DesignSettings | None = None) -> DesignProblem:
@@ -255,13 +364,9 @@ class DesignProblem:
     def with_settings(self, **changes: object) -> DesignProblem:
         """A copy with other settings; the plant's response is re-used when the grid is kept."""
         settings = replace(self.settings, **changes)  # type: ignore[arg-type]
-        new = object.__new__(DesignProblem)
-        new.pwy_ss = self.pwy_ss
         if settings.grid == self.settings.grid:
-            new._setup(self.pwy, settings, self.sample_time, self.omega, self.__dict__.get("P"))
-        else:
-            new._setup(self.pwy, settings, self.sample_time)
-        return new
+            return self._copy(settings, self.omega, self.__dict__.get("P"))
+        return self._copy(settings)
 
     def on_frequencies(self, omega: np.ndarray, P: np.ndarray | None = None) -> DesignProblem:
         """The same problem on other frequencies (a working set, a dense grid).
@@ -281,34 +386,60 @@ class DesignProblem:
         w = np.asarray(omega, float).reshape(-1)
         if w.size < 2 or np.unique(w).size != w.size or w.min() < 0 or w.max() > np.pi:
             raise OptionError("omega", "at least 2 distinct frequencies in [0, pi]", w.size)
-        new = object.__new__(DesignProblem)
-        new.pwy_ss = self.pwy_ss
-        P = None if P is None else np.asarray(P, complex).reshape(-1)
         settings = replace(self.settings)  # the bound on grid is for a user's grid, not this
         object.__setattr__(settings, "grid", w.size)
-        new._setup(self.pwy, settings, self.sample_time, w, P)
-        return new
+        return self._copy(settings, w, P)
 
-    # -- the grid matrices ---------------------------------------------------------------------
+    # -- channels and the form -----------------------------------------------------------
+
+    @property
+    def m(self) -> int:
+        """Number of channels."""
+        if self.pwy_ss is not None and "P" not in self.__dict__:
+            return int(self.pwy_ss[1].shape[1])
+        return int(self.P.shape[2])
+
+    @property
+    def siso(self) -> bool:
+        """Whether the problem has one channel."""
+        return self.m == 1
+
+    @property
+    def scalar(self) -> bool:
+        """Whether the problem is posed as the SOCP (one channel, no lag taps; the fast path)."""
+        one = self.siso and self.settings.lag_taps == 0
+        return one if self._scalar is None else bool(self._scalar and one)
 
     @property
     def taps(self) -> int:
-        """Number s of learning filter coefficients."""
+        """Number s of forward taps (of each entry) of L."""
         return self.settings.taps
 
+    @property
+    def powers(self) -> np.ndarray:
+        """Powers k of ``q^k`` in L."""
+        return self.settings.powers
+
     def basis(self, omega: np.ndarray) -> np.ndarray:
-        """``phi(w)^T``: rows ``(e^{j w}, ..., e^{j s w})`` for each ``w``, in rad/sample."""
-        z = np.exp(1j * np.atleast_1d(np.asarray(omega, float)))
-        # powers by repeated products: far cheaper than s complex exponentials on a dense grid
-        return np.cumprod(np.repeat(z[:, None], self.taps, axis=1), axis=1)
+        """``e^{j k w}`` for every power k: shape (K, len(powers)), w in rad/sample."""
+        w = np.atleast_1d(np.asarray(omega, float))
+        if self.scalar:
+            # powers by repeated products: far cheaper than s complex exponentials on a dense grid
+            z = np.exp(1j * w)
+            return np.cumprod(np.repeat(z[:, None], self.taps, axis=1), axis=1)
+        return np.exp(1j * np.multiply.outer(w, self.powers))
+
+    @cached_property
+    def _phi(self) -> np.ndarray:
+        return self.basis(self.omega)
 
     def pwy_at(self, omega: float) -> complex:
-        """P_wy at one frequency in rad/sample (remembered: sweeps ask for the same few)."""
+        """P_wy of a one-channel problem at one frequency in rad/sample (remembered)."""
         cache = self.__dict__.setdefault("_pwy_cache", {})
         key = float(omega)
         if key not in cache:
             cache[key] = complex(np.asarray(self.pwy(np.array([key])), complex).reshape(-1)[0])
-        return cache[key]
+        return cache[key]  # type: ignore[no-any-return]
 
     def q_at(self, omega: float) -> float:
         """The Q-filter's gain at one frequency in rad/sample (remembered, like :meth:`pwy_at`)."""
@@ -318,15 +449,33 @@ class DesignProblem:
             cache[key] = float(self.qfilter.response(key))
         return cache[key]  # type: ignore[no-any-return]
 
-    @cached_property
-    def _phi(self) -> np.ndarray:
-        return self.basis(self.omega)
+    # -- the grid matrices ---------------------------------------------------------------
 
     @cached_property
-    def data(self) -> GridData:
-        """The grid matrices in the coordinates ``y`` (see the module notes)."""
-        phi = self._phi
-        a = (self.Q * self.P)[:, None] * phi
+    def data(self) -> GridData | MatrixGridData:
+        """The grid matrices in the coordinates ``y``: :class:`GridData` (SOCP) or
+        :class:`MatrixGridData` (see the module notes)."""
+        return self._scalar_data() if self.scalar else self._matrix_data()
+
+    @property
+    def scalar_data(self) -> GridData:
+        """:attr:`data` of a problem in the SOCP form (ValueError otherwise)."""
+        d = self.data
+        if not isinstance(d, GridData):
+            raise ValueError("the SOCP's grid matrices of a problem in the m-channel form")
+        return d
+
+    @property
+    def matrix_data(self) -> MatrixGridData:
+        """:attr:`data` of a problem in the m-channel form (ValueError otherwise)."""
+        d = self.data
+        if not isinstance(d, MatrixGridData):
+            raise ValueError("the SDP's grid matrices of a problem in the SOCP form")
+        return d
+
+    def _scalar_data(self) -> GridData:
+        phi, P = self._phi, self.P[:, 0, 0]
+        a = (self.Q * P)[:, None] * phi
         a_st = np.vstack([a.real, a.imag])
         f_st = np.vstack([phi.real, phi.imag])
         stack = np.vstack([a_st, f_st / self.settings.g]) if self.settings.bounded else a_st
@@ -342,6 +491,52 @@ class DesignProblem:
         b = np.vstack([self.Q, np.zeros(K)])
         return GridData(T=T, b=b, A=A, F=F)
 
+    def _maps(self, omega: np.ndarray, P: np.ndarray, Q: np.ndarray):
+        """The complex maps from the taps x to ``Q P L`` and ``L``: (K, m, m, n_x) each."""
+        m, phi = P.shape[1], self.basis(omega)
+        eye = np.eye(m)
+        # x index (k, a, b) is L_k[a, b]; (P L)[r, c] = sum_a P[r, a] L[a, c]
+        a = np.einsum("i,ik,ira,cb->irckab", Q, phi, P, eye).reshape(omega.size, m, m, -1)
+        f = np.einsum("ik,ra,cb->irckab", phi, eye, eye).reshape(omega.size, m, m, -1)
+        return a, f
+
+    def _matrix_data(self) -> MatrixGridData:
+        st, m = self.settings, self.m
+        a, f = self._maps(self.omega, self.P, self.Q)
+        K, nx = self.omega.size, a.shape[-1]
+        # Column c of Q P L and of L depends only on the taps of column c of L: the stacked map
+        # is block diagonal, and so is an SVD of it (one per column), which keeps each entry
+        # of Q (I - P L) a function of m * len(powers) coordinates, not all (sparse cone programs)
+        column = np.arange(nx) % m  # x index (k, a, b) is L_k[a, b]
+        parts = []
+        for c in range(m):
+            cols = column == c
+            rows = [a.real[:, :, c][..., cols], a.imag[:, :, c][..., cols]]
+            if st.bounded:
+                rows += [f.real[:, :, c][..., cols] / st.g, f.imag[:, :, c][..., cols] / st.g]
+            u, sv, vt = np.linalg.svd(np.vstack([x.reshape(-1, cols.sum()) for x in rows]), False)
+            parts.append((cols, u, sv, vt))
+        top = max(float(sv[0]) for _, _, sv, _ in parts)
+        T_cols, A_cols, F_cols = [], [], []
+        for c, (cols, u, sv, vt) in enumerate(parts):
+            keep = sv > top * 1e-13
+            Tc = np.zeros((nx, int(keep.sum())))
+            Tc[cols] = vt[keep].T / sv[keep]
+            uc = u[:, keep].reshape(-1 if not st.bounded else 4, K, m, int(keep.sum()))
+            Ac = np.zeros((K, m, m, Tc.shape[1]), complex)
+            Ac[:, :, c] = uc[0] + 1j * uc[1]
+            if st.bounded:
+                Fc = np.zeros_like(Ac)
+                Fc[:, :, c] = (uc[2] + 1j * uc[3]) * st.g
+            else:
+                Fc = (f.reshape(-1, nx) @ Tc).reshape(K, m, m, Tc.shape[1])
+            T_cols.append(Tc)
+            A_cols.append(Ac)
+            F_cols.append(Fc)
+        return MatrixGridData(
+            T=np.hstack(T_cols), A=np.concatenate(A_cols, -1), F=np.concatenate(F_cols, -1)
+        )
+
     def convergence_data(self, omega_r: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(b_r, A_r)`` of the convergence term at ``omega_r`` in the coordinates ``y``.
 
@@ -353,15 +548,22 @@ class DesignProblem:
         Returns
         -------
         tuple of numpy.ndarray
-            ``b_r`` of shape ``(2,)`` and ``A_r`` of shape ``(2, r)``: the
-            residual ``Q (1 - P L)`` at ``omega_r`` is ``b_r - A_r y``.
+            SOCP: ``b_r`` of shape ``(2,)`` and ``A_r`` of shape ``(2, r)``, the
+            residual ``Q (1 - P L)`` at ``omega_r`` being ``b_r - A_r y``; m channels:
+            ``B_r`` (m, m) and ``A_r`` (m, m, r), ``Q (I - P L) = B_r - A_r y``.
         """
         _, w = self.values(None, omega_r)
-        q = self.q_at(w)
-        a = q * self.pwy_at(w) * self.basis(np.array([w]))[0]
-        return np.array([q, 0.0]), np.vstack([a.real, a.imag]) @ self.data.T
+        if self.scalar:
+            q = self.q_at(w)
+            a = q * self.pwy_at(w) * self.basis(np.array([w]))[0]
+            return np.array([q, 0.0]), np.vstack([a.real, a.imag]) @ self.data.T
+        wr = np.array([w])
+        P = np.asarray(self.pwy(wr), complex).reshape(1, self.m, self.m)
+        qr = self.qfilter.response(wr)
+        a, _ = self._maps(wr, P, qr)
+        return qr[0] * np.eye(self.m, dtype=complex), (a[0] @ self.data.T)
 
-    # -- measuring a result --------------------------------------------------------------------
+    # -- measuring a result --------------------------------------------------------------
 
     def values(self, g: float | None = None, omega_r: float | None = None) -> tuple[float, float]:
         """``g`` and ``omega_r`` validated, the settings' values where not given."""
@@ -369,6 +571,36 @@ class DesignProblem:
         g = st.g if g is None else check_positive("g", g)
         w = st.omega_r if omega_r is None else check_range("omega_r", omega_r, 0.0, np.pi)
         return g, w
+
+    def taps_array(self, x: np.ndarray) -> np.ndarray:
+        """The taps as ``(s,)`` (SOCP) or ``(len(powers), m, m)``, checked."""
+        if self.scalar:
+            return LearningFilter(x).coefficients
+        x = np.asarray(x, float)
+        shape = (self.powers.size, self.m, self.m)
+        if x.size != int(np.prod(shape)) or not np.all(np.isfinite(x)):
+            raise OptionError("taps", f"{int(np.prod(shape))} finite numbers", x.shape)
+        return x.reshape(shape)
+
+    def learning_filter(self, taps: np.ndarray) -> LearningFilter:
+        """The taps as a :class:`~workbench.control.learning.LearningFilter`."""
+        taps = self.taps_array(taps)
+        return LearningFilter(taps) if self.scalar else LearningFilter(taps, tuple(self.powers))
+
+    def response(self, taps: np.ndarray, omega: np.ndarray) -> np.ndarray:
+        """``L(e^{jw})`` of the taps at ``omega`` (rad/sample): (K, m, m) complex."""
+        t = self.taps_array(taps).reshape(self.powers.size, self.m, self.m)
+        return np.einsum("ik,kab->iab", self.basis(omega), t)
+
+    def error_map(
+        self, taps: np.ndarray, omega: np.ndarray, P: np.ndarray | None = None
+    ) -> np.ndarray:
+        """``Q (I - P L)`` at ``omega`` (rad/sample): (K, m, m) complex."""
+        w = np.atleast_1d(np.asarray(omega, float))
+        P = self._shaped(self.pwy(w), w.size) if P is None else self._shaped(P, w.size)
+        L = self.response(taps, w)
+        Q = self.qfilter.response(w)
+        return Q[:, None, None] * (np.eye(self.m) - P @ L)
 
     def evaluate(
         self,
@@ -382,13 +614,13 @@ class DesignProblem:
         Parameters
         ----------
         coefficients : array_like
-            The taps ``l_1 .. l_s``.
+            The taps (see :meth:`taps_array`).
         gamma : float, optional
             The solver's gamma, against which the violation is measured
-            (default: the measured H-infinity norm, so only ``|L| <= g`` and
-            ``gamma <= gamma_max`` count).
+            (default: the measured H-infinity norm, so only ``sigma_max(L) <= g``
+            and ``gamma <= gamma_max`` count).
         g : float, optional
-            The bound on ``|L|`` (default: the settings' ``g``).
+            The bound on L (default: the settings' ``g``).
         omega_r : float, optional
             Frequency of the convergence term, in rad/sample (default: the
             settings' ``omega_r``).
@@ -397,32 +629,41 @@ class DesignProblem:
         -------
         Evaluation
         """
-        filt = LearningFilter(coefficients)
-        L = self._phi @ filt.coefficients
-        resid = np.abs(self.Q * (1.0 - self.P * L))
+        taps = self.taps_array(coefficients)
         g, w = self.values(g, omega_r)
-        q_r = self.q_at(w)
-        p_r = self.pwy_at(w)
-        conv = abs(q_r * (1.0 - p_r * complex(filt.response(w))))
-        hinf = float(resid.max())
+        if self.scalar:
+            L = self._phi @ taps
+            resid = np.abs(self.Q * (1.0 - self.P[:, 0, 0] * L))
+            r_w = complex(LearningFilter(taps).response(w))
+            conv = abs(self.q_at(w) * (1.0 - self.pwy_at(w) * r_w))
+            abs_l = np.abs(L)
+            hinf, rho = float(resid.max()), float(resid.max())
+        else:
+            Lm = np.einsum("ik,kab->iab", self._phi, taps)
+            E = self.Q[:, None, None] * (np.eye(self.m) - self.P @ Lm)
+            hinf = float(np.linalg.svd(E, compute_uv=False)[:, 0].max())
+            abs_l = np.linalg.svd(Lm, compute_uv=False)[:, 0]
+            rho = float(np.abs(np.linalg.eigvals(E)).max(axis=1).max())
+            conv = float(np.linalg.svd(self.error_map(taps, np.array([w])), compute_uv=False)[0, 0])
         gam = hinf if gamma is None else float(gamma)
         viol = [hinf - gam, gam - self.settings.gamma_max]
         if self.settings.bounded:
-            viol.append(float(np.abs(L).max()) - g)
+            viol.append(float(abs_l.max()) - g)
         return Evaluation(
             hinf=hinf,
-            max_abs_L=float(np.abs(L).max()),
+            max_abs_L=float(abs_l.max()),
             convergence_at_omega_r=conv,
             violation=max(0.0, *viol),
+            spectral_radius=rho,
         )
 
     def hinf_exact(self, coefficients: np.ndarray) -> ExactNorm | None:
-        """``sup |Q (1 - P_wy L)|`` over all frequencies, or None without :attr:`pwy_ss`.
+        """``sup sigma_max(Q (I - P_wy L))`` over all frequencies, or None without :attr:`pwy_ss`.
 
         Parameters
         ----------
         coefficients : array_like
-            The taps ``l_1 .. l_s``.
+            The taps.
 
         Returns
         -------
@@ -434,8 +675,9 @@ class DesignProblem:
             return None
         from .hinfnorm import hinf_exact
 
+        taps = self.taps_array(coefficients)
         try:
-            return hinf_exact(self.pwy_ss, self.qfilter, LearningFilter(coefficients).coefficients)
+            return hinf_exact(self.pwy_ss, self.qfilter, taps, None if self.scalar else self.powers)
         except np.linalg.LinAlgError:  # an unstable or defective P_wy: no finite or modal norm
             return None
 
@@ -447,62 +689,18 @@ class DesignProblem:
         g: float | None = None,
         omega_r: float | None = None,
     ) -> float:
-        """A lower bound on the optimum of (38) from approximate multipliers.
+        """A rigorous lower bound on the optimum of (38) from approximate multipliers.
 
-        The Lagrangian of the problem in ``y`` with multipliers ``z_i`` of the
-        residuals ``b_i - A_i y``, ``w_i`` of ``F_i y`` and ``z_r`` of the
-        convergence residual gives, by weak duality, the bound::
-
-            sum_i z_i^T b_i + z_r^T b_r - g sum_i |w_i| - kappa gamma_max,
-            kappa = max(0, sum_i |z_i| - 1),
-
-        for every ``z, w, z_r`` with ``|z_r| <= 1`` and
-        ``sum_i A_i^T z_i + A_r^T z_r = sum_i F_i^T w_i``. The multipliers a
-        solver returns satisfy the last condition only to its tolerance; it is
-        restored exactly by the least-norm correction of ``z`` (the columns of
-        ``A`` are well conditioned in ``y``), so the bound is rigorous up to
-        rounding.
-
-        Parameters
-        ----------
-        z : numpy.ndarray
-            ``(2, K)`` multipliers of the H-infinity constraints.
-        w : numpy.ndarray, optional
-            ``(2, K)`` multipliers of ``|L| <= g`` (bounded methods).
-        z_r : numpy.ndarray, optional
-            ``(2,)`` multiplier of the convergence term (``proposed``).
-        g, omega_r : float, optional
-            The values the problem was solved for (default: the settings').
+        SOCP: ``z`` and ``w`` are ``(2, K)`` multipliers of the residuals and of
+        ``|L| <= g``, ``z_r`` ``(2,)`` that of the convergence term
+        (:func:`workbench.design.dual.socp_bound`). m channels: ``(K, 4m, 4m)``
+        multipliers of the matrix inequalities and ``(4m, 4m)`` for the
+        convergence term (:func:`workbench.design.dual.sdp_bound`).
 
         Returns
         -------
         float
             The lower bound.
         """
-        d = self.data
-        g, omega_r = self.values(g, omega_r)
-        z = np.array(z, dtype=float).reshape(2, -1)
-        bounded = self.settings.bounded and w is not None
-        w = np.asarray(w, dtype=float).reshape(2, -1) if bounded else np.zeros_like(z)
-        bound = 0.0
-        rho = -np.einsum("ck,cks->s", z, d.A) + np.einsum("ck,cks->s", w, d.F)
-        if self.settings.convergence_term and z_r is not None:
-            b_r, a_r = self.convergence_data(omega_r)
-            z_r = np.asarray(z_r, dtype=float).reshape(2)
-            norm = float(np.linalg.norm(z_r))
-            if norm > 1.0:
-                z_r = z_r / norm
-            rho -= a_r.T @ z_r
-            bound += float(z_r @ b_r)
-        # least-norm correction of (z, w) with sum_i A_i^T dz_i - F_i^T dw_i = rho; the stack
-        # [A; F] is well conditioned in y (A alone is not when |L| <= g is a constraint)
-        blocks = [d.A.reshape(-1, d.n)] + ([-d.F.reshape(-1, d.n)] if bounded else [])
-        m = np.vstack(blocks)
-        delta = m @ np.linalg.lstsq(m.T @ m, rho, rcond=None)[0]
-        z = z + delta[: z.size].reshape(2, -1)
-        if bounded:
-            w = w + delta[z.size :].reshape(2, -1)
-            bound -= g * float(np.linalg.norm(w, axis=0).sum())
-        kappa = max(0.0, float(np.linalg.norm(z, axis=0).sum()) - 1.0)
-        bound += float(np.sum(z * d.b)) - kappa * self.settings.gamma_max
-        return bound
+        bound = socp_bound if self.scalar else sdp_bound
+        return bound(self, z, w, z_r, g, omega_r)

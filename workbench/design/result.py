@@ -1,4 +1,4 @@
-"""The one result type of the design backends."""
+"""The one result type of the design backends, for one channel and for m channels."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ if TYPE_CHECKING:
     from .hinfnorm import ExactNorm
     from .problem import DesignProblem
 
-__all__ = ["DesignResult", "SolveReport", "Verification", "JSON_KEYS"]
+__all__ = ["DesignResult", "SolveReport", "Verification", "JSON_KEYS", "MATRIX_KEYS", "verify"]
 
 #: Keys of :meth:`DesignResult.as_dict` (the ``workbench design --json`` contract).
 JSON_KEYS = (
@@ -34,6 +34,8 @@ JSON_KEYS = (
     "verified",
     "hinf_exact",
 )
+#: Keys :meth:`DesignResult.as_dict` adds for a result in the m-channel form.
+MATRIX_KEYS = ("channels", "powers", "spectral_radius", "violation", "grid")
 
 
 @dataclass(frozen=True)
@@ -122,11 +124,11 @@ class SolveReport:
 
 @dataclass(frozen=True)
 class DesignResult:
-    """A solved (or failed) design problem (38), the same for every backend.
+    """A solved (or failed) design problem (38), the same for every backend and every m.
 
     Metrics are measured again on the problem's grid from the taps ``l``, not
-    taken from the solver. When the solver found no solution (``success`` is
-    False) ``l`` and the metrics are None.
+    taken from the solver. When the solver found no point ``l`` and the metrics
+    are None. For m channels every ``|.|`` is the largest singular value.
 
     Parameters
     ----------
@@ -144,13 +146,14 @@ class DesignResult:
     infeasible : bool
         Whether the solver reports the problem infeasible.
     l : numpy.ndarray or None
-        Taps ``l_1 .. l_s`` of L (27).
+        Taps of L: ``l_1 .. l_s`` of (27) for a one-channel problem (SOCP form),
+        ``(len(powers), m, m)`` matrices otherwise (``l[k]`` that of ``q^powers[k]``).
     hinf : float or None
-        ``max |Q (1 - P_wy L)|`` over the grid.
+        ``max sigma_max(Q (I - P_wy L))`` over the grid.
     max_abs_L : float or None
-        ``max |L|`` over the grid.
+        ``max sigma_max(L)`` over the grid.
     convergence_at_omega_r : float or None
-        ``|Q (1 - P_wy L)|`` at ``omega_r``.
+        ``sigma_max(Q (I - P_wy L))`` at ``omega_r``.
     objective : float or None
         The cost of (38) measured from the taps (the solver's own value is in
         ``verified.solver_objective``).
@@ -168,6 +171,15 @@ class DesignResult:
         (rad/sample) the problem was solved for.
     verified : Verification
         The success rule applied to the taps.
+    spectral_radius : float or None
+        Largest spectral radius of ``Q (I - P_wy L)`` over the grid (``hinf`` for
+        one channel).
+    channels : int
+        m.
+    powers : tuple of int
+        The powers of q of the taps.
+    grid : int
+        Number of grid frequencies.
     """
 
     method: str
@@ -188,6 +200,10 @@ class DesignResult:
     g: float
     omega_r: float
     verified: Verification = field(default_factory=lambda: Verification.failed("not verified"))
+    spectral_radius: float | None = None
+    channels: int = 1
+    powers: tuple[int, ...] = ()
+    grid: int = 0
     _problem: DesignProblem | None = field(default=None, repr=False, compare=False)
 
     @classmethod
@@ -225,6 +241,11 @@ class DesignResult:
         DesignResult
         """
         fields: dict[str, Any] = {**vars(report), "g": g, "omega_r": omega_r}
+        fields.update(
+            channels=problem.m,
+            powers=tuple(int(k) for k in problem.powers),
+            grid=int(problem.omega.size),
+        )
         none: dict[str, Any] = dict.fromkeys(
             ("l", "hinf", "max_abs_L", "convergence_at_omega_r", "objective", "violation")
         )
@@ -233,13 +254,14 @@ class DesignResult:
             verified = Verification.failed(why, objective)
             fields["success"] = False
             return cls(dual_bound=None, verified=verified, **none, **fields)
-        taps = np.asarray(coefficients, float).ravel()
+        taps = np.asarray(coefficients, float)
         if not np.all(np.isfinite(taps)):
             verified = Verification.failed("the solver's taps are not finite", objective)
             fields["success"] = False
             return cls(dual_bound=None, verified=verified, **none, **fields)
+        taps = problem.taps_array(taps)
         ev = problem.evaluate(taps, g=g, omega_r=omega_r)
-        verified = _verify(problem, ev, g, objective, dual_bound)
+        verified = verify(problem, ev, g, objective, dual_bound)
         fields["success"] = verified.passed
         return cls(
             l=taps,
@@ -250,6 +272,7 @@ class DesignResult:
             dual_bound=dual_bound,
             violation=verified.violation,
             verified=verified,
+            spectral_radius=ev.spectral_radius,
             _problem=problem,
             **fields,
         )
@@ -267,7 +290,7 @@ class DesignResult:
 
     @property
     def hinf_exact(self) -> float | None:
-        """``sup |Q (1 - P_wy L)|`` over all frequencies (>= ``hinf``), or None."""
+        """``sup sigma_max(Q (I - P_wy L))`` over all frequencies (>= ``hinf``), or None."""
         exact = self.exact
         return None if exact is None else exact.value
 
@@ -276,7 +299,9 @@ class DesignResult:
         """The designed L as a :class:`~workbench.control.learning.LearningFilter`."""
         if self.l is None:
             raise ValueError(f"no learning filter: the solver reported {self.status!r}")
-        return LearningFilter(self.l)
+        if np.ndim(self.l) == 1:
+            return LearningFilter(self.l)
+        return LearningFilter(self.l, self.powers)
 
     @property
     def gap(self) -> float | None:
@@ -286,15 +311,19 @@ class DesignResult:
         return self.objective - self.dual_bound
 
     def as_dict(self) -> dict[str, object]:
-        """The result under :data:`JSON_KEYS` (lists and floats, None as null)."""
-        out = {key: getattr(self, key) for key in JSON_KEYS}
+        """The result under :data:`JSON_KEYS`, then :data:`MATRIX_KEYS` for the m-channel
+        form (lists and floats, None as null)."""
+        matrix = self.channels > 1 or (self.l is not None and np.ndim(self.l) == 3)
+        out = {key: getattr(self, key) for key in JSON_KEYS + (MATRIX_KEYS if matrix else ())}
         if self.l is not None:
             out["l"] = np.asarray(self.l).tolist()
         out["verified"] = self.verified.as_dict()
+        if matrix:
+            out["powers"] = list(self.powers)
         return out
 
 
-def _verify(
+def verify(
     problem: DesignProblem,
     ev: object,
     g: float,

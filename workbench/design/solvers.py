@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from ..core.errors import OptionError
 
-__all__ = ["choose_solver"]
+__all__ = ["choose_solver", "SDP_SOLVERS"]
+
+#: cvxpy solvers with semidefinite cones the SDP of several channels offers.
+SDP_SOLVERS = ("CLARABEL", "SCS")
 
 
 def choose_solver(solver: str | None, default: str, available: list[str]) -> str:

@@ -245,7 +245,7 @@ def mimo_section(
                 "max_sigma_L": d.certificate.max_abs_L,
                 "dual_bound": d.certificate.lower_bound,
                 # the success rule of `workbench design` on the dense grid (gap, passed)
-                "verified": d.result.verified,
+                "verified": d.result.verified.as_dict(),
                 "working_set": d.certificate.working_set,
                 "seconds": d.certificate.seconds,
             }

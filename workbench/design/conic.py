@@ -1,39 +1,218 @@
-"""The MIMO semidefinite program handed to Clarabel directly, assembled with numpy.
+"""The design problem (38) handed to Clarabel directly as a cone program, assembled with numpy.
 
-The SDP of :class:`~workbench.mimo.backends.MimoCvxpyDesign`, the same
-constraints in the same coordinates ``y``, written out at once as Clarabel's
-cone program ``min c^T x`` subject to ``b - A x = s`` in the cones:
+The same problems as the cvxpy backend's, in the same coordinates ``y``,
+written out at once as Clarabel's cone program ``min c^T x`` subject to
+``b - A x = s`` in the cones (cvxpy would compile a new problem for every
+working set of the certification, which costs about as much as the solve; for
+m channels it compiles each of thousands of matrix inequalities separately,
+which took longer than the solve):
 
-* ``x = [y; gamma; t]`` (``t`` only with the convergence term);
-* ``gamma_max - gamma >= 0`` and ``gamma >= 0`` (a non-negative cone of 2);
-* per grid frequency ``[[gamma I, E], [E^T, gamma I]]`` in the cone of
-  positive semidefinite ``4m x 4m`` matrices (``E`` the real embedding of
-  ``Q (I - P L)``), and ``[[g I, L], [L^T, g I]]`` for bounded methods;
-* ``[[t I, E_r], [E_r^T, t I]]`` for the convergence term.
+**One channel** (:func:`clarabel_socp`): second-order cones of dimension 3 for
+``(gamma, b_i - A_i y)``, ``(g, F_i y)`` and ``(t, b_r - A_r y)``; Clarabel's
+multipliers, negated, are those of :func:`workbench.design.dual.socp_bound`.
+A working set may keep only some rows of either kind (``rows``).
 
-Clarabel takes a symmetric matrix as the upper triangle, column by column,
-with the off-diagonal entries scaled by ``sqrt 2`` (``svec``; then ``<svec X,
-svec Y> = tr(X Y)``). Only the off-diagonal block depends on ``y`` and only the
-diagonal on ``gamma``; the sparse ``A`` is built in one vectorised step (the
-cvxpy formulation compiles each of the thousands of matrix inequalities
-separately, which took longer than the solve). Clarabel's multipliers of the
-cones are the matrices ``Z_i, W_i, Z_r`` of
-:meth:`~workbench.mimo.problem.MimoDesignProblem.dual_bound`, which turns them
-into a rigorous lower bound.
+**m channels** (:class:`ClarabelSdpDesign`): ``x = [y; gamma; t]``;
+``gamma_max - gamma >= 0`` and ``gamma >= 0``; per grid frequency
+``[[gamma I, E], [E^T, gamma I]]`` in the cone of positive semidefinite
+``4m x 4m`` matrices (``E`` the real embedding of ``Q (I - P L)``), and
+``[[g I, L], [L^T, g I]]`` for bounded methods; ``[[t I, E_r], [E_r^T, t I]]``
+for the convergence term. Clarabel takes a symmetric matrix as the upper
+triangle, column by column, with the off-diagonal entries scaled by ``sqrt 2``
+(``svec``; then ``<svec X, svec Y> = tr(X Y)``). Only the off-diagonal block
+depends on ``y`` and only the diagonal on ``gamma``; the sparse ``A`` is built
+in one vectorised step. Clarabel's multipliers of the cones are the matrices
+``Z_i, W_i, Z_r`` of :func:`workbench.design.dual.sdp_bound`.
+
+Every result is verified and certified as every backend's is
+(:meth:`workbench.design.result.DesignResult.assemble`).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from functools import cache
 
 import numpy as np
 
 from ..core import defaults
-from .problem import MimoDesignProblem
+from .problem import DesignProblem
+from .result import DesignResult, SolveReport
 
-__all__ = ["MimoClarabelDesign", "svec_index", "smat"]
+__all__ = [
+    "ClarabelSdpDesign",
+    "SocpPoint",
+    "clarabel_socp",
+    "clarabel_solve",
+    "svec_index",
+    "smat",
+    "EQUILIBRATE",
+]
+
+#: Whether Clarabel equilibrates the one-channel problems (see :func:`clarabel_socp`).
+EQUILIBRATE = False
+
+
+def _csc(m: np.ndarray) -> object:
+    """A dense matrix as a CSC matrix of its nonzeros, built column by column directly."""
+    import scipy.sparse as sp
+
+    mt = m.T
+    nz = mt != 0
+    rows = np.nonzero(nz)[1]
+    indptr = np.concatenate([[0], np.cumsum(nz.sum(axis=1))])
+    return sp.csc_matrix((mt[nz], rows, indptr), shape=m.shape)
+
+
+@dataclass(frozen=True)
+class SocpPoint:
+    """What Clarabel returned for a working set, before the taps are verified."""
+
+    problem: DesignProblem
+    report: SolveReport
+    g: float
+    omega_r: float
+    taps: np.ndarray | None
+    objective: float | None
+    z: np.ndarray | None  # multipliers of the rows of DesignProblem.dual_bound (0 where absent)
+    w: np.ndarray | None
+    z_r: np.ndarray | None
+
+    def assemble(self) -> DesignResult:
+        """The result, its taps verified on the whole grid and certified by the multipliers."""
+        if self.taps is None or self.z is None:
+            return DesignResult.assemble(self.problem, self.report, self.g, self.omega_r)
+        bound = self.problem.dual_bound(
+            self.z, w=self.w, z_r=self.z_r, g=self.g, omega_r=self.omega_r
+        )
+        return DesignResult.assemble(
+            self.problem,
+            self.report,
+            self.g,
+            self.omega_r,
+            coefficients=self.taps,
+            objective=self.objective,
+            dual_bound=bound,
+        )
+
+
+def clarabel_solve(
+    problem: DesignProblem, options: dict[str, object] | None = None
+) -> DesignResult:
+    """Solve (38) on a (working-set) grid with Clarabel called on the cone program directly.
+
+    The cone program is the one the cvxpy backend hands Clarabel, in the same
+    coordinates ``y``, written out at once (:func:`clarabel_socp`); the result is
+    verified and certified as every backend's is.
+    """
+    return clarabel_socp(problem, options).assemble()
+
+
+def clarabel_socp(
+    problem: DesignProblem,
+    options: dict[str, object] | None = None,
+    rows: tuple[np.ndarray, np.ndarray] | None = None,
+) -> SocpPoint:
+    """Clarabel on the cone program of (38) on the problem's grid, not yet verified.
+
+    ``min gamma (+ t)`` subject to ``gamma_max - gamma >= 0``, ``(gamma, b_i - A_i y)``,
+    ``(g, F_i y)`` and ``(t, b_r - A_r y)`` in second-order cones, in Clarabel's
+    form ``s = b - A x`` in the cones. Clarabel's multipliers of the residual rows,
+    negated, are the ``z_i, w_i, z_r`` of :meth:`DesignProblem.dual_bound`, which
+    certifies the result.
+
+    ``rows`` (two boolean masks over the grid) keeps only some of the constraints:
+    ``|Q (1 - P L)| <= gamma`` where the first is true, ``|L| <= g`` where the second
+    is (a working set needs the bound only where ``|L|`` comes near g, the residual
+    only where it comes near gamma). Absent rows get zero multipliers, so the dual
+    bound stays a bound for the problem with every constraint on the grid.
+
+    Clarabel's equilibration is off (:data:`EQUILIBRATE`): in the coordinates ``y``
+    the constraint matrix has orthonormal columns already, and scaling it only
+    costs iterations (about a fifth here) and accuracy.
+    """
+    import clarabel
+    import scipy.sparse as sp
+
+    st, d = problem.settings, problem.scalar_data
+    g, omega_r = problem.values()
+    if st.convergence_term:
+        b_r, a_r = problem.convergence_data(omega_r)
+    K, n = problem.omega.size, d.n
+    keep_r = np.ones(K, bool) if rows is None else np.asarray(rows[0], bool)
+    keep_l = np.ones(K, bool) if rows is None else np.asarray(rows[1], bool)
+    if not st.bounded:
+        keep_l = np.zeros(K, bool)
+    kr, kl = int(keep_r.sum()), int(keep_l.sum())
+    cols = n + 1 + int(st.convergence_term)
+    blocks_a, blocks_b = [np.zeros((1, cols))], [np.array([st.gamma_max])]
+    blocks_a[0][0, n] = 1.0
+    hinf = np.zeros((kr, 3, cols))
+    hinf[:, 0, n] = -1.0
+    hinf[:, 1, :n], hinf[:, 2, :n] = d.A[0][keep_r], d.A[1][keep_r]
+    blocks_a.append(hinf.reshape(-1, cols))
+    blocks_b.append(np.column_stack([np.zeros(kr), d.b[0][keep_r], d.b[1][keep_r]]).ravel())
+    if kl:
+        bound = np.zeros((kl, 3, cols))
+        bound[:, 1, :n], bound[:, 2, :n] = -d.F[0][keep_l], -d.F[1][keep_l]
+        blocks_a.append(bound.reshape(-1, cols))
+        blocks_b.append(np.column_stack([np.full(kl, g), np.zeros((kl, 2))]).ravel())
+    if st.convergence_term:
+        conv = np.zeros((3, cols))
+        conv[0, n + 1] = -1.0
+        conv[1:, :n] = a_r
+        blocks_a.append(conv)
+        blocks_b.append(np.concatenate([[0.0], b_r]))
+    cones = [clarabel.NonnegativeConeT(1)]
+    cones += [clarabel.SecondOrderConeT(3)] * (kr + kl)
+    cones += [clarabel.SecondOrderConeT(3)] if st.convergence_term else []
+    c = np.zeros(cols)
+    c[n:] = 1.0
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.equilibrate_enable = EQUILIBRATE
+    for key, value in (options or {}).items():  # e.g. max_iter (tests of the success rule)
+        setattr(settings, key, value)
+    start = time.perf_counter()
+    sol = clarabel.DefaultSolver(
+        sp.csc_matrix((cols, cols)),
+        c,
+        _csc(np.vstack(blocks_a)),
+        np.concatenate(blocks_b),
+        cones,
+        settings,
+    ).solve()
+    status = str(sol.status)
+    # whatever the status (AlmostSolved, MaxIterations, ...): the point is verified by assemble
+    infeasible = "Infeasible" in status
+    success = not infeasible and len(sol.x) == cols and bool(np.all(np.isfinite(sol.x)))
+    report = SolveReport(
+        method=st.method,
+        backend="clarabel",  # the SOCP handed to Clarabel directly, without cvxpy
+        solver="CLARABEL",
+        status=status,
+        success=success,
+        infeasible=infeasible,
+        iterations=int(sol.iterations),
+        solve_seconds=time.perf_counter() - start,
+    )
+    if not success:
+        return SocpPoint(problem, report, g, omega_r, None, None, None, None, None)
+    x, zs = np.asarray(sol.x), -np.asarray(sol.z)
+    z = np.zeros((2, K))
+    z[:, keep_r] = zs[1 : 1 + 3 * kr].reshape(kr, 3)[:, 1:].T
+    w = None
+    if st.bounded:
+        w = np.zeros((2, K))
+        w[:, keep_l] = zs[1 + 3 * kr : 1 + 3 * (kr + kl)].reshape(kl, 3)[:, 1:].T
+    z_r = zs[-2:] if st.convergence_term else None
+    taps = d.T @ x[:n]
+    return SocpPoint(problem, report, g, omega_r, taps, float(sol.obj_val), z, w, z_r)
+
+
+# -- m channels: the semidefinite program ---------------------------------------------------
 
 #: Clarabel statuses whose point is handed on (and measured again on the grid).
 SOLVED = ("Solved", "AlmostSolved")
@@ -96,12 +275,12 @@ def _embedding_pattern(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return svec_index(2 * h)[i, h + j], src, sign
 
 
-class MimoClarabelDesign:
-    """The SDP of a MIMO design problem as Clarabel's cone program (module notes).
+class ClarabelSdpDesign:
+    """The SDP of an m-channel design problem as Clarabel's cone program (module notes).
 
     Parameters
     ----------
-    problem : MimoDesignProblem
+    problem : DesignProblem
         The problem.
     options : mapping, optional
         Clarabel settings by name (e.g. ``max_iter``, ``direct_solve_method``).
@@ -115,7 +294,7 @@ class MimoClarabelDesign:
 
     def __init__(
         self,
-        problem: MimoDesignProblem,
+        problem: DesignProblem,
         options: Mapping[str, object] | None = None,
         support: bool = True,
     ) -> None:
@@ -130,7 +309,7 @@ class MimoClarabelDesign:
         st, m = problem.settings, problem.m
         K, n4, mm = problem.omega.size, 4 * m, m * m
         ne, nt = 2 * mm, n4 * (n4 + 1) // 2
-        d = problem.data
+        d = problem.matrix_data
         nx = d.n  # the coordinates y of the taps (x = T y)
         conv = st.convergence_term
         ig = nx  # gamma, then t, then the entries e_i of each block of inequalities
@@ -142,7 +321,7 @@ class MimoClarabelDesign:
         # each block of inequalities: the embedded matrix is e_i = const_i - coef_i y (the
         # real and imaginary parts of a complex m x m, row by row), its own variables tied
         # to y by equations: an entry of Q (I - P L) or of L depends on the coordinates of
-        # one column of L only (MimoDesignProblem.data), so the ties are sparse and every
+        # one column of L only (DesignProblem.data), so the ties are sparse and every
         # inequality involves 2 m^2 + 1 variables, not all of y
         A = d.A.reshape(K, mm, nx)
         eye_c = np.r_[np.eye(m).ravel(), np.zeros(mm)]
@@ -184,7 +363,7 @@ class MimoClarabelDesign:
             self._starts.append(offset)
             offset += K * nt
         if conv:  # one inequality at omega_r, directly in y
-            B_r, A_r = problem.convergence_map()
+            B_r, A_r = problem.convergence_data()
             a_r = A_r.reshape(mm, nx)
             coef = np.concatenate([a_r.real, a_r.imag])
             const = np.r_[B_r.real.ravel(), B_r.imag.ravel()]
@@ -236,7 +415,7 @@ class MimoClarabelDesign:
 
         return clarabel.DefaultSolver(self.P, self.c, self.A, self.b, self.cones, settings)
 
-    def solve(self):  # noqa: ANN201 - MimoDesignResult (imported late: no cycle)
+    def solve(self) -> DesignResult:
         """Solve; the result's ``solve_seconds`` includes building the cone program.
 
         Without options of its own, the settings of :data:`ATTEMPTS` are tried in
@@ -252,8 +431,6 @@ class MimoClarabelDesign:
         of this problem too; the highest bound is reported (the best of the
         supports' as :attr:`support_bound`). The taps stay those of the whole grid.
         """
-        from .backends import MimoDesignResult
-
         st = self.problem.settings
         start = time.perf_counter()
         for attempt in ATTEMPTS if not self.options else ({},):
@@ -264,7 +441,7 @@ class MimoClarabelDesign:
         status = str(sol.status)
         x = np.asarray(sol.x)
         success = status in SOLVED and x.size == self.c.size and bool(np.all(np.isfinite(x)))
-        head = dict(
+        report = SolveReport(
             method=st.method,
             backend=self.backend,
             solver=self.solver,
@@ -274,11 +451,15 @@ class MimoClarabelDesign:
             iterations=int(sol.iterations),
             solve_seconds=time.perf_counter() - start + self.build_seconds,
         )
+        g, omega_r = self.problem.values()
         if not success:
-            return MimoDesignResult.assemble(self.problem, head, None)
+            return DesignResult.assemble(self.problem, report, g, omega_r)
         z = np.asarray(sol.z)
         taps, gamma = self.problem.data.T @ x[: self.nx], float(x[self.ig])
-        result = MimoDesignResult.assemble(self.problem, head, taps, gamma, self._dual_bound(z))
+        point = {"coefficients": taps, "gamma": gamma, "objective": float(sol.obj_val)}
+        result = DesignResult.assemble(
+            self.problem, report, g, omega_r, dual_bound=self._dual_bound(z), **point
+        )
         gap, obj = result.gap, result.objective
         tol = defaults.DESIGN_VERIFY_TOL
         for fraction in SUPPORT_FRACTIONS if self.support else ():
@@ -288,8 +469,10 @@ class MimoClarabelDesign:
             if bound is None or (result.dual_bound is not None and bound <= result.dual_bound):
                 continue
             self.support_bound = bound
-            head["solve_seconds"] = time.perf_counter() - start + self.build_seconds
-            result = MimoDesignResult.assemble(self.problem, head, taps, gamma, bound)
+            report = replace(report, solve_seconds=time.perf_counter() - start + self.build_seconds)
+            result = DesignResult.assemble(
+                self.problem, report, g, omega_r, dual_bound=bound, **point
+            )
             gap = result.gap
         return result
 
@@ -305,11 +488,11 @@ class MimoClarabelDesign:
             return None
         p = self.problem
         sub = p.on_frequencies(p.omega[keep], np.asarray(p.P)[keep])
-        res = MimoClarabelDesign(sub, self.options, support=False).solve()
-        return res.dual_bound if res.success else None
+        res = ClarabelSdpDesign(sub, self.options, support=False).solve()
+        return res.dual_bound if res.l is not None else None
 
     def multipliers(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-        """``(Z, W, Z_r)`` of :meth:`MimoDesignProblem.dual_bound` from Clarabel's ``z``."""
+        """``(Z, W, Z_r)`` of :func:`~workbench.design.dual.sdp_bound` from Clarabel's ``z``."""
         st = self.problem.settings
         parts = []
         for start, count in zip(self._starts, self._counts(), strict=True):
@@ -327,6 +510,6 @@ class MimoClarabelDesign:
     def _dual_bound(self, z: np.ndarray) -> float | None:
         Z, W, Z_r = self.multipliers(z)
         try:
-            return self.problem.dual_bound(Z, W=W, Z_r=Z_r)
+            return self.problem.dual_bound(Z, w=W, z_r=Z_r)
         except np.linalg.LinAlgError:
             return None
