@@ -16,7 +16,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..core import defaults
-from ._solvers import choose_solver
+from .solvers import choose_solver
 from .dual import embed
 from .problem import DesignProblem, sigma_max
 from .result import DesignResult, SolveReport
