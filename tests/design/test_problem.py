@@ -64,7 +64,7 @@ def test_change_of_variables_makes_the_constraint_matrix_orthonormal(paper_probl
     assert np.allclose(gram, np.eye(d.n), atol=1e-10)
     # while the grid matrix in the taps themselves is very badly conditioned
     phi = p.basis(p.omega)
-    a_l = (p.Q * p.P[:, 0, 0])[:, None] * phi  # P is (K, m, m): one channel here
+    a_l = (p.Q * p.P)[:, None] * phi
     assert np.linalg.cond(np.vstack([a_l.real, a_l.imag])) > 1e7
 
 

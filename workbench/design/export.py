@@ -107,8 +107,8 @@ def plant_record(problem: Any, loop: Any = None) -> dict[str, object]:
         "omega_r": st.omega_r,
         "gamma_max": st.gamma_max,
         "omega": np.asarray(problem.omega, float),
-        "Pwy_re": np.asarray(problem.P.real),
-        "Pwy_im": np.asarray(problem.P.imag),
+        "Pwy_re": np.asarray(problem.Pm.real),
+        "Pwy_im": np.asarray(problem.Pm.imag),
         "Q_grid": np.asarray(problem.Q, float),
     }
     if problem.pwy_ss is not None:

@@ -198,8 +198,8 @@ def causal_realisation(
     pwy_ss: tuple[np.ndarray, np.ndarray, np.ndarray],
     sos: np.ndarray | None,
     taps: np.ndarray,
-    delay: int = 0,
     powers: np.ndarray | None = None,
+    delay: int = 0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """A causal ``(A, B, C, D)`` with ``sigma_max G(e^{jw}) = sigma_max Q (I - P_wy L)(w)``.
 
@@ -213,11 +213,11 @@ def causal_realisation(
     taps : numpy.ndarray
         ``l_1 .. l_s`` of ``L = z^{-delay} (l_1 z + ... + l_s z^s)`` (one channel),
         or ``(len(powers), m, m)`` matrices.
-    delay : int
-        Powers of z the taps are shifted down by (0: the learning filter (27)).
     powers : array_like of int, optional
         Powers of q of the matrices, ascending, consecutive (m channels; then
         ``delay`` must be 0).
+    delay : int
+        Powers of z the taps are shifted down by (0: the learning filter (27)).
 
     Returns
     -------
@@ -227,6 +227,8 @@ def causal_realisation(
         m channels ``G = (H^2 I) (z^{-s} I - P L_c)`` (module notes).
     """
     if powers is not None:
+        if delay:
+            raise ValueError("delay: 0 for the matrices of m channels (give their powers)")
         return _matrix_realisation(pwy_ss, sos, taps, powers)
     a, b, c = (np.atleast_2d(np.asarray(m, float)) for m in pwy_ss)
     b, c = b.reshape(-1, 1), c.reshape(1, -1)
@@ -585,7 +587,7 @@ def hinf_exact(
     sos = None if qfilter is None else qfilter.sos  # type: ignore[attr-defined]
     gain, freq = None, None
     if taps.size - 1 + f.lam.size + 4 * len(sos if sos is not None else ()) <= _AB13DD_STATES:
-        gain, freq = _ab13dd(causal_realisation(pwy_ss, sos, taps, delay))
+        gain, freq = _ab13dd(causal_realisation(pwy_ss, sos, taps, delay=delay))
     edges = np.linspace(0.0, np.pi, _FIRST + 1)
     lo, hi = edges[:-1], edges[1:]
     seeds = np.array([0.0, np.pi] + ([freq] if freq is not None and 0 <= freq <= np.pi else []))

@@ -118,7 +118,7 @@ class Design:
         out = self.result.as_dict()
         out["dense"] = self.certificate.as_dict()
         taps = self.certificate.l
-        E = self.problem.error_map(taps, self.problem.omega, self.problem.P)  # type: ignore[arg-type]
+        E = self.problem.error_map(taps, self.problem.omega, self.problem.Pm)  # type: ignore[arg-type]
         L = self.problem.response(taps, self.problem.omega)  # type: ignore[arg-type]
         out["per_channel"] = {
             "hinf_diagonal": np.abs(np.diagonal(E, axis1=1, axis2=2)).max(axis=0).tolist(),

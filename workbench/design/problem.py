@@ -303,7 +303,7 @@ class DesignProblem:
         self.qfilter = QFilter(settings.q_order, settings.cutoff_hz, sample_time)
         self.omega = np.linspace(0.0, np.pi, settings.grid) if omega is None else omega
         if P is not None:
-            self.__dict__["P"] = self._shaped(P, self.omega.size)
+            self.__dict__["Pm"] = self._shaped(P, self.omega.size)
 
     def _copy(self, settings: DesignSettings, omega=None, P=None) -> DesignProblem:  # noqa: ANN001
         new = object.__new__(DesignProblem)
@@ -322,9 +322,15 @@ class DesignProblem:
         return P
 
     @cached_property
-    def P(self) -> np.ndarray:
+    def Pm(self) -> np.ndarray:
         """P_wy (30) on the grid (complex), ``(K, m, m)``, evaluated when first needed."""
         return self._shaped(self.pwy(self.omega), self.omega.size)
+
+    @property
+    def P(self) -> np.ndarray:
+        """P_wy (30) on the grid: ``(K,)`` for one channel (as :meth:`InnerLoop.Pwy
+        <workbench.control.innerloop.InnerLoop.Pwy>` squeezes it), else ``(K, m, m)``."""
+        return self.Pm[:, 0, 0] if self.Pm.shape[1:] == (1, 1) else self.Pm
 
     @cached_property
     def Q(self) -> np.ndarray:
@@ -365,7 +371,7 @@ class DesignProblem:
         """A copy with other settings; the plant's response is re-used when the grid is kept."""
         settings = replace(self.settings, **changes)  # type: ignore[arg-type]
         if settings.grid == self.settings.grid:
-            return self._copy(settings, self.omega, self.__dict__.get("P"))
+            return self._copy(settings, self.omega, self.__dict__.get("Pm"))
         return self._copy(settings)
 
     def on_frequencies(self, omega: np.ndarray, P: np.ndarray | None = None) -> DesignProblem:
@@ -395,9 +401,9 @@ class DesignProblem:
     @property
     def m(self) -> int:
         """Number of channels."""
-        if self.pwy_ss is not None and "P" not in self.__dict__:
+        if self.pwy_ss is not None and "Pm" not in self.__dict__:
             return int(self.pwy_ss[1].shape[1])
-        return int(self.P.shape[2])
+        return int(self.Pm.shape[2])
 
     @property
     def siso(self) -> bool:
@@ -474,7 +480,7 @@ class DesignProblem:
         return d
 
     def _scalar_data(self) -> GridData:
-        phi, P = self._phi, self.P[:, 0, 0]
+        phi, P = self._phi, self.Pm[:, 0, 0]
         a = (self.Q * P)[:, None] * phi
         a_st = np.vstack([a.real, a.imag])
         f_st = np.vstack([phi.real, phi.imag])
@@ -502,7 +508,7 @@ class DesignProblem:
 
     def _matrix_data(self) -> MatrixGridData:
         st, m = self.settings, self.m
-        a, f = self._maps(self.omega, self.P, self.Q)
+        a, f = self._maps(self.omega, self.Pm, self.Q)
         K, nx = self.omega.size, a.shape[-1]
         # Column c of Q P L and of L depends only on the taps of column c of L: the stacked map
         # is block diagonal, and so is an SVD of it (one per column), which keeps each entry
@@ -633,14 +639,14 @@ class DesignProblem:
         g, w = self.values(g, omega_r)
         if self.scalar:
             L = self._phi @ taps
-            resid = np.abs(self.Q * (1.0 - self.P[:, 0, 0] * L))
+            resid = np.abs(self.Q * (1.0 - self.Pm[:, 0, 0] * L))
             r_w = complex(LearningFilter(taps).response(w))
             conv = abs(self.q_at(w) * (1.0 - self.pwy_at(w) * r_w))
             abs_l = np.abs(L)
             hinf, rho = float(resid.max()), float(resid.max())
         else:
             Lm = np.einsum("ik,kab->iab", self._phi, taps)
-            E = self.Q[:, None, None] * (np.eye(self.m) - self.P @ Lm)
+            E = self.Q[:, None, None] * (np.eye(self.m) - self.Pm @ Lm)
             hinf = float(np.linalg.svd(E, compute_uv=False)[:, 0].max())
             abs_l = np.linalg.svd(Lm, compute_uv=False)[:, 0]
             rho = float(np.abs(np.linalg.eigvals(E)).max(axis=1).max())
