@@ -21,9 +21,9 @@ from scipy.signal import sosfreqz
 from workbench.design import DesignProblem, DesignSettings, certify_dense, design
 from workbench.model.analysis import ALL_SEGMENTS
 
-RECORD = json.loads(
-    (Path(__file__).resolve().parents[1] / "golden" / "pipeline.json").read_text()
-)["figures"]
+RECORD = json.loads((Path(__file__).resolve().parents[1] / "golden" / "pipeline.json").read_text())[
+    "figures"
+]
 #: The sizes of the recorded MIMO design (tests/golden/pipeline.py).
 MIMO = {"taps": 2, "grid": 200, "frequencies": 2000}
 

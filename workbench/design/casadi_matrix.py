@@ -16,10 +16,10 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..core import defaults
-from .solvers import choose_solver
 from .dual import embed
 from .problem import DesignProblem, sigma_max
 from .result import DesignResult, SolveReport
+from .solvers import choose_solver
 
 __all__ = ["CasadiMatrixDesign"]
 

@@ -358,15 +358,8 @@ def certify_dense(
     grid = DenseGrid(problem, frequencies)
     chosen = (solver or defaults.DESIGN_CVXPY_SOLVER).upper() if backend == "cvxpy" else ""
     socp = direct and chosen == "CLARABEL" and grid.scalar  # the SOCP handed to Clarabel
-    first = rules.first(frequencies)
-    # Which constraint each dense frequency carries in the working set: the residual's
-    # (sigma_max(Q (I - P L)) <= gamma) and the bound's (sigma_max(L) <= g). The first set
-    # carries both; with ``split``, a peak of one adds that one.
-    split = socp and rules.split and g is not None
-    on_r = np.zeros(frequencies, bool)
-    on_l = np.zeros(frequencies, bool)
-    on_r[first] = True
-    on_l[first] = g is not None
+    # with ``split``, a peak of one constraint adds that one (the SOCP handed to Clarabel)
+    ws = _WorkingSet(rules.first(frequencies), frequencies, g, socp and rules.split)
     spread = max(frequencies // (2 * min(rules.initial, frequencies)), 1)
     # Rounds look for violations on a coarse sub-grid first (every stride-th point, refined
     # around its peaks on the dense grid); only a round in which it finds nothing new measures
@@ -375,29 +368,20 @@ def certify_dense(
     coarse = np.arange(0, frequencies, stride)
     if coarse[-1] != frequencies - 1:
         coarse = np.append(coarse, frequencies - 1)
-    rounds, result, sub = 0, None, problem
+    rounds, result = 0, None
     dense: DenseMeasure | None = None  # the last round's taps measured on the whole dense grid
     converged = False
     dropping, best = rules.drop > 0, -np.inf
-    work = first
+    work = ws.first
     while rounds < max_rounds:
         rounds += 1
-        work = np.flatnonzero(on_r | on_l)
+        work = ws.indices()
         sub = grid.sub(work)
         dense = None
         if socp:
-            raw = clarabel_socp(sub, rows=(on_r[work], on_l[work]) if split else None)
-            if split and raw.taps is not None:
-                # a constraint left out where the taps break it joins the working set first
-                resid, lw = grid.values(raw.taps, work)
-                gam = float(resid[on_r[work]].max())
-                bound_g = np.inf if g is None else g
-                miss_r = ~on_r[work] & (resid > gam + tol)
-                miss_l = ~on_l[work] & (lw > bound_g + tol)
-                if miss_r.any() or miss_l.any():
-                    on_r[work[miss_r]] = True
-                    on_l[work[miss_l]] = True
-                    continue
+            raw = clarabel_socp(sub, rows=(ws.on_r[work], ws.on_l[work]) if ws.split else None)
+            if ws.split and raw.taps is not None and ws.add_missing(grid, raw.taps, work, tol):
+                continue  # a constraint left out where the taps break it joins first
             result = raw.assemble()
         else:
             begin = result.l if rules.warm and result is not None else None
@@ -410,14 +394,12 @@ def certify_dense(
         new, new_l, near = np.zeros(0, int), np.zeros(0, int), True
         act_r = act_l = np.zeros(work.size, bool)
         if dropping or stride > 1:
-            resid, lw = grid.values(taps, work)
-            act_r = on_r[work] & (resid >= gamma * (1.0 - rules.drop))
-            act_l = on_l[work] & (lw >= (np.inf if g is None else g * (1.0 - rules.drop)))
+            act_r, act_l = ws.active(grid, taps, work, gamma, rules.drop)
         if stride > 1:
             new, new_l, seen, seen_l = coarse_violations(
                 grid, taps, gamma, coarse, stride, g, tol, work[act_r | act_l]
             )
-            new, new_l = new[~on_r[new]], new_l[~on_l[new_l]]
+            new, new_l = ws.fresh(new, new_l)
             # whether the bracket may close: the excess seen is within what the width allows
             if result.dual_bound is not None and result.objective is not None:
                 room = gap * max(1.0, result.objective) - (result.objective - result.dual_bound)
@@ -430,48 +412,120 @@ def certify_dense(
             if new.size + new_l.size == 0:
                 new, new_l = dense.peaks(tol)
                 if rules.reach:
-                    new, new_l = new[~on_r[new]], new_l[~on_l[new_l]]
+                    new, new_l = ws.fresh(new, new_l)
                 if new.size + new_l.size == 0:  # nothing violated beyond tol: complete
                     converged = True
                     break
-        if rules.reach:
-            add_r = with_neighbours(new, np.flatnonzero(on_r), spread, frequencies)
-            add_l = with_neighbours(new_l, np.flatnonzero(on_l), spread, frequencies)
-        else:  # the widest neighbourhoods, less what the working set holds
-            none = np.zeros(0, int)
-            held = on_r | on_l
-            add_r = with_neighbours(new, none, spread, frequencies)
-            add_l = with_neighbours(new_l, none, spread, frequencies)
-            add_r, add_l = add_r[~held[add_r]], add_l[~held[add_l]]
-            if add_r.size + add_l.size == 0:
-                converged = dense is not None
-                break
+        added = ws.additions(new, new_l, spread, rules.reach)
+        if added is None:
+            converged = dense is not None
+            break
         if rounds == max_rounds:
             break
         if dropping and gamma >= best:
-            # drop what earlier rounds added where it is far from active (never the first
-            # set); if the working-set optimum ever falls, dropping stops (the exchange then
-            # only grows the set, and ends)
-            on_r[work[on_r[work] & ~act_r]] = False
-            on_l[work[on_l[work] & ~act_l]] = False
-            on_r[first] = True
-            on_l[first] = g is not None
+            ws.drop(work, act_r, act_l)
         elif dropping:
             dropping = False
         best = max(best, gamma)
-        if split:
-            on_r[add_r] = True
-            on_l[add_l] = True
+        ws.add(*added)
+    return _certificate(problem, grid, result, dense, int(work.size), rounds, converged, start)
+
+
+class _WorkingSet:
+    """Which constraint each dense frequency carries in the working set: the residual's
+    (``sigma_max(Q (I - P L)) <= gamma``) and the bound's (``sigma_max(L) <= g``). The first
+    set carries both; with ``split``, a peak of one constraint adds that one only."""
+
+    def __init__(self, first: np.ndarray, frequencies: int, g: float | None, split: bool):
+        self.first, self.frequencies, self.g = first, frequencies, g
+        self.split = split and g is not None
+        self.on_r = np.zeros(frequencies, bool)
+        self.on_l = np.zeros(frequencies, bool)
+        self.on_r[first] = True
+        self.on_l[first] = g is not None
+
+    def indices(self) -> np.ndarray:
+        """The dense indices of the working set."""
+        return np.flatnonzero(self.on_r | self.on_l)
+
+    def fresh(self, new: np.ndarray, new_l: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Of peaks of the residual and of L, those whose constraint is not in the set."""
+        return new[~self.on_r[new]], new_l[~self.on_l[new_l]]
+
+    def add_missing(self, grid: DenseGrid, taps: np.ndarray, work: np.ndarray, tol: float) -> bool:
+        """Add the left-out constraints of ``work`` that ``taps`` break; whether any were."""
+        resid, lw = grid.values(taps, work)
+        gam = float(resid[self.on_r[work]].max())
+        bound_g = np.inf if self.g is None else self.g
+        miss_r = ~self.on_r[work] & (resid > gam + tol)
+        miss_l = ~self.on_l[work] & (lw > bound_g + tol)
+        if not (miss_r.any() or miss_l.any()):
+            return False
+        self.on_r[work[miss_r]] = True
+        self.on_l[work[miss_l]] = True
+        return True
+
+    def active(
+        self, grid: DenseGrid, taps: np.ndarray, work: np.ndarray, gamma: float, drop: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The constraints of ``work`` within ``drop`` (relative) of being active."""
+        resid, lw = grid.values(taps, work)
+        act_r = self.on_r[work] & (resid >= gamma * (1.0 - drop))
+        act_l = self.on_l[work] & (lw >= (np.inf if self.g is None else self.g * (1.0 - drop)))
+        return act_r, act_l
+
+    def additions(
+        self, new: np.ndarray, new_l: np.ndarray, spread: int, reach: bool
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The frequencies to add for the peaks found, with their neighbours (None: none)."""
+        if reach:
+            add_r = with_neighbours(new, np.flatnonzero(self.on_r), spread, self.frequencies)
+            add_l = with_neighbours(new_l, np.flatnonzero(self.on_l), spread, self.frequencies)
+            return add_r, add_l
+        # the widest neighbourhoods, less what the working set holds
+        none = np.zeros(0, int)
+        held = self.on_r | self.on_l
+        add_r = with_neighbours(new, none, spread, self.frequencies)
+        add_l = with_neighbours(new_l, none, spread, self.frequencies)
+        add_r, add_l = add_r[~held[add_r]], add_l[~held[add_l]]
+        return None if add_r.size + add_l.size == 0 else (add_r, add_l)
+
+    def drop(self, work: np.ndarray, act_r: np.ndarray, act_l: np.ndarray) -> None:
+        """Drop what earlier rounds added where it is far from active (never the first set;
+        the caller stops dropping once the working-set optimum falls, so that the exchange
+        then only grows the set, and ends)."""
+        self.on_r[work[self.on_r[work] & ~act_r]] = False
+        self.on_l[work[self.on_l[work] & ~act_l]] = False
+        self.on_r[self.first] = True
+        self.on_l[self.first] = self.g is not None
+
+    def add(self, add_r: np.ndarray, add_l: np.ndarray) -> None:
+        """Add the frequencies, each with its own constraint (split) or both."""
+        if self.split:
+            self.on_r[add_r] = True
+            self.on_l[add_l] = True
         else:
             added = np.union1d(add_r, add_l)
-            on_r[added] = True
-            on_l[added] = g is not None
+            self.on_r[added] = True
+            self.on_l[added] = self.g is not None
+
+
+def _certificate(
+    problem: DesignProblem,
+    grid: DenseGrid,
+    result: DesignResult | None,
+    dense: DenseMeasure | None,
+    working_set: int,
+    rounds: int,
+    converged: bool,
+    start: float,
+) -> DenseCertificate:
+    """The certificate of the exchange's last round (without taps if it found none)."""
+    common = {"frequencies": grid.n, "working_set": working_set, "rounds": rounds}
     if result is None or result.l is None or dense is None:
         return DenseCertificate(
             result=result,  # type: ignore[arg-type]
-            frequencies=frequencies,
-            working_set=int(work.size),
-            rounds=rounds,
+            **common,  # type: ignore[arg-type]
             l=None,
             hinf=None,
             max_abs_L=None,
@@ -483,15 +537,13 @@ def certify_dense(
         )
     return DenseCertificate(
         result=result,
-        frequencies=frequencies,
-        working_set=int(work.size),
-        rounds=rounds,
+        **common,  # type: ignore[arg-type]
         l=dense.taps,
         hinf=dense.hinf,
         max_abs_L=dense.max_abs_L,
         violation=dense.violation,
         lower_bound=result.dual_bound,
-        upper_bound=dense.upper if dense.hinf <= st.gamma_max else None,
+        upper_bound=dense.upper if dense.hinf <= problem.settings.gamma_max else None,
         objective=dense.upper,
         seconds=time.perf_counter() - start,
         converged=converged,

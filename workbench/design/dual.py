@@ -31,8 +31,6 @@ def embed(M: np.ndarray) -> np.ndarray:
     return np.concatenate([top, bottom], axis=-2)
 
 
-
-
 def socp_bound(
     problem: Any,
     z: np.ndarray,
