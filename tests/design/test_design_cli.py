@@ -115,6 +115,18 @@ def test_infeasible_is_reported_not_raised(capsys):
         (["--solver", "MOSEKX"], "--solver"),
         (["--backend", "casadi", "--solver", "CLARABEL"], "--solver"),
         (["--export", "x.txt"], "--export"),
+        # channel sets, refused before any model is built
+        (["--inputs", "1,1"], "--inputs"),
+        (["--inputs", "5"], "--inputs"),
+        (["--inputs", "a"], "--inputs"),
+        (["--inputs", ""], "--inputs"),
+        (["--outputs", "0"], "--outputs"),
+        (["--inputs", "1,2", "--outputs", "3"], "--outputs"),
+        (["--inputs", "1,2,3,4", "--outputs", "1,2,3"], "--outputs"),
+        # the 4x4 problem's options, refused before the dense certification
+        (["--inputs", "1,2,3,4", "--outputs", "1,2,3,4", "--frequencies", "1"], "--frequencies"),
+        (["--inputs", "1,2,3,4", "--outputs", "1,2,3,4", "--solver", "MOSEKX"], "--solver"),
+        (["--inputs", "1,2,3,4", "--outputs", "1,2,3,4", "--order", "0"], "--order"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, flag):

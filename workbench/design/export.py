@@ -34,12 +34,18 @@ to check the design without the workbench::
 
 plus the design's figures: the ``design`` record in JSON, ``design_<name>``
 scalars in the .mat file (``objective``, ``dual_bound``, ``hinf``, ``max_abs_L``,
-``hinf_exact``, ...). With those, ``sigma_max(Q (I - P_wy L))`` on the grid is
-``Q_grid * (I - Pwy @ L)`` with ``L = sum_k L_taps[k] exp(j omega L_shifts[k])``.
+``hinf_exact``, ...; of a design certified on a dense grid also
+``design_dense_<name>``: ``frequencies``, ``hinf``, ``lower_bound``,
+``upper_bound``, ``hinf_exact``). Either file is written whole under a
+temporary name and renamed over the target (:mod:`workbench.core.fsio`).
+With those, ``Q (I - P_wy L)`` on the grid is ``Q_grid * (I - Pwy @ L)`` with
+``L = sum_k L_taps[k] exp(j omega L_shifts[k])``; ``tests/design/test_export_channels.py``
+re-checks a 4x4 design's certificate from the file with numpy alone.
 """
 
 from __future__ import annotations
 
+import io
 import json
 from collections.abc import Mapping
 from pathlib import Path
@@ -50,6 +56,7 @@ import scipy.io
 
 from ..control.learning import LearningFilter
 from ..control.qfilter import QFilter
+from ..core.fsio import replace_file
 from ..core.jsonio import to_jsonable
 
 __all__ = [
@@ -60,8 +67,11 @@ __all__ = [
     "load_json",
     "load_mat",
     "DESIGN_SCALARS",
+    "DENSE_SCALARS",
 ]
 
+#: Figures of a design's dense certificate written as ``design_dense_<name>`` scalars.
+DENSE_SCALARS = ("frequencies", "hinf", "lower_bound", "upper_bound", "hinf_exact")
 #: Figures of a design record written to a .mat file as ``design_<name>`` scalars.
 DESIGN_SCALARS = (
     "objective",
@@ -161,7 +171,7 @@ def save_json(
     if design is not None:
         record["design"] = to_jsonable(dict(design))
     out = Path(path)
-    out.write_text(json.dumps(record, indent=2) + "\n")
+    replace_file(out, (json.dumps(record, indent=2) + "\n").encode())
     return out
 
 
@@ -196,8 +206,14 @@ def save_mat(
     for name in DESIGN_SCALARS if design is not None else ():
         value = design.get(name)  # type: ignore[union-attr]
         data[f"design_{name}"] = float("nan") if value is None else float(value)  # type: ignore[arg-type]
+    dense = None if design is None else design.get("dense")
+    for name in DENSE_SCALARS if isinstance(dense, Mapping) else ():
+        value = dense.get(name)  # type: ignore[union-attr]
+        data[f"design_dense_{name}"] = float("nan") if value is None else float(value)
     out = Path(path)
-    scipy.io.savemat(out, data, oned_as="row")
+    buffer = io.BytesIO()
+    scipy.io.savemat(buffer, data, oned_as="row")
+    replace_file(out, buffer.getvalue())
     return out
 
 
