@@ -6,7 +6,7 @@ the SVD of the change of variables) are built once and shared by every path.
 Measured in one run:
 
 * the SDP on the whole grid (2001 matrix inequalities of 16 x 16), handed to
-  Clarabel as one cone program (``workbench.mimo.conic``): reported, with no
+  Clarabel as one cone program (``workbench.design.conic``): reported, with no
   target of its own. It is the baseline the working set is judged against, and
   its time is Clarabel's: about 2 ms per 16 x 16 cone per interior-point
   iteration, about 20 iterations, whatever the assembly (measured 98 s of CPU
@@ -37,9 +37,9 @@ import numpy as np
 from benchlib import BASELINE_IMPORT, Row, main_for, process_seconds, ratio_row
 
 from workbench.core import defaults
+from workbench.design.conic import ClarabelSdpDesign as MimoClarabelDesign
+from workbench.design.cvxpy_backend import CvxpySdpDesign as MimoCvxpyDesign
 from workbench.mimo import MimoDesignProblem, MimoDesignSettings, MimoInnerLoop, certify_mimo
-from workbench.mimo.backends import MimoCvxpyDesign
-from workbench.mimo.conic import MimoClarabelDesign
 
 GRID, SMALL_GRID = 1000, 100
 TARGET_DIRECT, TARGET_WORKING_SET, TARGET_CASADI = 1.0, 0.5, 20.0

@@ -226,7 +226,7 @@ ATTEMPTS: tuple[dict[str, object], ...] = (
     {"direct_solve_method": "qdldl"},
 )
 #: A frequency whose multipliers' trace is above this fraction of the largest (of its kind:
-#: error or bound on L) is in the support of the dual solution (``MimoClarabelDesign.solve``),
+#: error or bound on L) is in the support of the dual solution (``ClarabelSdpDesign.solve``),
 #: tried in turn, the smallest support first, until the gap is within the tolerance (on the
 #: 251-point final working set of the default design: 1e-2 kept 9.2e-8 in 1.2 s, 1e-4 6.6e-7
 #: in 5 s; the whole working set stopped AlmostSolved at 1.64e-6).

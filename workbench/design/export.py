@@ -207,12 +207,13 @@ def save_mat(
         value = design.get(name)  # type: ignore[union-attr]
         data[f"design_{name}"] = float("nan") if value is None else float(value)  # type: ignore[arg-type]
     dense = None if design is None else design.get("dense")
-    for name in DENSE_SCALARS if isinstance(dense, Mapping) else ():
-        value = dense.get(name)  # type: ignore[union-attr]
-        data[f"design_dense_{name}"] = float("nan") if value is None else float(value)
+    if isinstance(dense, Mapping):
+        for name in DENSE_SCALARS:
+            value = dense.get(name)
+            data[f"design_dense_{name}"] = float("nan") if value is None else float(value)
     out = Path(path)
     buffer = io.BytesIO()
-    scipy.io.savemat(buffer, data, oned_as="row")
+    scipy.io.savemat(buffer, data, oned_as="row")  # type: ignore[arg-type]  # file-like: documented
     replace_file(out, buffer.getvalue())
     return out
 

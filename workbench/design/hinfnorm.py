@@ -258,7 +258,7 @@ def causal_realisation(
 
 def _matrix_realisation(
     pwy_ss: tuple[np.ndarray, np.ndarray, np.ndarray],
-    sos: np.ndarray,
+    sos: np.ndarray | None,
     taps: np.ndarray,
     powers: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -291,6 +291,8 @@ def _matrix_realisation(
     big_b = np.vstack([b_line, b @ d_l])
     big_c = np.hstack([pick, -c])
     e = (big_a, big_b, big_c, np.zeros((m, m)))
+    if sos is None:  # no Q-filter (Q = 1)
+        return e
     ah, bh, ch, dh = _sos_system(np.asarray(sos, float))
     eye = np.eye(m)
     h = (np.kron(eye, ah), np.kron(eye, bh), np.kron(eye, ch), np.kron(eye, dh))

@@ -421,7 +421,9 @@ class DesignProblem:
     def _scalar_data(self) -> GridData:
         return scalar_data(self._phi, self.Q, self.Pm[:, 0, 0], self.settings)
 
-    def _maps(self, omega: np.ndarray, P: np.ndarray, Q: np.ndarray):  # noqa: ANN202
+    def _maps(
+        self, omega: np.ndarray, P: np.ndarray, Q: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         return matrix_maps(self.basis(omega), P, Q)
 
     def _matrix_data(self) -> MatrixGridData:
