@@ -1,7 +1,8 @@
 """The MIMO trials with one channel are the paper's trials (the runner's 1x1 case).
 
-The one-channel loop is tested in tests/test_innerloop.py, the one-channel design in the
-m-channel form in tests/design/test_forms.py.
+The one-channel loop and design of the one pipeline against the recorded single-channel
+figures, and its 4x4 design against the recorded MIMO optimum: tests/mimo/test_one_pipeline.py
+(and tests/design/test_forms.py, tests/test_innerloop.py).
 """
 
 import numpy as np

@@ -64,20 +64,6 @@ def _sup(sigma, points=20_001):
 
 
 @pytest.fixture(scope="module")
-def loop1():
-    from workbench.control.innerloop import InnerLoop
-
-    return InnerLoop.paper()
-
-
-@pytest.fixture(scope="module")
-def loop4():
-    from workbench.control.innerloop import InnerLoop
-
-    return InnerLoop.paper_mimo()
-
-
-@pytest.fixture(scope="module")
 def designs(loop4):
     settings = DesignSettings(method="proposed", taps=MIMO["taps"], grid=MIMO["grid"], g=5.0)
     return {
