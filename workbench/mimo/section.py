@@ -161,7 +161,8 @@ def mimo_section(
     for M in st.orders:
         s = mimo_model(order=M).summary()
         table.append(
-            {k: s[k] for k in ("order", "full_states", "minimal_states", "cancelled")}
+            {"order": s["order"], "full_states": s["states"]}
+            | {"minimal_states": s["minimal_states"], "cancelled": len(s["cancelled"])}
             | {"zeros": len(s["zeros"]), "rhp_zeros": s["rhp_zeros"]}
         )
     lap("model")
@@ -244,7 +245,7 @@ def mimo_section(
                 "max_sigma_L": d.certificate.max_abs_L,
                 "dual_bound": d.certificate.lower_bound,
                 # the success rule of `workbench design` on the dense grid (gap, passed)
-                "verified": d.result.verified,
+                "verified": d.result.verified.as_dict(),
                 "working_set": d.certificate.working_set,
                 "seconds": d.certificate.seconds,
             }
