@@ -20,7 +20,10 @@ runner switches every heater off (and confirms it), then waits
     not at all.
 
 The interlocks are checked on every sample of the cool-down as in a trial, and
-progress is reported through a callback.
+progress is reported through a callback. The runner's keep-alive thread
+(:mod:`workbench.keepalive`) also feeds the device's watchdog meanwhile, so a
+cool-down whose samples come late on a loaded machine does not trip it; its
+failure is raised here (``tick``), at the next sample.
 """
 
 from __future__ import annotations
@@ -157,6 +160,8 @@ def cool_down(
     off: np.ndarray,
     after_trial: int,
     report: Callable[[CooldownStatus], None] | None = None,
+    *,
+    tick: Callable[[], None] | None = None,
 ) -> CooldownStatus | None:
     """Wait, sampling with every heater at zero, until the plant is back at ambient.
 
@@ -176,6 +181,9 @@ def cool_down(
         The trial just completed (for messages).
     report : callable, optional
         Called with a :class:`CooldownStatus` after every sample.
+    tick : callable, optional
+        Called before every sample; raises to end the cool-down (the runner's
+        :meth:`~workbench.keepalive.Feeder.check`).
 
     Returns
     -------
@@ -200,6 +208,8 @@ def cool_down(
     status = None
     while True:
         i += 1
+        if tick is not None:
+            tick()
         sample = plant.step_timed(off)
         amb = sample.ambient if sample.ambient is not None else plant.ambient()
         y = np.asarray(sample.outputs, float)

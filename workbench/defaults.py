@@ -364,6 +364,14 @@ EMULATOR_AMBIENT = 22.0
 #: Plant steps of the emulator per sample: a command acts within T_s / this.
 EMULATOR_SUBSTEPS = 20
 __all__ += ["RIG_CONFIG", "RIG_DRIVER", "EMULATOR_AMBIENT", "EMULATOR_SUBSTEPS"]
+#: Shortest keep-alive interval of the Modbus rig, s of wall time: the device is fed
+#: every T_s, but an emulator at a large time scale (T_s = 5 ms of wall time at 200)
+#: not more often than this (workbench.keepalive).
+KEEP_ALIVE_MIN_INTERVAL = 0.05
+#: Keep-alives per watchdog time, at least: a watchdog of 1 s is fed every 0.25 s or
+#: more often, so a stall of the feeder thread of up to 0.75 s does not trip it.
+KEEP_ALIVE_PER_WATCHDOG = 4
+__all__ += ["KEEP_ALIVE_MIN_INTERVAL", "KEEP_ALIVE_PER_WATCHDOG"]
 
 # -- MIMO ILC of all segments (issue 12: workbench.mimo) -----------------------------------
 #: Heat-flow limits of every heater in the MIMO trials, W (the rig's Peltier elements).

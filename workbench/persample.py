@@ -20,7 +20,10 @@ and for every real-time plant. Each sample ``i`` of a trial:
    reported as progress) as soon as it is complete.
 
 :func:`switch_off` and :func:`shielded` are the safe way out that the runner
-takes on every exit.
+takes on every exit; :class:`HeatersOff` says how it left the heaters (the
+closing line of ``workbench run``), :class:`SwitchOffFailed` is the one error
+of a run whose way out failed too (naming both), and :func:`locate` names the
+trial (or cool-down) of a fault in its message.
 """
 
 from __future__ import annotations
@@ -29,20 +32,30 @@ import signal
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import defaults, interrupt
 from .disturbances import TrialDisturbance
-from .errors import CommunicationError, OptionError
+from .errors import CommunicationError, OptionError, PlantFault
 from .interlocks import Interlocks
 from .plants.protocol import Plant, PlantInfo, RealTime
 
 if TYPE_CHECKING:
     from .innerloop import InnerLoop
 
-__all__ = ["Channels", "PerSampleLoop", "switch_off", "shielded", "off_inputs"]
+__all__ = [
+    "Channels",
+    "PerSampleLoop",
+    "switch_off",
+    "shielded",
+    "off_inputs",
+    "HeatersOff",
+    "SwitchOffFailed",
+    "locate",
+]
 
 
 class Channels:
@@ -272,3 +285,95 @@ def switch_off(
             f"heaters not confirmed off: actuator {bad + 1} reads back {back[bad]:g} W",
         )
     return back
+
+
+@dataclass(frozen=True)
+class HeatersOff:
+    """How a run on a real-time plant left its heaters: what its closing line says.
+
+    Attributes
+    ----------
+    confirmed : bool
+        Every heater commanded to zero and the zero read back (or, on a plant
+        that cannot read back, its ``stop`` raised nothing).
+    read_back : tuple of float
+        The heat flows read back at the last switch-off, W (empty if none was made).
+    failure : str or None
+        Why the zero was not confirmed.
+    connected : bool
+        Whether the plant had been connected (no heater is commanded before).
+    """
+
+    confirmed: bool
+    read_back: tuple[float, ...] = ()
+    failure: str | None = None
+    connected: bool = True
+
+    def line(self) -> str:
+        """The closing line (``heaters off, confirmed at zero``, or the failure to confirm)."""
+        if self.confirmed and not self.connected:
+            return "heaters off: the rig was not connected, no heater was commanded"
+        if self.confirmed:
+            n = len(self.read_back)
+            back = f" ({n} heater{'s' if n != 1 else ''} read back 0 W)" if n else ""
+            return f"heaters off, confirmed at zero{back}"
+        return (
+            f"heaters NOT confirmed off ({self.failure or 'no reason given'}): check the rig; "
+            "its own watchdog is what switches them off now"
+        )
+
+
+def _text(exc: BaseException, plant: str) -> str:
+    """The message of ``exc`` without the plant's name in front; an interrupt by its signal."""
+    if isinstance(exc, KeyboardInterrupt):
+        from . import interrupt
+
+        return f"interrupted ({interrupt.last_signal().name})"
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text.removeprefix(f"{plant}: ")
+
+
+class SwitchOffFailed(CommunicationError):
+    """A run ended by a fault (or an interrupt) whose switch-off then failed too.
+
+    One message names both: what ended the run, and why the heaters were not
+    confirmed off (``cause`` and ``failure`` keep the two exceptions).
+
+    Parameters
+    ----------
+    plant : str
+        Name of the plant.
+    cause : BaseException
+        What ended the run.
+    failure : BaseException
+        What the switch-off raised.
+    """
+
+    def __init__(self, plant: str, cause: BaseException, failure: BaseException) -> None:
+        self.cause = cause
+        self.failure = failure
+        off = _text(failure, plant)
+        if not off.startswith("heaters not confirmed off"):
+            off = f"heaters not confirmed off: {off}"
+        super().__init__(plant, f"{_text(cause, plant)}; then switching off failed: {off}")
+        self.sample = getattr(cause, "sample", None)
+
+
+def locate(exc: BaseException, where: str) -> BaseException:
+    """Name where a plant fault happened in its message (once): ``where`` is
+    ``trial 6`` or ``the cool-down after trial 1``.
+
+    ``... at sample 3`` becomes ``... in trial 6 at sample 3``; a message without
+    a sample gets `` in trial 6`` at its end. Any other exception is returned as is.
+    """
+    if not isinstance(exc, PlantFault) or getattr(exc, "where", None) or not exc.args:
+        return exc
+    text = str(exc.args[0])
+    tail = f" at sample {exc.sample}"
+    if exc.sample is not None and text.endswith(tail):
+        text = f"{text[: -len(tail)]} in {where}{tail}"
+    else:
+        text = f"{text} in {where}"
+    exc.args = (text, *exc.args[1:])
+    exc.where = where  # type: ignore[attr-defined]
+    return exc

@@ -44,8 +44,18 @@ from .cooldown import CooldownSettings, cool_down
 from .disturbances import Disturbances, DisturbanceSettings, TrialDisturbance
 from .errors import OptionError, PlantFault, RunFailure, check_int, check_range
 from .interlocks import Interlocks, InterlockSettings
+from .keepalive import Feeder
 from .lifted import LiftedLoop, markov
-from .persample import Channels, PerSampleLoop, off_inputs, shielded, switch_off
+from .persample import (
+    Channels,
+    HeatersOff,
+    PerSampleLoop,
+    SwitchOffFailed,
+    locate,
+    off_inputs,
+    shielded,
+    switch_off,
+)
 from .plants.model import LinearModelSource
 from .plants.protocol import Connectable, Plant, PlantInfo, RealTime
 from .reference import Reference
@@ -512,6 +522,7 @@ def run_trials(
     reporter: RunProgress | None = None,
     resume: str | os.PathLike[str] | None = None,
     law: LearningLaw | None = None,
+    on_switch_off: Callable[[HeatersOff], None] | None = None,
 ) -> TrialRun:
     """Run K trials of the ILC law (23)-(25) against ``plant``.
 
@@ -560,14 +571,29 @@ def run_trials(
         The learning law that gives each trial's v from the one before
         (:mod:`workbench.laws`); default the paper's ``Q(v + L e)`` with
         ``qfilter`` and ``learning``. Recorded in ``config.json`` as ``law``.
+    on_switch_off : callable, optional
+        Called once, on every way the run ends, with how a real-time plant's
+        heaters were left (:class:`~workbench.persample.HeatersOff`: the closing
+        line of ``workbench run``); never for a plant that is not real-time.
 
     Returns
     -------
     TrialRun
         The trials and their numbers (with those of a resumed folder), with
         ``run_dir`` set if the run was saved. If a trial raises (an interlock,
-        a plant fault, Ctrl-C), the exception propagates and the store keeps
-        every completed trial, with the reason in ``status.json``.
+        a plant fault, Ctrl-C), the exception propagates, its message naming
+        the trial (or cool-down) and the sample, and the store keeps every
+        completed trial, with the reason in ``status.json``. If the switch-off
+        fails too, a :class:`~workbench.persample.SwitchOffFailed` names both.
+
+    Notes
+    -----
+    A plant with the :class:`~workbench.plants.protocol.KeepAlive` capability
+    has its device's watchdog fed from a thread of the runner
+    (:class:`~workbench.keepalive.Feeder`) from ``connect`` until ``stop``,
+    whenever no trial is writing: before the first sample, while a trial is
+    recorded and the next input computed, and in the cool-downs. The heaters of
+    a real-time plant are switched off (confirmed) as soon as each trial ends.
     """
     disturbances = disturbances or DisturbanceSettings()
     settings = settings or TrialSettings()
@@ -578,7 +604,12 @@ def run_trials(
     descriptions = signal_descriptions(info, realtime)
     result: TrialRun | None = None
     sink: _Sink | None = None
+    feeder: Feeder | None = None
+    froze = False
     connected = False
+    phase: str | None = None  # where a fault is named: "trial 3", "the cool-down after trial 2"
+    back: np.ndarray | None = None  # the heat flows read back at the last switch-off
+    off_failure: BaseException | None = None  # the switch-off after a trial failed
     try:  # from the start: the plant is stopped whatever goes wrong
         ch = Channels(plant, loop, disturbances.segment)
         ts = loop.model.sample_time
@@ -628,34 +659,54 @@ def run_trials(
         v = np.zeros(p)
         if done:
             v = _restore_input(law, done)
+        feeder = Feeder(plant)
+        froze = _freeze_heap(realtime)  # before the watchdog is armed: the design's heap
         if isinstance(plant, Connectable):
             plant.connect()  # after the design and the checks: only now is there a run
         connected = True
+        feeder.start()  # the device's watchdog fed from here until the plant is stopped
         first = len(done) + 1
         for k in range(first, settings.trials + 1):
+            phase = f"the wait before trial {k}"
             interrupt.check()
-            if realtime and k > 1:
-                _between_trials(plant, info, ch, settings, guard, k - 1, reporter)
+            feeder.check()
+            if realtime and k > 1 and not info.simulated:
+                phase = f"the cool-down after trial {k - 1}"
+                report = reporter.cooldown if reporter is not None else None
+                rt: Any = plant  # RealTime
+                off = off_inputs(ch)
+                cool_down(rt, info, settings.cooldown, guard, off, k - 1, report, tick=feeder.check)
             d = dist.trial(k)
             w = r + v
             sink.begin(k)
             on_sample = _streamer(k, sink, reporter, r, w, v, d, ch, disturbances, info, realtime)
-            # the samples go to disk in the plant's spare time; no collector pause mid-trial
-            with idle_work(sink.idle), _no_gc(realtime):
+            phase = f"trial {k}"
+            # the samples go to disk in the plant's spare time; no collector pause mid-trial;
+            # the trial's commands feed the watchdog every sample: no keep-alive among them
+            with _no_gc(realtime), feeder.paused(), idle_work(sink.idle):
                 res = run(w, ch.exogenous(d), d.noise, on_sample)
+                if realtime:  # at once: nothing stays on while the trial is recorded
+                    phase = f"the switch-off after trial {k}"
+                    back, off_failure = _switch_off_now(plant)
             trial = _trial(k, res, r, w, v, d, ts, lo, hi, disturbances, info, realtime)
             result.trials.append(trial)
-            sink.end(trial)
+            sink.end(trial)  # the trial is kept, whether the switch-off failed or not
+            if off_failure is not None:
+                raise off_failure
+            phase = None
             if reporter is not None:
                 reporter.trial(trial, settings.trials)
             if progress is not None:
                 progress(trial, settings.trials)
-            v = _next_input(law, trial)
-        if realtime:
-            with shielded():
-                switch_off(plant)
+            v = _next_input(law, trial)  # a redesign may take seconds: the feeder feeds
     except BaseException as exc:
-        off_error = _safe_exit(plant, realtime and connected, success=False)
+        last, off_error = _safe_exit(plant, feeder, realtime and connected, success=False)
+        _thaw_heap(froze)
+        back = last if last is not None else back
+        if phase is not None:
+            locate(exc, phase)
+        if realtime and on_switch_off is not None:
+            on_switch_off(_heaters_off(back, off_error, connected, info.name))
         if sink is not None:
             with shielded(), contextlib.suppress(Exception):
                 sink.flush()  # nothing measured is lost: the samples of the cut trial too
@@ -670,10 +721,13 @@ def run_trials(
             if off_error is not None:
                 message += f"; switching off failed: {off_error}"
             store.close("interrupted" if interrupted and off_error is None else "failed", message)
-        if off_error is not None:
-            raise off_error from exc
-        raise
-    off_error = _safe_exit(plant, False, success=True)
+        if off_error is not None and exc is not off_failure:
+            raise SwitchOffFailed(info.name, exc, off_error) from exc
+        raise  # (a failed switch-off that failed again is said once)
+    _, off_error = _safe_exit(plant, feeder, False, success=True)
+    _thaw_heap(froze)
+    if realtime and on_switch_off is not None:
+        on_switch_off(_heaters_off(back, off_error, connected, info.name))
     if off_error is not None:
         if store is not None:
             store.close("failed", f"{type(off_error).__name__}: {off_error}")
@@ -718,10 +772,34 @@ def _restore_input(law: LearningLaw, done: Sequence[Trial]) -> np.ndarray:
     return v
 
 
+def _freeze_heap(realtime: bool) -> bool:
+    """Before a real-time run: collect the garbage of the design, then move every object
+    left into the collector's permanent generation (:func:`gc.freeze`).
+
+    A full collection of the heap a design leaves (cvxpy, CasADi) takes seconds on a
+    loaded machine (2.7 s measured) and holds the GIL all along: the keep-alive thread
+    could not feed the device's watchdog meanwhile. Frozen, the collections of the run
+    scan only what the run makes. Returns whether it froze (a heap frozen by the caller
+    is left as it is).
+    """
+    if not realtime or gc.get_freeze_count():
+        return False
+    gc.collect()
+    gc.freeze()
+    return True
+
+
+def _thaw_heap(froze: bool) -> None:
+    """Undo :func:`_freeze_heap` (the objects go back to the oldest generation)."""
+    if froze:
+        gc.unfreeze()
+
+
 @contextlib.contextmanager
 def _no_gc(realtime: bool):
     """No cyclic garbage collection within a real-time trial (its pauses take tens of ms);
-    what piled up is collected after the trial, in the cool-down's time."""
+    what piled up is collected after the trial, in the cool-down's time (quick: the heap
+    of before the run is frozen, :func:`_freeze_heap`)."""
     was = gc.isenabled()
     if realtime:
         gc.disable()
@@ -733,42 +811,51 @@ def _no_gc(realtime: bool):
             gc.collect()
 
 
-def _safe_exit(plant: Plant, realtime: bool, success: bool) -> BaseException | None:
-    """Every heater to zero (confirmed on a real-time plant), then ``stop(success)``.
+def _safe_exit(
+    plant: Plant, feeder: Feeder | None, realtime: bool, success: bool
+) -> tuple[np.ndarray | None, BaseException | None]:
+    """No more keep-alives, every heater to zero (confirmed on a real-time plant),
+    then ``stop(success)``.
 
-    Nothing here is cut short by Ctrl-C or SIGTERM. Returns the first failure
-    (to be raised by the caller once the reason is recorded), None if all went well.
+    Nothing here is cut short by Ctrl-C or SIGTERM. Returns the heat flows read
+    back (None if no switch-off was made) and the first failure (to be raised by
+    the caller once the reason is recorded), None if all went well.
     """
     failure: BaseException | None = None
+    back = None
     with shielded():
+        if feeder is not None:
+            feeder.stop()  # nothing keeps the device alive once the run lets go of it
         if realtime:
             try:
-                switch_off(plant)
+                back = switch_off(plant)
             except BaseException as exc:  # noqa: BLE001 - recorded and raised by the caller
                 failure = exc
         try:
             plant.stop(success=success and failure is None)
         except BaseException as exc:  # noqa: BLE001
             failure = failure or exc
-    return failure
+    return back, failure
 
 
-def _between_trials(
-    plant: Plant,
-    info: PlantInfo,
-    ch: Channels,
-    settings: TrialSettings,
-    guard: Interlocks,
-    after: int,
-    reporter: RunProgress | None,
-) -> None:
-    """Heaters off (confirmed), then the cool-down of a measured plant."""
+def _switch_off_now(plant: Plant) -> tuple[np.ndarray | None, BaseException | None]:
+    """:func:`switch_off`, not cut short by a signal; its failure returned, not raised."""
     with shielded():
-        switch_off(plant)
-    if info.simulated:
-        return  # a simulated plant starts every trial from its initial state
-    report = reporter.cooldown if reporter is not None else None
-    cool_down(plant, info, settings.cooldown, guard, off_inputs(ch), after, report)  # type: ignore[arg-type]
+        try:
+            return switch_off(plant), None
+        except Exception as exc:  # noqa: BLE001 - raised by the caller once the trial is kept
+            return None, exc
+
+
+def _heaters_off(
+    back: np.ndarray | None, failure: BaseException | None, connected: bool, plant: str
+) -> HeatersOff:
+    """How the run left the heaters, for :class:`HeatersOff`'s closing line."""
+    if failure is not None:
+        text = " ".join(str(failure).split()).removeprefix(f"{plant}: ")
+        return HeatersOff(False, failure=text.removeprefix("heaters not confirmed off: "))
+    read_back = tuple(float(x) for x in back) if back is not None else ()
+    return HeatersOff(True, read_back=read_back, connected=connected)
 
 
 def _streamer(

@@ -16,6 +16,10 @@ runner asks for with ``isinstance``:
 :class:`Checkable`
     A dry check of the connection, the signals and their limits that heats
     nothing (``workbench rig check``).
+:class:`KeepAlive`
+    A device with a watchdog (it switches every heater off when no command has
+    come for a while): the runner has it fed from a thread of its own whenever
+    the control loop is not writing (:mod:`workbench.keepalive`).
 
 Conventions
 -----------
@@ -58,6 +62,7 @@ __all__ = [
     "Connectable",
     "RealTime",
     "Checkable",
+    "KeepAlive",
     "check_signals",
     "heat_flow_inputs",
     "midpoint_outputs",
@@ -289,6 +294,48 @@ class Checkable(Protocol):
     def check(self) -> dict[str, object]:
         """Read every sensor, check the signal map, units and limits, write zero to
         every actuator and report the round-trip time (s); heat nothing."""
+        ...
+
+
+@runtime_checkable
+class KeepAlive(Protocol):
+    """A plant whose device has a watchdog that must be fed while the control loop is idle.
+
+    From :meth:`Connectable.connect` until ``stop``, the runner calls
+    :meth:`keep_alive` from a thread of its own (:class:`~workbench.keepalive.Feeder`)
+    every ``keep_alive_interval / 2`` seconds of wall time whenever the control loop
+    of a trial is not driving the plant: before the first sample, between trials,
+    during a redesign and during a cool-down (the trial's own commands feed the
+    watchdog every T_s; the runner pauses the feeder for them). So the plant's
+    own verbs and :meth:`keep_alive` may run at the same time in two threads: the
+    plant serialises them itself (a lock around each request).
+
+    :meth:`keep_alive` never commands a heater on: it rewrites the command in
+    force only when that is zero (every heater off), and does nothing once the
+    plant is stopped. A plant without this capability gets no write between the
+    runner's own (its device's watchdog must outlast the longest pause: a redesign,
+    the record of a trial).
+    """
+
+    #: Longest time the device may go without a write, s of wall time (> 0): well
+    #: inside the device's watchdog, and at most about one T_s.
+    keep_alive_interval: float
+
+    def keep_alive(self) -> bool:
+        """Feed the device's watchdog if nothing has been written for a while.
+
+        Returns
+        -------
+        bool
+            Whether anything was written (False: a recent write fed it already,
+            a heater command is in force, or the plant is not connected).
+
+        Raises
+        ------
+        CommunicationError
+            The write failed, or the device's watchdog had already tripped (its
+            enable relay found open).
+        """
         ...
 
 

@@ -156,6 +156,12 @@ class EmulatorState:
     watchdog_trip_wall: float | None  # time.monotonic() when the watchdog last switched off
     outputs: np.ndarray  # K relative to the ambient, plant outputs
     events: list[str] = field(default_factory=list)
+    #: Longest wall time between two writes (heater command or enable coil) while the
+    #: watchdog was armed (a heater on or the relay closed), s: how well it was fed.
+    longest_silence: float = 0.0
+    #: The same while every heater was held at zero with the relay closed (between
+    #: trials: what only the runner's keep-alive feeds), s.
+    longest_idle_silence: float = 0.0
 
 
 class Emulator:
@@ -251,6 +257,8 @@ class Emulator:
         self._commands = 0
         self._trips = 0
         self._last_write: float | None = None
+        self._longest_silence = 0.0
+        self._longest_idle = 0.0
         self._trip_wall: float | None = None
         self._triggered: set[int] = set()
         self._frozen: dict[str, float] = {}
@@ -274,13 +282,32 @@ class Emulator:
 
     def _watchdog_expiry(self) -> float:
         """Plant time at which the watchdog switches off (inf if nothing is on)."""
-        if self._last_write is None or not (np.any(self._heaters) or self._enabled_relay()):
+        if self._last_write is None or not self._armed():
             return math.inf
         wall = self._last_write + self.config.connection.watchdog
         return (wall - self._origin) * self.time_scale
 
     def _enabled_relay(self) -> bool:
         return self.config.enable is not None and self._enabled
+
+    def _fed(self, before: tuple[bool, bool]) -> None:
+        """A write that feeds the watchdog came now; ``before``: (a heater was on, the relay
+        was closed) until it came."""
+        now = time.monotonic()
+        on, closed = before
+        if self._last_write is not None and (on or closed):
+            gap = now - self._last_write
+            self._longest_silence = max(self._longest_silence, gap)
+            if closed and not on:
+                self._longest_idle = max(self._longest_idle, gap)
+        self._last_write = now
+
+    def _held(self) -> tuple[bool, bool]:
+        """(a heater is on, the enable relay is closed)."""
+        return bool(np.any(self._heaters)), self._enabled_relay()
+
+    def _armed(self) -> bool:
+        return any(self._held())
 
     def _advance(self) -> None:
         """Step the plant up to now with the heaters held (the watchdog acting on time)."""
@@ -404,8 +431,9 @@ class Emulator:
             return ExcCodes.DEVICE_FAILURE
         if self._active("refuse") is not None and np.any(new[touched] != 0.0):
             return ExcCodes.DEVICE_FAILURE
+        before = self._held()
         self._heaters = new
-        self._last_write = time.monotonic()
+        self._fed(before)
         if 0 in touched:
             self._commands += 1
             for i, f in enumerate(self.faults):
@@ -461,8 +489,9 @@ class Emulator:
             if address <= en < address + len(values):
                 if self._active("refuse-all") is not None:
                     return ExcCodes.DEVICE_FAILURE
+                before = self._held()
                 self._enabled = bool(values[en - address])
-                self._last_write = time.monotonic()
+                self._fed(before)
             return None
         offset = address // 16 - start
         bits = SimUtils.registersToBits(regs[offset : offset + count])
@@ -585,6 +614,8 @@ class Emulator:
                 watchdog_trip_wall=self._trip_wall,
                 outputs=self._y.copy(),
                 events=list(self._events),
+                longest_silence=self._longest_silence,
+                longest_idle_silence=self._longest_idle,
             )
 
     def __enter__(self) -> Emulator:

@@ -1,7 +1,7 @@
 """The rig behind a Modbus/TCP I/O module, as a plant (pymodbus's sync client).
 
 :class:`ModbusRigPlant` implements :class:`~workbench.plants.protocol.Plant`
-and the capabilities ``Connectable``, ``RealTime`` and ``Checkable``:
+and the capabilities ``Connectable``, ``RealTime``, ``Checkable`` and ``KeepAlive``:
 
 * Built unconnected: building it checks the configuration against the sample
   time (a sample must be shorter than the watchdog); :meth:`connect` opens the
@@ -19,9 +19,17 @@ and the capabilities ``Connectable``, ``RealTime`` and ``Checkable``:
 * With an enable relay configured, every sample also checks that it is still
   closed (a device whose watchdog tripped opens it: the heaters would do nothing
   while their registers still hold the commands).
+* :meth:`keep_alive` (the runner's feeder thread, whenever the control loop
+  is not writing) rewrites the zero heater command and the enable coil when
+  nothing has been written for half of :attr:`~ModbusRigPlant.keep_alive_interval`,
+  after checking that the enable relay is still closed; it never rewrites a
+  non-zero command (a control loop that stops writing must let the watchdog
+  switch off). Every request of the plant holds one lock, so a keep-alive and
+  the loop's requests never interleave on the connection.
 * :meth:`stop` commands zero to every heater and confirms it by reading it
   back (and opens the enable relay), then closes; a failure to switch off is
-  raised after everything has been tried, never swallowed.
+  raised after everything has been tried, never swallowed. Nothing is sent
+  after it (a keep-alive then does nothing).
 """
 
 from __future__ import annotations
@@ -29,12 +37,14 @@ from __future__ import annotations
 import logging
 import math
 import statistics
+import threading
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
+from ... import defaults
 from ...clock import Clock, Pacer
 from ...errors import CommunicationError, ImplausibleValue, OptionError, PlantTimeout
 from ...plants.protocol import PlantInfo, Sample, Signal
@@ -152,6 +162,18 @@ class ModbusRigPlant:
         self._last_rtt: float | None = None
         self._stale: dict[str, tuple[tuple[int, ...], int]] = {}  # sensor -> (words, repeats)
         self._words: dict[tuple[str, int], int] = {}
+        self._lock = threading.RLock()  # every request: the loop's and the keep-alive's
+        self._command = np.zeros(config.segments)  # the heater command last sent (W)
+        self._last_write: float | None = None  # time.monotonic() of the last heater write
+        self.keep_alives = 0  # keep-alives that wrote to the device
+        watchdog = config.connection.watchdog
+        self.keep_alive_interval = min(
+            max(wall_ts, defaults.KEEP_ALIVE_MIN_INTERVAL),
+            watchdog / defaults.KEEP_ALIVE_PER_WATCHDOG,
+        )
+        """Longest time without a write to the device, s of wall time: one T_s (but not
+        below :data:`~workbench.defaults.KEEP_ALIVE_MIN_INTERVAL`), and at most a
+        :data:`~workbench.defaults.KEEP_ALIVE_PER_WATCHDOG`-th of the watchdog."""
 
     # -- description --------------------------------------------------------------
     def describe(self) -> PlantInfo:
@@ -345,6 +367,8 @@ class ModbusRigPlant:
 
     def _write_heaters(self, q: np.ndarray, deadline: float | None) -> None:
         dev = self.config.connection.device_id
+        self._command = np.array(q, dtype=float)
+        self._heaters_unconfirmed = True  # until all_off reads zero back
         words: dict[int, int] = {}
         for a, v in zip(self.config.actuators, q.tolist(), strict=True):
             for j, w in enumerate(encode(a.register, a.si_to_raw(v))):
@@ -357,12 +381,12 @@ class ModbusRigPlant:
                 def call(c: Any, s: int = start, vals: list[int] = values) -> Any:
                     return c.write_registers(s, vals, device_id=dev)
 
-                self._heaters_unconfirmed = True
                 self._request(
                     f"the heater command (holding registers {start}..{start + n - 1})",
                     call,
                     deadline,
                 )
+        self._last_write = time.monotonic()
 
     def _write_enable(self, on: bool, deadline: float | None) -> None:
         en = self.config.enable
@@ -429,28 +453,30 @@ class ModbusRigPlant:
     # -- Connectable ---------------------------------------------------------------
     def connect(self) -> None:
         """Connect, capture the ambient temperature, command every heater to zero (confirmed)."""
-        if self._connected:
-            return
-        try:
-            amb, _, _ = self._read_all(None)
-            self._ambient_k = amb
-            self._connected = True
-            self.all_off()
-            self._write_enable(True, None)
-        except BaseException:
-            self._connected = False
-            self._close_client()
-            raise
+        with self._lock:
+            if self._connected:
+                return
+            try:
+                amb, _, _ = self._read_all(None)
+                self._ambient_k = amb
+                self._connected = True
+                self.all_off()
+                self._write_enable(True, None)
+            except BaseException:
+                self._connected = False
+                self._close_client()
+                raise
 
     # -- RealTime ----------------------------------------------------------------------
     def reset(self) -> np.ndarray:
         """Start a trial: t0 is now; return the outputs (K relative to the ambient at connect)."""
-        self._require()
-        self._pacer.start()
-        self._k = 0
-        self._stale.clear()
-        _, mids, _ = self._read_all(None)
-        return mids - float(self._ambient_k)  # type: ignore[arg-type]
+        with self._lock:
+            self._require()
+            self._pacer.start()
+            self._k = 0
+            self._stale.clear()
+            _, mids, _ = self._read_all(None)
+            return mids - float(self._ambient_k)  # type: ignore[arg-type]
 
     def step_timed(self, inputs: np.ndarray) -> Sample:
         """Write the heat flows at once, wait for ``t0 + k T_s``, read the sensors."""
@@ -458,12 +484,16 @@ class ModbusRigPlant:
         q = self._check_command(inputs)
         self._k += 1
         deadline = self._pacer.deadline(self._k)
-        self._write_heaters(q, deadline)
+        with self._lock:  # not held while waiting: a keep-alive may come in between
+            self._require()
+            self._write_heaters(q, deadline)
         elapsed, late = self._pacer.wait(self._k)
         end = self._pacer.deadline(self._k + 1)  # the reads may take until the next sample
         t_read = self.clock.now()
-        amb, mids, heat = self._read_all(end)
-        self._check_enabled(end)
+        with self._lock:
+            self._require()
+            amb, mids, heat = self._read_all(end)
+            self._check_enabled(end)
         self._check_stale(bool(np.any(q != 0.0)))
         ref = float(self._ambient_k)  # type: ignore[arg-type]
         return Sample(
@@ -480,9 +510,10 @@ class ModbusRigPlant:
 
     def ambient(self) -> float:
         """The ambient sensor now, K relative to the ambient captured at connect."""
-        self._require()
-        amb, _, _ = self._read_all(None)
-        return amb - float(self._ambient_k)  # type: ignore[arg-type]
+        with self._lock:
+            self._require()
+            amb, _, _ = self._read_all(None)
+            return amb - float(self._ambient_k)  # type: ignore[arg-type]
 
     def all_off(self) -> np.ndarray:
         """Command zero to every heater and confirm it by reading back; return the read-back (W).
@@ -496,8 +527,9 @@ class ModbusRigPlant:
         """
         S = self.config.segments
         try:
-            self._write_heaters(np.zeros(S), None)
-            words = self._read_registers(None)
+            with self._lock:
+                self._write_heaters(np.zeros(S), None)
+                words = self._read_registers(None)
         except (CommunicationError, PlantTimeout) as exc:
             inner = str(exc).removeprefix(f"{self.name}: ")
             raise CommunicationError(self.name, f"heaters not confirmed off: {inner}") from None
@@ -519,22 +551,72 @@ class ModbusRigPlant:
         Idempotent. A failure to switch off is raised after the rest has been
         tried; a second call tries again (reconnecting).
         """
-        if not self._connected and not self._heaters_unconfirmed:
+        with self._lock:  # a keep-alive in flight ends first; none is sent after
+            if not self._connected and not self._heaters_unconfirmed:
+                self._close_client()
+                return
+            error: BaseException | None = None
+            try:
+                self.all_off()
+            except BaseException as exc:  # noqa: BLE001 - re-raised below, after the rest
+                error = exc
+            try:
+                self._write_enable(False, None)
+            except BaseException as exc:  # noqa: BLE001
+                error = error or exc
+            self._connected = False
             self._close_client()
-            return
-        error: BaseException | None = None
-        try:
-            self.all_off()
-        except BaseException as exc:  # noqa: BLE001 - re-raised below, after the rest
-            error = exc
-        try:
-            self._write_enable(False, None)
-        except BaseException as exc:  # noqa: BLE001
-            error = error or exc
-        self._connected = False
-        self._close_client()
         if error is not None:
             raise error
+
+    # -- KeepAlive -------------------------------------------------------------------------
+    def keep_alive(self) -> bool:
+        """Feed the device's watchdog: rewrite the zero heater command and the enable coil.
+
+        Called by the runner's feeder thread (:class:`~workbench.keepalive.Feeder`)
+        while the control loop is not writing. Writes only when connected, when
+        the command in force is zero (every heater off: a non-zero command is
+        never rewritten, the control loop must send it every sample) and when
+        nothing was written for half of :attr:`keep_alive_interval`; checks
+        first that the enable relay is still closed.
+
+        Returns
+        -------
+        bool
+            Whether it wrote.
+
+        Raises
+        ------
+        CommunicationError, PlantTimeout
+            The enable relay was found open (the device's watchdog tripped), or a
+            request failed after its retries.
+        """
+        if not self._lock.acquire(timeout=self.keep_alive_interval):
+            return False  # the loop is at the device right now: that feeds it
+        try:
+            if not self._connected or np.any(self._command != 0.0):
+                return False
+            last = self._last_write
+            if last is not None and time.monotonic() - last < 0.5 * self.keep_alive_interval:
+                return False
+            en = self.config.enable
+            if en is not None and self._read_enable(None) is False:
+                raise CommunicationError(
+                    self.name,
+                    f"the enable relay (coil {en.address}) opened by itself while the heaters "
+                    f"were off: the device's watchdog of {self.config.connection.watchdog:g} s "
+                    f"tripped although it was fed every {self.keep_alive_interval:.3g} s or less",
+                )
+            unconfirmed = self._heaters_unconfirmed
+            try:  # zero over zero turns nothing on: the confirmation stands
+                self._write_heaters(self._command, None)
+            finally:
+                self._heaters_unconfirmed = unconfirmed
+            self._write_enable(True, None)
+            self.keep_alives += 1
+            return True
+        finally:
+            self._lock.release()
 
     def _close_client(self) -> None:
         if self._client is not None:
@@ -557,6 +639,10 @@ class ModbusRigPlant:
             range), ``enable``, ``round_trip_s`` (median and max over ``repeats``), ``requests``
             per sample, ``ambient_K``.
         """
+        with self._lock:
+            return self._check(repeats)
+
+    def _check(self, repeats: int) -> dict[str, object]:
         was = self._connected
         self.connect()
         try:
