@@ -773,24 +773,25 @@ def _restore_input(law: LearningLaw, done: Sequence[Trial]) -> np.ndarray:
 
 
 def _freeze_heap(realtime: bool) -> bool:
-    """Before a real-time run: collect the garbage of the design, then move every object
-    left into the collector's permanent generation (:func:`gc.freeze`).
+    """Before a real-time run: move every object into the collector's permanent
+    generation (:func:`gc.freeze`), so that the collections of the run scan only what
+    the run makes.
 
     A full collection of the heap a design leaves (cvxpy, CasADi) takes seconds on a
     loaded machine (2.7 s measured) and holds the GIL all along: the keep-alive thread
-    could not feed the device's watchdog meanwhile. Frozen, the collections of the run
-    scan only what the run makes. Returns whether it froze (a heap frozen by the caller
-    is left as it is).
+    could not feed the device's watchdog meanwhile. Not collected first, for the same
+    reason (the design's garbage waits until the run ends: :func:`_thaw_heap`). Returns
+    whether it froze (a heap frozen by the caller is left as it is).
     """
     if not realtime or gc.get_freeze_count():
         return False
-    gc.collect()
     gc.freeze()
     return True
 
 
 def _thaw_heap(froze: bool) -> None:
-    """Undo :func:`_freeze_heap` (the objects go back to the oldest generation)."""
+    """Undo :func:`_freeze_heap`: the objects go back to the oldest generation (and the
+    design's garbage is collected with it, once the plant is stopped)."""
     if froze:
         gc.unfreeze()
 

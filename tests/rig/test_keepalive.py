@@ -15,6 +15,7 @@ the idle stretches the emulator measures are the runner's pauses only.
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from pathlib import Path
@@ -27,9 +28,11 @@ from workbench.cli import main
 from workbench.clock import ScaledClock
 from workbench.cooldown import CooldownSettings
 from workbench.errors import CommunicationError
+from workbench.interlocks import InterlockSettings
 from workbench.keepalive import Feeder
 from workbench.plants import make_plant
 from workbench.plants.protocol import KeepAlive
+from workbench.rig.emulator import parse_fault
 from workbench.runstore import load_run
 
 WATCHDOG = 1.0
@@ -123,7 +126,8 @@ def test_watchdog_fed_before_the_first_sample_and_during_a_redesign(
     done = run_trials(
         plant, loop, qfilter, learning, reference,
         DisturbanceSettings(from_trial=99, noise_std=0.0),
-        TrialSettings(trials=2, u_min=-40.0, u_max=40.0, cooldown=CooldownSettings(mode="none")),
+        TrialSettings(trials=2, u_min=-40.0, u_max=40.0, cooldown=CooldownSettings(mode="none"),
+                      interlocks=InterlockSettings(max_missed=1000)),  # pacing: not tested here
         out=tmp_path / "run", law=law,
     )  # fmt: skip
     assert [t.k for t in done.trials] == [1, 2] and not delays
@@ -186,6 +190,29 @@ def test_a_keep_alive_finds_a_tripped_watchdog(make_config, emulators, rigkit) -
         assert not em.state().enabled  # the keep-alive did not close it again
     finally:
         plant.stop()
+
+
+def test_a_keep_alive_that_gets_no_reply_is_tried_again_then_stops_the_run(
+    make_config, emulators
+) -> None:
+    # every reply 1 s late (10 samples at x10): past the 0.2 s timeout of each attempt
+    _, served = make_config(watchdog=5.0)
+    names = [served.ambient.name, *(s.name for s in served.sensors)]
+    em = emulators(served, faults=(parse_fault("slow@2=10", names),), time_scale=10.0)
+    path, _ = make_config(port=em.port, watchdog=5.0)
+    plant = make_plant("rig:modbus", sample_time=1.0, rig_config=str(path), clock=ScaledClock(10))
+    plant.connect()  # heater command 1
+    try:  # the keep-alive's heater write is command 2: from its next request on, late
+        time.sleep(plant.keep_alive_interval)
+        assert not plant.keep_alive() and plant.keep_alive_misses == 1  # tried again later
+        deadline = time.monotonic() + 30.0
+        with pytest.raises(CommunicationError, match="no keep-alive reached the device for"):
+            while time.monotonic() < deadline:
+                plant.keep_alive()
+        assert plant.keep_alives == 0
+    finally:
+        with contextlib.suppress(CommunicationError):
+            plant.stop()
 
 
 class _Counting:

@@ -166,6 +166,7 @@ class ModbusRigPlant:
         self._command = np.zeros(config.segments)  # the heater command last sent (W)
         self._last_write: float | None = None  # time.monotonic() of the last heater write
         self.keep_alives = 0  # keep-alives that wrote to the device
+        self.keep_alive_misses = 0  # keep-alives whose request failed (tried again)
         watchdog = config.connection.watchdog
         self.keep_alive_interval = min(
             max(wall_ts, defaults.KEEP_ALIVE_MIN_INTERVAL),
@@ -585,11 +586,14 @@ class ModbusRigPlant:
         bool
             Whether it wrote.
 
+        A request that fails (after its retries) is tried again at the next
+        keep-alive, until the device has gone half its watchdog without a write.
+
         Raises
         ------
-        CommunicationError, PlantTimeout
-            The enable relay was found open (the device's watchdog tripped), or a
-            request failed after its retries.
+        CommunicationError
+            The enable relay was found open (the device's watchdog tripped), or no
+            keep-alive reached the device for half its watchdog.
         """
         if not self._lock.acquire(timeout=self.keep_alive_interval):
             return False  # the loop is at the device right now: that feeds it
@@ -599,24 +603,46 @@ class ModbusRigPlant:
             last = self._last_write
             if last is not None and time.monotonic() - last < 0.5 * self.keep_alive_interval:
                 return False
-            en = self.config.enable
-            if en is not None and self._read_enable(None) is False:
+            try:
+                closed = self._read_enable(None)
+                if closed is not False:
+                    unconfirmed = self._heaters_unconfirmed
+                    try:  # zero over zero turns nothing on: the confirmation stands
+                        self._write_heaters(self._command, None)
+                    finally:
+                        self._heaters_unconfirmed = unconfirmed
+                    self._write_enable(True, None)
+            except (CommunicationError, PlantTimeout) as exc:
+                return self._keep_alive_missed(exc)
+            if closed is False:
+                en = self.config.enable
                 raise CommunicationError(
                     self.name,
-                    f"the enable relay (coil {en.address}) opened by itself while the heaters "
-                    f"were off: the device's watchdog of {self.config.connection.watchdog:g} s "
-                    f"tripped although it was fed every {self.keep_alive_interval:.3g} s or less",
+                    f"the enable relay (coil {en.address if en else '?'}) opened by itself "
+                    f"while the heaters were off: the device's watchdog of "
+                    f"{self.config.connection.watchdog:g} s tripped although it was fed every "
+                    f"{self.keep_alive_interval:.3g} s or less",
                 )
-            unconfirmed = self._heaters_unconfirmed
-            try:  # zero over zero turns nothing on: the confirmation stands
-                self._write_heaters(self._command, None)
-            finally:
-                self._heaters_unconfirmed = unconfirmed
-            self._write_enable(True, None)
             self.keep_alives += 1
             return True
         finally:
             self._lock.release()
+
+    def _keep_alive_missed(self, exc: BaseException) -> bool:
+        """A keep-alive whose request failed: tried again at the next one, unless the
+        device has gone half its watchdog without a write (then the run must stop)."""
+        watchdog = self.config.connection.watchdog
+        quiet = time.monotonic() - (self._last_write or 0.0)
+        inner = " ".join(str(exc).split()).removeprefix(f"{self.name}: ")
+        inner = inner.removesuffix(f" at sample {getattr(exc, 'sample', None)}")
+        if quiet < 0.5 * watchdog:
+            self.keep_alive_misses += 1
+            return False
+        raise CommunicationError(
+            self.name,
+            f"no keep-alive reached the device for {quiet:.2g} s (half its watchdog of "
+            f"{watchdog:g} s) while the heaters were off: {inner}",
+        ) from None
 
     def _close_client(self) -> None:
         if self._client is not None:
