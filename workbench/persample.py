@@ -302,24 +302,28 @@ class HeatersOff:
         Why the zero was not confirmed.
     connected : bool
         Whether the plant had been connected (no heater is commanded before).
+    note : str
+        Said after the confirmation (``at a second attempt``).
     """
 
     confirmed: bool
     read_back: tuple[float, ...] = ()
     failure: str | None = None
     connected: bool = True
+    note: str = ""
 
     def line(self) -> str:
         """The closing line (``heaters off, confirmed at zero``, or the failure to confirm)."""
         if self.confirmed and not self.connected:
-            return "heaters off: the rig was not connected, no heater was commanded"
+            return "heaters off: the rig was never connected, no heater was commanded"
         if self.confirmed:
             n = len(self.read_back)
-            back = f" ({n} heater{'s' if n != 1 else ''} read back 0 W)" if n else ""
-            return f"heaters off, confirmed at zero{back}"
-        return (
-            f"heaters NOT confirmed off ({self.failure or 'no reason given'}): check the rig; "
-            "its own watchdog is what switches them off now"
+            said = [f"{n} heater{'s' if n != 1 else ''} read back 0 W"] if n else []
+            said += [self.note] if self.note else []
+            return "heaters off, confirmed at zero" + (f" ({'; '.join(said)})" if said else "")
+        return (  # the reason is the run's error line (it names it)
+            "heaters NOT confirmed off: check the rig now (a device watchdog, where it has "
+            "one, switches them off once no command comes)"
         )
 
 

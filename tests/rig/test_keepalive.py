@@ -27,7 +27,7 @@ import pytest
 from workbench.cli import main
 from workbench.clock import ScaledClock
 from workbench.cooldown import CooldownSettings
-from workbench.errors import CommunicationError
+from workbench.errors import CommunicationError, PlantFault
 from workbench.interlocks import InterlockSettings
 from workbench.keepalive import Feeder
 from workbench.plants import make_plant
@@ -138,10 +138,10 @@ def test_watchdog_fed_before_the_first_sample_and_during_a_redesign(
     # switched off as soon as the trial ended: nothing on while the next input is computed
     assert law.heaters_during and all(np.all(h == 0.0) for h in law.heaters_during)
     # after stop nothing is sent
-    last, commands = st.last_write_wall, st.commands
+    last, writes = st.last_write_wall, st.writes
     time.sleep(4 * plant.keep_alive_interval)
     after = em.state()
-    assert after.last_write_wall == last and after.commands == commands
+    assert after.last_write_wall == last and after.writes == writes
 
 
 def _plant(make_config, emulators, scale: float = 10.0, **conn: Any) -> tuple[Any, Any]:
@@ -162,22 +162,22 @@ def test_a_keep_alive_rewrites_zero_only_and_nothing_after_stop(make_config, emu
     plant.connect()
     try:
         time.sleep(plant.keep_alive_interval)
-        n = em.state().commands
-        assert plant.keep_alive() and em.state().commands == n + 1  # zeros rewritten
+        n = em.state().writes
+        assert plant.keep_alive() and em.state().writes == n + 1  # zeros rewritten
         assert not plant.keep_alive()  # just written: nothing to feed yet
         plant.reset()
         plant.step_timed(np.array([5.0, 0.0, 0.0, 0.0, 0.0]))
         time.sleep(plant.keep_alive_interval)
-        n = em.state().commands
+        n = em.state().writes
         assert not plant.keep_alive()  # a heater command in force is never rewritten
-        assert em.state().commands == n and em.state().heaters[0] == 5.0
+        assert em.state().writes == n and em.state().heaters[0] == 5.0
         plant.all_off()
         time.sleep(plant.keep_alive_interval)
         assert plant.keep_alive() and np.all(em.state().heaters == 0.0)
     finally:
         plant.stop()
-    n = em.state().commands
-    assert not plant.keep_alive() and em.state().commands == n
+    n = em.state().writes
+    assert not plant.keep_alive() and em.state().writes == n
 
 
 def test_a_keep_alive_finds_a_tripped_watchdog(make_config, emulators, rigkit) -> None:
@@ -196,13 +196,18 @@ def test_a_keep_alive_that_gets_no_reply_is_tried_again_then_stops_the_run(
     make_config, emulators
 ) -> None:
     # every reply 1 s late (10 samples at x10): past the 0.2 s timeout of each attempt
-    _, served = make_config(watchdog=5.0)
+    _, served = make_config(watchdog=10.0)
     names = [served.ambient.name, *(s.name for s in served.sensors)]
-    em = emulators(served, faults=(parse_fault("slow@2=10", names),), time_scale=10.0)
-    path, _ = make_config(port=em.port, watchdog=5.0)
+    em = emulators(served, faults=(parse_fault("slow@1=10", names),), time_scale=10.0)
+    path, _ = make_config(port=em.port, watchdog=10.0)
     plant = make_plant("rig:modbus", sample_time=1.0, rig_config=str(path), clock=ScaledClock(10))
-    plant.connect()  # heater command 1
-    try:  # the keep-alive's heater write is command 2: from its next request on, late
+    plant.connect()  # zero over zero: no heater command yet
+    try:
+        plant.reset()
+        with contextlib.suppress(PlantFault):  # command 1: from here every reply is late
+            plant.step_timed(np.array([1.0, 0.0, 0.0, 0.0, 0.0]))
+        with contextlib.suppress(PlantFault):  # zero commanded, not confirmed
+            plant.all_off()
         time.sleep(plant.keep_alive_interval)
         assert not plant.keep_alive() and plant.keep_alive_misses == 1  # tried again later
         deadline = time.monotonic() + 30.0
@@ -211,7 +216,7 @@ def test_a_keep_alive_that_gets_no_reply_is_tried_again_then_stops_the_run(
                 plant.keep_alive()
         assert plant.keep_alives == 0
     finally:
-        with contextlib.suppress(CommunicationError):
+        with contextlib.suppress(PlantFault):
             plant.stop()
 
 

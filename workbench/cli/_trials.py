@@ -10,6 +10,7 @@ simulated plants only; ``run`` takes every plant, a rig (``--plant rig:NAME
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -19,7 +20,15 @@ from .. import defaults, interrupt
 from ..errors import OptionError
 from ._common import add_json_flag, add_plant_options, print_json
 
-__all__ = ["JSON_KEYS", "DESIGNS", "add_trial_options", "execute"]
+__all__ = [
+    "JSON_KEYS",
+    "DESIGNS",
+    "add_trial_options",
+    "add_connection_options",
+    "connection_overrides",
+    "execute",
+    "RigClosing",
+]
 
 #: The keys of ``--json`` (scripts rely on them).
 JSON_KEYS = (
@@ -149,8 +158,13 @@ def add_trial_options(p: argparse.ArgumentParser, *, rig: bool) -> None:
     if rig:
         r = p.add_argument_group("real-time plants (a rig, an emulator, a dry run)")
         r.add_argument(
-            "--rig", default=None, metavar="CONFIG", help="rig configuration (TOML) of rig:NAME"
+            "--rig",
+            default=None,
+            metavar="CONFIG",
+            help="rig configuration (TOML) of rig:NAME: a file, or the name of one in models/ "
+            "(rig_modbus)",
         )
+        add_connection_options(r)
         r.add_argument(
             "--time-scale",
             type=float,
@@ -205,6 +219,46 @@ def add_trial_options(p: argparse.ArgumentParser, *, rig: bool) -> None:
         )
     add_json_flag(p)
     p.set_defaults(_run_defaults={name: p.get_default(name) for name in _RUN_OPTIONS})
+
+
+def add_connection_options(p: Any) -> None:
+    """``--host`` and ``--port``: where the rig is, over its configuration's
+    ``[connection]`` (``workbench run`` and ``workbench rig check``)."""
+    p.add_argument(
+        "--host",
+        default=None,
+        help="address of the rig's device, over the configuration's connection.host "
+        "(e.g. 127.0.0.1 for workbench rig emulate)",
+    )
+    p.add_argument(
+        "--port",
+        type=int,
+        default=None,
+        help="its port, over the configuration's connection.port (1..65535; the one "
+        "workbench rig emulate --port 0 printed)",
+    )
+
+
+def connection_overrides(args: argparse.Namespace) -> dict[str, object]:
+    """``--host`` and ``--port`` as entries of the rig's ``[connection]``, checked.
+
+    Raises
+    ------
+    OptionError
+        ``host`` (empty or with blanks) or ``port`` (not 1..65535); either one
+        without ``--plant rig:NAME`` / ``--rig``.
+    """
+    from ..errors import check_int
+
+    out: dict[str, object] = {}
+    host, port = getattr(args, "host", None), getattr(args, "port", None)
+    if host is not None:
+        if not host.strip() or any(ch.isspace() for ch in host):
+            raise OptionError("host", "a host name or IP address", host)
+        out["host"] = host
+    if port is not None:
+        out["port"] = check_int("port", port, 1, 65535)
+    return out
 
 
 def add_backend_option(p: argparse.ArgumentParser, text: str) -> None:
@@ -374,6 +428,7 @@ def _make_plant(args: argparse.Namespace, command: str, spec: str, map_path: str
     if scale is not None:
         scale = check_range("time_scale", scale, defaults.MIN_TIME_SCALE, 1e6)
     rig = getattr(args, "rig", None)
+    connection = connection_overrides(args)
     if isinstance(spec, str) and spec.strip().lower().startswith("rig:"):
         if command == "simulate":
             raise OptionError(
@@ -383,11 +438,16 @@ def _make_plant(args: argparse.Namespace, command: str, spec: str, map_path: str
                 spec,
             )
         from ..clock import ScaledClock
+        from ..rig.driver import build_rig_plant
 
         clock = ScaledClock(scale) if scale is not None else None
-        return make_plant(spec, sample_time=ts, rig_config=rig, clock=clock)  # type: ignore[call-arg]
+        name = spec.split(":", 1)[1].strip()
+        return build_rig_plant(name, rig, sample_time=ts, clock=clock, connection=connection)
     if rig is not None:
         raise OptionError("rig", "given only with --plant rig:NAME", rig)
+    if connection:
+        flag = next(iter(connection))
+        raise OptionError(flag, "given only with --plant rig:NAME", connection[flag])
     isolation = getattr(args, "fmu_isolation", defaults.FMU_ISOLATION)
     plant = make_plant(spec, sample_time=ts, map_path=map_path, fmu_isolation=isolation)
     if scale is not None:
@@ -463,6 +523,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
     law_params = _law_params(args, settings)
     plant = _make_plant(args, command, args.plant, args.map)
     guard = FolderGuard(made=args.out is None or not Path(args.out).exists())
+    closing = RigClosing(plant, command)
     try:
         reserve = run_bytes(settings.trials, reference.samples)
         if args.out is not None:
@@ -507,18 +568,66 @@ def execute(args: argparse.Namespace, command: str) -> int:
                 "backend": args.backend,
                 "seed": args.seed,
                 "rig_config": getattr(args, "rig", None),
+                "rig_connection": connection_overrides(args) or None,
                 "time_scale": getattr(args, "time_scale", None),
             },
             designs={args.design: result.as_dict()},
             reporter=RunProgress(settings.trials, reference.samples, interval=interval),
             law=law,
+            on_switch_off=closing.record,
         )
     except BaseException as exc:
         guard.failed(exc)
+        closing.close(failed=True)
         raise
-    finally:
-        plant.stop()  # idempotent; run_to_folder stops it too
+    closing.close(failed=False)
     return _report(args, trial_run, settings.threshold)
+
+
+class RigClosing:
+    """The last word of a command that drove a rig: how it left the heaters.
+
+    :meth:`record` is given to the runner (``on_switch_off``); :meth:`close`
+    stops the plant once more (idempotent; a switch-off that failed is tried
+    again) and, for a measured real-time plant (a rig), writes the closing line
+    on stderr on every way out: ``heaters off, confirmed at zero`` or the failure
+    to confirm.
+    """
+
+    def __init__(self, plant: Any, command: str) -> None:
+        from ..plants.protocol import RealTime
+
+        self.plant, self.command = plant, command
+        self.rig = isinstance(plant, RealTime) and not plant.describe().simulated  # type: ignore[attr-defined]
+        self.last: Any = None
+
+    def record(self, off: Any) -> None:
+        """Keep how the runner left the heaters (a :class:`~workbench.persample.HeatersOff`)."""
+        self.last = off
+
+    def close(self, failed: bool) -> None:
+        """Stop the plant again and say how the heaters are; a failure of this stop is
+        raised only when the run itself did not fail (it names that failure already)."""
+        from ..persample import HeatersOff, shielded
+
+        again: BaseException | None = None
+        with shielded():
+            try:
+                self.plant.stop(success=not failed)
+            except BaseException as exc:  # noqa: BLE001 - said below, raised if nothing else is
+                again = exc
+        if self.rig:
+            off = self.last if self.last is not None else HeatersOff(True, connected=False)
+            if not off.confirmed and again is None:
+                off = HeatersOff(True, note="at a second attempt")  # stop confirmed them now
+            elif again is not None and off.confirmed:
+                text = " ".join(str(again).split()).removeprefix(f"{self.plant.describe().name}: ")
+                off = HeatersOff(False, failure=text.removeprefix("heaters not confirmed off: "))
+            with contextlib.suppress(OSError, ValueError):
+                sys.stderr.write(f"workbench {self.command}: {off.line()}\n")
+                sys.stderr.flush()
+        if again is not None and not failed:
+            raise again
 
 
 def _law_params(args: argparse.Namespace, settings: Any) -> dict[str, object]:
@@ -596,13 +705,19 @@ def _resume(args: argparse.Namespace, command: str) -> int:
         reference = default_reference(int(ref_cfg["samples"]), ts)
     else:
         reference = load_reference(ref_cfg["source"], ts)
-    # the connection as it was unless given again: the rig configuration, the time scale
+    # the connection as it was unless given again: the rig configuration, its host and
+    # port, the time scale
     if command == "run":
         if args.rig is None and cfg.get("rig_config"):
             args.rig = cfg["rig_config"]
+        given = dict(cfg.get("rig_connection") or {})
+        for key in ("host", "port"):
+            if getattr(args, key, None) is None and given.get(key) is not None:
+                setattr(args, key, given[key])
         if args.time_scale is None and cfg.get("time_scale"):
             args.time_scale = float(cfg["time_scale"])
     plant = _make_plant(args, command, spec, cfg.get("plant_details", {}).get("map"))
+    closing = RigClosing(plant, command)
     try:
         say = sys.stderr.write
         say(f"workbench {command}: design model and inner loop ... ")
@@ -638,9 +753,12 @@ def _resume(args: argparse.Namespace, command: str) -> int:
             reporter=RunProgress(
                 settings.trials, reference.samples, interval=_interval(args.progress_interval)
             ),
+            on_switch_off=closing.record,
         )
-    finally:
-        plant.stop()
+    except BaseException:
+        closing.close(failed=True)
+        raise
+    closing.close(failed=False)
     return _report(args, trial_run, settings.threshold)
 
 

@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from typing import Any
@@ -49,6 +50,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     _driver_option(c)
     add_rig_option(c, required=True)
+    from ._trials import add_connection_options
+
+    add_connection_options(c)
     c.add_argument(
         "--repeats", type=int, default=20, help="round trips to time (default 20, 1..10000)"
     )
@@ -113,6 +117,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="stop after this many wall seconds (default: run until Ctrl-C or SIGTERM)",
     )
+    e.add_argument(
+        "--json",
+        action="store_true",
+        help="machine-readable: one JSON object a line on stdout (event listening with host "
+        "and port, serving, every emulator event, stopped with its counts)",
+    )
     e.set_defaults(func=run_emulate)
 
 
@@ -171,10 +181,13 @@ def run_check(args: argparse.Namespace) -> int:
     """Connect to the rig, read, write zeros, time the round trip; heat nothing."""
     from ..plants.protocol import Checkable
     from ..rig.driver import build_rig_plant
+    from ._trials import connection_overrides
 
     repeats = _checked_repeats(args.repeats)
     # the check paces nothing: any sample time inside the watchdog will do
-    plant = build_rig_plant(args.driver, args.rig, sample_time=1e-3)
+    plant = build_rig_plant(
+        args.driver, args.rig, sample_time=1e-3, connection=connection_overrides(args)
+    )
     if not isinstance(plant, Checkable):
         raise OptionError(
             "driver", "a driver whose plant can check itself (Checkable)", args.driver
@@ -235,6 +248,11 @@ def run_emulate(args: argparse.Namespace) -> int:
         duration = check_range("duration", args.duration, 0.0, 1e6, low_open=True, unit="s")
     check_range("time_scale", args.time_scale, defaults.MIN_TIME_SCALE, 1e6)
     check_range("sample_time", args.sample_time, 1e-3, 3600.0, unit="s")
+    as_json = bool(getattr(args, "json", False))
+
+    def event(kind: str, line: str, **fields: object) -> None:
+        _say(json.dumps({"event": kind, **fields}) if as_json else line)
+
     emulator = Emulator(
         config,
         plant=args.plant,
@@ -246,25 +264,38 @@ def run_emulate(args: argparse.Namespace) -> int:
         faults=faults,
         sample_time=args.sample_time,
         ambient=args.ambient,
-        log=lambda line: _say(f"emulator: {line}"),
+        log=lambda line: event("emulator", f"emulator: {line}", message=line),
     )
     port = emulator.start()
-    _say(f"listening on {args.host}:{port}")
-    _say(
+    event("listening", f"listening on {args.host}:{port}", host=args.host, port=port)
+    event(
+        "serving",
         f"serving {config.source} ({config.segments} heaters, watchdog "
         f"{config.connection.watchdog:g} s) over plant {args.plant} at time-scale "
-        f"{args.time_scale:g}"
+        f"{args.time_scale:g}",
+        config=config.source,
+        heaters=config.segments,
+        watchdog_s=config.connection.watchdog,
+        plant=args.plant,
+        time_scale=args.time_scale,
+        faults=list(args.fault),
     )
     t_end = None if duration is None else time.monotonic() + duration
     try:
         while t_end is None or time.monotonic() < t_end:
             time.sleep(0.1 if t_end is None else max(min(0.1, t_end - time.monotonic()), 0.0))
     except KeyboardInterrupt:
+        pass
+    finally:
         emulator.stop()
-        _say("stopped")
-        return 0
-    emulator.stop()
-    _say("stopped")
+    st = emulator.state()
+    event(
+        "stopped",
+        "stopped",
+        heater_commands=st.commands,
+        watchdog_trips=st.watchdog_trips,
+        plant_time_s=st.time,
+    )
     return 0
 
 

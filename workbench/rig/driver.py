@@ -46,6 +46,7 @@ __all__ = [
     "installed_drivers",
     "load_driver",
     "read_config",
+    "find_config",
     "build_rig_plant",
 ]
 
@@ -197,13 +198,47 @@ def load_driver(name: str) -> Driver:
     return found[0].load()
 
 
+def _shipped_configs() -> list[str]:
+    """The names of the rig configurations in ``models/`` (``rig_*.toml``, no suffix)."""
+    from ..rod import models_dir
+
+    try:
+        return sorted(p.stem for p in models_dir().glob("rig*.toml") if p.is_file())
+    except OSError:
+        return []
+
+
+def find_config(path: str | Path) -> Path:
+    """The rig configuration file ``path`` names, found as rod files are.
+
+    ``path`` is a file (relative to the current folder, or absolute), else a file
+    of ``models/`` (:func:`workbench.rod.models_dir`) by its name, with or without
+    ``.toml``: ``rig_modbus``, ``rig_modbus.toml`` and ``models/rig_modbus.toml``
+    all name the shipped one, from any folder. Returns ``path`` itself when none
+    exists (:func:`read_config` refuses it).
+    """
+    from ..rod import models_dir
+
+    p = Path(path)
+    if p.exists() or p.is_absolute():
+        return p
+    names = [p] if p.suffix == ".toml" else [p, p.with_name(p.name + ".toml")]
+    if len(p.parts) > 1 and p.parts[0] == "models":  # the checkout's spelling, anywhere
+        names += [Path(*n.parts[1:]) for n in names]
+    for name in names:
+        for candidate in (name, models_dir() / name):
+            if candidate.is_file():
+                return candidate
+    return p
+
+
 def read_config(path: str | Path) -> tuple[dict[str, Any], str]:
     """Parse a rig configuration file (TOML).
 
     Parameters
     ----------
     path : str or Path
-        A file, or the name of a file in ``models/`` (``rig_modbus.toml``).
+        A file, or the name of one in ``models/`` (:func:`find_config`).
 
     Returns
     -------
@@ -217,20 +252,19 @@ def read_config(path: str | Path) -> tuple[dict[str, Any], str]:
     RigConfigError
         For a missing, unreadable, oversized or malformed file.
     """
-    p = Path(path)
-    if not p.exists() and p.parent == Path(".") and not str(path).startswith("."):
-        from ..rod import models_dir
-
-        if (models_dir() / p).is_file():
-            p = models_dir() / p  # a bare file name: one of the shipped configurations
+    p = find_config(path)
     source = str(path)
     try:
         size = p.stat().st_size
         if not p.is_file():
             raise OSError
     except OSError:
+        shipped = ", ".join(_shipped_configs()) or "none"
         raise RigConfigError(
-            source, "", "an existing rig configuration file (TOML)", source
+            source,
+            "",
+            f"an existing rig configuration file (TOML) or the name of one in models/ ({shipped})",
+            source,
         ) from None
     if size > MAX_CONFIG_BYTES:
         raise RigConfigError(
@@ -248,7 +282,12 @@ def read_config(path: str | Path) -> tuple[dict[str, Any], str]:
 
 
 def build_rig_plant(
-    name: str, config_path: str | Path | None, *, sample_time: float, clock: Any = None
+    name: str,
+    config_path: str | Path | None,
+    *,
+    sample_time: float,
+    clock: Any = None,
+    connection: Mapping[str, object] | None = None,
 ) -> Any:
     """The unconnected plant of driver ``name`` for a configuration file.
 
@@ -265,12 +304,18 @@ def build_rig_plant(
         T_s, s on the plant's clock.
     clock : Clock, optional
         The clock the plant paces itself on; wall time by default.
+    connection : mapping, optional
+        Entries that replace those of the configuration's ``[connection]`` table
+        before it is validated (``workbench run --host H --port P``: the same
+        file pointed at an emulator on another port). Refused for a
+        configuration without that table.
 
     Raises
     ------
     OptionError
-        For an unknown driver, a missing ``--rig``, or a bad configuration
-        (:class:`RigConfigError`).
+        For an unknown driver, a missing ``--rig``, a bad configuration
+        (:class:`RigConfigError`), or ``connection`` with a configuration that
+        has no ``[connection]`` table (named by its first key).
     """
     from ..errors import check_positive
 
@@ -281,6 +326,16 @@ def build_rig_plant(
         raise OptionError("rig", f"given with --plant rig:{name} (its configuration, TOML)", None)
     driver = load_driver(name)
     config, source = read_config(config_path)
+    if connection:
+        table = config.get("connection")
+        if not isinstance(table, dict):
+            key = next(iter(connection))
+            raise OptionError(
+                key,
+                f"given only for a rig configuration with a [connection] table ({source} has none)",
+                connection[key],
+            )
+        config = {**config, "connection": {**table, **dict(connection)}}
     settings = driver.validate(config, source)
     if clock is None:
         from ..clock import MonotonicClock

@@ -18,8 +18,10 @@ temperature (``ambient``, degC) plus the plant's output, plus Gaussian noise
 of standard deviation ``noise`` (K) if asked for.
 
 Faults are injected on demand (:class:`Fault`, ``--fault KIND[:SIGNAL]@K[=VALUE]``),
-from the ``K``-th heater command on (every write of ``Qdot_1`` counts, the zeros a
-driver writes when it connects and between trials too; ``@0`` from the start):
+from the ``K``-th heater command on (every write of ``Qdot_1`` counts, the switch-off
+after a trial too, except a zero written while every heater is already at zero: the
+refreshes that feed the watchdog between trials, the zeros of a cool-down or of a
+driver that connects; ``@0`` from the start):
 
 ``drop@K``
     The connection is dropped and the server stops listening (a cable pulled).
@@ -150,12 +152,14 @@ class EmulatorState:
     time: float  # plant time, s
     heaters: np.ndarray  # W, as held (zero after the watchdog)
     enabled: bool
-    commands: int  # heater commands received (counted on Qdot_1)
+    commands: int  # heater commands received (counted on Qdot_1; a zero over zero is not)
     watchdog_trips: int
     last_write_wall: float | None  # time.monotonic() of the last heater command
     watchdog_trip_wall: float | None  # time.monotonic() when the watchdog last switched off
     outputs: np.ndarray  # K relative to the ambient, plant outputs
     events: list[str] = field(default_factory=list)
+    #: Heater writes accepted, every one (refreshes of zero included).
+    writes: int = 0
     #: Longest wall time between two writes (heater command or enable coil) while the
     #: watchdog was armed (a heater on or the relay closed), s: how well it was fed.
     longest_silence: float = 0.0
@@ -255,6 +259,7 @@ class Emulator:
         self._heaters = np.zeros(config.segments)
         self._enabled = config.enable is None
         self._commands = 0
+        self._writes = 0
         self._trips = 0
         self._last_write: float | None = None
         self._longest_silence = 0.0
@@ -432,9 +437,11 @@ class Emulator:
         if self._active("refuse") is not None and np.any(new[touched] != 0.0):
             return ExcCodes.DEVICE_FAILURE
         before = self._held()
+        refresh = not np.any(new) and not before[0]  # zero over zero: feeds, not counted
         self._heaters = new
         self._fed(before)
-        if 0 in touched:
+        self._writes += 1
+        if 0 in touched and not refresh:
             self._commands += 1
             for i, f in enumerate(self.faults):
                 if f.kind == "drop" and self._commands >= f.sample and i not in self._triggered:
@@ -609,6 +616,7 @@ class Emulator:
                 heaters=self._heaters.copy(),
                 enabled=self._enabled,
                 commands=self._commands,
+                writes=self._writes,
                 watchdog_trips=self._trips,
                 last_write_wall=self._last_write,
                 watchdog_trip_wall=self._trip_wall,

@@ -532,7 +532,7 @@ class ModbusRigPlant:
                 self._write_heaters(np.zeros(S), None)
                 words = self._read_registers(None)
         except (CommunicationError, PlantTimeout) as exc:
-            inner = str(exc).removeprefix(f"{self.name}: ")
+            inner = _inner(exc, self.name)  # a switch-off is at no sample
             raise CommunicationError(self.name, f"heaters not confirmed off: {inner}") from None
         back = np.array([self._value(a, words) for a in self.config.actuators])
         on = [
@@ -633,8 +633,7 @@ class ModbusRigPlant:
         device has gone half its watchdog without a write (then the run must stop)."""
         watchdog = self.config.connection.watchdog
         quiet = time.monotonic() - (self._last_write or 0.0)
-        inner = " ".join(str(exc).split()).removeprefix(f"{self.name}: ")
-        inner = inner.removesuffix(f" at sample {getattr(exc, 'sample', None)}")
+        inner = _inner(exc, self.name)
         if quiet < 0.5 * watchdog:
             self.keep_alive_misses += 1
             return False
@@ -716,6 +715,12 @@ class ModbusRigPlant:
         finally:
             if not was:
                 self.stop()
+
+
+def _inner(exc: BaseException, plant: str) -> str:
+    """The message of a plant fault without the plant's name and the sample it names."""
+    text = " ".join(str(exc).split()).removeprefix(f"{plant}: ")
+    return text.removesuffix(f" at sample {getattr(exc, 'sample', None)}")
 
 
 def _short(exc: BaseException) -> str:
