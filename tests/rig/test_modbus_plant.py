@@ -56,8 +56,22 @@ def test_capabilities_and_nothing_connected_before_connect(make_config, emulator
     plant.stop()  # never connected: nothing to do, no error
 
 
-def test_step_response_through_modbus_matches_the_model(make_config, emulators) -> None:
-    em, plant = _rig(make_config, emulators)
+class _LockStep(Emulator):
+    """The emulator's rod advanced one sample per heater command (an I/O module whose
+    cyclic task latches at each command): a reading does not depend on when it comes."""
+
+    def plant_time(self) -> float:
+        return self._commands * self.sample_time
+
+
+def test_step_response_through_modbus_matches_the_model(make_config) -> None:
+    _, served = make_config()
+    em = _LockStep(served, plant="midr:3", host="127.0.0.1", port=0, time_scale=SCALE)
+    em.start(timeout=30.0)
+    path, _ = make_config(port=em.port)
+    plant = make_plant(
+        "rig:modbus", sample_time=1.0, rig_config=str(path), clock=ScaledClock(SCALE)
+    )
     model: Any = make_plant("midr:3", sample_time=1.0)
     n, q1 = 30, 10.0
     expected = model.simulate(np.tile(_inputs(q1), (n, 1)))[1:]
@@ -68,10 +82,10 @@ def test_step_response_through_modbus_matches_the_model(make_config, emulators) 
         samples = [plant.step_timed(_inputs(q1)) for _ in range(n)]
     finally:
         plant.stop()
+        em.stop()
     y = np.array([s.outputs for s in samples])
-    # tolerance: half a count (0.005 K) plus half a sample of timing at the steepest slope
-    slope = np.max(np.abs(np.diff(expected, axis=0)), axis=0)
-    assert np.all(np.abs(y - expected) <= 0.006 + 0.5 * slope[None, :] + 1e-3), y - expected
+    # the emulator's 20 steps per sample against one exact step: half a count (0.005 K)
+    assert np.all(np.abs(y - expected) <= 0.006), y - expected
     assert y[-1, 0] > 0.3  # it heated: a wrong unit or channel cannot pass
     applied = np.array([s.applied for s in samples])
     assert np.allclose(applied[:, 0], q1) and np.allclose(applied[:, 1:4], 0.0)
@@ -126,7 +140,7 @@ def test_check_heats_nothing_and_reports_round_trip(make_config, emulators) -> N
     assert all(a["read_back_W"] == 0.0 for a in report["actuators"].values())
     assert report["round_trip_s"]["median"] > 0
     st = em.state()
-    assert np.all(st.heaters == 0.0) and st.commands >= 5
+    assert np.all(st.heaters == 0.0) and st.writes >= 5  # zeros written (over zeros)
 
 
 def _float32_mid2(cfg: dict) -> None:

@@ -531,7 +531,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
         else:
             store = guard.store = RunStore(new_run_dir(defaults.RUNS_DIR, command), reserve=reserve)
         out = store.path
-        say = sys.stderr.write
+        say = closing.say
         say(f"workbench {command}: design model and inner loop ... ")
         loop = InnerLoop.design(design_model())
         say(f"N = {loop.N:.4f}\n")
@@ -600,6 +600,12 @@ class RigClosing:
         self.plant, self.command = plant, command
         self.rig = isinstance(plant, RealTime) and not plant.describe().simulated  # type: ignore[attr-defined]
         self.last: Any = None
+        self._open = False  # a line on stderr waits for its end ("design ... ")
+
+    def say(self, text: str) -> None:
+        """Write ``text`` on stderr (the command's own lines), knowing whether a line is open."""
+        sys.stderr.write(text)
+        self._open = bool(text) and not text.endswith("\n")
 
     def record(self, off: Any) -> None:
         """Keep how the runner left the heaters (a :class:`~workbench.persample.HeatersOff`)."""
@@ -624,8 +630,10 @@ class RigClosing:
                 text = " ".join(str(again).split()).removeprefix(f"{self.plant.describe().name}: ")
                 off = HeatersOff(False, failure=text.removeprefix("heaters not confirmed off: "))
             with contextlib.suppress(OSError, ValueError):
-                sys.stderr.write(f"workbench {self.command}: {off.line()}\n")
+                end = "\n" if self._open else ""  # cut short ("design ... "): a line of its own
+                sys.stderr.write(f"{end}workbench {self.command}: {off.line()}\n")
                 sys.stderr.flush()
+                self._open = False
         if again is not None and not failed:
             raise again
 
@@ -719,7 +727,7 @@ def _resume(args: argparse.Namespace, command: str) -> int:
     plant = _make_plant(args, command, spec, cfg.get("plant_details", {}).get("map"))
     closing = RigClosing(plant, command)
     try:
-        say = sys.stderr.write
+        say = closing.say
         say(f"workbench {command}: design model and inner loop ... ")
         loop = InnerLoop.design(design_model())
         say(f"N = {loop.N:.4f}\n")
