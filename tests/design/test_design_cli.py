@@ -53,7 +53,7 @@ def test_json_keys_exactly_and_paper_value(capsys):
     assert doc["hinf"] <= doc["hinf_exact"] <= doc["hinf"] * (1 + 1e-3)
 
 
-def test_casadi_json_on_a_real_stdout_is_clean():
+def test_casadi_json_on_a_real_stdout_is_clean(capsys):
     # a subprocess has a real stdout, where solver banners would land
     out = subprocess.run(
         [
@@ -80,14 +80,10 @@ def test_casadi_json_on_a_real_stdout_is_clean():
     # a real solve, judged by the success rule: exit 0, verified, and cvxpy's optimum
     assert out.returncode == 0 and doc["status"] == "Solve_Succeeded"
     assert doc["verified"]["passed"] is True and doc["verified"]["gap"] <= 1e-6
-    ref = subprocess.run(
-        [sys.executable, "-m", "workbench.cli", "design", "--method", "hinf", "--grid", "200",
-         "--json"],
-        capture_output=True,
-        text=True,
-        check=True,
-    )  # fmt: skip
-    assert doc["objective"] == pytest.approx(json.loads(ref.stdout)["objective"], abs=1e-6)
+    # cvxpy's optimum in this process (only CasADi's banners need the real stdout)
+    assert main(["design", "--method", "hinf", "--grid", "200", "--json"]) == 0
+    ref = json.loads(capsys.readouterr().out)
+    assert doc["objective"] == pytest.approx(ref["objective"], abs=1e-6)
 
 
 def test_human_output_and_exports(tmp_path, capsys):
@@ -132,10 +128,9 @@ def test_not_installed_solver_names_the_installed(capsys):
     assert "CLARABEL" in capsys.readouterr().err
 
 
-def test_bad_method_is_an_argparse_error():
-    with pytest.raises(SystemExit) as exc:
-        main(["design", "--method", "h2"])
-    assert exc.value.code == 2
+def test_bad_method_is_an_argparse_error(capsys):
+    assert main(["design", "--method", "h2"]) == 2  # the parser's refusal, returned
+    assert "--method must be one of" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("backend", ["cvxpy", "casadi"])
