@@ -98,7 +98,7 @@ def test_watchdog_fed_before_the_first_sample_and_during_a_redesign(
 ) -> None:
     from workbench.disturbances import DisturbanceSettings
     from workbench.innerloop import InnerLoop
-    from workbench.laws import LawContext, PaperLaw
+    from workbench.laws import ConvergenceWarning, LawContext, PaperLaw
     from workbench.learning import LearningFilter
     from workbench.qfilter import QFilter
     from workbench.reference import Reference
@@ -122,7 +122,11 @@ def test_watchdog_fed_before_the_first_sample_and_during_a_redesign(
     monkeypatch.setattr(RunStore, "begin_trial", slow_begin)
     loop, qfilter, learning = InnerLoop.paper(), QFilter(), LearningFilter([0.2])
     reference = Reference(np.full(8, 0.3), 1.0, "constant")
-    law = _SlowLaw(PaperLaw(LawContext(loop, 8, (-40.0, 40.0), qfilter, learning)), 2.5, em)
+    # one tap is not certified to converge on this loop (1.03): forced, the law's
+    # convergence is not what this test is about
+    with pytest.warns(ConvergenceWarning):
+        paper = PaperLaw(LawContext(loop, 8, (-40.0, 40.0), qfilter, learning), {"force": 1})
+    law = _SlowLaw(paper, 2.5, em)
     done = run_trials(
         plant, loop, qfilter, learning, reference,
         DisturbanceSettings(from_trial=99, noise_std=0.0),
