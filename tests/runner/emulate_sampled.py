@@ -8,7 +8,7 @@ heat flow written during sample k acts over the whole of sample k. That takes
 the loopback latency out of the comparison with the simulation (at time-scale
 200 one sample lasts 5 ms of wall time, and a Modbus round trip on a loaded
 machine is 1-10 ms). With ``lockstep`` the plant takes one sample per heater
-command instead of one per T_s of scaled time (the runner still paces itself at
+write instead of one per T_s of scaled time (the runner still paces itself at
 SCALE): a scheduling stall of the test machine then delays the rod with the
 runner instead of holding a stale heat flow. Stops on SIGTERM or SIGINT, or
 after 30 minutes.
@@ -25,10 +25,17 @@ from workbench.rig.modbus.config import parse
 
 
 class LockStep(Emulator):
-    """The plant advanced by one sample per heater command (counted on Qdot_1)."""
+    """The plant advanced by one sample per heater write.
+
+    Every write counts, the zeros of a cool-down and the keep-alive's refreshes
+    too (the emulator's heater commands leave out a zero over zero: counted on
+    them, the plant would stand still in a cool-down that then never settles);
+    the keep-alive pauses while a trial writes, so a trial's samples are one
+    plant step each and the extra steps are heater-off time between trials.
+    """
 
     def plant_time(self) -> float:
-        return self._commands * self.sample_time
+        return self._writes * self.sample_time
 
     def _watchdog_expiry(self) -> float:
         return math.inf  # the watchdog is tested on the clocked emulator (tests/rig)
