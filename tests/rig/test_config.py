@@ -95,6 +95,8 @@ BAD: list[tuple[Callable[[dict[str, Any]], None], str]] = [
     (_set("connection.host", ""), "connection.host"),
     (_set("connection.host", 5), "connection.host"),
     (_set("connection.host", "a b"), "connection.host"),
+    (_set("connection.host", ".."), "connection.host"),
+    (_set("connection.host", "-lab"), "connection.host"),
     (_set("connection.device_id", 256), "connection.device_id"),
     (_set("connection.device_id", -1), "connection.device_id"),
     (_set("connection.timeout", 0), "connection.timeout"),

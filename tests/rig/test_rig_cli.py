@@ -77,6 +77,9 @@ def test_the_shipped_file_by_name_pointed_at_an_emulator_with_host_and_port(
         (["--port", "70000"], "--port must be an integer from 1 to 65535"),
         (["--host", ""], "--host must be a host name or IP address"),
         (["--host", "a b"], "--host must be a host name or IP address"),
+        (["--host", ".."], "--host must be a host name or IP address"),  # idna fails at connect
+        (["--host", "a\x00b"], "--host must be a text without NUL bytes"),  # the parser's
+        (["--host", "x" * 300], "--host must be a host name or IP address"),
         (["--rig", "nosuch"], "or the name of one in models/ (rig_modbus)"),
     ],
 )

@@ -253,15 +253,16 @@ def connection_overrides(args: argparse.Namespace) -> dict[str, object]:
     Raises
     ------
     OptionError
-        ``host`` (empty or with blanks) or ``port`` (not 1..65535); either one
-        without ``--plant rig:NAME`` / ``--rig``.
+        ``host`` (no IP address or host name: :func:`~workbench.rig.driver.is_host`)
+        or ``port`` (not 1..65535); either one without ``--plant rig:NAME`` / ``--rig``.
     """
     from ..errors import check_int
+    from ..rig.driver import is_host
 
     out: dict[str, object] = {}
     host, port = getattr(args, "host", None), getattr(args, "port", None)
     if host is not None:
-        if not host.strip() or any(ch.isspace() for ch in host):
+        if not is_host(host):
             raise OptionError("host", "a host name or IP address", host)
         out["host"] = host
     if port is not None:

@@ -47,6 +47,7 @@ __all__ = [
     "load_driver",
     "read_config",
     "find_config",
+    "is_host",
     "build_rig_plant",
 ]
 
@@ -196,6 +197,33 @@ def load_driver(name: str) -> Driver:
             "plant", f"rig:NAME registered by one package only (it is by {pkgs})", spec
         )
     return found[0].load()
+
+
+def is_host(text: object) -> bool:
+    """Whether ``text`` is an IP address or a host name a resolver takes.
+
+    A name is at most 253 characters of labels of 1 to 63 (letters, digits,
+    hyphens, not at either end; an internationalised name in its IDNA form),
+    separated by dots, with an optional trailing dot: ``..``, blanks or a
+    NUL are refused here rather than by the socket layer at connect.
+    """
+    import ipaddress
+    import re
+
+    if not isinstance(text, str) or not text:
+        return False
+    try:
+        ipaddress.ip_address(text)
+        return True
+    except ValueError:
+        pass
+    try:
+        name = text.encode("idna").decode("ascii")
+    except UnicodeError:
+        return False
+    labels = name.removesuffix(".").split(".")
+    label = re.compile(r"[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?")
+    return len(name) <= 253 and all(label.fullmatch(part) for part in labels)
 
 
 def _shipped_configs() -> list[str]:

@@ -54,7 +54,7 @@ from typing import Any
 
 from ... import defaults
 from ...fmu.units import PERCENT, UNITS
-from ..driver import RigConfigError
+from ..driver import RigConfigError, is_host
 
 __all__ = ["DTYPES", "Register", "SignalMap", "Connection", "ModbusConfig", "parse"]
 
@@ -315,7 +315,7 @@ def _connection(c: _Checker, cfg: Mapping[str, Any]) -> Connection:
     conn = c.table(cfg, "connection")
     c.keys(conn, "connection", {"host", "port", "device_id", "timeout", "retries", "watchdog"})
     host = conn.get("host")
-    if not isinstance(host, str) or not host.strip() or any(ch.isspace() for ch in host):
+    if not is_host(host):
         raise c.fail("connection.host", "a host name or IP address", host)
     return Connection(
         host=host,
