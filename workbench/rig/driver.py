@@ -34,7 +34,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, TypeGuard, runtime_checkable
 
 from ..errors import OptionError
 
@@ -199,7 +199,7 @@ def load_driver(name: str) -> Driver:
     return found[0].load()
 
 
-def is_host(text: object) -> bool:
+def is_host(text: object) -> TypeGuard[str]:
     """Whether ``text`` is an IP address or a host name a resolver takes.
 
     A name is at most 253 characters of labels of 1 to 63 (letters, digits,
