@@ -42,6 +42,15 @@ WATCHDOG = 1.0
 QUIET = 0.5
 
 
+def _served(make_config, emulators, scale: float, **conn: Any) -> tuple[Any, Path]:
+    """An emulator (midr:3 at ``scale``) of a configuration, and that configuration's file
+    pointed at it."""
+    _, served = make_config(**conn)
+    em = emulators(served, time_scale=scale)
+    path, _ = make_config(port=em.port, **conn)
+    return em, path
+
+
 def _reference(path: Path, samples: int) -> Path:
     path.write_text("0.3\n" * samples)
     return path
@@ -52,9 +61,7 @@ def test_watchdog_fed_through_a_30_s_pause_between_trials(
 ) -> None:
     # at time-scale 1.6 a sample is 0.625 s of wall time and the 30 s pause 18.75 s: the
     # pause's own zero commands alone would leave the device 0.625 s without a write
-    _, served = make_config(watchdog=WATCHDOG)
-    em = emulators(served, plant="midr:3", time_scale=1.6)
-    path, _ = make_config(port=em.port, watchdog=WATCHDOG)
+    em, path = _served(make_config, emulators, 1.6, watchdog=WATCHDOG)
     out = tmp_path / "run"
     argv = ["run", "--plant", "rig:modbus", "--rig", str(path), "--time-scale", "1.6"]
     argv += ["--trials", "2", "--reference", str(_reference(tmp_path / "ref.csv", 6))]
@@ -105,9 +112,7 @@ def test_watchdog_fed_before_the_first_sample_and_during_a_redesign(
     from workbench.runstore import RunStore
     from workbench.trials import TrialSettings, run_trials
 
-    _, served = make_config(watchdog=WATCHDOG)
-    em = emulators(served, plant="midr:3", time_scale=5.0)
-    path, _ = make_config(port=em.port, watchdog=WATCHDOG)
+    em, path = _served(make_config, emulators, 5.0, watchdog=WATCHDOG)
     plant = make_plant("rig:modbus", sample_time=1.0, rig_config=str(path), clock=ScaledClock(5))
     # the first trial's file takes 2 s to make (a disk behind another process's writes):
     # between connect and sample 1 nothing of the trial writes to the device meanwhile
@@ -149,9 +154,7 @@ def test_watchdog_fed_before_the_first_sample_and_during_a_redesign(
 
 
 def _plant(make_config, emulators, scale: float = 10.0, **conn: Any) -> tuple[Any, Any]:
-    _, served = make_config(**conn)
-    em = emulators(served, time_scale=scale)
-    path, _ = make_config(port=em.port, **conn)
+    em, path = _served(make_config, emulators, scale, **conn)
     plant = make_plant(
         "rig:modbus", sample_time=1.0, rig_config=str(path), clock=ScaledClock(scale)
     )

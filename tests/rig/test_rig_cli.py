@@ -17,7 +17,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
@@ -109,18 +108,9 @@ def test_rig_files_are_found_by_name_from_any_folder(tmp_path: Path, monkeypatch
     assert find_config("nosuch") == Path("nosuch")
 
 
-def _wait(predicate, timeout: float, what: str) -> None:  # noqa: ANN001
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"not within {timeout:g} s: {what}")
-
-
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_an_interrupted_rig_run_closes_with_the_heaters_confirmed_off(
-    shipped_emulator, tmp_path: Path, signum, code
+    shipped_emulator, rigkit, tmp_path: Path, signum, code
 ) -> None:
     em = shipped_emulator
     argv = [sys.executable, "-m", "workbench.cli", "run", "--plant", "rig:modbus"]
@@ -131,7 +121,7 @@ def test_an_interrupted_rig_run_closes_with_the_heaters_confirmed_off(
     with open(tmp_path / "err.txt", "w") as err:
         proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=err)
     try:
-        _wait(
+        rigkit.wait_for(
             lambda: proc.poll() is not None or (em.state().commands > 10),
             240.0,
             "the runner heating",
@@ -152,7 +142,7 @@ def test_an_interrupted_rig_run_closes_with_the_heaters_confirmed_off(
 
 
 def test_an_interrupt_before_the_rig_is_connected_says_nothing_was_commanded(
-    shipped_emulator, tmp_path: Path
+    shipped_emulator, rigkit, tmp_path: Path
 ) -> None:
     em = shipped_emulator
     argv = [sys.executable, "-m", "workbench.cli", "run", "--plant", "rig:modbus"]
@@ -161,7 +151,7 @@ def test_an_interrupt_before_the_rig_is_connected_says_nothing_was_commanded(
     with open(tmp_path / "err.txt", "w") as err:
         proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=err)
     try:  # the design takes seconds: interrupted there, before the rig is connected
-        _wait(
+        rigkit.wait_for(
             lambda: (
                 "design proposed" in (tmp_path / "err.txt").read_text() or proc.poll() is not None
             ),
