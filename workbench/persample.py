@@ -312,6 +312,13 @@ class HeatersOff:
     connected: bool = True
     note: str = ""
 
+    @classmethod
+    def not_confirmed(cls, failure: BaseException, plant: str) -> HeatersOff:
+        """The heaters left unconfirmed by ``failure`` of plant ``plant`` (its message
+        without the plant's name and the ``heaters not confirmed off:`` in front)."""
+        text = " ".join(str(failure).split()).removeprefix(f"{plant}: ")
+        return cls(False, failure=text.removeprefix("heaters not confirmed off: "))
+
     def line(self) -> str:
         """The closing line (``heaters off, confirmed at zero``, or the failure to confirm)."""
         if self.confirmed and not self.connected:

@@ -869,8 +869,7 @@ def _heaters_off(
 ) -> HeatersOff:
     """How the run left the heaters, for :class:`HeatersOff`'s closing line."""
     if failure is not None:
-        text = " ".join(str(failure).split()).removeprefix(f"{plant}: ")
-        return HeatersOff(False, failure=text.removeprefix("heaters not confirmed off: "))
+        return HeatersOff.not_confirmed(failure, plant)
     read_back = tuple(float(x) for x in back) if back is not None else ()
     return HeatersOff(True, read_back=read_back, connected=connected)
 

@@ -641,8 +641,7 @@ class RigClosing:
             if not off.confirmed and again is None:
                 off = HeatersOff(True, note="at a second attempt")  # stop confirmed them now
             elif again is not None and off.confirmed:
-                text = " ".join(str(again).split()).removeprefix(f"{self.plant.describe().name}: ")
-                off = HeatersOff(False, failure=text.removeprefix("heaters not confirmed off: "))
+                off = HeatersOff.not_confirmed(again, self.plant.describe().name)
             with contextlib.suppress(OSError, ValueError):
                 end = "\n" if self._open else ""  # cut short ("design ... "): a line of its own
                 sys.stderr.write(f"{end}workbench {self.command}: {off.line()}\n")
