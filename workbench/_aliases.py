@@ -62,6 +62,7 @@ MOVED = {
     "workbench.verdicts": "workbench.report.verdicts",
     "workbench.figstyle": "workbench.core.figstyle",
     "workbench.steps": "workbench.runner.steps",
+    "workbench.keepalive": "workbench.runner.keepalive",
 }
 
 

@@ -18,8 +18,10 @@ temperature (``ambient``, degC) plus the plant's output, plus Gaussian noise
 of standard deviation ``noise`` (K) if asked for.
 
 Faults are injected on demand (:class:`Fault`, ``--fault KIND[:SIGNAL]@K[=VALUE]``),
-from the ``K``-th heater command on (every write of ``Qdot_1`` counts, the zeros a
-driver writes when it connects and between trials too; ``@0`` from the start):
+from the ``K``-th heater command on (every write of ``Qdot_1`` counts, the switch-off
+after a trial too, except a zero written while every heater is already at zero: the
+refreshes that feed the watchdog between trials, the zeros of a cool-down or of a
+driver that connects; ``@0`` from the start):
 
 ``drop@K``
     The connection is dropped and the server stops listening (a cable pulled).
@@ -150,12 +152,20 @@ class EmulatorState:
     time: float  # plant time, s
     heaters: np.ndarray  # W, as held (zero after the watchdog)
     enabled: bool
-    commands: int  # heater commands received (counted on Qdot_1)
+    commands: int  # heater commands received (counted on Qdot_1; a zero over zero is not)
     watchdog_trips: int
     last_write_wall: float | None  # time.monotonic() of the last heater command
     watchdog_trip_wall: float | None  # time.monotonic() when the watchdog last switched off
     outputs: np.ndarray  # K relative to the ambient, plant outputs
     events: list[str] = field(default_factory=list)
+    #: Heater writes accepted, every one (refreshes of zero included).
+    writes: int = 0
+    #: Longest wall time between two writes (heater command or enable coil) while the
+    #: watchdog was armed (a heater on or the relay closed), s: how well it was fed.
+    longest_silence: float = 0.0
+    #: The same while every heater was held at zero with the relay closed (between
+    #: trials: what only the runner's keep-alive feeds), s.
+    longest_idle_silence: float = 0.0
 
 
 class Emulator:
@@ -249,8 +259,11 @@ class Emulator:
         self._heaters = np.zeros(config.segments)
         self._enabled = config.enable is None
         self._commands = 0
+        self._writes = 0
         self._trips = 0
         self._last_write: float | None = None
+        self._longest_silence = 0.0
+        self._longest_idle = 0.0
         self._trip_wall: float | None = None
         self._triggered: set[int] = set()
         self._frozen: dict[str, float] = {}
@@ -274,13 +287,32 @@ class Emulator:
 
     def _watchdog_expiry(self) -> float:
         """Plant time at which the watchdog switches off (inf if nothing is on)."""
-        if self._last_write is None or not (np.any(self._heaters) or self._enabled_relay()):
+        if self._last_write is None or not self._armed():
             return math.inf
         wall = self._last_write + self.config.connection.watchdog
         return (wall - self._origin) * self.time_scale
 
     def _enabled_relay(self) -> bool:
         return self.config.enable is not None and self._enabled
+
+    def _fed(self, before: tuple[bool, bool]) -> None:
+        """A write that feeds the watchdog came now; ``before``: (a heater was on, the relay
+        was closed) until it came."""
+        now = time.monotonic()
+        on, closed = before
+        if self._last_write is not None and (on or closed):
+            gap = now - self._last_write
+            self._longest_silence = max(self._longest_silence, gap)
+            if closed and not on:
+                self._longest_idle = max(self._longest_idle, gap)
+        self._last_write = now
+
+    def _held(self) -> tuple[bool, bool]:
+        """(a heater is on, the enable relay is closed)."""
+        return bool(np.any(self._heaters)), self._enabled_relay()
+
+    def _armed(self) -> bool:
+        return any(self._held())
 
     def _advance(self) -> None:
         """Step the plant up to now with the heaters held (the watchdog acting on time)."""
@@ -404,9 +436,12 @@ class Emulator:
             return ExcCodes.DEVICE_FAILURE
         if self._active("refuse") is not None and np.any(new[touched] != 0.0):
             return ExcCodes.DEVICE_FAILURE
+        before = self._held()
+        refresh = not np.any(new) and not before[0]  # zero over zero: feeds, not counted
         self._heaters = new
-        self._last_write = time.monotonic()
-        if 0 in touched:
+        self._fed(before)
+        self._writes += 1
+        if 0 in touched and not refresh:
             self._commands += 1
             for i, f in enumerate(self.faults):
                 if f.kind == "drop" and self._commands >= f.sample and i not in self._triggered:
@@ -461,8 +496,9 @@ class Emulator:
             if address <= en < address + len(values):
                 if self._active("refuse-all") is not None:
                     return ExcCodes.DEVICE_FAILURE
+                before = self._held()
                 self._enabled = bool(values[en - address])
-                self._last_write = time.monotonic()
+                self._fed(before)
             return None
         offset = address // 16 - start
         bits = SimUtils.registersToBits(regs[offset : offset + count])
@@ -580,11 +616,14 @@ class Emulator:
                 heaters=self._heaters.copy(),
                 enabled=self._enabled,
                 commands=self._commands,
+                writes=self._writes,
                 watchdog_trips=self._trips,
                 last_write_wall=self._last_write,
                 watchdog_trip_wall=self._trip_wall,
                 outputs=self._y.copy(),
                 events=list(self._events),
+                longest_silence=self._longest_silence,
+                longest_idle_silence=self._longest_idle,
             )
 
     def __enter__(self) -> Emulator:
