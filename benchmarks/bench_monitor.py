@@ -217,7 +217,7 @@ def _done(folder: Path) -> int:
 
 
 def _lateness(folder: Path, ts: float) -> dict[int, np.ndarray]:
-    from workbench.runfolder.store import load_run
+    from workbench.runfolder import load_run
 
     run = load_run(folder)
     out = {}

@@ -2,7 +2,7 @@
 
 ``workbench simulate`` and ``workbench reproduce`` run the trials with every
 trial saved as it completes: the command opens the run folder with its space
-probe (:class:`workbench.runfolder.store.RunStore` with ``reserve``), then
+probe (:class:`workbench.runfolder.RunStore` with ``reserve``), then
 :func:`workbench.runner.trials.run_to_folder` writes config, designs, every trial
 (HDF5, fsynced), and at the end metrics and MATLAB file. This benchmark opens
 and runs the folder the same way.
@@ -71,7 +71,7 @@ def rows(quick: bool = False) -> list[Row]:
     from workbench.control.innerloop import InnerLoop
     from workbench.design import DesignProblem, DesignSettings, solve
     from workbench.plants import make_plant
-    from workbench.runfolder.store import RunStore
+    from workbench.runfolder import RunStore
     from workbench.runner.trials import TrialSettings, run_bytes, run_to_folder, run_trials
     from workbench.signals.disturbances import DisturbanceSettings
     from workbench.signals.reference import default_reference

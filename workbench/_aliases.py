@@ -5,7 +5,7 @@ Until the workbench grouped its modules into packages by layer (issue 19), ``wor
 package, and scripts, notebooks and the README use those paths. A finder at the end of
 ``sys.meta_path`` maps each old name to the module's new home when (and only when) it is
 imported, so ``import workbench.runstore`` and ``from workbench.trials import run_trials`` give
-the same module objects as ``workbench.runfolder.store`` and ``workbench.runner.trials``, and
+the same module objects as ``workbench.runfolder`` and ``workbench.runner.trials``, and
 the command line's lazy imports stay lazy.
 """
 
@@ -52,7 +52,7 @@ MOVED = {
     "workbench.fmu.mapping": "workbench.fmi.mapping",
     "workbench.fmu.errors": "workbench.fmi.errors",
     "workbench.plants.fmu": "workbench.fmi.plant",
-    "workbench.runstore": "workbench.runfolder.store",
+    "workbench.runstore": "workbench.runfolder",
     "workbench.trials": "workbench.runner.trials",
     "workbench.persample": "workbench.runner.persample",
     "workbench.interlocks": "workbench.runner.interlocks",

@@ -124,7 +124,7 @@ def test_any_four_column_profile_runs_and_resumes_as_the_uninterrupted_run(
         run_mimo_trials,
     )
     from workbench.plants import make_plant
-    from workbench.runfolder.store import load_run
+    from workbench.runfolder import load_run
     from workbench.signals.disturbances import DisturbanceSettings
 
     csv = tmp_path / "profile.csv"

@@ -16,7 +16,7 @@ import pytest
 
 from workbench.cli import main
 from workbench.core import defaults
-from workbench.runfolder.store import load_run, run_state
+from workbench.runfolder import load_run, run_state
 
 REDUCED = [
     "--mimo-taps",

@@ -17,7 +17,7 @@ from workbench.mimo import (
 )
 from workbench.mimo.trials import rod_profiles
 from workbench.plants import make_plant
-from workbench.runfolder.store import load_run
+from workbench.runfolder import load_run
 from workbench.signals.disturbances import DisturbanceSettings
 
 
@@ -150,7 +150,7 @@ def test_resume_after_ctrl_c_gives_the_uninterrupted_run(design, loop4, tmp_path
 
 
 def test_resume_and_a_second_run_are_refused_where_they_do_not_fit(design, loop4, tmp_path):
-    from workbench.runfolder.store import run_state
+    from workbench.runfolder import run_state
 
     out = tmp_path / "run"
     _small(design, loop4, out=out)
@@ -197,7 +197,7 @@ def test_default_profile_heats_1_and_2_then_3_and_4_at_low_frequency():
 
 
 def test_a_folder_a_live_run_owns_is_refused_before_any_trial(design, loop4, tmp_path):
-    from workbench.runfolder.store import RunStore
+    from workbench.runfolder import RunStore
 
     out = tmp_path / "run"
     owner = RunStore(out)  # a live run of this process holds the lock and beats

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from workbench.runfolder.store import RunStore
+from workbench.runfolder import RunStore
 
 #: Unit and meaning of the signals of the hand-made streamed trials (as a rig run names them).
 DESCRIPTIONS = {

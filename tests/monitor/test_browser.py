@@ -28,7 +28,7 @@ from pathlib import Path
 
 import pytest
 
-from workbench.runfolder.store import load_run
+from workbench.runfolder import load_run
 
 pytestmark = pytest.mark.slow
 

@@ -61,7 +61,7 @@ def test_margins_against_hand_worked_numbers(kit):
 
 
 def _reader_with(tmp_path, kit, config, trials: int, live_samples: int | None) -> RunReader:
-    from workbench.runfolder.store import RunStore
+    from workbench.runfolder import RunStore
 
     s = RunStore(tmp_path / "r")
     s.write_config(config)

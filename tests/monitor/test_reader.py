@@ -13,7 +13,7 @@ import numpy as np
 
 from workbench.monitor.channels import layout
 from workbench.monitor.reader import RunReader
-from workbench.runfolder.store import load_run
+from workbench.runfolder import load_run
 
 
 def _poll_until(reader, predicate, kit, what):

@@ -23,7 +23,7 @@ import pytest
 from httpx_sse import connect_sse
 
 from workbench.monitor.app import is_loopback
-from workbench.runfolder.store import RunStore, load_run
+from workbench.runfolder import RunStore, load_run
 
 
 def _raw(port: int, method: str, path: str, host: str | None = None) -> tuple[int, bytes]:

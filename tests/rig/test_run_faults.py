@@ -16,7 +16,7 @@ import pytest
 
 from workbench.cli import main
 from workbench.rig.emulator import parse_fault
-from workbench.runfolder.store import load_run
+from workbench.runfolder import load_run
 
 #: Samples of the short trials of these runs.
 SAMPLES = 30

@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 from workbench.cli import main
-from workbench.runfolder.store import load_run
+from workbench.runfolder import load_run
 
 SHIPPED = Path(__file__).resolve().parents[2] / "models" / "rig_modbus.toml"
 #: Time scale of the emulator (>= 200 by the issue); WORKBENCH_FIG8_TIME_SCALE overrides.

@@ -11,7 +11,7 @@ from workbench.core import defaults
 from workbench.core.errors import ImplausibleValue, InterlockTripped, OptionError, PlantFault
 from workbench.core.protocols import PlantInfo, heat_flow_inputs, midpoint_outputs
 from workbench.plants import make_plant
-from workbench.runfolder.store import load_run
+from workbench.runfolder import load_run
 from workbench.runner.interlocks import Interlocks, InterlockSettings
 from workbench.runner.trials import TrialSettings, run_trials
 from workbench.signals.disturbances import DisturbanceSettings

@@ -17,7 +17,7 @@ from workbench.core.clock import VirtualClock
 from workbench.core.errors import OptionError
 from workbench.plants import make_plant
 from workbench.plants.paced import PacedPlant
-from workbench.runfolder.store import load_run
+from workbench.runfolder import load_run
 from workbench.runner.trials import TrialSettings, run_trials
 from workbench.signals.disturbances import DisturbanceSettings
 from workbench.signals.reference import default_reference

@@ -18,7 +18,7 @@ from workbench.core.errors import (
 )
 from workbench.plants import make_plant
 from workbench.plants.paced import PacedPlant
-from workbench.runfolder.store import load_run
+from workbench.runfolder import load_run
 from workbench.runner.cooldown import CooldownSettings
 from workbench.runner.interlocks import InterlockSettings
 from workbench.runner.progress import RunProgress

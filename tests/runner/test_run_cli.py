@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from workbench.cli import main
-from workbench.runfolder.store import load_run
+from workbench.runfolder import load_run
 from workbench.signals.reference import default_reference
 
 

@@ -21,12 +21,12 @@ import pytest
 import scipy.io
 
 from workbench.core.errors import OptionError
-from workbench.runfolder.store import RunStore, load_run, run_state
+from workbench.runfolder import RunStore, load_run, run_state
 
 
 def salvage_run(source, out):
-    """``runfolder.store.salvage_run`` (imported here: the other tests run without it)."""
-    from workbench.runfolder.store import salvage_run as salvage
+    """``runfolder.salvage_run`` (imported here: the other tests run without it)."""
+    from workbench.runfolder import salvage_run as salvage
 
     return salvage(source, out)
 

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from workbench.core.errors import OptionError
-from workbench.runfolder.store import RunStore, load_run
+from workbench.runfolder import RunStore, load_run
 
 TIMEOUT = 240.0  # s: the longest any command of these tests may take
 
@@ -40,7 +40,7 @@ def _last_line(err: str) -> str:
 # -- injected: the allocation before a trial's write fails ---------------------------------------
 _INJECT = """
 import ctypes, errno, sys
-import workbench.runstore as store
+import workbench.runfolder.disk as store
 calls = []
 def fallocate(fd, mode, offset, length):
     calls.append(1)

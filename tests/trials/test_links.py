@@ -19,12 +19,12 @@ import numpy as np
 import pytest
 
 from workbench.core.errors import OptionError, RunFailure
-from workbench.runfolder.store import RunStore, export_run, load_run
+from workbench.runfolder import RunStore, export_run, load_run
 
 
 def salvage_run(source, out):
-    """``runfolder.store.salvage_run`` (imported here: the other tests run without it)."""
-    from workbench.runfolder.store import salvage_run as salvage
+    """``runfolder.salvage_run`` (imported here: the other tests run without it)."""
+    from workbench.runfolder import salvage_run as salvage
 
     return salvage(source, out)
 

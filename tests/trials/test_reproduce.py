@@ -20,7 +20,7 @@ import pytest
 
 from workbench.cli import main
 from workbench.report.reproduce import PAPER
-from workbench.runfolder.store import load_run
+from workbench.runfolder import load_run
 
 
 @pytest.fixture(scope="module")

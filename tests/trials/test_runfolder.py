@@ -19,7 +19,7 @@ import scipy.io
 
 from workbench.core import defaults
 from workbench.core.errors import OptionError, RunFailure
-from workbench.runfolder.store import RunStore, load_run, run_state
+from workbench.runfolder import RunStore, load_run, run_state
 
 SIGNALS = {"y": ("K", "output"), "u": ("W", "heat flow")}
 
@@ -157,10 +157,7 @@ def test_two_reproduce_into_one_folder(tmp_path, capsys):
 
     out = tmp_path / "rep"
     out.mkdir()
-    code = (
-        "import sys, time; from pathlib import Path; "
-        "from workbench.runfolder.store import FolderLock;"
-    )
+    code = "import sys, time; from pathlib import Path; from workbench.runfolder import FolderLock;"
     code += f"lock = FolderLock(Path({str(out)!r}), 'reproduce'); print('ready', flush=True);"
     code += "time.sleep(120)"
     proc = subprocess.Popen(
@@ -444,7 +441,7 @@ def test_a_full_or_read_only_out_is_refused_before_the_design(tmp_path, capsys, 
 
 
 def test_a_disk_that_fills_up_mid_run_fails_it_with_the_reason(tmp_path, capsys, monkeypatch):
-    import workbench.runfolder.store as rs
+    import workbench.runfolder as rs
     from workbench.cli import main
 
     real = rs.RunStore._write_trial
@@ -473,7 +470,7 @@ def test_exports_that_cannot_be_written_leave_status_failed_with_the_reason(tmp_
     ``failed`` with the reason, and every trial in trials.h5 (export_run writes them later)."""
     import scipy.io as sio
 
-    from workbench.runfolder.store import export_run
+    from workbench.runfolder import export_run
 
     for where in ("write", "fsync"):
         store = RunStore(tmp_path / where)

@@ -11,7 +11,7 @@ import scipy.io
 
 from workbench.core.errors import OptionError
 from workbench.plants import make_plant
-from workbench.runfolder.store import RunStore, load_run, new_run_dir
+from workbench.runfolder import RunStore, load_run, new_run_dir
 from workbench.runner.trials import SIGNALS, TrialSettings, run_trials
 
 
@@ -156,6 +156,6 @@ def test_the_run_store_does_not_need_the_command_line_layer():
     import subprocess
     import sys
 
-    code = "import sys, workbench.runfolder.store; print('workbench.cli' in sys.modules)"
+    code = "import sys, workbench.runfolder; print('workbench.cli' in sys.modules)"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "False"

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from workbench.cli import main
-from workbench.runfolder.store import load_run
+from workbench.runfolder import load_run
 
 #: The documented ``--json`` contract, written out (scripts rely on these names and this order).
 KEYS = (

@@ -448,7 +448,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
     from ..control.innerloop import InnerLoop
     from ..design import DesignProblem, DesignSettings, solve
     from ..model.analysis import design_model
-    from ..runfolder.store import RunStore
+    from ..runfolder import RunStore
     from ..runner.progress import RunProgress
     from ..runner.trials import TrialSettings, check_limits, limit_work, run_bytes, run_to_folder
     from ..signals.reference import default_reference, load_reference
@@ -604,7 +604,7 @@ def _resume(args: argparse.Namespace, command: str) -> int:
     from ..control.learning import LearningFilter
     from ..control.qfilter import QFilter
     from ..model.analysis import design_model
-    from ..runfolder.store import load_run
+    from ..runfolder import load_run
     from ..runner.progress import RunProgress
     from ..runner.trials import TrialSettings, run_trials
     from ..signals.disturbances import DisturbanceSettings

@@ -255,7 +255,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     from ..mimo.report import design_figures
     from ..mimo.trials import check_plant_spec
     from ..plants import make_plant
-    from ..runfolder.store import RunStore, new_run_dir
+    from ..runfolder import RunStore, new_run_dir
     from ._trials import FolderGuard
 
     check_plant_spec(args.plant)
@@ -334,7 +334,7 @@ def _resume(args: argparse.Namespace) -> int:
     )
     from ..mimo.trials import check_plant_spec
     from ..plants import make_plant
-    from ..runfolder.store import load_run
+    from ..runfolder import load_run
     from ..signals.disturbances import DisturbanceSettings
 
     refuse_run_options(args)

@@ -138,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is None:
         if args.resume:
             raise OptionError("resume", "given with --out DIR (the folder to continue)", True)
-        from ..runfolder.store import new_run_dir
+        from ..runfolder import new_run_dir
 
         args.out = new_run_dir(defaults.RUNS_DIR, "reproduce")
     result = reproduce(

@@ -39,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..runfolder.store import salvage_run
+    from ..runfolder import salvage_run
 
     try:
         done = salvage_run(args.run_dir, args.out)

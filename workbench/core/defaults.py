@@ -321,7 +321,7 @@ __all__ += [
     "STREAM_INTERVAL",
 ]
 
-# -- run folders: ownership, heartbeat, space (workbench.runfolder.store, issue 8) ---
+# -- run folders: ownership, heartbeat, space (workbench.runfolder, issue 8) ---
 #: Seconds between two heartbeats of a live run in its status.json.
 RUN_HEARTBEAT = 2.0
 #: Age of the last heartbeat, s, after which a run of another host counts as dead.

@@ -278,7 +278,7 @@ def _run_section_trials(
     folder: Path, resume: bool, say: Callable[[str], None], args: tuple, kwargs: dict
 ) -> MimoTrialRun:
     """The section's MIMO trials into ``folder``: new, continued, or read back if complete."""
-    from ..runfolder.store import load_run, run_state
+    from ..runfolder import load_run, run_state
     from .trials import MimoTrialRun as Run
     from .trials import _unflatten, run_mimo_trials
 

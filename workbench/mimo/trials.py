@@ -19,7 +19,7 @@ controlled heaters, its heat flow adds to what the controller commands there
 (an unknown input disturbance). With one channel and the SISO settings this
 is the SISO trial of :mod:`workbench.runner.trials` (tested to 1e-6).
 
-A run folder is written with :class:`workbench.runfolder.store.RunStore`: signals
+A run folder is written with :class:`workbench.runfolder.RunStore`: signals
 per channel (``y_1``, ``u_1``, ...) and numbers per channel (``rms_1``, ...),
 with the SISO run's guarantees (one owner by its lock, a live status, a
 complete run never overwritten); an interrupted run is continued with
@@ -49,7 +49,7 @@ from ..signals.reference import DEFAULT_PROFILE, profile, read_columns
 from .innerloop import MimoInnerLoop
 
 if TYPE_CHECKING:
-    from ..runfolder.store import RunStore
+    from ..runfolder import RunStore
 
 __all__ = [
     "MimoReference",
@@ -427,7 +427,7 @@ def run_mimo_trials(
     settings : MimoTrialSettings, optional
         Trials, threshold, actuator limits of every heater.
     out : path-like or RunStore, optional
-        Run folder written as the run goes (:class:`workbench.runfolder.store.RunStore`),
+        Run folder written as the run goes (:class:`workbench.runfolder.RunStore`),
         or a store the caller opened on it (before its design). Not with ``resume``.
     config, designs : mapping, optional
         Extra entries for ``config.json`` and ``designs.json``.
@@ -507,7 +507,7 @@ def run_mimo_trials(
         if resume is not None:
             store, done = _reopen(resume, run_config, r)
         elif out is not None:
-            from ..runfolder.store import RunStore
+            from ..runfolder import RunStore
 
             store = out if isinstance(out, RunStore) else RunStore(out)
             store.write_config(run_config)

@@ -4,7 +4,7 @@
 app (aiohttp, server-sent events, plotly.js from the ``plotly`` package: no
 network needed) of the run folders and study folders under a root:
 
-* the index: every folder's state (:func:`workbench.runfolder.store.run_state`),
+* the index: every folder's state (:func:`workbench.runfolder.run_state`),
   plant, law, channels, trials done, last RMS;
 * a run's page, live while the run writes: every channel's measured output
   against its reference, the heat flows, the previous trial, RMS per trial

@@ -355,7 +355,7 @@ def accept_hosts(app: web.Application, host: str, port: int) -> None:
 
 def runs_ended(app: web.Application) -> bool:
     """Whether every folder given on the command line has stopped running."""
-    from ..runfolder.store import run_state
+    from ..runfolder import run_state
 
     st = app[_KEY]
     with contextlib.suppress(OSError):

@@ -1,11 +1,11 @@
 """The index: the run folders and study folders under the root, one line each.
 
 A run folder is a folder with ``status.json`` or ``lock.json`` (what
-:class:`workbench.runfolder.store.RunStore` writes first); a study folder is what
+:class:`workbench.runfolder.RunStore` writes first); a study folder is what
 :func:`~workbench.monitor.studies.is_study_folder` says. The root is searched
 to :data:`~workbench.core.defaults.MONITOR_DEPTH` levels, following no link that
 leads out of it and not into a run or study folder's own subfolders. Each
-line: the state (:func:`workbench.runfolder.store.run_state`, shown as it comes: a
+line: the state (:func:`workbench.runfolder.run_state`, shown as it comes: a
 state this version does not know is shown too), plant, law, channels, trials
 done of all, the last trial's RMS and the link. A run's line reads
 ``status.json``, ``config.json`` and the attributes of the last trial's group
@@ -126,7 +126,7 @@ def _last_rms(numbers: dict[str, tuple[float, str]]) -> dict[str, Any] | None:
 
 def run_summary(path: Path) -> dict[str, Any]:
     """The index line of one run folder (plain JSON values)."""
-    from ..runfolder.store import run_state
+    from ..runfolder import run_state
 
     status = _json(path / "status.json")
     config = _json(path / "config.json")

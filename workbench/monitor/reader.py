@@ -1,6 +1,6 @@
 """Reading a run folder as it grows, without writing or locking anything in it.
 
-A :class:`RunReader` follows one run folder (:mod:`workbench.runfolder.store`) and,
+A :class:`RunReader` follows one run folder (:mod:`workbench.runfolder`) and,
 on each :meth:`~RunReader.poll`, takes in what landed since the last one:
 
 * the streamed trial ``trial_<k>.partial.h5`` (HDF5 in SWMR mode, flushed by
@@ -10,10 +10,10 @@ on each :meth:`~RunReader.poll`, takes in what landed since the last one:
   is removed (the trial is complete and now a group of ``trials.h5``) is let go;
 * ``trials.h5``, the record of the run: read again when its size or time
   changed and has stayed so for one poll (the run writes a trial's group in a
-  few milliseconds), through :func:`workbench.runfolder.store.load_run`, which keeps
+  few milliseconds), through :func:`workbench.runfolder.load_run`, which keeps
   only the trials whose CRC-32 checks;
 * ``status.json`` and ``config.json`` (small JSON files replaced atomically)
-  and :func:`workbench.runfolder.store.run_state`.
+  and :func:`workbench.runfolder.run_state`.
 
 Every file is opened read-only without HDF5's file locking (``locking=False``),
 so the run never waits for the monitor; anything torn, damaged or missing is
@@ -334,7 +334,7 @@ class RunReader:
                 if doc != self.config:
                     self.config = doc
                     update.reload = True
-        from ..runfolder.store import run_state
+        from ..runfolder import run_state
 
         status = _read_json(self.path / "status.json")
         state = run_state(self.path)
@@ -359,7 +359,7 @@ class RunReader:
         if sig != self._h5_pending:
             self._h5_pending = sig  # read once it has stayed the same for one poll
             return
-        from ..runfolder.store import load_run
+        from ..runfolder import load_run
 
         run = load_run(self.path)
         self._h5_seen, self._h5_pending = sig, None

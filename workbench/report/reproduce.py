@@ -15,7 +15,7 @@ Section V (Figs. 7 and 8). The result is a folder with
 ``summary.json``
     The same table and header, machine-readable;
 ``runs/hinf-bounded``, ``runs/proposed``
-    The two run folders of the trials (see :mod:`workbench.runfolder.store`);
+    The two run folders of the trials (see :mod:`workbench.runfolder`);
 ``reproduction.json``
     What this reproduction is: its settings, command, state and its own entries.
 
@@ -220,7 +220,7 @@ def reproduce(
         is writing to it; ``resume`` for a folder without an interrupted
         reproduction or with other settings; all before any work.
     """
-    from ..runfolder.store import FolderLock, check_out_folder
+    from ..runfolder import FolderLock, check_out_folder
 
     say = progress or (lambda _msg: None)
     if resume and force:
@@ -355,7 +355,7 @@ def _designs(loop: Any, say: Callable[[str], None]) -> tuple[dict, dict]:
 def _stored_trials(folder: Path, expected: Mapping[str, object], settings: Any) -> TrialRun:
     """A complete run folder as a TrialRun, refused if it was made with other settings."""
     from ..core.jsonio import to_jsonable
-    from ..runfolder.store import load_run
+    from ..runfolder import load_run
     from ..runner.trials import Trial, TrialRun
 
     stored = load_run(folder)
@@ -386,7 +386,7 @@ def _trials_section(
 ) -> TrialRun:
     """Run the trials into ``folder``; on resume, continue it or take it as it is."""
     from ..plants import make_plant
-    from ..runfolder.store import load_run, run_state
+    from ..runfolder import load_run, run_state
     from ..runner.trials import run_trials
 
     settings = args[-1]

@@ -54,7 +54,7 @@ if TYPE_CHECKING:
     from ..control.learning import LearningFilter
     from ..control.qfilter import QFilter
     from ..laws import LearningLaw
-    from ..runfolder.store import RunStore, StoredRun
+    from ..runfolder import RunStore, StoredRun
     from .progress import RunProgress
 
 __all__ = [
@@ -554,7 +554,7 @@ def run_trials(
         A run folder (made; must not hold a run already), or a store already
         opened on one, in which everything is
         saved as it goes: ``config.json``, ``designs.json`` and every trial
-        (:class:`~workbench.runfolder.store.RunStore`); a real-time plant's samples
+        (:class:`~workbench.runfolder.RunStore`); a real-time plant's samples
         are streamed as they arrive. Not with ``store`` or ``resume``.
     config : mapping, optional
         Extra entries for ``config.json`` (plant, design, backend, ...).
@@ -627,7 +627,7 @@ def run_trials(
         if resume is not None:
             store, done = _reopen(resume, run_config, r)
         elif out is not None:
-            from ..runfolder.store import RunStore
+            from ..runfolder import RunStore
 
             # a RunStore the caller opened (and so owns) before its design, or a folder
             store = out if isinstance(out, RunStore) else RunStore(out)
@@ -947,7 +947,7 @@ def take_over(
         complete run, trials not 1..j, another reference, settings that differ from
         ``run_config``, a symbolic link in it, or a live owner.
     """
-    from ..runfolder.store import RunStore, load_run
+    from ..runfolder import RunStore, load_run
 
     folder = Path(path)
     if not (folder / "config.json").is_file():

@@ -1,6 +1,6 @@
 """The study folder: which folder may take a study, its owner, and its files.
 
-A study folder holds ``lock.json`` (its owner, :class:`workbench.runfolder.store.FolderLock`:
+A study folder holds ``lock.json`` (its owner, :class:`workbench.runfolder.FolderLock`:
 the same ``flock`` as a run folder, released by the operating system however the
 owner dies), ``tasks.sqlite`` (:class:`~workbench.sweep.store.TaskStore`),
 ``spec.toml``, ``results.nc``, ``table.csv``, ``summary.json`` and ``figures/``.
@@ -22,7 +22,7 @@ from pathlib import Path
 
 from ..core import fsio
 from ..core.errors import OptionError
-from ..runfolder.store import FolderLock
+from ..runfolder import FolderLock
 
 __all__ = [
     "LOCK",
