@@ -28,7 +28,7 @@ def _save_mat_tmp(
     """Write ``trials.mat`` to its temporary name (not fsynced); return that name.
 
     A K x P matrix per signal, a K-vector per number, ``trial`` and ``units``;
-    uncompressed (see the module's *Cost per trial*).
+    uncompressed (see :mod:`workbench.runfolder`, *Cost per trial*).
     """
     import scipy.io
 

@@ -63,7 +63,7 @@ def _trial_crc(signals: Mapping[str, np.ndarray], metrics: Mapping[str, object])
     name and value (as float64), in the order of their names.
 
     It marks a group of ``trials.h5`` as complete and intact: written in the same flush as
-    the group, it lets a single fsync per trial suffice (see the module's *Durable*).
+    the group, it lets a single fsync per trial suffice (see :mod:`workbench.runfolder`, *Durable*).
     """
     crc = 0
     for name in sorted(signals):
