@@ -26,7 +26,6 @@ LONGER: dict[str, str] = {
     "mimo/section.py:mimo_section": "the MIMO copy of the report: removed with mimo/",
     "mimo/trials.py": "the MIMO copy of the trial runner: removed by the run side",
     "mimo/trials.py:run_mimo_trials": "the MIMO copy of the trial runner",
-    "runfolder/store.py": "the run folder in one module: split into the runfolder package",
     "runner/trials.py": "the trial runner: split into records, engine, persistence, safety",
     "runner/trials.py:run_trials": "the trial runner's one entry: split with it",
 }
