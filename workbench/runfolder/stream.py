@@ -10,7 +10,7 @@ and the file is removed. :class:`_StreamedTrials` holds these methods of
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -32,28 +32,9 @@ class _StreamedTrials:
         _trials: list[int]
         _streams: dict[int, h5py.File]
         _descriptions: dict[str, tuple[str, str]]
-
-        def _io(self, what: str) -> contextlib.AbstractContextManager[None]: ...
-
-        def _set_status(
-            self,
-            status: str | None,
-            message: str | None = None,
-            *,
-            heartbeat: bool = True,
-            trial_in_progress: int | None = None,
-            now: bool = False,
-            durable: bool = False,
-            then: list[tuple[Path, Path]] | None = None,
-        ) -> None: ...
-
-        def _write_trial(
-            self,
-            k: int,
-            signals: Mapping[str, np.ndarray],
-            metrics: Mapping[str, float],
-            descriptions: Mapping[str, tuple[str, str]] | None,
-        ) -> None: ...
+        _io: Callable[[str], contextlib.AbstractContextManager[None]]
+        _set_status: Callable[..., None]
+        _write_trial: Callable[..., None]
 
     def _stream_path(self, k: int) -> Path:
         return self.path / f"trial_{k:03d}.partial.h5"
