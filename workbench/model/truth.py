@@ -291,7 +291,7 @@ class LoopGrid:
         Ks, KL = loop.Ks, loop.KL  # type: ignore[attr-defined]
         n = A.shape[0]
         KL1 = KL[:n]
-        N = np.asarray(loop.N, dtype=float)  # type: ignore[attr-defined]
+        N = np.asarray(loop.N, dtype=np.float64)  # type: ignore[attr-defined]
         if N.size != 1:  # the truth plants are the rod's one channel (input 1, output 2)
             raise OptionError("loop", "a loop of one channel", f"N of shape {N.shape}")
         self.N = float(N.reshape(-1)[0])

@@ -337,7 +337,7 @@ class HeatersOff:
 def _text(exc: BaseException, plant: str) -> str:
     """The message of ``exc`` without the plant's name in front; an interrupt by its signal."""
     if isinstance(exc, KeyboardInterrupt):
-        from . import interrupt
+        from ..core import interrupt
 
         return f"interrupted ({interrupt.last_signal().name})"
     text = " ".join(str(exc).split()) or type(exc).__name__
