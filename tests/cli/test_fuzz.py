@@ -161,16 +161,20 @@ def cheap_work(monkeypatch, tmp_path, write_guard, tiny_run):
     real = workbench.design.solve
     cache: dict = {}
 
+    def no_reproduction(*args, **kwargs):
+        raise SystemExit(0)  # reached only with valid options: that is all this test asks
+
     def solve(problem, backend="cvxpy", *args, **kwargs):
+        if not problem.siso:  # the 4x4 design takes seconds to minutes: options checked
+            raise SystemExit(0)
         key = (repr(problem.settings), problem.sample_time, backend, args, repr(kwargs))
         if key not in cache:
             cache[key] = real(problem, backend, *args, **kwargs)
         return cache[key]
 
     monkeypatch.setattr(workbench.design, "solve", solve)
-
-    def no_reproduction(*args, **kwargs):
-        raise SystemExit(0)  # reached only with valid options: that is all this test asks
+    # `design --inputs 1,2,3,4` and `mimo design`: the certified pipeline of several channels
+    monkeypatch.setattr(workbench.design, "design", no_reproduction)
 
     def no_scheduler(address):
         from workbench.core.errors import RunFailure
@@ -181,6 +185,8 @@ def cheap_work(monkeypatch, tmp_path, write_guard, tiny_run):
     import workbench.mimo
 
     # the 4x4 design takes seconds to minutes: valid options stop where it would start
+    # (`mimo design` and `design --inputs 1,2,3,4` solve through workbench.design.solve, above;
+    # `mimo simulate` designs through design_mimo)
     monkeypatch.setattr(workbench.mimo, "design_mimo", no_reproduction)
     for name in ("export_fmu", "build_fmu", "export"):
         if hasattr(workbench.fmu.export, name):
