@@ -77,7 +77,7 @@ def rows(quick: bool = False) -> list[Row]:
 
     def working(backend: str):  # noqa: ANN202
         def run() -> None:
-            c = certify_mimo(problem, backend, frequencies=GRID, exact=False)
+            c = certify_mimo(problem, backend, frequencies=GRID)
             if not c.success:
                 raise RuntimeError(f"{backend} working set: {c.result.status}")
             ev = problem.evaluate(c.l)
