@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -21,7 +23,7 @@ from .problem import DesignProblem, sigma_max
 from .result import DesignResult, SolveReport
 from .solvers import choose_solver
 
-__all__ = ["CasadiMatrixDesign"]
+__all__ = ["CasadiMatrixDesign", "WarmStart"]
 
 
 def _herm_parts(Xr, Xi, m: int) -> list:  # noqa: ANN001 - CasADi symbols
@@ -84,6 +86,19 @@ def _start_factor(X: np.ndarray, scale: float) -> np.ndarray:
     )
 
 
+def _g_rows(K: int, kinds: int, mm: int) -> np.ndarray:
+    """Rows of the constraints by block (the residual's K, then the bound's K): its 2 m^2
+    ties, then its m^2 Gram equations; shape ``(kinds K, 3 m^2)``."""
+    i = np.arange(K)[:, None]
+    out = []
+    for b in range(kinds):
+        at = b * 3 * mm * K
+        ties = at + i * 2 * mm + np.arange(2 * mm)[None, :]
+        gram = at + 2 * mm * K + i * mm + np.arange(mm)[None, :]
+        out.append(np.hstack([ties, gram]))
+    return np.vstack(out)
+
+
 _IPOPT = {
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",
@@ -96,6 +111,55 @@ _IPOPT = {
     "ipopt.mumps_scaling": 0,
     "ipopt.max_iter": 3000,
 }
+
+
+#: IPOPT's options for a start from a previous working set's solution and multipliers: the
+#: point is not pushed into the interior, the barrier restarts at 1e-3 (the second round of the
+#: default 4x4 design: 181 iterations against 258 from its taps alone; 412 with mu_init 1e-6).
+_WARM_IPOPT = {
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.warm_start_bound_push": 1e-9,
+    "ipopt.warm_start_bound_frac": 1e-9,
+    "ipopt.warm_start_slack_bound_push": 1e-9,
+    "ipopt.warm_start_slack_bound_frac": 1e-9,
+    "ipopt.warm_start_mult_bound_push": 1e-9,
+    "ipopt.mu_init": 1e-3,
+}
+
+
+@dataclass(frozen=True)
+class WarmStart:
+    """A solved NLP's point and multipliers, by frequency, to start another working set from.
+
+    Parameters
+    ----------
+    omega : numpy.ndarray
+        The frequencies of the solved working set, in rad/sample.
+    taps : numpy.ndarray
+        Its taps (the coordinates y differ between working sets; the taps do not).
+    gamma : float
+        Its gamma.
+    blocks, lam_x_blocks : numpy.ndarray
+        Per block (the residual's K, then the bound's K): its variables and
+        their bound multipliers, shape ``(blocks, 3 m^2)``.
+    lam_g_blocks : numpy.ndarray
+        Per block: the multipliers of its ties and its Gram equations, ``(blocks, 3 m^2)``.
+    extra, lam_x_extra, lam_g_extra : numpy.ndarray
+        The convergence term's variables and multipliers (empty without it).
+    lam_gamma : float
+        The multiplier of gamma's bounds.
+    """
+
+    omega: np.ndarray
+    taps: np.ndarray
+    gamma: float
+    blocks: np.ndarray
+    lam_x_blocks: np.ndarray
+    lam_g_blocks: np.ndarray
+    extra: np.ndarray
+    lam_x_extra: np.ndarray
+    lam_g_extra: np.ndarray
+    lam_gamma: float
 
 
 class CasadiMatrixDesign:
@@ -119,6 +183,10 @@ class CasadiMatrixDesign:
         Extra IPOPT options (``ipopt.*``).
     y0 : numpy.ndarray, optional
         Starting point in the coordinates y (default zero: L = 0).
+    warm : WarmStart, optional
+        A solved working set (:attr:`warm`) to start from: its point and
+        multipliers at the frequencies both share, its taps (``y0`` is then
+        ignored) and gamma, with IPOPT's warm-start options.
     """
 
     backend = "casadi"
@@ -129,12 +197,15 @@ class CasadiMatrixDesign:
         solver: str | None = None,
         options: Mapping[str, object] | None = None,
         y0: np.ndarray | None = None,
+        warm: WarmStart | None = None,
     ) -> None:
         import casadi as ca
         import scipy.sparse
 
         self.solver = choose_solver(solver, defaults.DESIGN_CASADI_SOLVER, ["ipopt"])
-        self.problem, self.options = problem, {**_IPOPT, **dict(options or {})}
+        self.problem = problem
+        self.options = {**_IPOPT, **(_WARM_IPOPT if warm else {}), **dict(options or {})}
+        self.warm: WarmStart | None = None  # set by a successful solve
         start = time.perf_counter()
         st, d, m = problem.settings, problem.matrix_data, problem.m
         r, K = d.n, problem.omega.size
@@ -158,6 +229,8 @@ class CasadiMatrixDesign:
         yx, gx = X[:r], X[r]
         Zb = ca.reshape(X[r + 1 : r + 1 + blocks * n_blk], n_blk, blocks)
         mapped = row.map(K, "serial")
+        if warm is not None:
+            y0 = np.linalg.lstsq(problem.data.T, warm.taps.ravel(), rcond=None)[0]
         start_y = np.zeros(r) if y0 is None else np.asarray(y0, float)
         chol_lb = np.r_[np.zeros(m), np.full(m * m - m, -np.inf)]
 
@@ -221,8 +294,11 @@ class CasadiMatrixDesign:
         # casadi's stubs accept only SX in the problem dict, MX is the documented other kind
         self._solver = ca.nlpsol("mimo_design", "ipopt", nlp, self.options)  # type: ignore[arg-type]
         zeros = [0.0] * int(G.numel())
-        self._args = dict(x0=x0, lbx=lbx, ubx=ubx, lbg=zeros, ubg=zeros)
-        self.r = r
+        self._args: dict[str, Any] = dict(x0=x0, lbx=lbx, ubx=ubx, lbg=zeros, ubg=zeros)
+        self.r, self._blocks = r, blocks
+        self._rows = _g_rows(K, blocks // K, m * m)
+        if warm is not None:
+            self._args.update(self._warm_args(warm, np.asarray(x0, float), len(zeros)))
         self.build_seconds = time.perf_counter() - start
 
     def solve(self) -> DesignResult:
@@ -253,10 +329,50 @@ class CasadiMatrixDesign:
         g, omega_r = self.problem.values()
         if not ok:  # no point: IPOPT failed, or its point breaks (38) on the grid
             return DesignResult.assemble(self.problem, report, g, omega_r)
-        bound = self._dual_bound(np.asarray(sol["lam_g"]).ravel())
+        lam_g = np.asarray(sol["lam_g"]).ravel()
+        self.warm = self._warm_point(taps, xs, np.asarray(sol["lam_x"]).ravel(), lam_g)
+        bound = self._dual_bound(lam_g)
         objective = float(np.asarray(sol["f"]).ravel()[0])
         return DesignResult.assemble(
             self.problem, report, g, omega_r, taps, gamma, objective, bound
+        )
+
+    def _warm_args(self, warm: WarmStart, x0: np.ndarray, n_g: int) -> dict[str, np.ndarray]:
+        """``x0, lam_x0, lam_g0`` from ``warm`` at the shared frequencies (x0 elsewhere)."""
+        omega, K, r, blocks = self.problem.omega, self.problem.omega.size, self.r, self._blocks
+        old = warm.omega
+        pos = np.clip(np.searchsorted(old, omega), 0, old.size - 1)
+        hit = np.abs(old[pos] - omega) <= 1e-12
+        kinds = range(blocks // K)
+        dst = np.concatenate([np.flatnonzero(hit) + b * K for b in kinds])
+        src = np.concatenate([pos[hit] + b * old.size for b in kinds])
+        lam_x, lam_g = np.zeros_like(x0), np.zeros(n_g)
+        end = r + 1 + warm.blocks.shape[1] * blocks
+        x0[r], lam_x[r] = warm.gamma, warm.lam_gamma
+        x0[r + 1 : end].reshape(blocks, -1)[dst] = warm.blocks[src]
+        lam_x[r + 1 : end].reshape(blocks, -1)[dst] = warm.lam_x_blocks[src]
+        lam_g[self._rows[dst]] = warm.lam_g_blocks[src]
+        x0[end:], lam_x[end:] = warm.extra, warm.lam_x_extra
+        lam_g[self._rows.size :] = warm.lam_g_extra
+        return {"x0": x0, "lam_x0": lam_x, "lam_g0": lam_g}
+
+    def _warm_point(
+        self, taps: np.ndarray, xs: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray
+    ) -> WarmStart:
+        """This solve's point and multipliers by block, for the next working set."""
+        r, blocks = self.r, self._blocks
+        end = r + 1 + 3 * self.problem.m**2 * blocks
+        return WarmStart(
+            omega=self.problem.omega.copy(),
+            taps=np.asarray(taps, float).copy(),
+            gamma=float(xs[r]),
+            blocks=xs[r + 1 : end].reshape(blocks, -1).copy(),
+            lam_x_blocks=lam_x[r + 1 : end].reshape(blocks, -1).copy(),
+            lam_g_blocks=lam_g[self._rows],
+            extra=xs[end:].copy(),
+            lam_x_extra=lam_x[end:].copy(),
+            lam_g_extra=lam_g[self._rows.size :].copy(),
+            lam_gamma=float(lam_x[r]),
         )
 
     def _dual_bound(self, lam: np.ndarray) -> float | None:

@@ -47,7 +47,7 @@ def build(
     solver: str | None = None,
     options: Mapping[str, object] | None = None,
     *,
-    start: np.ndarray | None = None,
+    start: Any = None,
     direct: bool = True,
 ) -> Any:
     """Build a backend's formulation of ``problem``; ``.solve()`` solves it.
@@ -62,8 +62,11 @@ def build(
         A solver of that backend (see :func:`installed_solvers`).
     options : mapping, optional
         Extra options passed to the solver.
-    start : numpy.ndarray, optional
-        Taps to start the m-channel NLP from (the previous working set's solution).
+    start : numpy.ndarray or WarmStart, optional
+        Taps to start the m-channel NLP from, or the previous working set's
+        solved NLP (:attr:`CasadiMatrixDesign.warm
+        <workbench.design.casadi_matrix.CasadiMatrixDesign.warm>`: its point and
+        multipliers); ignored by the other forms.
     direct : bool
         Hand the m-channel SDP to Clarabel as one cone program (with Clarabel,
         the default): the same problem, without cvxpy's compilation.
@@ -85,8 +88,10 @@ def build(
 
         return CasadiDesign(problem, solver=solver, options=options)
     if backend == "casadi":
-        from .casadi_matrix import CasadiMatrixDesign
+        from .casadi_matrix import CasadiMatrixDesign, WarmStart
 
+        if isinstance(start, WarmStart):
+            return CasadiMatrixDesign(problem, solver, options, warm=start)
         y0 = None
         if start is not None:
             y0 = np.linalg.lstsq(problem.data.T, np.asarray(start, float).ravel(), rcond=None)[0]
