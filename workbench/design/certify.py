@@ -76,8 +76,7 @@ class ExchangeRules:
         Size of the coarse sub-grid a round searches first (0: every round
         measures the whole dense grid).
     warm : bool
-        Start each round's solve from the previous round's solution (the m-channel
-        NLP: its point and multipliers where the working sets share frequencies).
+        Start each round's solve from the previous round's taps (the m-channel NLP).
     """
 
     initial: int = 64
@@ -369,7 +368,7 @@ def certify_dense(
     coarse = np.arange(0, frequencies, stride)
     if coarse[-1] != frequencies - 1:
         coarse = np.append(coarse, frequencies - 1)
-    rounds, result, solved = 0, None, None
+    rounds, result = 0, None
     dense: DenseMeasure | None = None  # the last round's taps measured on the whole dense grid
     converged = False
     dropping, best = rules.drop > 0, -np.inf
@@ -385,12 +384,8 @@ def certify_dense(
                 continue  # a constraint left out where the taps break it joins first
             result = raw.assemble()
         else:
-            begin = None
-            if rules.warm and result is not None:  # the NLP's point and multipliers, or taps
-                begin = getattr(solved, "warm", None)
-                begin = result.l if begin is None else begin
-            solved = build(sub, backend, solver, start=begin, direct=direct)
-            result = solved.solve()
+            begin = result.l if rules.warm and result is not None else None
+            result = build(sub, backend, solver, start=begin, direct=direct).solve()
         if result.l is None:  # no point to go on from (an inaccurate one is: see below)
             break
         taps = np.asarray(result.l, float)
