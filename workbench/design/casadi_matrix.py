@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..core import defaults
+from .casadi_backend import _WARM_OPTIONS
 from .dual import embed
 from .problem import DesignProblem, sigma_max
 from .result import DesignResult, SolveReport
@@ -116,15 +117,7 @@ _IPOPT = {
 #: IPOPT's options for a start from a previous working set's solution and multipliers: the
 #: point is not pushed into the interior, the barrier restarts at 1e-3 (the second round of the
 #: default 4x4 design: 181 iterations against 258 from its taps alone; 412 with mu_init 1e-6).
-_WARM_IPOPT = {
-    "ipopt.warm_start_init_point": "yes",
-    "ipopt.warm_start_bound_push": 1e-9,
-    "ipopt.warm_start_bound_frac": 1e-9,
-    "ipopt.warm_start_slack_bound_push": 1e-9,
-    "ipopt.warm_start_slack_bound_frac": 1e-9,
-    "ipopt.warm_start_mult_bound_push": 1e-9,
-    "ipopt.mu_init": 1e-3,
-}
+_WARM_IPOPT = {**_WARM_OPTIONS, "ipopt.mu_init": 1e-3}
 
 
 @dataclass(frozen=True)
