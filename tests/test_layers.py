@@ -46,9 +46,7 @@ LAYER = {pkg: i for i, group in enumerate(LAYERS) for pkg in group}
 
 #: Debts the one-pipeline work removes (issue 19): the MIMO copy and the trial runner's split.
 #: Each entry must go; none may be added.
-KNOWN_CYCLES = [
-    ["workbench.runner.progress", "workbench.runner.trials"],
-]
+KNOWN_CYCLES: list[list[str]] = []
 KNOWN_PRIVATE: set[str] = set()  # packages whose private imports are such a debt
 
 

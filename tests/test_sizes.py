@@ -21,10 +21,8 @@ LONGER: dict[str, str] = {
     "cli/_trials.py:add_trial_options": "one option block for simulate and run (issue 19)",
     "core/figstyle.py": "the one figure style (702 lines): split when it next grows",
     "mimo/section.py:mimo_section": "the MIMO copy of the report: removed with mimo/",
-    "mimo/trials.py:run_mimo_trials": "the MIMO copy of the trial runner",
     "rig/modbus/plant.py": "one device, one lock for every request: the keep-alive beside the loop",
     "runfolder/store.py": "the run folder in one module: split into the runfolder package",
-    "runner/trials.py": "the trial runner: split into records, engine, persistence, safety",
     "runner/trials.py:run_trials": "the trial runner's one entry: split with it",
 }
 

@@ -6,8 +6,8 @@ import pytest
 from workbench.control.learning import LearningFilter
 from workbench.core.errors import OptionError
 from workbench.mimo import mimo_model
-from workbench.mimo.trials import default_mimo_reference, load_mimo_reference
 from workbench.model.analysis import design_model
+from workbench.signals.reference import default_mimo_reference, load_mimo_reference
 from workbench.systems.lti import transmission_zeros
 
 

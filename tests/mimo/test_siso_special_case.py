@@ -1,4 +1,5 @@
-"""The MIMO trials with one channel are the paper's trials (the runner's 1x1 case).
+"""The trials of one channel given as the 1x1 case (a one-column reference, L of (s, 1, 1)
+taps) are the paper's trials: the one runner takes both forms.
 
 The one-channel loop and design of the one pipeline against the recorded single-channel
 figures, and its 4x4 design against the recorded MIMO optimum: tests/mimo/test_one_pipeline.py
@@ -22,7 +23,7 @@ from workbench.signals.reference import default_reference
 
 
 def test_trial_rms_to_1e6(loop1):
-    """Ten trials of design (iii) on the PDE: the MIMO runner with one channel, to 1e-6."""
+    """Ten trials of design (iii) on the PDE: the 1x1 form through the one runner, to 1e-6."""
     loop = InnerLoop.paper()
     problem = DesignProblem.from_loop(loop, DesignSettings(method="proposed"))
     res = solve(problem)
@@ -46,7 +47,7 @@ def test_trial_rms_to_1e6(loop1):
         DisturbanceSettings(),
         MimoTrialSettings(),
     )
-    np.testing.assert_allclose(mimo.metric("rms")[:, 0], siso.metric("rms"), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(mimo.metric("rms"), siso.metric("rms"), rtol=0, atol=1e-6)
     np.testing.assert_allclose(
-        mimo.metric("rms_measured")[:, 0], siso.metric("rms_measured"), rtol=0, atol=1e-6
+        mimo.metric("rms_measured"), siso.metric("rms_measured"), rtol=0, atol=1e-6
     )

@@ -15,7 +15,7 @@ from workbench.mimo import (
     default_mimo_reference,
     run_mimo_trials,
 )
-from workbench.mimo.trials import rod_profiles
+from workbench.mimo.report import rod_profiles
 from workbench.plants import make_plant
 from workbench.runfolder.store import load_run
 from workbench.signals.disturbances import DisturbanceSettings

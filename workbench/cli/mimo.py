@@ -164,9 +164,13 @@ def run_simulate(args: argparse.Namespace) -> int:
     """``workbench mimo simulate``: take the run folder, design, run the trials, figures."""
     if args.resume is not None:
         return _resume(args)
-    from ..mimo import MimoTrialSettings, default_mimo_reference, load_mimo_reference
+    from ..mimo import (
+        MimoTrialSettings,
+        check_plant_spec,
+        default_mimo_reference,
+        load_mimo_reference,
+    )
     from ..mimo.report import design_figures
-    from ..mimo.trials import check_plant_spec
     from ..plants import make_plant
     from ..runfolder.store import RunStore, new_run_dir
     from ._trials import FolderGuard
@@ -190,10 +194,10 @@ def run_simulate(args: argparse.Namespace) -> int:
             sys.stderr.write(f"workbench mimo simulate: design with {args.backend} ...\n")
         design = _design(args, settings, baseline=True)
         files = design_figures(design, store.path / "figures")  # kept if the run is cut short
-        guard.started = True  # from here run_mimo_trials records how the run ended
-        from ..mimo import run_mimo_trials
+        guard.started = True  # from here run_trials records how the run ended
+        from ..runner.trials import run_trials
 
-        run = run_mimo_trials(
+        run = run_trials(
             plant,
             design.loop,
             design.problem.qfilter,
@@ -240,14 +244,14 @@ def _resume(args: argparse.Namespace) -> int:
         MimoInnerLoop,
         MimoReference,
         MimoTrialSettings,
+        check_plant_spec,
         default_mimo_reference,
         load_mimo_reference,
         mimo_model,
-        run_mimo_trials,
     )
-    from ..mimo.trials import check_plant_spec
     from ..plants import make_plant
     from ..runfolder.store import load_run
+    from ..runner.trials import run_trials
     from ..signals.disturbances import DisturbanceSettings
 
     refuse_run_options(args)
@@ -264,6 +268,8 @@ def _resume(args: argparse.Namespace) -> int:
         ) from None
     if kind != "mimo":
         raise OptionError("resume", "a run folder of workbench mimo simulate", str(folder))
+    for key in ("interlocks", "cooldown"):  # the safety settings of today (not defining a run)
+        trials_cfg.pop(key, None)
     check_plant_spec(spec)
     model = mimo_model(
         order=int(model_cfg["order"]),
@@ -290,7 +296,7 @@ def _resume(args: argparse.Namespace) -> int:
             f"{len(stored.trial_numbers)} complete trials\n"
         )
     try:
-        run = run_mimo_trials(
+        run = run_trials(
             plant,
             loop,
             QFilter(order=int(q_cfg["order"]), cutoff_hz=float(q_cfg["cutoff_hz"])),

@@ -76,8 +76,8 @@ def _mimo_settings(args: argparse.Namespace):  # noqa: ANN202
             if value is not None:
                 raise OptionError(name, "given with --mimo only", value)
         return False
+    from ..mimo import check_plant_spec
     from ..mimo.section import SectionSettings
-    from ..mimo.trials import check_plant_spec
 
     check_plant_spec(args.plant)
 

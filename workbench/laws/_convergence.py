@@ -243,7 +243,11 @@ def _key(*parts: object) -> tuple[object, ...]:
 
 
 def frequency_condition(
-    loop: InnerLoop, qfilter: QFilter | None, taps: np.ndarray, delay: int = 0
+    loop: InnerLoop,
+    qfilter: QFilter | None,
+    taps: np.ndarray,
+    delay: int = 0,
+    powers: tuple[int, ...] | None = None,
 ) -> ExactNorm | None:
     """``sup_w |Q (1 - P_wy L)|`` over all frequencies, L given by its taps.
 
@@ -268,15 +272,21 @@ def frequency_condition(
     ss = _pwy_state_space(loop)
     if ss is None:
         return None
-    taps = np.asarray(taps, float).ravel()
+    taps = np.asarray(taps, float)
+    taps = taps.ravel() if powers is None else taps
     q_key = None if qfilter is None else (qfilter.order, qfilter.cutoff_hz, qfilter.sample_time)
-    key = _key(*ss, q_key, taps, int(delay))
+    key = _key(*ss, q_key, taps, int(delay), powers)
     if key in _cache:
         _cache.move_to_end(key)
         return _cache[key]
     try:
         result: ExactNorm | None = hinf_exact(
-            ss, qfilter, taps, delay=int(delay), max_intervals=MAX_INTERVALS
+            ss,
+            qfilter,
+            taps,
+            None if powers is None else np.asarray(powers),
+            delay=int(delay),
+            max_intervals=MAX_INTERVALS,
         )
     except np.linalg.LinAlgError:
         result = None
@@ -293,8 +303,13 @@ def frequency_certificate(
     taps: np.ndarray,
     delay: int,
     condition: str,
+    powers: tuple[int, ...] | None = None,
 ) -> Convergence:
-    """The check of (28) and (29) for ``v_{k+1} = Q(v_k + L e_k)`` (see the module notes)."""
+    """The check of (28) and (29) for ``v_{k+1} = Q(v_k + L e_k)`` (see the module notes).
+
+    ``taps`` are the taps of one channel, or with ``powers`` the (s, m, m)
+    matrices of m channels (the supremum of the largest singular value).
+    """
     sense = "||v_k - v_inf||_2 over an infinite trial, by (29)"
     method = "exact sup over all frequencies (hinf_exact)"
     if qfilter is None:
@@ -305,7 +320,7 @@ def frequency_certificate(
             law, "(28) rho(A_cl) < 1", rho, 1.0, False, "(the inner loop is unstable)", None,
             None, sense, "eigenvalues of A_cl",
         )  # fmt: skip
-    exact = frequency_condition(loop, qfilter, taps, delay)
+    exact = frequency_condition(loop, qfilter, taps, delay, powers)
     if exact is None:
         return Convergence(
             law, condition, None, 1.0, False, "(P_wy of the model has no modal form to check)",

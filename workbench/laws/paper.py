@@ -61,8 +61,11 @@ class PaperLaw:
                 None, None, "trivially: every trial is the first", "L = 0",
             )  # fmt: skip
         else:
+            powers = None if taps.ndim == 1 else tuple(self.learning.powers)
+            if powers is not None:
+                condition = "sup_w sigma_max(Q(I - P_wy L)) < 1"
             self.convergence = frequency_certificate(
-                self.name, context.loop, self.qfilter, taps, 0, condition
+                self.name, context.loop, self.qfilter, taps, 0, condition, powers
             )
         enforce(
             self.convergence,

@@ -7,7 +7,8 @@ loop (:class:`workbench.control.innerloop.InnerLoop`), the learning filter
 (:class:`workbench.control.learning.LearningFilter`), problem (38), its
 backends, certification and baseline (:mod:`workbench.design`). The names here
 are that code under the names ``workbench mimo``, the report and the studies
-have used (no logic of their own), plus the 4x4 trials of :mod:`.trials`.
+have used (no logic of their own); its trials are those of the one runner
+(:func:`workbench.runner.trials.run_trials`) under ``run_mimo_trials``.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from functools import partial
 from ..control.innerloop import InnerLoop as MimoInnerLoop
 from ..control.learning import LearningFilter as FirMatrix
 from ..core import defaults
+from ..core.errors import OptionError
 from ..design import (
     BACKENDS,
     Decentralised,
@@ -35,14 +37,9 @@ from ..design import certify_dense as certify_mimo
 from ..design import solve as solve_mimo
 from ..model.analysis import ALL_SEGMENTS, design_model
 from ..model.analysis import DesignModel as MimoModel
-from .trials import (
-    MimoReference,
-    MimoTrialRun,
-    MimoTrialSettings,
-    default_mimo_reference,
-    load_mimo_reference,
-    run_mimo_trials,
-)
+from ..runner.trials import TrialRun as MimoTrialRun
+from ..runner.trials import TrialSettings, run_trials
+from ..signals.reference import MimoReference, default_mimo_reference, load_mimo_reference
 
 __all__ = [
     "BACKENDS",
@@ -66,6 +63,7 @@ __all__ = [
     "default_mimo_reference",
     "load_mimo_reference",
     "run_mimo_trials",
+    "check_plant_spec",
     "MimoDesign",
     "design_mimo",
 ]
@@ -76,6 +74,35 @@ mimo_model = partial(design_model, inputs=ALL_SEGMENTS, outputs=ALL_SEGMENTS)
 design_mimo = partial(design, inputs=ALL_SEGMENTS, outputs=ALL_SEGMENTS)
 #: :func:`workbench.design.sigma_max` under its earlier name.
 sigma_over = sigma_max
+#: The one trial runner, :func:`workbench.runner.trials.run_trials`, under its 4x4 name.
+run_mimo_trials = run_trials
+
+
+@dataclass(frozen=True)
+class MimoTrialSettings(TrialSettings):
+    """:class:`~workbench.runner.trials.TrialSettings` with the 4x4 runs' default of no
+    actuator limits (``u_min = u_max = None``: give them, as ``workbench mimo`` does)."""
+
+    u_min: float | None = None
+    u_max: float | None = None
+
+
+def check_plant_spec(spec: str) -> str:
+    """Refuse, before any work, a plant that cannot have all four heaters and sensors.
+
+    Raises
+    ------
+    OptionError
+        ``plant``, unless ``spec`` is ``pde``, ``midr:M`` or ``fmu:PATH``.
+    """
+    kind = str(spec).partition(":")[0].strip().lower()
+    if kind not in ("pde", "midr", "fmu"):
+        raise OptionError(
+            "plant",
+            "pde, midr:M or fmu:PATH for MIMO trials (a plant with every heater and sensor)",
+            spec,
+        )
+    return spec
 
 
 @dataclass(frozen=True)

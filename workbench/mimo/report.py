@@ -8,13 +8,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..core import figstyle
+from ..core import defaults, figstyle
 from ..core.figstyle import plt
 
 if TYPE_CHECKING:
     from ..model.analysis import DesignModel as MimoModel
+    from ..runner.records import Trial
+    from ..runner.records import TrialRun as MimoTrialRun
+    from ..signals.reference import MimoReference
     from . import MimoDesign
-    from .trials import MimoReference, MimoTrialRun
 
 __all__ = [
     "figure_sigma",
@@ -23,6 +25,7 @@ __all__ = [
     "figure_profiles",
     "design_figures",
     "trial_figures",
+    "rod_profiles",
     "PROFILE_INSTANTS",
 ]
 
@@ -214,7 +217,6 @@ def trial_figures(
     instants : sequence of float
         Instants of the profile, as shares of the trial in [0, 1].
     """
-    from .trials import rod_profiles
 
     folder = Path(folder)
     files = {"rms": figure_rms(run.metric("rms"), folder / "mimo_rms.png", run.settings.threshold)}
@@ -230,3 +232,54 @@ def trial_figures(
         z, profiles, times, sensors, reference.values[idx], folder / "mimo_profile.png"
     )
     return files
+
+
+def rod_profiles(
+    rod: object,
+    trial: Trial,
+    instants: Sequence[float],
+    input_segments: Sequence[int],
+    disturbance_segment: int | None = None,
+    cells_per_segment: int = defaults.PDE_CELLS_PER_SEGMENT,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The temperature along the rod at ``instants`` (s) of a trial, from the applied inputs.
+
+    The trial's applied heat flows and ambient temperature are replayed on the
+    finite-volume model of the PDE (:class:`workbench.plants.pde.FiniteVolume`,
+    with the ``pde`` plant's cells by default, so that on that plant the profile
+    passes through the true sensor readings), which gives the temperature of
+    every cell, not only at the sensors.
+
+    Returns
+    -------
+    z : ndarray, shape (n,)
+        Cell centres, m.
+    theta : ndarray, shape (len(instants), n)
+        Temperatures, K.
+    """
+    from ..plants.model import zoh
+    from ..plants.pde import FiniteVolume
+
+    fv = FiniteVolume(cells_per_segment)
+    a, b, _ = fv.matrices(rod)  # type: ignore[arg-type]
+    sig = trial.signals
+    t = sig["time"]
+    ts = float(t[1] - t[0]) if t.size > 1 else 1.0
+    ad, bd = zoh(a, b, ts)
+    segs = b.shape[1] - 1
+    inputs = np.zeros((t.size, segs + 1))
+    for j, seg in enumerate(input_segments):
+        inputs[:, seg - 1] += sig["u"][:, j]
+    if disturbance_segment is not None:
+        inputs[:, disturbance_segment - 1] += sig["disturbance_heat_flow"]
+    inputs[:, segs] = sig["theta_a"]
+    want = sorted({int(round(s / ts)) for s in instants if 0 <= s / ts < t.size})
+    x = np.zeros(a.shape[0])
+    out = []
+    for i in range(t.size):
+        if i in want:
+            out.append(x.copy())
+        x = ad @ x + bd @ inputs[i]
+    n = a.shape[0]
+    z = (np.arange(n) + 0.5) * rod.length / n  # type: ignore[attr-defined]
+    return z, np.array(out)

@@ -22,7 +22,7 @@ from ..core import defaults
 from ..core.jsonio import to_jsonable
 
 if TYPE_CHECKING:
-    from .trials import MimoTrialRun
+    from ..runner.records import TrialRun as MimoTrialRun
 
 __all__ = ["SectionSettings", "mimo_section"]
 
@@ -131,13 +131,13 @@ def mimo_section(
         MimoDesignSettings,
         MimoInnerLoop,
         MimoTrialSettings,
+        check_plant_spec,
         default_mimo_reference,
         design_mimo,
         mimo_model,
         sigma_over,
     )
     from .report import design_figures, trial_figures
-    from .trials import check_plant_spec
 
     check_plant_spec(plant)
     st = settings or SectionSettings()
@@ -280,8 +280,9 @@ def _run_section_trials(
 ) -> MimoTrialRun:
     """The section's MIMO trials into ``folder``: new, continued, or read back if complete."""
     from ..runfolder.store import load_run, run_state
-    from .trials import MimoTrialRun as Run
-    from .trials import _unflatten, run_mimo_trials
+    from ..runner.records import Trial
+    from ..runner.records import TrialRun as Run
+    from . import run_mimo_trials
 
     if resume and (folder / "config.json").is_file():
         stored = load_run(folder)
@@ -299,7 +300,7 @@ def _run_section_trials(
                 )
             m = args[1].m
             trials = [
-                _unflatten(k, sig, stored.metrics[k], m)
+                Trial.unflat(k, sig, stored.metrics[k], m)
                 for k, sig in zip(done, stored.trials, strict=True)
             ]
             return Run(str(stored.config.get("plant", "")), args[6], trials, folder)

@@ -33,7 +33,7 @@ import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -59,45 +59,64 @@ __all__ = [
 
 
 class Channels:
-    """Where the controlled input, the ambient input, the disturbing input and y are."""
+    """Where the controlled inputs, the ambient input, the disturbing input and y are.
+
+    For one channel ``u`` and ``y`` are the column indices of the controlled
+    heater and the measured sensor (int), for m channels arrays of m indices; a
+    disturbing element that is one of m controlled heaters adds its heat flow to
+    what the controller commands there (an unknown input disturbance).
+    """
 
     def __init__(self, plant: Plant, loop: InnerLoop, disturbance_segment: int) -> None:
         info = plant.describe()
         names = [s.name for s in info.inputs]
         outs = [s.name for s in info.outputs]
         model = loop.model
+        self.siso = bool(loop.siso)
         self.heat = {int(n.split("_")[1]): i for i, n in enumerate(names) if n.startswith("Qdot_")}
         # the disturbance first: a segment the plant does not have is a bad setting of it
-        if disturbance_segment not in self.heat or disturbance_segment == model.input_segment:
-            raise OptionError(
-                "disturbance_segment",
-                f"a segment from 1 to {len(self.heat)} other than the controlled "
-                f"{model.input_segment}",
-                disturbance_segment,
-            )
-        for name in (model.input_name, "theta_a"):
+        if self.siso:
+            bad = disturbance_segment == model.input_segment
+            allowed = f"a segment from 1 to {len(self.heat)} other than the controlled "
+            allowed += f"{model.input_segment}"
+        else:
+            bad, allowed = False, f"a segment from 1 to {len(self.heat)}"
+        if disturbance_segment not in self.heat or bad:
+            raise OptionError("disturbance_segment", allowed, disturbance_segment)
+        for name in (*model.input_names, "theta_a"):
             if name not in names:
                 raise OptionError("plant", f"a plant with an input {name}", info.name)
-        if model.output_name not in outs:
-            raise OptionError("plant", f"a plant with an output {model.output_name}", info.name)
+        for name in model.output_names:
+            if name not in outs:
+                raise OptionError("plant", f"a plant with an output {name}", info.name)
         if abs(info.sample_time - model.sample_time) > 1e-9 * model.sample_time:
             raise OptionError(
                 "plant", f"a plant with sample time {model.sample_time:g} s", info.sample_time
             )
         self.n_inputs = len(names)
-        self.u = names.index(model.input_name)
         self.theta_a = names.index("theta_a")
-        self.y = outs.index(model.output_name)
+        self.u: Any
+        self.y: Any
+        if self.siso:
+            self.u = names.index(model.input_name)
+            self.y = outs.index(model.output_name)
+            #: the segment the disturbance model must keep clear of (the controlled one)
+            self.clear = model.input_segment
+        else:
+            self.u = np.array([names.index(n) for n in model.input_names])
+            self.y = np.array([outs.index(n) for n in model.output_names])
+            self.clear = next(s for s in range(1, len(self.heat) + 2) if s != disturbance_segment)
+        self.channels = 1 if self.siso else int(self.u.size)
         self.disturbance = self.heat[disturbance_segment]
         self.actuators = [i for i, s in enumerate(info.inputs) if s.kind == "actuator"]
         self.actuator_names = [info.inputs[i].name for i in self.actuators]
         self.name = info.name
 
     def exogenous(self, d: TrialDisturbance) -> np.ndarray:
-        """Plant inputs of every sample without the control input, shape (P, m)."""
+        """Plant inputs of every sample without the control input, shape (P, inputs)."""
         out = np.zeros((d.theta_a.size, self.n_inputs))
         for seg, col in self.heat.items():
-            if col != self.u and seg - 1 < d.heat_flows.shape[1]:
+            if (not self.siso or col != self.u) and seg - 1 < d.heat_flows.shape[1]:
                 out[:, col] = d.heat_flows[:, seg - 1]
         out[:, self.theta_a] = d.theta_a
         return out
@@ -144,6 +163,29 @@ class PerSampleLoop:
         self.realtime = isinstance(plant, RealTime)
         self.measured = not info.simulated
 
+    def _law(self, w: np.ndarray) -> tuple[Callable, Callable, Callable]:
+        """The control law (16), the observer (20) and the limits for a trial with input w.
+
+        One channel: the loop's own scalar law and ``min``/``max`` on floats; m
+        channels: ``N w`` of the whole trial at once, the observer as
+        ``(A - K_L C) zhat + B u + K_L y`` and the limits on every heater.
+        """
+        loop = self.loop
+        lo, hi = self.limits
+        if self.ch.siso:
+            return (
+                lambda zhat, i: loop.control(zhat, w[i]),
+                loop.observe,
+                lambda demand: min(max(demand, lo), hi),
+            )
+        nw = w @ loop.N.T
+        gain, a_obs, ba, kl = loop.gain, loop.Aa - loop.KL @ loop.Ca, loop.Ba, loop.KL
+        return (
+            lambda zhat, i: nw[i] - gain @ zhat,
+            lambda zhat, u, ym: a_obs @ zhat + ba @ u + kl @ ym,
+            lambda demand: np.clip(demand, lo, hi),
+        )
+
     def __call__(
         self,
         w: np.ndarray,
@@ -163,17 +205,19 @@ class PerSampleLoop:
         """
         plant, loop, ch, guard = self.plant, self.loop, self.ch, self.guard
         rt, measured = self.realtime, self.measured
-        p = w.size
-        noise = np.zeros(p) if measured else np.asarray(noise, float)
-        y_true = np.full(p, np.nan)
-        y_meas = np.empty(p)
-        u_app = np.empty(p)
-        u_dem = np.empty(p)
+        p = w.shape[0]
+        shape = (p,) if ch.siso else (p, ch.channels)
+        noise = np.zeros(shape) if measured else np.asarray(noise, float)
+        y_true = np.full(shape, np.nan)
+        y_meas = np.empty(shape)
+        u_app = np.empty(shape)
+        u_dem = np.empty(shape)
         times = np.arange(p) * loop.model.sample_time
         late = np.zeros(p)
         applied = np.full((p, len(ch.actuators)), np.nan)
         theta_a = exo[:, ch.theta_a].copy()
-        zhat = np.zeros(loop.n + 1)
+        zhat = np.zeros(loop.n + loop.m)
+        control, observe, clip = self._law(w)
         outputs = np.asarray(plant.reset(), float)
         if rt:
             times[0] = 0.0
@@ -181,10 +225,9 @@ class PerSampleLoop:
                 theta_a[0] = float(plant.ambient())  # type: ignore[attr-defined]
         if guard is not None:
             guard.start()
-        lo, hi = self.limits
         for i in range(p):
             interrupt.check()  # an interrupt a plant's library swallowed ends the trial here
-            y = float(outputs[ch.y])
+            y = outputs[ch.y]
             ym = y + noise[i]
             if guard is not None:
                 readings = outputs.copy()
@@ -194,11 +237,14 @@ class PerSampleLoop:
             if not measured:
                 y_true[i] = y
             y_meas[i] = ym
-            demand = loop.control(zhat, w[i])
-            u = min(max(demand, lo), hi)
-            zhat = loop.observe(zhat, u, ym)
+            demand = control(zhat, i)
+            u = clip(demand)
+            zhat = observe(zhat, u, ym)
             inputs = exo[i].copy()
-            inputs[ch.u] = u
+            if ch.siso:
+                inputs[ch.u] = u
+            else:  # a disturbing heat flow on a controlled heater adds to the command
+                inputs[ch.u] += u
             u_dem[i], u_app[i] = demand, u
             if guard is not None:
                 guard.command(i, inputs)
@@ -218,10 +264,10 @@ class PerSampleLoop:
             if on_sample is not None:
                 values = {
                     "time": float(times[i]),
-                    "y": float(y_true[i]),
+                    "y": y_true[i] if not ch.siso else float(y_true[i]),
                     "y_measured": ym,
                     "u": u,
-                    "u_demand": float(demand),
+                    "u_demand": demand if not ch.siso else float(demand),
                     "theta_a": float(theta_a[i]),
                     "late": float(late[i]),
                 }
@@ -337,8 +383,6 @@ class HeatersOff:
 def _text(exc: BaseException, plant: str) -> str:
     """The message of ``exc`` without the plant's name in front; an interrupt by its signal."""
     if isinstance(exc, KeyboardInterrupt):
-        from . import interrupt
-
         return f"interrupted ({interrupt.last_signal().name})"
     text = " ".join(str(exc).split()) or type(exc).__name__
     return text.removeprefix(f"{plant}: ")

@@ -28,7 +28,7 @@ from ..core import defaults
 
 if TYPE_CHECKING:
     from .cooldown import CooldownStatus
-    from .trials import Trial
+    from .records import Trial
 
 __all__ = [
     "RunProgress",
@@ -262,7 +262,7 @@ class RunProgress:
         self.interval = float(interval)
         self.clock = clock
         self.prefix = prefix
-        self.previous_rms: float | None = None
+        self.previous_rms: Any = None
         self._last = -float("inf")
         self._start_wall: float | None = None
         self._start_done = 0
@@ -319,10 +319,11 @@ class RunProgress:
         if not self._due():
             return
         powers = " ".join(f"{name} {value:+.1f}" for name, value in heat.items())
-        prev = "-" if self.previous_rms is None else f"{self.previous_rms:.4f} K"
+        measured, reference = _each(measured, "+.3f"), _each(reference, "+.3f")  # type: ignore[assignment]
+        prev = "-" if self.previous_rms is None else f"{_each(self.previous_rms, '.4f')} K"
         self._write(
-            f"trial {k}/{self.trials} sample {i + 1}/{self.samples}: y {measured:+.3f} K "
-            f"(ref {reference:+.3f} K), {powers} W, previous RMS {prev}"
+            f"trial {k}/{self.trials} sample {i + 1}/{self.samples}: y {measured} K "
+            f"(ref {reference} K), {powers} W, previous RMS {prev}"
             + (f", {late} late" if late else "")
             + f", about {format_duration(left)} left"
         )
@@ -336,12 +337,28 @@ class RunProgress:
         """Report a completed trial (always)."""
         total = self.trials if total is None else total
         m = trial.metrics
-        self.previous_rms = float(m["rms"])
+        rms = m["rms"]
+        self.previous_rms = float(rms) if _scalar(rms) else rms
         late = int(m.get("late", 0))
+        sat = m["saturated"]
+        saturated = int(sat if _scalar(sat) else sum(sat))
         self._write(
-            f"trial {trial.k:2d}/{total}: RMS {m['rms']:.4f} K "
-            f"(measured {m['rms_measured']:.4f} K), max|u| {m['max_abs_u']:.1f} W"
-            + (f", {int(m['saturated'])} saturated" if m["saturated"] else "")
+            f"trial {trial.k:2d}/{total}: RMS {_each(m['rms'], '.4f')} K "
+            f"(measured {_each(m['rms_measured'], '.4f')} K), "
+            f"max|u| {_each(m['max_abs_u'], '.1f')} W"
+            + (f", {saturated} saturated" if saturated else "")
             + (f", {late} late samples" if late else "")
         )
         self._last = self.clock()  # the next sample line comes an interval later
+
+
+def _each(value: object, fmt: str) -> str:
+    """A number as ``fmt``; the values of several channels joined by ``/``."""
+    if _scalar(value):
+        return format(float(value), fmt)  # type: ignore[arg-type]
+    return "/".join(format(float(x), fmt) for x in value)  # type: ignore[attr-defined]
+
+
+def _scalar(value: object) -> bool:
+    """A number or a 0-d array (not the values of several channels)."""
+    return isinstance(value, int | float) or getattr(value, "ndim", 1) == 0

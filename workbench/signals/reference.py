@@ -7,7 +7,8 @@ boundary conditions). :func:`default_reference` is such a profile: a plateau of
 4 K reached and left by raised-cosine transitions of about 7 minutes each, so
 that 99.7 % of its energy lies below 0.002 Hz, a tenth of the Q-filter's
 cutoff of 0.02 Hz. :func:`load_reference`
-reads any profile from a CSV file.
+reads any profile from a CSV file; :class:`MimoReference` holds the references of m
+channels (:func:`default_mimo_reference`, :func:`load_mimo_reference`).
 """
 
 from __future__ import annotations
@@ -20,11 +21,14 @@ from pathlib import Path
 import numpy as np
 
 from ..core import defaults
-from ..core.errors import OptionError, check_int, check_positive
+from ..core.errors import OptionError, check_int, check_positive, check_range
 
 __all__ = [
     "Reference",
+    "MimoReference",
     "default_reference",
+    "default_mimo_reference",
+    "load_mimo_reference",
     "load_reference",
     "read_columns",
     "profile",
@@ -218,3 +222,94 @@ def _numeric(row: list[str]) -> bool:
     except ValueError:
         return False
     return True
+
+
+@dataclass(frozen=True)
+class MimoReference:
+    """References of all channels.
+
+    Attributes
+    ----------
+    values : ndarray, shape (P, m)
+        Wanted midpoint temperatures, K (relative to the initial ambient temperature).
+    sample_time : float
+        T_s, s.
+    source : str
+        ``default`` or the CSV file.
+    """
+
+    values: np.ndarray
+    sample_time: float
+    source: str
+
+    @property
+    def samples(self) -> int:
+        """Number of samples P."""
+        return int(self.values.shape[0])
+
+    @property
+    def channels(self) -> int:
+        """Number of channels m."""
+        return int(self.values.shape[1])
+
+
+def default_mimo_reference(
+    samples: int = defaults.TRIAL_SAMPLES,
+    sample_time: float = defaults.SAMPLE_TIME,
+    channels: int = 4,
+    height: float = 4.0,
+) -> MimoReference:
+    """The default profile: the first half of the segments heated, then the second half.
+
+    In the first half of the trial the first ``ceil(m / 2)`` midpoints (1 and 2
+    of four) follow the SISO default shape (raised-cosine rise to ``height``,
+    plateau, fall) while the others stay at the ambient temperature; in the
+    second half the roles reverse. All energy lies far below the Q cutoff,
+    as in Fig. 7.
+
+    Parameters
+    ----------
+    samples : int
+        P (>= 40).
+    sample_time : float
+        T_s, s.
+    channels : int
+        m (>= 1).
+    height : float
+        Plateau, K.
+    """
+    p = check_int("samples", samples, 40)
+    ts = check_positive("sample_time", sample_time, "s")
+    m = check_int("channels", channels, 1)
+    height = check_range("height", height, -50.0, 50.0, unit="K")
+    values = np.zeros((p, m))
+    half = p // 2
+    peak = max(v for _, v in DEFAULT_PROFILE)
+    first, second = (
+        profile(np.linspace(0, 1, half)) * (height / peak),
+        profile(np.linspace(0, 1, p - half)) * (height / peak),
+    )
+    lead = (m + 1) // 2
+    values[:half, :lead] = first[:, None]
+    values[half:, lead:] = second[:, None]
+    if m == 1:  # one channel: heated in both halves
+        values[half:, 0] = second
+    return MimoReference(values, ts, "default")
+
+
+def load_mimo_reference(
+    path: str | os.PathLike[str], channels: int = 4, sample_time: float = defaults.SAMPLE_TIME
+) -> MimoReference:
+    """Read references from a CSV file: m columns (K), or a time column (s) and m columns.
+
+    A first line that is not numeric is a header; lines starting with ``#`` are
+    comments (the reader of :func:`workbench.signals.reference.load_reference`).
+
+    Raises
+    ------
+    OptionError
+        ``reference``, naming the file and what is wrong with it.
+    """
+    ts = check_positive("sample_time", sample_time, "s")
+    m = check_int("channels", channels, 1)
+    return MimoReference(read_columns(path, m, ts).copy(), ts, str(Path(path)))
