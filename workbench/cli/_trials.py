@@ -48,6 +48,10 @@ DESIGNS = ("hinf-bounded", "proposed")
 #: Options that define a run: with ``--resume`` they come from the run folder.
 _RUN_OPTIONS = (
     "design",
+    "inputs",
+    "outputs",
+    "taps",
+    "grid",
     "backend",
     "trials",
     "plant",
@@ -74,6 +78,27 @@ def _float(text: str) -> float:
     return float(text)
 
 
+def add_channel_design_options(p: argparse.ArgumentParser) -> None:
+    """``--inputs``/``--outputs`` (the channel set) and the size of the design of L."""
+    from ._common import add_channel_options
+
+    add_channel_options(p)
+    p.add_argument(
+        "--taps",
+        type=int,
+        default=None,
+        metavar="S",
+        help=f"taps of L (of every entry for several channels; default {defaults.LEARNING_TAPS})",
+    )
+    p.add_argument(
+        "--grid",
+        type=int,
+        default=None,
+        metavar="K",
+        help=f"frequencies of the design grid (default {defaults.DESIGN_GRID})",
+    )
+
+
 def add_trial_options(p: argparse.ArgumentParser, *, rig: bool) -> None:
     """The options of a run of trials (``rig``: those of ``workbench run`` too)."""
     p.add_argument(
@@ -85,6 +110,7 @@ def add_trial_options(p: argparse.ArgumentParser, *, rig: bool) -> None:
     add_backend_option(p, "design backend")
     add_trials_option(p)
     add_plant_options(p, (*SIMULATED, "rig") if rig else SIMULATED)
+    add_channel_design_options(p)
     p.add_argument(
         "--map", default=None, metavar="MAP", help="map file (TOML) of an fmu:PATH plant"
     )
@@ -507,12 +533,12 @@ def execute(args: argparse.Namespace, command: str) -> int:
     if args.resume is not None:
         return _resume(args, command)
     from ..control.innerloop import InnerLoop
-    from ..design import DesignProblem, DesignSettings, solve
+    from ..design import DesignProblem, solve
     from ..model.analysis import design_model
     from ..runfolder.store import RunStore
     from ..runner.progress import RunProgress
     from ..runner.trials import TrialSettings, check_limits, limit_work, run_bytes, run_to_folder
-    from ..signals.reference import default_reference, load_reference
+    from ._common import channels_from_args
 
     settings = TrialSettings(
         trials=args.trials,
@@ -524,18 +550,19 @@ def execute(args: argparse.Namespace, command: str) -> int:
     disturbances = disturbance_settings(args)
     interval = _interval(args.progress_interval)
     ts = defaults.SAMPLE_TIME
-    reference = (
-        default_reference() if args.reference is None else load_reference(args.reference, ts)
-    )
+    inputs, outputs = channels_from_args(args)
+    m = len(inputs)
+    design_settings = _design_settings(args, m)
+    reference = _reference(args.reference, m, ts)
     # the plant (unconnected), then the run folder (owned, probed) before the design
-    limit_work(settings.trials, reference.samples)
+    limit_work(settings.trials, reference.samples, m)
     check_limits(settings, disturbances)
     law_params = _law_params(args, settings)
     plant = _make_plant(args, command, args.plant, args.map)
     guard = FolderGuard(made=args.out is None or not Path(args.out).exists())
     closing = RigClosing(plant, command)
     try:
-        reserve = run_bytes(settings.trials, reference.samples)
+        reserve = run_bytes(settings.trials, reference.samples, m)
         if args.out is not None:  # a refused run takes back what it made, no more
             store = guard.store = RunStore(args.out, reserve=reserve)
         else:
@@ -544,9 +571,9 @@ def execute(args: argparse.Namespace, command: str) -> int:
         _start_monitor(args, out)
         say = closing.say
         say(f"workbench {command}: design model and inner loop ... ")
-        loop = InnerLoop.design(design_model())
-        say(f"N = {loop.N[0, 0]:.4f}\n")
-        problem = DesignProblem.from_loop(loop, DesignSettings(method=args.design))
+        loop = InnerLoop.design(design_model(inputs=inputs, outputs=outputs))
+        say(f"N = {_n_text(loop)}\n")
+        problem = DesignProblem.from_loop(loop, design_settings)
         result = None  # L is designed only for a law that uses it
         if "learning" in _law_uses(args.law):
             say(f"workbench {command}: design {args.design} with {args.backend} ... ")
@@ -596,6 +623,42 @@ def execute(args: argparse.Namespace, command: str) -> int:
         raise
     closing.close(failed=False)
     return _report(args, trial_run, settings.threshold)
+
+
+def _design_settings(args: argparse.Namespace, m: int) -> Any:
+    """The design of L for ``m`` channels: ``--design``, ``--taps``, ``--grid`` (the bound g
+    of several channels :data:`~workbench.core.defaults.MIMO_DESIGN_G`)."""
+    from ..design import DesignSettings
+
+    size = {k: getattr(args, k) for k in ("taps", "grid") if getattr(args, k, None) is not None}
+    if m > 1:
+        size["g"] = defaults.MIMO_DESIGN_G
+    return DesignSettings(method=args.design, **size)
+
+
+def _reference(path: str | None, m: int, ts: float) -> Any:
+    """The reference of ``m`` channels: the default one, or the CSV file ``path``."""
+    from ..signals.reference import (
+        default_mimo_reference,
+        default_reference,
+        load_mimo_reference,
+        load_reference,
+    )
+
+    if m == 1:
+        return default_reference() if path is None else load_reference(path, ts)
+    if path is None:
+        return default_mimo_reference(sample_time=ts, channels=m)
+    return load_mimo_reference(path, m, ts)
+
+
+def _n_text(loop: Any) -> str:
+    """N of the loop: a number for one channel, its diagonal for several."""
+    import numpy as np
+
+    if loop.siso:
+        return f"{loop.N[0, 0]:.4f}"
+    return "diag " + ", ".join(f"{x:.4f}" for x in np.diag(loop.N))
 
 
 class RigClosing:
@@ -719,14 +782,13 @@ def _resume(args: argparse.Namespace, command: str) -> int:
     import numpy as np
 
     from ..control.innerloop import InnerLoop
-    from ..control.learning import LearningFilter
     from ..control.qfilter import QFilter
     from ..model.analysis import design_model
     from ..runfolder.store import load_run
     from ..runner.progress import RunProgress
     from ..runner.trials import TrialSettings, run_trials
     from ..signals.disturbances import DisturbanceSettings
-    from ..signals.reference import Reference, default_reference, load_reference
+    from ..signals.reference import MimoReference, Reference
 
     refuse_run_options(args)
     folder = Path(args.resume)
@@ -749,14 +811,23 @@ def _resume(args: argparse.Namespace, command: str) -> int:
         trials_cfg.pop(key, None)
     settings = TrialSettings(**trials_cfg, **_safety(args))
     disturbances = DisturbanceSettings(**dist_cfg)
+    inputs, outputs = _stored_channels(cfg.get("channels"), folder)
+    m = len(inputs)
     stored = load_run(folder)
     stored.require_intact("resume")  # a damaged trial: refused before any work, nothing deleted
-    if stored.trials:
+    reference: Any
+    if stored.trials and m == 1:
         reference = Reference(np.asarray(stored.trials[0]["reference"]), ts, ref_cfg["source"])
+    elif stored.trials:
+        first = stored.trials[0]
+        values = np.column_stack([first[f"reference_{j}"] for j in range(1, m + 1)])
+        reference = MimoReference(values, ts, ref_cfg["source"])
     elif ref_cfg["source"] == "default":
-        reference = default_reference(int(ref_cfg["samples"]), ts)
+        reference = _reference(None, m, ts)
+        if reference.samples != int(ref_cfg["samples"]):
+            raise OptionError("resume", "a run folder of the default reference", str(folder))
     else:
-        reference = load_reference(ref_cfg["source"], ts)
+        reference = _reference(ref_cfg["source"], m, ts)
     # the connection as it was unless given again: the rig configuration, its host and
     # port, the time scale
     if command == "run":
@@ -774,10 +845,10 @@ def _resume(args: argparse.Namespace, command: str) -> int:
     try:
         say = closing.say
         say(f"workbench {command}: design model and inner loop ... ")
-        loop = InnerLoop.design(design_model())
-        say(f"N = {loop.N[0, 0]:.4f}\n")
+        loop = InnerLoop.design(design_model(inputs=inputs, outputs=outputs))
+        say(f"N = {_n_text(loop)}\n")
         qfilter = QFilter(order=int(q_cfg["order"]), cutoff_hz=float(q_cfg["cutoff_hz"]))
-        learning = None if coefficients is None else LearningFilter(np.asarray(coefficients, float))
+        learning = _stored_learning(coefficients)
         law_cfg = cfg.get("law") or {"name": "paper", "params": {}}
         law = _make_law(
             command,
@@ -816,6 +887,33 @@ def _resume(args: argparse.Namespace, command: str) -> int:
     return _report(args, trial_run, settings.threshold)
 
 
+def _stored_channels(channels: Any, folder: Path) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """The channel set a run folder recorded (a folder of before: the paper's)."""
+    from ..model.analysis import check_channels
+
+    if channels is None:
+        return (defaults.INPUT_SEGMENT,), (defaults.OUTPUT_SEGMENT,)
+    try:
+        ins = tuple(int(str(n).rpartition("_")[2]) for n in channels["inputs"])
+        outs = tuple(int(str(n).rpartition("_")[2]) for n in channels["outputs"])
+    except (KeyError, TypeError, ValueError):
+        raise OptionError("resume", "a run folder with readable channels", str(folder)) from None
+    return check_channels(ins, outs, defaults.SEGMENTS)
+
+
+def _stored_learning(recorded: Any) -> Any:
+    """The learning filter a run folder recorded: taps of one channel, or powers and taps."""
+    import numpy as np
+
+    from ..control.learning import LearningFilter
+
+    if recorded is None:
+        return None
+    if isinstance(recorded, dict):
+        return LearningFilter(np.asarray(recorded["taps"], float), tuple(recorded["powers"]))
+    return LearningFilter(np.asarray(recorded, float))
+
+
 def _report(args: argparse.Namespace, trial_run: Any, threshold: float) -> int:
     summary = trial_run.summary()
     doc = {key: summary[key] for key in JSON_KEYS if key in summary}
@@ -823,6 +921,8 @@ def _report(args: argparse.Namespace, trial_run: Any, threshold: float) -> int:
     if args.json:
         print_json({key: doc[key] for key in JSON_KEYS})
         return 0
+    if trial_run.channels > 1:
+        return _report_channels(doc, threshold)
     print(
         f"{'trial':>5s} {'RMS e':>9s} {'RMS e_meas':>11s} {'max|e|':>8s} {'max|u|':>8s} {'sat':>5s}"
     )
@@ -830,6 +930,20 @@ def _report(args: argparse.Namespace, trial_run: Any, threshold: float) -> int:
         rms, rms_m, max_e, max_u, sat = row
         print(f"{k:5d} {rms:7.4f} K {rms_m:9.4f} K {max_e:6.3f} K {max_u:6.1f} W {sat:5d}")
     print(f"{_threshold_text(doc, threshold)}; run folder {doc['run_dir']}")
+    return 0
+
+
+def _report_channels(doc: dict[str, Any], threshold: float) -> int:
+    """The table of a run of several channels: RMS of every channel per trial."""
+    import numpy as np
+
+    rms = np.asarray(doc["rms"])
+    print("trial  " + "  ".join(f"RMS_{j + 1} (K)" for j in range(rms.shape[1])))
+    for k, row in enumerate(rms, start=1):
+        print(f"{k:5d}  " + "  ".join(f"{v:10.4f}" for v in row))
+    first = ", ".join("-" if t is None else str(t) for t in doc["trials_to_threshold"])
+    print(f"first trial with RMS < {threshold:g} K per channel: {first}; run folder "
+          f"{doc['run_dir']}")  # fmt: skip
     return 0
 
 

@@ -48,6 +48,7 @@ from .ptype import PTypeLaw
 
 __all__ = [
     "LAWS",
+    "MULTI_CHANNEL",
     "LearningLaw",
     "LawContext",
     "Param",
@@ -81,6 +82,10 @@ LAWS: dict[str, Any] = {
 }
 
 
+#: The laws with a form for several channels (the others refuse a loop of several).
+MULTI_CHANNEL: tuple[str, ...] = ("paper",)
+
+
 def make_law(
     name: str, context: LawContext, params: Mapping[str, object] | None = None
 ) -> LearningLaw:
@@ -93,6 +98,15 @@ def make_law(
     """
     if name not in LAWS:
         raise OptionError("law", "one of " + ", ".join(LAWS), name)
+    if not context.loop.siso and name not in MULTI_CHANNEL:
+        m = context.loop.m
+        raise OptionError(
+            "law",
+            f"one with a form for {m} channels ({', '.join(MULTI_CHANNEL)}; the {m}x{m} form of "
+            f"{name} is not done yet, its single-channel form runs with one --inputs and one "
+            "--outputs)",
+            name,
+        )
     law: LearningLaw = LAWS[name](context, dict(params or {}))
     return law
 
