@@ -13,6 +13,11 @@ noise, no ambient rise, the emulator adds neither).
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +50,14 @@ def _reference(path: Path) -> Path:
     return path
 
 
+def _completed(folder: Path) -> int:
+    """Trials the run in ``folder`` says it has completed (0 while there is no status)."""
+    try:
+        return len(json.loads((folder / "status.json").read_text())["trials_completed"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
+
+
 def _json(capsys, argv: list[str]) -> tuple[int, dict]:
     capsys.readouterr()
     code = main(argv)
@@ -65,11 +78,11 @@ def rig(make_config, emulators):
     return start
 
 
-def _rig_argv(path: Path, ref: Path, out: Path) -> list[str]:
+def _rig_argv(path: Path, ref: Path, out: Path, cooldown: bool = False) -> list[str]:
     return [
         "run", "--plant", "rig:modbus", "--rig", str(path), "--time-scale", str(SCALE),
-        *SETTINGS, "--reference", str(ref), "--cooldown", "none", "--max-missed", "1000",
-        "--out", str(out),
+        *SETTINGS, "--reference", str(ref), *([] if cooldown else ["--cooldown", "none"]),
+        "--max-missed", "1000", "--out", str(out),
     ]  # fmt: skip
 
 
@@ -119,3 +132,48 @@ def test_a_rig_fault_ends_the_4x4_run_with_one_line_exit_1_heaters_off(rig, tmp_
     assert len(stored.trials[0]["y_measured_4"]) == SAMPLES
     st = em.state()
     assert np.all(st.heaters == 0.0) and not st.enabled
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL")
+def test_resume_after_sigkill_equals_the_uninterrupted_4x4_run(rig, rigkit, tmp_path, capsys):
+    """Two emulators, each from ambient; a cool-down to ambient before every trial after the
+    first, so that a trial of the resumed run starts where the uninterrupted one's does."""
+    ref = _reference(tmp_path / "ref.csv")
+    em_whole, path_whole = rig()
+    em, path = rig()
+    cut = tmp_path / "cut"
+    argv = _rig_argv(path, ref, cut, cooldown=True)
+    argv[argv.index("--trials") + 1] = "4"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "workbench.cli", *argv],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:  # killed once trials 1 and 2 are on disk (status.json read 4 times a second: the
+        # emulator shares this process, a busy poll would slow its plant down)
+        end = time.monotonic() + 300.0
+        while _completed(cut) < 2:
+            assert time.monotonic() < end and proc.poll() is None, "two complete trials"
+            time.sleep(0.25)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=30)
+    rigkit.wait_for(lambda: not np.any(em.state().heaters), 10.0, "the watchdog")
+    kept = load_run(cut)
+    assert kept.trial_numbers[:2] == [1, 2]
+    code, resumed = _json(capsys, ["run", "--resume", str(cut), "--max-missed", "1000", "--json"])
+    assert code == 0
+    whole_argv = _rig_argv(path_whole, ref, tmp_path / "whole", cooldown=True)
+    whole_argv[whole_argv.index("--trials") + 1] = "4"
+    code, whole = _json(capsys, [*whole_argv, "--json"])
+    assert code == 0
+    a, b = np.asarray(resumed["rms"]), np.asarray(whole["rms"])
+    print("resumed - uninterrupted, largest RMS difference:", np.abs(a - b).max())
+    assert a.shape == b.shape == (4, 4)
+    kept_rms = [[kept.metrics[k][f"rms_{j}"] for j in range(1, 5)] for k in (1, 2)]
+    assert a[:2].tolist() == kept_rms  # the kept trials are the folder's, bit for bit
+    assert np.abs(a - b).max() <= 0.05
+    assert load_run(cut).status["status"] == "complete"

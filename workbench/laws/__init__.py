@@ -83,7 +83,7 @@ LAWS: dict[str, Any] = {
 
 
 #: The laws with a form for several channels (the others refuse a loop of several).
-MULTI_CHANNEL: tuple[str, ...] = ("paper",)
+MULTI_CHANNEL: tuple[str, ...] = ("paper", "norm-optimal", "constrained")
 
 
 def make_law(

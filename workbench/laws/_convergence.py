@@ -346,14 +346,18 @@ def lifted_gain_bound(markov_y: np.ndarray) -> float:
     Parameters
     ----------
     markov_y : numpy.ndarray
-        The Markov parameters ``g_0 .. g_{P-1}`` of the trial (its first column), K/K.
+        The Markov parameters ``g_0 .. g_{P-1}`` of the trial (its first column), K/K;
+        for m channels the (P, m, m) blocks (the bound is then ``sum_k ||G_k||_2``).
 
     Returns
     -------
     float
         The bound, K/K.
     """
-    return float(np.sum(np.abs(np.asarray(markov_y, float))))
+    g = np.asarray(markov_y, float)
+    if g.ndim == 3:  # m channels: ||G||_2 <= sum_k ||G_k||_2 (G a sum of shifted blocks)
+        return float(np.sum(np.linalg.norm(g, 2, axis=(1, 2))))
+    return float(np.sum(np.abs(g)))
 
 
 def quadratic_certificate(

@@ -32,9 +32,9 @@ class TrialModel:
 
     Attributes
     ----------
-    g_y : ndarray, shape (P,)
+    g_y : ndarray, shape (P,) or (P, m, m)
         Markov parameters of w -> y, K/K (``g_y[0] = 0``: y is strictly proper).
-    g_u : ndarray, shape (P,)
+    g_u : ndarray, shape (P,) or (P, m, m)
         Markov parameters of w -> u, W/K (``g_u[0] = N``).
     """
 
@@ -44,37 +44,68 @@ class TrialModel:
         # states under state feedback, x+ = (A - B K_s) x + B N w, y = C x, u = N w - K_s x
         # (the 2n + 1 states of the closed loop (21) less the n + 1 w cannot reach).
         a, b, c = (np.asarray(m, float) for m in (loop.A, loop.B, loop.C))
+        self.m = m = int(loop.m)
+        self.p = int(samples)
+        self._n = 1 << int(np.ceil(np.log2(2 * self.p)))
+        if m > 1:  # m channels: (P, m, m) Markov parameters, v and e of shape (P, m)
+            ks = np.asarray(loop.Ks, float)
+            n_mat = np.asarray(loop.N, float)
+            self.a = a - b @ ks
+            self.b = b @ n_mat
+            self.c = np.vstack([c, -ks])
+            self.d = np.vstack([np.zeros((m, m)), n_mat])
+            h = markov(self.a, self.b, self.c, self.p)  # (P, 2m, m): y and u
+            self.g_y = h[:, :m, :] + 0.0
+            self.g_u = h[:, m:, :] + 0.0
+            self.g_u[0] += n_mat
+            self._fy = np.fft.rfft(self.g_y, self._n, axis=0)
+            self._fu = np.fft.rfft(self.g_u, self._n, axis=0)
+            return
         ks = np.asarray(loop.Ks, float).reshape(1, -1)
         self.a = a - b[:, :1] @ ks
         self.b = b[:, :1] * loop.N[0, 0]
         self.c = np.vstack([c[:1], -ks])
         self.d = np.array([0.0, loop.N[0, 0]])
-        self.p = int(samples)
         h = markov(self.a, self.b, self.c, self.p)[:, :, 0]  # (P, 2): y and u
         self.g_y = h[:, 0] + 0.0
         self.g_y[0] += self.d[0]
         self.g_u = h[:, 1] + 0.0
         self.g_u[0] += self.d[1]
-        self._n = 1 << int(np.ceil(np.log2(2 * self.p)))
         self._fy = np.fft.rfft(self.g_y, self._n)
         self._fu = np.fft.rfft(self.g_u, self._n)
 
     # -- lifted, by FFT ----------------------------------------------------------
     def apply(self, v: np.ndarray, output: str = "y") -> np.ndarray:
-        """``G v``: the response of y (K) or u (W) to the ILC input v (K)."""
+        """``G v``: the response of y (K) or u (W) to the ILC input v (K), (P,) or (P, m)."""
         f = self._fy if output == "y" else self._fu
-        return np.fft.irfft(f * np.fft.rfft(v, self._n), self._n)[: self.p]
+        if self.m == 1:
+            return np.fft.irfft(f * np.fft.rfft(v, self._n), self._n)[: self.p]
+        spec = np.einsum("fij,fj->fi", f, np.fft.rfft(np.asarray(v, float), self._n, axis=0))
+        return np.fft.irfft(spec, self._n, axis=0)[: self.p]
 
     def adjoint(self, e: np.ndarray, output: str = "y") -> np.ndarray:
-        """``G^T e`` (the time-reversed convolution)."""
-        return self.apply(np.asarray(e, float)[::-1], output)[::-1].copy()
+        """``G^T e`` (the time-reversed convolution, with the transposed blocks)."""
+        e = np.asarray(e, float)
+        if self.m == 1:
+            return self.apply(e[::-1], output)[::-1].copy()
+        f = self._fy if output == "y" else self._fu
+        spec = np.einsum("fji,fj->fi", f, np.fft.rfft(e[::-1], self._n, axis=0))
+        return np.fft.irfft(spec, self._n, axis=0)[: self.p][::-1].copy()
 
     def matrix(self, output: str = "y") -> np.ndarray:
-        """The dense lower-triangular Toeplitz matrix (P x P), for a one-time factorization."""
+        """The dense lower-triangular (block) Toeplitz matrix (P x P, or P m x P m acting on
+        ``v.ravel()`` of a (P, m) v), for a one-time factorization."""
         from scipy.linalg import toeplitz
 
         g = self.g_y if output == "y" else self.g_u
-        return toeplitz(g, np.zeros(self.p))
+        if self.m == 1:
+            return toeplitz(g, np.zeros(self.p))
+        p, m = self.p, self.m
+        out = np.zeros((p, m, p, m))
+        for k in range(p):
+            i = np.arange(k, p)
+            out[i, :, i - k, :] = g[k]
+        return out.reshape(p * m, p * m)
 
     # -- matrix-free, by simulation ---------------------------------------------
     def simulate(self, v: np.ndarray) -> np.ndarray:

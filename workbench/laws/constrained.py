@@ -112,23 +112,31 @@ class ConstrainedLaw:
         wd = float(self.params["weight_change"])
         wv = float(self.params["weight_input"])
         self.we, self.wv = we, wv
-        # variables: delta (P), then x_1 .. x_{P-1} (n each; x_0 = 0), then eta = G_y delta (P)
-        nd, nx = p, (p - 1) * n
+        # variables: delta (P m), then x_1 .. x_{P-1} (n each; x_0 = 0), then eta = G_y delta
+        # (P m); m channels sample after sample (``v.ravel()`` of a (P, m) v)
+        m = mdl.m
+        nd, nx = p * m, (p - 1) * n
         self.nd, self.nx = nd, nx
-        nvar = nd + nx + p
-        diag = np.r_[np.full(nd, 2.0 * (wd + wv)), np.zeros(nx), np.full(p, 2.0 * we)]
+        nvar = nd + nx + nd
+        diag = np.r_[np.full(nd, 2.0 * (wd + wv)), np.zeros(nx), np.full(nd, 2.0 * we)]
         self.P = sp.diags(diag).tocsc()
         # dynamics x_{i+1} - A x_i - b delta_i = 0, i = 0 .. P-2
         a, b = sp.csr_matrix(mdl.a), sp.csr_matrix(mdl.b)
         shift = sp.eye(p - 1, k=-1, format="csr")  # x_i from x_{i+1}'s row
         dyn_x = sp.kron(sp.eye(p - 1), sp.eye(n)) - sp.kron(shift, a)
         dyn_d = -sp.kron(sp.eye(p - 1, p), b)
-        dyn = sp.hstack([dyn_d, dyn_x, sp.csr_matrix((nx, p))])
+        dyn = sp.hstack([dyn_d, dyn_x, sp.csr_matrix((nx, nd))])
         # outputs: eta_i - c_y x_i - d_y delta_i = 0; u_i = c_u x_i + d_u delta_i
-        cy, cu = sp.csr_matrix(mdl.c[[0]]), sp.csr_matrix(mdl.c[[1]])
         pick = sp.eye(p, p - 1, k=-1, format="csr")  # sample i -> x_i (none for i = 0)
-        out_y = sp.hstack([-mdl.d[0] * sp.eye(p), -sp.kron(pick, cy), sp.eye(p)])
-        out_u = sp.hstack([mdl.d[1] * sp.eye(p), sp.kron(pick, cu), sp.csr_matrix((p, p))])
+        if m == 1:
+            cy, cu = sp.csr_matrix(mdl.c[[0]]), sp.csr_matrix(mdl.c[[1]])
+            out_y = sp.hstack([-mdl.d[0] * sp.eye(p), -sp.kron(pick, cy), sp.eye(p)])
+            out_u = sp.hstack([mdl.d[1] * sp.eye(p), sp.kron(pick, cu), sp.csr_matrix((p, p))])
+        else:
+            cy, cu = sp.csr_matrix(mdl.c[:m]), sp.csr_matrix(mdl.c[m:])
+            dy, du = sp.csr_matrix(mdl.d[:m]), sp.csr_matrix(mdl.d[m:])
+            out_y = sp.hstack([-sp.kron(sp.eye(p), dy), -sp.kron(pick, cy), sp.eye(nd)])
+            out_u = sp.hstack([sp.kron(sp.eye(p), du), sp.kron(pick, cu), sp.csr_matrix((nd, nd))])
         # Clarabel: A x + s = b, s in cones: zero (dynamics, eta), nonnegative (limits)
         rows = [dyn, out_y]
         self._bounded = []
@@ -140,7 +148,7 @@ class ConstrainedLaw:
             self._bounded.append("lo")
         self.A = sp.vstack(rows, format="csc")
         self.nvar = nvar
-        self.n_eq = nx + p
+        self.n_eq = nx + nd
 
     def next_input(self, signals: Mapping[str, np.ndarray]) -> np.ndarray:
         """``v + delta`` with delta the QP's solution, K.
@@ -156,17 +164,16 @@ class ConstrainedLaw:
         v = np.asarray(signals["v"], float)
         e = np.asarray(signals["e_measured"], float)
         u = np.asarray(signals["u_demand"], float)
-        p = self.model.p
         self._updates += 1
         tol = 1e-6 * max(1.0, float(np.max(np.abs(u))))
         if np.any(u > self.hi + tol) or np.any(u < self.lo - tol):
             self.uncertified.append(self._updates)  # delta = 0 infeasible: no descent guarantee
         q = np.zeros(self.nvar)
-        q[: self.nd] = 2.0 * self.wv * v
-        q[self.nd + self.nx :] = -2.0 * self.we * e
+        q[: self.nd] = 2.0 * self.wv * v.ravel()
+        q[self.nd + self.nx :] = -2.0 * self.we * e.ravel()
         bvec = [np.zeros(self.n_eq)]
         for side in self._bounded:
-            bvec.append(self.hi - u if side == "hi" else u - self.lo)
+            bvec.append(self.hi - u.ravel() if side == "hi" else u.ravel() - self.lo)
         b = np.concatenate(bvec)
         # a start beyond the limits is pulled back, not refused: b may be negative
         cones = [clarabel.ZeroConeT(self.n_eq), clarabel.NonnegativeConeT(b.size - self.n_eq)]
@@ -176,7 +183,7 @@ class ConstrainedLaw:
         sol = solver.solve()
         if str(sol.status) not in ("Solved", "AlmostSolved"):
             raise RunFailure(f"constrained ILC: the QP of the next trial failed ({sol.status})")
-        delta = np.asarray(sol.x[:p], float)
+        delta = np.asarray(sol.x[: self.nd], float).reshape(v.shape)
         return v + delta
 
     def describe(self) -> dict[str, object]:

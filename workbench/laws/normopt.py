@@ -100,7 +100,7 @@ class NormOptimalLaw:
         """``v + H^{-1}(w_e G^T e - w_v v)``, K."""
         v = np.asarray(signals["v"], float)
         rhs = self.we * self.model.adjoint(signals["e_measured"]) - self.wv * v
-        return v + cho_solve(self.factor, rhs, check_finite=False)
+        return v + cho_solve(self.factor, rhs.ravel(), check_finite=False).reshape(v.shape)
 
     def describe(self) -> dict[str, object]:
         """Name, parameters and the convergence check."""
