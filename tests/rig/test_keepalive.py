@@ -30,7 +30,7 @@ from workbench.core.errors import CommunicationError, PlantFault
 from workbench.core.protocols import KeepAlive
 from workbench.plants import make_plant
 from workbench.rig.emulator import parse_fault
-from workbench.runfolder.store import load_run
+from workbench.runfolder import load_run
 from workbench.runner.cooldown import CooldownSettings
 from workbench.runner.interlocks import InterlockSettings
 from workbench.runner.keepalive import Feeder
@@ -107,7 +107,7 @@ def test_watchdog_fed_before_the_first_sample_and_during_a_redesign(
     from workbench.control.learning import LearningFilter
     from workbench.control.qfilter import QFilter
     from workbench.laws import ConvergenceWarning, LawContext, PaperLaw
-    from workbench.runfolder.store import RunStore
+    from workbench.runfolder import RunStore
     from workbench.runner.trials import TrialSettings, run_trials
     from workbench.signals.disturbances import DisturbanceSettings
     from workbench.signals.reference import Reference

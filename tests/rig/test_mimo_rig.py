@@ -25,7 +25,7 @@ import pytest
 
 from workbench.cli import main
 from workbench.rig.emulator import parse_fault
-from workbench.runfolder.store import load_run
+from workbench.runfolder import load_run
 
 #: Samples of a trial: short, so that ten trials take about a minute at time-scale 50.
 SAMPLES = 240

@@ -26,7 +26,7 @@ from workbench.cli import main
 from workbench.model.rod import models_dir
 from workbench.plants.drivers import find_config, read_config
 from workbench.rig.modbus.config import parse
-from workbench.runfolder.store import load_run
+from workbench.runfolder import load_run
 
 SHIPPED = models_dir() / "rig_modbus.toml"
 

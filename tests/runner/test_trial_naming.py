@@ -18,7 +18,7 @@ from workbench.core.clock import VirtualClock
 from workbench.core.errors import ImplausibleValue, InterlockTripped, PlantFault
 from workbench.plants import make_plant
 from workbench.plants.paced import PacedPlant
-from workbench.runfolder.store import load_run
+from workbench.runfolder import load_run
 from workbench.runner.cooldown import CooldownSettings
 from workbench.runner.interlocks import InterlockSettings
 from workbench.runner.trials import TrialSettings, run_trials

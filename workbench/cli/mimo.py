@@ -172,7 +172,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     )
     from ..mimo.report import design_figures
     from ..plants import make_plant
-    from ..runfolder.store import RunStore, new_run_dir
+    from ..runfolder import RunStore, new_run_dir
     from ._trials import FolderGuard
 
     check_plant_spec(args.plant)
@@ -250,7 +250,7 @@ def _resume(args: argparse.Namespace) -> int:
         mimo_model,
     )
     from ..plants import make_plant
-    from ..runfolder.store import load_run
+    from ..runfolder import load_run
     from ..runner.trials import run_trials
     from ..signals.disturbances import DisturbanceSettings
 

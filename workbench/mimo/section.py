@@ -279,7 +279,7 @@ def _run_section_trials(
     folder: Path, resume: bool, say: Callable[[str], None], args: tuple, kwargs: dict
 ) -> MimoTrialRun:
     """The section's MIMO trials into ``folder``: new, continued, or read back if complete."""
-    from ..runfolder.store import load_run, run_state
+    from ..runfolder import load_run, run_state
     from ..runner.records import Trial
     from ..runner.records import TrialRun as Run
     from . import run_mimo_trials

@@ -1,7 +1,7 @@
 """A run's persistence: trials into the run folder as they come, and resume.
 
 :class:`Sink` writes a trial whole (a simulated plant) or streams it sample by
-sample (a real-time plant) through the :class:`~workbench.runfolder.store.RunStore`
+sample (a real-time plant) through the :class:`~workbench.runfolder.RunStore`
 API; :func:`reopen` and :func:`take_over` continue an interrupted run folder
 with the result of an uninterrupted run; :func:`limit_work` and :func:`run_bytes`
 size a run before it starts.
@@ -23,7 +23,7 @@ from ..core.errors import OptionError
 from .records import SIGNALS, Trial
 
 if TYPE_CHECKING:
-    from ..runfolder.store import RunStore, StoredRun
+    from ..runfolder import RunStore, StoredRun
 
 __all__ = ["Sink", "limit_work", "run_bytes", "reopen", "take_over", "RESUME_KEYS"]
 
@@ -187,7 +187,7 @@ def take_over(
         complete run, trials not 1..j, another reference, settings that differ from
         ``run_config``, a symbolic link in it, or a live owner.
     """
-    from ..runfolder.store import RunStore, load_run
+    from ..runfolder import RunStore, load_run
 
     folder = Path(path)
     if not (folder / "config.json").is_file():

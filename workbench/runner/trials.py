@@ -89,7 +89,7 @@ if TYPE_CHECKING:
     from ..control.learning import LearningFilter
     from ..control.qfilter import QFilter
     from ..laws import LearningLaw
-    from ..runfolder.store import RunStore
+    from ..runfolder import RunStore
     from ..signals.reference import MimoReference, Reference
     from .progress import RunProgress
 
@@ -321,7 +321,7 @@ def run_trials(
         A run folder (made; must not hold a run already), or a store already
         opened on one, in which everything is
         saved as it goes: ``config.json``, ``designs.json`` and every trial
-        (:class:`~workbench.runfolder.store.RunStore`); a real-time plant's samples
+        (:class:`~workbench.runfolder.RunStore`); a real-time plant's samples
         are streamed as they arrive. Not with ``store`` or ``resume``.
     config : mapping, optional
         Extra entries for ``config.json`` (plant, design, backend, ...).
@@ -402,7 +402,7 @@ def run_trials(
         if resume is not None:
             store, done = reopen(resume, run_config, r)
         elif out is not None:
-            from ..runfolder.store import RunStore
+            from ..runfolder import RunStore
 
             # a RunStore the caller opened (and so owns) before its design, or a folder
             store = out if isinstance(out, RunStore) else RunStore(out)
