@@ -43,19 +43,24 @@ def test_lifted_model_of_4_channels_is_the_block_toeplitz_of_its_markov_paramete
     np.testing.assert_allclose(model.apply(v), y, atol=1e-10)
 
 
-def test_norm_optimal_falls_monotonically_on_every_channel(loop4):
-    ref = default_mimo_reference(samples=P)
-    law = make_law("norm-optimal", LawContext(loop4, P, (-np.inf, np.inf), None, None), {})
-    run = run_trials(
+def _trials(loop, law, trials):
+    """``trials`` 4x4 trials of ``law`` on midr:3: no noise, no disturbance, and no limits
+    of the runner (a law that keeps limits keeps them alone)."""
+    return run_trials(
         make_plant("midr:3"),
-        loop4,
+        loop,
         QFilter(),
         None,
-        ref,
+        default_mimo_reference(samples=P),
         DisturbanceSettings.none(),
-        TrialSettings(trials=6, u_min=None, u_max=None),
+        TrialSettings(trials=trials, u_min=None, u_max=None),
         law=law,
     )
+
+
+def test_norm_optimal_falls_monotonically_on_every_channel(loop4):
+    law = make_law("norm-optimal", LawContext(loop4, P, (-np.inf, np.inf), None, None), {})
+    run = _trials(loop4, law, 6)
     total = run.metric("rms_total")
     rms = run.metric("rms")
     print("norm-optimal 4x4 RMS per channel, trial 1 and 6:", rms[0], rms[-1])
@@ -67,19 +72,8 @@ def test_norm_optimal_falls_monotonically_on_every_channel(loop4):
 def test_constrained_never_leaves_its_limits_on_any_channel(loop4):
     """Limits of +-3 W that the paper's law would cross on the 4x4 reference (its first
     trial already asks for more): the QP keeps every heater inside on every later trial."""
-    ref = default_mimo_reference(samples=P)
-    limits = (-3.0, 3.0)
-    law = make_law("constrained", LawContext(loop4, P, limits, None, None), {})
-    run = run_trials(
-        make_plant("midr:3"),
-        loop4,
-        QFilter(),
-        None,
-        ref,
-        DisturbanceSettings.none(),
-        TrialSettings(trials=5, u_min=None, u_max=None),  # the law alone keeps the limits
-        law=law,
-    )
+    law = make_law("constrained", LawContext(loop4, P, (-3.0, 3.0), None, None), {})
+    run = _trials(loop4, law, 5)
     demand = np.stack([t.signals["u_demand"] for t in run.trials])  # (K, P, 4)
     lo, hi = law.lo, law.hi
     print("constrained 4x4: largest |u| per trial", np.abs(demand).max(axis=(1, 2)))
