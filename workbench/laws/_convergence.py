@@ -243,7 +243,11 @@ def _key(*parts: object) -> tuple[object, ...]:
 
 
 def frequency_condition(
-    loop: InnerLoop, qfilter: QFilter | None, taps: np.ndarray, delay: int = 0
+    loop: InnerLoop,
+    qfilter: QFilter | None,
+    taps: np.ndarray,
+    delay: int = 0,
+    powers: tuple[int, ...] | None = None,
 ) -> ExactNorm | None:
     """``sup_w |Q (1 - P_wy L)|`` over all frequencies, L given by its taps.
 
@@ -268,15 +272,21 @@ def frequency_condition(
     ss = _pwy_state_space(loop)
     if ss is None:
         return None
-    taps = np.asarray(taps, float).ravel()
+    taps = np.asarray(taps, float)
+    taps = taps.ravel() if powers is None else taps
     q_key = None if qfilter is None else (qfilter.order, qfilter.cutoff_hz, qfilter.sample_time)
-    key = _key(*ss, q_key, taps, int(delay))
+    key = _key(*ss, q_key, taps, int(delay), powers)
     if key in _cache:
         _cache.move_to_end(key)
         return _cache[key]
     try:
         result: ExactNorm | None = hinf_exact(
-            ss, qfilter, taps, delay=int(delay), max_intervals=MAX_INTERVALS
+            ss,
+            qfilter,
+            taps,
+            None if powers is None else np.asarray(powers),
+            delay=int(delay),
+            max_intervals=MAX_INTERVALS,
         )
     except np.linalg.LinAlgError:
         result = None
@@ -293,8 +303,13 @@ def frequency_certificate(
     taps: np.ndarray,
     delay: int,
     condition: str,
+    powers: tuple[int, ...] | None = None,
 ) -> Convergence:
-    """The check of (28) and (29) for ``v_{k+1} = Q(v_k + L e_k)`` (see the module notes)."""
+    """The check of (28) and (29) for ``v_{k+1} = Q(v_k + L e_k)`` (see the module notes).
+
+    ``taps`` are the taps of one channel, or with ``powers`` the (s, m, m)
+    matrices of m channels (the supremum of the largest singular value).
+    """
     sense = "||v_k - v_inf||_2 over an infinite trial, by (29)"
     method = "exact sup over all frequencies (hinf_exact)"
     if qfilter is None:
@@ -305,7 +320,7 @@ def frequency_certificate(
             law, "(28) rho(A_cl) < 1", rho, 1.0, False, "(the inner loop is unstable)", None,
             None, sense, "eigenvalues of A_cl",
         )  # fmt: skip
-    exact = frequency_condition(loop, qfilter, taps, delay)
+    exact = frequency_condition(loop, qfilter, taps, delay, powers)
     if exact is None:
         return Convergence(
             law, condition, None, 1.0, False, "(P_wy of the model has no modal form to check)",
@@ -331,14 +346,18 @@ def lifted_gain_bound(markov_y: np.ndarray) -> float:
     Parameters
     ----------
     markov_y : numpy.ndarray
-        The Markov parameters ``g_0 .. g_{P-1}`` of the trial (its first column), K/K.
+        The Markov parameters ``g_0 .. g_{P-1}`` of the trial (its first column), K/K;
+        for m channels the (P, m, m) blocks (the bound is then ``sum_k ||G_k||_2``).
 
     Returns
     -------
     float
         The bound, K/K.
     """
-    return float(np.sum(np.abs(np.asarray(markov_y, float))))
+    g = np.asarray(markov_y, float)
+    if g.ndim == 3:  # m channels: ||G||_2 <= sum_k ||G_k||_2 (G a sum of shifted blocks)
+        return float(np.sum(np.linalg.norm(g, 2, axis=(1, 2))))
+    return float(np.sum(np.abs(g)))
 
 
 def quadratic_certificate(
