@@ -18,7 +18,7 @@ import functools
 import time
 import warnings
 from collections.abc import Mapping
-from typing import cast
+from typing import Any, cast
 
 import cvxpy as cp
 import numpy as np
@@ -56,6 +56,22 @@ def _installed() -> tuple[str, ...]:
 def installed_solvers() -> list[str]:
     """The solvers of this backend that are installed (found once, then remembered)."""
     return list(_installed())
+
+
+def _report(
+    method: str, backend: str, solver: str, status: str, success: bool, stats: Any, seconds: float
+) -> SolveReport:
+    """What a cvxpy solve reports (status, iterations, time in s), for both forms."""
+    return SolveReport(
+        method=method,
+        backend=backend,
+        solver=solver,
+        status=status,
+        success=success,
+        infeasible=status in _INFEASIBLE,
+        iterations=None if stats is None or stats.num_iters is None else int(stats.num_iters),
+        solve_seconds=seconds,
+    )
 
 
 class CvxpyDesign:
@@ -137,16 +153,7 @@ class CvxpyDesign:
         stats = self.cvx.solver_stats
         # whatever the status: the taps, if any, are verified by DesignResult.assemble
         has_point = not status.startswith("solver_error") and self.y.value is not None
-        report = SolveReport(
-            method=st.method,
-            backend=self.backend,
-            solver=self.solver,
-            status=status,
-            success=has_point,
-            infeasible=status in _INFEASIBLE,
-            iterations=None if stats is None or stats.num_iters is None else int(stats.num_iters),
-            solve_seconds=seconds,
-        )
+        report = _report(st.method, self.backend, self.solver, status, has_point, stats, seconds)
         if not has_point or report.infeasible:
             return DesignResult.assemble(self.problem, report, g, omega_r)
         value = self.cvx.value
@@ -272,16 +279,7 @@ class CvxpySdpDesign:
         seconds = time.perf_counter() - start + self.build_seconds
         stats = self.cvx.solver_stats
         success = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self.x.value is not None
-        report = SolveReport(
-            method=st.method,
-            backend=self.backend,
-            solver=self.solver,
-            status=status,
-            success=success,
-            infeasible=status in _INFEASIBLE,
-            iterations=None if stats is None or stats.num_iters is None else int(stats.num_iters),
-            solve_seconds=seconds,
-        )
+        report = _report(st.method, self.backend, self.solver, status, success, stats, seconds)
         g, omega_r = self.problem.values()
         if not success:
             return DesignResult.assemble(self.problem, report, g, omega_r)
