@@ -61,11 +61,13 @@ class Sink:
         self._last = -float("inf")
 
     def begin(self, k: int) -> None:
+        """Start trial ``k`` (streamed: its group is made in the run folder now)."""
         if self.stream:
             self.store.begin_trial(k, self.descriptions)  # type: ignore[union-attr]
             self._k, self._buffer, self._last = k, {}, time.monotonic()
 
     def sample(self, k: int, values: Mapping[str, float]) -> None:
+        """Buffer sample ``k``'s ``values`` (by signal name, SI units) for the next flush."""
         if not self.stream:
             return
         for name, value in values.items():
@@ -86,6 +88,7 @@ class Sink:
         self._last = time.monotonic()
 
     def end(self, trial: Trial) -> None:
+        """Close the trial: the streamed one flushed and completed, else written whole."""
         if self.store is None:
             return
         if self.stream:
