@@ -78,7 +78,10 @@ def test_a_signal_at_any_moment_is_one_line(tmp_path, signum, code):
     for n, delay in enumerate(DELAYS):
         quiet = ["--quiet"] if n % 2 else []
         out = tmp_path / f"run{n}"
-        argv = ["simulate", "--plant", "midr:3", "--trials", "400", "--out", str(out), *quiet]
+        # no heat-flow bound: the run can only end by the signal (a bounded one may stop on
+        # its plausibility check after some 50 trials on a fast machine)
+        argv = ["simulate", "--plant", "midr:3", "--trials", "400", "--max-heat-flow", "inf"]
+        argv += ["--out", str(out), *quiet]
         returncode, err = _signal_after(delay, signum, *argv)
         where = f"{name} {delay} s after the first line: exit {returncode}: {err[-1500:]}"
         assert "Traceback" not in err and "KeyboardInterrupt" not in err, where

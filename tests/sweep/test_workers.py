@@ -203,7 +203,7 @@ name = "slow"
 compute = ["design"]
 
 [grid]
-grid = [2000, 20000, 19999]   # the first in seconds, the others in a minute or more
+grid = [2000, 100000, 99999]   # the first in seconds, the others far beyond the 5 s grace
 """
 
 
