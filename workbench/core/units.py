@@ -13,7 +13,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from xml.sax.saxutils import escape
 
-__all__ = ["Unit", "UNITS", "PERCENT", "unit_definitions_xml", "xml_escape"]
+__all__ = [
+    "Unit",
+    "UNITS",
+    "PERCENT",
+    "si_factor",
+    "si_offset",
+    "unit_definitions_xml",
+    "xml_escape",
+]
 
 
 @dataclass(frozen=True)
@@ -69,6 +77,19 @@ UNITS: dict[str, Unit] = {
 
 #: The unit of a duty cycle: a heat flow in percent of a full-scale value (W).
 PERCENT = "%"
+
+
+def si_factor(unit: str, full_scale: float | None = None) -> float:
+    """SI value per value in ``unit``: W per % of ``full_scale`` (in SI) for ``%``, else
+    the factor of :data:`UNITS` (K per degC, m per mm, ...)."""
+    if unit == PERCENT:
+        return float(full_scale) / 100.0  # type: ignore[arg-type]
+    return UNITS[unit].factor
+
+
+def si_offset(unit: str) -> float:
+    """SI value at 0 in ``unit`` (273.15 K for degC; 0 for ``%``)."""
+    return 0.0 if unit == PERCENT else UNITS[unit].offset
 
 
 def unit_definitions_xml(names: list[str] | set[str], indent: str = "    ") -> str:

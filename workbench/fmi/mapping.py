@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 from fmpy.model_description import ModelDescription
 
-from ..core.units import PERCENT, UNITS
+from ..core.units import PERCENT, UNITS, si_factor, si_offset
 from ..model.rod import PARAMETERS
 from .errors import FmuError
 
@@ -155,14 +155,12 @@ class MappedVariable:
     @property
     def factor(self) -> float:
         """SI value per FMU value (W per %, K per degC, m per mm, ...)."""
-        if self.unit == PERCENT:
-            return float(self.full_scale) / 100.0  # type: ignore[arg-type]
-        return UNITS[self.unit].factor
+        return si_factor(self.unit, self.full_scale)
 
     @property
     def offset(self) -> float:
         """SI value at FMU value 0 (273.15 K for degC)."""
-        return 0.0 if self.unit == PERCENT else UNITS[self.unit].offset
+        return si_offset(self.unit)
 
     def to_si(self, value: float) -> float:
         """SI value of an FMU value."""

@@ -53,7 +53,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ...core import defaults
-from ...core.units import PERCENT, UNITS
+from ...core.units import PERCENT, UNITS, si_factor, si_offset
 from ...plants.drivers import RigConfigError, is_host
 
 __all__ = ["DTYPES", "Register", "SignalMap", "Connection", "ModbusConfig", "parse"]
@@ -146,14 +146,12 @@ class SignalMap:
     @property
     def factor(self) -> float:
         """SI per unit (W per %, K per degC)."""
-        if self.unit == PERCENT:
-            return float(self.full_scale) / 100.0  # type: ignore[arg-type]
-        return UNITS[self.unit].factor
+        return si_factor(self.unit, self.full_scale)
 
     @property
     def si_offset(self) -> float:
         """SI value at zero in ``unit`` (273.15 K for degC)."""
-        return 0.0 if self.unit == PERCENT else UNITS[self.unit].offset
+        return si_offset(self.unit)
 
     def raw_to_si(self, raw: float) -> float:
         """SI value of a decoded register value."""
