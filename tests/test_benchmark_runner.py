@@ -97,12 +97,20 @@ def rows(quick=False):
 """
 
 
-def _gone(pid: int) -> bool:
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return True
-    return stat[stat.rfind(")") + 2] in "ZX"
+def _gone(pid: int, seconds: float = 10.0) -> bool:
+    """Whether ``pid`` has ended (or is a zombie) within ``seconds``: a killed process takes
+    a moment to be torn down on a loaded machine."""
+    deadline = time.monotonic() + seconds
+    while True:
+        try:
+            stat = Path(f"/proc/{pid}/stat").read_text()
+        except OSError:
+            return True
+        if stat[stat.rfind(")") + 2] in "ZX":
+            return True
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
 
 
 def test_rows_are_shown_as_measured_and_a_benchmark_over_its_budget_is_stopped(runner):
