@@ -148,3 +148,55 @@ def test_numeric_matrices_are_the_jacobians_of_the_symbolic_model(M, S):
     assert B == pytest.approx(AB[:, n:], rel=1e-15, abs=1e-15 * np.abs(B).max())
     theta = np.linspace(0.0, 1.0, n)
     assert C @ theta == pytest.approx(np.array(model.output(theta)).ravel(), rel=1e-15)
+
+
+def _exact_residual(M: int, S: int, X: np.ndarray) -> float:
+    """max |R - G X| / (|G| |X|) with G, R the exact rationals and X taken exactly."""
+    G, D, F = _structural_matrices(M, S)
+    R = [d + f for d, f in zip(D, F, strict=True)]
+    n = len(G)
+    cols = [0, n // 2, n - 1, n + S - 1]  # first, middle, last coefficient column; last heat flow
+    Gf = [[float(v) for v in row] for row in G]
+    worst = 0.0
+    for c in cols:
+        x = [Fraction(float(X[i, c])) for i in range(n)]
+        for i in range(n):
+            r = R[i][c] - sum((g * xi for g, xi in zip(G[i], x, strict=True)), Fraction(0))
+            scale = sum(abs(g) * abs(float(xi)) for g, xi in zip(Gf[i], x, strict=True)) + 1e-300
+            worst = max(worst, abs(float(r)) / scale)
+    return worst
+
+
+@pytest.mark.parametrize("M,S", [(14, 4), (22, 4), (30, 4), (8, 32)])
+def test_orders_and_segments_beyond_the_float64_bounds_are_solved_exactly(M, S):
+    """The float64 path needs <= 256 states and entries below 2^34; beyond, exact rationals.
+
+    Every order up to MAX_ORDER and every segment count up to MAX_SEGMENTS builds (a
+    fresh clone refused M >= 13 on 4 segments and any M >= 8 on 32 segments with a
+    ValueError, and M >= 29 with an OverflowError); the solution satisfies the exact
+    equations to the rounding of the result.
+    """
+    model = MIDR(M).build(S)
+    X = np.hstack([model.K0, model.B0])
+    assert np.all(np.isfinite(X))
+    assert _exact_residual(M, S, X) < 1e-15
+
+
+def test_the_exact_solve_is_the_float64_solve_where_both_apply():
+    from workbench.model.midr import _exact_solve
+
+    model = MIDR(12).build(4)
+    fast = np.hstack([model.K0, model.B0])
+    exact_ = _exact_solve(12, 4)
+    scale = np.abs(exact_).max(axis=0)  # per column: exact zeros come out as 1e-31 in float64
+    assert np.all(np.abs(exact_ - fast) <= 1e-14 * scale)
+
+
+def test_the_highest_order_agrees_with_the_exact_pde_at_dc():
+    """To the floor of the float64 evaluation: -C A^-1 B with cond(A) about 1e12 at M = 30."""
+    rod = Rod.paper()
+    A, B, C = MIDR(30).build(rod.segments).matrices(rod)
+    g = float(-(C[1] @ np.linalg.solve(A, B[:, 0])))
+    ref = exact.static_gain(rod, 1, 2)
+    floor = 1e-15 * np.linalg.cond(A)
+    assert abs(g - ref) / ref < max(10 * floor, 1e-10), (abs(g - ref) / ref, floor)

@@ -153,6 +153,11 @@ def test_task_key_depends_on_parameters_groups_and_version(monkeypatch):
         ('[[figure]]\nkind = "heatmap"\nx = "g"\ny = "omega_r"\nvalue = "margin"\n', "figure[0].x"),
         ('[[summary]]\nvalue = "margin"\nabove = 1\n', "summary[0].above"),
         ("[study]\ntrial_samples = 3\n", "study.trial_samples"),
+        # the design's own ranges, at the spec (a fresh clone accepted these and every
+        # task failed when it ran)
+        ("[grid]\ngrid = [2000, 99999]\n", "grid.grid"),
+        ("[fixed]\ng = 1e9\n", "g"),
+        ("[grid]\nq_order = [2, 21]\n", "grid.q_order"),
         ("not toml = = 3\n", "t"),
     ],
 )

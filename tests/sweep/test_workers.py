@@ -203,7 +203,8 @@ name = "slow"
 compute = ["design"]
 
 [grid]
-grid = [2000, 100000, 99999]   # the first in seconds, the others far beyond the 5 s grace
+segments = [32]
+order = [2, 30, 29]   # the first in seconds; the others (929 and 961 states) take minutes
 """
 
 
@@ -226,6 +227,7 @@ def test_ctrl_c_is_acknowledged_at_once_and_the_sweep_ends_promptly(tmp_path):
     finally:
         _reap(proc)
     assert proc.returncode == 130, err
+    assert " failed: " not in err, err  # the slow tasks ran, not refused at once
     lines = err.strip().splitlines()
     stopping = [n for n, line in enumerate(lines) if line.startswith("stopping: ")]
     assert stopping, err

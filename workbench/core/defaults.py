@@ -42,7 +42,7 @@ ORDER = 3
 #: Number of rod segments, one Peltier element each (paper: 4).
 SEGMENTS = 4
 #: Largest Bernstein order the MIDR builder accepts: beyond it the exact rational
-#: assembly grows slow (M = 30 on 32 segments, 961 states, takes about 30 s).
+#: solve grows slow (M = 30 on 32 segments, 961 states, takes about 20 s).
 MAX_ORDER = 30
 #: Largest segment count the MIDR builder accepts.
 MAX_SEGMENTS = 32

@@ -154,9 +154,8 @@ def _local_constants(M: int) -> tuple[int, dict[str, np.ndarray]]:
     for v in values:
         L = lcm(L, v.denominator)
 
-    def scaled(rows: list) -> np.ndarray:
-        out = np.array([[int(v * L) for v in r] for r in rows], dtype=np.int64)
-        return out.astype(float)
+    def scaled(rows: list) -> np.ndarray:  # exact below 2^53; only used then (see _fits)
+        return np.array([[float(int(v * L)) for v in r] for r in rows])
 
     return L, {
         "antider": scaled(antider),  # (M, M + 1): G, own segment
@@ -215,7 +214,7 @@ def _residual(G: np.ndarray, R: np.ndarray, X: np.ndarray) -> np.ndarray:
     error-free transformations (TwoSum) and the sum is rounded once.
     """
     n = G.shape[1]
-    if n > 256 or np.max(np.abs(G), initial=0.0) >= 2.0**34:  # pragma: no cover - bounds of MAX
+    if n > 256 or np.max(np.abs(G), initial=0.0) >= 2.0**34:  # pragma: no cover - see _fits
         raise ValueError("_residual: the exact splitting needs n <= 256 and |G| < 2^34")
     g_hi = np.floor(G / 2.0**17)
     g_lo = G - g_hi * 2.0**17
@@ -249,6 +248,42 @@ def _refined_solve(G: np.ndarray, R: np.ndarray, steps: int = 2) -> np.ndarray:
     return X
 
 
+def _fits(G: np.ndarray, R: np.ndarray) -> bool:
+    """Whether the float64 path is exact: the bounds of :func:`_residual` hold.
+
+    It needs at most 256 states and integer entries below 2^34 (|R| below 2^53):
+    beyond (about M >= 14 on 4 segments, or S M > 255) the model is solved in
+    exact rational arithmetic by :func:`_exact_solve`.
+    """
+    return (
+        G.shape[1] <= 256
+        and float(np.max(np.abs(G))) < 2.0**34
+        and (float(np.max(np.abs(R))) < 2.0**53)
+    )
+
+
+def _exact_solve(M: int, S: int) -> np.ndarray:
+    """``G0^-1 [D0 F0]`` solved exactly over the rationals (FLINT), then rounded once.
+
+    G0 grows ill conditioned with M (about 1e15 at M = 22, beyond 1e19 at M =
+    30 on 4 segments), past what float64 refinement can correct, so the high
+    orders are solved exactly: python-flint's ``fmpq_mat.solve`` (M = 30 on 32
+    segments, 961 states: about 20 s), each entry then rounded to the nearest
+    float64.
+    """
+    import flint  # the exact rationals of FLINT; only the high orders need it
+
+    G, D, F = _structural_matrices(M, S)
+    n = len(G)
+    q = flint.fmpq
+    Gq = flint.fmpq_mat(n, n, [q(v.numerator, v.denominator) for r in G for v in r])
+    R = [dr + fr for dr, fr in zip(D, F, strict=True)]
+    Rq = flint.fmpq_mat(n, len(R[0]), [q(v.numerator, v.denominator) for r in R for v in r])
+    X = Gq.solve(Rq)
+    exact = [float(Fraction(int(v.p), int(v.q))) for v in X.entries()]
+    return np.array(exact).reshape(n, len(R[0]))
+
+
 @dataclass(frozen=True)
 class MidrModel:
     """The symbolic MIDR(M) model of a rod with S segments.
@@ -280,8 +315,12 @@ class MidrModel:
 
     def __post_init__(self) -> None:
         M, S = self.order, self.segments
-        G0, D0, F0 = _structural_integers(M, S)  # times L, exact
-        X = _refined_solve(G0, np.hstack([D0, F0]))  # one factorisation for both
+        G0, D0, F0 = _structural_integers(M, S)  # times L, exact where _fits
+        R0 = np.hstack([D0, F0])
+        if _fits(G0, R0):
+            X = _refined_solve(G0, R0)  # one factorisation for both
+        else:
+            X = _exact_solve(M, S)
         object.__setattr__(self, "K0", np.ascontiguousarray(X[:, : D0.shape[1]]))
         object.__setattr__(self, "B0", np.ascontiguousarray(X[:, D0.shape[1] :]))
 

@@ -18,7 +18,7 @@ from decimal import Decimal
 
 from ..core import defaults
 from ..core.errors import OptionError
-from ..design import BACKENDS, METHODS
+from ..design import BACKENDS, METHODS, DesignSettings
 from ..model.rod import PARAMETERS as ROD_PARAMETERS
 from ..model.rod import Rod
 
@@ -190,7 +190,14 @@ PARAMS: dict[str, Param] = {
         _p("method", "str", "1", "ILC design (i), (ii) or (iii)", choices=METHODS),
         _p("backend", "str", "1", "design backend", choices=BACKENDS),
         _p("solver", "str", "1", "solver of the backend ('' = its default)"),
-        _p("g", "float", "1", "bound g on |L|", low=0.0, low_open=True, high=1e12),
+        _p(
+            "g",
+            "float",
+            "1",
+            "bound g on |L|",
+            low=defaults.DESIGN_G_RANGE[0],
+            high=defaults.DESIGN_G_RANGE[1],
+        ),
         _p(
             "omega_r",
             "float",
@@ -200,7 +207,7 @@ PARAMS: dict[str, Param] = {
             high=math.pi,
         ),
         _p("taps", "int", "1", "FIR length s of L", low=1, high=defaults.MAX_LEARNING_TAPS),
-        _p("grid", "int", "1", "design grid size K", low=2, high=100_000),
+        _p("grid", "int", "1", "design grid size K", low=2, high=defaults.MAX_DESIGN_GRID),
         _p("q_order", "int", "1", "order n of the Q-filter", low=1, high=20),
         _p("cutoff_hz", "float", "Hz", "Q-filter cutoff", low=0.0, low_open=True),
         _p(
@@ -293,3 +300,13 @@ def check_point(point: Mapping[str, object], where: str) -> None:
         v = float(point[n])  # type: ignore[arg-type]
         if not (math.isfinite(v) and v > 0):
             raise OptionError(f"{where}{n}", "a finite number > 0", v)
+    _check_design(point, where)
+
+
+def _check_design(point: Mapping[str, object], where: str) -> None:
+    """The design settings of a task, validated by the design itself (one set of ranges)."""
+    names = ("method", "g", "omega_r", "taps", "grid", "q_order", "cutoff_hz")
+    try:
+        DesignSettings(**{n: point[n] for n in names})  # type: ignore[arg-type]
+    except OptionError as e:
+        raise OptionError(f"{where}{e.option}", e.allowed, e.value, e.hint or None) from None
