@@ -557,7 +557,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
     # the plant (unconnected), then the run folder (owned, probed) before the design
     limit_work(settings.trials, reference.samples, m)
     check_limits(settings, disturbances)
-    law_params = _law_params(args, settings)
+    law_params = _law_params(args, settings, m)
     plant = _make_plant(args, command, args.plant, args.map)
     guard = FolderGuard(made=args.out is None or not Path(args.out).exists())
     closing = RigClosing(plant, command)
@@ -723,16 +723,18 @@ def _start_monitor(args: argparse.Namespace, folder: Path) -> None:
         start_for_run(folder)
 
 
-def _law_params(args: argparse.Namespace, settings: Any) -> dict[str, object]:
-    """The law's parameters from ``--law-param``, checked before any work (exit 2)."""
+def _law_params(args: argparse.Namespace, settings: Any, m: int) -> dict[str, object]:
+    """The law's parameters from ``--law-param`` for ``m`` channels, checked (and a law
+    without a form for them refused) before any work (exit 2)."""
     import math
 
-    from ..laws import LAWS, check_params, parse_law_params
+    from ..laws import LAWS, check_channels, check_params, parse_law_params
 
     if args.law not in LAWS:
         raise OptionError("law", "one of " + ", ".join(LAWS), args.law)
+    check_channels(args.law, m)
     given = parse_law_params(args.law_param)
-    params = check_params(args.law, LAWS[args.law].PARAMS, given)
+    params = check_params(args.law, LAWS[args.law].PARAMS, given, m)
     if args.law == "constrained" and not any(math.isfinite(x) for x in settings.limits):
         raise OptionError(
             "law",

@@ -28,6 +28,14 @@ conditioning of the lifted normal matrix for ``norm-optimal`` and
 each design for ``data-driven``. Parameters that fail it are refused with a
 :class:`ConvergenceError` (an OptionError: one line naming the margin and
 where) unless ``force = 1``, which warns (:class:`ConvergenceWarning`).
+
+Every law but ``data-driven`` has a form for m channels (:data:`MULTI_CHANNEL`;
+one channel is its 1 x 1 case): v and e are (P, m), and the condition is the
+m-channel one, ``sup_w sigma_max(Q(I - P_wy L)) < 1`` with the m x m P_wy for
+``paper``, ``p-type`` (L = gamma I z^d) and ``inverse-model`` (the matrix
+regularised inverse), and the lifted m x m model's ``||G||_2 <= sum_k ||G_k||_2``
+for ``norm-optimal``, ``gradient`` and ``constrained``. ``data-driven`` refuses
+several channels with one line (:func:`check_channels`, before any design).
 """
 
 from __future__ import annotations
@@ -49,6 +57,7 @@ from .ptype import PTypeLaw
 __all__ = [
     "LAWS",
     "MULTI_CHANNEL",
+    "check_channels",
     "LearningLaw",
     "LawContext",
     "Param",
@@ -83,7 +92,35 @@ LAWS: dict[str, Any] = {
 
 
 #: The laws with a form for several channels (the others refuse a loop of several).
-MULTI_CHANNEL: tuple[str, ...] = ("paper", "norm-optimal", "constrained")
+MULTI_CHANNEL: tuple[str, ...] = (
+    "paper",
+    "p-type",
+    "inverse-model",
+    "norm-optimal",
+    "gradient",
+    "constrained",
+)
+
+
+def check_channels(name: str, channels: int) -> None:
+    """Refuse a law without a form for ``channels`` channels, before any work.
+
+    The command line calls it with the options, before the inner loop and the
+    design; :func:`make_law` calls it too.
+
+    Raises
+    ------
+    OptionError
+        ``law``: a law of one channel only (``data-driven``: its estimate of
+        P_wy and the robust design (38) on it are scalar) for several channels.
+    """
+    if channels > 1 and name in LAWS and name not in MULTI_CHANNEL:
+        raise OptionError(
+            "law",
+            f"one with a form for {channels} channels ({', '.join(MULTI_CHANNEL)}; {name} "
+            "identifies and designs for one channel only: give one --inputs and one --outputs)",
+            name,
+        )
 
 
 def make_law(
@@ -94,19 +131,12 @@ def make_law(
     Raises
     ------
     OptionError
-        ``law``: not a known name; ``law_param KEY``: a bad parameter.
+        ``law``: not a known name, or one without a form for the loop's channels
+        (:func:`check_channels`); ``law_param KEY``: a bad parameter.
     """
     if name not in LAWS:
         raise OptionError("law", "one of " + ", ".join(LAWS), name)
-    if not context.loop.siso and name not in MULTI_CHANNEL:
-        m = context.loop.m
-        raise OptionError(
-            "law",
-            f"one with a form for {m} channels ({', '.join(MULTI_CHANNEL)}; the {m}x{m} form of "
-            f"{name} is not done yet, its single-channel form runs with one --inputs and one "
-            "--outputs)",
-            name,
-        )
+    check_channels(name, context.loop.m)
     law: LearningLaw = LAWS[name](context, dict(params or {}))
     return law
 

@@ -46,6 +46,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..core.errors import OptionError
+from ._supremum import sigma_bound
 from .base import Param
 
 if TYPE_CHECKING:
@@ -248,6 +249,7 @@ def frequency_condition(
     taps: np.ndarray,
     delay: int = 0,
     powers: tuple[int, ...] | None = None,
+    realised: bool = True,
 ) -> ExactNorm | None:
     """``sup_w |Q (1 - P_wy L)|`` over all frequencies, L given by its taps.
 
@@ -261,6 +263,13 @@ def frequency_condition(
         ``l_1 .. l_s`` of ``L = z^{-delay} (l_1 z + ... + l_s z^s)``.
     delay : int
         See :func:`workbench.design.hinfnorm.hinf_exact`.
+    powers : tuple of int, optional
+        The powers of q of the ``(s, m, m)`` taps of m channels.
+    realised : bool
+        m channels: :func:`~workbench.design.hinfnorm.hinf_exact` (AB13DD of a
+        realisation of L: for a short L, as the paper's design) or, False, the
+        verified bound of :func:`workbench.laws._supremum.sigma_bound` (no
+        realisation: for a long L, a shifted gain or a finite-preview inverse).
 
     Returns
     -------
@@ -275,11 +284,13 @@ def frequency_condition(
     taps = np.asarray(taps, float)
     taps = taps.ravel() if powers is None else taps
     q_key = None if qfilter is None else (qfilter.order, qfilter.cutoff_hz, qfilter.sample_time)
-    key = _key(*ss, q_key, taps, int(delay), powers)
+    key = _key(*ss, q_key, taps, int(delay), powers, realised or powers is None)
     if key in _cache:
         _cache.move_to_end(key)
         return _cache[key]
     try:
+        if powers is not None and not realised:
+            return _remember(key, sigma_bound(ss, qfilter, taps, np.asarray(powers)))
         result: ExactNorm | None = hinf_exact(
             ss,
             qfilter,
@@ -290,6 +301,11 @@ def frequency_condition(
         )
     except np.linalg.LinAlgError:
         result = None
+    return _remember(key, result)
+
+
+def _remember(key: tuple[object, ...], result: ExactNorm | None) -> ExactNorm | None:
+    """``result`` kept in the cache under ``key`` (the oldest dropped beyond its size)."""
     _cache[key] = result
     while len(_cache) > _CACHE_SIZE:
         _cache.popitem(last=False)
@@ -304,14 +320,18 @@ def frequency_certificate(
     delay: int,
     condition: str,
     powers: tuple[int, ...] | None = None,
+    realised: bool = True,
 ) -> Convergence:
     """The check of (28) and (29) for ``v_{k+1} = Q(v_k + L e_k)`` (see the module notes).
 
     ``taps`` are the taps of one channel, or with ``powers`` the (s, m, m)
-    matrices of m channels (the supremum of the largest singular value).
+    matrices of m channels (the supremum of the largest singular value; with
+    ``realised`` False by the verified bound of :mod:`workbench.laws._supremum`).
     """
     sense = "||v_k - v_inf||_2 over an infinite trial, by (29)"
     method = "exact sup over all frequencies (hinf_exact)"
+    if powers is not None and not realised:
+        method = "verified upper bound of the sup over all frequencies (sigma_bound)"
     if qfilter is None:
         condition = condition.replace("Q(", "(")
     rho = float(loop.spectral_radius)
@@ -320,7 +340,7 @@ def frequency_certificate(
             law, "(28) rho(A_cl) < 1", rho, 1.0, False, "(the inner loop is unstable)", None,
             None, sense, "eigenvalues of A_cl",
         )  # fmt: skip
-    exact = frequency_condition(loop, qfilter, taps, delay, powers)
+    exact = frequency_condition(loop, qfilter, taps, delay, powers, realised)
     if exact is None:
         return Convergence(
             law, condition, None, 1.0, False, "(P_wy of the model has no modal form to check)",

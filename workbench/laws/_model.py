@@ -17,7 +17,33 @@ import numpy as np
 from ..control.innerloop import InnerLoop
 from ..control.lifted import markov
 
-__all__ = ["TrialModel"]
+__all__ = ["TrialModel", "simulate_system"]
+
+
+def simulate_system(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, v: np.ndarray
+) -> np.ndarray:
+    """``y`` of ``x+ = A x + B v, y = C x + D v`` from rest, sample by sample.
+
+    Parameters
+    ----------
+    a, b, c, d : numpy.ndarray
+        The system, (n, n), (n, m), (p, n), (p, m).
+    v : numpy.ndarray
+        The input, (P, m).
+
+    Returns
+    -------
+    numpy.ndarray
+        The output, (P, p).
+    """
+    v = np.asarray(v, float)
+    x = np.zeros(a.shape[0])
+    out = np.empty((v.shape[0], c.shape[0]))
+    for i in range(v.shape[0]):
+        out[i] = c @ x + d @ v[i]
+        x = a @ x + b @ v[i]
+    return out
 
 
 class TrialModel:
@@ -109,7 +135,11 @@ class TrialModel:
 
     # -- matrix-free, by simulation ---------------------------------------------
     def simulate(self, v: np.ndarray) -> np.ndarray:
-        """y (K) of the closed loop driven by v (K) from rest, sample by sample."""
+        """y (K) of the closed loop driven by v (K) from rest, sample by sample;
+        v of shape (P,) or, m channels, (P, m)."""
+        if self.m > 1:
+            m = self.m
+            return simulate_system(self.a, self.b, self.c[:m], self.d[:m], v)
         a, b, c, d = self.a, self.b[:, 0], self.c[0], self.d[0]
         x = np.zeros(a.shape[0])
         out = np.empty(len(v))
@@ -119,8 +149,18 @@ class TrialModel:
         return out
 
     def simulate_adjoint(self, e: np.ndarray) -> np.ndarray:
-        """``G^T e`` as the closed loop run backwards in time on e, then reversed."""
-        return self.simulate(np.asarray(e, float)[::-1])[::-1].copy()
+        """``G^T e`` as the closed loop run backwards in time on e, then reversed.
+
+        One channel: the loop itself (its Markov parameters are their own
+        transposes); m channels: its dual ``(A^T, C^T, B^T, D^T)``, whose Markov
+        parameters are the transposed blocks ``G_k^T``.
+        """
+        e = np.asarray(e, float)
+        if self.m > 1:
+            m = self.m
+            dual = simulate_system(self.a.T, self.c[:m].T, self.b.T, self.d[:m].T, e[::-1])
+            return dual[::-1].copy()
+        return self.simulate(e[::-1])[::-1].copy()
 
     def gain_bound(self) -> float:
         """A rigorous upper bound on ``||G||_2``: the sum of the absolute Markov parameters, K/K.

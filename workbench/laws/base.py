@@ -120,6 +120,10 @@ class Param:
         An integer parameter.
     low_open, high_open : bool
         Whether the bounds themselves are excluded.
+    several : float, optional
+        The default of a loop of several channels, where it differs (the
+        forward shift of the P-type law: the loop's apparent delay is that of
+        the channels).
     """
 
     default: float
@@ -130,6 +134,11 @@ class Param:
     integer: bool = False
     low_open: bool = False
     high_open: bool = False
+    several: float | None = None
+
+    def default_for(self, channels: int) -> float:
+        """The default of a loop of ``channels`` channels."""
+        return self.default if channels == 1 or self.several is None else self.several
 
     def allowed(self) -> str:
         """The range in words."""
@@ -159,9 +168,12 @@ class Param:
 
 
 def check_params(
-    law: str, spec: Mapping[str, Param], given: Mapping[str, object]
+    law: str, spec: Mapping[str, Param], given: Mapping[str, object], channels: int = 1
 ) -> dict[str, float | int]:
     """The full, validated parameters of ``law``: the defaults updated with ``given``.
+
+    ``channels`` is the number of channels of the loop (the defaults of some
+    parameters depend on it: :attr:`Param.several`).
 
     Raises
     ------
@@ -172,4 +184,4 @@ def check_params(
         if key not in spec:
             names = ", ".join(spec) or "none"
             raise OptionError("law_param", f"a parameter of law {law} ({names})", key)
-    return {key: p.check(key, given.get(key, p.default)) for key, p in spec.items()}
+    return {key: p.check(key, given.get(key, p.default_for(channels))) for key, p in spec.items()}

@@ -10,6 +10,13 @@ parameters, a rigorous upper bound on the lifted plant's ``||G||_2``
 ``beta ||G||_2^2 <= 2``: the law checks ``beta ||g||_1^2 = step < 2`` when built
 and refuses a larger step (or, with ``force = 1``, warns and runs it);
 below it ``||e_{k+1}|| <= ||e_k||`` on every trial.
+
+**m channels.** The same law on the lifted m x m model: G is the P m x P m
+block lower-triangular Toeplitz matrix of the blocks ``G_k`` (m x m), ``G^T e``
+the time-reversed simulation of the closed loop's dual (the transposed
+blocks), and ``||G||_2 <= sum_k ||G_k||_2`` (G a sum of shifted blocks; 1.106
+against 0.950 at P = 200 on the 4 x 4 design model). The condition checked is
+the same, ``beta ||G||_2^2 <= step < 2``; one channel is the 1 x 1 case.
 """
 
 from __future__ import annotations
@@ -70,7 +77,7 @@ class GradientLaw:
         )
 
     def next_input(self, signals: Mapping[str, np.ndarray]) -> np.ndarray:
-        """``v + beta G^T e``, K (the adjoint by time-reversed simulation)."""
+        """``v + beta G^T e``, K, (P,) or (P, m) (the adjoint by time-reversed simulation)."""
         v = np.asarray(signals["v"], float)
         return v + self.beta * self.model.simulate_adjoint(signals["e_measured"])
 

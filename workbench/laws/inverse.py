@@ -17,6 +17,21 @@ convergent on the model when (29) ``sup_w |Q(1 - gamma P_wy L_inv)| < 1`` over
 all frequencies, checked when the law is built on the cut FIR itself (the
 cut, not the ideal inverse, is what runs): 0.807 at 0.068 rad/sample for the
 defaults on the design model.
+
+**m channels.** P_wy is m x m and the regularised inverse is the matrix
+
+.. math:: L_{inv}(e^{j\omega}) = (P_{wy}^H P_{wy} + \rho I)^{-1} P_{wy}^H,
+
+(the 1 x 1 case is the formula above), each of its m^2 entries cut alike to a
+finite preview: taps ``L_j`` (m x m), ``j = -lag .. preview``, applied as the
+learning filter of several channels
+(:class:`~workbench.control.learning.LearningFilter`). Ideally ``P L_inv`` has
+the eigenvalues ``sigma_i^2 / (sigma_i^2 + rho)`` of P_wy's singular values, so
+``sigma_max(I - gamma P L_inv) < 1`` for ``0 < gamma < 2`` wherever P_wy is
+regular; what the law checks is (29) for the cut taps,
+``sup_w sigma_max(Q(I - gamma P_wy L_inv)) < 1``, by the verified bound of
+:mod:`workbench.laws._supremum` (a realisation of 801 taps on four channels has
+3,200 states: out of reach of AB13DD).
 """
 
 from __future__ import annotations
@@ -25,10 +40,31 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ..control.learning import LearningFilter
 from ._convergence import FORCE, Convergence, enforce, frequency_certificate
 from .base import LawContext, Param, check_params
 
-__all__ = ["InverseModelLaw"]
+__all__ = ["InverseModelLaw", "regularised_inverse"]
+
+
+def regularised_inverse(p: np.ndarray, rho: float) -> np.ndarray:
+    """The impulse response of ``(P^H P + rho I)^{-1} P^H`` from P on the whole circle.
+
+    Parameters
+    ----------
+    p : numpy.ndarray, shape (n, m, m)
+        P_wy at ``2 pi k / n`` rad/sample, k = 0 .. n-1, K/K.
+    rho : float
+        The Tikhonov regularisation (> 0).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, m, m)
+        ``c[k]``: the matrix tap of delay k (a forward shift j is delay ``-j mod n``).
+    """
+    ph = np.conj(np.swapaxes(p, 1, 2))
+    eye = np.eye(p.shape[1])
+    return np.fft.ifft(np.linalg.solve(ph @ p + rho * eye, ph), axis=0).real
 
 
 class InverseModelLaw:
@@ -50,7 +86,7 @@ class InverseModelLaw:
 
     Attributes
     ----------
-    taps : ndarray, shape (lag + preview + 1,)
+    taps : ndarray, shape (lag + preview + 1,) or (lag + preview + 1, m, m)
         The FIR ``(L_inv e)(p) = sum_j taps[j + lag] e(p + j)``, j = -lag .. preview.
     convergence : Convergence
         The check of (29) on the model.
@@ -82,21 +118,32 @@ class InverseModelLaw:
         loop = context.loop
         n = 1 << max(14, int(np.ceil(np.log2(8 * (self.preview + self.lag + 1)))))
         omega = 2 * np.pi * np.arange(n) / n  # rad/sample, the whole circle
-        p = loop.Pwy(omega / loop.model.sample_time)
-        c = np.fft.ifft(np.conj(p) / (np.abs(p) ** 2 + rho)).real  # c[m]: delay m
         # forward shift j (preview) is delay -j: taps for j = -lag .. preview
         idx = np.arange(-self.lag, self.preview + 1)
-        self.taps = c[(-idx) % n]
         self.q = context.qfilter if self.params["qfilter"] else None
-        # L = gain sum_j taps_j z^j = z^-(lag + 1) (gain taps_{-lag} z + ... ), hinf_exact's form
-        self.convergence: Convergence = frequency_certificate(
-            self.name,
-            loop,
-            self.q,
-            self.gain * self.taps,
-            self.lag + 1,
-            "sup_w |Q(1 - gain P_wy L_inv)| < 1",
-        )
+        self.fir: LearningFilter | None = None
+        if loop.siso:
+            p = loop.Pwy(omega / loop.model.sample_time)
+            c = np.fft.ifft(np.conj(p) / (np.abs(p) ** 2 + rho)).real  # c[m]: delay m
+            self.taps = c[(-idx) % n]
+            # L = gain sum_j taps_j z^j = z^-(lag + 1) (gain taps_{-lag} z + ... ), hinf_exact's
+            self.convergence: Convergence = frequency_certificate(
+                self.name,
+                loop,
+                self.q,
+                self.gain * self.taps,
+                self.lag + 1,
+                "sup_w |Q(1 - gain P_wy L_inv)| < 1",
+            )
+        else:
+            p = loop.Pwy(omega / loop.model.sample_time, squeeze=False)
+            self.taps = regularised_inverse(p, rho)[(-idx) % n]
+            self.fir = LearningFilter(self.taps, tuple(int(j) for j in idx))
+            self.convergence = frequency_certificate(
+                self.name, loop, self.q, self.gain * self.taps, 0,
+                "sup_w sigma_max(Q(I - gain P_wy L_inv)) < 1", tuple(int(j) for j in idx),
+                realised=False,
+            )  # fmt: skip
         enforce(
             self.convergence,
             bool(self.params["force"]),
@@ -105,13 +152,19 @@ class InverseModelLaw:
         )
 
     def response(self, omega: np.ndarray) -> np.ndarray:
-        """Response ``sum_j taps_j e^{j omega j}`` of the cut FIR (omega in rad/sample)."""
+        """Response ``sum_j taps_j e^{j omega j}`` of the cut FIR (omega in rad/sample);
+        (K,) for one channel, (K, m, m) for several."""
+        if self.fir is not None:
+            return self.fir.response(omega)
         j = np.arange(-self.lag, self.preview + 1)
         return np.exp(1j * np.multiply.outer(np.asarray(omega, float), j)) @ self.taps
 
     def filter(self, e: np.ndarray) -> np.ndarray:
-        """``(L_inv e)(p) = sum_j taps_j e(p + j)``, samples outside the trial zero."""
+        """``(L_inv e)(p) = sum_j taps_j e(p + j)``, samples outside the trial zero;
+        e of shape (P,) or, several channels, (P, m)."""
         e = np.asarray(e, float)
+        if self.fir is not None:
+            return self.fir.apply(e)
         full = np.convolve(e, self.taps[::-1])  # full[m] = sum_i taps_i e(m - (L+S) + i)
         start = self.preview  # output p at index p + preview
         return full[start : start + e.size]

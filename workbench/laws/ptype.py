@@ -1,4 +1,12 @@
-"""P-type (Arimoto) ILC: ``v_{k+1} = Q(v_k + gamma e_k(. + d))``, a model-free baseline."""
+"""P-type (Arimoto) ILC: ``v_{k+1} = Q(v_k + gamma e_k(. + d))``, a model-free baseline.
+
+For m channels the gain is ``gamma I``, the same on every channel (a
+decentralised update: each heater learns from its own sensor's error), and the
+condition (29) is ``sup_w sigma_max(Q(I - gamma P_wy e^{j w d})) < 1`` with
+the m x m P_wy, checked by the verified bound of
+:mod:`workbench.laws._supremum` (0.400 at w = 0 for the defaults on the 4 x 4
+design model, where ``P_wy(0) = I``). One channel is the 1 x 1 case.
+"""
 
 from __future__ import annotations
 
@@ -30,6 +38,10 @@ class PTypeLaw:
     +20 % and -20 %). The law checks (29) for its model when built
     (:attr:`convergence`) and refuses parameters that fail it.
 
+    With m channels (heater i facing sensor i, as in the 4 x 4 problem) the
+    apparent delay is short: the default shift of several channels is 14
+    (0.400 on the 4 x 4 design model; 60 there gives 1.73 and is refused).
+
     Parameters
     ----------
     context : LawContext
@@ -37,7 +49,7 @@ class PTypeLaw:
         used if ``context.qfilter`` is given and ``qfilter = 1``.
     params : mapping, optional
         ``gain`` (1, K/K, in (0, 10], default 1.4), ``shift`` (samples, integer
-        in [0, 200], default 60), ``qfilter`` (0 or 1, default 1), ``force``
+        in [0, 200], default 60; 14 for several channels), ``qfilter`` (0 or 1, default 1), ``force``
         (0 or 1, default 0: refuse parameters that fail (29); 1: warn and run).
 
     Raises
@@ -51,21 +63,30 @@ class PTypeLaw:
     uses = ("qfilter",)
     PARAMS = {
         "gain": Param(1.4, 0.0, 10.0, "1", "learning gain gamma", low_open=True),
-        "shift": Param(60, 0, 200, "samples", "forward shift d of the error", integer=True),
+        "shift": Param(
+            60, 0, 200, "samples", "forward shift d of the error", integer=True, several=14
+        ),
         "qfilter": Param(1, 0, 1, "1", "apply the designed Q-filter (1) or not (0)", integer=True),
         "force": FORCE,
     }
 
     def __init__(self, context: LawContext, params: Mapping[str, object] | None = None) -> None:
-        self.params = check_params(self.name, self.PARAMS, params or {})
+        m = context.loop.m
+        self.params = check_params(self.name, self.PARAMS, params or {}, m)
         self.gain = float(self.params["gain"])
         self.shift = int(self.params["shift"])
         self.q = context.qfilter if self.params["qfilter"] else None
-        # L = gain z^shift = z^-1 (0 z + ... + 0 z^shift + gain z^(shift + 1))
-        taps = np.r_[np.zeros(self.shift), self.gain]
-        self.convergence: Convergence = frequency_certificate(
-            self.name, context.loop, self.q, taps, 1, "sup_w |Q(1 - gain P_wy z^shift)| < 1"
-        )
+        if m == 1:
+            # L = gain z^shift = z^-1 (0 z + ... + 0 z^shift + gain z^(shift + 1))
+            taps = np.r_[np.zeros(self.shift), self.gain]
+            self.convergence: Convergence = frequency_certificate(
+                self.name, context.loop, self.q, taps, 1, "sup_w |Q(1 - gain P_wy z^shift)| < 1"
+            )
+        else:  # L = gain I z^shift, one matrix tap
+            self.convergence = frequency_certificate(
+                self.name, context.loop, self.q, self.gain * np.eye(m)[None], 0,
+                "sup_w sigma_max(Q(I - gain P_wy z^shift)) < 1", (self.shift,), realised=False,
+            )  # fmt: skip
         enforce(
             self.convergence,
             bool(self.params["force"]),
@@ -74,12 +95,12 @@ class PTypeLaw:
         )
 
     def next_input(self, signals: Mapping[str, np.ndarray]) -> np.ndarray:
-        """``Q(v + gamma e(. + d))``, K."""
+        """``Q(v + gamma e(. + d))``, K: (P,) or (P, m), every channel shifted alike."""
         e = np.asarray(signals["e_measured"], float)
         shifted = np.zeros_like(e)
         d = self.shift
-        if d < e.size:
-            shifted[: e.size - d] = e[d:]
+        if d < e.shape[0]:
+            shifted[: e.shape[0] - d] = e[d:]
         v = signals["v"] + self.gain * shifted
         return self.q.apply(v) if self.q is not None else v
 
