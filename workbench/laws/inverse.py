@@ -20,7 +20,7 @@ defaults on the design model.
 
 **m channels.** P_wy is m x m and the regularised inverse is the matrix
 
-.. math:: L_{inv}(e^{j\omega}) = (P_{wy}^H P_{wy} + \rho I)^{-1} P_{wy}^H,
+.. math:: L_{inv}(e^{j\\omega}) = (P_{wy}^H P_{wy} + \\rho I)^{-1} P_{wy}^H,
 
 (the 1 x 1 case is the formula above), each of its m^2 entries cut alike to a
 finite preview: taps ``L_j`` (m x m), ``j = -lag .. preview``, applied as the
