@@ -31,7 +31,8 @@ the eigenvalues ``sigma_i^2 / (sigma_i^2 + rho)`` of P_wy's singular values, so
 regular; what the law checks is (29) for the cut taps,
 ``sup_w sigma_max(Q(I - gamma P_wy L_inv)) < 1``, by the verified bound of
 :mod:`workbench.laws._supremum` (a realisation of 801 taps on four channels has
-3,200 states: out of reach of AB13DD).
+3,200 states: out of reach of AB13DD): 0.607 at 0.063 rad/sample for the
+defaults of several channels on the 4 x 4 design model.
 """
 
 from __future__ import annotations
@@ -79,8 +80,11 @@ class InverseModelLaw:
         ``gain`` (gamma, 1, in (0, 2), default 0.5), ``preview`` (samples ahead,
         integer in [1, 2000], default 400), ``lag`` (samples behind, integer in
         [0, 2000], default 400: the inverse of the slow minimum-phase part has a
-        long causal tail), ``regularization`` (rho, 1, in (0, 1], default 1e-2:
-        smaller asks for large inputs at the trial's end), ``qfilter`` (0 or 1,
+        long causal tail), ``regularization`` (rho, 1, in (0, 1], default 1e-2,
+        0.1 for several channels: smaller asks for large inputs at the trial's
+        end, which no trial corrects; on the 4 x 4 problem (1200 samples, midr:3,
+        noise) 1e-2 lets the error grow again after trial 7, 0.037 to 0.059 K by
+        trial 10, while 0.1 keeps it falling, to 0.026 K), ``qfilter`` (0 or 1,
         default 1), ``force`` (0 or 1, default 0: refuse parameters that fail
         (29); 1: warn and run).
 
@@ -104,13 +108,15 @@ class InverseModelLaw:
         "gain": Param(0.5, 0.0, 2.0, "1", "learning gain gamma", low_open=True, high_open=True),
         "preview": Param(400, 1, 2000, "samples", "samples of preview", integer=True),
         "lag": Param(400, 0, 2000, "samples", "samples behind", integer=True),
-        "regularization": Param(1e-2, 0.0, 1.0, "1", "Tikhonov rho of the inverse", low_open=True),
+        "regularization": Param(
+            1e-2, 0.0, 1.0, "1", "Tikhonov rho of the inverse", low_open=True, several=0.1
+        ),
         "qfilter": Param(1, 0, 1, "1", "apply the designed Q-filter (1) or not (0)", integer=True),
         "force": FORCE,
     }
 
     def __init__(self, context: LawContext, params: Mapping[str, object] | None = None) -> None:
-        self.params = check_params(self.name, self.PARAMS, params or {})
+        self.params = check_params(self.name, self.PARAMS, params or {}, context.loop.m)
         self.gain = float(self.params["gain"])
         self.preview = int(self.params["preview"])
         self.lag = int(self.params["lag"])
