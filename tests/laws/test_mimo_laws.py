@@ -235,8 +235,8 @@ def test_gradient_4x4_falls_monotonically_and_its_bound_holds(loop4):
     g = law.model.matrix("y")
     gnorm = float(np.linalg.norm(g, 2))
     contraction = float(np.linalg.norm(np.eye(g.shape[0]) - law.beta * g @ g.T, 2))
-    print("gradient 4x4: ||G||_2", gnorm, "bound", law.norm, "beta ||G||^2",
-          law.beta * gnorm**2, "reported", law.convergence.value, "||I - b GG'||", contraction)  # fmt: skip
+    print("gradient 4x4: ||G||_2", gnorm, "bound", law.norm, "beta ||G||^2", law.beta * gnorm**2)
+    print("  reported", law.convergence.value, "||I - beta G G^T||_2", contraction)
     assert gnorm <= law.norm and law.beta * gnorm**2 <= law.convergence.value < 2.0
     assert contraction <= 1.0 + 1e-12
     e = np.random.default_rng(4).standard_normal((P, 4))

@@ -98,7 +98,8 @@ class _Function:
         """``sigma_max(I - P L)`` at ``w`` (no Q)."""
         out = np.empty(w.size)
         for i in range(0, w.size, _CHUNK):
-            out[i : i + _CHUNK] = np.linalg.norm(self._m(w[i : i + _CHUNK], False)[0], 2, axis=(1, 2))
+            big, _ = self._m(w[i : i + _CHUNK], False)
+            out[i : i + _CHUNK] = np.linalg.norm(big, 2, axis=(1, 2))
         return out
 
     def _basis(self, w: np.ndarray) -> np.ndarray:

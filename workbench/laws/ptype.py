@@ -49,8 +49,9 @@ class PTypeLaw:
         used if ``context.qfilter`` is given and ``qfilter = 1``.
     params : mapping, optional
         ``gain`` (1, K/K, in (0, 10], default 1.4), ``shift`` (samples, integer
-        in [0, 200], default 60; 14 for several channels), ``qfilter`` (0 or 1, default 1), ``force``
-        (0 or 1, default 0: refuse parameters that fail (29); 1: warn and run).
+        in [0, 200], default 60; 14 for several channels), ``qfilter`` (0 or 1,
+        default 1), ``force`` (0 or 1, default 0: refuse parameters that fail
+        (29); 1: warn and run).
 
     Raises
     ------
