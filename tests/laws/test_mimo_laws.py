@@ -303,6 +303,30 @@ def test_cli_refuses_a_single_channel_law_on_4_channels_before_any_design(
     assert not out.exists()
 
 
+def test_cli_refusal_of_a_single_channel_law_loads_no_design_machinery(tmp_path):
+    """The same refusal in a fresh process comes before the inner loop's and the design's
+    modules are imported (python-control, the design package): what a refusal costs is
+    the start of the command, not a design (measured: 1.9-2.8 s wall under a load of 11 on
+    2 cores against 1.2-1.3 s for ``workbench --help``; 7.2-8.7 s before)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from workbench.cli import main\n"
+        f"rc = main({['simulate', '--plant', 'midr:3', *FOUR, '--law', 'data-driven']!r}"
+        f" + ['--out', {str(tmp_path / 'r')!r}])\n"
+        "heavy = [m for m in ('control', 'workbench.control.innerloop', 'workbench.runner.trials',"
+        " 'cvxpy') if m in sys.modules]\n"
+        "print(rc, heavy)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
+    )
+    assert done.stdout.strip() == "2 []", (done.stdout, done.stderr)
+    assert len(done.stderr.strip().splitlines()) == 1 and "data-driven" in done.stderr
+
+
 def test_cli_runs_the_4x4_ptype_law_with_the_default_of_several_channels(tmp_path, capsys):
     """``workbench simulate --inputs 1,2,3,4 --outputs 1,2,3,4 --law p-type`` runs with the
     shift of several channels (14), recorded in config.json with its check; no L designed."""

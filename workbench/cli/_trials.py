@@ -532,13 +532,18 @@ def execute(args: argparse.Namespace, command: str) -> int:
     """Run ``workbench simulate`` or ``workbench run``; return the exit code."""
     if args.resume is not None:
         return _resume(args, command)
+    from ..laws import check_channels
+    from ._common import channels_from_args
+
+    inputs, outputs = channels_from_args(args)
+    m = len(inputs)
+    check_channels(args.law, m)  # a law of one channel only: refused before the imports below
     from ..control.innerloop import InnerLoop
     from ..design import DesignProblem, solve
     from ..model.analysis import design_model
     from ..runfolder import RunStore
     from ..runner.progress import RunProgress
     from ..runner.trials import TrialSettings, check_limits, limit_work, run_bytes, run_to_folder
-    from ._common import channels_from_args
 
     settings = TrialSettings(
         trials=args.trials,
@@ -550,8 +555,6 @@ def execute(args: argparse.Namespace, command: str) -> int:
     disturbances = disturbance_settings(args)
     interval = _interval(args.progress_interval)
     ts = defaults.SAMPLE_TIME
-    inputs, outputs = channels_from_args(args)
-    m = len(inputs)
     design_settings = _design_settings(args, m)
     reference = _reference(args.reference, m, ts)
     # the plant (unconnected), then the run folder (owned, probed) before the design
@@ -724,15 +727,14 @@ def _start_monitor(args: argparse.Namespace, folder: Path) -> None:
 
 
 def _law_params(args: argparse.Namespace, settings: Any, m: int) -> dict[str, object]:
-    """The law's parameters from ``--law-param`` for ``m`` channels, checked (and a law
-    without a form for them refused) before any work (exit 2)."""
+    """The law's parameters from ``--law-param`` for ``m`` channels (the defaults of some
+    depend on it), checked before any work (exit 2)."""
     import math
 
-    from ..laws import LAWS, check_channels, check_params, parse_law_params
+    from ..laws import LAWS, check_params, parse_law_params
 
     if args.law not in LAWS:
         raise OptionError("law", "one of " + ", ".join(LAWS), args.law)
-    check_channels(args.law, m)
     given = parse_law_params(args.law_param)
     params = check_params(args.law, LAWS[args.law].PARAMS, given, m)
     if args.law == "constrained" and not any(math.isfinite(x) for x in settings.limits):

@@ -91,15 +91,8 @@ LAWS: dict[str, Any] = {
 }
 
 
-#: The laws with a form for several channels (the others refuse a loop of several).
-MULTI_CHANNEL: tuple[str, ...] = (
-    "paper",
-    "p-type",
-    "inverse-model",
-    "norm-optimal",
-    "gradient",
-    "constrained",
-)
+#: The laws with a form for several channels: all but data-driven (it refuses a loop of several).
+MULTI_CHANNEL: tuple[str, ...] = tuple(name for name in LAWS if name != DataDrivenLaw.name)
 
 
 def check_channels(name: str, channels: int) -> None:

@@ -12,10 +12,14 @@ matrix), for laws that want no lifted matrix at all.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from ..control.innerloop import InnerLoop
 from ..control.lifted import markov
+
+if TYPE_CHECKING:  # the annotation only: importing the laws does not load python-control
+    from ..control.innerloop import InnerLoop
 
 __all__ = ["TrialModel", "simulate_system"]
 
