@@ -32,7 +32,11 @@ regular; what the law checks is (29) for the cut taps,
 ``sup_w sigma_max(Q(I - gamma P_wy L_inv)) < 1``, by the verified bound of
 :mod:`workbench.laws._supremum` (a realisation of 801 taps on four channels has
 3,200 states: out of reach of AB13DD): 0.607 at 0.063 rad/sample for the
-defaults of several channels on the 4 x 4 design model.
+defaults of several channels on the 4 x 4 design model. (29) is about an
+infinite trial: on a finite one, with Q's default odd padding, the lifted
+update ``Q(I - gain L_inv G)`` of the 4 x 4 defaults has an edge mode at the
+trial's end of spectral radius 1.086 (0.768 with Gustafsson's padding; 1.0020
+for the single-channel defaults), measured densely at 200 to 400 samples.
 """
 
 from __future__ import annotations
