@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -24,6 +25,7 @@ __all__ = [
     "JSON_KEYS",
     "DESIGNS",
     "add_trial_options",
+    "stored_qfilter",
     "add_connection_options",
     "connection_overrides",
     "execute",
@@ -96,6 +98,14 @@ def add_channel_design_options(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="K",
         help=f"frequencies of the design grid (default {defaults.DESIGN_GRID})",
+    )
+    p.add_argument(
+        "--q-padding",
+        choices=defaults.QFILTER_PADDINGS,
+        default=defaults.QFILTER_PADDING,
+        help="end handling of the zero-phase Q-filter on a trial (default odd, as MATLAB's "
+        "filtfilt: the learned input's first sample then has a mode that does not decay, "
+        "rho 1 - 2e-7, and drifts under a lasting disturbance; gust: rho 0.956)",
     )
 
 
@@ -587,9 +597,8 @@ def execute(args: argparse.Namespace, command: str) -> int:
                 return 1
             say(f"H-inf norm {result.hinf:.3f}, max|L| {result.max_abs_L:.2f}\n")
         learning = None if result is None else result.learning_filter
-        law = _make_law(
-            command, args.law, law_params, loop, reference, settings, problem.qfilter, learning
-        )
+        qfilter = dataclasses.replace(problem.qfilter, padding=args.q_padding)
+        law = _make_law(command, args.law, law_params, loop, reference, settings, qfilter, learning)
         info = plant.describe()
         kind = "simulated, noise added" if info.simulated else "measured, no noise added"
         say(
@@ -601,7 +610,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
             store,
             plant,
             loop,
-            problem.qfilter,
+            qfilter,
             learning,
             reference,
             disturbances,
@@ -753,6 +762,14 @@ def _law_uses(name: str) -> tuple[str, ...]:
     return tuple(getattr(LAWS[name], "uses", ("qfilter", "learning")))
 
 
+def stored_qfilter(q_cfg: dict) -> Any:  # a QFilter
+    """The Q-filter of a run's config.json (no ``padding`` recorded: the default, odd)."""
+    from ..control.qfilter import QFilter
+
+    padding = str(q_cfg.get("padding", defaults.QFILTER_PADDING))
+    return QFilter(int(q_cfg["order"]), float(q_cfg["cutoff_hz"]), padding=padding)
+
+
 def _make_law(command, name, params, loop, reference, settings, qfilter, learning):  # type: ignore[no-untyped-def]
     """The learning law of the run (:mod:`workbench.laws`), its convergence check said
     in one line (and a forced failure of it as a one-line warning)."""
@@ -786,7 +803,6 @@ def _resume(args: argparse.Namespace, command: str) -> int:
     import numpy as np
 
     from ..control.innerloop import InnerLoop
-    from ..control.qfilter import QFilter
     from ..model.analysis import design_model
     from ..runfolder import load_run
     from ..runner.progress import RunProgress
@@ -851,7 +867,7 @@ def _resume(args: argparse.Namespace, command: str) -> int:
         say(f"workbench {command}: design model and inner loop ... ")
         loop = InnerLoop.design(design_model(inputs=inputs, outputs=outputs))
         say(f"N = {_n_text(loop)}\n")
-        qfilter = QFilter(order=int(q_cfg["order"]), cutoff_hz=float(q_cfg["cutoff_hz"]))
+        qfilter = stored_qfilter(q_cfg)
         learning = _stored_learning(coefficients)
         law_cfg = cfg.get("law") or {"name": "paper", "params": {}}
         law = _make_law(

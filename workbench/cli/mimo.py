@@ -15,6 +15,7 @@ from ._trials import (
     add_trials_option,
     disturbance_settings,
     refuse_run_options,
+    stored_qfilter,
 )
 
 __all__ = ["register", "run_model", "run_simulate"]
@@ -238,7 +239,6 @@ def _resume(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from ..control.qfilter import QFilter
     from ..mimo import (
         FirMatrix,
         MimoInnerLoop,
@@ -299,7 +299,7 @@ def _resume(args: argparse.Namespace) -> int:
         run = run_trials(
             plant,
             loop,
-            QFilter(order=int(q_cfg["order"]), cutoff_hz=float(q_cfg["cutoff_hz"])),
+            stored_qfilter(q_cfg),
             FirMatrix(np.asarray(l_cfg["taps"], float), tuple(l_cfg["powers"])),
             reference,
             dist,

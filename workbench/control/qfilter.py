@@ -36,7 +36,7 @@ __all__ = ["QFilter", "PADDINGS"]
 #: How :meth:`QFilter.apply` handles the ends of a finite trial: an odd, even or
 #: constant extension of the trial (:func:`scipy.signal.filtfilt` ``padtype``),
 #: no extension, or Gustafsson's initial conditions (``method="gust"``).
-PADDINGS = ("odd", "even", "constant", "none", "gust")
+PADDINGS = defaults.QFILTER_PADDINGS
 
 #: Relative decay of the one-way impulse response that sets the pad length.
 _PAD_DECAY = 1e-3

@@ -20,6 +20,7 @@ __all__ = [
     "QFILTER_ORDER",
     "QFILTER_CUTOFF_HZ",
     "QFILTER_PADDING",
+    "QFILTER_PADDINGS",
     "LEARNING_TAPS",
     "MAX_LEARNING_TAPS",
     "DESIGN_G",
@@ -63,6 +64,9 @@ QFILTER_ORDER = 2
 QFILTER_CUTOFF_HZ = 0.02
 #: End handling of the zero-phase Q-filter on a finite trial (see workbench.control.qfilter).
 QFILTER_PADDING = "odd"
+#: Every end handling of the Q-filter: odd, even or constant extension (scipy's filtfilt
+#: ``padtype``), none, or Gustafsson's initial conditions (``gust``).
+QFILTER_PADDINGS = ("odd", "even", "constant", "none", "gust")
 #: Lowest Q-filter cutoff, as a fraction of the Nyquist frequency (Butterworth numerics).
 QFILTER_MIN_CUTOFF_FRACTION = 1e-5
 #: Number s of taps of the learning filter L (27) (paper: 10).

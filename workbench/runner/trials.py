@@ -241,7 +241,11 @@ def _run_config(
         "disturbances": disturbances.to_dict(),
         "reference": {"source": reference.source, "samples": reference.samples},
         "sample_time": model.sample_time,
-        "qfilter": {"order": qfilter.order, "cutoff_hz": qfilter.cutoff_hz},
+        "qfilter": {
+            "order": qfilter.order,
+            "cutoff_hz": qfilter.cutoff_hz,
+            "padding": qfilter.padding,
+        },
         "law": law.describe(),
     }
     if loop.siso:
