@@ -39,6 +39,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("fmu", "mimo"),
     ("sweep",),
     ("report", "monitor"),
+    ("api",),  # the Python API: every command as a call (the command line is a layer over it)
     ("cli",),
     ("",),  # the package itself: its public names and the old import paths
 ]

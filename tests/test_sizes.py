@@ -17,7 +17,6 @@ MODULE_LINES, FUNCTION_LINES = 700, 120
 
 #: path (relative to workbench/) or "path:function" -> why it is longer (the README's words)
 LONGER: dict[str, str] = {
-    "cli/_trials.py": "the options of simulate and run in one place; split with the runner",
     "cli/_trials.py:add_trial_options": "one option block for simulate and run (issue 19)",
     "core/figstyle.py": "the one figure style (702 lines): split when it next grows",
     "mimo/section.py:mimo_section": "the MIMO copy of the report: removed with mimo/",

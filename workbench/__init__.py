@@ -1,5 +1,11 @@
 """workbench: model, design ILC for and validate a spatially distributed heating rod.
 
+``import workbench as wb`` gives the Python API (:mod:`workbench.api`): ``wb.model``,
+``wb.loop``, ``wb.design``, ``wb.simulate``, ``wb.run``, ``wb.reproduce``, ``wb.sweep``,
+``wb.fmu_export``, ``wb.fmu_validate``, ``wb.rig_check``, ``wb.load_run`` and the rest,
+each the call behind a command of the command line, its result's ``to_dict()`` what the
+command's ``--json`` prints.
+
 The package follows the paper of Mandra et al. (``../shared/paper``): the rod
 (:mod:`workbench.model.rod`), its MIDR approximation (:mod:`workbench.model.midr`), the
 exact Laplace-domain reference (:mod:`workbench.model.exact`), the minimal
@@ -16,15 +22,30 @@ from .core import startup as _startup  # noqa: F401  first: the command line's s
 
 # isort: split
 import importlib
+import sys
 from typing import TYPE_CHECKING, Any
 
-from . import _aliases
+from . import _aliases, _calls
 from .core.errors import OptionError
 from .core.version import __version__
 
 _aliases.install()  # the module paths before the layer packages (workbench._aliases)
+_calls.install(sys.modules[__name__])  # wb.model(...) and the package workbench.model
 
 if TYPE_CHECKING:  # pragma: no cover
+    from . import api
+    from .api import (
+        fmu_export,
+        fmu_validate,
+        load_run,
+        loop,
+        mimo_model,
+        rig_check,
+        rig_drivers,
+        run,
+        salvage,
+        simulate,
+    )
     from .control.innerloop import InnerLoop, InnerLoopSettings
     from .model.analysis import DesignModel, design_model
     from .model.midr import MIDR, MidrModel
@@ -42,9 +63,29 @@ _LAZY = {
     "Rod": "model.rod",
     "load_rod": "model.rod",
 }
+#: The calls of the Python API (:mod:`workbench.api`), imported on first use.
+_API = (
+    "model",
+    "loop",
+    "design",
+    "simulate",
+    "run",
+    "reproduce",
+    "sweep",
+    "fmu_export",
+    "fmu_validate",
+    "rig_check",
+    "rig_drivers",
+    "salvage",
+    "mimo_model",
+    "load_run",
+)
+_LAZY.update(dict.fromkeys(_API, "api"))
 
 
 def __getattr__(name: str) -> Any:
+    if name == "api":
+        return importlib.import_module(".api", __name__)
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'workbench' has no attribute {name!r}")
@@ -54,7 +95,7 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+    return sorted(set(globals()) | set(_LAZY) | {"api"})
 
 
 __all__ = [
@@ -69,4 +110,19 @@ __all__ = [
     "design_model",
     "InnerLoop",
     "InnerLoopSettings",
+    "api",
+    "model",
+    "loop",
+    "design",
+    "simulate",
+    "run",
+    "reproduce",
+    "sweep",
+    "fmu_export",
+    "fmu_validate",
+    "rig_check",
+    "rig_drivers",
+    "salvage",
+    "mimo_model",
+    "load_run",
 ]

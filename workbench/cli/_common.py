@@ -24,13 +24,12 @@ import os
 import stat
 import sys
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from ..api.common import PLANT_KINDS, SIMULATED, parse_assignments, parse_float_list, plant_spec
+from ..api.paths import check_output_file, check_output_folder
 from ..core import defaults
-from ..core.errors import OptionError, closest
+from ..core.errors import OptionError
 from ..core.jsonio import to_jsonable  # re-exported: the subcommands and studies use it here
 
 __all__ = [
@@ -65,62 +64,6 @@ def add_json_flag(parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--json", action="store_true", help="print machine-readable JSON")
 
 
-#: The forms of a plant name (:func:`workbench.plants.make_plant`), by kind.
-PLANT_KINDS = {
-    "design": "design",
-    "midr": "midr:M",
-    "pde": "pde",
-    "fmu": "fmu:PATH",
-    "rig": "rig:NAME",
-}
-
-#: The plants of a run of SISO trials on a simulated plant.
-SIMULATED = ("design", "midr", "pde", "fmu")
-
-
-def _words(items: Sequence[str]) -> str:
-    items = list(items)
-    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " or " + items[-1]
-
-
-def plant_spec(kinds: Sequence[str]) -> Callable[[str], str]:
-    """A ``type=`` for ``--plant`` that takes only the plant ``kinds`` of its command.
-
-    The refusal lists those forms only (``simulate`` takes no ``rig:NAME``, ``mimo
-    simulate`` no ``design``) and the closest one; a ``midr:M`` is checked for its
-    order. Whatever needs the plant itself (an FMU's file) is checked where it is built.
-    """
-    kinds = tuple(kinds)
-    forms = [PLANT_KINDS[k] for k in kinds]
-    with_order = [
-        f"{f} (M an integer from 1 to {defaults.MAX_ORDER})" if f == "midr:M" else f for f in forms
-    ]
-    allowed = _words(with_order)
-
-    def check(text: str) -> str:
-        kind, sep, arg = text.partition(":")
-        kind = kind.strip().lower()
-        takes_arg = PLANT_KINDS.get(kind, ":").count(":") == 1
-        if kind not in kinds or bool(sep) != takes_arg or (takes_arg and not arg.strip()):
-            if kind == "rig" and kind not in kinds:
-                hint = "a rig runs trials with workbench run"
-            else:
-                near = closest(text, [f.partition(":")[0] + ":" * f.count(":") for f in forms])
-                hint = f"did you mean {near}?" if near else ""
-            raise OptionError("plant", allowed, text, hint)
-        if kind == "midr":
-            try:
-                order = int(arg)
-            except ValueError:
-                order = 0
-            if not 1 <= order <= defaults.MAX_ORDER:
-                raise OptionError("plant", allowed, text)
-        return text
-
-    check.__name__ = "plant"
-    return check
-
-
 def add_plant_options(parser: argparse.ArgumentParser, kinds: Sequence[str] = SIMULATED) -> None:
     """Add ``--plant`` (of the plant ``kinds`` the command takes) and ``--seed``, the
     options every trial-running command shares."""
@@ -149,97 +92,6 @@ def add_rig_option(parser: argparse.ArgumentParser, *, required: bool = False) -
         help="rig configuration (TOML) of a rig:NAME plant: connection, register map, units, "
         "limits (example: models/rig_modbus.toml)",
     )
-
-
-def _name_max(folder: Path) -> int:
-    try:
-        return int(os.pathconf(folder, "PC_NAME_MAX"))
-    except (OSError, ValueError, AttributeError):
-        return 255
-
-
-def _first_existing(path: Path) -> Path:
-    """``path`` or its nearest ancestor that exists (``.`` for a relative path)."""
-    for candidate in (path, *path.parents):
-        if os.path.lexists(candidate):
-            return candidate
-    return Path(".")
-
-
-def _refuse_controls(option: str, text: str) -> None:
-    """A name to write holds no control character (a tab, an escape, ``\\x01``)."""
-    if any(ord(c) < 32 or ord(c) == 127 for c in text):
-        raise OptionError(option, "a name without control characters", text)
-
-
-def check_output_file(text: str, suffixes: Sequence[str] = (), option: str = "out") -> Path:
-    """The file ``text`` names, checked as one this command may write; else OptionError.
-
-    Parameters
-    ----------
-    text : str
-        The path as given.
-    suffixes : sequence of str
-        Endings the name must have (``.mat``), any case; none: any name.
-    option : str
-        The option, for the message (the command line names it by its flag).
-
-    Returns
-    -------
-    Path
-        The file, never with a suffix added.
-    """
-    ending = f" ending in {_words(list(suffixes))}" if suffixes else ""
-    if not text.strip():
-        raise OptionError(option, f"a file name{ending}", text)
-    _refuse_controls(option, text)
-    path = Path(text)
-    limit = _name_max(Path("."))
-    if any(len(os.fsencode(part)) > limit for part in path.parts if part != os.sep):
-        raise OptionError(option, f"a path whose names are at most {limit} bytes", text)
-    if text.endswith(("/", os.sep)) or path.name in ("", ".", "..") or path.is_dir():
-        raise OptionError(option, f"a file name{ending}, not a folder", text)
-    if suffixes and not path.name.lower().endswith(tuple(s.lower() for s in suffixes)):
-        raise OptionError(option, f"a file name{ending}", text)
-    folder = path.parent
-    if not folder.is_dir():
-        raise OptionError(
-            option, f"a file in a folder that exists (there is no folder {str(folder)!r})", text
-        )
-    try:
-        mode = os.stat(path).st_mode
-    except FileNotFoundError:
-        mode = None
-    except OSError as exc:
-        raise OptionError(option, f"a file that can be written ({exc.strerror})", text) from None
-    if mode is not None and not stat.S_ISREG(mode):
-        raise OptionError(option, "a regular file (not a device, pipe or socket)", text)
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise OptionError(option, "a file in a folder you may write to", text)
-    return path
-
-
-def check_output_folder(text: str, option: str = "out") -> Path:
-    """The folder ``text`` names, checked as one this command may make or write into.
-
-    A folder that does not exist is made with its missing parents, so only what
-    can never work is refused: an empty name, a name too long, an existing file,
-    or a path through a file. Whether an existing folder's contents may be used
-    is the command's to say (a run folder, a study).
-    """
-    if not text.strip():
-        raise OptionError(option, "a folder name (not empty)", text)
-    _refuse_controls(option, text)
-    path = Path(text)
-    existing = _first_existing(path)
-    limit = _name_max(existing if existing.is_dir() else Path("."))
-    if any(len(os.fsencode(part)) > limit for part in path.parts if part != os.sep):
-        raise OptionError(option, f"a folder path whose names are at most {limit} bytes", text)
-    if not existing.is_dir():
-        raise OptionError(option, f"a folder that can be made ({str(existing)!r} is a file)", text)
-    if existing != path and not os.access(existing, os.W_OK | os.X_OK):
-        raise OptionError(option, f"a folder that can be made (in {str(existing)!r})", text)
-    return path
 
 
 def output_file(*suffixes: str) -> Callable[[str], str]:
@@ -329,28 +181,3 @@ def channels_from_args(
     ins = defaults.INPUT_SEGMENT if args.inputs is None else args.inputs
     outs = min(defaults.OUTPUT_SEGMENT, segments) if args.outputs is None else args.outputs
     return check_channels(ins, outs, segments)
-
-
-def parse_float_list(option: str, text: str) -> list[float]:
-    """``"0,0.01,0.1"`` -> floats, or :class:`OptionError` naming ``option``."""
-    try:
-        values = [float(v) for v in text.split(",")]  # an empty item is malformed too
-    except ValueError:
-        values = []
-    if not values or not all(np.isfinite(values)) or any(v < 0 for v in values):
-        raise OptionError(option, "a comma-separated list of numbers >= 0", text)
-    return values
-
-
-def parse_assignments(option: str, items: list[str] | None) -> dict[str, float]:
-    """``["length=0.3", ...]`` -> ``{"length": 0.3}``, or :class:`OptionError`."""
-    out: dict[str, float] = {}
-    for item in items or []:
-        name, sep, value = item.partition("=")
-        try:
-            if not sep:
-                raise ValueError
-            out[name.strip()] = float(value)
-        except ValueError:
-            raise OptionError(option, "NAME=VALUE with a number as VALUE", item) from None
-    return out

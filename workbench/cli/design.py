@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
+from ..api.design import certified, check_solver, design
 from ..core import defaults
-from ..core.errors import OptionError
 from ._common import (
     add_channel_options,
     add_json_flag,
@@ -145,77 +144,38 @@ def settings_from_args(args: argparse.Namespace, channels: int = 1) -> Any:
 
 
 def _check_solver(args: argparse.Namespace, channels: int) -> None:
-    """``--solver``, refused before the design (seconds to minutes for several channels)
-    if its backend has none of that name (an empty name included: the default is had by
-    leaving it out)."""
-    if args.solver is None or channels == 1:
-        return  # one channel: the backend's own check, before its solve
-    from ..design.solvers import SDP_SOLVERS, choose_solver
-
-    available = list(SDP_SOLVERS) if args.backend == "cvxpy" else ["ipopt"]
-    choose_solver(args.solver, "", available)  # no default: the name given must be one
+    """``--solver``, refused before the design (:func:`workbench.api.design.check_solver`)."""
+    check_solver(args.solver, args.backend, channels)
 
 
 def pipeline(args: argparse.Namespace, settings: Any, loop: Any, baseline: bool) -> Any:
     """The certified design of ``design`` and ``mimo design``; an interrupt stays one."""
-    from ..core import interrupt
-    from ..core.errors import RunFailure
-    from ..design import design
-
-    frequencies = args.frequencies if args.frequencies is not None else settings.grid
-    try:
-        return design(
-            settings,
-            backend=args.backend,
-            solver=args.solver,
-            frequencies=frequencies,
-            baseline=baseline,
-            loop=loop,
-        )
-    except RunFailure:
-        interrupt.check()  # a solver that swallowed Ctrl-C or SIGTERM: exit 130 or 143
-        raise
+    return certified(settings, loop, args.backend, args.solver, args.frequencies, baseline)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..control.innerloop import InnerLoop
-    from ..design import DesignProblem, solve
-    from ..design.export import plant_record, save_json, save_mat
-    from ..model.analysis import design_model
-
     inputs, outputs = channels_from_args(args)
-    settings = settings_from_args(args, len(inputs))
-    path = None if args.export is None else Path(args.export)  # checked by its type
-    loop = InnerLoop.design(design_model(order=args.order, inputs=inputs, outputs=outputs))
-    certified = args.frequencies is not None or loop.m > 1 or settings.lag_taps > 0
-    if certified:
-        made = pipeline(args, settings, loop, baseline=not args.no_baseline)
-        problem, result, doc = made.problem, made.result, made.as_dict()
-        taps = made.certificate.l
-    else:
-        problem = DesignProblem.from_loop(loop, settings)
-        result = solve(problem, backend=args.backend, solver=args.solver)
-        doc, taps = result.as_dict(), result.l
-    if getattr(args, "figures", None) is not None and certified:
-        from ..mimo.report import design_figures
-
-        figures = design_figures(made, Path(args.figures))
-        doc["figures"] = {k: str(v) for k, v in figures.items()}
-    if path is not None and taps is not None:
-        L, plant = problem.learning_filter(taps), plant_record(problem, loop)
-        try:
-            save = save_json if path.suffix.lower() == ".json" else save_mat
-            save(path, L, problem.qfilter, doc, plant)
-        except OSError as exc:
-            raise OptionError("export", "a writable .json or .mat file", str(path)) from exc
+    outcome = design(
+        inputs=inputs,
+        outputs=outputs,
+        order=args.order,
+        backend=args.backend,
+        solver=args.solver,
+        frequencies=args.frequencies,
+        baseline=not args.no_baseline,
+        export=args.export,
+        figures=getattr(args, "figures", None),
+        settings=settings_from_args(args, len(inputs)),
+    )
+    result, made, doc = outcome.result, outcome.made, dict(outcome)
     if args.json:
-        print_json(doc)
+        print_json(outcome.to_dict())
         return 0 if result.success else 1
-    if certified:
+    if made is not None:
         _print_certified(made, doc)
     else:
         _print_result(result)
-    if path is not None and taps is not None:
+    if args.export is not None and (made.certificate.l if made else result.l) is not None:
         print(f"  L, Q, the model and P_wy written to {args.export}")
     return 0 if result.success else 1
 

@@ -108,23 +108,19 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from ..fmu.export import export_fmu
-    from ..fmu.recipe import load_export_config
+    from ..api.tools import fmu_export
 
-    config = load_export_config(
-        args.config, order=args.order, segments=args.segments, kind=args.kind, fmi=args.fmi
+    result = fmu_export(
+        args.out,
+        config=args.config,
+        order=args.order,
+        segments=args.segments,
+        kind=args.kind,
+        fmi=args.fmi,
     )
-    path = export_fmu(config, args.out)
-    info = {
-        "path": str(path),
-        "kind": config.kind,
-        "fmi_version": f"{config.fmi}.0",
-        "order": config.order,
-        "segments": config.segments,
-        "model_identifier": config.model_identifier,
-    }
+    config, path = result.config, result["path"]
     if args.json:
-        print_json(info)
+        print_json(result.to_dict())
     else:
         kind = "model exchange" if config.kind == "me" else "co-simulation"
         print(
@@ -135,17 +131,14 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from ..core.errors import check_int
-    from ..fmu.validate import validate_fmu
+    from ..api.tools import fmu_validate
 
-    if args.order is not None:  # before the FMU is opened: the option's own refusal
-        check_int("order", args.order, 1, defaults.MAX_ORDER)
-
-    report = validate_fmu(
-        args.path, args.map, order=args.order, kind=args.kind, isolation=args.fmu_isolation
+    result = fmu_validate(
+        args.path, map=args.map, fmu_isolation=args.fmu_isolation, order=args.order, kind=args.kind
     )
+    report = result.report
     if args.json:
-        print_json(report.as_dict())
+        print_json(result.to_dict())
     else:
         kind = "co-simulation" if report.kind == "cs" else "model exchange"
         print(f"{report.fmu}: FMI {report.fmi_version} {kind}, {report.segments} segments")

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
+from ..api.model import loop
 from ..core import defaults
-from ._common import add_channel_options, add_json_flag, channels_from_args, print_json
+from ._common import add_channel_options, add_json_flag, print_json
 
 __all__ = ["register", "run"]
 
@@ -58,38 +57,32 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..control.innerloop import InnerLoop, InnerLoopSettings
-    from ..model.analysis import design_model
-
-    inputs, outputs = channels_from_args(args)
-    settings = InnerLoopSettings(
-        qs_output=args.qs,
+    result = loop(
+        inputs=args.inputs,
+        outputs=args.outputs,
         rs=args.rs,
+        qs=args.qs,
         qo_state=args.qo_state,
         qo_disturbance=args.qo_disturbance,
         ro=args.ro,
     )
-    loop = InnerLoop.design(design_model(inputs=inputs, outputs=outputs), settings)
-    doc = loop.summary()
-    cut = loop.Pwy(2 * np.pi * CUTOFF_HZ, squeeze=False)[0]
-    # one channel: |P_wy|; several: the largest singular value of P_wy at the cutoff
-    mag = float(abs(cut[0, 0])) if loop.siso else float(np.linalg.norm(cut, 2))
-    doc["Pwy_at_cutoff"] = {"f_hz": CUTOFF_HZ, "magnitude": mag}
+    built, doc = result.inner_loop, dict(result)
+    mag = doc["Pwy_at_cutoff"]["magnitude"]
     if args.json:
-        print_json(doc)
+        print_json(result.to_dict())
         return 0
-    if loop.siso:
-        print(f"static feedforward N = {loop.N[0, 0]:.4f} W/K")
+    if built.siso:
+        print(f"static feedforward N = {built.N[0, 0]:.4f} W/K")
     else:
-        print(f"static feedforward N ({loop.m} x {loop.m}, W/K):")
-        for row in loop.N:
+        print(f"static feedforward N ({built.m} x {built.m}, W/K):")
+        for row in built.N:
             print("  " + "  ".join(f"{v:9.4f}" for v in row))
     print(
         f"closed loop: {doc['closed_loop_states']} states, spectral radius "
         f"{doc['spectral_radius']:.6f} (< 1: condition (28) holds)"
     )
-    what = "|P_wy|" if loop.siso else "largest singular value of P_wy"
+    what = "|P_wy|" if built.siso else "largest singular value of P_wy"
     print(f"{what} at {CUTOFF_HZ} Hz = {mag:.4f}")
-    print(f"K_s ({doc['coordinates']}): " + " ".join(f"{k:.4f}" for k in loop.Ks.ravel()))
-    print("K_L: " + " ".join(f"{k:.4f}" for k in loop.KL.ravel()))
+    print(f"K_s ({doc['coordinates']}): " + " ".join(f"{k:.4f}" for k in built.Ks.ravel()))
+    print("K_L: " + " ".join(f"{k:.4f}" for k in built.KL.ravel()))
     return 0

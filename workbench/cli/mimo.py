@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..api.tools import mimo_model
 from ..core import defaults
 from ..core.errors import OptionError
 from ._common import add_json_flag, add_plant_options, output_folder, print_json
@@ -109,24 +110,12 @@ def _settings(args: argparse.Namespace):  # noqa: ANN202
     return settings_from_args(args, defaults.SEGMENTS)
 
 
-def _orders(text: str) -> list[int]:
-    lo, _, hi = text.partition("-")
-    try:
-        a, b = int(lo), int(hi or lo)
-    except ValueError:
-        raise OptionError("orders", "a range like 1-12", text) from None
-    if not 1 <= a <= b <= defaults.MAX_ORDER:
-        raise OptionError("orders", f"a range within 1-{defaults.MAX_ORDER}", text)
-    return list(range(a, b + 1))
-
-
 def run_model(args: argparse.Namespace) -> int:
-    from ..mimo import mimo_model
-
-    orders = [args.order] if args.orders is None else _orders(args.orders)
-    rows = [mimo_model(order=M).summary() for M in orders]
+    result = mimo_model(order=args.order, orders=args.orders)
+    rows = result.rows
     if args.json:
-        print_json(rows if args.orders else rows[0])
+        doc = result.to_dict()
+        print_json(doc["rows"] if args.orders else doc)
         return 0
     print(" M  full  minimal  zeros  RHP zeros (1/s)")
     for r in rows:

@@ -3,32 +3,21 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from ..api.model import MAX_FREQ, export_mat, model
 from ..core import defaults
-from ..core.errors import OptionError
-from ..model.rod import PARAMETERS, Rod, load_rod
+from ..model.rod import PARAMETERS
 from ._common import (
     add_channel_options,
     add_json_flag,
-    channels_from_args,
-    check_output_file,
     output_file,
-    parse_assignments,
-    parse_float_list,
     print_json,
 )
 
-if TYPE_CHECKING:  # pragma: no cover
-    from ..model.analysis import DesignModel
-
-__all__ = ["register", "run", "report"]
-
-#: Highest angular frequency of --freq, rad/s: beyond it the exact response underflows to 0.
-MAX_FREQ = 1e4
+__all__ = ["register", "run", "export_mat", "MAX_FREQ"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -92,71 +81,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def export_mat(dm: DesignModel, path: str) -> Path:
-    """Write the full (13), minimal and discrete (14) models to a MATLAB ``.mat`` file.
-
-    Variables ``full_A, full_B, full_C`` (all inputs and outputs), ``min_A, min_B,
-    min_C`` and ``disc_A, disc_B, disc_C`` (all inputs, the measured output),
-    the signal names, ``Ts`` (s) and a ``units`` note. Temperatures in K relative
-    to the initial ambient temperature, heat flows in W, time in s.
-
-    The file is written whole under a temporary name in its folder and renamed over
-    ``path`` (:mod:`workbench.core.fsio`: a reader never sees half of it, a link at
-    ``path`` is replaced, not followed); the name is used as given, never with a
-    suffix added. Returns the file written.
-    """
-    import io
-
-    from scipy.io import savemat
-
-    from ..core.fsio import replace_file
-
-    target = check_output_file(path, (".mat",), "mat")  # also for a caller of the API
-
-    doc: dict[str, object] = {"Ts": dm.sample_time}
-    stages = (("full", dm.full_lti), ("min", dm.continuous_lti), ("disc", dm.discrete_lti))
-    for tag, sys in stages:
-        doc[f"{tag}_A"], doc[f"{tag}_B"] = np.asarray(sys.A), np.asarray(sys.B)
-        doc[f"{tag}_C"], doc[f"{tag}_D"] = np.asarray(sys.C), np.asarray(sys.D)
-        doc[f"{tag}_inputs"] = np.array(sys.input_labels, dtype=object)
-        doc[f"{tag}_outputs"] = np.array(sys.output_labels, dtype=object)
-        doc[f"{tag}_states"] = np.array(sys.state_labels, dtype=object)
-    doc["units"] = "states and outputs K (relative to initial ambient), Qdot W, theta_a K, t s"
-    buffer = io.BytesIO()
-    savemat(buffer, doc, do_compression=True, appendmat=False)  # type: ignore[arg-type]  # file-like: documented
-    try:
-        replace_file(target, buffer.getvalue(), sync=True)
-    except OSError as exc:
-        raise OptionError(
-            "mat", f"a file that can be written ({exc.strerror or exc})", path
-        ) from None
-    return target
-
-
-def report(dm: DesignModel, omegas: list[float] | None = None) -> dict[str, object]:
-    """The analysis of a design model as the JSON document of ``workbench model``."""
-    return dm.summary(omegas)
-
-
-def _rod_from_args(args: argparse.Namespace) -> Rod:
-    rod = load_rod(args.rod)
-    params = parse_assignments("param", args.param)
-    for name in params:
-        if name not in PARAMETERS:
-            raise OptionError(
-                "param", "a NAME=VALUE with NAME one of " + ", ".join(PARAMETERS), name
-            )
-    changes: dict[str, object] = {}
-    if args.segments is not None:
-        changes["segments"] = args.segments
-    try:
-        return rod.with_params(params, **changes)
-    except OptionError as exc:
-        if exc.option in PARAMETERS:
-            raise OptionError(f"param {exc.option}", exc.allowed, exc.value) from None
-        raise
-
-
 def format_value(values, limit: int = 12) -> str:
     """Complex values as ``a`` or ``a±bj`` (conjugates once), at most ``limit`` of them."""
     shown = [v for v in np.asarray(values, dtype=complex) if v.imag >= -1e-12 * max(1, abs(v))]
@@ -166,19 +90,20 @@ def format_value(values, limit: int = 12) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    omegas = parse_float_list("freq", args.freq) if args.freq is not None else None
-    if omegas is not None and max(omegas) > MAX_FREQ:  # the exact solution overflows beyond
-        raise OptionError("freq", f"angular frequencies from 0 to {MAX_FREQ:g} rad/s", args.freq)
-    rod = _rod_from_args(args)
-    inputs, outputs = channels_from_args(args, rod.segments)
-    from ..model.analysis import design_model
-
-    dm = design_model(rod, args.order, inputs, outputs, args.ts)
-    doc = report(dm, omegas)
-    if args.mat is not None:
-        doc["mat_file"] = str(export_mat(dm, args.mat))
+    result = model(
+        rod=args.rod,
+        order=args.order,
+        segments=args.segments,
+        inputs=args.inputs,
+        outputs=args.outputs,
+        params=args.param,
+        ts=args.ts,
+        freq=args.freq,
+        mat=args.mat,
+    )
+    dm, rod, doc = result.design_model, result.rod, dict(result)
     if args.json:
-        print_json(doc)
+        print_json(result.to_dict())
         return 0
     one = dm.channels == 1
     print(

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
+from ..api.studies import check_reproduction, reproduce
 from ..core import defaults
 from ..core.errors import OptionError
 from ._common import add_json_flag, add_plant_options, output_folder, print_json
@@ -122,37 +122,26 @@ def _command(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..plants import make_plant
-    from ..report.reproduce import reproduce
-    from ..signals.disturbances import DisturbanceSettings
-
-    make_plant(args.plant).stop()  # refuse a bad plant or seed before any work
-    DisturbanceSettings(seed=args.seed)
+    check_reproduction(args.plant, args.seed)  # a bad plant or seed before any work
     mimo = _mimo_settings(args)
     from ..runner.progress import elapsed  # the whole process: start-up and imports included
 
-    def progress(msg: str) -> None:
-        sys.stderr.write(f"[{elapsed():5.1f} s] {msg}\n")
-        sys.stderr.flush()
-
-    if args.out is None:
-        if args.resume:
-            raise OptionError("resume", "given with --out DIR (the folder to continue)", True)
+    if args.out is None and not args.resume:
         from ..runfolder import new_run_dir
 
         args.out = new_run_dir(defaults.RUNS_DIR, "reproduce")
-    result = reproduce(
-        args.out,
+    made = reproduce(
+        out=args.out,
         plant=args.plant,
         seed=args.seed,
-        progress=progress,
         mimo=mimo,
         resume=args.resume,
         force=args.force,
         command=_command(args),
     )
+    result = made.reproduction
     if args.json:
-        print_json(result.summary())
+        print_json(made.to_dict())
         return 0
     from ..report.verdicts import cell
 

@@ -17,10 +17,9 @@ import argparse
 import json
 import sys
 import time
-from typing import Any
 
 from ..core import defaults
-from ..core.errors import OptionError, check_range
+from ..core.errors import check_range
 from ._common import add_json_flag, add_rig_option, plant_spec, print_json
 
 __all__ = ["register", "run_drivers", "run_check", "run_emulate"]
@@ -139,27 +138,12 @@ def _driver_option(p: argparse.ArgumentParser) -> None:
 
 def run_drivers(args: argparse.Namespace) -> int:
     """List every entry point of workbench.drivers; load each to report its version."""
-    from ..plants.drivers import installed_drivers
+    from ..api.tools import rig_drivers
 
-    rows = []
-    for entry in installed_drivers():
-        row: dict[str, object] = {
-            "name": entry.name,
-            "package": entry.package,
-            "package_version": entry.package_version,
-            "target": entry.target,
-        }
-        try:
-            driver = entry.load()
-            row["version"] = str(driver.version)
-            row["ok"] = True
-        except OptionError as exc:
-            row["version"] = None
-            row["ok"] = False
-            row["error"] = exc.allowed
-        rows.append(row)
+    result = rig_drivers()
+    rows = result["drivers"]
     if args.json:
-        print_json({"drivers": rows})
+        print_json(result.to_dict())
         return 0
     if not rows:
         print("no rig drivers installed (entry-point group workbench.drivers)")
@@ -174,37 +158,16 @@ def run_drivers(args: argparse.Namespace) -> int:
     return 0
 
 
-def _checked_repeats(value: int) -> int:
-    from ..core.errors import check_int
-
-    return check_int("repeats", value, 1, 10_000)
-
-
 def run_check(args: argparse.Namespace) -> int:
     """Connect to the rig, read, write zeros, time the round trip; heat nothing."""
-    from ..core.protocols import Checkable
-    from ..plants.drivers import build_rig_plant, installed_drivers
-    from ._trials import connection_overrides
+    from ..api.tools import rig_check
 
-    repeats = _checked_repeats(args.repeats)
-    names = [entry.name for entry in installed_drivers()]
-    if args.driver not in names:  # named as --driver (rig check has no --plant)
-        raise OptionError("driver", "one of " + ", ".join(names), args.driver)
-    # the check paces nothing: any sample time inside the watchdog will do
-    plant = build_rig_plant(
-        args.driver, args.rig, sample_time=1e-3, connection=connection_overrides(args)
+    result = rig_check(
+        driver=args.driver, rig=args.rig, host=args.host, port=args.port, repeats=args.repeats
     )
-    if not isinstance(plant, Checkable):
-        raise OptionError(
-            "driver", "a driver whose plant can check itself (Checkable)", args.driver
-        )
-    checker: Any = plant
-    try:
-        report = checker.check(repeats=repeats) if _takes_repeats(plant) else checker.check()
-    finally:
-        checker.stop(success=True)
+    report = dict(result)
     if args.json:
-        print_json(report)
+        print_json(result.to_dict())
         return 0
     print(f"rig {args.driver}: {report.get('device', '')} ({report.get('config', args.rig)})")
     for name, s in dict(report.get("sensors", {})).items():  # type: ignore[call-overload]
@@ -229,15 +192,6 @@ def run_check(args: argparse.Namespace) -> int:
         )
     print("  every heater commanded to zero and confirmed; nothing was heated")
     return 0
-
-
-def _takes_repeats(plant: object) -> bool:
-    import inspect
-
-    try:
-        return "repeats" in inspect.signature(plant.check).parameters  # type: ignore[attr-defined]
-    except (TypeError, ValueError):
-        return False
 
 
 def run_emulate(args: argparse.Namespace) -> int:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 
-from ..core.errors import OptionError
 from ._common import add_json_flag, output_folder, print_json
 
 __all__ = ["register", "run"]
@@ -39,27 +38,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..runfolder import salvage_run
+    from ..api.tools import salvage
 
-    try:
-        done = salvage_run(args.run_dir, args.out)
-    except OptionError as exc:
-        if exc.option != "run":
-            raise
-        raise OptionError("RUN_DIR", exc.allowed, exc.value) from None
+    result = salvage(args.run_dir, args.out)
     if args.json:
-        print_json(
-            {
-                "source": str(done.source),
-                "run_dir": str(done.path),
-                "kept": done.kept,
-                "left_out": {str(k): why for k, why in done.left_out.items()},
-                "notes": list(done.notes),
-                "status": done.status,
-                "resume": done.command,
-            }
-        )
+        print_json(result.to_dict())
         return 0
+    done = result.salvage
     kept = f"trials 1-{done.kept[-1]}" if done.kept else "no trial"
     print(f"salvaged {done.source} into {done.path}: {kept} kept")
     for trials, why in done.left_out_runs:

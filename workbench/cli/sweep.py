@@ -5,32 +5,14 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
 
+from ..api.studies import SWEEP_KEYS, sweep
 from ._common import add_json_flag, output_folder, print_json
-
-if TYPE_CHECKING:
-    from ..sweep import Study
 
 __all__ = ["register", "run", "JSON_KEYS"]
 
 #: Keys of ``--json`` (scripts rely on them).
-JSON_KEYS = (
-    "study",
-    "out",
-    "executor",
-    "tasks",
-    "skipped",
-    "computed",
-    "failed",
-    "retried",
-    "interrupted",
-    "seconds",
-    "dataset",
-    "table",
-    "figures",
-    "summary",
-)
+JSON_KEYS = SWEEP_KEYS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -70,62 +52,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _default_out(study: Study, spec: str) -> Path:
-    """``studies/out/<name>``, refused if the name (from the spec) leads out of it."""
-    from ..core import fsio
-    from ..core.errors import ConfigError
-
-    base = Path("studies/out")
-    try:
-        return fsio.inside(base, study.name)
-    except ValueError:
-        raise ConfigError(
-            spec,
-            "study.name",
-            f"a name whose folder stays inside {base}/ (or give --out)",
-            study.name,
-        ) from None
-
-
 def run(args: argparse.Namespace) -> int:
-    from ..core.errors import ConfigError, OptionError, check_int
-    from ..sweep import load_spec, run_study
-
-    if args.scheduler is not None and args.workers is not None:
-        raise OptionError(
-            "workers", "not given with --scheduler (the cluster has its own)", args.workers
-        )
-    workers = 1 if args.workers is None else check_int("workers", args.workers, 1, 512)
-    try:  # every problem of the spec is refused here, before any work
-        study = load_spec(args.spec)
-    except OptionError as exc:
-        if type(exc) is OptionError and exc.option == "spec":  # the positional, not a flag
-            raise ConfigError("SPEC", "", exc.allowed, exc.value) from None
-        raise
-    out = Path(args.out) if args.out is not None else _default_out(study, args.spec)
-    outcome, written = run_study(
-        study,
-        out,
-        workers=workers,
+    result = sweep(
+        args.spec,
+        out=args.out,
+        workers=args.workers,
         scheduler=args.scheduler,
         resume=args.resume,
         progress=sys.stderr,
     )
-    doc = {
-        "study": study.name,
-        "out": str(out),
-        "executor": outcome.executor,
-        "tasks": outcome.total,
-        "skipped": outcome.skipped,
-        "computed": outcome.computed,
-        "failed": outcome.failed,
-        "retried": outcome.retried,
-        "interrupted": outcome.interrupted,
-        "seconds": outcome.seconds,
-        **{k: written[k] for k in ("dataset", "table", "figures", "summary")},
-    }
+    outcome, out, written = result.outcome, Path(result["out"]), dict(result)
+    study = argparse.Namespace(name=result["study"])
     if args.json:
-        print_json({k: doc[k] for k in JSON_KEYS})
+        print_json(result.to_dict())
         return 0
     print(
         f"{study.name}: {outcome.computed} tasks computed, {outcome.skipped} from before, "

@@ -1,0 +1,325 @@
+"""The calls behind the tool commands: ``fmu export``/``validate``, ``rig drivers``/``check``,
+``salvage`` and ``mimo model``.
+
+``workbench.fmu`` and ``workbench.rig`` are the packages of the FMU export and the rig
+drivers, so their calls are :func:`fmu_export`, :func:`fmu_validate`,
+:func:`rig_check` and :func:`rig_drivers` (also as ``wb.api.fmu.export`` and so on).
+"""
+
+from __future__ import annotations
+
+import inspect
+import os
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+from ..core import defaults
+from ..core.errors import OptionError
+from .result import Result
+
+__all__ = [
+    "fmu_export",
+    "fmu_validate",
+    "rig_check",
+    "rig_drivers",
+    "salvage",
+    "mimo_model",
+    "mimo_orders",
+    "fmu",
+    "rig",
+    "ToolResult",
+]
+
+
+class ToolResult(Result):
+    """The outcome of a tool command; ``passed`` where the command's exit code says one.
+
+    Attributes
+    ----------
+    passed : bool
+        Whether the check passed (``fmu validate``; always True for the others).
+    config, report, salvage, rows, run_dir : object
+        The objects the call made, where it made them: the export recipe
+        (``fmu_export``), the validation report (``fmu_validate``), the salvage
+        (``salvage``) and its run folder, the rows of ``mimo_model``.
+    """
+
+    passed: bool = True
+    config: Any
+    report: Any
+    salvage: Any
+    rows: Any
+    run_dir: Any
+
+
+def fmu_export(
+    out: str | os.PathLike[str],
+    *,
+    config: str | os.PathLike[str] | None = None,
+    order: int | None = None,
+    segments: int | None = None,
+    kind: str | None = None,
+    fmi: int | None = None,
+) -> ToolResult:
+    """Export the MIDR model of the rod as an FMU (FMI 2.0 or 3.0, ME or CS).
+
+    Parameters
+    ----------
+    out : str or path-like
+        The ``.fmu`` file to write (in a folder that exists).
+    config : str or path-like, optional
+        The export recipe (TOML; default ``fmu/export.toml`` of the checkout, if any).
+    order : int, optional
+        Bernstein order M of the exported model (1).
+    segments : int, optional
+        Number of segments of the rod.
+    kind : str, optional
+        ``me`` (model exchange) or ``cs`` (co-simulation with an exact zero-order hold).
+    fmi : int, optional
+        FMI version, 2 or 3.
+
+    Returns
+    -------
+    ToolResult
+        Its ``to_dict()`` is what ``workbench fmu export --json`` prints: the file, kind,
+        FMI version, order, segments and model identifier.
+    """
+    from ..fmu.export import export_fmu
+    from ..fmu.recipe import load_export_config
+    from .paths import check_output_file
+
+    check_output_file(os.fspath(out), (".fmu",), "out")
+    made = load_export_config(config, order=order, segments=segments, kind=kind, fmi=fmi)
+    path = export_fmu(made, out)
+    doc = {
+        "path": str(path),
+        "kind": made.kind,
+        "fmi_version": f"{made.fmi}.0",
+        "order": made.order,
+        "segments": made.segments,
+        "model_identifier": made.model_identifier,
+    }
+    result = ToolResult(doc, config=made)
+    result.command = "workbench fmu export"
+    return result
+
+
+def fmu_validate(
+    path: str | os.PathLike[str],
+    *,
+    map: str | os.PathLike[str] | None = None,
+    fmu_isolation: str = defaults.FMU_ISOLATION,
+    order: int | None = None,
+    kind: str = "auto",
+) -> ToolResult:
+    """Check an FMU with fmpy and against the internal model (a vendor's through its map).
+
+    Parameters
+    ----------
+    path : str or path-like
+        The FMU.
+    map : str or path-like, optional
+        Its map (TOML): names and units of a vendor's FMU, converted to SI.
+    fmu_isolation : str
+        ``auto``, ``process`` or ``in-process``: where the FMU runs.
+    order : int, optional
+        MIDR order of the internal model compared with (default: what the FMU records).
+    kind : str
+        Interface to run: ``auto``, ``cs`` or ``me``.
+
+    Returns
+    -------
+    ToolResult
+        Its ``to_dict()`` is what ``workbench fmu validate --json`` prints: the problems
+        fmpy found, the largest error against the model (K) and its tolerance (K), the
+        time per step (s); ``passed`` is the verdict.
+    """
+    from ..core.errors import check_int
+    from ..fmu.validate import validate_fmu
+
+    if order is not None:  # before the FMU is opened: the option's own refusal
+        check_int("order", order, 1, defaults.MAX_ORDER)
+    report = validate_fmu(path, map, order=order, kind=kind, isolation=fmu_isolation)
+    result = ToolResult(report.as_dict(), report=report)
+    result.command, result.passed = "workbench fmu validate", bool(report.passed)
+    return result
+
+
+def rig_drivers() -> ToolResult:
+    """Every rig driver installed (entry-point group ``workbench.drivers``), each loaded
+    to report its version.
+
+    Returns
+    -------
+    ToolResult
+        Its ``to_dict()`` is what ``workbench rig drivers --json`` prints.
+    """
+    from ..plants.drivers import installed_drivers
+
+    rows = []
+    for entry in installed_drivers():
+        row: dict[str, object] = {
+            "name": entry.name,
+            "package": entry.package,
+            "package_version": entry.package_version,
+            "target": entry.target,
+        }
+        try:
+            driver = entry.load()
+            row["version"] = str(driver.version)
+            row["ok"] = True
+        except OptionError as exc:
+            row["version"] = None
+            row["ok"] = False
+            row["error"] = exc.allowed
+        rows.append(row)
+    result = ToolResult({"drivers": rows})
+    result.command = "workbench rig drivers"
+    return result
+
+
+def _takes_repeats(plant: object) -> bool:
+    try:
+        return "repeats" in inspect.signature(plant.check).parameters  # type: ignore[attr-defined]
+    except (TypeError, ValueError):
+        return False
+
+
+def rig_check(
+    *,
+    driver: str = "modbus",
+    rig: str | os.PathLike[str] | None = None,
+    host: str | None = None,
+    port: int | None = None,
+    repeats: int = 20,
+) -> ToolResult:
+    """Connect to a rig, read every sensor, write zeros, time the round trip; heat nothing.
+
+    Parameters
+    ----------
+    driver : str
+        The rig driver (an entry point of ``workbench.drivers``).
+    rig : str or path-like, optional
+        The rig's configuration (TOML: registers, units, limits).
+    host : str, optional
+        Address of the rig, instead of the configuration's.
+    port : int, optional
+        TCP port of the rig, instead of the configuration's.
+    repeats : int
+        Round trips timed, 1 to 10000.
+
+    Returns
+    -------
+    ToolResult
+        Its ``to_dict()`` is what ``workbench rig check --json`` prints: every sensor
+        (its value in its unit, K or degC), every actuator read back (W), the enable
+        relay and the round trip of one sample (s).
+    """
+    from ..core.errors import check_int
+    from ..core.protocols import Checkable
+    from ..plants.drivers import build_rig_plant, installed_drivers
+    from .engine import connection_overrides
+
+    count = check_int("repeats", repeats, 1, 10_000)
+    names = [entry.name for entry in installed_drivers()]
+    if driver not in names:  # named as --driver (rig check has no --plant)
+        raise OptionError("driver", "one of " + ", ".join(names), driver)
+    given = SimpleNamespace(host=host, port=port)
+    config = None if rig is None else os.fspath(rig)
+    # the check paces nothing: any sample time inside the watchdog will do
+    connection = connection_overrides(given)
+    plant = build_rig_plant(driver, config, sample_time=1e-3, connection=connection)
+    if not isinstance(plant, Checkable):
+        raise OptionError("driver", "a driver whose plant can check itself (Checkable)", driver)
+    checker: Any = plant
+    try:
+        report = checker.check(repeats=count) if _takes_repeats(plant) else checker.check()
+    finally:
+        checker.stop(success=True)
+    result = ToolResult(report)
+    result.command = "workbench rig check"
+    return result
+
+
+def salvage(run_dir: str | os.PathLike[str], out: str | os.PathLike[str]) -> ToolResult:
+    """Copy the good trials of a damaged run folder into a new run folder to resume.
+
+    Parameters
+    ----------
+    run_dir : str or path-like
+        The damaged run folder (only read).
+    out : str or path-like
+        A new or empty folder.
+
+    Returns
+    -------
+    ToolResult
+        Its ``to_dict()`` is what ``workbench salvage --json`` prints: the trials kept,
+        those left out and why, and the command that resumes it.
+    """
+    from ..runfolder import salvage_run
+    from .paths import check_output_folder
+
+    check_output_folder(os.fspath(out))
+    try:
+        done = salvage_run(run_dir, out)
+    except OptionError as exc:
+        if exc.option != "run":
+            raise
+        raise OptionError("RUN_DIR", exc.allowed, exc.value) from None
+    doc = {
+        "source": str(done.source),
+        "run_dir": str(done.path),
+        "kept": done.kept,
+        "left_out": {str(k): why for k, why in done.left_out.items()},
+        "notes": list(done.notes),
+        "status": done.status,
+        "resume": done.command,
+    }
+    result = ToolResult(doc, salvage=done, run_dir=Path(done.path))
+    result.command = "workbench salvage"
+    return result
+
+
+def mimo_orders(text: str) -> list[int]:
+    """The orders of a range ``"M1-M2"`` (or one ``"M"``), each from 1 to the largest."""
+    lo, _, hi = text.partition("-")
+    try:
+        a, b = int(lo), int(hi or lo)
+    except ValueError:
+        raise OptionError("orders", "a range like 1-12", text) from None
+    if not 1 <= a <= b <= defaults.MAX_ORDER:
+        raise OptionError("orders", f"a range within 1-{defaults.MAX_ORDER}", text)
+    return list(range(a, b + 1))
+
+
+def mimo_model(*, order: int = defaults.ORDER, orders: str | None = None) -> ToolResult:
+    """The 4x4 model (every heater, every midpoint): states, zeros and RHP zeros (1/s).
+
+    Parameters
+    ----------
+    order : int
+        Bernstein order M (1).
+    orders : str, optional
+        A range of orders ``"1-12"``: one row each (then the document is ``{"rows": [...]}``
+        and ``workbench mimo model --orders`` prints the list of rows).
+
+    Returns
+    -------
+    ToolResult
+        ``to_dict()``: what ``workbench mimo model --json`` prints (one order), or its rows.
+    """
+    from ..mimo import mimo_model as build
+
+    chosen = [order] if orders is None else mimo_orders(orders)
+    rows = [build(order=m).summary() for m in chosen]
+    result = ToolResult(rows[0] if orders is None else {"rows": rows}, rows=rows)
+    result.command = "workbench mimo model"
+    return result
+
+
+#: ``wb.api.fmu.export(...)``, ``wb.api.fmu.validate(...)``
+fmu = SimpleNamespace(export=fmu_export, validate=fmu_validate)
+#: ``wb.api.rig.check(...)``, ``wb.api.rig.drivers()``
+rig = SimpleNamespace(check=rig_check, drivers=rig_drivers)
