@@ -48,7 +48,7 @@ class TrialsResult(Result):
     """The trials of a run (``workbench simulate`` / ``workbench run``).
 
     The document: per trial the RMS of the true and of the measured error (K), the
-    largest |e| (K) and |u| (W), the saturated samples, the first trial below the
+    largest ``|e|`` (K) and ``|u|`` (W), the saturated samples, the first trial below the
     threshold and the one from which the RMS stayed below it, and the run folder.
 
     Attributes
@@ -70,8 +70,13 @@ class TrialsResult(Result):
         return load_run(self.run_dir)
 
     def to_xarray(self) -> Any:
-        """The signals and numbers of every trial as an :class:`xarray.Dataset`
-        (:meth:`Run.to_xarray`)."""
+        """The signals and numbers of every trial (:meth:`Run.to_xarray`).
+
+        Returns
+        -------
+        xarray.Dataset
+            Every signal over (``trial``, ``time``), every number over ``trial``.
+        """
         return self.load().to_xarray()
 
     def plot(self, path: str | Path | None = None) -> Picture:
@@ -176,7 +181,7 @@ _COMMON_DOC = """
         Continue this run folder from its last complete trial with its own settings
         (then give none of the options that define a run).
     max_heat_flow : float
-        Interlock: largest |heat flow| of any heater, W (``math.inf``: no limit).
+        Interlock: largest ``|heat flow|`` of any heater, W (``math.inf``: no limit).
     max_temperature : float
         Interlock: highest temperature of any sensor above the initial ambient, K.
     max_rate : float
@@ -208,7 +213,7 @@ _RIG_DOC = """
     port : int, optional
         TCP port of the rig, instead of the configuration's.
     time_scale : float, optional
-        Pace a simulated plant in real time, sped up by this factor (a dry run).
+        Pace a simulated plant in real time, sped up by this factor (1; a dry run).
     cooldown : str
         Between trials: ``settle`` (wait for the sensors), ``pause``, or ``none``.
     cooldown_tolerance : float

@@ -167,7 +167,7 @@ def model(
     ts : float
         Sample time of the discrete model, s.
     freq : sequence of float or str, optional
-        Angular frequencies (or a text ``"0.01,0.1"``), rad/s (0 to :data:`MAX_FREQ`), at
+        Angular frequencies (or a text ``"0.01,0.1"``), rad/s (0 to ``MAX_FREQ``), at
         which the model's frequency response is compared with the exact one.
     mat : str or Path, optional
         Also write the full, minimal and discrete models to this MATLAB file.
@@ -271,7 +271,7 @@ def loop(
     -------
     LoopResult
         Its ``to_dict()`` is what ``workbench loop --json`` prints: N (W/K), the gains,
-        the closed loop's spectral radius (1) and |P_wy| (K/K) at the Q cutoff (Hz).
+        the closed loop's spectral radius (1) and ``|P_wy|`` (K/K) at the Q cutoff (Hz).
     """
     from ..control.innerloop import InnerLoop, InnerLoopSettings
     from ..model.analysis import design_model

@@ -53,7 +53,7 @@ class DesignOutcome(Result):
         return self.result.learning_filter
 
     def plot(self, path: str | Path | None = None) -> Picture:
-        """Figs. 5/6 of the report: |L| (1) and |Q (1 - P_wy L)| (1) over frequency (Hz).
+        """Figs. 5/6 of the report: ``|L|`` (1) and ``|Q (1 - P_wy L)|`` (1) over frequency (Hz).
 
         One channel only (for several, ``figures=`` of :func:`design` draws them).
 
@@ -195,7 +195,7 @@ def design(
         The options of (38) as one object (then give none of ``options``).
     **options
         The fields of :class:`~workbench.design.DesignSettings` by name: ``method``
-        (one of :data:`workbench.design.METHODS`), ``g`` (bound on |L|, 1), ``omega_r``
+        (one of :data:`workbench.design.METHODS`), ``g`` (bound on ``|L|``, 1), ``omega_r``
         (rad/sample), ``taps``, ``lag_taps``, ``grid``, ``q_order`` (1), ``cutoff_hz``
         (Hz), ``gamma_max`` (1), and any field a method adds. An unknown name is refused.
 
