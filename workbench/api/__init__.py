@@ -35,6 +35,7 @@ At the top of the package the tool calls are also the steps of their packages:
 
 from __future__ import annotations
 
+from ..core.errors import OptionError, RunFailure
 from .common import Picture
 from .designs import DesignOutcome, design
 from .models import LoopResult, ModelResult, loop, model
@@ -81,4 +82,6 @@ __all__ = [
     "ToolResult",
     "Run",
     "Picture",
+    "OptionError",
+    "RunFailure",
 ]

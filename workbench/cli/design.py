@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ..api.design import certified, check_solver, design
+from ..api.designs import certified, check_solver, design
 from ..core import defaults
 from ._common import (
     add_channel_options,
@@ -144,7 +144,7 @@ def settings_from_args(args: argparse.Namespace, channels: int = 1) -> Any:
 
 
 def _check_solver(args: argparse.Namespace, channels: int) -> None:
-    """``--solver``, refused before the design (:func:`workbench.api.design.check_solver`)."""
+    """``--solver``, refused before the design (:func:`workbench.api.designs.check_solver`)."""
     check_solver(args.solver, args.backend, channels)
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..api.model import loop
+from ..api.models import loop
 from ..core import defaults
 from ._common import add_channel_options, add_json_flag, print_json
 

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from ..api.model import MAX_FREQ, export_mat, model
+from ..api.models import MAX_FREQ, export_mat, model
 from ..core import defaults
 from ..model.rod import PARAMETERS
 from ._common import (
