@@ -3,7 +3,7 @@
 A misspelt command, option or choice is one line that lists only what this command
 accepts and suggests the closest valid name; a number that does not parse gets the
 option's range; ``workbench`` alone lists the commands; every command takes
-``--quiet`` and (but for the ones the README names) ``--json``.
+``--quiet`` and (but for the ones the command-line page of the docs names) ``--json``.
 """
 
 from __future__ import annotations
@@ -17,7 +17,8 @@ import pytest
 from workbench.cli import build_parser, main
 from workbench.cli._parser import commands
 
-README = Path(__file__).resolve().parents[2] / "README.md"
+#: The command line's page of the documentation (it was the README's section).
+COMMAND_LINE = Path(__file__).resolve().parents[2] / "docs" / "guide" / "command-line.md"
 
 
 def _leaves() -> list[tuple[tuple[str, ...], argparse.ArgumentParser]]:
@@ -82,8 +83,8 @@ def _misspelt(name: str) -> str:
 def test_every_command_takes_quiet_and_json(path, parser):
     options = parser._option_string_actions
     assert "--quiet" in options, " ".join(path)
-    if "--json" not in options:  # the README says which commands have no --json
-        section = README.read_text().split("## The command line", 1)[1].split("\n## ", 1)[0]
+    if "--json" not in options:  # the docs' command-line page says which have no --json
+        section = COMMAND_LINE.read_text()
         assert f"`{' '.join(path)}`" in section and "--json" in section, " ".join(path)
 
 

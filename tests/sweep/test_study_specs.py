@@ -91,10 +91,11 @@ def test_bernstein_spec_gives_the_scripts_numbers(tmp_path):
 
 
 def test_readme_minimal_spec_runs_from_the_command_line(tmp_path, capsys):
-    """The README's minimal spec, reduced, through ``workbench sweep --json``."""
+    """The minimal spec of the sweeps page (docs/guide/sweeps.md, once the README's),
+    reduced, through ``workbench sweep --json``."""
     from workbench.cli import main
 
-    readme = (STUDIES.parent / "README.md").read_text()
+    readme = (STUDIES.parent / "docs" / "guide" / "sweeps.md").read_text()
     text = readme.split("```toml\n", 1)[1].split("```", 1)[0]
     study = load_spec_text(text)
     assert study.dims == ("method", "truth_convection") and len(study.tasks) == 14
