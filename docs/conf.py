@@ -47,6 +47,8 @@ myst_enable_extensions = ["colon_fence", "deflist", "dollarmath"]
 myst_heading_anchors = 3
 nb_execution_mode = os.environ.get("WORKBENCH_DOCS_EXECUTE", "force")
 nb_execution_raise_on_error = True
+# a cache of executed notebooks (tests/docs fills one, two notebooks at a time)
+nb_execution_cache_path = os.environ.get("WORKBENCH_DOCS_CACHE", "")
 nb_execution_timeout = int(os.environ.get("WORKBENCH_DOCS_TIMEOUT", "300"))
 nb_execution_show_tb = True
 nb_merge_streams = True
@@ -62,12 +64,19 @@ numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
 numpydoc_validation_checks: set[str] = set()  # checked by tests/docs/test_docstrings.py
 
-# -- nitpicky (-n): references that cannot be resolved offline are named here
+# -- nitpicky (-n): references that cannot be resolved offline are named here: the layer
+# packages below the API (documented by their docstrings, not pages of this site) and the
+# classes the API's docstrings name by their short names
+_LAYERS = ("runfolder", "design", "runner", "sweep", "control", "model", "mimo", "core", "fmi",
+           "fmu", "laws", "plants", "rig", "report", "signals", "systems", "_calls")  # fmt: skip
+_CLASSES = ("DesignModel", "DesignResult", "DesignProblem", "InnerLoop", "TrialRun", "StoredRun",
+            "Rod", "SectionSettings", "Design", "LearningFilter", "DesignSettings", "QFilter",
+            "Study", "Run", "Result", "Picture")  # fmt: skip
 nitpicky = True
 nitpick_ignore_regex = [
     (r"py:.*", r"(numpy|np|xarray|xr|matplotlib|pathlib|os|collections|typing|argparse)\..*"),
-    (r"py:.*", r"workbench\.(runfolder|design|runner|sweep|control|model|mimo|core|fmi|fmu|laws|plants|rig|report|signals|systems|_calls)(\..*)?"),
-    (r"py:.*", r"(DesignModel|DesignResult|DesignProblem|InnerLoop|TrialRun|StoredRun|Rod|SectionSettings|Design|LearningFilter|DesignSettings|QFilter|Study|Run|Result|Picture)"),
+    (r"py:.*", r"workbench\.(" + "|".join(_LAYERS) + r")(\..*)?"),
+    (r"py:.*", r"(" + "|".join(_CLASSES) + r")"),
     (r"py:obj", r".*\.(to_dict|_repr_html_|to_xarray)"),
 ]
 

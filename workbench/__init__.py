@@ -34,18 +34,6 @@ _calls.install(sys.modules[__name__])  # wb.model(...) and the package workbench
 
 if TYPE_CHECKING:  # pragma: no cover
     from . import api
-    from .api import (
-        fmu_export,
-        fmu_validate,
-        load_run,
-        loop,
-        mimo_model,
-        rig_check,
-        rig_drivers,
-        run,
-        salvage,
-        simulate,
-    )
     from .control.innerloop import InnerLoop, InnerLoopSettings
     from .model.analysis import DesignModel, design_model
     from .model.midr import MIDR, MidrModel
@@ -111,18 +99,5 @@ __all__ = [
     "InnerLoop",
     "InnerLoopSettings",
     "api",
-    "model",
-    "loop",
-    "design",
-    "simulate",
-    "run",
-    "reproduce",
-    "sweep",
-    "fmu_export",
-    "fmu_validate",
-    "rig_check",
-    "rig_drivers",
-    "salvage",
-    "mimo_model",
-    "load_run",
+    *_API,
 ]

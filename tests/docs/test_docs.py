@@ -1,7 +1,8 @@
 """The documentation builds offline with every warning an error, and every example runs.
 
 One build (module-scoped, into this test's temporary folder) executes every tutorial
-notebook (myst-nb: a cell that raises fails the build) and renders the API reference
+notebook (two at a time into a jupyter-cache, which myst-nb then reads; a cell that raises
+fails the build) and renders the API reference
 from the docstrings and the command-line reference from the parser. The fenced
 ``python`` blocks of the other pages and of the README are run too, page by page, each
 page's blocks in order in one fresh interpreter (a doctest of the prose); a block that
@@ -45,15 +46,33 @@ def _env(tmp: Path) -> dict[str, str]:
     return env
 
 
+#: Execute the tutorials two at a time (jupyter-cache's parallel executor) into the cache the
+#: build reads (argv: the cache, the pages); a notebook that fails here is not cached, so the
+#: build executes it again and fails with its traceback.
+PRE_EXECUTE = """
+import sys
+from jupyter_cache import get_cache
+from jupyter_cache.executors import load_executor
+
+cache = get_cache(sys.argv[1])
+for page in sys.argv[2:]:
+    cache.add_nb_to_project(page, read_data={"name": "myst_nb_md", "type": "plugin"})
+load_executor("local-parallel", cache=cache).run_and_cache(timeout=600, allow_errors=False)
+"""
+
+
 @pytest.fixture(scope="module")
 def built(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
     """The site built once: ``sphinx -W --keep-going -n``, the notebooks executed."""
     tmp = tmp_path_factory.mktemp("docs")
-    out = tmp / "html"
+    out, cache = tmp / "html", tmp / "jupyter_cache"
+    env = _env(tmp)
+    pages = [str(p) for p in sorted((DOCS / "tutorials").glob("*.md"))]
+    subprocess.run([sys.executable, "-c", PRE_EXECUTE, str(cache), *pages], cwd=tmp, env=env,
+                   capture_output=True, text=True, timeout=900)  # fmt: skip
+    env.update(WORKBENCH_DOCS_EXECUTE="cache", WORKBENCH_DOCS_CACHE=str(cache))
     cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-n", "-q", "-b", "html",
            "-d", str(tmp / "doctrees"), str(DOCS), str(out)]  # fmt: skip
-    env = _env(tmp)
-    env["JUPYTER_CACHE_DIR"] = str(tmp / "jupyter_cache")
     proc = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True, timeout=900)
     log = proc.stdout + proc.stderr
     assert proc.returncode == 0, f"the docs do not build without warnings:\n{log[-6000:]}"
