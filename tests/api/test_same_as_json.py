@@ -227,3 +227,18 @@ def test_every_command_is_compared() -> None:
     names = {" ".join(path) for path, _ in commands(build_parser())}
     assert names == set(COMPARED) | SERVERS | set(ALIASES)
     assert all(callable(globals()[test]) for test in COMPARED.values())
+
+
+def test_results_draw_the_reports_figures_and_show_as_tables(tmp_path: Path) -> None:
+    loop = wb.loop()
+    picture = loop.plot(tmp_path / "fig3.png")
+    assert picture.path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and picture._repr_png_()
+    table = loop._repr_html_()
+    assert table.startswith("<table>") and "spectral_radius" in table and "LoopResult" in table
+    assert wb.model(order=2).plot(tmp_path / "pz.png").path.stat().st_size > 1000
+    assert wb.design(grid=100).plot(tmp_path / "fig6.png").path.stat().st_size > 1000
+    run = wb.simulate(plant="design", trials=2, grid=100, out=tmp_path / "run")
+    assert run.plot(tmp_path / "fig8.png").path.stat().st_size > 1000
+    ds = run.to_xarray()
+    assert ds["y"].dims == ("trial", "time") and ds["rms"].values.tolist() == run["rms"]
+    assert ds["time"].values[1] - ds["time"].values[0] == 1.0  # the sample time, s
