@@ -40,7 +40,7 @@ RUN_OPTIONS = (
     "design", "inputs", "outputs", "taps", "grid", "backend", "trials", "plant", "seed",
     "map", "fmu_isolation", "noise", "reference", "u_min", "u_max", "disturbance_heat_flow",
     "disturbance_from_trial", "disturbance_start", "ambient_rise", "threshold", "out", "law",
-    "law_param",
+    "law_param", "q_padding",
 )  # fmt: skip
 
 
@@ -151,6 +151,11 @@ _COMMON_DOC = """
         Taps s of L (default 10).
     grid : int, optional
         Frequencies of the design grid (default 1000).
+    q_padding : str
+        End handling of the zero-phase Q-filter on a trial: ``odd`` (default, MATLAB's
+        ``filtfilt``: the learned input's first sample has a mode that does not decay,
+        rho(Q(I - L G)) = 1 - 2e-7, and drifts under a lasting disturbance), ``even``,
+        ``constant``, ``none`` or ``gust`` (Gustafsson's ends: rho 0.956).
     map : str or path-like, optional
         Map file (TOML) of a vendor's ``fmu:PATH`` plant: names, units (converted to SI).
     fmu_isolation : str
@@ -241,6 +246,7 @@ def simulate(
     outputs: Channels = None,
     taps: int | None = None,
     grid: int | None = None,
+    q_padding: str = defaults.QFILTER_PADDING,
     map: str | os.PathLike[str] | None = None,
     fmu_isolation: str = defaults.FMU_ISOLATION,
     noise: float = defaults.NOISE_STD,
@@ -276,6 +282,7 @@ def run(
     outputs: Channels = None,
     taps: int | None = None,
     grid: int | None = None,
+    q_padding: str = defaults.QFILTER_PADDING,
     map: str | os.PathLike[str] | None = None,
     fmu_isolation: str = defaults.FMU_ISOLATION,
     noise: float = defaults.NOISE_STD,
