@@ -414,3 +414,18 @@ __all__ += [
     "MONITOR_DEPTH",
     "MONITOR_LINGER",
 ]
+
+# -- the run's writer: samples to disk off the control loop (workbench.runner.writer, issue 20)
+#: Samples (and their progress lines) the queue between a real-time trial's control loop and
+#: its writer thread holds, count: the disk may stall this many sample periods (1000 s on the
+#: rig at T_s = 1 s, 50 s at time-scale 20) before the run stops on the interlock "disk: the
+#: writer is N samples behind"; about 2 KB each in memory.
+WRITER_QUEUE_SAMPLES = 1000
+#: Longest wait at the end of a trial for the writer to have written every queued sample
+#: before the trial is completed in trials.h5, s of wall time (a RunFailure naming it after).
+WRITER_DRAIN_TIMEOUT = 60.0
+#: Longest wait on the way out of a run (error, interlock, Ctrl-C, SIGTERM, normal end) for
+#: the writer to write what is queued and stop, s of wall time: the heaters are already off
+#: (confirmed); a disk that hangs longer keeps what was written by then.
+WRITER_STOP_TIMEOUT = 10.0
+__all__ += ["WRITER_QUEUE_SAMPLES", "WRITER_DRAIN_TIMEOUT", "WRITER_STOP_TIMEOUT"]

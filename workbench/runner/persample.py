@@ -15,9 +15,11 @@ and for every real-time plant. Each sample ``i`` of a trial:
    real-time one (:class:`~workbench.core.protocols.RealTime`: it writes the
    command, waits for the absolute deadline ``t0 + (i+1) T_s`` of its clock and
    reads the sensors; the sample records the plant's timestamps, the inputs
-   read back and whether the deadline was missed);
-5. the sample is handed to ``on_sample`` (streamed into the run folder and
-   reported as progress) as soon as it is complete.
+   read back and whether the deadline was missed, and the runner's own time
+   from the reading before to this command, ``runner_time``);
+5. the sample is handed to ``on_sample`` (queued for the writer thread that
+   streams it into the run folder and writes its progress line,
+   :mod:`workbench.runner.writer`) as soon as it is complete.
 
 :func:`switch_off` and :func:`shielded` are the safe way out that the runner
 takes on every exit; :class:`HeatersOff` says how it left the heaters (the
@@ -30,6 +32,7 @@ from __future__ import annotations
 
 import signal
 import threading
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -200,8 +203,11 @@ class PerSampleLoop:
         dict
             ``y`` (true output, NaN on a measured plant), ``y_measured``, ``u``,
             ``u_demand``; for a real-time plant also ``time`` (s), ``late``
-            (0/1), ``applied`` (P, actuators; NaN where not read back) and
-            ``theta_a`` (the ambient: the sensor of a measured plant).
+            (0/1), ``applied`` (P, actuators; NaN where not read back),
+            ``theta_a`` (the ambient: the sensor of a measured plant) and
+            ``runner_time`` (s of wall time from the plant's reading before the
+            sample, or its reset, to the sample's command: the control law, the
+            observer, the interlocks and the previous sample's hand-over).
         """
         plant, loop, ch, guard = self.plant, self.loop, self.ch, self.guard
         rt, measured = self.realtime, self.measured
@@ -214,6 +220,7 @@ class PerSampleLoop:
         u_dem = np.empty(shape)
         times = np.arange(p) * loop.model.sample_time
         late = np.zeros(p)
+        own = np.zeros(p)
         applied = np.full((p, len(ch.actuators)), np.nan)
         theta_a = exo[:, ch.theta_a].copy()
         zhat = np.zeros(loop.n + loop.m)
@@ -225,6 +232,8 @@ class PerSampleLoop:
                 theta_a[0] = float(plant.ambient())  # type: ignore[attr-defined]
         if guard is not None:
             guard.start()
+        clock = time.perf_counter
+        read_at = clock()
         for i in range(p):
             interrupt.check()  # an interrupt a plant's library swallowed ends the trial here
             y = outputs[ch.y]
@@ -249,7 +258,9 @@ class PerSampleLoop:
             if guard is not None:
                 guard.command(i, inputs)
             if rt:
+                own[i] = clock() - read_at
                 sample = plant.step_timed(inputs)  # type: ignore[attr-defined]
+                read_at = clock()
                 outputs = np.asarray(sample.outputs, float)
                 if sample.applied is not None:
                     applied[i] = np.asarray(sample.applied, float)[ch.actuators]
@@ -270,6 +281,7 @@ class PerSampleLoop:
                     "u_demand": demand if not ch.siso else float(demand),
                     "theta_a": float(theta_a[i]),
                     "late": float(late[i]),
+                    "runner_time": float(own[i]),
                 }
                 for j, name in enumerate(ch.actuator_names):
                     values[f"applied_{name}"] = float(applied[i, j])
@@ -282,7 +294,7 @@ class PerSampleLoop:
             "u_demand": u_dem,
         }
         if rt:
-            out.update(time=times, late=late, applied=applied, theta_a=theta_a)
+            out.update(time=times, late=late, applied=applied, theta_a=theta_a, runner_time=own)
         return out
 
 

@@ -1,8 +1,8 @@
 """A run's persistence: trials into the run folder as they come, and resume.
 
 :class:`Sink` writes a trial whole (a simulated plant) or streams it sample by
-sample (a real-time plant) through the :class:`~workbench.runfolder.RunStore`
-API; :func:`reopen` and :func:`take_over` continue an interrupted run folder
+sample (a real-time plant, by the writer thread of :mod:`workbench.runner.writer`)
+through the :class:`~workbench.runfolder.RunStore` API; :func:`reopen` and :func:`take_over` continue an interrupted run folder
 with the result of an uninterrupted run; :func:`limit_work` and :func:`run_bytes`
 size a run before it starts.
 """
@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -21,6 +20,7 @@ import numpy as np
 from ..core import defaults
 from ..core.errors import OptionError
 from .records import SIGNALS, Trial
+from .writer import SampleWriter
 
 if TYPE_CHECKING:
     from ..runfolder import RunStore, StoredRun
@@ -28,21 +28,30 @@ if TYPE_CHECKING:
 __all__ = ["Sink", "limit_work", "run_bytes", "reopen", "take_over", "RESUME_KEYS"]
 
 
-#: A stream buffer older than this many STREAM_INTERVALs is flushed at once, spare time or not.
-STREAM_OVERDUE = 10
-
-
 class Sink:
-    """Where a trial goes: streamed sample by sample, or written whole.
+    """Where a trial goes: streamed sample by sample by a writer thread, or written whole.
 
     A real-time plant's samples are streamed into the run folder through the
-    RunStore streaming API (``begin_trial``, ``append_samples``, ``end_trial``):
-    each sample is flushed to disk in the spare time before the next deadline
-    (never between a reading and the next command), or, when samples come faster
-    than every ``interval`` seconds of wall time (an emulator at a large time
-    scale), together with those of the last ``interval``. On the rig (T_s = 1 s)
-    every sample is flushed on its own, so a SIGKILL loses at most the last one.
-    A simulated plant's trial is written whole once complete (``write_trial``).
+    RunStore streaming API: ``begin_trial`` when the trial begins and
+    ``end_trial`` once it is complete (in the runner's thread, between trials), and
+    every sample in between by a :class:`~workbench.runner.writer.SampleWriter`
+    (``append_samples`` from its thread, fed by a bounded queue), so that the
+    control loop itself never waits on the disk; its progress lines go the same
+    way (and without a store too). A full queue is an interlock, a failed write
+    the store's one-line failure, both raised in the control thread by
+    :meth:`sample`. A simulated plant's trial is written whole once complete
+    (``write_trial``).
+
+    Parameters
+    ----------
+    store : RunStore or None
+        The run folder's store (None: nothing is saved).
+    descriptions : dict
+        Unit and meaning of every signal and number of a trial.
+    stream : bool
+        A real-time plant: samples (and progress lines) by the writer thread.
+    plant : str
+        Name of the plant (for the interlock's message).
     """
 
     def __init__(
@@ -50,53 +59,55 @@ class Sink:
         store: RunStore | None,
         descriptions: dict[str, tuple[str, str]],
         stream: bool,
-        interval: float = defaults.STREAM_INTERVAL,
+        plant: str = "",
     ) -> None:
         self.store = store
         self.descriptions = descriptions
         self.stream = bool(stream and store is not None)
-        self.interval = interval
-        self._k = 0
-        self._buffer: dict[str, list[float]] = {}
-        self._last = -float("inf")
+        self.writer = SampleWriter(store if self.stream else None, plant) if stream else None
 
     def begin(self, k: int) -> None:
         """Start trial ``k`` (streamed: its group is made in the run folder now)."""
         if self.stream:
             self.store.begin_trial(k, self.descriptions)  # type: ignore[union-attr]
-            self._k, self._buffer, self._last = k, {}, time.monotonic()
 
-    def sample(self, k: int, values: Mapping[str, float]) -> None:
-        """Buffer sample ``k``'s ``values`` (by signal name, SI units) for the next flush."""
-        if not self.stream:
-            return
-        for name, value in values.items():
-            self._buffer.setdefault(name, []).append(value)
-        if time.monotonic() - self._last >= STREAM_OVERDUE * self.interval:
-            self.flush()  # no spare time came (a plant without a Pacer, or always late)
+    def sample(
+        self,
+        k: int,
+        i: int,
+        values: Mapping[str, float],
+        line: Callable[[], None] | None = None,
+    ) -> None:
+        """Queue sample ``i`` of trial ``k`` (``values`` by signal name, SI units) and its
+        progress ``line`` for the writer; never waits for the disk.
 
-    def idle(self) -> None:
-        """Flush in the plant's spare time (:func:`workbench.core.clock.idle_work`), when due."""
-        if self.stream and self._buffer and time.monotonic() - self._last >= self.interval:
-            self.flush()
-
-    def flush(self) -> None:
-        """Write the buffered samples (if any) to the streamed trial."""
-        if self.stream and self._buffer:
-            buffered, self._buffer = self._buffer, {}
-            self.store.append_samples(self._k, buffered)  # type: ignore[union-attr]
-        self._last = time.monotonic()
+        Raises
+        ------
+        InterlockTripped
+            The writer's queue is full (the disk cannot keep up).
+        RunFailure
+            A write of the writer failed.
+        """
+        if self.writer is not None:
+            self.writer.put(k, i, values if self.stream else None, line)
 
     def end(self, trial: Trial) -> None:
-        """Close the trial: the streamed one flushed and completed, else written whole."""
+        """Close the trial: its samples written (bounded wait) and the streamed trial
+        completed, or the trial written whole."""
+        if self.writer is not None:
+            self.writer.drain()
         if self.store is None:
             return
         if self.stream:
-            self.flush()
             self.store.end_trial(trial.k, trial.flat()[1])
         else:
             signals, metrics = trial.flat()
             self.store.write_trial(trial.k, signals, metrics, self.descriptions)
+
+    def close(self) -> bool:
+        """Have the writer write what is queued and stop (bounded wait); raises nothing.
+        Returns whether it stopped in time."""
+        return self.writer.stop() if self.writer is not None else True
 
 
 def limit_work(trials: int, samples: int, channels: int = 1) -> None:

@@ -361,6 +361,11 @@ def signal_descriptions(
     if realtime:
         out["time"] = ("s", "time of the reading on the plant clock since the start of the trial")
         out["late"] = ("1", "1 where the sample missed its deadline t0 + k T_s")
+        out["runner_time"] = (
+            "s",
+            "wall time the runner spent from the reading before this sample to its command "
+            "(control law, observer, interlocks, the previous sample queued for the writer)",
+        )
         for sig in info.inputs:
             if sig.kind == "actuator":
                 out[f"applied_{sig.name}"] = (

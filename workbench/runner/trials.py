@@ -36,7 +36,6 @@ persistence in :mod:`workbench.runner.persist`, the way out in
 
 from __future__ import annotations
 
-import contextlib
 import os
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -46,7 +45,6 @@ import numpy as np
 
 from ..control.lifted import LiftedLoop, markov
 from ..core import defaults, interrupt
-from ..core.clock import idle_work
 from ..core.errors import OptionError, PlantFault, RunFailure
 from ..core.protocols import Connectable, LinearModelSource, Plant, PlantInfo, RealTime
 from ..signals.disturbances import Disturbances, DisturbanceSettings, TrialDisturbance
@@ -413,7 +411,7 @@ def run_trials(
         guard = Interlocks(settings.interlocks, info)
         lo, hi = settings.limits
         run = _engine(plant, loop, ch, settings, p, guard)
-        sink = Sink(store, descriptions, stream=realtime)
+        sink = Sink(store, descriptions, stream=realtime, plant=info.name)
         v = _restore_input(law, done) if done else np.zeros(r.shape)
         feeder = Feeder(plant)
         froze = freeze_heap(realtime)  # before the watchdog is armed: the design's heap
@@ -437,9 +435,9 @@ def run_trials(
             sink.begin(k)
             on_sample = _streamer(k, sink, reporter, r, w, v, d, ch, disturbances, info, realtime)
             phase = f"trial {k}"
-            # the samples go to disk in the plant's spare time; no collector pause mid-trial;
+            # the samples go to disk by the writer's thread; no collector pause mid-trial;
             # the trial's commands feed the watchdog every sample: no keep-alive among them
-            with no_gc(realtime), feeder.paused(), idle_work(sink.idle):
+            with no_gc(realtime), feeder.paused():
                 res = run(w, ch.exogenous(d), d.noise, on_sample)
                 if realtime:  # at once: nothing stays on while the trial is recorded
                     phase = f"the switch-off after trial {k}"
@@ -464,12 +462,13 @@ def run_trials(
         if realtime and on_switch_off is not None:
             on_switch_off(heaters_off(back, off_error, connected, info.name))
         if sink is not None:
-            with shielded(), contextlib.suppress(BaseException):  # the interrupt, raised again
-                sink.flush()  # by its deferred write, is this one: the status is written below
+            with shielded():  # what is queued written, the writer stopped (bounded wait)
+                sink.close()
         _record_failure(store, exc, result, off_error)
         if off_error is not None and exc is not off_failure:
             raise SwitchOffFailed(info.name, exc, off_error) from exc
         raise  # (a failed switch-off that failed again is said once)
+    sink.close()
     _, off_error = safe_exit(plant, feeder, False, success=True)
     thaw_heap(froze)
     if realtime and on_switch_off is not None:
@@ -578,21 +577,24 @@ def _streamer(
             values["noise"] = _value(d.noise[i])
         if realtime:
             values["late"] = core["late"]
+            values["runner_time"] = core["runner_time"]
             values.update({n: val for n, val in core.items() if n.startswith("applied_")})
         if not ch.siso:  # one value per channel, as the run folder stores them
             for name in CHANNEL_SIGNALS:
                 if name in values:
                     column = values.pop(name)
                     values.update({f"{name}_{j + 1}": float(x) for j, x in enumerate(column)})
-        sink.sample(k, values)
-        if reporter is not None:
+        line = None
+        if reporter is not None:  # the line written by the writer's thread
             powers = {
                 name: core[f"applied_{name}"]
                 if np.isfinite(core[f"applied_{name}"])
                 else core[f"command_{name}"]
                 for name in ch.actuator_names
             }
-            reporter.sample(k, i, core["y_measured"], _value(r[i]), powers, late)
+            ym, ref, n_late = core["y_measured"], _value(r[i]), late
+            line = lambda: reporter.sample(k, i, ym, ref, powers, n_late)  # noqa: E731
+        sink.sample(k, i, values, line)
 
     return on_sample
 
@@ -657,6 +659,7 @@ def _trial(
         metrics = metrics_of(e, e_meas, u, saturated)
     if realtime:
         signals["late"] = res["late"]
+        signals["runner_time"] = res["runner_time"]
         names = [s.name for s in info.inputs if s.kind == "actuator"]
         for j, name in enumerate(names):
             signals[f"applied_{name}"] = res["applied"][:, j]
