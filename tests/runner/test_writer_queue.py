@@ -132,12 +132,12 @@ def test_a_slow_disk_does_not_make_the_loop_late(tmp_path, fakerig, loop, qfilte
 def test_a_disk_that_cannot_keep_up_ends_the_run_safe(
     tmp_path, monkeypatch, fakerig, loop, qfilter, learning
 ):
-    """Trial 2's appends hang: the queue of 20 fills, the run ends on the interlock naming
+    """Trial 2's appends hang: the queue of 100 fills, the run ends on the interlock naming
     it (never a silent drop), heaters zero and confirmed, trial 1 and every sample of trial 2
     written before the hang readable; the writer is given up after its bounded wait."""
-    monkeypatch.setattr(defaults, "WRITER_QUEUE_SAMPLES", 20)
+    monkeypatch.setattr(defaults, "WRITER_QUEUE_SAMPLES", 100)
     monkeypatch.setattr(defaults, "WRITER_STOP_TIMEOUT", 1.0)
-    rig = fakerig.FakeRig(ScaledClock(200.0))  # 5 ms of wall time per sample
+    rig = fakerig.FakeRig(ScaledClock(100.0))  # 10 ms of wall time per sample: 1 s queued
     store = StuckStore(tmp_path / "run")
     t0 = time.monotonic()
     try:
@@ -149,8 +149,8 @@ def test_a_disk_that_cannot_keep_up_ends_the_run_safe(
         store.release.set()  # the hung write goes on (and writes nothing after it)
     line = str(caught.value)
     assert "\n" not in line
-    behind = re.search(r"disk: the writer is (\d+) samples behind \(queue of 20 full\)", line)
-    assert behind and int(behind[1]) >= 21, line  # 20 queued, and those of the hung write
+    behind = re.search(r"disk: the writer is (\d+) samples behind \(queue of 100 full\)", line)
+    assert behind and int(behind[1]) >= 101, line  # 100 queued, and those of the hung write
     assert line.startswith("rig:fake: ") and " in trial 2 at sample " in line
     assert took < BOUND  # not stuck with the disk
     _assert_safe(rig, False)

@@ -31,6 +31,7 @@ class _StreamedTrials:
         path: Path
         _trials: list[int]
         _streams: dict[int, h5py.File]
+        _stream_sets: dict[int, dict[str, h5py.Dataset]]
         _descriptions: dict[str, tuple[str, str]]
         _io: Callable[[str], contextlib.AbstractContextManager[None]]
         _set_status: Callable[..., None]
@@ -62,16 +63,19 @@ class _StreamedTrials:
             self._streams[k] = f
             _make_room(f.id.get_vfd_handle(), _ROOM_MARGIN + _ROOM_PER_SIGNAL * len(descriptions))
             f.attrs["trial"] = k
+            sets = self._stream_sets[k] = {}
             for name, (unit, meaning) in descriptions.items():
                 ds = f.create_dataset(
                     name, shape=(0,), maxshape=(None,), chunks=(256,), dtype=float
                 )
                 ds.attrs["unit"] = unit
                 ds.attrs["description"] = meaning
+                sets[name] = ds
             f.swmr_mode = True  # from here every flush leaves a readable file
         self._set_status("running", trial_in_progress=k)
 
     def _discard_stream(self, k: int) -> None:
+        self._stream_sets.pop(k, None)
         f = self._streams.pop(k, None)
         if f is not None:
             with contextlib.suppress(Exception):
@@ -92,10 +96,11 @@ class _StreamedTrials:
             (a signal recorded at another rate may lag behind).
         """
         f = self._streams.get(k)
-        if f is None:
+        sets = self._stream_sets.get(k)
+        if f is None or sets is None:
             raise ValueError(f"trial {k} was not begun (begin_trial) in {self.path}")
         cols = {n: np.atleast_1d(np.asarray(v, float)) for n, v in arrays.items()}
-        unknown = [n for n in cols if n not in f]
+        unknown = [n for n in cols if n not in sets]
         if unknown:
             raise ValueError(f"signals {unknown} were not described in begin_trial({k}, ...)")
         sizes = {c.shape for c in cols.values()}
@@ -105,11 +110,7 @@ class _StreamedTrials:
             room = sum(col.nbytes + _ROOM_PER_SIGNAL for col in cols.values()) + _ROOM_MARGIN
             _make_room(f.id.get_vfd_handle(), room)
             for name, col in cols.items():
-                ds = f[name]
-                n = ds.shape[0]
-                ds.resize((n + col.size,))
-                ds[n:] = col
-                ds.flush()
+                _extend(sets[name], col)
 
     def append_sample(self, k: int, values: Mapping[str, float]) -> None:
         """Append one sample (signal name -> value) to the streamed trial ``k``."""
@@ -122,6 +123,7 @@ class _StreamedTrials:
         exactly as :meth:`write_trial` writes it; the streamed file is removed.
         """
         f = self._streams.pop(k, None)
+        self._stream_sets.pop(k, None)
         if f is None:
             raise ValueError(f"trial {k} was not begun (begin_trial) in {self.path}")
         with interrupt.deferred(), self._io(f"trial {k} to trials.h5"):
@@ -130,3 +132,21 @@ class _StreamedTrials:
             f.close()
             self._write_trial(k, signals, metrics, None)
             self._stream_path(k).unlink()
+
+
+def _extend(ds: h5py.Dataset, col: np.ndarray) -> None:
+    """Append ``col`` (1-D float) to the extensible 1-D dataset ``ds`` and flush it.
+
+    By h5py's low-level calls on a dataset opened once, at ``begin_trial``: looking a
+    dataset up by name in an SWMR file took some 2 ms each (40 ms for the 18 signals of a
+    sample, measured here), and the high-level resize and slicing 3x the CPU of these; a
+    real-time run's writer pays this every sample.
+    """
+    dsid = ds.id
+    n = dsid.shape[0]
+    dsid.set_extent((n + col.size,))
+    space = dsid.get_space()
+    space.select_hyperslab((n,), (col.size,))
+    memory = h5py.h5s.create_simple((col.size,))
+    dsid.write(memory, space, np.ascontiguousarray(col, dtype=np.float64))
+    dsid.flush()

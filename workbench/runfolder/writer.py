@@ -137,6 +137,7 @@ class RunStore(_StreamedTrials):
         self._status_lock = threading.Lock()
         self._status: dict[str, object] = {"status": "running", "message": ""}
         self._streams: dict[int, h5py.File] = {}
+        self._stream_sets: dict[int, dict[str, h5py.Dataset]] = {}  # the streams' datasets
         self._signals: dict[int, Mapping[str, np.ndarray]] = {}  # for trials.mat at the end
         self._h5: h5py.File | None = None  # trials.h5, open from the first trial to the end
         self._dir_synced = False  # whether the folder was fsynced since a file was renamed in
@@ -470,6 +471,7 @@ class RunStore(_StreamedTrials):
                     f"trial {k} was cut after {samples} samples, kept in "
                     f"{self._stream_path(k).name} (not a complete trial: resume runs it again)"
                 )
+            self._stream_sets.clear()
             self._close_trials_file()  # every trial in it was flushed and fsynced already
             error: BaseException | None = None
             unrecorded: RunFailure | None = None

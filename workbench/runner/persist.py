@@ -2,8 +2,9 @@
 
 :class:`Sink` writes a trial whole (a simulated plant) or streams it sample by
 sample (a real-time plant, by the writer thread of :mod:`workbench.runner.writer`)
-through the :class:`~workbench.runfolder.RunStore` API; :func:`reopen` and :func:`take_over` continue an interrupted run folder
-with the result of an uninterrupted run; :func:`limit_work` and :func:`run_bytes`
+through the :class:`~workbench.runfolder.RunStore` API; :func:`reopen` and
+:func:`take_over` continue an interrupted run folder with the result of an
+uninterrupted run; :func:`limit_work` and :func:`run_bytes`
 size a run before it starts.
 """
 

@@ -213,9 +213,9 @@ class SampleWriter:
                 return
 
     def _write(self, batch: list[_Item]) -> None:
-        """One append per trial in ``batch``, then the last progress line of the batch (a
-        line is throttled anyway; the newest says where the run is)."""
-        line = None
+        """One append per trial in ``batch``, then the progress lines of its samples (each
+        throttled by the reporter: most write nothing)."""
+        lines = []
         columns: dict[str, list[float]] = {}
         trial = None
         for k, _, values, sample_line in batch:
@@ -226,10 +226,11 @@ class SampleWriter:
                 trial = k
                 for name, value in values.items():
                     columns.setdefault(name, []).append(value)
-            line = sample_line if sample_line is not None else line
+            if sample_line is not None:
+                lines.append(sample_line)
         if trial is not None:
             self._append(trial, columns)
-        if line is not None:
+        for line in lines:
             line()
 
     def _append(self, k: int, columns: dict[str, list[float]]) -> None:
