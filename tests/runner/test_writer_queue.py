@@ -35,6 +35,8 @@ from workbench.signals.reference import default_reference
 QUICK_COOL = CooldownSettings(tolerance=0.5, hold=5.0, timeout=5000.0)
 #: Longest any wait of these tests may take, s.
 BOUND = 60.0
+#: How long a hung disk hangs at most, s (the run must not wait for it).
+HANG = 30.0
 #: Plant seconds per wall second of the paced runs: T_s = 1 s is 50 ms of wall time.
 SCALE = 20.0
 #: Wall seconds every throttled append sleeps: 10 sample periods.
@@ -58,7 +60,7 @@ class SlowStore(RunStore):
 
 class StuckStore(RunStore):
     """A disk that hangs in trial 2: its appends after the first ``good`` ones block (until
-    released by the test, at most BOUND s)."""
+    released by the test, or HANG s once)."""
 
     good = 3
 
@@ -71,8 +73,8 @@ class StuckStore(RunStore):
     def append_samples(self, k, arrays):  # type: ignore[no-untyped-def]
         if k == 2:
             self.calls += 1
-            if self.calls > self.good:
-                self.release.wait(BOUND)
+            if self.calls > self.good and not self.release.wait(HANG):
+                self.release.set()  # hung once: a loop that waited on it goes on
         super().append_samples(k, arrays)
         if k == 2:
             self.appended += len(next(iter(arrays.values())))
@@ -152,7 +154,7 @@ def test_a_disk_that_cannot_keep_up_ends_the_run_safe(
     behind = re.search(r"disk: the writer is (\d+) samples behind \(queue of 100 full\)", line)
     assert behind and int(behind[1]) >= 101, line  # 100 queued, and those of the hung write
     assert line.startswith("rig:fake: ") and " in trial 2 at sample " in line
-    assert took < BOUND  # not stuck with the disk
+    assert took < HANG  # not stuck with the disk
     _assert_safe(rig, False)
     stored = load_run(tmp_path / "run")
     assert stored.state == "failed" and behind[0] in stored.status["message"]
@@ -212,15 +214,17 @@ def test_the_writer_writes_a_sample_as_soon_as_it_has_it(
     waited = []
 
     def step_timed(inputs):  # type: ignore[no-untyped-def]
-        end = time.monotonic() + BOUND
+        end = time.monotonic() + 10.0
         while store.rows < rig.k and time.monotonic() < end:
             time.sleep(0.0005)
-        waited.append(store.rows >= rig.k)
+        if store.rows < rig.k:
+            raise AssertionError(f"{store.rows} samples on disk before the command of {rig.k}")
+        waited.append(rig.k)
         return step(inputs)
 
     rig.step_timed = step_timed
     _run(rig, loop, qfilter, learning, default_reference(60), store)
-    assert len(waited) == 60 and all(waited)
+    assert waited == list(range(60))
 
 
 # -- every way out joins the writer --------------------------------------------------------------
@@ -277,8 +281,8 @@ def test_workbench_run_on_a_disk_that_cannot_keep_up_exits_1_in_one_line(
     def hangs(self, k, arrays):  # type: ignore[no-untyped-def]
         if k == 2:
             calls.append(1)
-            if len(calls) > 2:
-                release.wait(BOUND)
+            if len(calls) > 2 and not release.wait(HANG):
+                release.set()
         real(self, k, arrays)
 
     monkeypatch.setattr(RunStore, "append_samples", hangs)
