@@ -137,8 +137,8 @@ def test_a_disk_that_cannot_keep_up_ends_the_run_safe(
     """Trial 2's appends hang: the queue of 100 fills, the run ends on the interlock naming
     it (never a silent drop), heaters zero and confirmed, trial 1 and every sample of trial 2
     written before the hang readable; the writer is given up after its bounded wait."""
-    monkeypatch.setattr(defaults, "WRITER_QUEUE_SAMPLES", 100)
-    monkeypatch.setattr(defaults, "WRITER_STOP_TIMEOUT", 1.0)
+    monkeypatch.setattr(defaults, "WRITER_QUEUE_SAMPLES", 100, raising=False)  # (not on main)
+    monkeypatch.setattr(defaults, "WRITER_STOP_TIMEOUT", 1.0, raising=False)  # (not on main)
     rig = fakerig.FakeRig(ScaledClock(100.0))  # 10 ms of wall time per sample: 1 s queued
     store = StuckStore(tmp_path / "run")
     t0 = time.monotonic()
@@ -286,8 +286,8 @@ def test_workbench_run_on_a_disk_that_cannot_keep_up_exits_1_in_one_line(
         real(self, k, arrays)
 
     monkeypatch.setattr(RunStore, "append_samples", hangs)
-    monkeypatch.setattr(defaults, "WRITER_QUEUE_SAMPLES", 10)
-    monkeypatch.setattr(defaults, "WRITER_STOP_TIMEOUT", 1.0)
+    monkeypatch.setattr(defaults, "WRITER_QUEUE_SAMPLES", 10, raising=False)  # (not on main)
+    monkeypatch.setattr(defaults, "WRITER_STOP_TIMEOUT", 1.0, raising=False)  # (not on main)
     samples = 40
     ref = tmp_path / "ref.csv"
     ref.write_text("\n".join(f"{0.5 * min(k + 1, 10) / 10:.3f}" for k in range(samples)) + "\n")
