@@ -206,7 +206,7 @@ def rows(quick: bool = False):  # type: ignore[no-untyped-def]
             stop_obs.set()
             observed = obs_out.get(timeout=60)
             observer.join(30)
-            parts = _breakdown(cfg_run)
+            parts = _breakdown(cfg_run, 500 if quick else 2000)
             from workbench.runfolder import load_run
 
             trial = load_run(folder).trials[0]

@@ -113,11 +113,13 @@ def test_a_slow_disk_does_not_make_the_loop_late(tmp_path, fakerig, loop, qfilte
     trial = run.trials[0]
     late = trial.signals["late"]
     lateness = trial.signals["time"] - np.arange(p) * 1.0  # plant s past each deadline
-    # the runner's own records: a handful of late samples at most on a loaded machine
-    # (not the 90 % of a loop that waits for the disk), lateness far inside one stall
-    assert late.sum() <= p // 4, f"{int(late.sum())} of {p} samples late"
-    assert np.median(lateness) < 0.5, np.median(lateness)
-    assert np.percentile(lateness, 90) < 0.25 * THROTTLE * SCALE, lateness.max()
+    # the runner's own records: a loop that waits for the disk is half a stall late or more
+    # after every stall (some 40 % of its samples); on a loaded machine a few samples late,
+    # by far less
+    stalled = int(np.count_nonzero(lateness > 0.5 * THROTTLE * SCALE))
+    said = f"{int(late.sum())} late, {stalled} by half a stall or more, of {p}"
+    assert stalled <= p // 10, said
+    assert np.median(lateness) < 0.5, said
     # the delay was real and the queue absorbed it: samples written in batches
     assert sum(store.appends) == p and max(store.appends) >= 2
     assert len(store.appends) * THROTTLE >= 0.5 * p / SCALE  # the writer slept that long

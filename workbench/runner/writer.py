@@ -36,7 +36,7 @@ import time
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING
 
-from ..core import defaults
+from ..core import defaults, interrupt
 from ..core.errors import InterlockTripped, RunFailure
 
 if TYPE_CHECKING:
@@ -82,6 +82,7 @@ class SampleWriter:
         self._done = threading.Condition()
         self._error: BaseException | None = None
         self._abandoned = False
+        self._quiet = False  # no progress line once the run is stopping
         self._thread: threading.Thread | None = None
         self.queued = 0
         self.written = 0
@@ -157,6 +158,9 @@ class SampleWriter:
         """Write what is queued and end the thread, waiting at most ``timeout`` s (by default
         :data:`~workbench.core.defaults.WRITER_STOP_TIMEOUT`). Idempotent; raises nothing.
 
+        The samples still queued are written; their progress lines are not (the run's
+        own closing lines follow), nor any once an interrupt is recorded.
+
         Returns
         -------
         bool
@@ -168,6 +172,7 @@ class SampleWriter:
             return True
         wait = defaults.WRITER_STOP_TIMEOUT if timeout is None else float(timeout)
         end = time.monotonic() + wait
+        self._quiet = True
         try:
             self._queue.put(_STOP, timeout=max(wait, 0.0))
         except queue.Full:
@@ -231,6 +236,8 @@ class SampleWriter:
         if trial is not None:
             self._append(trial, columns)
         for line in lines:
+            if self._quiet or interrupt.requested():
+                break  # the run is stopping: its own lines say so, none comes between them
             line()
 
     def _append(self, k: int, columns: dict[str, list[float]]) -> None:
