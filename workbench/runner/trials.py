@@ -36,6 +36,7 @@ persistence in :mod:`workbench.runner.persist`, the way out in
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -585,18 +586,25 @@ def _streamer(
                     column = values.pop(name)
                     values.update({f"{name}_{j + 1}": float(x) for j, x in enumerate(column)})
         line = None
-        if reporter is not None:  # the line written by the writer's thread
-            powers = {
-                name: core[f"applied_{name}"]
-                if np.isfinite(core[f"applied_{name}"])
-                else core[f"command_{name}"]
-                for name in ch.actuator_names
-            }
-            ym, ref, n_late = core["y_measured"], _value(r[i]), late
-            line = lambda: reporter.sample(k, i, ym, ref, powers, n_late)  # noqa: E731
+        if reporter is not None:  # made and written by the writer's thread (throttled)
+            line = functools.partial(_progress, reporter, k, i, core, r[i], late, ch)
         sink.sample(k, i, values, line)
 
     return on_sample
+
+
+def _progress(
+    reporter: RunProgress, k: int, i: int, core: dict[str, Any], ref: Any, late: int, ch: Channels
+) -> None:
+    """The progress line of sample ``i`` of trial ``k`` (the heat flows read back, else
+    commanded)."""
+    powers = {
+        name: core[f"applied_{name}"]
+        if np.isfinite(core[f"applied_{name}"])
+        else core[f"command_{name}"]
+        for name in ch.actuator_names
+    }
+    reporter.sample(k, i, core["y_measured"], _value(ref), powers, late)
 
 
 def _value(x: Any) -> Any:
