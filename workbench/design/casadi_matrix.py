@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..core import defaults
-from .casadi_backend import _WARM_OPTIONS
+from .casadi_backend import _WARM_OPTIONS, roomy_allocator
 from .dual import embed
 from .problem import DesignProblem, sigma_max
 from .result import DesignResult, SolveReport
@@ -119,6 +119,12 @@ _IPOPT = {
 #: default 4x4 design: 181 iterations against 258 from its taps alone; 412 with mu_init 1e-6).
 _WARM_IPOPT = {**_WARM_OPTIONS, "ipopt.mu_init": 1e-3}
 
+#: IPOPT's option for a start from taps (``y0``: the previous working set's, in the
+#: certification): the barrier starts at 1e-5 instead of 0.1, since the taps are near the
+#: optimum already (the second working set of the default 4x4 design, 56 frequencies: 48
+#: iterations against 134, the same optimum to 1e-16).
+_START_IPOPT = {"ipopt.mu_init": 1e-5}
+
 
 @dataclass(frozen=True)
 class WarmStart:
@@ -197,7 +203,9 @@ class CasadiMatrixDesign:
 
         self.solver = choose_solver(solver, defaults.DESIGN_CASADI_SOLVER, ["ipopt"])
         self.problem = problem
-        self.options = {**_IPOPT, **(_WARM_IPOPT if warm else {}), **dict(options or {})}
+        start_opts = _WARM_IPOPT if warm else _START_IPOPT if y0 is not None else {}
+        self.options = {**_IPOPT, **start_opts, **dict(options or {})}
+        roomy_allocator()  # MUMPS's workspace reused, not mapped anew at every iteration
         self.warm: WarmStart | None = None  # set by a successful solve
         start = time.perf_counter()
         st, d, m = problem.settings, problem.matrix_data, problem.m
