@@ -18,8 +18,11 @@ Measured in one run:
   and the cvxpy path did not finish in 25 min on 1000 points);
 * the SDP by the working set (``certify_mimo`` with the 1000 points as its dense
   grid: the same optimum): at most 0.5x the whole grid;
-* the CasADi NLP (IPOPT) by the working set: at most 20x the SDP's working set
-  (benchmarks/README.md says why not the SISO design's 3x);
+* the CasADi NLP (IPOPT) by the working set: at most 5x the SDP's working set
+  (benchmarks/README.md says why not the SISO design's 3x; measured 2.8x of the
+  CPU time, 45 s against 16 s, after the rounds started from the previous taps got
+  a barrier starting at 1e-5 and MUMPS's workspace stopped being mapped anew at
+  every iteration: it was 20x);
 * every path reaches the same optimum within 1e-4 relative, and each gives a
   certified lower bound (the NLP's from IPOPT's multipliers) below every
   optimum and within 1e-6 of its own (rows that are met or missed like the
@@ -42,7 +45,7 @@ from workbench.design.cvxpy_backend import CvxpySdpDesign as MimoCvxpyDesign
 from workbench.mimo import MimoDesignProblem, MimoDesignSettings, MimoInnerLoop, certify_mimo
 
 GRID, SMALL_GRID = 1000, 100
-TARGET_DIRECT, TARGET_WORKING_SET, TARGET_CASADI = 1.0, 0.5, 20.0
+TARGET_DIRECT, TARGET_WORKING_SET, TARGET_CASADI = 1.0, 0.5, 5.0
 AGREE, GAP = 1e-4, 1e-6
 
 
