@@ -1,5 +1,6 @@
 """The m-channel NLP started from a solved working set (its point and multipliers by
-frequency) reaches the optimum of a cold start and of the SDP on the larger set."""
+frequency, or its taps alone) reaches the optimum of a cold start and of the SDP on the
+larger set."""
 
 import numpy as np
 import pytest
@@ -34,3 +35,22 @@ def test_a_warm_start_reaches_the_cold_and_the_sdp_optimum(grids):
     assert warm.objective == pytest.approx(cold.objective, abs=1e-7)
     assert warm.dual_bound is not None and warm.dual_bound <= sdp.objective + 1e-9
     assert warm.objective - warm.dual_bound <= 1e-6
+
+
+def test_a_start_from_taps_reaches_the_cold_and_the_sdp_optimum(grids):
+    """Started from taps alone (a previous working set's, as in the certification's rounds):
+    the same optimum, in fewer iterations."""
+    small, large = grids
+    first = build(small, "casadi").solve()
+    assert first.success
+    started = build(large, "casadi", start=first.l).solve()
+    cold = build(large, "casadi").solve()
+    sdp = solve(large, "cvxpy")
+    assert started.success and cold.success and sdp.success
+    assert started.objective == pytest.approx(cold.objective, abs=1e-9)
+    assert started.objective == pytest.approx(sdp.objective, abs=1e-7)
+    assert started.dual_bound is not None and started.dual_bound <= sdp.objective + 1e-9
+    assert started.objective - started.dual_bound <= 1e-6
+    # the taps are near the optimum: the barrier starts low, IPOPT does not start over
+    # (measured 31 against 53 cold; 50 when the barrier started at IPOPT's default 0.1)
+    assert started.iterations < 0.75 * cold.iterations
