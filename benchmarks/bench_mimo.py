@@ -19,10 +19,11 @@ Measured in one run:
 * the SDP by the working set (``certify_mimo`` with the 1000 points as its dense
   grid: the same optimum): at most 0.5x the whole grid;
 * the CasADi NLP (IPOPT) by the working set: at most 5x the SDP's working set
-  (benchmarks/README.md says why not the SISO design's 3x; measured 2.8x of the
-  CPU time, 45 s against 16 s, after the rounds started from the previous taps got
-  a barrier starting at 1e-5 and MUMPS's workspace stopped being mapped anew at
-  every iteration: it was 20x);
+  (benchmarks/README.md says why not the SISO design's 3x; measured 2.2x in two
+  quick runs at load 3 to 19, 41 s against 19 s, and 2.8x of the CPU time, 45 s
+  against 16 s, after the rounds started from the previous taps got a barrier
+  starting at 1e-5 and MUMPS's workspace stopped being mapped anew at every
+  iteration; it was 8.5x of the wall time);
 * every path reaches the same optimum within 1e-4 relative, and each gives a
   certified lower bound (the NLP's from IPOPT's multipliers) below every
   optimum and within 1e-6 of its own (rows that are met or missed like the
