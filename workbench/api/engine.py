@@ -205,7 +205,8 @@ def execute(args: argparse.Namespace, command: str) -> Any:
     m = len(inputs)
     check_channels(args.law, m)  # a law of one channel only: refused before the imports below
     from ..control.innerloop import InnerLoop
-    from ..design import DesignProblem, solve
+    from ..design import DesignProblem
+    from ..design.pipeline import solve_on_grid
     from ..model.analysis import design_model
     from ..runfolder import RunStore
     from ..runner.progress import RunProgress
@@ -246,7 +247,7 @@ def execute(args: argparse.Namespace, command: str) -> Any:
         result = None  # L is designed only for a law that uses it
         if "learning" in _law_uses(args.law):
             say(f"workbench {command}: design {args.design} with {args.backend} ... ")
-            result = solve(problem, args.backend)
+            result = solve_on_grid(problem, args.backend)
             if not result.success:
                 say(f"failed: {result.status}\n")
                 _give_back(store, guard.made, f"the design failed: {result.status}")

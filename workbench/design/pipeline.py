@@ -29,7 +29,7 @@ from .result import DesignResult, SolveReport
 if TYPE_CHECKING:  # python-control is imported by the inner loop only when one is designed
     from ..control.innerloop import InnerLoop
 
-__all__ = ["Design", "design", "certify"]
+__all__ = ["Design", "design", "certify", "solve_on_grid"]
 
 #: :func:`~workbench.design.certify.certify_dense` under the pipeline's name.
 certify = certify_dense
@@ -133,6 +133,46 @@ class Design:
         return out
 
 
+def _measured(problem: DesignProblem, cert: DenseCertificate) -> DesignResult:
+    """The certified taps measured on the problem's grid, the success rule on the dense grid."""
+    r = cert.result
+    report = SolveReport(
+        r.method, r.backend, r.solver, r.status, True, r.infeasible, r.iterations, cert.seconds
+    )
+    g, omega_r = problem.values()
+    measured = DesignResult.assemble(
+        problem, report, g, omega_r, coefficients=cert.l, dual_bound=cert.lower_bound
+    )
+    verified = cert.verified  # the bound is the dense problem's
+    return replace(measured, verified=verified, success=verified.passed)
+
+
+def solve_on_grid(
+    problem: DesignProblem, backend: str = defaults.DESIGN_BACKEND, solver: str | None = None
+) -> DesignResult:
+    """(38) on the problem's own grid; for several channels by the working set.
+
+    One channel: :func:`~workbench.design.solve.solve` (the whole grid, the paper's
+    problem, every bit as before). m > 1: :func:`~workbench.design.certify.certify_dense`
+    with the dense grid equal to the design grid, which reaches the whole grid's
+    optimum (tests/mimo/test_working_set_whole_grid.py: to 1e-7, each certified bound
+    below the other's optimum) in 0.03x to 0.10x of its time on the 4x4 default design.
+
+    Returns
+    -------
+    DesignResult
+        Not ``success`` (with the solver's status) when no taps were found.
+    """
+    if problem.m == 1:
+        from .solve import solve
+
+        return solve(problem, backend, solver)
+    cert = certify_dense(problem, backend, solver, frequencies=problem.settings.grid)
+    if cert.l is None:
+        return cert.result
+    return _measured(problem, cert)
+
+
 def design(
     settings: DesignSettings | None = None,
     *,
@@ -189,17 +229,7 @@ def design(
     cert = certify_dense(problem, backend, solver, frequencies=frequencies, rules=rules)
     if cert.l is None:
         raise RunFailure(f"design with {backend}: {cert.result.status}")
-    r = cert.result
-    report = SolveReport(
-        r.method, r.backend, r.solver, r.status, True, r.infeasible, r.iterations, cert.seconds
-    )
-    g, omega_r = problem.values()
-    measured = DesignResult.assemble(
-        problem, report, g, omega_r, coefficients=cert.l, dual_bound=cert.lower_bound
-    )
-    # the bound is the dense problem's: the success rule is applied on the dense grid
-    verified = cert.verified
-    result = replace(measured, verified=verified, success=verified.passed)
+    result = _measured(problem, cert)
     base = None
     if baseline and problem.m > 1:
         base = decentralised(problem, frequencies=frequencies)
