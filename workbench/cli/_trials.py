@@ -19,6 +19,7 @@ from typing import Any
 from ..core import defaults, interrupt
 from ..core.errors import OptionError
 from ._common import SIMULATED, add_json_flag, add_plant_options, output_folder, print_json
+from ._truth import stored_truth_rod, truth_config, truth_rod
 
 __all__ = [
     "JSON_KEYS",
@@ -454,10 +455,16 @@ def _safety(args: argparse.Namespace) -> dict[str, Any]:
     return {"interlocks": interlocks, "cooldown": cooldown}
 
 
-def _make_plant(args: argparse.Namespace, command: str, spec: str, map_path: str | None):
-    """The plant, unconnected: a rig through its driver, a simulated one (paced if asked)."""
+def _make_plant(
+    args: argparse.Namespace, command: str, spec: str, map_path: str | None, rod: Any = None
+):
+    """The plant, unconnected: a rig through its driver, a simulated one (paced if asked),
+    a simulated one on the truth rod ``rod`` (:mod:`._truth`) if given."""
     from ..core.errors import check_range
     from ..plants import make_plant
+    from ._truth import refuse_truth_for
+
+    refuse_truth_for(spec, rod)
 
     ts = defaults.SAMPLE_TIME
     scale = getattr(args, "time_scale", None)
@@ -485,7 +492,7 @@ def _make_plant(args: argparse.Namespace, command: str, spec: str, map_path: str
         flag = next(iter(connection))
         raise OptionError(flag, "given only with --plant rig:NAME", connection[flag])
     isolation = getattr(args, "fmu_isolation", defaults.FMU_ISOLATION)
-    plant = make_plant(spec, sample_time=ts, map_path=map_path, fmu_isolation=isolation)
+    plant = make_plant(spec, rod, ts, map_path=map_path, fmu_isolation=isolation)
     if scale is not None:
         from ..core.clock import ScaledClock
         from ..plants.paced import PacedPlant
@@ -558,7 +565,8 @@ def execute(args: argparse.Namespace, command: str) -> int:
     limit_work(settings.trials, reference.samples, m)
     check_limits(settings, disturbances)
     law_params = _law_params(args, settings)
-    plant = _make_plant(args, command, args.plant, args.map)
+    truth = truth_rod(args)
+    plant = _make_plant(args, command, args.plant, args.map, truth)
     guard = FolderGuard(made=args.out is None or not Path(args.out).exists())
     closing = RigClosing(plant, command)
     try:
@@ -611,6 +619,7 @@ def execute(args: argparse.Namespace, command: str) -> int:
                 "rig_config": getattr(args, "rig", None),
                 "rig_connection": connection_overrides(args) or None,
                 "time_scale": getattr(args, "time_scale", None),
+                "truth_rod": truth_config(truth),
             },
             designs={} if result is None else {args.design: result.as_dict()},
             reporter=RunProgress(settings.trials, reference.samples, interval=interval),
@@ -839,7 +848,8 @@ def _resume(args: argparse.Namespace, command: str) -> int:
                 setattr(args, key, given[key])
         if args.time_scale is None and cfg.get("time_scale"):
             args.time_scale = float(cfg["time_scale"])
-    plant = _make_plant(args, command, spec, cfg.get("plant_details", {}).get("map"))
+    truth = stored_truth_rod(cfg.get("truth_rod"))
+    plant = _make_plant(args, command, spec, cfg.get("plant_details", {}).get("map"), truth)
     closing = RigClosing(plant, command)
     _start_monitor(args, folder)
     try:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 
 from ._trials import JSON_KEYS, add_trial_options, execute
+from ._truth import add_truth_options
 
 __all__ = ["register", "run", "JSON_KEYS"]
 
@@ -28,6 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "options, run folder and --json output as workbench simulate.",
     )
     add_trial_options(p, rig=True)
+    add_truth_options(p)
     p.set_defaults(func=run)
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 
 from ._trials import DESIGNS, JSON_KEYS, add_trial_options, execute
+from ._truth import add_truth_options
 
 __all__ = ["register", "run", "JSON_KEYS", "DESIGNS"]
 
@@ -23,6 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "on a rig: workbench run.",
     )
     add_trial_options(p, rig=False)
+    add_truth_options(p)
     p.set_defaults(func=run)
 
 
