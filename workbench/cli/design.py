@@ -15,26 +15,29 @@ from ._common import (
     output_file,
     print_json,
 )
+from ._robust import add_robust_options, run_robust
 
 __all__ = ["register", "run", "add_design_options", "settings_from_args"]
 
 
 def add_design_options(
-    p: argparse.ArgumentParser, mimo: bool = False, baseline: bool = True
+    p: argparse.ArgumentParser, mimo: bool = False, baseline: bool = True, robust: bool = False
 ) -> None:
     """The options of problem (38) and its solve, shared by ``design`` and ``mimo``.
 
     ``mimo``: the 4x4 short name's defaults (g, a dense certification by default);
-    ``baseline``: offer ``--no-baseline``.
+    ``baseline``: offer ``--no-baseline``; ``robust``: offer ``--method robust``.
     """
     from ..design import BACKENDS, METHODS
 
     g_default = defaults.MIMO_DESIGN_G if mimo else defaults.DESIGN_G
     p.add_argument(
         "--method",
-        choices=METHODS,
+        choices=METHODS + (("robust",) if robust else ()),
         default="proposed",
-        help="design (i), (ii), (iii) (default proposed)",
+        help="design (i), (ii), (iii)"
+        + (", or robust (see below)" if robust else "")
+        + " (default proposed)",
     )
     p.add_argument(
         "--backend",
@@ -102,8 +105,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_channel_options(p)
     p.add_argument("--order", type=int, default=defaults.ORDER, help="Bernstein order M")
-    add_design_options(p)
+    add_design_options(p, robust=True)
     _add_output_options(p)
+    add_robust_options(p)
     p.set_defaults(func=run)
 
 
@@ -184,6 +188,10 @@ def run(args: argparse.Namespace) -> int:
     from ..model.analysis import design_model
 
     inputs, outputs = channels_from_args(args)
+    if args.method == "robust":
+        if len(inputs) > 1:
+            raise OptionError("method", "robust for one channel (4x4: not yet)", args.method)
+        return run_robust(args, settings_from_args)
     settings = settings_from_args(args, len(inputs))
     path = None if args.export is None else Path(args.export)  # checked by its type
     loop = InnerLoop.design(design_model(order=args.order, inputs=inputs, outputs=outputs))

@@ -414,3 +414,44 @@ __all__ += [
     "MONITOR_DEPTH",
     "MONITOR_LINGER",
 ]
+
+# -- the robust design (issue 22) ---------------------------------------------------------------
+#: Weight c of the convergence term of design (iii) in the cost (the paper's 1).
+DESIGN_WEIGHT = 1.0
+#: Largest weight of the convergence term.
+DESIGN_WEIGHT_MAX = 1000.0
+#: Space-filling rods (scipy.stats.qmc Sobol) of the robust design's first scenario set.
+ROBUST_SAMPLES = 16
+#: Seed of the robust design's space-filling sample and local searches (not the held-out one).
+ROBUST_SEED = 1
+#: Margin of a rod over the scenarios' gamma for which it joins the scenario set.
+ROBUST_TOL = 1e-3
+#: Most rounds (solve, search the worst rod) of the robust design.
+ROBUST_ROUNDS = 12
+#: Local searches of the worst rod per round (from the worst rods of the search sample).
+ROBUST_STARTS = 3
+#: Rods of the search sample (Sobol) from whose worst the local searches start.
+ROBUST_SEARCH_SAMPLE = 256
+#: Largest all-frequency margin max_w |Q (1 - P L)| a held-out rod may have (1 - 0.01).
+ROBUST_MARGIN_BOUND = 0.99
+#: Held-out rods checked when the uncertainty spec does not say (its [random] samples).
+ROBUST_HELD_OUT = 1000
+__all__ += [
+    "DESIGN_WEIGHT",
+    "DESIGN_WEIGHT_MAX",
+    "ROBUST_SAMPLES",
+    "ROBUST_SEED",
+    "ROBUST_TOL",
+    "ROBUST_ROUNDS",
+    "ROBUST_STARTS",
+    "ROBUST_SEARCH_SAMPLE",
+    "ROBUST_MARGIN_BOUND",
+    "ROBUST_HELD_OUT",
+]
+#: Taps of the robust design's L: 40, not the paper's 10 (with 10 taps the +-20 % box's slowest
+#: corner leaves |Q (1 - P L)| = 0.98 at omega_r = 0; with 40, 0.35, as fast as (iii) below 0.01
+#: rad/sample).
+ROBUST_TAPS = 40
+#: gamma_max of the robust design: the worst rod's margin on the design grid at most 0.99.
+ROBUST_GAMMA_MAX = 0.99
+__all__ += ["ROBUST_TAPS", "ROBUST_GAMMA_MAX"]

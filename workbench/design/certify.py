@@ -178,7 +178,7 @@ class DenseCertificate:
         assert exact is not None
         st = self._problem.settings
         conv = self._problem.evaluate(self.l).convergence_at_omega_r
-        return exact.value, exact.value + (conv if st.convergence_term else 0.0)
+        return exact.value, exact.value + st.convergence_weight * conv
 
     @property
     def hinf_exact(self) -> float | None:

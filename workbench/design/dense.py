@@ -253,7 +253,7 @@ class DenseMeasure:
         hinf = float(resid.max())
         # the response at omega_r does not depend on the grid
         conv = sub.evaluate(taps, g=result.g, omega_r=result.omega_r).convergence_at_omega_r
-        upper = hinf + (conv if st.convergence_term else 0.0)
+        upper = hinf + st.convergence_weight * conv
         return cls(taps, hinf, float(abs_l.max()), upper, max(0.0, violation), excess, over)
 
     def closes(self, lower: float | None, gap: float, gamma_max: float) -> bool:

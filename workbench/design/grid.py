@@ -78,12 +78,20 @@ class MatrixGridData:
         return int(self.T.shape[1])
 
 
-def scalar_data(phi: np.ndarray, Q: np.ndarray, P: np.ndarray, settings: Any) -> GridData:
-    """:class:`GridData` of one channel from the basis ``phi`` (K, s), Q and P on the grid."""
+def scalar_data(
+    phi: np.ndarray, Q: np.ndarray, P: np.ndarray, settings: Any, bound: np.ndarray | None = None
+) -> GridData:
+    """:class:`GridData` of one channel from the basis ``phi`` (K, s), Q and P on the grid.
+
+    ``bound`` (K booleans, default all) marks the rows that carry ``|L| <= g``; ``F`` is
+    zero on the others (rows of one frequency stacked for several plants carry it once).
+    """
     a = (Q * P)[:, None] * phi
     a_st = np.vstack([a.real, a.imag])
     f_st = np.vstack([phi.real, phi.imag])
-    stack = np.vstack([a_st, f_st / settings.g]) if settings.bounded else a_st
+    on = np.ones(Q.size, bool) if bound is None else np.asarray(bound, bool)
+    f_on = np.vstack([phi.real[on], phi.imag[on]])
+    stack = np.vstack([a_st, f_on / settings.g]) if settings.bounded else a_st
     u, sv, vt = np.linalg.svd(stack, full_matrices=False)
     # A coarse grid cannot tell all taps apart: keep the directions it sees (l of least norm).
     keep = sv > sv[0] * 1e-13
@@ -92,7 +100,11 @@ def scalar_data(phi: np.ndarray, Q: np.ndarray, P: np.ndarray, settings: Any) ->
     # stack @ T is U, orthonormal to rounding (a_st @ T would lose cond(stack) * eps)
     u = u[:, keep]
     A = u[: 2 * K].reshape(2, K, r)
-    F = (u[2 * K :] * settings.g if settings.bounded else f_st @ T).reshape(2, K, r)
+    if settings.bounded:
+        F = np.zeros((2, K, r))
+        F[:, on] = (u[2 * K :] * settings.g).reshape(2, int(on.sum()), r)
+    else:
+        F = (f_st @ T).reshape(2, K, r)
     b = np.vstack([Q, np.zeros(K)])
     return GridData(T=T, b=b, A=A, F=F)
 
@@ -108,10 +120,15 @@ def matrix_maps(phi: np.ndarray, P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarr
     return a, f
 
 
-def matrix_data(a: np.ndarray, f: np.ndarray, settings: Any) -> MatrixGridData:
-    """:class:`MatrixGridData` from the maps of :func:`matrix_maps` (module notes)."""
+def matrix_data(
+    a: np.ndarray, f: np.ndarray, settings: Any, bound: np.ndarray | None = None
+) -> MatrixGridData:
+    """:class:`MatrixGridData` from the maps of :func:`matrix_maps` (module notes);
+    ``bound`` as for :func:`scalar_data` (``F`` zero off it)."""
     st, m = settings, a.shape[1]
     K, nx = a.shape[0], a.shape[-1]
+    on = np.ones(K, bool) if bound is None else np.asarray(bound, bool)
+    kb = int(on.sum())
     # Column c of Q P L and of L depends only on the taps of column c of L: the stacked map
     # is block diagonal, and so is an SVD of it (one per column), which keeps each entry
     # of Q (I - P L) a function of m * len(powers) coordinates, not all (sparse cone programs)
@@ -121,7 +138,7 @@ def matrix_data(a: np.ndarray, f: np.ndarray, settings: Any) -> MatrixGridData:
         cols = column == c
         rows = [a.real[:, :, c][..., cols], a.imag[:, :, c][..., cols]]
         if st.bounded:
-            rows += [f.real[:, :, c][..., cols] / st.g, f.imag[:, :, c][..., cols] / st.g]
+            rows += [f.real[on][:, :, c][..., cols] / st.g, f.imag[on][:, :, c][..., cols] / st.g]
         u, sv, vt = np.linalg.svd(np.vstack([x.reshape(-1, cols.sum()) for x in rows]), False)
         parts.append((cols, u, sv, vt))
     top = max(float(sv[0]) for _, _, sv, _ in parts)
@@ -130,12 +147,14 @@ def matrix_data(a: np.ndarray, f: np.ndarray, settings: Any) -> MatrixGridData:
         keep = sv > top * 1e-13
         Tc = np.zeros((nx, int(keep.sum())))
         Tc[cols] = vt[keep].T / sv[keep]
-        uc = u[:, keep].reshape(-1 if not st.bounded else 4, K, m, int(keep.sum()))
+        uk = u[:, keep]
+        ua = uk[: 2 * K * m].reshape(2, K, m, int(keep.sum()))
         Ac = np.zeros((K, m, m, Tc.shape[1]), complex)
-        Ac[:, :, c] = uc[0] + 1j * uc[1]
+        Ac[:, :, c] = ua[0] + 1j * ua[1]
         if st.bounded:
+            uf = uk[2 * K * m :].reshape(2, kb, m, int(keep.sum()))
             Fc = np.zeros_like(Ac)
-            Fc[:, :, c] = (uc[2] + 1j * uc[3]) * st.g
+            Fc[on, :, c] = (uf[0] + 1j * uf[1]) * st.g
         else:
             Fc = (f.reshape(-1, nx) @ Tc).reshape(K, m, m, Tc.shape[1])
         T_cols.append(Tc)

@@ -106,6 +106,11 @@ class DesignSettings:
     lag_taps : int
         Number of taps ``q^0, q^-1, ..., q^(1 - lag_taps)`` of each entry of L
         (0 to :data:`MAX_LAG_TAPS`; 0, the default, is the paper's (27)).
+    weight : float
+        Weight c of the convergence term of ``proposed`` in the cost
+        ``gamma + c sigma_max(Q (I - P L))(omega_r)`` (dimensionless, in
+        ``[0, 1000]``; the paper's 1 by default): the trade-off between the
+        rate at ``omega_r`` and the H-infinity margin.
     """
 
     method: str = "proposed"
@@ -117,6 +122,7 @@ class DesignSettings:
     cutoff_hz: float = defaults.QFILTER_CUTOFF_HZ
     gamma_max: float = defaults.DESIGN_GAMMA_MAX
     lag_taps: int = 0
+    weight: float = defaults.DESIGN_WEIGHT
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -135,6 +141,7 @@ class DesignSettings:
             check_range("gamma_max", self.gamma_max, 0.0, 1.0, low_open=True),
         )
         set_(self, "lag_taps", check_int("lag_taps", self.lag_taps, 0, MAX_LAG_TAPS))
+        set_(self, "weight", check_range("weight", self.weight, 0.0, defaults.DESIGN_WEIGHT_MAX))
 
     @property
     def bounded(self) -> bool:
@@ -145,6 +152,11 @@ class DesignSettings:
     def convergence_term(self) -> bool:
         """Whether the cost has the convergence term at ``omega_r`` (design (iii))."""
         return self.method == "proposed"
+
+    @property
+    def convergence_weight(self) -> float:
+        """The weight of the convergence term in the cost (0 without it)."""
+        return float(self.weight) if self.convergence_term else 0.0
 
     @property
     def powers(self) -> np.ndarray:
@@ -200,6 +212,10 @@ class DesignProblem:
     scalar : bool, optional
         Pose a one-channel problem without lag taps as the SOCP (default) or,
         with ``False``, in the m-channel form (an SDP with m = 1: the same problem).
+    bound_rows : numpy.ndarray, optional
+        Which grid rows carry ``sigma_max(L) <= g`` (booleans, default all): a
+        problem whose rows stack one frequency for several plants (the robust
+        design, :mod:`workbench.design.robust`) poses the bound once per frequency.
     """
 
     #: ``(A, B, C)`` of P_wy, or None (then no all-frequency norm).
@@ -215,9 +231,11 @@ class DesignProblem:
         omega: np.ndarray | None = None,
         P: np.ndarray | None = None,
         scalar: bool | None = None,
+        bound_rows: np.ndarray | None = None,
     ) -> None:
         settings = settings if settings is not None else DesignSettings()
         self._scalar = scalar
+        self.bound_rows = None if bound_rows is None else np.asarray(bound_rows, bool)
         self._setup(pwy, settings, check_positive("sample_time", sample_time, "s"), omega, P)
         if pwy_ss is not None:
             a, b, c = (np.atleast_2d(np.asarray(m, float)) for m in pwy_ss)
@@ -244,9 +262,9 @@ class DesignProblem:
         if P is not None:
             self.__dict__["Pm"] = self._shaped(P, self.omega.size)
 
-    def _copy(self, settings: DesignSettings, omega=None, P=None) -> DesignProblem:  # noqa: ANN001
+    def _copy(self, settings: DesignSettings, omega=None, P=None, rows=None) -> DesignProblem:  # noqa: ANN001
         new = object.__new__(DesignProblem)
-        new.pwy_ss, new._scalar = self.pwy_ss, self._scalar
+        new.pwy_ss, new._scalar, new.bound_rows = self.pwy_ss, self._scalar, rows
         new._setup(self.pwy, settings, self.sample_time, omega, P)
         return new
 
@@ -310,7 +328,7 @@ class DesignProblem:
         """A copy with other settings; the plant's response is re-used when the grid is kept."""
         settings = replace(self.settings, **changes)  # type: ignore[arg-type]
         if settings.grid == self.settings.grid:
-            return self._copy(settings, self.omega, self.__dict__.get("Pm"))
+            return self._copy(settings, self.omega, self.__dict__.get("Pm"), self.bound_rows)
         return self._copy(settings)
 
     def on_frequencies(self, omega: np.ndarray, P: np.ndarray | None = None) -> DesignProblem:
@@ -419,7 +437,7 @@ class DesignProblem:
         return d
 
     def _scalar_data(self) -> GridData:
-        return scalar_data(self._phi, self.Q, self.Pm[:, 0, 0], self.settings)
+        return scalar_data(self._phi, self.Q, self.Pm[:, 0, 0], self.settings, self.bound_rows)
 
     def _maps(
         self, omega: np.ndarray, P: np.ndarray, Q: np.ndarray
@@ -427,7 +445,8 @@ class DesignProblem:
         return matrix_maps(self.basis(omega), P, Q)
 
     def _matrix_data(self) -> MatrixGridData:
-        return matrix_data(*self._maps(self.omega, self.Pm, self.Q), self.settings)
+        maps = self._maps(self.omega, self.Pm, self.Q)
+        return matrix_data(*maps, self.settings, self.bound_rows)
 
     def convergence_data(self, omega_r: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(b_r, A_r)`` of the convergence term at ``omega_r`` in the coordinates ``y``.
@@ -443,17 +462,19 @@ class DesignProblem:
             SOCP: ``b_r`` of shape ``(2,)`` and ``A_r`` of shape ``(2, r)``, the
             residual ``Q (1 - P L)`` at ``omega_r`` being ``b_r - A_r y``; m channels:
             ``B_r`` (m, m) and ``A_r`` (m, m, r), ``Q (I - P L) = B_r - A_r y``.
+            Both scaled by the settings' ``weight`` (the term's weight in the cost).
         """
         _, w = self.values(None, omega_r)
+        c = float(self.settings.weight)
         if self.scalar:
             q = self.q_at(w)
             a = q * self.pwy_at(w) * self.basis(np.array([w]))[0]
-            return np.array([q, 0.0]), np.vstack([a.real, a.imag]) @ self.data.T
+            return c * np.array([q, 0.0]), c * (np.vstack([a.real, a.imag]) @ self.data.T)
         wr = np.array([w])
         P = np.asarray(self.pwy(wr), complex).reshape(1, self.m, self.m)
         qr = self.qfilter.response(wr)
         a, _ = self._maps(wr, P, qr)
-        return qr[0] * np.eye(self.m, dtype=complex), (a[0] @ self.data.T)
+        return c * qr[0] * np.eye(self.m, dtype=complex), c * (a[0] @ self.data.T)
 
     # -- measuring a result --------------------------------------------------------------
 

@@ -335,7 +335,7 @@ def verify(
     tol = defaults.DESIGN_VERIFY_TOL
     hinf, max_l = float(ev.hinf), float(ev.max_abs_L)  # type: ignore[attr-defined]
     conv = float(ev.convergence_at_omega_r)  # type: ignore[attr-defined]
-    objective = hinf + (conv if st.convergence_term else 0.0)
+    objective = hinf + st.convergence_weight * conv
     parts = [0.0, hinf - st.gamma_max]
     if st.bounded:
         parts.append((max_l - g) / max(g, 1.0))

@@ -1,0 +1,161 @@
+"""``workbench design --method robust``: L for every rod of an uncertainty box, certified.
+
+The options (``--uncertainty SPEC.toml``, ``--weight``, ``--held-out``,
+``--robust-seed``, ``--margin-bound``), the run (:func:`workbench.sweep.robust.robust_design`)
+and its output: the design JSON with the ``robust`` block; exit code 1 when the
+design is not verified, the worst-case search did not settle, or the held-out
+check fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from ..core import defaults
+from ._common import print_json
+
+__all__ = ["add_robust_options", "run_robust", "given"]
+
+
+class _Int(int):
+    """An option's default, told apart from the same value given (``type(x) is _Int``)."""
+
+
+class _Float(float):
+    """As :class:`_Int`, for a float option."""
+
+
+def given(value: object) -> bool:
+    """Whether an option's value was given on the command line (not its default)."""
+    return type(value) not in (_Int, _Float)
+
+
+def add_robust_options(p: argparse.ArgumentParser) -> None:
+    """The robust design's options; ``--taps``/``--gamma-max`` default to its own values."""
+    for action in p._actions:  # the same defaults, marked as such (see `given`)
+        if action.dest == "taps":
+            action.default = _Int(action.default)
+        elif action.dest == "gamma_max":
+            action.default = _Float(action.default)
+    g = p.add_argument_group(
+        "robust design (--method robust: L for every rod of an uncertainty box)"
+    )
+    g.add_argument(
+        "--uncertainty",
+        default=None,
+        metavar="SPEC",
+        help="uncertainty spec (TOML in the format of the sweep specs: [study] rod and "
+        "[random] truth_NAME draws; their ranges are the box, their draws the held-out rods; "
+        "default: alpha, lambda, c_p, rho uniform within +-20 %%, 1000 held-out rods). With "
+        f"--method robust, --taps defaults to {defaults.ROBUST_TAPS} and --gamma-max (a bound "
+        f"on the worst rod's margin) to {defaults.ROBUST_GAMMA_MAX:g}",
+    )
+    g.add_argument(
+        "--weight",
+        type=float,
+        default=defaults.DESIGN_WEIGHT,
+        metavar="W",
+        help="weight of the nominal convergence term at omega_r against the worst rod's margin "
+        f"in the cost gamma + W |Q(1 - P L)|(omega_r) (default {defaults.DESIGN_WEIGHT:g})",
+    )
+    g.add_argument(
+        "--held-out",
+        type=int,
+        default=None,
+        metavar="N",
+        help="check the first N held-out rods of the spec (default: all its draws)",
+    )
+    g.add_argument(
+        "--robust-seed",
+        type=int,
+        default=defaults.ROBUST_SEED,
+        metavar="S",
+        help="seed of the scenario set's space-filling sample and search sample, independent "
+        f"of the held-out draws' (default {defaults.ROBUST_SEED})",
+    )
+    g.add_argument(
+        "--margin-bound",
+        type=float,
+        default=defaults.ROBUST_MARGIN_BOUND,
+        metavar="B",
+        help="largest margin max_w |Q(1 - P L)| (all frequencies) a held-out rod may have "
+        f"(default {defaults.ROBUST_MARGIN_BOUND:g})",
+    )
+
+
+def run_robust(args: argparse.Namespace, settings_from_args: Any) -> int:
+    """Run the robust design for ``workbench design``; return the exit code."""
+    from ..core.errors import OptionError
+    from ..sweep.robust import (
+        DEFAULT_UNCERTAINTY,
+        RobustSettings,
+        load_uncertainty,
+        parse_uncertainty,
+        robust_design,
+    )
+
+    if args.frequencies is not None or args.export is not None or args.lag_taps:
+        flag = "frequencies" if args.frequencies is not None else "export"
+        flag = "lag_taps" if args.lag_taps else flag
+        raise OptionError(flag, "not given with --method robust", getattr(args, flag))
+    if not given(args.taps):
+        args.taps = defaults.ROBUST_TAPS
+    if not given(args.gamma_max):
+        args.gamma_max = defaults.ROBUST_GAMMA_MAX
+    args.method = "proposed"
+    try:
+        settings = settings_from_args(args, 1)
+    finally:
+        args.method = "robust"
+    from dataclasses import replace
+
+    settings = replace(settings, weight=args.weight)
+    robust = RobustSettings(seed=args.robust_seed, bound=args.margin_bound, held_out=args.held_out)
+    if args.uncertainty is None:
+        uncertainty = parse_uncertainty(DEFAULT_UNCERTAINTY, "default uncertainty")
+    else:
+        uncertainty = load_uncertainty(args.uncertainty)
+    if uncertainty.seed == robust.seed:
+        raise OptionError(
+            "robust_seed", f"a seed other than the held-out draws' ({uncertainty.seed})",
+            robust.seed,
+        )  # fmt: skip
+    say = None if args.json else (lambda line: print(f"  {line}", flush=True))
+    if say is not None:
+        print(f"design robust with {args.backend}: {uncertainty.dim} uncertain parameters "
+              f"({', '.join(uncertainty.names)})", flush=True)  # fmt: skip
+    made = robust_design(
+        uncertainty, settings, robust, backend=args.backend, solver=args.solver,
+        order=args.order, progress=say,
+    )  # fmt: skip
+    doc = made.as_dict()
+    if args.json:
+        print_json(doc)
+    else:
+        _print(made)
+    return 0 if made.success else 1
+
+
+def _print(made: Any) -> None:
+    r, b = made.result, made.robust_dict()
+    print(f"  {r.status}: {b['scenarios']} scenario rods, {b['rounds']} rounds, "
+          f"{'converged' if made.converged else 'NOT converged'}")  # fmt: skip
+    print(
+        f"  worst rod found: margin {made.worst_margin:.6f} on the grid at "
+        + ", ".join(f"{k} = {v:g}" for k, v in b["worst_rod"].items())
+    )
+    nominal = b["nominal"]
+    print(f"  nominal: H-infinity {nominal['hinf']:.6f}, |Q(1 - P L)| at omega_r "
+          f"{nominal['convergence_at_omega_r']:.4f}; max |L| = {r.max_abs_L:.4f}")  # fmt: skip
+    bound = "n/a" if r.dual_bound is None else f"{r.dual_bound:.8f}"
+    print(f"  objective {r.objective:.8f}, certificate (lower bound) {bound}; "
+          f"verified: {r.verified.passed} {r.verified.reason}")  # fmt: skip
+    h = made.held_out
+    if h is not None:
+        verdict = "passed" if h.passed else "FAILED"
+        print(f"  held-out rods (seed {h.seed}): {h.converge} of {h.draws} converge "
+              f"monotonically, largest margin over all frequencies {h.max_margin:.6f} "
+              f"(bound {h.bound:g}): {verdict}")  # fmt: skip
+    print(f"  {made.seconds:.1f} s design" + ("" if h is None else f", {h.seconds:.1f} s check"))
+    print("  l = " + " ".join(f"{v:.6g}" for v in r.l))

@@ -1,0 +1,324 @@
+"""Problem (38) for a set of plants: the robust design's scenario problem, apart from any solver.
+
+For plants ``P_1 .. P_n`` (the closed loops of the nominal inner loop around
+rods 1 .. n) the constraints ``sigma_max(Q (I - P_k L)) <= gamma`` on the
+design grid for every k are the nominal problem's constraints with more rows:
+the grid repeated once per plant, P stacked, Q repeated. So the robust problem
+is a :class:`~workbench.design.problem.DesignProblem` whose rows are
+(plant, frequency) pairs (:func:`scenario_problem`), solved by the same
+backends (cvxpy, CasADi) and certified by the same dual bound; the bound
+``sigma_max(L) <= g`` does not depend on the plant and is posed once per
+frequency (``bound_rows``), the convergence term at ``omega_r`` is the
+nominal plant's (``pwy``), with its weight (``DesignSettings.weight``).
+
+The plant k of a rod is what the robustness study computes
+(:class:`workbench.model.truth.LoopGrid` around
+:func:`workbench.model.truth.exact_plant`): the sampled PDE of the rod in the
+loop whose gains were designed on the nominal model (:func:`scenario_responses`).
+:func:`closed_loop` realises that loop in state space, so that
+:func:`exact_margin` gives ``max |Q (1 - P L)|`` over all frequencies
+(:func:`workbench.design.hinfnorm.hinf_exact`), the certificate of a held-out rod.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from ..core import defaults
+from ..core.errors import OptionError
+from ..model.rod import Rod
+from ..model.truth import LoopGrid, ModalPlant, exact_plant
+from .certify import ExchangeRules
+from .conic import clarabel_socp
+from .grid import sigma_max
+from .hinfnorm import ExactNorm, hinf_exact
+from .problem import DesignProblem
+from .result import DesignResult, SolveReport
+from .solve import solve
+
+#: Frequencies of each plant in the first working set of :func:`solve_scenarios`.
+WORKING_INITIAL = 32
+#: Excess of a row's residual over gamma (or of |L| over g, relative) for which it joins.
+WORKING_TOL = 1e-9
+#: Rows of a violated plant within this of gamma join the working set with the violated ones.
+WORKING_NEAR = 5e-3
+#: Most working sets of :func:`solve_scenarios`.
+WORKING_ROUNDS = 30
+
+__all__ = [
+    "scenario_responses",
+    "scenario_problem",
+    "solve_scenarios",
+    "scenario_margins",
+    "closed_loop",
+    "exact_margin",
+]
+
+
+def scenario_responses(
+    loop: Any,
+    rods: Sequence[Rod],
+    omega: np.ndarray,
+    input_segment: int = defaults.INPUT_SEGMENT,
+    output_segment: int = defaults.OUTPUT_SEGMENT,
+) -> np.ndarray:
+    """``P_k(e^{j omega})`` of the nominal inner loop around the exact sampled PDE of each rod.
+
+    Parameters
+    ----------
+    loop : InnerLoop or LoopGrid
+        The inner loop designed on the nominal model (one channel), or its
+        terms on ``omega`` (:class:`~workbench.model.truth.LoopGrid`).
+    rods : sequence of Rod
+        The rods.
+    omega : numpy.ndarray
+        Frequencies, rad/sample.
+    input_segment, output_segment : int
+        The channel (from 1).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(len(rods), len(omega))`` complex, dimensionless.
+    """
+    grid = loop if isinstance(loop, LoopGrid) else LoopGrid(loop, omega)
+    ts = float(grid_sample_time(loop))
+    out = np.empty((len(rods), grid.omega.size), complex)
+    for k, rod in enumerate(rods):
+        plant = exact_plant(rod, input_segment, output_segment, ts)
+        out[k] = grid.response(plant.at(grid.q))
+    return out
+
+
+def grid_sample_time(loop: Any) -> float:
+    """T_s of an inner loop (s); a LoopGrid carries none: the default one."""
+    model = getattr(loop, "model", None)
+    return float(model.sample_time) if model is not None else defaults.SAMPLE_TIME
+
+
+def _stacked(nominal: DesignProblem, responses: np.ndarray) -> np.ndarray:
+    """The nominal plant and ``responses`` on the nominal grid, ``(n + 1, K, m, m)``."""
+    K, m = nominal.omega.size, nominal.m
+    P = np.asarray(responses, complex)
+    if P.ndim == 2 and m == 1:
+        P = P.reshape(P.shape[0], K, 1, 1)
+    if P.ndim != 4 or P.shape[1:] != (K, m, m):
+        shape = f"shape (n, {K}) or (n, {K}, m, m)"
+        raise OptionError("responses", f"plants on the grid, {shape}", P.shape)
+    return np.concatenate([nominal.Pm[None], P])
+
+
+def scenario_problem(
+    nominal: DesignProblem, responses: np.ndarray, rows: np.ndarray | None = None
+) -> DesignProblem:
+    """The design problem whose rows are the nominal plant's and those of ``responses``.
+
+    Parameters
+    ----------
+    nominal : DesignProblem
+        The nominal problem: its settings, Q, grid, P_wy (rows of the first plant,
+        the convergence term, the all-frequency norm).
+    responses : numpy.ndarray
+        ``(n, K)`` (one channel) or ``(n, K, m, m)``: further plants on the
+        nominal grid.
+    rows : numpy.ndarray, optional
+        ``(n + 1, K)`` booleans: the (plant, frequency) rows to pose (a working set;
+        default all). ``sigma_max(L) <= g`` is posed on the rows of the first plant.
+
+    Returns
+    -------
+    DesignProblem
+        Its rows plant-major. Its ``hinf`` is the largest ``sigma_max(Q (I - P_k L))``
+        over its rows.
+    """
+    P = _stacked(nominal, responses)
+    n, K, m = P.shape[0], P.shape[1], nominal.m
+    keep = np.ones((n, K), bool) if rows is None else np.asarray(rows, bool).reshape(n, K)
+    omega = np.broadcast_to(nominal.omega, (n, K))[keep]
+    settings = replace(nominal.settings)
+    object.__setattr__(settings, "grid", omega.size)  # a stack of grids, not a user's grid
+    bound = np.zeros((n, K), bool)
+    bound[0] = True
+    Pk = P[keep]
+    return DesignProblem(
+        nominal.pwy,
+        settings,
+        nominal.sample_time,
+        nominal.pwy_ss,
+        omega=omega,
+        P=Pk if m > 1 else Pk[:, 0, 0],
+        scalar=nominal.scalar,
+        bound_rows=bound[keep],
+    )
+
+
+def _solve(problem: DesignProblem, backend: str, solver: str | None) -> DesignResult:
+    """One working set's solve: the cvxpy backend with Clarabel hands the SOCP to Clarabel
+    directly (as :func:`~workbench.design.certify.certify_dense` does), the others by
+    :func:`~workbench.design.solve.solve`."""
+    if backend == "cvxpy" and problem.scalar and (solver or "CLARABEL").upper() == "CLARABEL":
+        return clarabel_socp(problem).assemble()
+    return solve(problem, backend, solver)
+
+
+def solve_scenarios(
+    nominal: DesignProblem,
+    responses: np.ndarray,
+    backend: str = defaults.DESIGN_BACKEND,
+    solver: str | None = None,
+    initial: int = WORKING_INITIAL,
+) -> DesignResult:
+    """The optimum of the scenario problem (every plant, every grid frequency) by a working set.
+
+    Most of the ``(n + 1) K`` rows are inactive at the optimum: the problem is solved
+    on a working set of rows (``initial`` frequencies of the nominal grid for every
+    plant, log- and evenly spaced, :meth:`ExchangeRules.first
+    <workbench.design.certify.ExchangeRules.first>`), the taps are measured on every
+    row, the rows violated by more than :data:`WORKING_TOL` join, until none is. A
+    working set has fewer constraints, so the dual bound of its problem is a lower
+    bound for the whole one; the taps then satisfy every row, and the result is
+    measured and verified on the whole scenario problem.
+
+    Parameters
+    ----------
+    nominal : DesignProblem
+        The nominal problem.
+    responses : numpy.ndarray
+        The other plants on the nominal grid (see :func:`scenario_problem`).
+    backend, solver : str
+        Either backend and its solver.
+    initial : int
+        Frequencies of each plant in the first working set.
+
+    Returns
+    -------
+    DesignResult
+        On :func:`scenario_problem` of every row; ``iterations`` and
+        ``solve_seconds`` summed over the working sets.
+    """
+    P = _stacked(nominal, responses)
+    n, K, m = P.shape[0], P.shape[1], nominal.m
+    work = np.zeros((n, K), bool)
+    work[:, ExchangeRules(initial=min(initial, K)).first(K)] = True
+    L0 = nominal.Q[None, :, None, None] * (np.eye(m) - P)  # residual of L = 1 (a guess)
+    work[np.arange(n), sigma_max(L0.reshape(-1, m, m)).reshape(n, K).argmax(axis=1)] = True
+    g, omega_r = nominal.values()
+    iterations, seconds = 0, 0.0
+    for _ in range(WORKING_ROUNDS):
+        part = _solve(scenario_problem(nominal, responses, work), backend, solver)
+        iterations += part.iterations or 0
+        seconds += part.solve_seconds
+        if part.l is None:
+            return part
+        L = nominal.response(part.l, nominal.omega)
+        E = nominal.Q[None, :, None, None] * (np.eye(m) - P @ L[None])
+        resid = sigma_max(E.reshape(-1, m, m)).reshape(n, K)
+        over = resid > part.hinf + WORKING_TOL
+        near = (resid > part.hinf - WORKING_NEAR) & over.any(axis=1, keepdims=True)
+        if nominal.settings.bounded:
+            abs_l = sigma_max(L)
+            over_l = abs_l > g * (1.0 + WORKING_TOL)
+            over[0] |= over_l
+            near[0] |= (abs_l > g * (1.0 - WORKING_NEAR)) & over_l.any()
+        if not (over & ~work).any():
+            break
+        # with the violated rows, the others of their plant (or of the bound) near gamma
+        # (or g), the next working sets' active rows mostly: fewer rounds
+        new = (over | near) & ~work
+        work |= new
+    whole = scenario_problem(nominal, responses)
+    report = SolveReport(
+        part.method, part.backend, part.solver, part.status, part.success, part.infeasible,
+        iterations, seconds,
+    )  # fmt: skip
+    return DesignResult.assemble(
+        whole, report, g, omega_r, coefficients=part.l, dual_bound=part.dual_bound
+    )
+
+
+def scenario_margins(nominal: DesignProblem, taps: np.ndarray, responses: np.ndarray) -> np.ndarray:
+    """``max_i sigma_max(Q (I - P_k L))`` over the nominal grid, for each plant of ``responses``.
+
+    Parameters
+    ----------
+    nominal : DesignProblem
+        The nominal problem (grid, Q, the form of L).
+    taps : numpy.ndarray
+        The taps of L.
+    responses : numpy.ndarray
+        ``(n, K)`` or ``(n, K, m, m)`` plants on the nominal grid.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n,)``, dimensionless.
+    """
+    K, m = nominal.omega.size, nominal.m
+    P = np.asarray(responses, complex).reshape(-1, K, m, m)
+    L = nominal.response(taps, nominal.omega)
+    E = nominal.Q[None, :, None, None] * (np.eye(m) - P @ L[None])
+    return sigma_max(E.reshape(-1, m, m)).reshape(P.shape[0], K).max(axis=1)
+
+
+def closed_loop(loop: Any, plant: ModalPlant) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, B, C)`` of the inner loop (gains of ``loop``) around the sampled ``plant``, w -> y.
+
+    The plant ``G(q) = sum_i g_i / (q - p_i) + d / q`` is realised by its modes and one
+    delay state; the controller is the observer (20) with the law (16),
+    ``u = N w - [K_s, 1] zhat``, ``zhat+ = A_a zhat + B_a u + K_L (y - C_a zhat)``.
+
+    Parameters
+    ----------
+    loop : InnerLoop
+        The inner loop of one channel (designed on the nominal model).
+    plant : ModalPlant
+        The sampled truth plant.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``A`` (n, n), ``B`` (n, 1), ``C`` (1, n) of ``P_true = C (qI - A)^{-1} B``.
+    """
+    p = np.asarray(plant.poles, float)
+    Ap = np.diag(np.r_[p, 0.0])
+    Bp = np.r_[np.asarray(plant.gains, float), 1.0].reshape(-1, 1)
+    Cp = np.r_[np.ones(p.size), plant.delay_gain].reshape(1, -1)
+    Aa, Ba, Ca = loop.Aa, loop.Ba, loop.Ca
+    K = np.hstack([loop.Ks, np.eye(1)])
+    KL = loop.KL.reshape(-1, 1)
+    N = float(np.asarray(loop.N).reshape(-1)[0])
+    A = np.block([[Ap, -Bp @ K], [KL @ Cp, Aa - Ba @ K - KL @ Ca]])
+    B = np.vstack([Bp * N, Ba * N])
+    C = np.hstack([Cp, np.zeros((1, Aa.shape[0]))])
+    return A, B, C
+
+
+def exact_margin(loop: Any, qfilter: Any, taps: np.ndarray, plant: ModalPlant) -> ExactNorm:
+    """``sup_w |Q (1 - P_true L)|`` over all frequencies for the truth ``plant``.
+
+    Parameters
+    ----------
+    loop : InnerLoop
+        The inner loop designed on the nominal model.
+    qfilter : QFilter
+        The design's Q-filter.
+    taps : numpy.ndarray
+        Taps ``l_1 .. l_s`` of L (27).
+    plant : ModalPlant
+        The sampled truth plant.
+
+    Returns
+    -------
+    ExactNorm
+        See :func:`~workbench.design.hinfnorm.hinf_exact`.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        When the loop around this plant is unstable (no finite margin).
+    """
+    return hinf_exact(closed_loop(loop, plant), qfilter, np.asarray(taps, float))

@@ -1,0 +1,693 @@
+"""The robust design: L for every rod of an uncertainty box, certified on held-out rods.
+
+The uncertainty is a sweep spec (:mod:`workbench.sweep.spec`) whose ``[random]``
+table names the uncertain rod parameters (``truth_NAME``) with their
+distributions, parsed and drawn by the sweep engine's own parser and sampler
+(:func:`load_uncertainty`). Its box is each parameter's range (uniform: low to
+high; normal: mean +- 3 std; lognormal: median e^(+-3 sigma)); its draws (the
+spec's ``samples`` and ``seed``) are the held-out rods.
+
+:func:`robust_design` builds the scenario set as the design's frequency working
+set is built: the box's vertices and a space-filling sample (Sobol,
+:mod:`scipy.stats.qmc`), then rounds of: solve the scenario problem
+(:func:`workbench.design.robust.scenario_problem`, either backend), find the
+worst rod for that L by local searches over the box (Nelder-Mead,
+:func:`scipy.optimize.minimize`) from the worst rods of a Sobol search sample,
+add the rods whose margin exceeds gamma + tol, until none does. Every rod's
+plant is the nominal inner loop (designed on MIDR of the nominal rod, as on
+the rig) around the exact sampled PDE of that rod, as in the robustness study.
+
+The certificate (:func:`held_out_check`) is the margin over all frequencies,
+``sup_w |Q (1 - P L)|`` (:func:`workbench.design.robust.exact_margin`), on every
+held-out rod; it passes when the largest is at most the bound (0.99 by default:
+monotonic convergence with a margin of 0.01 on each of them).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
+
+from ..core import defaults
+from ..core.errors import ConfigError, OptionError, check_int, check_range
+from ..design.problem import DesignProblem, DesignSettings
+from ..design.result import DesignResult
+from ..design.robust import exact_margin, scenario_margins, solve_scenarios
+from ..model.rod import PARAMETERS, RANGES, Rod
+from ..model.truth import LoopGrid, ModalPlant, exact_plant
+from .spec import Study, parse_spec
+
+__all__ = [
+    "Uncertainty",
+    "RobustSettings",
+    "HeldOut",
+    "RobustDesign",
+    "load_uncertainty",
+    "parse_uncertainty",
+    "robust_design",
+    "held_out_check",
+    "worst_rod",
+    "DEFAULT_UNCERTAINTY",
+]
+
+#: Modes of a truth plant whose discrete pole is below this are lumped into its delay term
+#: for the all-frequency margin (the realisation of the loop stays well conditioned); the
+#: change of G they make is bounded and reported (``lumped``).
+LUMP = 1e-4
+#: Relative accuracy of the all-frequency margin of a held-out rod.
+HELD_OUT_RTOL = 1e-6
+#: Width of the box of a normal or lognormal draw, in standard deviations.
+BOX_SIGMAS = 3.0
+#: Function evaluations of one local search of the worst rod, per uncertain parameter.
+SEARCH_EVALUATIONS = 60
+_TABLES = ("study", "random")
+
+#: The default uncertainty: alpha, lambda, c_p and rho each uniform within +-20 % of the
+#: nominal rod, the 1000 held-out rods of the robustness study (studies/robustness.toml).
+DEFAULT_UNCERTAINTY = """\
+[study]
+name = "rod-20-percent"
+description = "alpha, lambda, c_p, rho within +-20 % of the nominal rod"
+
+[random]
+samples = 1000
+seed = 20261215
+truth_convection = { dist = "uniform", low = "80 %", high = "120 %" }
+truth_conductivity = { dist = "uniform", low = "80 %", high = "120 %" }
+truth_specific_heat = { dist = "uniform", low = "80 %", high = "120 %" }
+truth_density = { dist = "uniform", low = "80 %", high = "120 %" }
+"""
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """The uncertain rod: the nominal rod, the box of its uncertain parameters, held-out rods.
+
+    Parameters
+    ----------
+    source : str
+        Where it was read from.
+    study : Study
+        The parsed spec (the sweep engine's draws of the held-out rods).
+    names : tuple of str
+        The uncertain rod parameters (names of :data:`workbench.model.rod.PARAMETERS`).
+    low, high : numpy.ndarray
+        The box, SI units of each parameter.
+    """
+
+    source: str
+    study: Study
+    names: tuple[str, ...]
+    low: np.ndarray
+    high: np.ndarray
+
+    @property
+    def rod(self) -> Rod:
+        """The nominal rod (the design's)."""
+        return self.study.rod
+
+    @property
+    def dim(self) -> int:
+        """Number of uncertain parameters."""
+        return len(self.names)
+
+    @property
+    def seed(self) -> int:
+        """Seed of the held-out draws (the spec's ``random.seed``)."""
+        return int(self.study.seed)
+
+    def values(self, x: np.ndarray) -> np.ndarray:
+        """SI values of the points ``x`` of the unit cube, ``(..., dim)``."""
+        return self.low + np.clip(np.asarray(x, float), 0.0, 1.0) * (self.high - self.low)
+
+    def rod_at(self, values: np.ndarray) -> Rod:
+        """The rod with the uncertain parameters set to ``values`` (SI)."""
+        params = {n: float(v) for n, v in zip(self.names, np.ravel(values), strict=True)}
+        return self.rod.with_params(params)
+
+    def held_out(self) -> np.ndarray:
+        """The held-out rods' values, ``(draws, dim)`` SI, as the sweep engine drew them."""
+        tasks = self.study.tasks
+        return np.array([[float(t.params["truth_" + n]) for n in self.names] for t in tasks])
+
+    def describe(self, values: np.ndarray) -> dict[str, float]:
+        """Parameter name -> value (SI) of one rod."""
+        return {n: float(v) for n, v in zip(self.names, np.ravel(values), strict=True)}
+
+
+def _box(study: Study, source: str) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+    names, low, high = [], [], []
+    known = ", ".join("truth_" + n for n in PARAMETERS)
+    for d in study.draws:
+        where = f"random.{d.name}"
+        name = d.name.removeprefix("truth_")
+        if not d.name.startswith("truth_") or name not in PARAMETERS:
+            raise ConfigError(source, where, f"an uncertain rod parameter: one of {known}", d.name)
+        if d.dist == "uniform":
+            lo, hi = d.a, d.b
+        elif d.dist == "normal":
+            lo, hi = d.a - BOX_SIGMAS * d.b, d.a + BOX_SIGMAS * d.b
+        else:
+            lo, hi = d.a * math.exp(-BOX_SIGMAS * d.b), d.a * math.exp(BOX_SIGMAS * d.b)
+        r_lo, r_hi = RANGES[name]
+        unit = PARAMETERS[name][1]
+        if not (r_lo <= lo < hi <= r_hi):
+            raise ConfigError(
+                source, where, f"a range inside the plausible [{r_lo:g}, {r_hi:g}] {unit}",
+                f"{lo:g} .. {hi:g}",
+            )  # fmt: skip
+        names.append(name)
+        low.append(lo)
+        high.append(hi)
+    return tuple(names), np.array(low), np.array(high)
+
+
+def parse_uncertainty(text: str, source: str = "uncertainty") -> Uncertainty:
+    """Parse an uncertainty spec (a sweep spec with ``[study]`` and ``[random]`` only).
+
+    Raises
+    ------
+    ConfigError
+        The first problem, one line naming the file and the key: what the sweep
+        spec parser refuses (an unknown parameter, an empty range ``low >= high``,
+        a bad distribution), a table other than ``[study]`` and ``[random]``, a
+        drawn parameter that is not a truth rod parameter, a box or a draw outside
+        the rod's plausible range (:data:`workbench.model.rod.RANGES`).
+    """
+    study = parse_spec(text, source)
+    data = tomllib.loads(text)  # valid: parse_spec read it
+    for key in data:
+        if key not in _TABLES:
+            raise ConfigError(
+                source, key, "only [study] and [random] in an uncertainty spec", f"[{key}]"
+            )
+    if not study.draws:
+        raise ConfigError(source, "random", "the uncertain rod parameters (truth_NAME)", None)
+    names, low, high = _box(study, source)
+    u = Uncertainty(source, study, names, low, high)
+    drawn = u.held_out()
+    for j, name in enumerate(names):
+        r_lo, r_hi = RANGES[name]
+        bad = np.flatnonzero((drawn[:, j] < r_lo) | (drawn[:, j] > r_hi))
+        if bad.size:
+            raise ConfigError(
+                source, f"random.truth_{name}", f"draws inside the plausible [{r_lo:g}, {r_hi:g}]",
+                f"{drawn[bad[0], j]:g} (sample {bad[0]})",
+            )  # fmt: skip
+    return u
+
+
+def load_uncertainty(path: str | Path) -> Uncertainty:
+    """Read an uncertainty spec file (:func:`parse_uncertainty`).
+
+    Raises
+    ------
+    OptionError
+        ``uncertainty`` for a missing or unreadable file; ConfigError for its contents.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise OptionError("uncertainty", "an existing uncertainty spec (TOML)", str(path))
+    try:
+        text = p.read_bytes().decode("utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise OptionError("uncertainty", "a readable UTF-8 TOML file", f"{path} ({exc})") from None
+    return parse_uncertainty(text, str(path))
+
+
+@dataclass(frozen=True)
+class RobustSettings:
+    """Options of the robust design's scenario set and of its certificate, validated when built.
+
+    Parameters
+    ----------
+    samples : int
+        Space-filling rods of the first scenario set (Sobol, besides the box's vertices), >= 0.
+    seed : int
+        Seed of the space-filling sample and of the search sample (independent of the
+        held-out draws' seed), >= 0.
+    tol : float
+        A rod whose margin on the design grid exceeds gamma + tol joins the scenario set
+        (dimensionless, > 0).
+    rounds : int
+        Most rounds (solve, search), >= 1.
+    starts : int
+        Local searches of the worst rod per round, >= 1.
+    search : int
+        Rods of the search sample the local searches start from the worst of, >= starts.
+    bound : float
+        Largest all-frequency margin of a held-out rod for the certificate to pass, in (0, 1].
+    held_out : int or None
+        Check only the first this many held-out rods (None: all the spec's draws).
+    """
+
+    samples: int = defaults.ROBUST_SAMPLES
+    seed: int = defaults.ROBUST_SEED
+    tol: float = defaults.ROBUST_TOL
+    rounds: int = defaults.ROBUST_ROUNDS
+    starts: int = defaults.ROBUST_STARTS
+    search: int = defaults.ROBUST_SEARCH_SAMPLE
+    bound: float = defaults.ROBUST_MARGIN_BOUND
+    held_out: int | None = None
+
+    def __post_init__(self) -> None:
+        check_int("samples", self.samples, 0, 4096)
+        check_int("seed", self.seed, 0)
+        check_range("tol", self.tol, 0.0, 1.0, low_open=True)
+        check_int("rounds", self.rounds, 1, 1000)
+        check_int("starts", self.starts, 1, 100)
+        check_int("search", self.search, self.starts, 1 << 16)
+        check_range("bound", self.bound, 0.0, 1.0, low_open=True)
+        if self.held_out is not None:
+            check_int("held_out", self.held_out, 1)
+
+
+@dataclass(frozen=True)
+class HeldOut:
+    """The certificate: the all-frequency margin on held-out rods.
+
+    Parameters
+    ----------
+    draws : int
+        Rods checked.
+    converge : int
+        Rods with a margin below 1 (monotonic convergence, (29)).
+    max_margin : float
+        The largest margin (an upper bound, within ``HELD_OUT_RTOL``); inf if a
+        loop is unstable.
+    worst_rod : dict
+        The uncertain parameters of the rod with the largest margin (SI).
+    bound : float
+        The bound the check compares against.
+    passed : bool
+        ``max_margin <= bound``.
+    seed : int
+        Seed of the draws.
+    margins : numpy.ndarray
+        Every rod's margin.
+    lumped : float
+        Largest bound on ``|G - G_lumped|`` (K/W) over the rods from the modes lumped
+        into the delay term (see :data:`LUMP`).
+    seconds : float
+        Wall time of the check, s.
+    """
+
+    draws: int
+    converge: int
+    max_margin: float
+    worst_rod: dict[str, float]
+    bound: float
+    passed: bool
+    seed: int
+    margins: np.ndarray = field(repr=False)
+    lumped: float
+    seconds: float
+
+    def as_dict(self) -> dict[str, object]:
+        """The JSON form (the margins as a list)."""
+        return {
+            "draws": self.draws,
+            "converge": self.converge,
+            "max_margin": self.max_margin,
+            "worst_rod": self.worst_rod,
+            "bound": self.bound,
+            "passed": self.passed,
+            "seed": self.seed,
+            "lumped_gain_bound": self.lumped,
+            "seconds": self.seconds,
+            "margins": self.margins.tolist(),
+        }
+
+
+@dataclass(frozen=True)
+class RobustDesign:
+    """A robust design: the scenario problem's result, its scenario set and its certificate.
+
+    Attributes
+    ----------
+    result : DesignResult
+        The last solve of the scenario problem (``hinf``: the worst margin over the
+        scenarios on the design grid).
+    nominal : DesignResult
+        The same taps measured on the nominal problem.
+    problem : DesignProblem
+        The nominal problem (grid, Q, the nominal P_wy).
+    loop : InnerLoop
+        The nominal inner loop.
+    uncertainty : Uncertainty
+        The box.
+    scenarios : numpy.ndarray
+        The scenario rods' uncertain values, ``(n, dim)`` SI.
+    rounds : int
+        Rounds run.
+    converged : bool
+        Whether the last search found no rod above gamma + tol.
+    worst : numpy.ndarray
+        The worst rod the last search found (SI values).
+    worst_margin : float
+        Its margin on the design grid.
+    history : list of dict
+        Per round: scenarios, gamma, worst margin found, seconds.
+    held_out : HeldOut or None
+        The certificate, if checked.
+    seconds : float
+        Wall time of the design (without the certificate), s.
+    """
+
+    result: DesignResult
+    nominal: DesignResult
+    problem: DesignProblem
+    loop: Any
+    uncertainty: Uncertainty
+    scenarios: np.ndarray
+    rounds: int
+    converged: bool
+    worst: np.ndarray
+    worst_margin: float
+    history: list[dict[str, float]]
+    held_out: HeldOut | None
+    seconds: float
+
+    @property
+    def success(self) -> bool:
+        """Solved, verified, converged and (if checked) certified on the held-out rods."""
+        ok = self.result.success and self.converged
+        return ok and (self.held_out is None or self.held_out.passed)
+
+    def robust_dict(self) -> dict[str, object]:
+        """The ``robust`` block of the design JSON."""
+        u = self.uncertainty
+        return {
+            "scenarios": len(self.scenarios),
+            "rounds": self.rounds,
+            "converged": self.converged,
+            "worst_rod": u.describe(self.worst),
+            "worst_margin": self.worst_margin,
+            "gamma": self.result.hinf,
+            "uncertainty": {
+                n: [float(lo), float(hi)] for n, lo, hi in zip(u.names, u.low, u.high, strict=True)
+            },
+            "scenario_rods": [u.describe(v) for v in self.scenarios],
+            "history": self.history,
+            "nominal": {
+                "hinf": self.nominal.hinf,
+                "convergence_at_omega_r": self.nominal.convergence_at_omega_r,
+                "hinf_exact": self.nominal.hinf_exact,
+            },
+            "weight": self.problem.settings.weight,
+            "held_out": None if self.held_out is None else self.held_out.as_dict(),
+            "seconds": self.seconds,
+        }
+
+    def as_dict(self) -> dict[str, object]:
+        """The design JSON: the scenario problem's result (:data:`~workbench.design.JSON_KEYS`),
+        ``method`` ``robust``, and the ``robust`` block."""
+        out = self.result.as_dict()
+        out["method"] = "robust"
+        out["robust"] = self.robust_dict()
+        return out
+
+
+def _vertices(dim: int) -> np.ndarray:
+    return np.array(np.meshgrid(*[[0.0, 1.0]] * dim, indexing="ij")).reshape(dim, -1).T
+
+
+def _sobol(dim: int, n: int, seed: int) -> np.ndarray:
+    from scipy.stats import qmc
+
+    if n == 0:
+        return np.zeros((0, dim))
+    sampler = qmc.Sobol(dim, scramble=True, seed=seed)
+    m = max(0, math.ceil(math.log2(n)))
+    return sampler.random_base2(m)[:n]
+
+
+class _Plants:
+    """P_k on the design grid of the rods at points of the unit cube (what a rod costs)."""
+
+    def __init__(self, uncertainty: Uncertainty, loop: Any, problem: DesignProblem) -> None:
+        self.u, self.problem = uncertainty, problem
+        self.grid = LoopGrid(loop, problem.omega)
+        self.ts = float(problem.sample_time)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        x = np.atleast_2d(x)
+        out = np.empty((x.shape[0], self.grid.omega.size), complex)
+        for k, v in enumerate(self.u.values(x)):
+            plant = exact_plant(self.u.rod_at(v), sample_time=self.ts)
+            out[k] = self.grid.response(plant.at(self.grid.q))
+        return out
+
+    def margin(self, taps: np.ndarray, x: np.ndarray) -> np.ndarray:
+        return scenario_margins(self.problem, taps, self(x))
+
+    def first_margin(self, taps: np.ndarray, x: np.ndarray) -> float:
+        return float(self.margin(taps, x)[0])
+
+
+def worst_rod(
+    margin: Callable[[np.ndarray], float], starts: np.ndarray, evaluations: int
+) -> list[tuple[float, np.ndarray]]:
+    """Local searches of the largest ``margin(x)`` over the unit cube, one from each start.
+
+    Parameters
+    ----------
+    margin : callable
+        ``margin(x) -> float`` for a point x of the unit cube.
+    starts : numpy.ndarray
+        ``(n, dim)`` starting points.
+    evaluations : int
+        Most evaluations of one search.
+
+    Returns
+    -------
+    list of (float, numpy.ndarray)
+        Per start, the largest margin found and where, best first.
+    """
+    from scipy.optimize import minimize
+
+    dim = starts.shape[1]
+    found = []
+    for x0 in starts:
+        best = [float(margin(x0)), np.array(x0, float)]
+
+        def f(x: np.ndarray, best: list = best) -> float:
+            x = np.clip(x, 0.0, 1.0)
+            value = float(margin(x))
+            if value > best[0]:
+                best[0], best[1] = value, x.copy()
+            return -value
+
+        # a first simplex of 0.1 of the box along each axis, inwards
+        step = 0.1 * np.where(x0 > 0.5, -1.0, 1.0)
+        simplex = np.vstack([x0, np.clip(x0 + np.diag(step), 0.0, 1.0)])
+        options = {"maxfev": evaluations, "initial_simplex": simplex, "xatol": 1e-4, "fatol": 1e-7}
+        minimize(f, x0, method="Nelder-Mead", bounds=[(0.0, 1.0)] * dim, options=options)
+        found.append((best[0], best[1]))
+    return sorted(found, key=lambda t: -t[0])
+
+
+def robust_design(
+    uncertainty: Uncertainty,
+    settings: DesignSettings | None = None,
+    robust: RobustSettings | None = None,
+    *,
+    backend: str = defaults.DESIGN_BACKEND,
+    solver: str | None = None,
+    loop: Any = None,
+    order: int = defaults.ORDER,
+    certify: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> RobustDesign:
+    """The robust design over ``uncertainty`` (module notes), with its certificate.
+
+    Parameters
+    ----------
+    uncertainty : Uncertainty
+        The box and the held-out rods (:func:`load_uncertainty`).
+    settings : DesignSettings, optional
+        The design problem's options (default: design (iii)'s with
+        :data:`~workbench.core.defaults.ROBUST_TAPS` taps and ``gamma_max``
+        :data:`~workbench.core.defaults.ROBUST_GAMMA_MAX`): ``gamma_max`` bounds the
+        worst rod's margin, ``weight`` weighs the nominal rate at ``omega_r`` against
+        it (the trade-off: the cost is ``gamma + weight |Q (1 - P L)|(omega_r)``).
+    robust : RobustSettings, optional
+        The scenario set's and the certificate's options.
+    backend, solver : str
+        The backend (cvxpy or casadi) and its solver.
+    loop : InnerLoop, optional
+        The nominal inner loop (default: designed on MIDR(``order``) of the nominal rod).
+    order : int
+        MIDR order of the nominal design model.
+    certify : bool
+        Check the held-out rods (:func:`held_out_check`).
+    progress : callable, optional
+        Called with a line of text after each round.
+
+    Returns
+    -------
+    RobustDesign
+    """
+    from ..control.innerloop import InnerLoop
+    from ..model.analysis import design_model
+
+    if settings is None:
+        settings = DesignSettings(taps=defaults.ROBUST_TAPS, gamma_max=defaults.ROBUST_GAMMA_MAX)
+    robust = robust if robust is not None else RobustSettings()
+    if loop is None:
+        loop = InnerLoop.design(design_model(uncertainty.rod, order))
+    start = time.perf_counter()
+    problem = DesignProblem.from_loop(loop, settings)
+    with threadpool_limits(limits=1):  # small dense algebra: threads only cost here
+        plants = _Plants(uncertainty, loop, problem)
+        found = _rounds(problem, plants, robust, backend, solver, progress)
+        result, X, rounds, converged, worst, worst_margin, history = found
+        nominal = _on_nominal(problem, result)
+        seconds = time.perf_counter() - start
+        held = None
+        if certify and result.l is not None:
+            held = held_out_check(uncertainty, loop, problem, result.l, robust)
+    return RobustDesign(
+        result, nominal, problem, loop, uncertainty, uncertainty.values(X), rounds, converged,
+        uncertainty.values(worst), worst_margin, history, held, seconds,
+    )  # fmt: skip
+
+
+def _rounds(
+    problem: DesignProblem,
+    plants: _Plants,
+    robust: RobustSettings,
+    backend: str,
+    solver: str | None,
+    progress: Callable[[str], None] | None,
+) -> tuple[DesignResult, np.ndarray, int, bool, np.ndarray, float, list[dict[str, float]]]:
+    """The scenario set's rounds: solve, search the worst rod, add it, until none is above."""
+    dim = plants.u.dim
+    X = np.vstack([_vertices(dim), _sobol(dim, robust.samples, robust.seed)])
+    P = plants(X)
+    search = _sobol(dim, robust.search, robust.seed + 1)
+    P_search = plants(search)  # the search sample's plants do not depend on L
+    history: list[dict[str, float]] = []
+    result, worst, worst_margin, converged = None, X[0], math.inf, False
+    rounds = 0
+    for rounds in range(1, robust.rounds + 1):
+        t0 = time.perf_counter()
+        result = solve_scenarios(problem, P, backend, solver)
+        if result.l is None:
+            break
+        gamma, taps = float(result.hinf), result.l
+        sampled = scenario_margins(problem, taps, P_search)
+        starts = search[np.argsort(-sampled)[: robust.starts]]
+        found = worst_rod(partial(plants.first_margin, taps), starts, SEARCH_EVALUATIONS * dim)
+        worst, worst_margin = found[0][1], found[0][0]
+        history.append({
+            "round": rounds, "scenarios": len(X), "gamma": gamma,
+            "worst_margin": worst_margin, "seconds": time.perf_counter() - t0,
+        })  # fmt: skip
+        if progress is not None:
+            progress(
+                f"round {rounds}: {len(X)} rods, gamma {gamma:.6f}, worst rod found "
+                f"{worst_margin:.6f} ({time.perf_counter() - t0:.1f} s)"
+            )
+        new = [x for m, x in found if m > gamma + robust.tol]
+        if not new:
+            converged = True
+            break
+        X = np.vstack([X, *new])
+        P = np.vstack([P, plants(np.array(new))])
+    assert result is not None
+    return result, X, rounds, converged, worst, worst_margin, history
+
+
+def _on_nominal(problem: DesignProblem, result: DesignResult) -> DesignResult:
+    """The scenario result's taps measured on the nominal problem (its own dual bound kept)."""
+    g, omega_r = problem.values()
+    return DesignResult.assemble(
+        problem, _report(result), g, omega_r, coefficients=result.l, dual_bound=result.dual_bound
+    )
+
+
+def _report(result: DesignResult) -> Any:
+    from ..design.result import SolveReport
+
+    r = result
+    return SolveReport(
+        r.method, r.backend, r.solver, r.status, r.success, r.infeasible, r.iterations,
+        r.solve_seconds,
+    )  # fmt: skip
+
+
+def lumped_plant(plant: ModalPlant, below: float = LUMP) -> tuple[ModalPlant, float]:
+    """``plant`` with its modes of pole below ``below`` lumped into the delay term.
+
+    ``g / (q - p) = g / q + g p / (q (q - p))``: on the unit circle the change is at
+    most ``|g| p / (1 - p)`` per mode lumped; their sum (K/W) is returned with it.
+    """
+    fast = plant.poles < below
+    bound = float(np.sum(np.abs(plant.gains[fast]) * plant.poles[fast] / (1.0 - plant.poles[fast])))
+    lumped = ModalPlant(
+        plant.poles[~fast], plant.gains[~fast], plant.delay_gain + float(plant.gains[fast].sum()),
+        plant.sample_time, plant.name + f", modes below {below:g} lumped",
+    )  # fmt: skip
+    return lumped, bound
+
+
+def held_out_check(
+    uncertainty: Uncertainty,
+    loop: Any,
+    problem: DesignProblem,
+    taps: np.ndarray,
+    robust: RobustSettings | None = None,
+) -> HeldOut:
+    """The all-frequency margin of L on the held-out rods of ``uncertainty``.
+
+    Parameters
+    ----------
+    uncertainty : Uncertainty
+        Its draws (the sweep engine's) are the held-out rods.
+    loop : InnerLoop
+        The nominal inner loop.
+    problem : DesignProblem
+        The nominal problem (its Q-filter).
+    taps : numpy.ndarray
+        L's taps.
+    robust : RobustSettings, optional
+        ``bound`` and ``held_out`` (how many rods).
+
+    Returns
+    -------
+    HeldOut
+    """
+    robust = robust if robust is not None else RobustSettings()
+    start = time.perf_counter()
+    values = uncertainty.held_out()
+    if robust.held_out is not None:
+        values = values[: robust.held_out]
+    margins = np.empty(len(values))
+    lumped = 0.0
+    for k, v in enumerate(values):
+        plant, err = lumped_plant(
+            exact_plant(uncertainty.rod_at(v), sample_time=problem.sample_time)
+        )
+        lumped = max(lumped, err)
+        try:
+            margins[k] = exact_margin(loop, problem.qfilter, taps, plant).value
+        except np.linalg.LinAlgError:  # an unstable loop on this rod: no finite margin
+            margins[k] = math.inf
+    worst = int(np.argmax(margins))
+    top = float(margins[worst])
+    return HeldOut(
+        draws=len(values), converge=int(np.sum(margins < 1.0)), max_margin=top,
+        worst_rod=uncertainty.describe(values[worst]), bound=robust.bound,
+        passed=bool(top <= robust.bound), seed=uncertainty.seed, margins=margins,
+        lumped=lumped, seconds=time.perf_counter() - start,
+    )  # fmt: skip
