@@ -244,7 +244,7 @@ class RobustSettings:
         Local searches of the worst rod per round, >= 1.
     search : int
         Rods of the search sample the local searches start from the worst of, >= starts.
-    bound : float
+    margin_bound : float
         Largest all-frequency margin of a held-out rod for the certificate to pass, in (0, 1].
     held_out : int or None
         Check only the first this many held-out rods (None: all the spec's draws).
@@ -256,7 +256,7 @@ class RobustSettings:
     rounds: int = defaults.ROBUST_ROUNDS
     starts: int = defaults.ROBUST_STARTS
     search: int = defaults.ROBUST_SEARCH_SAMPLE
-    bound: float = defaults.ROBUST_MARGIN_BOUND
+    margin_bound: float = defaults.ROBUST_MARGIN_BOUND
     held_out: int | None = None
 
     def __post_init__(self) -> None:
@@ -266,7 +266,7 @@ class RobustSettings:
         check_int("rounds", self.rounds, 1, 1000)
         check_int("starts", self.starts, 1, 100)
         check_int("search", self.search, self.starts, 1 << 16)
-        check_range("bound", self.bound, 0.0, 1.0, low_open=True)
+        check_range("margin_bound", self.margin_bound, 0.0, 1.0, low_open=True)
         if self.held_out is not None:
             check_int("held_out", self.held_out, 1)
 
@@ -687,7 +687,7 @@ def held_out_check(
     top = float(margins[worst])
     return HeldOut(
         draws=len(values), converge=int(np.sum(margins < 1.0)), max_margin=top,
-        worst_rod=uncertainty.describe(values[worst]), bound=robust.bound,
-        passed=bool(top <= robust.bound), seed=uncertainty.seed, margins=margins,
+        worst_rod=uncertainty.describe(values[worst]), bound=robust.margin_bound,
+        passed=bool(top <= robust.margin_bound), seed=uncertainty.seed, margins=margins,
         lumped=lumped, seconds=time.perf_counter() - start,
     )  # fmt: skip
