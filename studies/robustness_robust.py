@@ -108,11 +108,14 @@ def main() -> int:
             ]
         )
         first = np.array([first_below(r) for r in rms[name]])
+        reached = first[np.isfinite(first)]
         summary[name].update(
-            trials_rods=len(first), below_by_trial_10=int(np.sum(rms[name][:, -1] < 0.1)),
-            median_trials_to_threshold=float(np.nanmedian(first)) if np.isfinite(first).any() else None,
-            never_below=int(np.sum(~np.isfinite(first))), final_rms_max=float(rms[name][:, -1].max()),
-        )  # fmt: skip
+            trials_rods=len(first),
+            below_by_trial_10=int(np.sum(rms[name][:, -1] < 0.1)),
+            median_trials_to_threshold=float(np.median(reached)) if reached.size else None,
+            never_below=int(first.size - reached.size),
+            final_rms_max=float(rms[name][:, -1].max()),
+        )
         print(f"{name}: trials on pde: {summary[name]}")
     summary["robust"]["design_seconds"] = design_seconds
     summary["robust"]["scenarios"] = len(made.scenarios)

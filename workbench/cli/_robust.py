@@ -111,7 +111,9 @@ def run_robust(args: argparse.Namespace, settings_from_args: Any) -> int:
     from dataclasses import replace
 
     settings = replace(settings, weight=args.weight)
-    robust = RobustSettings(seed=args.robust_seed, margin_bound=args.margin_bound, held_out=args.held_out)
+    robust = RobustSettings(
+        seed=args.robust_seed, margin_bound=args.margin_bound, held_out=args.held_out
+    )
     if args.uncertainty is None:
         uncertainty = parse_uncertainty(DEFAULT_UNCERTAINTY, "default uncertainty")
     else:

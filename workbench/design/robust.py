@@ -212,13 +212,14 @@ def solve_scenarios(
         part = _solve(scenario_problem(nominal, responses, work), backend, solver)
         iterations += part.iterations or 0
         seconds += part.solve_seconds
-        if part.l is None:
+        if part.l is None or part.hinf is None:
             return part
+        gamma = float(part.hinf)
         L = nominal.response(part.l, nominal.omega)
         E = nominal.Q[None, :, None, None] * (np.eye(m) - P @ L[None])
         resid = sigma_max(E.reshape(-1, m, m)).reshape(n, K)
-        over = resid > part.hinf + WORKING_TOL
-        near = (resid > part.hinf - WORKING_NEAR) & over.any(axis=1, keepdims=True)
+        over = resid > gamma + WORKING_TOL
+        near = (resid > gamma - WORKING_NEAR) & over.any(axis=1, keepdims=True)
         if nominal.settings.bounded:
             abs_l = sigma_max(L)
             over_l = abs_l > g * (1.0 + WORKING_TOL)

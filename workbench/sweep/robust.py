@@ -27,24 +27,21 @@ from __future__ import annotations
 
 import math
 import time
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
 
 from ..core import defaults
-from ..core.errors import ConfigError, OptionError, check_int, check_range
+from ..core.errors import check_int, check_range
 from ..design.problem import DesignProblem, DesignSettings
 from ..design.result import DesignResult
 from ..design.robust import exact_margin, scenario_margins, solve_scenarios
-from ..model.rod import PARAMETERS, RANGES, Rod
 from ..model.truth import LoopGrid, ModalPlant, exact_plant
-from .spec import Study, parse_spec
+from .uncertainty import DEFAULT_UNCERTAINTY, Uncertainty, load_uncertainty, parse_uncertainty
 
 __all__ = [
     "Uncertainty",
@@ -63,165 +60,8 @@ __all__ = [
 #: for the all-frequency margin (the realisation of the loop stays well conditioned); the
 #: change of G they make is bounded and reported (``lumped``).
 LUMP = 1e-4
-#: Relative accuracy of the all-frequency margin of a held-out rod.
-HELD_OUT_RTOL = 1e-6
-#: Width of the box of a normal or lognormal draw, in standard deviations.
-BOX_SIGMAS = 3.0
 #: Function evaluations of one local search of the worst rod, per uncertain parameter.
 SEARCH_EVALUATIONS = 60
-_TABLES = ("study", "random")
-
-#: The default uncertainty: alpha, lambda, c_p and rho each uniform within +-20 % of the
-#: nominal rod, the 1000 held-out rods of the robustness study (studies/robustness.toml).
-DEFAULT_UNCERTAINTY = """\
-[study]
-name = "rod-20-percent"
-description = "alpha, lambda, c_p, rho within +-20 % of the nominal rod"
-
-[random]
-samples = 1000
-seed = 20261215
-truth_convection = { dist = "uniform", low = "80 %", high = "120 %" }
-truth_conductivity = { dist = "uniform", low = "80 %", high = "120 %" }
-truth_specific_heat = { dist = "uniform", low = "80 %", high = "120 %" }
-truth_density = { dist = "uniform", low = "80 %", high = "120 %" }
-"""
-
-
-@dataclass(frozen=True)
-class Uncertainty:
-    """The uncertain rod: the nominal rod, the box of its uncertain parameters, held-out rods.
-
-    Parameters
-    ----------
-    source : str
-        Where it was read from.
-    study : Study
-        The parsed spec (the sweep engine's draws of the held-out rods).
-    names : tuple of str
-        The uncertain rod parameters (names of :data:`workbench.model.rod.PARAMETERS`).
-    low, high : numpy.ndarray
-        The box, SI units of each parameter.
-    """
-
-    source: str
-    study: Study
-    names: tuple[str, ...]
-    low: np.ndarray
-    high: np.ndarray
-
-    @property
-    def rod(self) -> Rod:
-        """The nominal rod (the design's)."""
-        return self.study.rod
-
-    @property
-    def dim(self) -> int:
-        """Number of uncertain parameters."""
-        return len(self.names)
-
-    @property
-    def seed(self) -> int:
-        """Seed of the held-out draws (the spec's ``random.seed``)."""
-        return int(self.study.seed)
-
-    def values(self, x: np.ndarray) -> np.ndarray:
-        """SI values of the points ``x`` of the unit cube, ``(..., dim)``."""
-        return self.low + np.clip(np.asarray(x, float), 0.0, 1.0) * (self.high - self.low)
-
-    def rod_at(self, values: np.ndarray) -> Rod:
-        """The rod with the uncertain parameters set to ``values`` (SI)."""
-        params = {n: float(v) for n, v in zip(self.names, np.ravel(values), strict=True)}
-        return self.rod.with_params(params)
-
-    def held_out(self) -> np.ndarray:
-        """The held-out rods' values, ``(draws, dim)`` SI, as the sweep engine drew them."""
-        tasks = self.study.tasks
-        return np.array([[float(t.params["truth_" + n]) for n in self.names] for t in tasks])
-
-    def describe(self, values: np.ndarray) -> dict[str, float]:
-        """Parameter name -> value (SI) of one rod."""
-        return {n: float(v) for n, v in zip(self.names, np.ravel(values), strict=True)}
-
-
-def _box(study: Study, source: str) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
-    names, low, high = [], [], []
-    known = ", ".join("truth_" + n for n in PARAMETERS)
-    for d in study.draws:
-        where = f"random.{d.name}"
-        name = d.name.removeprefix("truth_")
-        if not d.name.startswith("truth_") or name not in PARAMETERS:
-            raise ConfigError(source, where, f"an uncertain rod parameter: one of {known}", d.name)
-        if d.dist == "uniform":
-            lo, hi = d.a, d.b
-        elif d.dist == "normal":
-            lo, hi = d.a - BOX_SIGMAS * d.b, d.a + BOX_SIGMAS * d.b
-        else:
-            lo, hi = d.a * math.exp(-BOX_SIGMAS * d.b), d.a * math.exp(BOX_SIGMAS * d.b)
-        r_lo, r_hi = RANGES[name]
-        unit = PARAMETERS[name][1]
-        if not (r_lo <= lo < hi <= r_hi):
-            raise ConfigError(
-                source, where, f"a range inside the plausible [{r_lo:g}, {r_hi:g}] {unit}",
-                f"{lo:g} .. {hi:g}",
-            )  # fmt: skip
-        names.append(name)
-        low.append(lo)
-        high.append(hi)
-    return tuple(names), np.array(low), np.array(high)
-
-
-def parse_uncertainty(text: str, source: str = "uncertainty") -> Uncertainty:
-    """Parse an uncertainty spec (a sweep spec with ``[study]`` and ``[random]`` only).
-
-    Raises
-    ------
-    ConfigError
-        The first problem, one line naming the file and the key: what the sweep
-        spec parser refuses (an unknown parameter, an empty range ``low >= high``,
-        a bad distribution), a table other than ``[study]`` and ``[random]``, a
-        drawn parameter that is not a truth rod parameter, a box or a draw outside
-        the rod's plausible range (:data:`workbench.model.rod.RANGES`).
-    """
-    study = parse_spec(text, source)
-    data = tomllib.loads(text)  # valid: parse_spec read it
-    for key in data:
-        if key not in _TABLES:
-            raise ConfigError(
-                source, key, "only [study] and [random] in an uncertainty spec", f"[{key}]"
-            )
-    if not study.draws:
-        raise ConfigError(source, "random", "the uncertain rod parameters (truth_NAME)", None)
-    names, low, high = _box(study, source)
-    u = Uncertainty(source, study, names, low, high)
-    drawn = u.held_out()
-    for j, name in enumerate(names):
-        r_lo, r_hi = RANGES[name]
-        bad = np.flatnonzero((drawn[:, j] < r_lo) | (drawn[:, j] > r_hi))
-        if bad.size:
-            raise ConfigError(
-                source, f"random.truth_{name}", f"draws inside the plausible [{r_lo:g}, {r_hi:g}]",
-                f"{drawn[bad[0], j]:g} (sample {bad[0]})",
-            )  # fmt: skip
-    return u
-
-
-def load_uncertainty(path: str | Path) -> Uncertainty:
-    """Read an uncertainty spec file (:func:`parse_uncertainty`).
-
-    Raises
-    ------
-    OptionError
-        ``uncertainty`` for a missing or unreadable file; ConfigError for its contents.
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise OptionError("uncertainty", "an existing uncertainty spec (TOML)", str(path))
-    try:
-        text = p.read_bytes().decode("utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise OptionError("uncertainty", "a readable UTF-8 TOML file", f"{path} ({exc})") from None
-    return parse_uncertainty(text, str(path))
 
 
 @dataclass(frozen=True)
@@ -282,8 +122,8 @@ class HeldOut:
     converge : int
         Rods with a margin below 1 (monotonic convergence, (29)).
     max_margin : float
-        The largest margin (an upper bound, within ``HELD_OUT_RTOL``); inf if a
-        loop is unstable.
+        The largest margin (an upper bound, within a relative 1e-9 of a value
+        attained, :data:`workbench.design.hinfnorm.RTOL`); inf if a loop is unstable.
     worst_rod : dict
         The uncertain parameters of the rod with the largest margin (SI).
     bound : float
@@ -454,6 +294,22 @@ class _Plants:
         return float(self.margin(taps, x)[0])
 
 
+class _Largest:
+    """``-margin(x)`` for a minimiser, keeping the largest margin seen and where."""
+
+    def __init__(self, margin: Callable[[np.ndarray], float], x0: np.ndarray) -> None:
+        self.margin = margin
+        self.x = np.array(x0, float)
+        self.value = float(margin(self.x))
+
+    def __call__(self, x: np.ndarray) -> float:
+        x = np.clip(x, 0.0, 1.0)
+        value = float(self.margin(x))
+        if value > self.value:
+            self.value, self.x = value, x.copy()
+        return -value
+
+
 def worst_rod(
     margin: Callable[[np.ndarray], float], starts: np.ndarray, evaluations: int
 ) -> list[tuple[float, np.ndarray]]:
@@ -476,23 +332,15 @@ def worst_rod(
     from scipy.optimize import minimize
 
     dim = starts.shape[1]
-    found = []
+    found: list[tuple[float, np.ndarray]] = []
     for x0 in starts:
-        best = [float(margin(x0)), np.array(x0, float)]
-
-        def f(x: np.ndarray, best: list = best) -> float:
-            x = np.clip(x, 0.0, 1.0)
-            value = float(margin(x))
-            if value > best[0]:
-                best[0], best[1] = value, x.copy()
-            return -value
-
+        track = _Largest(margin, x0)
         # a first simplex of 0.1 of the box along each axis, inwards
         step = 0.1 * np.where(x0 > 0.5, -1.0, 1.0)
         simplex = np.vstack([x0, np.clip(x0 + np.diag(step), 0.0, 1.0)])
         options = {"maxfev": evaluations, "initial_simplex": simplex, "xatol": 1e-4, "fatol": 1e-7}
-        minimize(f, x0, method="Nelder-Mead", bounds=[(0.0, 1.0)] * dim, options=options)
-        found.append((best[0], best[1]))
+        minimize(track, x0, method="Nelder-Mead", bounds=[(0.0, 1.0)] * dim, options=options)  # type: ignore[call-overload]
+        found.append((track.value, track.x))
     return sorted(found, key=lambda t: -t[0])
 
 
@@ -582,7 +430,7 @@ def _rounds(
     for rounds in range(1, robust.rounds + 1):
         t0 = time.perf_counter()
         result = solve_scenarios(problem, P, backend, solver)
-        if result.l is None:
+        if result.l is None or result.hinf is None:
             break
         gamma, taps = float(result.hinf), result.l
         sampled = scenario_margins(problem, taps, P_search)
