@@ -62,7 +62,7 @@ def rows(quick: bool = False) -> Iterator[Row]:
         "robust design, default box (cvxpy, 40 taps, 1000 frequencies)",
         t_robust, TARGET_SECONDS, base, label,
     )  # fmt: skip
-    yield Row(row.figure, row.target, row.measured, row.baseline, row.passed and ok)
+    yield Row(row.figure, row.target, row.measured, row.baseline, row.ok and ok)
     yield Row(
         "its cost against design (iii) from the same loop (reported)",
         "printed",

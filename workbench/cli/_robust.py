@@ -15,7 +15,10 @@ from typing import Any
 from ..core import defaults
 from ._common import print_json
 
-__all__ = ["add_robust_options", "run_robust", "given"]
+__all__ = ["add_robust_options", "run_robust", "given", "refuse_robust_options"]
+
+#: The options only the robust design takes (``--weight`` is any design's).
+_ROBUST_ONLY = ("uncertainty", "held_out", "robust_seed", "margin_bound")
 
 
 class _Int(int):
@@ -56,8 +59,9 @@ def add_robust_options(p: argparse.ArgumentParser) -> None:
         type=float,
         default=defaults.DESIGN_WEIGHT,
         metavar="W",
-        help="weight of the nominal convergence term at omega_r against the worst rod's margin "
-        f"in the cost gamma + W |Q(1 - P L)|(omega_r) (default {defaults.DESIGN_WEIGHT:g})",
+        help="weight of the convergence term at omega_r in the cost gamma + W |Q(1 - P L)|"
+        "(omega_r) of design (iii) and of the robust design, where it is traded against the "
+        f"worst rod's margin (default {defaults.DESIGN_WEIGHT:g})",
     )
     g.add_argument(
         "--held-out",
@@ -69,7 +73,7 @@ def add_robust_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--robust-seed",
         type=int,
-        default=defaults.ROBUST_SEED,
+        default=_Int(defaults.ROBUST_SEED),
         metavar="S",
         help="seed of the scenario set's space-filling sample and search sample, independent "
         f"of the held-out draws' (default {defaults.ROBUST_SEED})",
@@ -77,16 +81,26 @@ def add_robust_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--margin-bound",
         type=float,
-        default=defaults.ROBUST_MARGIN_BOUND,
+        default=_Float(defaults.ROBUST_MARGIN_BOUND),
         metavar="B",
         help="largest margin max_w |Q(1 - P L)| (all frequencies) a held-out rod may have "
         f"(default {defaults.ROBUST_MARGIN_BOUND:g})",
     )
 
 
+def refuse_robust_options(args: argparse.Namespace) -> None:
+    """Refuse an option of the robust design given with another method (one line, exit 2)."""
+    from ..core.errors import OptionError
+
+    for name in _ROBUST_ONLY:
+        value = getattr(args, name, None)
+        if value is not None and given(value):
+            raise OptionError(name, "given only with --method robust", value)
+
+
 def run_robust(args: argparse.Namespace, settings_from_args: Any) -> int:
     """Run the robust design for ``workbench design``; return the exit code."""
-    from ..core.errors import OptionError
+    from ..core.errors import OptionError, check_int, check_range
     from ..sweep.robust import (
         DEFAULT_UNCERTAINTY,
         RobustSettings,
@@ -108,9 +122,10 @@ def run_robust(args: argparse.Namespace, settings_from_args: Any) -> int:
         settings = settings_from_args(args, 1)
     finally:
         args.method = "robust"
-    from dataclasses import replace
-
-    settings = replace(settings, weight=args.weight)
+    check_int("robust_seed", args.robust_seed, 0)  # named as the flags are
+    check_range("margin_bound", args.margin_bound, 0.0, 1.0, low_open=True)
+    if args.held_out is not None:
+        check_int("held_out", args.held_out, 1)
     robust = RobustSettings(
         seed=args.robust_seed, margin_bound=args.margin_bound, held_out=args.held_out
     )

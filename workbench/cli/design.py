@@ -15,7 +15,7 @@ from ._common import (
     output_file,
     print_json,
 )
-from ._robust import add_robust_options, run_robust
+from ._robust import add_robust_options, refuse_robust_options, run_robust
 
 __all__ = ["register", "run", "add_design_options", "settings_from_args"]
 
@@ -145,6 +145,7 @@ def settings_from_args(args: argparse.Namespace, channels: int = 1) -> Any:
         q_order=args.q_order,
         cutoff_hz=args.cutoff_hz,
         gamma_max=args.gamma_max,
+        weight=getattr(args, "weight", defaults.DESIGN_WEIGHT),
     )
 
 
@@ -192,6 +193,7 @@ def run(args: argparse.Namespace) -> int:
         if len(inputs) > 1:
             raise OptionError("method", "robust for one channel (4x4: not yet)", args.method)
         return run_robust(args, settings_from_args)
+    refuse_robust_options(args)
     settings = settings_from_args(args, len(inputs))
     path = None if args.export is None else Path(args.export)  # checked by its type
     loop = InnerLoop.design(design_model(order=args.order, inputs=inputs, outputs=outputs))
