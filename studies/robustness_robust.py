@@ -43,33 +43,41 @@ from workbench.sweep.robust import (
 
 def trials(loop, qfilter, learning, rod, k: int = 10) -> np.ndarray:
     """RMS error (K) of ``k`` trials on the pde plant of ``rod`` (the study's protocol)."""
+    from workbench.core.errors import PlantFault
     from workbench.plants import make_plant
     from workbench.runner.trials import TrialSettings, run_trials
     from workbench.signals.disturbances import DisturbanceSettings
     from workbench.signals.reference import default_reference
 
     ts = defaults.SAMPLE_TIME
-    run = run_trials(
-        make_plant("pde", rod=rod, sample_time=ts),
-        loop,
-        qfilter,
-        learning,
-        default_reference(defaults.TRIAL_SAMPLES, ts),
-        DisturbanceSettings(noise_std=0.1, seed=1),
-        TrialSettings(trials=k),
-    )
-    return np.asarray(run.metric("rms"), float)
+    done: list = []  # the completed trials, kept if a later one stops (as the sweep's task)
+    try:
+        run_trials(
+            make_plant("pde", rod=rod, sample_time=ts),
+            loop,
+            qfilter,
+            learning,
+            default_reference(defaults.TRIAL_SAMPLES, ts),
+            DisturbanceSettings(noise_std=0.1, seed=1),
+            TrialSettings(trials=k),
+            progress=lambda trial, total: done.append(trial),
+        )
+    except PlantFault as exc:  # an interlock (a command beyond 60 W): the trials stop there
+        print(f"  trials stop in trial {len(done) + 1}: {' '.join(str(exc).split())[:120]}")
+    rms = np.full(k, np.nan)
+    rms[: len(done)] = [float(t.metrics["rms"]) for t in done]
+    return rms
 
 
 def first_below(rms: np.ndarray, threshold: float = 0.1) -> float:
-    below = np.flatnonzero(rms < threshold)
+    below = np.flatnonzero(np.nan_to_num(rms, nan=np.inf) < threshold)
     return float(below[0] + 1) if below.size else float("nan")
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="studies/out/robustness_robust")
-    ap.add_argument("--rods", type=int, default=1000, help="held-out rods (margins)")
+    ap.add_argument("--rods", type=int, default=1000, help="held-out rods (margins; 0: none)")
     ap.add_argument("--trials-rods", type=int, default=50, help="rods with 10 trials on pde")
     args = ap.parse_args()
     out = Path(args.out)
@@ -83,11 +91,11 @@ def main() -> int:
     for method in ("hinf-bounded", "proposed"):
         problem = DesignProblem.from_loop(loop, DesignSettings(method=method))
         designs[method] = (problem, solve(problem).l)
-    settings = RobustSettings(held_out=args.rods)
-    summary: dict[str, dict[str, object]] = {}
+    settings = RobustSettings(held_out=max(args.rods, 1))
+    summary: dict[str, dict[str, object]] = {name: {} for name in designs}
     margins = {}
     values = u.held_out()
-    for name, (problem, taps) in designs.items():
+    for name, (problem, taps) in designs.items() if args.rods else ():
         h = held_out_check(u, loop, problem, taps, settings)
         margins[name] = h.margins
         summary[name] = {
@@ -111,10 +119,11 @@ def main() -> int:
         reached = first[np.isfinite(first)]
         summary[name].update(
             trials_rods=len(first),
-            below_by_trial_10=int(np.sum(rms[name][:, -1] < 0.1)),
+            below_by_trial_10=int(np.sum(np.nan_to_num(rms[name][:, -1], nan=np.inf) < 0.1)),
             median_trials_to_threshold=float(np.median(reached)) if reached.size else None,
             never_below=int(first.size - reached.size),
-            final_rms_max=float(rms[name][:, -1].max()),
+            final_rms_max=float(np.nanmax(rms[name][:, -1])),
+            trials_stopped=int(np.sum(np.isnan(rms[name][:, -1]))),
         )
         print(f"{name}: trials on pde: {summary[name]}")
     summary["robust"]["design_seconds"] = design_seconds
@@ -122,7 +131,8 @@ def main() -> int:
     summary["robust"]["rounds"] = made.rounds
     summary["robust"]["worst_margin"] = made.worst_margin
     fsio.replace_file(out / "summary.json", json.dumps(summary, indent=2).encode())
-    _figures(out, margins, rms)
+    if margins:
+        _figures(out, margins, rms)
     return 0
 
 
