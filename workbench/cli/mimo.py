@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..api.tools import mimo_model
 from ..core import defaults
 from ..core.errors import OptionError
 from ._common import add_json_flag, add_plant_options, output_folder, print_json
@@ -15,6 +16,7 @@ from ._trials import (
     add_trials_option,
     disturbance_settings,
     refuse_run_options,
+    stored_qfilter,
 )
 
 __all__ = ["register", "run_model", "run_simulate"]
@@ -109,24 +111,12 @@ def _settings(args: argparse.Namespace):  # noqa: ANN202
     return settings_from_args(args, defaults.SEGMENTS)
 
 
-def _orders(text: str) -> list[int]:
-    lo, _, hi = text.partition("-")
-    try:
-        a, b = int(lo), int(hi or lo)
-    except ValueError:
-        raise OptionError("orders", "a range like 1-12", text) from None
-    if not 1 <= a <= b <= defaults.MAX_ORDER:
-        raise OptionError("orders", f"a range within 1-{defaults.MAX_ORDER}", text)
-    return list(range(a, b + 1))
-
-
 def run_model(args: argparse.Namespace) -> int:
-    from ..mimo import mimo_model
-
-    orders = [args.order] if args.orders is None else _orders(args.orders)
-    rows = [mimo_model(order=M).summary() for M in orders]
+    result = mimo_model(order=args.order, orders=args.orders)
+    rows = result.rows
     if args.json:
-        print_json(rows if args.orders else rows[0])
+        doc = result.to_dict()
+        print_json(doc["rows"] if args.orders else doc)
         return 0
     print(" M  full  minimal  zeros  RHP zeros (1/s)")
     for r in rows:
@@ -238,7 +228,6 @@ def _resume(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from ..control.qfilter import QFilter
     from ..mimo import (
         FirMatrix,
         MimoInnerLoop,
@@ -299,7 +288,7 @@ def _resume(args: argparse.Namespace) -> int:
         run = run_trials(
             plant,
             loop,
-            QFilter(order=int(q_cfg["order"]), cutoff_hz=float(q_cfg["cutoff_hz"])),
+            stored_qfilter(q_cfg),
             FirMatrix(np.asarray(l_cfg["taps"], float), tuple(l_cfg["powers"])),
             reference,
             dist,
