@@ -7,6 +7,7 @@ from typing import Any
 
 from ..api.designs import certified, check_solver, design
 from ..core import defaults
+from ..core.errors import OptionError
 from ._common import (
     add_channel_options,
     add_json_flag,
@@ -14,26 +15,29 @@ from ._common import (
     output_file,
     print_json,
 )
+from ._robust import add_robust_options, refuse_robust_options, run_robust
 
 __all__ = ["register", "run", "add_design_options", "settings_from_args"]
 
 
 def add_design_options(
-    p: argparse.ArgumentParser, mimo: bool = False, baseline: bool = True
+    p: argparse.ArgumentParser, mimo: bool = False, baseline: bool = True, robust: bool = False
 ) -> None:
     """The options of problem (38) and its solve, shared by ``design`` and ``mimo``.
 
     ``mimo``: the 4x4 short name's defaults (g, a dense certification by default);
-    ``baseline``: offer ``--no-baseline``.
+    ``baseline``: offer ``--no-baseline``; ``robust``: offer ``--method robust``.
     """
     from ..design import BACKENDS, METHODS
 
     g_default = defaults.MIMO_DESIGN_G if mimo else defaults.DESIGN_G
     p.add_argument(
         "--method",
-        choices=METHODS,
+        choices=METHODS + (("robust",) if robust else ()),
         default="proposed",
-        help="design (i), (ii), (iii) (default proposed)",
+        help="design (i), (ii), (iii)"
+        + (", or robust (see below)" if robust else "")
+        + " (default proposed)",
     )
     p.add_argument(
         "--backend",
@@ -101,8 +105,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_channel_options(p)
     p.add_argument("--order", type=int, default=defaults.ORDER, help="Bernstein order M")
-    add_design_options(p)
+    add_design_options(p, robust=True)
     _add_output_options(p)
+    add_robust_options(p)
     p.set_defaults(func=run)
 
 
@@ -140,6 +145,7 @@ def settings_from_args(args: argparse.Namespace, channels: int = 1) -> Any:
         q_order=args.q_order,
         cutoff_hz=args.cutoff_hz,
         gamma_max=args.gamma_max,
+        weight=getattr(args, "weight", defaults.DESIGN_WEIGHT),
     )
 
 
@@ -155,6 +161,11 @@ def pipeline(args: argparse.Namespace, settings: Any, loop: Any, baseline: bool)
 
 def run(args: argparse.Namespace) -> int:
     inputs, outputs = channels_from_args(args)
+    if args.method == "robust":
+        if len(inputs) > 1:
+            raise OptionError("method", "robust for one channel (4x4: not yet)", args.method)
+        return run_robust(args, settings_from_args)
+    refuse_robust_options(args)
     outcome = design(
         inputs=inputs,
         outputs=outputs,
