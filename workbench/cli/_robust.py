@@ -59,7 +59,7 @@ def add_robust_options(p: argparse.ArgumentParser) -> None:
         type=float,
         default=defaults.DESIGN_WEIGHT,
         metavar="W",
-        help="weight of the convergence term at omega_r in the cost gamma + W |Q(1 - P L)|"
+        help="weight of the convergence term at omega_r in the cost gamma + W abs(Q(1 - P L))"
         "(omega_r) of design (iii) and of the robust design, where it is traded against the "
         f"worst rod's margin (default {defaults.DESIGN_WEIGHT:g})",
     )
@@ -83,7 +83,7 @@ def add_robust_options(p: argparse.ArgumentParser) -> None:
         type=float,
         default=_Float(defaults.ROBUST_MARGIN_BOUND),
         metavar="B",
-        help="largest margin max_w |Q(1 - P L)| (all frequencies) a held-out rod may have "
+        help="largest margin max_w abs(Q(1 - P L)) (all frequencies) a held-out rod may have "
         f"(default {defaults.ROBUST_MARGIN_BOUND:g})",
     )
 
