@@ -64,6 +64,7 @@ _API = (
     "fmu_validate",
     "rig_check",
     "rig_drivers",
+    "rig_emulate",
     "salvage",
     "mimo_model",
     "load_run",

@@ -123,7 +123,9 @@ SHARED: dict[str, Call] = {
             "validate": Call("fmu_validate", "workbench.fmu.validate"),
         },
     ),
-    "rig": Steps("workbench.rig", {"check": "rig_check", "drivers": "rig_drivers"}),
+    "rig": Steps(
+        "workbench.rig", {"check": "rig_check", "drivers": "rig_drivers", "emulate": "rig_emulate"}
+    ),
 }
 
 

@@ -22,8 +22,8 @@ from workbench.cli import build_parser, main
 from workbench.cli._parser import commands
 from workbench.model.rod import models_dir
 
-#: Commands that print no JSON document of a result: servers that run until stopped.
-SERVERS = {"rig emulate", "monitor"}
+#: Commands that print no JSON document of a result: a server that runs until stopped.
+SERVERS = {"monitor"}
 #: Covered by another command's call (the short name of ``design --inputs 1,2,3,4``,
 #: ``simulate --inputs 1,2,3,4`` and their figures).
 ALIASES = {"mimo design": "design", "mimo simulate": "simulate"}
@@ -41,6 +41,7 @@ COMPARED = {
     "mimo model": "test_mimo_model",
     "rig drivers": "test_rig_drivers",
     "rig check": "test_rig_check_against_an_emulator",
+    "rig emulate": "test_rig_emulate_serves_what_the_command_says",
     "sweep": "test_sweep",
     "fmu export": "test_fmu_export_and_validate",
     "fmu validate": "test_fmu_export_and_validate",
@@ -162,6 +163,33 @@ def test_rig_check_against_an_emulator(capsys, tmp_path: Path, emulator) -> None
     result = wb.rig.check(rig=SHIPPED, host="127.0.0.1", port=emulator.port, repeats=2)
     _same(capsys, ["rig", "check", *where, "--repeats", "2"], result, tmp_path)
     assert result["heated"] is False
+
+
+def test_rig_emulate_serves_what_the_command_says() -> None:
+    """The session's document is the command's ``listening`` and ``serving`` events."""
+    import json
+    import subprocess
+    import sys
+
+    argv = ["rig", "emulate", "--rig", str(SHIPPED), "--port", "0", "--time-scale", "20"]
+    argv += ["--fault", "nan:theta_mid_2@5", "--duration", "1", "--json"]
+    proc = subprocess.run([sys.executable, "-m", "workbench.cli", *argv], capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    events = {e.pop("event"): e for e in map(json.loads, proc.stdout.splitlines())}
+    with wb.rig.emulate(rig=SHIPPED, port=0, time_scale=20, fault=["nan:theta_mid_2@5"]) as s:
+        doc = s.to_dict()
+        assert doc["host"] == "127.0.0.1" and doc["port"] > 0
+        result = wb.rig.check(rig=SHIPPED, host="127.0.0.1", port=doc["port"], repeats=2)
+        assert result["heated"] is False  # a client is served on the port the session says
+    stopped = s.stop()  # idempotent: the counts of the session that was stopped
+    command = {**events["listening"], **events["serving"]}
+    assert {k: v for k, v in doc.items() if k != "port"} == {
+        k: v for k, v in command.items() if k != "port"
+    }
+    assert set(stopped) == set(events["stopped"]) and stopped["plant_time_s"] > 0
+    with pytest.raises(ValueError, match="time_scale"):
+        wb.rig.emulate(rig=SHIPPED, port=0, time_scale=0)
 
 
 SPEC = """

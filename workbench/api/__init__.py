@@ -23,6 +23,7 @@ call                  command
 :func:`fmu_validate`  ``workbench fmu validate``
 :func:`rig_check`     ``workbench rig check``
 :func:`rig_drivers`   ``workbench rig drivers``
+:func:`rig_emulate`   ``workbench rig emulate`` (a running server)
 :func:`salvage`       ``workbench salvage``
 :func:`mimo_model`    ``workbench mimo model``
 :func:`load_run`      reading a run folder
@@ -43,6 +44,7 @@ from .result import Result
 from .runs import Run, load_run
 from .studies import Reproduction, Study, reproduce, sweep
 from .tools import (
+    EmulatorSession,
     ToolResult,
     fmu,
     fmu_export,
@@ -51,6 +53,7 @@ from .tools import (
     rig,
     rig_check,
     rig_drivers,
+    rig_emulate,
     salvage,
 )
 from .trials import TrialsResult, run, simulate
@@ -67,6 +70,7 @@ __all__ = [
     "fmu_validate",
     "rig_check",
     "rig_drivers",
+    "rig_emulate",
     "salvage",
     "mimo_model",
     "load_run",
@@ -79,6 +83,7 @@ __all__ = [
     "TrialsResult",
     "Reproduction",
     "Study",
+    "EmulatorSession",
     "ToolResult",
     "Run",
     "Picture",

@@ -23,6 +23,8 @@ __all__ = [
     "fmu_validate",
     "rig_check",
     "rig_drivers",
+    "rig_emulate",
+    "EmulatorSession",
     "salvage",
     "mimo_model",
     "mimo_orders",
@@ -179,6 +181,122 @@ def rig_drivers() -> ToolResult:
     return result
 
 
+class EmulatorSession(Result):
+    """A running rig emulator (``workbench rig emulate``): stop it, or use it in ``with``.
+
+    The document is what ``rig emulate --json`` prints as its ``listening`` and
+    ``serving`` events, in one dict: ``host``, ``port``, ``config``, ``heaters``,
+    ``watchdog_s`` (s), ``plant``, ``time_scale`` and ``faults``.
+
+    Attributes
+    ----------
+    emulator : workbench.rig.emulator.Emulator
+        The emulator itself (its state, its registers).
+    stopped : dict or None
+        After ``stop()``: the ``stopped`` event's fields (``heater_commands``,
+        ``watchdog_trips``, ``plant_time_s`` in s of plant time).
+    """
+
+    emulator: Any
+    stopped: dict[str, Any] | None = None
+
+    def stop(self) -> dict[str, Any]:
+        """Stop serving (idempotent); the ``stopped`` event's fields."""
+        if self.stopped is None:
+            self.emulator.stop()
+            st = self.emulator.state()
+            self.stopped = {
+                "heater_commands": st.commands,
+                "watchdog_trips": st.watchdog_trips,
+                "plant_time_s": st.time,
+            }
+        return self.stopped
+
+    def __enter__(self) -> EmulatorSession:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def rig_emulate(
+    *,
+    rig: str | os.PathLike[str] | None = None,
+    host: str = "127.0.0.1",
+    port: int | None = None,
+    plant: str = "pde",
+    time_scale: float = 1.0,
+    noise: float = defaults.NOISE_STD,
+    seed: int = defaults.SEED,
+    fault: list[str] | tuple[str, ...] = (),
+    sample_time: float = defaults.SAMPLE_TIME,
+    ambient: float = defaults.EMULATOR_AMBIENT,
+    log: Any = None,
+) -> EmulatorSession:
+    """Serve a rig configuration's register map over Modbus TCP, on a simulated rod.
+
+    Parameters
+    ----------
+    rig : str or path-like, optional
+        The rig configuration (TOML; default the package's ``models/rig_modbus.toml``).
+    host : str
+        Address to bind to (127.0.0.1 by default).
+    port : int, optional
+        Port; the configuration's by default, 0 for any free one (the session's ``port``).
+    plant : str
+        The simulated rod behind the registers (``pde``, ``midr:M``, ``design``).
+    time_scale : float
+        Plant seconds per wall second (1 to 1e6).
+    noise : float
+        Measurement noise standard deviation, K.
+    seed : int
+        Seed of the noise.
+    fault : sequence of str
+        Faults to inject (``freeze:SENSOR@K``, ``nan:SENSOR@K``, ``overtemp@K`` and the
+        others of ``rig emulate --fault``).
+    sample_time : float
+        The rig's T_s, s.
+    ambient : float
+        The lab's ambient temperature, degC.
+    log : callable, optional
+        Called with each line the emulator reports (default: none).
+
+    Returns
+    -------
+    EmulatorSession
+        Started and serving; ``to_dict()`` is the ``listening`` and ``serving`` events.
+    """
+    from ..core.errors import check_range
+    from ..plants.drivers import read_config
+    from ..rig.emulator import Emulator, parse_fault
+    from ..rig.modbus.config import parse
+
+    config = parse(*read_config(os.fspath(rig) if rig is not None else defaults.RIG_CONFIG))
+    names = [config.ambient.name, *(s.name for s in config.sensors)]
+    faults = [parse_fault(f, names) for f in fault]
+    check_range("time_scale", time_scale, defaults.MIN_TIME_SCALE, 1e6)
+    check_range("sample_time", sample_time, 1e-3, 3600.0, unit="s")
+    emulator = Emulator(
+        config, plant=plant, host=host, port=port, time_scale=time_scale, noise=noise,
+        seed=seed, faults=faults, sample_time=sample_time, ambient=ambient,
+        log=log or (lambda line: None),
+    )  # fmt: skip
+    bound = emulator.start()
+    doc = {
+        "host": host,
+        "port": bound,
+        "config": config.source,
+        "heaters": config.segments,
+        "watchdog_s": config.connection.watchdog,
+        "plant": plant,
+        "time_scale": time_scale,
+        "faults": list(fault),
+    }
+    session = EmulatorSession(doc, emulator=emulator)
+    session.command = "workbench rig emulate"
+    return session
+
+
 def _takes_repeats(plant: object) -> bool:
     try:
         return "repeats" in inspect.signature(plant.check).parameters  # type: ignore[attr-defined]
@@ -322,4 +440,4 @@ def mimo_model(*, order: int = defaults.ORDER, orders: str | None = None) -> Too
 #: ``wb.api.fmu.export(...)``, ``wb.api.fmu.validate(...)``
 fmu = SimpleNamespace(export=fmu_export, validate=fmu_validate)
 #: ``wb.api.rig.check(...)``, ``wb.api.rig.drivers()``
-rig = SimpleNamespace(check=rig_check, drivers=rig_drivers)
+rig = SimpleNamespace(check=rig_check, drivers=rig_drivers, emulate=rig_emulate)

@@ -196,49 +196,30 @@ def run_check(args: argparse.Namespace) -> int:
 
 def run_emulate(args: argparse.Namespace) -> int:
     """Serve the register map until Ctrl-C, SIGTERM or --duration."""
-    from ..plants.drivers import read_config
-    from ..rig.emulator import Emulator, parse_fault
-    from ..rig.modbus.config import parse
+    from ..api.tools import rig_emulate
 
-    config = parse(*read_config(args.rig or defaults.RIG_CONFIG))
-    names = [config.ambient.name, *(s.name for s in config.sensors)]
-    faults = [parse_fault(f, names) for f in args.fault]
     duration = None
     if args.duration is not None:
         duration = check_range("duration", args.duration, 0.0, 1e6, low_open=True, unit="s")
-    check_range("time_scale", args.time_scale, defaults.MIN_TIME_SCALE, 1e6)
-    check_range("sample_time", args.sample_time, 1e-3, 3600.0, unit="s")
     as_json = bool(getattr(args, "json", False))
 
     def event(kind: str, line: str, **fields: object) -> None:
         _say(json.dumps({"event": kind, **fields}) if as_json else line)
 
-    emulator = Emulator(
-        config,
-        plant=args.plant,
-        host=args.host,
-        port=args.port,
-        time_scale=args.time_scale,
-        noise=args.noise,
-        seed=args.seed,
-        faults=faults,
-        sample_time=args.sample_time,
-        ambient=args.ambient,
+    session = rig_emulate(
+        rig=args.rig, host=args.host, port=args.port, plant=args.plant,
+        time_scale=args.time_scale, noise=args.noise, seed=args.seed, fault=args.fault,
+        sample_time=args.sample_time, ambient=args.ambient,
         log=lambda line: event("emulator", f"emulator: {line}", message=line),
-    )
-    port = emulator.start()
-    event("listening", f"listening on {args.host}:{port}", host=args.host, port=port)
+    )  # fmt: skip
+    doc = session.to_dict()
+    event("listening", f"listening on {doc['host']}:{doc['port']}", **_pick(doc, LISTENING))
     event(
         "serving",
-        f"serving {config.source} ({config.segments} heaters, watchdog "
-        f"{config.connection.watchdog:g} s) over plant {args.plant} at time-scale "
-        f"{args.time_scale:g}",
-        config=config.source,
-        heaters=config.segments,
-        watchdog_s=config.connection.watchdog,
-        plant=args.plant,
-        time_scale=args.time_scale,
-        faults=list(args.fault),
+        f"serving {doc['config']} ({doc['heaters']} heaters, watchdog "
+        f"{doc['watchdog_s']:g} s) over plant {doc['plant']} at time-scale "
+        f"{doc['time_scale']:g}",
+        **{k: v for k, v in doc.items() if k not in LISTENING},
     )
     t_end = None if duration is None else time.monotonic() + duration
     try:
@@ -247,16 +228,17 @@ def run_emulate(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        emulator.stop()
-    st = emulator.state()
-    event(
-        "stopped",
-        "stopped",
-        heater_commands=st.commands,
-        watchdog_trips=st.watchdog_trips,
-        plant_time_s=st.time,
-    )
+        stopped = session.stop()
+    event("stopped", "stopped", **stopped)
     return 0
+
+
+#: The fields of the ``listening`` event (the rest of the session's document is ``serving``).
+LISTENING = ("host", "port")
+
+
+def _pick(doc: dict, keys: tuple[str, ...]) -> dict:
+    return {k: doc[k] for k in keys}
 
 
 def _say(line: str) -> None:
