@@ -65,6 +65,7 @@ _API = (
     "rig_check",
     "rig_drivers",
     "rig_emulate",
+    "monitor",
     "salvage",
     "mimo_model",
     "load_run",

@@ -1,9 +1,11 @@
 """The API's calls under the names of the packages they share a name with.
 
-``wb.model(...)``, ``wb.design(...)``, ``wb.sweep(...)`` and ``wb.reproduce(...)`` are
+``wb.model(...)``, ``wb.design(...)``, ``wb.sweep(...)``, ``wb.monitor(...)`` and
+``wb.reproduce(...)`` are
 calls of :mod:`workbench.api`, and ``wb.fmu.export(...)``, ``wb.fmu.validate(...)``,
 ``wb.rig.check(...)`` too; yet ``workbench.model``, ``workbench.design``,
-``workbench.sweep``, ``workbench.fmu`` and ``workbench.rig`` are layer packages (and
+``workbench.sweep``, ``workbench.monitor``, ``workbench.fmu`` and ``workbench.rig`` are
+layer packages (and
 ``workbench.reproduce`` an old import path), which Python sets as attributes of
 ``workbench`` when they are imported. The package's module class therefore carries a
 property for each such name: it gives a :class:`Call`, which is the API call when called
@@ -116,6 +118,7 @@ SHARED: dict[str, Call] = {
     "design": Call("design", "workbench.design"),
     "sweep": Call("sweep", "workbench.sweep"),
     "reproduce": Call("reproduce", "workbench.reproduce"),
+    "monitor": Call("monitor", "workbench.monitor"),
     "fmu": Steps(
         "workbench.fmu",
         {

@@ -12,6 +12,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -22,8 +23,9 @@ from workbench.cli import build_parser, main
 from workbench.cli._parser import commands
 from workbench.model.rod import models_dir
 
-#: Commands that print no JSON document of a result: a server that runs until stopped.
-SERVERS = {"monitor"}
+#: Commands that print no JSON document of a result (none: the servers' calls return a
+#: running session whose document is what the command prints first).
+SERVERS: set[str] = set()
 #: Covered by another command's call (the short name of ``design --inputs 1,2,3,4``,
 #: ``simulate --inputs 1,2,3,4`` and their figures).
 ALIASES = {"mimo design": "design", "mimo simulate": "simulate"}
@@ -42,6 +44,7 @@ COMPARED = {
     "rig drivers": "test_rig_drivers",
     "rig check": "test_rig_check_against_an_emulator",
     "rig emulate": "test_rig_emulate_serves_what_the_command_says",
+    "monitor": "test_monitor_serves_what_the_command_says",
     "sweep": "test_sweep",
     "fmu export": "test_fmu_export_and_validate",
     "fmu validate": "test_fmu_export_and_validate",
@@ -190,6 +193,38 @@ def test_rig_emulate_serves_what_the_command_says() -> None:
     assert set(stopped) == set(events["stopped"]) and stopped["plant_time_s"] > 0
     with pytest.raises(ValueError, match="time_scale"):
         wb.rig.emulate(rig=SHIPPED, port=0, time_scale=0)
+
+
+def test_monitor_serves_what_the_command_says(tmp_path: Path) -> None:
+    """The session's document is the command's ``--json`` line; the page it names is served."""
+    import signal
+    import subprocess
+    import sys
+
+    import httpx
+
+    run = wb.simulate(plant="design", trials=1, grid=100, out=tmp_path / "runs" / "r1")
+    argv = [sys.executable, "-m", "workbench.cli", "monitor", str(run.run_dir), "--port", "0"]
+    proc = subprocess.Popen([*argv, "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    try:
+        line = proc.stdout.readline()  # printed once bound; the process then serves
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=60)
+    command = json.loads(line)
+    with wb.monitor(run.run_dir, port=0) as session:
+        doc = session.to_dict()
+        assert doc["url"].startswith("http://127.0.0.1:")
+        page = httpx.get(doc["pages"]["r1"], timeout=30)
+        assert page.status_code == 200 and page.text.startswith("<!doctype html>")
+    with pytest.raises(httpx.HTTPError):  # stopped: nothing listens there any more
+        httpx.get(doc["url"], timeout=5)
+
+    def without_port(d: dict) -> dict:
+        return json.loads(re.sub(r"127\.0\.0\.1:\d+", "127.0.0.1:PORT", json.dumps(d)))
+
+    assert without_port(doc) == without_port(command)
 
 
 SPEC = """

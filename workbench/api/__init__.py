@@ -24,6 +24,7 @@ call                  command
 :func:`rig_check`     ``workbench rig check``
 :func:`rig_drivers`   ``workbench rig drivers``
 :func:`rig_emulate`   ``workbench rig emulate`` (a running server)
+:func:`monitor`       ``workbench monitor`` (a running server)
 :func:`salvage`       ``workbench salvage``
 :func:`mimo_model`    ``workbench mimo model``
 :func:`load_run`      reading a run folder
@@ -45,11 +46,13 @@ from .runs import Run, load_run
 from .studies import Reproduction, Study, reproduce, sweep
 from .tools import (
     EmulatorSession,
+    MonitorSession,
     ToolResult,
     fmu,
     fmu_export,
     fmu_validate,
     mimo_model,
+    monitor,
     rig,
     rig_check,
     rig_drivers,
@@ -71,6 +74,7 @@ __all__ = [
     "rig_check",
     "rig_drivers",
     "rig_emulate",
+    "monitor",
     "salvage",
     "mimo_model",
     "load_run",
@@ -84,6 +88,7 @@ __all__ = [
     "Reproduction",
     "Study",
     "EmulatorSession",
+    "MonitorSession",
     "ToolResult",
     "Run",
     "Picture",

@@ -25,6 +25,9 @@ __all__ = [
     "rig_drivers",
     "rig_emulate",
     "EmulatorSession",
+    "monitor",
+    "monitor_settings",
+    "MonitorSession",
     "salvage",
     "mimo_model",
     "mimo_orders",
@@ -294,6 +297,99 @@ def rig_emulate(
     }
     session = EmulatorSession(doc, emulator=emulator)
     session.command = "workbench rig emulate"
+    return session
+
+
+def monitor_settings(
+    run_dirs: Any = (),
+    root: str | os.PathLike[str] | None = None,
+    host: str = defaults.MONITOR_HOST,
+    port: int = defaults.MONITOR_PORT,
+    linger: float | None = None,
+) -> Any:  # a MonitorSettings
+    """The monitor's settings as ``workbench monitor`` makes them (its packages checked)."""
+    from ..core.errors import RunFailure
+
+    try:
+        import aiohttp  # noqa: F401
+        import aiohttp_sse  # noqa: F401
+        import plotly  # noqa: F401
+    except ImportError as exc:
+        raise RunFailure(
+            f"the monitor needs its packages (missing {exc.name}): pip install 'workbench[monitor]'"
+        ) from None
+    from ..monitor import MonitorSettings
+
+    dirs = [Path(d) for d in ([run_dirs] if isinstance(run_dirs, (str, os.PathLike)) else run_dirs)]
+    if root is None:
+        if dirs:
+            parents = [os.path.realpath(d.parent) for d in dirs]
+            try:
+                root = Path(os.path.commonpath(parents))
+            except ValueError:
+                root = Path.cwd()
+        else:
+            runs = Path(defaults.RUNS_DIR)
+            root = runs if runs.is_dir() else Path.cwd()
+    return MonitorSettings(root=Path(root), runs=tuple(dirs), host=host, port=port, linger=linger)
+
+
+class MonitorSession(Result):
+    """The monitor served from a thread of this process: stop it, or use it in ``with``.
+
+    The document is what ``workbench monitor --json`` prints: ``url``, ``root`` and
+    ``pages`` (the page of each folder given).
+
+    Attributes
+    ----------
+    server : workbench.monitor.server.Background
+        The server.
+    """
+
+    server: Any
+
+    def stop(self) -> None:
+        """Stop serving (idempotent)."""
+        self.server.stop()
+
+    def __enter__(self) -> MonitorSession:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def monitor(
+    run_dirs: Any = (),
+    *,
+    root: str | os.PathLike[str] | None = None,
+    host: str = defaults.MONITOR_HOST,
+    port: int = defaults.MONITOR_PORT,
+) -> MonitorSession:
+    """Serve the read-only live page of run and study folders, from a thread of this process.
+
+    Parameters
+    ----------
+    run_dirs : path-like or sequence of path-like
+        Run or study folders to list (default: every one found under ``root``).
+    root : str or path-like, optional
+        The folder whose run and study folders may be shown, nothing outside it (default:
+        the folder of the ``run_dirs``, else ``./runs`` if it exists, else the current one).
+    host : str
+        Address to bind to (127.0.0.1: this machine only).
+    port : int
+        TCP port (0: any free one, in the document's ``url``).
+
+    Returns
+    -------
+    MonitorSession
+        Serving; ``to_dict()`` is what ``workbench monitor --json`` prints.
+    """
+    from ..monitor.server import Background
+
+    server = Background(monitor_settings(run_dirs, root, host, port))
+    session = MonitorSession(dict(server.doc), server=server)
+    session.command = "workbench monitor"
     return session
 
 

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
-from pathlib import Path
 
 from ..core import defaults
 from ._common import add_json_flag
@@ -61,41 +59,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _root(args: argparse.Namespace) -> Path:
-    if args.root is not None:
-        return Path(args.root)
-    if args.run_dir:
-        parents = [os.path.realpath(Path(d).parent) for d in args.run_dir]
-        try:
-            return Path(os.path.commonpath(parents))
-        except ValueError:
-            return Path.cwd()
-    runs = Path(defaults.RUNS_DIR)
-    return runs if runs.is_dir() else Path.cwd()
-
-
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from ..core.errors import RunFailure
+    from ..api.tools import monitor_settings
+    from ..monitor import serve
 
-    try:
-        import aiohttp  # noqa: F401
-        import aiohttp_sse  # noqa: F401
-        import plotly  # noqa: F401
-    except ImportError as exc:
-        raise RunFailure(
-            f"the monitor needs its packages (missing {exc.name}): pip install 'workbench[monitor]'"
-        ) from None
-    from ..monitor import MonitorSettings, serve
-
-    settings = MonitorSettings(
-        root=_root(args),
-        runs=tuple(Path(d) for d in args.run_dir),
-        host=args.host,
-        port=args.port,
-        linger=args.linger,
-    )
+    settings = monitor_settings(args.run_dir, args.root, args.host, args.port, args.linger)
     serve(settings, as_json=args.json)
     sys.stderr.write("workbench monitor: stopped\n")
     return 0

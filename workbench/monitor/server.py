@@ -20,7 +20,7 @@ from .app import MonitorSettings, accept_hosts, build_app, is_loopback, runs_end
 from .index import is_run_folder
 from .paths import relative
 
-__all__ = ["serve", "url_of", "OPEN_WARNING"]
+__all__ = ["serve", "url_of", "Background", "OPEN_WARNING"]
 
 #: Printed when the monitor binds to an address other hosts can reach.
 OPEN_WARNING = (
@@ -37,9 +37,8 @@ def url_of(host: str, port: int, path: str = "/") -> str:
     return f"http://{h}:{port}{path}"
 
 
-async def _serve(
-    settings: MonitorSettings, out: TextIO, err: TextIO, as_json: bool = False
-) -> None:
+async def _open(settings: MonitorSettings, err: TextIO) -> tuple[object, object, dict]:
+    """Bind and start the application: ``(runner, app, doc)``, doc the URLs (``--json``)."""
     from aiohttp import web
 
     app = build_app(settings)
@@ -73,13 +72,18 @@ async def _serve(
         rel = relative(root, p)
         kind = "run" if is_run_folder(p) else "study"
         pages[rel] = url_of(settings.host, port, f"/{kind}/{rel}")
+    return runner, app, {"url": url_of(settings.host, port), "root": str(root), "pages": pages}
+
+
+async def _serve(
+    settings: MonitorSettings, out: TextIO, err: TextIO, as_json: bool = False
+) -> None:
+    runner, app, doc = await _open(settings, err)
     if as_json:  # one line for a script: where the monitor and each folder's page are
-        doc = {"url": url_of(settings.host, port), "root": str(root), "pages": pages}
         out.write(json.dumps(doc) + "\n")
     else:
-        home = url_of(settings.host, port)
-        out.write(f"workbench monitor: {home} (root {root}; Ctrl-C to stop)\n")
-        for rel, url in pages.items():
+        out.write(f"workbench monitor: {doc['url']} (root {doc['root']}; Ctrl-C to stop)\n")
+        for rel, url in doc["pages"].items():
             out.write(f"  {rel}: {url}\n")
     out.flush()
     loop = asyncio.get_running_loop()
@@ -96,7 +100,68 @@ async def _serve(
             loop.remove_signal_handler(s)
         if linger is not None:
             linger.cancel()
-        await runner.cleanup()
+        await runner.cleanup()  # type: ignore[attr-defined]
+
+
+class Background:
+    """The monitor served from a thread of this process (a notebook's), until :meth:`stop`.
+
+    Parameters
+    ----------
+    settings : MonitorSettings
+        Root, folders, address, port (0: any free one).
+    err : text stream, optional
+        Where a warning goes (an address other hosts can reach), stderr by default.
+
+    Attributes
+    ----------
+    doc : dict
+        ``url``, ``root`` and ``pages``: what ``workbench monitor --json`` prints.
+    """
+
+    def __init__(self, settings: MonitorSettings, err: TextIO | None = None) -> None:
+        import threading
+
+        self._loop = asyncio.new_event_loop()
+        self._ready = threading.Event()
+        self._failed: BaseException | None = None
+        self._stop: asyncio.Event | None = None
+        self.doc: dict = {}
+        self._thread = threading.Thread(
+            target=self._main, args=(settings, err or sys.stderr), name="monitor", daemon=True
+        )
+        self._thread.start()
+        if not self._ready.wait(60.0):  # pragma: no cover - a bind takes milliseconds
+            raise RuntimeError("the monitor did not start within 60 s")
+        if self._failed is not None:
+            raise self._failed
+
+    def _main(self, settings: MonitorSettings, err: TextIO) -> None:
+        asyncio.set_event_loop(self._loop)
+        try:
+            self._loop.run_until_complete(self._run(settings, err))
+        finally:
+            self._loop.close()
+
+    async def _run(self, settings: MonitorSettings, err: TextIO) -> None:
+        try:
+            runner, _, self.doc = await _open(settings, err)
+        except BaseException as exc:  # the bind's OptionError, raised in the caller's thread
+            self._failed = exc
+            self._ready.set()
+            return
+        self._stop = asyncio.Event()
+        self._ready.set()
+        try:
+            await self._stop.wait()
+        finally:
+            await runner.cleanup()  # type: ignore[attr-defined]
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """Stop serving: the streams ended, the connections closed (waits up to ``timeout`` s)."""
+        if self._thread.is_alive() and self._stop is not None:
+            self._loop.call_soon_threadsafe(self._stop.set)
+        self._thread.join(timeout)
 
 
 async def _linger(app: object, seconds: float, stop: asyncio.Event) -> None:
