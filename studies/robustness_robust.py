@@ -74,12 +74,15 @@ def first_below(rms: np.ndarray, threshold: float = 0.1) -> float:
     return float(below[0] + 1) if below.size else float("nan")
 
 
-def main() -> int:
+DEFAULT_OUT = Path(__file__).resolve().parent / "out" / "robustness_robust"
+
+
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="studies/out/robustness_robust")
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
     ap.add_argument("--rods", type=int, default=1000, help="held-out rods (margins; 0: none)")
     ap.add_argument("--trials-rods", type=int, default=50, help="rods with 10 trials on pde")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     u = parse_uncertainty(DEFAULT_UNCERTAINTY, "default")

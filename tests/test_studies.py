@@ -45,6 +45,7 @@ def test_every_study_writes_where_gitignore_covers():
         "fmu_cosim",
         "ilc_trials",
         "mimo_ilc",
+        "robustness_robust",
     ]
     ignored = (STUDIES.parent / ".gitignore").read_text().split()
     assert "studies/out/" in ignored

@@ -100,7 +100,9 @@ def scalar_data(
     # stack @ T is U, orthonormal to rounding (a_st @ T would lose cond(stack) * eps)
     u = u[:, keep]
     A = u[: 2 * K].reshape(2, K, r)
-    if settings.bounded:
+    if settings.bounded and bound is None:  # every row: the array as it always was (the
+        F = (u[2 * K :] * settings.g).reshape(2, K, r)  # BLAS calls after see the same bits)
+    elif settings.bounded:
         F = np.zeros((2, K, r))
         F[:, on] = (u[2 * K :] * settings.g).reshape(2, int(on.sum()), r)
     else:

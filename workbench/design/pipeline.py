@@ -164,7 +164,7 @@ def solve_on_grid(
         Not ``success`` (with the solver's status) when no taps were found.
     """
     if problem.m == 1:
-        from .solve import solve
+        from . import solve  # the package's (what a caller patches)
 
         return solve(problem, backend, solver)
     cert = certify_dense(problem, backend, solver, frequencies=problem.settings.grid)
