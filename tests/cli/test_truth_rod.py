@@ -129,3 +129,18 @@ def test_a_resumed_run_keeps_its_truth_rod_and_refuses_a_new_one(capsys, tmp_pat
         rms[name] = json.loads(stdout)["rms"]
     # trial 1 is the folder's; trial 2 ran on the recorded truth rod again, not the nominal one
     assert rms["run"][0] == rms["nominal"][0] and abs(rms["run"][1] - rms["nominal"][1]) > 1e-3
+
+
+def test_the_api_takes_the_truth_rod_as_the_command_line_does(capsys, tmp_path, monkeypatch):
+    """``wb.simulate(truth_param=...)`` gives the command's ``--json`` and config.json."""
+    import workbench as wb
+
+    monkeypatch.chdir(tmp_path)
+    by_cli, cfg = _simulate(capsys, tmp_path, "cli", "--truth-param", "specific_heat=120%")
+    by_api = wb.simulate(plant="midr:3", trials=2, truth_param={"specific_heat": "120%"},
+                         out=tmp_path / "api")  # fmt: skip
+    assert by_api["rms"] == pytest.approx(by_cli["rms"], rel=1e-12)
+    stored = json.loads((tmp_path / "api" / "config.json").read_text())
+    assert stored["truth_rod"] == cfg["truth_rod"]
+    with pytest.raises(ValueError, match="truth_param must be NAME=VALUE"):
+        wb.simulate(plant="midr:3", trials=1, truth_param=["viscosity=1"], out=tmp_path / "x")

@@ -40,7 +40,7 @@ RUN_OPTIONS = (
     "design", "inputs", "outputs", "taps", "grid", "backend", "trials", "plant", "seed",
     "map", "fmu_isolation", "noise", "reference", "u_min", "u_max", "disturbance_heat_flow",
     "disturbance_from_trial", "disturbance_start", "ambient_rise", "threshold", "out", "law",
-    "law_param", "q_padding",
+    "law_param", "q_padding", "truth_rod", "truth_param",
 )  # fmt: skip
 
 
@@ -117,8 +117,11 @@ def _execute(command: str, options: dict[str, Any]) -> TrialsResult:
     for name in ("reference", "map", "resume", "rig"):
         if options.get(name) is not None:
             options[name] = os.fspath(options[name])
-    if isinstance(options.get("law_param"), dict):
-        options["law_param"] = [f"{k}={v}" for k, v in options["law_param"].items()]
+    for name in ("law_param", "truth_param"):
+        if isinstance(options.get(name), dict):
+            options[name] = [f"{k}={v}" for k, v in options[name].items()]
+    if options.get("truth_rod") is not None:
+        options["truth_rod"] = os.fspath(options["truth_rod"])
     defaults_of = {
         name: p.default
         for name, p in inspect.signature(run).parameters.items()
@@ -151,6 +154,14 @@ _COMMON_DOC = """
         Taps s of L (default 10).
     grid : int, optional
         Frequencies of the design grid (default 1000).
+    truth_rod : str or path-like, optional
+        Rod file (TOML, as ``models/paper_rod.toml``) of the simulated plant: the truth
+        plant's rod, while the design and the inner loop stay on the nominal rod
+        (recorded in ``config.json`` as ``truth_rod``).
+    truth_param : mapping or sequence of str, optional
+        Parameters of the truth rod: ``{{"convection": 180.0}}`` in SI units or
+        ``{{"convection": "120%"}}`` of the rod's value (``NAME=VALUE`` texts as the command
+        line takes them also do).
     q_padding : str
         End handling of the zero-phase Q-filter on a trial: ``odd`` (default, MATLAB's
         ``filtfilt``: the learned input's first sample has a mode that does not decay,
@@ -247,6 +258,8 @@ def simulate(
     taps: int | None = None,
     grid: int | None = None,
     q_padding: str = defaults.QFILTER_PADDING,
+    truth_rod: str | os.PathLike[str] | None = None,
+    truth_param: dict[str, float | str] | Sequence[str] | None = None,
     map: str | os.PathLike[str] | None = None,
     fmu_isolation: str = defaults.FMU_ISOLATION,
     noise: float = defaults.NOISE_STD,
@@ -283,6 +296,8 @@ def run(
     taps: int | None = None,
     grid: int | None = None,
     q_padding: str = defaults.QFILTER_PADDING,
+    truth_rod: str | os.PathLike[str] | None = None,
+    truth_param: dict[str, float | str] | Sequence[str] | None = None,
     map: str | os.PathLike[str] | None = None,
     fmu_isolation: str = defaults.FMU_ISOLATION,
     noise: float = defaults.NOISE_STD,
