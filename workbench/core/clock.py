@@ -23,14 +23,12 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from typing import Protocol, runtime_checkable
 
 from . import defaults
 from .errors import check_positive, check_range
 
-__all__ = ["Clock", "MonotonicClock", "ScaledClock", "VirtualClock", "Pacer", "idle_work"]
+__all__ = ["Clock", "MonotonicClock", "ScaledClock", "VirtualClock", "Pacer"]
 
 #: Longest single wall-clock sleep, s: a long wait is cut into pieces of this size
 #: so that the process stays responsive (and a signal handler runs promptly).
@@ -139,31 +137,6 @@ class VirtualClock:
         return f"VirtualClock(t={self.now():g})"
 
 
-_idle = threading.local()
-
-
-@contextmanager
-def idle_work(work: Callable[[], None]) -> Iterator[None]:
-    """Run ``work()`` in the spare time before the deadlines of every :class:`Pacer` here.
-
-    Within the block, each :meth:`Pacer.wait` of this thread that finds at least
-    :data:`IDLE_FRACTION` of a sample time left before its deadline calls
-    ``work()`` first, then sleeps the rest. The runner streams the samples into
-    the run folder this way: after the plant has written the heaters and before
-    it reads the sensors, never between the reading and the next command.
-    """
-    previous = getattr(_idle, "work", None)
-    _idle.work = work
-    try:
-        yield
-    finally:
-        _idle.work = previous
-
-
-#: Least time left before a deadline, as a fraction of T_s, in which idle work is done.
-IDLE_FRACTION = 0.25
-
-
 class Pacer:
     """Samples on the absolute deadlines ``t0 + k T_s`` of a clock.
 
@@ -220,9 +193,6 @@ class Pacer:
             (the sample is then taken at once, not skipped).
         """
         deadline = self.deadline(k)
-        work = getattr(_idle, "work", None)
-        if work is not None and deadline - self.clock.now() >= IDLE_FRACTION * self.sample_time:
-            work()
         self.clock.sleep_until(deadline)
         now = self.clock.now()
         return now - self.t0, now > deadline + self.tolerance

@@ -310,10 +310,6 @@ COOLDOWN_PAUSE = 600.0
 COOLDOWN_AVERAGE = 30.0
 #: Shortest interval between two progress lines, s of wall time.
 PROGRESS_INTERVAL = 2.0
-#: Samples of a real-time plant are flushed into the run folder as they arrive, at most
-#: every STREAM_INTERVAL s of wall time (those arriving faster are flushed together): on the
-#: rig (T_s = 1 s) each sample on its own, so that a SIGKILL loses at most the last one.
-STREAM_INTERVAL = 0.1
 __all__ += [
     "COOLDOWN",
     "COOLDOWN_TOLERANCE",
@@ -322,7 +318,6 @@ __all__ += [
     "COOLDOWN_PAUSE",
     "COOLDOWN_AVERAGE",
     "PROGRESS_INTERVAL",
-    "STREAM_INTERVAL",
 ]
 
 # -- run folders: ownership, heartbeat, space (workbench.runfolder, issue 8) ---
