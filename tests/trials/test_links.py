@@ -80,10 +80,18 @@ def _interrupted_run(folder: Path, trials: int = 2) -> None:
 
 
 def _plant(folder: Path, name: str, victim: Path) -> None:
+    """Put a link to ``victim`` at ``name``; a live store's heartbeat may rename its own file
+    back between the unlink and the link, so the planting is tried again (up to 100 times)."""
     path = folder / name
-    if os.path.lexists(path):
-        path.unlink()
-    path.symlink_to(victim)
+    for _ in range(100):
+        if os.path.lexists(path):
+            path.unlink()
+        try:
+            path.symlink_to(victim)
+            return
+        except FileExistsError:
+            continue
+    raise AssertionError(f"could not plant a link at {path}")
 
 
 @pytest.mark.parametrize("name", NAMES)
