@@ -145,6 +145,23 @@ def test_the_store_is_not_opened_through_a_link(tmp_path):
     assert victim.read_bytes() == b""
 
 
+def test_a_closed_store_is_one_file_that_a_read_only_reader_leaves_alone(tmp_path):
+    import sqlite3
+
+    store = TaskStore(tmp_path / "tasks.sqlite")
+    store.set_meta("spec", "x")
+    store.close()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tasks.sqlite"]
+    db = sqlite3.connect(f"file:{tmp_path / 'tasks.sqlite'}?mode=ro", uri=True)
+    assert db.execute("SELECT value FROM meta").fetchall() == [("x",)]
+    db.close()
+    # a WAL database would have made -wal and -shm here (a monitor's read of a finished study)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tasks.sqlite"]
+    again = TaskStore(tmp_path / "tasks.sqlite")  # a resume opens it in WAL mode again
+    assert again.meta("spec") == "x"
+    again.close()
+
+
 RESUME_SPEC = SPEC.replace('"workers"', '"twice"').replace("num = 12", "num = 10")
 
 

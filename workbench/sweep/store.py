@@ -88,7 +88,18 @@ class TaskStore:
         )
 
     def close(self) -> None:
-        """Close the database."""
+        """Close the database, leaving it as one file.
+
+        The journal is switched back from WAL first, so that a reader that opens the
+        closed study (the monitor, read-only) finds no WAL header and makes no ``-wal``
+        or ``-shm`` file in the folder. When a reader holds it at that moment the switch
+        is skipped: SQLite then removes the side files with the last connection.
+        """
+        try:
+            self._db.execute("PRAGMA busy_timeout=200")
+            self._db.execute("PRAGMA journal_mode=DELETE")
+        except sqlite3.Error:
+            pass  # a reader at this instant: the database stays in WAL mode, still whole
         self._db.close()
 
     def new_session(self, executor: str) -> int:
