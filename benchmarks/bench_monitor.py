@@ -62,8 +62,9 @@ SCALE = 20.0
 DELAY_TARGET = 1.0  # s
 LATENESS_TARGET = 1e-3  # s
 OBSERVE_EVERY = 0.002  # s
-#: Cool-down pause between trials, plant s (8 s of wall time at 20x: the monitor starts then).
-PAUSE = 160.0
+#: Cool-down pause between trials, plant s (20 s of wall time at 20x: the monitor starts and
+#: the clients connect then, before the monitored trial begins, also on a loaded machine).
+PAUSE = 400.0
 
 
 def _wb(*args: str) -> list[str]:
@@ -192,6 +193,9 @@ async def _clients(url: str, n: int, stop: Any, ready: Any) -> list[tuple[int, i
 
 
 def _client_process(url: str, n: int, stop: Any, ready: Any, out: Any) -> None:
+    # the 50 clients stand for browsers on the lab's other machines: here they share the
+    # run's two cores, so they take only what the run, the emulator and the monitor leave
+    os.nice(19)
     out.put(asyncio.run(_clients(url, n, stop, ready)))
 
 
@@ -318,6 +322,8 @@ def rows(quick: bool = False) -> list[Row]:
     per = [f"{k} {kind} {1e3 * np.median(late[k]):.2f}/{1e3 * np.percentile(late[k], 95):.1f}"
            for k, kind in enumerate(order, 1)]  # fmt: skip
     print("  lateness per trial (B: no monitor, M: monitor), median/p95 ms: " + ", ".join(per))
+    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    print(f"  load average at the end (1, 5, 15 min): {load}")
     med_b, med_m = float(np.median(base)), float(np.median(mon_l))
     p95_b, p95_m = float(np.percentile(base, 95)), float(np.percentile(mon_l, 95))
     print(f"  run lateness (wall): without the monitor median {1e3 * med_b:.2f} ms, "

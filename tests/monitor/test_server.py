@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 from httpx_sse import connect_sse
 
+from workbench.core import defaults
 from workbench.monitor.app import is_loopback
 from workbench.runfolder import RunStore, load_run
 
@@ -128,6 +129,32 @@ def test_paths_outside_the_root_are_refused_and_nothing_is_ever_written(world, m
     assert _tree(root) == before and _tree(outside) == before_out
 
 
+def test_a_folder_whose_files_are_links_out_of_the_root_is_not_read(world, monitors):
+    root, outside = world
+    secret = outside / "run-y"
+    shutil.copytree(outside / "run-x", secret)
+    config = json.loads((secret / "config.json").read_text())
+    (secret / "config.json").write_text(json.dumps({**config, "plant": "rig:SECRET"}))
+    planted = root / "filelinks"
+    planted.mkdir()
+    for name in sorted(p.name for p in secret.iterdir()):  # the folder is real, its files links
+        os.symlink(secret / name, planted / name)
+    before_out = _tree(outside)
+    m = monitors("--root", str(root))
+    status, body = _raw(m.port, "GET", "/api/run/filelinks")
+    assert b"SECRET" not in body and b"data:" not in body
+    if status == 200:
+        panels = json.loads(body)["panels"]
+        assert panels["state"] == "refused" and "symbolic link" in panels["error"]
+    status, body = _raw(m.port, "GET", "/api/index")
+    assert status == 200 and b"SECRET" not in body
+    lines = {line["path"]: line for line in json.loads(body)["folders"]}
+    assert lines["filelinks"]["state"] == "refused"
+    assert "symbolic link" in lines["filelinks"]["message"]
+    assert lines["alpha/run-1"]["state"] == "complete"  # its neighbours read as before
+    assert _tree(outside) == before_out
+
+
 def _listening(port: int) -> list[str]:
     """Local addresses of listening TCP sockets on ``port`` (from /proc/net/tcp and tcp6)."""
     found = []
@@ -159,6 +186,9 @@ def test_the_default_bind_is_loopback_only_and_ctrl_c_stops_it(world, monitors):
     root, _ = world
     m = monitors("--root", str(root))
     assert _listening(m.port) == ["0100007F"]  # 127.0.0.1, nothing else
+    # a viewer yields the CPU to the runs it watches: its niceness is this one's + MONITOR_NICE
+    fields = Path(f"/proc/{m.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+    assert int(fields[16]) == min(19, os.nice(0) + defaults.MONITOR_NICE)
     outward = _outward_address()
     if outward is not None:
         with pytest.raises(OSError), socket.create_connection((outward, m.port), timeout=5):
@@ -203,6 +233,8 @@ def test_bad_options_are_one_line_and_exit_2(world, tmp_path):
         (["--root", str(tmp_path / "missing")], "--root"),
         ([str(outside / "run-x"), "--root", str(root)], "--run-dir"),
         ([str(root / "alpha"), "--root", str(root)], "--run-dir"),  # not a run folder
+        (["--nice", "20", "--root", str(root)], "--nice"),
+        (["--nice", "-1", "--root", str(root)], "--nice"),
     ]
     for argv, flag in cases:
         r = subprocess.run(

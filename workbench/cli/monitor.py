@@ -55,17 +55,30 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="stop S seconds after every RUN_DIR has stopped running (default: serve until "
         "Ctrl-C; workbench run --monitor uses it)",
     )
+    p.add_argument(
+        "--nice",
+        type=int,
+        default=defaults.MONITOR_NICE,
+        metavar="N",
+        help=f"lower the monitor's CPU priority by N, 0 to 19 (default {defaults.MONITOR_NICE}: "
+        "a run or an emulator on the same machine is served first)",
+    )
     add_json_flag(p)  # the URLs as one JSON line (url, root, pages)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    import os
     import sys
 
     from ..api.tools import monitor_settings
+    from ..core.errors import check_int
     from ..monitor import serve
 
+    nice = check_int("nice", args.nice, 0, 19)
     settings = monitor_settings(args.run_dir, args.root, args.host, args.port, args.linger)
+    if nice:
+        os.nice(nice)  # only this process: the command is a process of its own
     serve(settings, as_json=args.json)
     sys.stderr.write("workbench monitor: stopped\n")
     return 0

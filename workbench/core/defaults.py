@@ -405,7 +405,11 @@ MONITOR_DEPTH = 4
 #: Seconds the monitor that ``workbench run --monitor`` starts stays up after the run ended,
 #: so that the page shows how it ended.
 MONITOR_LINGER = 60.0
+#: Niceness the ``workbench monitor`` process adds to its own (0 to 19): a viewer that
+#: shares the machine with a rig run yields the CPU to it, and to the emulator.
+MONITOR_NICE = 10
 __all__ += [
+    "MONITOR_NICE",
     "MONITOR_HOST",
     "MONITOR_PORT",
     "MONITOR_POLL",

@@ -14,14 +14,13 @@ of ``trials.h5`` (no signal data), again only when one of those files changed.
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any
 
 from ..core import defaults
 from .channels import layout
-from .paths import is_inside, relative
+from .paths import is_inside, linked_entry, read_json, refused_because, relative
 from .reader import config_value
 from .studies import StudyReader, is_study_folder
 
@@ -64,11 +63,7 @@ def find_folders(root: Path, depth: int = defaults.MONITOR_DEPTH, limit: int = 2
 
 
 def _json(path: Path) -> dict[str, Any]:
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, ValueError, UnicodeDecodeError):
-        return {}
-    return doc if isinstance(doc, dict) else {}
+    return read_json(path) or {}
 
 
 def _last_trial(path: Path, status: dict[str, Any]) -> tuple[dict[str, Any], int]:
@@ -128,6 +123,9 @@ def run_summary(path: Path) -> dict[str, Any]:
     """The index line of one run folder (plain JSON values)."""
     from ..runfolder import run_state
 
+    linked = linked_entry(path)
+    if linked:
+        return {"kind": "run", "state": "refused", "message": refused_because(path, linked)}
     status = _json(path / "status.json")
     config = _json(path / "config.json")
     numbers, channels = _last_trial(path, status)

@@ -17,17 +17,27 @@ could reach outside the root or that is not an ordinary name:
 The monitor only reads; the real path that :func:`resolve` returns is what it
 opens, so that a link swapped after the check still cannot lead it out, short
 of a race that needs write access to the root.
+
+Inside a run or study folder no file is read through a link: the workbench never
+makes one there (its run store refuses a folder that holds one), so a folder that
+holds a link (:func:`linked_entry`) is shown as refused and none of its files is
+read, and JSON files are opened with ``O_NOFOLLOW`` (:func:`read_json`).
 """
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
+from typing import Any
 
 from ..core import fsio
 from ..core.errors import WorkbenchError
 
-__all__ = ["PathRefused", "resolve", "relative", "is_inside"]
+__all__ = ["PathRefused", "resolve", "relative", "is_inside", "linked_entry", "read_json"]
+
+#: Most bytes of a run folder's JSON file that the monitor reads.
+JSON_BYTES = 1 << 20
 
 
 class PathRefused(WorkbenchError, ValueError):
@@ -90,3 +100,41 @@ def relative(root: Path, path: Path) -> str:
     """The ``/``-separated name of ``path`` relative to ``root`` (both real paths)."""
     rel = Path(os.path.realpath(path)).relative_to(Path(os.path.realpath(root)))
     return rel.as_posix() if str(rel) != "." else ""
+
+
+def linked_entry(folder: Path) -> str:
+    """The name of an entry of ``folder`` that is a symbolic link or not a regular file or
+    folder, "" if there is none (a folder the workbench wrote holds no such entry)."""
+    try:
+        fsio.refuse_links(Path(folder))
+    except fsio.LinkRefused as exc:
+        return exc.path.name
+    except OSError:
+        return ""  # a folder gone or unreadable: each reader says so in its own words
+    return ""
+
+
+def refused_because(folder: Path, name: str) -> str:
+    """The one line that says why the folder's files are not read."""
+    return f"{name} in {Path(folder).name} is a symbolic link: no file of this folder is read"
+
+
+def read_json(path: Path) -> dict[str, Any] | None:
+    """The JSON object in ``path``, read without following a link; None if it is missing,
+    a link, torn, larger than :data:`JSON_BYTES` or not an object."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError:
+        return None
+    try:
+        with os.fdopen(fd, "rb") as f:
+            text = f.read(JSON_BYTES + 1)
+    except OSError:
+        return None
+    if len(text) > JSON_BYTES:
+        return None
+    try:
+        doc = json.loads(text)
+    except (ValueError, UnicodeDecodeError):
+        return None
+    return doc if isinstance(doc, dict) else None

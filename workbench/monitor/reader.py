@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from .channels import Layout, Series, layout
+from .paths import linked_entry, read_json, refused_because
 
 __all__ = ["TrialData", "RunReader", "Update", "config_value"]
 
@@ -109,15 +110,6 @@ def config_value(config: dict[str, Any], *keys: str, default: Any = None) -> Any
             return default
         cur = cur[key]
     return cur
-
-
-def _read_json(path: Path) -> dict[str, Any] | None:
-    """A JSON object, or None if the file is missing, torn or not an object."""
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, ValueError, UnicodeDecodeError):
-        return None
-    return doc if isinstance(doc, dict) else None
 
 
 def _signature(path: Path) -> tuple[int, int, int] | None:
@@ -299,6 +291,13 @@ class RunReader:
     def poll(self) -> Update:
         """Take in what landed since the last poll (never raises for the run's files)."""
         update = Update()
+        linked = linked_entry(self.path)
+        if linked:  # planted after the run wrote it: what was read stays, nothing more is
+            self._drop_stream()
+            self.error = refused_because(self.path, linked)
+            if self.state != "refused":
+                self.state, update.status = "refused", True
+            return update
         errors: list[str] = []
         self._poll_json(update)
         try:
@@ -328,7 +327,7 @@ class RunReader:
         self._json_read = now
         sig = _signature(self.path / "config.json")
         if sig != self._config_sig:
-            doc = _read_json(self.path / "config.json")
+            doc = read_json(self.path / "config.json")
             if doc is not None:
                 self._config_sig = sig
                 if doc != self.config:
@@ -336,7 +335,7 @@ class RunReader:
                     update.reload = True
         from ..runfolder import run_state
 
-        status = _read_json(self.path / "status.json")
+        status = read_json(self.path / "status.json")
         state = run_state(self.path)
         if status is not None:
             text = json.dumps(

@@ -31,6 +31,8 @@ import urllib.parse
 from pathlib import Path
 from typing import Any
 
+from .paths import linked_entry, refused_because
+
 __all__ = ["is_study_folder", "StudyReader", "store_holders"]
 
 STORE = "tasks.sqlite"
@@ -135,6 +137,11 @@ class StudyReader:
         self._figures: dict[tuple[int, int], bytes] = {}
 
     def _load_spec(self) -> None:
+        linked = linked_entry(self.path)
+        if linked:
+            self._spec_text, self._study = None, None
+            self._spec_error = refused_because(self.path, linked)
+            return
         try:
             text = (self.path / SPEC).read_text()
         except OSError as exc:
@@ -154,6 +161,9 @@ class StudyReader:
 
     def _read_rows(self) -> str:
         store = self.path / STORE
+        if linked_entry(self.path):
+            self._rows = {}
+            return ""  # said by _load_spec
         if not store.is_file():
             return "no tasks.sqlite yet"
         try:

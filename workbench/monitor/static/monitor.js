@@ -128,6 +128,8 @@ function renderTable(table) {
   const head = document.querySelector("#rms-table thead");
   const body = document.querySelector("#rms-table tbody");
   const cols = table.columns;
+  // a table of many columns (one per channel and more) takes the whole width, under the plot
+  head.closest("section").classList.toggle("wide", cols.length > 4);
   head.replaceChildren(el("tr", {}, el("th", { text: "trial" }),
     ...cols.map((c) => el("th", { text: c.unit && c.unit !== "1" ? `${c.name} (${c.unit})` : c.name }))));
   body.replaceChildren(...table.rows.map((r) => el("tr", { "data-trial": r.trial },
