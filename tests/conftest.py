@@ -9,13 +9,20 @@ them twenty times slower.
 The guard (``_no_leftovers``, autouse, every test) fails a test that leaves a
 file in the repository's working tree (untracked, ignored or modified, against a
 snapshot taken when the session starts) or a new entry in the current
-directory, the home directory or ``/``. Tests write into their ``tmp_path``.
+directory, the home directory, ``/`` or the machine's temporary folder. Tests
+write into their ``tmp_path``; ``tempfile`` and everything a test starts write
+into the session's own temporary folder (``TMPDIR``, made when the session
+starts and removed when it ends), so that a new entry of the machine's
+temporary folder is a path some test named itself. Where that folder is shared
+with other jobs, ``WORKBENCH_TESTS_SHARED_TMP=1`` leaves it unwatched.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -29,6 +36,48 @@ CACHES = frozenset(
 )
 # what libraries create in a home directory (pip, matplotlib, dask: caches and configs)
 HOME_CACHES = frozenset({".cache", ".config", ".local"})
+#: Set by the session for its workers (xdist) and for the sessions its tests start: the
+#: machine's temporary folder, from before TMPDIR pointed at the session's own.
+SYSTEM_TMP_VAR = "WORKBENCH_TESTS_SYSTEM_TMP"
+SYSTEM_TMP = Path(os.environ.get(SYSTEM_TMP_VAR) or tempfile.gettempdir()).resolve()
+SESSION_TMP_PREFIX = "workbench-tests-"
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """The session's own temporary folder, the ``TMPDIR`` of every test and process."""
+    if os.environ.get(SYSTEM_TMP_VAR):
+        return  # a worker of this session, or a session a test started: theirs is set
+    private = Path(tempfile.mkdtemp(prefix=SESSION_TMP_PREFIX, dir=SYSTEM_TMP))
+    config.stash[_SESSION_TMP] = (private, os.environ.get("TMPDIR"))
+    os.environ[SYSTEM_TMP_VAR] = str(SYSTEM_TMP)
+    os.environ["TMPDIR"] = str(private)
+    tempfile.tempdir = None  # gettempdir() looks again
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    made = config.stash.get(_SESSION_TMP, None)
+    if made is None:
+        return
+    private, before = made
+    shutil.rmtree(private, ignore_errors=True)
+    os.environ.pop(SYSTEM_TMP_VAR, None)
+    if before is None:
+        os.environ.pop("TMPDIR", None)
+    else:
+        os.environ["TMPDIR"] = before
+    tempfile.tempdir = None
+
+
+_SESSION_TMP = pytest.StashKey[tuple[Path, "str | None"]]()
+
+
+def _ignored_outside(folder: Path, name: str) -> bool:
+    """An entry of a watched outside folder that is not a test's leftover."""
+    if folder == Path.home().resolve():
+        return name in HOME_CACHES
+    if folder == SYSTEM_TMP:  # pytest's own base folders and this session's (or a worker's)
+        return name.startswith(("pytest-of-", SESSION_TMP_PREFIX))
+    return False
 
 
 def _is_cache(name: str) -> bool:
@@ -116,14 +165,13 @@ class TreeGuard:
                 state[rel] = (code, _tree(path))
             else:
                 state[rel] = (code, _stat(path))
-        home = Path.home()
         for folder in self.outside:
             try:
                 names = os.listdir(folder)
             except OSError:
                 continue
             for name in names:
-                if not (folder == home and name in HOME_CACHES):
+                if not _ignored_outside(folder, name):
                     state[os.path.join(folder, name)] = ("outside",)
         return state
 
@@ -192,7 +240,10 @@ def _tree_guard(pytestconfig: pytest.Config) -> TreeGuard | None:
     top = _top(pytestconfig)
     if top is None:
         return None
-    return TreeGuard(top, [Path.cwd().resolve(), Path.home().resolve(), Path("/")])
+    outside = [Path.cwd().resolve(), Path.home().resolve(), Path("/")]
+    if os.environ.get("WORKBENCH_TESTS_SHARED_TMP") != "1":
+        outside.append(SYSTEM_TMP)
+    return TreeGuard(top, outside)
 
 
 def _fail(lines: list[str], who: str) -> None:

@@ -115,21 +115,38 @@ def test_a_test_writing_into_the_tree_fails_and_one_writing_into_tmp_path_passes
 
             def test_after_it(tmp_path):
                 pass
+
+            def test_into_the_machines_temporary_folder():
+                import os, tempfile
+                assert tempfile.gettempdir() != os.environ["WORKBENCH_TESTS_SYSTEM_TMP"]
+                with tempfile.NamedTemporaryFile(delete=False) as f:  # the session's: no leftover
+                    f.write(b"kept in the session's folder")
+                leak = Path(os.environ["WORKBENCH_TESTS_SYSTEM_TMP"]) / os.environ["LEAK_NAME"]
+                leak.write_text("a path named by the test itself")
             """
         )
     )
     _git(repo, "add", "-A")
     _git(repo, "commit", "-q", "-m", "tests")
-    done = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist"],
-        cwd=repo,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    system_tmp = Path(os.environ["WORKBENCH_TESTS_SYSTEM_TMP"])
+    leak = system_tmp / f"workbench-hygiene-leak-{os.getpid()}-{repo.stat().st_ino}"
+    try:
+        done = subprocess.run(
+            [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist"],
+            cwd=repo,
+            capture_output=True,
+            text=True,
+            timeout=300,
+            env=dict(os.environ, LEAK_NAME=leak.name),
+        )
+        leaked = leak.exists()
+    finally:
+        leak.unlink(missing_ok=True)  # before this test's own guard looks
     out = done.stdout + done.stderr
     assert done.returncode == 1, out
-    assert "3 passed, 1 error" in out, out
+    assert leaked and "4 passed, 2 errors" in out, out
+    assert "test_into_the_machines_temporary_folder left files outside its temporary" in out
+    assert f"left behind: {leak}" in out, out
     assert "ERROR at teardown of test_into_the_tree" in out, out
     assert "tests/test_writes.py::test_into_the_tree left files outside its temporary" in out
     assert "left behind: out/ (in the repository)" in out, out
