@@ -98,6 +98,16 @@ def test_quiet_run_prints_its_results_and_no_progress(capsys, tmp_path):
     assert "design model and inner loop" in capsys.readouterr().err
 
 
+def test_a_forced_uncertified_law_is_said_even_when_quiet(capsys, tmp_path):
+    (tmp_path / "short.csv").write_text("\n".join(["0.5"] * 120))
+    argv = ["simulate", "--plant", "design", "--trials", "1", "--reference"]
+    argv += [str(tmp_path / "short.csv"), "--out", str(tmp_path / "run"), "--quiet"]
+    argv += ["--law", "p-type"] + [f"--law-param={p}" for p in ("gain=0.5", "shift=1", "force=1")]
+    assert main(argv) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "warning: law p-type" in err[0] and "not certified" in err[0], err
+
+
 class TestConsole:
     """The console's lines: progress dropped when quiet, held lines continued by their
     speaker, ended by anything else."""

@@ -442,14 +442,15 @@ def _make_law(command, name, params, loop, reference, settings, qfilter, learnin
     import warnings
 
     from ..laws import ConvergenceWarning, LawContext, make_law
+    from ..runner.progress import notice
 
     context = LawContext(loop, max(reference.samples, 2), settings.limits, qfilter, learning)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConvergenceWarning)
         law = make_law(name, context, params)
     for w in caught:
-        if issubclass(w.category, ConvergenceWarning):
-            sys.stderr.write(f"workbench {command}: warning: {w.message}\n")
+        if issubclass(w.category, ConvergenceWarning):  # shown with --quiet too
+            notice(f"workbench {command}: warning: {w.message}")
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     check = getattr(law, "convergence", None)
