@@ -1,7 +1,7 @@
 """Study: MIMO ILC of all four segments against four decentralised SISO designs.
 
 Writes into ``--out`` (default ``studies/out/mimo_ilc`` beside this file) the MIMO
-section (:func:`workbench.mimo.section.mimo_section`): the 4x4 model table for
+section (:func:`workbench.report.section.channel_section`): the 4x4 model table for
 M = 1-12 (states, transmission zeros, RHP zeros), design (iii) with the cvxpy SDP
 and the CasADi NLP certified on a dense grid, the decentralised baseline on the
 coupled plant side by side, ten trials on the PDE with noise on every sensor, and
@@ -20,7 +20,7 @@ from workbench.runner.steps import Steps
 
 STEPS = Steps()  # before the heavy imports: the first line does not wait for them
 
-from workbench.mimo.section import SectionSettings, mimo_section  # noqa: E402
+from workbench.report.section import SectionSettings, channel_section  # noqa: E402
 
 #: Where the study writes unless told (covered by the repository's .gitignore).
 DEFAULT_OUT = Path(__file__).resolve().parent / "out" / "mimo_ilc"
@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         st = SectionSettings(taps=args.taps)
     STEPS(f"mimo_ilc: {st.taps} taps, orders {st.orders[0]}-{st.orders[-1]}, {st.trials} trials")
-    n = mimo_section(args.out, plant=args.plant, settings=st, progress=STEPS)
+    n = channel_section(args.out, plant=args.plant, settings=st, progress=STEPS)
     STEPS(f"figures, mimo.json and note.md in {args.out}")
     print((Path(args.out) / "note.md").read_text())
     return 0 if n["designs"]["cvxpy"]["hinf_dense"] < 1 else 1

@@ -19,7 +19,6 @@ MODULE_LINES, FUNCTION_LINES = 700, 120
 LONGER: dict[str, str] = {
     "cli/_trials.py:add_trial_options": "one option block for simulate and run (issue 19)",
     "core/figstyle.py": "the one figure style (702 lines): split when it next grows",
-    "mimo/section.py:mimo_section": "the MIMO copy of the report: removed with mimo/",
     "rig/modbus/plant.py": "one device, one lock for every request: the keep-alive beside the loop",
     "runner/trials.py:run_trials": "the trial runner's one entry: split with it",
 }

@@ -33,19 +33,19 @@ def test_mimo_ilc_study(tmp_path, capsys):
     assert (tmp_path / "run" / "trials.h5").is_file()
     err = capsys.readouterr().err
     steps = [ln for ln in err.splitlines() if re.match(r"\[\s*\d+\.\d s\] ", ln)]
-    assert any("design (iii) 4x4 with casadi" in ln for ln in steps)
-    assert sum("mimo trial" in ln for ln in steps) == 3
+    assert any("4x4: design (iii) with casadi" in ln for ln in steps)
+    assert sum("4x4 trial" in ln for ln in steps) == 3
 
 
 def test_a_finished_section_is_kept_on_resume(tmp_path):
-    """mimo_section(resume=True) on a finished section reads it back and computes nothing."""
-    from workbench.mimo.section import SectionSettings, mimo_section
+    """channel_section(resume=True) on a finished section reads it back and computes nothing."""
+    from workbench.report.section import SectionSettings, channel_section
 
     (tmp_path / "mimo.json").write_text(json.dumps({"designs": {}, "rms": [[1.0]]}))
     (tmp_path / "note.md").write_text("note")
     (tmp_path / "section.html").write_text("<h2>x</h2>")
     said = []
     st = SectionSettings(taps=1, grid=48, frequencies=1000, orders=(3,), trials=3, samples=300)
-    doc = mimo_section(tmp_path, settings=st, progress=said.append, resume=True)
+    doc = channel_section(tmp_path, settings=st, progress=said.append, resume=True)
     assert doc == {"designs": {}, "rms": [[1.0]]} and "finished, kept" in said[0]
     assert not (tmp_path / "run").exists()

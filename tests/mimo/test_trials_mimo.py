@@ -15,8 +15,8 @@ from workbench.mimo import (
     default_mimo_reference,
     run_mimo_trials,
 )
-from workbench.mimo.report import rod_profiles
 from workbench.plants import make_plant
+from workbench.report.channels import rod_profiles
 from workbench.runfolder import load_run
 from workbench.signals.disturbances import DisturbanceSettings
 

@@ -230,7 +230,7 @@ def design(
         problem, result, doc = made.problem, made.result, made.as_dict()
         taps = made.certificate.l
         if folder is not None:
-            from ..mimo.report import design_figures
+            from ..report.channels import design_figures
 
             drawn = design_figures(made, folder)
             doc["figures"] = {k: str(v) for k, v in drawn.items()}

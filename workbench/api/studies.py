@@ -138,7 +138,7 @@ def reproduce(
         Seed of the measurement noise.
     mimo : bool or SectionSettings
         Also the MIMO section (the 4x4 designs and trials) with these sizes (``True``:
-        the defaults of :class:`~workbench.mimo.section.SectionSettings`).
+        the defaults of :class:`~workbench.report.section.SectionSettings`).
     resume : bool
         Continue the interrupted reproduction in ``out`` (same settings).
     force : bool

@@ -160,8 +160,8 @@ def run_simulate(args: argparse.Namespace) -> int:
         default_mimo_reference,
         load_mimo_reference,
     )
-    from ..mimo.report import design_figures
     from ..plants import make_plant
+    from ..report.channels import design_figures
     from ..runfolder import RunStore, new_run_dir
     from ._trials import FolderGuard
 
@@ -305,7 +305,7 @@ def _resume(args: argparse.Namespace) -> int:
 
 def _report(args, run, reference, dist, files, model, design) -> int:  # noqa: ANN001
     """Figures of the trials, then the table of RMS per trial and channel (or ``--json``)."""
-    from ..mimo.report import trial_figures
+    from ..report.channels import trial_figures
 
     folder = Path(run.run_dir) / "figures"
     files = {**files, **trial_figures(run, reference, model, folder, dist.segment)}

@@ -77,7 +77,7 @@ def _mimo_settings(args: argparse.Namespace):  # noqa: ANN202
                 raise OptionError(name, "given with --mimo only", value)
         return False
     from ..mimo import check_plant_spec
-    from ..mimo.section import SectionSettings
+    from ..report.section import SectionSettings
 
     check_plant_spec(args.plant)
 

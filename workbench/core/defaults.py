@@ -383,7 +383,7 @@ __all__ += ["MIMO_HEAT_FLOW_MIN", "MIMO_HEAT_FLOW_MAX"]
 #: 0.7 and the RMS of trial 10 near a tenth of trial 1 on every channel.
 MIMO_DESIGN_G = 5.0
 __all__ += ["MIMO_DESIGN_G"]
-#: Size of the MIMO section of ``reproduce --mimo`` (:mod:`workbench.mimo.section`): forward
+#: Size of the MIMO section of ``reproduce --mimo`` (:mod:`workbench.report.section`): forward
 #: taps of every entry of L and the dense certification grid. Two taps keep both backends
 #: within seconds (three: max sigma 0.629 against 0.716, but the NLP takes minutes).
 MIMO_SECTION_TAPS = 2

@@ -13,7 +13,7 @@ from __future__ import annotations
 import base64
 import html
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +31,8 @@ __all__ = [
     "figure_reference",
     "figure_rms",
     "write_report",
+    "table",
+    "embed",
 ]
 
 #: Styles of the designs (the paper draws (ii) grey and (iii) black dashed; here they
@@ -363,6 +365,24 @@ def _captions(
     }
 
 
+def table(head: Sequence[object], rows: Iterable[Sequence[object]]) -> str:
+    """An HTML table: the column names ``head``, then one line of ``rows`` each (escaped)."""
+
+    def line(cells: Sequence[object], tag: str) -> str:
+        return "<tr>" + "".join(f"<{tag}>{html.escape(str(c))}</{tag}>" for c in cells) + "</tr>"
+
+    return "<table>" + line(head, "th") + "\n".join(line(r, "td") for r in rows) + "</table>"
+
+
+def embed(title: str, caption: str, path: Path) -> str:
+    """A figure of the report: its heading, its caption and the PNG file embedded (base64)."""
+    data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
+    return (
+        f"<h2>{html.escape(title)}</h2><p>{html.escape(caption)}</p>"
+        f"<img alt='{html.escape(title)}' src='data:image/png;base64,{data}'>"
+    )
+
+
 def _header_html(header: Mapping[str, str]) -> str:
     rows = "".join(
         f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in header.items()
@@ -470,29 +490,22 @@ def write_report(
         f"{kind}; designs solved with cvxpy and CasADi (the figures show the cvxpy "
         "designs).</p>",
         "<h2>Numbers stated in the paper and this run</h2>",
-        "<table><tr><th>quantity</th><th>paper</th><th>this run</th><th>unit</th>"
-        "<th>where</th><th>verdict</th></tr>",
+        table(
+            ("quantity", "paper", "this run", "unit", "where", "verdict"),
+            (
+                [
+                    cell(row, k)
+                    for k in ("quantity", "paper", "this_run", "unit", "source", "verdict")
+                ]
+                for row in rows
+            ),
+        ),  # fmt: skip
     ]
-    for row in rows:
-        parts.append(
-            "<tr>"
-            + "".join(
-                f"<td>{html.escape(cell(row, key))}</td>"
-                for key in ("quantity", "paper", "this_run", "unit", "source", "verdict")
-            )
-            + "</tr>"
-        )
-    parts.append("</table>")
     if rules:
         parts.append("<h3>How the verdicts are made</h3><ul>")
         parts += [f"<li><b>{html.escape(a)}</b>: {html.escape(b)}.</li>" for a, b in rules]
         parts.append("</ul>")
-    for key, path in files.items():
-        data = base64.b64encode(path.read_bytes()).decode("ascii")
-        parts.append(
-            f"<h2>{key.replace('fig', 'Fig. ')}</h2><p>{html.escape(captions[key])}</p>"
-            f"<img alt='{key}' src='data:image/png;base64,{data}'>"
-        )
+    parts += [embed(k.replace("fig", "Fig. "), captions[k], path) for k, path in files.items()]
     parts.extend(sections)
     parts.append("</body></html>")
     report = out / "report.html"

@@ -41,11 +41,11 @@ import numpy as np
 
 from ..core import defaults
 from ..core.errors import OptionError
+from .section import Laps, SectionSettings, channel_section, section_rows, section_trials
 from .verdicts import PAPER, RULES, Row, below_from, verdicts
 
 if TYPE_CHECKING:
     from ..design import DesignResult
-    from ..mimo.section import SectionSettings
     from ..runner.trials import TrialRun
 
 __all__ = ["PAPER", "RULES", "ENTRIES", "Row", "Reproduction", "reproduce", "verdicts"]
@@ -194,10 +194,10 @@ def reproduce(
     progress : callable, optional
         Called with a line of text at every step.
     mimo : bool or SectionSettings
-        Also the MIMO section (:func:`workbench.mimo.section.mimo_section`) into
-        ``out/mimo`` and ``report.html`` (opt-in: it adds the 4x4 designs and
-        trials), with these sizes (True: the defaults of
-        :class:`~workbench.mimo.section.SectionSettings`).
+        Also the section of the 4x4 problem
+        (:func:`workbench.report.section.channel_section`) into ``out/mimo`` and
+        ``report.html`` (opt-in: it adds the 4x4 designs and trials), with these
+        sizes (True: the defaults of :class:`~workbench.report.section.SectionSettings`).
     resume : bool
         Continue the interrupted reproduction in ``out`` (same settings): its
         complete run folders and finished files are kept, an interrupted run
@@ -352,60 +352,6 @@ def _designs(loop: Any, say: Callable[[str], None]) -> tuple[dict, dict]:
     return designs, problems
 
 
-def _stored_trials(folder: Path, expected: Mapping[str, object], settings: Any) -> TrialRun:
-    """A complete run folder as a TrialRun, refused if it was made with other settings."""
-    from ..core.jsonio import to_jsonable
-    from ..runfolder import load_run
-    from ..runner.trials import Trial, TrialRun
-
-    stored = load_run(folder)
-    wanted = json.loads(json.dumps(to_jsonable(expected)))
-    for key, value in wanted.items():
-        have = stored.config.get(key)
-        same = have == value or (
-            isinstance(value, list)
-            and isinstance(have, list)
-            and len(have) == len(value)
-            and np.allclose(have, value, rtol=1e-9, atol=0.0)
-        )
-        if not same:
-            raise OptionError(
-                "resume",
-                "a reproduction whose run folders were made with its settings",
-                f"{folder} ({key} differs)",
-            )
-    trials = [
-        Trial(k, dict(sig), dict(stored.metrics[k]))
-        for k, sig in zip(stored.trial_numbers, stored.trials, strict=True)
-    ]
-    return TrialRun(str(stored.config.get("plant", "")), settings, trials, run_dir=folder)
-
-
-def _trials_section(
-    folder: Path, plant: str, args: tuple, kwargs: dict[str, Any], resume: bool, say: Callable
-) -> TrialRun:
-    """Run the trials into ``folder``; on resume, continue it or take it as it is."""
-    from ..plants import make_plant
-    from ..runfolder import load_run, run_state
-    from ..runner.trials import run_trials
-
-    settings = args[-1]
-    if resume and folder.is_dir():
-        state = run_state(folder)
-        done = load_run(folder).trial_numbers if (folder / "config.json").is_file() else []
-        if state == "complete":
-            say(f"  {folder.name}: complete ({len(done)} trials), kept")
-            config = kwargs["config"]
-            expected = {"design": config["design"], "learning_filter": args[2].coefficients}
-            return _stored_trials(folder, expected, settings)
-        if done:
-            say(
-                f"  {folder.name}: {len(done)} complete trials kept, continuing from {done[-1] + 1}"
-            )
-            return run_trials(make_plant(plant), *args, resume=folder, **kwargs)
-    return run_trials(make_plant(plant), *args, out=folder, **kwargs)
-
-
 def _reproduce(
     out: Path,
     *,
@@ -429,13 +375,7 @@ def _reproduce(
     except OSError as exc:
         raise OptionError("out", "a folder that can be made", f"{out} ({exc})") from None
     result = Reproduction(out)
-    clock = time.perf_counter()
-
-    def lap(step: str) -> None:
-        nonlocal clock
-        now = time.perf_counter()
-        result.seconds[step] = now - clock
-        clock = now
+    lap = Laps(result.seconds)
 
     # -- Section III: model -------------------------------------------------------
     say("model: MIDR(3), minimal realisation, ZOH discretisation")
@@ -461,7 +401,7 @@ def _reproduce(
         def tick(trial, total, tag=tag):
             say(f"  ({tag}) trial {trial.k}/{total}: RMS {trial.rms:.4f} K")
 
-        runs[tag] = _trials_section(
+        runs[tag] = section_trials(
             out / "runs" / method,
             plant,
             (loop, problems[tag].qfilter, res.learning_filter, reference, disturbances,
@@ -533,16 +473,14 @@ def _mimo_part(
     once the paper's part is reported)."""
     if not mimo:
         return [], {}, None
-    from ..mimo.section import SectionSettings, mimo_section
-
     settings = mimo if isinstance(mimo, SectionSettings) else SectionSettings()
     try:
-        section = mimo_section(
+        section = channel_section(
             out / "mimo", plant=plant, seed=seed, settings=settings, progress=say, resume=resume
         )
     except BaseException as exc:  # the paper's part is reported all the same, then raised
         return [], {}, exc
-    result.rows.extend(_mimo_rows(section))
+    result.rows.extend(section_rows(section))
     files = {"mimo": out / "mimo" / "note.md", "mimo_run": Path(str(section["run_dir"]))}
     return [(out / "mimo" / "section.html").read_text()], files, None
 
@@ -643,53 +581,3 @@ def _rows(
     for key, quantity, value, unit, why in extra:
         rows.append(Row(key, quantity, None, value, unit, "not stated", why))
     return rows
-
-
-def _mimo_rows(n: dict[str, Any]) -> list[Row]:
-    """The rows of the table that the MIMO section adds (not stated in the paper)."""
-    why = "beyond the paper (issue 12)"
-    designs, base = n["designs"], n["decentralised"]
-    rms = np.asarray(n["rms"])
-    k = len(rms)
-    converged = bool(np.all(rms[-1] < rms[0] / 5))
-    return [
-        Row(
-            "mimo_hinf",
-            "4x4 design (iii): max sigma Q(I-PL), dense grid",
-            None,
-            {b: d["hinf_dense"] for b, d in designs.items()},
-            "1",
-            why,
-            "below 1: monotonic convergence (largest singular value)"
-            if all(d["hinf_dense"] < 1 for d in designs.values())
-            else "not below 1 on every backend",
-        ),
-        Row(
-            "mimo_hinf_decentralised",
-            "decentralised (4 SISO designs): max sigma Q(I-PL), coupled plant, dense grid",
-            None,
-            base["hinf_coupled"],
-            "1",
-            why,
-            f"the cost of ignoring the coupling: "
-            f"{base['hinf_coupled'] - designs[next(iter(designs))]['hinf_dense']:+.5g}",
-        ),
-        Row(
-            "mimo_rms_first",
-            "4x4 trials: true RMS per channel, trial 1",
-            None,
-            rms[0].tolist(),
-            "K",
-            why,
-            "",
-        ),
-        Row(
-            "mimo_rms_last",
-            f"4x4 trials: true RMS per channel, trial {k}",
-            None,
-            rms[-1].tolist(),
-            "K",
-            why,
-            f"every channel below a fifth of trial 1: {'yes' if converged else 'no'}",
-        ),
-    ]

@@ -1,4 +1,12 @@
-"""Figures of the MIMO design and trials (matplotlib, Agg backend, PNG files)."""
+"""Figures of a channel set's design and trials, for any number of channels (PNG files).
+
+The largest singular value (and the others) and the spectral radius of ``Q (I - P L)``
+over frequency, its diagonal entries, the RMS per trial and channel, and the profile
+along the rod: with one channel the singular value, the spectral radius and the
+diagonal entry are ``|Q (1 - P L)|`` of the paper's figures; with four, the coupled
+4x4 plant's. Drawn in the one style (:mod:`workbench.core.figstyle`); every channel
+keeps its own colour and line style, and curves that coincide are named under the figure.
+"""
 
 from __future__ import annotations
 
@@ -12,11 +20,10 @@ from ..core import defaults, figstyle
 from ..core.figstyle import plt
 
 if TYPE_CHECKING:
-    from ..model.analysis import DesignModel as MimoModel
-    from ..runner.records import Trial
-    from ..runner.records import TrialRun as MimoTrialRun
+    from ..design import Design
+    from ..model.analysis import DesignModel
+    from ..runner.records import Trial, TrialRun
     from ..signals.reference import MimoReference
-    from . import MimoDesign
 
 __all__ = [
     "figure_sigma",
@@ -78,7 +85,7 @@ def figure_sigma(
         ax.set_title(f"{name}: max sigma = {sv[:, 0].max():.4f}", fontsize=9)
         ax.set_xlabel("frequency (Hz)")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_ylabel("sigma, rho of Q(I - P L), coupled plant (1)")
+    axes[0].set_ylabel("sigma, rho of Q(I - P L) (1)")
     figstyle.legend_outside(axes[-1])
     return _save(
         fig,
@@ -124,7 +131,8 @@ def figure_channels(
 
 
 def figure_rms(rms: np.ndarray, path: Path, threshold: float, title: str = "") -> Path:
-    """RMS of the true tracking error per trial (rows) and channel (columns)."""
+    """RMS of the true tracking error per trial (rows) and channel (columns; one: (K,))."""
+    rms = np.asarray(rms).reshape(len(rms), -1)
     fig, ax = plt.subplots(figsize=(6, 3.8))
     ax.set_yscale("log")
     k = np.arange(1, rms.shape[0] + 1)
@@ -140,7 +148,7 @@ def figure_rms(rms: np.ndarray, path: Path, threshold: float, title: str = "") -
     ax.set_xlabel("trial k (1)")
     ax.set_ylabel("RMS of the true error (K)")
     ax.set_xticks(k)
-    ax.set_title(title or "MIMO ILC: RMS per trial and channel", fontsize=9)
+    ax.set_title(title or "ILC: RMS per trial and channel", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     figstyle.legend_outside(ax)
     return _save(fig, path, text)
@@ -172,10 +180,10 @@ def figure_profiles(
     return _save(fig, path)
 
 
-def design_figures(design: MimoDesign, folder: Path, points: int = 4000) -> dict[str, Path]:
-    """The coupled (``sigma``) and per-channel (``channels``) figures of a MIMO design.
+def design_figures(design: Design, folder: Path, points: int = 4000) -> dict[str, Path]:
+    """The coupled (``sigma``) and per-channel (``channels``) figures of a design.
 
-    Its MIMO L and, if it has one, the decentralised baseline, on ``points``
+    Its L and, if it has one, the decentralised baseline, on ``points``
     frequencies in [0, pi].
     """
     omega = np.linspace(0, np.pi, points)
@@ -193,9 +201,9 @@ def design_figures(design: MimoDesign, folder: Path, points: int = 4000) -> dict
 
 
 def trial_figures(
-    run: MimoTrialRun,
+    run: TrialRun,
     reference: MimoReference,
-    model: MimoModel,
+    model: DesignModel,
     folder: Path,
     disturbance_segment: int | None = None,
     instants: Sequence[float] = PROFILE_INSTANTS,
@@ -204,11 +212,11 @@ def trial_figures(
 
     Parameters
     ----------
-    run : MimoTrialRun
+    run : TrialRun
         The trials; the profile is that of the last one.
     reference : MimoReference
-        Its references.
-    model : MimoModel
+        Its references (one column a channel).
+    model : DesignModel
         The design model (rod, heated segments, sensors).
     folder : Path
         Where the PNG files go.
@@ -268,8 +276,9 @@ def rod_profiles(
     ad, bd = zoh(a, b, ts)
     segs = b.shape[1] - 1
     inputs = np.zeros((t.size, segs + 1))
+    u = np.asarray(sig["u"]).reshape(t.size, -1)  # one channel: (P,)
     for j, seg in enumerate(input_segments):
-        inputs[:, seg - 1] += sig["u"][:, j]
+        inputs[:, seg - 1] += u[:, j]
     if disturbance_segment is not None:
         inputs[:, disturbance_segment - 1] += sig["disturbance_heat_flow"]
     inputs[:, segs] = sig["theta_a"]
