@@ -62,9 +62,10 @@ def test_figures_and_the_section_of_the_report(reproduced):
     for name in ("mimo_sigma", "mimo_channels", "mimo_rms", "mimo_profile"):
         assert (figures / f"{name}.png").stat().st_size > 5000
     html = (reproduced / "report.html").read_text()
-    assert "Beyond the paper: MIMO ILC of all four segments" in html
+    assert "Beyond the paper: ILC of the channel set 4x4, heaters 1-4 to midpoints 1-4" in html
     assert len(re.findall(r"src='data:image/png;base64,", html)) == 6 + 4  # Figs. 3-8 + MIMO
-    assert "decentralised" in html and "RMS channel 4" in html
+    assert "decentralised (4 SISO designs)" in html and "RMS channel 4" in html
+    assert "hinf_exact (all frequencies)" in html and "dual bound" in html
 
 
 def test_summary_rows_and_numbers_agree_with_the_run(reproduced):
@@ -81,8 +82,12 @@ def test_summary_rows_and_numbers_agree_with_the_run(reproduced):
     assert dense * (1 - 1e-3) <= bound <= dense * (1 + 1e-6)
     # the decentralised design, on the coupled plant, is no better than any of its channels
     base = mimo["decentralised"]
-    assert table["mimo_hinf_decentralised"] == base["hinf_coupled"]
-    assert base["hinf_coupled"] >= max(base["hinf_channels"]) - 1e-9
+    assert table["mimo_hinf_decentralised"] == base["hinf_dense"]
+    assert base["hinf_dense"] >= max(base["hinf_channels"]) - 1e-9
+    # every design's all-frequency norm: at least the dense grid's maximum, and close to it
+    for d in (*mimo["designs"].values(), base):
+        assert d["hinf_dense"] <= d["hinf_exact"] <= d["hinf_dense"] * (1 + 1e-3)
+    assert table["mimo_hinf_exact"] == {b: d["hinf_exact"] for b, d in mimo["designs"].items()}
     run = load_run(reproduced / "mimo" / "run")
     stored = [[run.metrics[k][f"rms_{j}"] for j in range(1, 5)] for k in (1, 10)]
     assert table["mimo_rms_first"] == pytest.approx(stored[0], rel=1e-12)

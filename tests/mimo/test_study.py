@@ -26,7 +26,7 @@ def test_mimo_ilc_study(tmp_path, capsys):
     assert doc["designs"]["casadi"]["hinf_dense"] == pytest.approx(
         doc["designs"]["cvxpy"]["hinf_dense"], rel=1e-4
     )
-    assert doc["decentralised"]["hinf_coupled"] >= max(doc["decentralised"]["hinf_channels"])
+    assert doc["decentralised"]["hinf_dense"] >= max(doc["decentralised"]["hinf_channels"])
     for name in ("mimo_sigma.png", "mimo_rms.png", "mimo_profile.png", "mimo_channels.png"):
         assert (tmp_path / "figures" / name).stat().st_size > 1000
     assert "decentralised" in (tmp_path / "note.md").read_text()

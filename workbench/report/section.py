@@ -271,7 +271,6 @@ def _numbers(
     """What ``mimo.json`` holds (but its figures and times)."""
     rms = run.metric("rms").reshape(len(run.trials), -1)
     base = design.baseline
-    dense = None if base is None else base.dense
     return {
         "settings": {
             "inputs": list(design.loop.model.input_segments),
@@ -287,12 +286,11 @@ def _numbers(
             "u_limits": list(run.settings.limits),
         },
         "model_table": table,
+        # each design and (several channels) the decentralised one on the coupled plant,
+        # on the design grid, the dense grid and over all frequencies (Design.comparison)
         "designs": {
-            b: {
-                "hinf_grid": d.result.hinf,
-                "hinf_dense": d.certificate.hinf,
-                "spectral_radius_dense": d.certificate.spectral_radius,
-                "hinf_exact": d.certificate.hinf_exact,
+            b: d.comparison()["design"]
+            | {
                 "max_sigma_L": d.certificate.max_abs_L,
                 "dual_bound": d.certificate.lower_bound,
                 # the success rule of `workbench design` on the dense grid (gap, passed)
@@ -303,15 +301,8 @@ def _numbers(
             for b, d in designs.items()
         },
         "decentralised": None
-        if base is None or dense is None
-        else {
-            "hinf_channels": list(base.hinf_channels),
-            "hinf_coupled_grid": base.hinf,
-            # on the same dense grid as the design's certificate, for a side-by-side comparison
-            "hinf_coupled": dense.hinf,
-            "spectral_radius_coupled": dense.spectral_radius,
-            "hinf_exact": dense.hinf_exact,
-        },
+        if base is None
+        else design.comparison()["decentralised"] | {"hinf_channels": list(base.hinf_channels)},
         "rms": rms,
         "rms_ratio_last_first": rms[-1] / rms[0],
         "trials_to_threshold": run.trials_to_threshold,
@@ -384,16 +375,15 @@ def _design_rows(n: Mapping[str, Any]) -> list[list[str]]:
     bound of each backend's design and (several channels) of the decentralised one."""
     m = len(n["settings"]["inputs"])
     names = {"cvxpy": f"cvxpy {'SOCP' if m == 1 else 'SDP'}", "casadi": "CasADi NLP"}
-    rows = [
-        [names[b], d["hinf_dense"], d["spectral_radius_dense"], d["hinf_exact"], d["dual_bound"]]
-        for b, d in n["designs"].items()
-    ]
-    if (b := n["decentralised"]) is not None:
-        rows.append(
-            [f"decentralised ({m} SISO designs)", b["hinf_coupled"],
-             b["spectral_radius_coupled"], b["hinf_exact"], None]
-        )  # fmt: skip
-    return [[name, *("-" if v is None else f"{v:.6f}" for v in vs)] for name, *vs in rows]
+    rows = [(names[b], d) for b, d in n["designs"].items()]
+    if n["decentralised"] is not None:
+        rows.append((f"decentralised ({m} SISO designs)", n["decentralised"]))
+    keys = ("hinf_dense", "spectral_radius_dense", "hinf_exact", "dual_bound")
+    return [[name, *(_number(d.get(k)) for k in keys)] for name, d in rows]
+
+
+def _number(value: float | None) -> str:
+    return "-" if value is None else f"{value:.6f}"
 
 
 #: The columns of the designs' table.
@@ -543,10 +533,10 @@ def section_rows(n: Mapping[str, Any]) -> list[Row]:
                 f"decentralised ({rms.shape[1]} SISO designs): max sigma Q(I-PL), coupled plant, "
                 "dense grid",
                 None,
-                base["hinf_coupled"],
+                base["hinf_dense"],
                 "1",
                 why,
-                f"the cost of ignoring the coupling: {base['hinf_coupled'] - first:+.5g}",
+                f"the cost of ignoring the coupling: {base['hinf_dense'] - first:+.5g}",
             )
         )
     for key, k in (("first", 0), ("last", len(rms) - 1)):
