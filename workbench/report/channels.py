@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -49,8 +49,19 @@ def _save(fig: plt.Figure, path: Path, text: str = "") -> Path:
     return figstyle.save(fig, path, dpi=_DPI)
 
 
-def _freq_hz(omega: np.ndarray, ts: float) -> np.ndarray:
-    return np.asarray(omega) / (2 * np.pi * ts)
+def _panels(count: int, omega: np.ndarray, ts: float) -> tuple[plt.Figure, Any, np.ndarray]:
+    """One panel a design side by side on one y axis, and the frequencies but 0 in Hz."""
+    fig, axes = plt.subplots(1, count, figsize=(5.2 * count, 3.8), sharey=True)
+    return fig, np.atleast_1d(axes), np.asarray(omega[1:]) / (2 * np.pi * ts)
+
+
+def _axes(axes: np.ndarray, ylabel: str) -> None:
+    """Frequency axes, grids, the y label on the first panel and the legend beside the last."""
+    for ax in axes:
+        ax.set_xlabel("frequency (Hz)")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel(ylabel)
+    figstyle.legend_outside(axes[-1])
 
 
 def figure_sigma(
@@ -65,28 +76,18 @@ def figure_sigma(
     ``omega`` (rad/sample): the singular values as (K, m), largest first, or
     the largest alone as (K,).
     """
-    fig, axes = plt.subplots(1, len(curves), figsize=(5.2 * len(curves), 3.8), sharey=True)
-    axes = np.atleast_1d(axes)
-    f = _freq_hz(omega[1:], sample_time)
+    fig, axes, f = _panels(len(curves), omega, sample_time)
     largest, others, radius = figstyle.COLORS[0], "0.55", figstyle.COLORS[1]
     for ax, (name, (sv, rho)) in zip(axes, curves.items(), strict=True):
         sv = np.asarray(sv).reshape(len(omega), -1)
         ax.semilogx(f, sv[1:, 0], lw=2.4, color=largest, label="largest singular value")
         for j in range(1, sv.shape[1]):
-            ax.semilogx(
-                f,
-                sv[1:, j],
-                lw=0.9,
-                color=others,
-                label="other singular values" if j == 1 else None,
-            )
+            label = "other singular values" if j == 1 else None
+            ax.semilogx(f, sv[1:, j], lw=0.9, color=others, label=label)
         ax.semilogx(f, rho[1:], "--", lw=1.3, color=radius, label="spectral radius")
         ax.axhline(1.0, **figstyle.reference(label="1: limit of monotonic convergence"))
         ax.set_title(f"{name}: max sigma = {sv[:, 0].max():.4f}", fontsize=9)
-        ax.set_xlabel("frequency (Hz)")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_ylabel("sigma, rho of Q(I - P L) (1)")
-    figstyle.legend_outside(axes[-1])
+    _axes(axes, "sigma, rho of Q(I - P L) (1)")
     return _save(
         fig,
         path,
@@ -102,9 +103,7 @@ def figure_channels(
     Channels whose curves coincide (1 and 4, 2 and 3 of the symmetric rod) are drawn
     dashed with markers over a wider line and named under the figure.
     """
-    fig, axes = plt.subplots(1, len(E), figsize=(5.2 * len(E), 3.8), sharey=True)
-    axes = np.atleast_1d(axes)
-    f = _freq_hz(omega[1:], sample_time)
+    fig, axes, f = _panels(len(E), omega, sample_time)
     notes = []
     for ax, (name, e) in zip(axes, E.items(), strict=True):
         m = e.shape[1]
@@ -119,10 +118,7 @@ def figure_channels(
         if text:
             notes.append((name, text))
         ax.set_title(f"{name}: diagonal entries", fontsize=9)
-        ax.set_xlabel("frequency (Hz)")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_ylabel("|Q(I - P L)|_jj (1)")
-    figstyle.legend_outside(axes[-1])
+    _axes(axes, "|Q(I - P L)|_jj (1)")
     if len({t for _, t in notes}) == 1 and len(notes) == len(E):
         said = f"Both panels: {notes[0][1]}"  # one sentence where the panels agree
     else:
