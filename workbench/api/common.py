@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import inspect
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -17,6 +19,8 @@ __all__ = [
     "channels",
     "Picture",
     "picture",
+    "plot_doc",
+    "RMS_FIGURE",
     "parse_float_list",
     "parse_assignments",
     "plant_spec",
@@ -132,6 +136,47 @@ def picture(draw: Callable[[Path], Path], path: str | Path | None, name: str) ->
     if path is None:
         path = Path(tempfile.mkdtemp(prefix="workbench-figure-")) / name
     return Picture(draw(Path(path)))
+
+
+_Method = TypeVar("_Method", bound=Callable[..., Any])
+
+#: What every result's ``plot(path=None)`` takes and gives, after its own summary.
+_PLOT = """
+
+Parameters
+----------
+path : str or Path, optional
+    The PNG file to write (default a new temporary file).
+
+Returns
+-------
+Picture
+    The figure (shown inline by Jupyter; ``.path`` is the file).
+"""
+
+#: The summary of the figure of trials (a run's and a simulation's).
+RMS_FIGURE = "Fig. 8 of the report: RMS of the tracking error per trial (K), true and measured."
+
+
+def plot_doc(summary: str) -> Callable[[_Method], _Method]:
+    """The docstring of a result's ``plot(path=None)``: ``summary``, then what it takes and gives.
+
+    Parameters
+    ----------
+    summary : str
+        What the figure shows (its first line a sentence; more paragraphs may follow).
+
+    Returns
+    -------
+    callable
+        The decorator that sets the method's ``__doc__``.
+    """
+
+    def document(method: _Method) -> _Method:
+        method.__doc__ = inspect.cleandoc(summary) + _PLOT
+        return method
+
+    return document
 
 
 def parse_float_list(option: str, text: str) -> list[float]:

@@ -13,7 +13,7 @@ from typing import Any
 
 from ..core import defaults
 from ..core.errors import OptionError
-from .common import Channels, Picture, channels, picture
+from .common import Channels, Picture, channels, picture, plot_doc
 from .result import Result
 
 __all__ = ["design", "DesignOutcome", "design_settings", "check_solver", "certified"]
@@ -52,21 +52,12 @@ class DesignOutcome(Result):
             return self.made.learning_filter
         return self.result.learning_filter
 
-    def plot(self, path: str | Path | None = None) -> Picture:
+    @plot_doc(
         """Figs. 5/6 of the report: ``|L|`` (1) and ``|Q (1 - P_wy L)|`` (1) over frequency (Hz).
 
-        One channel only (for several, ``figures=`` of :func:`design` draws them).
-
-        Parameters
-        ----------
-        path : str or Path, optional
-            The PNG file to write (default a new temporary file).
-
-        Returns
-        -------
-        Picture
-            The figure.
-        """
+        One channel only (for several, ``figures=`` of :func:`design` draws them)."""
+    )
+    def plot(self, path: str | Path | None = None) -> Picture:
         from ..report.html import figure_design
 
         if self.problem.m != 1:

@@ -15,7 +15,15 @@ import numpy as np
 
 from ..core import defaults
 from ..core.errors import OptionError
-from .common import Channels, Picture, channels, parse_assignments, parse_float_list, picture
+from .common import (
+    Channels,
+    Picture,
+    channels,
+    parse_assignments,
+    parse_float_list,
+    picture,
+    plot_doc,
+)
 from .result import Result
 
 __all__ = ["model", "loop", "ModelResult", "LoopResult", "export_mat", "MAX_FREQ"]
@@ -39,19 +47,8 @@ class ModelResult(Result):
     design_model: Any
     rod: Any
 
+    @plot_doc("Poles and zeros of the minimal realisation (1/s), RHP zeros marked.")
     def plot(self, path: str | Path | None = None) -> Picture:
-        """Poles and zeros of the minimal realisation (1/s), RHP zeros marked.
-
-        Parameters
-        ----------
-        path : str or Path, optional
-            The PNG file to write (default a new temporary file).
-
-        Returns
-        -------
-        Picture
-            The figure (shown inline by Jupyter; ``.path`` is the file).
-        """
         from ..core import figstyle
         from ..core.figstyle import plt
 
@@ -88,19 +85,8 @@ class LoopResult(Result):
     command = "workbench loop"
     inner_loop: Any
 
+    @plot_doc("Fig. 3 of the report: Bode diagram of P_wy (K/K), the Q cutoff dotted.")
     def plot(self, path: str | Path | None = None) -> Picture:
-        """Fig. 3 of the report: Bode diagram of P_wy (K/K), the Q cutoff dotted.
-
-        Parameters
-        ----------
-        path : str or Path, optional
-            The PNG file to write (default a new temporary file).
-
-        Returns
-        -------
-        Picture
-            The figure.
-        """
         from ..report.html import figure_pwy
 
         return picture(

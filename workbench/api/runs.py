@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..core import defaults
-from .common import Picture, picture
+from .common import RMS_FIGURE, Picture, picture, plot_doc
 from .result import Result
 
 __all__ = ["load_run", "Run", "rms_figure"]
@@ -99,19 +99,8 @@ class Run(Result):
                  "plant": str(run.config.get("plant", ""))}  # fmt: skip
         return xr.Dataset(data, coords=coords, attrs=attrs)
 
+    @plot_doc(RMS_FIGURE)
     def plot(self, path: str | Path | None = None) -> Picture:
-        """Fig. 8 of the report: RMS of the tracking error per trial (K), true and measured.
-
-        Parameters
-        ----------
-        path : str or Path, optional
-            The PNG file to write (default a new temporary file).
-
-        Returns
-        -------
-        Picture
-            The figure.
-        """
         run = self.stored
         cfg, dist = run.config, run.config.get("disturbances", {})
         rows = [run.metrics[k] for k in run.trial_numbers]

@@ -17,7 +17,7 @@ from typing import Any
 
 from ..core import defaults
 from ..core.errors import RunFailure
-from .common import Channels, Picture
+from .common import RMS_FIGURE, Channels, Picture, plot_doc
 from .result import Result
 from .runs import Run, load_run
 
@@ -79,19 +79,8 @@ class TrialsResult(Result):
         """
         return self.load().to_xarray()
 
+    @plot_doc(RMS_FIGURE)
     def plot(self, path: str | Path | None = None) -> Picture:
-        """Fig. 8 of the report: RMS of the tracking error per trial (K), true and measured.
-
-        Parameters
-        ----------
-        path : str or Path, optional
-            The PNG file to write (default a new temporary file).
-
-        Returns
-        -------
-        Picture
-            The figure.
-        """
         return self.load().plot(path)
 
 
