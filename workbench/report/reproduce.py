@@ -41,7 +41,7 @@ import numpy as np
 
 from ..core import defaults
 from ..core.errors import OptionError
-from .section import Laps, SectionSettings, channel_section, section_rows, section_trials
+from .section import SectionSettings, channel_section, laps, section_rows, section_trials
 from .verdicts import PAPER, RULES, Row, below_from, verdicts
 
 if TYPE_CHECKING:
@@ -375,7 +375,7 @@ def _reproduce(
     except OSError as exc:
         raise OptionError("out", "a folder that can be made", f"{out} ({exc})") from None
     result = Reproduction(out)
-    lap = Laps(result.seconds)
+    lap = laps(result.seconds)
 
     # -- Section III: model -------------------------------------------------------
     say("model: MIDR(3), minimal realisation, ZOH discretisation")

@@ -30,26 +30,19 @@ from ..runner.records import Trial, TrialRun
 from .html import embed, table
 from .verdicts import Row
 
-__all__ = ["Laps", "SectionSettings", "channel_section", "section_rows", "section_trials"]
+__all__ = ["laps", "SectionSettings", "channel_section", "section_rows", "section_trials"]
 
 
-class Laps:
-    """Wall time of a section's steps: ``laps("design")`` ends the step begun at the last call.
+def laps(seconds: dict[str, float]) -> Callable[[str], None]:
+    """A clock of a section's steps: ``lap("design")`` puts the time (s) since the last call
+    (or since this one) into ``seconds["design"]``."""
+    clock = [time.perf_counter()]
 
-    Parameters
-    ----------
-    seconds : dict of str to float, optional
-        Where the times go (s), by step (a new dict by default).
-    """
-
-    def __init__(self, seconds: dict[str, float] | None = None) -> None:
-        self.seconds = {} if seconds is None else seconds
-        self._clock = time.perf_counter()
-
-    def __call__(self, step: str) -> None:
+    def lap(step: str) -> None:
         now = time.perf_counter()
-        self.seconds[step] = now - self._clock
-        self._clock = now
+        seconds[step], clock[0] = now - clock[0], now
+
+    return lap
 
 
 @dataclass(frozen=True)
@@ -172,14 +165,15 @@ def channel_section(
         return json.loads((out / "mimo.json").read_text())
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
-    laps = Laps()
+    seconds: dict[str, float] = {}
+    lap = laps(seconds)
     loop = InnerLoop.paper(tuple(inputs), tuple(outputs))
     m, tag = loop.m, f"{loop.m}x{loop.m}"
     say(f"{tag}: MIDR(M) models for M = {_list(st.orders)}, transmission zeros")
-    table = _model_table(st.orders, loop.model)
-    laps("model")
+    models = _model_table(st.orders, loop.model)
+    lap("model")
     designs = _designs(loop, st, tag, say)
-    laps("design")
+    lap("design")
     design = designs[st.backends[0]]
     files = design_figures(design, figures)
     say(f"{tag}: {st.trials} trials on {plant} with the {st.backends[0]} design")
@@ -208,10 +202,10 @@ def channel_section(
         resume,
         say,
     )
-    laps("trials")
+    lap("trials")
     files |= trial_figures(run, reference, loop.model, figures, dist.segment)
-    numbers = _numbers(st, plant, seed, design, designs, table, run)
-    numbers |= {"figures": {k: str(v) for k, v in files.items()}, "seconds": laps.seconds}
+    numbers = _numbers(st, plant, seed, design, designs, models, run)
+    numbers |= {"figures": {k: str(v) for k, v in files.items()}, "seconds": seconds}
     # the page last: a section with its three files is a finished one (``resume`` keeps it)
     replace_file(out / "mimo.json", (json.dumps(to_jsonable(numbers), indent=2) + "\n").encode())
     replace_file(out / "note.md", _note(numbers, plant).encode())
@@ -354,14 +348,8 @@ def _check_stored(folder: Path, config: Mapping[str, Any], design: str, taps: An
     stored = config.get("learning_filter")
     have = np.asarray(stored.get("taps") if isinstance(stored, dict) else stored, float)
     want = np.asarray(taps, float)
-    for key, same in (
-        ("design", config.get("design") == design),
-        (
-            "learning_filter",
-            have.shape == want.shape
-            and bool(np.all(np.abs(have - want) <= 1e-9 * np.abs(want).max(initial=0.0))),
-        ),
-    ):
+    same_l = have.shape == want.shape and np.all(np.abs(have - want) <= 1e-9 * np.abs(want).max())
+    for key, same in (("design", config.get("design") == design), ("learning_filter", same_l)):
         if not same:
             raise OptionError(
                 "resume",
@@ -498,51 +486,27 @@ def section_html(n: Mapping[str, Any], files: Mapping[str, Path]) -> str:
 
 def section_rows(n: Mapping[str, Any]) -> list[Row]:
     """The rows of the report's table that a section adds (not stated in the paper)."""
-    why = "beyond the paper (issue 12)"
     designs, base = n["designs"], n["decentralised"]
     rms = np.asarray(n["rms"])
-    name = f"{rms.shape[1]}x{rms.shape[1]}"
-    converged = bool(np.all(rms[-1] < rms[0] / 5))
+    m = rms.shape[1]
+    below = all(d["hinf_dense"] < 1 for d in designs.values())
+    converged = "yes" if np.all(rms[-1] < rms[0] / 5) else "no"
     rows = [
-        Row(
-            "mimo_hinf",
-            f"{name} design (iii): max sigma Q(I-PL), dense grid",
-            None,
-            {b: d["hinf_dense"] for b, d in designs.items()},
-            "1",
-            why,
-            "below 1: monotonic convergence (largest singular value)"
-            if all(d["hinf_dense"] < 1 for d in designs.values())
-            else "not below 1 on every backend",
-        ),
-        Row(
-            "mimo_hinf_exact",
-            f"{name} design (iii): max sigma Q(I-PL) over all frequencies (exact)",
-            None,
-            {b: d["hinf_exact"] for b, d in designs.items()},
-            "1",
-            why,
-            "",
-        ),
-    ]
+        ("mimo_hinf", f"{m}x{m} design (iii): max sigma Q(I-PL), dense grid",
+         {b: d["hinf_dense"] for b, d in designs.items()}, "1",
+         "below 1: monotonic convergence (largest singular value)" if below
+         else "not below 1 on every backend"),
+        ("mimo_hinf_exact", f"{m}x{m} design (iii): max sigma Q(I-PL) over all frequencies "
+         "(exact)", {b: d["hinf_exact"] for b, d in designs.items()}, "1", ""),
+        ("mimo_rms_first", f"{m}x{m} trials: true RMS per channel, trial 1", rms[0].tolist(),
+         "K", ""),
+        ("mimo_rms_last", f"{m}x{m} trials: true RMS per channel, trial {len(rms)}",
+         rms[-1].tolist(), "K", f"every channel below a fifth of trial 1: {converged}"),
+    ]  # fmt: skip
     if base is not None:
-        first = designs[next(iter(designs))]["hinf_dense"]
-        rows.append(
-            Row(
-                "mimo_hinf_decentralised",
-                f"decentralised ({rms.shape[1]} SISO designs): max sigma Q(I-PL), coupled plant, "
-                "dense grid",
-                None,
-                base["hinf_dense"],
-                "1",
-                why,
-                f"the cost of ignoring the coupling: {base['hinf_dense'] - first:+.5g}",
-            )
-        )
-    for key, k in (("first", 0), ("last", len(rms) - 1)):
-        rows.append(
-            Row(f"mimo_rms_{key}", f"{name} trials: true RMS per channel, trial {k + 1}", None,
-                rms[k].tolist(), "K", why, "" if k == 0 else
-                f"every channel below a fifth of trial 1: {'yes' if converged else 'no'}")
-        )  # fmt: skip
-    return rows
+        cost = base["hinf_dense"] - next(iter(designs.values()))["hinf_dense"]
+        rows.insert(2, ("mimo_hinf_decentralised", f"decentralised ({m} SISO designs): max "
+                        "sigma Q(I-PL), coupled plant, dense grid", base["hinf_dense"], "1",
+                        f"the cost of ignoring the coupling: {cost:+.5g}"))  # fmt: skip
+    why = "beyond the paper (issue 12)"
+    return [Row(key, what, None, value, unit, why, say) for key, what, value, unit, say in rows]
