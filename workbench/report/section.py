@@ -435,9 +435,10 @@ CAPTIONS = {
     "frequency on the coupled plant: the design and (several channels) the decentralised "
     "one (one SISO design of (38) per diagonal channel). Below 1 at every frequency is "
     "monotonic convergence in the sense of the largest singular value.",
-    "channels": "Diagonal entries |[Q(I - P L)]_jj| of the designs. Channels whose entries "
-    "coincide (1 with 4 and 2 with 3 by the rod's symmetry, and all four far from the peak) "
-    "are named under the figure and drawn dashed with markers over a wider line.",
+    "channels": "Diagonal entries |[Q(I - P L)]_jj| of the designs (one channel: the curve "
+    "above). Channels whose entries coincide (in the 4x4 problem 1 with 4 and 2 with 3 by the "
+    "rod's symmetry, and all four far from the peak) are named under the figure and drawn "
+    "dashed with markers over a wider line.",
     "rms": "RMS of the true tracking error per trial and channel.",
     "profile": "Temperature along the rod at four instants of the last trial (lines; the "
     "trial's applied heat flows replayed on the finite-volume PDE model) against the "
