@@ -31,6 +31,13 @@ def test_mimo_ilc_study(tmp_path, capsys):
         assert (tmp_path / "figures" / name).stat().st_size > 1000
     assert "decentralised" in (tmp_path / "note.md").read_text()
     assert (tmp_path / "run" / "trials.h5").is_file()
+    # resumed with the run folder complete: its 4x4 trials are read back, not run again
+    from workbench.report.section import SectionSettings, channel_section
+
+    (tmp_path / "section.html").unlink()
+    st = SectionSettings(taps=1, grid=48, frequencies=1000, orders=(1, 3), trials=3, samples=300)
+    again = channel_section(tmp_path, settings=st, resume=True)
+    assert again["rms"].tolist() == doc["rms"] and (tmp_path / "section.html").is_file()
     err = capsys.readouterr().err
     steps = [ln for ln in err.splitlines() if re.match(r"\[\s*\d+\.\d s\] ", ln)]
     assert any("4x4: design (iii) with casadi" in ln for ln in steps)

@@ -57,3 +57,27 @@ def test_one_channel_trials_tables_and_figures(section):
     assert len(re.findall(r"src='data:image/png;base64,", page)) == 4
     for name in ("sigma", "channels", "rms", "profile"):
         assert (out / "figures" / f"mimo_{name}.png").stat().st_size > 5000
+
+
+def test_a_complete_run_is_read_back_on_resume_and_another_l_refused(section, tmp_path):
+    import shutil
+
+    from workbench.core.errors import OptionError
+
+    out, n, _ = section
+    again = tmp_path / "again"
+    shutil.copytree(out, again)
+    (again / "section.html").unlink()  # not finished: designed again, the run folder kept
+    st = SectionSettings(taps=10, grid=48, frequencies=1000, orders=(3,), trials=3, samples=300)
+    said: list[str] = []
+    kw = {"inputs": (1,), "outputs": (2,), "plant": "midr:3", "settings": st, "resume": True}
+    doc = channel_section(again, progress=said.append, **kw)
+    assert any("run: complete (3 trials), kept" in line for line in said)
+    assert not any("trial 1/3" in line for line in said)
+    assert np.asarray(doc["rms"]).tolist() == np.asarray(n["rms"]).tolist()
+    config = json.loads((again / "run" / "config.json").read_text())
+    config["learning_filter"][0] += 1e-6  # a run made with another L
+    (again / "run" / "config.json").write_text(json.dumps(config))
+    (again / "section.html").unlink()
+    with pytest.raises(OptionError, match="learning_filter differs"):
+        channel_section(again, **kw)
