@@ -1,10 +1,18 @@
-"""Figures of the MIMO design and trials (matplotlib, Agg backend, PNG files)."""
+"""Figures of a channel set's design and trials, for any number of channels (PNG files).
+
+The largest singular value (and the others) and the spectral radius of ``Q (I - P L)``
+over frequency, its diagonal entries, the RMS per trial and channel, and the profile
+along the rod: with one channel the singular value, the spectral radius and the
+diagonal entry are ``|Q (1 - P L)|`` of the paper's figures; with four, the coupled
+4x4 plant's. Drawn in the one style (:mod:`workbench.core.figstyle`); every channel
+keeps its own colour and line style, and curves that coincide are named under the figure.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -12,11 +20,10 @@ from ..core import defaults, figstyle
 from ..core.figstyle import plt
 
 if TYPE_CHECKING:
-    from ..model.analysis import DesignModel as MimoModel
-    from ..runner.records import Trial
-    from ..runner.records import TrialRun as MimoTrialRun
+    from ..design import Design
+    from ..model.analysis import DesignModel
+    from ..runner.records import Trial, TrialRun
     from ..signals.reference import MimoReference
-    from . import MimoDesign
 
 __all__ = [
     "figure_sigma",
@@ -42,8 +49,19 @@ def _save(fig: plt.Figure, path: Path, text: str = "") -> Path:
     return figstyle.save(fig, path, dpi=_DPI)
 
 
-def _freq_hz(omega: np.ndarray, ts: float) -> np.ndarray:
-    return np.asarray(omega) / (2 * np.pi * ts)
+def _panels(count: int, omega: np.ndarray, ts: float) -> tuple[plt.Figure, Any, np.ndarray]:
+    """One panel a design side by side on one y axis, and the frequencies but 0 in Hz."""
+    fig, axes = plt.subplots(1, count, figsize=(5.2 * count, 3.8), sharey=True)
+    return fig, np.atleast_1d(axes), np.asarray(omega[1:]) / (2 * np.pi * ts)
+
+
+def _axes(axes: np.ndarray, ylabel: str) -> None:
+    """Frequency axes, grids, the y label on the first panel and the legend beside the last."""
+    for ax in axes:
+        ax.set_xlabel("frequency (Hz)")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel(ylabel)
+    figstyle.legend_outside(axes[-1])
 
 
 def figure_sigma(
@@ -58,28 +76,18 @@ def figure_sigma(
     ``omega`` (rad/sample): the singular values as (K, m), largest first, or
     the largest alone as (K,).
     """
-    fig, axes = plt.subplots(1, len(curves), figsize=(5.2 * len(curves), 3.8), sharey=True)
-    axes = np.atleast_1d(axes)
-    f = _freq_hz(omega[1:], sample_time)
+    fig, axes, f = _panels(len(curves), omega, sample_time)
     largest, others, radius = figstyle.COLORS[0], "0.55", figstyle.COLORS[1]
     for ax, (name, (sv, rho)) in zip(axes, curves.items(), strict=True):
         sv = np.asarray(sv).reshape(len(omega), -1)
         ax.semilogx(f, sv[1:, 0], lw=2.4, color=largest, label="largest singular value")
         for j in range(1, sv.shape[1]):
-            ax.semilogx(
-                f,
-                sv[1:, j],
-                lw=0.9,
-                color=others,
-                label="other singular values" if j == 1 else None,
-            )
+            label = "other singular values" if j == 1 else None
+            ax.semilogx(f, sv[1:, j], lw=0.9, color=others, label=label)
         ax.semilogx(f, rho[1:], "--", lw=1.3, color=radius, label="spectral radius")
         ax.axhline(1.0, **figstyle.reference(label="1: limit of monotonic convergence"))
         ax.set_title(f"{name}: max sigma = {sv[:, 0].max():.4f}", fontsize=9)
-        ax.set_xlabel("frequency (Hz)")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_ylabel("sigma, rho of Q(I - P L), coupled plant (1)")
-    figstyle.legend_outside(axes[-1])
+    _axes(axes, "sigma, rho of Q(I - P L) (1)")
     return _save(
         fig,
         path,
@@ -95,9 +103,7 @@ def figure_channels(
     Channels whose curves coincide (1 and 4, 2 and 3 of the symmetric rod) are drawn
     dashed with markers over a wider line and named under the figure.
     """
-    fig, axes = plt.subplots(1, len(E), figsize=(5.2 * len(E), 3.8), sharey=True)
-    axes = np.atleast_1d(axes)
-    f = _freq_hz(omega[1:], sample_time)
+    fig, axes, f = _panels(len(E), omega, sample_time)
     notes = []
     for ax, (name, e) in zip(axes, E.items(), strict=True):
         m = e.shape[1]
@@ -112,10 +118,7 @@ def figure_channels(
         if text:
             notes.append((name, text))
         ax.set_title(f"{name}: diagonal entries", fontsize=9)
-        ax.set_xlabel("frequency (Hz)")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_ylabel("|Q(I - P L)|_jj (1)")
-    figstyle.legend_outside(axes[-1])
+    _axes(axes, "|Q(I - P L)|_jj (1)")
     if len({t for _, t in notes}) == 1 and len(notes) == len(E):
         said = f"Both panels: {notes[0][1]}"  # one sentence where the panels agree
     else:
@@ -124,7 +127,8 @@ def figure_channels(
 
 
 def figure_rms(rms: np.ndarray, path: Path, threshold: float, title: str = "") -> Path:
-    """RMS of the true tracking error per trial (rows) and channel (columns)."""
+    """RMS of the true tracking error per trial (rows) and channel (columns; one: (K,))."""
+    rms = np.asarray(rms).reshape(len(rms), -1)
     fig, ax = plt.subplots(figsize=(6, 3.8))
     ax.set_yscale("log")
     k = np.arange(1, rms.shape[0] + 1)
@@ -140,7 +144,7 @@ def figure_rms(rms: np.ndarray, path: Path, threshold: float, title: str = "") -
     ax.set_xlabel("trial k (1)")
     ax.set_ylabel("RMS of the true error (K)")
     ax.set_xticks(k)
-    ax.set_title(title or "MIMO ILC: RMS per trial and channel", fontsize=9)
+    ax.set_title(title or "ILC: RMS per trial and channel", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     figstyle.legend_outside(ax)
     return _save(fig, path, text)
@@ -172,10 +176,10 @@ def figure_profiles(
     return _save(fig, path)
 
 
-def design_figures(design: MimoDesign, folder: Path, points: int = 4000) -> dict[str, Path]:
-    """The coupled (``sigma``) and per-channel (``channels``) figures of a MIMO design.
+def design_figures(design: Design, folder: Path, points: int = 4000) -> dict[str, Path]:
+    """The coupled (``sigma``) and per-channel (``channels``) figures of a design.
 
-    Its MIMO L and, if it has one, the decentralised baseline, on ``points``
+    Its L and, if it has one, the decentralised baseline, on ``points``
     frequencies in [0, pi].
     """
     omega = np.linspace(0, np.pi, points)
@@ -193,9 +197,9 @@ def design_figures(design: MimoDesign, folder: Path, points: int = 4000) -> dict
 
 
 def trial_figures(
-    run: MimoTrialRun,
+    run: TrialRun,
     reference: MimoReference,
-    model: MimoModel,
+    model: DesignModel,
     folder: Path,
     disturbance_segment: int | None = None,
     instants: Sequence[float] = PROFILE_INSTANTS,
@@ -204,11 +208,11 @@ def trial_figures(
 
     Parameters
     ----------
-    run : MimoTrialRun
+    run : TrialRun
         The trials; the profile is that of the last one.
     reference : MimoReference
-        Its references.
-    model : MimoModel
+        Its references (one column a channel).
+    model : DesignModel
         The design model (rod, heated segments, sensors).
     folder : Path
         Where the PNG files go.
@@ -268,8 +272,9 @@ def rod_profiles(
     ad, bd = zoh(a, b, ts)
     segs = b.shape[1] - 1
     inputs = np.zeros((t.size, segs + 1))
+    u = np.asarray(sig["u"]).reshape(t.size, -1)  # one channel: (P,)
     for j, seg in enumerate(input_segments):
-        inputs[:, seg - 1] += sig["u"][:, j]
+        inputs[:, seg - 1] += u[:, j]
     if disturbance_segment is not None:
         inputs[:, disturbance_segment - 1] += sig["disturbance_heat_flow"]
     inputs[:, segs] = sig["theta_a"]
