@@ -36,7 +36,7 @@ from typing import Any
 
 from ..core import interrupt
 from ..core.errors import OptionError, RunFailure
-from .pool import Keep, error_line
+from .pool import Keep, TaskFunction, error_line
 from .spec import Task
 from .task import run_task
 
@@ -166,13 +166,17 @@ def connect(address: str) -> Any:
         raise RunFailure(f"no Dask scheduler at {address}: {error_line(exc)}") from None
 
 
-def run_batch(batch: list[tuple[dict[str, Any], tuple[str, ...]]]) -> list[tuple[Any, Any]]:
+def run_batch(
+    batch: list[tuple[dict[str, Any], tuple[str, ...]]], function: TaskFunction | None = None
+) -> list[tuple[Any, Any]]:
     """Tasks of a study one after the other (one Dask task): ``(result, None)`` or
-    ``(None, error line)`` for each, as the local executors record them."""
+    ``(None, error line)`` for each, as the local executors record them; each task run
+    by ``function`` (default :func:`~workbench.sweep.task.run_task`)."""
+    fn = run_task if function is None else function
     out: list[tuple[Any, Any]] = []
     for params, compute in batch:
         try:
-            out.append((run_task(params, compute), None))
+            out.append((fn(params, compute), None))
         except Exception as exc:  # a failed task is recorded, the batch goes on
             out.append((None, error_line(exc)))
     return out
@@ -195,10 +199,22 @@ class DaskExecutor:
     the bits its tasks give one by one. A batch that fails as a whole (its worker
     died every time the scheduler tried it) is run again a task at a time, so that
     only the task that kills its worker is recorded as failed.
+
+    ``function`` is what runs a task (default :func:`~workbench.sweep.task.run_task`);
+    ``prefix`` begins the Dask keys of its batches.
     """
 
-    def __init__(self, tasks: list[Task], client: Any, address: str) -> None:
+    def __init__(
+        self,
+        tasks: list[Task],
+        client: Any,
+        address: str,
+        *,
+        function: TaskFunction | None = None,
+        prefix: str = "workbench-sweep",
+    ) -> None:
         self.name = f"dask:{address}"
+        self._function, self._prefix = function, prefix
         self.retried = 0
         self._client = client
         self._todo = iter(tasks)
@@ -228,9 +244,10 @@ class DaskExecutor:
                 batch = list(itertools.islice(self._todo, self._batch))
             if not batch:
                 return
-            key = f"workbench-sweep-{batch[0].key}" + (f"-{len(batch)}" if len(batch) > 1 else "")
+            key = f"{self._prefix}-{batch[0].key}" + (f"-{len(batch)}" if len(batch) > 1 else "")
+            extra = () if self._function is None else (self._function,)
             f = self._client.submit(
-                run_batch, [(t.params, t.compute) for t in batch], key=key, pure=False
+                run_batch, [(t.params, t.compute) for t in batch], *extra, key=key, pure=False
             )
             self._flight[f.key] = (f, batch)
             self._ac.add(f)

@@ -47,6 +47,7 @@ from .task import limit_threads, run_task
 __all__ = [
     "LocalPool",
     "Keep",
+    "TaskFunction",
     "MAX_ATTEMPTS",
     "DEPTH",
     "die_with_parent",
@@ -67,6 +68,10 @@ _PR_SET_PDEATHSIG = 1
 
 #: ``keep(task, result, error)``: record one finished task (result or error line).
 Keep = Callable[[Task, dict[str, Any] | None, str | None], None]
+
+#: ``function(params, compute) -> result``: what a worker runs for one task (default
+#: :func:`workbench.sweep.task.run_task`); a module-level function or a picklable object.
+TaskFunction = Callable[[dict[str, Any], tuple[str, ...]], dict[str, Any]]
 
 
 def error_line(exc: BaseException) -> str:
@@ -146,9 +151,11 @@ class _Worker:
     executor: ProcessPoolExecutor
     given: list[tuple[Future, Task]] = field(default_factory=list)
     process: Any = None  # its multiprocessing.Process, once started
+    function: TaskFunction | None = None  # None: run_task (looked up when submitted)
 
     def submit(self, task: Task) -> None:
-        self.given.append((self.executor.submit(run_task, task.params, task.compute), task))
+        fn = run_task if self.function is None else self.function
+        self.given.append((self.executor.submit(fn, task.params, task.compute), task))
         if self.process is None:  # spawned by the first submit; kept for its exit code
             procs = getattr(self.executor, "_processes", None) or {}
             self.process = next(iter(procs.values()), None)
@@ -174,6 +181,8 @@ class LocalPool:
         is tried again (``attempt``: the attempt that was lost, from 1).
     max_attempts : int
         Attempts at a task whose worker dies, in all.
+    function : TaskFunction, optional
+        What a worker runs for a task (default :func:`~workbench.sweep.task.run_task`).
     """
 
     def __init__(
@@ -183,8 +192,10 @@ class LocalPool:
         *,
         on_lost: Callable[[Task, str, int], None] | None = None,
         max_attempts: int = MAX_ATTEMPTS,
+        function: TaskFunction | None = None,
     ) -> None:
         self.name = f"pool:{workers}"
+        self._function = function
         self._todo = collections.deque(tasks)
         self._ctx = multiprocessing.get_context("spawn")
         self._parent = os.getpid()
@@ -201,7 +212,8 @@ class LocalPool:
         return _Worker(
             ProcessPoolExecutor(
                 1, mp_context=self._ctx, initializer=worker_init, initargs=(self._parent,)
-            )
+            ),
+            function=self._function,
         )
 
     def _fill(self) -> None:

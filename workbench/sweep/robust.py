@@ -30,7 +30,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
@@ -39,8 +39,9 @@ from ..core import defaults
 from ..core.errors import check_int, check_range
 from ..design.problem import DesignProblem, DesignSettings
 from ..design.result import DesignResult
-from ..design.robust import exact_margin, scenario_margins, solve_scenarios
-from ..model.truth import LoopGrid, ModalPlant, exact_plant
+from ..design.robust import scenario_margins, solve_scenarios
+from ..model.truth import LoopGrid, exact_plant
+from .heldout import LUMP, HeldOutRods, held_out_margin, lumped_plant
 from .uncertainty import DEFAULT_UNCERTAINTY, Uncertainty, load_uncertainty, parse_uncertainty
 
 __all__ = [
@@ -52,14 +53,14 @@ __all__ = [
     "parse_uncertainty",
     "robust_design",
     "held_out_check",
+    "held_out_margin",
+    "HeldOutRods",
+    "lumped_plant",
+    "LUMP",
     "worst_rod",
     "DEFAULT_UNCERTAINTY",
 ]
 
-#: Modes of a truth plant whose discrete pole is below this are lumped into its delay term
-#: for the all-frequency margin (the realisation of the loop stays well conditioned); the
-#: change of G they make is bounded and reported (``lumped``).
-LUMP = 1e-4
 #: Function evaluations of one local search of the worst rod, per uncertain parameter.
 SEARCH_EVALUATIONS = 60
 
@@ -474,29 +475,22 @@ def _report(result: DesignResult) -> Any:
     )  # fmt: skip
 
 
-def lumped_plant(plant: ModalPlant, below: float = LUMP) -> tuple[ModalPlant, float]:
-    """``plant`` with its modes of pole below ``below`` lumped into the delay term.
-
-    ``g / (q - p) = g / q + g p / (q (q - p))``: on the unit circle the change is at
-    most ``|g| p / (1 - p)`` per mode lumped; their sum (K/W) is returned with it.
-    """
-    fast = plant.poles < below
-    bound = float(np.sum(np.abs(plant.gains[fast]) * plant.poles[fast] / (1.0 - plant.poles[fast])))
-    lumped = ModalPlant(
-        plant.poles[~fast], plant.gains[~fast], plant.delay_gain + float(plant.gains[fast].sum()),
-        plant.sample_time, plant.name + f", modes below {below:g} lumped",
-    )  # fmt: skip
-    return lumped, bound
-
-
 def held_out_check(
     uncertainty: Uncertainty,
     loop: Any,
     problem: DesignProblem,
     taps: np.ndarray,
     robust: RobustSettings | None = None,
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
+    progress: TextIO | None = None,
 ) -> HeldOut:
     """The all-frequency margin of L on the held-out rods of ``uncertainty``.
+
+    Each rod is a task of the sweep engine (:class:`~workbench.sweep.heldout.HeldOutRods`
+    through :func:`workbench.sweep.run.run_tasks`): in this process, on ``workers`` local
+    processes or on the Dask cluster at ``scheduler``, the same margins on each.
 
     Parameters
     ----------
@@ -510,27 +504,29 @@ def held_out_check(
         L's taps.
     robust : RobustSettings, optional
         ``bound`` and ``held_out`` (how many rods).
+    workers : int
+        Local processes (1: this process), as ``workbench sweep --workers``.
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://HOST:PORT``), as ``workbench sweep --scheduler``.
+    progress : text stream, optional
+        Where the progress line goes (``held-out: n/N rods ...``; None: nowhere).
 
     Returns
     -------
     HeldOut
+
+    Raises
+    ------
+    RunFailure
+        When the margin of a rod could not be computed (its error line).
     """
     robust = robust if robust is not None else RobustSettings()
     start = time.perf_counter()
     values = uncertainty.held_out()
     if robust.held_out is not None:
         values = values[: robust.held_out]
-    margins = np.empty(len(values))
-    lumped = 0.0
-    for k, v in enumerate(values):
-        plant, err = lumped_plant(
-            exact_plant(uncertainty.rod_at(v), sample_time=problem.sample_time)
-        )
-        lumped = max(lumped, err)
-        try:
-            margins[k] = exact_margin(loop, problem.qfilter, taps, plant).value
-        except np.linalg.LinAlgError:  # an unstable loop on this rod: no finite margin
-            margins[k] = math.inf
+    rods = HeldOutRods(loop, problem.qfilter, taps, uncertainty, problem.sample_time)
+    margins, lumped = rods.run(values, workers=workers, scheduler=scheduler, progress=progress)
     worst = int(np.argmax(margins))
     top = float(margins[worst])
     return HeldOut(

@@ -47,7 +47,7 @@ from .folder import (
     open_study_folder,
     write_text,
 )
-from .pool import MAX_ATTEMPTS, Keep, LocalPool, error_line
+from .pool import MAX_ATTEMPTS, Keep, LocalPool, TaskFunction, error_line
 from .spec import Study, Task
 from .store import TaskStore, build_dataset, missing, write_dataset, write_table
 from .task import limit_threads, run_task
@@ -59,6 +59,7 @@ __all__ = [
     "InProcess",
     "DaskExecutor",
     "run_study",
+    "run_tasks",
     "finish",
     "STORE",
     "DATASET",
@@ -112,10 +113,22 @@ class Outcome:
 
 
 class Progress:
-    """Count, rate and time left, on one line of a stream (rewritten on a terminal)."""
+    """Count, rate and time left, on one line of a stream (rewritten on a terminal).
 
-    def __init__(self, total: int, skipped: int, stream: TextIO | None = None) -> None:
+    The line reads ``WHAT: 12/1000 UNIT, ...`` (``sweep: 12/1000 tasks`` by default).
+    """
+
+    def __init__(
+        self,
+        total: int,
+        skipped: int,
+        stream: TextIO | None = None,
+        *,
+        what: str = "sweep",
+        unit: str = "tasks",
+    ) -> None:
         self.total, self.skipped = total, skipped
+        self.what, self.unit = what, unit
         self.stream = stream
         self.t0 = time.perf_counter()
         self.done = self.failed = 0
@@ -131,10 +144,10 @@ class Progress:
         eta = left / rate if rate > 0 else float("inf")
         eta_text = "?" if eta == float("inf") else _clock(eta)
         return (
-            f"sweep: {self.skipped + finished}/{self.total} tasks"
+            f"{self.what}: {self.skipped + finished}/{self.total} {self.unit}"
             + (f" ({self.skipped} from before)" if self.skipped else "")
             + (f", {self.failed} failed" if self.failed else "")
-            + f", {rate:.2f} tasks/s, {eta_text} left"
+            + f", {rate:.2f} {self.unit}/s, {eta_text} left"
         )
 
     def update(self, ok: bool, force: bool = False) -> None:
@@ -197,22 +210,27 @@ class Executor(Protocol):
 
 
 class InProcess:
-    """The tasks, one after the other, in this process (Ctrl-C interrupts the running one)."""
+    """The tasks, one after the other, in this process (Ctrl-C interrupts the running one).
 
-    def __init__(self, tasks: list[Task]) -> None:
+    Each is run by ``function`` (default :func:`~workbench.sweep.task.run_task`).
+    """
+
+    def __init__(self, tasks: list[Task], function: TaskFunction | None = None) -> None:
         self.name = "process"
         self.retried = 0
         self._tasks = tasks
+        self._function = function
         self._running = False
 
     def run(self, keep: Keep) -> None:
         """Run the tasks in order; each result to ``keep`` (Ctrl-C interrupts the running one)."""
         limit_threads()
+        fn = run_task if self._function is None else self._function
         for t in self._tasks:
             interrupt.check()
             self._running = True
             try:
-                result, error = run_task(t.params, t.compute), None
+                result, error = fn(t.params, t.compute), None
             except Exception as exc:  # a failed task is recorded, the study goes on
                 result, error = None, error_line(exc)
             self._running = False
@@ -305,12 +323,14 @@ def _executor(
     client: Any,
     scheduler: str | None,
     on_lost: Callable[[Task, str, int], None],
+    function: TaskFunction | None = None,
+    prefix: str = "workbench-sweep",
 ) -> Executor:
     if client is not None:
-        return DaskExecutor(todo, client, str(scheduler))
+        return DaskExecutor(todo, client, str(scheduler), function=function, prefix=prefix)
     if workers == 1:
-        return InProcess(todo)
-    return LocalPool(todo, workers, on_lost=on_lost)
+        return InProcess(todo, function)
+    return LocalPool(todo, workers, on_lost=on_lost, function=function)
 
 
 def _check_executor(workers: int, scheduler: str | None) -> None:
@@ -465,3 +485,75 @@ def _run(
         executor.close()
     outcome.seconds = time.perf_counter() - t0
     return outcome, finish(study, out, store)
+
+
+def run_tasks(
+    tasks: list[Task],
+    *,
+    function: TaskFunction | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    progress: TextIO | None = sys.stderr,
+    what: str = "sweep",
+    unit: str = "tasks",
+) -> dict[str, tuple[dict[str, Any] | None, str | None]]:
+    """Run ``tasks`` on the executors of a study, without a study folder or a store.
+
+    The same executors as :func:`run_study` (this process, a local pool whose dead
+    workers' tasks are tried again, a Dask cluster), the same progress line
+    (``WHAT: n/N UNIT, rate, time left``), a failed task recorded with its error line.
+    On Ctrl-C (or SIGTERM) the running tasks are given up and KeyboardInterrupt propagates.
+
+    Parameters
+    ----------
+    tasks : list of Task
+        The tasks (distinct keys).
+    function : TaskFunction, optional
+        What runs a task (default :func:`~workbench.sweep.task.run_task`): a module-level
+        function or a picklable object, called as ``function(params, compute)``.
+    workers : int
+        Local processes (1: this process). Ignored with ``scheduler``.
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://HOST:PORT``).
+    progress : text stream, optional
+        Where the progress lines go (None: nowhere).
+    what, unit : str
+        Words of the progress line.
+
+    Returns
+    -------
+    dict
+        Task key -> ``(result, None)`` or ``(None, error line)``.
+    """
+    _check_executor(workers, scheduler)
+    client = _connect(scheduler) if scheduler else None
+    meter = Progress(len(tasks), 0, progress, what=what, unit=unit)
+    got: dict[str, tuple[dict[str, Any] | None, str | None]] = {}
+
+    def keep(task: Task, result: dict[str, Any] | None, error: str | None) -> None:
+        got[task.key] = (result, error)
+        meter.update(error is None)
+
+    def lost(task: Task, reason: str, attempt: int) -> None:
+        meter.say(
+            f"{what}: the worker running {task.key} died ({reason}); "
+            f"trying it again (attempt {attempt + 1} of {MAX_ATTEMPTS})"
+        )
+
+    try:
+        executor = _executor(tasks, workers, client, scheduler, lost, function, f"workbench-{what}")
+        meter.show(force=True)
+        try:
+            executor.run(keep)
+        except KeyboardInterrupt:
+            interrupt.clear()
+            executor.stop()
+            left = executor.abandon()
+            meter.say(f"{what}: stopped, {len(got)} of {len(tasks)} {unit} done, {left} left")
+            raise
+        finally:
+            executor.close()
+    finally:
+        if client is not None:
+            client.close()
+    return got

@@ -1,0 +1,203 @@
+"""The held-out rods of a robust design's certificate, as tasks of the sweep engine.
+
+A held-out check (:func:`workbench.sweep.robust.held_out_check`) computes, for every
+held-out rod, the all-frequency margin ``sup_w |Q (1 - P L)|`` of a design
+(:func:`held_out_margin`). Each rod is one task of the sweep engine
+(:func:`workbench.sweep.run.run_tasks`), run by :class:`HeldOutRods` in this
+process, on the local process pool (a dead worker's rod tried again) or on a Dask
+cluster, with the sweep's progress line. The design (loop, Q-filter, taps) travels
+to the workers once per task as one cloudpickle payload and is unpickled once per
+worker process; every rod's margin is computed by the same code on one BLAS thread,
+so the margins are the same bits whichever executor ran them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import pickle
+import threading
+import time
+from collections import OrderedDict
+from typing import Any, TextIO
+
+import numpy as np
+
+from ..core.errors import RunFailure
+from ..design.robust import exact_margin
+from ..model.truth import ModalPlant, exact_plant
+from .run import run_tasks
+from .spec import Task
+from .task import limit_threads
+from .uncertainty import Uncertainty
+
+__all__ = ["LUMP", "lumped_plant", "held_out_margin", "HeldOutRods"]
+
+#: Modes of a truth plant whose discrete pole is below this are lumped into its delay term
+#: for the all-frequency margin (the realisation of the loop stays well conditioned); the
+#: change of G they make is bounded and reported (``lumped``).
+LUMP = 1e-4
+
+
+def lumped_plant(plant: ModalPlant, below: float = LUMP) -> tuple[ModalPlant, float]:
+    """``plant`` with its modes of pole below ``below`` lumped into the delay term.
+
+    ``g / (q - p) = g / q + g p / (q (q - p))``: on the unit circle the change is at
+    most ``|g| p / (1 - p)`` per mode lumped; their sum (K/W) is returned with it.
+    """
+    fast = plant.poles < below
+    bound = float(np.sum(np.abs(plant.gains[fast]) * plant.poles[fast] / (1.0 - plant.poles[fast])))
+    lumped = ModalPlant(
+        plant.poles[~fast], plant.gains[~fast], plant.delay_gain + float(plant.gains[fast].sum()),
+        plant.sample_time, plant.name + f", modes below {below:g} lumped",
+    )  # fmt: skip
+    return lumped, bound
+
+
+def held_out_margin(
+    loop: Any, qfilter: Any, taps: np.ndarray, rod: Any, sample_time: float
+) -> tuple[float, float]:
+    """The all-frequency margin of L on one rod: what one held-out rod costs.
+
+    Parameters
+    ----------
+    loop : InnerLoop
+        The nominal inner loop.
+    qfilter : QFilter
+        The design's Q-filter.
+    taps : numpy.ndarray
+        L's taps.
+    rod : Rod
+        The held-out rod (the truth plant is its exact PDE, sampled).
+    sample_time : float
+        Sampling period, s.
+
+    Returns
+    -------
+    (float, float)
+        ``sup_w |Q (1 - P L)|`` (inf if the loop is unstable on this rod) and the bound
+        on ``|G - G_lumped|`` (K/W) from the modes lumped into the delay term (:data:`LUMP`).
+    """
+    plant, err = lumped_plant(exact_plant(rod, sample_time=sample_time))
+    try:
+        margin = float(exact_margin(loop, qfilter, taps, plant).value)
+    except np.linalg.LinAlgError:  # an unstable loop on this rod: no finite margin
+        margin = math.inf
+    return margin, err
+
+
+#: Designs of held-out checks this process has unpickled, by digest (a worker keeps a few).
+_DESIGNS: OrderedDict[str, tuple[Any, ...]] = OrderedDict()
+_DESIGNS_KEPT = 2
+_lock = threading.Lock()
+
+
+class HeldOutRods:
+    """The task function of a held-out check: :func:`held_out_margin` of one rod per task.
+
+    Picklable whatever the loop holds: the design (loop, Q-filter, taps), the nominal
+    rod, the names of the uncertain parameters and the sampling period are one
+    cloudpickle payload, unpickled once per worker process (kept by its digest). A
+    task's ``params`` are ``{"values": (v_1, ..., v_dim)}``, the rod's uncertain values
+    (SI), applied to the nominal rod as :meth:`Uncertainty.rod_at` does.
+
+    Parameters
+    ----------
+    loop : InnerLoop
+        The nominal inner loop.
+    qfilter : QFilter
+        The design's Q-filter.
+    taps : numpy.ndarray
+        L's taps.
+    uncertainty : Uncertainty
+        The nominal rod and the uncertain parameters.
+    sample_time : float
+        Sampling period, s.
+    """
+
+    def __init__(
+        self,
+        loop: Any,
+        qfilter: Any,
+        taps: np.ndarray,
+        uncertainty: Uncertainty,
+        sample_time: float,
+    ) -> None:
+        import cloudpickle  # type: ignore[import-untyped]
+
+        design = (loop, qfilter, np.asarray(taps, float), uncertainty.rod, uncertainty.names)
+        self.payload: bytes = cloudpickle.dumps((*design, float(sample_time)))
+        self.digest = hashlib.sha256(self.payload).hexdigest()[:16]
+
+    def _design(self) -> tuple[Any, ...]:
+        with _lock:
+            found = _DESIGNS.get(self.digest)
+            if found is None:
+                found = pickle.loads(self.payload)  # our own payload, made by __init__
+                _DESIGNS[self.digest] = found
+                while len(_DESIGNS) > _DESIGNS_KEPT:
+                    _DESIGNS.popitem(last=False)
+            return found
+
+    def tasks(self, values: np.ndarray) -> list[Task]:
+        """One task per rod of ``values`` (``(n, dim)``, SI), keyed by this design's digest."""
+        rows = [{"values": tuple(float(x) for x in v)} for v in np.atleast_2d(values)]
+        return [Task(k, (k,), p, ("held_out",), f"{self.digest}-{k}") for k, p in enumerate(rows)]
+
+    def __call__(self, params: dict[str, Any], compute: tuple[str, ...]) -> dict[str, Any]:
+        """``margin``, ``lumped`` (K/W) and ``seconds`` of the rod ``params["values"]``."""
+        limit_threads()
+        t0 = time.perf_counter()
+        loop, qfilter, taps, rod, names, ts = self._design()
+        rod_k = rod.with_params({n: float(v) for n, v in zip(names, params["values"], strict=True)})
+        margin, lumped = held_out_margin(loop, qfilter, taps, rod_k, ts)
+        return {"margin": margin, "lumped": lumped, "seconds": time.perf_counter() - t0}
+
+    def run(
+        self,
+        values: np.ndarray,
+        *,
+        workers: int = 1,
+        scheduler: str | None = None,
+        progress: TextIO | None = None,
+    ) -> tuple[np.ndarray, float]:
+        """The margins of the rods ``values`` on the sweep engine's executors.
+
+        Parameters
+        ----------
+        values : numpy.ndarray
+            ``(n, dim)`` uncertain values of the rods, SI.
+        workers : int
+            Local processes (1: this process).
+        scheduler : str, optional
+            Address of a Dask scheduler.
+        progress : text stream, optional
+            Where the progress line goes (``held-out: n/N rods ...``).
+
+        Returns
+        -------
+        (numpy.ndarray, float)
+            Every rod's margin, in the order of ``values``, and the largest lumping bound, K/W.
+
+        Raises
+        ------
+        RunFailure
+            When a rod's task failed (the first one's error line and how many).
+        """
+        tasks = self.tasks(values)
+        got = run_tasks(
+            tasks, function=self, workers=workers, scheduler=scheduler, progress=progress,
+            what="held-out", unit="rods",
+        )  # fmt: skip
+        failed = [t for t in tasks if got[t.key][1] is not None]
+        if failed:
+            t = failed[0]
+            shown = ", ".join(f"{x:g}" for x in t.params["values"])
+            raise RunFailure(
+                f"held-out check: {len(failed)} of {len(tasks)} rods failed; the first, "
+                f"rod {t.number} ({shown}): {got[t.key][1]}"
+            )
+        results = [got[t.key][0] or {} for t in tasks]
+        margins = np.array([float(r["margin"]) for r in results])
+        lumped = max((float(r["lumped"]) for r in results), default=0.0)
+        return margins, lumped
