@@ -1,15 +1,19 @@
 """``workbench design --method robust``: L for every rod of an uncertainty box, certified.
 
 The options (``--uncertainty SPEC.toml``, ``--weight``, ``--held-out``,
-``--robust-seed``, ``--margin-bound``), the run (:func:`workbench.sweep.robust.robust_design`)
-and its output: the design JSON with the ``robust`` block; exit code 1 when the
-design is not verified, the worst-case search did not settle, or the held-out
-check fails.
+``--robust-seed``, ``--margin-bound``, and where the held-out rods run: ``--workers``,
+``--scheduler``, as ``workbench sweep``), the run (:func:`workbench.sweep.robust.robust_design`,
+then :func:`workbench.sweep.robust.held_out_check` on the sweep engine's executors, with a
+progress line on stderr) and its output: the design JSON with the ``robust`` block; exit
+code 1 when the design is not verified, the worst-case search did not settle, or the
+held-out check fails.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import sys
 from typing import Any
 
 from ..core import defaults
@@ -18,7 +22,7 @@ from ._common import print_json
 __all__ = ["add_robust_options", "run_robust", "given", "refuse_robust_options"]
 
 #: The options only the robust design takes (``--weight`` is any design's).
-_ROBUST_ONLY = ("uncertainty", "held_out", "robust_seed", "margin_bound")
+_ROBUST_ONLY = ("uncertainty", "held_out", "robust_seed", "margin_bound", "workers", "scheduler")
 
 
 class _Int(int):
@@ -86,6 +90,21 @@ def add_robust_options(p: argparse.ArgumentParser) -> None:
         help="largest margin max_w abs(Q(1 - P L)) (all frequencies) a held-out rod may have "
         f"(default {defaults.ROBUST_MARGIN_BOUND:g})",
     )
+    g.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="local worker processes for the held-out rods, as workbench sweep's "
+        "(default: 1 = this process; one BLAS thread each)",
+    )
+    g.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="address of an existing Dask scheduler for the held-out rods, e.g. "
+        "tcp://HOST:8786 (instead of --workers)",
+    )
 
 
 def refuse_robust_options(args: argparse.Namespace) -> None:
@@ -104,6 +123,7 @@ def run_robust(args: argparse.Namespace, settings_from_args: Any) -> int:
     from ..sweep.robust import (
         DEFAULT_UNCERTAINTY,
         RobustSettings,
+        held_out_check,
         load_uncertainty,
         parse_uncertainty,
         robust_design,
@@ -126,6 +146,10 @@ def run_robust(args: argparse.Namespace, settings_from_args: Any) -> int:
     check_range("margin_bound", args.margin_bound, 0.0, 1.0, low_open=True)
     if args.held_out is not None:
         check_int("held_out", args.held_out, 1)
+    if args.scheduler is not None and args.workers is not None:
+        raise OptionError("workers", "not given with --scheduler (the cluster has its own)",
+                          args.workers)  # fmt: skip
+    workers = 1 if args.workers is None else check_int("workers", args.workers, 1, 512)
     robust = RobustSettings(
         seed=args.robust_seed, margin_bound=args.margin_bound, held_out=args.held_out
     )
@@ -144,8 +168,14 @@ def run_robust(args: argparse.Namespace, settings_from_args: Any) -> int:
               f"({', '.join(uncertainty.names)})", flush=True)  # fmt: skip
     made = robust_design(
         uncertainty, settings, robust, backend=args.backend, solver=args.solver,
-        order=args.order, progress=say,
+        order=args.order, certify=False, progress=say,
     )  # fmt: skip
+    if made.result.l is not None:  # the certificate, on the sweep engine's executors
+        held = held_out_check(
+            uncertainty, made.loop, made.problem, made.result.l, robust, workers=workers,
+            scheduler=args.scheduler, progress=sys.stderr,
+        )  # fmt: skip
+        made = dataclasses.replace(made, held_out=held)
     doc = made.as_dict()
     if args.json:
         print_json(doc)

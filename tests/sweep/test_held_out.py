@@ -1,0 +1,104 @@
+"""The held-out check on the sweep engine: the same margins in this process, on the local
+pool and on Dask as the plain loop over the rods; a failed rod refused in one line."""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+
+import numpy as np
+import pytest
+from threadpoolctl import threadpool_limits
+
+from workbench.control.innerloop import InnerLoop
+from workbench.core.errors import RunFailure
+from workbench.design import DesignProblem, DesignSettings, solve
+from workbench.design.robust import exact_margin
+from workbench.model.truth import exact_plant
+from workbench.sweep.cluster import local_cluster
+from workbench.sweep.heldout import HeldOutRods
+from workbench.sweep.robust import (
+    RobustSettings,
+    held_out_check,
+    lumped_plant,
+    parse_uncertainty,
+)
+
+#: The four parameters of the robustness study, +-20 %: rods on both sides of margin 1 for (iii).
+BOX = """\
+[study]
+name = "box"
+
+[random]
+samples = 8
+seed = 9090
+truth_convection = { dist = "uniform", low = "80 %", high = "120 %" }
+truth_conductivity = { dist = "uniform", low = "80 %", high = "120 %" }
+truth_specific_heat = { dist = "uniform", low = "80 %", high = "120 %" }
+truth_density = { dist = "uniform", low = "80 %", high = "120 %" }
+"""
+
+
+@pytest.fixture(scope="module")
+def case():
+    """The box, the paper's loop and design (iii) on a small grid."""
+    box = parse_uncertainty(BOX, "box")
+    loop = InnerLoop.paper()
+    problem = DesignProblem.from_loop(loop, DesignSettings(grid=300))
+    return box, loop, problem, solve(problem).l
+
+
+def _loop_over_rods(box, loop, problem, taps) -> np.ndarray:
+    """The held-out check as it was: every rod in turn, in this process (one BLAS thread)."""
+    out = []
+    with threadpool_limits(limits=1):
+        for v in box.held_out():
+            plant, _ = lumped_plant(exact_plant(box.rod_at(v), sample_time=problem.sample_time))
+            try:
+                out.append(exact_margin(loop, problem.qfilter, taps, plant).value)
+            except np.linalg.LinAlgError:
+                out.append(math.inf)
+    return np.array(out)
+
+
+def test_the_engines_margins_are_the_loops_on_one_and_two_workers(case):
+    box, loop, problem, taps = case
+    expected = _loop_over_rods(box, loop, problem, taps)
+    assert np.sum(expected < 1.0) not in (0, expected.size)  # rods on both sides of 1
+    stream = io.StringIO()
+    one = held_out_check(box, loop, problem, taps, progress=stream)
+    two = held_out_check(box, loop, problem, taps, workers=2)
+    np.testing.assert_allclose(one.margins, expected, rtol=0, atol=1e-12)
+    assert np.array_equal(one.margins, two.margins)  # the same bits whichever executor
+    assert one.draws == two.draws == 8
+    assert one.converge == int(np.sum(expected < 1.0)) == two.converge
+    assert one.max_margin == expected.max() and one.worst_rod == two.worst_rod
+    assert one.worst_rod == box.describe(box.held_out()[int(np.argmax(expected))])
+    assert not one.passed and one.seed == 9090 and one.lumped == two.lumped < 1e-8
+    assert "held-out: 8/8 rods" in stream.getvalue()
+
+
+@pytest.mark.skipif(os.name != "posix", reason="Dask's local cluster of processes")
+def test_the_margins_on_a_local_dask_cluster_are_the_same_bits(case):
+    box, loop, problem, taps = case
+    mine = held_out_check(box, loop, problem, taps, RobustSettings(held_out=5))
+    with local_cluster(1) as cluster:  # 127.0.0.1, an ephemeral port
+        stream = io.StringIO()
+        theirs = held_out_check(
+            box, loop, problem, taps, RobustSettings(held_out=5),
+            scheduler=cluster.scheduler_address, progress=stream,
+        )  # fmt: skip
+    assert np.array_equal(mine.margins, theirs.margins) and theirs.draws == 5
+    assert "held-out: 5/5 rods" in stream.getvalue()
+
+
+def test_a_rod_that_fails_is_one_line_naming_it(case):
+    box, loop, problem, taps = case
+    rods = HeldOutRods(loop, problem.qfilter, taps, box, problem.sample_time)
+    values = box.held_out()[:3].copy()
+    values[1, 0] = -1.0  # no rod has a negative convection coefficient
+    with pytest.raises(RunFailure) as err:
+        rods.run(values)
+    text = str(err.value)
+    assert "\n" not in text and "1 of 3 rods failed" in text and "rod 1 (-1," in text
