@@ -16,6 +16,7 @@ from workbench.core.errors import RunFailure
 from workbench.design import DesignProblem, DesignSettings, solve
 from workbench.design.robust import exact_margin
 from workbench.model.truth import exact_plant
+from workbench.sweep import TaskStore, build_dataset, parse_spec, run_study
 from workbench.sweep.cluster import local_cluster
 from workbench.sweep.heldout import HeldOutRods
 from workbench.sweep.robust import (
@@ -102,3 +103,34 @@ def test_a_rod_that_fails_is_one_line_naming_it(case):
         rods.run(values)
     text = str(err.value)
     assert "\n" not in text and "1 of 3 rods failed" in text and "rod 1 (-1," in text
+
+
+#: A sweep asking for the held-out margin (and the dense-grid margin) of design (iii).
+SWEEP = """
+[study]
+name = "held-out-group"
+compute = ["held_out", "margin"]
+
+[fixed]
+grid = 300
+frequencies = 20000
+
+[grid]
+truth_specific_heat = ["80 %", "120 %"]
+"""
+
+
+def test_a_sweeps_held_out_group_is_the_all_frequency_margin(tmp_path):
+    study = parse_spec(SWEEP, "s.toml")
+    assert study.compute == ("design", "margin", "held_out")  # the design comes with it
+    outcome, _ = run_study(study, tmp_path / "s", progress=None)
+    assert outcome.computed == 2 and outcome.failed == 0
+    store = TaskStore(tmp_path / "s" / "tasks.sqlite")
+    try:
+        ds = build_dataset(study, store)
+    finally:
+        store.close()
+    exact, dense = ds["held_out_margin"].values, ds["margin"].values
+    # all frequencies >= any grid; the grid of 20,000 within 1e-5 of it; the slow rod worse
+    assert np.all(dense <= exact + 1e-8) and np.all(exact - dense < 1e-5)
+    assert exact[1] > exact[0] and np.all(ds["held_out_lumped"].values < 1e-8)

@@ -55,9 +55,9 @@ def lumped_plant(plant: ModalPlant, below: float = LUMP) -> tuple[ModalPlant, fl
 
 
 def held_out_margin(
-    loop: Any, qfilter: Any, taps: np.ndarray, rod: Any, sample_time: float
+    loop: Any, qfilter: Any, taps: np.ndarray, plant: ModalPlant
 ) -> tuple[float, float]:
-    """The all-frequency margin of L on one rod: what one held-out rod costs.
+    """The all-frequency margin of L on one truth plant: what one held-out rod costs.
 
     Parameters
     ----------
@@ -67,20 +67,19 @@ def held_out_margin(
         The design's Q-filter.
     taps : numpy.ndarray
         L's taps.
-    rod : Rod
-        The held-out rod (the truth plant is its exact PDE, sampled).
-    sample_time : float
-        Sampling period, s.
+    plant : ModalPlant
+        The truth plant (the sampled exact PDE of a held-out rod); its modes of pole
+        below :data:`LUMP` are lumped into the delay term first.
 
     Returns
     -------
     (float, float)
-        ``sup_w |Q (1 - P L)|`` (inf if the loop is unstable on this rod) and the bound
-        on ``|G - G_lumped|`` (K/W) from the modes lumped into the delay term (:data:`LUMP`).
+        ``sup_w |Q (1 - P L)|`` (inf if the loop is unstable on this plant) and the bound
+        on ``|G - G_lumped|`` (K/W) from the modes lumped.
     """
-    plant, err = lumped_plant(exact_plant(rod, sample_time=sample_time))
+    lumped, err = lumped_plant(plant)
     try:
-        margin = float(exact_margin(loop, qfilter, taps, plant).value)
+        margin = float(exact_margin(loop, qfilter, taps, lumped).value)
     except np.linalg.LinAlgError:  # an unstable loop on this rod: no finite margin
         margin = math.inf
     return margin, err
@@ -150,7 +149,7 @@ class HeldOutRods:
         t0 = time.perf_counter()
         loop, qfilter, taps, rod, names, ts = self._design()
         rod_k = rod.with_params({n: float(v) for n, v in zip(names, params["values"], strict=True)})
-        margin, lumped = held_out_margin(loop, qfilter, taps, rod_k, ts)
+        margin, lumped = held_out_margin(loop, qfilter, taps, exact_plant(rod_k, sample_time=ts))
         return {"margin": margin, "lumped": lumped, "seconds": time.perf_counter() - t0}
 
     def run(

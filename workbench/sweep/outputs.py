@@ -24,7 +24,7 @@ EXTRA_DIMS: dict[str, str] = {
 }
 
 #: The groups a spec can ask for in ``compute``.
-GROUPS = ("model", "design", "margin", "trials")
+GROUPS = ("model", "design", "margin", "held_out", "trials")
 
 
 @dataclass(frozen=True)
@@ -119,6 +119,19 @@ OUTPUTS: dict[str, Output] = {
             "1",
             "margin < 1: monotonic convergence on the truth plant",
             kind="bool",
+        ),
+        _o(
+            "held_out_margin",
+            "held_out",
+            "1",
+            "convergence margin sup |Q (1 - P_true L)| over all frequencies, truth plant "
+            "(the robust design's held-out certificate; inf: the inner loop is unstable)",
+        ),
+        _o(
+            "held_out_lumped",
+            "held_out",
+            "K/W",
+            "bound on |G - G_lumped| from the truth plant's fast modes lumped for it",
         ),
         _o("rms", "trials", "K", "RMS of the true tracking error per trial", "trial"),
         _o("rms_measured", "trials", "K", "RMS of the measured tracking error per trial", "trial"),

@@ -5,7 +5,7 @@
     [study]
     name = "robustness"
     rod = "paper_rod.toml"            # the nominal rod (models/ or a path)
-    compute = ["design", "margin"]    # model, design, margin, trials
+    compute = ["design", "margin"]    # model, design, margin, held_out, trials
     trial_samples = 50                # trials only for the first 50 random samples
 
     [fixed]                           # one value for every task
@@ -383,7 +383,7 @@ def _parse(data: Mapping[str, Any], text: str, source: str) -> Study:
         if c not in GROUPS:
             raise _one_of("study.compute", "a list of groups", c, GROUPS)
     groups = set(compute)
-    if groups & {"margin", "trials"}:
+    if groups & {"margin", "held_out", "trials"}:
         groups.add("design")
     ordered = tuple(g for g in GROUPS if g in groups)
     name = check_name(

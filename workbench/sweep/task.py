@@ -273,6 +273,17 @@ def _margin(p: Mapping[str, Any]) -> dict[str, object]:
     }
 
 
+def _held_out(p: Mapping[str, Any]) -> dict[str, object]:
+    """The margin over all frequencies on the truth plant, as a held-out check computes it."""
+    from .heldout import held_out_margin
+
+    problem, r = _design(p)
+    if r.l is None:
+        return {"held_out_margin": float("nan"), "held_out_lumped": float("nan")}
+    margin, lumped = held_out_margin(_loop(p), problem.qfilter, r.l, _truth(p))
+    return {"held_out_margin": margin, "held_out_lumped": lumped}
+
+
 def _trials(p: Mapping[str, Any]) -> dict[str, object]:
     from ..core import defaults
     from ..core.errors import PlantFault
@@ -337,6 +348,7 @@ _GROUPS: dict[str, Callable[[Mapping[str, Any]], dict[str, object]]] = {
     "model": _model_facts,
     "design": _design_facts,
     "margin": _margin,
+    "held_out": _held_out,
     "trials": _trials,
 }
 
