@@ -14,16 +14,19 @@ design (its scenario set has its own seed). For each of the three designs:
 ::
 
     python studies/robustness_robust.py --out studies/out/robustness_robust [--rods 1000]
+        [--trials-rods 50] [--workers 2]
 
-Writes ``summary.json``, ``margin_histogram.png`` and ``rms_envelope.png`` (through
-:mod:`workbench.core.fsio`) and prints the summary.
+The held-out rods are tasks of the sweep engine (``--workers`` local processes).
+Writes ``summary.json``, ``margin_histogram.png`` and ``rms_envelope.png`` (in the
+workbench's figure style, :mod:`workbench.core.figstyle`, the sweep's histogram and
+envelope; through :mod:`workbench.core.fsio`) and prints the summary; progress on stderr.
 """
 
 from __future__ import annotations
 
 import argparse
-import io
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -63,7 +66,8 @@ def trials(loop, qfilter, learning, rod, k: int = 10) -> np.ndarray:
             progress=lambda trial, total: done.append(trial),
         )
     except PlantFault as exc:  # an interlock (a command beyond 60 W): the trials stop there
-        print(f"  trials stop in trial {len(done) + 1}: {' '.join(str(exc).split())[:120]}")
+        text = " ".join(str(exc).split())[:120]
+        print(f"  trials stop in trial {len(done) + 1}: {text}", file=sys.stderr)
     rms = np.full(k, np.nan)
     rms[: len(done)] = [float(t.metrics["rms"]) for t in done]
     return rms
@@ -82,30 +86,39 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
     ap.add_argument("--rods", type=int, default=1000, help="held-out rods (margins; 0: none)")
     ap.add_argument("--trials-rods", type=int, default=50, help="rods with 10 trials on pde")
+    ap.add_argument("--workers", type=int, default=1, help="processes for the held-out rods")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+
+    def say(text: str) -> None:
+        print(f"[{time.perf_counter() - t_start:7.1f} s] {text}", file=sys.stderr, flush=True)
+
     u = parse_uncertainty(DEFAULT_UNCERTAINTY, "default")
     loop = InnerLoop.paper()
     t0 = time.perf_counter()
-    made = robust_design(u, loop=loop, certify=False, progress=print)
+    made = robust_design(u, loop=loop, certify=False, progress=say)
     design_seconds = time.perf_counter() - t0
+    say(f"robust design: {len(made.scenarios)} scenario rods, {made.rounds} rounds, "
+        f"{design_seconds:.1f} s")  # fmt: skip
     designs = {"robust": (made.problem, made.result.l)}
     for method in ("hinf-bounded", "proposed"):
         problem = DesignProblem.from_loop(loop, DesignSettings(method=method))
         designs[method] = (problem, solve(problem).l)
+    designs = {name: designs[name] for name in NAMES}  # (ii), (iii), robust
     settings = RobustSettings(held_out=max(args.rods, 1))
     summary: dict[str, dict[str, object]] = {name: {} for name in designs}
     margins = {}
     values = u.held_out()
     for name, (problem, taps) in designs.items() if args.rods else ():
-        h = held_out_check(u, loop, problem, taps, settings)
+        h = held_out_check(u, loop, problem, taps, settings, workers=args.workers)
         margins[name] = h.margins
         summary[name] = {
             "rods": h.draws, "converge": h.converge, "max_margin": h.max_margin,
             "median_margin": float(np.median(h.margins)), "check_seconds": h.seconds,
         }  # fmt: skip
-        print(
+        say(
             f"{name}: {h.converge} of {h.draws} converge monotonically, margin "
             f"{h.margins.min():.4f} .. {h.max_margin:.4f} (median {np.median(h.margins):.4f})"
         )
@@ -117,61 +130,72 @@ def main(argv: list[str] | None = None) -> int:
                 trials(loop, problem.qfilter, learning, u.rod_at(v))
                 for v in values[: args.trials_rods]
             ]
-        )
+        ).reshape(-1, 10)
         first = np.array([first_below(r) for r in rms[name]])
         reached = first[np.isfinite(first)]
+        last = rms[name][:, -1]
         summary[name].update(
             trials_rods=len(first),
-            below_by_trial_10=int(np.sum(np.nan_to_num(rms[name][:, -1], nan=np.inf) < 0.1)),
+            below_by_trial_10=int(np.sum(np.nan_to_num(last, nan=np.inf) < 0.1)),
             median_trials_to_threshold=float(np.median(reached)) if reached.size else None,
             never_below=int(first.size - reached.size),
-            final_rms_max=float(np.nanmax(rms[name][:, -1])),
-            trials_stopped=int(np.sum(np.isnan(rms[name][:, -1]))),
+            final_rms_max=float(np.nanmax(last)) if np.isfinite(last).any() else None,
+            trials_stopped=int(np.sum(np.isnan(last))),
         )
-        print(f"{name}: trials on pde: {summary[name]}")
+        say(f"{name}: trials on pde: {summary[name]}")
     summary["robust"]["design_seconds"] = design_seconds
     summary["robust"]["scenarios"] = len(made.scenarios)
     summary["robust"]["rounds"] = made.rounds
     summary["robust"]["worst_margin"] = made.worst_margin
     fsio.replace_file(out / "summary.json", json.dumps(summary, indent=2).encode())
-    if margins:
-        _figures(out, margins, rms)
+    if margins and args.trials_rods:
+        for path in _figures(out, margins, rms):
+            say(f"wrote {path}")
+    print(json.dumps(summary, indent=2))
     return 0
 
 
-def _figures(out: Path, margins: dict, rms: dict) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    bins = np.linspace(
-        min(m.min() for m in margins.values()), max(m.max() for m in margins.values()), 60
-    )
-    for name, m in margins.items():
-        ax.hist(m, bins=bins, alpha=0.5, label=f"{name} ({np.sum(m < 1)} < 1)")
-    ax.axvline(1.0, color="k", lw=1)
-    ax.set_xlabel("margin sup |Q (1 - P L)| over all frequencies")
-    ax.set_ylabel("rods")
-    ax.legend()
-    _save(fig, out / "margin_histogram.png")
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for name, r in rms.items():
-        k = np.arange(1, r.shape[1] + 1)
-        ax.fill_between(k, r.min(axis=0), r.max(axis=0), alpha=0.25)
-        ax.semilogy(k, np.median(r, axis=0), label=name)
-    ax.axhline(0.1, color="k", lw=1)
-    ax.set_xlabel("trial")
-    ax.set_ylabel("RMS error, K")
-    ax.legend()
-    _save(fig, out / "rms_envelope.png")
+#: How the figures name the designs.
+NAMES = {"hinf-bounded": "(ii) hinf-bounded", "proposed": "(iii) proposed", "robust": "robust"}
 
 
-def _save(fig, path: Path) -> None:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120)
-    fsio.replace_file(path, buf.getvalue())
+def _figures(out: Path, margins: dict, rms: dict) -> list[Path]:
+    """The margin histogram and the RMS envelope, in the workbench's figure style."""
+    from workbench.core import figstyle
+    from workbench.sweep.figures import draw_envelope, draw_histogram
+
+    names = list(margins)
+    styles = dict(zip(NAMES, figstyle.palette(len(NAMES)), strict=True))  # one colour a design
+    rods = len(next(iter(margins.values())))
+    fig, ax = figstyle.plt.subplots(figsize=(6.4, 4.4))
+    labels = []
+    for name in names:
+        m = margins[name]
+        unstable = int(np.sum(~np.isfinite(m)))
+        labels.append(f"{NAMES[name]}: {int(np.sum(m < 1))} of {m.size} below 1"
+                      + (f", {unstable} unstable" if unstable else ""))  # fmt: skip
+    draw_histogram(
+        ax, [margins[n] for n in names], labels, styles=[styles[n] for n in names], bins=60,
+        threshold=1.0, threshold_label="1 (monotonic convergence below)",
+        xlabel="margin sup_w |Q (1 - P L)|, all frequencies (1)", ylabel="rods (1)",
+    )  # fmt: skip
+    ax.grid(True, which="both", alpha=0.3)
+    ax.set_title(f"Convergence margin of each design on the same {rods} held-out rods", fontsize=9)
+    files = [figstyle.save(fig, out / "margin_histogram.png")]
+    fig, ax = figstyle.plt.subplots(figsize=(6.4, 4.4))
+    names = list(rms)
+    k = np.arange(1, next(iter(rms.values())).shape[1] + 1)
+    note = draw_envelope(
+        ax, k, [rms[n] for n in names], [NAMES[n] for n in names],
+        styles=[styles[n] for n in names], threshold=0.1, ylabel="RMS error (K)", rows="rods",
+    )  # fmt: skip
+    ax.grid(True, which="both", alpha=0.3)
+    trials_rods = next(iter(rms.values())).shape[0]
+    ax.set_title(f"RMS error per trial on the pde plant of the first {trials_rods} rods",
+                 fontsize=9)  # fmt: skip
+    figstyle.note(fig, note)
+    files.append(figstyle.save(fig, out / "rms_envelope.png"))
+    return files
 
 
 if __name__ == "__main__":

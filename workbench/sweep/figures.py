@@ -33,7 +33,7 @@ import numpy as np
 from ..core import fsio
 from .spec import Study
 
-__all__ = ["draw", "summarise"]
+__all__ = ["draw", "summarise", "draw_histogram", "draw_envelope"]
 
 
 def _select(study: Study, ds: Any, fig: dict[str, Any], keep: set[str]) -> tuple[Any, str]:
@@ -122,54 +122,124 @@ def _heatmap(study: Study, ds: Any, fig: dict[str, Any], f: Any, ax: Any) -> str
     return note
 
 
+def draw_histogram(
+    ax: Any,
+    values: list[np.ndarray],
+    labels: list[str],
+    *,
+    styles: list[dict[str, Any]] | None = None,
+    bins: int = 40,
+    threshold: float | None = None,
+    threshold_label: str | None = None,
+    xlabel: str,
+    ylabel: str = "tasks (1)",
+) -> None:
+    """Step histograms of several groups of values on common bins, the legend outside.
+
+    Parameters
+    ----------
+    ax : Axes
+        Where.
+    values : list of numpy.ndarray
+        One array per group (its non-finite values are left out).
+    labels : list of str
+        Legend label of each group.
+    styles : list of dict, optional
+        Colour and line style per group (default :func:`~workbench.core.figstyle.palette`).
+    bins : int
+        Bins over the finite values of all groups.
+    threshold : float, optional
+        A vertical reference line (:func:`~workbench.core.figstyle.reference`).
+    threshold_label : str, optional
+        Its legend label (default: the value).
+    xlabel, ylabel : str
+        Axis labels, each with its unit in parentheses.
+    """
+    from ..core import figstyle
+
+    finite = [np.asarray(v, float).ravel() for v in values]
+    finite = [v[np.isfinite(v)] for v in finite]
+    joined = np.concatenate(finite) if finite else np.zeros(0)
+    edges = np.histogram_bin_edges(joined, bins=bins) if joined.size else 10
+    styles = styles if styles is not None else figstyle.palette(len(finite))
+    for v, label, style in zip(finite, labels, styles, strict=True):
+        ax.hist(
+            v, bins=edges, histtype="step", linewidth=1.6, color=style["color"],
+            linestyle=style["linestyle"], label=label,
+        )  # fmt: skip
+    if threshold is not None:
+        text = threshold_label if threshold_label is not None else f"{threshold:g}"
+        ax.axvline(float(threshold), **figstyle.reference(linestyle="--", label=text))
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    figstyle.legend_outside(ax)
+
+
 def _histogram(study: Study, ds: Any, fig: dict[str, Any], f: Any, ax: Any) -> str:
     """The distribution of a value over the tasks, per group.
 
     Returns the note of the selection made ("" if none).
     """
-    from ..core import figstyle
-
     by = fig.get("by")
     value = fig["value"]
     view, note = _select(study, ds, fig, set(study.dims))
-    finite = view[value].values[np.isfinite(view[value].values.astype(float))]
-    bins = np.histogram_bin_edges(finite, bins=int(fig.get("bins", 40))) if finite.size else 10
     groups = _groups(view, by)
-    for (label, part), style in zip(groups, _styles(groups, by), strict=True):
-        v = part[value].values.astype(float).ravel()
-        v = v[np.isfinite(v)]
-        ax.hist(
-            v, bins=bins, histtype="step", linewidth=1.6, color=style["color"],
-            linestyle=style["linestyle"], label=f"{label} (n = {v.size})".strip(),
-        )  # fmt: skip
-    if "threshold" in fig:
-        ax.axvline(
-            float(fig["threshold"]),
-            **figstyle.reference(linestyle="--", label=f"{fig['threshold']:g}"),
-        )
-    ax.set_xlabel(_label(ds, value))
-    ax.set_ylabel("tasks (1)")
-    figstyle.legend_outside(ax)
+    values = [part[value].values.astype(float).ravel() for _, part in groups]
+    labels = [f"{label} (n = {int(np.isfinite(v).sum())})".strip() for (label, _), v in
+              zip(groups, values, strict=True)]  # fmt: skip
+    draw_histogram(
+        ax, values, labels,
+        styles=_styles(groups, by), bins=int(fig.get("bins", 40)),
+        threshold=fig.get("threshold"), xlabel=_label(ds, value),
+    )  # fmt: skip
     return note
 
 
-def _envelope(study: Study, ds: Any, fig: dict[str, Any], f: Any, ax: Any) -> str:
-    """A value per trial: the median, the 10-90 % band and the extremes, per group.
+def draw_envelope(
+    ax: Any,
+    k: np.ndarray,
+    arrays: list[np.ndarray],
+    labels: list[str],
+    *,
+    styles: list[dict[str, Any]] | None = None,
+    threshold: float | None = None,
+    xlabel: str = "trial (1)",
+    ylabel: str,
+    rows: str = "tasks",
+) -> str:
+    """Per trial, over rows: the median, the 10-90 % band and the extremes of each group.
 
-    Returns the note of the selection made ("" if none).
+    Parameters
+    ----------
+    ax : Axes
+        Where (the y axis is made logarithmic).
+    k : numpy.ndarray
+        The trial numbers.
+    arrays : list of numpy.ndarray
+        One ``(rows, trials)`` array per group; NaN where a row's trials stopped (the
+        statistics of a trial are those of the rows that reached it).
+    labels : list of str
+        Group names (the legend adds ``median (n = rows, m stopped early)``).
+    styles : list of dict, optional
+        Colour and line style per group (default :func:`~workbench.core.figstyle.palette`).
+    threshold : float, optional
+        A horizontal reference line.
+    xlabel, ylabel : str
+        Axis labels, each with its unit in parentheses.
+    rows : str
+        What a row is, for the note.
+
+    Returns
+    -------
+    str
+        The note for under the figure (what the band and dotted lines are).
     """
     from ..core import figstyle
 
-    by = fig.get("by")
-    value = fig["value"]
-    view, note = _select(study, ds, fig, set(study.dims))
-    trial = view[value].dims[-1]
-    k = view[trial].values
-    groups = _groups(view, by)
-    for (label, part), style in zip(groups, _styles(groups, by), strict=True):
-        arr = part[value].values.reshape(-1, k.size)
-        # every task with a trial, also those whose trials stopped early (the worst
-        # ones): per trial, the statistics of the tasks that reached it
+    styles = styles if styles is not None else figstyle.palette(len(arrays))
+    for values, label, style in zip(arrays, labels, styles, strict=True):
+        arr = np.asarray(values, float).reshape(-1, k.size)
+        # every row with a trial, also those whose trials stopped early (the worst ones)
         arr = arr[np.isfinite(arr).any(axis=1)]
         if not arr.size:
             continue
@@ -189,15 +259,35 @@ def _envelope(study: Study, ds: Any, fig: dict[str, Any], f: Any, ax: Any) -> st
         ax.fill_between(k, lo, hi, color=c, alpha=0.2)
         ax.plot(k, least, ":", color=c, lw=0.8)
         ax.plot(k, most, ":", color=c, lw=0.8)
-    if "threshold" in fig:
+    if threshold is not None:
         ax.axhline(
-            float(fig["threshold"]),
-            **figstyle.reference(linestyle="--", label=f"threshold {fig['threshold']:g}"),
+            float(threshold), **figstyle.reference(linestyle="--", label=f"threshold {threshold:g}")
         )
-    ax.set_xlabel(f"{trial} (1)")
-    ax.set_ylabel(_label(ds, value))
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     figstyle.legend_outside(ax)
-    figstyle.note(f, "Band: 10-90 % of the tasks; dotted: the extremes.")
+    return f"Band: 10-90 % of the {rows}; dotted: the extremes."
+
+
+def _envelope(study: Study, ds: Any, fig: dict[str, Any], f: Any, ax: Any) -> str:
+    """A value per trial: the median, the 10-90 % band and the extremes, per group.
+
+    Returns the note of the selection made ("" if none).
+    """
+    from ..core import figstyle
+
+    by = fig.get("by")
+    value = fig["value"]
+    view, note = _select(study, ds, fig, set(study.dims))
+    trial = view[value].dims[-1]
+    k = view[trial].values
+    groups = _groups(view, by)
+    text = draw_envelope(
+        ax, k, [part[value].values for _, part in groups], [label for label, _ in groups],
+        styles=_styles(groups, by), threshold=fig.get("threshold"), xlabel=f"{trial} (1)",
+        ylabel=_label(ds, value),
+    )  # fmt: skip
+    figstyle.note(f, text)
     return note
 
 
