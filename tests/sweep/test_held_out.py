@@ -134,3 +134,42 @@ def test_a_sweeps_held_out_group_is_the_all_frequency_margin(tmp_path):
     # all frequencies >= any grid; the grid of 20,000 within 1e-5 of it; the slow rod worse
     assert np.all(dense <= exact + 1e-8) and np.all(exact - dense < 1e-5)
     assert exact[1] > exact[0] and np.all(ds["held_out_lumped"].values < 1e-8)
+
+
+#: The held-out margin of the robust design, asked for by a sweep spec (small: 10 taps).
+ROBUST_SWEEP = """
+[study]
+name = "robust-held-out"
+compute = ["held_out"]
+
+[fixed]
+method = "robust"
+taps = 10
+grid = 200
+
+[grid]
+truth_specific_heat = ["80 %", "120 %"]
+"""
+
+
+def test_a_sweep_asks_for_the_held_out_margin_of_the_robust_design():
+    from workbench.core import defaults
+    from workbench.model.analysis import design_model
+    from workbench.sweep.robust import DEFAULT_UNCERTAINTY, robust_design
+    from workbench.sweep.task import run_task
+
+    study = parse_spec(ROBUST_SWEEP, "r.toml")
+    got = [run_task(t.params, t.compute) for t in study.tasks]
+    # the design `workbench design --method robust --taps 10 --grid 200` makes
+    box = parse_uncertainty(DEFAULT_UNCERTAINTY, "default")
+    loop = InnerLoop.design(design_model(box.rod, defaults.ORDER))
+    settings = DesignSettings(taps=10, grid=200, gamma_max=defaults.ROBUST_GAMMA_MAX)
+    made = robust_design(box, settings, loop=loop, certify=False)
+    for t, r in zip(study.tasks, got, strict=True):
+        assert r["l"] == made.result.l.tolist() and r["hinf"] == made.result.hinf
+        rod = box.rod.with_params({"specific_heat": t.params["truth_specific_heat"]})
+        plant = exact_plant(rod, sample_time=made.problem.sample_time)
+        lumped, _ = lumped_plant(plant)
+        exact = exact_margin(loop, made.problem.qfilter, made.result.l, lumped).value
+        assert r["held_out_margin"] == pytest.approx(exact, rel=0, abs=1e-12)
+        assert r["held_out_margin"] <= defaults.ROBUST_GAMMA_MAX + 1e-3  # a rod of the box

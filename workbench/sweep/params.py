@@ -25,6 +25,7 @@ from ..model.rod import Rod
 __all__ = [
     "Param",
     "PARAMS",
+    "SWEEP_METHODS",
     "ROD_NAMES",
     "TRUTH_NAMES",
     "UNITS",
@@ -129,6 +130,10 @@ def _p(name: str, kind: str, unit: str, meaning: str, **kw: object) -> Param:
 
 _TRIAL_PLANTS = "pde, design or midr:M"
 
+#: The designs of a task: those of the design problem (38) and the robust design
+#: (:func:`workbench.sweep.robust.robust_design`, design (iii)'s problem over a scenario set).
+SWEEP_METHODS = (*METHODS, "robust")
+
 #: Every parameter of a task, in the order of the table and the dataset.
 PARAMS: dict[str, Param] = {
     p.name: p
@@ -187,7 +192,14 @@ PARAMS: dict[str, Param] = {
             _p("truth_" + n, "float", u, "truth rod: " + m, low=0.0, low_open=True)
             for n, (_, u, m) in ROD_PARAMETERS.items()
         ],
-        _p("method", "str", "1", "ILC design (i), (ii) or (iii)", choices=METHODS),
+        _p(
+            "method",
+            "str",
+            "1",
+            "ILC design (i), (ii), (iii), or robust (over alpha, lambda, c_p, rho within +-20 % "
+            "of the design rod; gamma_max 0.99)",
+            choices=SWEEP_METHODS,
+        ),
         _p("backend", "str", "1", "design backend", choices=BACKENDS),
         _p("solver", "str", "1", "solver of the backend ('' = its default)"),
         _p(
@@ -306,7 +318,10 @@ def check_point(point: Mapping[str, object], where: str) -> None:
 def _check_design(point: Mapping[str, object], where: str) -> None:
     """The design settings of a task, validated by the design itself (one set of ranges)."""
     names = ("method", "g", "omega_r", "taps", "grid", "q_order", "cutoff_hz")
+    values = {n: point[n] for n in names}
+    if values["method"] == "robust":  # design (iii)'s problem, over a scenario set
+        values["method"] = "proposed"
     try:
-        DesignSettings(**{n: point[n] for n in names})  # type: ignore[arg-type]
+        DesignSettings(**values)  # type: ignore[arg-type]
     except OptionError as e:
         raise OptionError(f"{where}{e.option}", e.allowed, e.value, e.hint or None) from None

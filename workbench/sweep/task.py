@@ -136,23 +136,62 @@ _DESIGN = ("method", "backend", "solver", "g", "omega_r", "taps", "grid", "q_ord
 
 
 def _design(p: Mapping[str, Any]):  # noqa: ANN202 - (DesignProblem, DesignResult)
+    from ..core import defaults
     from ..design import DesignProblem, DesignSettings, solve
+
+    robust = str(p["method"]) == "robust"
 
     def build():  # noqa: ANN202
         settings = DesignSettings(
-            method=str(p["method"]),
+            method="proposed" if robust else str(p["method"]),
             g=float(p["g"]),
             omega_r=float(p["omega_r"]),
             taps=int(p["taps"]),
             grid=int(p["grid"]),
             q_order=int(p["q_order"]),
             cutoff_hz=float(p["cutoff_hz"]),
+            **({"gamma_max": defaults.ROBUST_GAMMA_MAX} if robust else {}),
         )
+        solver = str(p["solver"]) or None
+        if robust:
+            return _robust_design(p, settings, solver)
         problem = DesignProblem.from_loop(_loop(p), settings)
-        return problem, solve(problem, str(p["backend"]), str(p["solver"]) or None)
+        return problem, solve(problem, str(p["backend"]), solver)
 
     key = (_model_key(p), tuple(p[n] for n in _DESIGN))
     return _cached("design", key, build)
+
+
+def _robust_design(p: Mapping[str, Any], settings: Any, solver: str | None):  # noqa: ANN202
+    """The robust design of the task's loop over the default box around its design rod."""
+    from .robust import robust_design
+
+    made = robust_design(
+        _box(p), settings, backend=str(p["backend"]), solver=solver, loop=_loop(p), certify=False
+    )
+    return made.problem, made.result
+
+
+def _box(p: Mapping[str, Any]):  # noqa: ANN202 - an Uncertainty
+    """The default uncertainty (+-20 % of alpha, lambda, c_p, rho) around the task's design
+    rod: the same box as ``workbench design --method robust`` for the default rod."""
+    import dataclasses
+
+    from .uncertainty import DEFAULT_UNCERTAINTY, Uncertainty, parse_uncertainty
+
+    base = _cached("box", "default", lambda: parse_uncertainty(DEFAULT_UNCERTAINTY, "default"))
+    rod = _rod(p)
+    nominal = np.array([float(getattr(base.rod, n)) for n in base.names])
+    here = np.array([float(getattr(rod, n)) for n in base.names])
+    if all(getattr(rod, n) == getattr(base.rod, n) for n in (*_ROD, "segments")):
+        return base
+    # the box's shares of the nominal values, around this rod (no held-out draws: the
+    # spec's draws are of the default rod; a sweep's truth rods are its own)
+    study = dataclasses.replace(base.study, rod=rod, tasks=[], drawn={})
+    return Uncertainty(
+        "default box around the task's rod", study, base.names,
+        base.low / nominal * here, base.high / nominal * here,
+    )  # fmt: skip
 
 
 def _truth(p: Mapping[str, Any]):  # noqa: ANN202 - a ModalPlant
