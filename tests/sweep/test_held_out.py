@@ -3,6 +3,7 @@ pool and on Dask as the plain loop over the rods; a failed rod refused in one li
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import math
 import os
@@ -18,9 +19,9 @@ from workbench.design.robust import exact_margin
 from workbench.model.truth import exact_plant
 from workbench.sweep import TaskStore, build_dataset, parse_spec, run_study
 from workbench.sweep.cluster import local_cluster
-from workbench.sweep.heldout import HeldOutRods
 from workbench.sweep.robust import (
     RobustSettings,
+    Uncertainty,
     held_out_check,
     lumped_plant,
     parse_uncertainty,
@@ -94,13 +95,21 @@ def test_the_margins_on_a_local_dask_cluster_are_the_same_bits(case):
     assert "held-out: 5/5 rods" in stream.getvalue()
 
 
+@dataclasses.dataclass(frozen=True)
+class _OneBadRod(Uncertainty):
+    """Three held-out rods, the second with a convection coefficient no rod has."""
+
+    def held_out(self) -> np.ndarray:
+        values = super().held_out()[:3].copy()
+        values[1, 0] = -1.0
+        return values
+
+
 def test_a_rod_that_fails_is_one_line_naming_it(case):
     box, loop, problem, taps = case
-    rods = HeldOutRods(loop, problem.qfilter, taps, box, problem.sample_time)
-    values = box.held_out()[:3].copy()
-    values[1, 0] = -1.0  # no rod has a negative convection coefficient
+    bad = _OneBadRod(box.source, box.study, box.names, box.low, box.high)
     with pytest.raises(RunFailure) as err:
-        rods.run(values)
+        held_out_check(bad, loop, problem, taps)
     text = str(err.value)
     assert "\n" not in text and "1 of 3 rods failed" in text and "rod 1 (-1," in text
 

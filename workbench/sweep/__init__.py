@@ -17,6 +17,7 @@ Examples
 
 from __future__ import annotations
 
+from . import robusttask  # noqa: F401  (registers the tasks' robust design)
 from .run import Outcome, finish, run_study
 from .spec import Study, Task, load_spec, parse_spec, task_key
 from .store import TaskStore, build_dataset

@@ -2,13 +2,14 @@
 
 A held-out check (:func:`workbench.sweep.robust.held_out_check`) computes, for every
 held-out rod, the all-frequency margin ``sup_w |Q (1 - P L)|`` of a design
-(:func:`held_out_margin`). Each rod is one task of the sweep engine
-(:func:`workbench.sweep.run.run_tasks`), run by :class:`HeldOutRods` in this
-process, on the local process pool (a dead worker's rod tried again) or on a Dask
-cluster, with the sweep's progress line. The design (loop, Q-filter, taps) travels
-to the workers once per task as one cloudpickle payload and is unpickled once per
-worker process; every rod's margin is computed by the same code on one BLAS thread,
-so the margins are the same bits whichever executor ran them.
+(:func:`held_out_margin`; a sweep's ``held_out`` group computes the same for its
+tasks). Each rod is one task of the sweep engine (:func:`workbench.sweep.run.run_tasks`),
+run by :class:`HeldOutRods` in this process, on the local process pool (a dead
+worker's rod tried again) or on a Dask cluster, with the sweep's progress line. The
+design (loop, Q-filter, taps) travels to the workers with each task as one cloudpickle
+payload and is unpickled once per worker process; every rod's margin is computed by the
+same code on one BLAS thread, so the margins are the same bits whichever executor ran
+them.
 """
 
 from __future__ import annotations
@@ -19,16 +20,14 @@ import pickle
 import threading
 import time
 from collections import OrderedDict
-from typing import Any, TextIO
+from typing import Any
 
 import numpy as np
 
-from ..core.errors import RunFailure
 from ..design.robust import exact_margin
 from ..model.truth import ModalPlant, exact_plant
-from .run import run_tasks
 from .spec import Task
-from .task import limit_threads
+from .threads import limit_threads
 from .uncertainty import Uncertainty
 
 __all__ = ["LUMP", "lumped_plant", "held_out_margin", "HeldOutRods"]
@@ -151,52 +150,3 @@ class HeldOutRods:
         rod_k = rod.with_params({n: float(v) for n, v in zip(names, params["values"], strict=True)})
         margin, lumped = held_out_margin(loop, qfilter, taps, exact_plant(rod_k, sample_time=ts))
         return {"margin": margin, "lumped": lumped, "seconds": time.perf_counter() - t0}
-
-    def run(
-        self,
-        values: np.ndarray,
-        *,
-        workers: int = 1,
-        scheduler: str | None = None,
-        progress: TextIO | None = None,
-    ) -> tuple[np.ndarray, float]:
-        """The margins of the rods ``values`` on the sweep engine's executors.
-
-        Parameters
-        ----------
-        values : numpy.ndarray
-            ``(n, dim)`` uncertain values of the rods, SI.
-        workers : int
-            Local processes (1: this process).
-        scheduler : str, optional
-            Address of a Dask scheduler.
-        progress : text stream, optional
-            Where the progress line goes (``held-out: n/N rods ...``).
-
-        Returns
-        -------
-        (numpy.ndarray, float)
-            Every rod's margin, in the order of ``values``, and the largest lumping bound, K/W.
-
-        Raises
-        ------
-        RunFailure
-            When a rod's task failed (the first one's error line and how many).
-        """
-        tasks = self.tasks(values)
-        got = run_tasks(
-            tasks, function=self, workers=workers, scheduler=scheduler, progress=progress,
-            what="held-out", unit="rods",
-        )  # fmt: skip
-        failed = [t for t in tasks if got[t.key][1] is not None]
-        if failed:
-            t = failed[0]
-            shown = ", ".join(f"{x:g}" for x in t.params["values"])
-            raise RunFailure(
-                f"held-out check: {len(failed)} of {len(tasks)} rods failed; the first, "
-                f"rod {t.number} ({shown}): {got[t.key][1]}"
-            )
-        results = [got[t.key][0] or {} for t in tasks]
-        margins = np.array([float(r["margin"]) for r in results])
-        lumped = max((float(r["lumped"]) for r in results), default=0.0)
-        return margins, lumped

@@ -42,7 +42,8 @@ from typing import Any
 from ..core import interrupt
 from ..core.errors import RunFailure
 from .spec import Task
-from .task import limit_threads, run_task
+from .task import run_task
+from .threads import limit_threads
 
 __all__ = [
     "LocalPool",

@@ -36,12 +36,13 @@ import numpy as np
 from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
 
 from ..core import defaults
-from ..core.errors import check_int, check_range
+from ..core.errors import RunFailure, check_int, check_range
 from ..design.problem import DesignProblem, DesignSettings
 from ..design.result import DesignResult
 from ..design.robust import scenario_margins, solve_scenarios
 from ..model.truth import LoopGrid, exact_plant
 from .heldout import LUMP, HeldOutRods, held_out_margin, lumped_plant
+from .run import run_tasks
 from .uncertainty import DEFAULT_UNCERTAINTY, Uncertainty, load_uncertainty, parse_uncertainty
 
 __all__ = [
@@ -526,7 +527,21 @@ def held_out_check(
     if robust.held_out is not None:
         values = values[: robust.held_out]
     rods = HeldOutRods(loop, problem.qfilter, taps, uncertainty, problem.sample_time)
-    margins, lumped = rods.run(values, workers=workers, scheduler=scheduler, progress=progress)
+    tasks = rods.tasks(values)
+    got = run_tasks(
+        tasks, function=rods, workers=workers, scheduler=scheduler, progress=progress,
+        what="held-out", unit="rods",
+    )  # fmt: skip
+    failed = [t for t in tasks if got[t.key][1] is not None]
+    if failed:
+        shown = ", ".join(f"{x:g}" for x in failed[0].params["values"])
+        raise RunFailure(
+            f"held-out check: {len(failed)} of {len(tasks)} rods failed; the first, "
+            f"rod {failed[0].number} ({shown}): {got[failed[0].key][1]}"
+        )
+    results = [got[t.key][0] or {} for t in tasks]
+    margins = np.array([float(r["margin"]) for r in results])
+    lumped = max((float(r["lumped"]) for r in results), default=0.0)
     worst = int(np.argmax(margins))
     top = float(margins[worst])
     return HeldOut(

@@ -50,7 +50,8 @@ from .folder import (
 from .pool import MAX_ATTEMPTS, Keep, LocalPool, TaskFunction, error_line
 from .spec import Study, Task
 from .store import TaskStore, build_dataset, missing, write_dataset, write_table
-from .task import limit_threads, run_task
+from .task import run_task
+from .threads import limit_threads
 
 __all__ = [
     "Outcome",

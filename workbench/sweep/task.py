@@ -25,11 +25,12 @@ from typing import Any
 
 import numpy as np
 
+from .heldout import held_out_margin
 from .outputs import BAND, MODEL_OMEGA
+from .threads import limit_threads
 
-__all__ = ["run_task", "limit_threads", "cache_info", "clear_cache"]
+__all__ = ["run_task", "limit_threads", "cache_info", "clear_cache", "DESIGNS"]
 
-_limited = False
 _lock = threading.Lock()
 _caches: dict[str, OrderedDict[Hashable, Any]] = {}
 _key_locks: dict[tuple[str, Hashable], threading.Lock] = {}
@@ -38,17 +39,6 @@ _CACHE_SIZE = 64
 #: Fewer of the caches whose entries are arrays over the margin's grid (about 9 MB at 1e5 points).
 _CACHE_SIZES = {"loop_grid": 2, "margin_grid": 4}
 _stats = {"hits": 0, "misses": 0}
-
-
-def limit_threads() -> None:
-    """Limit BLAS and OpenMP to one thread in this process (once; threadpoolctl)."""
-    global _limited
-    if _limited:
-        return
-    from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
-
-    threadpool_limits(limits=1)
-    _limited = True
 
 
 def _cached(name: str, key: Hashable, build: Callable[[], Any]) -> Any:
@@ -135,63 +125,36 @@ def _loop(p: Mapping[str, Any]):  # noqa: ANN202
 _DESIGN = ("method", "backend", "solver", "g", "omega_r", "taps", "grid", "q_order", "cutoff_hz")
 
 
+#: Designs of a task beyond those of the design problem (38), by method:
+#: ``build(params, settings, solver, loop, rod) -> (DesignProblem, DesignResult)`` with design
+#: (iii)'s settings of the task, the task's inner loop and design rod. Registered by the module
+#: that owns each (``robust``: :mod:`workbench.sweep.robusttask`), imported with the package.
+DESIGNS: dict[str, Callable[..., tuple[Any, Any]]] = {}
+
+
 def _design(p: Mapping[str, Any]):  # noqa: ANN202 - (DesignProblem, DesignResult)
-    from ..core import defaults
     from ..design import DesignProblem, DesignSettings, solve
 
-    robust = str(p["method"]) == "robust"
+    method = str(p["method"])
 
     def build():  # noqa: ANN202
         settings = DesignSettings(
-            method="proposed" if robust else str(p["method"]),
+            method="proposed" if method in DESIGNS else method,
             g=float(p["g"]),
             omega_r=float(p["omega_r"]),
             taps=int(p["taps"]),
             grid=int(p["grid"]),
             q_order=int(p["q_order"]),
             cutoff_hz=float(p["cutoff_hz"]),
-            **({"gamma_max": defaults.ROBUST_GAMMA_MAX} if robust else {}),
         )
         solver = str(p["solver"]) or None
-        if robust:
-            return _robust_design(p, settings, solver)
+        if method in DESIGNS:
+            return DESIGNS[method](p, settings, solver, _loop(p), _rod(p))
         problem = DesignProblem.from_loop(_loop(p), settings)
         return problem, solve(problem, str(p["backend"]), solver)
 
     key = (_model_key(p), tuple(p[n] for n in _DESIGN))
     return _cached("design", key, build)
-
-
-def _robust_design(p: Mapping[str, Any], settings: Any, solver: str | None):  # noqa: ANN202
-    """The robust design of the task's loop over the default box around its design rod."""
-    from .robust import robust_design
-
-    made = robust_design(
-        _box(p), settings, backend=str(p["backend"]), solver=solver, loop=_loop(p), certify=False
-    )
-    return made.problem, made.result
-
-
-def _box(p: Mapping[str, Any]):  # noqa: ANN202 - an Uncertainty
-    """The default uncertainty (+-20 % of alpha, lambda, c_p, rho) around the task's design
-    rod: the same box as ``workbench design --method robust`` for the default rod."""
-    import dataclasses
-
-    from .uncertainty import DEFAULT_UNCERTAINTY, Uncertainty, parse_uncertainty
-
-    base = _cached("box", "default", lambda: parse_uncertainty(DEFAULT_UNCERTAINTY, "default"))
-    rod = _rod(p)
-    nominal = np.array([float(getattr(base.rod, n)) for n in base.names])
-    here = np.array([float(getattr(rod, n)) for n in base.names])
-    if all(getattr(rod, n) == getattr(base.rod, n) for n in (*_ROD, "segments")):
-        return base
-    # the box's shares of the nominal values, around this rod (no held-out draws: the
-    # spec's draws are of the default rod; a sweep's truth rods are its own)
-    study = dataclasses.replace(base.study, rod=rod, tasks=[], drawn={})
-    return Uncertainty(
-        "default box around the task's rod", study, base.names,
-        base.low / nominal * here, base.high / nominal * here,
-    )  # fmt: skip
 
 
 def _truth(p: Mapping[str, Any]):  # noqa: ANN202 - a ModalPlant
@@ -314,8 +277,6 @@ def _margin(p: Mapping[str, Any]) -> dict[str, object]:
 
 def _held_out(p: Mapping[str, Any]) -> dict[str, object]:
     """The margin over all frequencies on the truth plant, as a held-out check computes it."""
-    from .heldout import held_out_margin
-
     problem, r = _design(p)
     if r.l is None:
         return {"held_out_margin": float("nan"), "held_out_lumped": float("nan")}
