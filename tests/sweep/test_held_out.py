@@ -20,6 +20,7 @@ from workbench.model.truth import exact_plant
 from workbench.sweep import TaskStore, build_dataset, parse_spec, run_study
 from workbench.sweep.cluster import local_cluster
 from workbench.sweep.robust import (
+    DEFAULT_UNCERTAINTY,
     RobustSettings,
     Uncertainty,
     held_out_check,
@@ -27,25 +28,17 @@ from workbench.sweep.robust import (
     parse_uncertainty,
 )
 
-#: The four parameters of the robustness study, +-20 %: rods on both sides of margin 1 for (iii).
-BOX = """\
-[study]
-name = "box"
-
-[random]
-samples = 8
-seed = 9090
-truth_convection = { dist = "uniform", low = "80 %", high = "120 %" }
-truth_conductivity = { dist = "uniform", low = "80 %", high = "120 %" }
-truth_specific_heat = { dist = "uniform", low = "80 %", high = "120 %" }
-truth_density = { dist = "uniform", low = "80 %", high = "120 %" }
-"""
+#: The robustness study's box (alpha, lambda, c_p, rho +-20 %), 8 rods: both sides of 1 for (iii).
+BOX = DEFAULT_UNCERTAINTY.replace("samples = 1000", "samples = 8").replace(
+    "seed = 20261215", "seed = 9090"
+)
 
 
 @pytest.fixture(scope="module")
 def case():
     """The box, the paper's loop and design (iii) on a small grid."""
     box = parse_uncertainty(BOX, "box")
+    assert box.dim == 4 and box.seed == 9090
     loop = InnerLoop.paper()
     problem = DesignProblem.from_loop(loop, DesignSettings(grid=300))
     return box, loop, problem, solve(problem).l
@@ -164,7 +157,7 @@ truth_specific_heat = ["80 %", "120 %"]
 def test_a_sweep_asks_for_the_held_out_margin_of_the_robust_design():
     from workbench.core import defaults
     from workbench.model.analysis import design_model
-    from workbench.sweep.robust import DEFAULT_UNCERTAINTY, robust_design
+    from workbench.sweep.robust import robust_design
     from workbench.sweep.task import run_task
 
     study = parse_spec(ROBUST_SWEEP, "r.toml")
