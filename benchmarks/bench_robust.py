@@ -14,7 +14,9 @@ Targets (issue 22):
   import baseline when the machine is loaded, :func:`benchlib.seconds_row`);
 * its cost against design (iii) is printed (a row without a target of its own:
   the ratio, reported);
-* the held-out check costs at most 0.5 s per rod (100 rods, all frequencies).
+* the held-out check costs at most 0.5 s per rod (100 rods, all frequencies);
+* the same check on 2 local workers of the sweep engine gives the same margins to the
+  bit (its speed against this process is reported: the pool's start is in it).
 
 Run ``python benchmarks/bench_robust.py [--quick]``.
 """
@@ -24,6 +26,7 @@ from __future__ import annotations
 import time
 from collections.abc import Iterator
 
+import numpy as np
 from benchlib import BASELINE_IMPORT, Row, interleaved_processes, main_for, seconds_row
 
 from workbench.control.innerloop import InnerLoop
@@ -75,12 +78,26 @@ def rows(quick: bool = False) -> Iterator[Row]:
     held = held_out_check(
         uncertainty, loop, made.problem, made.result.l, RobustSettings(held_out=rods)
     )
-    per_rod = (time.perf_counter() - t0) / rods
+    t_one = time.perf_counter() - t0
+    per_rod = t_one / rods
     print(f"held-out: {held.converge} of {held.draws} converge, largest {held.max_margin:.6f}")
     yield seconds_row(
         f"held-out check per rod (all frequencies, {rods} rods)", per_rod, TARGET_PER_ROD, base,
         label,
     )  # fmt: skip
+    t0 = time.perf_counter()
+    two = held_out_check(
+        uncertainty, loop, made.problem, made.result.l, RobustSettings(held_out=rods), workers=2
+    )
+    t_two = time.perf_counter() - t0
+    same = bool(np.array_equal(two.margins, held.margins))
+    yield Row(
+        f"held-out check on 2 local workers ({rods} rods), against this process",
+        "the same margins to the bit; speed reported",
+        f"{t_one / t_two:.2f}x ({t_two:.1f} s against {t_one:.1f} s), same bits: {same}",
+        f"this process: {t_one:.1f} s",
+        same,
+    )
 
 
 if __name__ == "__main__":
