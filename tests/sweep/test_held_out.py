@@ -175,3 +175,58 @@ def test_a_sweep_asks_for_the_held_out_margin_of_the_robust_design():
         exact = exact_margin(loop, made.problem.qfilter, made.result.l, lumped).value
         assert r["held_out_margin"] == pytest.approx(exact, rel=0, abs=1e-12)
         assert r["held_out_margin"] <= defaults.ROBUST_GAMMA_MAX + 1e-3  # a rod of the box
+
+
+@pytest.mark.skipif(os.name != "posix", reason="SIGINT to a process of its own")
+def test_ctrl_c_in_the_held_out_rods_ends_the_command_and_its_workers():
+    import queue
+    import signal
+    import subprocess
+    import sys
+    import threading
+    import time
+
+    import psutil
+
+    cmd = [sys.executable, "-m", "workbench.cli", "design", "--method", "robust"]
+    cmd += ["--taps", "10", "--grid", "200", "--workers", "2"]  # 1000 held-out rods
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+    lines: queue.Queue[str] = queue.Queue()
+    reader = threading.Thread(target=lambda: [lines.put(x) for x in proc.stderr], daemon=True)
+    reader.start()
+    err: list[str] = []
+    try:
+        end = time.monotonic() + 600
+        while not any(x.startswith("held-out: ") for x in err) and time.monotonic() < end:
+            try:
+                err.append(lines.get(timeout=1.0))
+            except queue.Empty:
+                assert proc.poll() is None, "".join(err)
+        workers = []
+        while len(workers) < 2 and time.monotonic() < end:  # both started and computing
+            workers = [
+                c for c in psutil.Process(proc.pid).children() if "spawn" in " ".join(c.cmdline())
+            ]
+            time.sleep(0.2)
+        assert len(workers) == 2, "".join(err)
+        time.sleep(2.0)
+        t0 = time.monotonic()
+        os.kill(proc.pid, signal.SIGINT)
+        proc.wait(timeout=60)
+        elapsed = time.monotonic() - t0
+        reader.join(timeout=10)
+        while not lines.empty():
+            err.append(lines.get())
+        gone, alive = psutil.wait_procs(workers, timeout=10)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+        proc.stdout.close()
+        proc.stderr.close()
+    text = "".join(err)
+    assert proc.returncode == 130, text
+    assert "Traceback" not in text and "held-out: stopped, " in text, text
+    assert elapsed < 30 and alive == []  # at once, and no worker left behind
