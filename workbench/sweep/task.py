@@ -25,11 +25,12 @@ from typing import Any
 
 import numpy as np
 
+from .heldout import held_out_margin
 from .outputs import BAND, MODEL_OMEGA
+from .threads import limit_threads
 
-__all__ = ["run_task", "limit_threads", "cache_info", "clear_cache"]
+__all__ = ["run_task", "limit_threads", "cache_info", "clear_cache", "DESIGNS"]
 
-_limited = False
 _lock = threading.Lock()
 _caches: dict[str, OrderedDict[Hashable, Any]] = {}
 _key_locks: dict[tuple[str, Hashable], threading.Lock] = {}
@@ -38,17 +39,6 @@ _CACHE_SIZE = 64
 #: Fewer of the caches whose entries are arrays over the margin's grid (about 9 MB at 1e5 points).
 _CACHE_SIZES = {"loop_grid": 2, "margin_grid": 4}
 _stats = {"hits": 0, "misses": 0}
-
-
-def limit_threads() -> None:
-    """Limit BLAS and OpenMP to one thread in this process (once; threadpoolctl)."""
-    global _limited
-    if _limited:
-        return
-    from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
-
-    threadpool_limits(limits=1)
-    _limited = True
 
 
 def _cached(name: str, key: Hashable, build: Callable[[], Any]) -> Any:
@@ -135,12 +125,21 @@ def _loop(p: Mapping[str, Any]):  # noqa: ANN202
 _DESIGN = ("method", "backend", "solver", "g", "omega_r", "taps", "grid", "q_order", "cutoff_hz")
 
 
+#: Designs of a task beyond those of the design problem (38), by method:
+#: ``build(params, settings, solver, loop, rod) -> (DesignProblem, DesignResult)`` with design
+#: (iii)'s settings of the task, the task's inner loop and design rod. Registered by the module
+#: that owns each (``robust``: :mod:`workbench.sweep.robusttask`), imported with the package.
+DESIGNS: dict[str, Callable[..., tuple[Any, Any]]] = {}
+
+
 def _design(p: Mapping[str, Any]):  # noqa: ANN202 - (DesignProblem, DesignResult)
     from ..design import DesignProblem, DesignSettings, solve
 
+    method = str(p["method"])
+
     def build():  # noqa: ANN202
         settings = DesignSettings(
-            method=str(p["method"]),
+            method="proposed" if method in DESIGNS else method,
             g=float(p["g"]),
             omega_r=float(p["omega_r"]),
             taps=int(p["taps"]),
@@ -148,8 +147,11 @@ def _design(p: Mapping[str, Any]):  # noqa: ANN202 - (DesignProblem, DesignResul
             q_order=int(p["q_order"]),
             cutoff_hz=float(p["cutoff_hz"]),
         )
+        solver = str(p["solver"]) or None
+        if method in DESIGNS:
+            return DESIGNS[method](p, settings, solver, _loop(p), _rod(p))
         problem = DesignProblem.from_loop(_loop(p), settings)
-        return problem, solve(problem, str(p["backend"]), str(p["solver"]) or None)
+        return problem, solve(problem, str(p["backend"]), solver)
 
     key = (_model_key(p), tuple(p[n] for n in _DESIGN))
     return _cached("design", key, build)
@@ -273,6 +275,15 @@ def _margin(p: Mapping[str, Any]) -> dict[str, object]:
     }
 
 
+def _held_out(p: Mapping[str, Any]) -> dict[str, object]:
+    """The margin over all frequencies on the truth plant, as a held-out check computes it."""
+    problem, r = _design(p)
+    if r.l is None:
+        return {"held_out_margin": float("nan"), "held_out_lumped": float("nan")}
+    margin, lumped = held_out_margin(_loop(p), problem.qfilter, r.l, _truth(p))
+    return {"held_out_margin": margin, "held_out_lumped": lumped}
+
+
 def _trials(p: Mapping[str, Any]) -> dict[str, object]:
     from ..core import defaults
     from ..core.errors import PlantFault
@@ -337,6 +348,7 @@ _GROUPS: dict[str, Callable[[Mapping[str, Any]], dict[str, object]]] = {
     "model": _model_facts,
     "design": _design_facts,
     "margin": _margin,
+    "held_out": _held_out,
     "trials": _trials,
 }
 
