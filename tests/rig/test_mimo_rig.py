@@ -1,7 +1,10 @@
 """Must show (issue 19): the 4x4 problem on the rig, through ``workbench run``.
 
 The emulator (``workbench rig emulate``'s server, pde plant, time-scale 50) serves the
-shipped register map on 127.0.0.1 (an ephemeral port, started and stopped here);
+shipped register map on 127.0.0.1 (an ephemeral port, started and stopped here), in
+lock-step (one sample per heater write) where a run is compared with another within a
+tight tolerance, so that the comparison holds on a loaded machine; on the wall clock for
+the fault test;
 ``workbench run --plant rig:modbus --inputs 1,2,3,4 --outputs 1,2,3,4`` drives all four
 heaters from the measured midpoints with the one trial runner: paced on absolute
 deadlines, interlocks on every heater and sensor, samples streamed, the confirmed
@@ -70,8 +73,8 @@ def rig(make_config, emulators):
     """A 4-channel rig: the emulator on the pde plant, and a configuration pointing at it."""
     _, served = make_config(watchdog=1.0)
 
-    def start(faults=()):
-        em = emulators(served, faults=faults, plant="pde", time_scale=SCALE)
+    def start(faults=(), lock_step=False):
+        em = emulators(served, faults=faults, plant="pde", time_scale=SCALE, lock_step=lock_step)
         path, _ = make_config(port=em.port, watchdog=1.0)
         return em, path
 
@@ -88,7 +91,7 @@ def _rig_argv(path: Path, ref: Path, out: Path, cooldown: bool = False) -> list[
 
 def test_ten_4x4_trials_on_the_rig_converge_and_match_the_simulation(rig, tmp_path, capsys):
     ref = _reference(tmp_path / "ref.csv")
-    em, path = rig()
+    em, path = rig(lock_step=True)
     code, on_rig = _json(capsys, [*_rig_argv(path, ref, tmp_path / "rig"), "--json"])
     assert code == 0
     code, simulated = _json(
@@ -137,10 +140,12 @@ def test_a_rig_fault_ends_the_4x4_run_with_one_line_exit_1_heaters_off(rig, tmp_
 @pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL")
 def test_resume_after_sigkill_equals_the_uninterrupted_4x4_run(rig, rigkit, tmp_path, capsys):
     """Two emulators, each from ambient; a cool-down to ambient before every trial after the
-    first, so that a trial of the resumed run starts where the uninterrupted one's does."""
+    first, so that a trial of the resumed run starts where the uninterrupted one's does.
+    Both in lock-step (the comparison is tight): their watchdog still counts wall seconds,
+    so the killed runner's heaters go off within it."""
     ref = _reference(tmp_path / "ref.csv")
-    em_whole, path_whole = rig()
-    em, path = rig()
+    em_whole, path_whole = rig(lock_step=True)
+    em, path = rig(lock_step=True)
     cut = tmp_path / "cut"
     argv = _rig_argv(path, ref, cut, cooldown=True)
     argv[argv.index("--trials") + 1] = "4"

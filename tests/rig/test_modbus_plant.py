@@ -25,12 +25,17 @@ from workbench.rig.emulator import Emulator, parse_fault
 SCALE = 20.0
 
 
-def _rig(make_config, emulators, faults=(), edit=None, scale=SCALE, **conn: Any) -> Any:
+def _rig(
+    make_config, emulators, faults=(), edit=None, scale=SCALE, lock_step=False, **conn: Any
+) -> Any:
     """(emulator, unconnected plant) on a fresh loopback port."""
     _, served = make_config(edit=edit, **conn)
     names = [served.ambient.name, *(s.name for s in served.sensors)]
     em: Emulator = emulators(
-        served, faults=tuple(parse_fault(f, names) for f in faults), time_scale=scale
+        served,
+        faults=tuple(parse_fault(f, names) for f in faults),
+        time_scale=scale,
+        lock_step=lock_step,
     )
     path, _ = make_config(port=em.port, edit=edit, **conn)
     plant = make_plant(
@@ -56,22 +61,11 @@ def test_capabilities_and_nothing_connected_before_connect(make_config, emulator
     plant.stop()  # never connected: nothing to do, no error
 
 
-class _LockStep(Emulator):
-    """The emulator's rod advanced one sample per heater command (an I/O module whose
-    cyclic task latches at each command): a reading does not depend on when it comes."""
-
-    def plant_time(self) -> float:
-        return self._commands * self.sample_time
-
-
-def test_step_response_through_modbus_matches_the_model(make_config) -> None:
-    _, served = make_config()
-    em = _LockStep(served, plant="midr:3", host="127.0.0.1", port=0, time_scale=SCALE)
-    em.start(timeout=30.0)
-    path, _ = make_config(port=em.port)
-    plant = make_plant(
-        "rig:modbus", sample_time=1.0, rig_config=str(path), clock=ScaledClock(SCALE)
-    )
+def test_step_response_through_modbus_matches_the_model(make_config, emulators) -> None:
+    # in lock-step the emulator's rod advances one sample per heater write (an I/O module
+    # whose cyclic task latches at each command): a reading does not depend on when it comes
+    em, plant = _rig(make_config, emulators, lock_step=True)
+    assert em.substeps == 1  # stepped as the model is
     model: Any = make_plant("midr:3", sample_time=1.0)
     n, q1 = 30, 10.0
     expected = model.simulate(np.tile(_inputs(q1), (n, 1)))[1:]
@@ -82,9 +76,8 @@ def test_step_response_through_modbus_matches_the_model(make_config) -> None:
         samples = [plant.step_timed(_inputs(q1)) for _ in range(n)]
     finally:
         plant.stop()
-        em.stop()
     y = np.array([s.outputs for s in samples])
-    # the emulator's 20 steps per sample against one exact step: half a count (0.005 K)
+    # the same model, through registers of 0.01 K: half a count (0.005 K)
     assert np.all(np.abs(y - expected) <= 0.006), y - expected
     assert y[-1, 0] > 0.3  # it heated: a wrong unit or channel cannot pass
     applied = np.array([s.applied for s in samples])
@@ -94,6 +87,39 @@ def test_step_response_through_modbus_matches_the_model(make_config) -> None:
     assert all(s.ambient == pytest.approx(0.0, abs=0.006) for s in samples)
     st = em.state()
     assert np.all(st.heaters == 0.0) and not st.enabled  # stop switched off and opened the relay
+
+
+def test_lock_step_advances_one_sample_per_heater_write_and_not_with_wall_time(
+    make_config, emulators
+) -> None:
+    em, plant = _rig(make_config, emulators, lock_step=True, scale=1000.0)
+    plant.connect()  # zeros written over zeros (counted: every write is a sample)
+    try:
+        st = em.state()
+        assert st.time == st.writes * 1.0 and st.writes >= 1
+        time.sleep(0.3)  # 300 plant seconds on the wall clock at x1000: here none
+        assert em.state().time == st.time
+        plant.all_off()  # a refresh (zero over zero) is a sample too
+        assert em.state().time == st.time + 1.0 and em.state().commands == st.commands
+        plant.reset()
+        for k in range(1, 4):
+            plant.step_timed(_inputs(5.0))
+            assert em.state().time == st.time + 1.0 + k
+            assert em.state().commands == st.commands + k
+        outputs = em.state().outputs
+    finally:
+        plant.stop()
+    # the model after the zero samples (from rest: still at rest) and three of 5 W
+    model: Any = make_plant("midr:3", sample_time=1.0)
+    expected = model.simulate(np.array([_inputs(0.0), *[_inputs(5.0)] * 3]))[-1]
+    assert np.allclose(outputs, expected, rtol=1e-12, atol=1e-12) and outputs[0] > 0.01
+
+
+@pytest.mark.parametrize("bad", ["yes", 1, None])
+def test_lock_step_must_be_true_or_false(make_config, bad) -> None:
+    _, served = make_config()
+    with pytest.raises(ValueError, match=r"^lock_step must be true or false"):
+        Emulator(served, port=0, lock_step=bad)
 
 
 def test_commands_outside_their_range_are_never_sent(make_config, emulators) -> None:
@@ -209,19 +235,25 @@ def test_replies_slower_than_a_sample_make_the_samples_late(make_config, emulato
     assert all(s.late for s in samples)
 
 
-def test_watchdog_switches_off_without_commands(make_config, emulators, rigkit) -> None:
-    em, plant = _rig(make_config, emulators, watchdog=0.5)
+@pytest.mark.parametrize("lock_step", [False, True], ids=["wall", "lock-step"])
+def test_watchdog_switches_off_without_commands(make_config, emulators, rigkit, lock_step) -> None:
+    # in lock-step too: its rod stands still without writes, its watchdog counts wall seconds
+    em, plant = _rig(make_config, emulators, watchdog=0.5, lock_step=lock_step)
     plant.connect()
-    plant.reset()
-    plant.step_timed(np.array([8.0, 8.0, 8.0, 8.0, 0.0]))
-    assert np.all(em.state().heaters == 8.0)
-    # the driver goes silent (no stop): the heaters go off by themselves
-    rigkit.wait_for(lambda: em.state().watchdog_trips > 0, 10.0, "the watchdog")
-    st = em.state()
+    try:
+        plant.reset()
+        plant.step_timed(np.array([8.0, 8.0, 8.0, 8.0, 0.0]))
+        assert np.all(em.state().heaters == 8.0)
+        held = em.state().time
+        # the driver goes silent (no stop): the heaters go off by themselves
+        rigkit.wait_for(lambda: em.state().watchdog_trips > 0, 10.0, "the watchdog")
+        st = em.state()
+    finally:
+        plant.stop()
     assert np.all(st.heaters == 0.0) and not st.enabled
     waited = st.watchdog_trip_wall - st.last_write_wall
     assert waited >= 0.5
-    plant.stop()
+    assert (st.time == held) if lock_step else (st.time > held)  # the rod ran on, or not
 
 
 def test_reconnects_within_the_sample_after_a_lost_connection(make_config, emulators) -> None:

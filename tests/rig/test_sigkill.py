@@ -4,7 +4,9 @@ A ``workbench run`` in a subprocess drives the emulator (started by this test
 on 127.0.0.1 port 0); once its heaters are on, the test kills the runner with
 SIGKILL, which leaves it no chance to switch anything off. The emulator's
 watchdog must then switch every heater off by itself, once no command has come
-for ``watchdog`` seconds, and not before. Every wait is bounded.
+for ``watchdog`` seconds, and not before: on the wall clock and in lock-step (whose
+rod stands still without writes, but whose watchdog counts wall seconds). Every
+wait is bounded.
 """
 
 from __future__ import annotations
@@ -23,11 +25,12 @@ WATCHDOG = 1.0
 
 
 @pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL")
+@pytest.mark.parametrize("lock_step", [False, True], ids=["wall", "lock-step"])
 def test_sigkill_of_the_runner_leaves_the_heaters_to_the_watchdog(
-    make_config, emulators, rigkit, tmp_path: Path
+    make_config, emulators, rigkit, tmp_path: Path, lock_step: bool
 ) -> None:
     _, served = make_config(watchdog=WATCHDOG)
-    em = emulators(served, plant="pde", time_scale=20.0)
+    em = emulators(served, plant="pde", time_scale=20.0, lock_step=lock_step)
     path, _ = make_config(port=em.port, watchdog=WATCHDOG)
     ref = tmp_path / "ref.csv"  # a long trial: the runner is killed in the middle of it
     ref.write_text("\n".join(f"{min(k, 20) / 20:.3f}" for k in range(5000)) + "\n")
@@ -47,7 +50,8 @@ def test_sigkill_of_the_runner_leaves_the_heaters_to_the_watchdog(
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
         killed = time.monotonic()
-        assert np.any(em.state().heaters)  # the runner could not switch off
+        held = em.state()
+        assert np.any(held.heaters)  # the runner could not switch off
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -61,6 +65,8 @@ def test_sigkill_of_the_runner_leaves_the_heaters_to_the_watchdog(
     waited = st.watchdog_trip_wall - st.last_write_wall
     assert WATCHDOG <= waited <= WATCHDOG + 1.0  # the emulator advances every 10 ms
     assert st.last_write_wall <= killed
+    if lock_step:  # no write since the kill: the rod stood still, the watchdog did not
+        assert st.time == held.time and st.writes == held.writes
     # the emulator's log says so, and the heater registers read zero on the wire
     assert any("watchdog" in e for e in st.events)
     from pymodbus.client import ModbusTcpClient

@@ -36,12 +36,20 @@ SETTINGS = ["--trials", "10", "--noise", "0", "--ambient-rise", "0", "--json"]
 
 
 class EmulatorProcess:
-    """The emulator in its own process (its own GIL: the pacing of the runner and the
-    emulator's plant do not compete), on 127.0.0.1, a free port (emulate_sampled.py)."""
+    """``workbench rig emulate`` in its own process (its own GIL: the pacing of the runner
+    and the emulator's plant do not compete), on 127.0.0.1, a free port, with no noise and
+    one plant step per sample: as an I/O module or PLC whose cyclic task latches its
+    outputs at the sample clock, the heat flow written during sample k acts over the whole
+    of sample k. ``clocked``: on the wall clock at ``scale`` (at time-scale 200 a sample
+    lasts 5 ms of wall time, and a Modbus round trip on a loaded machine is 1-10 ms);
+    ``lockstep``: ``--lock-step``, one sample per heater write (the runner still paces
+    itself at ``scale``), so that a scheduling stall delays the rod with the runner
+    instead of holding a stale heat flow. Stops on SIGTERM, or after 30 minutes."""
 
     def __init__(self, scale: float, mode: str) -> None:
-        cmd = [sys.executable, str(Path(__file__).parent / "emulate_sampled.py"), str(SHIPPED),
-               str(scale), mode]  # fmt: skip
+        cmd = [sys.executable, "-m", "workbench.cli", "rig", "emulate", "--rig", str(SHIPPED),
+               "--port", "0", "--time-scale", str(scale), "--noise", "0", "--substeps", "1",
+               "--duration", "1800", *(["--lock-step"] if mode == "lockstep" else [])]  # fmt: skip
         self.proc = subprocess.Popen(
             cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
         )

@@ -189,7 +189,8 @@ class EmulatorSession(Result):
 
     The document is what ``rig emulate --json`` prints as its ``listening`` and
     ``serving`` events, in one dict: ``host``, ``port``, ``config``, ``heaters``,
-    ``watchdog_s`` (s), ``plant``, ``time_scale`` and ``faults``.
+    ``watchdog_s`` (s), ``plant``, ``time_scale``, ``faults``, ``lock_step`` and
+    ``substeps`` (the plant steps per sample in use).
 
     Attributes
     ----------
@@ -235,6 +236,8 @@ def rig_emulate(
     sample_time: float = defaults.SAMPLE_TIME,
     ambient: float = defaults.EMULATOR_AMBIENT,
     log: Any = None,
+    lock_step: bool = False,
+    substeps: int | None = None,
 ) -> EmulatorSession:
     """Serve a rig configuration's register map over Modbus TCP, on a simulated rod.
 
@@ -263,6 +266,13 @@ def rig_emulate(
         The lab's ambient temperature, degC.
     log : callable, optional
         Called with each line the emulator reports (default: none).
+    lock_step : bool
+        A rehearsal (``--lock-step``): the rod advances one sample per heater write
+        instead of on the wall clock, so that a run compares exactly with its simulation
+        on a loaded machine; the watchdog still counts wall seconds. Default False.
+    substeps : int, optional
+        Plant steps per sample, 1 to 1000 (``--substeps``; default: one in lock-step,
+        else as many as the time scale allows, up to 20).
 
     Returns
     -------
@@ -282,7 +292,7 @@ def rig_emulate(
     emulator = Emulator(
         config, plant=plant, host=host, port=port, time_scale=time_scale, noise=noise,
         seed=seed, faults=faults, sample_time=sample_time, ambient=ambient,
-        log=log or (lambda line: None),
+        log=log or (lambda line: None), lock_step=lock_step, substeps=substeps,
     )  # fmt: skip
     bound = emulator.start()
     doc = {
@@ -294,6 +304,8 @@ def rig_emulate(
         "plant": plant,
         "time_scale": time_scale,
         "faults": list(fault),
+        "lock_step": emulator.lock_step,
+        "substeps": emulator.substeps,
     }
     session = EmulatorSession(doc, emulator=emulator)
     session.command = "workbench rig emulate"

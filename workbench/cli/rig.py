@@ -7,8 +7,9 @@
     Connects, reads every sensor, checks the register map, units and limits,
     writes zero to every heater and confirms it, reports the round-trip time;
     heats nothing.
-``workbench rig emulate [--rig CONFIG.toml] [--port N] [--plant pde] ...``
-    Serves the configuration's register map over a simulated rod (Modbus/TCP, loopback).
+``workbench rig emulate [--rig CONFIG.toml] [--port N] [--plant pde] [--lock-step] ...``
+    Serves the configuration's register map over a simulated rod (Modbus/TCP, loopback),
+    on the wall clock or, with ``--lock-step``, one sample per heater write.
 """
 
 from __future__ import annotations
@@ -62,10 +63,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "emulate",
         help="serve a rig configuration's register map over a simulated rod (Modbus/TCP)",
         description="A Modbus/TCP server with the register map of CONFIG over a simulated "
-        "plant advanced in scaled real time with the heat flows last written. Binds to "
-        "loopback unless --host says otherwise. Its watchdog switches every heater off after "
-        "connection.watchdog seconds without a heater command. Prints 'listening on HOST:PORT' "
-        "once it listens (use --port 0 for a free port). Stops on Ctrl-C or SIGTERM.",
+        "plant advanced in scaled real time (or, with --lock-step, one sample per heater "
+        "write) with the heat flows last written. Binds to loopback unless --host says "
+        "otherwise. Its watchdog switches every heater off after connection.watchdog wall "
+        "seconds without a heater command (with --lock-step too). Prints 'listening on "
+        "HOST:PORT' once it listens (use --port 0 for a free port). Stops on Ctrl-C or "
+        "SIGTERM.",
     )
     add_rig_option(e)
     e.add_argument("--host", default="127.0.0.1", help="address to bind to (default 127.0.0.1)")
@@ -112,6 +115,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=defaults.EMULATOR_AMBIENT,
         help=f"the lab's ambient temperature, degC (default {defaults.EMULATOR_AMBIENT:g})",
+    )
+    e.add_argument(
+        "--lock-step",
+        action="store_true",
+        help="a rehearsal: the rod advances one sample per heater write, so that the rig-vs-"
+        "simulation comparison is exact on a loaded machine (a real PLC latches at its own "
+        "clock; the watchdog stays on wall time)",
+    )
+    e.add_argument(
+        "--substeps",
+        type=int,
+        default=None,
+        help="plant steps per sample, 1..1000 (default: 1 with --lock-step, else up to "
+        f"{defaults.EMULATOR_SUBSTEPS} as the time scale allows)",
     )
     e.add_argument(
         "--duration",
@@ -209,7 +226,8 @@ def run_emulate(args: argparse.Namespace) -> int:
     session = rig_emulate(
         rig=args.rig, host=args.host, port=args.port, plant=args.plant,
         time_scale=args.time_scale, noise=args.noise, seed=args.seed, fault=args.fault,
-        sample_time=args.sample_time, ambient=args.ambient,
+        sample_time=args.sample_time, ambient=args.ambient, lock_step=args.lock_step,
+        substeps=args.substeps,
         log=lambda line: event("emulator", f"emulator: {line}", message=line),
     )  # fmt: skip
     doc = session.to_dict()
@@ -218,7 +236,8 @@ def run_emulate(args: argparse.Namespace) -> int:
         "serving",
         f"serving {doc['config']} ({doc['heaters']} heaters, watchdog "
         f"{doc['watchdog_s']:g} s) over plant {doc['plant']} at time-scale "
-        f"{doc['time_scale']:g}",
+        f"{doc['time_scale']:g}, {doc['substeps']} steps a sample"
+        + (", in lock-step (one sample per heater write)" if doc["lock_step"] else ""),
         **{k: v for k, v in doc.items() if k not in LISTENING},
     )
     t_end = None if duration is None else time.monotonic() + duration

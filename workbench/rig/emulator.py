@@ -3,15 +3,29 @@
 :class:`Emulator` is a pymodbus server that serves the register map of a rig
 configuration (:mod:`workbench.rig.modbus.config`) and advances a simulated
 plant (``pde``, ``midr:M`` or ``fmu:PATH``, built by
-:func:`workbench.plants.make_plant`) in scaled real time, holding the heat flows
-last written. The plant is advanced in ``substeps`` steps per sample, up to
-the present, on every request and every few milliseconds, so a heat flow
-written between two samples acts from the moment it arrives.
+:func:`workbench.plants.make_plant`), holding the heat flows last written, on
+one of two clocks:
 
-Like the hardware it has a *watchdog*: with no heater command for
-``connection.watchdog`` wall seconds it switches every heater off by itself
-(and the enable relay, if the configuration has one). A runner that dies (even
-by SIGKILL) leaves no heater on for longer than that.
+wall (the default, as a real I/O module)
+    The plant runs in scaled real time. It is advanced in ``substeps`` steps per
+    sample, up to the present, on every request and every few milliseconds, so a
+    heat flow written between two samples acts from the moment it arrives. A
+    scheduling stall of the runner holds the last heat flow for longer, as on
+    the rig.
+lock-step (``lock_step=True``, ``rig emulate --lock-step``: a rehearsal)
+    The plant advances by one sample per heater write and not otherwise: every
+    write counts, the zeros of a cool-down and the keep-alive's refreshes too
+    (one a command: a write that carries ``Qdot_1``'s register), and stands
+    still between writes. The heat flow written for sample k acts over the
+    whole of sample k whenever the next request comes, so a run on a loaded
+    machine gives the trials its simulation gives (``workbench simulate`` with
+    the same settings). A real PLC latches at its own clock: use this to
+    rehearse and compare, not to test timing.
+
+Like the hardware it has a *watchdog*, on the wall clock in both modes: with no
+heater command for ``connection.watchdog`` wall seconds it switches every heater
+off by itself (and the enable relay, if the configuration has one). A runner
+that dies (even by SIGKILL) leaves no heater on for longer than that.
 
 Temperatures are absolute on the wire: a sensor reads the lab's ambient
 temperature (``ambient``, degC) plus the plant's output, plus Gaussian noise
@@ -190,17 +204,24 @@ class Emulator:
     faults : sequence of Fault
         Faults to inject.
     sample_time : float
-        The rig's T_s, s (for ``slow`` and the plant's resolution).
+        The rig's T_s, s (for ``slow``, the plant's resolution and the lock-step).
     substeps : int, optional
-        Plant steps per sample (a command acts within ``sample_time / substeps``);
-        by default :data:`workbench.core.defaults.EMULATOR_SUBSTEPS`, fewer at high time
-        scales so that the plant is stepped at most :data:`MAX_STEP_RATE` times per
-        wall second.
-        Plant steps per sample (the resolution at which a command acts).
+        Plant steps per sample, 1 to 1000 (on the wall clock a command acts within
+        ``sample_time / substeps``). By default one in lock-step (the plant is stepped
+        as a simulation steps it); on the wall clock
+        :data:`workbench.core.defaults.EMULATOR_SUBSTEPS`, fewer at high time scales so
+        that the plant is stepped at most :data:`MAX_STEP_RATE` times per wall second.
     ambient : float
         The lab's ambient temperature, degC.
     log : callable, optional
         Called with a line for every event (watchdog, faults, connections).
+    lock_step : bool
+        False (the default): the plant runs on the wall clock, scaled by
+        ``time_scale``. True: it advances by one sample (``sample_time`` s of plant
+        time) per heater write and stands still between writes, so that a run
+        compares exactly with its simulation on a loaded machine (see the module
+        docstring). The watchdog counts wall seconds in both modes, and
+        ``time_scale`` still converts plant seconds to wall seconds for ``slow``.
     """
 
     def __init__(
@@ -218,6 +239,7 @@ class Emulator:
         substeps: int | None = None,
         ambient: float = 22.0,
         log: Callable[[str], None] | None = None,
+        lock_step: bool = False,
     ) -> None:
         from ..plants import make_plant
 
@@ -229,7 +251,12 @@ class Emulator:
         self.time_scale = check_range("time_scale", time_scale, defaults.MIN_TIME_SCALE, 1e6)
         self.noise = check_range("noise", noise, 0.0, math.inf, high_open=True, unit="K")
         self.sample_time = check_range("sample_time", sample_time, 1e-3, 3600.0, unit="s")
-        if substeps is None:
+        if not isinstance(lock_step, bool | np.bool_):
+            raise OptionError("lock_step", "true or false", lock_step)
+        self.lock_step = bool(lock_step)
+        if substeps is None and self.lock_step:
+            substeps = 1
+        elif substeps is None:
             rate = self.time_scale / self.sample_time  # samples per wall second
             substeps = max(1, min(defaults.EMULATOR_SUBSTEPS, int(MAX_STEP_RATE / rate)))
         self.substeps = check_int("substeps", substeps, 1, 1000)
@@ -260,6 +287,7 @@ class Emulator:
         self._enabled = config.enable is None
         self._commands = 0
         self._writes = 0
+        self._samples = 0  # heater writes that carry Qdot_1: the lock-step's clock
         self._trips = 0
         self._last_write: float | None = None
         self._longest_silence = 0.0
@@ -282,15 +310,30 @@ class Emulator:
 
     # -- time and plant --------------------------------------------------------------
     def plant_time(self) -> float:
-        """Plant time since the emulator was made, s."""
+        """Plant time since the emulator was made, s (in lock-step: heater writes x T_s)."""
+        if self.lock_step:
+            return self._samples * self.sample_time
         return (time.monotonic() - self._origin) * self.time_scale
 
+    def _target(self) -> int:
+        """The plant steps that should have been taken by now."""
+        if self.lock_step:
+            return self._samples * self.substeps
+        return int(self.plant_time() / self._dt)
+
     def _watchdog_expiry(self) -> float:
-        """Plant time at which the watchdog switches off (inf if nothing is on)."""
-        if self._last_write is None or not self._armed():
+        """Plant time at which the watchdog switches off (inf if nothing is on, and in
+        lock-step, whose plant time is not the watchdog's: :meth:`_watchdog_due`)."""
+        if self._last_write is None or not self._armed() or self.lock_step:
             return math.inf
         wall = self._last_write + self.config.connection.watchdog
         return (wall - self._origin) * self.time_scale
+
+    def _watchdog_due(self) -> bool:
+        """Whether the watchdog's wall time has run out with something on (either clock)."""
+        if self._last_write is None or not self._armed():
+            return False
+        return time.monotonic() - self._last_write >= self.config.connection.watchdog
 
     def _enabled_relay(self) -> bool:
         return self.config.enable is not None and self._enabled
@@ -315,8 +358,9 @@ class Emulator:
         return any(self._held())
 
     def _advance(self) -> None:
-        """Step the plant up to now with the heaters held (the watchdog acting on time)."""
-        target = int(self.plant_time() / self._dt)
+        """Step the plant up to now with the heaters held (the watchdog acting on time:
+        at its plant step on the wall clock, once the steps due are taken in lock-step)."""
+        target = self._target()
         expiry = self._watchdog_expiry()
         while self._n < target:
             t = self._n * self._dt
@@ -327,7 +371,7 @@ class Emulator:
             self._u[self._heat_index] = self._heaters if on else 0.0
             self._y = np.asarray(self.plant.step(self._u), dtype=float)
             self._n += 1
-        if self.plant_time() >= expiry:
+        if self._watchdog_due():
             self._trip()
 
     def _trip(self) -> None:
@@ -441,6 +485,7 @@ class Emulator:
         self._heaters = new
         self._fed(before)
         self._writes += 1
+        self._samples += int(0 in touched)
         if 0 in touched and not refresh:
             self._commands += 1
             for i, f in enumerate(self.faults):
