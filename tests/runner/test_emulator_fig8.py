@@ -133,6 +133,10 @@ def test_ten_trials_on_the_emulator_match_simulate_and_fig8(tmp_path, capsys, mo
                 "20",
                 "--max-missed",
                 "1000000",
+                # in lock-step the rod's time is its samples', behind the runner's clock
+                # while the runner is late (at x200 on a loaded machine, every sample): the
+                # cool-down, timed on that clock, must not give up before the rod settles
+                *(["--cooldown-timeout", "1e6"] if mode == "lockstep" else []),
                 "--out",
                 str(tmp_path / "rig"),
                 *SETTINGS,
