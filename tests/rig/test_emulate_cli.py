@@ -38,3 +38,24 @@ def test_emulate_prints_its_port_and_check_heats_nothing(make_config, capsys) ->
     thread.join(timeout=60.0)
     assert not thread.is_alive() and codes == [0]
     assert "stopped" in capsys.readouterr().out
+
+
+def test_emulate_lock_step_says_so_and_bad_substeps_are_one_line(capsys) -> None:
+    argv = ["rig", "emulate", "--port", "0", "--plant", "midr:3", "--lock-step"]
+    assert main([*argv, "--duration", "0.5", "--json"]) == 0
+    events = {e["event"]: e for e in map(json.loads, capsys.readouterr().out.splitlines())}
+    assert events["serving"]["lock_step"] is True and events["serving"]["substeps"] == 1
+    assert events["stopped"]["plant_time_s"] == 0.0  # no write: the rod stood still
+    assert main([*argv, "--duration", "0.5"]) == 0
+    assert "in lock-step (one sample per heater write)" in capsys.readouterr().out
+    assert main([*argv, "--substeps", "0", "--duration", "0.5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].endswith("error: --substeps must be an integer from 1 to 1000, got 0"), err
+    assert not any("Traceback" in line for line in err)
+
+
+def test_emulate_help_says_what_lock_step_is_for(capsys) -> None:
+    assert main(["rig", "emulate", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--lock-step a rehearsal: the rod advances one sample per heater write" in text
+    assert "exact on a loaded machine" in text and "--substeps SUBSTEPS" in text
