@@ -118,11 +118,15 @@ def test_ten_4x4_trials_on_the_rig_converge_and_match_the_simulation(rig, tmp_pa
 def test_a_rig_fault_ends_the_4x4_run_with_one_line_exit_1_heaters_off(rig, tmp_path, capsys):
     ref = _reference(tmp_path / "ref.csv")
     names = ["theta_a", *(f"theta_mid_{j}" for j in range(1, 5))]
-    # a sensor of channel 3 reads NaN in trial 2 (sample 30 of it)
-    em, path = rig(faults=(parse_fault(f"nan:theta_mid_3@{SAMPLES + 1 + 30}", names),))
+    # a sensor of channel 3 reads NaN in trial 2 (sample 30 of it): in lock-step, where the
+    # emulator's samples are the runner's writes whatever the load, and at a time-scale that
+    # leaves a loaded machine 50 ms per sample (at 50 a read could miss its sample instead)
+    fault = parse_fault(f"nan:theta_mid_3@{SAMPLES + 1 + 30}", names)
+    em, path = rig(faults=(fault,), lock_step=True)
     out = tmp_path / "run"
     argv = _rig_argv(path, ref, out)
     argv[argv.index("--trials") + 1] = "3"
+    argv[argv.index("--time-scale") + 1] = "20"
     capsys.readouterr()
     assert main(argv) == 1
     err = capsys.readouterr().err.strip().splitlines()
