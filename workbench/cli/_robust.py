@@ -37,7 +37,7 @@ def given(value: object) -> bool:
 def add_robust_options(p: argparse.ArgumentParser) -> None:
     """The robust design's options; ``--taps``/``--gamma-max`` default to its own values."""
     for action in p._actions:  # the same defaults, marked as such (see `given`)
-        if action.dest == "taps":
+        if action.dest == "taps" or (action.dest == "frequencies" and action.default is not None):
             action.default = _Int(action.default)
         elif action.dest == "gamma_max":
             action.default = _Float(action.default)
@@ -51,8 +51,9 @@ def add_robust_options(p: argparse.ArgumentParser) -> None:
         help="uncertainty spec (TOML in the format of the sweep specs: [study] rod and "
         "[random] truth_NAME draws; their ranges are the box, their draws the held-out rods; "
         "default: alpha, lambda, c_p, rho uniform within +-20 %%, 1000 held-out rods). With "
-        f"--method robust, --taps defaults to {defaults.ROBUST_TAPS} and --gamma-max (a bound "
-        f"on the worst rod's margin) to {defaults.ROBUST_GAMMA_MAX:g}",
+        f"--method robust, --taps defaults to {defaults.ROBUST_TAPS} ({defaults.ROBUST_MIMO_TAPS} "
+        f"for several channels) and --gamma-max (a bound on the worst rod's margin) to "
+        f"{defaults.ROBUST_GAMMA_MAX:g}",
     )
     g.add_argument(
         "--weight",
@@ -98,8 +99,12 @@ def refuse_robust_options(args: argparse.Namespace) -> None:
             raise OptionError(name, "given only with --method robust", value)
 
 
-def run_robust(args: argparse.Namespace, settings_from_args: Any) -> int:
-    """Run the robust design for ``workbench design``; return the exit code."""
+def run_robust(
+    args: argparse.Namespace, settings_from_args: Any, inputs: tuple[int, ...] = (1,),
+    outputs: tuple[int, ...] = (2,),
+) -> int:  # fmt: skip
+    """Run the robust design for ``workbench design`` (and ``mimo design``) on the channel
+    set ``inputs``, ``outputs``; return the exit code."""
     from ..core.errors import OptionError, check_int, check_range
     from ..sweep.robust import (
         DEFAULT_UNCERTAINTY,
@@ -109,17 +114,18 @@ def run_robust(args: argparse.Namespace, settings_from_args: Any) -> int:
         robust_design,
     )
 
-    if args.frequencies is not None or args.export is not None or args.lag_taps:
-        flag = "frequencies" if args.frequencies is not None else "export"
-        flag = "lag_taps" if args.lag_taps else flag
-        raise OptionError(flag, "not given with --method robust", getattr(args, flag))
+    for flag in ("frequencies", "export", "lag_taps", "figures"):
+        value = getattr(args, flag, None)
+        if value and given(value):
+            raise OptionError(flag, "not given with --method robust", value)
+    args.frequencies = None
     if not given(args.taps):
-        args.taps = defaults.ROBUST_TAPS
+        args.taps = defaults.ROBUST_TAPS if len(inputs) == 1 else defaults.ROBUST_MIMO_TAPS
     if not given(args.gamma_max):
         args.gamma_max = defaults.ROBUST_GAMMA_MAX
     args.method = "proposed"
     try:
-        settings = settings_from_args(args, 1)
+        settings = settings_from_args(args, len(inputs))
     finally:
         args.method = "robust"
     check_int("robust_seed", args.robust_seed, 0)  # named as the flags are
@@ -140,11 +146,12 @@ def run_robust(args: argparse.Namespace, settings_from_args: Any) -> int:
         )  # fmt: skip
     say = None if args.json else (lambda line: print(f"  {line}", flush=True))
     if say is not None:
-        print(f"design robust with {args.backend}: {uncertainty.dim} uncertain parameters "
-              f"({', '.join(uncertainty.names)})", flush=True)  # fmt: skip
+        channels = "" if len(inputs) == 1 else f" of {len(inputs)} channels"
+        print(f"design robust{channels} with {args.backend}: {uncertainty.dim} uncertain "
+              f"parameters ({', '.join(uncertainty.names)})", flush=True)  # fmt: skip
     made = robust_design(
         uncertainty, settings, robust, backend=args.backend, solver=args.solver,
-        order=args.order, progress=say,
+        order=args.order, inputs=inputs, outputs=outputs, progress=say,
     )  # fmt: skip
     doc = made.as_dict()
     if args.json:

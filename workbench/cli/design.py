@@ -7,7 +7,6 @@ from typing import Any
 
 from ..api.designs import certified, check_solver, design
 from ..core import defaults
-from ..core.errors import OptionError
 from ._common import (
     add_channel_options,
     add_json_flag,
@@ -162,9 +161,7 @@ def pipeline(args: argparse.Namespace, settings: Any, loop: Any, baseline: bool)
 def run(args: argparse.Namespace) -> int:
     inputs, outputs = channels_from_args(args)
     if args.method == "robust":
-        if len(inputs) > 1:
-            raise OptionError("method", "robust for one channel (4x4: not yet)", args.method)
-        return run_robust(args, settings_from_args)
+        return run_robust(args, settings_from_args, inputs, outputs)
     refuse_robust_options(args)
     outcome = design(
         inputs=inputs,

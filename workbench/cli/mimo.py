@@ -10,6 +10,7 @@ from ..api.tools import mimo_model
 from ..core import defaults
 from ..core.errors import OptionError
 from ._common import add_json_flag, add_plant_options, output_folder, print_json
+from ._robust import add_robust_options
 from ._trials import (
     add_out_options,
     add_signal_options,
@@ -59,7 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     from .design import run as run_design
 
     _add_model_options(d)
-    add_design_options(d, mimo=True)
+    add_design_options(d, mimo=True, robust=True)
     d.add_argument(
         "--figures",
         metavar="DIR",
@@ -68,6 +69,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="write the coupled and per-channel figures into DIR",
     )
     _add_output_options(d)
+    add_robust_options(d)
     every = ",".join(str(j) for j in range(1, defaults.SEGMENTS + 1))  # all four
     d.set_defaults(func=run_design, inputs=every, outputs=every)
     s = msub.add_parser(

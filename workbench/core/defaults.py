@@ -467,4 +467,6 @@ __all__ += [
 ROBUST_TAPS = 40
 #: gamma_max of the robust design: the worst rod's margin on the design grid at most 0.99.
 ROBUST_GAMMA_MAX = 0.99
-__all__ += ["ROBUST_TAPS", "ROBUST_GAMMA_MAX"]
+#: Taps of each entry of L in the robust design of several channels (the 4x4 problem).
+ROBUST_MIMO_TAPS = 10
+__all__ += ["ROBUST_TAPS", "ROBUST_GAMMA_MAX", "ROBUST_MIMO_TAPS"]

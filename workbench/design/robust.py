@@ -16,12 +16,21 @@ The plant k of a rod is what the robustness study computes
 :func:`workbench.model.truth.exact_plant`): the sampled PDE of the rod in the
 loop whose gains were designed on the nominal model (:func:`scenario_responses`).
 :func:`closed_loop` realises that loop in state space, so that
-:func:`exact_margin` gives ``max |Q (1 - P L)|`` over all frequencies
-(:func:`workbench.design.hinfnorm.hinf_exact`), the certificate of a held-out rod.
+:func:`exact_margin` gives ``max sigma_max(Q (I - P L))`` over all frequencies
+(:func:`workbench.design.hinfnorm.hinf_exact`), the certificate of a held-out rod
+(:func:`rod_margin`).
+
+Every piece is written once for m channels; one channel is the 1 x 1 case (the
+fast paths of the SOCP and of the scalar truth plant chosen by shape). For the
+4x4 problem the truth plant is the PDE's 4 x 4 transfer matrix from the heaters
+to the midpoints of the loop's channel set (:func:`truth_plant`), the loop the
+nominal 4x4 inner loop, the margin ``sigma_max`` and the scenario problem the
+SDP (cvxpy) or the NLP (CasADi) of the m-channel design.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import replace
 from typing import Any
@@ -31,7 +40,7 @@ import numpy as np
 from ..core import defaults
 from ..core.errors import OptionError
 from ..model.rod import Rod
-from ..model.truth import LoopGrid, ModalPlant, exact_plant
+from ..model.truth import LoopGrid, ModalPlant, Segments, exact_plant
 from .certify import ExchangeRules
 from .conic import clarabel_socp
 from .grid import sigma_max
@@ -48,48 +57,102 @@ WORKING_TOL = 1e-9
 WORKING_NEAR = 5e-3
 #: Most working sets of :func:`solve_scenarios`.
 WORKING_ROUNDS = 30
+#: Modes of a truth plant whose discrete pole is below this are lumped into its delay term
+#: for the all-frequency margin (the realisation of the loop stays well conditioned); the
+#: change of G they make is bounded and reported (:func:`lumped_plant`).
+LUMP = 1e-4
 
 __all__ = [
     "scenario_responses",
     "scenario_problem",
     "solve_scenarios",
     "scenario_margins",
+    "loop_channels",
+    "truth_plant",
     "closed_loop",
+    "lumped_plant",
     "exact_margin",
+    "rod_margin",
+    "LUMP",
 ]
+
+
+def loop_channels(loop: Any) -> tuple[Segments, Segments]:
+    """The heaters and midpoints (segments from 1) of an inner loop's channels.
+
+    One channel: two ints (the paper's 1 and 2 for a LoopGrid, which carries no
+    model); m channels: two tuples, as :func:`~workbench.model.truth.exact_plant` takes them.
+    """
+    model = getattr(loop, "model", None)
+    if model is None:
+        if getattr(loop, "m", 1) > 1:
+            raise OptionError("loop", "an inner loop (with its model's channels)", type(loop))
+        return defaults.INPUT_SEGMENT, defaults.OUTPUT_SEGMENT
+    ins, outs = tuple(model.input_segments), tuple(model.output_segments)
+    return (ins[0], outs[0]) if len(ins) == 1 else (ins, outs)
+
+
+def truth_plant(loop: Any, rod: Rod, sample_time: float | None = None) -> ModalPlant:
+    """The exact sampled PDE of ``rod`` on the channels of ``loop`` (1 x 1 or m x m).
+
+    Parameters
+    ----------
+    loop : InnerLoop
+        The inner loop (its model's channel set and T_s).
+    rod : Rod
+        The truth rod.
+    sample_time : float, optional
+        T_s, s (default the loop's).
+
+    Returns
+    -------
+    ModalPlant
+    """
+    ts = grid_sample_time(loop) if sample_time is None else float(sample_time)
+    return exact_plant(rod, *loop_channels(loop), ts)
 
 
 def scenario_responses(
     loop: Any,
     rods: Sequence[Rod],
     omega: np.ndarray,
-    input_segment: int = defaults.INPUT_SEGMENT,
-    output_segment: int = defaults.OUTPUT_SEGMENT,
+    input_segment: Segments | None = None,
+    output_segment: Segments | None = None,
+    sample_time: float | None = None,
 ) -> np.ndarray:
     """``P_k(e^{j omega})`` of the nominal inner loop around the exact sampled PDE of each rod.
 
     Parameters
     ----------
     loop : InnerLoop or LoopGrid
-        The inner loop designed on the nominal model (one channel), or its
+        The inner loop designed on the nominal model (one or m channels), or its
         terms on ``omega`` (:class:`~workbench.model.truth.LoopGrid`).
     rods : sequence of Rod
         The rods.
     omega : numpy.ndarray
         Frequencies, rad/sample.
-    input_segment, output_segment : int
-        The channel (from 1).
+    input_segment, output_segment : int or sequence of int, optional
+        The channels (from 1; default the loop's, :func:`loop_channels`).
+    sample_time : float, optional
+        T_s, s (default the loop's).
 
     Returns
     -------
     numpy.ndarray
-        ``(len(rods), len(omega))`` complex, dimensionless.
+        ``(len(rods), len(omega))`` (one channel) or ``(len(rods), len(omega), m, m)``
+        complex, dimensionless.
     """
     grid = loop if isinstance(loop, LoopGrid) else LoopGrid(loop, omega)
-    ts = float(grid_sample_time(loop))
-    out = np.empty((len(rods), grid.omega.size), complex)
+    ts = float(grid_sample_time(loop) if sample_time is None else sample_time)
+    ins, outs = input_segment, output_segment
+    if ins is None or outs is None:
+        own_ins, own_outs = loop_channels(loop)
+        ins = own_ins if ins is None else ins
+        outs = own_outs if outs is None else outs
+    shape = (grid.omega.size,) if grid.m == 1 else (grid.omega.size, grid.m, grid.m)
+    out = np.empty((len(rods), *shape), complex)
     for k, rod in enumerate(rods):
-        plant = exact_plant(rod, input_segment, output_segment, ts)
+        plant = exact_plant(rod, ins, outs, ts)
         out[k] = grid.response(plant.at(grid.q))
     return out
 
@@ -268,38 +331,60 @@ def scenario_margins(nominal: DesignProblem, taps: np.ndarray, responses: np.nda
 def closed_loop(loop: Any, plant: ModalPlant) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(A, B, C)`` of the inner loop (gains of ``loop``) around the sampled ``plant``, w -> y.
 
-    The plant ``G(q) = sum_i g_i / (q - p_i) + d / q`` is realised by its modes and one
-    delay state; the controller is the observer (20) with the law (16),
-    ``u = N w - [K_s, 1] zhat``, ``zhat+ = A_a zhat + B_a u + K_L (y - C_a zhat)``.
+    The plant ``G(q) = sum_i R_i / (q - p_i) + D / q`` is realised by its modes and
+    its delay states (:meth:`~workbench.model.truth.ModalPlant.realisation`); the
+    controller is the observer (20) with the law (16),
+    ``u = N w - [K_s, I] zhat``, ``zhat+ = A_a zhat + B_a u + K_L (y - C_a zhat)``.
 
     Parameters
     ----------
     loop : InnerLoop
-        The inner loop of one channel (designed on the nominal model).
+        The inner loop of one or m channels (designed on the nominal model).
     plant : ModalPlant
-        The sampled truth plant.
+        The sampled truth plant on the loop's channels (1 x 1 or m x m).
 
     Returns
     -------
     tuple of numpy.ndarray
-        ``A`` (n, n), ``B`` (n, 1), ``C`` (1, n) of ``P_true = C (qI - A)^{-1} B``.
+        ``A`` (n, n), ``B`` (n, m), ``C`` (m, n) of ``P_true = C (qI - A)^{-1} B``.
     """
-    p = np.asarray(plant.poles, float)
-    Ap = np.diag(np.r_[p, 0.0])
-    Bp = np.r_[np.asarray(plant.gains, float), 1.0].reshape(-1, 1)
-    Cp = np.r_[np.ones(p.size), plant.delay_gain].reshape(1, -1)
+    Ap, Bp, Cp = plant.realisation()
+    m = loop.Ba.shape[1]
+    if Bp.shape[1] != m or Cp.shape[0] != m:
+        raise OptionError("plant", f"a plant of the loop's {m} channels", (Cp.shape[0], Bp.shape[1]))
     Aa, Ba, Ca = loop.Aa, loop.Ba, loop.Ca
-    K = np.hstack([loop.Ks, np.eye(1)])
-    KL = loop.KL.reshape(-1, 1)
-    N = float(np.asarray(loop.N).reshape(-1)[0])
+    K = np.hstack([loop.Ks, np.eye(m)])
+    KL = np.asarray(loop.KL).reshape(-1, m)
+    N = np.asarray(loop.N, float).reshape(m, m)
     A = np.block([[Ap, -Bp @ K], [KL @ Cp, Aa - Ba @ K - KL @ Ca]])
-    B = np.vstack([Bp * N, Ba * N])
-    C = np.hstack([Cp, np.zeros((1, Aa.shape[0]))])
+    B = np.vstack([Bp @ N, Ba @ N])
+    C = np.hstack([Cp, np.zeros((m, Aa.shape[0]))])
     return A, B, C
 
 
-def exact_margin(loop: Any, qfilter: Any, taps: np.ndarray, plant: ModalPlant) -> ExactNorm:
-    """``sup_w |Q (1 - P_true L)|`` over all frequencies for the truth ``plant``.
+def lumped_plant(plant: ModalPlant, below: float = LUMP) -> tuple[ModalPlant, float]:
+    """``plant`` with its modes of pole below ``below`` lumped into the delay term.
+
+    ``R / (q - p) = R / q + R p / (q (q - p))``: on the unit circle the change is at
+    most ``||R|| p / (1 - p)`` per mode lumped (``|R|`` for one channel, the largest
+    singular value for m); their sum (K/W) is returned with it.
+    """
+    fast = plant.poles < below
+    gains = np.asarray(plant.gains)
+    size = np.abs(gains[fast]) if plant.siso else np.linalg.norm(gains[fast], 2, axis=(1, 2))
+    bound = float(np.sum(size * plant.poles[fast] / (1.0 - plant.poles[fast])))
+    moved = float(gains[fast].sum()) if plant.siso else gains[fast].sum(axis=0)
+    lumped = ModalPlant(
+        plant.poles[~fast], gains[~fast], plant.delay_gain + moved,
+        plant.sample_time, plant.name + f", modes below {below:g} lumped",
+    )  # fmt: skip
+    return lumped, bound
+
+
+def exact_margin(
+    loop: Any, qfilter: Any, taps: np.ndarray, plant: ModalPlant, powers: np.ndarray | None = None
+) -> ExactNorm:
+    """``sup_w sigma_max(Q (I - P_true L))`` over all frequencies for the truth ``plant``.
 
     Parameters
     ----------
@@ -308,9 +393,13 @@ def exact_margin(loop: Any, qfilter: Any, taps: np.ndarray, plant: ModalPlant) -
     qfilter : QFilter
         The design's Q-filter.
     taps : numpy.ndarray
-        Taps ``l_1 .. l_s`` of L (27).
+        Taps ``l_1 .. l_s`` of L (27); m channels: the ``len(powers) m m`` numbers of
+        the matrices.
     plant : ModalPlant
-        The sampled truth plant.
+        The sampled truth plant on the loop's channels.
+    powers : numpy.ndarray, optional
+        The powers of q of L's matrices (m channels, :attr:`DesignProblem.powers
+        <workbench.design.problem.DesignProblem.powers>`).
 
     Returns
     -------
@@ -322,4 +411,43 @@ def exact_margin(loop: Any, qfilter: Any, taps: np.ndarray, plant: ModalPlant) -
     numpy.linalg.LinAlgError
         When the loop around this plant is unstable (no finite margin).
     """
-    return hinf_exact(closed_loop(loop, plant), qfilter, np.asarray(taps, float))
+    taps = np.asarray(taps, float)
+    if powers is not None:
+        m = int(loop.Ba.shape[1])
+        taps = taps.reshape(np.size(powers), m, m)
+    return hinf_exact(closed_loop(loop, plant), qfilter, taps, powers)
+
+
+def rod_margin(
+    loop: Any, problem: DesignProblem, taps: np.ndarray, rod: Rod
+) -> tuple[float, float]:
+    """The all-frequency margin of L on one truth rod, for one channel or m (a held-out rod).
+
+    The rod's exact sampled PDE on the loop's channels (:func:`truth_plant`), its fast
+    modes lumped (:func:`lumped_plant`), the loop around it (:func:`closed_loop`) and
+    :func:`exact_margin`.
+
+    Parameters
+    ----------
+    loop : InnerLoop
+        The nominal inner loop.
+    problem : DesignProblem
+        The nominal problem (its Q-filter, T_s and the form of L).
+    taps : numpy.ndarray
+        L's taps.
+    rod : Rod
+        The truth rod.
+
+    Returns
+    -------
+    margin : float
+        ``sup_w sigma_max(Q (I - P L))`` (inf when the loop around the rod is unstable).
+    lumped : float
+        The bound on ``||G - G_lumped||`` (K/W) of the modes lumped.
+    """
+    plant, err = lumped_plant(truth_plant(loop, rod, problem.sample_time))
+    powers = None if problem.scalar else problem.powers
+    try:
+        return exact_margin(loop, problem.qfilter, taps, plant, powers).value, err
+    except np.linalg.LinAlgError:  # an unstable loop on this rod: no finite margin
+        return math.inf, err

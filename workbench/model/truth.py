@@ -49,7 +49,9 @@ grid to the last bit (:func:`convergence_margin` computes every point).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -72,6 +74,9 @@ __all__ = [
 _NEGLIGIBLE = 1e-18
 #: Most modes the exact series keeps (a tiny T_s needs many).
 _MAX_MODES = 200_000
+#: Singular values of a mode's residue below this, relative to its largest, are not states of
+#: :meth:`ModalPlant.realisation` (the PDE's residues are of rank one).
+_RANK = 1e-12
 #: Every point of a grid.
 _ALL = slice(None)
 #: The cheap evaluation's series is cut where its rest is below this, relative to sum |g|/(1-|p|).
@@ -87,12 +92,18 @@ _MOST_EXACT = 0.05
 #: of one element by another loop than those of longer arrays, which rounds differently.
 _FEWEST_EXACT = 8
 
+#: Segments of a truth plant's channels: one (int) or several (a sequence).
+Segments = int | Sequence[int]
+
 
 @dataclass(frozen=True)
 class ModalPlant:
-    """A sampled SISO plant as a sum of first-order modes plus a one-sample delay term.
+    """A sampled plant as a sum of first-order modes plus a one-sample delay term.
 
-    ``G_d(q) = sum_i gains_i / (q - poles_i) + delay_gain / q``.
+    ``G_d(q) = sum_i gains_i / (q - poles_i) + delay_gain / q``: one channel
+    (``gains`` of shape (n,), ``delay_gain`` a number) or p outputs and m inputs
+    (``gains`` (n, p, m), ``delay_gain`` (p, m); all entries share the poles, as the
+    entries of the PDE's transfer matrix do).
 
     Parameters
     ----------
@@ -100,7 +111,7 @@ class ModalPlant:
         Discrete poles ``e^{p_i T}`` (real, in (0, 1)).
     gains : numpy.ndarray
         Their residues ``r_i (e^{p_i T} - 1) / p_i``, K/W.
-    delay_gain : float
+    delay_gain : float or numpy.ndarray
         Gain of the lumped fast modes, K/W (0 if none).
     sample_time : float
         T_s, s.
@@ -110,22 +121,34 @@ class ModalPlant:
 
     poles: np.ndarray
     gains: np.ndarray
-    delay_gain: float
+    delay_gain: Any
     sample_time: float
     name: str
+
+    @property
+    def siso(self) -> bool:
+        """Whether the plant has one channel (``gains`` of shape (n,))."""
+        return np.ndim(self.gains) == 1
 
     def response(self, omega: np.ndarray) -> np.ndarray:
         """``G_d(e^{j omega})`` at normalised frequencies ``omega`` (rad/sample), K/W."""
         return self.at(np.exp(1j * np.atleast_1d(np.asarray(omega, dtype=float))))
 
     def at(self, q: np.ndarray) -> np.ndarray:
-        """``G_d(q)`` at points ``q`` of the complex plane, K/W.
+        """``G_d(q)`` at points ``q`` of the complex plane, K/W: (len(q),) or (len(q), p, m).
 
-        The modes are added one after the other, in place (no temporary per mode),
-        each value by the same operations whatever the other points are: the value
-        at a point does not depend on the array it is part of.
+        One channel: the modes are added one after the other, in place (no
+        temporary per mode), each value by the same operations whatever the other
+        points are: the value at a point does not depend on the array it is part of.
         """
         q = np.asarray(q, dtype=complex)
+        if not self.siso:
+            gains = np.asarray(self.gains, float)
+            n, p, m = gains.shape
+            modes = (1.0 / np.subtract.outer(q.reshape(-1), self.poles)) @ gains.reshape(n, p * m)
+            out = modes.reshape(-1, p, m)
+            out += np.multiply.outer(1.0 / q.reshape(-1), np.asarray(self.delay_gain, float))
+            return out.reshape(q.shape + (p, m))
         out = self.delay_gain / q
         term = np.empty_like(out)
         for g, p in zip(self.gains, self.poles, strict=True):
@@ -135,9 +158,42 @@ class ModalPlant:
         return out
 
     @property
-    def dc_gain(self) -> float:
-        """Static gain ``G_d(1)``, K/W (the continuous plant's, since a ZOH keeps it)."""
+    def dc_gain(self) -> Any:
+        """Static gain ``G_d(1)``, K/W (the continuous plant's, since a ZOH keeps it);
+        a (p, m) matrix for several channels."""
+        if not self.siso:
+            scale = 1.0 / (1.0 - np.asarray(self.poles))
+            return np.asarray(self.delay_gain) + np.einsum("n,npm->pm", scale, self.gains)
         return float(self.delay_gain + np.sum(self.gains / (1.0 - self.poles)))
+
+    def realisation(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(A, B, C)`` with ``G_d(q) = C (qI - A)^{-1} B``: a state per mode (per rank of
+        its residue for several channels, by its SVD) and the delay term's states.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            ``A`` (r, r), ``B`` (r, m), ``C`` (p, r).
+        """
+        p = np.asarray(self.poles, float)
+        if self.siso:
+            Ap = np.diag(np.r_[p, 0.0])
+            Bp = np.r_[np.asarray(self.gains, float), 1.0].reshape(-1, 1)
+            Cp = np.r_[np.ones(p.size), self.delay_gain].reshape(1, -1)
+            return Ap, Bp, Cp
+        gains = np.asarray(self.gains, float)
+        rows, m = gains.shape[1], gains.shape[2]
+        poles, ins, outs = [], [], []
+        for pole, r in zip(p, gains, strict=True):
+            u, s, vt = np.linalg.svd(r)
+            rank = int(np.sum(s > _RANK * max(s[0], 1e-300))) if s[0] > 0 else 0
+            poles += [pole] * rank
+            ins.append(s[:rank, None] * vt[:rank])
+            outs.append(u[:, :rank])
+        Ap = np.diag(np.r_[poles, np.zeros(m)])
+        Bp = np.vstack([*ins, np.eye(m)])
+        Cp = np.hstack([*outs, np.asarray(self.delay_gain, float).reshape(rows, m)])
+        return Ap, Bp, Cp
 
 
 def _lumped(r: np.ndarray, p: np.ndarray, static: float, ts: float, name: str) -> ModalPlant:
@@ -149,10 +205,30 @@ def _lumped(r: np.ndarray, p: np.ndarray, static: float, ts: float, name: str) -
     return ModalPlant(mu[keep], gains, delay, ts, name)
 
 
+def _channels(
+    entry: Callable[[int, int], ModalPlant], inputs: Segments, outputs: Segments
+) -> ModalPlant:
+    """``entry(i, j)`` for one channel; for sequences of segments the (outputs, inputs)
+    matrix of the entries (which share their poles)."""
+    if np.ndim(inputs) == 0 and np.ndim(outputs) == 0:
+        return entry(inputs, outputs)  # type: ignore[arg-type]
+    ins = [int(i) for i in np.atleast_1d(inputs)]
+    outs = [int(j) for j in np.atleast_1d(outputs)]
+    rows = [[entry(i, j) for i in ins] for j in outs]
+    first = rows[0][0]
+    for e in (e for row in rows for e in row):
+        if not np.array_equal(e.poles, first.poles):  # pragma: no cover - one rod, one spectrum
+            raise RunFailure(f"{first.name}: the entries of the channel set differ in their poles")
+    gains = np.stack([np.stack([e.gains for e in row], axis=-1) for row in rows], axis=-2)
+    delay = np.array([[e.delay_gain for e in row] for row in rows], float)
+    name = f"{first.name}, Qdot_{ins} -> theta_mid_{outs}".replace(" ", "")
+    return ModalPlant(first.poles, gains, delay, first.sample_time, name)
+
+
 def exact_plant(
     rod: Rod,
-    input_segment: int = defaults.INPUT_SEGMENT,
-    output_segment: int = defaults.OUTPUT_SEGMENT,
+    input_segment: Segments = defaults.INPUT_SEGMENT,
+    output_segment: Segments = defaults.OUTPUT_SEGMENT,
     sample_time: float = defaults.SAMPLE_TIME,
 ) -> ModalPlant:
     """The exact sampled (ZOH) response of the PDE from ``Qdot_i`` to ``theta_mid_j``.
@@ -161,8 +237,10 @@ def exact_plant(
     ----------
     rod : Rod
         The rod (the truth, perturbed or not).
-    input_segment, output_segment : int
-        Heated segment and the segment whose midpoint is measured (from 1).
+    input_segment, output_segment : int or sequence of int
+        Heated segment and the segment whose midpoint is measured (from 1); sequences
+        of segments (as many outputs as inputs, or any) give the transfer matrix from
+        those heaters to those midpoints (``gains`` (n, outputs, inputs)).
     sample_time : float
         T_s, s.
 
@@ -171,6 +249,11 @@ def exact_plant(
     ModalPlant
     """
     ts = check_positive("sample_time", sample_time, "s")
+    return _channels(lambda i, j: _exact_entry(rod, i, j, ts), input_segment, output_segment)
+
+
+def _exact_entry(rod: Rod, input_segment: int, output_segment: int, ts: float) -> ModalPlant:
+    """:func:`exact_plant` of one channel."""
     i = rod.check_segment("input_segment", input_segment)
     j = rod.check_segment("output_segment", output_segment)
     length, k1 = rod.length, rod.kappa1
@@ -198,8 +281,8 @@ def midr_plant(
     rod: Rod,
     order: int,
     segments: int,
-    input_segment: int = defaults.INPUT_SEGMENT,
-    output_segment: int = defaults.OUTPUT_SEGMENT,
+    input_segment: Segments = defaults.INPUT_SEGMENT,
+    output_segment: Segments = defaults.OUTPUT_SEGMENT,
     sample_time: float = defaults.SAMPLE_TIME,
 ) -> ModalPlant:
     """The sampled response of MIDR(``order``) on ``segments`` equal segments of ``rod``.
@@ -216,8 +299,9 @@ def midr_plant(
         Bernstein order M (>= 1).
     segments : int
         MIDR segments, an odd multiple of ``rod.segments``.
-    input_segment, output_segment : int
-        Peltier element of the input and segment of the sensor (from 1).
+    input_segment, output_segment : int or sequence of int
+        Peltier element of the input and segment of the sensor (from 1); sequences:
+        the transfer matrix (as for :func:`exact_plant`).
     sample_time : float
         T_s, s.
 
@@ -225,12 +309,21 @@ def midr_plant(
     -------
     ModalPlant
     """
+    ts = check_positive("sample_time", sample_time, "s")
+    segments = check_int("truth_segments", segments, 1, defaults.MAX_SEGMENTS)
+    return _channels(
+        lambda i, j: _midr_entry(rod, order, segments, i, j, ts), input_segment, output_segment
+    )
+
+
+def _midr_entry(
+    rod: Rod, order: int, segments: int, input_segment: int, output_segment: int, ts: float
+) -> ModalPlant:
+    """:func:`midr_plant` of one channel."""
     from .midr import MIDR
 
-    ts = check_positive("sample_time", sample_time, "s")
     i = rod.check_segment("input_segment", input_segment)
     j = rod.check_segment("output_segment", output_segment)
-    segments = check_int("truth_segments", segments, 1, defaults.MAX_SEGMENTS)
     k, rem = divmod(segments, rod.segments)
     if rem or k % 2 == 0:
         raise OptionError(
@@ -266,22 +359,28 @@ def _bilinear(F: np.ndarray, rows: np.ndarray, cols: np.ndarray, q: np.ndarray) 
 class LoopGrid:
     """The inner loop's part of ``P_true`` on a grid ``q = e^{j omega}``, plant apart.
 
-    The observer's disturbance state integrates (its eigenvalue is exactly 1),
-    so ``C_w`` and ``C_y`` have a pole at ``q = 1``; with
+    The observer's disturbance states integrate (their eigenvalues are exactly 1),
+    so ``C_w`` and ``C_y`` have poles at ``q = 1``; with
     ``F = A - B K_s - K_L1 C`` and ``R = (qI - F)^-1`` the factor ``q - 1``
-    cancels exactly::
+    cancels exactly. One channel::
 
         P = G N ((q - 1)(1 - K_s R B) + K_L2 C R B)
             / ((q - 1)(1 + G K_s R K_L1) + G K_L2 (1 - C R K_L1)),
 
-    finite at every frequency, and ``P(1) = N C R B / (1 - C R K_L1)`` does not
-    depend on the plant (integral action). The terms without ``G`` are computed
-    once here, for any number of plants.
+    m channels (G and P m x m, the same terms as matrices)::
+
+        P = G ((q - 1) I + D_y G)^-1 N_w N,
+        N_w = (q - 1)(I - K_s R B) + K_L2 C R B,
+        D_y = (q - 1) K_s R K_L1 + K_L2 (I - C R K_L1),
+
+    finite at every frequency, and ``P(1)`` does not depend on the plant
+    (integral action). The terms without ``G`` are computed once here, for any
+    number of plants.
 
     Parameters
     ----------
     loop : InnerLoop
-        The inner loop (gains designed on its model).
+        The inner loop (gains designed on its model), of one or m channels.
     omega : numpy.ndarray
         Normalised frequencies, rad/sample.
     """
@@ -292,16 +391,20 @@ class LoopGrid:
         n = A.shape[0]
         KL1 = KL[:n]
         N = np.asarray(loop.N, dtype=np.float64)  # type: ignore[attr-defined]
-        if N.size != 1:  # the truth plants are the rod's one channel (input 1, output 2)
-            raise OptionError("loop", "a loop of one channel", f"N of shape {N.shape}")
-        self.N = float(N.reshape(-1)[0])
-        self.KL2 = float(KL[n, 0])
+        m = self.m = int(B.shape[1])
+        if N.shape not in ((m, m), ()) or C.shape[0] != m:
+            raise OptionError("loop", "a square loop (m heaters, m midpoints)", f"N {N.shape}")
         F = A - B @ Ks - KL1 @ C
         self.omega = np.atleast_1d(np.asarray(omega, dtype=float))
         self.q = np.exp(1j * self.omega)
-        m = _bilinear(F, np.vstack([Ks, C]), np.hstack([B, KL1]), self.q)
-        ks_b, ks_kl, c_b, c_kl = m[0, 0], m[0, 1], m[1, 0], m[1, 1]
+        blocks = _bilinear(F, np.vstack([Ks, C]), np.hstack([B, KL1]), self.q)
         self.d = np.subtract(self.q, 1.0)
+        if m > 1:
+            self._matrix(blocks, KL[n:], N)
+            return
+        self.N = float(N.reshape(-1)[0])
+        self.KL2 = float(KL[n, 0])
+        ks_b, ks_kl, c_b, c_kl = blocks[0, 0], blocks[0, 1], blocks[1, 0], blocks[1, 1]
         # (q - 1)(1 - K_s R B) + K_L2 C R B, the numerator over G N; K_s R K_L1 and
         # 1 - C R K_L1 of the denominator. Every product of two complex numbers is
         # written with its operands in a fixed order (see the note in `response`).
@@ -312,22 +415,37 @@ class LoopGrid:
         self.ks_kl = ks_kl
         self.one_c_kl = np.subtract(1.0, c_kl)
 
+    def _matrix(self, blocks: np.ndarray, KL2: np.ndarray, N: np.ndarray) -> None:
+        """The m-channel terms: ``N_w N`` (:attr:`num`) and ``D_y`` (:attr:`dy`), (K, m, m)."""
+        m, eye = self.m, np.eye(self.m)
+        part = np.moveaxis(blocks, -1, 0)  # (K, 2m, 2m)
+        ks_b, ks_kl, c_b, c_kl = part[:, :m, :m], part[:, :m, m:], part[:, m:, :m], part[:, m:, m:]
+        d = self.d[:, None, None]
+        self.N, self.KL2 = N, KL2
+        self.num = (d * (eye - ks_b) + KL2 @ c_b) @ N
+        self.dy = d * ks_kl + KL2 @ (eye - c_kl)
+
     def response(self, plant: np.ndarray, at: np.ndarray | slice = _ALL) -> np.ndarray:
         """``P = G C_w / (1 + G C_y)`` from the plant's response ``G`` at the points ``at``.
 
         Parameters
         ----------
         plant : numpy.ndarray
-            The plant's sampled response u -> y at ``omega[at]``, K/W.
+            The plant's sampled response u -> y at ``omega[at]``, K/W: (K,) for one
+            channel, (K, m, m) for m.
         at : numpy.ndarray of int or slice
             Which points of the grid (all by default).
 
         Returns
         -------
         numpy.ndarray
-            ``P_true`` (dimensionless) at ``omega[at]``; each value computed by the
-            same operations whatever ``at`` is.
+            ``P_true`` (dimensionless) at ``omega[at]``, of the shape of ``plant``; for
+            one channel each value computed by the same operations whatever ``at`` is.
         """
+        if self.m > 1:
+            G = np.asarray(plant, dtype=complex)
+            lhs = self.d[at][:, None, None] * np.eye(self.m) + self.dy[at] @ G
+            return G @ np.linalg.solve(lhs, self.num[at])  # type: ignore[no-any-return]
         # A complex product rounds differently with its operands swapped (the
         # multiply uses fused multiply-adds), so each is written as one call in a
         # fixed order, never left to an expression: numpy evaluates ``a * (b + c)``
@@ -462,6 +580,8 @@ class MarginGrid:
         else:
             frequencies = check_int("frequencies", frequencies, 2)
             self.loop = LoopGrid(loop, np.linspace(0.0, np.pi, frequencies))
+        if self.loop.m > 1:
+            raise OptionError("loop", "a loop of one channel (the margin's bits grid)", self.loop.m)
         self.omega = self.loop.omega
         z = self.loop.q
         L = np.zeros_like(z)

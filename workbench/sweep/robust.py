@@ -39,8 +39,17 @@ from ..core import defaults
 from ..core.errors import check_int, check_range
 from ..design.problem import DesignProblem, DesignSettings
 from ..design.result import DesignResult
-from ..design.robust import exact_margin, scenario_margins, solve_scenarios
-from ..model.truth import LoopGrid, ModalPlant, exact_plant
+from ..design.robust import (
+    LUMP,
+    exact_margin,
+    loop_channels,
+    lumped_plant,
+    rod_margin,
+    scenario_margins,
+    scenario_responses,
+    solve_scenarios,
+)
+from ..model.truth import LoopGrid, exact_plant
 from .uncertainty import DEFAULT_UNCERTAINTY, Uncertainty, load_uncertainty, parse_uncertainty
 
 __all__ = [
@@ -51,15 +60,13 @@ __all__ = [
     "load_uncertainty",
     "parse_uncertainty",
     "robust_design",
+    "robust_settings",
     "held_out_check",
+    "held_out_rods",
     "worst_rod",
     "DEFAULT_UNCERTAINTY",
 ]
 
-#: Modes of a truth plant whose discrete pole is below this are lumped into its delay term
-#: for the all-frequency margin (the realisation of the loop stays well conditioned); the
-#: change of G they make is bounded and reported (``lumped``).
-LUMP = 1e-4
 #: Function evaluations of one local search of the worst rod, per uncertain parameter.
 SEARCH_EVALUATIONS = 60
 
@@ -277,15 +284,12 @@ class _Plants:
     def __init__(self, uncertainty: Uncertainty, loop: Any, problem: DesignProblem) -> None:
         self.u, self.problem = uncertainty, problem
         self.grid = LoopGrid(loop, problem.omega)
+        self.channels = loop_channels(loop)
         self.ts = float(problem.sample_time)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        x = np.atleast_2d(x)
-        out = np.empty((x.shape[0], self.grid.omega.size), complex)
-        for k, v in enumerate(self.u.values(x)):
-            plant = exact_plant(self.u.rod_at(v), sample_time=self.ts)
-            out[k] = self.grid.response(plant.at(self.grid.q))
-        return out
+        rods = [self.u.rod_at(v) for v in self.u.values(np.atleast_2d(x))]
+        return scenario_responses(self.grid, rods, self.grid.omega, *self.channels, self.ts)
 
     def margin(self, taps: np.ndarray, x: np.ndarray) -> np.ndarray:
         return scenario_margins(self.problem, taps, self(x))
@@ -344,6 +348,23 @@ def worst_rod(
     return sorted(found, key=lambda t: -t[0])
 
 
+def robust_settings(channels: int = 1, **changes: Any) -> DesignSettings:
+    """The robust design's default options for ``channels`` channels, with ``changes``.
+
+    Design (iii)'s with ``gamma_max`` :data:`~workbench.core.defaults.ROBUST_GAMMA_MAX` and
+    :data:`~workbench.core.defaults.ROBUST_TAPS` taps (one channel) or
+    :data:`~workbench.core.defaults.ROBUST_MIMO_TAPS` taps of each entry and g
+    :data:`~workbench.core.defaults.MIMO_DESIGN_G` (m channels, as the nominal 4x4 design).
+    """
+    one = channels == 1
+    base: dict[str, Any] = {
+        "taps": defaults.ROBUST_TAPS if one else defaults.ROBUST_MIMO_TAPS,
+        "gamma_max": defaults.ROBUST_GAMMA_MAX,
+        "g": defaults.DESIGN_G if one else defaults.MIMO_DESIGN_G,
+    }
+    return DesignSettings(**{**base, **changes})
+
+
 def robust_design(
     uncertainty: Uncertainty,
     settings: DesignSettings | None = None,
@@ -353,6 +374,8 @@ def robust_design(
     solver: str | None = None,
     loop: Any = None,
     order: int = defaults.ORDER,
+    inputs: object = None,
+    outputs: object = None,
     certify: bool = True,
     progress: Callable[[str], None] | None = None,
 ) -> RobustDesign:
@@ -364,7 +387,9 @@ def robust_design(
         The box and the held-out rods (:func:`load_uncertainty`).
     settings : DesignSettings, optional
         The design problem's options (default: design (iii)'s with
-        :data:`~workbench.core.defaults.ROBUST_TAPS` taps and ``gamma_max``
+        :data:`~workbench.core.defaults.ROBUST_TAPS` taps (m channels:
+        :data:`~workbench.core.defaults.ROBUST_MIMO_TAPS` and g
+        :data:`~workbench.core.defaults.MIMO_DESIGN_G`) and ``gamma_max``
         :data:`~workbench.core.defaults.ROBUST_GAMMA_MAX`): ``gamma_max`` bounds the
         worst rod's margin, ``weight`` weighs the nominal rate at ``omega_r`` against
         it (the trade-off: the cost is ``gamma + weight |Q (1 - P L)|(omega_r)``).
@@ -373,11 +398,15 @@ def robust_design(
     backend, solver : str
         The backend (cvxpy or casadi) and its solver.
     loop : InnerLoop, optional
-        The nominal inner loop (default: designed on MIDR(``order``) of the nominal rod).
+        The nominal inner loop of one or m channels (default: designed on
+        MIDR(``order``) of the nominal rod for the channel set ``inputs``, ``outputs``).
     order : int
         MIDR order of the nominal design model.
+    inputs, outputs : int, str or sequence of int, optional
+        The channel set of the default loop (the paper's 1 and 2 by default;
+        ``"1,2,3,4"`` both for the 4x4 problem; ignored with ``loop``).
     certify : bool
-        Check the held-out rods (:func:`held_out_check`).
+        Check the held-out rods (:func:`held_out_check`; m channels: :func:`held_out_rods`).
     progress : callable, optional
         Called with a line of text after each round.
 
@@ -388,11 +417,12 @@ def robust_design(
     from ..control.innerloop import InnerLoop
     from ..model.analysis import design_model
 
-    if settings is None:
-        settings = DesignSettings(taps=defaults.ROBUST_TAPS, gamma_max=defaults.ROBUST_GAMMA_MAX)
     robust = robust if robust is not None else RobustSettings()
     if loop is None:
-        loop = InnerLoop.design(design_model(uncertainty.rod, order))
+        chosen = {k: v for k, v in (("inputs", inputs), ("outputs", outputs)) if v is not None}
+        loop = InnerLoop.design(design_model(uncertainty.rod, order, **chosen))  # type: ignore[arg-type]
+    if settings is None:
+        settings = robust_settings(loop.m)
     start = time.perf_counter()
     problem = DesignProblem.from_loop(loop, settings)
     with threadpool_limits(limits=1):  # small dense algebra: threads only cost here
@@ -403,7 +433,8 @@ def robust_design(
         seconds = time.perf_counter() - start
         held = None
         if certify and result.l is not None:
-            held = held_out_check(uncertainty, loop, problem, result.l, robust)
+            check = held_out_check if problem.m == 1 else held_out_rods
+            held = check(uncertainty, loop, problem, result.l, robust)
     return RobustDesign(
         result, nominal, problem, loop, uncertainty, uncertainty.values(X), rounds, converged,
         uncertainty.values(worst), worst_margin, history, held, seconds,
@@ -474,21 +505,6 @@ def _report(result: DesignResult) -> Any:
     )  # fmt: skip
 
 
-def lumped_plant(plant: ModalPlant, below: float = LUMP) -> tuple[ModalPlant, float]:
-    """``plant`` with its modes of pole below ``below`` lumped into the delay term.
-
-    ``g / (q - p) = g / q + g p / (q (q - p))``: on the unit circle the change is at
-    most ``|g| p / (1 - p)`` per mode lumped; their sum (K/W) is returned with it.
-    """
-    fast = plant.poles < below
-    bound = float(np.sum(np.abs(plant.gains[fast]) * plant.poles[fast] / (1.0 - plant.poles[fast])))
-    lumped = ModalPlant(
-        plant.poles[~fast], plant.gains[~fast], plant.delay_gain + float(plant.gains[fast].sum()),
-        plant.sample_time, plant.name + f", modes below {below:g} lumped",
-    )  # fmt: skip
-    return lumped, bound
-
-
 def held_out_check(
     uncertainty: Uncertainty,
     loop: Any,
@@ -538,4 +554,42 @@ def held_out_check(
         worst_rod=uncertainty.describe(values[worst]), bound=robust.margin_bound,
         passed=bool(top <= robust.margin_bound), seed=uncertainty.seed, margins=margins,
         lumped=lumped, seconds=time.perf_counter() - start,
+    )  # fmt: skip
+
+
+def held_out_rods(
+    uncertainty: Uncertainty,
+    loop: Any,
+    problem: DesignProblem,
+    taps: np.ndarray,
+    robust: RobustSettings | None = None,
+) -> HeldOut:
+    """:func:`held_out_check` for a loop of any channel set (the 4x4 one among them).
+
+    Each rod's margin is :func:`workbench.design.robust.rod_margin` (the exact PDE on
+    the loop's channels, its fast modes lumped, ``hinf_exact`` of the m-channel loop).
+    Temporary: :func:`held_out_check` is being moved onto the sweep engine; once its
+    per-rod margin is :func:`~workbench.design.robust.rod_margin`, this goes.
+
+    Parameters
+    ----------
+    uncertainty, loop, problem, taps, robust
+        As for :func:`held_out_check`.
+
+    Returns
+    -------
+    HeldOut
+    """
+    robust = robust if robust is not None else RobustSettings()
+    start = time.perf_counter()
+    values = uncertainty.held_out()[: robust.held_out]
+    found = [rod_margin(loop, problem, taps, uncertainty.rod_at(v)) for v in values]
+    margins = np.array([m for m, _ in found], float)
+    worst = int(np.argmax(margins))
+    top = float(margins[worst])
+    return HeldOut(
+        draws=len(values), converge=int(np.sum(margins < 1.0)), max_margin=top,
+        worst_rod=uncertainty.describe(values[worst]), bound=robust.margin_bound,
+        passed=bool(top <= robust.margin_bound), seed=uncertainty.seed, margins=margins,
+        lumped=max(e for _, e in found), seconds=time.perf_counter() - start,
     )  # fmt: skip
