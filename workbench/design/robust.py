@@ -51,6 +51,9 @@ from .solve import solve
 
 #: Frequencies of each plant in the first working set of :func:`solve_scenarios`.
 WORKING_INITIAL = 32
+#: The same for m > 1 channels: an LMI costs an SDP far more than a cone row the SOCP, and
+#: few rows of each plant are active at the optimum.
+WORKING_INITIAL_MATRIX = 8
 #: Excess of a row's residual over gamma (or of |L| over g, relative) for which it joins.
 WORKING_TOL = 1e-9
 #: Rows of a violated plant within this of gamma join the working set with the violated ones.
@@ -233,7 +236,7 @@ def solve_scenarios(
     responses: np.ndarray,
     backend: str = defaults.DESIGN_BACKEND,
     solver: str | None = None,
-    initial: int = WORKING_INITIAL,
+    initial: int | None = None,
 ) -> DesignResult:
     """The optimum of the scenario problem (every plant, every grid frequency) by a working set.
 
@@ -254,8 +257,9 @@ def solve_scenarios(
         The other plants on the nominal grid (see :func:`scenario_problem`).
     backend, solver : str
         Either backend and its solver.
-    initial : int
-        Frequencies of each plant in the first working set.
+    initial : int, optional
+        Frequencies of each plant in the first working set (default
+        :data:`WORKING_INITIAL`, m > 1 :data:`WORKING_INITIAL_MATRIX`).
 
     Returns
     -------
@@ -265,6 +269,8 @@ def solve_scenarios(
     """
     P = _stacked(nominal, responses)
     n, K, m = P.shape[0], P.shape[1], nominal.m
+    if initial is None:
+        initial = WORKING_INITIAL if m == 1 else WORKING_INITIAL_MATRIX
     work = np.zeros((n, K), bool)
     work[:, ExchangeRules(initial=min(initial, K)).first(K)] = True
     L0 = nominal.Q[None, :, None, None] * (np.eye(m) - P)  # residual of L = 1 (a guess)
