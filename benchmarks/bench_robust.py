@@ -14,9 +14,15 @@ Targets (issue 22):
   import baseline when the machine is loaded, :func:`benchlib.seconds_row`);
 * its cost against design (iii) is printed (a row without a target of its own:
   the ratio, reported);
-* the held-out check costs at most 0.5 s per rod (100 rods, all frequencies).
+* the held-out check costs at most 0.5 s per rod (100 rods, all frequencies);
+* the 4x4 robust design (``--method robust --inputs 1,2,3,4 --outputs 1,2,3,4``:
+  the same box, the nominal 4x4 inner loop, 10 taps of each entry, the SDP) against
+  the nominal 4x4 design (iii) with the same options in the same run (the working
+  set on the design grid, as ``simulate`` designs it): the ratio, reported, and
+  the held-out check per rod of the 4x4 loop (its margin a 4 x 4 ``hinf_exact``).
 
-Run ``python benchmarks/bench_robust.py [--quick]``.
+Run ``python benchmarks/bench_robust.py [--quick]`` (``--quick``: the 4x4 case on a
+grid of 200 frequencies, 5 held-out rods).
 """
 
 from __future__ import annotations
@@ -28,12 +34,15 @@ from benchlib import BASELINE_IMPORT, Row, interleaved_processes, main_for, seco
 
 from workbench.control.innerloop import InnerLoop
 from workbench.design import DesignProblem, DesignSettings, solve
+from workbench.design.pipeline import solve_on_grid
 from workbench.sweep.robust import (
     DEFAULT_UNCERTAINTY,
     RobustSettings,
     held_out_check,
+    held_out_rods,
     parse_uncertainty,
     robust_design,
+    robust_settings,
 )
 
 #: Seconds asked for in ``run_all.py --quick``.
@@ -81,6 +90,50 @@ def rows(quick: bool = False) -> Iterator[Row]:
         f"held-out check per rod (all frequencies, {rods} rods)", per_rod, TARGET_PER_ROD, base,
         label,
     )  # fmt: skip
+    yield from _four_channels(uncertainty, quick)
+
+
+def _four_channels(uncertainty, quick: bool) -> Iterator[Row]:  # noqa: ANN001
+    """The 4x4 robust design against the nominal 4x4 design (iii) of the same options."""
+    loop = InnerLoop.paper_mimo()
+    grid = 200 if quick else 1000
+    settings = robust_settings(4, grid=grid)
+    t0 = time.perf_counter()
+    nominal = solve_on_grid(
+        DesignProblem.from_loop(loop, robust_settings(4, grid=grid, gamma_max=1.0))
+    )
+    t_iii = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    made = robust_design(uncertainty, settings, loop=loop, certify=False)
+    t_robust = time.perf_counter() - t0
+    ok = made.result.success and made.converged and nominal.success
+    print(
+        f"4x4 robust: {len(made.scenarios)} rods, {made.rounds} rounds, gamma "
+        f"{made.result.hinf:.6f}, worst rod found {made.worst_margin:.6f}; nominal 4x4 (iii): "
+        f"{t_iii:.2f} s, H-infinity {nominal.hinf:.6f}"
+    )
+    yield Row(
+        f"4x4 robust design, default box (cvxpy SDP, 10 taps, {grid} frequencies) against "
+        "the nominal 4x4 design (iii) (reported)",
+        "printed",
+        f"{t_robust / t_iii:.1f}x ({t_robust:.1f} s against {t_iii:.2f} s)",
+        f"nominal 4x4 design (iii): {t_iii:.2f} s",
+        bool(ok),
+    )
+    rods = 5 if quick else 20
+    t0 = time.perf_counter()
+    held = held_out_rods(
+        uncertainty, loop, made.problem, made.result.l, RobustSettings(held_out=rods)
+    )
+    per_rod = (time.perf_counter() - t0) / rods
+    print(f"4x4 held-out: {held.converge} of {held.draws} converge, largest {held.max_margin:.6f}")
+    yield Row(
+        f"4x4 held-out check per rod (all frequencies, {rods} rods) (reported)",
+        "printed",
+        f"{per_rod:.2f} s",
+        "-",
+        True,
+    )
 
 
 if __name__ == "__main__":

@@ -43,12 +43,18 @@ def spec(tmp_path):
 @pytest.mark.parametrize(
     ("argv", "words"),
     [
-        (["mimo", "design", "--method", "robust", "--frequencies", "1000"],
-         "--frequencies must be not given with --method robust"),
-        (["design", "--method", "robust", *FOUR, "--lag-taps", "1"],
-         "--lag-taps must be not given with --method robust"),
-        (["mimo", "design", "--method", "robust", "--figures", "."],
-         "--figures must be not given with --method robust"),
+        (
+            ["mimo", "design", "--method", "robust", "--frequencies", "1000"],
+            "--frequencies must be not given with --method robust",
+        ),
+        (
+            ["design", "--method", "robust", *FOUR, "--lag-taps", "1"],
+            "--lag-taps must be not given with --method robust",
+        ),
+        (
+            ["mimo", "design", "--method", "robust", "--figures", "."],
+            "--figures must be not given with --method robust",
+        ),
         (["mimo", "design"], "--uncertainty must be given only with --method robust"),
     ],  # fmt: skip
 )

@@ -357,7 +357,9 @@ def closed_loop(loop: Any, plant: ModalPlant) -> tuple[np.ndarray, np.ndarray, n
     Ap, Bp, Cp = plant.realisation()
     m = loop.Ba.shape[1]
     if Bp.shape[1] != m or Cp.shape[0] != m:
-        raise OptionError("plant", f"a plant of the loop's {m} channels", (Cp.shape[0], Bp.shape[1]))
+        raise OptionError(
+            "plant", f"a plant of the loop's {m} channels", (Cp.shape[0], Bp.shape[1])
+        )
     Aa, Ba, Ca = loop.Aa, loop.Ba, loop.Ca
     K = np.hstack([loop.Ks, np.eye(m)])
     KL = np.asarray(loop.KL).reshape(-1, m)

@@ -385,6 +385,10 @@ class LoopGrid:
         Normalised frequencies, rad/sample.
     """
 
+    #: N and K_L2: numbers for one channel, (m, m) matrices for m.
+    N: Any
+    KL2: Any
+
     def __init__(self, loop: object, omega: np.ndarray) -> None:
         A, B, C = loop.A, loop.B, loop.C  # type: ignore[attr-defined]
         Ks, KL = loop.Ks, loop.KL  # type: ignore[attr-defined]

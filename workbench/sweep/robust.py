@@ -40,7 +40,6 @@ from ..core.errors import check_int, check_range
 from ..design.problem import DesignProblem, DesignSettings
 from ..design.result import DesignResult
 from ..design.robust import (
-    LUMP,
     exact_margin,
     loop_channels,
     lumped_plant,
@@ -143,7 +142,7 @@ class HeldOut:
         Every rod's margin.
     lumped : float
         Largest bound on ``|G - G_lumped|`` (K/W) over the rods from the modes lumped
-        into the delay term (see :data:`LUMP`).
+        into the delay term (see :data:`workbench.design.robust.LUMP`).
     seconds : float
         Wall time of the check, s.
     """
