@@ -64,6 +64,9 @@ WORKING_ROUNDS = 30
 #: for the all-frequency margin (the realisation of the loop stays well conditioned); the
 #: change of G they make is bounded and reported (:func:`lumped_plant`).
 LUMP = 1e-4
+#: Singular values of a mode's residue below this, relative to its largest, are not states of
+#: :func:`plant_realisation`.
+RANK = 1e-12
 
 __all__ = [
     "scenario_responses",
@@ -72,6 +75,7 @@ __all__ = [
     "scenario_margins",
     "loop_channels",
     "truth_plant",
+    "plant_realisation",
     "closed_loop",
     "lumped_plant",
     "exact_margin",
@@ -334,11 +338,44 @@ def scenario_margins(nominal: DesignProblem, taps: np.ndarray, responses: np.nda
     return sigma_max(E.reshape(-1, m, m)).reshape(P.shape[0], K).max(axis=1)
 
 
+def plant_realisation(plant: ModalPlant) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, B, C)`` with ``G(q) = C (qI - A)^{-1} B`` for a modal truth plant.
+
+    A state per mode (for m channels, one per rank of its residue, by its SVD: the
+    PDE's residues are of rank one) and the delay term's states (one per input).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``A`` (r, r), ``B`` (r, m), ``C`` (p, r).
+    """
+    p = np.asarray(plant.poles, float)
+    if plant.siso:
+        Ap = np.diag(np.r_[p, 0.0])
+        Bp = np.r_[np.asarray(plant.gains, float), 1.0].reshape(-1, 1)
+        Cp = np.r_[np.ones(p.size), plant.delay_gain].reshape(1, -1)
+        return Ap, Bp, Cp
+    gains = np.asarray(plant.gains, float)
+    rows, m = gains.shape[1], gains.shape[2]
+    poles: list[float] = []
+    ins, outs = [np.zeros((0, m))], [np.zeros((rows, 0))]
+    for pole, r in zip(p, gains, strict=True):
+        u, s, vt = np.linalg.svd(r)
+        rank = int(np.sum(s > RANK * s[0])) if s[0] > 0 else 0
+        poles += [float(pole)] * rank
+        ins.append(s[:rank, None] * vt[:rank])
+        outs.append(u[:, :rank])
+    Ap = np.diag(np.r_[poles, np.zeros(m)])
+    Bp = np.vstack([*ins, np.eye(m)])
+    Cp = np.hstack([*outs, np.asarray(plant.delay_gain, float).reshape(rows, m)])
+    return Ap, Bp, Cp
+
+
 def closed_loop(loop: Any, plant: ModalPlant) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(A, B, C)`` of the inner loop (gains of ``loop``) around the sampled ``plant``, w -> y.
 
     The plant ``G(q) = sum_i R_i / (q - p_i) + D / q`` is realised by its modes and
-    its delay states (:meth:`~workbench.model.truth.ModalPlant.realisation`); the
+    its delay states (:func:`plant_realisation`); the
     controller is the observer (20) with the law (16),
     ``u = N w - [K_s, I] zhat``, ``zhat+ = A_a zhat + B_a u + K_L (y - C_a zhat)``.
 
@@ -354,7 +391,7 @@ def closed_loop(loop: Any, plant: ModalPlant) -> tuple[np.ndarray, np.ndarray, n
     tuple of numpy.ndarray
         ``A`` (n, n), ``B`` (n, m), ``C`` (m, n) of ``P_true = C (qI - A)^{-1} B``.
     """
-    Ap, Bp, Cp = plant.realisation()
+    Ap, Bp, Cp = plant_realisation(plant)
     m = loop.Ba.shape[1]
     if Bp.shape[1] != m or Cp.shape[0] != m:
         raise OptionError(

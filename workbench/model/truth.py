@@ -74,9 +74,6 @@ __all__ = [
 _NEGLIGIBLE = 1e-18
 #: Most modes the exact series keeps (a tiny T_s needs many).
 _MAX_MODES = 200_000
-#: Singular values of a mode's residue below this, relative to its largest, are not states of
-#: :meth:`ModalPlant.realisation` (the PDE's residues are of rank one).
-_RANK = 1e-12
 #: Every point of a grid.
 _ALL = slice(None)
 #: The cheap evaluation's series is cut where its rest is below this, relative to sum |g|/(1-|p|).
@@ -165,35 +162,6 @@ class ModalPlant:
             scale = 1.0 / (1.0 - np.asarray(self.poles))
             return np.asarray(self.delay_gain) + np.einsum("n,npm->pm", scale, self.gains)
         return float(self.delay_gain + np.sum(self.gains / (1.0 - self.poles)))
-
-    def realisation(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(A, B, C)`` with ``G_d(q) = C (qI - A)^{-1} B``: a state per mode (per rank of
-        its residue for several channels, by its SVD) and the delay term's states.
-
-        Returns
-        -------
-        tuple of numpy.ndarray
-            ``A`` (r, r), ``B`` (r, m), ``C`` (p, r).
-        """
-        p = np.asarray(self.poles, float)
-        if self.siso:
-            Ap = np.diag(np.r_[p, 0.0])
-            Bp = np.r_[np.asarray(self.gains, float), 1.0].reshape(-1, 1)
-            Cp = np.r_[np.ones(p.size), self.delay_gain].reshape(1, -1)
-            return Ap, Bp, Cp
-        gains = np.asarray(self.gains, float)
-        rows, m = gains.shape[1], gains.shape[2]
-        poles, ins, outs = [], [], []
-        for pole, r in zip(p, gains, strict=True):
-            u, s, vt = np.linalg.svd(r)
-            rank = int(np.sum(s > _RANK * max(s[0], 1e-300))) if s[0] > 0 else 0
-            poles += [pole] * rank
-            ins.append(s[:rank, None] * vt[:rank])
-            outs.append(u[:, :rank])
-        Ap = np.diag(np.r_[poles, np.zeros(m)])
-        Bp = np.vstack([*ins, np.eye(m)])
-        Cp = np.hstack([*outs, np.asarray(self.delay_gain, float).reshape(rows, m)])
-        return Ap, Bp, Cp
 
 
 def _lumped(r: np.ndarray, p: np.ndarray, static: float, ts: float, name: str) -> ModalPlant:
