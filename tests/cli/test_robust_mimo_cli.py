@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from workbench.cli import main
+from .test_robust_cli import _run
 
 SPEC = """\
 [study]
@@ -22,15 +22,6 @@ truth_convection = { dist = "uniform", low = "90 %", high = "110 %" }
 FOUR = ["--inputs", "1,2,3,4", "--outputs", "1,2,3,4"]
 #: Small enough for a test: 2 taps of each entry, 60 frequencies, 2 held-out rods.
 FAST = ["--taps", "2", "--grid", "60", "--held-out", "2"]
-
-
-def _run(capsys, argv):
-    try:
-        code = main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 @pytest.fixture()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from workbench.control.innerloop import InnerLoop
-from workbench.design import DesignProblem, DesignSettings
+from workbench.design import DesignProblem, DesignSettings, solve
 from workbench.design.robust import (
     closed_loop,
     exact_margin,
@@ -20,7 +20,12 @@ from workbench.design.robust import (
 )
 from workbench.model import exact
 from workbench.model.truth import LoopGrid, exact_plant
-from workbench.sweep.robust import RobustSettings, parse_uncertainty, robust_design
+from workbench.sweep.robust import (
+    RobustSettings,
+    held_out_check,
+    parse_uncertainty,
+    robust_design,
+)
 
 #: Two uncertain parameters, +-10 %: a small box for a small 4x4 problem.
 BOX = """\
@@ -155,3 +160,31 @@ def test_the_4x4_robust_design_settles_and_checks_its_held_out_rods(loop, box):
     for key in ("scenarios", "rounds", "worst_rod", "worst_margin", "held_out"):
         assert key in block
     assert block["held_out"]["draws"] == 3
+
+
+def test_rod_margin_of_one_channel_is_the_held_out_checks(box):
+    """The per-rod margin written once: on the paper's loop, the held-out check's margins."""
+    loop1 = InnerLoop.paper()
+    problem = DesignProblem.from_loop(loop1, DesignSettings(grid=300))
+    taps = solve(problem).l
+    held = held_out_check(box, loop1, problem, taps, RobustSettings(held_out=3))
+    mine = [rod_margin(loop1, problem, taps, box.rod_at(v))[0] for v in box.held_out()[:3]]
+    assert mine == pytest.approx(held.margins.tolist(), rel=1e-12)
+
+
+def test_a_scenario_problem_on_some_of_its_rows_keeps_frequencies_that_repeat(
+    small, corners, solved
+):
+    """The support re-solve of the SDP (a gap above tolerance) takes rows that share a
+    frequency (one per plant); on main it refused them as not distinct frequencies."""
+    whole = scenario_problem(small, corners)
+    K = small.omega.size
+    keep = (np.arange(whole.omega.size) % K) % 4 == 0  # each frequency for all 3 plants
+    sub = whole.on_rows(keep)
+    assert sub.omega.size == keep.sum() and np.unique(sub.omega).size == sub.omega.size // 3
+    assert np.array_equal(sub.bound_rows, whole.bound_rows[keep])
+    assert np.array_equal(sub.Pm, whole.Pm[keep])
+    part, optimum = solve(sub), solved["cvxpy"].objective  # the whole problem's optimum
+    assert part.success, part.verified.reason
+    assert part.objective <= optimum + 1e-7  # fewer constraints
+    assert part.dual_bound <= optimum + 1e-7  # a lower bound of the whole problem too

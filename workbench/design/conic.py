@@ -487,7 +487,7 @@ class ClarabelSdpDesign:
         if keep.all() or not keep.any():
             return None
         p = self.problem
-        sub = p.on_frequencies(p.omega[keep], p.Pm[keep])
+        sub = p.on_rows(keep)  # a scenario problem's rows share frequencies
         res = ClarabelSdpDesign(sub, self.options, support=False).solve()
         return res.dual_bound if res.l is not None else None
 

@@ -353,6 +353,30 @@ class DesignProblem:
         object.__setattr__(settings, "grid", w.size)
         return self._copy(settings, w, P)
 
+    def on_rows(self, keep: np.ndarray) -> DesignProblem:
+        """The same problem on some of its rows (the support of a solve's multipliers).
+
+        Unlike :meth:`on_frequencies` the rows may share a frequency (a scenario
+        problem's rows are (plant, frequency) pairs, :mod:`workbench.design.robust`); their
+        P_wy and which of them carry ``sigma_max(L) <= g`` are kept.
+
+        Parameters
+        ----------
+        keep : numpy.ndarray
+            One boolean per row of the grid, at least one true.
+
+        Returns
+        -------
+        DesignProblem
+        """
+        keep = np.asarray(keep, bool).reshape(-1)
+        if keep.size != self.omega.size or not keep.any():
+            raise OptionError("rows", f"{self.omega.size} booleans, one true at least", keep.size)
+        settings = replace(self.settings)
+        object.__setattr__(settings, "grid", int(keep.sum()))
+        rows = None if self.bound_rows is None else self.bound_rows[keep]
+        return self._copy(settings, self.omega[keep], self.Pm[keep], rows)
+
     # -- channels and the form -----------------------------------------------------------
 
     @property
