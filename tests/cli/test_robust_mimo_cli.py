@@ -73,8 +73,9 @@ def test_the_4x4_robust_design_json_and_its_held_out_verdict(capsys, spec):
     # mimo design takes the same method; a bound below the held-out margins fails: exit 1
     bound = f"{0.5 * held['max_margin']:.6f}"
     argv = ["mimo", "design", "--method", "robust", "--uncertainty", spec, *FAST]
-    code, out, err = _run(capsys, [*argv, "--margin-bound", bound, "--json"])
+    code, out, err = _run(capsys, [*argv, "--margin-bound", bound])
     assert code == 1, err
-    other = json.loads(out)
-    assert other["robust"]["held_out"]["passed"] is False
-    assert np.abs(np.subtract(other["l"], doc["l"])).max() < 1e-6  # the same design
+    assert "design robust of 4 channels with cvxpy" in out
+    assert "held-out rods (seed 4242): 2 of 2 converge monotonically" in out and "FAILED" in out
+    taps = out.strip().splitlines()[-1].split("=")[1].split()
+    assert np.abs(np.asarray(taps, float) - np.ravel(doc["l"])).max() < 1e-5  # the same design

@@ -114,9 +114,10 @@ def run_robust(
         robust_design,
     )
 
-    for flag in ("frequencies", "export", "lag_taps", "figures"):
+    for flag in ("frequencies", "export", "figures", "lag_taps"):
         value = getattr(args, flag, None)
-        if value and given(value):
+        # given: any value but a default (mimo design's dense grid) or lag taps of 0
+        if value is not None and given(value) and (flag != "lag_taps" or value):
             raise OptionError(flag, "not given with --method robust", value)
     args.frequencies = None
     if not given(args.taps):
@@ -162,6 +163,8 @@ def run_robust(
 
 
 def _print(made: Any) -> None:
+    import numpy as np
+
     r, b = made.result, made.robust_dict()
     print(f"  {r.status}: {b['scenarios']} scenario rods, {b['rounds']} rounds, "
           f"{'converged' if made.converged else 'NOT converged'}")  # fmt: skip
@@ -182,4 +185,4 @@ def _print(made: Any) -> None:
               f"monotonically, largest margin over all frequencies {h.max_margin:.6f} "
               f"(bound {h.bound:g}): {verdict}")  # fmt: skip
     print(f"  {made.seconds:.1f} s design" + ("" if h is None else f", {h.seconds:.1f} s check"))
-    print("  l = " + " ".join(f"{v:.6g}" for v in r.l))
+    print("  l = " + " ".join(f"{v:.6g}" for v in np.ravel(r.l)))  # L_1 .. L_s row by row
