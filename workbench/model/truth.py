@@ -189,7 +189,7 @@ def _channels(
             raise RunFailure(f"{first.name}: the entries of the channel set differ in their poles")
     gains = np.stack([np.stack([e.gains for e in row], axis=-1) for row in rows], axis=-2)
     delay = np.array([[e.delay_gain for e in row] for row in rows], float)
-    name = f"{first.name}, Qdot_{ins} -> theta_mid_{outs}".replace(" ", "")
+    name = f"{first.name}, heaters {ins} to midpoints {outs}"
     return ModalPlant(first.poles, gains, delay, first.sample_time, name)
 
 

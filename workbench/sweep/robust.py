@@ -15,7 +15,9 @@ worst rod for that L by local searches over the box (Nelder-Mead,
 :func:`scipy.optimize.minimize`) from the worst rods of a Sobol search sample,
 add the rods whose margin exceeds gamma + tol, until none does. Every rod's
 plant is the nominal inner loop (designed on MIDR of the nominal rod, as on
-the rig) around the exact sampled PDE of that rod, as in the robustness study.
+the rig) around the exact sampled PDE of that rod, as in the robustness study;
+for a loop of m channels (the 4x4 problem: ``inputs=outputs=(1, 2, 3, 4)``) the
+PDE's m x m transfer matrix of the loop's channels, and every margin ``sigma_max``.
 
 The certificate (:func:`held_out_check`) is the margin over all frequencies,
 ``sup_w |Q (1 - P L)|`` (:func:`workbench.design.robust.exact_margin`), on every
