@@ -24,37 +24,17 @@ from typing import Any
 
 import numpy as np
 
-from ..design.robust import exact_margin
-from ..model.truth import ModalPlant, exact_plant
+from ..design.robust import LUMP, exact_margin, lumped_plant, truth_plant
+from ..model.truth import ModalPlant
 from .spec import Task
 from .threads import limit_threads
 from .uncertainty import Uncertainty
 
 __all__ = ["LUMP", "lumped_plant", "held_out_margin", "HeldOutRods"]
 
-#: Modes of a truth plant whose discrete pole is below this are lumped into its delay term
-#: for the all-frequency margin (the realisation of the loop stays well conditioned); the
-#: change of G they make is bounded and reported (``lumped``).
-LUMP = 1e-4
-
-
-def lumped_plant(plant: ModalPlant, below: float = LUMP) -> tuple[ModalPlant, float]:
-    """``plant`` with its modes of pole below ``below`` lumped into the delay term.
-
-    ``g / (q - p) = g / q + g p / (q (q - p))``: on the unit circle the change is at
-    most ``|g| p / (1 - p)`` per mode lumped; their sum (K/W) is returned with it.
-    """
-    fast = plant.poles < below
-    bound = float(np.sum(np.abs(plant.gains[fast]) * plant.poles[fast] / (1.0 - plant.poles[fast])))
-    lumped = ModalPlant(
-        plant.poles[~fast], plant.gains[~fast], plant.delay_gain + float(plant.gains[fast].sum()),
-        plant.sample_time, plant.name + f", modes below {below:g} lumped",
-    )  # fmt: skip
-    return lumped, bound
-
 
 def held_out_margin(
-    loop: Any, qfilter: Any, taps: np.ndarray, plant: ModalPlant
+    loop: Any, qfilter: Any, taps: np.ndarray, plant: ModalPlant, powers: Any = None
 ) -> tuple[float, float]:
     """The all-frequency margin of L on one truth plant: what one held-out rod costs.
 
@@ -67,8 +47,10 @@ def held_out_margin(
     taps : numpy.ndarray
         L's taps.
     plant : ModalPlant
-        The truth plant (the sampled exact PDE of a held-out rod); its modes of pole
-        below :data:`LUMP` are lumped into the delay term first.
+        The truth plant (the sampled exact PDE of a held-out rod on the loop's channels,
+        one or m); its modes of pole below :data:`LUMP` are lumped into the delay term first.
+    powers : numpy.ndarray, optional
+        The shifts of L's taps for several channels (the problem's ``powers``; None for one).
 
     Returns
     -------
@@ -78,7 +60,7 @@ def held_out_margin(
     """
     lumped, err = lumped_plant(plant)
     try:
-        margin = float(exact_margin(loop, qfilter, taps, lumped).value)
+        margin = float(exact_margin(loop, qfilter, taps, lumped, powers).value)
     except np.linalg.LinAlgError:  # an unstable loop on this rod: no finite margin
         margin = math.inf
     return margin, err
@@ -111,6 +93,8 @@ class HeldOutRods:
         The nominal rod and the uncertain parameters.
     sample_time : float
         Sampling period, s.
+    powers : numpy.ndarray, optional
+        The shifts of L's taps for several channels (None for one).
     """
 
     def __init__(
@@ -120,11 +104,12 @@ class HeldOutRods:
         taps: np.ndarray,
         uncertainty: Uncertainty,
         sample_time: float,
+        powers: Any = None,
     ) -> None:
         import cloudpickle  # type: ignore[import-untyped]
 
         design = (loop, qfilter, np.asarray(taps, float), uncertainty.rod, uncertainty.names)
-        self.payload: bytes = cloudpickle.dumps((*design, float(sample_time)))
+        self.payload: bytes = cloudpickle.dumps((*design, float(sample_time), powers))
         self.digest = hashlib.sha256(self.payload).hexdigest()[:16]
 
     def _design(self) -> tuple[Any, ...]:
@@ -146,7 +131,8 @@ class HeldOutRods:
         """``margin``, ``lumped`` (K/W) and ``seconds`` of the rod ``params["values"]``."""
         limit_threads()
         t0 = time.perf_counter()
-        loop, qfilter, taps, rod, names, ts = self._design()
+        loop, qfilter, taps, rod, names, ts, powers = self._design()
         rod_k = rod.with_params({n: float(v) for n, v in zip(names, params["values"], strict=True)})
-        margin, lumped = held_out_margin(loop, qfilter, taps, exact_plant(rod_k, sample_time=ts))
+        plant = truth_plant(loop, rod_k, ts)  # on the loop's channels, one or m
+        margin, lumped = held_out_margin(loop, qfilter, taps, plant, powers)
         return {"margin": margin, "lumped": lumped, "seconds": time.perf_counter() - t0}

@@ -15,7 +15,9 @@ worst rod for that L by local searches over the box (Nelder-Mead,
 :func:`scipy.optimize.minimize`) from the worst rods of a Sobol search sample,
 add the rods whose margin exceeds gamma + tol, until none does. Every rod's
 plant is the nominal inner loop (designed on MIDR of the nominal rod, as on
-the rig) around the exact sampled PDE of that rod, as in the robustness study.
+the rig) around the exact sampled PDE of that rod, as in the robustness study;
+for a loop of m channels (the 4x4 problem: ``inputs=outputs=(1, 2, 3, 4)``) the
+PDE's m x m transfer matrix of the loop's channels, and every margin ``sigma_max``.
 
 The certificate (:func:`held_out_check`) is the margin over all frequencies,
 ``sup_w |Q (1 - P L)|`` (:func:`workbench.design.robust.exact_margin`), on every
@@ -39,8 +41,13 @@ from ..core import defaults
 from ..core.errors import RunFailure, check_int, check_range
 from ..design.problem import DesignProblem, DesignSettings
 from ..design.result import DesignResult
-from ..design.robust import scenario_margins, solve_scenarios
-from ..model.truth import LoopGrid, exact_plant
+from ..design.robust import (
+    loop_channels,
+    scenario_margins,
+    scenario_responses,
+    solve_scenarios,
+)
+from ..model.truth import LoopGrid
 from .heldout import LUMP, HeldOutRods, held_out_margin, lumped_plant
 from .run import run_tasks
 from .uncertainty import DEFAULT_UNCERTAINTY, Uncertainty, load_uncertainty, parse_uncertainty
@@ -53,6 +60,7 @@ __all__ = [
     "load_uncertainty",
     "parse_uncertainty",
     "robust_design",
+    "robust_settings",
     "held_out_check",
     "held_out_margin",
     "HeldOutRods",
@@ -138,7 +146,7 @@ class HeldOut:
         Every rod's margin.
     lumped : float
         Largest bound on ``|G - G_lumped|`` (K/W) over the rods from the modes lumped
-        into the delay term (see :data:`LUMP`).
+        into the delay term (see :data:`workbench.design.robust.LUMP`).
     seconds : float
         Wall time of the check, s.
     """
@@ -279,15 +287,12 @@ class _Plants:
     def __init__(self, uncertainty: Uncertainty, loop: Any, problem: DesignProblem) -> None:
         self.u, self.problem = uncertainty, problem
         self.grid = LoopGrid(loop, problem.omega)
+        self.channels = loop_channels(loop)
         self.ts = float(problem.sample_time)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        x = np.atleast_2d(x)
-        out = np.empty((x.shape[0], self.grid.omega.size), complex)
-        for k, v in enumerate(self.u.values(x)):
-            plant = exact_plant(self.u.rod_at(v), sample_time=self.ts)
-            out[k] = self.grid.response(plant.at(self.grid.q))
-        return out
+        rods = [self.u.rod_at(v) for v in self.u.values(np.atleast_2d(x))]
+        return scenario_responses(self.grid, rods, self.grid.omega, *self.channels, self.ts)
 
     def margin(self, taps: np.ndarray, x: np.ndarray) -> np.ndarray:
         return scenario_margins(self.problem, taps, self(x))
@@ -346,6 +351,23 @@ def worst_rod(
     return sorted(found, key=lambda t: -t[0])
 
 
+def robust_settings(channels: int = 1, **changes: Any) -> DesignSettings:
+    """The robust design's default options for ``channels`` channels, with ``changes``.
+
+    Design (iii)'s with ``gamma_max`` :data:`~workbench.core.defaults.ROBUST_GAMMA_MAX` and
+    :data:`~workbench.core.defaults.ROBUST_TAPS` taps (one channel) or
+    :data:`~workbench.core.defaults.ROBUST_MIMO_TAPS` taps of each entry and g
+    :data:`~workbench.core.defaults.MIMO_DESIGN_G` (m channels, as the nominal 4x4 design).
+    """
+    one = channels == 1
+    base: dict[str, Any] = {
+        "taps": defaults.ROBUST_TAPS if one else defaults.ROBUST_MIMO_TAPS,
+        "gamma_max": defaults.ROBUST_GAMMA_MAX,
+        "g": defaults.DESIGN_G if one else defaults.MIMO_DESIGN_G,
+    }
+    return DesignSettings(**{**base, **changes})
+
+
 def robust_design(
     uncertainty: Uncertainty,
     settings: DesignSettings | None = None,
@@ -355,6 +377,8 @@ def robust_design(
     solver: str | None = None,
     loop: Any = None,
     order: int = defaults.ORDER,
+    inputs: object = None,
+    outputs: object = None,
     certify: bool = True,
     progress: Callable[[str], None] | None = None,
 ) -> RobustDesign:
@@ -366,7 +390,9 @@ def robust_design(
         The box and the held-out rods (:func:`load_uncertainty`).
     settings : DesignSettings, optional
         The design problem's options (default: design (iii)'s with
-        :data:`~workbench.core.defaults.ROBUST_TAPS` taps and ``gamma_max``
+        :data:`~workbench.core.defaults.ROBUST_TAPS` taps (m channels:
+        :data:`~workbench.core.defaults.ROBUST_MIMO_TAPS` and g
+        :data:`~workbench.core.defaults.MIMO_DESIGN_G`) and ``gamma_max``
         :data:`~workbench.core.defaults.ROBUST_GAMMA_MAX`): ``gamma_max`` bounds the
         worst rod's margin, ``weight`` weighs the nominal rate at ``omega_r`` against
         it (the trade-off: the cost is ``gamma + weight |Q (1 - P L)|(omega_r)``).
@@ -375,9 +401,13 @@ def robust_design(
     backend, solver : str
         The backend (cvxpy or casadi) and its solver.
     loop : InnerLoop, optional
-        The nominal inner loop (default: designed on MIDR(``order``) of the nominal rod).
+        The nominal inner loop of one or m channels (default: designed on
+        MIDR(``order``) of the nominal rod for the channel set ``inputs``, ``outputs``).
     order : int
         MIDR order of the nominal design model.
+    inputs, outputs : int, str or sequence of int, optional
+        The channel set of the default loop (the paper's 1 and 2 by default;
+        ``"1,2,3,4"`` both for the 4x4 problem; ignored with ``loop``).
     certify : bool
         Check the held-out rods (:func:`held_out_check`).
     progress : callable, optional
@@ -390,11 +420,12 @@ def robust_design(
     from ..control.innerloop import InnerLoop
     from ..model.analysis import design_model
 
-    if settings is None:
-        settings = DesignSettings(taps=defaults.ROBUST_TAPS, gamma_max=defaults.ROBUST_GAMMA_MAX)
     robust = robust if robust is not None else RobustSettings()
     if loop is None:
-        loop = InnerLoop.design(design_model(uncertainty.rod, order))
+        chosen = {k: v for k, v in (("inputs", inputs), ("outputs", outputs)) if v is not None}
+        loop = InnerLoop.design(design_model(uncertainty.rod, order, **chosen))  # type: ignore[arg-type]
+    if settings is None:
+        settings = robust_settings(loop.m)
     start = time.perf_counter()
     problem = DesignProblem.from_loop(loop, settings)
     with threadpool_limits(limits=1):  # small dense algebra: threads only cost here
@@ -526,7 +557,10 @@ def held_out_check(
     values = uncertainty.held_out()
     if robust.held_out is not None:
         values = values[: robust.held_out]
-    rods = HeldOutRods(loop, problem.qfilter, taps, uncertainty, problem.sample_time)
+    rods = HeldOutRods(
+        loop, problem.qfilter, taps, uncertainty, problem.sample_time,
+        powers=None if problem.scalar else problem.powers,
+    )  # fmt: skip
     tasks = rods.tasks(values)
     got = run_tasks(
         tasks, function=rods, workers=workers, scheduler=scheduler, progress=progress,
