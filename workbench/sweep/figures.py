@@ -259,10 +259,10 @@ def draw_envelope(
         ax.fill_between(k, lo, hi, color=c, alpha=0.2)
         ax.plot(k, least, ":", color=c, lw=0.8)
         ax.plot(k, most, ":", color=c, lw=0.8)
-    if threshold is not None:
-        ax.axhline(
-            float(threshold), **figstyle.reference(linestyle="--", label=f"threshold {threshold:g}")
-        )
+    if threshold is not None:  # in the y axis' unit, as its label gives it: "RMS error (K)"
+        unit = ylabel.rpartition("(")[2].rstrip(")") if ylabel.endswith(")") else ""
+        text = f"threshold {threshold:g}" + (f" {unit}" if unit not in ("", "1") else "")
+        ax.axhline(float(threshold), **figstyle.reference(linestyle="--", label=text))
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     figstyle.legend_outside(ax)
