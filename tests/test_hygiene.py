@@ -128,20 +128,24 @@ def test_a_test_writing_into_the_tree_fails_and_one_writing_into_tmp_path_passes
     )
     _git(repo, "add", "-A")
     _git(repo, "commit", "-q", "-m", "tests")
-    system_tmp = Path(os.environ["WORKBENCH_TESTS_SYSTEM_TMP"])
-    leak = system_tmp / f"workbench-hygiene-leak-{os.getpid()}-{repo.stat().st_ino}"
-    try:
-        done = subprocess.run(
-            [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist"],
-            cwd=repo,
-            capture_output=True,
-            text=True,
-            timeout=300,
-            env=dict(os.environ, LEAK_NAME=leak.name),
-        )
-        leaked = leak.exists()
-    finally:
-        leak.unlink(missing_ok=True)  # before this test's own guard looks
+    # the inner session's "machine temporary folder" is one of this test's own: a file made
+    # in the real /tmp would be seen by the guards of the other workers running meanwhile
+    system_tmp = (repo.parent / "machine-tmp").resolve()
+    system_tmp.mkdir()
+    leak = system_tmp / "leak.txt"
+    done = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist"],
+        cwd=repo,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={
+            **{k: v for k, v in os.environ.items() if k != "WORKBENCH_TESTS_SHARED_TMP"},
+            "LEAK_NAME": leak.name,
+            "WORKBENCH_TESTS_SYSTEM_TMP": str(system_tmp),  # watched: it is this test's own
+        },
+    )
+    leaked = leak.exists()
     out = done.stdout + done.stderr
     assert done.returncode == 1, out
     assert leaked and "4 passed, 2 errors" in out, out

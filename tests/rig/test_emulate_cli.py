@@ -57,5 +57,5 @@ def test_emulate_lock_step_says_so_and_bad_substeps_are_one_line(capsys) -> None
 def test_emulate_help_says_what_lock_step_is_for(capsys) -> None:
     assert main(["rig", "emulate", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
-    assert "--lock-step a rehearsal: the rod advances one sample per heater write" in text
+    assert "--lock-step a rehearsal: the rod advances one sample per heater command" in text
     assert "exact on a loaded machine" in text and "--substeps SUBSTEPS" in text

@@ -119,7 +119,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument(
         "--lock-step",
         action="store_true",
-        help="a rehearsal: the rod advances one sample per heater write, so that the rig-vs-"
+        help="a rehearsal: the rod advances one sample per heater command, so that the rig-vs-"
         "simulation comparison is exact on a loaded machine (a real PLC latches at its own "
         "clock; the watchdog stays on wall time)",
     )
