@@ -120,6 +120,7 @@ def reproduce(
     plant: str = defaults.PLANT,
     seed: int = defaults.SEED,
     mimo: bool | Any = False,
+    robust: bool | Any = False,
     resume: bool = False,
     force: bool = False,
     progress: Callable[[str], None] | None = None,
@@ -139,6 +140,10 @@ def reproduce(
     mimo : bool or SectionSettings
         Also the MIMO section (the 4x4 designs and trials) with these sizes (``True``:
         the defaults of :class:`~workbench.report.section.SectionSettings`).
+    robust : bool or RobustSectionSettings
+        Also the robust section (the robust design, held-out margins and trials of (ii),
+        (iii) and robust on the same rods) with these sizes (``True``: the defaults of
+        :class:`~workbench.report.robust.RobustSectionSettings`).
     resume : bool
         Continue the interrupted reproduction in ``out`` (same settings).
     force : bool
@@ -169,6 +174,7 @@ def reproduce(
         seed=seed,
         progress=progress or _stderr,
         mimo=mimo,
+        robust=robust,
         resume=resume,
         force=force,
         command=command,

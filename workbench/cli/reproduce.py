@@ -51,6 +51,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     for flag, metavar, default, text in _MIMO_OPTIONS:
         m.add_argument(flag, default=None, metavar=metavar, help=f"{text} (default {default})")
+    r = p.add_argument_group("the robust section (beyond the paper; with --robust only)")
+    r.add_argument(
+        "--robust",
+        action="store_true",
+        help="also the robust section in DIR/robust and report.html: the robust design over "
+        "the default +-20 %% box, the held-out margins of (ii), (iii) and robust on the same "
+        "rods, the report's trials on the pde plant of the first of them",
+    )
+    for flag, metavar, default, text in _ROBUST_OPTIONS:
+        r.add_argument(flag, default=None, metavar=metavar, help=f"{text} (default {default})")
     add_json_flag(p)
     p.set_defaults(func=run)
 
@@ -64,6 +74,46 @@ _MIMO_OPTIONS = (
     ("--mimo-trials", "K", defaults.TRIALS, "number of MIMO trials"),
     ("--mimo-backends", "LIST", "cvxpy,casadi", "backends of the design; the first one's L runs"),
 )
+
+
+#: The sizes of the robust section: (flag, metavar, default shown, meaning).
+_ROBUST_OPTIONS = (
+    ("--robust-rods", "N", defaults.ROBUST_SECTION_RODS,
+     "held-out rods (sweep engine's draws, seed independent of the design's) of the margins"),
+    ("--robust-trial-rods", "K", defaults.ROBUST_SECTION_TRIAL_RODS,
+     "of those, rods with the report's trials on pde (the RMS envelope)"),
+    ("--robust-backends", "LIST", "cvxpy,casadi", "backends of the robust design; the first "
+     "one's L is measured"),
+)  # fmt: skip
+
+
+def _robust_settings(args: argparse.Namespace):  # noqa: ANN202
+    """The robust section's sizes from the ``--robust-*`` options (False without ``--robust``)."""
+    given = {f[2:].replace("-", "_"): getattr(args, f[2:].replace("-", "_"))
+             for f, *_ in _ROBUST_OPTIONS}  # fmt: skip
+    if not args.robust:
+        for name, value in given.items():
+            if value is not None:
+                raise OptionError(name, "given with --robust only", value)
+        return False
+    from ..report.robust import RobustSectionSettings
+
+    kw: dict[str, object] = {}
+    for name in ("rods", "trial_rods"):
+        text = given[f"robust_{name}"]
+        if text is not None:
+            try:
+                kw[name] = int(text)
+            except ValueError:
+                raise OptionError(f"robust_{name}", "an integer", text) from None
+    if given["robust_backends"] is not None:
+        kw["backends"] = tuple(b.strip() for b in given["robust_backends"].split(","))
+    if "rods" in kw and "trial_rods" not in kw:  # fewer rods than the default trial rods
+        kw["trial_rods"] = min(defaults.ROBUST_SECTION_TRIAL_RODS, int(kw["rods"]))  # type: ignore[call-overload]
+    try:
+        return RobustSectionSettings(**kw)  # type: ignore[arg-type]
+    except OptionError as exc:  # named by its option of this command
+        raise OptionError(f"robust_{exc.option}", exc.allowed, exc.value) from None
 
 
 def _mimo_settings(args: argparse.Namespace):  # noqa: ANN202
@@ -118,12 +168,19 @@ def _command(args: argparse.Namespace) -> str:
             value = getattr(args, flag[2:].replace("-", "_"))
             if value is not None:
                 words += [flag, str(value)]
+    if args.robust:
+        words.append("--robust")
+        for flag, *_ in _ROBUST_OPTIONS:
+            value = getattr(args, flag[2:].replace("-", "_"))
+            if value is not None:
+                words += [flag, str(value)]
     return shlex.join(words)
 
 
 def run(args: argparse.Namespace) -> int:
     check_reproduction(args.plant, args.seed)  # a bad plant or seed before any work
     mimo = _mimo_settings(args)
+    robust = _robust_settings(args)
     from ..runner.progress import elapsed  # the whole process: start-up and imports included
 
     if args.out is None and not args.resume:
@@ -135,6 +192,7 @@ def run(args: argparse.Namespace) -> int:
         plant=args.plant,
         seed=args.seed,
         mimo=mimo,
+        robust=robust,
         resume=args.resume,
         force=args.force,
         command=_command(args),

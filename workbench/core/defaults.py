@@ -474,3 +474,9 @@ ROBUST_GAMMA_MAX = 0.99
 #: Taps of each entry of L in the robust design of several channels (the 4x4 problem).
 ROBUST_MIMO_TAPS = 10
 __all__ += ["ROBUST_TAPS", "ROBUST_GAMMA_MAX", "ROBUST_MIMO_TAPS"]
+#: Held-out rods of the robust section of ``workbench reproduce --robust`` (margins of (ii), (iii)
+#: and robust on the same rods; the robustness study takes all 1000).
+ROBUST_SECTION_RODS = 200
+#: Of those, the rods with the report's trials on ``pde`` (the RMS envelope; the study takes 50).
+ROBUST_SECTION_TRIAL_RODS = 10
+__all__ += ["ROBUST_SECTION_RODS", "ROBUST_SECTION_TRIAL_RODS"]

@@ -41,6 +41,7 @@ import numpy as np
 
 from ..core import defaults
 from ..core.errors import OptionError
+from .robust import RobustSectionSettings, robust_rows, robust_section
 from .section import SectionSettings, channel_section, laps, section_rows, section_trials
 from .verdicts import PAPER, RULES, Row, below_from, verdicts
 
@@ -58,7 +59,9 @@ BACKENDS = ("cvxpy", "casadi")
 
 #: The entries of a reproduction folder that are the reproduction's own (``force``
 #: removes those, and nothing else; ``lock.json`` is the folder's lock and stays).
-ENTRIES = ("report.html", "summary.json", "figures", "runs", "mimo", "reproduction.json")
+ENTRIES = (
+    "report.html", "summary.json", "figures", "runs", "mimo", "robust", "reproduction.json",
+)  # fmt: skip
 
 _MANIFEST = "reproduction.json"
 
@@ -144,11 +147,15 @@ def _remove_own(out: Path) -> None:
             p.unlink()
 
 
-def _settings(plant: str, seed: int, mimo: bool | SectionSettings) -> dict[str, object]:
+def _settings(
+    plant: str, seed: int, mimo: bool | SectionSettings, robust: bool | RobustSectionSettings
+) -> dict[str, object]:
     from dataclasses import asdict, is_dataclass
 
-    shown: object = asdict(mimo) if is_dataclass(mimo) else bool(mimo)  # type: ignore[arg-type]
-    return {"plant": plant, "seed": seed, "mimo": shown}
+    def shown(part: object) -> object:
+        return asdict(part) if is_dataclass(part) else bool(part)  # type: ignore[arg-type]
+
+    return {"plant": plant, "seed": seed, "mimo": shown(mimo), "robust": shown(robust)}
 
 
 def _check_same(out: Path, manifest: Mapping[str, Any], settings: Mapping[str, object]) -> None:
@@ -159,14 +166,17 @@ def _check_same(out: Path, manifest: Mapping[str, Any], settings: Mapping[str, o
     if not isinstance(before, dict):
         return  # a reproduction of an earlier version: the run folders check their settings
     now = json.loads(json.dumps(to_jsonable(settings)))
-    for key in ("plant", "seed", "mimo"):
+    sections = ("mimo", "robust")
+    for key in ("plant", "seed", *sections):
+        if key in sections and key not in before and not now.get(key):
+            continue  # a reproduction of a version without that section: off
         if before.get(key) != now.get(key):
-            shown = before.get(key) if key != "mimo" else ("on" if before.get(key) else "off")
+            shown = before.get(key) if key not in sections else ("on" if before.get(key) else "off")
             raise OptionError(
                 key,
                 f"as the interrupted reproduction in {out} was made (--resume continues it with "
                 f"its options: {key} {shown})",
-                now.get(key) if key != "mimo" else ("on" if now.get(key) else "off"),
+                now.get(key) if key not in sections else ("on" if now.get(key) else "off"),
             )
 
 
@@ -177,6 +187,7 @@ def reproduce(
     seed: int = defaults.SEED,
     progress: Callable[[str], None] | None = None,
     mimo: bool | SectionSettings = False,
+    robust: bool | RobustSectionSettings = False,
     resume: bool = False,
     force: bool = False,
     command: str | None = None,
@@ -198,6 +209,12 @@ def reproduce(
         (:func:`workbench.report.section.channel_section`) into ``out/mimo`` and
         ``report.html`` (opt-in: it adds the 4x4 designs and trials), with these
         sizes (True: the defaults of :class:`~workbench.report.section.SectionSettings`).
+    robust : bool or RobustSectionSettings
+        Also the robust section (:func:`workbench.report.robust.robust_section`) into
+        ``out/robust`` and ``report.html`` (opt-in: it adds the robust design, the held-out
+        margins of (ii), (iii) and robust, and trials on rods other than the nominal one),
+        with these sizes (True: the defaults of
+        :class:`~workbench.report.robust.RobustSectionSettings`).
     resume : bool
         Continue the interrupted reproduction in ``out`` (same settings): its
         complete run folders and finished files are kept, an interrupted run
@@ -228,7 +245,7 @@ def reproduce(
     out = check_out_folder(out, "a reproduction folder")
     lock = FolderLock(out, "reproduce")  # one reproduction per folder, before any work
     ended = "failed"
-    settings = _settings(plant, seed, mimo)
+    settings = _settings(plant, seed, mimo, robust)
     manifest = _read_manifest(out)
     try:
         state = _state(out)
@@ -263,7 +280,7 @@ def reproduce(
                 "kind": "workbench reproduction",
                 "workbench": __version__,
                 "settings": settings,
-                "command": command or _python_call(plant, seed, mimo),
+                "command": command or _python_call(plant, seed, mimo, robust),
                 "started": now,
                 "resumed": [],
                 "entries": list(ENTRIES),
@@ -273,8 +290,8 @@ def reproduce(
         _write_json(out / _MANIFEST, manifest | {"status": "running"})
         try:
             result = _reproduce(
-                out, plant=plant, seed=seed, progress=say, mimo=mimo, resume=resume,
-                manifest=manifest,
+                out, plant=plant, seed=seed, progress=say, mimo=mimo, robust=robust,
+                resume=resume, manifest=manifest,
             )  # fmt: skip
         except KeyboardInterrupt:
             _write_json(out / _MANIFEST, manifest | {"status": "interrupted"})
@@ -292,9 +309,10 @@ def reproduce(
         lock.release(ended=ended)
 
 
-def _python_call(plant: str, seed: int, mimo: object) -> str:
+def _python_call(plant: str, seed: int, mimo: object, robust: object) -> str:
     return (
-        f"workbench.report.reproduce(plant={plant!r}, seed={seed!r}, mimo={bool(mimo)!r}) (Python)"
+        f"workbench.report.reproduce(plant={plant!r}, seed={seed!r}, mimo={bool(mimo)!r}, "
+        f"robust={bool(robust)!r}) (Python)"
     )
 
 
@@ -359,6 +377,7 @@ def _reproduce(
     seed: int,
     progress: Callable[[str], None],
     mimo: bool | SectionSettings,
+    robust: bool | RobustSectionSettings,
     resume: bool,
     manifest: Mapping[str, Any],
 ) -> Reproduction:
@@ -423,10 +442,19 @@ def _reproduce(
     sections, mimo_files, failure = _mimo_part(out, result, plant, seed, mimo, resume, say)
     if mimo:
         lap("mimo")
+    protocol = (reference, disturbances, runs["iii"].settings)
+    more, robust_files, robust_failure = _robust_part(
+        out, result, loop, problems, designs, protocol, robust, resume, say
+    )
+    named = [w for w, part in (("MIMO", sections), ("robust", more)) if part]
+    sections += more
+    failure = failure or robust_failure
+    if robust:
+        lap("robust")
     # -- figures and report ------------------------------------------------------------------
     from . import html as report
 
-    say("report: figures 3 to 8, table" + (", MIMO section" if sections else ""))
+    say("report: figures 3 to 8, table" + "".join(f", {w} section" for w in named))
     dist = Disturbances(
         disturbances, defaults.TRIALS, reference.samples, reference.sample_time, model.rod.segments
     )
@@ -452,6 +480,7 @@ def _reproduce(
     )
     lap("report")
     result.files.update(mimo_files)
+    result.files.update(robust_files)
     result.seconds["total"] = sum(result.seconds.values())
     result.files["summary"] = out / "summary.json"
     _write_json(out / "summary.json", result.summary())
@@ -483,6 +512,35 @@ def _mimo_part(
     result.rows.extend(section_rows(section))
     files = {"mimo": out / "mimo" / "note.md", "mimo_run": Path(str(section["run_dir"]))}
     return [(out / "mimo" / "section.html").read_text()], files, None
+
+
+def _robust_part(
+    out: Path,
+    result: Reproduction,
+    loop: Any,
+    problems: Mapping[str, Any],
+    designs: Mapping[str, Mapping[str, DesignResult]],
+    protocol: tuple[Any, Any, Any],
+    robust: bool | RobustSectionSettings,
+    resume: bool,
+    say: Callable[[str], None],
+) -> tuple[list[str], dict[str, Path], BaseException | None]:
+    """The robust section (if asked for): its HTML, its files, and what stopped it (to be
+    raised once the paper's part is reported)."""
+    if not robust:
+        return [], {}, None
+    settings = robust if isinstance(robust, RobustSectionSettings) else RobustSectionSettings()
+    chosen = {DESIGNS[t]: (problems[t], designs[t]["cvxpy"].l) for t in ("ii", "iii")}
+    try:
+        section = robust_section(
+            out / "robust", loop=loop, designs=chosen, trials=protocol, settings=settings,
+            progress=say, resume=resume,
+        )  # fmt: skip
+    except BaseException as exc:  # the paper's part is reported all the same, then raised
+        return [], {}, exc
+    result.rows.extend(robust_rows(section))
+    files = {"robust": out / "robust" / "robust.json"}
+    return [(out / "robust" / "section.html").read_text()], files, None
 
 
 def _rows(
