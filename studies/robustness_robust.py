@@ -42,40 +42,21 @@ from workbench.sweep.robust import (
     parse_uncertainty,
     robust_design,
 )
+from workbench.sweep.robustcompare import NAMES, comparison_figures, rod_trials, trial_summary
 
 
 def trials(loop, qfilter, learning, rod, k: int = 10) -> np.ndarray:
     """RMS error (K) of ``k`` trials on the pde plant of ``rod`` (the study's protocol)."""
-    from workbench.core.errors import PlantFault
-    from workbench.plants import make_plant
-    from workbench.runner.trials import TrialSettings, run_trials
+    from workbench.runner.trials import TrialSettings
     from workbench.signals.disturbances import DisturbanceSettings
     from workbench.signals.reference import default_reference
 
     ts = defaults.SAMPLE_TIME
-    done: list = []  # the completed trials, kept if a later one stops (as the sweep's task)
-    try:
-        run_trials(
-            make_plant("pde", rod=rod, sample_time=ts),
-            loop,
-            qfilter,
-            learning,
-            default_reference(defaults.TRIAL_SAMPLES, ts),
-            DisturbanceSettings(noise_std=0.1, seed=1),
-            TrialSettings(trials=k),
-            progress=lambda trial, total: done.append(trial),
-        )
-    except PlantFault as exc:  # an interlock (a command beyond 60 W): the trials stop there
-        text = " ".join(str(exc).split())[:120]
-        print(f"  trials stop in trial {len(done) + 1}: {text}", file=sys.stderr)
-    rms = np.full(k, np.nan)
-    rms[: len(done)] = [float(t.metrics["rms"]) for t in done]
-    return rms
-
-
-def first_below(rms: np.ndarray, threshold: float = 0.1) -> float:
-    below = np.flatnonzero(np.nan_to_num(rms, nan=np.inf) < threshold)
-    return float(below[0] + 1) if below.size else float("nan")
+    return rod_trials(
+        loop, qfilter, learning, rod, default_reference(defaults.TRIAL_SAMPLES, ts),
+        DisturbanceSettings(noise_std=0.1, seed=1), TrialSettings(trials=k),
+        say=lambda text: print(text, file=sys.stderr),
+    )  # fmt: skip
 
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "out" / "robustness_robust"
@@ -131,17 +112,7 @@ def main(argv: list[str] | None = None) -> int:
                 for v in values[: args.trials_rods]
             ]
         ).reshape(-1, 10)
-        first = np.array([first_below(r) for r in rms[name]])
-        reached = first[np.isfinite(first)]
-        last = rms[name][:, -1]
-        summary[name].update(
-            trials_rods=len(first),
-            below_by_trial_10=int(np.sum(np.nan_to_num(last, nan=np.inf) < 0.1)),
-            median_trials_to_threshold=float(np.median(reached)) if reached.size else None,
-            never_below=int(first.size - reached.size),
-            final_rms_max=float(np.nanmax(last)) if np.isfinite(last).any() else None,
-            trials_stopped=int(np.sum(np.isnan(last))),
-        )
+        summary[name].update(trial_summary(rms[name], 0.1))
         say(f"{name}: trials on pde: {summary[name]}")
     summary["robust"]["design_seconds"] = design_seconds
     summary["robust"]["scenarios"] = len(made.scenarios)
@@ -149,53 +120,10 @@ def main(argv: list[str] | None = None) -> int:
     summary["robust"]["worst_margin"] = made.worst_margin
     fsio.replace_file(out / "summary.json", json.dumps(summary, indent=2).encode())
     if margins and args.trials_rods:
-        for path in _figures(out, margins, rms):
+        for path in comparison_figures(out, margins, rms, 0.1).values():
             say(f"wrote {path}")
     print(json.dumps(summary, indent=2))
     return 0
-
-
-#: How the figures name the designs.
-NAMES = {"hinf-bounded": "(ii) hinf-bounded", "proposed": "(iii) proposed", "robust": "robust"}
-
-
-def _figures(out: Path, margins: dict, rms: dict) -> list[Path]:
-    """The margin histogram and the RMS envelope, in the workbench's figure style."""
-    from workbench.core import figstyle
-    from workbench.sweep.figures import draw_envelope, draw_histogram
-
-    names = list(margins)
-    styles = dict(zip(NAMES, figstyle.palette(len(NAMES)), strict=True))  # one colour a design
-    rods = len(next(iter(margins.values())))
-    fig, ax = figstyle.plt.subplots(figsize=(6.4, 4.4))
-    labels = []
-    for name in names:
-        m = margins[name]
-        unstable = int(np.sum(~np.isfinite(m)))
-        labels.append(f"{NAMES[name]}: {int(np.sum(m < 1))} of {m.size} below 1"
-                      + (f", {unstable} unstable" if unstable else ""))  # fmt: skip
-    draw_histogram(
-        ax, [margins[n] for n in names], labels, styles=[styles[n] for n in names], bins=60,
-        threshold=1.0, threshold_label="1 (monotonic convergence below)",
-        xlabel="margin sup_w |Q (1 - P L)|, all frequencies (1)", ylabel="rods (1)",
-    )  # fmt: skip
-    ax.grid(True, which="both", alpha=0.3)
-    ax.set_title(f"Convergence margin of each design on the same {rods} held-out rods", fontsize=9)
-    files = [figstyle.save(fig, out / "margin_histogram.png")]
-    fig, ax = figstyle.plt.subplots(figsize=(6.4, 4.4))
-    names = list(rms)
-    k = np.arange(1, next(iter(rms.values())).shape[1] + 1)
-    note = draw_envelope(
-        ax, k, [rms[n] for n in names], [NAMES[n] for n in names],
-        styles=[styles[n] for n in names], threshold=0.1, ylabel="RMS error (K)", rows="rods",
-    )  # fmt: skip
-    ax.grid(True, which="both", alpha=0.3)
-    trials_rods = next(iter(rms.values())).shape[0]
-    ax.set_title(f"RMS error per trial on the pde plant of the first {trials_rods} rods",
-                 fontsize=9)  # fmt: skip
-    figstyle.note(fig, note)
-    files.append(figstyle.save(fig, out / "rms_envelope.png"))
-    return files
 
 
 if __name__ == "__main__":

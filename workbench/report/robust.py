@@ -141,7 +141,9 @@ def robust_section(
             u, loop=loop, backend=backend, certify=False, progress=lambda s: say(f"  {s}")
         )
         if not made[backend].result.success or made[backend].result.l is None:
-            raise RuntimeError(f"robust design with {backend} failed: {made[backend].result.status}")
+            raise RuntimeError(
+                f"robust design with {backend} failed: {made[backend].result.status}"
+            )
     lap("design")
     first = made[st.backends[0]]
     chosen = {**designs, "robust": (first.problem, first.result.l)}
@@ -243,6 +245,13 @@ def _table_rows(n: Mapping[str, Any]) -> list[list[str]]:
     ]  # fmt: skip
 
 
+#: The columns of the robust design's table (one row per backend).
+DESIGN_COLUMNS = (
+    "backend", "scenarios", "rounds", "converged", "worst rod found (SI)",
+    "its margin (design grid)", "gamma", "cost (gamma + weight term)", "dual bound of the cost",
+    "seconds",
+)  # fmt: skip
+
 #: Headings of the section's figures.
 TITLES = {
     "histogram": "Robust design: margins of (ii), (iii) and robust on the held-out rods",
@@ -282,17 +291,13 @@ def section_html(n: Mapping[str, Any], files: Mapping[str, Path]) -> str:
         f"largest margin {r['max_margin']:.4f}. Trials on the pde plant of the first "
         f"{st['trial_rods']} of them with the report's protocol, threshold "
         f"{st['threshold']:g} K.</p>",
-        table(("backend", "scenarios", "rounds", "converged", "worst rod found (SI)",
-               "its margin (design grid)", "gamma", "cost (gamma + weight term)",
-               "dual bound of the cost", "seconds"), robust),  # fmt: skip
+        table(DESIGN_COLUMNS, robust),
         f"<p>Designs (ii), (iii) and robust on the same rods (threshold {st['threshold']:g} "
         "K):</p>",
         table(TABLE_COLUMNS, _table_rows(n)),
     ]
     parts += [
-        embed(title, CAPTIONS[key], files[key])
-        for key, title in TITLES.items()
-        if key in files
+        embed(title, CAPTIONS[key], files[key]) for key, title in TITLES.items() if key in files
     ]
     return "\n".join(parts)
 

@@ -95,9 +95,7 @@ def first_below(rms: np.ndarray, threshold: float = defaults.RMS_THRESHOLD) -> f
     return float(below[0] + 1) if below.size else float("nan")
 
 
-def trial_summary(
-    rms: np.ndarray, threshold: float = defaults.RMS_THRESHOLD
-) -> dict[str, object]:
+def trial_summary(rms: np.ndarray, threshold: float = defaults.RMS_THRESHOLD) -> dict[str, object]:
     """What the trials of one design on several rods show.
 
     Parameters
