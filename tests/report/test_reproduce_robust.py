@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 
 import numpy as np
 import pytest
@@ -102,6 +103,30 @@ def test_robust_margins_agree_with_a_fresh_check(reproduced):
     u = parse_uncertainty(DEFAULT_UNCERTAINTY)
     h = held_out_check(u, loop, problem, solve(problem).l, RobustSettings(held_out=RODS))
     np.testing.assert_allclose(n["designs"]["proposed"]["margins"], h.margins, rtol=1e-9)
+
+
+def test_resume_keeps_a_finished_section_and_refuses_other_sizes(reproduced, tmp_path, capsys):
+    out = tmp_path / "again"
+    shutil.copytree(reproduced, out)
+    manifest = json.loads((out / "reproduction.json").read_text())
+    (out / "reproduction.json").write_text(json.dumps(manifest | {"status": "interrupted"}))
+    (out / "report.html").unlink()  # interrupted before the report
+    base = ["reproduce", "--resume", "--out", str(out)]
+    for argv in (["--robust", "--robust-rods", "5"], []):  # other sizes; the section off
+        assert main([*base, *argv]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "robust" in err[0], err
+    assert main([*base, "--robust", *SMALL, "--robust-backends", "cvxpy"]) == 0
+    err = capsys.readouterr().err
+    assert f"robust: the section in {out / 'robust'} is finished, kept" in err
+    assert "robust: design with" not in err  # nothing of the section computed again
+    html = (out / "report.html").read_text()
+    assert "Beyond the paper: the robust design on rods other than the nominal one" in html
+    before = json.loads((reproduced / "summary.json").read_text())["table"]
+    after = json.loads((out / "summary.json").read_text())["table"]
+    assert [r for r in after if r["key"].startswith("robust_")] == [
+        r for r in before if r["key"].startswith("robust_")
+    ]
 
 
 @pytest.mark.parametrize(

@@ -89,7 +89,7 @@ def robust_section(
     out: str | Path,
     *,
     loop: Any,
-    designs: Mapping[str, tuple[Any, np.ndarray]],
+    designs: Mapping[str, tuple[Any, Any]],
     trials: tuple[Any, Any, Any],
     settings: RobustSectionSettings | None = None,
     progress: Callable[[str], None] | None = None,
@@ -146,7 +146,7 @@ def robust_section(
             )
     lap("design")
     first = made[st.backends[0]]
-    chosen = {**designs, "robust": (first.problem, first.result.l)}
+    chosen: dict[str, tuple[Any, Any]] = {**designs, "robust": (first.problem, first.result.l)}
     chosen = {name: chosen[name] for name in NAMES}
     margins, held = {}, {}
     check = RobustSettings(held_out=st.rods)
