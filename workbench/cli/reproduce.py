@@ -41,28 +41,67 @@ def register(sub: argparse._SubParsersAction) -> None:
         "removed, nothing else",
     )
     add_plant_options(p)
-    m = p.add_argument_group("the MIMO section (beyond the paper; with --mimo only)")
-    m.add_argument(
-        "--mimo",
-        action="store_true",
-        help="also the 4x4 MIMO section in DIR/mimo and report.html: the 4x4 models, design "
+    _add_section(
+        p,
+        "mimo",
+        "also the 4x4 MIMO section in DIR/mimo and report.html: the 4x4 models, design "
         "(iii) with both backends certified on a dense grid, the decentralised baseline, "
         "trials of all four channels (a run folder DIR/mimo/run)",
+        _MIMO_OPTIONS,
     )
-    for flag, metavar, default, text in _MIMO_OPTIONS:
-        m.add_argument(flag, default=None, metavar=metavar, help=f"{text} (default {default})")
-    r = p.add_argument_group("the robust section (beyond the paper; with --robust only)")
-    r.add_argument(
-        "--robust",
-        action="store_true",
-        help="also the robust section in DIR/robust and report.html: the robust design over "
+    _add_section(
+        p,
+        "robust",
+        "also the robust section in DIR/robust and report.html: the robust design over "
         "the default +-20 %% box, the held-out margins of (ii), (iii) and robust on the same "
         "rods, the report's trials on the pde plant of the first of them",
+        _ROBUST_OPTIONS,
     )
-    for flag, metavar, default, text in _ROBUST_OPTIONS:
-        r.add_argument(flag, default=None, metavar=metavar, help=f"{text} (default {default})")
     add_json_flag(p)
     p.set_defaults(func=run)
+
+
+def _add_section(p: argparse.ArgumentParser, name: str, text: str, options: tuple) -> None:
+    """The opt-in ``--NAME`` of a section and its ``--NAME-*`` sizes, in a group of their own."""
+    g = p.add_argument_group(f"the {name} section (beyond the paper; with --{name} only)")
+    g.add_argument(f"--{name}", action="store_true", help=text)
+    for flag, metavar, default, meaning in options:
+        g.add_argument(flag, default=None, metavar=metavar, help=f"{meaning} (default {default})")
+
+
+def _given(args: argparse.Namespace, name: str, options: tuple) -> dict[str, object] | None:
+    """The ``--NAME-*`` options given (None without ``--NAME``, refusing any given then)."""
+    given = {f[2:].replace("-", "_"): getattr(args, f[2:].replace("-", "_")) for f, *_ in options}
+    if not getattr(args, name):
+        for option, value in given.items():
+            if value is not None:
+                raise OptionError(option, f"given with --{name} only", value)
+        return None
+    return given
+
+
+def _sizes(name: str, given: dict[str, object], ints: tuple[str, ...]) -> dict[str, object]:
+    """The integer sizes and the backends among the given ``--NAME-*`` options."""
+    kw: dict[str, object] = {}
+    for size in ints:
+        text = given[f"{name}_{size}"]
+        if text is not None:
+            try:
+                kw[size] = int(str(text))
+            except ValueError:
+                raise OptionError(f"{name}_{size}", "an integer", text) from None
+    backends = given[f"{name}_backends"]
+    if backends is not None:
+        kw["backends"] = tuple(b.strip() for b in str(backends).split(","))
+    return kw
+
+
+def _settings(name: str, make: type, kw: dict[str, object]):  # noqa: ANN202
+    """``make(**kw)``, an error named by its option of this command (``--NAME-*``)."""
+    try:
+        return make(**kw)
+    except OptionError as exc:
+        raise OptionError(f"{name}_{exc.option}", exc.allowed, exc.value) from None
 
 
 #: The sizes of the MIMO section: (flag, metavar, default shown, meaning).
@@ -89,70 +128,38 @@ _ROBUST_OPTIONS = (
 
 def _robust_settings(args: argparse.Namespace):  # noqa: ANN202
     """The robust section's sizes from the ``--robust-*`` options (False without ``--robust``)."""
-    given = {f[2:].replace("-", "_"): getattr(args, f[2:].replace("-", "_"))
-             for f, *_ in _ROBUST_OPTIONS}  # fmt: skip
-    if not args.robust:
-        for name, value in given.items():
-            if value is not None:
-                raise OptionError(name, "given with --robust only", value)
+    given = _given(args, "robust", _ROBUST_OPTIONS)
+    if given is None:
         return False
     from ..report.robust import RobustSectionSettings
 
-    kw: dict[str, object] = {}
-    for name in ("rods", "trial_rods"):
-        text = given[f"robust_{name}"]
-        if text is not None:
-            try:
-                kw[name] = int(text)
-            except ValueError:
-                raise OptionError(f"robust_{name}", "an integer", text) from None
-    if given["robust_backends"] is not None:
-        kw["backends"] = tuple(b.strip() for b in given["robust_backends"].split(","))
+    kw = _sizes("robust", given, ("rods", "trial_rods"))
     if "rods" in kw and "trial_rods" not in kw:  # fewer rods than the default trial rods
-        kw["trial_rods"] = min(defaults.ROBUST_SECTION_TRIAL_RODS, int(kw["rods"]))  # type: ignore[call-overload]
-    try:
-        return RobustSectionSettings(**kw)  # type: ignore[arg-type]
-    except OptionError as exc:  # named by its option of this command
-        raise OptionError(f"robust_{exc.option}", exc.allowed, exc.value) from None
+        kw["trial_rods"] = min(defaults.ROBUST_SECTION_TRIAL_RODS, int(str(kw["rods"])))
+    return _settings("robust", RobustSectionSettings, kw)
 
 
 def _mimo_settings(args: argparse.Namespace):  # noqa: ANN202
     """The MIMO section's sizes from the ``--mimo-*`` options (False without ``--mimo``)."""
-    given = {
-        f[2:].replace("-", "_"): getattr(args, f[2:].replace("-", "_")) for f, *_ in _MIMO_OPTIONS
-    }
-    if not args.mimo:
-        for name, value in given.items():
-            if value is not None:
-                raise OptionError(name, "given with --mimo only", value)
+    given = _given(args, "mimo", _MIMO_OPTIONS)
+    if given is None:
         return False
     from ..mimo import check_plant_spec
     from ..report.section import SectionSettings
 
     check_plant_spec(args.plant)
 
-    kw: dict[str, object] = {}
-    for name in ("taps", "grid", "frequencies", "trials"):
-        text = given[f"mimo_{name}"]
-        if text is not None:
-            try:
-                kw[name] = int(text)
-            except ValueError:
-                raise OptionError(f"mimo_{name}", "an integer", text) from None
-    if given["mimo_orders"] is not None:
-        lo, _, hi = given["mimo_orders"].partition("-")
+    kw = _sizes("mimo", given, ("taps", "grid", "frequencies", "trials"))
+    orders = given["mimo_orders"]
+    if orders is not None:
+        lo, _, hi = str(orders).partition("-")
         try:
             kw["orders"] = tuple(range(int(lo), int(hi or lo) + 1))
         except ValueError:
-            raise OptionError("mimo_orders", "a range like 1-12", given["mimo_orders"]) from None
+            raise OptionError("mimo_orders", "a range like 1-12", orders) from None
         if not kw["orders"]:
-            raise OptionError("mimo_orders", "a range like 1-12", given["mimo_orders"])
-    if given["mimo_backends"] is not None:
-        kw["backends"] = tuple(b.strip() for b in given["mimo_backends"].split(","))
-    try:
-        return SectionSettings(**kw)  # type: ignore[arg-type]
-    except OptionError as exc:  # named by its option of this command
-        raise OptionError(f"mimo_{exc.option}", exc.allowed, exc.value) from None
+            raise OptionError("mimo_orders", "a range like 1-12", orders)
+    return _settings("mimo", SectionSettings, kw)
 
 
 def _command(args: argparse.Namespace) -> str:
@@ -162,18 +169,13 @@ def _command(args: argparse.Namespace) -> str:
 
     words = ["workbench", "reproduce", "--out", str(args.out), "--plant", args.plant]
     words += ["--seed", str(args.seed)]
-    if args.mimo:
-        words.append("--mimo")
-        for flag, *_ in _MIMO_OPTIONS:
-            value = getattr(args, flag[2:].replace("-", "_"))
-            if value is not None:
-                words += [flag, str(value)]
-    if args.robust:
-        words.append("--robust")
-        for flag, *_ in _ROBUST_OPTIONS:
-            value = getattr(args, flag[2:].replace("-", "_"))
-            if value is not None:
-                words += [flag, str(value)]
+    for name, options in (("mimo", _MIMO_OPTIONS), ("robust", _ROBUST_OPTIONS)):
+        if getattr(args, name):
+            words.append(f"--{name}")
+            for flag, *_ in options:
+                value = getattr(args, flag[2:].replace("-", "_"))
+                if value is not None:
+                    words += [flag, str(value)]
     return shlex.join(words)
 
 

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from ..core import defaults
-from ..core.errors import OptionError, check_int
+from ..core.errors import check_int
 from ..core.jsonio import to_jsonable
 from ..sweep.robust import (
     DEFAULT_UNCERTAINTY,
@@ -36,7 +36,7 @@ from ..sweep.robust import (
 )
 from ..sweep.robustcompare import NAMES, comparison_figures, rod_trials, trial_summary
 from .html import embed, table
-from .section import laps
+from .section import check_backends, laps
 from .verdicts import Row
 
 __all__ = ["RobustSectionSettings", "robust_section", "robust_rows", "TABLE_COLUMNS"]
@@ -69,10 +69,7 @@ class RobustSectionSettings:
     def __post_init__(self) -> None:
         check_int("rods", self.rods, 1, defaults.ROBUST_HELD_OUT)
         check_int("trial_rods", self.trial_rods, 1, self.rods)
-        known = ("cvxpy", "casadi")
-        if not self.backends or any(b not in known for b in self.backends):
-            raise OptionError("backends", "one or both of cvxpy, casadi", self.backends)
-        object.__setattr__(self, "backends", tuple(dict.fromkeys(self.backends)))
+        object.__setattr__(self, "backends", check_backends(self.backends))
 
 
 #: The columns of the section's table.

@@ -30,7 +30,14 @@ from ..runner.records import Trial, TrialRun
 from .html import embed, table
 from .verdicts import Row
 
-__all__ = ["laps", "SectionSettings", "channel_section", "section_rows", "section_trials"]
+__all__ = [
+    "laps",
+    "check_backends",
+    "SectionSettings",
+    "channel_section",
+    "section_rows",
+    "section_trials",
+]
 
 
 def laps(seconds: dict[str, float]) -> Callable[[str], None]:
@@ -93,10 +100,16 @@ class SectionSettings:
         if not orders:
             raise OptionError("orders", "at least one Bernstein order", self.orders)
         object.__setattr__(self, "orders", orders)
-        known = ("cvxpy", "casadi")
-        if not self.backends or any(b not in known for b in self.backends):
-            raise OptionError("backends", "one or both of cvxpy, casadi", self.backends)
-        object.__setattr__(self, "backends", tuple(dict.fromkeys(self.backends)))
+        object.__setattr__(self, "backends", check_backends(self.backends))
+
+
+def check_backends(backends: Sequence[str]) -> tuple[str, ...]:
+    """``backends`` without repeats, or :class:`OptionError` (``backends``) if any is not
+    cvxpy or casadi, or none is given."""
+    known = ("cvxpy", "casadi")
+    if not backends or any(b not in known for b in backends):
+        raise OptionError("backends", "one or both of cvxpy, casadi", backends)
+    return tuple(dict.fromkeys(backends))
 
 
 def channel_section(
