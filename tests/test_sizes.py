@@ -1,8 +1,8 @@
 """No module of ``workbench/`` over 700 lines, no function over 120 (docstrings not counted).
 
-A module or function that is longer is listed in :data:`LONGER` with the reason the README's
-"Layout" section gives; the list may only shrink (an entry that is no longer needed fails the
-test too, so that it is removed).
+A module or function that is longer is listed in :data:`LONGER` with the reason that
+docs/explanation/layout.md (the README's "layout" link) gives; the list may only shrink (an
+entry that is no longer needed fails the test too, so that it is removed).
 """
 
 from __future__ import annotations
