@@ -217,6 +217,22 @@ def test_output_while_stopping_ends_the_acknowledgement_first(monkeypatch, capsy
     ]
 
 
+def test_an_import_an_interrupt_broke_is_the_interrupt_not_an_internal_error(monkeypatch, capsys):
+    """A SIGTERM inside a C extension's module initialisation surfaces as that import's
+    ImportError ("initialization failed"; a fresh clone's run of the test above, at 0.6 s)."""
+
+    def imports_when_signalled(args):
+        interrupt.request(signal.SIGTERM)  # the handler ran inside the extension's init...
+        raise ImportError("initialization failed")  # ...and Python turned it into this
+
+    cli = _register(monkeypatch, "importing", imports_when_signalled)
+    assert cli.main(["importing"]) == 143
+    err = capsys.readouterr().err.splitlines()
+    assert err == [
+        "workbench importing: interrupted (SIGTERM), stopping ... stopped; results so far are kept"
+    ], err
+
+
 def test_an_interrupt_in_a_destructor_is_acted_on_at_the_next_safe_point(monkeypatch, capsys):
     """Python prints and drops an exception of a destructor; the interrupt is kept instead."""
 

@@ -287,6 +287,9 @@ def _run(args: argparse.Namespace, leaf: argparse.ArgumentParser) -> int:
         _say(command, f"{exc.strerror or exc}{where}")
         return 1
     except Exception as exc:  # the one safety net: a bug, said in one line
+        if interrupt.requested():  # the interrupt's own doing: a KeyboardInterrupt raised in
+            # an extension's import surfaces as its ImportError ("initialization failed")
+            raise KeyboardInterrupt from exc
         refusal = unparsed(leaf, args)  # a number no check read: the bad input, not a bug
         if refusal is not None:
             _say(command, refusal)
