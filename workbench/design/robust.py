@@ -79,6 +79,7 @@ __all__ = [
     "closed_loop",
     "lumped_plant",
     "exact_margin",
+    "held_out_margin",
     "rod_margin",
     "LUMP",
 ]
@@ -463,6 +464,39 @@ def exact_margin(
     return hinf_exact(closed_loop(loop, plant), qfilter, taps, powers)
 
 
+def held_out_margin(
+    loop: Any, qfilter: Any, taps: np.ndarray, plant: ModalPlant, powers: Any = None
+) -> tuple[float, float]:
+    """The all-frequency margin of L on one truth plant: what one held-out rod costs.
+
+    Parameters
+    ----------
+    loop : InnerLoop
+        The nominal inner loop.
+    qfilter : QFilter
+        The design's Q-filter.
+    taps : numpy.ndarray
+        L's taps.
+    plant : ModalPlant
+        The truth plant (the sampled exact PDE of a held-out rod on the loop's channels,
+        one or m); its modes of pole below :data:`LUMP` are lumped into the delay term first.
+    powers : numpy.ndarray, optional
+        The shifts of L's taps for several channels (the problem's ``powers``; None for one).
+
+    Returns
+    -------
+    (float, float)
+        ``sup_w |Q (1 - P L)|`` (inf if the loop is unstable on this plant) and the bound
+        on ``|G - G_lumped|`` (K/W) from the modes lumped.
+    """
+    lumped, err = lumped_plant(plant)
+    try:
+        margin = float(exact_margin(loop, qfilter, taps, lumped, powers).value)
+    except np.linalg.LinAlgError:  # an unstable loop on this rod: no finite margin
+        margin = math.inf
+    return margin, err
+
+
 def rod_margin(
     loop: Any, problem: DesignProblem, taps: np.ndarray, rod: Rod
 ) -> tuple[float, float]:
@@ -490,9 +524,7 @@ def rod_margin(
     lumped : float
         The bound on ``||G - G_lumped||`` (K/W) of the modes lumped.
     """
-    plant, err = lumped_plant(truth_plant(loop, rod, problem.sample_time))
-    powers = None if problem.scalar else problem.powers
-    try:
-        return exact_margin(loop, problem.qfilter, taps, plant, powers).value, err
-    except np.linalg.LinAlgError:  # an unstable loop on this rod: no finite margin
-        return math.inf, err
+    plant = truth_plant(loop, rod, problem.sample_time)
+    return held_out_margin(
+        loop, problem.qfilter, taps, plant, None if problem.scalar else problem.powers
+    )

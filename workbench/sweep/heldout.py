@@ -15,7 +15,6 @@ them.
 from __future__ import annotations
 
 import hashlib
-import math
 import pickle
 import threading
 import time
@@ -24,46 +23,12 @@ from typing import Any
 
 import numpy as np
 
-from ..design.robust import LUMP, exact_margin, lumped_plant, truth_plant
-from ..model.truth import ModalPlant
+from ..design.robust import LUMP, held_out_margin, lumped_plant, truth_plant
 from .spec import Task
 from .threads import limit_threads
 from .uncertainty import Uncertainty
 
 __all__ = ["LUMP", "lumped_plant", "held_out_margin", "HeldOutRods"]
-
-
-def held_out_margin(
-    loop: Any, qfilter: Any, taps: np.ndarray, plant: ModalPlant, powers: Any = None
-) -> tuple[float, float]:
-    """The all-frequency margin of L on one truth plant: what one held-out rod costs.
-
-    Parameters
-    ----------
-    loop : InnerLoop
-        The nominal inner loop.
-    qfilter : QFilter
-        The design's Q-filter.
-    taps : numpy.ndarray
-        L's taps.
-    plant : ModalPlant
-        The truth plant (the sampled exact PDE of a held-out rod on the loop's channels,
-        one or m); its modes of pole below :data:`LUMP` are lumped into the delay term first.
-    powers : numpy.ndarray, optional
-        The shifts of L's taps for several channels (the problem's ``powers``; None for one).
-
-    Returns
-    -------
-    (float, float)
-        ``sup_w |Q (1 - P L)|`` (inf if the loop is unstable on this plant) and the bound
-        on ``|G - G_lumped|`` (K/W) from the modes lumped.
-    """
-    lumped, err = lumped_plant(plant)
-    try:
-        margin = float(exact_margin(loop, qfilter, taps, lumped, powers).value)
-    except np.linalg.LinAlgError:  # an unstable loop on this rod: no finite margin
-        margin = math.inf
-    return margin, err
 
 
 #: Designs of held-out checks this process has unpickled, by digest (a worker keeps a few).
