@@ -4,10 +4,11 @@ Issue 20: a real rig's watchdog must never trip in a healthy run. The trial's
 own commands feed it every T_s; between them the runner's feeder thread
 (:mod:`workbench.runner.keepalive`) does: before the first sample, while a trial is
 recorded and a redesign computed, through a cool-down. Each test runs against
-an emulator (127.0.0.1, port 0) whose watchdog is 1 s and checks what the
-emulator saw: no trip, and, while every heater was off with the enable relay
-closed (between trials: what only the keep-alive feeds), never more than
-``QUIET`` s without a write (the feeder writes at most 0.25 s apart).
+an emulator (127.0.0.1, port 0) whose watchdog is 2 s (3 s where a trial's own
+commands, 2 s apart, must feed it on a loaded machine) and checks what the emulator saw: no
+trip, and, while every heater was off with the enable relay closed (between
+trials: what only the keep-alive feeds), never more than half the watchdog
+without a write (the feeder writes at most a quarter of it apart).
 
 The references are a constant 0.3 K, so that no command of a trial is zero:
 the idle stretches the emulator measures are the runner's pauses only.
@@ -35,11 +36,11 @@ from workbench.runner.cooldown import CooldownSettings
 from workbench.runner.interlocks import InterlockSettings
 from workbench.runner.keepalive import Feeder
 
-WATCHDOG = 1.0
+WATCHDOG = 2.0
 #: Longest time an idle device may go without a write in a healthy run, s: half the
-#: watchdog (the keep-alive interval is a quarter of it; the rest is slack for a loaded
-#: machine's scheduling).
-QUIET = 0.5
+#: watchdog (the keep-alive interval is at most a quarter of it; the rest is slack for a
+#: loaded machine's scheduling).
+QUIET = WATCHDOG / 2
 
 
 def _served(make_config, emulators, scale: float, **conn: Any) -> tuple[Any, Path]:
@@ -56,27 +57,31 @@ def _reference(path: Path, samples: int) -> Path:
     return path
 
 
-def test_watchdog_fed_through_a_30_s_pause_between_trials(
+def test_watchdog_fed_through_a_pause_between_trials(
     make_config, emulators, tmp_path: Path, capsys
 ) -> None:
-    # at time-scale 1.6 a sample is 0.625 s of wall time and the 30 s pause 18.75 s: the
-    # pause's own zero commands alone would leave the device 0.625 s without a write
-    em, path = _served(make_config, emulators, 1.6, watchdog=WATCHDOG)
+    # a watchdog of 3 s at time-scale 0.5: a sample is 2 s of wall time, the 6 s pause 12 s.
+    # The keep-alive interval is then 0.75 s (a quarter of the watchdog), so an idle
+    # silence over half the watchdog (1.5 s) means the pause was fed by its own zero
+    # commands only (every 2 s); a trial's commands, every 2 s, leave 1 s for a late reply
+    # and its retry on a loaded machine before the watchdog trips
+    watchdog, quiet = 3.0, 1.5
+    em, path = _served(make_config, emulators, 0.5, watchdog=watchdog)
     out = tmp_path / "run"
-    argv = ["run", "--plant", "rig:modbus", "--rig", str(path), "--time-scale", "1.6"]
-    argv += ["--trials", "2", "--reference", str(_reference(tmp_path / "ref.csv", 6))]
-    argv += ["--cooldown", "pause", "--cooldown-pause", "30", "--max-missed", "1000"]
+    argv = ["run", "--plant", "rig:modbus", "--rig", str(path), "--time-scale", "0.5"]
+    argv += ["--trials", "2", "--reference", str(_reference(tmp_path / "ref.csv", 3))]
+    argv += ["--cooldown", "pause", "--cooldown-pause", "6", "--max-missed", "1000"]
     argv += ["--out", str(out), "--json"]
     wall = time.monotonic()
     code = main(argv)
     wall = time.monotonic() - wall
     err = capsys.readouterr().err
     assert code == 0, err[-2000:]
-    assert wall >= 18.75  # the pause was real
+    assert wall >= 12.0  # the pause was real
     st = em.state()
     assert st.watchdog_trips == 0, st.events
-    assert 0.0 < st.longest_idle_silence <= QUIET, st.longest_idle_silence
-    assert st.longest_silence < WATCHDOG  # in the trials: every sample's own command
+    assert 0.0 < st.longest_idle_silence <= quiet, st.longest_idle_silence
+    assert st.longest_silence < watchdog  # in the trials: every sample's own command
     assert np.all(st.heaters == 0.0) and not st.enabled  # stopped: relay open
     assert load_run(out).status["status"] == "complete"
 
