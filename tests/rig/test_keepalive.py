@@ -167,9 +167,11 @@ def _plant(make_config, emulators, scale: float = 10.0, **conn: Any) -> tuple[An
 
 
 def test_a_keep_alive_rewrites_zero_only_and_nothing_after_stop(make_config, emulators) -> None:
-    em, plant = _plant(make_config, emulators, watchdog=WATCHDOG)
+    # at x2 a keep-alive that comes within a quarter second of the last write finds it
+    # "just written" (half the interval): wide enough for a loaded machine between two lines
+    em, plant = _plant(make_config, emulators, scale=2.0, watchdog=WATCHDOG)
     assert isinstance(plant, KeepAlive)
-    assert plant.keep_alive_interval == pytest.approx(0.1)  # one T_s of wall time at x10
+    assert plant.keep_alive_interval == pytest.approx(0.5)  # T_s of wall time at x2
     assert not plant.keep_alive()  # not connected: nothing
     plant.connect()
     try:

@@ -71,11 +71,11 @@ def _json(capsys, argv: list[str]) -> tuple[int, dict]:
 @pytest.fixture
 def rig(make_config, emulators):
     """A 4-channel rig: the emulator on the pde plant, and a configuration pointing at it."""
-    _, served = make_config(watchdog=1.0)
+    _, served = make_config(watchdog=2.0)  # 100 samples at x50: more than any stall
 
     def start(faults=(), lock_step=False):
         em = emulators(served, faults=faults, plant="pde", time_scale=SCALE, lock_step=lock_step)
-        path, _ = make_config(port=em.port, watchdog=1.0)
+        path, _ = make_config(port=em.port, watchdog=2.0)
         return em, path
 
     return start

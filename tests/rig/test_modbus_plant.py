@@ -235,10 +235,51 @@ def test_replies_slower_than_a_sample_make_the_samples_late(make_config, emulato
     assert all(s.late for s in samples)
 
 
+def test_a_reply_a_stall_delayed_past_its_timeout_is_retried_and_the_sample_late(
+    make_config, emulators
+) -> None:
+    # at x20 a sample is 50 ms, a quarter of the 0.2 s timeout: one reply that a stall of
+    # the machine keeps past its timeout ends past the sample's deadline. It is retried
+    # (the sample late, for the runner's missed-deadline interlock), not the run's end
+    from pymodbus.client import ModbusTcpClient
+    from pymodbus.exceptions import ModbusIOException
+
+    from workbench.rig.modbus.plant import ModbusRigPlant
+
+    _, served = make_config()
+    em = emulators(served, time_scale=SCALE)
+    _, config = make_config(port=em.port)
+    reads: list[bool] = []
+
+    class Stalled(ModbusTcpClient):  # the 6th read of the sensors waits out its timeout
+        def read_input_registers(self, *args: Any, **kwargs: Any) -> Any:
+            reads.append(len(reads) == 5)
+            if reads[-1]:
+                time.sleep(config.connection.timeout)
+                raise ModbusIOException("no response received (a stalled machine)")
+            return super().read_input_registers(*args, **kwargs)
+
+    plant = ModbusRigPlant(
+        config, sample_time=1.0, clock=ScaledClock(SCALE), client_factory=Stalled
+    )
+    plant.connect()
+    try:
+        plant.reset()
+        samples = [plant.step_timed(_inputs(1.0)) for _ in range(6)]
+    finally:
+        plant.stop()
+    assert reads.count(True) == 1 and len(reads) > 7  # the stalled read, then its retry
+    assert any(s.late for s in samples)  # the stall made a sample late, and was counted
+    assert all(np.isfinite(s.outputs).all() for s in samples)
+    assert np.all(em.state().heaters == 0.0)
+
+
 @pytest.mark.parametrize("lock_step", [False, True], ids=["wall", "lock-step"])
 def test_watchdog_switches_off_without_commands(make_config, emulators, rigkit, lock_step) -> None:
     # in lock-step too: its rod stands still without writes, its watchdog counts wall seconds
-    em, plant = _rig(make_config, emulators, watchdog=0.5, lock_step=lock_step)
+    # a 2 s watchdog: nothing a loaded machine does between connect and the first
+    # command comes near it
+    em, plant = _rig(make_config, emulators, watchdog=2.0, lock_step=lock_step)
     plant.connect()
     try:
         plant.reset()
@@ -252,7 +293,7 @@ def test_watchdog_switches_off_without_commands(make_config, emulators, rigkit, 
         plant.stop()
     assert np.all(st.heaters == 0.0) and not st.enabled
     waited = st.watchdog_trip_wall - st.last_write_wall
-    assert waited >= 0.5
+    assert waited >= 2.0
     assert (st.time == held) if lock_step else (st.time > held)  # the rod ran on, or not
 
 
@@ -273,7 +314,7 @@ def test_reconnects_within_the_sample_after_a_lost_connection(make_config, emula
 
 
 def test_a_relay_opened_by_the_watchdog_ends_the_trial(make_config, emulators, rigkit) -> None:
-    em, plant = _rig(make_config, emulators, watchdog=0.5)
+    em, plant = _rig(make_config, emulators, watchdog=2.0)
     plant.connect()
     try:
         plant.reset()

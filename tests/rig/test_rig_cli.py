@@ -147,7 +147,9 @@ def test_an_interrupt_before_the_rig_is_connected_says_nothing_was_commanded(
     em = shipped_emulator
     argv = [sys.executable, "-m", "workbench.cli", "run", "--plant", "rig:modbus"]
     argv += ["--rig", "rig_modbus", "--port", str(em.port), "--host", "127.0.0.1"]
-    argv += ["--out", str(tmp_path / "run")]
+    # a grid of 4000 frequencies: the design's solve takes seconds, however loaded the
+    # machine is when the test sees it start
+    argv += ["--grid", "4000", "--out", str(tmp_path / "run")]
     with open(tmp_path / "err.txt", "w") as err:
         proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=err)
     try:  # the design takes seconds: interrupted there, before the rig is connected

@@ -103,7 +103,7 @@ def uninterrupted(loop, qfilter, learning, trials):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
 def test_resume_after_a_kill_gives_the_uninterrupted_run(tmp_path, loop, qfilter, learning, sig):
-    trials = 5
+    trials = 10  # 0.3 s of wall time each: trials left to cut on a loaded machine
     out = tmp_path / "run"
     proc = start("sim", out, tmp_path / "unused.json", 1000, trials)
     wait_for(proc, out, 2)
@@ -122,7 +122,8 @@ def test_resume_after_a_kill_gives_the_uninterrupted_run(tmp_path, loop, qfilter
     # the same run: the noise of trial k and the learning state do not depend on the kill
     assert resumed.metric("rms").tolist() == whole.metric("rms").tolist()
     after = load_run(out)
-    assert after.status["status"] == "complete" and after.trial_numbers == list(range(1, 6))
+    assert after.status["status"] == "complete"
+    assert after.trial_numbers == list(range(1, trials + 1))
     for k in range(trials):
         assert np.array_equal(after.trials[k]["v"], whole.trials[k].signals["v"])
         assert np.array_equal(after.trials[k]["y_measured"], whole.trials[k].signals["y_measured"])
@@ -151,6 +152,17 @@ def test_resume_refuses_other_settings_and_complete_runs(tmp_path, loop, qfilter
                    TrialSettings(trials=2), resume=tmp_path / "nothing")  # fmt: skip
 
 
+def _streamed(partial: Path) -> int:
+    """Samples of the streamed trial file ``partial`` readable now (0 while it is not)."""
+    import h5py
+
+    try:  # as the monitor reads it: SWMR, no lock taken
+        with h5py.File(partial, "r", libver="latest", swmr=True, locking=False) as f:
+            return int(f["y_measured"].shape[0])
+    except (OSError, KeyError):
+        return 0
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_mid_stream_leaves_a_final_status_and_the_exports(tmp_path, sig):
     """``workbench run`` on a paced simulated plant streams trial 2 sample by sample when the
@@ -166,10 +178,9 @@ def test_a_signal_mid_stream_leaves_a_final_status_and_the_exports(tmp_path, sig
     partial = out / "trial_002.partial.h5"
     deadline = time.monotonic() + TIMEOUT
     while time.monotonic() < deadline and proc.poll() is None:
-        if partial.exists() and partial.stat().st_size > 0:
+        if _streamed(partial) >= 10:  # some samples of trial 2 on disk, however loaded
             break
-        time.sleep(0.01)
-    time.sleep(0.3)  # some samples of trial 2 streamed
+        time.sleep(0.02)
     proc.send_signal(sig)
     try:
         err = proc.communicate(timeout=TIMEOUT)[1]

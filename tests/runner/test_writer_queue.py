@@ -288,9 +288,11 @@ def test_workbench_run_on_a_disk_that_cannot_keep_up_exits_1_in_one_line(
         real(self, k, arrays)
 
     monkeypatch.setattr(RunStore, "append_samples", hangs)
-    monkeypatch.setattr(defaults, "WRITER_QUEUE_SAMPLES", 10, raising=False)  # (not on main)
+    # a queue of 100 samples is 2 s of wall time at x50: no stall of a loaded machine's
+    # disk fills it in trial 1; trial 2's hang does, within its 150 samples
+    monkeypatch.setattr(defaults, "WRITER_QUEUE_SAMPLES", 100, raising=False)  # (not on main)
     monkeypatch.setattr(defaults, "WRITER_STOP_TIMEOUT", 1.0, raising=False)  # (not on main)
-    samples = 40
+    samples = 150
     ref = tmp_path / "ref.csv"
     ref.write_text("\n".join(f"{0.5 * min(k + 1, 10) / 10:.3f}" for k in range(samples)) + "\n")
     out = tmp_path / "run"
@@ -310,7 +312,7 @@ def test_workbench_run_on_a_disk_that_cannot_keep_up_exits_1_in_one_line(
     assert len(errors) == 1 and err[-1] == errors[0], err[-3:]
     assert re.search(
         r"^workbench run: error: rig:modbus: disk: the writer is \d+ samples behind "
-        r"\(queue of 10 full\).* in trial 2 at sample \d+$", errors[0]
+        r"\(queue of 100 full\).* in trial 2 at sample \d+$", errors[0]
     ), errors[0]  # fmt: skip
     assert err[-2].startswith("workbench run: heaters off, confirmed at zero"), err[-2]
     assert not np.any(heaters)

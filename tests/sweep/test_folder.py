@@ -6,6 +6,7 @@ from __future__ import annotations
 import collections
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -195,8 +196,14 @@ def test_two_resumes_of_one_study_at_once_the_second_is_refused(tmp_path):
                 break
             time.sleep(0.05)
         assert first.poll() is None, first.communicate()
-        second = _sweep(spec, out, "--resume")
-        _, err = second.communicate(timeout=120)
+        # held still (SIGSTOP) while the second starts: a loaded machine's slow start of a
+        # Python process must not let the first finish its tasks and let go of the folder
+        os.kill(first.pid, signal.SIGSTOP)
+        try:
+            second = _sweep(spec, out, "--resume")
+            _, err = second.communicate(timeout=120)
+        finally:
+            os.kill(first.pid, signal.SIGCONT)
         assert second.returncode == 2, err
         lines = err.strip().splitlines()
         assert len(lines) == 1, lines

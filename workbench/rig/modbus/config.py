@@ -9,7 +9,7 @@ unit, and within which limits::
     port = 502
     device_id = 1           # the Modbus unit id
     timeout = 0.2           # s, per request
-    retries = 2             # per request, within the sample
+    retries = 2             # per request (a retry past the deadline: the sample late)
     watchdog = 5.0          # s: with no write for this long the device turns every heater off
 
     [sensors.theta_mid_1]   # theta_a and theta_mid_1 .. theta_mid_S

@@ -12,9 +12,11 @@ and the capabilities ``Connectable``, ``RealTime``, ``Checkable`` and ``KeepAliv
   never a clip), waits for the absolute deadline ``t0 + k T_s`` on the
   plant's clock (:class:`~workbench.core.clock.Pacer`), reads every sensor and the
   heat flows back, and checks every reading against its plausible range.
-* A failed request is retried (reconnecting if the connection was lost) within
-  the sample, at most ``retries`` times, each waiting at most ``timeout`` for its
-  reply; then :class:`~workbench.core.errors.PlantTimeout` (no reply in time) or
+* A failed request is retried (reconnecting if the connection was lost) at
+  most ``retries`` times, each waiting at most ``timeout`` for its reply (a
+  retry past the sample's deadline makes the sample late: the runner's
+  missed-deadline interlock counts it); then
+  :class:`~workbench.core.errors.PlantTimeout` (no reply in time) or
   :class:`~workbench.core.errors.CommunicationError` (connection lost, request refused).
 * With an enable relay configured, every sample also checks that it is still
   closed (a device whose watchdog tripped opens it: the heaters would do nothing
@@ -232,12 +234,15 @@ class ModbusRigPlant:
         return factory(conn.host, port=conn.port, timeout=conn.timeout, retries=0)
 
     def _request(self, what: str, call: Callable[[Any], Any], deadline: float | None) -> Any:
-        """Run one request with the configured retries, within ``deadline`` (plant clock).
+        """Run one request with the configured retries; ``deadline`` (plant clock): the
+        sample's, None outside a trial.
 
         Each attempt waits at most ``timeout`` (wall seconds) for its reply; a
-        lost connection is reopened; no retry starts after the deadline. A reply
-        that comes within the timeout but after the deadline makes the sample
-        late (the runner's missed-deadline interlock counts those).
+        lost connection is reopened. Every retry is made, even past the deadline:
+        a reply (or a retry) after it makes the sample late, which the runner's
+        missed-deadline interlock counts and bounds, rather than ending the run at
+        the first reply that one stall of the machine delayed past the timeout
+        (at an emulator's time-scale a sample can be shorter than the timeout).
         """
         from pymodbus.exceptions import ConnectionException, ModbusException
 
@@ -246,10 +251,8 @@ class ModbusRigPlant:
         last: str = "no attempt"
         timed_out = False
         tries = 0
-        for attempt in range(attempts):
+        for _ in range(attempts):
             timeout = conn.timeout
-            if deadline is not None and attempt > 0 and self.clock.now() >= deadline:
-                break  # retries only within the sample
             if self._client is None:
                 self._client = self._new_client()
             client = self._client
@@ -289,7 +292,8 @@ class ModbusRigPlant:
                     self._sample(),
                 )
             return reply
-        within = " within the sample" if deadline is not None else ""
+        late = deadline is not None and self.clock.now() >= deadline
+        within = " (past the sample's deadline)" if late else ""
         cls = PlantTimeout if timed_out else CommunicationError
         raise cls(
             self.name,
