@@ -108,6 +108,9 @@ BAD: list[tuple[Callable[[dict[str, Any]], None], str]] = [
     (_set("connection.retries", 11), "connection.retries"),
     (_set("connection.retries", 1.5), "connection.retries"),
     (_set("connection.watchdog", 0), "connection.watchdog"),
+    # not longer than one request's 3 attempts of 0.2 s, or of 2 s
+    (_set("connection.watchdog", 0.5), "connection.watchdog"),
+    (_set("connection.timeout", 2.0), "connection.watchdog"),
     (_del("connection.watchdog"), "connection.watchdog"),
     (_set("connection.speed", 9600), "connection.speed"),
     (_set("extras", {"a": 1}), "extras"),
@@ -314,11 +317,17 @@ def test_plant_names_and_rig_option_checked_before_anything() -> None:
 
 
 def test_sample_time_must_be_shorter_than_the_watchdog(make_config) -> None:
-    path, _ = make_config(watchdog=0.5)
+    # a request's two attempts of 0.1 s: 0.3 s of the 0.5 s watchdog are left for a sample
+    path, _ = make_config(watchdog=0.5, timeout=0.1, retries=1)
     with pytest.raises(OptionError, match="watchdog"):
         make_plant("rig:modbus", sample_time=1.0, rig_config=str(path))
     from workbench.core.clock import ScaledClock
 
-    # at time-scale 10 a 1 s sample is 0.1 s of wall time: inside the watchdog
+    # at time-scale 10 a 1 s sample is 0.1 s of wall time: inside what the watchdog leaves
     plant = make_plant("rig:modbus", sample_time=1.0, rig_config=str(path), clock=ScaledClock(10))
     assert plant.describe().simulated is False
+    # at 3 a sample (0.33 s) is shorter than the watchdog, but not with a request's
+    # attempts after it: a command retried to its last attempt would find the heaters off
+    with pytest.raises(OptionError, match=r"less one request's attempts \(0\.5 - 2 x 0\.1 = "):
+        make_plant("rig:modbus", sample_time=1.0, rig_config=str(path), clock=ScaledClock(3))
+    make_plant("rig:modbus", sample_time=1.0, rig_config=str(path), clock=ScaledClock(4))

@@ -195,7 +195,7 @@ def test_a_keep_alive_rewrites_zero_only_and_nothing_after_stop(make_config, emu
 
 
 def test_a_keep_alive_finds_a_tripped_watchdog(make_config, emulators, rigkit) -> None:
-    em, plant = _plant(make_config, emulators, watchdog=0.5)
+    em, plant = _plant(make_config, emulators, watchdog=0.5, timeout=0.1, retries=1)
     plant.connect()
     try:  # nobody feeds it: the emulator opens the relay after 0.5 s
         rigkit.wait_for(lambda: em.state().watchdog_trips > 0, 10.0, "the watchdog")

@@ -192,6 +192,12 @@ class Connection:
     retries: int
     watchdog: float
 
+    @property
+    def patience(self) -> float:
+        """Longest a request can take with all its attempts, s: ``(retries + 1) timeout``
+        (the watchdog must be longer, a sample's wall time plus this too)."""
+        return (self.retries + 1) * self.timeout
+
 
 @dataclass(frozen=True)
 class ModbusConfig:
@@ -315,7 +321,7 @@ def _connection(c: _Checker, cfg: Mapping[str, Any]) -> Connection:
     host = conn.get("host")
     if not is_host(host):
         raise c.fail("connection.host", "a host name or IP address", host)
-    return Connection(
+    connection = Connection(
         host=host,
         port=c.integer(conn, "port", "connection.port", 1, 65535),
         device_id=c.integer(conn, "device_id", "connection.device_id", 0, 255),
@@ -323,6 +329,16 @@ def _connection(c: _Checker, cfg: Mapping[str, Any]) -> Connection:
         retries=c.integer(conn, "retries", "connection.retries", 0, 10),
         watchdog=c.number(conn, "watchdog", "connection.watchdog", positive=True, high=3600.0),
     )
+    if not connection.patience < connection.watchdog:
+        # a command retried to its last attempt would find the heaters switched off
+        raise c.fail(
+            "connection.watchdog",
+            f"longer than one request's {connection.retries + 1} attempts of "
+            f"connection.timeout {connection.timeout:g} s ({connection.patience:g} s; "
+            "lower the timeout or connection.retries)",
+            connection.watchdog,
+        )
+    return connection
 
 
 def _register(

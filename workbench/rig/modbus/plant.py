@@ -4,7 +4,8 @@
 and the capabilities ``Connectable``, ``RealTime``, ``Checkable`` and ``KeepAlive``:
 
 * Built unconnected: building it checks the configuration against the sample
-  time (a sample must be shorter than the watchdog); :meth:`connect` opens the
+  time (a sample and one request's every attempt must be shorter than the
+  watchdog); :meth:`connect` opens the
   connection, reads the sensors, captures the ambient temperature that the
   outputs are relative to, and commands every heater to zero (confirmed).
 * :meth:`step_timed`: call ``k`` of a trial writes the heat flows at once
@@ -131,7 +132,8 @@ class ModbusRigPlant:
     Raises
     ------
     OptionError
-        ``sample_time``, if a sample (in wall time) is not shorter than the watchdog.
+        ``sample_time``, if a sample (in wall time) and one request's every attempt
+        (``(retries + 1) timeout``) are not shorter than the watchdog together.
     """
 
     def __init__(
@@ -151,11 +153,15 @@ class ModbusRigPlant:
         self._wall_per_plant = 1.0 / scale if scale > 0 else 1.0
         wall_ts = self.sample_time * self._wall_per_plant
         self._wall_sample = wall_ts
-        if not wall_ts < config.connection.watchdog:
+        conn = config.connection
+        if not wall_ts + conn.patience < conn.watchdog:
+            # a sample whose heater command is retried to its last attempt must still
+            # come before the device's watchdog switches the heaters off
             raise OptionError(
                 "sample_time",
-                f"shorter than the watchdog of {config.source} "
-                f"({config.connection.watchdog:g} s of wall time; a sample is {wall_ts:g} s)",
+                f"shorter than the watchdog of {config.source} less one request's "
+                f"attempts ({conn.watchdog:g} - {conn.retries + 1} x {conn.timeout:g} = "
+                f"{conn.watchdog - conn.patience:g} s of wall time; a sample is {wall_ts:g} s)",
                 sample_time,
             )
         self._factory = client_factory
