@@ -113,10 +113,11 @@ def test_ten_trials_on_the_emulator_match_simulate_and_fig8(tmp_path, capsys, mo
         rig = tmp_path / "rig.toml"
         # the shipped 0.2 s per request, on a machine loaded by other work, can pass
         # without a reply (seen once in a full suite): this test is about the result, not
-        # the link's timing, so each request may wait 2 s
+        # the link's timing, so each request may wait 1 s (its 3 attempts within the 5 s
+        # watchdog, as the configuration's check asks)
         text = SHIPPED.read_text().replace("port = 5020", f"port = {em.port}")
         assert "timeout = 0.2 " in text
-        rig.write_text(text.replace("timeout = 0.2 ", "timeout = 2.0 "))
+        rig.write_text(text.replace("timeout = 0.2 ", "timeout = 1.0 "))
         wall = time.monotonic()
         code = main(
             [
