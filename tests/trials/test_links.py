@@ -84,8 +84,9 @@ def _plant(folder: Path, name: str, victim: Path) -> None:
     back between the unlink and the link, so the planting is tried again (up to 100 times)."""
     path = folder / name
     for _ in range(100):
-        if os.path.lexists(path):
-            path.unlink()
+        # the heartbeat may also rename its temporary file away between the check and the
+        # unlink: missing then is as good as removed
+        path.unlink(missing_ok=True)
         try:
             path.symlink_to(victim)
             return
