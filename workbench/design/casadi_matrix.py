@@ -87,17 +87,28 @@ def _start_factor(X: np.ndarray, scale: float) -> np.ndarray:
     )
 
 
-def _g_rows(K: int, kinds: int, mm: int) -> np.ndarray:
-    """Rows of the constraints by block (the residual's K, then the bound's K): its 2 m^2
-    ties, then its m^2 Gram equations; shape ``(kinds K, 3 m^2)``."""
-    i = np.arange(K)[:, None]
-    out = []
-    for b in range(kinds):
-        at = b * 3 * mm * K
+def _g_rows(counts: list[int], mm: int) -> np.ndarray:
+    """Rows of the constraints by block (the residual's K, then the bound's, one per row
+    that carries it): its 2 m^2 ties, then its m^2 Gram equations; ``(sum counts, 3 m^2)``."""
+    out, at = [], 0
+    for k in counts:
+        i = np.arange(k)[:, None]
         ties = at + i * 2 * mm + np.arange(2 * mm)[None, :]
-        gram = at + 2 * mm * K + i * mm + np.arange(mm)[None, :]
+        gram = at + 2 * mm * k + i * mm + np.arange(mm)[None, :]
         out.append(np.hstack([ties, gram]))
+        at += 3 * mm * k
     return np.vstack(out)
+
+
+def _match(old: np.ndarray, new: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(dst, src)``: the positions in ``new`` of the frequencies found in ``old`` and theirs
+    there (to 1e-12 rad/sample)."""
+    if old.size == 0 or new.size == 0:
+        return np.zeros(0, int), np.zeros(0, int)
+    order = np.argsort(old, kind="stable")
+    pos = order[np.clip(np.searchsorted(old[order], new), 0, old.size - 1)]
+    hit = np.abs(old[pos] - new) <= 1e-12
+    return np.flatnonzero(hit), pos[hit]
 
 
 _IPOPT = {
@@ -139,14 +150,17 @@ class WarmStart:
     gamma : float
         Its gamma.
     blocks, lam_x_blocks : numpy.ndarray
-        Per block (the residual's K, then the bound's K): its variables and
-        their bound multipliers, shape ``(blocks, 3 m^2)``.
+        Per block (the residual's K, then the bound's, one per row of ``bound``):
+        its variables and their bound multipliers, shape ``(blocks, 3 m^2)``.
     lam_g_blocks : numpy.ndarray
         Per block: the multipliers of its ties and its Gram equations, ``(blocks, 3 m^2)``.
     extra, lam_x_extra, lam_g_extra : numpy.ndarray
         The convergence term's variables and multipliers (empty without it).
     lam_gamma : float
         The multiplier of gamma's bounds.
+    bound : numpy.ndarray
+        The rows of ``omega`` that carry the bound on L (its
+        :attr:`~workbench.design.problem.DesignProblem.bound_index`).
     """
 
     omega: np.ndarray
@@ -159,6 +173,7 @@ class WarmStart:
     lam_x_extra: np.ndarray
     lam_g_extra: np.ndarray
     lam_gamma: float
+    bound: np.ndarray
 
 
 class CasadiMatrixDesign:
@@ -167,9 +182,11 @@ class CasadiMatrixDesign:
     ``sigma_max(E_i) <= gamma`` holds exactly when ``gamma^2 I - E_i^H E_i``
     has a Cholesky factor: a lower-triangular ``C_i`` with a non-negative real
     diagonal and ``gamma^2 I - E_i^H E_i = C_i C_i^H`` (m^2 real polynomial
-    equations in m^2 real unknowns per frequency). ``E_i`` (and ``L_i / g``)
-    are variables tied to y by linear equations, so every nonlinear constraint
-    involves the few variables of one frequency and the Hessian is sparse.
+    equations in m^2 real unknowns per frequency). ``E_i`` (and ``L_i / g`` on
+    the rows that carry the bound,
+    :attr:`~workbench.design.problem.DesignProblem.bound_index`) are variables
+    tied to y by linear equations, so every nonlinear constraint involves the
+    few variables of one frequency and the Hessian is sparse.
     The convergence term is ``E_r = t V`` with ``I - V^H V = C_r C_r^H``.
 
     Parameters
@@ -224,30 +241,34 @@ class CasadiMatrixDesign:
             ["z", "scale"],
             ["gap"],
         )
-        blocks = K * (2 if st.bounded else 1)
+        # the bound on L only on the rows that carry it (elsewhere F = 0: g I >= 0)
+        bound = problem.bound_index
+        counts = [K, bound.size] if bound.size else [K]
+        blocks = sum(counts)
         extra = 1 + 2 * m * m + m * m if st.convergence_term else 0
         X = ca.MX.sym("x", r + 1 + blocks * n_blk + extra)
         yx, gx = X[:r], X[r]
         Zb = ca.reshape(X[r + 1 : r + 1 + blocks * n_blk], n_blk, blocks)
-        mapped = row.map(K, "serial")
         if warm is not None:
             y0 = np.linalg.lstsq(problem.data.T, warm.taps.ravel(), rcond=None)[0]
         start_y = np.zeros(r) if y0 is None else np.asarray(y0, float)
         chol_lb = np.r_[np.zeros(m), np.full(m * m - m, -np.inf)]
 
         def tie(Mr: np.ndarray, Mi: np.ndarray, const: np.ndarray, cols: slice):  # noqa: ANN202
-            """Linear ties X_i = const_i - M_i y of the blocks ``cols``; their start values."""
-            M = np.concatenate([Mr, Mi], axis=1).reshape(K * 2 * m * m, r)
-            c = np.concatenate([const.real.reshape(K, -1), const.imag.reshape(K, -1)], axis=1)
+            """Linear ties X_i = const_i - M_i y of the blocks ``cols``, the map of the Gram
+            equations over as many blocks, the start values."""
+            k = Mr.shape[0]
+            M = np.concatenate([Mr, Mi], axis=1).reshape(k * 2 * m * m, r)
+            c = np.concatenate([const.real.reshape(k, -1), const.imag.reshape(k, -1)], axis=1)
             # sparse: an entry depends on the coordinates of its column of L only
             tie_map = ca.DM(scipy.sparse.csc_matrix(M))
             lin = ca.vec(Zb[: 2 * m * m, cols]) - (ca.DM(c.ravel()) - ca.mtimes(tie_map, yx))
-            return lin, (c.ravel() - M @ start_y).reshape(K, 2 * m * m)
+            return lin, row.map(k, "serial"), (c.ravel() - M @ start_y).reshape(k, 2 * m * m)
 
         eye = np.eye(m)
         A = d.A.reshape(K, m * m, r)
         Qi = problem.Q[:, None, None] * eye[None] + 0j
-        lin_e, e0 = tie(A.real, A.imag, Qi, slice(0, K))
+        lin_e, mapped, e0 = tie(A.real, A.imag, Qi, slice(0, K))
         cons = [lin_e, ca.vec(mapped(Zb[:, :K], gx))]
         g0 = float(
             min(
@@ -257,10 +278,11 @@ class CasadiMatrixDesign:
             )
         )
         z0 = [np.hstack([e0, _start_factor(e0, g0)])]
-        if st.bounded:
-            F = d.F.reshape(K, m * m, r) / st.g
-            lin_l, l0 = tie(-F.real, -F.imag, np.zeros((K, m, m), complex), slice(K, 2 * K))
-            cons += [lin_l, ca.vec(mapped(Zb[:, K:], 1.0))]
+        if bound.size:
+            F = d.F.reshape(K, m * m, r)[bound] / st.g
+            zero = np.zeros((bound.size, m, m), complex)
+            lin_l, mapped_l, l0 = tie(-F.real, -F.imag, zero, slice(K, blocks))
+            cons += [lin_l, ca.vec(mapped_l(Zb[:, K:], 1.0))]
             z0.append(np.hstack([l0, _start_factor(l0, 1.0)]))
         lbx = (
             [-np.inf] * r
@@ -296,8 +318,8 @@ class CasadiMatrixDesign:
         self._solver = ca.nlpsol("mimo_design", "ipopt", nlp, self.options)  # type: ignore[arg-type]
         zeros = [0.0] * int(G.numel())
         self._args: dict[str, Any] = dict(x0=x0, lbx=lbx, ubx=ubx, lbg=zeros, ubg=zeros)
-        self.r, self._blocks = r, blocks
-        self._rows = _g_rows(K, blocks // K, m * m)
+        self.r, self._blocks, self._bound = r, blocks, bound
+        self._rows = _g_rows(counts, m * m)
         if warm is not None:
             self._args.update(self._warm_args(warm, np.asarray(x0, float), len(zeros)))
         self.build_seconds = time.perf_counter() - start
@@ -341,12 +363,10 @@ class CasadiMatrixDesign:
     def _warm_args(self, warm: WarmStart, x0: np.ndarray, n_g: int) -> dict[str, np.ndarray]:
         """``x0, lam_x0, lam_g0`` from ``warm`` at the shared frequencies (x0 elsewhere)."""
         omega, K, r, blocks = self.problem.omega, self.problem.omega.size, self.r, self._blocks
-        old = warm.omega
-        pos = np.clip(np.searchsorted(old, omega), 0, old.size - 1)
-        hit = np.abs(old[pos] - omega) <= 1e-12
-        kinds = range(blocks // K)
-        dst = np.concatenate([np.flatnonzero(hit) + b * K for b in kinds])
-        src = np.concatenate([pos[hit] + b * old.size for b in kinds])
+        dst, src = _match(warm.omega, omega)  # the residual's blocks, then the bound's
+        dst_l, src_l = _match(warm.omega[warm.bound], omega[self._bound])
+        dst = np.concatenate([dst, K + dst_l])
+        src = np.concatenate([src, warm.omega.size + src_l])
         lam_x, lam_g = np.zeros_like(x0), np.zeros(n_g)
         end = r + 1 + warm.blocks.shape[1] * blocks
         x0[r], lam_x[r] = warm.gamma, warm.lam_gamma
@@ -374,6 +394,7 @@ class CasadiMatrixDesign:
             lam_x_extra=lam_x[end:].copy(),
             lam_g_extra=lam_g[self._rows.size :].copy(),
             lam_gamma=float(lam_x[r]),
+            bound=self._bound.copy(),
         )
 
     def _dual_bound(self, lam: np.ndarray) -> float | None:
@@ -391,11 +412,11 @@ class CasadiMatrixDesign:
         feasible and evaluates it: the larger of the two bounds is valid.
         """
         p, st, m = self.problem, self.problem.settings, self.problem.m
-        K, mm = p.omega.size, m * m
+        mm = m * m
         parts, at = [], 0
-        for _ in range(2 if st.bounded else 1):
-            parts.append(lam[at : at + K * 2 * mm].reshape(K, 2 * mm))
-            at += K * 3 * mm  # the ties, then the Gram equations
+        for k in (p.omega.size, self._bound.size):  # the residual's blocks, the bound's
+            parts.append(lam[at : at + k * 2 * mm].reshape(k, 2 * mm))
+            at += k * 3 * mm  # the ties, then the Gram equations
         lam_r = lam[at : at + 2 * mm].reshape(1, 2 * mm) if st.convergence_term else None
         scale_l = 1.0 / st.g  # the bound ties are on L / g
 
@@ -414,7 +435,7 @@ class CasadiMatrixDesign:
         for sign in (1.0, -1.0):
             f = sign / trace
             Z = complete(f * parts[0])
-            W = complete(f * scale_l * parts[1]) if st.bounded else None
+            W = p.bound_multipliers(complete(f * scale_l * parts[1])) if parts[1].size else None
             # the convergence tie is E_r - t V = b_r - A_r y - t V: y enters with the other sign
             Z_r = complete(-f * lam_r)[0] if lam_r is not None else None
             try:

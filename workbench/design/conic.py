@@ -16,7 +16,9 @@ A working set may keep only some rows of either kind (``rows``).
 ``gamma_max - gamma >= 0`` and ``gamma >= 0``; per grid frequency
 ``[[gamma I, E], [E^T, gamma I]]`` in the cone of positive semidefinite
 ``4m x 4m`` matrices (``E`` the real embedding of ``Q (I - P L)``), and
-``[[g I, L], [L^T, g I]]`` for bounded methods; ``[[t I, E_r], [E_r^T, t I]]``
+``[[g I, L], [L^T, g I]]`` for bounded methods on the rows that carry it
+(:attr:`~workbench.design.problem.DesignProblem.bound_index`: a scenario
+problem's nominal rows, not its further plants'); ``[[t I, E_r], [E_r^T, t I]]``
 for the convergence term. Clarabel takes a symmetric matrix as the upper
 triangle, column by column, with the off-diagonal entries scaled by ``sqrt 2``
 (``svec``; then ``<svec X, svec Y> = tr(X Y)``). Only the off-diagonal block
@@ -126,8 +128,10 @@ def clarabel_socp(
     ``rows`` (two boolean masks over the grid) keeps only some of the constraints:
     ``|Q (1 - P L)| <= gamma`` where the first is true, ``|L| <= g`` where the second
     is (a working set needs the bound only where ``|L|`` comes near g, the residual
-    only where it comes near gamma). Absent rows get zero multipliers, so the dual
-    bound stays a bound for the problem with every constraint on the grid.
+    only where it comes near gamma). The bound is posed only on the rows that carry
+    it (:attr:`~workbench.design.problem.DesignProblem.bound_index`). Absent rows get
+    zero multipliers, so the dual bound stays a bound for the problem with every
+    constraint on the grid.
 
     Clarabel's equilibration is off (:data:`EQUILIBRATE`): in the coordinates ``y``
     the constraint matrix has orthonormal columns already, and scaling it only
@@ -142,9 +146,10 @@ def clarabel_socp(
         b_r, a_r = problem.convergence_data(omega_r)
     K, n = problem.omega.size, d.n
     keep_r = np.ones(K, bool) if rows is None else np.asarray(rows[0], bool)
-    keep_l = np.ones(K, bool) if rows is None else np.asarray(rows[1], bool)
-    if not st.bounded:
-        keep_l = np.zeros(K, bool)
+    keep_l = np.zeros(K, bool)  # |L| <= g where the problem carries it (F = 0 elsewhere)
+    keep_l[problem.bound_index] = True
+    if rows is not None:
+        keep_l &= np.asarray(rows[1], bool)
     kr, kl = int(keep_r.sum()), int(keep_l.sum())
     cols = n + 1 + int(st.convergence_term)
     blocks_a, blocks_b = [np.zeros((1, cols))], [np.array([st.gamma_max])]
@@ -328,40 +333,43 @@ class ClarabelSdpDesign:
         blocks: list[tuple[np.ndarray, np.ndarray, int | None, float]] = [
             (np.concatenate([A.real, A.imag], axis=1), problem.Q[:, None] * eye_c, ig, 0.0)
         ]
-        if st.bounded:
-            F = d.F.reshape(K, mm, nx)
-            blocks.append(
-                (-np.concatenate([F.real, F.imag], axis=1), np.zeros((K, ne)), None, st.g)
-            )
+        self.bound_index = problem.bound_index  # F = 0 on the other rows
+        if self.bound_index.size:
+            F = d.F.reshape(K, mm, nx)[self.bound_index]
+            coef_l = -np.concatenate([F.real, F.imag], axis=1)
+            blocks.append((coef_l, np.zeros((F.shape[0], ne)), None, st.g))
+        counts = [coef.shape[0] for coef, _, _, _ in blocks]
+        at = np.cumsum([0, *counts]) * ne  # each block's first variable e_i, after ``first``
         first = nx + 1 + int(conv)
-        ncol = first + len(blocks) * K * ne
-        tie_rows = 2 + np.arange(len(blocks) * K * ne).reshape(len(blocks), K, ne)
+        ncol = first + int(at[-1])
         for j, (coef, const, _, _) in enumerate(blocks):
             nz = coef != 0
-            rows += [tie_rows[j].ravel(), np.broadcast_to(tie_rows[j][:, :, None], coef.shape)[nz]]
+            ties = 2 + at[j] + np.arange(counts[j] * ne).reshape(counts[j], ne)
+            rows += [ties.ravel(), np.broadcast_to(ties[:, :, None], coef.shape)[nz]]
             cols += [
-                first + j * K * ne + np.arange(K * ne),
+                first + at[j] + np.arange(counts[j] * ne),
                 np.broadcast_to(np.arange(nx), coef.shape)[nz],
             ]
-            vals += [np.ones(K * ne), coef[nz]]
+            vals += [np.ones(counts[j] * ne), coef[nz]]
             bvec.append(const.ravel())
-        cones = [clarabel.NonnegativeConeT(2), clarabel.ZeroConeT(len(blocks) * K * ne)]
-        offset = 2 + len(blocks) * K * ne
+        cones = [clarabel.NonnegativeConeT(2), clarabel.ZeroConeT(int(at[-1]))]
+        offset = 2 + int(at[-1])
         rows_off, src, sign = _embedding_pattern(m)
         diag = svec_index(n4)[np.arange(n4), np.arange(n4)]
         w = np.sqrt(2.0) * sign
         self._starts: list[int] = []  # first row of each block's cones
         for j, (_, _, scale_col, scale) in enumerate(blocks):
-            base = offset + nt * np.arange(K)
+            k = counts[j]
+            base = offset + nt * np.arange(k)
             rows.append((base[:, None] + rows_off[None, :]).ravel())
-            cols.append((first + j * K * ne + ne * np.arange(K)[:, None] + src[None, :]).ravel())
-            vals.append(np.tile(-w, K))
-            b = np.zeros((K, nt))
+            cols.append((first + at[j] + ne * np.arange(k)[:, None] + src[None, :]).ravel())
+            vals.append(np.tile(-w, k))
+            b = np.zeros((k, nt))
             self._diagonal(b, base, diag, scale_col, scale, rows, cols, vals)
             bvec.append(b.ravel())
-            cones += [clarabel.PSDTriangleConeT(n4)] * K
+            cones += [clarabel.PSDTriangleConeT(n4)] * k
             self._starts.append(offset)
-            offset += K * nt
+            offset += k * nt
         if conv:  # one inequality at omega_r, directly in y
             B_r, A_r = problem.convergence_data()
             a_r = A_r.reshape(mm, nx)
@@ -499,13 +507,14 @@ class ClarabelSdpDesign:
             vec = z[start : start + count * self.nt].reshape(count, self.nt)
             parts.append(smat(vec, self.n4))
         Z = parts.pop(0)
-        W = parts.pop(0) if st.bounded else None
+        W = self.problem.bound_multipliers(parts.pop(0)) if self.bound_index.size else None
         Z_r = parts.pop(0)[0] if st.convergence_term else None
         return Z, W, Z_r
 
     def _counts(self) -> list[int]:
-        st = self.problem.settings
-        return [self.K] + ([self.K] if st.bounded else []) + ([1] if st.convergence_term else [])
+        """Cones of each block: the error's K, the bound's (its rows), the convergence term's."""
+        st, kb = self.problem.settings, self.bound_index.size
+        return [self.K] + ([kb] if kb else []) + ([1] if st.convergence_term else [])
 
     def _dual_bound(self, z: np.ndarray) -> float | None:
         Z, W, Z_r = self.multipliers(z)

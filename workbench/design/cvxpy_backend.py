@@ -109,9 +109,10 @@ class CvxpyDesign:
         cost = self.gamma
         self.g = cp.Parameter(nonneg=True, name="g", value=st.g)
         self.bound_cone = None
-        if st.bounded:
-            filt = cp.vstack([d.F[0] @ self.y, d.F[1] @ self.y])
-            self.bound_cone = cp.SOC(self.g * ones, filt, axis=0)
+        on = problem.bound_index  # the rows that carry |L| <= g (a scenario problem's first)
+        if on.size:
+            filt = cp.vstack([d.F[0][on] @ self.y, d.F[1][on] @ self.y])
+            self.bound_cone = cp.SOC(self.g * np.ones(on.size), filt, axis=0)
             constraints.append(self.bound_cone)
         self.conv_cone = None
         self.b_r = cp.Parameter(2, name="b_r")
@@ -174,7 +175,9 @@ class CvxpyDesign:
             c is not None and c.dual_value is None for c in (self.bound_cone, self.conv_cone)
         ):
             return None
-        w = None if self.bound_cone is None else -self.bound_cone.dual_value[1]
+        w = None
+        if self.bound_cone is not None:
+            w = self.problem.bound_multipliers(-self.bound_cone.dual_value[1], axis=1)
         z_r = None if self.conv_cone is None else -np.ravel(self.conv_cone.dual_value[1])
         return self.problem.dual_bound(-dual[1], w=w, z_r=z_r, g=g, omega_r=omega_r)
 
@@ -184,7 +187,8 @@ class CvxpySdpDesign:
 
     At every grid frequency the linear matrix inequality
     ``[[gamma I, E], [E^T, gamma I]] >= 0`` on the real embedding ``E``
-    (2m x 2m) of ``Q (I - P L)``, the same for ``L`` with ``g`` and for the
+    (2m x 2m) of ``Q (I - P L)``, the same for ``L`` with ``g`` (on the rows of
+    :attr:`~workbench.design.problem.DesignProblem.bound_index`) and for the
     convergence term with ``t``. The direct cone program
     (:class:`workbench.design.conic.ClarabelSdpDesign`) is the same problem
     without cvxpy's compilation of one matrix inequality per frequency.
@@ -251,9 +255,10 @@ class CvxpySdpDesign:
         constraints = [*self.hinf_lmis, self.gamma <= st.gamma_max, self.gamma >= 0]
         cost = self.gamma
         self.bound_lmis = []
-        if st.bounded:
-            RF = embed(np.moveaxis(d.F, -1, 1)).transpose(0, 2, 3, 1).reshape(K, h * h, r)
-            self.bound_lmis = lmis(*lmi_maps(-RF, np.zeros((K, h * h)), None, st.g))
+        on = problem.bound_index  # elsewhere F = 0: the LMI would be g I >= 0
+        if on.size:
+            RF = embed(np.moveaxis(d.F[on], -1, 1)).transpose(0, 2, 3, 1).reshape(on.size, h * h, r)
+            self.bound_lmis = lmis(*lmi_maps(-RF, np.zeros((on.size, h * h)), None, st.g))
             constraints += self.bound_lmis
         self.conv_lmi = None
         if conv:
@@ -300,7 +305,9 @@ class CvxpySdpDesign:
         Z = [c.dual_value for c in self.hinf_lmis]
         if any(z is None for z in Z):
             return None
-        W = np.array([c.dual_value for c in self.bound_lmis]) if self.bound_lmis else None
+        W = None
+        if self.bound_lmis:
+            W = self.problem.bound_multipliers(np.array([c.dual_value for c in self.bound_lmis]))
         Zr = None if self.conv_lmi is None else np.asarray(self.conv_lmi.dual_value)
         try:
             return self.problem.dual_bound(np.array(Z), w=W, z_r=Zr)

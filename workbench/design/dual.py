@@ -60,7 +60,8 @@ def socp_bound(
     z : numpy.ndarray
         ``(2, K)`` multipliers of the H-infinity constraints.
     w : numpy.ndarray, optional
-        ``(2, K)`` multipliers of ``|L| <= g`` (bounded methods).
+        ``(2, K)`` multipliers of ``|L| <= g`` (bounded methods), zero on the rows
+        that do not carry it (``F_i = 0`` there: zero is their optimal multiplier).
     z_r : numpy.ndarray, optional
         ``(2,)`` multiplier of the convergence term (``proposed``).
     g, omega_r : float, optional
@@ -132,7 +133,10 @@ def sdp_bound(
     z : numpy.ndarray
         ``(K, 4m, 4m)`` multipliers of the error LMIs.
     w : numpy.ndarray, optional
-        ``(K, 4m, 4m)`` multipliers of the bound on L (bounded methods).
+        ``(K, 4m, 4m)`` multipliers of the bound on L (bounded methods), zero on the
+        rows that do not carry it (as for :func:`socp_bound`; the backends pose it
+        only on ``problem.bound_index`` and spread their multipliers by
+        ``problem.bound_multipliers``).
     z_r : numpy.ndarray, optional
         ``(4m, 4m)`` multiplier of the convergence term (``proposed``).
     g, omega_r : float, optional

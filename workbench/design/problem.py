@@ -460,6 +460,33 @@ class DesignProblem:
             raise ValueError("the SDP's grid matrices of a problem in the SOCP form")
         return d
 
+    @property
+    def bound_index(self) -> np.ndarray:
+        """The grid rows on which the backends pose ``sigma_max(L) <= g`` (indices).
+
+        No row for a method without the bound, else those of :attr:`bound_rows` (or
+        every row). ``F`` is zero on the others (:func:`~workbench.design.grid.matrix_data`):
+        the bound there is ``g I >= 0``, a cone that constrains nothing (a scenario
+        problem's rows of the further plants, half its cones for four channels).
+        """
+        if not self.settings.bounded:
+            return np.zeros(0, int)
+        if self.bound_rows is None:
+            return np.arange(self.omega.size)
+        return np.flatnonzero(self.bound_rows)
+
+    def bound_multipliers(self, w: np.ndarray, axis: int = 0) -> np.ndarray:
+        """Multipliers of the bound given on the rows of :attr:`bound_index` (along ``axis``)
+        as the array over every row that :meth:`dual_bound` takes, zero on the others.
+
+        Their ``F`` is zero, so the multiplier zero is optimal there: the bound of
+        :mod:`~workbench.design.dual` stays exactly that of the problem.
+        """
+        w = np.asarray(w)
+        out = np.zeros((*w.shape[:axis], self.omega.size, *w.shape[axis + 1 :]), w.dtype)
+        np.moveaxis(out, axis, 0)[self.bound_index] = np.moveaxis(w, axis, 0)
+        return out
+
     def _scalar_data(self) -> GridData:
         return scalar_data(self._phi, self.Q, self.Pm[:, 0, 0], self.settings, self.bound_rows)
 
