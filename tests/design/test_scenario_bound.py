@@ -22,23 +22,12 @@ from workbench.design.conic import ClarabelSdpDesign, clarabel_socp
 from workbench.design.cvxpy_backend import CvxpyDesign, CvxpySdpDesign
 from workbench.design.grid import sigma_max
 from workbench.design.robust import scenario_problem, scenario_responses
-from workbench.sweep.robust import parse_uncertainty
+from workbench.sweep.robust import DEFAULT_UNCERTAINTY, parse_uncertainty
 
-#: Two uncertain parameters, +-20 %: the rods at two corners are the further plants.
-BOX = """\
-[study]
-name = "corners"
-
-[random]
-samples = 4
-seed = 777
-truth_specific_heat = { dist = "uniform", low = "80 %", high = "120 %" }
-truth_convection = { dist = "uniform", low = "80 %", high = "120 %" }
-"""
-#: The 4x4 bound on L: low enough to be active at the optimum (its taps then differ).
+#: The 4x4 bound on L: below the designs' 5, so that it is active at the optimum.
 G4 = 2.0
 #: Agreement of the optima (the backends' gaps are below 1e-8 on this problem).
-TOL = 2e-8
+TOL = 1e-8
 #: The three formulations of the m-channel problem, as ``build`` chooses them.
 BACKENDS = {
     "clarabel": {"backend": "cvxpy"},  # the cone program handed to Clarabel directly
@@ -68,7 +57,8 @@ def _psd_cones(design: object) -> int:
 
 @pytest.fixture(scope="module")
 def box():
-    return parse_uncertainty(BOX, "corners")
+    """The default box (alpha, lambda, c_p, rho within +-20 %): its corners are the plants."""
+    return parse_uncertainty(DEFAULT_UNCERTAINTY, "default")
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +71,7 @@ def four():
 @pytest.fixture(scope="module")
 def scen(box, four):
     loop, nominal = four
-    rods = [box.rod_at(v) for v in box.values(np.array([[0.0, 0.0], [1.0, 1.0]]))]
+    rods = [box.rod_at(v) for v in box.values(np.array([[0.0] * 4, [1.0] * 4]))]
     return scenario_problem(nominal, scenario_responses(loop, rods, nominal.omega))
 
 
@@ -145,7 +135,7 @@ def test_the_bound_on_a_nominal_row_changes_the_optimum(four, scen, reference):
     # (not a success: the verification measures sigma_max(L) on every row, posed or not)
     assert dropped.l is not None and dropped.objective is not None
     assert dropped.dual_bound is not None and dropped.dual_bound <= dropped.objective + 1e-9
-    assert dropped.objective < reference.objective - 100 * TOL  # 2.9e-6 lower
+    assert dropped.objective < reference.objective - 100 * TOL  # 2.4e-6 lower
     abs_d = sigma_max(nominal.response(dropped.l, nominal.omega))
     assert abs_d[active] > G4 * (1 + 1e-4)  # above g where it was dropped, only there
     assert np.delete(abs_d, active).max() <= G4 * (1 + 1e-7)
@@ -175,7 +165,9 @@ def test_one_channel_scenario_socp_poses_the_bound_on_the_nominal_rows(box):
     bound on every row; the NLP (its working set) as a third answer."""
     loop = InnerLoop.paper()
     nominal = DesignProblem.from_loop(loop, DesignSettings(grid=60, gamma_max=0.99))
-    rods = [box.rod_at(v) for v in box.values(np.array([[0.0, 1.0], [1.0, 0.0]]))]
+    rods = [
+        box.rod_at(v) for v in box.values(np.array([[0.0, 0.0, 1.0, 1.0], [1.0, 1.0, 0.0, 0.0]]))
+    ]
     scen = scenario_problem(nominal, scenario_responses(loop, rods, nominal.omega))
     K = nominal.omega.size
     reference = CvxpyDesign(_with_bound_rows(scen, None))
