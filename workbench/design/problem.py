@@ -483,6 +483,8 @@ class DesignProblem:
         :mod:`~workbench.design.dual` stays exactly that of the problem.
         """
         w = np.asarray(w)
+        if self.bound_index.size == self.omega.size:
+            return w  # every row carries it: the multipliers as the backend gave them
         out = np.zeros((*w.shape[:axis], self.omega.size, *w.shape[axis + 1 :]), w.dtype)
         np.moveaxis(out, axis, 0)[self.bound_index] = np.moveaxis(w, axis, 0)
         return out
